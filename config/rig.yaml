@@ -1,0 +1,39 @@
+# The rig's physical parameters, kept once, in the paper's units.
+#
+# Every entry is {value, unit, source}. `unit` is a key of mmam_common.units.UNIT_TO_SI,
+# which holds every conversion factor of the project in one place. The loader
+# (mmam_common.params.load_rig_parameters) converts to SI and validates each value.
+#
+# table1 / table2: the seed paper's Tables 1 and 2, as printed (values marked * in the
+#   paper were identified, not measured).
+# choices: values the paper does not give or gives inconsistently; each one is argued in
+#   docs/parameters.md with the equation number it concerns.
+table1:
+  R1:   {value: 4.0,        unit: ohm,              source: "Table 1, coil resistance"}
+  Ke1:  {value: 0.061441,   unit: V/(in/s),         source: "Table 1*, back-EMF constant"}
+  Kt1:  {value: 0.54376,    unit: lbf/A,            source: "Table 1*, force constant"}
+  K1:   {value: 0.68771,    unit: lbf/in,           source: "Table 1*, flexure spring constant"}
+  B1:   {value: 1.8082e-2,  unit: lbf/(in/s),       source: "Table 1*, flexure damping constant"}
+  m_c:  {value: 0.6614,     unit: lbm,              source: "Table 1, proof-mass (permanent magnet) mass"}
+  L:    {value: 29.0,       unit: in,               source: "Table 1, beam length (text says 28.5 in: docs/parameters.md)"}
+  m:    {value: 1.8338e-2,  unit: lbm/in,           source: "Table 1, beam mass per unit length"}
+  M:    {value: 0.4852,     unit: lbm,              source: "Table 1, concentrated tip mass (coil, housing, accelerometer)"}
+table2:
+  R2:   {value: 8.2,        unit: ohm,              source: "Table 2, motor armature resistance"}
+  Ke2:  {value: 0.0388,     unit: V/(rad/s),        source: "Table 2, motor back-EMF constant"}
+  Kt2:  {value: 0.50,       unit: ozf*in/A,         source: "Table 2, motor torque constant (unit misprinted in the seed)"}
+  r:    {value: 1.5,        unit: in,               source: "Table 2, chain sprocket radius"}
+  I:    {value: 2.4414e-4,  unit: in^4,             source: "Table 2, beam area moment of inertia (1.5 x 0.125 in)"}
+  E:    {value: 10.5e+6,    unit: lbf/in^2,         source: "Table 2, Young's modulus of aluminium"}
+  N:    {value: 76.4385,    unit: "1",              source: "Table 2, overall reduction motor -> sprocket (text: gearbox 65.5:1)"}
+  J:    {value: 9.5206e-4,  unit: ozf*in*s^2,       source: "Table 2*, moment of inertia on the motor axis"}
+choices:
+  B2:              {value: 1.0e-5,  unit: N*m/(rad/s), source: "missing from Table 2 (Eq. 10): chosen, docs/parameters.md"}
+  modal_damping:   {value: 0.01,    unit: "1",         source: "beam modal damping ratio, not in the seed (Eq. 7 is undamped)"}
+  stroke_limit:    {value: 0.18,    unit: in,          source: "Section 6.2: proof-mass working range +/-0.18 in"}
+  amp_limit_coil:  {value: 10.0,    unit: V,           source: "Section 3.2: +/-10 V amplifier"}
+  amp_limit_base:  {value: 10.0,    unit: V,           source: "Section 3.2: +/-10 V amplifier"}
+  coulomb_friction: {value: 0.2,    unit: lbf,         source: "slide Coulomb friction, chosen (Section 6.1 blames stiction)"}
+  stiction:        {value: 0.3,     unit: lbf,         source: "slide breakaway force, chosen (Section 6.1)"}
+  backlash:        {value: 0.01,    unit: in,          source: "chain-drive total backlash at the slide, chosen (Section 3.2)"}
+  dead_zone:       {value: 0.3,     unit: V,           source: "base amplifier/motor dead zone, chosen (Section 6.1)"}

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Run every test of the project: set-up first (idempotent), then the packages' unit tests
+# (src/*/test) and the graph-level tests (test/). Prints pytest's summary; exits non-zero on
+# any failure or when no test ran. Extra arguments go to pytest (e.g. -k estimator).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+bash scripts/setup.sh
+# shellcheck disable=SC1091
+source scripts/env.sh
+set +e
+python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" \
+    src/*/test test "$@"
+code=$?
+set -e
+if [ "$code" -eq 5 ]; then
+    echo "test.sh: ERROR: no test ran" >&2
+    exit 1
+fi
+exit "$code"

@@ -1,0 +1,125 @@
+"""A deterministic test harness for rclpy graphs: one isolated context, one executor.
+
+Each :class:`GraphHarness` owns a private ``rclpy`` context on its own ROS domain, so tests
+share no state and see none of each other's traffic. Nodes are created with
+``context=harness.context`` (pass ``**harness.node_kwargs``) and spun by
+:meth:`GraphHarness.spin_until`, which runs the executor until a condition holds, never
+sleeping for correctness.
+
+Used by ``test/`` and by the packages' graph tests (fixture ``graph`` in their conftest).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+_counter = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A ROS domain id for a new harness, distinct within this process and across processes.
+
+    Valid Fast DDS domain ids on Linux are 0-101 (and 215-232); this takes 1-100, starting
+    from the process id so that two pytest processes are unlikely to overlap.
+    """
+    base = int(os.environ.get("MMAM_TEST_DOMAIN_BASE", os.getpid()))
+    return 1 + (base + next(_counter)) % 100
+
+
+class GraphHarness:
+    """An isolated rclpy context + SingleThreadedExecutor, with a spin-until helper.
+
+    Parameters
+    ----------
+    domain_id : int, optional
+        ROS domain; :func:`next_domain_id` when omitted.
+    """
+
+    def __init__(self, domain_id: int | None = None) -> None:
+        self.domain_id = next_domain_id() if domain_id is None else domain_id
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+
+    @property
+    def node_kwargs(self) -> dict:
+        """Keyword arguments every node of this graph must be built with."""
+        return {"context": self.context}
+
+    def add(self, node: Node) -> Node:
+        """Add a node to the executor; returns it."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def remove(self, node: Node) -> None:
+        """Take a node out of the graph and destroy it (e.g. to kill a sensor)."""
+        self.executor.remove_node(node)
+        self.nodes.remove(node)
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        node.destroy_node()
+
+    def spin_once(self, timeout_sec: float = 0.01) -> None:
+        """Run at most one ready callback."""
+        self.executor.spin_once(timeout_sec=timeout_sec)
+
+    def spin_until(
+        self,
+        condition: Callable[[], bool],
+        *,
+        max_callbacks: int = 1_000_000,
+        wall_timeout_s: float = 120.0,
+    ) -> bool:
+        """Spin until ``condition()`` is true.
+
+        The bounds are for safety against a hung graph (a failing test), not for
+        correctness: a passing test ends because its condition became true.
+
+        Returns
+        -------
+        bool
+            Whether the condition became true.
+        """
+        deadline = time.monotonic() + wall_timeout_s
+        for _ in range(max_callbacks):
+            if condition():
+                return True
+            if time.monotonic() > deadline:
+                break
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def wait_for_discovery(self, publisher, count: int = 1, wall_timeout_s: float = 20.0) -> bool:
+        """Spin until ``publisher`` has at least ``count`` matched subscriptions."""
+        return self.spin_until(
+            lambda: publisher.get_subscription_count() >= count, wall_timeout_s=wall_timeout_s
+        )
+
+    def close(self) -> None:
+        """Destroy every node and shut the context down."""
+        for node in list(self.nodes):
+            self.executor.remove_node(node)
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        self.nodes.clear()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> GraphHarness:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,394 @@
+"""The rig's parameters: load from ``config/rig.yaml``, convert to SI, validate.
+
+Pure module (no rclpy). Two things live here:
+
+* :class:`RigParameters` — the physical parameters of the seed's Tables 1 and 2 plus the
+  documented choices (``docs/parameters.md``), all in SI, with :func:`load_rig_parameters`
+  reading the YAML file of paper-unit entries and :func:`rig_from_paper_units` doing the
+  conversion and validation.
+* :class:`ParamSpec` and :func:`validate_values` — the one description of a node's ROS
+  parameters (default, range, unit) that both the node (to declare them with
+  ``ParameterDescriptor`` ranges) and the tests use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mmam_common.units import to_si
+
+__all__ = [
+    "ParameterError",
+    "RigParameters",
+    "ParamSpec",
+    "default_config_dir",
+    "default_rig_file",
+    "load_rig_parameters",
+    "rig_from_paper_units",
+    "validate_values",
+    "check_finite",
+]
+
+
+class ParameterError(ValueError):
+    """A parameter value is missing, malformed, non-finite or out of range.
+
+    The message always starts with the parameter's name.
+    """
+
+
+# Which YAML section and key each SI field comes from, and the sign constraint it obeys.
+# "pos": > 0, "nonneg": >= 0, "ratio": 0 <= x < 1.
+_FIELDS: dict[str, tuple[str, str, str]] = {
+    # field name: (section, key, constraint)
+    "R1": ("table1", "R1", "pos"),
+    "Ke1": ("table1", "Ke1", "pos"),
+    "Kt1": ("table1", "Kt1", "pos"),
+    "K1": ("table1", "K1", "pos"),
+    "B1": ("table1", "B1", "nonneg"),
+    "m_c": ("table1", "m_c", "pos"),
+    "L": ("table1", "L", "pos"),
+    "m": ("table1", "m", "pos"),
+    "M": ("table1", "M", "nonneg"),
+    "R2": ("table2", "R2", "pos"),
+    "Ke2": ("table2", "Ke2", "pos"),
+    "Kt2": ("table2", "Kt2", "pos"),
+    "r": ("table2", "r", "pos"),
+    "I": ("table2", "I", "pos"),
+    "E": ("table2", "E", "pos"),
+    "N": ("table2", "N", "pos"),
+    "J": ("table2", "J", "pos"),
+    "B2": ("choices", "B2", "nonneg"),
+    "modal_damping": ("choices", "modal_damping", "ratio"),
+    "stroke_limit": ("choices", "stroke_limit", "pos"),
+    "amp_limit_coil": ("choices", "amp_limit_coil", "pos"),
+    "amp_limit_base": ("choices", "amp_limit_base", "pos"),
+    "coulomb_friction": ("choices", "coulomb_friction", "nonneg"),
+    "stiction": ("choices", "stiction", "nonneg"),
+    "backlash": ("choices", "backlash", "nonneg"),
+    "dead_zone": ("choices", "dead_zone", "nonneg"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class RigParameters:
+    """Physical parameters of the rig, all SI.
+
+    Attributes
+    ----------
+    R1 : float
+        Coil resistance [ohm] (Table 1).
+    Ke1 : float
+        Coil back-EMF constant [V/(m/s)] (Table 1).
+    Kt1 : float
+        Coil force constant [N/A] (Table 1).
+    K1 : float
+        Flexure spring constant [N/m] (Table 1).
+    B1 : float
+        Flexure damping constant [N/(m/s)] (Table 1).
+    m_c : float
+        Proof-mass mass [kg] (Table 1).
+    L : float
+        Beam length [m] (Table 1).
+    m : float
+        Beam mass per unit length [kg/m] (Table 1).
+    M : float
+        Concentrated tip mass, without the proof mass [kg] (Table 1).
+    R2 : float
+        Base motor armature resistance [ohm] (Table 2).
+    Ke2 : float
+        Base motor back-EMF constant [V/(rad/s)] (Table 2).
+    Kt2 : float
+        Base motor torque constant [N*m/A] (Table 2).
+    r : float
+        Chain sprocket radius [m] (Table 2).
+    I : float
+        Beam cross-section area moment of inertia [m^4] (Table 2).
+    E : float
+        Young's modulus [Pa] (Table 2).
+    N : float
+        Overall reduction ratio motor -> sprocket [-] (Table 2).
+    J : float
+        Moment of inertia on the motor axis, slide carriage and drive included, beam and
+        actuator excluded [kg*m^2] (Table 2).
+    B2 : float
+        Viscous friction on the motor axis [N*m/(rad/s)] (missing from the seed).
+    modal_damping : float
+        Damping ratio of every beam mode [-] (choice).
+    stroke_limit : float
+        Proof-mass end stop, +/- [m] (Section 6.2).
+    amp_limit_coil, amp_limit_base : float
+        Amplifier saturation, +/- [V].
+    coulomb_friction, stiction : float
+        Slide Coulomb (sliding) and breakaway friction force [N].
+    backlash : float
+        Total chain-drive play at the slide [m].
+    dead_zone : float
+        Base amplifier dead zone, +/- [V].
+    """
+
+    R1: float
+    Ke1: float
+    Kt1: float
+    K1: float
+    B1: float
+    m_c: float
+    L: float
+    m: float
+    M: float
+    R2: float
+    Ke2: float
+    Kt2: float
+    r: float
+    I: float
+    E: float
+    N: float
+    J: float
+    B2: float
+    modal_damping: float
+    stroke_limit: float
+    amp_limit_coil: float
+    amp_limit_base: float
+    coulomb_friction: float
+    stiction: float
+    backlash: float
+    dead_zone: float
+
+    def __post_init__(self) -> None:
+        for name, (_section, _key, constraint) in _FIELDS.items():
+            _check_constraint(name, getattr(self, name), constraint)
+        if self.stiction and self.stiction < self.coulomb_friction:
+            raise ParameterError(
+                f"stiction: breakaway force {self.stiction} N is below the Coulomb "
+                f"friction {self.coulomb_friction} N; it must be >= it (or 0 to disable)"
+            )
+
+    @property
+    def EI(self) -> float:
+        """Flexural rigidity E*I [N*m^2]."""
+        return self.E * self.I
+
+    @property
+    def meters_per_motor_rad(self) -> float:
+        """Slide travel per motor radian, r / N [m/rad] (the seed's C2, docs/parameters.md)."""
+        return self.r / self.N
+
+    @property
+    def slide_equivalent_mass(self) -> float:
+        """J reflected to the slide as a translational mass, J (N / r)^2 [kg]."""
+        return self.J / self.meters_per_motor_rad**2
+
+    def replace(self, **changes: float) -> RigParameters:
+        """Return a copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """All fields as a plain ``{name: SI value}`` dict."""
+        return dataclasses.asdict(self)
+
+
+def _check_constraint(name: str, value: Any, constraint: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ParameterError(f"{name}: value {value!r} is not finite")
+    if constraint == "pos" and not value > 0:
+        raise ParameterError(f"{name}: value {value!r} must be > 0")
+    if constraint == "nonneg" and not value >= 0:
+        raise ParameterError(f"{name}: value {value!r} must be >= 0")
+    if constraint == "ratio" and not 0 <= value < 1:
+        raise ParameterError(f"{name}: value {value!r} must be in [0, 1)")
+
+
+def _as_number(name: str, raw: Any) -> float:
+    # PyYAML (YAML 1.1) reads "10.5e6" as a string: accept numeric strings, nothing else.
+    if isinstance(raw, str):
+        try:
+            return float(raw)
+        except ValueError:
+            raise ParameterError(f"{name}: expected a number, got {raw!r}") from None
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise ParameterError(f"{name}: expected a number, got {raw!r}")
+    return float(raw)
+
+
+def rig_from_paper_units(document: Mapping[str, Any]) -> RigParameters:
+    """Convert a parsed ``rig.yaml`` document (paper units) to :class:`RigParameters` (SI).
+
+    Parameters
+    ----------
+    document : Mapping
+        ``{section: {key: {"value": float, "unit": str, ...}}}`` with sections ``table1``,
+        ``table2``, ``choices``.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, if an entry is missing, has no value, an unknown unit, or a
+        value that is non-finite or breaks its sign constraint.
+    """
+    if not isinstance(document, Mapping):
+        raise ParameterError(f"rig parameters: expected a mapping, got {type(document).__name__}")
+    values: dict[str, float] = {}
+    for name, (section, key, _constraint) in _FIELDS.items():
+        entries = document.get(section)
+        if not isinstance(entries, Mapping) or key not in entries:
+            raise ParameterError(f"{name}: missing entry {section}.{key}")
+        entry = entries[key]
+        if not isinstance(entry, Mapping) or "value" not in entry or "unit" not in entry:
+            raise ParameterError(f"{name}: entry {section}.{key} must have 'value' and 'unit'")
+        raw = _as_number(name, entry["value"])
+        try:
+            values[name] = to_si(raw, str(entry["unit"]))
+        except ValueError as exc:
+            raise ParameterError(f"{name}: {exc}") from None
+    return RigParameters(**values)
+
+
+def default_config_dir() -> Path:
+    """The project's ``config/`` folder.
+
+    ``MMAM_CONFIG_DIR`` wins when set (``scripts/env.sh`` sets it); else the installed share
+    folder of mmam_common, else the source tree's ``config/``.
+    """
+    env = os.environ.get("MMAM_CONFIG_DIR")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / "config" / "rig.yaml"
+        if candidate.is_file():
+            return candidate.parent
+        shared = parent / "share" / "mmam_common" / "config" / "rig.yaml"
+        if shared.is_file():
+            return shared.parent
+    raise ParameterError("config: cannot find config/rig.yaml; set MMAM_CONFIG_DIR")
+
+
+def default_rig_file() -> Path:
+    """``rig.yaml`` inside :func:`default_config_dir`."""
+    return default_config_dir() / "rig.yaml"
+
+
+def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParameters:
+    """Read a rig parameter YAML file (paper units) and return SI parameters.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The file; :func:`default_rig_file` when omitted.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or parsed, naming the file, or if a value is invalid,
+        naming the parameter.
+    """
+    file = Path(path) if path is not None else default_rig_file()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"rig parameters: cannot read {file}: {exc.strerror}") from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"rig parameters: {file} is not valid YAML: {exc}") from None
+    try:
+        return rig_from_paper_units(document)
+    except ParameterError as exc:
+        raise ParameterError(f"{exc} (in {file})") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter of a node: default, closed range, unit and description.
+
+    Nodes declare their parameters from a tuple of these (``mmam_common.ros_params``), with
+    a ``ParameterDescriptor`` range; tests call :func:`validate_values` on the same tuple.
+
+    Attributes
+    ----------
+    name : str
+        Parameter name.
+    default : float | int | bool | str
+        Default value; its Python type is the parameter's type.
+    low, high : float, optional
+        Inclusive range for numbers (``None``: unbounded on that side).
+    unit : str
+        SI unit, for the description.
+    description : str
+        What the parameter does.
+    """
+
+    name: str
+    default: float | int | bool | str
+    low: float | None = None
+    high: float | None = None
+    unit: str = ""
+    description: str = ""
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to this parameter's type, or raise ParameterError."""
+        kind = type(self.default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f"{self.name}: expected true/false, got {value!r}")
+            return value
+        if kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(f"{self.name}: expected a string, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{self.name}: expected a number, got {value!r}")
+        if kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ParameterError(f"{self.name}: expected an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(f"{self.name}: value {value!r} is not finite")
+        if self.low is not None and value < self.low:
+            raise ParameterError(
+                f"{self.name}: value {value!r} is below the minimum {self.low} {self.unit}".rstrip()
+            )
+        if self.high is not None and value > self.high:
+            raise ParameterError(
+                f"{self.name}: value {value!r} is above the maximum {self.high} {self.unit}".rstrip()
+            )
+        return value
+
+
+def validate_values(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate a ``{name: value}`` mapping against ``specs``; fill defaults.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, for an unknown name or a value of the wrong type, non-finite or
+        out of range.
+    """
+    by_name = {spec.name: spec for spec in specs}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ParameterError(f"{unknown[0]}: unknown parameter; known: {', '.join(sorted(by_name))}")
+    result = {spec.name: spec.default for spec in specs}
+    for name, value in values.items():
+        result[name] = by_name[name].check(value)
+    return result
+
+
+def check_finite(name: str, array: Any) -> None:
+    """Raise ParameterError naming ``name`` if ``array`` has a non-finite entry."""
+    import numpy as np
+
+    a = np.asarray(array, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name}: has non-finite entries")

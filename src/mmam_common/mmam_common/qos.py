@@ -1,0 +1,41 @@
+"""QoS profiles of the graph, named in one place.
+
+Every data topic is reliable: in lockstep simulation a lost message would stall the loop,
+and on the rig a lost sample is worse than a late one (the estimator handles late vision).
+Depths cover a few hundred milliseconds of 2 ms traffic so a briefly busy subscriber loses
+nothing.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""Sensor samples, truth and estimates (2 ms traffic)."""
+
+COMMAND_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=50,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""Actuator commands and external-force requests."""
+
+STATUS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=50,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""Controller status and diagnostics."""
+
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""/clock publisher (rclpy's time source subscribes best-effort, depth 1: compatible)."""

@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = "mmam_controller"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="mmam developers",
+    maintainer_email="mmam-dev@example.com",
+    description="LQR output-feedback controller with observer, integral action and anti-windup; the disturbance-rejection experiment (Section 6).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "controller = mmam_controller.controller_node:main",
+            "impulse_experiment = mmam_controller.impulse_experiment:main",
+        ],
+    },
+)
