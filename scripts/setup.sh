@@ -15,6 +15,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 LOG_DIR="$ROOT/log/setup"
 mkdir -p "$LOG_DIR"
+# One set-up at a time per checkout (parallel test runs would otherwise collide in colcon).
+exec 9>"$LOG_DIR/.lock"
+flock 9
 ROS_DISTRO_SETUP="${MMAM_ROS_SETUP:-/opt/ros/jazzy/setup.bash}"
 VENV="$ROOT/.venv"
 PYTHON_BIN="${MMAM_PYTHON:-python3}"

@@ -245,6 +245,9 @@ def rig_from_paper_units(document: Mapping[str, Any]) -> RigParameters:
         if not isinstance(entry, Mapping) or "value" not in entry or "unit" not in entry:
             raise ParameterError(f"{name}: entry {section}.{key} must have 'value' and 'unit'")
         raw = _as_number(name, entry["value"])
+        # Sign constraints hold in any unit (all factors are positive): check the value as
+        # the user wrote it, so the message shows their number.
+        _check_constraint(name, raw, _FIELDS[name][2])
         try:
             values[name] = to_si(raw, str(entry["unit"]))
         except ValueError as exc:
