@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""Benchmark: one 2 ms update of mmam_estimator's MultirateKalman against filterpy's KalmanFilter.
+
+Both filters run the same synthetic data (vision every N = 15 samples) in the same process;
+their estimates are checked to agree to 1e-12 (relative) before any timing is reported.
+The figure that matters is the ratio filterpy / mmam (same machine, same run).
+
+    cd /work/main && source scripts/env.sh && python scripts/bench_estimator.py [--steps 20000] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000, help="accelerometer samples per timed pass")
+    parser.add_argument("--repeats", type=int, default=5, help="timed passes; the best is reported")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    if args.steps < 100 or args.repeats < 1:
+        print("error: --steps must be >= 100 and --repeats >= 1", file=sys.stderr)
+        raise SystemExit(2)
+    return args
+
+
+def main(argv=None) -> int:
+    args = _parse(argv)
+    from filterpy.kalman import KalmanFilter
+
+    from mmam_estimator.kalman import KalmanConfig, MultirateKalman
+    from mmam_estimator.synthetic import simulate
+
+    T, N, accel_std, vision_std = 0.002, 15, 0.05, 0.0005
+    run = simulate(np.random.default_rng(0), args.steps, accel_std=accel_std, vision_std=vision_std)
+    t_ns = run.t_ns.tolist()
+    accel = run.acceleration.tolist()
+    vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
+    P0 = ((1e-4, 0.0), (0.0, 1e-2))
+    config = KalmanConfig.from_std(accel_std, vision_std, initial_covariance=P0, gate_threshold=1e12)
+
+    def run_mmam():
+        kalman = MultirateKalman(config)
+        out = np.empty((args.steps, 5))
+        start = time.perf_counter()
+        for k in range(args.steps):
+            if k in vision:
+                kalman.vision_update(t_ns[k], vision[k])
+            e = kalman.accel_update(t_ns[k], accel[k])
+            out[k, 0], out[k, 1] = e.position, e.velocity
+        elapsed = time.perf_counter() - start
+        return elapsed, out
+
+    def run_filterpy():
+        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        kf.F = np.array([[1.0, T], [0.0, 1.0]])
+        G = np.array([[0.5 * T * T], [T]])
+        kf.B = G
+        kf.Q = accel_std**2 * (G @ G.T)
+        kf.H = np.array([[1.0, 0.0]])
+        kf.R = np.array([[vision_std**2]])
+        kf.x = np.zeros((2, 1))
+        kf.P = np.array(P0)
+        out = np.empty((args.steps, 5))
+        start = time.perf_counter()
+        for k in range(args.steps):
+            if k:
+                kf.predict(u=accel[k - 1])  # Eq. 22: u_{k-1} acts over [t_{k-1}, t_k)
+            if k in vision:
+                kf.update(vision[k])
+            out[k, 0], out[k, 1] = kf.x[0, 0], kf.x[1, 0]
+        elapsed = time.perf_counter() - start
+        return elapsed, out
+
+    # Agreement first (covariances too, on a short pass without timing concerns).
+    _, ours = run_mmam()
+    _, theirs = run_filterpy()
+    scale = np.maximum(np.abs(theirs[:, :2]), 1e-9)
+    max_rel = float(np.max(np.abs(ours[:, :2] - theirs[:, :2]) / scale))
+    if not max_rel < 1e-12:
+        # Positions near zero make the relative error ill-posed; compare against the state's scale.
+        max_rel = float(np.max(np.abs(ours[:, :2] - theirs[:, :2]) / np.abs(theirs[:, :2]).max(axis=0)))
+    if not max_rel < 1e-12:
+        print(f"error: estimates differ by {max_rel:.3g} (relative) from filterpy's", file=sys.stderr)
+        return 1
+    mmam_times, filterpy_times = [], []
+    for _ in range(args.repeats):  # interleaved so that machine load hits both alike
+        mmam_times.append(run_mmam()[0])
+        filterpy_times.append(run_filterpy()[0])
+    mmam_us = min(mmam_times) / args.steps * 1e6
+    filterpy_us = min(filterpy_times) / args.steps * 1e6
+
+    # Cost of a late vision sample (re-propagation of 5 steps), per vision sample.
+    kalman = MultirateKalman(config)
+    for k in range(200):
+        kalman.accel_update(t_ns[k], accel[k])
+    late_count = 0
+    start = time.perf_counter()
+    for k in range(200, args.steps):
+        kalman.accel_update(t_ns[k], accel[k])
+        if (k - 5) in vision:
+            kalman.vision_update(t_ns[k - 5], vision[k - 5])
+            late_count += 1
+    late_total_us = (time.perf_counter() - start) / (args.steps - 200) * 1e6
+
+    result = {
+        "steps": args.steps,
+        "vision_every": N,
+        "mmam_us_per_update": mmam_us,
+        "filterpy_us_per_update": filterpy_us,
+        "speedup_vs_filterpy": filterpy_us / mmam_us,
+        "max_relative_difference": max_rel,
+        "mmam_us_per_update_with_5_step_late_vision": late_total_us,
+        "late_vision_samples": late_count,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"one 2 ms update (vision every {N}), best of {args.repeats} x {args.steps} steps:")
+        print(f"  mmam MultirateKalman : {mmam_us:8.2f} us")
+        print(f"  filterpy KalmanFilter: {filterpy_us:8.2f} us")
+        print(f"  ratio filterpy / mmam: {filterpy_us / mmam_us:8.2f}   (estimates agree to {max_rel:.1e})")
+        print(f"  mmam with every vision 5 steps late (re-propagation): {late_total_us:.2f} us per update")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# Section 4 identification experiment, end to end: PRBS -> plant (or rig) -> bag -> identify.
+#
+#   scripts/identify_actuator.sh [options] [-- extra identify arguments]
+#   scripts/identify_base.sh     [options]          (same script, --experiment base)
+#
+# Starts, as separate processes on an isolated ROS_DOMAIN_ID:
+#   1. the recorder   (scripts/ros2run mmam_bag recorder) -> <out>/bag
+#   2. the PRBS node  (scripts/ros2run mmam_ident prbs), the lockstep command source
+#   3. the plant sim  (scripts/ros2run mmam_plant_sim plant, mode lockstep, 8.2 s), with the
+#      slide held for the actuator experiment (Fig. 8)  -- skipped with --real-rig, where
+#      the hardware bridge (already running, same ROS_DOMAIN_ID) replaces it;
+# waits for the plant and the PRBS to finish, stops the recorder with SIGINT, then runs
+#   scripts/ros2run mmam_ident identify --bag <out>/bag ... --plot <out>/plots
+#       --write-params <out>/rig_identified.yaml --json
+# and prints the identification JSON (also saved as <out>/identify.json) and where the bag,
+# plots and parameter file are. Logs of every process are in <out>/logs/.
+#
+# Options:
+#   --experiment actuator|base  (default actuator; identify_base.sh passes base)
+#   --out DIR                   output folder (default output/identify_<experiment>)
+#   --amplitude V               PRBS level (default 1 V actuator, 5 V base)
+#   --bit-steps N               PRBS clock in 2 ms steps (default 1 actuator, 5 base)
+#   --duration S                excitation length (default 8 s)
+#   --linear                    switch the plant's non-linearities off
+#   --lvdt-noise M              LVDT noise std [m] (plant parameter lvdt_noise_std)
+#   --real-rig                  do not start the plant (a hardware bridge is running)
+#   --domain N                  ROS_DOMAIN_ID to use (default: chosen from the PID)
+# Exit code: 0 on success, 2 for bad options, 1 if a step failed (its log is printed).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+experiment=actuator
+out=""
+amplitude=""
+bit_steps=""
+duration=8.0
+linear=false
+lvdt_noise=""
+real_rig=false
+domain=""
+extra=()
+die() { echo "error: $*" >&2; exit 2; }
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --experiment) [ $# -ge 2 ] || die "--experiment needs a value"; experiment="$2"; shift 2 ;;
+        --out) [ $# -ge 2 ] || die "--out needs a value"; out="$2"; shift 2 ;;
+        --amplitude) [ $# -ge 2 ] || die "--amplitude needs a value"; amplitude="$2"; shift 2 ;;
+        --bit-steps) [ $# -ge 2 ] || die "--bit-steps needs a value"; bit_steps="$2"; shift 2 ;;
+        --duration) [ $# -ge 2 ] || die "--duration needs a value"; duration="$2"; shift 2 ;;
+        --linear) linear=true; shift ;;
+        --lvdt-noise) [ $# -ge 2 ] || die "--lvdt-noise needs a value"; lvdt_noise="$2"; shift 2 ;;
+        --real-rig) real_rig=true; shift ;;
+        --domain) [ $# -ge 2 ] || die "--domain needs a value"; domain="$2"; shift 2 ;;
+        --) shift; extra=("$@"); break ;;
+        -h|--help) sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        *) die "unknown option $1 (see --help)" ;;
+    esac
+done
+case "$experiment" in
+    actuator) channel=coil; hold_base=true; trigger=lvdt; : "${amplitude:=1.0}"; : "${bit_steps:=1}" ;;
+    base) channel=base; hold_base=false; trigger=encoder; : "${amplitude:=5.0}"; : "${bit_steps:=5}" ;;
+    *) die "--experiment must be actuator or base, got '$experiment'" ;;
+esac
+[[ "$amplitude" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]] || die "--amplitude must be a positive number of volts, got '$amplitude'"
+[[ "$bit_steps" =~ ^[1-9][0-9]*$ ]] || die "--bit-steps must be a positive integer, got '$bit_steps'"
+[[ "$duration" =~ ^[0-9]*\.?[0-9]+$ ]] || die "--duration must be a positive number of seconds, got '$duration'"
+if [ -n "$domain" ]; then
+    [[ "$domain" =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || die "--domain must be 0..101, got '$domain'"
+fi
+: "${out:=output/identify_$experiment}"
+
+set +u  # the ROS/colcon setup files read unset variables
+# shellcheck disable=SC1091
+source scripts/env.sh
+set -u
+export ROS_DOMAIN_ID="${domain:-$(( 1 + ($$ % 100) ))}"
+mkdir -p "$out/logs"
+rm -rf "$out/bag" "$out/plots"
+stop_s=$(python -c "print(float('$duration') + 0.2)")
+
+pids=()
+cleanup() {
+    for pid in "${pids[@]}"; do
+        kill -INT "$pid" 2>/dev/null || true
+    done
+}
+trap cleanup EXIT
+fail() {
+    echo "error: $1 (log: $2)" >&2
+    tail -n 20 "$2" >&2 || true
+    exit 1
+}
+
+echo "identify: experiment $experiment, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output in $out" >&2
+scripts/ros2run mmam_bag recorder --ros-args -p output:="$out/bag" -p overwrite:=true \
+    -p topics:="mmam/command,mmam/lvdt,mmam/encoder,mmam/truth" >"$out/logs/recorder.log" 2>&1 &
+recorder_pid=$!
+pids+=("$recorder_pid")
+
+scripts/ros2run mmam_ident prbs --ros-args -p channel:="$channel" -p amplitude:="$amplitude" \
+    -p bit_steps:="$bit_steps" -p duration_s:="$duration" -p trigger:="$trigger" \
+    -p exit_on_done:=true >"$out/logs/prbs.log" 2>&1 &
+prbs_pid=$!
+pids+=("$prbs_pid")
+
+plant_pid=""
+if [ "$real_rig" = false ]; then
+    plant_args=(-p mode:=lockstep -p stop_after_s:="$stop_s" -p exit_on_stop:=true -p hold_base:="$hold_base")
+    if [ "$linear" = true ]; then
+        for name in saturation dead_zone friction backlash end_stops; do plant_args+=(-p "$name":=false); done
+    fi
+    [ -z "$lvdt_noise" ] || plant_args+=(-p lvdt_noise_std:="$lvdt_noise")
+    scripts/ros2run mmam_plant_sim plant --ros-args "${plant_args[@]}" >"$out/logs/plant.log" 2>&1 &
+    plant_pid=$!
+    pids+=("$plant_pid")
+    wait "$plant_pid" || fail "the plant failed" "$out/logs/plant.log"
+fi
+wait "$prbs_pid" || fail "the PRBS node failed" "$out/logs/prbs.log"
+kill -INT "$recorder_pid" 2>/dev/null || true
+wait "$recorder_pid" || fail "the recorder failed" "$out/logs/recorder.log"
+pids=()
+
+set +e
+scripts/ros2run mmam_ident identify --bag "$out/bag" --experiment "$experiment" --model all \
+    --duration "$duration" --plot "$out/plots" --write-params "$out/rig_identified.yaml" --json "${extra[@]}" \
+    >"$out/identify.json" 2>"$out/logs/identify.log"
+code=$?
+set -e
+if [ "$code" -ne 0 ]; then
+    cat "$out/logs/identify.log" >&2
+    exit "$code"
+fi
+cat "$out/identify.json"
+echo "bag:        $out/bag" >&2
+echo "plots:      $out/plots" >&2
+echo "parameters: $out/rig_identified.yaml" >&2
+echo "json:       $out/identify.json" >&2

@@ -1,0 +1,442 @@
+"""Checked reading of rosbag2 bags (MCAP or sqlite3), with recovery of crashed recordings.
+
+Pure module (no rclpy). :func:`read_messages` refuses a damaged bag with a :class:`BagError`
+that names the file and what is wrong, unless ``recover=True``: then it returns every
+complete message it can prove intact (MCAP chunks whose CRC holds; committed sqlite3
+transactions). :func:`inspect_bag` reports topics, counts and problems without raising for
+bad content (``bag_check`` prints it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import sqlite3
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from mmam_bag.mcap_scan import McapScan, scan_mcap
+from mmam_bag.metadata import METADATA_FILE
+from mmam_bag.typestore import get_typestore
+
+__all__ = [
+    "BagError",
+    "BagMessage",
+    "BagContents",
+    "bag_topics",
+    "inspect_bag",
+    "read_bag",
+    "read_messages",
+    "read_arrays",
+]
+
+
+class BagError(Exception):
+    """A bag is missing, truncated, corrupt, or lacks what was asked; the message says which file and why."""
+
+
+@dataclasses.dataclass
+class BagMessage:
+    """One recorded message.
+
+    Attributes
+    ----------
+    topic : str
+    timestamp_ns : int
+        Record (receive) time [ns].
+    msgtype : str
+        ``package/msg/Name``.
+    rawdata : bytes
+        CDR bytes.
+    """
+
+    topic: str
+    timestamp_ns: int
+    msgtype: str
+    rawdata: bytes
+
+    @property
+    def message(self) -> Any:
+        """The message deserialized with :func:`mmam_bag.typestore.get_typestore` (computed on access).
+
+        Raises
+        ------
+        BagError
+            If the bytes do not deserialize as ``msgtype`` or the type is unknown.
+        """
+        try:
+            return get_typestore().deserialize_cdr(self.rawdata, self.msgtype)
+        except Exception as exc:  # rosbags raises SerdeError, KeyError, TypesysError ...
+            raise BagError(
+                f"{self.topic} at {self.timestamp_ns} ns: cannot deserialize as {self.msgtype}: {exc}"
+            ) from None
+
+
+@dataclasses.dataclass
+class BagContents:
+    """Everything read from a bag (see :func:`read_bag`).
+
+    Attributes
+    ----------
+    path : Path
+        The bag directory.
+    storage : str
+        ``mcap`` or ``sqlite3``.
+    files : list of Path
+        Storage files read.
+    topics : dict of str to str
+        ``{topic: msgtype}``.
+    messages : list of BagMessage
+        Time-ordered (stable: equal timestamps keep file order).
+    problems : list of str
+        Everything wrong (empty for a clean bag).
+    has_metadata : bool
+        Whether ``metadata.yaml`` was there and readable.
+    closed_cleanly : bool
+        Whether every storage file was properly closed (MCAP footer; sqlite3 without a WAL tail).
+    metadata : dict or None
+        The parsed ``rosbag2_bagfile_information``.
+    """
+
+    path: Path
+    storage: str
+    files: list[Path]
+    topics: dict[str, str]
+    messages: list[BagMessage]
+    problems: list[str]
+    has_metadata: bool
+    closed_cleanly: bool
+    metadata: dict | None = None
+
+    def counts(self) -> dict[str, int]:
+        """Messages per topic (every topic, zeros included)."""
+        result = {topic: 0 for topic in self.topics}
+        for message in self.messages:
+            result[message.topic] += 1
+        return result
+
+
+def _load_metadata(bag: Path, problems: list[str]) -> dict | None:
+    file = bag / METADATA_FILE
+    if not file.is_file():
+        problems.append(
+            f"{file}: missing (the bag was not closed cleanly: recorder killed?); "
+            "read it with recover=True or run `bag_check --repair`"
+        )
+        return None
+    try:
+        document = yaml.safe_load(file.read_text(encoding="utf-8"))
+        info = document["rosbag2_bagfile_information"]
+        if not isinstance(info, dict) or not isinstance(info.get("relative_file_paths"), list):
+            raise TypeError("relative_file_paths is not a list")
+        int(info["message_count"])
+        str(info["storage_identifier"])
+        return info
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        problems.append(f"{file}: not a valid rosbag2 metadata file ({type(exc).__name__}: {exc})")
+        return None
+
+
+def _storage_files(bag: Path, info: dict | None) -> tuple[str, list[Path]]:
+    if info is not None:
+        files = [bag / str(name) for name in info["relative_file_paths"]]
+        storage = str(info["storage_identifier"])
+    else:
+        files = sorted(bag.glob("*.mcap")) or sorted(bag.glob("*.db3"))
+        storage = "mcap" if files and files[0].suffix == ".mcap" else "sqlite3"
+    if not files:
+        raise BagError(f"{bag}: no storage file (*.mcap or *.db3) in the bag directory")
+    for file in files:
+        if not file.is_file():
+            raise BagError(f"{file}: storage file listed in {METADATA_FILE} does not exist")
+    if storage not in ("mcap", "sqlite3"):
+        raise BagError(f"{bag}: unsupported storage_identifier {storage!r} (expected mcap or sqlite3)")
+    return storage, files
+
+
+def _read_mcap(file: Path, topics: dict[str, str], out: list[tuple], problems: list[str]) -> bool:
+    try:
+        scan: McapScan = scan_mcap(file)
+    except OSError as exc:
+        raise BagError(f"{file}: cannot read: {exc.strerror}") from None
+    problems.extend(f"{file}: {text}" for text in scan.problems)
+    if scan.profile and scan.profile != "ros2":
+        problems.append(f"{file}: MCAP profile is {scan.profile!r}, not ros2")
+    names = {}
+    for channel in scan.channels.values():
+        schema = scan.schemas.get(channel.schema_id)
+        if schema is None or channel.message_encoding != "cdr":
+            problems.append(f"{file}: channel {channel.topic} has no ros2 schema or is not CDR; skipped")
+            continue
+        topics.setdefault(channel.topic, schema.name)
+        names[channel.id] = (channel.topic, schema.name)
+    for channel_id, log_time, payload in scan.messages:
+        if channel_id in names:
+            topic, msgtype = names[channel_id]
+            out.append((log_time, len(out), topic, msgtype, payload))
+    return scan.has_footer
+
+
+def _sqlite_truncation(file: Path) -> str | None:
+    """A description of the truncation of a sqlite3 file, from its header, or None."""
+    size = file.stat().st_size
+    with open(file, "rb") as stream:
+        header = stream.read(100)
+    if len(header) < 100 or not header.startswith(b"SQLite format 3\x00"):
+        return "not a sqlite3 database (bad or truncated header)"
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    # The header page count is valid when the change counter matches version-valid-for.
+    if header[24:28] == header[92:96] and pages and size < pages * page_size:
+        return f"truncated: {size} bytes, the header says {pages} pages of {page_size} bytes"
+    if size % page_size:
+        return f"truncated: {size} bytes is not a whole number of {page_size}-byte pages"
+    return None
+
+
+def _read_sqlite(file: Path, topics: dict[str, str], out: list[tuple], problems: list[str], recover: bool) -> bool:
+    wal = Path(f"{file}-wal")
+    closed_cleanly = not (wal.exists() and wal.stat().st_size > 0)
+    if not closed_cleanly:
+        problems.append(f"{file}: has an uncheckpointed WAL journal (not closed cleanly: recorder killed?)")
+    truncation = _sqlite_truncation(file)
+    if truncation:
+        problems.append(f"{file}: {truncation}")
+    with tempfile.TemporaryDirectory(prefix="mmam_bag_") as scratch:
+        # Work on a copy: opening a crashed WAL database replays its journal, which writes.
+        copy = Path(scratch) / file.name
+        shutil.copyfile(file, copy)
+        if wal.exists():
+            shutil.copyfile(wal, Path(f"{copy}-wal"))
+        try:
+            connection = sqlite3.connect(str(copy))
+            try:
+                status = connection.execute("PRAGMA quick_check").fetchall()
+                if status != [("ok",)]:
+                    problems.append(f"{file}: sqlite integrity check failed: {status[0][0]}")
+                    if not recover:
+                        return closed_cleanly
+                ids = {}
+                for topic_id, name, msgtype, fmt in connection.execute(
+                    "SELECT id, name, type, serialization_format FROM topics ORDER BY id"
+                ):
+                    if fmt != "cdr":
+                        problems.append(f"{file}: topic {name} has serialization {fmt!r}, not cdr; skipped")
+                        continue
+                    topics.setdefault(str(name), str(msgtype))
+                    ids[topic_id] = (str(name), str(msgtype))
+                unknown = 0
+                for topic_id, timestamp, data in connection.execute(
+                    "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
+                ):
+                    if topic_id not in ids or not isinstance(timestamp, int) or not isinstance(data, bytes):
+                        unknown += 1
+                        continue
+                    topic, msgtype = ids[topic_id]
+                    out.append((timestamp, len(out), topic, msgtype, data))
+                if unknown:
+                    problems.append(f"{file}: {unknown} message rows with an unknown topic or bad fields (corrupt)")
+            finally:
+                connection.close()
+        except sqlite3.DatabaseError as exc:
+            problems.append(f"{file}: not a readable sqlite3 database ({exc})")
+            return False
+    return closed_cleanly
+
+
+def read_bag(bag_dir: str | os.PathLike[str], recover: bool = False) -> BagContents:
+    """Read a whole bag, checked.
+
+    Parameters
+    ----------
+    bag_dir : path-like
+        The bag directory (holding ``metadata.yaml`` and the storage file).
+    recover : bool
+        ``False``: any problem raises. ``True``: return every intact message and list the
+        problems in :attr:`BagContents.problems`.
+
+    Raises
+    ------
+    BagError
+        If the directory is missing or has no storage file; with ``recover=False`` also
+        for any problem (truncation, corruption, no ``metadata.yaml``, counts that disagree
+        with ``metadata.yaml``), naming the file.
+    """
+    contents = _read(bag_dir, recover)
+    if not recover and contents.problems:
+        raise BagError("; ".join(contents.problems))
+    return contents
+
+
+def _read(bag_dir: str | os.PathLike[str], recover: bool) -> BagContents:
+    bag = Path(bag_dir)
+    if not bag.exists():
+        raise BagError(f"{bag}: no such bag directory")
+    if not bag.is_dir():
+        raise BagError(f"{bag}: not a directory (a rosbag2 bag is a directory with metadata.yaml)")
+    problems: list[str] = []
+    info = _load_metadata(bag, problems)
+    storage, files = _storage_files(bag, info)
+    topics: dict[str, str] = {}
+    rows: list[tuple] = []
+    closed = True
+    for file in files:
+        if storage == "mcap":
+            closed &= _read_mcap(file, topics, rows, problems)
+        else:
+            closed &= _read_sqlite(file, topics, rows, problems, recover)
+    rows.sort(key=lambda row: (row[0], row[1]))
+    messages = [BagMessage(topic, timestamp, msgtype, data) for timestamp, _i, topic, msgtype, data in rows]
+    if info is not None:
+        expected = int(info["message_count"])
+        if expected != len(messages):
+            problems.append(
+                f"{bag / METADATA_FILE}: says {expected} messages, the storage holds {len(messages)} intact ones"
+            )
+        for entry in info.get("topics_with_message_count") or []:
+            try:
+                name = entry["topic_metadata"]["name"]
+                msgtype = entry["topic_metadata"]["type"]
+            except (KeyError, TypeError):
+                problems.append(f"{bag / METADATA_FILE}: malformed topics_with_message_count entry")
+                continue
+            topics.setdefault(str(name), str(msgtype))
+    return BagContents(bag, storage, files, topics, messages, problems, info is not None, closed, info)
+
+
+def inspect_bag(bag_dir: str | os.PathLike[str]) -> BagContents:
+    """Read a bag in recovery mode and report its problems instead of raising for them.
+
+    Raises
+    ------
+    BagError
+        Only when there is nothing to inspect (no directory, no storage file).
+    """
+    return _read(bag_dir, recover=True)
+
+
+def bag_topics(bag_dir: str | os.PathLike[str]) -> dict[str, str]:
+    """``{topic: msgtype}`` of a (clean) bag.
+
+    Raises
+    ------
+    BagError
+        As :func:`read_bag` with ``recover=False``.
+    """
+    return dict(read_bag(bag_dir).topics)
+
+
+def _select(contents: BagContents, topics: Sequence[str] | None) -> set[str] | None:
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        topics = [topics]
+    wanted = set()
+    for topic in topics:
+        name = topic if topic in contents.topics else "/" + topic.lstrip("/")
+        if name not in contents.topics:
+            available = ", ".join(sorted(contents.topics)) or "none"
+            raise BagError(f"{contents.path}: has no topic {topic!r}; it has: {available}")
+        wanted.add(name)
+    return wanted
+
+
+def read_messages(
+    bag_dir: str | os.PathLike[str],
+    topics: Sequence[str] | None = None,
+    recover: bool = False,
+) -> Iterator[BagMessage]:
+    """The bag's messages in time order (stable for equal timestamps).
+
+    Parameters
+    ----------
+    bag_dir : path-like
+    topics : sequence of str, optional
+        Only these topics; a leading ``/`` may be left out (``mmam/accel`` matches
+        ``/mmam/accel``). ``None``: all.
+    recover : bool
+        See :func:`read_bag`.
+
+    Raises
+    ------
+    BagError
+        For a damaged bag (unless ``recover``), or a requested topic the bag does not
+        have (the message lists the topics it has). Raised on the call, before iteration.
+    """
+    contents = read_bag(bag_dir, recover=recover)
+    wanted = _select(contents, topics)
+    selected = [m for m in contents.messages if wanted is None or m.topic in wanted]
+    return iter(selected)
+
+
+def _field(message: Any, path: str, topic: str) -> Any:
+    value = message
+    for part in path.split("."):
+        if not hasattr(value, part):
+            raise BagError(f"{topic}: message type {message.__msgtype__} has no field {path!r}")
+        value = getattr(value, part)
+    return value
+
+
+def read_arrays(
+    bag_dir: str | os.PathLike[str],
+    topic: str,
+    fields: Sequence[str],
+    recover: bool = False,
+) -> dict[str, np.ndarray]:
+    """One topic's messages as numpy arrays.
+
+    Parameters
+    ----------
+    bag_dir : path-like
+    topic : str
+        A leading ``/`` may be left out.
+    fields : sequence of str
+        Numeric field names, dotted for nested fields (``header.stamp.sec``). Fixed-size
+        array fields give a 2-D array (n, size).
+    recover : bool
+        See :func:`read_bag`.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``"timestamp_ns"`` (int64, record time [ns], shape (n,)), ``"stamp_ns"`` (int64,
+        ``header.stamp`` [ns], only for types with a header) and one float64 array per field.
+
+    Raises
+    ------
+    BagError
+        For a damaged bag, a missing topic (naming the available ones), a field the type
+        does not have, or a non-numeric field.
+    """
+    contents = read_bag(bag_dir, recover=recover)
+    (name,) = _select(contents, [topic])
+    messages = [m for m in contents.messages if m.topic == name]
+    result: dict[str, np.ndarray] = {
+        "timestamp_ns": np.array([m.timestamp_ns for m in messages], dtype=np.int64)
+    }
+    decoded = [m.message for m in messages]
+    fielddef = get_typestore().fielddefs.get(contents.topics[name])
+    if fielddef is None:
+        raise BagError(f"{name}: message type {contents.topics[name]} is unknown to the type store")
+    has_header = any(field_name == "header" for field_name, _desc in fielddef[1])
+    if has_header and decoded:
+        result["stamp_ns"] = np.array(
+            [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in decoded], dtype=np.int64
+        )
+    elif has_header:
+        result["stamp_ns"] = np.zeros(0, dtype=np.int64)
+    for path in fields:
+        values = [_field(m, path, name) for m in decoded]
+        try:
+            result[path] = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise BagError(f"{name}: field {path!r} is not numeric") from None
+    return result

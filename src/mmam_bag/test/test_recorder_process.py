@@ -1,0 +1,143 @@
+"""The recorder as a real process: SIGKILL loses at most the last 0.5 s; SIGINT/SIGTERM close cleanly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from mmam_bag.reader import BagError, inspect_bag, read_messages
+from mmam_bag.typestore import get_typestore
+from mmam_common import qos
+from mmam_common.graph_harness import GraphHarness, next_domain_id
+
+ROOT = Path(__file__).resolve().parents[3]
+ROS2RUN = ROOT / "scripts" / "ros2run"
+KILL_LOSS_BOUND_NS = 500_000_000
+
+
+def start(executable: str, domain: int, *args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    return subprocess.Popen(
+        [str(ROS2RUN), "mmam_bag", executable, *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def start_recorder(bag: Path, domain: int, storage: str) -> subprocess.Popen:
+    return start(
+        "recorder", domain, "--ros-args", "-p", f"output:={bag}", "-p", "topics:=mmam/accel",
+        "-p", f"storage:={storage}", "-p", "flush_period:=0.25",
+    )
+
+
+def accel_publisher(harness: GraphHarness):
+    from mmam_msgs.msg import TipAcceleration
+
+    node = harness.add(__import__("rclpy").create_node("test_publisher", **harness.node_kwargs))
+    return node.create_publisher(TipAcceleration, "mmam/accel", qos.SENSOR_QOS), TipAcceleration
+
+
+def publish(publisher, cls, k: int) -> None:
+    message = cls()
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+    message.acceleration = float(k)
+    publisher.publish(message)
+
+
+def wait_for_subscriber(harness, publisher, process) -> None:
+    ok = harness.spin_until(lambda: publisher.get_subscription_count() >= 1 or process.poll() is not None,
+                            wall_timeout_s=60)
+    assert ok and process.poll() is None, process.stderr.read() if process.poll() is not None else "no match"
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_sigkill_loses_at_most_the_last_half_second(tmp_path, storage):
+    bag = tmp_path / "killed"
+    domain = next_domain_id()
+    recorder = start_recorder(bag, domain, storage)
+    try:
+        with GraphHarness(domain_id=domain) as harness:
+            publisher, cls = accel_publisher(harness)
+            wait_for_subscriber(harness, publisher, recorder)
+            published_at = []
+            start_ns = time.time_ns()
+            k = 0
+            while time.time_ns() - start_ns < 1_500_000_000:
+                publish(publisher, cls, k)
+                published_at.append(time.time_ns())
+                k += 1
+                time.sleep(0.002)  # pacing of the 2 ms stream, not a correctness wait
+            kill_ns = time.time_ns()
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait()
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="not closed cleanly"):
+        list(read_messages(bag))
+    recovered = {int(m.message.acceleration) for m in read_messages(bag, recover=True)}
+    must_have = {i for i, t in enumerate(published_at) if t < kill_ns - KILL_LOSS_BOUND_NS}
+    assert len(must_have) > 200
+    assert must_have <= recovered, f"lost {sorted(must_have - recovered)[:10]}"
+    assert recovered <= set(range(len(published_at)))
+
+    repair = subprocess.run(
+        [str(ROS2RUN), "mmam_bag", "bag_check", str(bag), "--repair", "--json"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert repair.returncode == 0, repair.stderr
+    report = json.loads(repair.stdout)
+    assert report["ok"] and report["message_count"] == len(recovered)
+    assert report["repair_actions"]
+    plain = [int(m.message.acceleration) for m in read_messages(bag)]
+    assert set(plain) == recovered
+    with AnyReader([bag], default_typestore=get_typestore()) as reader:
+        assert sum(1 for _ in reader.messages()) == len(recovered)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_close_the_bag_cleanly(tmp_path, signum):
+    bag = tmp_path / "clean"
+    domain = next_domain_id()
+    recorder = start_recorder(bag, domain, "mcap")
+    try:
+        with GraphHarness(domain_id=domain) as harness:
+            publisher, cls = accel_publisher(harness)
+            wait_for_subscriber(harness, publisher, recorder)
+            for k in range(100):
+                publish(publisher, cls, k)
+            # Condition, not a sleep: the recorder has flushed all 100 to disk (it flushes every 0.25 s).
+            assert harness.spin_until(
+                lambda: len(inspect_bag(bag).messages) == 100, wall_timeout_s=60
+            )
+        os.killpg(recorder.pid, signum)
+        out, err = recorder.communicate(timeout=60)
+    finally:
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait()
+    assert recorder.returncode == 0, err
+    assert "Traceback" not in err
+    contents = inspect_bag(bag)
+    assert contents.problems == [] and contents.closed_cleanly and contents.has_metadata
+    assert [int(m.message.acceleration) for m in read_messages(bag)] == list(range(100))
+
+
+def test_recorder_rejects_bad_parameters(tmp_path):
+    process = start("recorder", next_domain_id(), "--ros-args", "-p", f"output:={tmp_path / 'x'}", "-p", "storage:=rosbag1")
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 2
+    assert "error: storage: unknown storage 'rosbag1'" in err and "Traceback" not in err

@@ -1,0 +1,259 @@
+"""The LQR output-feedback controller, one period at a time (Section 6). Pure: numpy only.
+
+Per control period ``k`` (:meth:`LqrController.update`)::
+
+    x(k|k)   = observer correction with z(k) = [y, y_dot, (Y - y), X]
+    u(k)     = -K_x x(k|k) - K_I x_I(k)                         (Eq. 31, Eq. 34)
+    u_sat(k) = clip(u(k), -limit, +limit)                        (+/-10 V amplifiers)
+    x_I(k+1) = x_I(k) + T C_y x(k|k)    unless held by the anti-windup rule
+    x(k+1|k) = A x(k|k) + B u_sat(k)                             (observer prediction)
+
+Anti-windup is *conditional integration*: the integral is held whenever a saturated channel
+would be driven further into saturation by the integral's increment (``-K_I dx_I`` has the
+sign of the violation); it integrates normally otherwise, so it unwinds as soon as the error
+changes sign.
+
+Builders :func:`design_plant_for_mode` and :func:`build_controller` derive the design model
+from the plant's exported linear model (``mmam_plant_sim.model``) for a mode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from mmam_controller.design import (
+    MODES,
+    ControllerGain,
+    DesignError,
+    DesignPlant,
+    LqrWeights,
+    design_controller_gain,
+    design_plant_from_linear_model,
+)
+from mmam_controller.observer import ObserverGain, ObserverNoise, StateObserver, design_observer
+
+__all__ = [
+    "CONTROL_PERIOD_S",
+    "N_DESIGN_MODES",
+    "Measurement",
+    "ControlStep",
+    "LqrController",
+    "design_plant_for_mode",
+    "build_controller",
+]
+
+CONTROL_PERIOD_S = 0.002
+"""The paper's control period, 2 ms."""
+
+N_DESIGN_MODES = 2
+"""Beam modes kept in the design model (Section 6: the third contributes 0.14 %)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """The controller's inputs at one sample (SI).
+
+    Attributes
+    ----------
+    y : float
+        Estimated absolute tip position [m] (mmam/estimate).
+    y_dot : float
+        Estimated tip velocity [m/s].
+    stroke : float
+        LVDT, ``Y - y`` [m].
+    base_position : float
+        Encoder slide position ``X`` [m].
+    """
+
+    y: float
+    y_dot: float
+    stroke: float
+    base_position: float
+
+    def by_output_name(self) -> dict[str, float]:
+        return {"y": self.y, "y_dot": self.y_dot, "s": self.stroke, "X": self.base_position}
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlStep:
+    """Result of one control period.
+
+    Attributes
+    ----------
+    coil_voltage, base_voltage : float
+        Commands after saturation [V] (always finite).
+    coil_saturated, base_saturated : bool
+    integral_state : float
+        ``x_I(k)`` used in this period [m*s] (0 without integral action).
+    integral_held : bool
+        Whether the anti-windup rule held the integral this period.
+    state_estimate : ndarray, shape (n,)
+        ``x(k|k)`` in the design model's state order.
+    rejected_inputs : int
+        Non-finite measurement entries ignored this period.
+    coil_demand, base_demand : float
+        Commands before saturation [V] (``-K x``).
+    """
+
+    coil_voltage: float
+    base_voltage: float
+    coil_saturated: bool
+    base_saturated: bool
+    integral_state: float
+    integral_held: bool
+    state_estimate: np.ndarray
+    rejected_inputs: int
+    coil_demand: float = 0.0
+    base_demand: float = 0.0
+
+
+class LqrController:
+    """Observer + LQR gain + saturation + anti-windup for one mode.
+
+    Parameters
+    ----------
+    gain : ControllerGain
+        From :func:`mmam_controller.design.design_controller_gain`.
+    observer_gain : ObserverGain
+        From :func:`mmam_controller.observer.design_observer` on ``gain.plant``.
+    coil_limit_v, base_limit_v : float
+        Amplifier saturation limits, +/- [V] (10 V).
+    anti_windup : bool
+        Conditional integration on (default) or off (plain integration, for comparison).
+    """
+
+    def __init__(
+        self,
+        gain: ControllerGain,
+        observer_gain: ObserverGain,
+        *,
+        coil_limit_v: float = 10.0,
+        base_limit_v: float = 10.0,
+        anti_windup: bool = True,
+    ) -> None:
+        for name, value in (("coil_limit_v", coil_limit_v), ("base_limit_v", base_limit_v)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise DesignError(f"{name}: must be a finite limit > 0 V, got {value!r}")
+        self.gain = gain
+        self.plant: DesignPlant = gain.plant
+        self.observer = StateObserver(self.plant, observer_gain)
+        self.anti_windup = bool(anti_windup)
+        limits = {"V_m": float(coil_limit_v), "V_b": float(base_limit_v)}
+        self._limits = np.array([limits[name] for name in self.plant.input_names])
+        self._tip_row = self.plant.output_row("y")
+        self._integral = 0.0
+
+    @property
+    def mode(self) -> str:
+        return self.gain.mode
+
+    @property
+    def integral_state(self) -> float:
+        """Integral of y, ``x_I`` [m*s]."""
+        return self._integral
+
+    def reset(self) -> None:
+        """Zero the observer state and the integral."""
+        self.observer.reset()
+        self._integral = 0.0
+
+    def _as_commands(self, u: np.ndarray, saturated: np.ndarray) -> tuple[float, float, bool, bool]:
+        values = {"V_m": (0.0, False), "V_b": (0.0, False)}
+        for name, ui, si in zip(self.plant.input_names, u, saturated):
+            values[name] = (float(ui), bool(si))
+        return values["V_m"][0], values["V_b"][0], values["V_m"][1], values["V_b"][1]
+
+    def update(self, measurement: Measurement) -> ControlStep:
+        """Run one control period on ``measurement`` (see module docstring).
+
+        Non-finite measurement entries are ignored by the observer; if the state estimate
+        becomes non-finite anyway the controller resets and commands zero.
+        """
+        by_name = measurement.by_output_name()
+        z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
+        x, rejected = self.observer.correct(z)
+        u = -self.gain.K_state @ x
+        if self.gain.K_integral is not None:
+            u = u - self.gain.K_integral * self._integral
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(x))):
+            self.reset()
+            zero = np.zeros_like(self._limits)
+            self.observer.predict(zero)
+            coil, base, cs, bs = self._as_commands(zero, np.zeros(zero.shape, bool))
+            return ControlStep(coil, base, cs, bs, 0.0, True, self.observer.estimate, rejected + 1)
+        u_sat = np.clip(u, -self._limits, self._limits)
+        saturated = np.abs(u) > self._limits
+        integral_now = self._integral
+        held = False
+        if self.gain.K_integral is not None:
+            increment = self.plant.dt * float(self._tip_row @ x)
+            if self.anti_windup and np.any(saturated):
+                push = -self.gain.K_integral * increment
+                held = bool(np.any(saturated & (np.sign(push) == np.sign(u)) & (push != 0)))
+            if not held:
+                self._integral = integral_now + increment
+        self.observer.predict(u_sat)
+        coil, base, cs, bs = self._as_commands(u_sat, saturated)
+        coil_demand, base_demand, _, _ = self._as_commands(u, saturated)
+        return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand)
+
+    def coast(self) -> ControlStep:
+        """A period without usable inputs: command zero, predict with zero, hold the integral."""
+        zero = np.zeros_like(self._limits)
+        x = self.observer.estimate
+        self.observer.predict(zero)
+        return ControlStep(0.0, 0.0, False, False, self._integral, True, x, 0)
+
+
+def design_plant_for_mode(
+    rig: Any,
+    mode: str,
+    *,
+    dt: float = CONTROL_PERIOD_S,
+    n_modes: int = N_DESIGN_MODES,
+) -> DesignPlant:
+    """The design model of Eq. 29 for a mode, from ``mmam_plant_sim.model``.
+
+    ``mmam``: free proof mass, 8 states ``[q1, q1_dot, q2, q2_dot, X, X_dot, s, s_dot]``,
+    inputs ``[V_m, V_b]``, outputs ``[y, y_dot, s, X]``. ``base``/``base_integral``: proof
+    mass clamped, 6 states, input ``[V_b]``, outputs ``[y, y_dot, X]``.
+    """
+    if mode not in MODES:
+        raise DesignError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
+    from mmam_plant_sim.model import build_linear_model, discretize
+
+    clamped = mode != "mmam"
+    model = build_linear_model(rig, n_modes=n_modes, clamp_proof_mass=clamped)
+    inputs = ("V_b",) if clamped else ("V_m", "V_b")
+    outputs = ("y", "y_dot", "X") if clamped else ("y", "y_dot", "s", "X")
+    return design_plant_from_linear_model(
+        model, dt, inputs=inputs, outputs=outputs, disturbance_input="F_ext", discretize=discretize
+    )
+
+
+def build_controller(
+    rig: Any,
+    mode: str,
+    weights: LqrWeights,
+    *,
+    weight_units: str = "paper",
+    noise: ObserverNoise | None = None,
+    dt: float = CONTROL_PERIOD_S,
+    anti_windup: bool = True,
+    plant: DesignPlant | None = None,
+) -> LqrController:
+    """Design model + LQR gain + observer for ``mode``, limits from the rig."""
+    plant = plant if plant is not None else design_plant_for_mode(rig, mode, dt=dt)
+    gain = design_controller_gain(plant, mode, weights, weight_units=weight_units)
+    observer_gain = design_observer(plant, noise)
+    return LqrController(
+        gain,
+        observer_gain,
+        coil_limit_v=rig.amp_limit_coil,
+        base_limit_v=rig.amp_limit_base,
+        anti_windup=anti_windup,
+    )

@@ -1,0 +1,265 @@
+"""ROS 2 node: the LQR controller (Section 6), publishing ``mmam/command`` every period.
+
+Thin wiring around the pure cores (:mod:`mmam_controller.controller`,
+:mod:`mmam_controller.inputs`):
+
+* ``sync_mode = lockstep`` (simulation, docs/architecture.md "Time and lockstep"): once the
+  estimate, LVDT and encoder stamped ``t_k`` are in, compute and publish the command stamped
+  ``t_k``; a steady-clock watchdog timer zeroes the commands of a step whose inputs stay
+  missing for more than ``input_timeout_s`` (stamped with the plant's ``t_k``, so a lockstep
+  plant keeps going) and reports STATE_WATCHDOG with the reason.
+* ``sync_mode = wall_clock``: a 2 ms steady-clock timer computes from the latest inputs;
+  inputs silent for more than ``input_timeout_s`` zero the commands.
+
+Weights, mode and observer noise are ROS parameters (:data:`CONTROLLER_PARAMS`); changing
+them at run time re-designs the gain, or is refused (old gain kept) if the design fails.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from mmam_common import qos, topics
+from mmam_common.node_main import spin_node
+from mmam_common.params import ParameterError, ParamSpec, load_rig_parameters
+from mmam_common.ros_params import declare_and_read, on_change
+from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_controller.controller import ControlStep, LqrController, Measurement, build_controller
+from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights
+from mmam_controller.inputs import FreshnessWatchdog, LockstepInputs
+from mmam_controller.observer import DEFAULT_MEASUREMENT_STD, ObserverNoise
+from mmam_msgs.msg import (
+    ActuatorCommand,
+    BaseEncoder,
+    ControllerStatus,
+    EndPointEstimate,
+    LvdtStroke,
+)
+
+__all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
+
+_WEIGHT_MAX = 1e12
+_R_MIN = 1e-12
+
+CONTROLLER_PARAMS = (
+    ParamSpec("mode", "mmam", description="base | base_integral | mmam (docs/controller.md)"),
+    ParamSpec("q1", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y"),
+    ParamSpec("q2", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on Y - y (stroke)"),
+    ParamSpec("q3", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y_dot"),
+    ParamSpec("q4", 0.1, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 34 weight on the integral of y"),
+    ParamSpec("r1", 30.0, _R_MIN, _WEIGHT_MAX, "1/V^2", "Eq. 33 weight on V_m (coil)"),
+    ParamSpec("r2", 0.01, _R_MIN, _WEIGHT_MAX, "1/V^2", "Eq. 33 weight on V_b (base); the paper's R in the base modes"),
+    ParamSpec("weight_units", "paper", description="paper (in, in/s, in*s) | si (m, m/s, m*s)"),
+    ParamSpec("anti_windup", True, description="conditional integration of the integral state"),
+    ParamSpec("force_noise_std", 1.0, 0.0, 1e6, "N", "observer: tip-force process noise per sample"),
+    ParamSpec("estimate_position_std", DEFAULT_MEASUREMENT_STD["y"], 1e-12, 1.0, "m", "observer: noise of the estimated y"),
+    ParamSpec("estimate_velocity_std", DEFAULT_MEASUREMENT_STD["y_dot"], 1e-12, 100.0, "m/s", "observer: noise of the estimated y_dot"),
+    ParamSpec("lvdt_std", DEFAULT_MEASUREMENT_STD["s"], 1e-12, 1.0, "m", "observer: LVDT noise"),
+    ParamSpec("encoder_std", DEFAULT_MEASUREMENT_STD["X"], 1e-12, 1.0, "m", "observer: encoder noise at the slide"),
+    ParamSpec("sync_mode", "lockstep", description="lockstep (sim time, per stamped step) | wall_clock (own timer)"),
+    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control period T (design discretisation, wall-clock timer)"),
+    ParamSpec("input_timeout_s", 0.25, 1e-3, 60.0, "s", "steady-clock watchdog timeout of the inputs"),
+    ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
+)
+"""ROS parameters of the controller node."""
+
+DESIGN_PARAMS = frozenset(
+    ("mode", "q1", "q2", "q3", "q4", "r1", "r2", "weight_units", "anti_windup", "force_noise_std",
+     "estimate_position_std", "estimate_velocity_std", "lvdt_std", "encoder_std")
+)
+"""Parameters that may change at run time (they re-design the controller)."""
+
+_SYNC_MODES = ("lockstep", "wall_clock")
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ParameterError(f"{name}: {value!r} is not one of {', '.join(choices)}")
+
+
+def design_from_values(rig: Any, values: dict[str, Any]) -> LqrController:
+    """Build the controller core from validated parameter values (raises ParameterError)."""
+    _check_choice("mode", values["mode"], MODES)
+    _check_choice("weight_units", values["weight_units"], WEIGHT_UNITS)
+    weights = LqrWeights(**{k: values[k] for k in ("q1", "q2", "q3", "q4", "r1", "r2")})
+    noise = ObserverNoise(
+        force_std_N=values["force_noise_std"],
+        measurement_std={
+            "y": values["estimate_position_std"],
+            "y_dot": values["estimate_velocity_std"],
+            "s": values["lvdt_std"],
+            "X": values["encoder_std"],
+        },
+    )
+    return build_controller(
+        rig, values["mode"], weights, weight_units=values["weight_units"], noise=noise,
+        dt=values["period_s"], anti_windup=values["anti_windup"],
+    )
+
+
+class ControllerNode(Node):
+    """The LQR controller node (module docstring).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
+
+    Raises
+    ------
+    ParameterError
+        On an invalid parameter or a design that fails validation, naming it.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("controller", **kwargs)
+        self.values = declare_and_read(self, CONTROLLER_PARAMS)
+        v = self.values
+        _check_choice("sync_mode", v["sync_mode"], _SYNC_MODES)
+        self.rig = load_rig_parameters(v["rig_file"] or None)
+        self.core: LqrController = design_from_values(self.rig, v)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        timeout_ns = int(round(v["input_timeout_s"] * 1e9))
+        self.lockstep = LockstepInputs(timeout_ns)
+        self.freshness = FreshnessWatchdog(timeout_ns, self._steady_ns())
+        self._latest: dict[str, Any] = {}
+        self._latest_stamp_ns: int | None = None
+        self.rejected_inputs = 0
+        self.watchdog_steps = 0
+        self.steps = 0
+        self.redesigns = 0
+
+        self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
+        self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
+        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, qos.SENSOR_QOS)
+        self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, qos.SENSOR_QOS)
+        self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, qos.SENSOR_QOS)
+        if v["sync_mode"] == "lockstep":
+            poll = min(0.01, v["input_timeout_s"] / 4)
+            self._timer = self.create_timer(poll, self._on_watchdog_poll, clock=self._steady)
+        else:
+            self._timer = self.create_timer(v["period_s"], self._on_wall_tick, clock=self._steady)
+        on_change(self, CONTROLLER_PARAMS, lambda: self.values, self._apply_parameters)
+        self.get_logger().info(
+            f"controller: mode {v['mode']}, sync {v['sync_mode']}, spectral radius "
+            f"{self.core.gain.lqr.spectral_radius:.6f}, observer {self.core.observer.gain.error_spectral_radius:.6f}"
+        )
+
+    # ------------------------------------------------------------------ parameters
+    def _apply_parameters(self, proposed: dict[str, Any]) -> None:
+        changed = {k for k in proposed if proposed[k] != self.values[k]}
+        fixed = sorted(changed - DESIGN_PARAMS)
+        if fixed:
+            raise ParameterError(f"{fixed[0]}: cannot be changed at run time (restart the node)")
+        if not changed:
+            return
+        new_core = design_from_values(self.rig, proposed)  # raises: refused, old gain kept
+        if new_core.mode == self.core.mode:
+            new_core.observer.reset(self.core.observer.prior)
+            new_core._integral = self.core.integral_state
+        self.core = new_core
+        self.values = dict(proposed)
+        self.redesigns += 1
+        self.get_logger().info(
+            f"controller: re-designed ({', '.join(sorted(changed))}); spectral radius "
+            f"{new_core.gain.lqr.spectral_radius:.6f}"
+        )
+
+    # ------------------------------------------------------------------ inputs
+    def _steady_ns(self) -> int:
+        return self._steady.now().nanoseconds
+
+    def _input(self, kind: str, msg: Any, value: Any) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        now = self._steady_ns()
+        self.freshness.feed(kind, now)
+        self._latest[kind] = value
+        if self._latest_stamp_ns is None or stamp_ns > self._latest_stamp_ns:
+            self._latest_stamp_ns = stamp_ns
+        if self.values["sync_mode"] != "lockstep":
+            return
+        decision = self.lockstep.add(kind, stamp_ns, value, now)
+        if decision is None:
+            return
+        if decision.compute:
+            self._compute(decision.stamp_ns, decision.values)
+        else:
+            self._zero(decision.stamp_ns, decision.reason)
+
+    def _on_estimate(self, msg: EndPointEstimate) -> None:
+        self._input("estimate", msg, (msg.position, msg.velocity))
+
+    def _on_lvdt(self, msg: LvdtStroke) -> None:
+        self._input("lvdt", msg, msg.stroke)
+
+    def _on_encoder(self, msg: BaseEncoder) -> None:
+        self._input("encoder", msg, msg.position)
+
+    # ------------------------------------------------------------------ stepping
+    def _compute(self, stamp_ns: int, values: dict[str, Any]) -> None:
+        y, y_dot = values["estimate"]
+        measurement = Measurement(float(y), float(y_dot), float(values["lvdt"]), float(values["encoder"]))
+        step = self.core.update(measurement)
+        self.steps += 1
+        self.rejected_inputs += step.rejected_inputs
+        if step.rejected_inputs:
+            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, values["lvdt"], values["encoder"]))
+                   if not math.isfinite(x)]
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
+                          f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
+        else:
+            self._publish(stamp_ns, step, ControllerStatus.STATE_OK, "")
+
+    def _zero(self, stamp_ns: int, reason: str, state: int = ControllerStatus.STATE_WATCHDOG) -> None:
+        step = self.core.coast()
+        if state == ControllerStatus.STATE_WATCHDOG:
+            self.watchdog_steps += 1
+            self.get_logger().warning(f"watchdog: {reason}", throttle_duration_sec=1.0)
+        self._publish(stamp_ns, step, state, reason)
+
+    def _on_watchdog_poll(self) -> None:
+        decision = self.lockstep.poll(self._steady_ns())
+        if decision is not None:
+            self._zero(decision.stamp_ns, decision.reason)
+
+    def _on_wall_tick(self) -> None:
+        now = self._steady_ns()
+        stamp_ns = self.get_clock().now().nanoseconds
+        reason = self.freshness.reason(now)
+        if reason:
+            self._zero(stamp_ns, reason)
+            return
+        if len(self._latest) < 3:
+            self._zero(stamp_ns, "waiting for the first estimate, LVDT and encoder samples",
+                       ControllerStatus.STATE_WAITING)
+            return
+        self._compute(stamp_ns, self._latest)
+
+    def _publish(self, stamp_ns: int, step: ControlStep, state: int, reason: str) -> None:
+        command = ActuatorCommand()
+        set_stamp(command.header.stamp, stamp_ns)
+        command.coil_voltage = step.coil_voltage
+        command.base_voltage = step.base_voltage
+        self._command_pub.publish(command)
+        status = ControllerStatus()
+        status.header.stamp = command.header.stamp
+        status.state = state
+        status.reason = reason
+        status.mode = self.core.mode
+        status.coil_voltage = step.coil_voltage
+        status.base_voltage = step.base_voltage
+        status.coil_saturated = step.coil_saturated
+        status.base_saturated = step.base_saturated
+        status.integral_state = float(step.integral_state)
+        status.state_estimate = [float(x) for x in step.state_estimate]
+        status.rejected_inputs = self.rejected_inputs + self.lockstep.late_inputs
+        self._status_pub.publish(status)
+
+
+def main(args=None) -> int:
+    """Entry point ``controller``."""
+    return spin_node(lambda: ControllerNode(), args)

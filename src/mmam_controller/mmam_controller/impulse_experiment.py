@@ -1,0 +1,365 @@
+"""The disturbance-rejection experiment of Section 6 (Figs. 18-20), end to end.
+
+``impulse_experiment --mode base|base_integral|mmam`` runs the whole graph (plant,
+accelerometer, vision, estimator, controller) in sim-time lockstep in one process on one
+executor (isolated context and ROS domain, like ``mmam_common.graph_harness``), strikes the
+tip with the plant node's scheduled strike, and prints the metrics of
+:mod:`mmam_controller.analysis` (``--json``: exactly one JSON object on stdout).
+
+Other entries:
+
+* ``--from-bag DIR``: the same metrics (and ``--plot``) from a recorded bag (the demo, where
+  the nodes run as separate processes).
+* ``--core``: the closed loop on the plant core directly (ideal sensors, no ROS; fast).
+* ``--tune``: pick weights by optimisation (:mod:`mmam_controller.tuning`), then run them.
+
+Bad arguments or files: one ``error: ...`` line on stderr, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from mmam_common.params import ParameterError
+from mmam_common.units import INCH_M
+from mmam_controller.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
+from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
+
+__all__ = ["REPORT_KEYS", "run_graph_experiment", "main", "build_parser"]
+
+REPORT_KEYS = (
+    "mode", "peak_y_m", "rms_y_m", "settling_s", "steady_state_error_m", "peak_stroke_m",
+    "peak_vm_v", "peak_vb_v",
+)
+"""The keys every report starts with (docs/controller.md, "Metrics")."""
+
+_RECORDED = {
+    # topic: (message class name, bag msgtype)
+    "mmam/truth": ("PlantState", "mmam_msgs/msg/PlantState"),
+    "mmam/lvdt": ("LvdtStroke", "mmam_msgs/msg/LvdtStroke"),
+    "mmam/encoder": ("BaseEncoder", "mmam_msgs/msg/BaseEncoder"),
+    "mmam/accel": ("TipAcceleration", "mmam_msgs/msg/TipAcceleration"),
+    "mmam/vision": ("VisionPosition", "mmam_msgs/msg/VisionPosition"),
+    "mmam/estimate": ("EndPointEstimate", "mmam_msgs/msg/EndPointEstimate"),
+    "mmam/command": ("ActuatorCommand", "mmam_msgs/msg/ActuatorCommand"),
+    "mmam/controller/status": ("ControllerStatus", "mmam_msgs/msg/ControllerStatus"),
+}
+
+
+class ExperimentError(ValueError):
+    """The experiment could not run to the end (graph stalled, bad setup)."""
+
+
+def run_graph_experiment(
+    mode: str,
+    weights: LqrWeights,
+    *,
+    weight_units: str = "paper",
+    impulse_Ns: float = 0.05,
+    strike_time_s: float = 0.5,
+    duration_s: float = 5.0,
+    bag_dir: str | None = None,
+    plant_params: dict[str, Any] | None = None,
+    controller_params: dict[str, Any] | None = None,
+    kill_estimator_at_s: float | None = None,
+    wall_timeout_s: float = 600.0,
+) -> dict[str, Any]:
+    """Run the full graph in lockstep for ``duration_s`` of sim time; return series + metrics.
+
+    Parameters
+    ----------
+    mode, weights, weight_units
+        The controller's design (ROS parameters of the controller node).
+    impulse_Ns, strike_time_s : float
+        The plant's scheduled strike (one 2 ms force pulse).
+    duration_s : float
+        Simulated time [s]; the plant stops there (``stop_after_s``).
+    bag_dir : str, optional
+        Record truth, sensors, estimate, command and status there (mmam_bag.writer).
+    plant_params, controller_params : dict, optional
+        Extra ROS parameter overrides.
+    kill_estimator_at_s : float, optional
+        Remove the estimator node once the plant reaches this time (watchdog tests).
+
+    Returns
+    -------
+    dict
+        ``{"series": analysis series, "metrics": ..., "messages": {topic: [msgs]},
+        "watchdog_steps": int, "controller": ControllerNode}``.
+    """
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from mmam_common import qos, topics
+    from mmam_common.graph_harness import GraphHarness
+    from mmam_common.stamps import stamp_to_ns
+    from mmam_controller.controller_node import ControllerNode
+    from mmam_estimator.estimator_node import EstimatorNode
+    from mmam_msgs import msg as mmam_msg
+    from mmam_plant_sim.accelerometer_node import AccelerometerNode
+    from mmam_plant_sim.plant_node import PlantNode
+    from mmam_plant_sim.vision_node import VisionNode
+
+    if not (duration_s > strike_time_s >= 0):
+        raise ExperimentError(f"duration: must exceed the strike time {strike_time_s} s, got {duration_s} s")
+
+    def overrides(values: dict[str, Any]) -> list:
+        return [Parameter(name, value=value) for name, value in values.items()]
+
+    plant_values = {
+        "mode": "lockstep",
+        "clamp_proof_mass": mode != "mmam",
+        "stop_after_s": float(duration_s),
+        "strike_time_s": float(strike_time_s),
+        "strike_impulse_Ns": float(impulse_Ns),
+        **(plant_params or {}),
+    }
+    controller_values = {
+        "mode": mode,
+        "weight_units": weight_units,
+        "sync_mode": "lockstep",
+        # Generous: a loaded machine may stall a step; a stall must not look like a dead input.
+        "input_timeout_s": 2.0,
+        **{k: float(v) for k, v in weights.as_dict().items()},
+        **(controller_params or {}),
+    }
+    writer = None
+    if bag_dir is not None:
+        from mmam_bag.writer import BagWriter
+
+        writer = BagWriter(bag_dir, storage="mcap")
+        for topic, (_cls, msgtype) in _RECORDED.items():
+            writer.add_topic("/" + topic, msgtype)
+    received: dict[str, list] = {topic: [] for topic in _RECORDED}
+    graph = GraphHarness()
+    # No parameter services: nobody sets parameters in this run, and six services per node
+    # would be in every wait set of the one executor (most of its cost).
+    kwargs = {**graph.node_kwargs, "start_parameter_services": False}
+    try:
+        controller = graph.add(ControllerNode(**kwargs, parameter_overrides=overrides(controller_values)))
+        estimator = graph.add(EstimatorNode(**kwargs))
+        graph.add(AccelerometerNode(**kwargs))
+        graph.add(VisionNode(**kwargs))
+        graph.add(_make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos, mmam_msg))
+        plant = PlantNode(**kwargs, parameter_overrides=overrides(plant_values))
+        # Every graph publisher must be matched before the plant's first step goes out, or
+        # the first samples are lost and the lockstep waits for a re-publish.
+        graph_topics = {"/" + t for t in _RECORDED}
+        publishers = [pub for node in (*graph.nodes, plant) for pub in node.publishers
+                      if pub.topic_name in graph_topics]
+        if not graph.spin_until(lambda: all(pub.get_subscription_count() > 0 for pub in publishers),
+                                wall_timeout_s=30.0):
+            raise ExperimentError("graph discovery: not every publisher matched within 30 s")
+        graph.add(plant)
+        estimator_alive = True
+
+        def done() -> bool:
+            nonlocal estimator_alive
+            if (estimator_alive and kill_estimator_at_s is not None
+                    and plant.stepper.t_ns >= kill_estimator_at_s * 1e9):
+                graph.remove(estimator)
+                estimator_alive = False
+            return plant.stepper.stopped
+
+        if not graph.spin_until(done, wall_timeout_s=wall_timeout_s):
+            raise ExperimentError(
+                f"graph stalled at t = {plant.stepper.t_ns / 1e9:.3f} s (wall timeout {wall_timeout_s} s)"
+            )
+        n_steps = plant.stepper.k
+        graph.spin_until(lambda: len(received["mmam/controller/status"]) >= n_steps
+                         and len(received["mmam/command"]) >= n_steps, wall_timeout_s=5.0)
+        series = series_from_messages(
+            received["mmam/truth"], received["mmam/command"],
+            vision=received["mmam/vision"], statuses=received["mmam/controller/status"],
+        )
+        metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
+                                  series["base_voltage"], strike_time_s)
+        return {
+            "series": series,
+            "metrics": metrics,
+            "messages": received,
+            "watchdog_steps": controller.watchdog_steps,
+            "steps": controller.steps,
+            "controller": controller,
+        }
+    finally:
+        graph.close()
+        if writer is not None:
+            writer.close()
+
+
+def _make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos_module, msg_module):
+    from rclpy.node import Node
+
+    node = Node("impulse_recorder", **kwargs)
+    for topic, (cls_name, _msgtype) in _RECORDED.items():
+        profile = qos_module.STATUS_QOS if topic == "mmam/controller/status" else (
+            qos_module.COMMAND_QOS if topic == "mmam/command" else qos_module.SENSOR_QOS)
+
+        def callback(msg, topic=topic):
+            received[topic].append(msg)
+            if writer is not None:
+                writer.write("/" + topic, stamp_to_ns(msg.header.stamp), serialize_message(msg))
+
+        node.create_subscription(getattr(msg_module, cls_name), topic, callback, profile)
+    return node
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (no usage dump)
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="impulse_experiment",
+        description="Impulse disturbance-rejection experiment (Section 6, Figs. 18-20).",
+    )
+    parser.add_argument("--mode", choices=MODES, help="control mode (required unless --from-bag)")
+    parser.add_argument("--impulse", type=float, default=0.05, metavar="N_s", help="strike impulse [N s] (0.05)")
+    parser.add_argument("--strike-time", type=float, default=0.5, metavar="S", help="strike time [s] (0.5)")
+    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
+    for name in ("q1", "q2", "q3", "q4", "r1", "r2"):
+        parser.add_argument(f"--{name}", type=float, help=f"weight {name} (default: the paper's for the mode)")
+    parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper",
+                        help="units the weights apply to: paper (in, in/s, in*s) or si (default paper)")
+    parser.add_argument("--plant", choices=("nonlinear", "linear"), default="nonlinear",
+                        help="plant non-linearities all on (default) or all off")
+    parser.add_argument("--bag", metavar="DIR", help="record the run to this rosbag2 bag (must not exist)")
+    parser.add_argument("--plot", metavar="DIR", help="write Figs. 18-20 style figures here")
+    parser.add_argument("--from-bag", metavar="DIR", help="analyse a recorded bag instead of running")
+    parser.add_argument("--core", action="store_true", help="run on the plant core (ideal sensors, no ROS)")
+    parser.add_argument("--tune", action="store_true",
+                        help="optimise the weights on the plant core first (stroke <= 0.18 in, |V| <= 10 V)")
+    parser.add_argument("--tune-evaluations", type=int, default=60, metavar="N", help="simulations for --tune (60)")
+    parser.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    return parser
+
+
+def _weights_from_args(args: argparse.Namespace) -> LqrWeights:
+    base = paper_weights(args.mode)
+    changes = {k: getattr(args, k) for k in ("q1", "q2", "q3", "q4", "r1", "r2") if getattr(args, k) is not None}
+    return base.replace(**changes)
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.from_bag is None and args.mode is None:
+        raise ParameterError("--mode: required (base, base_integral or mmam) unless --from-bag")
+    for name in ("impulse", "strike_time", "duration"):
+        value = getattr(args, name)
+        if not math.isfinite(value):
+            raise ParameterError(f"--{name.replace('_', '-')}: {value!r} is not finite")
+    if not (args.duration > args.strike_time >= 0):
+        raise ParameterError(
+            f"--duration: must exceed --strike-time >= 0 (got {args.duration} and {args.strike_time})"
+        )
+    if args.duration > 600:
+        raise ParameterError(f"--duration: {args.duration} s is above the 600 s maximum")
+    if args.bag is not None and Path(args.bag).exists():
+        raise ParameterError(f"--bag: {args.bag} exists already")
+    if args.bag is not None and (args.core or args.from_bag):
+        raise ParameterError("--bag: only with a graph run (not with --core or --from-bag)")
+    if args.tune_evaluations < 1:
+        raise ParameterError(f"--tune-evaluations: must be >= 1, got {args.tune_evaluations}")
+
+
+def _report(mode: str, metrics: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    report = {"mode": mode}
+    report.update({k: metrics[k] for k in REPORT_KEYS if k != "mode"})
+    report.update({k: v for k, v in metrics.items() if k not in report})
+    report.update(extra)
+    return report
+
+
+def _print_report(report: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(report, sort_keys=False))
+        return
+    inch = 1.0 / INCH_M
+    print(f"mode {report['mode']} ({report.get('source', '')})")
+    for key in REPORT_KEYS[1:]:
+        value = report[key]
+        if key.endswith("_m"):
+            print(f"  {key:22s} {value:.6g} m  ({value * inch:.4g} in)")
+        else:
+            print(f"  {key:22s} {value:.6g}")
+    for key in ("settled", "stroke_ok", "watchdog_steps", "figures", "bag", "weights"):
+        if key in report:
+            print(f"  {key:22s} {report[key]}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point ``impulse_experiment``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv if argv is not None else _strip_ros_args(sys.argv[1:]))
+    try:
+        _check_args(args)
+        if args.from_bag is not None:
+            result = analyze_bag(args.from_bag, plot_dir=args.plot, mode=args.mode)
+            metrics = {k: v for k, v in result.items() if k != "mode"}
+            report = _report(result["mode"], metrics, {"source": "bag", "bag": str(args.from_bag)})
+            _print_report(report, args.json)
+            return 0
+        weights = _weights_from_args(args)
+        extra: dict[str, Any] = {}
+        from mmam_common.params import load_rig_parameters
+
+        rig = load_rig_parameters()
+        if args.tune:
+            from mmam_controller.tuning import tune_weights
+
+            tuned = tune_weights(rig, args.mode, initial=weights, weight_units=args.weight_units,
+                                 impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations)
+            weights = tuned.weights
+            extra["tuning"] = {"evaluations": tuned.evaluations, "feasible": tuned.feasible,
+                               "objective_rms_y_m": tuned.objective}
+        extra["weights"] = weights.as_dict()
+        extra["weight_units"] = args.weight_units
+        if args.core:
+            from mmam_controller.simulation import simulate_impulse
+
+            run = simulate_impulse(rig, args.mode, weights, weight_units=args.weight_units,
+                                   impulse_Ns=args.impulse, strike_time_s=args.strike_time,
+                                   duration_s=args.duration, plant=args.plant)
+            series, metrics = run.series, run.metrics
+            extra["source"] = "core"
+        else:
+            plant_params = {}
+            if args.plant == "linear":
+                plant_params = {k: False for k in ("saturation", "dead_zone", "friction", "backlash", "end_stops")}
+            run = run_graph_experiment(
+                args.mode, weights, weight_units=args.weight_units, impulse_Ns=args.impulse,
+                strike_time_s=args.strike_time, duration_s=args.duration, bag_dir=args.bag,
+                plant_params=plant_params,
+            )
+            series, metrics = run["series"], run["metrics"]
+            extra["source"] = "graph"
+            extra["watchdog_steps"] = run["watchdog_steps"]
+            if args.bag:
+                extra["bag"] = str(args.bag)
+        if args.plot:
+            extra["figures"] = plot_run(series, args.plot, title=f"mode {args.mode}", strike_time_s=args.strike_time)
+        _print_report(_report(args.mode, metrics, extra), args.json)
+        return 0
+    except (ParameterError, DesignError, AnalysisError, ExperimentError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _strip_ros_args(argv: list[str]) -> list[str]:
+    # ros2 run appends --ros-args ...; this tool takes none.
+    if "--ros-args" in argv:
+        return argv[: argv.index("--ros-args")]
+    return argv
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

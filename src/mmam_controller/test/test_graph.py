@@ -1,0 +1,126 @@
+"""Graph tests: the controller node in the full lockstep graph (one executor, sim time).
+
+Kept short in sim time: the full graph runs a few hundred steps per second here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+
+from mmam_common.graph_harness import GraphHarness
+from mmam_common.params import ParameterError, validate_values
+from mmam_common.units import INCH_M
+from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
+from mmam_controller.design import paper_weights
+from mmam_controller.impulse_experiment import run_graph_experiment
+from mmam_msgs.msg import ControllerStatus
+
+
+@pytest.fixture
+def graph():
+    harness = GraphHarness()
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
+    kill_s, duration_s, period_s = 0.3, 0.6, 0.002
+    run = run_graph_experiment(
+        "mmam", paper_weights("mmam"), strike_time_s=0.1, duration_s=duration_s,
+        controller_params={"input_timeout_s": 0.2}, kill_estimator_at_s=kill_s,
+    )
+    commands = run["messages"]["mmam/command"]
+    statuses = run["messages"]["mmam/controller/status"]
+    stamps = np.array([c.header.stamp.sec + c.header.stamp.nanosec * 1e-9 for c in commands])
+    # The plant kept stepping to the end: every step was answered.
+    assert stamps[-1] == pytest.approx(duration_s - period_s)
+    assert run["watchdog_steps"] > 0
+    # Within 2 periods of the kill every command is zero and the status says why.
+    late = stamps >= kill_s + 2 * period_s
+    assert all(c.coil_voltage == 0.0 and c.base_voltage == 0.0 for c, s in zip(commands, late) if s)
+    late_status = [s for s in statuses if s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 >= kill_s + 2 * period_s]
+    assert late_status and all(s.state == ControllerStatus.STATE_WATCHDOG for s in late_status)
+    assert "no estimate" in late_status[0].reason
+    # Before the kill the loop ran normally.
+    early = [s for s in statuses if s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 < kill_s - 2 * period_s]
+    assert early and all(s.state == ControllerStatus.STATE_OK for s in early)
+    assert any(abs(c.base_voltage) > 0 for c, s in zip(commands, stamps) if s < kill_s)
+
+
+def test_integral_reduces_the_stiction_steady_state_error():
+    base_weights = paper_weights("base")
+    kwargs = {"strike_time_s": 0.2, "duration_s": 2.0}
+    base = run_graph_experiment("base", base_weights, **kwargs)
+    integral = run_graph_experiment("base_integral", base_weights.replace(q4=1.0), **kwargs)
+    assert base["watchdog_steps"] == 0 and integral["watchdog_steps"] == 0
+    base_error = abs(base["metrics"]["steady_state_error_m"])
+    integral_error = abs(integral["metrics"]["steady_state_error_m"])
+    # Stiction leaves the base-only loop off target (> 1 mm), the integral removes most of it.
+    assert base_error > 1e-3
+    assert integral_error < 0.5 * base_error
+    assert base["metrics"]["peak_vm_v"] == 0.0  # the coil is not used in the base modes
+
+
+def test_mmam_keeps_stroke_and_voltages_within_limits():
+    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.2)
+    metrics = run["metrics"]
+    assert run["watchdog_steps"] == 0
+    assert metrics["peak_stroke_m"] <= 0.18 * INCH_M
+    assert metrics["peak_vm_v"] <= 10.0 and metrics["peak_vb_v"] <= 10.0
+    assert metrics["peak_vm_v"] > 0.0 and metrics["peak_vb_v"] > 0.0
+    assert metrics["peak_y_m"] > 1e-3  # the strike really moved the tip
+    statuses = run["messages"]["mmam/controller/status"]
+    assert all(s.mode == "mmam" and len(s.state_estimate) == 8 for s in statuses)
+
+
+@pytest.mark.parametrize(
+    "values, match",
+    [
+        ({"q1": -1.0}, r"q1: value -1.0 is below the minimum 0.0"),
+        ({"r1": 0.0}, r"r1: value 0.0 is below the minimum"),
+        ({"input_timeout_s": float("nan")}, r"input_timeout_s: value nan is not finite"),
+        ({"q9": 1.0}, r"q9: unknown parameter"),
+    ],
+)
+def test_param_specs_reject_bad_values(values, match):
+    with pytest.raises(ParameterError, match=match):
+        validate_values(CONTROLLER_PARAMS, values)
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ([Parameter("mode", value="both")], r"mode: 'both' is not one of base, base_integral, mmam"),
+        ([Parameter("sync_mode", value="fast")], r"sync_mode: 'fast' is not one of lockstep, wall_clock"),
+        ([Parameter("weight_units", value="mm")], r"weight_units: 'mm' is not one of paper, si"),
+        ([Parameter("mode", value="base"), Parameter("q1", value=0.0), Parameter("q3", value=0.0)],
+         r"not detectable"),
+    ],
+)
+def test_node_rejects_bad_parameters(graph, params, match):
+    with pytest.raises(ParameterError, match=match):
+        ControllerNode(**graph.node_kwargs, parameter_overrides=params)
+
+
+def test_runtime_change_redesigns_or_is_refused(graph):
+    node = graph.add(ControllerNode(**graph.node_kwargs))
+    old_gain = node.core.gain.lqr.K.copy()
+    result = node.set_parameters([Parameter("r1", value=3.0)])[0]
+    assert result.successful
+    assert node.redesigns == 1 and not np.allclose(node.core.gain.lqr.K, old_gain)
+    good_gain = node.core.gain.lqr.K.copy()
+    # q1 = q2 = q3 = q4 = 0: the cost sees nothing, the design fails -> refused, gain kept.
+    result = node.set_parameters_atomically(
+        [Parameter(name, value=0.0) for name in ("q1", "q2", "q3", "q4")]
+    )
+    assert not result.successful and "not detectable" in result.reason
+    np.testing.assert_array_equal(node.core.gain.lqr.K, good_gain)
+    assert node.get_parameter("q1").value == 1.0
+    result = node.set_parameters([Parameter("sync_mode", value="wall_clock")])[0]
+    assert not result.successful and "cannot be changed at run time" in result.reason
+    result = node.set_parameters([Parameter("mode", value="base")])[0]
+    assert result.successful and node.core.mode == "base" and node.core.plant.n_states == 6

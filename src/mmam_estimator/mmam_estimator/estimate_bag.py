@@ -1,0 +1,202 @@
+"""Command-line tool: run the multirate Kalman filter over a recorded bag, write the estimates.
+
+Reads the accelerometer and vision topics of a rosbag2 bag (MCAP or sqlite3) in record
+order (the order the live node would have received them), runs the same core as the
+``estimator`` node (:class:`mmam_estimator.kalman.MultirateKalman`), and writes every
+estimate as ``mmam_msgs/msg/EndPointEstimate`` on ``/mmam/estimate`` into a new bag, with the
+record timestamp of the accelerometer message it answers and its header stamp::
+
+    estimate_bag --bag IN_DIR --out OUT_DIR [--accel-topic mmam/accel] [--vision-topic mmam/vision]
+                 [--accel-std 0.05] [--vision-std 0.0005] ... [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from mmam_common import topics
+from mmam_common.params import ParameterError, validate_values
+from mmam_estimator.kalman import MultirateKalman
+
+ESTIMATE_MSGTYPE = "mmam_msgs/msg/EndPointEstimate"
+ACCEL_MSGTYPE = "mmam_msgs/msg/TipAcceleration"
+VISION_MSGTYPE = "mmam_msgs/msg/VisionPosition"
+NS_PER_S = 1_000_000_000
+
+# Command-line option -> estimator parameter (the node's ESTIMATOR_PARAMS, same ranges).
+_OPTIONS = {
+    "accel_std": "accel_noise_std",
+    "vision_std": "vision_noise_std",
+    "period": "period_s",
+    "vision_every": "vision_every",
+    "gate_threshold": "gate_threshold",
+    "max_latency": "max_latency_s",
+    "dropout_after": "dropout_after_s",
+    "initial_position_std": "initial_position_std",
+    "initial_velocity_std": "initial_velocity_std",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="estimate_bag", description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", required=True, help="input bag directory")
+    parser.add_argument("--out", required=True, help="output bag directory (must not exist)")
+    parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="output storage")
+    parser.add_argument("--accel-topic", default=topics.SENSOR_ACCEL, help="TipAcceleration topic")
+    parser.add_argument("--vision-topic", default=topics.SENSOR_VISION, help="VisionPosition topic")
+    parser.add_argument("--estimate-topic", default="/" + topics.ESTIMATE, help="output topic")
+    parser.add_argument("--recover", action="store_true", help="read what is intact of a damaged bag")
+    parser.add_argument("--accel-std", type=float, help="accelerometer sample error std [m/s^2]")
+    parser.add_argument("--vision-std", type=float, help="vision sample error std [m]")
+    parser.add_argument("--period", type=float, help="accelerometer period [s]")
+    parser.add_argument("--vision-every", type=int, help="nominal N")
+    parser.add_argument("--gate-threshold", type=float, help="chi-square gate on nu^2/S")
+    parser.add_argument("--max-latency", type=float, help="max vision latency fused retroactively [s]")
+    parser.add_argument("--dropout-after", type=float, help="vision overdue after [s]")
+    parser.add_argument("--initial-position-std", type=float, help="initial position std [m]")
+    parser.add_argument("--initial-velocity-std", type=float, help="initial velocity std [m/s]")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
+    return parser
+
+
+def estimator_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The estimator parameters from the options given (defaults for the rest), validated.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, for a value out of the node's range.
+    """
+    from mmam_estimator.estimator_node import ESTIMATOR_PARAMS
+
+    given = {name: getattr(args, option) for option, name in _OPTIONS.items() if getattr(args, option) is not None}
+    return validate_values(ESTIMATOR_PARAMS, given)
+
+
+def _stamp_ns(message: Any) -> int:
+    return int(message.header.stamp.sec) * NS_PER_S + int(message.header.stamp.nanosec)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Filter the bag and write the output bag; returns the summary.
+
+    Raises
+    ------
+    ParameterError, mmam_bag.reader.BagError, mmam_bag.writer.BagWriteError
+        With a message naming what is wrong.
+    """
+    import numpy as np
+
+    from mmam_bag.reader import BagError, bag_topics, read_messages
+    from mmam_bag.typestore import get_typestore
+    from mmam_bag.writer import BagWriter
+    from mmam_estimator.estimator_node import config_from_values
+
+    values = estimator_values(args)
+    kalman = MultirateKalman(config_from_values(values))
+    available = bag_topics(args.bag)
+    selected = {}
+    for role, topic, msgtype in (("accel", args.accel_topic, ACCEL_MSGTYPE), ("vision", args.vision_topic, VISION_MSGTYPE)):
+        name = topic if topic in available else "/" + topic.lstrip("/")
+        if name not in available:
+            have = ", ".join(f"{t} ({m})" for t, m in sorted(available.items())) or "none"
+            raise BagError(f"{args.bag}: has no {role} topic {topic!r}; it has: {have}")
+        if available[name] != msgtype:
+            raise BagError(f"{args.bag}: topic {name} is {available[name]}, expected {msgtype}")
+        selected[role] = name
+    out = Path(args.out)
+    if out.resolve() == Path(args.bag).resolve():
+        raise BagError(f"{args.out}: the output bag must differ from the input bag")
+    messages = read_messages(args.bag, topics=[selected["accel"], selected["vision"]], recover=args.recover)
+    store = get_typestore()
+    estimate_type = store.types[ESTIMATE_MSGTYPE]
+    header_type = store.types["std_msgs/msg/Header"]
+    time_type = store.types["builtin_interfaces/msg/Time"]
+    counts = {"accel_messages": 0, "vision_messages": 0, "estimates_written": 0}
+    last = None
+    with BagWriter(out, storage=args.storage, overwrite=args.overwrite, fsync=False,
+                   custom_data={"source_bag": str(Path(args.bag).resolve())}) as writer:
+        writer.add_topic(args.estimate_topic, ESTIMATE_MSGTYPE)
+        for record in messages:
+            message = record.message
+            if record.topic == selected["vision"]:
+                counts["vision_messages"] += 1
+                kalman.vision_update(_stamp_ns(message), float(message.position), bool(message.valid))
+                continue
+            counts["accel_messages"] += 1
+            estimate = kalman.accel_update(_stamp_ns(message), float(message.acceleration))
+            if not estimate.stepped:
+                continue
+            sec, nanosec = divmod(estimate.t_ns, NS_PER_S)
+            output = estimate_type(
+                header=header_type(stamp=time_type(sec=sec, nanosec=nanosec), frame_id=message.header.frame_id),
+                position=float(estimate.position),
+                velocity=float(estimate.velocity),
+                covariance=np.asarray(estimate.covariance, dtype=np.float64).reshape(4),
+                time_since_vision=float(estimate.time_since_vision_s),
+                vision_dropout=bool(estimate.vision_dropout),
+                vision_updated=bool(estimate.vision_updated),
+            )
+            writer.write_message(args.estimate_topic, record.timestamp_ns, output)
+            counts["estimates_written"] += 1
+            last = estimate
+    gate = kalman.gate_statistics()
+
+    def finite_or_none(value: float) -> float | None:
+        return float(value) if math.isfinite(value) else None
+
+    return {
+        "bag": str(args.bag),
+        "out": str(out),
+        "storage": args.storage,
+        "accel_topic": selected["accel"],
+        "vision_topic": selected["vision"],
+        "estimate_topic": args.estimate_topic,
+        **counts,
+        "rejected": dict(kalman.rejected),
+        "events": dict(kalman.events),
+        "gate": {"fused": gate.fused, "gated": gate.gated, "forced": gate.forced,
+                 "mean_nis_fused": finite_or_none(gate.mean_nis_fused), "max_nis": finite_or_none(gate.max_nis)},
+        "final": None if last is None else {
+            "t_ns": last.t_ns, "position_m": last.position, "velocity_mps": last.velocity,
+            "std_y_m": math.sqrt(last.covariance[0, 0]), "std_ydot_mps": math.sqrt(last.covariance[1, 1]),
+        },
+        "parameters": values,
+    }
+
+
+def main(argv=None) -> int:
+    """Console script ``estimate_bag``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    from mmam_bag.reader import BagError
+    from mmam_bag.writer import BagWriteError
+
+    try:
+        summary = run(args)
+    except (ParameterError, BagError, BagWriteError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{summary['estimates_written']} estimates from {summary['accel_messages']} accelerometer and "
+              f"{summary['vision_messages']} vision messages -> {summary['out']} ({summary['estimate_topic']})")
+        rejected = {k: v for k, v in summary["rejected"].items() if v}
+        print(f"rejected: {rejected or 'none'}; gate: {summary['gate']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,121 @@
+"""The estimator node in a GraphHarness, fed step by step from a known trajectory."""
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mmam_common import qos, topics
+from mmam_common.params import ParameterError, validate_values
+from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_estimator.estimator_node import ESTIMATOR_PARAMS, EstimatorNode, config_from_values
+from mmam_estimator.kalman import MultirateKalman
+from mmam_estimator.synthetic import simulate
+from mmam_msgs.msg import EndPointEstimate, TipAcceleration, VisionPosition
+
+T_NS = 2_000_000
+
+
+class _Feeder(Node):
+    def __init__(self, **kwargs):
+        super().__init__("feeder", **kwargs)
+        self.accel_pub = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
+        self.vision_pub = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
+        self.estimates: list[EndPointEstimate] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self.estimates.append, qos.SENSOR_QOS)
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, qos.STATUS_QOS)
+
+    def accel(self, t_ns, value):
+        msg = TipAcceleration(acceleration=value)
+        set_stamp(msg.header.stamp, t_ns)
+        msg.header.frame_id = "tip_accelerometer"
+        self.accel_pub.publish(msg)
+
+    def vision(self, t_ns, position, valid=True):
+        msg = VisionPosition(position=position, valid=valid)
+        set_stamp(msg.header.stamp, t_ns)
+        self.vision_pub.publish(msg)
+
+
+def test_parameters_validate_with_the_same_specs():
+    values = validate_values(ESTIMATOR_PARAMS, {"accel_noise_std": 0.1, "vision_every": 10})
+    config = config_from_values(values)
+    assert config.accel_noise_var == pytest.approx(0.01) and config.vision_every == 10
+    assert config.history_length >= config.max_latency_s / config.period_s + 2
+    with pytest.raises(ParameterError, match="accel_noise_std: value -1.0 is below the minimum"):
+        validate_values(ESTIMATOR_PARAMS, {"accel_noise_std": -1.0})
+    with pytest.raises(ParameterError, match="vision_every: expected an integer"):
+        validate_values(ESTIMATOR_PARAMS, {"vision_every": 1.5})
+    with pytest.raises(ParameterError, match="gain: unknown parameter"):
+        validate_values(ESTIMATOR_PARAMS, {"gain": 1.0})
+
+
+def test_out_of_range_override_is_a_parameter_error(graph):
+    with pytest.raises(ParameterError, match="vision_noise_std"):
+        EstimatorNode(**graph.node_kwargs, parameter_overrides=[Parameter("vision_noise_std", value=-0.1)])
+
+
+def test_node_publishes_the_core_estimate_at_every_accel_stamp(graph):
+    rng = np.random.default_rng(4)
+    steps = 600  # 1.2 s of sample time
+    run = simulate(rng, steps, accel_std=0.05, vision_std=0.0005)
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs))
+    feeder = graph.add(_Feeder(**graph.node_kwargs))
+    assert graph.spin_until(lambda: feeder.accel_pub.get_subscription_count() >= 1
+                            and feeder.vision_pub.get_subscription_count() >= 1
+                            and estimator.estimate_pub.get_subscription_count() >= 1, wall_timeout_s=30)
+    reference = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    expected = []
+    vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
+    late = {}  # every third vision sample arrives two accel samples late
+    nan_step, repeat_step = 100, 200
+
+    def deliver_vision(t_ns, z):
+        seen = estimator.kalman.events["vision_samples"]
+        feeder.vision(t_ns, z)
+        reference.vision_update(t_ns, z)
+        assert graph.spin_until(lambda: estimator.kalman.events["vision_samples"] == seen + 1)
+
+    for k in range(steps):
+        t_ns = int(run.t_ns[k])
+        if k in vision:
+            if (k // 15) % 3 == 1:
+                late[k + 2] = (t_ns, vision[k])
+            else:
+                deliver_vision(t_ns, vision[k])
+        value = math.nan if k == nan_step else float(run.acceleration[k])
+        feeder.accel(t_ns, value)
+        expected.append(reference.accel_update(t_ns, value))
+        assert graph.spin_until(lambda: len(feeder.estimates) == k + 1)
+        if k == repeat_step:
+            rejected = estimator.kalman.rejected["accel_repeated_stamp"]
+            feeder.accel(t_ns, 0.0)
+            assert graph.spin_until(lambda: estimator.kalman.rejected["accel_repeated_stamp"] == rejected + 1)
+        if k in late:
+            deliver_vision(*late.pop(k))
+    assert graph.spin_until(lambda: len(feeder.diagnostics) >= 2)
+
+    assert [stamp_to_ns(m.header.stamp) for m in feeder.estimates] == run.t_ns.tolist()
+    for msg, ref in zip(feeder.estimates, expected):
+        assert msg.position == ref.position and msg.velocity == ref.velocity
+        assert list(msg.covariance) == ref.covariance.reshape(4).tolist()
+        assert msg.vision_updated == ref.vision_updated and msg.vision_dropout == ref.vision_dropout
+        assert msg.time_since_vision == pytest.approx(ref.time_since_vision_s, abs=1e-12)
+        assert msg.header.frame_id == "tip_accelerometer"
+    assert estimator.kalman.events["replays"] == len([k for k in vision if (k // 15) % 3 == 1])
+    # tracks the truth within its own 3 sigma after the start
+    errors = np.array([m.position for m in feeder.estimates]) - run.truth[:, 0]
+    sigma = np.sqrt([m.covariance[0] for m in feeder.estimates])
+    assert np.mean(np.abs(errors[50:]) < 3 * sigma[50:]) > 0.98
+
+    stamps = [stamp_to_ns(d.header.stamp) for d in feeder.diagnostics]
+    assert stamps == [0, 1_000_000_000]
+    values = {kv.key: kv.value for kv in feeder.diagnostics[-1].status[0].values}
+    assert values["rejected.accel_nonfinite"] == "1"
+    assert values["rejected.accel_repeated_stamp"] == "1"
+    assert int(values["gate.fused"]) >= 30 and float(values["time_since_vision_s"]) < 0.05
+    assert values["vision_dropout"] == "false"

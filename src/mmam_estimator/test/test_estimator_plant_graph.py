@@ -1,0 +1,87 @@
+"""Plant + accelerometer + vision + estimator in lockstep sim time: the estimate tracks the truth."""
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mmam_common import qos, topics
+from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState
+
+plant_sim = pytest.importorskip("mmam_plant_sim.plant_node")
+from mmam_estimator.estimator_node import EstimatorNode  # noqa: E402
+from mmam_plant_sim.accelerometer_node import AccelerometerNode  # noqa: E402
+from mmam_plant_sim.vision_node import VisionNode  # noqa: E402
+
+T_NS = 2_000_000
+
+
+class _SineCommander(Node):
+    """Answers every plant step with a coil/base sine command stamped t_k; records truth and estimates.
+
+    The coil amplitude (0.5 V) keeps the proof mass off its end stops: an end-stop impact
+    changes the tip velocity within one step, which a point-sampled accelerometer misses.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__("sine_commander", **kwargs)
+        self.answered = -1
+        self.truth: dict[int, PlantState] = {}
+        self.estimates: dict[int, EndPointEstimate] = {}
+        self.command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
+        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
+        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, qos.SENSOR_QOS)
+
+    def _on_estimate(self, msg):
+        self.estimates[stamp_to_ns(msg.header.stamp)] = msg
+
+    def _on_truth(self, truth):
+        t_ns = stamp_to_ns(truth.header.stamp)
+        self.truth[t_ns] = truth
+        if t_ns // T_NS <= self.answered:
+            return
+        self.answered = t_ns // T_NS
+        t = t_ns * 1e-9
+        msg = ActuatorCommand(coil_voltage=0.5 * math.sin(2 * math.pi * 7.0 * t),
+                              base_voltage=1.5 * math.sin(2 * math.pi * 1.0 * t))
+        set_stamp(msg.header.stamp, t_ns)
+        self.command_pub.publish(msg)
+
+
+def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph):
+    stop_s = 1.0
+    commander = graph.add(_SineCommander(**graph.node_kwargs))
+    accel = graph.add(AccelerometerNode(**graph.node_kwargs))
+    vision = graph.add(VisionNode(**graph.node_kwargs))
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005)]))
+    plant = plant_sim.PlantNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("stop_after_s", value=stop_s), Parameter("lockstep_timeout_s", value=5.0)])
+    pairs = [(plant._truth_pub, 3), (commander.command_pub, 1), (accel._pub, 1), (vision._pub, 1),
+             (estimator.estimate_pub, 1)]
+    assert graph.spin_until(lambda: all(pub.get_subscription_count() >= n for pub, n in pairs), wall_timeout_s=30)
+    graph.add(plant)
+    stop_ns = round(stop_s * 1e9)
+    assert graph.spin_until(lambda: plant.stepper.stopped and stop_ns in commander.estimates, wall_timeout_s=90)
+
+    stamps = sorted(commander.estimates)
+    assert stamps == list(range(0, stop_ns + 1, T_NS))
+    truth = np.array([commander.truth[t].tip_position for t in stamps])
+    truth_velocity = np.array([commander.truth[t].tip_velocity for t in stamps])
+    est = commander.estimates
+    position = np.array([est[t].position for t in stamps])
+    velocity = np.array([est[t].velocity for t in stamps])
+    sigma = np.sqrt([est[t].covariance[0] for t in stamps])
+    # Measured (docs/estimator.md): 96.7 % inside 3 sigma, RMS errors 0.41 mm and 5.3 mm/s
+    # (the held-sample discretization of Eq. 22 costs a little against the continuous plant).
+    settled = slice(50, None)  # after 0.1 s
+    inside = np.abs(position - truth)[settled] < 3 * sigma[settled]
+    assert inside.mean() > 0.9
+    assert np.sqrt(np.mean((position - truth)[settled] ** 2)) < 1e-3
+    assert np.sqrt(np.mean((velocity - truth_velocity)[settled] ** 2)) < 0.02
+    # 34 exposures in 1 s; whether each one beat the accel sample of its stamp depends on arrival order
+    assert estimator.kalman.gate_statistics().fused + estimator.kalman.gate_statistics().forced >= 30
+    assert estimator.kalman.rejected["numerical"] == 0

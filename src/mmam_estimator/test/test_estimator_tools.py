@@ -1,0 +1,137 @@
+"""Command-line tools: kalman_design and estimate_bag."""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmam_common.params import validate_values
+from mmam_estimator import estimate_bag, kalman_design
+from mmam_estimator.estimator_node import ESTIMATOR_PARAMS, config_from_values
+from mmam_estimator.kalman import MultirateKalman, periodic_steady_state
+from mmam_estimator.synthetic import simulate
+
+ROS2RUN = Path(__file__).resolve().parents[3] / "scripts" / "ros2run"
+
+
+def test_kalman_design_json_is_the_lifted_riccati_solution(capsys):
+    code = kalman_design.main(["--period", "0.002", "--vision-every", "15", "--accel-std", "0.05",
+                               "--vision-std", "0.0005", "--json"])
+    assert code == 0
+    out = capsys.readouterr().out
+    figures = json.loads(out)
+    assert out.count("\n") == 1
+    steady = periodic_steady_state(15, 0.002, 0.05**2, 0.0005**2)
+    assert figures["std_y_prior_m"] == pytest.approx(np.sqrt(steady.P_prior[0, 0]), rel=1e-12)
+    assert figures["std_ydot_post_mps"] == pytest.approx(np.sqrt(steady.P_post[1, 1]), rel=1e-12)
+    assert figures["gain"] == pytest.approx(steady.gain.tolist(), rel=1e-12)
+    assert set(figures) == {"std_y_prior_m", "std_y_post_m", "std_ydot_prior_mps", "std_ydot_post_mps", "gain"}
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--period", "-1"], "argument --period: expected a finite number > 0, got '-1'"),
+        (["--vision-every", "0"], "argument --vision-every: expected an integer >= 1"),
+        (["--accel-std", "abc"], "argument --accel-std: expected a number, got 'abc'"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_kalman_design_bad_arguments_exit_2_with_one_line(argv, match, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        kalman_design.main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and match in err and err.count("\n") == 1
+
+
+def test_kalman_design_through_ros2run():
+    result = subprocess.run([str(ROS2RUN), "mmam_estimator", "kalman_design", "--json"],
+                            capture_output=True, text=True, env=os.environ.copy(), timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["gain"][0] == pytest.approx(0.19392780100664164, rel=1e-9)
+
+
+def _write_input_bag(path, run, storage="mcap", vision_delay_ns=5_000_000):
+    from mmam_bag.typestore import get_typestore
+    from mmam_bag.writer import BagWriter
+
+    store = get_typestore()
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    Accel, Vision = store.types["mmam_msgs/msg/TipAcceleration"], store.types["mmam_msgs/msg/VisionPosition"]
+    records = []
+    for t, a in zip(run.t_ns.tolist(), run.acceleration.tolist()):
+        records.append((t + 100_000, "/mmam/accel", Accel(header=Header(stamp=Time(*divmod(t, 10**9)), frame_id="acc"),
+                                                           acceleration=a)))
+    for k, z in zip(run.vision_steps.tolist(), run.vision.tolist()):
+        t = int(run.t_ns[k])
+        records.append((t + vision_delay_ns, "/mmam/vision",
+                        Vision(header=Header(stamp=Time(*divmod(t, 10**9)), frame_id="cam"), position=z, valid=True)))
+    records.sort(key=lambda r: r[0])
+    with BagWriter(path, storage=storage, fsync=False) as writer:
+        writer.add_topic("/mmam/accel", "mmam_msgs/msg/TipAcceleration")
+        writer.add_topic("/mmam/vision", "mmam_msgs/msg/VisionPosition")
+        for stamp, topic, message in records:
+            writer.write_message(topic, stamp, message)
+    return records
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_estimate_bag_writes_the_core_estimates(tmp_path, capsys, storage):
+    from mmam_bag.reader import read_messages
+
+    run = simulate(np.random.default_rng(6), 400, accel_std=0.05, vision_std=0.0005)
+    records = _write_input_bag(tmp_path / "in", run, storage=storage)
+    code = estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--storage", storage,
+                              "--accel-std", "0.05", "--json"])
+    out = capsys.readouterr().out
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["estimates_written"] == 400 and summary["vision_messages"] == run.vision.size
+    assert summary["events"]["replays"] == run.vision.size  # each vision recorded 5 ms after exposure
+    # the same core, fed in record order
+    kalman = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {"accel_noise_std": 0.05})))
+    expected = {}
+    for stamp, topic, message in records:
+        t = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+        if topic == "/mmam/vision":
+            kalman.vision_update(t, message.position)
+        else:
+            expected[stamp] = kalman.accel_update(t, message.acceleration)
+    written = list(read_messages(tmp_path / "out"))
+    assert [m.topic for m in written] == ["/mmam/estimate"] * 400
+    assert [m.timestamp_ns for m in written] == sorted(expected)
+    for record in written:
+        msg, ref = record.message, expected[record.timestamp_ns]
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == ref.t_ns
+        assert msg.position == ref.position and msg.velocity == ref.velocity
+        assert msg.covariance.tolist() == ref.covariance.reshape(4).tolist()
+        assert msg.vision_updated == ref.vision_updated and msg.header.frame_id == "acc"
+
+
+def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
+    run = simulate(np.random.default_rng(1), 30, accel_std=0.05, vision_std=0.0005)
+    _write_input_bag(tmp_path / "in", run)
+    cases = [
+        (["--bag", str(tmp_path / "missing"), "--out", str(tmp_path / "o1")], "missing"),
+        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o2"), "--accel-topic", "/imu"],
+         "has no accel topic '/imu'; it has: /mmam/accel (mmam_msgs/msg/TipAcceleration)"),
+        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o3"), "--vision-topic", "/mmam/accel"],
+         "topic /mmam/accel is mmam_msgs/msg/TipAcceleration, expected mmam_msgs/msg/VisionPosition"),
+        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o4"), "--accel-std", "-1"],
+         "accel_noise_std: value -1.0 is below the minimum"),
+        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "in")], "the output bag must differ from the input"),
+        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "taken")], "exists already"),
+    ]
+    (tmp_path / "taken").mkdir()
+    for argv, match in cases:
+        assert estimate_bag.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and match in err and err.count("\n") == 1, err
+    with pytest.raises(SystemExit) as exit_info:
+        estimate_bag.main(["--out", "x"])
+    assert exit_info.value.code == 2
+    assert "the following arguments are required: --bag" in capsys.readouterr().err

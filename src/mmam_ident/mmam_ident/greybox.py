@@ -1,0 +1,137 @@
+"""Grey-box refinement: fit the physical parameters through the plant's full linear model.
+
+Pure (numpy/scipy and the pure plant core ``mmam_plant_sim.model``, no rclpy).
+
+Why: the corrected Eq. 20 holds for a proof mass in a rigidly held housing. On the seed's
+Fig. 8 rig as this project models it, only the slide is held (``hold_base``): the beam tip
+that carries the actuator still bends, and its first mode (about 1.5 Hz with the tip
+masses) lies close to the actuator resonance (about 3 Hz), so the stroke response is of
+fourth order and a second-order match (``physical.actuator_parameters``) is biased. Likewise
+the base sees the flexible beam as its load (Eq. 11), which the rigid-load match of
+``physical.base_parameters`` ignores. Here the unknown parameters (actuator: K_t1 = K_e1,
+K_1, B_1; base: J, B_2) are fitted by output error on the estimation data through
+``build_linear_model`` (beam modes, actuator, slide), starting from the black-box match.
+Uncertainties come from the Jacobian of the residuals (the same delta method as PEM).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize
+
+from mmam_common.params import ParameterError, RigParameters
+
+from mmam_ident.models import IdentificationError, check_record
+from mmam_ident.physical import ContinuousModel, PhysicalEstimate
+
+__all__ = ["refine_on_rig_model", "simulate_rig_model", "FREE_PARAMETERS"]
+
+FREE_PARAMETERS = {"actuator": ("Kt1", "K1", "B1"), "base": ("J", "B2")}
+"""Parameters fitted per experiment (the actuator's Ke1 follows Kt1: Ke1 = Kt1 in SI)."""
+
+_CHANNELS = {"actuator": ("V_m", "s"), "base": ("V_b", "X")}
+
+
+def _rig_with(rig: RigParameters, experiment: str, values: dict[str, float]) -> RigParameters:
+    changes = dict(values)
+    if experiment == "actuator":
+        changes["Ke1"] = changes["Kt1"]
+    return rig.replace(**changes)
+
+
+def simulate_rig_model(
+    rig: RigParameters, experiment: str, u: np.ndarray, sample_time: float, n_modes: int = 3
+) -> np.ndarray:
+    """Output of the plant's linear model from rest: stroke s [m] (actuator, slide held) or
+    slide position X [m] (base), for the input voltage ``u`` [V] held over each period.
+
+    ``y[k]`` is the output at ``k T``; ``u[k]`` acts on ``[k T, (k + 1) T)``.
+    """
+    from mmam_plant_sim.model import build_linear_model, discretize
+
+    model = discretize(build_linear_model(rig, n_modes, hold_base=(experiment == "actuator")), sample_time)
+    input_name, output_name = _CHANNELS[experiment]
+    b = model.B[:, model.input_names.index(input_name)]
+    c = model.C[model.output_names.index(output_name)]
+    a = model.A
+    x = np.zeros(a.shape[0])
+    y = np.empty(len(u))
+    for k, value in enumerate(np.asarray(u, dtype=float)):
+        y[k] = c @ x
+        x = a @ x + b * value
+    return y
+
+
+def refine_on_rig_model(
+    u,
+    y,
+    rig: RigParameters,
+    experiment: str,
+    sample_time: float,
+    start: dict[str, float],
+    n_modes: int = 3,
+) -> PhysicalEstimate:
+    """Output-error fit of the experiment's free parameters through the full plant model.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Estimation record from rest: input [V], output [m].
+    rig : RigParameters
+        Known parameters (beam, motor, masses).
+    experiment : {"actuator", "base"}
+    sample_time : float
+        T [s].
+    start : dict
+        Starting values [SI] of :data:`FREE_PARAMETERS` (the black-box match).
+    n_modes : int
+        Beam modes in the model.
+
+    Returns
+    -------
+    PhysicalEstimate
+        Values and 1-sigma std [SI]; ``continuous`` holds the start's second-order model
+        fields as NaN (not used by this fit).
+
+    Raises
+    ------
+    IdentificationError
+        For bad data, an unknown experiment, or a fit that leaves the physical range.
+    """
+    if experiment not in FREE_PARAMETERS:
+        raise IdentificationError(f"experiment: unknown {experiment!r}; use actuator or base")
+    names = FREE_PARAMETERS[experiment]
+    u, y = check_record(u, y, len(names))
+    scale = np.array([abs(start[n]) if start.get(n) else abs(getattr(rig, n)) or 1.0 for n in names], dtype=float)
+    # Non-physical starts (e.g. a negative B1) are replaced by the rig file's value.
+    x0 = np.array([start[n] / s if start.get(n, 0) > 0 else getattr(rig, n) / s for n, s in zip(names, scale)])
+
+    def residuals(x):
+        try:
+            trial = _rig_with(rig, experiment, {n: float(v * s) for n, v, s in zip(names, x, scale)})
+        except ParameterError:
+            return np.full(y.size, 1e3 * (np.abs(y).max() + 1.0))
+        return simulate_rig_model(trial, experiment, u, sample_time, n_modes) - y
+
+    lower = np.full(len(names), 1e-6)
+    result = optimize.least_squares(residuals, x0, bounds=(lower, np.inf), x_scale=1.0, xtol=1e-10, ftol=1e-12)
+    if not result.success:
+        raise IdentificationError(f"physical: the rig-model fit did not converge ({result.message})")
+    dof = max(y.size - len(names), 1)
+    variance = float(result.fun @ result.fun / dof)
+    cov = variance * np.linalg.pinv(result.jac.T @ result.jac)
+    values = {n: float(v * s) for n, v, s in zip(names, result.x, scale)}
+    std = {n: float(np.sqrt(max(cov[i, i], 0.0)) * s) for i, (n, s) in enumerate(zip(names, scale))}
+    if experiment == "actuator":
+        values = {"Kt1": values["Kt1"], "Ke1": values["Kt1"], "K1": values["K1"], "B1": values["B1"]}
+        std = {"Kt1": std["Kt1"], "Ke1": std["Kt1"], "K1": std["K1"], "B1": std["B1"]}
+    fit = 100.0 * (1.0 - np.linalg.norm(result.fun) / np.linalg.norm(y - y.mean()))
+    notes = [
+        f"Fitted through the plant's linear model ({n_modes} beam modes"
+        + (", slide held" if experiment == "actuator" else ", beam as flexible load")
+        + f"), output-error on the estimation data (fit {fit:.2f} %).",
+    ]
+    if experiment == "actuator":
+        notes.append("Ke1 = Kt1 (SI, transducer energy conservation): Kt1, K1, B1 are the free parameters.")
+    nan = float("nan")
+    return PhysicalEstimate(experiment, values, std, ContinuousModel(nan, nan, nan, nan), notes)

@@ -1,0 +1,208 @@
+"""``identify``: ARX/ARMAX/OE identification of a PRBS experiment recorded in a bag (Section 4).
+
+Usage::
+
+    scripts/ros2run mmam_ident identify --bag output/identify_actuator/bag \\
+        --experiment actuator --model all --plot output/identify_actuator/plots \\
+        --write-params output/identify_actuator/rig_identified.yaml --json
+
+``--input`` / ``--output`` take ``TOPIC[:FIELD]`` (``mmam/command:coil_voltage``,
+``mmam/lvdt:stroke``); the defaults follow ``--experiment`` (actuator: coil voltage ->
+LVDT stroke; base: base voltage -> encoder slide position). Bad arguments, unreadable bags
+or unusable data print one ``error: ...`` line on stderr and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import yaml
+
+from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
+
+from mmam_ident.models import MODEL_KINDS, IdentificationError
+from mmam_ident.physical import write_rig_yaml
+from mmam_ident.records import EXPERIMENT_DEFAULTS, load_record, parse_topic_spec
+from mmam_ident.workflow import EXPERIMENTS, identify_record, plot_evaluations
+
+__all__ = ["main", "run"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _order(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value <= 20:
+        raise argparse.ArgumentTypeError(f"must be in 0..20, got {value}")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite time > 0 s, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="identify",
+        description="Identify ARX/ARMAX/OE models and the rig's physical parameters from a PRBS bag (Section 4).",
+    )
+    parser.add_argument("--bag", required=True, help="bag directory (rosbag2: metadata.yaml + .mcap/.db3)")
+    parser.add_argument("--experiment", choices=EXPERIMENTS, default="actuator", help="actuator (Eq. 20) or base (Eqs. 10-11)")
+    parser.add_argument("--input", help="input TOPIC[:FIELD] (default: mmam/command:coil_voltage or :base_voltage)")
+    parser.add_argument("--output", help="output TOPIC[:FIELD] (default: mmam/lvdt:stroke or mmam/encoder:position)")
+    parser.add_argument("--model", choices=(*MODEL_KINDS, "all"), default="all", help="model structure (default all)")
+    parser.add_argument("--na", type=_order, default=2, help="order of A (ARX/ARMAX), C (ARMAX) and F (OE); Eq. 21: 2")
+    parser.add_argument("--nb", type=_order, default=2, help="number of B coefficients; Eq. 21: 2")
+    parser.add_argument("--nk", type=_order, default=1, help="input delay [samples]; 1 in lockstep")
+    parser.add_argument("--sample-time", type=_positive_seconds, default=0.002, help="grid period [s] (default 0.002)")
+    parser.add_argument("--duration", type=_positive_seconds, default=8.0, help="record length used from the first input [s] (default 8)")
+    parser.add_argument("--estimation", type=_positive_seconds, default=2.0, help="estimation part [s] (default 2; the rest validates)")
+    parser.add_argument("--rig", help="rig parameter YAML with the known parameters (default config/rig.yaml)")
+    parser.add_argument(
+        "--physical",
+        choices=("tf", "rig-model"),
+        default="rig-model",
+        help="parameters to write: 'tf' = second-order match of the chosen model (Eq. 20 / Eqs. 10-11); "
+        "'rig-model' (default) = that, refined through the full plant model (flexible beam)",
+    )
+    parser.add_argument("--plot", metavar="DIR", help="write Figs. 9-14 style PNGs (measured vs simulated) here")
+    parser.add_argument("--write-params", metavar="FILE", help="write a rig.yaml-format file with the identified values")
+    parser.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    return parser
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Do the identification described by parsed ``args``; return the JSON-ready report.
+
+    Raises
+    ------
+    IdentificationError, ParameterError
+        With a message fit for one ``error:`` line.
+    """
+    default_in, default_out = EXPERIMENT_DEFAULTS[args.experiment]
+    input_spec = parse_topic_spec(args.input or default_in, args.experiment)
+    output_spec = parse_topic_spec(args.output or default_out, args.experiment)
+    if args.nb < 1:
+        raise IdentificationError("--nb: must be >= 1")
+    rig_file = Path(args.rig) if args.rig else default_rig_file()
+    rig = load_rig_parameters(rig_file)
+    rig_document = yaml.safe_load(rig_file.read_text(encoding="utf-8"))
+    record = load_record(args.bag, input_spec, output_spec, args.sample_time, args.duration)
+    kinds = MODEL_KINDS if args.model == "all" else (args.model,)
+    result = identify_record(
+        record.u, record.y, record.sample_time, args.experiment, kinds, args.na, args.nb, args.nk, args.estimation, rig,
+        refine=(args.physical == "rig-model"),
+    )
+    report = {
+        "bag": str(args.bag),
+        "input": str(input_spec),
+        "output": str(output_spec),
+        "t0_ns": record.t0_ns,
+        "rig_file": str(rig_file),
+    }
+    report.update(result.to_dict(rig_document))
+    if args.plot:
+        report["plots"] = [str(p) for p in plot_evaluations(result, args.plot)]
+    if args.write_params:
+        chosen = result.evaluations[result.chosen]
+        if args.physical == "rig-model":
+            if result.rig_model is None:
+                raise IdentificationError(f"--write-params: no physical parameters to write: {result.rig_model_error}")
+            estimate = result.rig_model
+            how = (f"plant-model fit started from the {result.chosen.upper()} model, "
+                   f"validation simulation fit {result.rig_model_fit:.1f} %")
+        else:
+            if result.physical is None:
+                raise IdentificationError(f"--write-params: no physical parameters to write: {result.physical_error}")
+            estimate = result.physical
+            how = f"{result.chosen.upper()} model, validation simulation fit {chosen.simulation_fit:.1f} %"
+        write_rig_yaml(rig_file, args.write_params, estimate, how)
+        report["params_file"] = str(args.write_params)
+        report["params_written_from"] = args.physical
+    return report
+
+
+def format_report(report: dict) -> str:
+    """Human-readable summary of :func:`run`'s report."""
+    lines = [
+        f"bag:        {report['bag']}",
+        f"experiment: {report['experiment']}  ({report['input']} -> {report['output']}, "
+        f"{report['n_samples']} samples, estimation {report['estimation_samples']}, validation {report['validation_samples']})",
+    ]
+    for kind, m in report["models"].items():
+        fits = m["fit_percent"]
+        coeffs = ", ".join(f"{n}={v:.6g}" for n, v in m["parameters"].items())
+        lines.append(
+            f"{kind.upper():6s} validation fit: simulation {fits['validation_simulation']:6.2f} %, "
+            f"one-step prediction {fits['validation_one_step_prediction']:6.2f} %   [{coeffs}]"
+        )
+    lines.append(f"chosen:     {report['chosen_model'].upper()} ({report['chosen_by']})")
+    physical = report.get("physical")
+    if physical:
+        for name, entry in physical["paper_units"].items():
+            lines.append(f"  {name:4s} = {entry['value']:.6g} +/- {entry['std']:.2g} {entry['unit']}")
+    elif report.get("physical_error"):
+        lines.append(f"physical:   not matched: {report['physical_error']}")
+    refined = report.get("physical_rig_model")
+    if refined:
+        lines.append(f"refined through the plant model (validation fit {refined['validation_simulation_fit']:.2f} %):")
+        for name, entry in refined["paper_units"].items():
+            lines.append(f"  {name:4s} = {entry['value']:.6g} +/- {entry['std']:.2g} {entry['unit']}")
+    elif report.get("physical_rig_model_error"):
+        lines.append(f"refinement: failed: {report['physical_rig_model_error']}")
+    for path in report.get("plots", []):
+        lines.append(f"plot:       {path}")
+    if report.get("params_file"):
+        lines.append(f"parameters: {report['params_file']}")
+    return "\n".join(lines)
+
+
+def _finite(value):
+    """The report with every non-finite float as null (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        report = run(args)
+    except (IdentificationError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(_finite(report), allow_nan=False))
+    else:
+        print(format_report(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Pseudo-random binary sequences (maximum-length LFSR sequences) for identification.
+
+Pure module (numpy only). Section 4 of the seed excites the actuator and the base with a
+PRBS of +/-1 V on a 2 ms clock for 8 s. A maximum-length sequence (m-sequence) of order n
+has period ``P = 2**n - 1``; mapped to +/-A its circular autocorrelation is ``A**2`` at lag 0
+and ``-A**2 / P`` at every other lag, so its power spectrum over one period is flat
+(``A**2 (P + 1)`` at every non-zero DFT bin, ``A**2`` at DC): a band-limited white input.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["PRIMITIVE_TAPS", "PrbsSignal", "mls", "order_for_length"]
+
+PRIMITIVE_TAPS: dict[int, tuple[int, ...]] = {
+    2: (2, 1),
+    3: (3, 2),
+    4: (4, 3),
+    5: (5, 3),
+    6: (6, 5),
+    7: (7, 6),
+    8: (8, 6, 5, 4),
+    9: (9, 5),
+    10: (10, 7),
+    11: (11, 9),
+    12: (12, 11, 10, 4),
+    13: (13, 12, 11, 8),
+    14: (14, 13, 12, 2),
+    15: (15, 14),
+    16: (16, 15, 13, 4),
+    17: (17, 14),
+    18: (18, 11),
+    19: (19, 18, 17, 14),
+    20: (20, 17),
+}
+"""Exponents of a primitive feedback polynomial ``x^n + ... + 1`` per order n (Fibonacci LFSR
+taps, Xilinx XAPP052 table): the feedback bit is the XOR of the state bits at these taps."""
+
+
+def _check_order(order: int) -> int:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+        raise ValueError(f"order: expected an integer, got {order!r}")
+    if int(order) not in PRIMITIVE_TAPS:
+        raise ValueError(f"order: {order} is not supported; use {min(PRIMITIVE_TAPS)}..{max(PRIMITIVE_TAPS)}")
+    return int(order)
+
+
+def mls(order: int, initial_state: int = 1) -> np.ndarray:
+    """One period of the maximum-length sequence of ``order``.
+
+    Parameters
+    ----------
+    order : int
+        LFSR length n, 2..20.
+    initial_state : int
+        Non-zero n-bit register content to start from (selects the phase of the sequence).
+
+    Returns
+    -------
+    ndarray of uint8, shape (2**n - 1,)
+        The output bits (0/1), the register's last stage at each clock.
+
+    Raises
+    ------
+    ValueError
+        For an unsupported order or an initial state that is zero or wider than n bits.
+    """
+    n = _check_order(order)
+    if not isinstance(initial_state, (int, np.integer)) or not 0 < int(initial_state) < 2**n:
+        raise ValueError(f"initial_state: must be an integer in 1..{2**n - 1}, got {initial_state!r}")
+    taps = [n - t for t in PRIMITIVE_TAPS[n]]  # bit positions counted from the output end
+    period = 2**n - 1
+    state = int(initial_state)
+    bits = np.empty(period, dtype=np.uint8)
+    for k in range(period):
+        bits[k] = state & 1
+        feedback = 0
+        for t in taps:
+            feedback ^= (state >> t) & 1
+        state = (state >> 1) | (feedback << (n - 1))
+    return bits
+
+
+def order_for_length(n_bits: int) -> int:
+    """The smallest supported order whose period ``2**n - 1`` covers ``n_bits`` bits."""
+    if n_bits < 1:
+        raise ValueError(f"n_bits: must be >= 1, got {n_bits}")
+    order = max(min(PRIMITIVE_TAPS), math.ceil(math.log2(n_bits + 1)))
+    if order > max(PRIMITIVE_TAPS):
+        raise ValueError(f"n_bits: {n_bits} bits need an order above {max(PRIMITIVE_TAPS)}")
+    return order
+
+
+@dataclasses.dataclass(frozen=True)
+class PrbsSignal:
+    """A +/-amplitude PRBS held for ``bit_steps`` samples per bit, for ``n_samples`` samples.
+
+    The value at sample k (time ``k * period`` after the first sample) is
+    ``+amplitude`` for bit 1 and ``-amplitude`` for bit 0 of bit number ``k // bit_steps``;
+    the m-sequence repeats if the signal is longer than one period. After ``n_samples`` the
+    value is 0 (the experiment is over).
+
+    Attributes
+    ----------
+    amplitude : float
+        Level [V], > 0.
+    n_samples : int
+        Length of the excitation [samples] (8 s / 2 ms = 4000 in the seed).
+    bit_steps : int
+        Samples per bit, >= 1 (the PRBS clock is ``bit_steps * period``).
+    order : int
+        LFSR order; 0 picks the smallest order whose period covers the whole signal.
+    """
+
+    amplitude: float
+    n_samples: int
+    bit_steps: int = 1
+    order: int = 0
+    initial_state: int = 1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0):
+            raise ValueError(f"amplitude: must be a finite number > 0, got {self.amplitude!r}")
+        if int(self.n_samples) < 1:
+            raise ValueError(f"n_samples: must be >= 1, got {self.n_samples!r}")
+        if int(self.bit_steps) < 1:
+            raise ValueError(f"bit_steps: must be an integer >= 1, got {self.bit_steps!r}")
+        n_bits = -(-int(self.n_samples) // int(self.bit_steps))
+        order = int(self.order) or order_for_length(n_bits)
+        object.__setattr__(self, "order", _check_order(order))
+        object.__setattr__(self, "_bits", mls(order, self.initial_state))
+
+    @property
+    def period_bits(self) -> int:
+        """Period of the underlying m-sequence [bits], ``2**order - 1``."""
+        return 2**self.order - 1
+
+    def value(self, k: int) -> float:
+        """The excitation at sample ``k`` [V] (0 before the start and after the end)."""
+        if k < 0 or k >= self.n_samples:
+            return 0.0
+        bit = self._bits[(k // self.bit_steps) % self.period_bits]
+        return self.amplitude if bit else -self.amplitude
+
+    def samples(self) -> np.ndarray:
+        """All ``n_samples`` values [V], shape (n_samples,)."""
+        k = np.arange(self.n_samples)
+        bits = self._bits[(k // self.bit_steps) % self.period_bits]
+        return np.where(bits == 1, self.amplitude, -self.amplitude).astype(float)

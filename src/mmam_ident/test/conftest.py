@@ -1,0 +1,44 @@
+"""Shared simulated PRBS experiments (pure transfer-function simulations, seeded noise)."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from mmam_common.params import load_rig_parameters
+from mmam_ident.physical import actuator_transfer_function, base_transfer_function
+from mmam_ident.prbs import PrbsSignal
+
+SAMPLE_TIME = 0.002
+N_SAMPLES = 4000  # 8 s, the seed's record
+N_ESTIMATION = 1000  # the first 2 s
+
+
+@pytest.fixture(scope="session")
+def rig():
+    return load_rig_parameters()
+
+
+def discretize(num, den, sample_time=SAMPLE_TIME):
+    """ZOH discretisation of a continuous SISO transfer function -> (num, den) in z^-1."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", signal.BadCoefficients)
+        nd, dd, _ = signal.cont2discrete((num, den), sample_time, "zoh")
+    return np.ravel(nd), np.asarray(dd, dtype=float)
+
+
+@pytest.fixture(scope="session")
+def actuator_experiment(rig):
+    """(u, y_noise_free, num_d, den_d): the corrected Eq. 20 driven by the seed's PRBS."""
+    num_d, den_d = discretize(*actuator_transfer_function(rig))
+    u = PrbsSignal(1.0, N_SAMPLES).samples()
+    return u, signal.lfilter(num_d, den_d, u), num_d, den_d
+
+
+@pytest.fixture(scope="session")
+def base_experiment(rig):
+    """(u, y_noise_free, num_d, den_d): the rigid-load base model, PRBS 5 V, 10 ms bits."""
+    num_d, den_d = discretize(*base_transfer_function(rig))
+    u = PrbsSignal(5.0, N_SAMPLES, bit_steps=5).samples()
+    return u, signal.lfilter(num_d, den_d, u), num_d, den_d

@@ -1,0 +1,92 @@
+"""``accelerometer`` node: the tip accelerometer, sampled on every plant step.
+
+On each ``mmam/truth`` message it publishes ``mmam/accel`` stamped with the truth stamp,
+the value being :meth:`mmam_plant_sim.sensors.Accelerometer.sample` of the true absolute
+tip acceleration (bias and white noise, Section 5).
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mmam_common import qos, topics
+from mmam_common.node_main import spin_node
+from mmam_common.params import ParamSpec
+from mmam_common.ros_params import declare_and_read
+from mmam_common.stamps import stamp_to_ns
+from mmam_msgs.msg import PlantState, TipAcceleration
+from mmam_plant_sim.sensors import Accelerometer
+from mmam_plant_sim.lockstep import StampFilter, StampVerdict
+
+ACCEL_PARAMS = (
+    ParamSpec("noise_std", 0.05, 0.0, 100.0, "m/s^2", "white-noise standard deviation"),
+    ParamSpec("bias", 0.0, -100.0, 100.0, "m/s^2", "constant bias"),
+    ParamSpec("seed", 2, 0, 2**31 - 1, "", "seed of the noise"),
+    ParamSpec("decimation", 1, 1, 1000, "", "publish every n-th plant step (1: every 2 ms)"),
+)
+"""ROS parameters of the accelerometer node (defaults also in config/nodes.yaml)."""
+
+
+class AccelerometerNode(Node):
+    """Tip accelerometer on the truth stream; see the module docstring.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
+
+    Attributes
+    ----------
+    published : int
+        Samples published (re-sends of a duplicate truth stamp included).
+    ignored : int
+        Truth messages ignored (stamp older than the last one, or non-finite value).
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("accelerometer", **kwargs)
+        self.values = declare_and_read(self, ACCEL_PARAMS)
+        v = self.values
+        self.sensor = Accelerometer(noise_std=v["noise_std"], bias=v["bias"], seed=v["seed"])
+        self.decimation = v["decimation"]
+        self.filter = StampFilter()
+        self.published = 0
+        self.ignored = 0
+        self._last: TipAcceleration | None = None
+        self._last_ns: int | None = None
+        self._pub = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
+        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
+
+    def _on_truth(self, truth: PlantState) -> None:
+        t_ns = stamp_to_ns(truth.header.stamp)
+        verdict = self.filter.check(t_ns, truth.tip_acceleration)
+        if verdict is StampVerdict.DUPLICATE:
+            # The plant re-sent a step after a lockstep timeout: re-send the same sample.
+            if self._last is not None and self._last_ns == t_ns:
+                self._pub.publish(self._last)
+                self.published += 1
+            return
+        if verdict is not StampVerdict.NEW:
+            self.ignored += 1
+            self.get_logger().warning(
+                f"truth stamped {t_ns} ns ignored ({verdict.value})", throttle_duration_sec=1.0
+            )
+            return
+        if (self.filter.accepted - 1) % self.decimation:
+            return
+        msg = TipAcceleration()
+        msg.header.stamp = truth.header.stamp
+        msg.header.frame_id = "tip_accelerometer"
+        msg.acceleration = float(self.sensor.sample(truth.tip_acceleration))
+        self._last, self._last_ns = msg, t_ns
+        self._pub.publish(msg)
+        self.published += 1
+
+
+def main(args=None) -> int:
+    """Console script ``accelerometer``."""
+    return spin_node(lambda: AccelerometerNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

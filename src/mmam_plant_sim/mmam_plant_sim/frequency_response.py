@@ -1,0 +1,272 @@
+"""Command-line tool: frequency responses of Figs. 4, 6 and 7, analytic and "measured".
+
+``frequency_response --input coil|base --output tip_accel|base_pos [--plot FILE.png]
+[--params FILE] [--json]``
+
+* analytic: C (j w I - A)^-1 B + D of the linear model (``model.py``): for ``--input coil``
+  with the slide held, as Eq. 9 assumes; for ``--input base`` the full coupled model
+  (Eqs. 11-12 corrected) and, dashed, the same with the beam's reaction on the slide
+  ignored (Figs. 6-7's dashed curves);
+* measured: a sine dwell through :class:`~mmam_plant_sim.simulator.PlantSimulator` (with its
+  non-linearities unless ``--linear``) at a set of frequencies, the fundamental fitted by
+  least squares, plotted as the paper's 'x' marks.
+
+``--json`` prints one object: ``{"input", "output", "unit", "peaks_hz", "analytic",
+"reaction_ignored" (base only), "measured", ...}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_plant_sim._cli import ArgumentParser, fail
+from mmam_plant_sim.model import (
+    LinearModel,
+    build_linear_model,
+    build_reaction_ignored_model,
+    discretize,
+    frequency_response,
+)
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+INPUTS = {"coil": "V_m", "base": "V_b"}
+OUTPUTS = {"tip_accel": ("y_ddot", "(m/s^2)/V"), "base_pos": ("X", "m/V")}
+DEFAULT_DWELL_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 80.0)
+CONTROL_PERIOD_S = 2e-3
+DEFAULT_AMPLITUDE_V = {"coil": 1.0, "base": 10.0}
+"""Sine-dwell amplitudes [V]: the paper drove the base at the full 10 V (Section 3.2)."""
+
+
+def find_peaks(freqs_hz: np.ndarray, magnitude: np.ndarray) -> list[float]:
+    """Frequencies of the strict local maxima of ``magnitude`` (resonance peaks) [Hz].
+
+    Each maximum is refined by a parabola through the three log-log grid points around it.
+    """
+    lf, lm = np.log(freqs_hz), np.log(magnitude)
+    peaks = []
+    for k in range(1, lm.size - 1):
+        if lm[k] > lm[k - 1] and lm[k] > lm[k + 1]:
+            denom = lm[k - 1] - 2 * lm[k] + lm[k + 1]
+            shift = 0.5 * (lm[k - 1] - lm[k + 1]) / denom if denom else 0.0
+            step = 0.5 * (lf[k + 1] - lf[k - 1])
+            peaks.append(float(np.exp(lf[k] + shift * step)))
+    return peaks
+
+
+def sine_dwell(
+    simulator: PlantSimulator,
+    input_name: str,
+    output_name: str,
+    freq_hz: float,
+    amplitude: float,
+    period_s: float = CONTROL_PERIOD_S,
+    settle_cycles: float = 1.0,
+    measure_cycles: int = 2,
+    min_measure_s: float = 0.5,
+) -> complex:
+    """Measured complex gain of one sine dwell through the simulator core.
+
+    The simulator is first put on the linear model's periodic steady state (so the lightly
+    damped beam modes need no long settling), then driven by ``amplitude sin(2 pi f t)``
+    held over each period (ZOH); after ``settle_cycles`` the fundamental of the output at
+    the period ends is fitted by least squares over whole cycles.
+
+    Parameters
+    ----------
+    simulator : PlantSimulator
+        Reset by this function.
+    input_name : {"V_m", "V_b"}
+    output_name : {"y_ddot", "X", "y", "s"}
+    freq_hz : float
+        Excitation frequency [Hz], > 0 and below the Nyquist frequency.
+    amplitude : float
+        Input amplitude [V].
+
+    Returns
+    -------
+    complex
+        Output fundamental / input amplitude (phase relative to the sine).
+    """
+    if not (math.isfinite(freq_hz) and 0 < freq_hz < 0.5 / period_s):
+        raise ValueError(f"freq_hz: must be in (0, {0.5 / period_s}) Hz, got {freq_hz!r}")
+    if not (math.isfinite(amplitude) and amplitude > 0):
+        raise ValueError(f"amplitude: must be finite and > 0, got {amplitude!r}")
+    omega = 2 * math.pi * freq_hz
+    j_in = simulator.linear_model.input_names.index(input_name)
+    discrete = discretize(simulator.linear_model, period_s)
+    steady = np.linalg.solve(np.exp(1j * omega * period_s) * np.eye(discrete.A.shape[0]) - discrete.A,
+                             discrete.B[:, j_in] * amplitude)
+    simulator.reset()
+    x0 = steady.imag.copy()
+    names = simulator.linear_model.state_names
+    if simulator.options.end_stops and "s" in names:
+        # The linear steady state may run through the end stops: start at the stop instead.
+        i_s = names.index("s")
+        limit = simulator.rig.stroke_limit
+        if abs(x0[i_s]) > limit:
+            x0[i_s] = math.copysign(limit, x0[i_s])
+            x0[i_s + 1] = 0.0
+    simulator.set_state(x0)
+    n_settle = int(round(settle_cycles / (freq_hz * period_s)))
+    cycles = max(measure_cycles, math.ceil(min_measure_s * freq_hz))
+    n_measure = max(8, int(round(cycles / (freq_hz * period_s))))
+    times = np.empty(n_measure)
+    values = np.empty(n_measure)
+    u = np.zeros(3)
+    for k in range(n_settle + n_measure):
+        u[j_in] = amplitude * math.sin(omega * k * period_s)
+        out = simulator.step(period_s, u[0], u[1], u[2])
+        if k >= n_settle:
+            i = k - n_settle
+            times[i] = (k + 1) * period_s
+            values[i] = _pick(out, output_name)
+    basis = np.column_stack((np.sin(omega * times), np.cos(omega * times), np.ones_like(times)))
+    coef, *_ = np.linalg.lstsq(basis, values, rcond=None)
+    return complex(coef[0], coef[1]) / amplitude
+
+
+def _pick(out, output_name: str) -> float:
+    return {"y_ddot": out.tip_acceleration, "X": out.base_position, "y": out.tip_position, "s": out.stroke}[output_name]
+
+
+def compute(
+    rig: RigParameters,
+    input_key: str,
+    output_key: str,
+    n_modes: int = 3,
+    dwell_hz: Sequence[float] = DEFAULT_DWELL_HZ,
+    amplitude: float | None = None,
+    options: NonlinearOptions = NonlinearOptions(),
+    n_points: int = 400,
+) -> dict:
+    """The analytic and measured responses as a JSON-ready dict (see module docstring)."""
+    if input_key not in INPUTS:
+        raise ValueError(f"input: {input_key!r} is not one of {', '.join(INPUTS)}")
+    if output_key not in OUTPUTS:
+        raise ValueError(f"output: {output_key!r} is not one of {', '.join(OUTPUTS)}")
+    input_name = INPUTS[input_key]
+    output_name, unit = OUTPUTS[output_key]
+    hold_base = input_key == "coil"
+    if hold_base and output_key == "base_pos":
+        raise ValueError("output: base_pos needs --input base (the slide is held for --input coil, as in Eq. 9)")
+    if amplitude is None:
+        amplitude = DEFAULT_AMPLITUDE_V[input_key]
+    model = build_linear_model(rig, n_modes, hold_base=hold_base)
+    freqs = np.logspace(-1, math.log10(200.0), n_points)
+    analytic = frequency_response(model, input_name, output_name, freqs)
+    result = {
+        "input": input_key,
+        "output": output_key,
+        "unit": unit,
+        "n_modes": n_modes,
+        "slide_held": hold_base,
+        "peaks_hz": find_peaks(freqs, np.abs(analytic)),
+        "analytic": _curve(freqs, analytic),
+    }
+    if not hold_base:
+        ignored = frequency_response(build_reaction_ignored_model(rig, n_modes), input_name, output_name, freqs)
+        result["reaction_ignored"] = _curve(freqs, ignored)
+        result["reaction_ignored"]["peaks_hz"] = find_peaks(freqs, np.abs(ignored))
+    simulator = PlantSimulator(rig, n_modes, options, hold_base=hold_base)
+    measured = np.array([sine_dwell(simulator, input_name, output_name, f, amplitude) for f in dwell_hz])
+    result["measured"] = _curve(np.asarray(dwell_hz, dtype=float), measured)
+    result["measured"]["amplitude_v"] = amplitude
+    result["measured"]["nonlinear"] = dataclass_dict(options)
+    return result
+
+
+def dataclass_dict(options: NonlinearOptions) -> dict:
+    """NonlinearOptions as a plain dict."""
+    import dataclasses
+
+    return dataclasses.asdict(options)
+
+
+def _curve(freqs: np.ndarray, response: np.ndarray) -> dict:
+    return {
+        "freq_hz": [float(f) for f in freqs],
+        "magnitude": [float(abs(h)) for h in response],
+        "phase_deg": [float(np.degrees(np.angle(h))) for h in response],
+    }
+
+
+def plot(result: dict, path: str) -> None:
+    """Magnitude plot like Figs. 4, 6, 7: analytic line, dashed reaction-ignored, 'x' marks."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    a = result["analytic"]
+    ax.loglog(a["freq_hz"], a["magnitude"], "-", color="k", label="analytic")
+    if "reaction_ignored" in result:
+        r = result["reaction_ignored"]
+        ax.loglog(r["freq_hz"], r["magnitude"], "--", color="k", label="beam reaction ignored")
+    m = result["measured"]
+    # A dwell that left the slide stuck measures ~1e-20: no response, not a point to plot.
+    floor = 1e-9 * max(a["magnitude"])
+    shown = [(f, g) for f, g in zip(m["freq_hz"], m["magnitude"]) if g > floor]
+    if shown:
+        ax.loglog(*zip(*shown), "x", color="r", markersize=8, label="simulated sine dwell")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(f"|{result['output']} / {result['input']}| [{result['unit']}]")
+    ax.set_title(f"{result['output']} for {result['input']} input")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code (0 ok, 2 bad arguments, parameters or plot path)."""
+    parser = ArgumentParser(prog="frequency_response", description=__doc__.splitlines()[0])
+    parser.add_argument("--input", required=True, choices=sorted(INPUTS))
+    parser.add_argument("--output", required=True, choices=sorted(OUTPUTS))
+    parser.add_argument("--plot", metavar="FILE.png", help="write the Bode magnitude plot")
+    parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--modes", type=int, default=3, metavar="N", help="beam modes (default 3)")
+    parser.add_argument("--amplitude", type=float, default=None, metavar="V",
+                        help="sine-dwell amplitude [V] (default 1 V coil, 10 V base)")
+    parser.add_argument("--dwell-hz", type=float, nargs="+", metavar="F", default=list(DEFAULT_DWELL_HZ),
+                        help="sine-dwell frequencies [Hz], each in (0, 250)")
+    parser.add_argument("--linear", action="store_true", help="sine dwell without the non-linearities")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.plot is not None and not args.plot.lower().endswith(".png"):
+        return fail(f"--plot: {args.plot!r} must end in .png")
+    if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
+        return fail(f"--plot: cannot write {args.plot}: no such directory")
+    try:
+        rig = load_rig_parameters(args.params)
+        options = NonlinearOptions.linear() if args.linear else NonlinearOptions()
+        result = compute(rig, args.input, args.output, args.modes, args.dwell_hz, args.amplitude, options)
+        if args.plot:
+            try:
+                plot(result, args.plot)
+            except OSError as exc:
+                return fail(f"--plot: cannot write {args.plot}: {exc.strerror or exc}")
+            result["plot"] = args.plot
+    except (ParameterError, ValueError) as exc:
+        return fail(str(exc))
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{result['output']} / {result['input']}: resonance peaks at "
+          + ", ".join(f"{f:.3f}" for f in result["peaks_hz"]) + " Hz")
+    m = result["measured"]
+    for f, mag, ph in zip(m["freq_hz"], m["magnitude"], m["phase_deg"]):
+        print(f"  dwell {f:8.3f} Hz: |H| = {mag:.5g} {result['unit']}, phase {ph:7.2f} deg")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

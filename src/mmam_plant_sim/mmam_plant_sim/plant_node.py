@@ -1,0 +1,299 @@
+"""``plant`` node: the simulated beam + MMAM + slide, stepped in lockstep with the graph.
+
+Publishes ``/clock``, ``mmam/truth``, ``mmam/lvdt``, ``mmam/encoder`` (all stamped ``t_k``)
+and ``/diagnostics`` (1 Hz of simulated time); subscribes to ``mmam/command`` and
+``mmam/external_force``. The stepping rules live in :mod:`mmam_plant_sim.lockstep`; the
+physics in :mod:`mmam_plant_sim.simulator`. See docs/interfaces.md.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from mmam_common import qos, topics
+from mmam_common.node_main import spin_node
+from mmam_common.params import ParamSpec, load_rig_parameters
+from mmam_common.ros_params import declare_and_read
+from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
+from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_mode, check_period
+from mmam_plant_sim.sensors import Encoder, Lvdt
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+NONLINEARITIES = ("saturation", "dead_zone", "friction", "backlash", "end_stops")
+"""The boolean parameters switching each non-linearity of ``NonlinearOptions``."""
+
+PLANT_PARAMS = (
+    ParamSpec("mode", "lockstep", description="lockstep | free_run | wall_clock (docs/interfaces.md)"),
+    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control/integration period T"),
+    ParamSpec("n_modes", 3, 1, 10, "", "beam modes retained (Eq. 3)"),
+    ParamSpec("clamp_proof_mass", False, description="proof mass locked to the tip (passive-beam runs)"),
+    ParamSpec("hold_base", False, description="slide clamped (the Fig. 8 identification rig)"),
+    *(ParamSpec(name, True, description=f"model the {name.replace('_', ' ')} non-linearity") for name in NONLINEARITIES),
+    ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
+    ParamSpec("lvdt_noise_std", 2e-6, 0.0, 1e-2, "m", "LVDT white-noise standard deviation"),
+    ParamSpec("encoder_counts_per_rev", 2000, 1, 1 << 24, "counts/rev", "motor encoder resolution"),
+    ParamSpec("seed", 1, 0, 2**31 - 1, "", "seed of the LVDT noise"),
+    ParamSpec("stop_after_s", 0.0, 0.0, 1e6, "s", "stop stepping at this simulated time; 0 = never"),
+    ParamSpec("exit_on_stop", False, description="shut the node down when stop_after_s is reached"),
+    ParamSpec(
+        "lockstep_timeout_s", 1.0, 0.01, 3600.0, "s",
+        "steady time without a command after which the current step is re-published",
+    ),
+    ParamSpec("strike_time_s", -1.0, None, 1e6, "s", "simulated time of a scheduled tip strike; < 0 = none"),
+    ParamSpec("strike_impulse_Ns", 0.05, -10.0, 10.0, "N*s", "impulse of the scheduled strike"),
+    ParamSpec("strike_duration_s", 0.002, 1e-6, 1.0, "s", "length of the scheduled strike's force pulse"),
+)
+"""ROS parameters of the plant node (defaults also in config/nodes.yaml)."""
+
+_EXIT_DELAY_S = 0.5
+"""Steady time between the last step and the shutdown, so reliable delivery can finish."""
+
+
+class PlantNode(Node):
+    """The simulated plant; see the module docstring and docs/interfaces.md.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
+
+    Raises
+    ------
+    ParameterError
+        On an invalid parameter or rig file, naming it.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("plant", **kwargs)
+        self.values = declare_and_read(self, PLANT_PARAMS)
+        v = self.values
+        self.mode = check_mode(v["mode"])
+        self.period_ns = check_period(v["period_s"])
+        rig = load_rig_parameters(v["rig_file"] or None)
+        self.rig = rig
+        options = NonlinearOptions(**{name: v[name] for name in NONLINEARITIES})
+        simulator = PlantSimulator(
+            rig,
+            n_modes=v["n_modes"],
+            options=options,
+            clamp_proof_mass=v["clamp_proof_mass"],
+            hold_base=v["hold_base"],
+        )
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        start_ns = self.get_clock().now().nanoseconds if self.mode == "wall_clock" else 0
+        stop_ns = s_to_ns(v["stop_after_s"]) if self.mode != "wall_clock" else 0
+        self.stepper = PlantStepper(simulator, self.period_ns, stop_after_ns=stop_ns, start_ns=start_ns)
+        if v["strike_time_s"] >= 0:
+            self.stepper.add_force(
+                start_ns + s_to_ns(v["strike_time_s"]),
+                v["strike_duration_s"],
+                v["strike_impulse_Ns"] / v["strike_duration_s"],
+            )
+        self.lvdt = Lvdt(noise_std=v["lvdt_noise_std"], seed=v["seed"])
+        self.encoder = Encoder(counts_per_rev=v["encoder_counts_per_rev"])
+
+        self._clock_pub = (
+            self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS) if self.mode != "wall_clock" else None
+        )
+        self._truth_pub = self.create_publisher(PlantState, topics.TRUTH, qos.SENSOR_QOS)
+        self._lvdt_pub = self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
+        self._encoder_pub = self.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.STATUS_QOS)
+        self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command, qos.COMMAND_QOS)
+        self.create_subscription(ExternalForce, topics.EXTERNAL_FORCE, self._on_force, qos.COMMAND_QOS)
+
+        self._step_messages: list = []
+        self._build_step_messages()
+        self._stop_handled = False
+        self._started = False
+        self._last_diagnostics_ns: int | None = None
+        self._timeout_timer = None
+        self._step_timer = None
+        self._exit_timer = None
+        if self.mode == "lockstep":
+            self._timeout_timer = self.create_timer(
+                v["lockstep_timeout_s"], self._on_lockstep_timeout, clock=self._steady
+            )
+            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
+        elif self.mode == "free_run":
+            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
+            self._step_timer = self.create_timer(0.0, self._on_free_run_tick, clock=self._steady)
+        else:
+            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
+            self._step_timer = self.create_timer(self.period_ns * 1e-9, self._on_free_run_tick, clock=self._steady)
+        self.get_logger().info(
+            f"plant: mode {self.mode}, T = {self.period_ns * 1e-6:g} ms, {v['n_modes']} modes, "
+            f"non-linearities {[n for n in NONLINEARITIES if v[n]]}"
+        )
+
+    # ----------------------------------------------------------------- publishing
+    def _build_step_messages(self) -> None:
+        """Build (and keep, for a re-publish) the messages of the current step ``t_k``."""
+        t_ns = self.stepper.t_ns
+        out = self.stepper.outputs()
+        messages = []
+        if self._clock_pub is not None:
+            clock = ClockMsg()
+            set_stamp(clock.clock, t_ns)
+            messages.append((self._clock_pub, clock))
+        truth = PlantState()
+        set_stamp(truth.header.stamp, t_ns)
+        truth.header.frame_id = "world"
+        for name in (
+            "tip_position", "tip_velocity", "tip_acceleration", "tip_deflection", "stroke",
+            "stroke_velocity", "base_position", "base_velocity", "motor_angle",
+            "coil_voltage_applied", "base_voltage_applied", "coil_current", "external_force",
+        ):
+            setattr(truth, name, float(getattr(out, name)))
+        truth.modal_coordinates = [float(q) for q in out.modal_coordinates]
+        truth.modal_velocities = [float(q) for q in out.modal_velocities]
+        truth.stroke_at_stop = bool(out.stroke_at_stop)
+        truth.base_stuck = bool(out.base_stuck)
+        truth.in_backlash = bool(out.in_backlash)
+        messages.append((self._truth_pub, truth))
+        lvdt = LvdtStroke()
+        set_stamp(lvdt.header.stamp, t_ns)
+        lvdt.header.frame_id = "lvdt"
+        lvdt.stroke = float(self.lvdt.read(out.stroke))
+        messages.append((self._lvdt_pub, lvdt))
+        encoder = BaseEncoder()
+        set_stamp(encoder.header.stamp, t_ns)
+        encoder.header.frame_id = "base_encoder"
+        counts, angle = self.encoder.read(out.motor_angle)
+        encoder.counts = int(counts)
+        encoder.motor_angle = float(angle)
+        encoder.position = float(angle) * self.rig.meters_per_motor_rad
+        messages.append((self._encoder_pub, encoder))
+        self._step_messages = messages
+
+    def _publish_step(self) -> None:
+        for publisher, message in self._step_messages:
+            publisher.publish(message)
+        if self.stepper.diagnostics_due():
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        counts = self.stepper.counts
+        status = DiagnosticStatus()
+        status.name = f"{self.get_name()}: plant simulator"
+        status.hardware_id = "mmam_plant_sim"
+        errors = counts.rejected[Verdict.FUTURE.value]
+        warnings = counts.rejected[Verdict.NON_FINITE.value] + counts.rejected_forces + counts.republished
+        if errors:
+            status.level, status.message = DiagnosticStatus.ERROR, "commands stamped in the future"
+        elif warnings:
+            status.level, status.message = DiagnosticStatus.WARN, "rejected inputs or lockstep timeouts"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "ok"
+        pairs = [("mode", self.mode), ("sim_time_s", f"{self.stepper.t_ns * 1e-9:.6f}")]
+        status.values = [KeyValue(key=k, value=val) for k, val in pairs + counts.as_key_values()]
+        self._last_diagnostics_ns = self.stepper.t_ns
+        array = DiagnosticArray()
+        set_stamp(array.header.stamp, self.stepper.t_ns)
+        array.status = [status]
+        self._diag_pub.publish(array)
+
+    def _after_step(self) -> None:
+        self._started = True
+        self._build_step_messages()
+        self._publish_step()
+        if self._timeout_timer is not None:
+            self._timeout_timer.reset()
+        if self.stepper.stopped:
+            self._on_stopped()
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_start(self) -> None:
+        self._start_timer.cancel()
+        if self._started:
+            return
+        self._started = True
+        self._publish_step()
+        if self.stepper.stopped:
+            self._on_stopped()
+
+    def _on_command(self, msg: ActuatorCommand) -> None:
+        if self.mode != "lockstep":
+            if self.stepper.hold_command(msg.coil_voltage, msg.base_voltage) is Verdict.NON_FINITE:
+                self._warn_rejected(Verdict.NON_FINITE, msg)
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        verdict = self.stepper.on_lockstep_command(stamp_ns, msg.coil_voltage, msg.base_voltage)
+        if verdict in (Verdict.ACCEPTED, Verdict.NON_FINITE):
+            if verdict is Verdict.NON_FINITE:
+                self._warn_rejected(verdict, msg)
+            self._after_step()
+        elif verdict is Verdict.FUTURE:
+            self.get_logger().error(
+                f"command stamped {stamp_ns} ns is ahead of the plant's step t_k = "
+                f"{self.stepper.t_ns} ns; ignored (a controller must answer the step it was given)",
+                throttle_duration_sec=1.0,
+            )
+
+    def _warn_rejected(self, verdict: Verdict, msg: ActuatorCommand) -> None:
+        self.get_logger().warning(
+            f"command rejected ({verdict.value}): coil {msg.coil_voltage!r} V, base "
+            f"{msg.base_voltage!r} V; holding coil {self.stepper.coil_voltage} V, base "
+            f"{self.stepper.base_voltage} V",
+            throttle_duration_sec=1.0,
+        )
+
+    def _on_force(self, msg: ExternalForce) -> None:
+        if not self.stepper.add_force(stamp_to_ns(msg.header.stamp), msg.duration, msg.force):
+            self.get_logger().warning(
+                f"external force rejected: force {msg.force!r} N, duration {msg.duration!r} s "
+                "(force must be finite, duration finite and >= 0)",
+                throttle_duration_sec=1.0,
+            )
+
+    def _on_lockstep_timeout(self) -> None:
+        if self.stepper.stopped:
+            return
+        self.stepper.counts.republished += 1
+        self.get_logger().warning(
+            f"no command stamped t_k = {self.stepper.t_ns} ns within "
+            f"{self.values['lockstep_timeout_s']} s; re-publishing step {self.stepper.k}",
+            throttle_duration_sec=5.0,
+        )
+        for publisher, message in self._step_messages:
+            publisher.publish(message)
+
+    def _on_free_run_tick(self) -> None:
+        if not self._started:
+            self._on_start()
+        if self.stepper.stopped:
+            self._on_stopped()
+            return
+        self.stepper.advance()
+        self._after_step()
+
+    def _on_stopped(self) -> None:
+        if self._stop_handled:
+            return
+        self._stop_handled = True
+        for timer in (self._step_timer, self._timeout_timer):
+            if timer is not None:
+                timer.cancel()
+        if self._last_diagnostics_ns != self.stepper.t_ns:
+            self._publish_diagnostics()
+        self.get_logger().info(f"plant: stopped at t = {self.stepper.t_ns * 1e-9:g} s after {self.stepper.k} steps")
+        if self.values["exit_on_stop"]:
+            self._exit_timer = self.create_timer(_EXIT_DELAY_S, self._exit, clock=self._steady)
+
+    def _exit(self) -> None:
+        self._exit_timer.cancel()
+        self.get_logger().info("plant: exit_on_stop: shutting down")
+        self.context.try_shutdown()
+
+
+def main(args=None) -> int:
+    """Console script ``plant``."""
+    return spin_node(lambda: PlantNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

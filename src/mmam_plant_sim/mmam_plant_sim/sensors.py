@@ -1,0 +1,172 @@
+"""Sensor models: accelerometer, landmark-vision camera, motor encoder, LVDT.
+
+Pure module (numpy). Every random sensor owns a seeded ``numpy.random.Generator`` so runs
+are reproducible. Noise is white Gaussian, as the seed's estimator assumes (Section 5).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+
+__all__ = ["Accelerometer", "VisionCamera", "Encoder", "Lvdt"]
+
+
+def _nonneg(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name}: must be finite and >= 0, got {value!r}")
+    return value
+
+
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: value {value!r} is not finite")
+    return value
+
+
+def _integer(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+class Accelerometer:
+    """Tip accelerometer: true acceleration + bias + white noise.
+
+    Parameters
+    ----------
+    noise_std : float
+        Standard deviation of the noise [m/s^2], >= 0.
+    bias : float
+        Constant offset [m/s^2].
+    seed : int
+        Seed of the noise generator.
+    """
+
+    def __init__(self, noise_std: float, bias: float, seed: int) -> None:
+        self.noise_std = _nonneg("noise_std", noise_std)
+        self.bias = _finite("bias", bias)
+        self._rng = np.random.default_rng(_integer("seed", seed, 0))
+
+    def sample(self, true_acceleration: float) -> float:
+        """One reading [m/s^2] of the true absolute tip acceleration [m/s^2]."""
+        a = _finite("true_acceleration", true_acceleration)
+        return a + self.bias + self.noise_std * float(self._rng.standard_normal())
+
+
+class VisionCamera:
+    """Landmark vision: samples the tip position every ``period_ns``, late by ``latency_ns``.
+
+    Parameters
+    ----------
+    period_ns : int
+        Time between exposures [ns], >= 1; exposures are at the multiples of it.
+    noise_std : float
+        Position noise standard deviation [m].
+    latency_ns : int
+        Processing delay from exposure to publication [ns], >= 0.
+    dropout_probability : float
+        Probability that a sample is lost (landmark not found), in [0, 1].
+    seed : int
+        Seed of the noise / dropout generator.
+    """
+
+    def __init__(self, period_ns: int, noise_std: float, latency_ns: int, dropout_probability: float, seed: int) -> None:
+        self.period_ns = _integer("period_ns", period_ns, 1)
+        self.noise_std = _nonneg("noise_std", noise_std)
+        self.latency_ns = _integer("latency_ns", latency_ns, 0)
+        p = _nonneg("dropout_probability", dropout_probability)
+        if p > 1:
+            raise ValueError(f"dropout_probability: must be in [0, 1], got {dropout_probability!r}")
+        self.dropout_probability = p
+        self._rng = np.random.default_rng(_integer("seed", seed, 0))
+        self._next_exposure_ns: int | None = None
+        self._pending: collections.deque[tuple[int, float, bool]] = collections.deque()
+        self._last_t_ns: int | None = None
+
+    def observe(self, t_ns: int, true_position: float) -> list[tuple[int, float, bool]]:
+        """Feed the true tip position at plant time ``t_ns``; get the samples to publish now.
+
+        Call once per plant step with increasing ``t_ns``. An exposure instant t_e (a
+        multiple of ``period_ns``) is taken at the first call with ``t_ns >= t_e`` (with
+        that call's position) and published at the first call with
+        ``t_ns >= t_e + latency_ns``.
+
+        Returns
+        -------
+        list of (int, float, bool)
+            (exposure stamp [ns], measured position [m], valid); a dropout gives
+            valid = False and position NaN.
+
+        Raises
+        ------
+        ValueError
+            If ``t_ns`` is negative, not an integer, or goes backwards; or the position is
+            not finite.
+        """
+        t = _integer("t_ns", t_ns, 0)
+        y = _finite("true_position", true_position)
+        if self._last_t_ns is not None and t < self._last_t_ns:
+            raise ValueError(f"t_ns: time went backwards ({t} < {self._last_t_ns})")
+        self._last_t_ns = t
+        if self._next_exposure_ns is None:
+            self._next_exposure_ns = -(-t // self.period_ns) * self.period_ns
+        while t >= self._next_exposure_ns:
+            if self._rng.random() < self.dropout_probability:
+                sample = (self._next_exposure_ns, math.nan, False)
+            else:
+                sample = (self._next_exposure_ns, y + self.noise_std * float(self._rng.standard_normal()), True)
+            self._pending.append(sample)
+            self._next_exposure_ns += self.period_ns
+        out = []
+        while self._pending and t >= self._pending[0][0] + self.latency_ns:
+            out.append(self._pending.popleft())
+        return out
+
+
+class Encoder:
+    """Incremental optical encoder on the motor shaft.
+
+    Parameters
+    ----------
+    counts_per_rev : int
+        Counts per motor revolution (after quadrature decoding), >= 1.
+    """
+
+    def __init__(self, counts_per_rev: int = 2000) -> None:
+        self.counts_per_rev = _integer("counts_per_rev", counts_per_rev, 1)
+        self.rad_per_count = 2.0 * math.pi / self.counts_per_rev
+
+    def read(self, motor_angle: float) -> tuple[int, float]:
+        """(counts, quantized angle [rad]) for the true motor angle [rad]; counts = floor."""
+        angle = _finite("motor_angle", motor_angle)
+        counts = math.floor(angle / self.rad_per_count + 1e-9)
+        return counts, counts * self.rad_per_count
+
+
+class Lvdt:
+    """LVDT between tip and proof mass: stroke + white noise.
+
+    Parameters
+    ----------
+    noise_std : float
+        Noise standard deviation [m].
+    seed : int
+    """
+
+    def __init__(self, noise_std: float, seed: int) -> None:
+        self.noise_std = _nonneg("noise_std", noise_std)
+        self._rng = np.random.default_rng(_integer("seed", seed, 0))
+
+    def read(self, stroke: float) -> float:
+        """One reading [m] of the true stroke s = Y - y [m]."""
+        s = _finite("stroke", stroke)
+        return s + self.noise_std * float(self._rng.standard_normal())

@@ -1,0 +1,94 @@
+"""``vision`` node: the landmark-tracking camera, one exposure every N plant steps.
+
+On each ``mmam/truth`` message it calls :meth:`mmam_plant_sim.sensors.VisionCamera.observe`
+with the truth stamp and the true absolute tip position, and publishes every sample that is
+due on ``mmam/vision``, stamped with its exposure time (the sample itself appears
+``latency_s`` later). T_v = N T (Section 5, Fig. 17).
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mmam_common import qos, topics
+from mmam_common.node_main import spin_node
+from mmam_common.params import ParamSpec
+from mmam_common.ros_params import declare_and_read
+from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_msgs.msg import PlantState, VisionPosition
+from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
+from mmam_plant_sim.sensors import VisionCamera
+
+VISION_PARAMS = (
+    ParamSpec("period_steps", 15, 1, 10000, "", "N: one exposure every N plant periods (T_v = N T)"),
+    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant period T"),
+    ParamSpec("noise_std", 0.0005, 0.0, 1.0, "m", "position white-noise standard deviation"),
+    ParamSpec("latency_s", 0.0, 0.0, 10.0, "s", "image processing delay, exposure to publication"),
+    ParamSpec("dropout_probability", 0.0, 0.0, 1.0, "", "probability that the landmark is not found"),
+    ParamSpec("seed", 3, 0, 2**31 - 1, "", "seed of the noise and dropouts"),
+)
+"""ROS parameters of the vision node (defaults also in config/nodes.yaml)."""
+
+
+class VisionNode(Node):
+    """Landmark vision on the truth stream; see the module docstring.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
+
+    Attributes
+    ----------
+    published : int
+        Vision samples published.
+    ignored : int
+        Truth messages ignored (older stamp, or non-finite position).
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("vision", **kwargs)
+        self.values = declare_and_read(self, VISION_PARAMS)
+        v = self.values
+        period_ns = check_period(v["period_s"])
+        self.camera = VisionCamera(
+            period_ns=v["period_steps"] * period_ns,
+            noise_std=v["noise_std"],
+            latency_ns=s_to_ns(v["latency_s"]),
+            dropout_probability=v["dropout_probability"],
+            seed=v["seed"],
+        )
+        self.filter = StampFilter()
+        self.published = 0
+        self.ignored = 0
+        self._pub = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
+        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
+
+    def _on_truth(self, truth: PlantState) -> None:
+        t_ns = stamp_to_ns(truth.header.stamp)
+        verdict = self.filter.check(t_ns, truth.tip_position)
+        if verdict is StampVerdict.DUPLICATE:
+            return  # a re-published plant step: this step's samples were already sent
+        if verdict is not StampVerdict.NEW:
+            self.ignored += 1
+            self.get_logger().warning(
+                f"truth stamped {t_ns} ns ignored ({verdict.value})", throttle_duration_sec=1.0
+            )
+            return
+        for exposure_ns, position, valid in self.camera.observe(t_ns, truth.tip_position):
+            msg = VisionPosition()
+            set_stamp(msg.header.stamp, exposure_ns)
+            msg.header.frame_id = "camera"
+            msg.position = float(position)
+            msg.valid = bool(valid)
+            self._pub.publish(msg)
+            self.published += 1
+
+
+def main(args=None) -> int:
+    """Console script ``vision``."""
+    return spin_node(lambda: VisionNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

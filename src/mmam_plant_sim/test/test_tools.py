@@ -1,0 +1,129 @@
+"""Command-line tools modal_analysis and frequency_response (in-process and via ros2run)."""
+
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmam_common.params import load_rig_parameters
+from mmam_plant_sim import frequency_response as fr_tool
+from mmam_plant_sim import modal_analysis
+from mmam_plant_sim.model import build_linear_model, discretize, frequency_response
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+RIG = load_rig_parameters()
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def run_main(main, argv, capsys):
+    """(exit code, stdout, stderr) of a tool's main(), argparse's SystemExit included."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_modal_analysis_json(capsys):
+    code, out, err = run_main(modal_analysis.main, ["--json", "--modes", "4"], capsys)
+    assert code == 0 and err == ""
+    report = json.loads(out)
+    assert len(report["modes"]) == 4
+    first = report["modes"][0]
+    assert first["freq_hz"] == pytest.approx(first["beta_L"] ** 2 / RIG.L**2 * math.sqrt(RIG.EI / RIG.m) / (2 * math.pi))
+    assert report["actuator"]["freq_hz"] == pytest.approx(math.sqrt(RIG.K1 / RIG.m_c) / (2 * math.pi))
+    assert 0 < report["actuator"]["damping_ratio"] < 1
+    assert all(m["phi_L"] > 0 for m in report["modes"])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--modes", "0"], "n_modes"),
+    (["--modes", "x"], "invalid int value"),
+    (["--params", "/nonexistent/rig.yaml"], "cannot read"),
+    (["--bogus"], "unrecognized arguments"),
+])
+def test_modal_analysis_bad_arguments(argv, match, capsys):
+    code, out, err = run_main(modal_analysis.main, argv, capsys)
+    assert code == 2 and out == "" and err.startswith("error: ") and match in err and err.count("\n") == 1
+
+
+def test_bad_parameter_file_is_one_line_error(tmp_path, capsys):
+    text = (ROOT / "config" / "rig.yaml").read_text().replace("value: 4.0,", "value: -4.0,", 1)
+    bad = tmp_path / "rig.yaml"
+    bad.write_text(text)
+    code, out, err = run_main(modal_analysis.main, ["--json", "--params", str(bad)], capsys)
+    assert code == 2 and out == "" and err.startswith("error: R1") and err.count("\n") == 1
+
+
+def test_frequency_response_base_json_and_plot(tmp_path, capsys):
+    plot = tmp_path / "fig6.png"
+    dwell = [0.5, 2.0, 5.0]
+    code, out, err = run_main(fr_tool.main, ["--input", "base", "--output", "base_pos", "--json", "--linear",
+                                             "--plot", str(plot), "--dwell-hz", *map(str, dwell)], capsys)
+    assert code == 0, err
+    result = json.loads(out)
+    assert plot.stat().st_size > 1000
+    assert set(result) >= {"peaks_hz", "analytic", "reaction_ignored", "measured"}
+    # measured points: the continuous response times the ZOH factor (1 - e^{-jwT}) / (jwT)
+    model = build_linear_model(RIG, 3)
+    w = 2 * np.pi * np.array(dwell)
+    zoh = (1 - np.exp(-1j * w * 2e-3)) / (1j * w * 2e-3)
+    expected = frequency_response(model, "V_b", "X", dwell) * zoh
+    np.testing.assert_allclose(result["measured"]["magnitude"], np.abs(expected), rtol=5e-3)
+    # the first beam mode shows in the coupled curve, not in the "reaction ignored" one
+    assert any(abs(p - 1.53) < 0.1 for p in result["peaks_hz"])
+    assert result["reaction_ignored"]["peaks_hz"] == []
+
+
+def test_frequency_response_coil_peaks_are_three_modes_and_the_actuator(capsys):
+    code, out, err = run_main(fr_tool.main, ["--input", "coil", "--output", "tip_accel", "--json", "--linear",
+                                             "--dwell-hz", "3"], capsys)
+    assert code == 0, err
+    peaks = json.loads(out)["peaks_hz"]
+    assert len(peaks) == 4  # Fig. 4: three beam modes and the actuator resonance
+
+
+def test_sine_dwell_equals_the_exact_discrete_response():
+    sim = PlantSimulator(RIG, 3, NonlinearOptions.linear(), hold_base=True)
+    d = discretize(sim.linear_model, 2e-3)
+    for f in (1.0, 6.5, 40.0):
+        measured = fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0)
+        z = np.exp(2j * np.pi * f * 2e-3)
+        x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, 0])
+        expected = d.C[4] @ x_hat + d.D[4, 0] / z
+        assert measured == pytest.approx(expected, rel=1e-7)
+
+
+def test_nonlinear_base_dwell_shows_the_dead_response_at_high_frequency():
+    sim = PlantSimulator(RIG, 2, NonlinearOptions())
+    assert abs(fr_tool.sine_dwell(sim, "V_b", "X", 30.0, 10.0)) < 1e-12  # Section 3.2: no response > 20 Hz
+    assert abs(fr_tool.sine_dwell(sim, "V_b", "X", 1.0, 10.0)) > 1e-5
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--input", "coil", "--output", "base_pos"], "base_pos needs --input base"),
+    (["--input", "base", "--output", "base_pos", "--dwell-hz", "300"], "freq_hz"),
+    (["--input", "base", "--output", "base_pos", "--plot", "x.pdf"], "must end in .png"),
+    (["--input", "base", "--output", "base_pos", "--plot", "/nonexistent/dir/x.png", "--dwell-hz", "1"],
+     "cannot write"),
+])
+def test_frequency_response_bad_arguments(argv, match, capsys):
+    code, out, err = run_main(fr_tool.main, argv + ["--linear"], capsys)
+    assert code == 2 and out == "" and err.startswith("error: ") and match in err and err.count("\n") == 1
+
+
+def test_console_script_through_ros2run():
+    env = dict(os.environ)
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "ros2run"), "mmam_plant_sim", "modal_analysis", "--json"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert len(report["modes"]) == 3 and "actuator" in report
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "ros2run"), "mmam_plant_sim", "frequency_response",
+                           "--input", "nope", "--output", "X"], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "Traceback" not in proc.stderr
