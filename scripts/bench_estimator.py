@@ -5,7 +5,7 @@ Both filters run the same synthetic data (vision every N = 15 samples) in the sa
 their estimates are checked to agree to 1e-12 (relative) before any timing is reported.
 The figure that matters is the ratio filterpy / mmam (same machine, same run).
 
-    cd /work/main && source scripts/env.sh && python scripts/bench_estimator.py [--steps 20000] [--json]
+    cd /work/main && source scripts/env.sh && python scripts/bench_estimator.py [--steps 3000] [--repeats 40] [--json]
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import numpy as np
 
 def _parse(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20000, help="accelerometer samples per timed pass")
-    parser.add_argument("--repeats", type=int, default=5, help="timed passes; the best is reported")
+    parser.add_argument("--steps", type=int, default=3000, help="accelerometer samples per timed pass")
+    parser.add_argument("--repeats", type=int, default=40, help="interleaved timed passes of each filter")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     if args.steps < 100 or args.repeats < 1:
@@ -54,6 +54,8 @@ def main(argv=None) -> int:
                 kalman.vision_update(t_ns[k], vision[k])
             e = kalman.accel_update(t_ns[k], accel[k])
             out[k, 0], out[k, 1] = e.position, e.velocity
+            c = e.covariance
+            out[k, 2], out[k, 3], out[k, 4] = c[0, 0], c[0, 1], c[1, 1]
         elapsed = time.perf_counter() - start
         return elapsed, out
 
@@ -75,17 +77,16 @@ def main(argv=None) -> int:
             if k in vision:
                 kf.update(vision[k])
             out[k, 0], out[k, 1] = kf.x[0, 0], kf.x[1, 0]
+            c = kf.P
+            out[k, 2], out[k, 3], out[k, 4] = c[0, 0], c[0, 1], c[1, 1]
         elapsed = time.perf_counter() - start
         return elapsed, out
 
-    # Agreement first (covariances too, on a short pass without timing concerns).
+    # Agreement first: state and covariance at every step.
     _, ours = run_mmam()
     _, theirs = run_filterpy()
-    scale = np.maximum(np.abs(theirs[:, :2]), 1e-9)
-    max_rel = float(np.max(np.abs(ours[:, :2] - theirs[:, :2]) / scale))
-    if not max_rel < 1e-12:
-        # Positions near zero make the relative error ill-posed; compare against the state's scale.
-        max_rel = float(np.max(np.abs(ours[:, :2] - theirs[:, :2]) / np.abs(theirs[:, :2]).max(axis=0)))
+    # Relative to each column's largest magnitude (positions cross zero).
+    max_rel = float(np.max(np.abs(ours - theirs) / np.abs(theirs).max(axis=0)))
     if not max_rel < 1e-12:
         print(f"error: estimates differ by {max_rel:.3g} (relative) from filterpy's", file=sys.stderr)
         return 1
@@ -93,8 +94,11 @@ def main(argv=None) -> int:
     for _ in range(args.repeats):  # interleaved so that machine load hits both alike
         mmam_times.append(run_mmam()[0])
         filterpy_times.append(run_filterpy()[0])
+    # The machine is shared: the best pass of each is the least disturbed one, and the
+    # median of the paired (back-to-back) ratios is a second, load-robust view.
     mmam_us = min(mmam_times) / args.steps * 1e6
     filterpy_us = min(filterpy_times) / args.steps * 1e6
+    paired_ratio = float(np.median(np.array(filterpy_times) / np.array(mmam_times)))
 
     # Cost of a late vision sample (re-propagation of 5 steps), per vision sample.
     kalman = MultirateKalman(config)
@@ -115,6 +119,7 @@ def main(argv=None) -> int:
         "mmam_us_per_update": mmam_us,
         "filterpy_us_per_update": filterpy_us,
         "speedup_vs_filterpy": filterpy_us / mmam_us,
+        "speedup_vs_filterpy_median_paired": paired_ratio,
         "max_relative_difference": max_rel,
         "mmam_us_per_update_with_5_step_late_vision": late_total_us,
         "late_vision_samples": late_count,
@@ -125,7 +130,8 @@ def main(argv=None) -> int:
         print(f"one 2 ms update (vision every {N}), best of {args.repeats} x {args.steps} steps:")
         print(f"  mmam MultirateKalman : {mmam_us:8.2f} us")
         print(f"  filterpy KalmanFilter: {filterpy_us:8.2f} us")
-        print(f"  ratio filterpy / mmam: {filterpy_us / mmam_us:8.2f}   (estimates agree to {max_rel:.1e})")
+        print(f"  ratio filterpy / mmam: {filterpy_us / mmam_us:8.2f} best-of, {paired_ratio:.2f} median of pairs"
+              f"   (estimates agree to {max_rel:.1e})")
         print(f"  mmam with every vision 5 steps late (re-propagation): {late_total_us:.2f} us per update")
     return 0
 

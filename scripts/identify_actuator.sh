@@ -101,7 +101,7 @@ pids+=("$recorder_pid")
 
 scripts/ros2run mmam_ident prbs --ros-args -p channel:="$channel" -p amplitude:="$amplitude" \
     -p bit_steps:="$bit_steps" -p duration_s:="$duration" -p trigger:="$trigger" \
-    -p exit_on_done:=true >"$out/logs/prbs.log" 2>&1 &
+    -p exit_on_done:=true -p wait_for_recorder:=true >"$out/logs/prbs.log" 2>&1 &
 prbs_pid=$!
 pids+=("$prbs_pid")
 

@@ -201,17 +201,25 @@ class _Scanner:
             raise _Corrupt("chunk end time before its start time")
         # All-or-nothing per chunk: a bad inner record discards the whole chunk.
         saved = (dict(self.result.schemas), dict(self.result.channels), len(self.result.messages))
-        cursor = _Cursor(records)
+        channels, messages = self.result.channels, self.result.messages
+        pos = 0
         try:
-            while cursor.pos < cursor.end:
-                inner_offset = cursor.pos
-                op = cursor.take(1)[0]
-                length = cursor.u64()
-                if cursor.pos + length > cursor.end:
-                    raise _Corrupt(f"record at chunk offset {inner_offset} runs past the chunk")
-                inner = _Cursor(records, cursor.pos, cursor.pos + length)
-                cursor.pos += length
-                self.record(op, inner, offset, in_chunk=True)
+            while pos < size:
+                if pos + 9 > size:
+                    raise _Corrupt(f"record header at chunk offset {pos} runs past the chunk")
+                op = records[pos]
+                (length,) = struct.unpack_from("<Q", records, pos + 1)
+                body_start, end = pos + 9, pos + 9 + length
+                if end > size:
+                    raise _Corrupt(f"record at chunk offset {pos} runs past the chunk")
+                if op == OP_MESSAGE and length >= 22:  # the hot path, inlined
+                    channel_id, _sequence, log_time, _publish = struct.unpack_from("<HIQQ", records, body_start)
+                    if channel_id not in channels:
+                        raise _Corrupt(f"message on unknown channel {channel_id}")
+                    messages.append((channel_id, log_time, records[body_start + 22 : end]))
+                else:
+                    self.record(op, _Cursor(records, body_start, end), offset, in_chunk=True)
+                pos = end
         except _Corrupt:
             self.result.schemas, self.result.channels = saved[0], saved[1]
             del self.result.messages[saved[2] :]

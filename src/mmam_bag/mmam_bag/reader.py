@@ -10,6 +10,7 @@ bad content (``bag_check`` prints it).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import shutil
 import sqlite3
@@ -61,9 +62,9 @@ class BagMessage:
     msgtype: str
     rawdata: bytes
 
-    @property
+    @functools.cached_property
     def message(self) -> Any:
-        """The message deserialized with :func:`mmam_bag.typestore.get_typestore` (computed on access).
+        """The message deserialized with :func:`mmam_bag.typestore.get_typestore` (on first access, then cached).
 
         Raises
         ------

@@ -101,7 +101,7 @@ def _repair_mcap(file: Path, actions: list[str]) -> tuple[list[TopicRecord], int
         return list(records.values()), start, end, False
     temporary = file.with_name(file.name + ".repairing")
     with open(temporary, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
         writer.start(profile="ros2", library="mmam_bag repair")
         schema_ids = {}
         for schema in scan.schemas.values():

@@ -78,7 +78,9 @@ class _McapStorage:
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
         self.stream = open(file, "xb")
         # chunk_size is only a backstop: chunks are normally closed by the periodic flush.
-        self.writer = Writer(self.stream, chunk_size=4 * 1024 * 1024, compression=kinds[compression])
+        self.writer = Writer(
+            self.stream, chunk_size=4 * 1024 * 1024, compression=kinds[compression], enable_data_crcs=True
+        )
         self.writer.start(profile="ros2", library="mmam_bag")
         self.schemas: dict[str, int] = {}
         self.sequence: dict[int, int] = {}

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+import rclpy
 from rosbags.highlevel import AnyReader
 
 from mmam_bag.reader import BagError, inspect_bag, read_messages
@@ -44,7 +45,7 @@ def start_recorder(bag: Path, domain: int, storage: str) -> subprocess.Popen:
 def accel_publisher(harness: GraphHarness):
     from mmam_msgs.msg import TipAcceleration
 
-    node = harness.add(__import__("rclpy").create_node("test_publisher", **harness.node_kwargs))
+    node = harness.add(rclpy.create_node("test_publisher", **harness.node_kwargs))
     return node.create_publisher(TipAcceleration, "mmam/accel", qos.SENSOR_QOS), TipAcceleration
 
 

@@ -100,7 +100,10 @@ def test_mcap_schema_holds_the_full_definition(tmp_path, accel_message):
     bag = tmp_path / "bag"
     write_sample_bag(bag, "mcap", accel_message)
     with open(bag / "bag_0.mcap", "rb") as stream:
-        summary = make_reader(stream).get_summary()
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+        # The reference reader (what Foxglove's and PlotJuggler's readers implement) reads it all.
+        assert sum(1 for _ in reader.iter_messages()) == 60
     schemas = {s.name: s for s in summary.schemas.values()}
     schema = schemas["mmam_msgs/msg/TipAcceleration"]
     text = schema.data.decode()
@@ -209,3 +212,31 @@ def test_rosbags_writer_alone_loses_everything_on_a_kill(tmp_path, storage, acce
     assert len(contents.messages) == 0
     assert contents.problems
 
+
+
+def test_data_section_crc_is_written_and_checked(tmp_path, accel_message):
+    from mmam_bag.mcap_scan import OP_DATA_END, scan_mcap
+
+    bag = tmp_path / "bag"
+    write_sample_bag(bag, "mcap", accel_message)
+    data = bytearray((bag / "bag_0.mcap").read_bytes())
+    scan = scan_mcap(bag / "bag_0.mcap")
+    assert scan.has_footer and scan.problems == []
+    # Flip one byte of a message index record (outside any chunk, so no chunk CRC covers it).
+    import struct
+
+    position = 8
+    while data[position] != 0x07:  # first MessageIndex record
+        position += 9 + struct.unpack_from("<Q", data, position + 1)[0]
+    assert data.find(bytes([OP_DATA_END])) > 0
+    data[position + 20] ^= 0x01
+    (bag / "bag_0.mcap").write_bytes(bytes(data))
+    with pytest.raises(BagError, match="data section CRC mismatch"):
+        list(read_messages(bag))
+
+
+def test_typestore_falls_back_to_the_source_tree(monkeypatch):
+    monkeypatch.setenv("AMENT_PREFIX_PATH", "")
+    folder = mmam_msg_dir()
+    assert folder.parts[-3:] == ("src", "mmam_msgs", "msg")
+    assert (folder / "TipAcceleration.msg").is_file()

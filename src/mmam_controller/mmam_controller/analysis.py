@@ -217,8 +217,9 @@ def analyze_bag(
         Bag with ``mmam/truth`` and ``mmam/command`` (and ``mmam/controller/status``,
         ``mmam/vision`` for the mode and the vision marks).
     strike_time_s : float, optional
-        Strike time; when omitted, taken from the first ``mmam/truth`` sample with a
-        non-zero ``external_force``.
+        Strike time; when omitted, one period before the first ``mmam/truth`` sample with a
+        non-zero ``external_force`` (a truth sample reports the force of the period that
+        ended at its stamp).
     plot_dir : path-like, optional
         Write the Figs. 18-20 style figures there.
     mode : str, optional
@@ -238,7 +239,7 @@ def analyze_bag(
     grouped: dict[str, list[Any]] = {name: [] for name in wanted}
     try:
         for item in read_messages(path, topics=wanted):
-            grouped.setdefault(item.topic, []).append(item.message)
+            grouped.setdefault(item.topic.lstrip("/"), []).append(item.message)
     except AnalysisError:
         raise
     except Exception as exc:  # the reader's own errors, corrupt files
@@ -255,7 +256,10 @@ def analyze_bag(
         struck = [m for m in truth if m.external_force != 0.0]
         if not struck:
             raise AnalysisError(f"bag {path}: no strike found (external_force is 0 throughout)")
-        strike_time_s = min(_stamp_s(m) for m in struck)
+        # A truth sample at t_k reports the force of the period that ended there, so the
+        # strike began one period before the first sample that shows it.
+        period = float(np.median(np.diff(series["t"])))
+        strike_time_s = round(min(_stamp_s(m) for m in struck) - period, 9)
     if mode is None:
         mode = statuses[-1].mode if statuses else "unknown"
     result: dict[str, Any] = {"mode": mode}

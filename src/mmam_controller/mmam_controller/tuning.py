@@ -4,7 +4,9 @@ Pure (numpy/scipy). Minimise the post-strike RMS of the tip displacement of the 
 impulse response (:func:`mmam_controller.simulation.simulate_impulse`, plant core, ideal
 sensors) over the log-weights, subject to
 
-* peak proof-mass stroke <= 0.18 in (the end stops, Section 6.2), and
+* peak proof-mass stroke <= ``stroke_margin`` x 0.18 in (the end stops, Section 6.2; the
+  margin, 0.9 by default, covers what the tuning model lacks: estimator noise, the third
+  mode, friction), and
 * peak commanded voltage *before* saturation <= 10 V on both amplifiers (the design then
   never relies on the amplifier clipping),
 
@@ -89,6 +91,7 @@ def tune_weights(
     duration_s: float = 3.0,
     plant: str = "linear",
     max_evaluations: int = 60,
+    stroke_margin: float = 0.9,
 ) -> TuningResult:
     """Optimise the free weights of ``mode`` (module docstring).
 
@@ -103,6 +106,8 @@ def tune_weights(
         still acts).
     max_evaluations : int
         Budget of simulations (>= 1).
+    stroke_margin : float
+        Fraction of the stroke limit allowed, in (0, 1].
 
     Raises
     ------
@@ -113,9 +118,11 @@ def tune_weights(
         raise DesignError(f"mode: {mode!r} is not one of {', '.join(FREE_WEIGHTS)}")
     if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int) or max_evaluations < 1:
         raise DesignError(f"max_evaluations: must be an integer >= 1, got {max_evaluations!r}")
+    if not (isinstance(stroke_margin, (int, float)) and 0 < stroke_margin <= 1):
+        raise DesignError(f"stroke_margin: must be in (0, 1], got {stroke_margin!r}")
     start = initial or paper_weights(mode)
     free = FREE_WEIGHTS[mode]
-    stroke_limit = rig.stroke_limit
+    stroke_limit = stroke_margin * rig.stroke_limit
     voltage_limit = min(rig.amp_limit_coil, rig.amp_limit_base)
     evaluations = 0
     best: dict[str, Any] = {}

@@ -5,6 +5,8 @@ Kept short in sim time: the full graph runs a few hundred steps per second here.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -14,7 +16,8 @@ from mmam_common.params import ParameterError, validate_values
 from mmam_common.units import INCH_M
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
 from mmam_controller.design import paper_weights
-from mmam_controller.impulse_experiment import run_graph_experiment
+from mmam_controller.analysis import analyze_bag
+from mmam_controller.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
 from mmam_msgs.msg import ControllerStatus
 
 
@@ -65,8 +68,10 @@ def test_integral_reduces_the_stiction_steady_state_error():
     assert base["metrics"]["peak_vm_v"] == 0.0  # the coil is not used in the base modes
 
 
-def test_mmam_keeps_stroke_and_voltages_within_limits():
-    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.2)
+def test_mmam_keeps_stroke_and_voltages_within_limits(tmp_path, capsys):
+    bag = tmp_path / "impulse_bag"
+    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.2,
+                               bag_dir=str(bag))
     metrics = run["metrics"]
     assert run["watchdog_steps"] == 0
     assert metrics["peak_stroke_m"] <= 0.18 * INCH_M
@@ -75,6 +80,15 @@ def test_mmam_keeps_stroke_and_voltages_within_limits():
     assert metrics["peak_y_m"] > 1e-3  # the strike really moved the tip
     statuses = run["messages"]["mmam/controller/status"]
     assert all(s.mode == "mmam" and len(s.state_estimate) == 8 for s in statuses)
+    # The recorded bag gives the same metrics (strike time found from the truth topic).
+    from_bag = analyze_bag(bag, plot_dir=tmp_path / "figs")
+    assert from_bag["mode"] == "mmam"
+    assert from_bag["strike_time_s"] == pytest.approx(0.2)
+    for key in REPORT_KEYS[1:]:
+        assert from_bag[key] == pytest.approx(metrics[key], rel=1e-9, abs=1e-12), key
+    assert (tmp_path / "figs" / "impulse_response.png").stat().st_size > 0
+    assert main(["--from-bag", str(bag), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["peak_y_m"] == pytest.approx(metrics["peak_y_m"])
 
 
 @pytest.mark.parametrize(

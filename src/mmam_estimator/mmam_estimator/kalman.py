@@ -116,7 +116,7 @@ class KalmanConfig:
         by timestamp), >= 1.
     gate_threshold : float
         Mahalanobis gate on the squared normalized innovation ``nu^2 / S`` (chi-square,
-        1 degree of freedom), > 0.
+        1 degree of freedom), > 0. The first vision sample fused is never gated.
     max_latency_s : float
         Oldest vision exposure, relative to the newest accelerometer stamp, still fused
         (retroactively) [s], >= 0.
@@ -723,7 +723,11 @@ class MultirateKalman:
         if not _is_int_stamp(t_exposure_ns):
             return self._reject_vision("vision_bad_stamp")
         t_e = int(t_exposure_ns)
-        if not bool(valid):
+        try:
+            is_valid = bool(valid)
+        except (TypeError, ValueError):  # e.g. an array
+            return self._reject_vision("vision_wrong_size")
+        if not is_valid:
             self.events["vision_invalid"] += 1
             return VisionResult(status="invalid")
         z, bad_value = self._check_scalar(position, self.config.position_limit, "vision")
@@ -744,6 +748,11 @@ class MultirateKalman:
         vision = _Vision(t_e, z)
         self._vision_times.insert(index, t_e)
         self._visions.insert(index, vision)
+        if last is None and len(self._visions) > self.config.history_length:
+            # No accelerometer yet: keep a bounded backlog, dropping the oldest exposure.
+            self._drop_visions_before(self._vision_times[1], "vision_before_start")
+            if vision.t_ns < self._vision_times[0]:
+                return VisionResult(status="rejected", reason="vision_before_start")
         if last is None or t_e > last:
             return VisionResult(status="pending")
         replayed = self._replay_from(t_e)
@@ -830,7 +839,8 @@ class MultirateKalman:
         if index < len(self._vision_times) and self._vision_times[index] == t_ns:
             state = np.array([seed[_Y], seed[_V]])
             P = np.array([[seed[_P00], seed[_P01]], [seed[_P01], seed[_P11]]])
-            state, P, consecutive, fused = self._fuse(self._visions[index], state, P, seed[_CONSEC])
+            state, P, consecutive, fused = self._fuse(self._visions[index], state, P, seed[_CONSEC],
+                                                     seed[_LASTV] is None)
             return (t_ns, seed[_U], state[0], state[1], P[0, 0], P[0, 1], P[1, 1],
                     t_ns if fused else seed[_LASTV], consecutive, fused)
         return seed
@@ -880,7 +890,7 @@ class MultirateKalman:
                 innovation = vision.z - y
                 S = p00 + self._R_v
                 nis = innovation * innovation / S
-                decision, consecutive = self._decide(nis, consecutive)
+                decision, consecutive = self._decide(nis, consecutive, last_vision is None)
                 self._record_decision(vision, decision, nis)
                 if decision != "gated":
                     if decision == "forced":
@@ -937,7 +947,7 @@ class MultirateKalman:
             innovation = vision.z - z[0]
             S = P[0, 0] + self._R_v
             nis = innovation * innovation / S
-            decision, consecutive = self._decide(nis, consecutive)
+            decision, consecutive = self._decide(nis, consecutive, last_vision is None)
             self._record_decision(vision, decision, nis)
             if decision != "gated":
                 if decision == "forced":
@@ -956,11 +966,11 @@ class MultirateKalman:
         return (t_ns, held_next, float(z[0]), float(z[1]), float(P[0, 0]), float(0.5 * (P[0, 1] + P[1, 0])),
                 float(P[1, 1]), last_vision, consecutive, updated)
 
-    def _fuse(self, vision: _Vision, x: np.ndarray, P: np.ndarray, consecutive: int):
+    def _fuse(self, vision: _Vision, x: np.ndarray, P: np.ndarray, consecutive: int, first: bool):
         innovation = vision.z - x[0]
         S = P[0, 0] + self._R_v
         nis = innovation * innovation / S
-        decision, consecutive = self._decide(nis, consecutive)
+        decision, consecutive = self._decide(nis, consecutive, first)
         self._record_decision(vision, decision, nis)
         if decision == "gated":
             return x, P, consecutive, False
@@ -969,8 +979,9 @@ class MultirateKalman:
         x, P, _gain, _nis = measurement_update(x, P, vision.z, self._R_v, joseph=True)
         return x, 0.5 * (P + P.T), consecutive, True
 
-    def _decide(self, nis: float, consecutive: int) -> tuple[str, int]:
-        if nis <= self.config.gate_threshold:
+    def _decide(self, nis: float, consecutive: int, first: bool) -> tuple[str, int]:
+        # The first vision sample is never gated: before it the prior is only the guess P_0.
+        if first or nis <= self.config.gate_threshold:
             return "fused", 0
         limit = self.config.max_consecutive_gated
         if limit and consecutive >= limit:

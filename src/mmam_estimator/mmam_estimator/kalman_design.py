@@ -23,17 +23,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _positive_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-        return value
-
-    return parse
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -48,13 +45,13 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="kalman_design", description=__doc__.splitlines()[0])
-    parser.add_argument("--period", type=_positive_float("--period"), default=0.002,
+    parser.add_argument("--period", type=_positive_float, default=0.002,
                         help="accelerometer period T [s] (default 0.002)")
     parser.add_argument("--vision-every", type=_positive_int, default=15,
                         help="N: vision every N accelerometer samples (default 15)")
-    parser.add_argument("--accel-std", type=_positive_float("--accel-std"), default=0.05,
+    parser.add_argument("--accel-std", type=_positive_float, default=0.05,
                         help="std of each accelerometer sample's error [m/s^2] (R_w = std^2)")
-    parser.add_argument("--vision-std", type=_positive_float("--vision-std"), default=0.0005,
+    parser.add_argument("--vision-std", type=_positive_float, default=0.0005,
                         help="std of one vision sample's error [m] (R_v = std^2)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser

@@ -369,6 +369,7 @@ def test_bad_stamp_before_start_and_vision_before_start():
     assert kalman.estimate().vision_updated  # the one exposed at the first stamp is fused
     assert kalman.vision_update(3 * T_NS, 0.0).reason == "vision_before_start"
     assert kalman.vision_update(0, 1e3).reason == "vision_out_of_range"
+    assert kalman.vision_update(11 * T_NS, 0.0, valid=np.array([True, False])).reason == "vision_wrong_size"
 
 
 @pytest.mark.parametrize(
@@ -404,3 +405,25 @@ def test_config_from_std_and_type_check():
         KalmanConfig.from_std(math.nan, 0.1)
     with pytest.raises(ParameterError, match="config: expected a KalmanConfig"):
         validate_kalman_config({"accel_noise_var": 1.0})
+
+
+def test_vision_backlog_before_the_first_accel_sample_is_bounded():
+    kalman = MultirateKalman(_config(history_length=64))
+    for j in range(100):
+        kalman.vision_update((1000 + j) * T_NS, 0.0)
+    assert kalman.rejected["vision_before_start"] == 36
+    assert kalman.vision_update(999 * T_NS, 0.0).reason == "vision_before_start"
+    kalman.accel_update(1099 * T_NS, 0.0)
+    assert kalman.rejected["vision_before_start"] == 37 + 63  # the 63 older than the first stamp
+    assert kalman.estimate().vision_updated
+
+
+def test_first_vision_sample_is_not_gated_even_far_from_the_initial_guess():
+    kalman = MultirateKalman(_config())  # y_0 = 0 +/- 1 cm
+    kalman.accel_update(0, 0.0)
+    result = kalman.vision_update(0, 0.25)  # the tip is 25 cm away: NIS = 625
+    assert result.status == "fused" and result.nis > 600
+    assert kalman.estimate().position == pytest.approx(0.25 * 1e-4 / (1e-4 + VISION_STD**2), rel=1e-12)
+    for k in range(1, N + 1):
+        kalman.accel_update(k * T_NS, 0.0)
+    assert kalman.vision_update(N * T_NS, 0.25 + 0.05).status == "gated"  # the next 5 cm jump is

@@ -119,3 +119,24 @@ def test_node_publishes_the_core_estimate_at_every_accel_stamp(graph):
     assert values["rejected.accel_repeated_stamp"] == "1"
     assert int(values["gate.fused"]) >= 30 and float(values["time_since_vision_s"]) < 0.05
     assert values["vision_dropout"] == "false"
+
+
+def test_diagnostic_status_warns_during_a_vision_dropout():
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from mmam_estimator.estimator_node import diagnostic_status
+
+    kalman = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {"dropout_after_s": 0.05})))
+    kalman.vision_update(0, 0.001)
+    for k in range(20):
+        kalman.accel_update(k * T_NS, 0.0)
+    status = diagnostic_status(kalman, "estimator: multirate kalman")
+    assert status.level == DiagnosticStatus.OK
+    for k in range(20, 40):
+        kalman.accel_update(k * T_NS, math.nan)
+    status = diagnostic_status(kalman, "estimator: multirate kalman")
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.WARN and values["vision_dropout"] == "true"
+    assert values["rejected.accel_nonfinite"] == "20" and values["events.accel_samples"] == "40"
+    assert float(values["time_since_vision_s"]) == pytest.approx(0.078)
+    assert values["gate.fused"] == "1"

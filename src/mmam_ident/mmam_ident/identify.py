@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> dict:
         "input": str(input_spec),
         "output": str(output_spec),
         "t0_ns": record.t0_ns,
+        "late_output_s": record.late_output_samples * record.sample_time,
         "rig_file": str(rig_file),
     }
     report.update(result.to_dict(rig_document))
@@ -147,6 +148,11 @@ def format_report(report: dict) -> str:
         f"experiment: {report['experiment']}  ({report['input']} -> {report['output']}, "
         f"{report['n_samples']} samples, estimation {report['estimation_samples']}, validation {report['validation_samples']})",
     ]
+    if report.get("late_output_s"):
+        lines.append(
+            f"warning:    the output starts {report['late_output_s']:.3f} s after the first command; "
+            "the model's rest initial condition is wrong (record the whole experiment)"
+        )
     for kind, m in report["models"].items():
         fits = m["fit_percent"]
         coeffs = ", ".join(f"{n}={v:.6g}" for n, v in m["parameters"].items())

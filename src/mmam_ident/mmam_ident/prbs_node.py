@@ -4,7 +4,10 @@ It is the command source of the lockstep plant (docs/architecture.md "Time and l
 on every plant step stamped ``t_k`` (a message on ``mmam/lvdt``, ``mmam/encoder`` or
 ``mmam/truth``, parameter ``trigger``) it publishes ``mmam/command`` stamped ``t_k`` with the
 PRBS value on the chosen channel and 0 V on the other. Sample k counts from the first
-trigger stamp ``t_0``: ``k = (t_k - t_0) / T``. The value depends on the stamp only, so a
+trigger stamp ``t_0`` answered: ``k = (t_k - t_0) / T``; with ``wait_for_recorder`` the
+node first waits (answering nothing, so the lockstep plant stays at rest and re-publishes
+its first step) until a recorder subscribes, so that the bag holds the whole experiment
+from rest. The value depends on the stamp only, so a
 re-published step gets the same answer. After ``duration_s`` it sends zeros; with
 ``exit_on_done`` it shuts down once ``zeros_after_s`` more have passed, or when the trigger
 topic loses its publisher (the plant or bridge has exited).
@@ -46,6 +49,11 @@ PRBS_PARAMS = (
     ParamSpec("trigger", "lvdt", description="per-step plant topic answered: lvdt | encoder | truth"),
     ParamSpec("zeros_after_s", 0.2, 0.0, 3600.0, "s", "zeros sent after the excitation before exit_on_done exits"),
     ParamSpec("exit_on_done", False, description="shut the node down when the experiment is over"),
+    ParamSpec(
+        "wait_for_recorder", False,
+        description="answer no step until a recorder subscribes to the trigger and command topics "
+        "(the lockstep plant re-publishes the unanswered first step)",
+    ),
 )
 """ROS parameters of the node (validated with ``mmam_common.params.validate_values``)."""
 
@@ -99,7 +107,7 @@ class PrbsNode(Node):
         try:
             self.signal = PrbsSignal(v["amplitude"], n_samples, v["bit_steps"], v["order"], v["lfsr_state"])
         except ValueError as exc:
-            raise ParameterError(str(exc)) from None
+            raise ParameterError(str(exc).replace("initial_state", "lfsr_state")) from None
         self.end_step = n_samples + int(round(v["zeros_after_s"] / v["period_s"]))
         self.t0_ns: int | None = None
         self.finished = False
@@ -108,7 +116,10 @@ class PrbsNode(Node):
         self._exit_timer = None
         msg_type, topic = TRIGGERS[v["trigger"]]
         self._trigger_topic = topic
-        self._pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
+        # SENSOR_QOS (depth 200), not COMMAND_QOS (depth 50): a reliable KEEP_LAST writer drops
+        # unacknowledged samples once its history is full, and a recorder on a busy machine
+        # fell more than 50 lockstep steps behind (67 commands lost in an 8 s run).
+        self._pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.SENSOR_QOS)
         self.create_subscription(msg_type, topic, self._on_step, qos.SENSOR_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._watch_timer = self.create_timer(_WATCH_PERIOD_S, self._watch_trigger, clock=self._steady)
@@ -123,10 +134,17 @@ class PrbsNode(Node):
         value = self.signal.value(step)
         return (value, 0.0) if self.values["channel"] == "coil" else (0.0, value)
 
+    def recorder_ready(self) -> bool:
+        """True when another node (the recorder) subscribes to the trigger topic and the
+        command topic has a second subscriber besides the plant: both streams get recorded."""
+        return self.count_subscribers(self._trigger_topic) >= 2 and self.count_subscribers(topics.COMMAND) >= 2
+
     def _on_step(self, msg) -> None:
         t_ns = stamp_to_ns(msg.header.stamp)
         self._trigger_seen = True
         if self.t0_ns is None:
+            if self.values["wait_for_recorder"] and not self.recorder_ready():
+                return  # the plant holds this step and re-publishes it
             self.t0_ns = t_ns
         step = (t_ns - self.t0_ns + self.period_ns // 2) // self.period_ns
         coil, base = self.command_for(step)

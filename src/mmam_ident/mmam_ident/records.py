@@ -75,12 +75,16 @@ class Record:
         Stamp of the first sample [ns].
     sample_time : float
         Grid period T [s].
+    late_output_samples : int
+        Input samples before the first output sample, dropped (0 when the record starts
+        with the excitation, as it must to start from rest).
     """
 
     u: np.ndarray
     y: np.ndarray
     t0_ns: int
     sample_time: float
+    late_output_samples: int = 0
 
 
 def parse_topic_spec(spec: str, experiment: str) -> TopicSpec:
@@ -193,7 +197,7 @@ def align_on_grid(
                 f"(first at t0 + {first * sample_time:.3f} s); the record must be gap-free"
             )
         out[name] = series
-    return Record(out["input"], out["output"], t0 + first * period_ns, float(sample_time))
+    return Record(out["input"], out["output"], t0 + first * period_ns, float(sample_time), first)
 
 
 def load_record(

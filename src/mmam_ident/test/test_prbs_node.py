@@ -106,6 +106,5 @@ def test_bad_parameter_refuses_to_build_the_node():
     with GraphHarness() as graph:
         with pytest.raises(ParameterError, match="channel"):
             PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(channel="motor"))
-        with pytest.raises(ParameterError, match="order"):
-            # 2^3 - 1 bits cannot cover... it can repeat; but order 3 with state 9 is invalid
+        with pytest.raises(ParameterError, match="lfsr_state: must be an integer in 1..7"):
             PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(order=3, lfsr_state=9))

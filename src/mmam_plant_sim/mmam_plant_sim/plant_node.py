@@ -114,17 +114,15 @@ class PlantNode(Node):
         self._timeout_timer = None
         self._step_timer = None
         self._exit_timer = None
+        # Step 0 goes out on the first executor turn, not from the constructor.
+        self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
         if self.mode == "lockstep":
             self._timeout_timer = self.create_timer(
                 v["lockstep_timeout_s"], self._on_lockstep_timeout, clock=self._steady
             )
-            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
-        elif self.mode == "free_run":
-            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
-            self._step_timer = self.create_timer(0.0, self._on_free_run_tick, clock=self._steady)
         else:
-            self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
-            self._step_timer = self.create_timer(self.period_ns * 1e-9, self._on_free_run_tick, clock=self._steady)
+            tick_s = 0.0 if self.mode == "free_run" else self.period_ns * 1e-9
+            self._step_timer = self.create_timer(tick_s, self._on_free_run_tick, clock=self._steady)
         self.get_logger().info(
             f"plant: mode {self.mode}, T = {self.period_ns * 1e-6:g} ms, {v['n_modes']} modes, "
             f"non-linearities {[n for n in NONLINEARITIES if v[n]]}"
@@ -179,7 +177,7 @@ class PlantNode(Node):
     def _publish_diagnostics(self) -> None:
         counts = self.stepper.counts
         status = DiagnosticStatus()
-        status.name = f"{self.get_name()}: plant simulator"
+        status.name = f"{self.get_fully_qualified_name()}: plant simulator"
         status.hardware_id = "mmam_plant_sim"
         errors = counts.rejected[Verdict.FUTURE.value]
         warnings = counts.rejected[Verdict.NON_FINITE.value] + counts.rejected_forces + counts.republished

@@ -124,12 +124,92 @@ class PlantOutputs:
 
 
 def _check_input(name: str, value: float) -> float:
+    if type(value) is float and math.isfinite(value):
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ValueError(f"{name}: expected a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(f"{name}: value {value!r} is not finite")
     return value
+
+
+class _ConstraintSet:
+    """One combination of active constraints and the matrices it needs (built once).
+
+    Each constraint is a row a of A with a g = target: ``hold_X``/``stuck`` (X), ``hold_Xm``
+    (X_m), ``clamp``/``stop`` (s), ``merge``/``contact`` (X_m - X).
+    """
+
+    def __init__(self, names, a, t, lam_op, impulse_op, acceleration_op, reduced, fixed, tied):
+        self.names = names
+        self.a = a
+        self.t = t
+        self.lam_op = lam_op
+        self.impulse_op = impulse_op
+        self.acceleration_op = acceleration_op
+        self._reduced = reduced
+        self.fixed = fixed
+        self.tied = tied
+        self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def build(cls, names, gen, mass_inv, i_m, i_x, i_s) -> _ConstraintSet:
+        n_g = gen.mass.shape[0]
+        coordinate = {"hold_X": i_x, "stuck": i_x, "hold_Xm": i_m, "clamp": i_s, "stop": i_s}
+        a = np.zeros((len(names), n_g))
+        fixed, tied = [], None
+        for k, name in enumerate(names):
+            if name in ("merge", "contact"):
+                a[k, i_m], a[k, i_x] = 1.0, -1.0
+                tied = k
+            else:
+                a[k, coordinate[name]] = 1.0
+                fixed.append((coordinate[name], k))
+        if names:
+            t = null_space(a)
+            ma = mass_inv @ a.T
+            gram_inv = np.linalg.inv(a @ ma)
+            lam_op = -gram_inv @ (a @ mass_inv)
+            impulse_op = ma @ gram_inv
+        else:
+            t = np.eye(n_g)
+            lam_op = np.zeros((0, n_g))
+            impulse_op = np.zeros((n_g, 0))
+        mr_inv = np.linalg.inv(t.T @ gen.mass @ t)
+        k = t.shape[1]
+        a_red = np.zeros((2 * k, 2 * k))
+        a_red[:k, k:] = np.eye(k)
+        a_red[k:, :k] = -mr_inv @ (t.T @ gen.stiffness @ t)
+        a_red[k:, k:] = -mr_inv @ (t.T @ gen.damping @ t)
+        b_red = np.zeros((2 * k, n_g))
+        b_red[k:] = mr_inv @ t.T
+        return cls(names, a, t, lam_op, impulse_op, t @ mr_inv @ t.T, (a_red, b_red), fixed, tied)
+
+    def zoh(self, h: float, stiffness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-step transition in full coordinates: [g; g'] <- Phi [g; g'] + Gamma f (cached).
+
+        Built from the exact ZOH of the reduced dynamics: with g0 = (I - T T^T) g the fixed
+        constrained part, xi = T^T g, the reduced input is T^T (f - K g0), so
+        g+ = g0 + T xi+, g'+ = T xi'+ is linear in (g, g', f).
+        """
+        hit = self._zoh.get(h)
+        if hit is None:
+            if len(self._zoh) > 32:
+                self._zoh.clear()
+            ad, bd = zoh_matrices(*self._reduced, h)
+            t = self.t
+            n_g, k = t.shape
+            p0 = np.eye(n_g) - t @ t.T
+            lift = np.zeros((2 * n_g, 2 * k))
+            lift[:n_g, :k] = t
+            lift[n_g:, k:] = t
+            restrict = lift.T
+            phi = lift @ ad @ restrict
+            phi[:n_g, :n_g] += p0
+            phi[:, :n_g] -= lift @ bd @ stiffness @ p0
+            hit = self._zoh[h] = (phi, lift @ bd)
+        return hit
 
 
 class PlantSimulator:
@@ -186,7 +266,7 @@ class PlantSimulator:
         self._friction = options.friction and not self.hold_base and (rig.stiction > 0 or rig.coulomb_friction > 0)
         self._backlash = options.backlash and not self.hold_base and rig.backlash > 0
         self._end_stops = options.end_stops and not self.clamp_proof_mass
-        self._reduced_cache: dict = {}
+        self._sets: dict[tuple[str, ...], _ConstraintSet] = {}
         self._state_index = {name: i for i, name in enumerate(self.linear_model.state_names)}
         self.reset()
 
@@ -325,8 +405,8 @@ class PlantSimulator:
             # Unilateral constraints are let go: they re-engage, inelastically, at the next
             # sub-step end if the impulse drives into them (stiction cannot hold an impulse).
             self._stuck, self._stop, self._contact = False, 0, 0
-            rows, _ = self._active_rows()
-            self._gd = self._gd + self._project_velocity(self._mass_inv @ self._gen.input_matrix[:, 2] * j, rows)
+            cset, _targets = self._active()
+            self._gd = self._gd + self._project_velocity(self._mass_inv @ self._gen.input_matrix[:, 2] * j, cset)
             v = self._gd[self._i_x]
             if self._friction and v == 0.0:
                 self._stuck, self._stuck_at = True, self._g[self._i_x]
@@ -344,53 +424,46 @@ class PlantSimulator:
         return hit
 
     # ----------------------------------------------------------------------------- constraints
-    def _active_rows(self) -> tuple[list[tuple[str, np.ndarray, float]], tuple[str, ...]]:
-        """Active constraints as (name, gradient row, target value), and a cache key."""
-        n_g = self._g.size
-        e = np.eye(n_g)
-        i_m, i_x, i_s = self._i_m, self._i_x, self._i_s
-        rows = []
-        if not self._backlash:
-            rows.append(("merge", e[i_m] - e[i_x], 0.0))
-        elif self._contact:
-            rows.append(("contact", e[i_m] - e[i_x], self._contact * 0.5 * self.rig.backlash))
+    def _active(self) -> tuple[_ConstraintSet, list[float]]:
+        """The active constraint set (cached per combination) and its target values."""
+        names: list[str] = []
+        targets: list[float] = []
         if self.hold_base:
-            rows.append(("hold_X", e[i_x], 0.0))
-            if self._backlash:
-                rows.append(("hold_Xm", e[i_m], 0.0))
-        elif self._stuck:
-            rows.append(("stuck", e[i_x], self._stuck_at))
+            names += ["hold_X", "hold_Xm"]
+            targets += [0.0, 0.0]
+        else:
+            if not self._backlash:
+                names.append("merge")
+                targets.append(0.0)
+            elif self._contact:
+                names.append("contact")
+                targets.append(self._contact * 0.5 * self.rig.backlash)
+            if self._stuck:
+                names.append("stuck")
+                targets.append(self._stuck_at)
         if self.clamp_proof_mass:
-            rows.append(("clamp", e[i_s], 0.0))
+            names.append("clamp")
+            targets.append(0.0)
         elif self._stop:
-            rows.append(("stop", e[i_s], self._stop * self.rig.stroke_limit))
-        if self.hold_base and not self._backlash:
-            rows = [r for r in rows if r[0] != "merge"] + [("hold_Xm", e[i_m], 0.0)]
-        return rows, tuple(r[0] for r in rows)
+            names.append("stop")
+            targets.append(self._stop * self.rig.stroke_limit)
+        key = tuple(names)
+        cset = self._sets.get(key)
+        if cset is None:
+            cset = self._sets[key] = _ConstraintSet.build(key, self._gen, self._mass_inv, self._i_m, self._i_x, self._i_s)
+        return cset, targets
 
-    def _constraint_forces(self, rows, forces: np.ndarray) -> np.ndarray:
-        """Lagrange multipliers keeping A g'' = 0 under the generalized ``forces``."""
-        if not rows:
-            return np.zeros(0)
-        a = np.array([r[1] for r in rows])
-        am = a @ self._mass_inv
-        return -np.linalg.solve(am @ a.T, am @ forces)
-
-    def _project_velocity(self, gd: np.ndarray, rows) -> np.ndarray:
-        """Remove the velocity along the constraint rows by an impulse M^-1 A^T mu."""
-        if not rows:
+    def _project_velocity(self, gd: np.ndarray, cset: _ConstraintSet) -> np.ndarray:
+        """Remove the velocity along the constraints by the impulse M^-1 A^T mu."""
+        if not cset.names:
             return gd
-        a = np.array([r[1] for r in rows])
-        ma = self._mass_inv @ a.T
-        return gd - ma @ np.linalg.solve(a @ ma, a @ gd)
+        return gd - cset.impulse_op @ (cset.a @ gd)
 
-    def _project_position(self, g: np.ndarray, rows) -> np.ndarray:
-        if not rows:
+    def _project_position(self, g: np.ndarray, cset: _ConstraintSet, targets) -> np.ndarray:
+        """Mass-weighted projection of the positions onto the constraints."""
+        if not cset.names:
             return g
-        a = np.array([r[1] for r in rows])
-        target = np.array([r[2] for r in rows])
-        ma = self._mass_inv @ a.T
-        return g - ma @ np.linalg.solve(a @ ma, a @ g - target)
+        return g - cset.impulse_op @ (cset.a @ g - np.asarray(targets))
 
     def _applied_forces(self) -> np.ndarray:
         """Generalized forces of the inputs and (sliding) friction, without constraints."""
@@ -403,12 +476,12 @@ class PlantSimulator:
 
     def _release_constraints(self) -> None:
         """Drop unilateral constraints whose force has the wrong sign; break stiction."""
+        if not (self._stop or self._contact or self._stuck):
+            return
         for _ in range(4):
-            rows, _key = self._active_rows()
-            if not rows:
-                return
+            cset, _targets = self._active()
             total = self._applied_forces() - self._gen.damping @ self._gd - self._gen.stiffness @ self._g
-            lam = dict(zip((r[0] for r in rows), self._constraint_forces(rows, total)))
+            lam = dict(zip(cset.names, cset.lam_op @ total))
             changed = False
             if "stop" in lam and lam["stop"] * self._stop > 0:
                 self._stop = 0
@@ -423,60 +496,34 @@ class PlantSimulator:
             if not changed:
                 return
 
-    def _reduced_zoh(self, key, rows, h: float):
-        hit = self._reduced_cache.get((key, h))
-        if hit is None:
-            n_g = self._g.size
-            t = null_space(np.array([r[1] for r in rows])) if rows else np.eye(n_g)
-            mr = t.T @ self._gen.mass @ t
-            mr_inv = np.linalg.inv(mr)
-            k = t.shape[1]
-            a = np.zeros((2 * k, 2 * k))
-            a[:k, k:] = np.eye(k)
-            a[k:, :k] = -mr_inv @ (t.T @ self._gen.stiffness @ t)
-            a[k:, k:] = -mr_inv @ (t.T @ self._gen.damping @ t)
-            b = np.zeros((2 * k, n_g))
-            b[k:] = mr_inv @ t.T
-            ad, bd = zoh_matrices(a, b, h)
-            if len(self._reduced_cache) > 256:
-                self._reduced_cache.clear()
-            hit = self._reduced_cache[(key, h)] = (t, ad, bd, t @ mr_inv @ t.T)
-        return hit
-
     def _substep(self, h: float) -> None:
         self._release_constraints()
-        rows, key = self._active_rows()
-        t, ad, bd, _ = self._reduced_zoh(key, rows, h)
-        g0 = self._g - t @ (t.T @ self._g)
-        xi = np.concatenate((t.T @ self._g, t.T @ self._gd))
-        forces = self._applied_forces() - self._gen.stiffness @ g0
+        cset, targets = self._active()
+        phi, gamma = cset.zoh(h, self._gen.stiffness)
+        forces = self._applied_forces()
         sliding_direction = None
         if self._friction and not self._stuck:
             v = self._gd[self._i_x]
             sliding_direction = math.copysign(1.0, v) if v != 0.0 else self._slip_direction
-        xi = ad @ xi + bd @ forces
-        k = t.shape[1]
-        self._g = g0 + t @ xi[:k]
-        self._gd = t @ xi[k:]
-        self._snap_to_constraints(rows)
+        z = phi @ np.concatenate((self._g, self._gd)) + gamma @ forces
+        n_g = self._g.size
+        self._g, self._gd = z[:n_g], z[n_g:]
+        self._snap_to_constraints(cset, targets)
         self._handle_events(sliding_direction)
 
-    def _snap_to_constraints(self, rows) -> None:
+    def _snap_to_constraints(self, cset: _ConstraintSet, targets) -> None:
         """Remove the round-off drift of the null-space step off the active constraints.
 
         Every constraint ties one coordinate to a value, or X_m to X: set them exactly, so a
         stuck slide or a held stroke stays bit-exact where it is.
         """
         g, gd = self._g, self._gd
-        for name, _row, target in rows:
-            if name not in ("merge", "contact"):
-                i = {"hold_X": self._i_x, "stuck": self._i_x, "hold_Xm": self._i_m}.get(name, self._i_s)
-                g[i] = target
-                gd[i] = 0.0
-        for name, _row, target in rows:
-            if name in ("merge", "contact"):
-                g[self._i_m] = g[self._i_x] + target
-                gd[self._i_m] = gd[self._i_x]
+        for index, position in cset.fixed:
+            g[index] = targets[position]
+            gd[index] = 0.0
+        if cset.tied is not None:
+            g[self._i_m] = g[self._i_x] + targets[cset.tied]
+            gd[self._i_m] = gd[self._i_x]
 
     def _handle_events(self, sliding_direction) -> None:
         impact = False
@@ -499,9 +546,9 @@ class PlantSimulator:
             self._stuck = True
             self._stuck_at = self._g[self._i_x]
         if impact or stick:
-            rows, _ = self._active_rows()
-            self._g = self._project_position(self._g, rows)
-            self._gd = self._project_velocity(self._gd, rows)
+            cset, targets = self._active()
+            self._g = self._project_position(self._g, cset, targets)
+            self._gd = self._project_velocity(self._gd, cset)
             if self._stuck:
                 self._stuck_at = self._g[self._i_x]
 
@@ -524,13 +571,12 @@ class PlantSimulator:
             return PlantOutputs(
                 float(y_out[0]), float(y_out[1]), float(y_out[4]), float(self._phi_l @ q),
                 float(s), float(sd), float(xb), float(xbd), float(xb / self._meters_per_rad),
-                q, qd, vm, vb, (vm - self.rig.Ke1 * sd) / self.rig.R1, force, False, False, False,
+                q, qd, vm, vb, float((vm - self.rig.Ke1 * sd) / self.rig.R1), force, False, False, False,
             )
         g, gd = self._g, self._gd
-        rows, key = self._active_rows()
-        _t, _ad, _bd, projector = self._reduced_zoh(key, rows, self.max_substep_s)
+        cset, _targets = self._active()
         total = self._applied_forces() - self._gen.damping @ gd - self._gen.stiffness @ g
-        gdd = projector @ total
+        gdd = cset.acceleration_op @ total
         q, qd = g[:n].copy(), gd[:n].copy()
         i_x, i_s = self._i_x, self._i_s
         deflection = float(self._phi_l @ q)
@@ -541,7 +587,7 @@ class PlantSimulator:
             deflection,
             float(g[i_s]), float(gd[i_s]), float(g[i_x]), float(gd[i_x]),
             float(g[self._i_m] / self._meters_per_rad),
-            q, qd, vm, vb, (vm - self.rig.Ke1 * gd[i_s]) / self.rig.R1, force,
+            q, qd, vm, vb, float((vm - self.rig.Ke1 * gd[i_s]) / self.rig.R1), force,
             bool(self._stop != 0), bool(self._stuck), bool(self._backlash and self._contact == 0),
         )
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import itertools
 import os
 import tempfile
 from pathlib import Path
@@ -43,11 +44,30 @@ def claimed_domain():
     yield next_domain_id()
 
 
+_harness_count = itertools.count()
+
+
+class NamespacedHarness(GraphHarness):
+    """A GraphHarness whose nodes also get a namespace unique to it.
+
+    Topic names are relative, so even a process that lands on the same ROS domain (other
+    test runs on the machine) cannot mix its traffic into this graph's data topics.
+    """
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id=domain_id)
+        self.namespace = f"/test_{os.getpid()}_{domain_id}_{next(_harness_count)}"
+
+    @property
+    def node_kwargs(self) -> dict:
+        return {"context": self.context, "namespace": self.namespace}
+
+
 @pytest.fixture
 def graph():
     """A fresh GraphHarness (isolated context and ROS domain), closed after the test."""
     with claimed_domain() as domain:
-        harness = GraphHarness(domain_id=domain)
+        harness = NamespacedHarness(domain)
         try:
             yield harness
         finally:
@@ -60,7 +80,7 @@ def new_graph():
     with contextlib.ExitStack() as stack:
 
         def make() -> GraphHarness:
-            harness = GraphHarness(domain_id=stack.enter_context(claimed_domain()))
+            harness = NamespacedHarness(stack.enter_context(claimed_domain()))
             stack.callback(harness.close)
             return harness
 

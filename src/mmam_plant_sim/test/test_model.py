@@ -172,3 +172,21 @@ def test_bad_names_and_frequencies():
         frequency_response(model, "V_b", "Z", [1.0])
     with pytest.raises(ValueError, match="freqs_hz"):
         frequency_response(model, "V_b", "X", [np.nan])
+
+
+def test_base_transfer_functions_are_eqs11_12_corrected():
+    """With a negligible proof mass, the corrected closed forms of Eqs. 11 and 12:
+    X/V_b = (N/r) Kt2/R2 / (s (m_s s + c_x) + s^2 M_dyn),  M_dyn = mL + M - sum Gamma_i^2 s^2 / D_i,
+    y''/V_b = s^2 X/V_b (1 - sum phi_i(L) Gamma_i s^2 / D_i),  D_i = s^2 + 2 zeta w_i s + w_i^2."""
+    rig = RIG.replace(m_c=1e-12)
+    modes = solve_modes(rig, 3)
+    d = [S**2 + 2 * rig.modal_damping * w * S + w**2 for w in modes.omega]
+    m_dyn = rig.m * rig.L + rig.M - sum(g**2 * S**2 / di for g, di in zip(modes.participation, d))
+    n_over_r = rig.N / rig.r
+    c_x = (rig.B2 + rig.Kt2 * rig.Ke2 / rig.R2) * n_over_r**2
+    x_closed = n_over_r * rig.Kt2 / rig.R2 / (S * (rig.slide_equivalent_mass * S + c_x) + S**2 * m_dyn)
+    transmissibility = 1 - sum(p * g * S**2 / di for p, g, di in zip(modes.phi_L, modes.participation, d))
+    model = build_linear_model(rig, 3)
+    np.testing.assert_allclose(frequency_response(model, "V_b", "X", FREQS), x_closed, rtol=1e-7)
+    np.testing.assert_allclose(frequency_response(model, "V_b", "y_ddot", FREQS), S**2 * x_closed * transmissibility,
+                               rtol=1e-7)

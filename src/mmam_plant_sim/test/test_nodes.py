@@ -73,9 +73,12 @@ class Collector(Node):
         for key, (kind, topic) in self.TOPICS.items():
             self.create_subscription(kind, topic, self.got[key].append, qos.SENSOR_QOS)
         self.create_subscription(ClockMsg, topics.CLOCK, self.got["clock"].append, qos.CLOCK_QOS)
-        self.create_subscription(
-            DiagnosticArray, topics.DIAGNOSTICS, self.got["diagnostics"].append, qos.STATUS_QOS
-        )
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, qos.STATUS_QOS)
+
+    def _on_diagnostics(self, array):
+        # /diagnostics is absolute: keep only the reports of this graph's namespace.
+        if array.status and array.status[0].name.startswith(self.get_namespace() + "/"):
+            self.got["diagnostics"].append(array)
 
     def stamps(self, key) -> list[int]:
         return [stamp_to_ns(m.header.stamp) for m in self.got[key]]

@@ -1,0 +1,67 @@
+"""The recorder node in-process: graph topics, discovered topics, clean close; its parameter checks."""
+
+from __future__ import annotations
+
+import datetime
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+from mmam_bag.reader import read_messages
+from mmam_bag.recorder_node import PARAMS, RecorderNode, check_values, default_output_name
+from mmam_bag.typestore import TypestoreError, message_definition
+from mmam_common import qos
+from mmam_common.params import ParameterError, validate_values
+
+
+def test_parameter_checks_and_default_name():
+    defaults = validate_values(PARAMS, {})
+    assert check_values(defaults)["storage"] == "mcap"
+    with pytest.raises(ParameterError, match="storage: unknown storage 'bag1'"):
+        check_values(dict(defaults, storage="bag1"))
+    with pytest.raises(ParameterError, match="compression: unknown 'gzip'"):
+        check_values(dict(defaults, compression="gzip"))
+    with pytest.raises(ParameterError, match="flush_period: value 0.0 is below the minimum 0.01 s"):
+        validate_values(PARAMS, {"flush_period": 0.0})
+    when = datetime.datetime(2026, 1, 2, 3, 4, 5, tzinfo=datetime.timezone.utc)
+    assert default_output_name(when) == "mmam_2026_01_02-03_04_05"
+
+
+def test_unknown_type_has_a_clear_error():
+    with pytest.raises(TypestoreError, match="unknown message type 'nope/msg/X'"):
+        message_definition("nope/msg/X")
+
+
+def test_records_graph_and_discovered_topics(graph, tmp_path):
+    from mmam_msgs.msg import LvdtStroke
+    from std_msgs.msg import String
+
+    bag = tmp_path / "rec"
+    recorder = graph.add(
+        RecorderNode(
+            **graph.node_kwargs,
+            parameter_overrides=[
+                Parameter("output", value=str(bag)),
+                Parameter("topics", value="mmam/lvdt,/extra/text"),
+                Parameter("discovery_period", value=0.02),
+            ],
+        )
+    )
+    source = graph.add(rclpy.create_node("source", **graph.node_kwargs))
+    lvdt = source.create_publisher(LvdtStroke, "mmam/lvdt", qos.SENSOR_QOS)
+    text = source.create_publisher(String, "/extra/text", qos.SENSOR_QOS)
+    assert graph.spin_until(lambda: lvdt.get_subscription_count() >= 1 and text.get_subscription_count() >= 1,
+                            wall_timeout_s=30)
+    for k in range(20):
+        message = LvdtStroke()
+        message.header.stamp.nanosec = k * 2_000_000
+        message.stroke = 1e-3 * k
+        lvdt.publish(message)
+        text.publish(String(data=f"m{k}"))
+    assert graph.spin_until(lambda: recorder.message_count == 40, wall_timeout_s=30)
+    recorder.close()
+    messages = list(read_messages(bag))
+    assert [m.message.stroke for m in messages if m.topic == "/mmam/lvdt"] == [1e-3 * k for k in range(20)]
+    assert [m.message.data for m in messages if m.topic == "/extra/text"] == [f"m{k}" for k in range(20)]
+    assert {m.msgtype for m in messages} == {"mmam_msgs/msg/LvdtStroke", "std_msgs/msg/String"}
