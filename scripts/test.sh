@@ -7,7 +7,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 bash scripts/setup.sh
 # shellcheck disable=SC1091
-source scripts/env.sh
+set +u; source scripts/env.sh; set -u
 set +e
 python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" \
     src/*/test test "$@"

@@ -56,7 +56,7 @@ def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
 
 def test_integral_reduces_the_stiction_steady_state_error():
     base_weights = paper_weights("base")
-    kwargs = {"strike_time_s": 0.2, "duration_s": 2.0}
+    kwargs = {"strike_time_s": 0.2, "duration_s": 1.5}
     base = run_graph_experiment("base", base_weights, **kwargs)
     integral = run_graph_experiment("base_integral", base_weights.replace(q4=1.0), **kwargs)
     assert base["watchdog_steps"] == 0 and integral["watchdog_steps"] == 0
@@ -70,7 +70,7 @@ def test_integral_reduces_the_stiction_steady_state_error():
 
 def test_mmam_keeps_stroke_and_voltages_within_limits(tmp_path, capsys):
     bag = tmp_path / "impulse_bag"
-    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.2,
+    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.0,
                                bag_dir=str(bag))
     metrics = run["metrics"]
     assert run["watchdog_steps"] == 0

@@ -254,3 +254,19 @@ def test_batch_simulator_matches_single_plants():
         batch.step(np.full((3, 5), np.nan))
     with pytest.raises(ValueError, match="n_plants"):
         BatchPlantSimulator(RIG, 0)
+
+
+def test_static_tip_deflection_under_a_constant_force_is_the_cantilever_value():
+    rig = RIG.replace(modal_damping=0.9)  # settle fast; the static value does not depend on it
+    exact = rig.L**3 / (3 * rig.EI)
+    previous_error = 1.0
+    for n in (1, 3, 6):
+        sim = PlantSimulator(rig, n, NonlinearOptions.linear(), hold_base=True, clamp_proof_mass=True)
+        for _ in range(1500):
+            out = sim.step(T, 0.0, 0.0, 2.0)
+        modes = sim.modes
+        assert out.tip_deflection == pytest.approx(2.0 * np.sum(modes.phi_L**2 / modes.omega**2), rel=1e-6)
+        error = 1 - out.tip_deflection / (2.0 * exact)
+        assert 0 < error < previous_error
+        previous_error = error
+    assert previous_error < 1e-3
