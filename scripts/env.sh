@@ -2,6 +2,8 @@
 # workspace, so that `scripts/ros2run`, the project's executables and Python modules resolve.
 #   source scripts/env.sh
 # It does not build: run scripts/setup.sh first.
+# Safe to source from scripts that run with `set -u`: the ROS setup files need it off.
+case $- in *u*) _mmam_had_u=1; set +u;; *) _mmam_had_u="";; esac
 _mmam_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export MMAM_ROOT="$_mmam_root"
 export MMAM_CONFIG_DIR="${MMAM_CONFIG_DIR:-$_mmam_root/config}"
@@ -14,6 +16,7 @@ elif [ -x "$_mmam_root/.venv/bin/python" ]; then
     VIRTUAL_ENV_DISABLE_PROMPT=1 source "$_mmam_root/.venv/bin/activate"
 else
     echo "env.sh: no ROS 2 found (no $_mmam_ros_setup, no .venv); run scripts/setup.sh" >&2
+    [ -n "$_mmam_had_u" ] && set -u
     return 1 2>/dev/null || exit 1
 fi
 if [ -f "$_mmam_root/install/setup.bash" ]; then
@@ -31,3 +34,5 @@ fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PATH="$_mmam_root/scripts:$PATH"
 unset _mmam_root _mmam_ros_setup
+[ -n "$_mmam_had_u" ] && set -u
+unset _mmam_had_u

@@ -138,3 +138,41 @@ def test_runtime_change_redesigns_or_is_refused(graph):
     assert not result.successful and "cannot be changed at run time" in result.reason
     result = node.set_parameters([Parameter("mode", value="base")])[0]
     assert result.successful and node.core.mode == "base" and node.core.plant.n_states == 6
+
+
+def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
+    from mmam_common import qos, topics
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
+
+    params = [Parameter("sync_mode", value="wall_clock"), Parameter("input_timeout_s", value=0.1)]
+    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
+    feeder = graph.add(__import__("rclpy.node", fromlist=["Node"]).Node("feeder", **graph.node_kwargs))
+    pubs = {
+        "estimate": feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS),
+        "lvdt": feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS),
+        "encoder": feeder.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS),
+    }
+    statuses, commands = [], []
+    feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, statuses.append, qos.STATUS_QOS)
+    feeder.create_subscription(ActuatorCommand, topics.COMMAND, commands.append, qos.COMMAND_QOS)
+    assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WAITING for s in statuses))
+    assert all(c.coil_voltage == 0.0 and c.base_voltage == 0.0 for c in commands)
+
+    def feed():
+        estimate = EndPointEstimate(position=0.005, velocity=0.0)
+        pubs["estimate"].publish(estimate)
+        pubs["lvdt"].publish(LvdtStroke(stroke=0.0))
+        pubs["encoder"].publish(BaseEncoder(position=0.0))
+
+    def fed_until_acting():
+        feed()
+        return any(c.base_voltage != 0.0 for c in commands)  # 5 mm off target: it acts
+
+    assert graph.spin_until(fed_until_acting)
+    assert any(s.state == ControllerStatus.STATE_OK for s in statuses)
+    # Inputs stop: after the timeout the commands go to zero and the status says why.
+    n_before = len(statuses)
+    assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WATCHDOG for s in statuses[n_before:]))
+    tripped = [s for s in statuses[n_before:] if s.state == ControllerStatus.STATE_WATCHDOG]
+    assert "no estimate, lvdt, encoder" in tripped[0].reason
+    assert tripped[-1].coil_voltage == 0.0 and tripped[-1].base_voltage == 0.0

@@ -51,11 +51,13 @@ class _SineCommander(Node):
         self.command_pub.publish(msg)
 
 
-def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph):
+@pytest.mark.parametrize(("latency_s", "dropout_probability"), [(0.0, 0.0), (0.011, 0.3)])
+def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s, dropout_probability):
     stop_s = 1.0
     commander = graph.add(_SineCommander(**graph.node_kwargs))
     accel = graph.add(AccelerometerNode(**graph.node_kwargs))
-    vision = graph.add(VisionNode(**graph.node_kwargs))
+    vision = graph.add(VisionNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("latency_s", value=latency_s), Parameter("dropout_probability", value=dropout_probability)]))
     estimator = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=[
         Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005)]))
     plant = plant_sim.PlantNode(**graph.node_kwargs, parameter_overrides=[
@@ -83,5 +85,11 @@ def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph):
     assert np.sqrt(np.mean((position - truth)[settled] ** 2)) < 1e-3
     assert np.sqrt(np.mean((velocity - truth_velocity)[settled] ** 2)) < 0.02
     # 34 exposures in 1 s; whether each one beat the accel sample of its stamp depends on arrival order
-    assert estimator.kalman.gate_statistics().fused + estimator.kalman.gate_statistics().forced >= 30
+    gate = estimator.kalman.gate_statistics()
+    invalid = estimator.kalman.events["vision_invalid"]
+    assert gate.fused + gate.forced + gate.gated + invalid >= 33
+    assert gate.fused + gate.forced >= (30 if dropout_probability == 0 else 15)
+    if latency_s:
+        assert estimator.kalman.events["replays"] == gate.fused + gate.forced + gate.gated
+        assert 0 < invalid < 20
     assert estimator.kalman.rejected["numerical"] == 0

@@ -6,10 +6,6 @@ import argparse
 import sys
 
 
-class ToolError(Exception):
-    """A bad argument or input file: printed as ``error: ...`` on stderr, exit code 2."""
-
-
 class ArgumentParser(argparse.ArgumentParser):
     """argparse that reports a usage error as one ``error: ...`` line and exits 2."""
 

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from mmam_common.params import ParameterError, RigParameters
+from mmam_common.params import RigParameters
 
 __all__ = ["BeamModes", "solve_modes", "frequency_equation", "MAX_MODES"]
 
@@ -197,11 +197,10 @@ def solve_modes(rig: RigParameters, n_modes: int = 3) -> BeamModes:
     nodes, weights = np.polynomial.legendre.leggauss(_QUADRATURE_POINTS_PER_MODE * n)
     x = 0.5 * length * (nodes + 1.0)
     w = 0.5 * length * weights
-    ones = np.ones(n)
     raw = _shape(beta, gamma, gamma_minus_one, x, 0)
     raw_tip = _shape(beta, gamma, gamma_minus_one, np.array([length]), 0)[:, 0]
     modal_mass = m * (raw**2 @ w) + tip_mass * raw_tip**2
-    coefficients = np.sign(raw_tip) / np.sqrt(modal_mass) * ones
+    coefficients = np.sign(raw_tip) / np.sqrt(modal_mass)
     phi_l = coefficients * raw_tip
     integral_m_phi = m * coefficients * (raw @ w)
     at_zero = np.array([0.0])

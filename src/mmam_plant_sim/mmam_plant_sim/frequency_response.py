@@ -28,7 +28,6 @@ import numpy as np
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_plant_sim._cli import ArgumentParser, fail
 from mmam_plant_sim.model import (
-    LinearModel,
     build_linear_model,
     build_reaction_ignored_model,
     discretize,

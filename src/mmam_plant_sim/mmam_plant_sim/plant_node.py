@@ -32,7 +32,8 @@ PLANT_PARAMS = (
     ParamSpec("n_modes", 3, 1, 10, "", "beam modes retained (Eq. 3)"),
     ParamSpec("clamp_proof_mass", False, description="proof mass locked to the tip (passive-beam runs)"),
     ParamSpec("hold_base", False, description="slide clamped (the Fig. 8 identification rig)"),
-    *(ParamSpec(name, True, description=f"model the {name.replace('_', ' ')} non-linearity") for name in NONLINEARITIES),
+    *(ParamSpec(name, True, description=f"model the {name.replace('_', ' ')} non-linearity")
+      for name in NONLINEARITIES),
     ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
     ParamSpec("lvdt_noise_std", 2e-6, 0.0, 1e-2, "m", "LVDT white-noise standard deviation"),
     ParamSpec("encoder_counts_per_rev", 2000, 1, 1 << 24, "counts/rev", "motor encoder resolution"),

@@ -264,6 +264,8 @@ class PlantSimulator:
         self._mass_inv = np.linalg.inv(gen.mass)
         self._i_m, self._i_x, self._i_s = gen.index("X_m"), gen.index("X"), gen.index("s")
         self._friction = options.friction and not self.hold_base and (rig.stiction > 0 or rig.coulomb_friction > 0)
+        # stiction = 0 disables the breakaway peak (RigParameters): break away at Coulomb.
+        self._breakaway = max(rig.stiction, rig.coulomb_friction)
         self._backlash = options.backlash and not self.hold_base and rig.backlash > 0
         self._end_stops = options.end_stops and not self.clamp_proof_mass
         self._sets: dict[tuple[str, ...], _ConstraintSet] = {}
@@ -489,7 +491,7 @@ class PlantSimulator:
             if "contact" in lam and lam["contact"] * self._contact > 0:
                 self._contact = 0
                 changed = True
-            if "stuck" in lam and abs(lam["stuck"]) > self.rig.stiction:
+            if "stuck" in lam and abs(lam["stuck"]) > self._breakaway:
                 self._stuck = False
                 self._slip_direction = -math.copysign(1.0, lam["stuck"])
                 changed = True

@@ -249,6 +249,11 @@ def test_non_finite_stale_and_future_commands_are_counted(graph):
     assert _diag(last, "steps") == "600" and _diag(last, "rejected_commands_non_finite") == "60"
     assert _diag(last, "rejected_commands_future") == "1" and _diag(last, "rejected_commands_stale") == "1"
     assert last.status[0].level == DiagnosticStatus.ERROR  # a command from the future is an error
+    # Residence times: T for every step that ended with the flag set (truth at t_k, k >= 1).
+    truth = {stamp_to_ns(m.header.stamp): m for m in collector.got["truth"]}
+    for key, flag in (("base_stuck_time_s", "base_stuck"), ("stroke_at_stop_time_s", "stroke_at_stop")):
+        expected = 0.002 * sum(getattr(m, flag) for t, m in truth.items() if t > 0)
+        assert float(_diag(last, key)) == pytest.approx(expected, abs=1e-6), key
 
 
 def fields_as_floats(msg):

@@ -270,3 +270,16 @@ def test_static_tip_deflection_under_a_constant_force_is_the_cantilever_value():
         assert 0 < error < previous_error
         previous_error = error
     assert previous_error < 1e-3
+
+
+def test_invalid_parameters_are_clear_errors():
+    from mmam_common.params import ParameterError
+
+    with pytest.raises(ParameterError, match="K1"):
+        RIG.replace(K1=-1.0)
+    with pytest.raises(ParameterError, match="modal_damping"):
+        RIG.replace(modal_damping=1.5)
+    with pytest.raises(ValueError, match="rig: expected RigParameters"):
+        PlantSimulator({"K1": 1.0})
+    with pytest.raises(ValueError, match="options: expected NonlinearOptions"):
+        PlantSimulator(RIG, 2, options=True)
