@@ -11,9 +11,12 @@ Used by ``test/`` and by the packages' graph tests (fixture ``graph`` in their c
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
+import tempfile
 import time
+from pathlib import Path
 from collections.abc import Callable
 
 import rclpy
@@ -34,17 +37,52 @@ def next_domain_id() -> int:
     return 1 + (base + next(_counter)) % 100
 
 
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "mmam_test_domains"
+"""Lock files ``<id>.lock``: a harness holds an exclusive flock on its domain's file."""
+
+
+def claim_domain_id(start: int | None = None) -> tuple[int, object | None]:
+    """Claim a ROS domain id no other harness on this machine holds.
+
+    Tries ids from :func:`next_domain_id` on, taking an exclusive, non-blocking ``flock`` on
+    ``DOMAIN_LOCK_DIR/<id>.lock`` (released when the returned handle is closed, or when the
+    process dies). Two pytest processes started together therefore never share a domain.
+
+    Returns
+    -------
+    (int, file or None)
+        The domain id and the open lock file (None if every id was taken, in which case the
+        id is unclaimed).
+    """
+    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+    first = next_domain_id() if start is None else start
+    for offset in range(100):
+        domain = 1 + (first - 1 + offset) % 100
+        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return domain, handle
+    return first, None
+
+
 class GraphHarness:
     """An isolated rclpy context + SingleThreadedExecutor, with a spin-until helper.
 
     Parameters
     ----------
     domain_id : int, optional
-        ROS domain; :func:`next_domain_id` when omitted.
+        ROS domain; when omitted, one claimed exclusively with :func:`claim_domain_id`
+        (held until :meth:`close`).
     """
 
     def __init__(self, domain_id: int | None = None) -> None:
-        self.domain_id = next_domain_id() if domain_id is None else domain_id
+        self._domain_lock = None
+        if domain_id is None:
+            domain_id, self._domain_lock = claim_domain_id()
+        self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -117,6 +155,9 @@ class GraphHarness:
         self.nodes.clear()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+        if self._domain_lock is not None:
+            self._domain_lock.close()
+            self._domain_lock = None
 
     def __enter__(self) -> GraphHarness:
         return self
