@@ -35,5 +35,5 @@ choices:
   amp_limit_base:  {value: 10.0,    unit: V,           source: "Section 3.2: +/-10 V amplifier"}
   coulomb_friction: {value: 0.2,    unit: lbf,         source: "slide Coulomb friction, chosen (Section 6.1 blames stiction)"}
   stiction:        {value: 0.3,     unit: lbf,         source: "slide breakaway force, chosen (Section 6.1)"}
-  backlash:        {value: 0.01,    unit: in,          source: "chain-drive total backlash at the slide, chosen (Section 3.2)"}
+  backlash:        {value: 0.002,   unit: in,          source: "chain-drive total backlash at the slide, chosen (Section 3.2)"}
   dead_zone:       {value: 0.3,     unit: V,           source: "base amplifier/motor dead zone, chosen (Section 6.1)"}

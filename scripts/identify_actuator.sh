@@ -25,7 +25,8 @@
 #   --linear                    switch the plant's non-linearities off
 #   --lvdt-noise M              LVDT noise std [m] (plant parameter lvdt_noise_std)
 #   --real-rig                  do not start the plant (a hardware bridge is running)
-#   --domain N                  ROS_DOMAIN_ID to use (default: chosen from the PID)
+#   --domain N                  ROS_DOMAIN_ID to use (default: a free one in 215..232)
+# Environment: MMAM_IDENT_WAIT_S bounds each wait for a process (default 300 s).
 # Exit code: 0 on success, 2 for bad options, 1 if a step failed (its log is printed).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -67,7 +68,8 @@ esac
 [[ "$bit_steps" =~ ^[1-9][0-9]*$ ]] || die "--bit-steps must be a positive integer, got '$bit_steps'"
 [[ "$duration" =~ ^[0-9]*\.?[0-9]+$ ]] || die "--duration must be a positive number of seconds, got '$duration'"
 if [ -n "$domain" ]; then
-    [[ "$domain" =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || die "--domain must be 0..101, got '$domain'"
+    [[ "$domain" =~ ^[0-9]+$ ]] && { [ "$domain" -le 101 ] || { [ "$domain" -ge 215 ] && [ "$domain" -le 232 ]; }; } \
+        || die "--domain must be 0..101 or 215..232, got '$domain'"
 fi
 : "${out:=output/identify_$experiment}"
 
@@ -75,7 +77,32 @@ set +u  # the ROS/colcon setup files read unset variables
 # shellcheck disable=SC1091
 source scripts/env.sh
 set -u
-export ROS_DOMAIN_ID="${domain:-$(( 1 + ($$ % 100) ))}"
+# An isolated domain: 215-232 (valid on Linux, outside the 1-100 the graph tests take), one
+# where no other node is seen after a short discovery wait (another run, another helper).
+if [ -z "$domain" ]; then
+    domain=$(python - "$$" <<'PYEOF'
+import sys, time
+import rclpy
+from rclpy.context import Context
+base = int(sys.argv[1])
+for attempt in range(18):
+    candidate = 215 + (base + attempt) % 18
+    context = Context()
+    rclpy.init(context=context, domain_id=candidate)
+    node = rclpy.create_node("identify_domain_probe", context=context)
+    time.sleep(1.0)
+    others = [n for n in node.get_node_names() if n != "identify_domain_probe"]
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+    if not others:
+        print(candidate)
+        break
+else:
+    print(215 + base % 18)
+PYEOF
+)
+fi
+export ROS_DOMAIN_ID="$domain"
 mkdir -p "$out/logs"
 rm -rf "$out/bag" "$out/plots"
 stop_s=$(python -c "print(float('$duration') + 0.2)")
@@ -87,6 +114,18 @@ cleanup() {
     done
 }
 trap cleanup EXIT
+# Wall-clock bound on each wait (safety against a hung graph, not for correctness).
+wait_limit_s="${MMAM_IDENT_WAIT_S:-300}"
+wait_bounded() {  # wait_bounded PID LOG WHAT
+    local deadline=$((SECONDS + wait_limit_s))
+    while kill -0 "$1" 2>/dev/null; do
+        if [ "$SECONDS" -ge "$deadline" ]; then
+            fail "$3 did not finish within ${wait_limit_s} s" "$2"
+        fi
+        sleep 0.2
+    done
+    wait "$1" || fail "$3 failed" "$2"
+}
 fail() {
     echo "error: $1 (log: $2)" >&2
     tail -n 20 "$2" >&2 || true
@@ -115,11 +154,11 @@ if [ "$real_rig" = false ]; then
     scripts/ros2run mmam_plant_sim plant --ros-args "${plant_args[@]}" >"$out/logs/plant.log" 2>&1 &
     plant_pid=$!
     pids+=("$plant_pid")
-    wait "$plant_pid" || fail "the plant failed" "$out/logs/plant.log"
+    wait_bounded "$plant_pid" "$out/logs/plant.log" "the plant"
 fi
-wait "$prbs_pid" || fail "the PRBS node failed" "$out/logs/prbs.log"
+wait_bounded "$prbs_pid" "$out/logs/prbs.log" "the PRBS node"
 kill -INT "$recorder_pid" 2>/dev/null || true
-wait "$recorder_pid" || fail "the recorder failed" "$out/logs/recorder.log"
+wait_bounded "$recorder_pid" "$out/logs/recorder.log" "the recorder"
 pids=()
 
 set +e
