@@ -21,6 +21,8 @@ plant:
     stop_after_s: 0.0           # [s], 0 = run forever
     exit_on_stop: false
     lockstep_timeout_s: 1.0     # [s] steady time
+    wait_truth_subscribers: 0   # multi-process runs: wait for this many mmam/truth subscribers
+    wait_lvdt_subscribers: 0    # ... and mmam/lvdt subscribers before step 0
     strike_time_s: -1.0         # [s], < 0 = no scheduled strike
     strike_impulse_Ns: 0.05     # [N s]
     strike_duration_s: 0.002    # [s]

@@ -55,7 +55,7 @@ while [ $# -gt 0 ]; do
         --real-rig) real_rig=true; shift ;;
         --domain) [ $# -ge 2 ] || die "--domain needs a value"; domain="$2"; shift 2 ;;
         --) shift; extra=("$@"); break ;;
-        -h|--help) sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
         *) die "unknown option $1 (see --help)" ;;
     esac
 done

@@ -14,9 +14,14 @@ ARX is a linear least-squares problem. ARMAX and OE are fitted by prediction-err
 minimisation (``scipy.optimize.least_squares`` with analytic Jacobians). The noise and
 transfer-function denominators (C, F) must be stable for the predictor to exist: every
 residual evaluation reflects roots outside the unit circle to their inverse (same spectrum,
-stable filter) and the final estimate is reported stabilised. OE starts from an
-instrumental-variable fit (:func:`fit_iv`), whose instruments are the noise-free simulated
-output, because ARX starts are biased towards the noise and stall on lightly damped modes.
+stable filter) and the final estimate is reported stabilised. OE is started twice, from an
+instrumental-variable fit (:func:`fit_iv`: delayed inputs, then the simulated noise-free
+output as instruments) and from a Steiglitz-McBride iteration (ARX on data prefiltered by
+1/F), and keeps the lower cost: both are consistent under output noise, where an ARX start
+is biased towards the noise and stalls on lightly damped or integrating dynamics (IV alone
+fails near z = 1, the slide base; SM alone under strongly coloured noise). ARMAX is started
+from ARX (C = 1) and from Steiglitz-McBride with C = F (output-error noise), the lower cost
+winning.
 
 All records are 1-D float arrays on a uniform grid of period ``sample_time`` [s]; the
 models start from rest (zero initial conditions), as the rig does at the start of an
@@ -53,7 +58,7 @@ class IdentificationError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class PolynomialModel:
-    """A fitted discrete-time model ``A y = B/F u + C/D e`` (the general form, Ljung Eq. 4.33).
+    """A fitted discrete-time model ``A y = B/F u + C/D e`` (the general polynomial form, Ljung 1987).
 
     Attributes
     ----------
@@ -244,7 +249,7 @@ def _covariance(jacobian: np.ndarray, variance: float) -> np.ndarray:
 
 
 def fit_arx(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
-    """Least-squares ARX fit (Ljung Eq. 7.34).
+    """Least-squares ARX fit (Ljung 1987).
 
     Parameters
     ----------
@@ -282,7 +287,7 @@ def fit_arx(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.
 
 
 def fit_iv(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002, iterations: int = 3) -> PolynomialModel:
-    """Instrumental-variable fit of ``A y = B u`` (Ljung Section 7.6, IV with model instruments).
+    """Instrumental-variable fit of ``A y = B u`` (Ljung 1987, IV with model instruments).
 
     Instruments are the lagged noise-free output ``x = B/A u`` of the previous estimate
     (starting from ARX), so the estimate is consistent for any output noise colour that is
@@ -325,7 +330,7 @@ def fit_iv(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.0
 
 
 def _steiglitz_mcbride(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int, iterations: int = 20) -> PolynomialModel:
-    """Steiglitz-McBride: ARX on data prefiltered by 1/A of the previous pass (Ljung Sec. 10.4).
+    """Steiglitz-McBride: ARX on data prefiltered by 1/A of the previous pass (Ljung 1987).
 
     Its fixed point is the OE estimate for white noise; it converges from ``A = 1``, where a
     local PEM search started from a biased ARX fit can stall.
@@ -370,10 +375,11 @@ def fit_oe(
 ) -> PolynomialModel:
     """Output-error fit ``y = B/F u + e`` by prediction-error minimisation.
 
-    Starts from :func:`fit_iv` (``F = A_iv``, ``B = B_iv``), then minimises
+    Starts from :func:`fit_iv` and from Steiglitz-McBride (keeping the lower final cost),
+    then minimises
     ``sum (y - B/F u)^2`` with Levenberg-Marquardt and the analytic gradient
     ``d y_hat / d b_j = q^-(nk+j-1) u / F``, ``d y_hat / d f_i = -q^-i y_hat / F``
-    (Ljung Eq. 10.53). F is kept stable by root reflection.
+    (Ljung 1987). F is kept stable by root reflection.
 
     Returns
     -------
@@ -428,8 +434,9 @@ def fit_armax(
     """ARMAX fit ``A y = B u + C e`` by prediction-error minimisation.
 
     The prediction error is ``e = (A y - B u) / C`` with gradients ``de/da_i = q^-i y / C``,
-    ``de/db_j = -q^-(nk+j-1) u / C``, ``de/dc_i = -q^-i e / C`` (Ljung Eq. 10.48). It starts
-    from ARX with ``C = 1``; C is kept stable (minimum phase) by root reflection.
+    ``de/db_j = -q^-(nk+j-1) u / C``, ``de/dc_i = -q^-i e / C`` (Ljung 1987). It starts
+    from ARX with ``C = 1`` and from Steiglitz-McBride with ``C = A`` and keeps the lower
+    cost; C is kept stable (minimum phase) by root reflection.
     """
     _check_orders(na, nb, nk, nc)
     u, y = check_record(u, y, na + nb + nc)

@@ -54,6 +54,11 @@ PRBS_PARAMS = (
         description="answer no step until a recorder subscribes to the trigger and command topics "
         "(the lockstep plant re-publishes the unanswered first step)",
     ),
+    ParamSpec(
+        "recorder_settle_s", 1.0, 0.0, 60.0, "s",
+        "with wait_for_recorder: steady time from seeing the recorder to starting, for its "
+        "subscriptions to match every publisher",
+    ),
 )
 """ROS parameters of the node (validated with ``mmam_common.params.validate_values``)."""
 
@@ -113,6 +118,7 @@ class PrbsNode(Node):
         self.finished = False
         self.published = 0
         self._trigger_seen = False
+        self._recorder_seen_ns: int | None = None
         self._exit_timer = None
         msg_type, topic = TRIGGERS[v["trigger"]]
         self._trigger_topic = topic
@@ -139,11 +145,22 @@ class PrbsNode(Node):
         command topic has a second subscriber besides the plant: both streams get recorded."""
         return self.count_subscribers(self._trigger_topic) >= 2 and self.count_subscribers(topics.COMMAND) >= 2
 
+    def _recorder_settled(self) -> bool:
+        # Seeing the recorder's subscription in the graph is not yet its match with the
+        # plant's publishers (a run lost 1.8 s of encoder samples that way): allow a settle time.
+        now = self._steady.now().nanoseconds
+        if not self.recorder_ready():
+            self._recorder_seen_ns = None
+            return False
+        if self._recorder_seen_ns is None:
+            self._recorder_seen_ns = now
+        return now - self._recorder_seen_ns >= self.values["recorder_settle_s"] * 1e9
+
     def _on_step(self, msg) -> None:
         t_ns = stamp_to_ns(msg.header.stamp)
         self._trigger_seen = True
         if self.t0_ns is None:
-            if self.values["wait_for_recorder"] and not self.recorder_ready():
+            if self.values["wait_for_recorder"] and not self._recorder_settled():
                 return  # the plant holds this step and re-publishes it
             self.t0_ns = t_ns
         step = (t_ns - self.t0_ns + self.period_ns // 2) // self.period_ns

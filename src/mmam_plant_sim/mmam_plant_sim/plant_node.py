@@ -44,6 +44,14 @@ PLANT_PARAMS = (
         "lockstep_timeout_s", 1.0, 0.01, 3600.0, "s",
         "steady time without a command after which the current step is re-published",
     ),
+    ParamSpec(
+        "wait_truth_subscribers", 0, 0, 100, "",
+        "do not publish step 0 before mmam/truth has this many subscribers (multi-process runs)",
+    ),
+    ParamSpec(
+        "wait_lvdt_subscribers", 0, 0, 100, "",
+        "do not publish step 0 before mmam/lvdt has this many subscribers (multi-process runs)",
+    ),
     ParamSpec("strike_time_s", -1.0, None, 1e6, "s", "simulated time of a scheduled tip strike; < 0 = none"),
     ParamSpec("strike_impulse_Ns", 0.05, -10.0, 10.0, "N*s", "impulse of the scheduled strike"),
     ParamSpec("strike_duration_s", 0.002, 1e-6, 1.0, "s", "length of the scheduled strike's force pulse"),
@@ -116,7 +124,8 @@ class PlantNode(Node):
         self._step_timer = None
         self._exit_timer = None
         # Step 0 goes out on the first executor turn, not from the constructor.
-        self._start_timer = self.create_timer(0.0, self._on_start, clock=self._steady)
+        waits = v["wait_truth_subscribers"] or v["wait_lvdt_subscribers"]
+        self._start_timer = self.create_timer(0.05 if waits else 0.0, self._on_start, clock=self._steady)
         if self.mode == "lockstep":
             self._timeout_timer = self.create_timer(
                 v["lockstep_timeout_s"], self._on_lockstep_timeout, clock=self._steady
@@ -206,7 +215,15 @@ class PlantNode(Node):
             self._on_stopped()
 
     # ------------------------------------------------------------------ callbacks
+    def _subscribers_ready(self) -> bool:
+        return (
+            self._truth_pub.get_subscription_count() >= self.values["wait_truth_subscribers"]
+            and self._lvdt_pub.get_subscription_count() >= self.values["wait_lvdt_subscribers"]
+        )
+
     def _on_start(self) -> None:
+        if not self._started and not self._subscribers_ready():
+            return  # the start timer fires again
         self._start_timer.cancel()
         if self._started:
             return
@@ -250,7 +267,7 @@ class PlantNode(Node):
             )
 
     def _on_lockstep_timeout(self) -> None:
-        if self.stepper.stopped:
+        if self.stepper.stopped or not self._started:
             return
         self.stepper.counts.republished += 1
         self.get_logger().warning(
@@ -264,6 +281,8 @@ class PlantNode(Node):
     def _on_free_run_tick(self) -> None:
         if not self._started:
             self._on_start()
+            if not self._started:
+                return
         if self.stepper.stopped:
             self._on_stopped()
             return

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The main job: the disturbance-rejection experiment of the paper's Section 6 (Figs 18-20)
+# through the node graph, one run per control mode, with plots and a summary table.
+#
+#   scripts/demo.sh [--duration S] [--impulse NS] [--out DIR]
+#
+# For each mode (base: Fig. 18, base_integral: Fig. 19, mmam: Fig. 20, with the paper's
+# weights) it runs scripts/run_graph.sh: plant, accelerometer, vision, estimator, controller
+# and recorder as separate processes started with scripts/ros2run, the tip struck at 0.5 s;
+# then analyses the recorded bag (impulse_experiment --from-bag) into metrics and figures.
+# Output: DIR/<mode>/{bag,plots,logs,metrics.json}, DIR/summary.md (default DIR: output/demo).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+duration=5.0; impulse=0.05; out="$ROOT/output/demo"
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --duration) duration="$2"; shift 2;;
+        --impulse) impulse="$2"; shift 2;;
+        --out) out="$2"; shift 2;;
+        *) echo "demo: error: unknown argument '$1' (use --duration, --impulse, --out)" >&2; exit 2;;
+    esac
+done
+bash scripts/setup.sh
+# shellcheck disable=SC1091
+source scripts/env.sh
+
+# The paper's weights (Eq. 33, 34), in the paper's units (weight_units: paper).
+declare -A weights=(
+    [base]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.0 -p r1:=1.0e-3 -p r2:=1.0e-3"
+    [base_integral]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.1 -p r1:=1.0e-5 -p r2:=1.0e-5"
+    [mmam]="-p q1:=1.0 -p q2:=1.0 -p q3:=1.0 -p q4:=0.1 -p r1:=30.0 -p r2:=0.01"
+)
+figure=([base]="Fig. 18" [base_integral]="Fig. 19" [mmam]="Fig. 20")
+mkdir -p "$out"
+for mode in base base_integral mmam; do
+    run="$out/$mode"
+    rm -rf "$run"
+    echo "demo: === $mode (${figure[$mode]}) ==="
+    # shellcheck disable=SC2086
+    bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" \
+        -- ${weights[$mode]}
+    scripts/ros2run mmam_controller impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
+        >"$run/metrics.json"
+    echo "demo: $mode metrics: $(cat "$run/metrics.json")"
+done
+python "$ROOT/scripts/demo_summary.py" "$out" | tee "$out/summary.md"
+echo "demo: done. Figures: $out/<mode>/plots/, bags: $out/<mode>/bag, summary: $out/summary.md"

@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# Run the whole MMAM graph as separate processes (no launch system), record it, stop it.
+#
+#   scripts/run_graph.sh --mode base|base_integral|mmam --out DIR [--duration S]
+#                        [--impulse NS] [--strike-time S] [--domain ID] [-- CONTROLLER_ROS_ARGS...]
+#
+# Starts, each with scripts/ros2run and its own log in DIR/logs/:
+#   recorder (mmam_bag), estimator, controller, accelerometer, vision, then the plant, which
+#   owns /clock, runs in lockstep, strikes the tip at --strike-time and exits at --duration.
+# Then stops the others with SIGINT (SIGKILL after 15 s, reported) and checks exit codes.
+# The bag is DIR/bag. Anything after `--` is appended to the controller's --ros-args
+# (e.g. -- -p q1:=2.0 -p r1:=10.0).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+mode=""; out=""; duration=5.0; impulse=0.05; strike_time=0.5; domain=""
+extra=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --mode) mode="$2"; shift 2;;
+        --out) out="$2"; shift 2;;
+        --duration) duration="$2"; shift 2;;
+        --impulse) impulse="$2"; shift 2;;
+        --strike-time) strike_time="$2"; shift 2;;
+        --domain) domain="$2"; shift 2;;
+        --) shift; extra=("$@"); break;;
+        *) echo "run_graph: error: unknown argument '$1'" >&2; exit 2;;
+    esac
+done
+case "$mode" in base|base_integral|mmam) ;; *) echo "run_graph: error: --mode must be base, base_integral or mmam" >&2; exit 2;; esac
+[ -n "$out" ] || { echo "run_graph: error: --out DIR is required" >&2; exit 2; }
+if [ -e "$out/bag" ]; then echo "run_graph: error: $out/bag exists; choose another --out" >&2; exit 2; fi
+as_float() { # ROS parameters are typed: "2" would be an integer, the nodes want doubles
+    case "$1" in *[.eE]*) printf '%s' "$1";; *) printf '%s.0' "$1";; esac
+}
+duration="$(as_float "$duration")"; impulse="$(as_float "$impulse")"; strike_time="$(as_float "$strike_time")"
+mkdir -p "$out/logs"
+# shellcheck disable=SC1091
+source "$ROOT/scripts/env.sh"
+export ROS_DOMAIN_ID="${domain:-$(( (RANDOM % 90) + 110 ))}"
+[ "$ROS_DOMAIN_ID" -le 101 ] || ROS_DOMAIN_ID=$(( ROS_DOMAIN_ID - 100 ))
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+params="$ROOT/config/nodes.yaml"
+clamp=false; [ "$mode" = "mmam" ] || clamp=true
+
+declare -A pids=()
+start() { # start NAME PKG EXE ROS_ARGS...
+    local name="$1" pkg="$2" exe="$3"; shift 3
+    "$ROOT/scripts/ros2run" "$pkg" "$exe" --ros-args --params-file "$params" "$@" \
+        >"$out/logs/$name.log" 2>&1 &
+    pids[$name]=$!
+}
+stop_all() {
+    local name
+    for name in "${!pids[@]}"; do kill -INT "${pids[$name]}" 2>/dev/null || true; done
+}
+trap 'stop_all' INT TERM
+
+echo "run_graph: mode $mode, ${duration} s, impulse ${impulse} N s at ${strike_time} s, ROS_DOMAIN_ID $ROS_DOMAIN_ID, logs in $out/logs"
+start recorder mmam_bag recorder -p use_sim_time:=true -p output:="$out/bag"
+start estimator mmam_estimator estimator -p use_sim_time:=true
+start controller mmam_controller controller -p use_sim_time:=true -p mode:="$mode" "${extra[@]}"
+start accelerometer mmam_plant_sim accelerometer -p use_sim_time:=true
+start vision mmam_plant_sim vision -p use_sim_time:=true
+# truth: accelerometer, vision, recorder; lvdt: controller, recorder.
+start plant mmam_plant_sim plant -p mode:=lockstep -p stop_after_s:="$duration" -p exit_on_stop:=true \
+    -p clamp_proof_mass:="$clamp" -p strike_time_s:="$strike_time" -p strike_impulse_Ns:="$impulse" \
+    -p wait_truth_subscribers:=3 -p wait_lvdt_subscribers:=2
+
+status=0
+plant_rc=0
+wait "${pids[plant]}" || plant_rc=$?
+unset 'pids[plant]'
+if [ "$plant_rc" -ne 0 ]; then
+    echo "run_graph: ERROR: plant exited with $plant_rc (see $out/logs/plant.log)" >&2
+    status=1
+fi
+stop_all
+for name in "${!pids[@]}"; do
+    pid="${pids[$name]}"
+    for _ in $(seq 150); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+    if kill -0 "$pid" 2>/dev/null; then
+        echo "run_graph: ERROR: $name did not stop on SIGINT within 15 s; killed" >&2
+        kill -KILL "$pid" 2>/dev/null || true
+        status=1
+    fi
+    rc=0; wait "$pid" || rc=$?
+    if [ "$rc" -ne 0 ] && [ "$rc" -ne 130 ]; then
+        echo "run_graph: ERROR: $name exited with $rc (see $out/logs/$name.log)" >&2
+        status=1
+    fi
+done
+trap - INT TERM
+echo "run_graph: all nodes stopped; bag in $out/bag"
+exit "$status"
