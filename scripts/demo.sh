@@ -31,7 +31,7 @@ declare -A weights=(
     [base_integral]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.1 -p r1:=1.0e-5 -p r2:=1.0e-5"
     [mmam]="-p q1:=1.0 -p q2:=1.0 -p q3:=1.0 -p q4:=0.1 -p r1:=30.0 -p r2:=0.01"
 )
-figure=([base]="Fig. 18" [base_integral]="Fig. 19" [mmam]="Fig. 20")
+declare -A figure=([base]="Fig. 18" [base_integral]="Fig. 19" [mmam]="Fig. 20")
 mkdir -p "$out"
 for mode in base base_integral mmam; do
     run="$out/$mode"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 MODES = (("base", "Fig. 18"), ("base_integral", "Fig. 19"), ("mmam", "Fig. 20"))
 COLUMNS = (
-    ("peak_y_m", "peak |y| [mm]", 1e3),
+    ("peak_y_m", "peak y [mm]", 1e3),
     ("rms_y_m", "rms y [mm]", 1e3),
     ("settling_s", "settling [s]", 1.0),
     ("steady_state_error_m", "steady-state error [mm]", 1e3),
@@ -46,7 +46,7 @@ def main(argv: list[str]) -> int:
             cells.append("n/a" if value is None else f"{value * scale:.3g}")
         lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
     lines.append("")
-    for key, label in (("peak_y_m", "peak |y|"), ("rms_y_m", "rms y")):
+    for key, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
         a, b = metrics["base_integral"].get(key), metrics["mmam"].get(key)
         if a and b:
             lines.append(f"- ratio base_integral / mmam of {label}: {a / b:.2f} (paper: about 2.5)")

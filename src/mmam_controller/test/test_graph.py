@@ -164,12 +164,10 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
         pubs["lvdt"].publish(LvdtStroke(stroke=0.0))
         pubs["encoder"].publish(BaseEncoder(position=0.0))
 
-    def fed_until_acting():
-        feed()
-        return any(c.base_voltage != 0.0 for c in commands)  # 5 mm off target: it acts
-
-    assert graph.spin_until(fed_until_acting)
+    feed_timer = feeder.create_timer(0.005, feed)
+    assert graph.spin_until(lambda: any(c.base_voltage != 0.0 for c in commands))  # 5 mm off: it acts
     assert any(s.state == ControllerStatus.STATE_OK for s in statuses)
+    feed_timer.cancel()
     # Inputs stop: after the timeout the commands go to zero and the status says why.
     n_before = len(statuses)
     assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WATCHDOG for s in statuses[n_before:]))
