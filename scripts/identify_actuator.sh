@@ -105,6 +105,9 @@ fi
 export ROS_DOMAIN_ID="$domain"
 mkdir -p "$out/logs"
 rm -rf "$out/bag" "$out/plots"
+# ROS parameters are typed: pass doubles as doubles ("3" would be an integer).
+duration=$(python -c "print(float('$duration'))")
+amplitude=$(python -c "print(float('$amplitude'))")
 stop_s=$(python -c "print(float('$duration') + 0.2)")
 
 pids=()
@@ -116,15 +119,27 @@ cleanup() {
 trap cleanup EXIT
 # Wall-clock bound on each wait (safety against a hung graph, not for correctness).
 wait_limit_s="${MMAM_IDENT_WAIT_S:-300}"
-wait_bounded() {  # wait_bounded PID LOG WHAT
-    local deadline=$((SECONDS + wait_limit_s))
-    while kill -0 "$1" 2>/dev/null; do
+wait_bounded() {  # wait_bounded "PID LOG WHAT" ...: all must exit 0; the first failure stops the run
+    local deadline=$((SECONDS + wait_limit_s)) entry pid log what left
+    local -a pending=("$@")
+    while [ "${#pending[@]}" -gt 0 ]; do
+        left=()
+        for entry in "${pending[@]}"; do
+            read -r pid log what <<<"$entry"
+            if kill -0 "$pid" 2>/dev/null; then
+                left+=("$entry")
+            else
+                wait "$pid" || fail "$what failed" "$log"
+            fi
+        done
+        pending=("${left[@]+"${left[@]}"}")
+        [ "${#pending[@]}" -eq 0 ] && break
         if [ "$SECONDS" -ge "$deadline" ]; then
-            fail "$3 did not finish within ${wait_limit_s} s" "$2"
+            read -r pid log what <<<"${pending[0]}"
+            fail "$what did not finish within ${wait_limit_s} s" "$log"
         fi
         sleep 0.2
     done
-    wait "$1" || fail "$3 failed" "$2"
 }
 fail() {
     echo "error: $1 (log: $2)" >&2
@@ -154,11 +169,12 @@ if [ "$real_rig" = false ]; then
     scripts/ros2run mmam_plant_sim plant --ros-args "${plant_args[@]}" >"$out/logs/plant.log" 2>&1 &
     plant_pid=$!
     pids+=("$plant_pid")
-    wait_bounded "$plant_pid" "$out/logs/plant.log" "the plant"
+    wait_bounded "$prbs_pid $out/logs/prbs.log the PRBS node" "$plant_pid $out/logs/plant.log the plant"
+else
+    wait_bounded "$prbs_pid $out/logs/prbs.log the PRBS node"
 fi
-wait_bounded "$prbs_pid" "$out/logs/prbs.log" "the PRBS node"
 kill -INT "$recorder_pid" 2>/dev/null || true
-wait_bounded "$recorder_pid" "$out/logs/recorder.log" "the recorder"
+wait_bounded "$recorder_pid $out/logs/recorder.log the recorder"
 pids=()
 
 set +e

@@ -156,6 +156,13 @@ class LqrController:
         """Integral of y, ``x_I`` [m*s]."""
         return self._integral
 
+    def take_state_from(self, other: LqrController) -> None:
+        """Continue from ``other``'s observer prediction and integral (same design model)."""
+        if other.plant.n_states != self.plant.n_states or other.gain.integral != self.gain.integral:
+            raise DesignError("take_state_from: the controllers have different state vectors")
+        self.observer.reset(other.observer.prior)
+        self._integral = other.integral_state
+
     def reset(self) -> None:
         """Zero the observer state and the integral."""
         self.observer.reset()

@@ -159,8 +159,7 @@ class ControllerNode(Node):
             return
         new_core = design_from_values(self.rig, proposed)  # raises: refused, old gain kept
         if new_core.mode == self.core.mode:
-            new_core.observer.reset(self.core.observer.prior)
-            new_core._integral = self.core.integral_state
+            new_core.take_state_from(self.core)
         self.core = new_core
         self.values = dict(proposed)
         self.redesigns += 1

@@ -66,6 +66,7 @@ def run_graph_experiment(
     bag_dir: str | None = None,
     plant_params: dict[str, Any] | None = None,
     controller_params: dict[str, Any] | None = None,
+    sensor_params: dict[str, dict[str, Any]] | None = None,
     kill_estimator_at_s: float | None = None,
     wall_timeout_s: float = 600.0,
 ) -> dict[str, Any]:
@@ -83,6 +84,8 @@ def run_graph_experiment(
         Record truth, sensors, estimate, command and status there (mmam_bag.writer).
     plant_params, controller_params : dict, optional
         Extra ROS parameter overrides.
+    sensor_params : dict, optional
+        ``{"accelerometer": {...}, "vision": {...}, "estimator": {...}}`` overrides.
     kill_estimator_at_s : float, optional
         Remove the estimator node once the plant reaches this time (watchdog tests).
 
@@ -142,9 +145,13 @@ def run_graph_experiment(
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}
     try:
         controller = graph.add(ControllerNode(**kwargs, parameter_overrides=overrides(controller_values)))
-        estimator = graph.add(EstimatorNode(**kwargs))
-        graph.add(AccelerometerNode(**kwargs))
-        graph.add(VisionNode(**kwargs))
+        sensors = sensor_params or {}
+        unknown = sorted(set(sensors) - {"accelerometer", "vision", "estimator"})
+        if unknown:
+            raise ExperimentError(f"sensor_params: unknown node {unknown[0]!r} (accelerometer, vision, estimator)")
+        estimator = graph.add(EstimatorNode(**kwargs, parameter_overrides=overrides(sensors.get("estimator", {}))))
+        graph.add(AccelerometerNode(**kwargs, parameter_overrides=overrides(sensors.get("accelerometer", {}))))
+        graph.add(VisionNode(**kwargs, parameter_overrides=overrides(sensors.get("vision", {}))))
         graph.add(_make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos, mmam_msg))
         plant = PlantNode(**kwargs, parameter_overrides=overrides(plant_values))
         # Every graph publisher must be matched before the plant's first step goes out, or

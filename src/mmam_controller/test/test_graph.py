@@ -55,15 +55,19 @@ def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
 
 
 def test_integral_reduces_the_stiction_steady_state_error():
+    # Noise-free sensors: with the default noise the estimate's noise dithers the slide out of
+    # stiction and hides the effect (docs/controller.md, "Results").
+    quiet = {"accelerometer": {"noise_std": 0.0}, "vision": {"noise_std": 0.0}}
     base_weights = paper_weights("base")
-    kwargs = {"strike_time_s": 0.2, "duration_s": 1.5}
+    kwargs = {"strike_time_s": 0.2, "duration_s": 1.5, "sensor_params": quiet,
+              "plant_params": {"lvdt_noise_std": 0.0}}
     base = run_graph_experiment("base", base_weights, **kwargs)
     integral = run_graph_experiment("base_integral", base_weights.replace(q4=1.0), **kwargs)
     assert base["watchdog_steps"] == 0 and integral["watchdog_steps"] == 0
     base_error = abs(base["metrics"]["steady_state_error_m"])
     integral_error = abs(integral["metrics"]["steady_state_error_m"])
-    # Stiction leaves the base-only loop off target (> 1 mm), the integral removes most of it.
-    assert base_error > 1e-3
+    # Stiction leaves the base-only loop off target (> 2 mm), the integral removes most of it.
+    assert base_error > 2e-3
     assert integral_error < 0.5 * base_error
     assert base["metrics"]["peak_vm_v"] == 0.0  # the coil is not used in the base modes
 
@@ -172,5 +176,44 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
     n_before = len(statuses)
     assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WATCHDOG for s in statuses[n_before:]))
     tripped = [s for s in statuses[n_before:] if s.state == ControllerStatus.STATE_WATCHDOG]
-    assert "no estimate, lvdt, encoder" in tripped[0].reason
+    # All three fell silent at once; the first trip names whichever crossed the timeout first.
+    assert tripped[0].reason.startswith("no ") and "for more than 0.1 s" in tripped[0].reason
+    assert graph.spin_until(lambda: any("no estimate, lvdt, encoder" in s.reason for s in statuses[n_before:]))
     assert tripped[-1].coil_voltage == 0.0 and tripped[-1].base_voltage == 0.0
+
+
+def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
+    import math
+
+    from mmam_common import qos, topics
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
+    from rclpy.node import Node
+
+    node = graph.add(ControllerNode(**graph.node_kwargs))  # lockstep
+    feeder = graph.add(Node("feeder", **graph.node_kwargs))
+    pub_e = feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS)
+    pub_l = feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
+    pub_n = feeder.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS)
+    statuses, commands = [], []
+    feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, statuses.append, qos.STATUS_QOS)
+    feeder.create_subscription(ActuatorCommand, topics.COMMAND, commands.append, qos.COMMAND_QOS)
+    for pub in (pub_e, pub_l, pub_n):
+        assert graph.wait_for_discovery(pub)
+    for k, y in enumerate([0.004, float("nan"), float("inf"), 0.004]):
+        stamp = {"sec": 0, "nanosec": 2_000_000 * (k + 1)}
+        e = EndPointEstimate(position=y, velocity=0.0)
+        e.header.stamp.sec, e.header.stamp.nanosec = stamp["sec"], stamp["nanosec"]
+        lv = LvdtStroke(stroke=0.0)
+        lv.header.stamp = e.header.stamp
+        en = BaseEncoder(position=0.0)
+        en.header.stamp = e.header.stamp
+        pub_l.publish(lv)
+        pub_n.publish(en)
+        pub_e.publish(e)
+        assert graph.spin_until(lambda n=k + 1: len(statuses) >= n and len(commands) >= n)
+    assert [s.state for s in statuses] == [ControllerStatus.STATE_OK, ControllerStatus.STATE_INVALID_INPUT,
+                                           ControllerStatus.STATE_INVALID_INPUT, ControllerStatus.STATE_OK]
+    assert "non-finite input ignored: y" in statuses[1].reason
+    assert all(math.isfinite(c.coil_voltage) and math.isfinite(c.base_voltage) for c in commands)
+    assert statuses[-1].rejected_inputs == 2
+    assert node.steps == 4

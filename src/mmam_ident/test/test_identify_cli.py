@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 import yaml
-from scipy import signal
 
 from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter

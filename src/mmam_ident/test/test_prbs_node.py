@@ -108,3 +108,24 @@ def test_bad_parameter_refuses_to_build_the_node():
             PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(channel="motor"))
         with pytest.raises(ParameterError, match="lfsr_state: must be an integer in 1..7"):
             PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(order=3, lfsr_state=9))
+
+
+def test_wait_for_recorder_holds_the_start_until_a_recorder_subscribes():
+    with GraphHarness() as graph:
+        prbs = graph.add(PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(
+            duration_s=0.05, wait_for_recorder=True, recorder_settle_s=0.0)))
+        plant = graph.add(FakeLockstepPlant(LvdtStroke, topics.SENSOR_LVDT, **graph.node_kwargs))
+        assert graph.wait_for_discovery(plant._pub)
+        assert graph.wait_for_discovery(prbs._pub)
+        assert not prbs.recorder_ready()
+        plant.publish_step()
+        for _ in range(20):
+            graph.spin_once(0.01)
+        assert prbs.published == 0 and prbs.t0_ns is None  # step 0 unanswered: the plant stays at rest
+        recorder = graph.add(Node("recorder", **graph.node_kwargs))
+        recorder.create_subscription(LvdtStroke, topics.SENSOR_LVDT, lambda m: None, qos.SENSOR_QOS)
+        recorder.create_subscription(ActuatorCommand, topics.COMMAND, lambda m: None, qos.SENSOR_QOS)
+        assert graph.spin_until(prbs.recorder_ready, wall_timeout_s=30)
+        plant.publish_step()  # what the lockstep plant does after its timeout
+        assert graph.spin_until(lambda: prbs.finished, wall_timeout_s=60)
+        assert prbs.t0_ns == 5_000_000_000 and plant.commands[0][0] == 5_000_000_000

@@ -150,15 +150,18 @@ def test_coulomb_friction_terminal_velocity():
 
 
 def test_backlash_decouples_motor_and_slide_inside_the_play():
-    sim = PlantSimulator(RIG, 3, ONLY["backlash"])
+    # A play of 0.01 in (wider than config's 0.002 in) so that a 20 Hz, 10 V swing of the
+    # motor (~2e-5 m) stays inside half of it from rest.
+    wide = RIG.replace(backlash=0.01 * 0.0254)
+    sim = PlantSimulator(wide, 3, ONLY["backlash"])
     omega = 2 * math.pi * 20.0
     meters_per_rad = RIG.r / RIG.N
     max_motor = 0.0
-    for k in range(250):  # 20 Hz, 10 V: motor swing ~2e-5 m < half the play
+    for k in range(250):
         out = sim.step(T, 0.0, 10.0 * math.cos(omega * k * T))
         assert out.in_backlash and out.base_position == 0.0 and out.tip_position == 0.0
         max_motor = max(max_motor, abs(out.motor_angle * meters_per_rad))
-    assert 0 < max_motor < RIG.backlash / 2
+    assert 0 < max_motor < wide.backlash / 2
     # 1 Hz: the chain takes up the play in both directions; the gap never exceeds it
     sim = PlantSimulator(RIG, 3, ONLY["backlash"])
     flags = set()

@@ -100,9 +100,14 @@ def test_sine_dwell_equals_the_exact_discrete_response():
 
 
 def test_nonlinear_base_dwell_shows_the_dead_response_at_high_frequency():
-    sim = PlantSimulator(RIG, 2, NonlinearOptions())
-    assert abs(fr_tool.sine_dwell(sim, "V_b", "X", 30.0, 10.0)) < 1e-12  # Section 3.2: no response > 20 Hz
-    assert abs(fr_tool.sine_dwell(sim, "V_b", "X", 1.0, 10.0)) > 1e-5
+    # Section 3.2: no slide response above 20 Hz at 10 V (backlash and friction eat the
+    # motor's small swing), while the linear model still responds there.
+    def dwell(options, freq_hz):
+        return abs(fr_tool.sine_dwell(PlantSimulator(RIG, 2, options), "V_b", "X", freq_hz, 10.0))
+
+    for freq_hz in (20.0, 30.0):
+        assert dwell(NonlinearOptions(), freq_hz) < 0.01 * dwell(NonlinearOptions.linear(), freq_hz)
+    assert dwell(NonlinearOptions(), 1.0) > 0.5 * dwell(NonlinearOptions.linear(), 1.0)
 
 
 @pytest.mark.parametrize("argv, match", [
