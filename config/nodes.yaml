@@ -1,7 +1,7 @@
 # Default ROS parameters of the mmam nodes (ROS 2 params-file format).
 #   scripts/ros2run mmam_plant_sim plant --ros-args --params-file config/nodes.yaml
-# Each section repeats the defaults of the node's ParamSpec tuple (PLANT_PARAMS, ...): the
-# tests check that they agree. Units are SI. Sections of other nodes are added below.
+# Each section repeats the defaults of the node's ParamSpec tuple (PLANT_PARAMS, ...):
+# test/test_config.py checks that they agree. Units are SI. Command-line -p overrides win.
 plant:
   ros__parameters:
     mode: lockstep              # lockstep | free_run | wall_clock (docs/interfaces.md)
@@ -42,3 +42,36 @@ vision:
     latency_s: 0.0              # [s]
     dropout_probability: 0.0
     seed: 3
+
+estimator:
+  ros__parameters:
+    accel_noise_std: 0.05               # std of each accelerometer sample's error [m/s^2]
+    vision_noise_std: 0.0005            # std of one vision sample's error [m]
+    period_s: 0.002                     # nominal accelerometer period T [s]
+    vision_every: 15                    # nominal N, T_v = N T
+    gate_threshold: 16.0                # Mahalanobis gate on nu^2/S (chi-square, 1 dof)
+    max_latency_s: 0.1                  # oldest vision exposure still fused retroactively [s]
+    dropout_after_s: 0.1                # vision flagged overdue after this long without one [s]
+    initial_position_std: 0.01          # std of the initial position [m]
+    initial_velocity_std: 0.1           # std of the initial velocity [m/s]
+
+controller:
+  ros__parameters:
+    mode: mmam                          # base | base_integral | mmam (docs/controller.md)
+    q1: 1.0                             # Eq. 33 weight on y [1/weight_units^2]
+    q2: 1.0                             # Eq. 33 weight on Y - y (stroke) [1/weight_units^2]
+    q3: 1.0                             # Eq. 33 weight on y_dot [1/weight_units^2]
+    q4: 0.1                             # Eq. 34 weight on the integral of y [1/weight_units^2]
+    r1: 30.0                            # Eq. 33 weight on V_m (coil) [1/V^2]
+    r2: 0.01                            # Eq. 33 weight on V_b (base) [1/V^2]
+    weight_units: paper                 # paper (in, in/s, in*s) | si (m, m/s, m*s)
+    anti_windup: true                   # conditional integration of the integral state
+    force_noise_std: 1.0                # observer: tip-force process noise per sample [N]
+    estimate_position_std: 0.0002       # observer: noise of the estimated y [m]
+    estimate_velocity_std: 0.005        # observer: noise of the estimated y_dot [m/s]
+    lvdt_std: 2.0e-05                   # observer: LVDT noise [m]
+    encoder_std: 2.0e-05                # observer: encoder noise at the slide [m]
+    sync_mode: lockstep                 # lockstep (sim time, per stamped step) | wall_clock
+    period_s: 0.002                     # control period T (design discretisation, wall-clock timer) [s]
+    input_timeout_s: 0.25               # steady-clock watchdog timeout of the inputs [s]
+    rig_file: ""                        # rig parameter YAML (paper units)

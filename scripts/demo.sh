@@ -25,10 +25,11 @@ bash scripts/setup.sh
 # shellcheck disable=SC1091
 source scripts/env.sh
 
-# The paper's weights (Eq. 33, 34), in the paper's units (weight_units: paper).
+# The paper's weights (Eq. 33, 34), in the paper's units (weight_units: paper). The base
+# modes clamp the proof mass and use only V_b, so the paper's R is r2 there.
 declare -A weights=(
-    [base]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.0 -p r1:=1.0e-3 -p r2:=1.0e-3"
-    [base_integral]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.1 -p r1:=1.0e-5 -p r2:=1.0e-5"
+    [base]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.0 -p r2:=1.0e-3"
+    [base_integral]="-p q1:=1.0 -p q2:=0.0 -p q3:=1.0 -p q4:=0.1 -p r2:=1.0e-5"
     [mmam]="-p q1:=1.0 -p q2:=1.0 -p q3:=1.0 -p q4:=0.1 -p r1:=30.0 -p r2:=0.01"
 )
 declare -A figure=([base]="Fig. 18" [base_integral]="Fig. 19" [mmam]="Fig. 20")

@@ -58,7 +58,8 @@ trap 'stop_all' INT TERM
 echo "run_graph: mode $mode, ${duration} s, impulse ${impulse} N s at ${strike_time} s, ROS_DOMAIN_ID $ROS_DOMAIN_ID, logs in $out/logs"
 start recorder mmam_bag recorder -p use_sim_time:=true -p output:="$out/bag"
 start estimator mmam_estimator estimator -p use_sim_time:=true
-start controller mmam_controller controller -p use_sim_time:=true -p mode:="$mode" "${extra[@]}"
+# input_timeout_s: separate processes on a loaded machine can lag far more than 0.25 s.
+start controller mmam_controller controller -p use_sim_time:=true -p mode:="$mode" -p input_timeout_s:=2.0 "${extra[@]}"
 start accelerometer mmam_plant_sim accelerometer -p use_sim_time:=true
 start vision mmam_plant_sim vision -p use_sim_time:=true
 # truth: accelerometer, vision, recorder; lvdt: controller, recorder.

@@ -98,7 +98,7 @@ def run_graph_experiment(
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from mmam_common import qos, topics
+    from mmam_common import qos
     from mmam_common.graph_harness import GraphHarness
     from mmam_common.stamps import stamp_to_ns
     from mmam_controller.controller_node import ControllerNode

@@ -11,7 +11,7 @@ import pytest
 from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.analysis import AnalysisError, compute_metrics
-from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.impulse_experiment import REPORT_KEYS, main
 from mmam_controller.simulation import simulate_impulse
 from mmam_controller.tuning import tune_weights, tuning_objective

@@ -429,14 +429,6 @@ def test_nodes_reject_bad_parameters(graph, node_class, params, match):
         node_class(**graph.node_kwargs, parameter_overrides=params)
 
 
-def test_nodes_yaml_matches_the_param_specs():
-    document = yaml.safe_load((default_config_dir() / "nodes.yaml").read_text())
-    for section, specs in (("plant", PLANT_PARAMS), ("accelerometer", ACCEL_PARAMS), ("vision", VISION_PARAMS)):
-        values = document[section]["ros__parameters"]
-        assert set(values) == {s.name for s in specs}, section
-        assert validate_values(specs, values) == {s.name: s.default for s in specs}, section
-
-
 # ------------------------------------------------------------------- executables
 def _run_plant(env, *ros_args, timeout=60):
     code = "import sys; from mmam_plant_sim.plant_node import main; sys.exit(main())"
