@@ -8,7 +8,9 @@
 # weights) it runs scripts/run_graph.sh: plant, accelerometer, vision, estimator, controller
 # and recorder as separate processes started with scripts/ros2run, the tip struck at 0.5 s;
 # then analyses the recorded bag (impulse_experiment --from-bag) into metrics and figures.
-# Output: DIR/<mode>/{bag,plots,logs,metrics.json}, DIR/summary.md (default DIR: output/demo).
+# Then, beyond the paper, the base_integral and mmam modes again with weights found by
+# optimization (impulse_experiment --tune).
+# Output: DIR/<run>/{bag,plots,logs,metrics.json}, DIR/summary.md (default DIR: output/demo).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -34,16 +36,34 @@ declare -A weights=(
 )
 declare -A figure=([base]="Fig. 18" [base_integral]="Fig. 19" [mmam]="Fig. 20")
 mkdir -p "$out"
-for mode in base base_integral mmam; do
-    run="$out/$mode"
+run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
+    local name="$1" mode="$2"; shift 2
+    local run="$out/$name"
     rm -rf "$run"
-    echo "demo: === $mode (${figure[$mode]}) ==="
-    # shellcheck disable=SC2086
-    bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" \
-        -- ${weights[$mode]}
+    bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
     scripts/ros2run mmam_controller impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
         >"$run/metrics.json"
-    echo "demo: $mode metrics: $(cat "$run/metrics.json")"
+    echo "demo: $name metrics: $(cat "$run/metrics.json")"
+}
+for mode in base base_integral mmam; do
+    echo "demo: === $mode, the paper's weights (${figure[$mode]}) ==="
+    # shellcheck disable=SC2086
+    run_mode "$mode" "$mode" ${weights[$mode]}
+done
+# Beyond the paper: weights chosen by optimization (tuning.py: minimum rms end-point
+# displacement with the stroke within 0.9 x 0.18 in and |V| <= 10 V, on the plant core),
+# then run through the same node graph.
+for mode in base_integral mmam; do
+    echo "demo: === $mode, tuned weights ==="
+    mkdir -p "$out/${mode}_tuned"
+    scripts/ros2run mmam_controller impulse_experiment --mode "$mode" --tune --core --impulse "$impulse" \
+        --duration "$duration" --json >"$out/${mode}_tuned.tuning.json"
+    mapfile -t tuned < <(python -c 'import json, sys
+for k, v in json.load(open(sys.argv[1]))["weights"].items():
+    print("-p"); print(f"{k}:={float(v)!r}")' "$out/${mode}_tuned.tuning.json")
+    echo "demo: tuned weights: ${tuned[*]}"
+    run_mode "${mode}_tuned" "$mode" "${tuned[@]}"
+    mv "$out/${mode}_tuned.tuning.json" "$out/${mode}_tuned/tuning.json"
 done
 python "$ROOT/scripts/demo_summary.py" "$out" | tee "$out/summary.md"
 echo "demo: done. Figures: $out/<mode>/plots/, bags: $out/<mode>/bag, summary: $out/summary.md"

@@ -1,6 +1,6 @@
 """Summary table of the demo's three runs (scripts/demo.sh), with the paper's ratio.
 
-Usage: python scripts/demo_summary.py OUT_DIR   (reads OUT_DIR/<mode>/metrics.json)
+Usage: python scripts/demo_summary.py OUT_DIR   (reads OUT_DIR/<run>/metrics.json)
 
 The paper (Section 6.2) says disturbance rejection with both actuators is "about 2.5 times
 better" than with the base motor only, comparing Figs 19(a) and 20(a); it does not name the
@@ -12,7 +12,13 @@ import json
 import sys
 from pathlib import Path
 
-MODES = (("base", "Fig. 18"), ("base_integral", "Fig. 19"), ("mmam", "Fig. 20"))
+MODES = (
+    ("base", "Fig. 18"),
+    ("base_integral", "Fig. 19"),
+    ("mmam", "Fig. 20"),
+    ("base_integral_tuned", "Fig. 19, tuned"),
+    ("mmam_tuned", "Fig. 20, tuned"),
+)
 COLUMNS = (
     ("peak_y_m", "peak y [mm]", 1e3),
     ("rms_y_m", "rms y [mm]", 1e3),
@@ -46,12 +52,21 @@ def main(argv: list[str]) -> int:
             cells.append("n/a" if value is None else f"{value * scale:.3g}")
         lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
     lines.append("")
-    for key, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
-        a, b = metrics["base_integral"].get(key), metrics["mmam"].get(key)
+    for suffix, what in (("", "paper's weights"), ("_tuned", "tuned weights")):
+        for key, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
+            a = metrics["base_integral" + suffix].get(key)
+            b = metrics["mmam" + suffix].get(key)
+            if a and b:
+                lines.append(
+                    f"- {what}: ratio base_integral / mmam of {label}: {a / b:.2f} (paper: about 2.5)"
+                )
+        lines.append(
+            f"- {what}: mmam proof-mass stroke within +/-0.18 in: {metrics['mmam' + suffix].get('stroke_ok')}"
+        )
+    for mode in ("base_integral", "mmam"):
+        a, b = metrics[mode].get("rms_y_m"), metrics[mode + "_tuned"].get("rms_y_m")
         if a and b:
-            lines.append(f"- ratio base_integral / mmam of {label}: {a / b:.2f} (paper: about 2.5)")
-    stroke_ok = metrics["mmam"].get("stroke_ok")
-    lines.append(f"- mmam proof-mass stroke within +/-0.18 in: {stroke_ok}")
+            lines.append(f"- {mode}: rms y with tuned weights / paper's weights: {b / a:.2f}")
     print("\n".join(lines))
     return 0
 

@@ -18,11 +18,12 @@ SENSOR_QOS = QoSProfile(
 
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=50,
+    depth=200,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""Actuator commands and external-force requests."""
+"""Actuator commands and external-force requests (as deep as SENSOR_QOS: a recorder lagging
+behind a free-running PRBS source lost commands at depth 50)."""
 
 STATUS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -122,10 +122,10 @@ class PrbsNode(Node):
         self._exit_timer = None
         msg_type, topic = TRIGGERS[v["trigger"]]
         self._trigger_topic = topic
-        # SENSOR_QOS (depth 200), not COMMAND_QOS (depth 50): a reliable KEEP_LAST writer drops
-        # unacknowledged samples once its history is full, and a recorder on a busy machine
-        # fell more than 50 lockstep steps behind (67 commands lost in an 8 s run).
-        self._pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.SENSOR_QOS)
+        # COMMAND_QOS is depth 200: a reliable KEEP_LAST writer drops unacknowledged samples
+        # once its history is full, and a recorder on a busy machine fell more than 50
+        # lockstep steps behind (67 commands lost in an 8 s run at the former depth 50).
+        self._pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self.create_subscription(msg_type, topic, self._on_step, qos.SENSOR_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._watch_timer = self.create_timer(_WATCH_PERIOD_S, self._watch_trigger, clock=self._steady)
