@@ -5,7 +5,7 @@ Both filters run the same synthetic data (vision every N = 15 samples) in the sa
 their estimates are checked to agree to 1e-12 (relative) before any timing is reported.
 The figure that matters is the ratio filterpy / mmam (same machine, same run).
 
-    cd /work/main && source scripts/env.sh && python scripts/bench_estimator.py [--steps 3000] [--repeats 40] [--json]
+    source scripts/env.sh && python scripts/bench_estimator.py [--steps 3000] [--repeats 40] [--json]
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark mmam_ident's ARX/ARMAX/OE against SIPPY and SysIdentPy on the same data.
 
-    cd /work/main && source scripts/env.sh
+    source scripts/env.sh
     # optional competitors, for this benchmark only (not in requirements.txt); SysIdentPy pins
     # an older numpy, so put the project's numpy back afterwards:
     pip install sippy-unipi sysidentpy && pip install -c constraints.txt numpy

@@ -36,8 +36,8 @@ duration="$(as_float "$duration")"; impulse="$(as_float "$impulse")"; strike_tim
 mkdir -p "$out/logs"
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
-export ROS_DOMAIN_ID="${domain:-$(( (RANDOM % 90) + 110 ))}"
-[ "$ROS_DOMAIN_ID" -le 101 ] || ROS_DOMAIN_ID=$(( ROS_DOMAIN_ID - 100 ))
+# 215-232: valid Fast DDS domains that the graph tests (1-100) never use.
+export ROS_DOMAIN_ID="${domain:-$(( (RANDOM % 18) + 215 ))}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 params="$ROOT/config/nodes.yaml"
 clamp=false; [ "$mode" = "mmam" ] || clamp=true
