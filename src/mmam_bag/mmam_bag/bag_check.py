@@ -13,14 +13,9 @@ from collections.abc import Sequence
 
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
+from mmam_common.cli import ArgumentParser as _Parser
 
 __all__ = ["main", "report_dict", "format_report"]
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def report_dict(contents: BagContents) -> dict:

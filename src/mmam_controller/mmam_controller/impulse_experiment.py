@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
@@ -215,12 +216,6 @@ def _make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos
 
         node.create_subscription(getattr(msg_module, cls_name), topic, callback, profile)
     return node
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (no usage dump)
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:

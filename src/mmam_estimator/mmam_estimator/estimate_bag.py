@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import topics
+from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError, validate_values
 from mmam_estimator.kalman import MultirateKalman
 
@@ -40,12 +41,6 @@ _OPTIONS = {
     "initial_position_std": "initial_position_std",
     "initial_velocity_std": "initial_velocity_std",
 }
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,13 +14,8 @@ import json
 import math
 import sys
 
+from mmam_common.cli import ArgumentParser as _Parser
 from mmam_estimator.kalman import periodic_steady_state
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def _positive_float(text: str) -> float:

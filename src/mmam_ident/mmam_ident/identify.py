@@ -23,6 +23,7 @@ from pathlib import Path
 
 import yaml
 
+from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
 
 from mmam_ident.models import MODEL_KINDS, IdentificationError
@@ -31,12 +32,6 @@ from mmam_ident.records import EXPERIMENT_DEFAULTS, load_record, parse_topic_spe
 from mmam_ident.workflow import EXPERIMENTS, identify_record, plot_evaluations
 
 __all__ = ["main", "run"]
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def _order(text: str) -> int:

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
-from mmam_plant_sim._cli import ArgumentParser, fail
+from mmam_common.cli import ArgumentParser, fail
 from mmam_plant_sim.model import (
     build_linear_model,
     build_reaction_ignored_model,

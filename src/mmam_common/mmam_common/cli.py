@@ -1,4 +1,4 @@
-"""Shared command-line plumbing of the plant tools (argparse errors as one line, exit 2)."""
+"""Command-line plumbing shared by every mmam tool: usage errors as one line, exit code 2."""
 
 from __future__ import annotations
 
