@@ -165,12 +165,14 @@ def series_from_messages(
     *,
     vision: Sequence[Any] = (),
     statuses: Sequence[Any] = (),
+    estimates: Sequence[Any] = (),
 ) -> dict[str, np.ndarray]:
     """Align truth and command messages by header stamp into arrays.
 
     Returns ``{"t", "y", "y_dot", "stroke", "base_position", "coil_voltage",
-    "base_voltage", "vision_t", "vision_y", "watchdog_steps"}`` (SI); only stamps that have
-    both a truth sample and a command are kept.
+    "base_voltage", "vision_t", "vision_y", "estimate_t", "estimate_y", "estimate_y_dot",
+    "watchdog_steps"}`` (SI); only stamps that have both a truth sample and a command are
+    kept (vision and estimate series keep their own stamps).
     """
     by_stamp: dict[float, Any] = {}
     for msg in truth:
@@ -198,6 +200,9 @@ def series_from_messages(
         "base_voltage": np.array([m.base_voltage for m in cm]),
         "vision_t": np.array([_stamp_s(m) for m in vis]),
         "vision_y": np.array([m.position for m in vis]),
+        "estimate_t": np.array([_stamp_s(m) for m in estimates]),
+        "estimate_y": np.array([m.position for m in estimates]),
+        "estimate_y_dot": np.array([m.velocity for m in estimates]),
         "watchdog_steps": np.array(watchdog),
     }
 
@@ -235,7 +240,7 @@ def analyze_bag(
     path = Path(bag_dir)
     if not path.exists():
         raise AnalysisError(f"bag {path}: does not exist")
-    wanted = [BAG_TOPICS[k] for k in ("truth", "command", "status", "vision")]
+    wanted = [BAG_TOPICS[k] for k in ("truth", "command", "status", "vision", "estimate")]
     grouped: dict[str, list[Any]] = {name: [] for name in wanted}
     try:
         for item in read_messages(path, topics=wanted):
@@ -251,7 +256,10 @@ def analyze_bag(
             f"bag {path}: needs {BAG_TOPICS['truth']} and {BAG_TOPICS['command']} "
             f"(found {len(truth)} and {len(commands)} messages)"
         )
-    series = series_from_messages(truth, commands, vision=grouped[BAG_TOPICS["vision"]], statuses=statuses)
+    series = series_from_messages(
+        truth, commands, vision=grouped[BAG_TOPICS["vision"]], statuses=statuses,
+        estimates=grouped[BAG_TOPICS["estimate"]],
+    )
     if strike_time_s is None:
         struck = [m for m in truth if m.external_force != 0.0]
         if not struck:
@@ -283,9 +291,9 @@ def plot_run(
     strike_time_s: float | None = None,
     stroke_limit_m: float = STROKE_LIMIT_M,
 ) -> list[str]:
-    """Figures like Figs. 18-20: tip displacement (vision samples marked 'x'), velocity,
-    proof-mass stroke with the +/-0.18 in stops, slide displacement, commands. Inches, like
-    the paper. Returns the written file paths."""
+    """Figures like Figs. 18-20: tip displacement (truth, the Kalman estimate, vision samples
+    marked 'x'), velocity (truth and estimate), proof-mass stroke with the +/-0.18 in stops,
+    slide displacement, commands. Inches, like the paper. Returns the written file paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -301,12 +309,19 @@ def plot_run(
     inch = 1.0 / INCH_M
     fig, axes = plt.subplots(5, 1, figsize=(8, 12), sharex=True)
     axes[0].plot(t - t0, series["y"] * inch, label="y (truth)")
+    has_estimate = len(series.get("estimate_t", ())) > 0
+    if has_estimate:
+        t_est = np.asarray(series["estimate_t"]) - t0
+        axes[0].plot(t_est, np.asarray(series["estimate_y"]) * inch, lw=0.8, label="estimate")
     if len(series.get("vision_t", ())):
         axes[0].plot(np.asarray(series["vision_t"]) - t0, np.asarray(series["vision_y"]) * inch,
                      "x", ms=4, label="vision")
     axes[0].set_ylabel("end point y [in]")
     axes[0].legend(loc="upper right")
-    axes[1].plot(t - t0, series["y_dot"] * inch)
+    axes[1].plot(t - t0, series["y_dot"] * inch, label="truth")
+    if has_estimate:
+        axes[1].plot(t_est, np.asarray(series["estimate_y_dot"]) * inch, lw=0.8, label="estimate")
+        axes[1].legend(loc="upper right")
     axes[1].set_ylabel("velocity [in/s]")
     axes[2].plot(t - t0, series["stroke"] * inch)
     for sign in (1, -1):

@@ -184,6 +184,7 @@ def run_graph_experiment(
         series = series_from_messages(
             received["mmam/truth"], received["mmam/command"],
             vision=received["mmam/vision"], statuses=received["mmam/controller/status"],
+            estimates=received["mmam/estimate"],
         )
         metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
                                   series["base_voltage"], strike_time_s)

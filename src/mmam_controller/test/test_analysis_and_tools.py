@@ -143,3 +143,28 @@ def test_cli_bad_arguments_give_one_error_line(argv, match, capsys):
     import re
 
     assert re.search(match, lines[0])
+
+
+def test_series_aligns_by_stamp_and_keeps_estimates_and_valid_vision(tmp_path):
+    from mmam_common.stamps import set_stamp
+    from mmam_controller.analysis import plot_run, series_from_messages
+    from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState, VisionPosition
+
+    def stamped(msg, k):
+        set_stamp(msg.header.stamp, k * 2_000_000)
+        return msg
+
+    truth = [stamped(PlantState(tip_position=0.001 * k), k) for k in range(5)]
+    commands = [stamped(ActuatorCommand(base_voltage=float(k)), k) for k in range(1, 6)]  # k=5: no truth
+    estimates = [stamped(EndPointEstimate(position=0.002 * k, velocity=-k), k) for k in range(5)]
+    vision = [stamped(VisionPosition(position=0.01, valid=True), 0),
+              stamped(VisionPosition(position=float("nan"), valid=False), 3)]
+    series = series_from_messages(truth, commands, vision=vision, estimates=estimates)
+    np.testing.assert_allclose(series["t"], [0.002, 0.004, 0.006, 0.008])
+    np.testing.assert_allclose(series["base_voltage"], [1, 2, 3, 4])
+    np.testing.assert_allclose(series["y"], [0.001, 0.002, 0.003, 0.004])
+    np.testing.assert_allclose(series["estimate_y"], [0.0, 0.002, 0.004, 0.006, 0.008])
+    np.testing.assert_allclose(series["estimate_y_dot"], [0, -1, -2, -3, -4])
+    np.testing.assert_allclose(series["vision_y"], [0.01])  # the dropout is not plotted
+    [figure] = plot_run(series, tmp_path)
+    assert (tmp_path / "impulse_response.png").stat().st_size > 0 and figure.endswith(".png")
