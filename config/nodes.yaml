@@ -33,6 +33,7 @@ accelerometer:
     bias: 0.0                   # [m/s^2]
     seed: 2
     decimation: 1
+    sampling: instantaneous     # instantaneous | period_mean (keeps impulsive velocity changes)
 
 vision:
   ros__parameters:

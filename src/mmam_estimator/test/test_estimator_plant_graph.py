@@ -8,6 +8,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mmam_common import qos, topics
+from mmam_common.graph_harness import GraphHarness
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState
 
@@ -93,3 +94,55 @@ def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s
         assert estimator.kalman.events["replays"] == gate.fused + gate.forced + gate.gated
         assert 0 < invalid < 20
     assert estimator.kalman.rejected["numerical"] == 0
+
+
+class _HardCommander(_SineCommander):
+    """A 2 V, 7 Hz coil command: the proof mass hits its end stops every cycle."""
+
+    coil_amplitude_v = 2.0
+
+    def _on_truth(self, truth):
+        t_ns = stamp_to_ns(truth.header.stamp)
+        self.truth[t_ns] = truth
+        if t_ns // T_NS <= self.answered:
+            return
+        self.answered = t_ns // T_NS
+        msg = ActuatorCommand(coil_voltage=self.coil_amplitude_v * math.sin(2 * math.pi * 7.0 * t_ns * 1e-9))
+        set_stamp(msg.header.stamp, t_ns)
+        self.command_pub.publish(msg)
+
+
+def _end_stop_run(graph, sampling):
+    stop_s = 1.0
+    commander = graph.add(_HardCommander(**graph.node_kwargs))
+    accel = graph.add(AccelerometerNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("sampling", value=sampling)]))
+    vision = graph.add(VisionNode(**graph.node_kwargs))
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs))
+    plant = plant_sim.PlantNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("stop_after_s", value=stop_s), Parameter("lockstep_timeout_s", value=5.0)])
+    pairs = [(plant._truth_pub, 3), (commander.command_pub, 1), (accel._pub, 1), (vision._pub, 1),
+             (estimator.estimate_pub, 1)]
+    assert graph.spin_until(lambda: all(pub.get_subscription_count() >= n for pub, n in pairs), wall_timeout_s=30)
+    graph.add(plant)
+    stop_ns = round(stop_s * 1e9)
+    assert graph.spin_until(lambda: plant.stepper.stopped and stop_ns in commander.estimates, wall_timeout_s=90)
+    stamps = sorted(commander.estimates)[50:]
+    at_stop = sum(commander.truth[t].stroke_at_stop for t in stamps)
+    error = np.array([commander.estimates[t].position - commander.truth[t].tip_position for t in stamps])
+    sigma = np.sqrt([commander.estimates[t].covariance[0] for t in stamps])
+    return at_stop, float(np.mean(np.abs(error) < 3 * sigma)), float(np.sqrt(np.mean(error**2)))
+
+
+def test_period_mean_accelerometer_keeps_the_estimate_consistent_through_end_stop_impacts():
+    # Point samples miss the tip's velocity jumps at each impact; the period mean keeps them.
+    with GraphHarness() as graph:
+        at_stop, inside_point, rms_point = _end_stop_run(graph, "instantaneous")
+    assert at_stop > 0  # the proof mass does hit its stops
+    with GraphHarness() as graph:
+        _, inside_mean, rms_mean = _end_stop_run(graph, "period_mean")
+    print(f"inside 3 sigma: point {inside_point:.3f}, mean {inside_mean:.3f}; "
+          f"rms {rms_point * 1e3:.3f} mm vs {rms_mean * 1e3:.3f} mm")
+    # Measured (docs/estimator.md): 47 % vs 95 % inside 3 sigma, rms 1.17 mm vs 0.50 mm.
+    assert inside_point < 0.8 and inside_mean > 0.9
+    assert rms_mean < 0.7 * rms_point

@@ -1,8 +1,11 @@
 """``accelerometer`` node: the tip accelerometer, sampled on every plant step.
 
 On each ``mmam/truth`` message it publishes ``mmam/accel`` stamped with the truth stamp,
-the value being :meth:`mmam_plant_sim.sensors.Accelerometer.sample` of the true absolute
-tip acceleration (bias and white noise, Section 5).
+the value being :meth:`mmam_plant_sim.sensors.Accelerometer.sample` (bias and white noise,
+Section 5) of the true absolute tip acceleration: the instantaneous value at the stamp
+(``sampling: instantaneous``, the default), or its mean over the sample period
+(``sampling: period_mean``, :class:`mmam_plant_sim.sensors.PeriodMeanAcceleration`), which
+keeps the impulsive velocity changes of strikes and end-stop impacts.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from mmam_common.params import ParamSpec
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import PlantState, TipAcceleration
-from mmam_plant_sim.sensors import Accelerometer
+from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration, check_sampling
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict
 
 ACCEL_PARAMS = (
@@ -23,6 +26,7 @@ ACCEL_PARAMS = (
     ParamSpec("bias", 0.0, -100.0, 100.0, "m/s^2", "constant bias"),
     ParamSpec("seed", 2, 0, 2**31 - 1, "", "seed of the noise"),
     ParamSpec("decimation", 1, 1, 1000, "", "publish every n-th plant step (1: every 2 ms)"),
+    ParamSpec("sampling", "instantaneous", description="instantaneous | period_mean (box-car over the sample period)"),
 )
 """ROS parameters of the accelerometer node (defaults also in config/nodes.yaml)."""
 
@@ -49,6 +53,8 @@ class AccelerometerNode(Node):
         v = self.values
         self.sensor = Accelerometer(noise_std=v["noise_std"], bias=v["bias"], seed=v["seed"])
         self.decimation = v["decimation"]
+        self.sampling = check_sampling(v["sampling"])
+        self._period_mean = PeriodMeanAcceleration()
         self.filter = StampFilter()
         self.published = 0
         self.ignored = 0
@@ -77,7 +83,10 @@ class AccelerometerNode(Node):
         msg = TipAcceleration()
         msg.header.stamp = truth.header.stamp
         msg.header.frame_id = "tip_accelerometer"
-        msg.acceleration = float(self.sensor.sample(truth.tip_acceleration))
+        true_acceleration = truth.tip_acceleration
+        if self.sampling == "period_mean":
+            true_acceleration = self._period_mean.update(t_ns, truth.tip_velocity, true_acceleration)
+        msg.acceleration = float(self.sensor.sample(true_acceleration))
         self._last, self._last_ns = msg, t_ns
         self._pub.publish(msg)
         self.published += 1

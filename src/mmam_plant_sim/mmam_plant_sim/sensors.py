@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from mmam_common.params import ParameterError
+
 __all__ = ["Accelerometer", "VisionCamera", "Encoder", "Lvdt"]
 
 
@@ -60,6 +62,49 @@ class Accelerometer:
         """One reading [m/s^2] of the true absolute tip acceleration [m/s^2]."""
         a = _finite("true_acceleration", true_acceleration)
         return a + self.bias + self.noise_std * float(self._rng.standard_normal())
+
+
+ACCEL_SAMPLINGS = ("instantaneous", "period_mean")
+"""How the accelerometer turns the continuous acceleration into one 2 ms sample."""
+
+
+def check_sampling(sampling: str) -> str:
+    """Return ``sampling`` if it is one of :data:`ACCEL_SAMPLINGS`, else raise ParameterError."""
+    if sampling not in ACCEL_SAMPLINGS:
+        raise ParameterError(f"sampling: {sampling!r} is not one of {', '.join(ACCEL_SAMPLINGS)}")
+    return sampling
+
+
+class PeriodMeanAcceleration:
+    """Mean tip acceleration over the period that ended at each sample.
+
+    ``a_k = (v_k - v_{k-1}) / (t_k - t_{k-1})``: what an accelerometer with an integrating
+    (box-car) anti-alias filter over its sample period reads. Unlike a point sample it keeps
+    every velocity change, impulsive ones included (a strike, a proof-mass end-stop impact),
+    so that the sum of ``a_k (t_k - t_{k-1})`` is exactly ``v_N - v_0``. The price is half a
+    period of delay. The first sample has no previous one and is the instantaneous value.
+    """
+
+    def __init__(self) -> None:
+        self._last: tuple[int, float] | None = None
+
+    def update(self, t_ns: int, velocity: float, instantaneous_acceleration: float) -> float:
+        """The sample at ``t_ns`` [m/s^2] from the true tip velocity [m/s] at ``t_ns``.
+
+        Raises
+        ------
+        ValueError
+            If ``t_ns`` does not increase or a value is non-finite.
+        """
+        v = _finite("velocity", velocity)
+        a = _finite("instantaneous_acceleration", instantaneous_acceleration)
+        t_ns = int(t_ns)
+        if self._last is not None and t_ns <= self._last[0]:
+            raise ValueError(f"t_ns: {t_ns} ns does not increase (last {self._last[0]} ns)")
+        previous, self._last = self._last, (t_ns, v)
+        if previous is None:
+            return a
+        return (v - previous[1]) / ((t_ns - previous[0]) * 1e-9)
 
 
 class VisionCamera:

@@ -421,6 +421,7 @@ def test_validate_values_rejects_bad_parameters(specs, values, match):
         (PlantNode, [p("rig_file", "/nonexistent/rig.yaml")], "cannot read /nonexistent/rig.yaml"),
         (PlantNode, [p("seed", -3)], "^seed"),
         (AccelerometerNode, [p("noise_std", -0.1)], "^noise_std"),
+        (AccelerometerNode, [p("sampling", "boxcar")], "^sampling: 'boxcar' is not one of"),
         (VisionNode, [p("latency_s", -1.0)], "^latency_s"),
     ],
 )

@@ -5,7 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, VisionCamera
+from mmam_common.params import ParameterError
+from mmam_plant_sim.sensors import (
+    Accelerometer,
+    Encoder,
+    Lvdt,
+    PeriodMeanAcceleration,
+    VisionCamera,
+    check_sampling,
+)
 
 
 def test_accelerometer_bias_and_noise_statistics_and_reproducibility():
@@ -92,3 +100,37 @@ def test_lvdt_noise_and_errors():
         lvdt.read(float("nan"))
     with pytest.raises(ValueError, match="seed"):
         Lvdt(0.0, -3)
+
+
+def test_period_mean_acceleration_keeps_every_velocity_change():
+    # A velocity history with a jump (a strike) between two samples: the period means add
+    # up to the exact velocity change, the point samples of the smooth part do not see it.
+    T_ns = 2_000_000
+    rng = np.random.default_rng(7)
+    velocity = np.cumsum(rng.normal(0.0, 0.01, 200))
+    velocity[100:] += 0.085  # impulsive change inside period 99 -> 100
+    sampler = PeriodMeanAcceleration()
+    samples = [sampler.update(k * T_ns, v, 123.0) for k, v in enumerate(velocity)]
+    assert samples[0] == 123.0  # no previous sample: the instantaneous value
+    assert sum(a * T_ns * 1e-9 for a in samples[1:]) == pytest.approx(velocity[-1] - velocity[0], abs=1e-12)
+    assert samples[100] == pytest.approx((velocity[100] - velocity[99]) / 2e-3)
+
+
+def test_period_mean_acceleration_of_constant_acceleration_is_exact():
+    sampler = PeriodMeanAcceleration()
+    for k in range(10):
+        t = k * 0.004  # decimated samples: the mean spans the actual interval
+        a = sampler.update(k * 4_000_000, 1.0 + 2.5 * t, 0.0)
+    assert a == pytest.approx(2.5, rel=1e-12)
+
+
+def test_period_mean_acceleration_rejects_bad_input():
+    sampler = PeriodMeanAcceleration()
+    sampler.update(2_000_000, 0.0, 0.0)
+    with pytest.raises(ValueError, match="t_ns: 2000000 ns does not increase"):
+        sampler.update(2_000_000, 0.1, 0.0)
+    with pytest.raises(ValueError, match="velocity"):
+        sampler.update(4_000_000, math.nan, 0.0)
+    assert check_sampling("period_mean") == "period_mean"
+    with pytest.raises(ParameterError, match="sampling: 'mean' is not one of instantaneous, period_mean"):
+        check_sampling("mean")
