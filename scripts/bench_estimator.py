@@ -10,7 +10,6 @@ The figure that matters is the ratio filterpy / mmam (same machine, same run).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -19,14 +18,15 @@ import numpy as np
 
 
 def _parse(argv):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from mmam_common.cli import ArgumentParser  # usage errors as one "error: ..." line, exit 2
+
+    parser = ArgumentParser(prog="bench_estimator", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="accelerometer samples per timed pass")
     parser.add_argument("--repeats", type=int, default=40, help="interleaved timed passes of each filter")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     if args.steps < 100 or args.repeats < 1:
-        print("error: --steps must be >= 100 and --repeats >= 1", file=sys.stderr)
-        raise SystemExit(2)
+        parser.error("--steps must be >= 100 and --repeats >= 1")
     return args
 
 
@@ -45,14 +45,17 @@ def main(argv=None) -> int:
     P0 = ((1e-4, 0.0), (0.0, 1e-2))
     config = KalmanConfig.from_std(accel_std, vision_std, initial_covariance=P0, gate_threshold=1e12)
 
-    def run_mmam():
+    def run_mmam(late_by=0):
+        """One timed pass; ``late_by`` > 0 delivers each vision sample that many steps late."""
         kalman = MultirateKalman(config)
         out = np.empty((args.steps, 5))
         start = time.perf_counter()
         for k in range(args.steps):
-            if k in vision:
+            if not late_by and k in vision:
                 kalman.vision_update(t_ns[k], vision[k])
             e = kalman.accel_update(t_ns[k], accel[k])
+            if late_by and (k - late_by) in vision:
+                kalman.vision_update(t_ns[k - late_by], vision[k - late_by])
             out[k, 0], out[k, 1] = e.position, e.velocity
             c = e.covariance
             out[k, 2], out[k, 3], out[k, 4] = c[0, 0], c[0, 1], c[1, 1]
@@ -90,28 +93,20 @@ def main(argv=None) -> int:
     if not max_rel < 1e-12:
         print(f"error: estimates differ by {max_rel:.3g} (relative) from filterpy's", file=sys.stderr)
         return 1
-    mmam_times, filterpy_times = [], []
-    for _ in range(args.repeats):  # interleaved so that machine load hits both alike
+    late_by = 5  # every vision sample 5 steps late: re-propagation of 6 steps per sample
+    mmam_times, filterpy_times, late_times = [], [], []
+    for _ in range(args.repeats):  # interleaved so that machine load hits all alike
         mmam_times.append(run_mmam()[0])
         filterpy_times.append(run_filterpy()[0])
+        late_times.append(run_mmam(late_by)[0])
     # The machine is shared: the best pass of each is the least disturbed one, and the
     # median of the paired (back-to-back) ratios is a second, load-robust view.
     mmam_us = min(mmam_times) / args.steps * 1e6
     filterpy_us = min(filterpy_times) / args.steps * 1e6
+    late_total_us = min(late_times) / args.steps * 1e6
     paired_ratio = float(np.median(np.array(filterpy_times) / np.array(mmam_times)))
-
-    # Cost of a late vision sample (re-propagation of 5 steps), per vision sample.
-    kalman = MultirateKalman(config)
-    for k in range(200):
-        kalman.accel_update(t_ns[k], accel[k])
-    late_count = 0
-    start = time.perf_counter()
-    for k in range(200, args.steps):
-        kalman.accel_update(t_ns[k], accel[k])
-        if (k - 5) in vision:
-            kalman.vision_update(t_ns[k - 5], vision[k - 5])
-            late_count += 1
-    late_total_us = (time.perf_counter() - start) / (args.steps - 200) * 1e6
+    late_paired_ratio = float(np.median(np.array(late_times) / np.array(mmam_times)))
+    late_count = sum(1 for k in vision if k + late_by < args.steps)
 
     result = {
         "steps": args.steps,
@@ -122,6 +117,8 @@ def main(argv=None) -> int:
         "speedup_vs_filterpy_median_paired": paired_ratio,
         "max_relative_difference": max_rel,
         "mmam_us_per_update_with_5_step_late_vision": late_total_us,
+        "late_vision_cost_ratio": late_total_us / mmam_us,
+        "late_vision_cost_ratio_median_paired": late_paired_ratio,
         "late_vision_samples": late_count,
     }
     if args.json:
@@ -132,7 +129,8 @@ def main(argv=None) -> int:
         print(f"  filterpy KalmanFilter: {filterpy_us:8.2f} us")
         print(f"  ratio filterpy / mmam: {filterpy_us / mmam_us:8.2f} best-of, {paired_ratio:.2f} median of pairs"
               f"   (estimates agree to {max_rel:.1e})")
-        print(f"  mmam with every vision 5 steps late (re-propagation): {late_total_us:.2f} us per update")
+        print(f"  mmam with every vision 5 steps late (re-propagation): {late_total_us:.2f} us per update"
+              f" ({late_total_us / mmam_us:.2f} x the in-order update best-of, {late_paired_ratio:.2f} median of pairs)")
     return 0
 
 

@@ -109,6 +109,10 @@ TOOLBOXES = {
 }
 
 
+INSTALL_HINT = "pip install sippy-unipi sysidentpy && pip install -c constraints.txt numpy"
+"""How to install the competitors (SysIdentPy pins an older numpy: put the project's back)."""
+
+
 def available(module: str | None) -> bool:
     if module is None:
         return True
@@ -132,7 +136,7 @@ def time_fit(fit, u, y, repeats: int):
 
 
 def run(repeats: int) -> dict:
-    results = {"repeats": repeats, "datasets": {}, "skipped": []}
+    results = {"repeats": repeats, "datasets": {}, "skipped": [], "install_skipped_with": INSTALL_HINT}
     for name, (module, _, _) in TOOLBOXES.items():
         if not available(module):
             results["skipped"].append(name)
@@ -187,6 +191,7 @@ def markdown(results: dict) -> str:
         lines.append("")
     if results["skipped"]:
         lines.append("Skipped (not installed): " + ", ".join(results["skipped"]))
+        lines.append(f"To compare with them (benchmark only, not in requirements.txt): {INSTALL_HINT}")
     return "\n".join(lines)
 
 

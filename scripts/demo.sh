@@ -11,7 +11,11 @@
 # Then, beyond the paper, the base_integral and mmam modes again with weights found by
 # optimization (impulse_experiment --tune).
 # Output: DIR/<run>/{bag,plots,logs,metrics.json}, DIR/summary.md (default DIR: output/demo).
-set -euo pipefail
+# Any failed step (a node exiting with an error, a run whose controller watchdog tripped, a
+# bag that cannot be analysed) stops the demo with "demo: ERROR: ..." and a non-zero exit.
+set -Eeuo pipefail
+current="set-up"
+trap 'rc=$?; echo "demo: ERROR: ${current}: \"${BASH_COMMAND}\" failed with exit code ${rc} (logs: ${out:-output/demo}/<run>/logs)" >&2; exit "$rc"' ERR
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 duration=5.0; impulse=0.05; out="$ROOT/output/demo"
@@ -22,6 +26,11 @@ while [ $# -gt 0 ]; do
         --out) out="$2"; shift 2;;
         *) echo "demo: error: unknown argument '$1' (use --duration, --impulse, --out)" >&2; exit 2;;
     esac
+done
+is_positive_number() { [[ "$1" =~ ^([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?$ ]] && [[ ! "$1" =~ ^[0.]+([eE].*)?$ ]]; }
+for pair in "duration:$duration" "impulse:$impulse"; do
+    is_positive_number "${pair#*:}" || {
+        echo "demo: error: --${pair%%:*} must be a positive number, got '${pair#*:}'" >&2; exit 2; }
 done
 bash scripts/setup.sh
 # shellcheck disable=SC1091
@@ -39,11 +48,18 @@ mkdir -p "$out"
 run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
     local name="$1" mode="$2"; shift 2
     local run="$out/$name"
+    current="run $name"
     rm -rf "$run"
     bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
     scripts/ros2run mmam_controller impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
         >"$run/metrics.json"
     echo "demo: $name metrics: $(cat "$run/metrics.json")"
+    # A watchdog trip means the graph stalled and the commands were zeroed: not the experiment.
+    python -c 'import json, sys
+n = json.load(open(sys.argv[1]))["watchdog_steps"]
+if n:
+    sys.exit(f"demo: ERROR: run {sys.argv[2]}: the controller watchdog zeroed {n} steps (an input stalled); see {sys.argv[3]}/logs")' \
+        "$run/metrics.json" "$name" "$run"
 }
 for mode in base base_integral mmam; do
     echo "demo: === $mode, the paper's weights (${figure[$mode]}) ==="
@@ -55,15 +71,20 @@ done
 # then run through the same node graph.
 for mode in base_integral mmam; do
     echo "demo: === $mode, tuned weights ==="
+    current="tuning $mode"
     mkdir -p "$out/${mode}_tuned"
     scripts/ros2run mmam_controller impulse_experiment --mode "$mode" --tune --core --impulse "$impulse" \
         --duration "$duration" --json >"$out/${mode}_tuned.tuning.json"
-    mapfile -t tuned < <(python -c 'import json, sys
+    # A command substitution (not a process substitution) so that a failure stops the demo.
+    tuned_args="$(python -c 'import json, sys
 for k, v in json.load(open(sys.argv[1]))["weights"].items():
-    print("-p"); print(f"{k}:={float(v)!r}")' "$out/${mode}_tuned.tuning.json")
+    print("-p"); print(f"{k}:={float(v)!r}")' "$out/${mode}_tuned.tuning.json")"
+    mapfile -t tuned <<<"$tuned_args"
+    [ "${#tuned[@]}" -ge 2 ] || { echo "demo: ERROR: tuning $mode gave no weights" >&2; exit 1; }
     echo "demo: tuned weights: ${tuned[*]}"
     run_mode "${mode}_tuned" "$mode" "${tuned[@]}"
     mv "$out/${mode}_tuned.tuning.json" "$out/${mode}_tuned/tuning.json"
 done
+current="summary"
 python "$ROOT/scripts/demo_summary.py" "$out" | tee "$out/summary.md"
 echo "demo: done. Figures: $out/<mode>/plots/, bags: $out/<mode>/bag, summary: $out/summary.md"

@@ -1,16 +1,20 @@
-"""Summary table of the demo's three runs (scripts/demo.sh), with the paper's ratio.
+"""Summary table of the demo's runs (scripts/demo.sh), with the paper's ratio.
 
 Usage: python scripts/demo_summary.py OUT_DIR   (reads OUT_DIR/<run>/metrics.json)
 
 The paper (Section 6.2) says disturbance rejection with both actuators is "about 2.5 times
 better" than with the base motor only, comparing Figs 19(a) and 20(a); it does not name the
 metric. We report the ratio base_integral / mmam of the peak end-point displacement and of
-its RMS after the strike.
+its RMS after the strike (definitions: docs/controller.md, "Metrics"), and say from the runs'
+own numbers why the ratio is not the paper's (docs/controller.md, "The paper's ...").
 """
 
 import json
 import sys
 from pathlib import Path
+
+STROKE_LIMIT_M = 0.18 * 0.0254  # the proof mass's working range, +/-0.18 in (Section 6)
+AMP_LIMIT_V = 10.0  # the amplifiers' +/-10 V
 
 MODES = (
     ("base", "Fig. 18"),
@@ -30,6 +34,64 @@ COLUMNS = (
 )
 
 
+def _cell(value, scale: float) -> str:
+    if value is None:
+        return "n/a"
+    scaled = value * scale
+    # A clamped proof mass reports round-off strokes (1e-22 mm): print them as 0.
+    return "0" if abs(scaled) < 1e-9 else f"{scaled:.3g}"
+
+
+def _ratio(a, b):
+    return a / b if a and b else None
+
+
+def summary_lines(metrics: dict) -> list[str]:
+    """The summary (markdown lines) of the runs' metrics, keyed by run name (MODES)."""
+    header = "| mode | paper | " + " | ".join(label for _, label, _ in COLUMNS) + " | settled | watchdog steps |"
+    lines = [header, "|" + "---|" * (len(COLUMNS) + 4)]
+    for mode, fig in MODES:
+        m = metrics[mode]
+        cells = [_cell(m.get(key), scale) for key, _, scale in COLUMNS]
+        cells += [str(m.get("settled", "n/a")), str(m.get("watchdog_steps", "n/a"))]
+        lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Metric: y is the true end-point position from mmam/truth relative to its value just before "
+        "the strike; peak = max |y| after the strike, rms = RMS of y from the strike to the end of "
+        "the run; the paper's ratio is read as base_integral / mmam (Fig. 19(a) vs Fig. 20(a)).",
+        "",
+    ]
+    for suffix, what in (("", "paper's weights"), ("_tuned", "tuned weights")):
+        for key, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
+            ratio = _ratio(metrics["base_integral" + suffix].get(key), metrics["mmam" + suffix].get(key))
+            if ratio is not None:
+                lines.append(f"- {what}: ratio base_integral / mmam of {label}: {ratio:.2f} (paper: about 2.5)")
+        lines.append(
+            f"- {what}: mmam proof-mass stroke within +/-0.18 in: {metrics['mmam' + suffix].get('stroke_ok')}"
+        )
+    for mode in ("base_integral", "mmam"):
+        ratio = _ratio(metrics[mode + "_tuned"].get("rms_y_m"), metrics[mode].get("rms_y_m"))
+        if ratio is not None:
+            lines.append(f"- {mode}: rms y with tuned weights / paper's weights: {ratio:.2f}")
+    bi, base, mm_t = metrics["base_integral"], metrics["base"], metrics["mmam_tuned"]
+    lines += ["", "Why the ratio is not the paper's 2.5 (details: docs/controller.md):"]
+    if bi.get("peak_vb_v", 0.0) >= AMP_LIMIT_V - 1e-9 and bi.get("peak_y_m", 0.0) > base.get("peak_y_m", 0.0):
+        lines.append(
+            f"- paper's weights: base_integral (R = 1e-5) drives V_b into the +/-10 V clip and its peak "
+            f"({bi['peak_y_m'] * 1e3:.3g} mm) is worse than base-only's ({base['peak_y_m'] * 1e3:.3g} mm), "
+            "so the paper-weight ratio measures saturation, not the proof mass."
+        )
+    if mm_t.get("peak_stroke_m") is not None and mm_t.get("peak_vm_v") is not None:
+        lines.append(
+            f"- tuned weights: the MMAM uses {mm_t['peak_stroke_m'] * 1e3:.3g} mm of its "
+            f"{STROKE_LIMIT_M * 1e3:.3g} mm stroke ({mm_t['peak_stroke_m'] / STROKE_LIMIT_M:.0%}) but only "
+            f"{mm_t['peak_vm_v']:.2g} V of the coil's 10 V: the stroke, not the coil's force, caps the "
+            "momentum the proof mass can take from the strike."
+        )
+    return lines
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 2:
         print("usage: demo_summary.py OUT_DIR", file=sys.stderr)
@@ -43,31 +105,10 @@ def main(argv: list[str]) -> int:
         except (OSError, ValueError) as exc:
             print(f"error: cannot read {path}: {exc}", file=sys.stderr)
             return 2
-    header = "| mode | paper | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
-    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
-    for mode, fig in MODES:
-        cells = []
-        for key, _, scale in COLUMNS:
-            value = metrics[mode].get(key)
-            cells.append("n/a" if value is None else f"{value * scale:.3g}")
-        lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
-    lines.append("")
-    for suffix, what in (("", "paper's weights"), ("_tuned", "tuned weights")):
-        for key, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
-            a = metrics["base_integral" + suffix].get(key)
-            b = metrics["mmam" + suffix].get(key)
-            if a and b:
-                lines.append(
-                    f"- {what}: ratio base_integral / mmam of {label}: {a / b:.2f} (paper: about 2.5)"
-                )
-        lines.append(
-            f"- {what}: mmam proof-mass stroke within +/-0.18 in: {metrics['mmam' + suffix].get('stroke_ok')}"
-        )
-    for mode in ("base_integral", "mmam"):
-        a, b = metrics[mode].get("rms_y_m"), metrics[mode + "_tuned"].get("rms_y_m")
-        if a and b:
-            lines.append(f"- {mode}: rms y with tuned weights / paper's weights: {b / a:.2f}")
-    print("\n".join(lines))
+        if not isinstance(metrics[mode], dict):
+            print(f"error: {path}: expected one JSON object", file=sys.stderr)
+            return 2
+    print("\n".join(summary_lines(metrics)))
     return 0
 
 

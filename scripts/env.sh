@@ -11,6 +11,12 @@ _mmam_ros_setup="${MMAM_ROS_SETUP:-/opt/ros/jazzy/setup.bash}"
 if [ -f "$_mmam_ros_setup" ]; then
     # shellcheck disable=SC1090
     source "$_mmam_ros_setup"
+    # setup.sh's .venv on top of the ROS install holds the project's extra Python packages and
+    # provides `python` (Ubuntu has only python3).
+    if [ -x "$_mmam_root/.venv/bin/python" ]; then
+        # shellcheck disable=SC1091
+        VIRTUAL_ENV_DISABLE_PROMPT=1 source "$_mmam_root/.venv/bin/activate"
+    fi
 elif [ -x "$_mmam_root/.venv/bin/python" ]; then
     # shellcheck disable=SC1091
     VIRTUAL_ENV_DISABLE_PROMPT=1 source "$_mmam_root/.venv/bin/activate"

@@ -25,6 +25,8 @@
 #   --linear                    switch the plant's non-linearities off
 #   --lvdt-noise M              LVDT noise std [m] (plant parameter lvdt_noise_std)
 #   --real-rig                  do not start the plant (a hardware bridge is running)
+#   --record-all                also record mmam/lvdt, mmam/encoder and mmam/truth (default:
+#                               only mmam/command and the experiment's sensor topic)
 #   --domain N                  ROS_DOMAIN_ID to use (default: a free one in 215..232)
 # Environment: MMAM_IDENT_WAIT_S bounds each wait for a process (default 300 s).
 # Exit code: 0 on success, 2 for bad options, 1 if a step failed (its log is printed).
@@ -40,6 +42,7 @@ duration=8.0
 linear=false
 lvdt_noise=""
 real_rig=false
+record_all=false
 domain=""
 extra=()
 die() { echo "error: $*" >&2; exit 2; }
@@ -53,6 +56,7 @@ while [ $# -gt 0 ]; do
         --linear) linear=true; shift ;;
         --lvdt-noise) [ $# -ge 2 ] || die "--lvdt-noise needs a value"; lvdt_noise="$2"; shift 2 ;;
         --real-rig) real_rig=true; shift ;;
+        --record-all) record_all=true; shift ;;
         --domain) [ $# -ge 2 ] || die "--domain needs a value"; domain="$2"; shift 2 ;;
         --) shift; extra=("$@"); break ;;
         -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
@@ -147,9 +151,18 @@ fail() {
     exit 1
 }
 
+# The recorder is not in the lockstep loop: on a loaded machine it can fall behind the graph
+# and its reliable KEEP_LAST (depth 200) queues then drop samples (measured: 214 of 4000
+# commands lost with four topics recorded while other jobs shared the 2 cores). Recording only
+# the two topics identification reads halves its load; identify refuses a record with gaps.
+if [ "$record_all" = true ]; then
+    record_topics="mmam/command,mmam/lvdt,mmam/encoder,mmam/truth"
+else
+    record_topics="mmam/command,mmam/$trigger"
+fi
 echo "identify: experiment $experiment, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output in $out" >&2
 scripts/ros2run mmam_bag recorder --ros-args -p output:="$out/bag" -p overwrite:=true \
-    -p topics:="mmam/command,mmam/lvdt,mmam/encoder,mmam/truth" >"$out/logs/recorder.log" 2>&1 &
+    -p topics:="$record_topics" >"$out/logs/recorder.log" 2>&1 &
 recorder_pid=$!
 pids+=("$recorder_pid")
 
@@ -185,6 +198,10 @@ code=$?
 set -e
 if [ "$code" -ne 0 ]; then
     cat "$out/logs/identify.log" >&2
+    if grep -q "misses .* samples on the grid" "$out/logs/identify.log"; then
+        echo "hint: the recorder fell behind the lockstep graph and dropped samples (machine busy);" \
+            "run again when it is quieter (a lockstep run is deterministic: same data)" >&2
+    fi
     exit "$code"
 fi
 cat "$out/identify.json"

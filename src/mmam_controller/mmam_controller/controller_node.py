@@ -139,7 +139,9 @@ class ControllerNode(Node):
         self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, qos.SENSOR_QOS)
         self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, qos.SENSOR_QOS)
         if v["sync_mode"] == "lockstep":
-            poll = min(0.01, v["input_timeout_s"] / 4)
+            # Polled every control period: a dead input is answered with zero within
+            # input_timeout_s + one period (+ executor latency) of steady time.
+            poll = min(v["period_s"], v["input_timeout_s"] / 4)
             self._timer = self.create_timer(poll, self._on_watchdog_poll, clock=self._steady)
         else:
             self._timer = self.create_timer(v["period_s"], self._on_wall_tick, clock=self._steady)

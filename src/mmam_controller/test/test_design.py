@@ -191,3 +191,48 @@ def test_weights_reject_bad_values():
         LqrWeights(q1=float("nan"))
     with pytest.raises(DesignError, match=r"mode: 'both' is not one of"):
         paper_weights("both")
+
+
+@pytest.mark.parametrize(
+    "mode, n_states, inputs, outputs",
+    [
+        ("mmam", 8, ("V_m", "V_b"), ("y", "y_dot", "s", "X")),
+        ("base", 6, ("V_b",), ("y", "y_dot", "X")),
+        ("base_integral", 6, ("V_b",), ("y", "y_dot", "X")),
+    ],
+)
+def test_rig_design_model_of_eq_29_and_paper_gains(mode, n_states, inputs, outputs):
+    from mmam_common.params import load_rig_parameters
+    from mmam_controller.controller import design_plant_for_mode
+
+    plant = design_plant_for_mode(load_rig_parameters(), mode)
+    # Eq. 29: two modes (q1, q1_dot, q2, q2_dot), the slide, and the stroke when the proof
+    # mass is free; discretised at 2 ms.
+    assert plant.n_states == n_states and plant.dt == 0.002
+    assert plant.input_names == inputs and plant.output_names == outputs
+    gain = design_controller_gain(plant, mode, paper_weights(mode))
+    model = augment_with_integral(plant) if mode != "base" else plant
+    assert gain.lqr.K.shape == (len(inputs), model.n_states)
+    # Eq. 33/34 built here independently: Q = C_w' diag(q1, q3, q2, q4) C_w / inch^2 (paper
+    # units), R = diag(r1, r2) (base modes: r2), then solved by python-control's dlqr.
+    w = paper_weights(mode)
+    n = model.n_states
+
+    def row(name):
+        full = np.zeros(n)
+        full[:plant.n_states] = plant.output_row(name)
+        return full
+
+    rows, diag = [row("y"), row("y_dot")], [w.q1, w.q3]
+    if mode == "mmam":
+        rows.append(row("s"))
+        diag.append(w.q2)
+    if mode != "base":
+        rows.append(np.eye(n)[-1])
+        diag.append(w.q4)
+    c_w = np.array(rows)
+    q = c_w.T @ np.diag(diag) @ c_w / INCH_M**2
+    r = np.diag([w.r1, w.r2]) if mode == "mmam" else np.array([[w.r2]])
+    k_ctrl, _, _ = control.dlqr(model.A, model.B, q, r)
+    np.testing.assert_allclose(gain.lqr.K, k_ctrl, rtol=1e-6, atol=1e-9 * np.max(np.abs(k_ctrl)))
+    assert gain.lqr.spectral_radius < 1.0

@@ -217,3 +217,29 @@ def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
     assert all(math.isfinite(c.coil_voltage) and math.isfinite(c.base_voltage) for c in commands)
     assert statuses[-1].rejected_inputs == 2
     assert node.steps == 4
+
+
+def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
+    # Steady time is injected (the node's clock read is replaced), the poll timer's callback is
+    # called at the timer's own period: the first zero answer must come no later than
+    # input_timeout_s + 2 periods after the step's first input.
+    from mmam_msgs.msg import BaseEncoder, LvdtStroke
+
+    timeout_s, period_s = 0.1, 0.002
+    params = [Parameter("input_timeout_s", value=timeout_s), Parameter("period_s", value=period_s)]
+    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
+    poll_ns = node._timer.timer_period_ns
+    assert 0 < poll_ns <= period_s * 1e9
+    now = {"ns": 5_000_000_000}
+    node._steady_ns = lambda: now["ns"]
+    start_ns = now["ns"]
+    lvdt, encoder = LvdtStroke(stroke=0.0), BaseEncoder(position=0.0)
+    lvdt.header.stamp.nanosec = encoder.header.stamp.nanosec = 2_000_000
+    node._on_lvdt(lvdt)
+    node._on_encoder(encoder)  # the estimate for this step never comes
+    while node.watchdog_steps == 0:
+        now["ns"] += poll_ns
+        node._on_watchdog_poll()
+        assert now["ns"] - start_ns <= (timeout_s + 2 * period_s) * 1e9, "no zero answer in time"
+    assert now["ns"] - start_ns > timeout_s * 1e9  # and not before the timeout
+    assert node.lockstep.missing == ("estimate",)

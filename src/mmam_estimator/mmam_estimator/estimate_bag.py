@@ -7,7 +7,7 @@ estimate as ``mmam_msgs/msg/EndPointEstimate`` on ``/mmam/estimate`` into a new 
 record timestamp of the accelerometer message it answers and its header stamp::
 
     estimate_bag --bag IN_DIR --out OUT_DIR [--accel-topic mmam/accel] [--vision-topic mmam/vision]
-                 [--accel-std 0.05] [--vision-std 0.0005] ... [--json]
+                 [--accel-std 0.05] [--vision-std 0.0005] ... [--compare-topic /mmam/estimate] [--json]
 """
 
 from __future__ import annotations
@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--vision-topic", default=topics.SENSOR_VISION, help="VisionPosition topic")
     parser.add_argument("--estimate-topic", default="/" + topics.ESTIMATE, help="output topic")
     parser.add_argument("--recover", action="store_true", help="read what is intact of a damaged bag")
+    parser.add_argument("--compare-topic", help="an EndPointEstimate topic of the input bag (e.g. the live "
+                        "node's /mmam/estimate) to compare the offline estimates with, stamp by stamp")
     parser.add_argument("--accel-std", type=float, help="accelerometer sample error std [m/s^2]")
     parser.add_argument("--vision-std", type=float, help="vision sample error std [m]")
     parser.add_argument("--period", type=float, help="accelerometer period [s]")
@@ -111,10 +113,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if available[name] != msgtype:
             raise BagError(f"{args.bag}: topic {name} is {available[name]}, expected {msgtype}")
         selected[role] = name
+    if args.compare_topic is not None:
+        name = args.compare_topic if args.compare_topic in available else "/" + args.compare_topic.lstrip("/")
+        if available.get(name) != ESTIMATE_MSGTYPE:
+            raise BagError(f"{args.bag}: has no {ESTIMATE_MSGTYPE} topic {args.compare_topic!r} to compare with")
+        selected["compare"] = name
     out = Path(args.out)
     if out.resolve() == Path(args.bag).resolve():
         raise BagError(f"{args.out}: the output bag must differ from the input bag")
     messages = read_messages(args.bag, topics=[selected["accel"], selected["vision"]], recover=args.recover)
+    offline: dict[int, tuple[float, float]] = {}
     store = get_typestore()
     estimate_type = store.types[ESTIMATE_MSGTYPE]
     header_type = store.types["std_msgs/msg/Header"]
@@ -146,8 +154,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             )
             writer.write_message(args.estimate_topic, record.timestamp_ns, output)
             counts["estimates_written"] += 1
+            offline[estimate.t_ns] = (estimate.position, estimate.velocity)
             last = estimate
     gate = kalman.gate_statistics()
+    comparison = None
+    if "compare" in selected:
+        live = {_stamp_ns(r.message): (float(r.message.position), float(r.message.velocity))
+                for r in read_messages(args.bag, topics=[selected["compare"]], recover=args.recover)}
+        comparison = compare_estimates(live, offline)
+        comparison["topic"] = selected["compare"]
 
     def finite_or_none(value: float) -> float | None:
         return float(value) if math.isfinite(value) else None
@@ -169,6 +184,30 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "std_y_m": math.sqrt(last.covariance[0, 0]), "std_ydot_mps": math.sqrt(last.covariance[1, 1]),
         },
         "parameters": values,
+        **({} if comparison is None else {"comparison": comparison}),
+    }
+
+
+def compare_estimates(live: dict[int, tuple[float, float]], offline: dict[int, tuple[float, float]]) -> dict[str, Any]:
+    """Stamp-by-stamp difference of two estimate series ``{t_ns: (position [m], velocity [m/s])}``.
+
+    Returns
+    -------
+    dict
+        ``stamps_compared`` (stamps in both), ``only_live``, ``only_offline`` (stamps in one),
+        ``differing`` (stamps whose position or velocity differ at all), and
+        ``max_abs_position_diff_m``, ``max_abs_velocity_diff_mps`` over the common stamps.
+    """
+    common = sorted(set(live) & set(offline))
+    position = [abs(live[t][0] - offline[t][0]) for t in common]
+    velocity = [abs(live[t][1] - offline[t][1]) for t in common]
+    return {
+        "stamps_compared": len(common),
+        "only_live": len(set(live) - set(offline)),
+        "only_offline": len(set(offline) - set(live)),
+        "differing": sum(1 for t in common if live[t] != offline[t]),
+        "max_abs_position_diff_m": max(position, default=0.0),
+        "max_abs_velocity_diff_mps": max(velocity, default=0.0),
     }
 
 
@@ -190,6 +229,10 @@ def main(argv=None) -> int:
               f"{summary['vision_messages']} vision messages -> {summary['out']} ({summary['estimate_topic']})")
         rejected = {k: v for k, v in summary["rejected"].items() if v}
         print(f"rejected: {rejected or 'none'}; gate: {summary['gate']}")
+        if "comparison" in summary:
+            c = summary["comparison"]
+            print(f"vs {c['topic']}: {c['differing']} of {c['stamps_compared']} stamps differ, max "
+                  f"{c['max_abs_position_diff_m']:.3g} m, {c['max_abs_velocity_diff_mps']:.3g} m/s")
     return 0
 
 

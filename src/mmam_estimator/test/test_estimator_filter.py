@@ -98,18 +98,22 @@ def test_nees_and_nis_are_within_chi_square_bounds():
     assert low < nis.mean() < high
 
 
-def test_fusion_beats_vision_alone_and_double_integration():
-    # Measured (docs/estimator.md): zero-order-hold vision RMS / filter RMS = 5.9-7.4 and
-    # accelerometer double integration / filter = 73-295 over seeds 0-3 (10^4 steps).
-    rng = np.random.default_rng(0)
-    steps = 10000
-    run = simulate(rng, steps, accel_std=ACCEL_STD, vision_std=VISION_STD)
+def fusion_error_rms(seed, steps=10000):
+    """RMS errors of the filter, held vision and double integration on one seeded run.
+
+    Returns ``{"filter_y", "held_y", "integrated_y", "filter_ydot", "integrated_ydot"}`` [m, m/s].
+    Prints the figures of docs/estimator.md with::
+
+        PYTHONPATH=src/mmam_estimator/test python -c "from test_estimator_filter import
+        fusion_error_rms as f; [print(s, f(s)) for s in range(4)]"
+    """
+    run = simulate(np.random.default_rng(seed), steps, accel_std=ACCEL_STD, vision_std=VISION_STD)
     kalman = MultirateKalman(_config(initial_state=tuple(run.truth[0]), initial_covariance=((1e-8, 0.0), (0.0, 1e-6))))
     estimates = _run(kalman, run)
     estimated = np.array([[e.position, e.velocity] for e in estimates])
-    held = np.repeat(run.vision, N)[:steps]
+    held = np.repeat(run.vision, N)[:steps]  # zero-order hold of the vision samples
     integrated = np.empty((steps, 2))
-    x = run.truth[0].copy()
+    x = run.truth[0].copy()  # double integration from the true initial state
     for k in range(steps):
         integrated[k] = x
         x, _ = time_update(x, np.zeros((2, 2)), run.acceleration[k], T, 0.0)
@@ -117,12 +121,26 @@ def test_fusion_beats_vision_alone_and_double_integration():
     def rms(error):
         return float(np.sqrt(np.mean(error**2)))
 
-    filter_rms = rms(estimated[:, 0] - run.truth[:, 0])
-    assert filter_rms * 4.0 < rms(held - run.truth[:, 0])
-    assert filter_rms * 20.0 < rms(integrated[:, 0] - run.truth[:, 0])
-    assert rms(estimated[:, 1] - run.truth[:, 1]) * 2.0 < rms(integrated[:, 1] - run.truth[:, 1])
+    return {
+        "filter_y": rms(estimated[:, 0] - run.truth[:, 0]),
+        "held_y": rms(held - run.truth[:, 0]),
+        "integrated_y": rms(integrated[:, 0] - run.truth[:, 0]),
+        "filter_ydot": rms(estimated[:, 1] - run.truth[:, 1]),
+        "integrated_ydot": rms(integrated[:, 1] - run.truth[:, 1]),
+    }
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fusion_beats_vision_alone_and_double_integration(seed):
+    # Stated factors (docs/estimator.md; measured over seeds 0-3, 10^4 steps): the filter's
+    # position RMS is > 4 times smaller than the held vision's and > 20 times smaller than
+    # the double integration's; its velocity RMS > 2 times smaller than the integration's.
+    errors = fusion_error_rms(seed)
+    assert errors["filter_y"] * 4.0 < errors["held_y"]
+    assert errors["filter_y"] * 20.0 < errors["integrated_y"]
+    assert errors["filter_ydot"] * 2.0 < errors["integrated_ydot"]
     steady = periodic_steady_state(N, T, ACCEL_STD**2, VISION_STD**2).as_dict()
-    assert 0.7 * steady["std_y_post_m"] < filter_rms < 1.3 * steady["std_y_prior_m"]
+    assert 0.7 * steady["std_y_post_m"] < errors["filter_y"] < 1.3 * steady["std_y_prior_m"]
 
 
 def _steady_filter(**changes):

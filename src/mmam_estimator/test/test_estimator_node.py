@@ -140,3 +140,39 @@ def test_diagnostic_status_warns_during_a_vision_dropout():
     assert values["rejected.accel_nonfinite"] == "20" and values["events.accel_samples"] == "40"
     assert float(values["time_since_vision_s"]) == pytest.approx(0.078)
     assert values["gate.fused"] == "1"
+
+
+def test_diagnostic_status_counts_every_reason_and_reports_the_gate():
+    from mmam_estimator.estimator_node import diagnostic_status
+    from mmam_estimator.kalman import REJECT_REASONS
+
+    kalman = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    for k in range(151):  # vision (at zero) every 15 samples up to 0.3 s
+        if k % 15 == 0:
+            assert kalman.vision_update(k * T_NS, 0.0).status == "pending"  # fused at the accel stamp
+        kalman.accel_update(k * T_NS, 0.0)
+    for k in range(151, 156):
+        kalman.accel_update(k * T_NS, 0.0)
+    prior = kalman.accel_update(156 * T_NS, 0.0)
+    S = prior.covariance[0, 0] + 0.0005**2
+    outlier = 10.0 * math.sqrt(S)  # NIS = 100 > 16: gated
+    assert kalman.vision_update(156 * T_NS, outlier).status == "gated"
+    assert kalman.vision_update(155 * T_NS, math.nan).reason == "vision_nonfinite"
+    assert kalman.vision_update(156 * T_NS, 0.0).reason == "vision_duplicate"
+    assert kalman.vision_update(156 * T_NS + 200_000_000, 0.0).reason == "vision_too_early"
+    assert kalman.vision_update(0, 0.0).reason == "vision_too_late"
+    kalman.accel_update(156 * T_NS, 0.0)
+    kalman.accel_update(155 * T_NS, 0.0)
+
+    values = {kv.key: kv.value for kv in diagnostic_status(kalman, "estimator: multirate kalman").values}
+    rejected = {key.removeprefix("rejected."): int(v) for key, v in values.items() if key.startswith("rejected.")}
+    assert set(rejected) == set(REJECT_REASONS)
+    expected = dict.fromkeys(REJECT_REASONS, 0)
+    expected.update(vision_nonfinite=1, vision_duplicate=1, vision_too_early=1, vision_too_late=1,
+                    accel_repeated_stamp=1, accel_backwards_stamp=1)
+    assert rejected == expected
+    assert values["gate.fused"] == "11" and values["gate.gated"] == "1" and values["gate.forced"] == "0"
+    assert float(values["gate.max_nis"]) == pytest.approx(100.0, rel=1e-5)
+    assert float(values["gate.last_nis"]) == pytest.approx(100.0, rel=1e-5)
+    assert float(values["time_since_vision_s"]) == pytest.approx(156 * 0.002 - 150 * 0.002)
+    assert values["events.vision_samples"] == "16" and values["vision_dropout"] == "false"

@@ -82,12 +82,24 @@ def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s
     # (the held-sample discretization of Eq. 22 costs a little against the continuous plant).
     settled = slice(50, None)  # after 0.1 s
     inside = np.abs(position - truth)[settled] < 3 * sigma[settled]
+    gate = estimator.kalman.gate_statistics()
+    invalid = estimator.kalman.events["vision_invalid"]
+    print(f"latency {latency_s} s, dropout {dropout_probability}: {100 * inside.mean():.1f} % inside 3 sigma, "
+          f"rms {1e3 * np.sqrt(np.mean((position - truth)[settled] ** 2)):.2f} mm, "
+          f"{1e3 * np.sqrt(np.mean((velocity - truth_velocity)[settled] ** 2)):.2f} mm/s, "
+          f"sigma {1e3 * np.median(sigma[settled]):.3f} mm (median), fused {gate.fused + gate.forced}, "
+          f"gated {gate.gated}, invalid {invalid}, mean NIS {gate.mean_nis_fused:.2f}, "
+          f"replayed steps {estimator.kalman.events['replayed_steps']}")
+    # The discretization of Eq. 22 against the continuous plant: the velocity increment per
+    # step against T a_k (held sample, the paper's model) and T (a_k + a_{k+1}) / 2 (noise-free).
+    acceleration = np.array([commander.truth[t].tip_acceleration for t in stamps])
+    increment = np.diff(truth_velocity) / (T_NS * 1e-9)
+    print(f"  (v_(k+1) - v_k)/T - a_k: rms {np.sqrt(np.mean((increment - acceleration[:-1]) ** 2)):.2f} m/s^2; "
+          f"- (a_k + a_(k+1))/2: {np.sqrt(np.mean((increment - 0.5 * (acceleration[:-1] + acceleration[1:])) ** 2)):.2f}")
     assert inside.mean() > 0.9
     assert np.sqrt(np.mean((position - truth)[settled] ** 2)) < 1e-3
     assert np.sqrt(np.mean((velocity - truth_velocity)[settled] ** 2)) < 0.02
     # 34 exposures in 1 s; whether each one beat the accel sample of its stamp depends on arrival order
-    gate = estimator.kalman.gate_statistics()
-    invalid = estimator.kalman.events["vision_invalid"]
     assert gate.fused + gate.forced + gate.gated + invalid >= 33
     assert gate.fused + gate.forced >= (30 if dropout_probability == 0 else 15)
     if latency_s:

@@ -135,3 +135,62 @@ def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
         estimate_bag.main(["--out", "x"])
     assert exit_info.value.code == 2
     assert "the following arguments are required: --bag" in capsys.readouterr().err
+
+
+def test_estimate_bag_output_passes_bag_check_and_is_compared_with_the_live_topic(tmp_path, capsys):
+    from mmam_bag import bag_check
+    from mmam_bag.typestore import get_typestore
+    from mmam_bag.writer import BagWriter
+
+    steps = 300
+    run = simulate(np.random.default_rng(8), steps, accel_std=0.05, vision_std=0.0005)
+    store = get_typestore()
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    Accel, Vision = store.types["mmam_msgs/msg/TipAcceleration"], store.types["mmam_msgs/msg/VisionPosition"]
+    Estimate = store.types["mmam_msgs/msg/EndPointEstimate"]
+    # The "live" node saw every vision sample on time (before the accel sample of its stamp);
+    # the recorder got each one 5 ms late, after the accel samples stamped t_e, t_e + T, t_e + 2T.
+    live = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
+    records = []
+    for k in range(steps):
+        t = int(run.t_ns[k])
+        header = Header(stamp=Time(*divmod(t, 10**9)), frame_id="")
+        if k in vision:
+            live.vision_update(t, vision[k])
+            records.append((t + 5_000_000, "/mmam/vision", Vision(header=header, position=vision[k], valid=True)))
+        estimate = live.accel_update(t, float(run.acceleration[k]))
+        records.append((t + 100_000, "/mmam/accel", Accel(header=header, acceleration=float(run.acceleration[k]))))
+        records.append((t + 200_000, "/mmam/estimate", Estimate(
+            header=header, position=estimate.position, velocity=estimate.velocity,
+            covariance=estimate.covariance.reshape(4), time_since_vision=estimate.time_since_vision_s,
+            vision_dropout=estimate.vision_dropout, vision_updated=estimate.vision_updated)))
+    records.sort(key=lambda r: r[0])
+    with BagWriter(tmp_path / "in", fsync=False) as writer:
+        for topic, msgtype in (("/mmam/accel", "TipAcceleration"), ("/mmam/vision", "VisionPosition"),
+                               ("/mmam/estimate", "EndPointEstimate")):
+            writer.add_topic(topic, f"mmam_msgs/msg/{msgtype}")
+        for stamp, topic, message in records:
+            writer.write_message(topic, stamp, message)
+
+    code = estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "out"),
+                              "--compare-topic", "mmam/estimate", "--json"])
+    assert code == 0
+    comparison = json.loads(capsys.readouterr().out)["comparison"]
+    # only the three estimates made before each late sample arrived differ; the replay makes
+    # every later one identical to the live filter's
+    assert comparison["topic"] == "/mmam/estimate" and comparison["stamps_compared"] == steps
+    assert comparison["only_live"] == comparison["only_offline"] == 0
+    assert comparison["differing"] == 3 * len(vision)
+    assert 0 < comparison["max_abs_position_diff_m"] < 0.01
+
+    assert bag_check.main([str(tmp_path / "out"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] and report["problems"] == []
+
+    assert estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o2"),
+                              "--compare-topic", "/mmam/accel"]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"error: {tmp_path / 'in'}: has no mmam_msgs/msg/EndPointEstimate topic '/mmam/accel' "
+                   "to compare with\n")
+    assert not (tmp_path / "o2").exists()

@@ -28,7 +28,7 @@ from mmam_common.params import ParameterError, default_rig_file, load_rig_parame
 
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
-from mmam_ident.records import EXPERIMENT_DEFAULTS, load_record, parse_topic_spec
+from mmam_ident.records import EXPERIMENT_DEFAULTS, infer_experiment, load_record, parse_topic_spec
 from mmam_ident.workflow import EXPERIMENTS, identify_record, plot_evaluations
 
 __all__ = ["main", "run"]
@@ -60,7 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Identify ARX/ARMAX/OE models and the rig's physical parameters from a PRBS bag (Section 4).",
     )
     parser.add_argument("--bag", required=True, help="bag directory (rosbag2: metadata.yaml + .mcap/.db3)")
-    parser.add_argument("--experiment", choices=EXPERIMENTS, default="actuator", help="actuator (Eq. 20) or base (Eqs. 10-11)")
+    parser.add_argument(
+        "--experiment", choices=EXPERIMENTS, default=None,
+        help="actuator (Eq. 20) or base (Eqs. 10-11); default: base if --output is mmam/encoder "
+        "or a spec names a base_* field, else actuator",
+    )
     parser.add_argument("--input", help="input TOPIC[:FIELD] (default: mmam/command:coil_voltage or :base_voltage)")
     parser.add_argument("--output", help="output TOPIC[:FIELD] (default: mmam/lvdt:stroke or mmam/encoder:position)")
     parser.add_argument("--model", choices=(*MODEL_KINDS, "all"), default="all", help="model structure (default all)")
@@ -92,6 +96,8 @@ def run(args: argparse.Namespace) -> dict:
     IdentificationError, ParameterError
         With a message fit for one ``error:`` line.
     """
+    if args.experiment is None:
+        args.experiment = infer_experiment(args.input, args.output)
     default_in, default_out = EXPERIMENT_DEFAULTS[args.experiment]
     input_spec = parse_topic_spec(args.input or default_in, args.experiment)
     output_spec = parse_topic_spec(args.output or default_out, args.experiment)

@@ -24,6 +24,7 @@ __all__ = [
     "EXPERIMENT_DEFAULTS",
     "DEFAULT_FIELDS",
     "parse_topic_spec",
+    "infer_experiment",
     "align_on_grid",
     "load_record",
 ]
@@ -85,6 +86,25 @@ class Record:
     t0_ns: int
     sample_time: float
     late_output_samples: int = 0
+
+
+_BASE_FIELDS = ("base_voltage", "base_position", "base_velocity")
+
+
+def infer_experiment(input_spec: str | None, output_spec: str | None) -> str:
+    """The experiment a pair of ``TOPIC[:FIELD]`` specs describes, when none is named.
+
+    ``base`` if the output is the encoder (``mmam/encoder``, the slide X) or either spec names
+    a base field (``base_voltage``, ``base_position``, ``base_velocity``); ``actuator``
+    otherwise (the seed's first experiment, Eq. 20). So the issue's bare form
+    ``--input mmam/command --output mmam/encoder`` identifies the base from V_b.
+    """
+    for spec in (input_spec, output_spec):
+        if isinstance(spec, str) and spec.partition(":")[2].strip() in _BASE_FIELDS:
+            return "base"
+    if isinstance(output_spec, str) and output_spec.partition(":")[0].strip().strip("/") == "mmam/encoder":
+        return "base"
+    return "actuator"
 
 
 def parse_topic_spec(spec: str, experiment: str) -> TopicSpec:

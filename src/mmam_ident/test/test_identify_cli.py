@@ -120,6 +120,37 @@ def test_base_experiment_defaults_to_the_encoder(tmp_path, capsys, base_experime
     assert report["physical"]["si"]["J"]["value"] == pytest.approx(rig.J, rel=0.02)
 
 
+def test_the_issue_command_line_infers_the_base_from_the_encoder(tmp_path, capsys, base_experiment, rig):
+    # identify --bag DIR --input TOPIC --output TOPIC --model arx|armax|oe|all [--plot DIR] --json
+    u, y0, _, _ = base_experiment
+    bag = tmp_path / "base"
+    write_experiment_bag(bag, u, y0 + np.random.default_rng(1).normal(0, 1e-6, u.size), experiment="base")
+    code, out, err = _run(capsys, ["--bag", bag, "--input", "mmam/command", "--output", "mmam/encoder",
+                                   "--model", "oe", "--plot", tmp_path / "plots", "--json"])
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["experiment"] == "base" and report["input"] == "mmam/command:base_voltage"
+    assert set(report["models"]) == {"oe"} and report["plots"] == [str(tmp_path / "plots" / "base_oe.png")]
+    assert report["physical"]["si"]["J"]["value"] == pytest.approx(rig.J, rel=0.02)
+
+
+@pytest.mark.parametrize(
+    ("input_spec", "output_spec", "experiment"),
+    [
+        (None, None, "actuator"),
+        ("mmam/command", "mmam/lvdt", "actuator"),
+        ("mmam/command", "/mmam/encoder", "base"),
+        ("mmam/command:base_voltage", "mmam/truth", "base"),
+        ("mmam/command", "mmam/truth:base_position", "base"),
+        ("mmam/command", "mmam/truth:stroke", "actuator"),
+    ],
+)
+def test_infer_experiment(input_spec, output_spec, experiment):
+    from mmam_ident.records import infer_experiment
+
+    assert infer_experiment(input_spec, output_spec) == experiment
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [

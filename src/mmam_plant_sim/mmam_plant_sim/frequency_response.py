@@ -73,9 +73,19 @@ def sine_dwell(
     """Measured complex gain of one sine dwell through the simulator core.
 
     The simulator is first put on the linear model's periodic steady state (so the lightly
-    damped beam modes need no long settling), then driven by ``amplitude sin(2 pi f t)``
-    held over each period (ZOH); after ``settle_cycles`` the fundamental of the output at
-    the period ends is fitted by least squares over whole cycles.
+    damped beam modes need no long settling), then driven by the staircase
+    ``u_k = amplitude sin(2 pi f (t_k + T/2))`` held over each period ``[t_k, t_k + T)``
+    (ZOH, sampled mid-period so that its fundamental is in phase with ``sin(2 pi f t)``);
+    after ``settle_cycles`` the fundamental of the output is fitted by least squares over
+    whole cycles. ``y_ddot`` is read as the period mean ``(v_{k+1} - v_k) / T`` at
+    ``t_k + T/2`` (a box-car accelerometer), the other outputs at the period ends.
+    The known sampling factors are divided out, so the result estimates the continuous
+    ``H(j w)``: the staircase's fundamental is ``sinc(w T / 2)`` times the sine, and the
+    box-car mean multiplies by ``sinc(w T / 2)`` again. Reading the acceleration at the
+    period end instead (input held from the period just ended) would delay its
+    feed-through part ``D u`` by T/2 against the state part ``C x``; below the first
+    resonance the two nearly cancel (Eq. 9 rises as s^4), and that half-period skew alone
+    made the 0.5 Hz coil point three times the analytic value.
 
     Parameters
     ----------
@@ -91,7 +101,8 @@ def sine_dwell(
     Returns
     -------
     complex
-        Output fundamental / input amplitude (phase relative to the sine).
+        Output fundamental / input amplitude (phase relative to the sine), sampling
+        factors divided out.
     """
     if not (math.isfinite(freq_hz) and 0 < freq_hz < 0.5 / period_s):
         raise ValueError(f"freq_hz: must be in (0, {0.5 / period_s}) Hz, got {freq_hz!r}")
@@ -100,8 +111,9 @@ def sine_dwell(
     omega = 2 * math.pi * freq_hz
     j_in = simulator.linear_model.input_names.index(input_name)
     discrete = discretize(simulator.linear_model, period_s)
+    half_period_phase = np.exp(0.5j * omega * period_s)
     steady = np.linalg.solve(np.exp(1j * omega * period_s) * np.eye(discrete.A.shape[0]) - discrete.A,
-                             discrete.B[:, j_in] * amplitude)
+                             discrete.B[:, j_in] * amplitude * half_period_phase)
     simulator.reset()
     x0 = steady.imag.copy()
     names = simulator.linear_model.state_names
@@ -113,22 +125,30 @@ def sine_dwell(
             x0[i_s] = math.copysign(limit, x0[i_s])
             x0[i_s + 1] = 0.0
     simulator.set_state(x0)
+    period_mean = output_name == "y_ddot"
     n_settle = int(round(settle_cycles / (freq_hz * period_s)))
     cycles = max(measure_cycles, math.ceil(min_measure_s * freq_hz))
     n_measure = max(8, int(round(cycles / (freq_hz * period_s))))
     times = np.empty(n_measure)
     values = np.empty(n_measure)
     u = np.zeros(3)
+    velocity = simulator.outputs().tip_velocity
     for k in range(n_settle + n_measure):
-        u[j_in] = amplitude * math.sin(omega * k * period_s)
+        u[j_in] = amplitude * math.sin(omega * (k + 0.5) * period_s)
         out = simulator.step(period_s, u[0], u[1], u[2])
         if k >= n_settle:
             i = k - n_settle
-            times[i] = (k + 1) * period_s
-            values[i] = _pick(out, output_name)
+            if period_mean:
+                times[i] = (k + 0.5) * period_s
+                values[i] = (out.tip_velocity - velocity) / period_s
+            else:
+                times[i] = (k + 1) * period_s
+                values[i] = _pick(out, output_name)
+        velocity = out.tip_velocity
     basis = np.column_stack((np.sin(omega * times), np.cos(omega * times), np.ones_like(times)))
     coef, *_ = np.linalg.lstsq(basis, values, rcond=None)
-    return complex(coef[0], coef[1]) / amplitude
+    sinc = math.sin(0.5 * omega * period_s) / (0.5 * omega * period_s)
+    return complex(coef[0], coef[1]) / (amplitude * sinc ** (2 if period_mean else 1))
 
 
 def _pick(out, output_name: str) -> float:

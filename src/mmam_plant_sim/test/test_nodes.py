@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -144,10 +145,10 @@ class TruthDriver(Node):
         super().__init__("truth_driver", **kwargs)
         self.pub = self.create_publisher(PlantState, topics.TRUTH, qos.SENSOR_QOS)
 
-    def send(self, t_ns, position, acceleration):
+    def send(self, t_ns, position, acceleration, velocity=0.0):
         msg = PlantState()
         set_stamp(msg.header.stamp, t_ns)
-        msg.tip_position, msg.tip_acceleration = position, acceleration
+        msg.tip_position, msg.tip_acceleration, msg.tip_velocity = position, acceleration, velocity
         self.pub.publish(msg)
 
 
@@ -342,6 +343,19 @@ def test_accelerometer_every_step_with_bias_and_no_noise(graph):
     assert collector.stamps("accel") == [k * T_NS for k in range(40)]
     for msg in collector.got["accel"]:
         assert msg.acceleration == pytest.approx(accel_of(stamp_to_ns(msg.header.stamp)) + 0.25, abs=1e-12)
+
+
+def test_accelerometer_period_mean_sampling_reads_the_velocity_change(graph):
+    collector, driver, accel, vision = sensor_graph(graph, [p("noise_std", 0.0), p("sampling", "period_mean")])
+    velocity_of = lambda t_ns: 0.3 * math.sin(2 * math.pi * 4.0 * t_ns * 1e-9) + 1e-3 * (t_ns // T_NS) ** 2
+    for k in range(12):
+        driver.send(k * T_NS, position_of(k * T_NS), accel_of(k * T_NS), velocity_of(k * T_NS))
+        assert graph.spin_until(lambda: accel.filter.last_ns == k * T_NS, wall_timeout_s=10)
+    assert graph.spin_until(lambda: len(collector.got["accel"]) == 12, wall_timeout_s=10)
+    got = [msg.acceleration for msg in collector.got["accel"]]
+    assert got[0] == pytest.approx(accel_of(0), abs=1e-12)  # no previous sample: instantaneous
+    expected = [(velocity_of(k * T_NS) - velocity_of((k - 1) * T_NS)) / (T_NS * 1e-9) for k in range(1, 12)]
+    np.testing.assert_allclose(got[1:], expected, rtol=1e-9)
 
 
 def test_accelerometer_decimation(graph):

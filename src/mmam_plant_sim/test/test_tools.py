@@ -69,12 +69,10 @@ def test_frequency_response_base_json_and_plot(tmp_path, capsys):
     result = json.loads(out)
     assert plot.stat().st_size > 1000
     assert set(result) >= {"peaks_hz", "analytic", "reaction_ignored", "measured"}
-    # measured points: the continuous response times the ZOH factor (1 - e^{-jwT}) / (jwT)
+    # measured points: the continuous response (the dwell divides out the ZOH factor)
     model = build_linear_model(RIG, 3)
-    w = 2 * np.pi * np.array(dwell)
-    zoh = (1 - np.exp(-1j * w * 2e-3)) / (1j * w * 2e-3)
-    expected = frequency_response(model, "V_b", "X", dwell) * zoh
-    np.testing.assert_allclose(result["measured"]["magnitude"], np.abs(expected), rtol=5e-3)
+    expected = frequency_response(model, "V_b", "X", dwell)
+    np.testing.assert_allclose(result["measured"]["magnitude"], np.abs(expected), rtol=1e-3)
     # the first beam mode shows in the coupled curve, not in the "reaction ignored" one
     assert any(abs(p - 1.53) < 0.1 for p in result["peaks_hz"])
     assert result["reaction_ignored"]["peaks_hz"] == []
@@ -89,14 +87,39 @@ def test_frequency_response_coil_peaks_are_three_modes_and_the_actuator(capsys):
 
 
 def test_sine_dwell_equals_the_exact_discrete_response():
+    # Input u_k = sin(w (t_k + T/2)); y_ddot read as (v_{k+1} - v_k) / T at t_k + T/2;
+    # X at t_{k+1}; the dwell divides by sinc^2 (y_ddot) or sinc (X) of w T / 2.
+    period = 2e-3
     sim = PlantSimulator(RIG, 3, NonlinearOptions.linear(), hold_base=True)
-    d = discretize(sim.linear_model, 2e-3)
+    d = discretize(sim.linear_model, period)
+    i_v = sim.linear_model.output_names.index("y_dot")
     for f in (1.0, 6.5, 40.0):
-        measured = fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0)
-        z = np.exp(2j * np.pi * f * 2e-3)
-        x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, 0])
-        expected = d.C[4] @ x_hat + d.D[4, 0] / z
-        assert measured == pytest.approx(expected, rel=1e-7)
+        w = 2 * np.pi * f
+        z = np.exp(1j * w * period)
+        sinc = np.sin(w * period / 2) / (w * period / 2)
+        x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, 0] * np.exp(0.5j * w * period))
+        expected = d.C[i_v] @ x_hat * (z - 1) / period * np.exp(-0.5j * w * period) / sinc**2
+        assert fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) == pytest.approx(expected, rel=1e-7)
+    base = PlantSimulator(RIG, 2, NonlinearOptions.linear())
+    d = discretize(base.linear_model, period)
+    i_x = base.linear_model.output_names.index("X")
+    j_b = base.linear_model.input_names.index("V_b")
+    w = 2 * np.pi * 3.0
+    z = np.exp(1j * w * period)
+    sinc = np.sin(w * period / 2) / (w * period / 2)
+    x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, j_b] * np.exp(0.5j * w * period))
+    assert fr_tool.sine_dwell(base, "V_b", "X", 3.0, 1.0) == pytest.approx(d.C[i_x] @ x_hat / sinc, rel=1e-7)
+
+
+def test_sine_dwell_matches_the_continuous_response_below_the_resonances():
+    # Below the first resonance Eq. 9 rises as s^4: the coil's direct force D u and the
+    # state part C x nearly cancel, so a half-period skew between them (the acceleration
+    # read at the period end) put the 0.5 Hz point 3x above the curve.
+    sim = PlantSimulator(RIG, 3, NonlinearOptions.linear(), hold_base=True)
+    freqs = [0.5, 1.0, 3.0, 8.0]
+    measured = np.array([fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) for f in freqs])
+    expected = frequency_response(sim.linear_model, "V_m", "y_ddot", freqs)
+    np.testing.assert_allclose(np.abs(measured / expected - 1), 0.0, atol=5e-3)
 
 
 def test_nonlinear_base_dwell_shows_the_dead_response_at_high_frequency():
