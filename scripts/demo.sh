@@ -14,8 +14,8 @@
 # Any failed step (a node exiting with an error, a run whose controller watchdog tripped, a
 # bag that cannot be analysed) stops the demo with "demo: ERROR: ..." and a non-zero exit.
 set -Eeuo pipefail
-current="set-up"
-trap 'rc=$?; echo "demo: ERROR: ${current}: \"${BASH_COMMAND}\" failed with exit code ${rc} (logs: ${out:-output/demo}/<run>/logs)" >&2; exit "$rc"' ERR
+current="set-up"; current_logs="the output above"
+trap 'rc=$?; echo "demo: ERROR: ${current}: \"${BASH_COMMAND}\" failed with exit code ${rc} (see ${current_logs})" >&2; exit "$rc"' ERR
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 duration=5.0; impulse=0.05; out="$ROOT/output/demo"
@@ -48,7 +48,7 @@ mkdir -p "$out"
 run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
     local name="$1" mode="$2"; shift 2
     local run="$out/$name"
-    current="run $name"
+    current="run $name"; current_logs="$run/logs"
     rm -rf "$run"
     bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
     scripts/ros2run mmam_controller impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
@@ -71,7 +71,7 @@ done
 # then run through the same node graph.
 for mode in base_integral mmam; do
     echo "demo: === $mode, tuned weights ==="
-    current="tuning $mode"
+    current="tuning $mode"; current_logs="the output above"
     mkdir -p "$out/${mode}_tuned"
     scripts/ros2run mmam_controller impulse_experiment --mode "$mode" --tune --core --impulse "$impulse" \
         --duration "$duration" --json >"$out/${mode}_tuned.tuning.json"
@@ -85,6 +85,6 @@ for k, v in json.load(open(sys.argv[1]))["weights"].items():
     run_mode "${mode}_tuned" "$mode" "${tuned[@]}"
     mv "$out/${mode}_tuned.tuning.json" "$out/${mode}_tuned/tuning.json"
 done
-current="summary"
+current="summary"; current_logs="the output above"
 python "$ROOT/scripts/demo_summary.py" "$out" | tee "$out/summary.md"
 echo "demo: done. Figures: $out/<mode>/plots/, bags: $out/<mode>/bag, summary: $out/summary.md"

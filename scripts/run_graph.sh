@@ -91,5 +91,9 @@ for name in "${!pids[@]}"; do
     fi
 done
 trap - INT TERM
-echo "run_graph: all nodes stopped; bag in $out/bag"
+if [ "$status" -ne 0 ]; then
+    echo "run_graph: FAILED (mode $mode): see the errors above and $out/logs" >&2
+else
+    echo "run_graph: all nodes stopped; bag in $out/bag"
+fi
 exit "$status"

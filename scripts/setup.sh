@@ -8,20 +8,14 @@
 #   shared/notes/ros2-jazzy-from-pypi.md (CMake export paths, COLCON_IGNORE).
 # - Then `colcon build` of src/. A second run with nothing changed skips every step.
 #
-# Each step logs to log/setup/<step>.log; a failing step prints what failed and the tail of
-# its log, and exits non-zero.
+# Each step logs to log/setup/<step>.log; a failing step prints what failed and why (for the
+# build: the failed packages and the error lines, not colcon's CMake trace), and exits 1.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 LOG_DIR="$ROOT/log/setup"
 mkdir -p "$LOG_DIR"
-# One set-up at a time per checkout (parallel test runs would otherwise collide in colcon).
-exec 9>"$LOG_DIR/.lock"
-if ! flock -n 9; then
-    printf 'setup: waiting for another set-up of this checkout to finish ...\n'
-    flock 9
-fi
 ROS_DISTRO_SETUP="${MMAM_ROS_SETUP:-/opt/ros/jazzy/setup.bash}"
 VENV="$ROOT/.venv"
 PYTHON_BIN="${MMAM_PYTHON:-python3}"
@@ -51,7 +45,7 @@ run_step() {
 # colcon's CMake/Python traces (which stay in the log).
 explain_build_failure() {
     local log="$1" failed causes
-    failed="$(sed -n 's/^Failed *<<< \([^ ]*\).*/\1/p' "$log" | sort -u | tr '\n' ' ')"
+    failed="$(sed -n 's/^Failed *<<< \([^ ]*\).*/\1/p' "$log" | sort -u | paste -sd' ' -)"
     [ -n "$failed" ] && printf 'setup: package(s) that failed to build: %s\n' "$failed"
     # A cause is a paragraph (joined up to the next blank line) that starts with a rosidl
     # "Error processing", a Python exception line, an "error:" line, or a CMake error raised
@@ -74,6 +68,21 @@ explain_build_failure() {
         tail -n 15 "$log" | sed 's/^/    /'
     fi
 }
+
+# `setup.sh --explain-log LOG` prints the summary a failed build gets, for a colcon log.
+if [ "${1:-}" = "--explain-log" ]; then
+    [ -f "${2:-}" ] || fail "usage: setup.sh [--explain-log COLCON_LOG]"
+    explain_build_failure "$2"
+    exit 0
+fi
+[ $# -eq 0 ] || fail "usage: setup.sh [--explain-log COLCON_LOG] (got: $*)"
+
+# One set-up at a time per checkout (parallel test runs would otherwise collide in colcon).
+exec 9>"$LOG_DIR/.lock"
+if ! flock -n 9; then
+    printf 'setup: waiting for another set-up of this checkout to finish ...\n'
+    flock 9
+fi
 
 tree_hash() { # hash of every file that affects the build, and of the Python it builds with
     { echo "$MODE $PY"

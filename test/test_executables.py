@@ -58,3 +58,36 @@ def test_unknown_package_and_executable_are_clear_errors():
     assert "plant" in result.stderr  # lists what it has
     result = subprocess.run([str(ROS2RUN), "only_one"], capture_output=True, text=True)
     assert result.returncode == 2 and "usage" in result.stderr
+
+
+def test_arguments_reach_the_executable_unchanged():
+    # A bad value for a real tool's option comes back as that tool's own argparse error.
+    result = subprocess.run(
+        [str(ROS2RUN), "mmam_estimator", "kalman_design", "--period", "-1"], capture_output=True, text=True
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == ["error: argument --period: expected a finite number > 0, got '-1'"]
+
+
+def test_a_real_ros2_cli_is_called_with_the_arguments(tmp_path):
+    fake_bin = tmp_path / "bin"
+    fake_bin.mkdir()
+    fake_ros2 = fake_bin / "ros2"
+    fake_ros2.write_text(
+        "#!/usr/bin/env bash\n"
+        'if [ "$1 $2" = "run --help" ]; then exit 0; fi\n'
+        "printf '%s\\n' \"$@\"\n"
+    )
+    fake_ros2.chmod(0o755)
+    env = os.environ.copy()
+    env["PATH"] = f"{fake_bin}:{env['PATH']}"
+    args = ["mmam_plant_sim", "plant", "two words", "--ros-args", "-p", "mode:=wall_clock"]
+    result = subprocess.run([str(ROS2RUN), *args], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == ["run", *args]
+    # --which never delegates, and MMAM_NO_ROS2_CLI forces the ament-index path.
+    result = subprocess.run([str(ROS2RUN), "--which", "mmam_plant_sim", "plant"], capture_output=True, text=True, env=env)
+    assert result.stdout.strip().endswith("lib/mmam_plant_sim/plant")
+    env["MMAM_NO_ROS2_CLI"] = "1"
+    result = subprocess.run([str(ROS2RUN), "mmam_plant_sim", "nope"], capture_output=True, text=True, env=env)
+    assert result.returncode == 1 and "no executable 'nope'" in result.stderr

@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parents[1]
 MSG_DIR = REPO / "src" / "mmam_msgs" / "msg"
 TOPICS_PY = REPO / "src" / "mmam_common" / "mmam_common" / "topics.py"
 
-FIELD = re.compile(r"^(?P<type>[A-Za-z0-9_/]+)(?P<array>\[\d*\])?\s+(?P<name>[a-z][a-z0-9_]*)\s*(?P<rest>.*)$")
+FIELD = re.compile(r"^(?P<type>[A-Za-z0-9_/]+)(?P<array>\[\d*\])?\s+(?P<name>[A-Za-z][A-Za-z0-9_]*)\s*(?P<rest>.*)$")
 NUMERIC = re.compile(r"^(float(32|64)|u?int(8|16|32|64)|byte|char)$")
 UNIT = re.compile(r"\[[^\]]+\]")  # a unit in brackets: [m], [m/s^2], [V], [kg^0.5 m]
 
@@ -80,7 +80,7 @@ def test_message_is_header_stamped(path):
 def fields_without_unit(fields):
     """Names of the numeric fields whose comment block gives no ``[unit]``.
 
-    Integer counters are dimensionless and may say "count" instead.
+    Integer counters and enumerations are dimensionless and say so ("count", "constants").
     """
     missing = []
     for index, (type_, name, _) in enumerate(fields):
@@ -88,7 +88,9 @@ def fields_without_unit(fields):
         if not NUMERIC.match(base):
             continue
         comment = documented_unit(fields, index)
-        if UNIT.search(comment) is None and not (base.startswith(("int", "uint")) and "count" in comment.lower()):
+        if UNIT.search(comment) is None and not (
+            base.startswith(("int", "uint")) and re.search(r"count|constants", comment, re.IGNORECASE)
+        ):
             missing.append(name)
     return missing
 
@@ -140,7 +142,7 @@ def topic_types():
             and isinstance(after, ast.Expr)
             and isinstance(after.value, ast.Constant)
         ):
-            type_name = after.value.value.split(":", 1)[0].strip()
+            type_name = re.match(r"\s*([A-Za-z0-9_]+/[A-Za-z0-9_]+)", after.value.value).group(1)
             found.append((node.targets[0].id, node.value.value, type_name))
     return found
 

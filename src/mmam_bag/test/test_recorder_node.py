@@ -87,3 +87,35 @@ def test_main_exits_zero_when_a_signal_races_the_wait_set(module_name, monkeypat
     monkeypatch.setattr(module, "spin_node", other_failure)
     with pytest.raises(RCLError, match="invalid topic name"):
         module.main([])
+
+
+def _record_backlog(graph, tmp_path, n_messages):
+    """Publish n_messages while the recorder's executor is not spinning, then let it catch up."""
+    from mmam_msgs.msg import LvdtStroke
+    from rclpy.duration import Duration
+    from rclpy.qos import HistoryPolicy, QoSProfile
+
+    recorder = graph.add(
+        RecorderNode(**graph.node_kwargs, parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "backlog")), Parameter("topics", value="mmam/lvdt")])
+    )
+    source = graph.add(rclpy.create_node("backlog_source", **graph.node_kwargs))
+    # KEEP_ALL on the test's side: the writer never drops; only the recorder's queue can.
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=qos.SENSOR_QOS.reliability,
+                          durability=qos.SENSOR_QOS.durability)
+    lvdt = source.create_publisher(LvdtStroke, "mmam/lvdt", keep_all)
+    assert graph.spin_until(lambda: lvdt.get_subscription_count() >= 1, wall_timeout_s=30)
+    for k in range(n_messages):
+        message = LvdtStroke()
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+        message.stroke = float(k)
+        lvdt.publish(message)
+    assert lvdt.wait_for_all_acked(Duration(seconds=30))
+    graph.spin_until(lambda: recorder.message_count >= n_messages, wall_timeout_s=20)
+    recorder.close()
+    return [int(m.message.stroke) for m in read_messages(tmp_path / "backlog")]
+
+
+def test_a_recorder_that_falls_behind_loses_nothing(graph, tmp_path):
+    # 3x the graph QoS depth (200) queued while the executor is busy elsewhere.
+    assert _record_backlog(graph, tmp_path, 600) == list(range(600))

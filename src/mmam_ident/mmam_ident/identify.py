@@ -88,6 +88,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _topic_spec(text: str, experiment: str, bag: str):
+    """:func:`parse_topic_spec`; for a topic with no default field, first check the bag has it,
+    so ``--output mmam/accel`` on a bag without it names the topics the bag has."""
+    try:
+        return parse_topic_spec(text, experiment)
+    except IdentificationError:
+        from mmam_bag.reader import BagError, read_messages
+
+        topic = text.strip().partition(":")[0].strip()
+        if topic.strip("/"):
+            try:
+                read_messages(bag, topics=[topic])
+            except BagError as exc:
+                raise IdentificationError(str(exc)) from None
+        raise
+
+
 def run(args: argparse.Namespace) -> dict:
     """Do the identification described by parsed ``args``; return the JSON-ready report.
 
@@ -99,8 +116,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.experiment is None:
         args.experiment = infer_experiment(args.input, args.output)
     default_in, default_out = EXPERIMENT_DEFAULTS[args.experiment]
-    input_spec = parse_topic_spec(args.input or default_in, args.experiment)
-    output_spec = parse_topic_spec(args.output or default_out, args.experiment)
+    input_spec = _topic_spec(args.input or default_in, args.experiment, args.bag)
+    output_spec = _topic_spec(args.output or default_out, args.experiment, args.bag)
     if args.nb < 1:
         raise IdentificationError("--nb: must be >= 1")
     rig_file = Path(args.rig) if args.rig else default_rig_file()

@@ -10,6 +10,7 @@ from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter
 from mmam_common.params import load_rig_parameters
 from mmam_ident.identify import main
+from mmam_ident.models import IdentificationError
 from mmam_ident.records import align_on_grid, parse_topic_spec
 
 T_NS = 2_000_000
@@ -134,6 +135,11 @@ def test_the_issue_command_line_infers_the_base_from_the_encoder(tmp_path, capsy
     assert report["physical"]["si"]["J"]["value"] == pytest.approx(rig.J, rel=0.02)
 
 
+def test_topic_without_a_default_field_needs_one():
+    with pytest.raises(IdentificationError, match="'mmam/estimate': no default field for this topic; name one"):
+        parse_topic_spec("mmam/estimate", "actuator")
+
+
 @pytest.mark.parametrize(
     ("input_spec", "output_spec", "experiment"),
     [
@@ -155,9 +161,10 @@ def test_infer_experiment(input_spec, output_spec, experiment):
     ("argv", "match"),
     [
         (["--output", "mmam/accel:acceleration"], "has no topic 'mmam/accel'; it has: /mmam/command, /mmam/lvdt"),
+        (["--output", "mmam/accel"], "has no topic 'mmam/accel'; it has: /mmam/command, /mmam/lvdt"),
         (["--output", "mmam/lvdt:position"], "no field 'position'"),
         (["--output", "mmam/lvdt:"], "empty field"),
-        (["--input", "mmam/estimate"], "no default field"),
+        (["--input", "mmam/estimate"], "has no topic 'mmam/estimate'; it has: /mmam/command, /mmam/lvdt"),
         (["--duration", "1.5"], "no validation data"),
         (["--na", "x"], "expected an integer"),
         (["--model", "bj"], "invalid choice"),

@@ -1,6 +1,7 @@
 # State of the LQR controller, published every control period.
 # header.stamp: the control step t_k it reports on.
 std_msgs/Header header
+# Controller state: one of the STATE_* constants (dimensionless).
 uint8 STATE_OK=0
 uint8 STATE_WAITING=1
 uint8 STATE_WATCHDOG=2

@@ -9,7 +9,8 @@
   ignored (Figs. 6-7's dashed curves);
 * measured: a sine dwell through :class:`~mmam_plant_sim.simulator.PlantSimulator` (with its
   non-linearities unless ``--linear``) at a set of frequencies, the fundamental fitted by
-  least squares, plotted as the paper's 'x' marks.
+  least squares and the ZOH / box-car sampling factors divided out (:func:`sine_dwell`),
+  plotted as the paper's 'x' marks.
 
 ``--json`` prints one object: ``{"input", "output", "unit", "peaks_hz", "analytic",
 "reaction_ignored" (base only), "measured", ...}``.
