@@ -81,32 +81,11 @@ set +u  # the ROS/colcon setup files read unset variables
 # shellcheck disable=SC1091
 source scripts/env.sh
 set -u
-# An isolated domain: 215-232 (valid on Linux, outside the 1-100 the graph tests take), one
-# where no other node is seen after a short discovery wait (another run, another helper).
-if [ -z "$domain" ]; then
-    domain=$(python - "$$" <<'PYEOF'
-import sys, time
-import rclpy
-from rclpy.context import Context
-base = int(sys.argv[1])
-for attempt in range(18):
-    candidate = 215 + (base + attempt) % 18
-    context = Context()
-    rclpy.init(context=context, domain_id=candidate)
-    node = rclpy.create_node("identify_domain_probe", context=context)
-    time.sleep(1.0)
-    others = [n for n in node.get_node_names() if n != "identify_domain_probe"]
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-    if not others:
-        print(candidate)
-        break
-else:
-    print(215 + base % 18)
-PYEOF
-)
-fi
-export ROS_DOMAIN_ID="$domain"
+# An isolated domain, claimed with a lock for the whole run (scripts/lib/domain.sh). With
+# --real-rig and --domain, the bridge's domain is used as given.
+# shellcheck disable=SC1091
+source "$ROOT/scripts/lib/domain.sh"
+mmam_claim_domain "$domain" || exit 2
 mkdir -p "$out/logs"
 rm -rf "$out/bag" "$out/plots"
 # ROS parameters are typed: pass doubles as doubles ("3" would be an integer).

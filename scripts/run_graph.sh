@@ -2,7 +2,8 @@
 # Run the whole MMAM graph as separate processes (no launch system), record it, stop it.
 #
 #   scripts/run_graph.sh --mode base|base_integral|mmam --out DIR [--duration S]
-#                        [--impulse NS] [--strike-time S] [--domain ID] [-- CONTROLLER_ROS_ARGS...]
+#                        [--impulse NS] [--strike-time S] [--domain ID] [--timeout S]
+#                        [-- CONTROLLER_ROS_ARGS...]
 #
 # Starts, each with scripts/ros2run and its own log in DIR/logs/:
 #   recorder (mmam_bag), estimator, controller, accelerometer, vision, then the plant, which
@@ -12,7 +13,7 @@
 # (e.g. -- -p q1:=2.0 -p r1:=10.0).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-mode=""; out=""; duration=5.0; impulse=0.05; strike_time=0.5; domain=""
+mode=""; out=""; duration=5.0; impulse=0.05; strike_time=0.5; domain=""; timeout_s=600
 extra=()
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -22,6 +23,7 @@ while [ $# -gt 0 ]; do
         --impulse) impulse="$2"; shift 2;;
         --strike-time) strike_time="$2"; shift 2;;
         --domain) domain="$2"; shift 2;;
+        --timeout) timeout_s="$2"; shift 2;;
         --) shift; extra=("$@"); break;;
         *) echo "run_graph: error: unknown argument '$1'" >&2; exit 2;;
     esac
@@ -36,8 +38,11 @@ duration="$(as_float "$duration")"; impulse="$(as_float "$impulse")"; strike_tim
 mkdir -p "$out/logs"
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
-# 215-232: valid Fast DDS domains that the graph tests (1-100) never use.
-export ROS_DOMAIN_ID="${domain:-$(( (RANDOM % 18) + 215 ))}"
+[[ "$timeout_s" =~ ^[0-9]+$ ]] || { echo "run_graph: error: --timeout must be whole seconds" >&2; exit 2; }
+# A ROS domain of our own for the whole run, locked against concurrent runs (lib/domain.sh).
+# shellcheck disable=SC1091
+source "$ROOT/scripts/lib/domain.sh"
+mmam_claim_domain "$domain" || exit 2
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 params="$ROOT/config/nodes.yaml"
 clamp=false; [ "$mode" = "mmam" ] || clamp=true
@@ -69,9 +74,23 @@ start plant mmam_plant_sim plant -p mode:=lockstep -p stop_after_s:="$duration" 
 
 status=0
 plant_rc=0
+# A stalled graph must not hang the caller: stop the plant after --timeout wall seconds.
+timed_out=""
+deadline=$(( SECONDS + timeout_s ))
+while kill -0 "${pids[plant]}" 2>/dev/null; do
+    if [ "$SECONDS" -ge "$deadline" ]; then
+        timed_out=1
+        kill -INT "${pids[plant]}" 2>/dev/null || true
+        break
+    fi
+    sleep 0.2
+done
 wait "${pids[plant]}" || plant_rc=$?
 unset 'pids[plant]'
-if [ "$plant_rc" -ne 0 ]; then
+if [ -n "$timed_out" ]; then
+    echo "run_graph: ERROR: the graph did not finish ${duration} s of sim time within ${timeout_s} s of wall time; stopped (see $out/logs)" >&2
+    status=1
+elif [ "$plant_rc" -ne 0 ]; then
     echo "run_graph: ERROR: plant exited with $plant_rc (see $out/logs/plant.log)" >&2
     status=1
 fi

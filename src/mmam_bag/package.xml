@@ -12,6 +12,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>mmam_msgs</exec_depend>
   <exec_depend>mmam_common</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags, mcap, lz4, zstandard: PyPI only (requirements.txt / requirements-system.txt) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

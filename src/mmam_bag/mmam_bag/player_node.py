@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import time
 
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -51,7 +50,6 @@ PARAMS = (
 )
 
 _TICK_S = 0.001
-_CONTEXT_INVALID = "context is not valid"
 _QOS_BY_TOPIC = {
     "/" + topics.COMMAND: qos.COMMAND_QOS,
     "/" + topics.EXTERNAL_FORCE: qos.COMMAND_QOS,
@@ -210,20 +208,9 @@ def _ack_class(topic: str):
     return message_class(msgtype)
 
 
-def main(args=None):
-    """Run the node; a SIGINT/SIGTERM that races the executor's wait set still exits 0.
-
-    rclpy's signal handler shuts the context down from another thread; if that lands between
-    the executor's ``ok()`` check and its wait-set creation, ``spin`` raises ``RCLError``
-    ("context is not valid") instead of ``ExternalShutdownException``. ``spin_node`` has
-    already closed the node (bag footer and metadata written) when it propagates.
-    """
-    try:
-        return spin_node(lambda: PlayerNode(), args)
-    except RCLError as exc:
-        if _CONTEXT_INVALID in str(exc):
-            return 0
-        raise
+def main(args=None) -> int:
+    """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
+    return spin_node(lambda: PlayerNode(), args)
 
 
 if __name__ == "__main__":

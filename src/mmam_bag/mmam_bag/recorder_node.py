@@ -15,9 +15,7 @@ from __future__ import annotations
 import datetime
 import sys
 
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
 from mmam_bag.playback import parse_topic_list
@@ -40,18 +38,6 @@ PARAMS = (
 
 _TICK_S = 0.05
 
-RECORDER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    reliability=qos.SENSOR_QOS.reliability,
-    durability=qos.SENSOR_QOS.durability,
-)
-"""The recorder's subscriptions: ``qos.SENSOR_QOS`` (reliable, volatile: it matches every graph
-publisher) but KEEP_ALL. The recorder is not in the lockstep loop; with KEEP_LAST 200 its
-reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind a busy
-machine (measured: 191 of 4000 commands of an 8 s PRBS run at load 8 on 2 cores). The DDS
-receive threads fill a KEEP_ALL queue independently of the executor, which then catches up.
-The bag's ``offered_qos_profiles`` stays the publishers' ``SENSOR_QOS``."""
-_CONTEXT_INVALID = "context is not valid"
 
 
 def check_values(values: dict) -> dict:
@@ -116,7 +102,7 @@ class RecorderNode(Node):
             self.get_logger().error(f"{topic}: not recorded: {exc}")
             return
         self._recorded[name] = self.create_subscription(
-            cls, topic, lambda data, name=name: self._on_message(name, data), RECORDER_QOS, raw=True
+            cls, topic, lambda data, name=name: self._on_message(name, data), qos.RECORDER_QOS, raw=True
         )
 
     def _on_message(self, topic: str, data: bytes) -> None:
@@ -149,20 +135,9 @@ class RecorderNode(Node):
             print(f"recorder: closed {self.writer.path}: {self.writer.message_count()} messages", file=sys.stderr)
 
 
-def main(args=None):
-    """Run the node; a SIGINT/SIGTERM that races the executor's wait set still exits 0.
-
-    rclpy's signal handler shuts the context down from another thread; if that lands between
-    the executor's ``ok()`` check and its wait-set creation, ``spin`` raises ``RCLError``
-    ("context is not valid") instead of ``ExternalShutdownException``. ``spin_node`` has
-    already closed the node (bag footer and metadata written) when it propagates.
-    """
-    try:
-        return spin_node(lambda: RecorderNode(), args)
-    except RCLError as exc:
-        if _CONTEXT_INVALID in str(exc):
-            return 0
-        raise
+def main(args=None) -> int:
+    """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
+    return spin_node(lambda: RecorderNode(), args)
 
 
 if __name__ == "__main__":

@@ -67,28 +67,6 @@ def test_records_graph_and_discovered_topics(graph, tmp_path):
     assert {m.msgtype for m in messages} == {"mmam_msgs/msg/LvdtStroke", "std_msgs/msg/String"}
 
 
-@pytest.mark.parametrize("module_name", ["mmam_bag.recorder_node", "mmam_bag.player_node"])
-def test_main_exits_zero_when_a_signal_races_the_wait_set(module_name, monkeypatch):
-    import importlib
-
-    from rclpy._rclpy_pybind11 import RCLError
-
-    module = importlib.import_module(module_name)
-
-    def racing_spin(factory, args):
-        raise RCLError("failed to initialize wait set: the given context is not valid, either rcl_init() was not called")
-
-    monkeypatch.setattr(module, "spin_node", racing_spin)
-    assert module.main([]) == 0
-
-    def other_failure(factory, args):
-        raise RCLError("failed to create subscription: invalid topic name")
-
-    monkeypatch.setattr(module, "spin_node", other_failure)
-    with pytest.raises(RCLError, match="invalid topic name"):
-        module.main([])
-
-
 def _record_backlog(graph, tmp_path, n_messages):
     """Publish n_messages while the recorder's executor is not spinning, then let it catch up."""
     from mmam_msgs.msg import LvdtStroke

@@ -302,7 +302,11 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ParameterError(f"rig parameters: {file} is not valid YAML: {exc}") from None
+        # One line: the parser's own message spans several (context, snippet, caret).
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ParameterError(f"rig parameters: {file} is not valid YAML{where}: {problem}") from None
     try:
         return rig_from_paper_units(document)
     except ParameterError as exc:

@@ -40,3 +40,15 @@ CLOCK_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """/clock publisher (rclpy's time source subscribes best-effort, depth 1: compatible)."""
+
+RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=SENSOR_QOS.reliability,
+    durability=SENSOR_QOS.durability,
+)
+"""The recorder's subscriptions: ``SENSOR_QOS`` (reliable, volatile: it matches every graph
+publisher) but KEEP_ALL. The recorder is not in the lockstep loop; with KEEP_LAST 200 its
+reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind a busy
+machine (measured: 191 of 4000 commands of an 8 s PRBS run at load 8 on 2 cores). The DDS
+receive threads fill a KEEP_ALL queue independently of the executor, which then catches up.
+The bag's ``offered_qos_profiles`` stays the publishers' ``SENSOR_QOS``."""

@@ -95,8 +95,9 @@ def test_file_errors_name_the_file(tmp_path):
         load_rig_parameters(missing)
     broken = tmp_path / "broken.yaml"
     broken.write_text("table1: [unclosed\n")
-    with pytest.raises(ParameterError, match=r"broken.yaml is not valid YAML"):
+    with pytest.raises(ParameterError, match=r"broken.yaml is not valid YAML at line 2, column 1: ") as info:
         load_rig_parameters(broken)
+    assert "\n" not in str(info.value)
     bad = tmp_path / "bad.yaml"
     doc = yaml.safe_load(default_rig_file().read_text())
     doc["table1"]["M"]["value"] = -1
