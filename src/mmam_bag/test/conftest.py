@@ -7,18 +7,6 @@ import pytest
 from mmam_bag.typestore import get_typestore
 
 
-@pytest.fixture
-def graph():
-    """An isolated rclpy graph (mmam_common.graph_harness.GraphHarness)."""
-    from mmam_common.graph_harness import GraphHarness
-
-    harness = GraphHarness()
-    try:
-        yield harness
-    finally:
-        harness.close()
-
-
 def _accel_message(k: int, value: float | None = None):
     store = get_typestore()
     time_cls = store.types["builtin_interfaces/msg/Time"]

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
-from mmam_common.graph_harness import GraphHarness
 from mmam_common.params import ParameterError, validate_values
 from mmam_common.units import INCH_M
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
@@ -19,15 +18,6 @@ from mmam_controller.design import paper_weights
 from mmam_controller.analysis import analyze_bag
 from mmam_controller.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
 from mmam_msgs.msg import ControllerStatus
-
-
-@pytest.fixture
-def graph():
-    harness = GraphHarness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():

@@ -1,0 +1,21 @@
+"""pytest fixtures shared by every package's tests (loaded by ``-p`` in pytest.ini).
+
+``graph``: a fresh :class:`mmam_common.graph_harness.GraphHarness` (isolated rclpy context on
+an exclusively claimed ROS domain, one SingleThreadedExecutor), closed after the test.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from mmam_common.graph_harness import GraphHarness
+
+
+@pytest.fixture()
+def graph():
+    """An isolated rclpy graph for one test."""
+    harness = GraphHarness()
+    try:
+        yield harness
+    finally:
+        harness.close()
