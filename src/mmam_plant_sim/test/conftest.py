@@ -3,45 +3,23 @@
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import itertools
 import os
-import tempfile
-from pathlib import Path
 
 import pytest
 
-from mmam_common.graph_harness import GraphHarness, next_domain_id
-
-_LOCK_DIR = Path(tempfile.gettempdir()) / "mmam_test_domains"
+from mmam_common.graph_harness import GraphHarness, claim_domain_id
 
 
 @contextlib.contextmanager
 def claimed_domain():
-    """A ROS domain id no other process using this helper holds (flock on a lock file).
-
-    ``next_domain_id`` alone derives ids from the process id, so two pytest processes
-    started close together reuse each other's domains and see each other's traffic; the
-    lock makes the claim exclusive across processes. Falls back to ``next_domain_id`` if
-    every id is taken.
-    """
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = next_domain_id()
-    for offset in range(100):
-        domain = 1 + (start - 1 + offset) % 100
-        handle = open(_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        try:
-            yield domain
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
-    yield next_domain_id()
+    """A ROS domain id claimed exclusively for the ``with`` block (graph_harness's flock)."""
+    domain, lock = claim_domain_id()
+    try:
+        yield domain
+    finally:
+        if lock is not None:
+            lock.close()
 
 
 _harness_count = itertools.count()
