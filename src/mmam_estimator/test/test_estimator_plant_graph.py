@@ -52,23 +52,38 @@ class _SineCommander(Node):
         self.command_pub.publish(msg)
 
 
-@pytest.mark.parametrize(("latency_s", "dropout_probability"), [(0.0, 0.0), (0.011, 0.3)])
-def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s, dropout_probability):
-    stop_s = 1.0
-    commander = graph.add(_SineCommander(**graph.node_kwargs))
-    accel = graph.add(AccelerometerNode(**graph.node_kwargs))
-    vision = graph.add(VisionNode(**graph.node_kwargs, parameter_overrides=[
-        Parameter("latency_s", value=latency_s), Parameter("dropout_probability", value=dropout_probability)]))
-    estimator = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=[
-        Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005)]))
+def _run_lockstep_graph(graph, commander, stop_s, accel=(), vision=(), estimator=()):
+    """Plant + accelerometer + vision + estimator + ``commander`` in lockstep until ``stop_s``.
+
+    ``accel``, ``vision``, ``estimator``: parameter overrides of those nodes. Returns the
+    (accelerometer, vision, estimator, plant) nodes after the run.
+    """
+    graph.add(commander)
+    accel_node = graph.add(AccelerometerNode(**graph.node_kwargs, parameter_overrides=list(accel)))
+    vision_node = graph.add(VisionNode(**graph.node_kwargs, parameter_overrides=list(vision)))
+    estimator_node = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=list(estimator)))
     plant = plant_sim.PlantNode(**graph.node_kwargs, parameter_overrides=[
         Parameter("stop_after_s", value=stop_s), Parameter("lockstep_timeout_s", value=5.0)])
-    pairs = [(plant._truth_pub, 3), (commander.command_pub, 1), (accel._pub, 1), (vision._pub, 1),
-             (estimator.estimate_pub, 1)]
+    pairs = [(plant._truth_pub, 3), (commander.command_pub, 1), (accel_node._pub, 1), (vision_node._pub, 1),
+             (estimator_node.estimate_pub, 1)]
     assert graph.spin_until(lambda: all(pub.get_subscription_count() >= n for pub, n in pairs), wall_timeout_s=30)
     graph.add(plant)
     stop_ns = round(stop_s * 1e9)
     assert graph.spin_until(lambda: plant.stepper.stopped and stop_ns in commander.estimates, wall_timeout_s=90)
+    return accel_node, vision_node, estimator_node, plant
+
+
+@pytest.mark.parametrize(("latency_s", "dropout_probability"), [(0.0, 0.0), (0.011, 0.3)])
+def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s, dropout_probability):
+    stop_s = 1.0
+    commander = _SineCommander(**graph.node_kwargs)
+    _, _, estimator, _ = _run_lockstep_graph(
+        graph, commander, stop_s,
+        vision=[Parameter("latency_s", value=latency_s),
+                Parameter("dropout_probability", value=dropout_probability)],
+        estimator=[Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005)],
+    )
+    stop_ns = round(stop_s * 1e9)
 
     stamps = sorted(commander.estimates)
     assert stamps == list(range(0, stop_ns + 1, T_NS))
@@ -125,20 +140,8 @@ class _HardCommander(_SineCommander):
 
 
 def _end_stop_run(graph, sampling):
-    stop_s = 1.0
-    commander = graph.add(_HardCommander(**graph.node_kwargs))
-    accel = graph.add(AccelerometerNode(**graph.node_kwargs, parameter_overrides=[
-        Parameter("sampling", value=sampling)]))
-    vision = graph.add(VisionNode(**graph.node_kwargs))
-    estimator = graph.add(EstimatorNode(**graph.node_kwargs))
-    plant = plant_sim.PlantNode(**graph.node_kwargs, parameter_overrides=[
-        Parameter("stop_after_s", value=stop_s), Parameter("lockstep_timeout_s", value=5.0)])
-    pairs = [(plant._truth_pub, 3), (commander.command_pub, 1), (accel._pub, 1), (vision._pub, 1),
-             (estimator.estimate_pub, 1)]
-    assert graph.spin_until(lambda: all(pub.get_subscription_count() >= n for pub, n in pairs), wall_timeout_s=30)
-    graph.add(plant)
-    stop_ns = round(stop_s * 1e9)
-    assert graph.spin_until(lambda: plant.stepper.stopped and stop_ns in commander.estimates, wall_timeout_s=90)
+    commander = _HardCommander(**graph.node_kwargs)
+    _run_lockstep_graph(graph, commander, 1.0, accel=[Parameter("sampling", value=sampling)])
     stamps = sorted(commander.estimates)[50:]
     at_stop = sum(commander.truth[t].stroke_at_stop for t in stamps)
     error = np.array([commander.estimates[t].position - commander.truth[t].tip_position for t in stamps])
