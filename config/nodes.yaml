@@ -23,6 +23,7 @@ plant:
     lockstep_timeout_s: 1.0     # [s] steady time
     wait_truth_subscribers: 0   # multi-process runs: wait for this many mmam/truth subscribers
     wait_lvdt_subscribers: 0    # ... and mmam/lvdt subscribers before step 0
+    wait_for_nodes: ""          # comma-separated nodes whose endpoints must all match before step 0
     strike_time_s: -1.0         # [s], < 0 = no scheduled strike
     strike_impulse_Ns: 0.05     # [N s]
     strike_duration_s: 0.002    # [s]
@@ -55,6 +56,10 @@ estimator:
     dropout_after_s: 0.1                # vision flagged overdue after this long without one [s]
     initial_position_std: 0.01          # std of the initial position [m]
     initial_velocity_std: 0.1           # std of the initial velocity [m/s]
+    initialise_at_rest: true            # bumpless start: first vision sample sets y, y_dot = 0
+    input_order: stamp                  # stamp (repeatable, simulation) | arrival (a real rig)
+    vision_latency_s: 0.0               # nominal camera latency L [s] (= the vision node's latency_s)
+    vision_wait_timeout_s: 0.2          # stamp order: longest wait for a due vision sample [s]
 
 controller:
   ros__parameters:

@@ -62,15 +62,18 @@ trap 'stop_all' INT TERM
 
 echo "run_graph: mode $mode, ${duration} s, impulse ${impulse} N s at ${strike_time} s, ROS_DOMAIN_ID $ROS_DOMAIN_ID, logs in $out/logs"
 start recorder mmam_bag recorder -p use_sim_time:=true -p output:="$out/bag"
-start estimator mmam_estimator estimator -p use_sim_time:=true
+# vision_wait_timeout_s below the controller's input_timeout_s: a late vision sample must not
+# look like a dead estimator.
+start estimator mmam_estimator estimator -p use_sim_time:=true -p vision_wait_timeout_s:=1.5
 # input_timeout_s: separate processes on a loaded machine can lag far more than 0.25 s.
 start controller mmam_controller controller -p use_sim_time:=true -p mode:="$mode" -p input_timeout_s:=2.0 "${extra[@]}"
 start accelerometer mmam_plant_sim accelerometer -p use_sim_time:=true
 start vision mmam_plant_sim vision -p use_sim_time:=true
-# truth: accelerometer, vision, recorder; lvdt: controller, recorder.
+# Step 0 waits until every endpoint of these nodes has matched all its peers (the start-up
+# handshake, docs/architecture.md): the bag then holds every message from step 0.
 start plant mmam_plant_sim plant -p mode:=lockstep -p stop_after_s:="$duration" -p exit_on_stop:=true \
     -p clamp_proof_mass:="$clamp" -p strike_time_s:="$strike_time" -p strike_impulse_Ns:="$impulse" \
-    -p wait_truth_subscribers:=3 -p wait_lvdt_subscribers:=2
+    -p wait_for_nodes:=recorder,estimator,controller,accelerometer,vision
 
 status=0
 plant_rc=0

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantState.msg"
   "msg/EndPointEstimate.msg"
   "msg/ControllerStatus.msg"
+  "msg/NodeEndpoints.msg"
   DEPENDENCIES std_msgs
 )
 

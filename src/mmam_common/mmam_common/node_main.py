@@ -6,46 +6,76 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
+from mmam_common import shutdown
 from mmam_common.params import ParameterError
 
 
-def spin_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Initialise rclpy, build the node, spin until Ctrl-C or external shutdown.
+def spin_node(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    *,
+    executor_factory: Callable[..., Executor] = SingleThreadedExecutor,
+) -> int:
+    """Initialise rclpy, build the node, spin until SIGINT, SIGTERM or external shutdown.
+
+    Shutdown is bounded (:mod:`mmam_common.shutdown`): rclpy's signal handlers are not
+    installed; ours record the signal, and the node spins in ``spin_once`` calls of at most
+    ``shutdown.SPIN_POLL_S``, so it notices the signal within one poll period whatever the
+    middleware's wait set is doing. Every executor passed in inherits this.
 
     A :class:`ParameterError` (or ValueError) while building the node, and ROS arguments
     that rcl cannot parse (``--ros-args -p`` without a rule), are printed as one clear
     ``error:`` line, exit code 2, no traceback.
 
+    Parameters
+    ----------
+    factory : callable
+        Builds the node (called after ``rclpy.init``).
+    args : sequence of str, optional
+        Command-line arguments (``--ros-args ...``); None = ``sys.argv``.
+    executor_factory : callable
+        Executor class (called with ``context=``).
+
     Returns
     -------
     int
-        Process exit code.
+        Process exit code: 0 after a clean shutdown (SIGINT, SIGTERM, or the node ending
+        itself), 2 on bad parameters or arguments; ``shutdown.EXIT_FORCED`` comes from the
+        deadline guard when the teardown hangs.
     """
+    request = shutdown.install()
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:  # rclpy's RCLError: rcl_init refused the arguments
         print(f"error: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
         return 2
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = executor_factory(context=node.context)
+        executor.add_node(node)
+        while not request.requested and node.context.ok():
+            executor.spin_once(timeout_sec=shutdown.SPIN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2
     except RuntimeError:
-        # rclpy's RCLError "failed to initialize wait set: the given context is not valid":
-        # SIGINT shut the context down while the executor was building its wait set. That
-        # is a normal shutdown; any other RuntimeError (context still valid) is re-raised.
-        if rclpy.ok():
+        # rclpy's RCLError "the given context is not valid": the node shut its own context
+        # down (e.g. the plant's exit_on_stop) while the executor was building its wait set.
+        # That is a normal end; any other RuntimeError (context still valid) is re-raised.
+        if node is None or node.context.ok():
             raise
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.5)
         if node is not None:
             close = getattr(node, "close", None)
             if callable(close):

@@ -332,6 +332,8 @@ class ParamSpec:
         SI unit, for the description.
     description : str
         What the parameter does.
+    choices : tuple of str, optional
+        For a string parameter: the values it may take (empty: any string).
     """
 
     name: str
@@ -340,6 +342,7 @@ class ParamSpec:
     high: float | None = None
     unit: str = ""
     description: str = ""
+    choices: tuple[str, ...] = ()
 
     def check(self, value: Any) -> Any:
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""
@@ -351,6 +354,8 @@ class ParamSpec:
         if kind is str:
             if not isinstance(value, str):
                 raise ParameterError(f"{self.name}: expected a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                raise ParameterError(f"{self.name}: {value!r} is not one of {', '.join(self.choices)}")
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"{self.name}: expected a number, got {value!r}")

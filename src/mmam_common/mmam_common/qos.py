@@ -52,3 +52,12 @@ reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind 
 machine (measured: 191 of 4000 commands of an 8 s PRBS run at load 8 on 2 cores). The DDS
 receive threads fill a KEEP_ALL queue independently of the executor, which then catches up.
 The bag's ``offered_qos_profiles`` stays the publishers' ``SENSOR_QOS``."""
+
+READINESS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""``mmam/graph/endpoints`` (start-up handshake): latched, so that a plant started after the
+other nodes still receives each node's last report."""

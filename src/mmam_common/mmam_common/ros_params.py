@@ -23,6 +23,8 @@ from mmam_common.params import ParameterError, ParamSpec, validate_values
 def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
     """The ParameterDescriptor of one spec: description with unit, and its range."""
     text = spec.description + (f" [{spec.unit}]" if spec.unit else "")
+    if spec.choices:
+        text += f" (one of: {', '.join(spec.choices)})"
     descriptor = ParameterDescriptor(description=text)
     kind = type(spec.default)
     if kind in (int, float) and kind is not bool and (spec.low is not None or spec.high is not None):

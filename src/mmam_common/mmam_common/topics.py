@@ -35,6 +35,9 @@ ESTIMATE = "mmam/estimate"
 CONTROLLER_STATUS = "mmam/controller/status"
 """mmam_msgs/ControllerStatus."""
 
+GRAPH_ENDPOINTS = "mmam/graph/endpoints"
+"""mmam_msgs/NodeEndpoints: each node's matched endpoints, the lockstep start-up handshake."""
+
 DIAGNOSTICS = "/diagnostics"
 """diagnostic_msgs/DiagnosticArray: health of every node."""
 

@@ -24,6 +24,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, ParamSpec, load_rig_parameters
 from mmam_common.ros_params import declare_and_read, on_change
@@ -146,6 +147,7 @@ class ControllerNode(Node):
         else:
             self._timer = self.create_timer(v["period_s"], self._on_wall_tick, clock=self._steady)
         on_change(self, CONTROLLER_PARAMS, lambda: self.values, self._apply_parameters)
+        self.endpoint_reporter = EndpointReporter(self)
         self.get_logger().info(
             f"controller: mode {v['mode']}, sync {v['sync_mode']}, spectral radius "
             f"{self.core.gain.lqr.spectral_radius:.6f}, observer {self.core.observer.gain.error_spectral_radius:.6f}"

@@ -1,8 +1,8 @@
 """Command-line tool: run the multirate Kalman filter over a recorded bag, write the estimates.
 
 Reads the accelerometer and vision topics of a rosbag2 bag (MCAP or sqlite3) in record
-order (the order the live node would have received them), runs the same core as the
-``estimator`` node (:class:`mmam_estimator.kalman.MultirateKalman`), and writes every
+order, runs the same core as the ``estimator`` node (:class:`mmam_estimator.core.EstimatorCore`,
+which takes the inputs in stamp order by default, as the live node does), and writes every
 estimate as ``mmam_msgs/msg/EndPointEstimate`` on ``/mmam/estimate`` into a new bag, with the
 record timestamp of the accelerometer message it answers and its header stamp::
 
@@ -22,7 +22,7 @@ from typing import Any
 from mmam_common import topics
 from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError, validate_values
-from mmam_estimator.kalman import MultirateKalman
+from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 
 ESTIMATE_MSGTYPE = "mmam_msgs/msg/EndPointEstimate"
 ACCEL_MSGTYPE = "mmam_msgs/msg/TipAcceleration"
@@ -40,6 +40,8 @@ _OPTIONS = {
     "dropout_after": "dropout_after_s",
     "initial_position_std": "initial_position_std",
     "initial_velocity_std": "initial_velocity_std",
+    "input_order": "input_order",
+    "vision_latency": "vision_latency_s",
 }
 
 
@@ -64,6 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dropout-after", type=float, help="vision overdue after [s]")
     parser.add_argument("--initial-position-std", type=float, help="initial position std [m]")
     parser.add_argument("--initial-velocity-std", type=float, help="initial velocity std [m/s]")
+    parser.add_argument("--input-order", choices=("stamp", "arrival"),
+                        help="stamp (default, as the live node in simulation) or arrival (record order)")
+    parser.add_argument("--vision-latency", type=float, help="nominal camera latency L [s] (input order stamp)")
+    parser.add_argument("--moving-start", action="store_true",
+                        help="the tip may move at start-up: no start at rest (initialise_at_rest false)")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     return parser
 
@@ -76,9 +83,9 @@ def estimator_values(args: argparse.Namespace) -> dict[str, Any]:
     ParameterError
         Naming the parameter, for a value out of the node's range.
     """
-    from mmam_estimator.estimator_node import ESTIMATOR_PARAMS
-
     given = {name: getattr(args, option) for option, name in _OPTIONS.items() if getattr(args, option) is not None}
+    if args.moving_start:
+        given["initialise_at_rest"] = False
     return validate_values(ESTIMATOR_PARAMS, given)
 
 
@@ -99,10 +106,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from mmam_bag.reader import BagError, bag_topics, read_messages
     from mmam_bag.typestore import get_typestore
     from mmam_bag.writer import BagWriter
-    from mmam_estimator.estimator_node import config_from_values
-
     values = estimator_values(args)
-    kalman = MultirateKalman(config_from_values(values))
+    core = EstimatorCore(values)
+    kalman = core.kalman
     available = bag_topics(args.bag)
     selected = {}
     for role, topic, msgtype in (("accel", args.accel_topic, ACCEL_MSGTYPE), ("vision", args.vision_topic, VISION_MSGTYPE)):
@@ -132,30 +138,41 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with BagWriter(out, storage=args.storage, overwrite=args.overwrite, fsync=False,
                    custom_data={"source_bag": str(Path(args.bag).resolve())}) as writer:
         writer.add_topic(args.estimate_topic, ESTIMATE_MSGTYPE)
+        def write(estimates, record_ns: int, frame_id: str) -> None:
+            nonlocal last
+            for estimate in estimates:
+                sec, nanosec = divmod(estimate.t_ns, NS_PER_S)
+                output = estimate_type(
+                    header=header_type(stamp=time_type(sec=sec, nanosec=nanosec), frame_id=frame_id),
+                    position=float(estimate.position),
+                    velocity=float(estimate.velocity),
+                    covariance=np.asarray(estimate.covariance, dtype=np.float64).reshape(4),
+                    time_since_vision=float(estimate.time_since_vision_s),
+                    vision_dropout=bool(estimate.vision_dropout),
+                    vision_updated=bool(estimate.vision_updated),
+                )
+                writer.write_message(args.estimate_topic, record_ns, output)
+                counts["estimates_written"] += 1
+                offline[estimate.t_ns] = (estimate.position, estimate.velocity)
+                last = estimate
+
+        # Offline there is no wait: steady time stands still (0) while reading, so input order
+        # "stamp" waits for every due vision sample, and what is still held at the end of the
+        # bag is released by a poll far past any timeout.
+        frame_id = ""
+        record_ns = 0
         for record in messages:
             message = record.message
+            record_ns = record.timestamp_ns
             if record.topic == selected["vision"]:
                 counts["vision_messages"] += 1
-                kalman.vision_update(_stamp_ns(message), float(message.position), bool(message.valid))
+                write(core.vision(_stamp_ns(message), float(message.position), bool(message.valid), 0),
+                      record_ns, frame_id)
                 continue
             counts["accel_messages"] += 1
-            estimate = kalman.accel_update(_stamp_ns(message), float(message.acceleration))
-            if not estimate.stepped:
-                continue
-            sec, nanosec = divmod(estimate.t_ns, NS_PER_S)
-            output = estimate_type(
-                header=header_type(stamp=time_type(sec=sec, nanosec=nanosec), frame_id=message.header.frame_id),
-                position=float(estimate.position),
-                velocity=float(estimate.velocity),
-                covariance=np.asarray(estimate.covariance, dtype=np.float64).reshape(4),
-                time_since_vision=float(estimate.time_since_vision_s),
-                vision_dropout=bool(estimate.vision_dropout),
-                vision_updated=bool(estimate.vision_updated),
-            )
-            writer.write_message(args.estimate_topic, record.timestamp_ns, output)
-            counts["estimates_written"] += 1
-            offline[estimate.t_ns] = (estimate.position, estimate.velocity)
-            last = estimate
+            frame_id = message.header.frame_id
+            write(core.accel(_stamp_ns(message), float(message.acceleration), 0), record_ns, frame_id)
+        write(core.poll(2**62), record_ns, frame_id)
     gate = kalman.gate_statistics()
     comparison = None
     if "compare" in selected:
@@ -177,6 +194,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         **counts,
         "rejected": dict(kalman.rejected),
         "events": dict(kalman.events),
+        "order": {} if core.order is None else dict(core.order.counts),
         "gate": {"fused": gate.fused, "gated": gate.gated, "forced": gate.forced,
                  "mean_nis_fused": finite_or_none(gate.mean_nis_fused), "max_nis": finite_or_none(gate.max_nis)},
         "final": None if last is None else {

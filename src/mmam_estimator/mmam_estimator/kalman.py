@@ -143,6 +143,14 @@ class KalmanConfig:
         ``(y, y_dot)`` at the first accelerometer sample [m, m/s].
     initial_covariance : tuple of tuple of float
         2x2 symmetric positive definite ``P_0`` [m^2, m^2/s; m^2/s, m^2/s^2].
+    initialise_at_rest : bool
+        Bumpless start (issue 9): the first vision sample fused sets ``y`` to its position and
+        ``y_dot`` to 0 (the rig is at rest until then), with the covariance of the converged
+        filter just after a vision update (:func:`periodic_steady_state`, ``P_post``), instead
+        of a Kalman update of the guess ``initial_state``/``initial_covariance``. Without it
+        the first vision samples drive a velocity transient of about (vision noise) / T_v:
+        0.9 in/s with the paper's figures, which the base-motor loops answer with full
+        voltage before any strike.
     """
 
     accel_noise_var: float
@@ -160,6 +168,7 @@ class KalmanConfig:
     max_consecutive_gated: int = 10
     initial_state: tuple[float, float] = (0.0, 0.0)
     initial_covariance: tuple[tuple[float, float], tuple[float, float]] = ((1e-4, 0.0), (0.0, 1e-2))
+    initialise_at_rest: bool = False
 
     @classmethod
     def from_std(cls, accel_noise_std: float, vision_noise_std: float, **kwargs: Any) -> KalmanConfig:
@@ -597,6 +606,10 @@ class MultirateKalman:
         self._max_gap_ns = int(round(config.max_accel_gap_s * NS_PER_S))
         self._dropout_ns = int(round(config.dropout_after_s * NS_PER_S))
         self._history: deque[tuple] = deque(maxlen=int(config.history_length))
+        self._p_rest: tuple[float, float, float] | None = None
+        if config.initialise_at_rest:
+            post = periodic_steady_state(int(config.vision_every), float(config.period_s), self._R_w, self._R_v).P_post
+            self._p_rest = (float(post[0, 0]), float(post[0, 1]), float(post[1, 1]))
         self._history_is_complete = True  # history[0] is the filter's start (no truncation)
         self._start_ns: int | None = None
         self._start_seed: tuple | None = None  # the first record before any vision fusion
@@ -892,7 +905,12 @@ class MultirateKalman:
                 nis = innovation * innovation / S
                 decision, consecutive = self._decide(nis, consecutive, last_vision is None)
                 self._record_decision(vision, decision, nis)
-                if decision != "gated":
+                if last_vision is None and self._p_rest is not None:
+                    y, v = vision.z, 0.0
+                    p00, p01, p11 = self._p_rest
+                    last_vision = t_ns
+                    updated = True
+                elif decision != "gated":
                     if decision == "forced":
                         p00, p01, p11 = p00 + self._p0[0], p01 + self._p0[1], p11 + self._p0[2]
                         S = p00 + self._R_v
@@ -949,7 +967,14 @@ class MultirateKalman:
             nis = innovation * innovation / S
             decision, consecutive = self._decide(nis, consecutive, last_vision is None)
             self._record_decision(vision, decision, nis)
-            if decision != "gated":
+            if last_vision is None and self._p_rest is not None:
+                z[0], z[1] = vision.z, 0.0
+                P[:2, :] = 0.0
+                P[:, :2] = 0.0
+                P[0, 0], P[0, 1], P[1, 0], P[1, 1] = self._p_rest[0], self._p_rest[1], self._p_rest[1], self._p_rest[2]
+                last_vision = t
+                updated = True
+            elif decision != "gated":
                 if decision == "forced":
                     P[:2, :2] += np.array([[self._p0[0], self._p0[1]], [self._p0[1], self._p0[2]]])
                     S = P[0, 0] + self._R_v
@@ -972,6 +997,9 @@ class MultirateKalman:
         nis = innovation * innovation / S
         decision, consecutive = self._decide(nis, consecutive, first)
         self._record_decision(vision, decision, nis)
+        if first and self._p_rest is not None:
+            p00, p01, p11 = self._p_rest
+            return np.array([vision.z, 0.0]), np.array([[p00, p01], [p01, p11]]), consecutive, True
         if decision == "gated":
             return x, P, consecutive, False
         if decision == "forced":

@@ -60,15 +60,19 @@ def test_out_of_range_override_is_a_parameter_error(graph):
 
 
 def test_node_publishes_the_core_estimate_at_every_accel_stamp(graph):
+    # Arrival order: every input goes to the filter as it comes (late vision is replayed). The
+    # synthetic trajectory moves from t = 0, so no start at rest.
     rng = np.random.default_rng(4)
     steps = 600  # 1.2 s of sample time
     run = simulate(rng, steps, accel_std=0.05, vision_std=0.0005)
-    estimator = graph.add(EstimatorNode(**graph.node_kwargs))
+    overrides = {"input_order": "arrival", "initialise_at_rest": False}
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs,
+                                        parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
     feeder = graph.add(_Feeder(**graph.node_kwargs))
     assert graph.spin_until(lambda: feeder.accel_pub.get_subscription_count() >= 1
                             and feeder.vision_pub.get_subscription_count() >= 1
                             and estimator.estimate_pub.get_subscription_count() >= 1, wall_timeout_s=30)
-    reference = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    reference = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, overrides)))
     expected = []
     vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
     late = {}  # every third vision sample arrives two accel samples late
@@ -176,3 +180,58 @@ def test_diagnostic_status_counts_every_reason_and_reports_the_gate():
     assert float(values["gate.last_nis"]) == pytest.approx(100.0, rel=1e-5)
     assert float(values["time_since_vision_s"]) == pytest.approx(156 * 0.002 - 150 * 0.002)
     assert values["events.vision_samples"] == "16" and values["vision_dropout"] == "false"
+
+
+def _stamp_order_run(graph, steps, run, vision_first: bool):
+    """Feed ``run`` to a stamp-order estimator, each vision sample before or after its accel."""
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs))
+    feeder = graph.add(_Feeder(**graph.node_kwargs))
+    assert graph.spin_until(lambda: feeder.accel_pub.get_subscription_count() >= 1
+                            and feeder.vision_pub.get_subscription_count() >= 1
+                            and estimator.estimate_pub.get_subscription_count() >= 1, wall_timeout_s=30)
+    vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
+    for k in range(steps):
+        t_ns = int(run.t_ns[k])
+        if k in vision and vision_first:
+            feeder.vision(t_ns, vision[k])
+        feeder.accel(t_ns, float(run.acceleration[k]))
+        if k in vision and not vision_first:
+            # The accel sample is held until the vision sample of its stamp is in.
+            assert graph.spin_until(lambda: estimator.order.held == 1)
+            assert len(feeder.estimates) == k
+            feeder.vision(t_ns, vision[k])
+        assert graph.spin_until(lambda: len(feeder.estimates) == k + 1)
+    graph.remove(feeder)
+    graph.remove(estimator)
+    return [(stamp_to_ns(m.header.stamp), m.position, m.velocity, tuple(m.covariance)) for m in feeder.estimates]
+
+
+def test_stamp_order_makes_the_estimates_independent_of_arrival_order(graph):
+    steps = 120
+    run = simulate(np.random.default_rng(11), steps, accel_std=0.05, vision_std=0.0005)
+    before = _stamp_order_run(graph, steps, run, vision_first=True)
+    after = _stamp_order_run(graph, steps, run, vision_first=False)
+    assert before == after  # bit for bit
+    reference = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
+    expected = []
+    for k in range(steps):
+        if k in vision:
+            reference.vision_update(int(run.t_ns[k]), vision[k])
+        e = reference.accel_update(int(run.t_ns[k]), float(run.acceleration[k]))
+        expected.append((e.t_ns, e.position, e.velocity, tuple(e.covariance.reshape(4))))
+    assert before == expected
+
+
+def test_stamp_order_does_not_wait_for_ever_for_a_silent_camera(graph):
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("vision_wait_timeout_s", value=0.05)]))
+    feeder = graph.add(_Feeder(**graph.node_kwargs))
+    assert graph.spin_until(lambda: feeder.accel_pub.get_subscription_count() >= 1
+                            and estimator.estimate_pub.get_subscription_count() >= 1, wall_timeout_s=30)
+    for k in range(40):
+        feeder.accel(k * T_NS, 0.0)
+    # Released by the wait timeout (not by a vision sample): steps 0-39, exposures at 0 and 30 due.
+    assert graph.spin_until(lambda: len(feeder.estimates) == 40, wall_timeout_s=30)
+    assert estimator.order.counts["vision_wait_timeouts"] == 1  # then the camera counts as silent
+    assert estimator.order.counts["vision_skipped"] == 2

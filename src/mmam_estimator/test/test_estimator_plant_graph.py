@@ -81,7 +81,10 @@ def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s
         graph, commander, stop_s,
         vision=[Parameter("latency_s", value=latency_s),
                 Parameter("dropout_probability", value=dropout_probability)],
-        estimator=[Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005)],
+        estimator=[Parameter("accel_noise_std", value=0.05), Parameter("vision_noise_std", value=0.0005),
+                   Parameter("vision_latency_s", value=latency_s),
+                   # the sine commands move the tip from t = 0: no start at rest
+                   Parameter("initialise_at_rest", value=False)],
     )
     stop_ns = round(stop_s * 1e9)
 
@@ -114,8 +117,11 @@ def test_estimate_tracks_the_simulated_plant_within_three_sigma(graph, latency_s
     assert inside.mean() > 0.9
     assert np.sqrt(np.mean((position - truth)[settled] ** 2)) < 1e-3
     assert np.sqrt(np.mean((velocity - truth_velocity)[settled] ** 2)) < 0.02
-    # 34 exposures in 1 s; whether each one beat the accel sample of its stamp depends on arrival order
-    assert gate.fused + gate.forced + gate.gated + invalid >= 33
+    # 34 exposures in 1 s (67 exposures with latency 11 ms: the last one published after 1 s),
+    # each taken by the stamp-order rule at its step t_e + L, none lost or timed out
+    exposures = 33 if latency_s else 34
+    assert gate.fused + gate.forced + gate.gated + invalid == exposures
+    assert estimator.order.counts["vision_wait_timeouts"] == estimator.order.counts["vision_late"] == 0
     assert gate.fused + gate.forced >= (30 if dropout_probability == 0 else 15)
     if latency_s:
         assert estimator.kalman.events["replays"] == gate.fused + gate.forced + gate.gated

@@ -10,7 +10,7 @@ import pytest
 
 from mmam_common.params import validate_values
 from mmam_estimator import estimate_bag, kalman_design
-from mmam_estimator.estimator_node import ESTIMATOR_PARAMS, config_from_values
+from mmam_estimator.core import ESTIMATOR_PARAMS, config_from_values
 from mmam_estimator.kalman import MultirateKalman, periodic_steady_state
 from mmam_estimator.synthetic import simulate
 
@@ -86,13 +86,13 @@ def test_estimate_bag_writes_the_core_estimates(tmp_path, capsys, storage):
     run = simulate(np.random.default_rng(6), 400, accel_std=0.05, vision_std=0.0005)
     records = _write_input_bag(tmp_path / "in", run, storage=storage)
     code = estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--storage", storage,
-                              "--accel-std", "0.05", "--json"])
+                              "--accel-std", "0.05", "--input-order", "arrival", "--json"])
     out = capsys.readouterr().out
     assert code == 0
     summary = json.loads(out)
     assert summary["estimates_written"] == 400 and summary["vision_messages"] == run.vision.size
     assert summary["events"]["replays"] == run.vision.size  # each vision recorded 5 ms after exposure
-    # the same core, fed in record order
+    # the same core, fed in record order (--input-order arrival)
     kalman = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {"accel_noise_std": 0.05})))
     expected = {}
     for stamp, topic, message in records:
@@ -150,7 +150,8 @@ def test_estimate_bag_output_passes_bag_check_and_is_compared_with_the_live_topi
     Estimate = store.types["mmam_msgs/msg/EndPointEstimate"]
     # The "live" node saw every vision sample on time (before the accel sample of its stamp);
     # the recorder got each one 5 ms late, after the accel samples stamped t_e, t_e + T, t_e + 2T.
-    live = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {})))
+    # (the synthetic tip moves from t = 0: no start at rest)
+    live = MultirateKalman(config_from_values(validate_values(ESTIMATOR_PARAMS, {"initialise_at_rest": False})))
     vision = dict(zip(run.vision_steps.tolist(), run.vision.tolist()))
     records = []
     for k in range(steps):
@@ -173,14 +174,24 @@ def test_estimate_bag_output_passes_bag_check_and_is_compared_with_the_live_topi
         for stamp, topic, message in records:
             writer.write_message(topic, stamp, message)
 
+    # Stamp order (the default, as the live node): the recorder's arrival order does not matter.
     code = estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "out"),
-                              "--compare-topic", "mmam/estimate", "--json"])
+                              "--compare-topic", "mmam/estimate", "--moving-start", "--json"])
     assert code == 0
-    comparison = json.loads(capsys.readouterr().out)["comparison"]
-    # only the three estimates made before each late sample arrived differ; the replay makes
-    # every later one identical to the live filter's
+    summary = json.loads(capsys.readouterr().out)
+    comparison = summary["comparison"]
     assert comparison["topic"] == "/mmam/estimate" and comparison["stamps_compared"] == steps
     assert comparison["only_live"] == comparison["only_offline"] == 0
+    assert comparison["differing"] == 0 and comparison["max_abs_position_diff_m"] == 0.0
+    assert summary["order"]["vision_wait_timeouts"] == 0 and summary["order"]["accel_held"] > 0
+    # Arrival (record) order: only the three estimates made before each late sample arrived
+    # differ; the replay makes every later one identical to the live filter's.
+    code = estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "arrival"),
+                              "--compare-topic", "mmam/estimate", "--input-order", "arrival", "--moving-start",
+                              "--json"])
+    assert code == 0
+    comparison = json.loads(capsys.readouterr().out)["comparison"]
+    assert comparison["stamps_compared"] == steps
     assert comparison["differing"] == 3 * len(vision)
     assert 0 < comparison["max_abs_position_diff_m"] < 0.01
 

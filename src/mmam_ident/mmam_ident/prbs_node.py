@@ -19,6 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, ParamSpec
 from mmam_common.ros_params import declare_and_read
@@ -129,6 +130,7 @@ class PrbsNode(Node):
         self.create_subscription(msg_type, topic, self._on_step, qos.SENSOR_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._watch_timer = self.create_timer(_WATCH_PERIOD_S, self._watch_trigger, clock=self._steady)
+        self.endpoint_reporter = EndpointReporter(self)
         self.get_logger().info(
             f"prbs: +/-{v['amplitude']:g} V on the {v['channel']}, bit {v['bit_steps']} x {v['period_s'] * 1e3:g} ms, "
             f"order {self.signal.order} (period {self.signal.period_bits} bits), {v['duration_s']:g} s, "

@@ -13,6 +13,7 @@ from __future__ import annotations
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParamSpec
 from mmam_common.ros_params import declare_and_read
@@ -62,6 +63,7 @@ class AccelerometerNode(Node):
         self._last_ns: int | None = None
         self._pub = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
         self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
+        self.endpoint_reporter = EndpointReporter(self)
 
     def _on_truth(self, truth: PlantState) -> None:
         t_ns = stamp_to_ns(truth.header.stamp)

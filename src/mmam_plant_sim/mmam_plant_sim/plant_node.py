@@ -14,8 +14,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mmam_common import qos, topics
+from mmam_common.endpoint_reporter import ReadinessMonitor
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParamSpec, load_rig_parameters
+from mmam_common.readiness import parse_node_list, unmatched_endpoints
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
@@ -51,6 +53,11 @@ PLANT_PARAMS = (
     ParamSpec(
         "wait_lvdt_subscribers", 0, 0, 100, "",
         "do not publish step 0 before mmam/lvdt has this many subscribers (multi-process runs)",
+    ),
+    ParamSpec(
+        "wait_for_nodes", "",
+        description="comma-separated nodes whose every endpoint must be matched before step 0 "
+        "(the start-up handshake, docs/architecture.md); '' = do not wait",
     ),
     ParamSpec("strike_time_s", -1.0, None, 1e6, "s", "simulated time of a scheduled tip strike; < 0 = none"),
     ParamSpec("strike_impulse_Ns", 0.05, -10.0, 10.0, "N*s", "impulse of the scheduled strike"),
@@ -119,12 +126,17 @@ class PlantNode(Node):
         self._build_step_messages()
         self._stop_handled = False
         self._started = False
+        self.waiting_for: list[str] = []
+        """Why step 0 has not gone out yet (empty once started)."""
         self._last_diagnostics_ns: int | None = None
         self._timeout_timer = None
         self._step_timer = None
         self._exit_timer = None
+        self._wait_for_nodes = parse_node_list(v["wait_for_nodes"])
+        self.readiness = ReadinessMonitor(self) if self._wait_for_nodes else None
+        self._next_wait_log_ns = 0
         # Step 0 goes out on the first executor turn, not from the constructor.
-        waits = v["wait_truth_subscribers"] or v["wait_lvdt_subscribers"]
+        waits = v["wait_truth_subscribers"] or v["wait_lvdt_subscribers"] or self._wait_for_nodes
         self._start_timer = self.create_timer(0.05 if waits else 0.0, self._on_start, clock=self._steady)
         if self.mode == "lockstep":
             self._timeout_timer = self.create_timer(
@@ -216,10 +228,21 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _subscribers_ready(self) -> bool:
-        return (
-            self._truth_pub.get_subscription_count() >= self.values["wait_truth_subscribers"]
-            and self._lvdt_pub.get_subscription_count() >= self.values["wait_lvdt_subscribers"]
-        )
+        reasons = []
+        if self._truth_pub.get_subscription_count() < self.values["wait_truth_subscribers"]:
+            reasons.append(f"{topics.TRUTH}: fewer than {self.values['wait_truth_subscribers']} subscribers")
+        if self._lvdt_pub.get_subscription_count() < self.values["wait_lvdt_subscribers"]:
+            reasons.append(f"{topics.SENSOR_LVDT}: fewer than {self.values['wait_lvdt_subscribers']} subscribers")
+        if self.readiness is not None:
+            reasons += unmatched_endpoints(self.readiness.current_reports(), self._wait_for_nodes)
+        self.waiting_for = reasons
+        if reasons:
+            now = self._steady.now().nanoseconds
+            if now >= self._next_wait_log_ns:
+                if self._next_wait_log_ns:
+                    self.get_logger().info(f"waiting to start: {'; '.join(reasons)}")
+                self._next_wait_log_ns = now + 2_000_000_000
+        return not reasons
 
     def _on_start(self) -> None:
         if not self._started and not self._subscribers_ready():

@@ -11,6 +11,7 @@ from __future__ import annotations
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParamSpec
 from mmam_common.ros_params import declare_and_read
@@ -63,6 +64,7 @@ class VisionNode(Node):
         self.ignored = 0
         self._pub = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
         self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
+        self.endpoint_reporter = EndpointReporter(self)
 
     def _on_truth(self, truth: PlantState) -> None:
         t_ns = stamp_to_ns(truth.header.stamp)
