@@ -51,7 +51,7 @@ run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
     current="run $name"; current_logs="$run/logs"
     rm -rf "$run"
     bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
-    scripts/ros2run mmam_controller impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
+    scripts/ros2run mmam_experiments impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
         >"$run/metrics.json"
     echo "demo: $name metrics: $(cat "$run/metrics.json")"
     # A watchdog trip means the graph stalled and the commands were zeroed: not the experiment.
@@ -73,7 +73,7 @@ for mode in base_integral mmam; do
     echo "demo: === $mode, tuned weights ==="
     current="tuning $mode"; current_logs="the output above"
     mkdir -p "$out/${mode}_tuned"
-    scripts/ros2run mmam_controller impulse_experiment --mode "$mode" --tune --core --impulse "$impulse" \
+    scripts/ros2run mmam_experiments impulse_experiment --mode "$mode" --tune --core --impulse "$impulse" \
         --duration "$duration" --json >"$out/${mode}_tuned.tuning.json"
     # A command substitution (not a process substitution) so that a failure stops the demo.
     tuned_args="$(python -c 'import json, sys

@@ -3,7 +3,7 @@
 <package format="3">
   <name>mmam_controller</name>
   <version>0.1.0</version>
-  <description>LQR output-feedback controller with observer, integral action and anti-windup; the disturbance-rejection experiment (Section 6).</description>
+  <description>LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6).</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -14,11 +14,8 @@
   <exec_depend>mmam_msgs</exec_depend>
   <exec_depend>mmam_common</exec_depend>
   <exec_depend>mmam_plant_sim</exec_depend>
-  <exec_depend>mmam_estimator</exec_depend>
-  <exec_depend>mmam_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

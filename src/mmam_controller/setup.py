@@ -14,13 +14,12 @@ setup(
     zip_safe=True,
     maintainer="mmam developers",
     maintainer_email="mmam-dev@example.com",
-    description="LQR output-feedback controller with observer, integral action and anti-windup; the disturbance-rejection experiment (Section 6).",
+    description="LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6).",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "controller = mmam_controller.controller_node:main",
-            "impulse_experiment = mmam_controller.impulse_experiment:main",
         ],
     },
 )

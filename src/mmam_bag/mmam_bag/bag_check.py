@@ -1,7 +1,13 @@
-"""``bag_check DIR [--repair] [--json]``: topics, counts, duration and problems of a bag.
+"""``bag_check DIR [--repair] [--json] [--period S] [--lockstep | --no-completeness]``.
 
-Exit codes: 0 the bag is clean (or was repaired), 1 problems found (without ``--repair``),
-2 bad arguments or nothing to check (no such directory, no storage file).
+Prints a bag's topics, counts, duration and problems: corruption (from the reader) and, for a
+lockstep bag of the simulated graph, completeness (:mod:`mmam_bag.completeness`: every
+per-step topic has one message per step between the run's first and last step, stamps on
+the step grid, no conflicting re-sends, every command answers a recorded plant state).
+
+Exit codes: 0 the bag is clean (or was repaired), 1 problems found (without ``--repair``;
+completeness problems count even after a repair), 2 bad arguments or nothing to check (no
+such directory, no storage file).
 """
 
 from __future__ import annotations
@@ -11,6 +17,12 @@ import json
 import sys
 from collections.abc import Sequence
 
+from mmam_bag.completeness import (
+    CompletenessError,
+    CompletenessReport,
+    check_bag_completeness,
+    period_ns_from_seconds,
+)
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
 from mmam_common.cli import ArgumentParser as _Parser
@@ -18,13 +30,23 @@ from mmam_common.cli import ArgumentParser as _Parser
 __all__ = ["main", "report_dict", "format_report"]
 
 
-def report_dict(contents: BagContents) -> dict:
-    """The JSON-ready summary of an inspected bag."""
+def report_dict(contents: BagContents, completeness: CompletenessReport | None = None) -> dict:
+    """The JSON-ready summary of an inspected bag.
+
+    Parameters
+    ----------
+    contents : BagContents
+        The bag as read by :func:`mmam_bag.reader.inspect_bag`.
+    completeness : CompletenessReport, optional
+        Its completeness check; its problems join ``problems`` and its summary is the
+        ``completeness`` entry. None: no ``completeness`` entry.
+    """
     times = [m.timestamp_ns for m in contents.messages]
     start = min(times) if times else None
     end = max(times) if times else None
     counts = contents.counts()
-    return {
+    problems = list(contents.problems) + (list(completeness.problems) if completeness is not None else [])
+    report = {
         "bag": str(contents.path),
         "storage": contents.storage,
         "files": [f.name for f in contents.files],
@@ -37,9 +59,29 @@ def report_dict(contents: BagContents) -> dict:
         "topics": {
             topic: {"type": msgtype, "count": counts.get(topic, 0)} for topic, msgtype in sorted(contents.topics.items())
         },
-        "problems": list(contents.problems),
-        "ok": not contents.problems,
+        "problems": problems,
+        "ok": not problems,
     }
+    if completeness is not None:
+        report["completeness"] = completeness.to_dict()
+    return report
+
+
+def _format_completeness(entry: dict) -> list[str]:
+    """Text lines of the ``completeness`` entry of :func:`report_dict`."""
+    if not entry["lockstep"]:
+        return [f"completeness: not checked ({entry['reason']})"]
+    lines = [
+        f"completeness: {entry['steps']} step{'' if entry['steps'] == 1 else 's'} of {entry['period_s']:g} s in "
+        f"[{entry['first_stamp_s']:.3f}, {entry['last_stamp_s']:.3f}] s (lockstep: {entry['reason']})"
+    ]
+    resent = {topic: n for topic, n in entry["duplicates"].items() if n}
+    if resent:
+        lines.append(
+            "  identical re-sends (not problems): " + ", ".join(f"{topic} {n}" for topic, n in resent.items())
+        )
+    lines.extend(f"  note: {note}" for note in entry["notes"])
+    return lines
 
 
 def format_report(report: dict) -> str:
@@ -52,6 +94,8 @@ def format_report(report: dict) -> str:
     width = max((len(t) for t in report["topics"]), default=0)
     for topic, entry in report["topics"].items():
         lines.append(f"  {topic:<{width}}  {entry['count']:>8}  {entry['type']}")
+    if "completeness" in report:
+        lines.extend(_format_completeness(report["completeness"]))
     if report["problems"]:
         lines.append("problems:")
         lines.extend(f"  - {p}" for p in report["problems"])
@@ -62,21 +106,48 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _period_ns(text: str) -> int:
+    """``--period`` value [s] as whole nanoseconds (argparse type)."""
+    try:
+        return period_ns_from_seconds(float(text))
+    except ValueError as exc:  # float() and CompletenessError
+        message = str(exc) if isinstance(exc, CompletenessError) else f"not a number of seconds: {text!r}"
+        raise argparse.ArgumentTypeError(message) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (also raised as SystemExit by the console script)."""
     parser = _Parser(prog="bag_check", description="Check (and repair) a rosbag2 bag directory.")
     parser.add_argument("bag", help="bag directory (holding metadata.yaml and the .mcap/.db3 file)")
     parser.add_argument("--repair", action="store_true", help="write metadata.yaml / rewrite a crashed MCAP file")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    parser.add_argument(
+        "--period", type=_period_ns, metavar="S", default=None,
+        help="step period of the lockstep grid [s] (default: the median step of the /mmam/truth stamps)",
+    )
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument(
+        "--lockstep", dest="lockstep", action="store_const", const=True, default=None,
+        help="check completeness even if the data do not look like a lockstep bag",
+    )
+    which.add_argument(
+        "--no-completeness", dest="lockstep", action="store_const", const=False,
+        help="skip the completeness check of lockstep bags",
+    )
     args = parser.parse_args(argv)
     try:
         repair_actions: list[str] = []
         if args.repair:
             result = repair_bag(args.bag)
             repair_actions = result.actions
-        report = report_dict(inspect_bag(args.bag))
+        contents = inspect_bag(args.bag)
+        completeness = check_bag_completeness(contents, period_ns=args.period, lockstep=args.lockstep)
+        report = report_dict(contents, completeness)
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except CompletenessError as exc:
+        print(f"error: {args.bag}: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: {args.bag}: {exc.strerror or exc}", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 :class:`EndpointReporter` looks at its node's publishers and subscriptions on a steady timer
 and publishes a ``mmam_msgs/NodeEndpoints`` report on ``mmam/graph/endpoints`` whenever a
-matched count changes (latched: transient local). Every graph node creates one at the end of
+matched count changes, and once a second anyway (latched: transient local). Every graph node creates one at the end of
 its constructor; the plant also listens to the reports (:class:`ReadinessMonitor`).
 """
 
@@ -19,6 +19,10 @@ __all__ = ["EndpointReporter", "ReadinessMonitor", "REPORT_PERIOD_S"]
 
 REPORT_PERIOD_S = 0.05
 """How often matched counts are looked at [s]: the handshake adds at most this to start-up."""
+
+REFRESH_PERIOD_S = 1.0
+"""An unchanged report is published again after this long [s], so that a report lost on the
+way (the handshake must not hang on one message) is made good."""
 
 
 def node_report(node: Node, *, exclude: tuple[str, ...] = ()) -> NodeReport:
@@ -62,19 +66,22 @@ class EndpointReporter:
     def __init__(self, node: Node) -> None:
         self._node = node
         self._last: NodeReport | None = None
+        self._last_sent_ns = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._publisher = node.create_publisher(NodeEndpoints, topics.GRAPH_ENDPOINTS, qos.READINESS_QOS)
         self._timer = node.create_timer(REPORT_PERIOD_S, self.tick, clock=self._steady)
         self.tick()
 
     def tick(self) -> None:
-        """Publish the report if it changed since the last one."""
+        """Publish the report if it changed since the last one (or is due for a refresh)."""
         report = node_report(self._node)
-        if report == self._last:
+        now = self._steady.now()
+        if report == self._last and now.nanoseconds - self._last_sent_ns < REFRESH_PERIOD_S * 1e9:
             return
         self._last = report
+        self._last_sent_ns = now.nanoseconds
         msg = report_message(report)
-        msg.header.stamp = self._steady.now().to_msg()
+        msg.header.stamp = now.to_msg()
         self._publisher.publish(msg)
 
 
@@ -91,7 +98,7 @@ class ReadinessMonitor:
         self._node = node
         self.reports: dict[str, NodeReport] = {}
         self.bad_reports = 0
-        node.create_subscription(NodeEndpoints, topics.GRAPH_ENDPOINTS, self._on_report, qos.READINESS_QOS)
+        node.create_subscription(NodeEndpoints, topics.GRAPH_ENDPOINTS, self._on_report, qos.READINESS_READER_QOS)
 
     def _on_report(self, msg: NodeEndpoints) -> None:
         report = report_from_message(msg)

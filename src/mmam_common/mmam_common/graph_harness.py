@@ -11,12 +11,7 @@ Used by ``test/`` and by the packages' graph tests (fixture ``graph`` in their c
 
 from __future__ import annotations
 
-import fcntl
-import itertools
-import os
-import tempfile
 import time
-from pathlib import Path
 from collections.abc import Callable
 
 import rclpy
@@ -24,48 +19,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-_counter = itertools.count()
-
-
-def next_domain_id() -> int:
-    """A ROS domain id for a new harness, distinct within this process and across processes.
-
-    Valid Fast DDS domain ids on Linux are 0-101 (and 215-232); this takes 1-100, starting
-    from the process id so that two pytest processes are unlikely to overlap.
-    """
-    base = int(os.environ.get("MMAM_TEST_DOMAIN_BASE", os.getpid()))
-    return 1 + (base + next(_counter)) % 100
-
-
-DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "mmam_test_domains"
-"""Lock files ``<id>.lock``: a harness holds an exclusive flock on its domain's file."""
-
-
-def claim_domain_id(start: int | None = None) -> tuple[int, object | None]:
-    """Claim a ROS domain id no other harness on this machine holds.
-
-    Tries ids from :func:`next_domain_id` on, taking an exclusive, non-blocking ``flock`` on
-    ``DOMAIN_LOCK_DIR/<id>.lock`` (released when the returned handle is closed, or when the
-    process dies). Two pytest processes started together therefore never share a domain.
-
-    Returns
-    -------
-    (int, file or None)
-        The domain id and the open lock file (None if every id was taken, in which case the
-        id is unclaimed).
-    """
-    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
-    first = next_domain_id() if start is None else start
-    for offset in range(100):
-        domain = 1 + (first - 1 + offset) % 100
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    return first, None
+from mmam_common.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id  # noqa: F401 (re-exported)
 
 
 class GraphHarness:

@@ -47,12 +47,17 @@ def spin_node(
         itself), 2 on bad parameters or arguments; ``shutdown.EXIT_FORCED`` comes from the
         deadline guard when the teardown hangs.
     """
-    request = shutdown.install()
+    # Until the node spins, a signal interrupts at once (a constructor may take seconds on a
+    # loaded machine); from then on it is polled between callbacks.
+    request = shutdown.install(raise_interrupt=True)
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:  # rclpy's RCLError: rcl_init refused the arguments
         print(f"error: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
     node = None
     executor = None
     code = 0
@@ -60,6 +65,7 @@ def spin_node(
         node = factory()
         executor = executor_factory(context=node.context)
         executor.add_node(node)
+        request.raise_interrupt = False
         while not request.requested and node.context.ok():
             executor.spin_once(timeout_sec=shutdown.SPIN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -59,5 +59,16 @@ READINESS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-"""``mmam/graph/endpoints`` (start-up handshake): latched, so that a plant started after the
-other nodes still receives each node's last report."""
+"""``mmam/graph/endpoints`` publishers (start-up handshake): latched, so that a plant started
+after the other nodes still receives each node's last report."""
+
+READINESS_READER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""The plant's ``mmam/graph/endpoints`` subscription. Not depth 1: the topic has no key, so a
+KEEP_LAST reader keeps ``depth`` samples over *all* writers, and the latched reports of five
+nodes arriving together left only the last one (measured: the plant waited for ever for nodes
+whose one report had been overwritten, in 4 of 9 stress cycles)."""

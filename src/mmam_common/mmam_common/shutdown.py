@@ -57,8 +57,12 @@ class ShutdownRequest:
         The first signal received, None before any.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, deadline_s: float = SHUTDOWN_DEADLINE_S, raise_interrupt: bool = False) -> None:
         self.signum: int | None = None
+        self.raise_interrupt = raise_interrupt
+        """Whether the handler raises ``KeyboardInterrupt`` (tools; a node while it is being
+        built, so that a slow constructor does not outlive the deadline)."""
+        self.deadline_s = float(deadline_s)
         self._guard: threading.Timer | None = None
 
     @property
@@ -71,16 +75,16 @@ class ShutdownRequest:
         if self.signum is not None:
             return
         self.signum = signum
-        self._guard = threading.Timer(SHUTDOWN_DEADLINE_S, _force_exit, args=(signum,))
+        self._guard = threading.Timer(self.deadline_s, _force_exit, args=(signum, self.deadline_s))
         self._guard.daemon = True
         self._guard.start()
 
 
-def _force_exit(signum: int) -> None:
+def _force_exit(signum: int, deadline_s: float) -> None:
     name = signal.Signals(signum).name
     try:
         sys.stderr.write(
-            f"error: shutdown deadline exceeded: still running {SHUTDOWN_DEADLINE_S} s after "
+            f"error: shutdown deadline exceeded: still running {deadline_s} s after "
             f"{name}; forcing exit {EXIT_FORCED}\n"
         )
         sys.stderr.flush()
@@ -88,26 +92,30 @@ def _force_exit(signum: int) -> None:
         os._exit(EXIT_FORCED)
 
 
-def install(*, raise_interrupt: bool = False) -> ShutdownRequest:
+def install(*, raise_interrupt: bool = False, deadline_s: float = SHUTDOWN_DEADLINE_S) -> ShutdownRequest:
     """Install the SIGINT and SIGTERM handlers of this module (main thread only).
 
     Parameters
     ----------
     raise_interrupt : bool
-        False (nodes): the handler only records the request; the spin loop polls it.
-        True (tools): the handler also raises ``KeyboardInterrupt`` in the main thread.
+        False: the handler only records the request (a spinning node polls it). True (tools):
+        the handler also raises ``KeyboardInterrupt`` in the main thread. The returned
+        request's ``raise_interrupt`` may be changed later.
+    deadline_s : float
+        Steady time from the first signal to the forced exit [s]. A launcher that must first
+        stop its children (each within :data:`SHUTDOWN_DEADLINE_S`) passes a longer one.
 
     Returns
     -------
     ShutdownRequest
         The request object the handlers set.
     """
-    request = ShutdownRequest()
+    request = ShutdownRequest(deadline_s, raise_interrupt)
 
     def handler(signum: int, _frame: FrameType | None) -> None:
         first = not request.requested
         request.request(signum)
-        if raise_interrupt and first:
+        if request.raise_interrupt and first:
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, handler)

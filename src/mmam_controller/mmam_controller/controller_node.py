@@ -26,13 +26,16 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError, ParamSpec, load_rig_parameters
+from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.ros_params import declare_and_read, on_change
 from mmam_common.stamps import set_stamp, stamp_to_ns
-from mmam_controller.controller import ControlStep, LqrController, Measurement, build_controller
-from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights
+from mmam_controller.controller import ControlStep, LqrController, Measurement
 from mmam_controller.inputs import FreshnessWatchdog, LockstepInputs
-from mmam_controller.observer import DEFAULT_MEASUREMENT_STD, ObserverNoise
+from mmam_controller.node_params import (  # noqa: F401 (re-exported)
+    CONTROLLER_PARAMS,
+    DESIGN_PARAMS,
+    design_from_values,
+)
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
@@ -42,65 +45,6 @@ from mmam_msgs.msg import (
 )
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
-
-_WEIGHT_MAX = 1e12
-_R_MIN = 1e-12
-
-CONTROLLER_PARAMS = (
-    ParamSpec("mode", "mmam", description="base | base_integral | mmam (docs/controller.md)"),
-    ParamSpec("q1", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y"),
-    ParamSpec("q2", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on Y - y (stroke)"),
-    ParamSpec("q3", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y_dot"),
-    ParamSpec("q4", 0.1, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 34 weight on the integral of y"),
-    ParamSpec("r1", 30.0, _R_MIN, _WEIGHT_MAX, "1/V^2", "Eq. 33 weight on V_m (coil)"),
-    ParamSpec("r2", 0.01, _R_MIN, _WEIGHT_MAX, "1/V^2", "Eq. 33 weight on V_b (base); the paper's R in the base modes"),
-    ParamSpec("weight_units", "paper", description="paper (in, in/s, in*s) | si (m, m/s, m*s)"),
-    ParamSpec("anti_windup", True, description="conditional integration of the integral state"),
-    ParamSpec("force_noise_std", 1.0, 0.0, 1e6, "N", "observer: tip-force process noise per sample"),
-    ParamSpec("estimate_position_std", DEFAULT_MEASUREMENT_STD["y"], 1e-12, 1.0, "m", "observer: noise of the estimated y"),
-    ParamSpec("estimate_velocity_std", DEFAULT_MEASUREMENT_STD["y_dot"], 1e-12, 100.0, "m/s", "observer: noise of the estimated y_dot"),
-    ParamSpec("lvdt_std", DEFAULT_MEASUREMENT_STD["s"], 1e-12, 1.0, "m", "observer: LVDT noise"),
-    ParamSpec("encoder_std", DEFAULT_MEASUREMENT_STD["X"], 1e-12, 1.0, "m", "observer: encoder noise at the slide"),
-    ParamSpec("sync_mode", "lockstep", description="lockstep (sim time, per stamped step) | wall_clock (own timer)"),
-    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control period T (design discretisation, wall-clock timer)"),
-    ParamSpec("input_timeout_s", 0.25, 1e-3, 60.0, "s", "steady-clock watchdog timeout of the inputs"),
-    ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
-)
-"""ROS parameters of the controller node."""
-
-DESIGN_PARAMS = frozenset(
-    ("mode", "q1", "q2", "q3", "q4", "r1", "r2", "weight_units", "anti_windup", "force_noise_std",
-     "estimate_position_std", "estimate_velocity_std", "lvdt_std", "encoder_std")
-)
-"""Parameters that may change at run time (they re-design the controller)."""
-
-_SYNC_MODES = ("lockstep", "wall_clock")
-
-
-def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ParameterError(f"{name}: {value!r} is not one of {', '.join(choices)}")
-
-
-def design_from_values(rig: Any, values: dict[str, Any]) -> LqrController:
-    """Build the controller core from validated parameter values (raises ParameterError)."""
-    _check_choice("mode", values["mode"], MODES)
-    _check_choice("weight_units", values["weight_units"], WEIGHT_UNITS)
-    weights = LqrWeights(**{k: values[k] for k in ("q1", "q2", "q3", "q4", "r1", "r2")})
-    noise = ObserverNoise(
-        force_std_N=values["force_noise_std"],
-        measurement_std={
-            "y": values["estimate_position_std"],
-            "y_dot": values["estimate_velocity_std"],
-            "s": values["lvdt_std"],
-            "X": values["encoder_std"],
-        },
-    )
-    return build_controller(
-        rig, values["mode"], weights, weight_units=values["weight_units"], noise=noise,
-        dt=values["period_s"], anti_windup=values["anti_windup"],
-    )
-
 
 class ControllerNode(Node):
     """The LQR controller node (module docstring).
@@ -120,7 +64,6 @@ class ControllerNode(Node):
         super().__init__("controller", **kwargs)
         self.values = declare_and_read(self, CONTROLLER_PARAMS)
         v = self.values
-        _check_choice("sync_mode", v["sync_mode"], _SYNC_MODES)
         self.rig = load_rig_parameters(v["rig_file"] or None)
         self.core: LqrController = design_from_values(self.rig, v)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

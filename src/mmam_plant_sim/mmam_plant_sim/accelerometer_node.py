@@ -15,22 +15,12 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.params import ParamSpec
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import PlantState, TipAcceleration
 from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration, check_sampling
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict
-
-ACCEL_PARAMS = (
-    ParamSpec("noise_std", 0.05, 0.0, 100.0, "m/s^2", "white-noise standard deviation"),
-    ParamSpec("bias", 0.0, -100.0, 100.0, "m/s^2", "constant bias"),
-    ParamSpec("seed", 2, 0, 2**31 - 1, "", "seed of the noise"),
-    ParamSpec("decimation", 1, 1, 1000, "", "publish every n-th plant step (1: every 2 ms)"),
-    ParamSpec("sampling", "instantaneous", description="instantaneous | period_mean (box-car over the sample period)"),
-)
-"""ROS parameters of the accelerometer node (defaults also in config/nodes.yaml)."""
-
+from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
 
 class AccelerometerNode(Node):
     """Tip accelerometer on the truth stream; see the module docstring.

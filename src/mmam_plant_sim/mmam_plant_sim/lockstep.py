@@ -201,7 +201,7 @@ def check_period(period_s: float) -> int:
 def check_mode(mode: str) -> str:
     """Return ``mode`` if it is one of :data:`MODES`, else raise ParameterError naming it."""
     if mode not in MODES:
-        raise ParameterError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        raise ParameterError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
     return mode
 
 

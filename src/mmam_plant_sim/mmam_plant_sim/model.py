@@ -23,13 +23,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from scipy.linalg import expm
 
 from mmam_common.params import RigParameters
 from mmam_plant_sim.beam import BeamModes, solve_modes
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "GeneralizedModel",
@@ -334,6 +337,8 @@ def transfer_function(model: LinearModel, input_name: str, output_name: str) -> 
         If a name is not an input/output of the model.
     """
     a, b, c, d = _siso(model, input_name, output_name)
+    import control  # here, not at the top: importing python-control costs 1-2 s of every node's start-up
+
     sys = control.ss(a, b, c, d) if model.dt is None else control.ss(a, b, c, d, model.dt)
     return control.ss2tf(sys)
 

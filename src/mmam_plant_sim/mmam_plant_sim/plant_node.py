@@ -16,54 +16,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import ReadinessMonitor
 from mmam_common.node_main import spin_node
-from mmam_common.params import ParamSpec, load_rig_parameters
+from mmam_common.params import load_rig_parameters
 from mmam_common.readiness import parse_node_list, unmatched_endpoints
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
 from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_mode, check_period
+from mmam_plant_sim.node_params import NONLINEARITIES, PLANT_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Encoder, Lvdt
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
-
-NONLINEARITIES = ("saturation", "dead_zone", "friction", "backlash", "end_stops")
-"""The boolean parameters switching each non-linearity of ``NonlinearOptions``."""
-
-PLANT_PARAMS = (
-    ParamSpec("mode", "lockstep", description="lockstep | free_run | wall_clock (docs/interfaces.md)"),
-    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control/integration period T"),
-    ParamSpec("n_modes", 3, 1, 10, "", "beam modes retained (Eq. 3)"),
-    ParamSpec("clamp_proof_mass", False, description="proof mass locked to the tip (passive-beam runs)"),
-    ParamSpec("hold_base", False, description="slide clamped (the Fig. 8 identification rig)"),
-    *(ParamSpec(name, True, description=f"model the {name.replace('_', ' ')} non-linearity")
-      for name in NONLINEARITIES),
-    ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
-    ParamSpec("lvdt_noise_std", 2e-6, 0.0, 1e-2, "m", "LVDT white-noise standard deviation"),
-    ParamSpec("encoder_counts_per_rev", 2000, 1, 1 << 24, "counts/rev", "motor encoder resolution"),
-    ParamSpec("seed", 1, 0, 2**31 - 1, "", "seed of the LVDT noise"),
-    ParamSpec("stop_after_s", 0.0, 0.0, 1e6, "s", "stop stepping at this simulated time; 0 = never"),
-    ParamSpec("exit_on_stop", False, description="shut the node down when stop_after_s is reached"),
-    ParamSpec(
-        "lockstep_timeout_s", 1.0, 0.01, 3600.0, "s",
-        "steady time without a command after which the current step is re-published",
-    ),
-    ParamSpec(
-        "wait_truth_subscribers", 0, 0, 100, "",
-        "do not publish step 0 before mmam/truth has this many subscribers (multi-process runs)",
-    ),
-    ParamSpec(
-        "wait_lvdt_subscribers", 0, 0, 100, "",
-        "do not publish step 0 before mmam/lvdt has this many subscribers (multi-process runs)",
-    ),
-    ParamSpec(
-        "wait_for_nodes", "",
-        description="comma-separated nodes whose every endpoint must be matched before step 0 "
-        "(the start-up handshake, docs/architecture.md); '' = do not wait",
-    ),
-    ParamSpec("strike_time_s", -1.0, None, 1e6, "s", "simulated time of a scheduled tip strike; < 0 = none"),
-    ParamSpec("strike_impulse_Ns", 0.05, -10.0, 10.0, "N*s", "impulse of the scheduled strike"),
-    ParamSpec("strike_duration_s", 0.002, 1e-6, 1.0, "s", "length of the scheduled strike's force pulse"),
-)
-"""ROS parameters of the plant node (defaults also in config/nodes.yaml)."""
 
 _EXIT_DELAY_S = 0.5
 """Steady time between the last step and the shutdown, so reliable delivery can finish."""
@@ -100,6 +61,7 @@ class PlantNode(Node):
             hold_base=v["hold_base"],
         )
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._created_ns = self._steady.now().nanoseconds
         start_ns = self.get_clock().now().nanoseconds if self.mode == "wall_clock" else 0
         stop_ns = s_to_ns(v["stop_after_s"]) if self.mode != "wall_clock" else 0
         self.stepper = PlantStepper(simulator, self.period_ns, stop_after_ns=stop_ns, start_ns=start_ns)
@@ -251,6 +213,8 @@ class PlantNode(Node):
         if self._started:
             return
         self._started = True
+        waited = (self._steady.now().nanoseconds - self._created_ns) * 1e-9
+        self.get_logger().info(f"plant: step 0 published ({waited:.2f} s after start-up)")
         self._publish_step()
         if self.stepper.stopped:
             self._on_stopped()

@@ -13,23 +13,12 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.params import ParamSpec
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import PlantState, VisionPosition
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
+from mmam_plant_sim.node_params import VISION_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import VisionCamera
-
-VISION_PARAMS = (
-    ParamSpec("period_steps", 15, 1, 10000, "", "N: one exposure every N plant periods (T_v = N T)"),
-    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant period T"),
-    ParamSpec("noise_std", 0.0005, 0.0, 1.0, "m", "position white-noise standard deviation"),
-    ParamSpec("latency_s", 0.0, 0.0, 10.0, "s", "image processing delay, exposure to publication"),
-    ParamSpec("dropout_probability", 0.0, 0.0, 1.0, "", "probability that the landmark is not found"),
-    ParamSpec("seed", 3, 0, 2**31 - 1, "", "seed of the noise and dropouts"),
-)
-"""ROS parameters of the vision node (defaults also in config/nodes.yaml)."""
-
 
 class VisionNode(Node):
     """Landmark vision on the truth stream; see the module docstring.

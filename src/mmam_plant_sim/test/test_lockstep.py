@@ -169,7 +169,7 @@ def test_diagnostics_due_once_per_simulated_second():
 
 def test_check_mode_and_period():
     assert check_mode("free_run") == "free_run"
-    with pytest.raises(ParameterError, match="^mode: expected one of lockstep"):
+    with pytest.raises(ParameterError, match="^mode: .* is not one of lockstep"):
         check_mode("fast")
     assert check_period(0.002) == T_NS
     with pytest.raises(ParameterError, match="^period_s"):

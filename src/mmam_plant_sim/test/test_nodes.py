@@ -430,7 +430,7 @@ def test_validate_values_rejects_bad_parameters(specs, values, match):
     ("node_class", "params", "match"),
     [
         (PlantNode, [p("n_modes", 0)], "^n_modes"),
-        (PlantNode, [p("mode", "fast")], "^mode: expected one of"),
+        (PlantNode, [p("mode", "fast")], "^mode: 'fast' is not one of"),
         (PlantNode, [p("period_s", 1.0000005e-3)], "^period_s: .* whole number of nanoseconds"),
         (PlantNode, [p("rig_file", "/nonexistent/rig.yaml")], "cannot read /nonexistent/rig.yaml"),
         (PlantNode, [p("seed", -3)], "^seed"),

@@ -1,7 +1,7 @@
 """Systematic choice of the LQR weights (the paper tuned Q and R by hand, Section 6).
 
 Pure (numpy/scipy). Minimise the post-strike RMS of the tip displacement of the simulated
-impulse response (:func:`mmam_controller.simulation.simulate_impulse`, plant core, ideal
+impulse response (:func:`mmam_experiments.simulation.simulate_impulse`, plant core, ideal
 sensors) over the log-weights, subject to
 
 * peak proof-mass stroke <= ``stroke_margin`` x 0.18 in (the end stops, Section 6.2; the
@@ -25,7 +25,7 @@ import numpy as np
 import scipy.optimize
 
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
-from mmam_controller.simulation import simulate_impulse
+from mmam_experiments.simulation import simulate_impulse
 
 __all__ = ["FREE_WEIGHTS", "TuningResult", "tuning_objective", "tune_weights"]
 

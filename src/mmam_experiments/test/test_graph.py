@@ -15,8 +15,8 @@ from mmam_common.params import ParameterError, validate_values
 from mmam_common.units import INCH_M
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
 from mmam_controller.design import paper_weights
-from mmam_controller.analysis import analyze_bag
-from mmam_controller.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
+from mmam_experiments.analysis import analyze_bag
+from mmam_experiments.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
 from mmam_msgs.msg import ControllerStatus
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mmam_controller.analysis import compute_metrics
+from mmam_experiments.analysis import compute_metrics
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement, build_controller
 from mmam_controller.design import LqrWeights
 

@@ -10,11 +10,11 @@ import pytest
 
 from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
-from mmam_controller.analysis import AnalysisError, compute_metrics
+from mmam_experiments.analysis import AnalysisError, compute_metrics
 from mmam_controller.design import DesignError, paper_weights
-from mmam_controller.impulse_experiment import REPORT_KEYS, main
-from mmam_controller.simulation import simulate_impulse
-from mmam_controller.tuning import tune_weights, tuning_objective
+from mmam_experiments.impulse_experiment import REPORT_KEYS, main
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.tuning import tune_weights, tuning_objective
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +147,7 @@ def test_cli_bad_arguments_give_one_error_line(argv, match, capsys):
 
 def test_series_aligns_by_stamp_and_keeps_estimates_and_valid_vision(tmp_path):
     from mmam_common.stamps import set_stamp
-    from mmam_controller.analysis import plot_run, series_from_messages
+    from mmam_experiments.analysis import plot_run, series_from_messages
     from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState, VisionPosition
 
     def stamped(msg, k):

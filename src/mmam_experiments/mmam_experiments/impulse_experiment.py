@@ -4,14 +4,14 @@
 accelerometer, vision, estimator, controller) in sim-time lockstep in one process on one
 executor (isolated context and ROS domain, like ``mmam_common.graph_harness``), strikes the
 tip with the plant node's scheduled strike, and prints the metrics of
-:mod:`mmam_controller.analysis` (``--json``: exactly one JSON object on stdout).
+:mod:`mmam_experiments.analysis` (``--json``: exactly one JSON object on stdout).
 
 Other entries:
 
 * ``--from-bag DIR``: the same metrics (and ``--plot``) from a recorded bag (the demo, where
   the nodes run as separate processes).
 * ``--core``: the closed loop on the plant core directly (ideal sensors, no ROS; fast).
-* ``--tune``: pick weights by optimisation (:mod:`mmam_controller.tuning`), then run them.
+* ``--tune``: pick weights by optimisation (:mod:`mmam_experiments.tuning`), then run them.
 
 Bad arguments or files: one ``error: ...`` line on stderr, exit code 2.
 """
@@ -28,7 +28,7 @@ from typing import Any
 from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
-from mmam_controller.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
+from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
 
 __all__ = ["REPORT_KEYS", "run_graph_experiment", "main", "build_parser"]
@@ -315,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
 
         rig = load_rig_parameters()
         if args.tune:
-            from mmam_controller.tuning import tune_weights
+            from mmam_experiments.tuning import tune_weights
 
             tuned = tune_weights(rig, args.mode, initial=weights, weight_units=args.weight_units,
                                  impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations)
@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         extra["weights"] = weights.as_dict()
         extra["weight_units"] = args.weight_units
         if args.core:
-            from mmam_controller.simulation import simulate_impulse
+            from mmam_experiments.simulation import simulate_impulse
 
             run = simulate_impulse(rig, args.mode, weights, weight_units=args.weight_units,
                                    impulse_Ns=args.impulse, strike_time_s=args.strike_time,

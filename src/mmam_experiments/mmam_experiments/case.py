@@ -1,0 +1,208 @@
+"""One run of the impulse experiment, defined once, and the node parameters it gives.
+
+Pure module (no rclpy). An :class:`ImpulseCase` says everything that makes one run of the
+Section 6 experiment what it is: the control mode and weights, the strike, the duration, the
+rig (friction varied by the ensemble), the sensor seeds. :func:`node_parameters` turns it into
+the ROS parameters of each node. The three ways of running a case all start from it, so they
+run the same experiment:
+
+* :mod:`mmam_experiments.closed_loop`: the node cores in one loop, no ROS (fast, the ensemble);
+* :func:`mmam_experiments.impulse_experiment.run_graph_experiment`: the nodes in one process;
+* :mod:`mmam_experiments.processes`: the nodes as separate processes (``scripts/run_graph.sh``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
+
+__all__ = [
+    "GRAPH_NODES",
+    "WAITED_NODES",
+    "ImpulseCase",
+    "node_parameters",
+    "paper_case",
+    "write_rig_variant",
+]
+
+GRAPH_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision", "plant")
+"""The nodes of the experiment graph, in start order (the plant, which owns time, last)."""
+
+WAITED_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision")
+"""Nodes the plant waits for (start-up handshake) in a multi-process run."""
+
+GRAPH_INPUT_TIMEOUT_S = 2.0
+"""The controller's steady-clock input timeout in experiment runs [s]: separate processes on a
+loaded 2-core machine lagged up to about 1 s; a lag must not look like a dead input."""
+
+GRAPH_VISION_WAIT_S = 1.5
+"""The estimator's longest wait for a due vision sample [s], below ``GRAPH_INPUT_TIMEOUT_S`` so
+that a slow camera process never trips the controller's watchdog first."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ImpulseCase:
+    """One run of the impulse experiment (Section 6, Figs. 18-20).
+
+    Attributes
+    ----------
+    mode : {"base", "base_integral", "mmam"}
+        Control mode (the base modes clamp the proof mass).
+    weights : LqrWeights
+        Eq. 33/34 weights in ``weight_units``.
+    weight_units : {"paper", "si"}
+    impulse_Ns : float
+        Strike impulse [N s] (one 2 ms force pulse).
+    strike_time_s : float
+        Simulated time of the strike [s].
+    duration_s : float
+        Simulated time of the run [s].
+    rig_file : str
+        The plant's rig YAML ("" = config/rig.yaml). The controller always designs on the
+        nominal rig: an ensemble varies the plant, not the model.
+    lvdt_seed, accel_seed, vision_seed : int
+        Seeds of the sensor noise (the nodes' ``seed`` parameters).
+    linear_plant : bool
+        Every plant non-linearity off.
+    """
+
+    mode: str
+    weights: LqrWeights
+    weight_units: str = "paper"
+    impulse_Ns: float = 0.05
+    strike_time_s: float = 0.5
+    duration_s: float = 5.0
+    rig_file: str = ""
+    lvdt_seed: int = 1
+    accel_seed: int = 2
+    vision_seed: int = 3
+    linear_plant: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.weight_units not in WEIGHT_UNITS:
+            raise ParameterError(f"weight_units: {self.weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
+        for name in ("impulse_Ns", "strike_time_s", "duration_s"):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f"{name}: {getattr(self, name)!r} is not finite")
+        if abs(self.impulse_Ns) > 10.0:
+            raise ParameterError(f"impulse_Ns: {self.impulse_Ns!r} N s is outside +/-10 N s (the plant's strike range)")
+        if not (self.duration_s > self.strike_time_s >= 0):
+            raise ParameterError(
+                f"duration_s: must exceed strike_time_s >= 0 (got {self.duration_s} and {self.strike_time_s})"
+            )
+        if self.duration_s > 600:
+            raise ParameterError(f"duration_s: {self.duration_s} s is above the 600 s maximum")
+
+    def replace(self, **changes: Any) -> ImpulseCase:
+        """A copy with ``changes`` applied (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready description (weights as a dict)."""
+        out = dataclasses.asdict(self)
+        out["weights"] = self.weights.as_dict()
+        return out
+
+
+def paper_case(mode: str, **changes: Any) -> ImpulseCase:
+    """The case of the paper's figure for ``mode`` (its weights, 0.05 N s at 0.5 s, 5 s)."""
+    return ImpulseCase(mode=mode, weights=paper_weights(mode), **changes)
+
+
+def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None) -> dict[str, dict[str, Any]]:
+    """The ROS parameters of each node for ``case`` (on top of the nodes' defaults).
+
+    Parameters
+    ----------
+    case : ImpulseCase
+    separate_processes : bool
+        True: the multi-process graph (sim time from ``/clock``, the plant waits for the
+        start-up handshake and exits at the end, a recorder node writes ``bag_dir``).
+    bag_dir : str, optional
+        The recorder's output directory (separate processes only).
+
+    Returns
+    -------
+    dict
+        ``{node name: {parameter: value}}`` for the nodes of :data:`GRAPH_NODES` (the
+        recorder only with ``bag_dir``).
+    """
+    plant: dict[str, Any] = {
+        "mode": "lockstep",
+        "clamp_proof_mass": case.mode != "mmam",
+        "stop_after_s": float(case.duration_s),
+        "strike_time_s": float(case.strike_time_s),
+        "strike_impulse_Ns": float(case.impulse_Ns),
+        "rig_file": case.rig_file,
+        "seed": int(case.lvdt_seed),
+    }
+    if case.linear_plant:
+        plant.update(dict.fromkeys(("saturation", "dead_zone", "friction", "backlash", "end_stops"), False))
+    params: dict[str, dict[str, Any]] = {
+        "estimator": {"vision_wait_timeout_s": GRAPH_VISION_WAIT_S},
+        "controller": {
+            "mode": case.mode,
+            "weight_units": case.weight_units,
+            "sync_mode": "lockstep",
+            "input_timeout_s": GRAPH_INPUT_TIMEOUT_S,
+            **{k: float(v) for k, v in case.weights.as_dict().items()},
+        },
+        "accelerometer": {"seed": int(case.accel_seed)},
+        "vision": {"seed": int(case.vision_seed)},
+        "plant": plant,
+    }
+    if separate_processes:
+        plant["exit_on_stop"] = True
+        plant["wait_for_nodes"] = ",".join(WAITED_NODES if bag_dir is not None else WAITED_NODES[1:])
+        if bag_dir is not None:
+            params["recorder"] = {"output": str(bag_dir)}
+        for values in params.values():
+            values["use_sim_time"] = True
+    return params
+
+
+def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
+                      source: str | Path | None = None) -> Path:
+    """Write a rig file: ``source`` (default config/rig.yaml) with the slide friction scaled.
+
+    The values stay in the file's (paper) units; the file loads back with
+    :func:`mmam_common.params.load_rig_parameters` (checked here).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    source = Path(source) if source is not None else default_rig_file()
+    document = yaml.safe_load(source.read_text(encoding="utf-8"))
+    for key, factor in (("stiction", stiction_factor), ("coulomb_friction", coulomb_factor)):
+        if not (math.isfinite(factor) and factor >= 0):
+            raise ParameterError(f"{key} factor: {factor!r} must be finite and >= 0")
+        entry = document["choices"][key]
+        entry["value"] = float(entry["value"]) * float(factor)
+        entry["source"] = f"{entry['source']}; scaled by {factor!r} (ensemble variant)"
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("# Rig variant written by mmam_experiments (slide friction scaled).\n"
+                    + yaml.safe_dump(document, sort_keys=False, width=200), encoding="utf-8")
+    load_rig_parameters(path)
+    return path
+
+
+def merged_parameters(overrides: Mapping[str, Mapping[str, Any]], defaults_file: str | Path) -> dict[str, Any]:
+    """A params-file document: ``defaults_file`` (config/nodes.yaml) with ``overrides`` applied."""
+    document = yaml.safe_load(Path(defaults_file).read_text(encoding="utf-8")) or {}
+    for node, values in overrides.items():
+        section = document.setdefault(node, {}).setdefault("ros__parameters", {})
+        section.update(values)
+    return document

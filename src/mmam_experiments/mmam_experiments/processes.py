@@ -1,0 +1,225 @@
+"""The experiment graph as separate processes, started the way ``ros2 run`` starts them.
+
+No launch system (it is not on PyPI): :class:`ProcessGraph` starts every node with
+``scripts/ros2run <pkg> <exe> --ros-args --params-file <run>/params.yaml``, each in its own
+session with its log in ``<run>/logs/<node>.log``, on a ROS domain claimed for the run, and
+stops them with a signal, timing each exit. The parameters file is config/nodes.yaml with the
+case's values merged in (:func:`mmam_experiments.case.node_parameters`); it stays in the run
+directory as the record of what ran.
+
+``scripts/run_graph.sh`` (:mod:`mmam_experiments.run_graph`), the shutdown stress test, the
+CI smoke and the graph ensemble all use this one composition.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from mmam_common.domains import claim_run_domain
+from mmam_common.params import default_config_dir
+from mmam_experiments.case import GRAPH_NODES, merged_parameters
+
+__all__ = ["EXECUTABLES", "NodeExit", "ProcessGraph", "STOP_BOUND_S", "repo_root"]
+
+EXECUTABLES = {
+    "recorder": ("mmam_bag", "recorder"),
+    "estimator": ("mmam_estimator", "estimator"),
+    "controller": ("mmam_controller", "controller"),
+    "accelerometer": ("mmam_plant_sim", "accelerometer"),
+    "vision": ("mmam_plant_sim", "vision"),
+    "plant": ("mmam_plant_sim", "plant"),
+}
+"""(package, executable) of each node of :data:`mmam_experiments.case.GRAPH_NODES`."""
+
+STOP_BOUND_S = 2.0
+"""Issue 9's bound: every node exits within this time of SIGINT or SIGTERM [s]."""
+
+FORCED_EXIT_TEXT = "shutdown deadline exceeded"
+"""What ``mmam_common.shutdown`` prints when it had to force an exit."""
+
+
+def repo_root() -> Path:
+    """The checkout (``MMAM_ROOT`` from scripts/env.sh, else the parent of config/)."""
+    env = os.environ.get("MMAM_ROOT")
+    return Path(env) if env else default_config_dir().parent
+
+
+@dataclasses.dataclass(frozen=True)
+class NodeExit:
+    """How one node process ended.
+
+    Attributes
+    ----------
+    name : str
+    returncode : int or None
+        None: still running when given up on (then killed).
+    seconds : float
+        From the stop signal to the exit (0 if it had exited before) [s].
+    killed : bool
+        It had to be killed (SIGKILL) after the stop bound.
+    forced : bool
+        Its log says the shutdown deadline guard forced the exit.
+    """
+
+    name: str
+    returncode: int | None
+    seconds: float
+    killed: bool
+    forced: bool
+
+    @property
+    def clean(self) -> bool:
+        """Exited with 0, by itself, in time."""
+        return self.returncode == 0 and not self.killed and not self.forced and self.seconds <= STOP_BOUND_S
+
+
+class ProcessGraph:
+    """Start and stop the experiment graph's nodes as processes (module docstring).
+
+    Parameters
+    ----------
+    run_dir : path-like
+        Output directory: ``params.yaml``, ``logs/``, the bag.
+    parameters : mapping
+        ``{node: {parameter: value}}`` merged over config/nodes.yaml.
+    domain_id : int, optional
+        ROS domain (claimed; an error if another run holds it); default: a free one of 215-232.
+    extra_args : mapping, optional
+        ``{node: [ros args]}`` appended after the params file (e.g. ``-p q1:=2.0``).
+    """
+
+    def __init__(self, run_dir: str | Path, parameters: Mapping[str, Mapping[str, Any]], *,
+                 domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None) -> None:
+        self.run_dir = Path(run_dir)
+        self.logs = self.run_dir / "logs"
+        self.logs.mkdir(parents=True, exist_ok=True)
+        self.domain_id, self._domain_lock = claim_run_domain(domain_id)
+        root = repo_root()
+        self._ros2run = root / "scripts" / "ros2run"
+        self.params_file = self.run_dir / "params.yaml"
+        document = merged_parameters(parameters, default_config_dir() / "nodes.yaml")
+        self.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
+        self._extra = {k: list(v) for k, v in (extra_args or {}).items()}
+        self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self._log_files: dict[str, IO[bytes]] = {}
+        self.started_at: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ start
+    def start(self, name: str) -> None:
+        """Start node ``name`` (a key of :data:`EXECUTABLES`)."""
+        package, executable = EXECUTABLES[name]
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id))
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        log = open(self.logs / f"{name}.log", "wb")
+        self._log_files[name] = log
+        argv = [str(self._ros2run), package, executable, "--ros-args", "--params-file", str(self.params_file),
+                *self._extra.get(name, [])]
+        self.processes[name] = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, start_new_session=True)
+        self.started_at[name] = time.monotonic()
+
+    def start_all(self, names: Sequence[str] = GRAPH_NODES) -> None:
+        """Start ``names`` in order (by default the whole graph, the plant last)."""
+        for name in names:
+            self.start(name)
+
+    # ------------------------------------------------------------------ watch
+    def alive(self, name: str) -> bool:
+        return name in self.processes and self.processes[name].poll() is None
+
+    def log_text(self, name: str) -> str:
+        """The node's log so far."""
+        return (self.logs / f"{name}.log").read_text(encoding="utf-8", errors="replace")
+
+    def wait_for_log(self, name: str, text: str, timeout_s: float) -> bool:
+        """Wait until ``text`` appears in the node's log (or it exits, or the timeout)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.log_text(name):
+                return True
+            if not self.alive(name):
+                return text in self.log_text(name)
+            time.sleep(0.05)
+        return False
+
+    def wait_exit(self, name: str, timeout_s: float) -> int | None:
+        """Wait for the node to exit by itself; its return code, None on timeout."""
+        try:
+            return self.processes[name].wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    # ------------------------------------------------------------------ stop
+    def stop(self, names: Sequence[str] | None = None, signum: int = signal.SIGINT,
+             bound_s: float = STOP_BOUND_S) -> dict[str, NodeExit]:
+        """Signal the nodes still running, wait for each, kill what outlives ``bound_s``.
+
+        Returns
+        -------
+        dict
+            ``{name: NodeExit}`` for every node of ``names`` (default: all started).
+        """
+        names = list(self.processes) if names is None else list(names)
+        sent: dict[str, float] = {}
+        for name in names:
+            process = self.processes[name]
+            if process.poll() is None:
+                try:
+                    os.killpg(process.pid, signum)
+                except ProcessLookupError:
+                    pass
+                sent[name] = time.monotonic()
+        exits: dict[str, NodeExit] = {}
+        pending = dict(sent)
+        deadline = time.monotonic() + bound_s + 1.0
+        exited_at: dict[str, float] = {}
+        while pending and time.monotonic() < deadline:
+            for name in list(pending):
+                if self.processes[name].poll() is not None:
+                    exited_at[name] = time.monotonic()
+                    del pending[name]
+            time.sleep(0.01)
+        for name in names:
+            process = self.processes[name]
+            killed = False
+            if name in pending:
+                killed = True
+                try:
+                    os.killpg(process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                process.wait()
+            seconds = (exited_at[name] - sent[name]) if name in exited_at else (bound_s + 1.0 if killed else 0.0)
+            exits[name] = NodeExit(name, None if killed else process.returncode, seconds, killed,
+                                   FORCED_EXIT_TEXT in self.log_text(name))
+        return exits
+
+    def close(self) -> None:
+        """Kill anything left, close the logs, release the domain."""
+        for name, process in self.processes.items():
+            if process.poll() is None:
+                try:
+                    os.killpg(process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                process.wait()
+        for log in self._log_files.values():
+            log.close()
+        if self._domain_lock is not None:
+            self._domain_lock.close()
+            self._domain_lock = None
+
+    def __enter__(self) -> ProcessGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

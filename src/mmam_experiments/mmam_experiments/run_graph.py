@@ -1,0 +1,184 @@
+"""``run_graph``: the whole MMAM graph as separate processes, recorded, then stopped.
+
+::
+
+    run_graph --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS]
+              [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
+              [--seeds LVDT,ACCEL,VISION] [-- CONTROLLER_ROS_ARGS...]
+
+Starts recorder, estimator, controller, accelerometer and vision, then the plant, which owns
+``/clock``, waits for the start-up handshake (every endpoint matched), steps in lockstep,
+strikes the tip at ``--strike-time`` and exits at ``--duration``. Then the others are stopped
+with SIGINT; each must exit cleanly within 2 s. The bag is ``DIR/bag``, the logs
+``DIR/logs/``, the parameters every node ran with ``DIR/params.yaml``. The controller runs the
+paper's weights for the mode; anything after ``--`` is appended to its ``--ros-args`` (e.g.
+``-- -p q1:=2.0 -p r1:=10.0``). ``scripts/run_graph.sh`` is this tool.
+
+Exit code 0 when every node ended cleanly, 1 when a node failed, hung or the graph stalled
+(each said on one ``run_graph: ERROR:`` line), 2 for bad arguments, 130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser
+from mmam_common.params import ParameterError
+from mmam_controller.design import MODES
+from mmam_experiments.case import GRAPH_NODES, ImpulseCase, node_parameters, paper_case
+from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph
+
+__all__ = ["GraphRunResult", "run_case", "main"]
+
+_TAG = "run_graph"
+
+
+class GraphRunResult:
+    """What a multi-process run did.
+
+    Attributes
+    ----------
+    ok : bool
+        Every node ended cleanly and the plant finished the run.
+    errors : list of str
+        One line per failure.
+    exits : dict of str to NodeExit
+    bag : Path
+    wall_s : float
+        Wall time of the run [s].
+    """
+
+    def __init__(self, bag: Path, exits: dict[str, NodeExit], errors: list[str], wall_s: float) -> None:
+        self.bag = bag
+        self.exits = exits
+        self.errors = errors
+        self.wall_s = wall_s
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+
+def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
+             controller_args: Sequence[str] = (), log=print) -> GraphRunResult:
+    """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        If ``out/bag`` exists already.
+    """
+    out = Path(out)
+    bag = out / "bag"
+    if bag.exists():
+        raise ParameterError(f"--out: {bag} exists; choose another --out")
+    started = time.monotonic()
+    errors: list[str] = []
+    graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag)),
+                         domain_id=domain_id, extra_args={"controller": list(controller_args)})
+    exits: dict[str, NodeExit] = {}
+    try:
+        log(f"{_TAG}: mode {case.mode}, {case.duration_s} s, impulse {case.impulse_Ns} N s at "
+            f"{case.strike_time_s} s, ROS_DOMAIN_ID {graph.domain_id}, logs in {graph.logs}")
+        graph.start_all(GRAPH_NODES)
+        plant_rc = graph.wait_exit("plant", timeout_s)
+        if plant_rc is None:
+            errors.append(f"the graph did not finish {case.duration_s} s of sim time within {timeout_s:g} s of "
+                          f"wall time; stopped (see {graph.logs})")
+        others = [name for name in GRAPH_NODES if name != "plant"]
+        exits = graph.stop(others + (["plant"] if plant_rc is None else []))
+        if plant_rc is not None:
+            exits["plant"] = NodeExit("plant", plant_rc, 0.0, False, False)
+            if plant_rc != 0:
+                errors.append(f"plant exited with {plant_rc} (see {graph.logs / 'plant.log'})")
+        for name in others:
+            errors += _exit_errors(exits[name], graph)
+    except KeyboardInterrupt:
+        exits = graph.stop()
+        raise
+    finally:
+        graph.close()
+    return GraphRunResult(bag, exits, errors, time.monotonic() - started)
+
+
+def _exit_errors(node_exit: NodeExit, graph: ProcessGraph) -> list[str]:
+    log_file = graph.logs / f"{node_exit.name}.log"
+    if node_exit.killed:
+        return [f"{node_exit.name} did not stop on SIGINT within {STOP_BOUND_S + 1:g} s; killed (see {log_file})"]
+    if node_exit.forced:
+        return [f"{node_exit.name} hit its shutdown deadline (forced exit) (see {log_file})"]
+    if node_exit.returncode != 0:
+        return [f"{node_exit.name} exited with {node_exit.returncode} (see {log_file})"]
+    if node_exit.seconds > STOP_BOUND_S:
+        return [f"{node_exit.name} took {node_exit.seconds:.2f} s to stop (bound {STOP_BOUND_S:g} s)"]
+    return []
+
+
+def parse_seeds(text: str) -> tuple[int, int, int]:
+    """``"LVDT,ACCEL,VISION"`` -> three seeds (each an integer >= 0)."""
+    parts = text.split(",")
+    if len(parts) != 3 or not all(p.strip().isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(f"expected three integers >= 0 as LVDT,ACCEL,VISION, got {text!r}")
+    lvdt, accel, vision = (int(p) for p in parts)
+    return lvdt, accel, vision
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
+    parser.add_argument("--mode", required=True, choices=MODES, help="control mode")
+    parser.add_argument("--out", required=True, help="output directory (DIR/bag must not exist)")
+    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
+    parser.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
+    parser.add_argument("--strike-time", type=float, default=0.5, metavar="S", help="strike time [s] (0.5)")
+    parser.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
+    parser.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                        help="wall-time limit for the plant to finish [s] (600)")
+    parser.add_argument("--rig-file", default="", metavar="F", help="the plant's rig YAML (default config/rig.yaml)")
+    parser.add_argument("--seeds", type=parse_seeds, default=(1, 2, 3), metavar="L,A,V",
+                        help="LVDT, accelerometer and vision noise seeds (1,2,3)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``run_graph``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    controller_args: list[str] = []
+    if "--" in argv:
+        index = argv.index("--")
+        argv, controller_args = argv[:index], argv[index + 1:]
+    args = build_parser().parse_args(argv)
+    request = shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
+    try:
+        if not (math.isfinite(args.timeout) and args.timeout > 0):
+            raise ParameterError(f"--timeout: must be a positive number of seconds, got {args.timeout!r}")
+        lvdt, accel, vision = args.seeds
+        case = paper_case(args.mode, impulse_Ns=args.impulse, strike_time_s=args.strike_time,
+                          duration_s=args.duration, rig_file=args.rig_file,
+                          lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
+        result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
+                          controller_args=controller_args)
+    except (ParameterError, RuntimeError) as exc:
+        print(f"{_TAG}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{_TAG}: interrupted ({'signal' if request.requested else 'Ctrl-C'}); nodes stopped", file=sys.stderr)
+        return 130
+    for line in result.errors:
+        print(f"{_TAG}: ERROR: {line}", file=sys.stderr)
+    if not result.ok:
+        print(f"{_TAG}: FAILED (mode {args.mode}): see the errors above and {Path(args.out) / 'logs'}", file=sys.stderr)
+        return 1
+    slowest = max((e.seconds for e in result.exits.values()), default=0.0)
+    print(f"{_TAG}: all nodes stopped (slowest {slowest:.2f} s after SIGINT); bag in {result.bag}; "
+          f"{result.wall_s:.1f} s wall")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

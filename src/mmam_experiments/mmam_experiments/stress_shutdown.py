@@ -1,0 +1,200 @@
+"""``stress_shutdown``: start and stop the six-process graph many times; every node must exit
+within 2 s of SIGINT or SIGTERM, whatever it was doing.
+
+::
+
+    stress_shutdown [--cycles 30] [--out DIR] [--seed 0] [--json]
+
+Cycle ``i`` stops the graph in one of three states, in turn, with SIGINT and SIGTERM in turn:
+
+``startup``
+    0.3-2.5 s after launch: nodes still importing, building, or waiting in the start-up
+    handshake (the plant has not stepped).
+``stepping``
+    0-1 s after the plant's step 0: every node busy in the lockstep loop (signals land inside
+    callbacks and inside ``rcl_wait``).
+``after_plant``
+    after the plant ended its run (``exit_on_stop``): the others idle in ``rcl_wait``, which is
+    where issue 9 found them hung.
+
+A node passes a cycle when it exits by itself within 2 s with code 0 (``spin_node``'s clean
+end), without the shutdown deadline guard. A signal that arrives before the Python
+interpreter has run the node's ``main`` (only in ``startup``) ends it the way Python ends any
+program then (SIGTERM: killed by the signal; SIGINT: ``KeyboardInterrupt``); that is counted
+as ``before_main``, and it too must take less than 2 s. Exit code 0 when every node passed
+every cycle, 1 otherwise (each failure on one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import random
+import shutil
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser
+from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
+from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
+
+__all__ = ["STATES", "CycleResult", "run_cycle", "main"]
+
+STATES = ("startup", "stepping", "after_plant")
+"""Where a cycle stops the graph (module docstring)."""
+
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleResult:
+    """One start/stop cycle.
+
+    Attributes
+    ----------
+    index : int
+    state : str
+        One of :data:`STATES`.
+    signal_name : str
+    domain_id : int
+    exits : dict of str to NodeExit
+    failures : list of str
+    before_main : list of str
+        Nodes the signal reached before their ``main`` ran (startup only).
+    """
+
+    index: int
+    state: str
+    signal_name: str
+    domain_id: int
+    exits: dict[str, NodeExit]
+    failures: list[str]
+    before_main: list[str]
+
+    @property
+    def slowest_s(self) -> float:
+        return max((e.seconds for e in self.exits.values()), default=0.0)
+
+
+def _classify(node_exit: NodeExit, log: str, state: str) -> tuple[str | None, bool]:
+    """(failure line or None, signal came before main)."""
+    if node_exit.killed:
+        return f"{node_exit.name}: still running {STOP_BOUND_S + 1:g} s after the signal (killed)", False
+    if node_exit.forced:
+        return f"{node_exit.name}: the shutdown deadline guard had to force the exit", False
+    if node_exit.seconds > STOP_BOUND_S:
+        return f"{node_exit.name}: took {node_exit.seconds:.2f} s (bound {STOP_BOUND_S:g} s)", False
+    if node_exit.returncode == 0:
+        return None, False
+    early = state == "startup" and (node_exit.returncode in (-signal.SIGINT, -signal.SIGTERM)
+                                    or ("KeyboardInterrupt" in log and "spin_node" not in log))
+    if early:
+        return None, True
+    return f"{node_exit.name}: exit code {node_exit.returncode}", False
+
+
+def run_cycle(index: int, state: str, signum: int, out: Path, rng: random.Random) -> CycleResult:
+    """Start the graph, bring it to ``state``, send ``signum`` to every node still running."""
+    if state == "after_plant":
+        case = paper_case("mmam", duration_s=0.3, strike_time_s=0.1)
+    else:
+        case = paper_case("mmam", duration_s=60.0)
+    run_dir = out / f"cycle_{index:03d}_{state}_{signal.Signals(signum).name}"
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    graph = ProcessGraph(run_dir, node_parameters(case, separate_processes=True, bag_dir=str(run_dir / "bag")))
+    failures: list[str] = []
+    try:
+        graph.start_all(GRAPH_NODES)
+        if state == "startup":
+            time.sleep(rng.uniform(0.3, 2.5))
+        elif state == "stepping":
+            if not graph.wait_for_log("plant", "step 0 published", 90.0):
+                failures.append("plant: never published step 0 within 90 s")
+            time.sleep(rng.uniform(0.0, 1.0))
+        else:
+            if graph.wait_exit("plant", 90.0) is None:
+                failures.append("plant: did not finish its 0.3 s run within 90 s")
+            time.sleep(rng.uniform(0.0, 0.5))
+        exits = graph.stop(signum=signum)
+    finally:
+        graph.close()
+    before_main = []
+    for name, node_exit in exits.items():
+        if state == "after_plant" and name == "plant" and node_exit.seconds == 0.0:
+            if node_exit.returncode != 0:
+                failures.append(f"plant: exit code {node_exit.returncode} at the end of its run")
+            continue
+        failure, early = _classify(node_exit, graph.log_text(name), state)
+        if failure:
+            failures.append(failure)
+        if early:
+            before_main.append(name)
+    return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="stress_shutdown", description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=30, help="start/stop cycles (30)")
+    parser.add_argument("--out", help="output directory (default output/stress; logs of each cycle)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the stop times (0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``stress_shutdown``."""
+    args = build_parser().parse_args(argv)
+    if args.cycles < 1:
+        print("error: --cycles: must be >= 1", file=sys.stderr)
+        return 2
+    shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
+    out = Path(args.out) if args.out else repo_root() / "output" / "stress"
+    out.mkdir(parents=True, exist_ok=True)
+    rng = random.Random(args.seed)
+    results: list[CycleResult] = []
+    started = time.monotonic()
+    try:
+        for index in range(args.cycles):
+            state = STATES[index % len(STATES)]
+            signum = (signal.SIGINT, signal.SIGTERM)[(index // len(STATES)) % 2]
+            result = run_cycle(index, state, signum, out, rng)
+            results.append(result)
+            verdict = "ok" if not result.failures else "FAILED: " + "; ".join(result.failures)
+            print(f"stress_shutdown: cycle {index + 1}/{args.cycles} {state:11s} {result.signal_name:7s} "
+                  f"domain {result.domain_id} slowest exit {result.slowest_s:.2f} s"
+                  + (f", before main: {', '.join(result.before_main)}" if result.before_main else "")
+                  + f": {verdict}", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print("stress_shutdown: interrupted", file=sys.stderr)
+        return 130
+    failed = [r for r in results if r.failures]
+    exit_times = [e.seconds for r in results for e in r.exits.values() if e.seconds > 0]
+    summary = {
+        "cycles": len(results),
+        "failed_cycles": len(failed),
+        "failures": [f"cycle {r.index + 1} ({r.state}, {r.signal_name}): {f}" for r in failed for f in r.failures],
+        "node_stops": len(exit_times),
+        "max_exit_s": max(exit_times, default=0.0),
+        "median_exit_s": sorted(exit_times)[len(exit_times) // 2] if exit_times else 0.0,
+        "before_main": sum(len(r.before_main) for r in results),
+        "wall_s": time.monotonic() - started,
+        "out": str(out),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"stress_shutdown: {summary['cycles']} cycles, {summary['failed_cycles']} failed; "
+              f"{summary['node_stops']} node stops, median {summary['median_exit_s']:.2f} s, "
+              f"max {summary['max_exit_s']:.2f} s; {summary['wall_s']:.0f} s wall")
+        for line in summary["failures"]:
+            print(f"stress_shutdown: ERROR: {line}", file=sys.stderr)
+    return 0 if not failed else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

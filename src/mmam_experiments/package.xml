@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mmam_experiments</name>
+  <version>0.1.0</version>
+  <description>The experiments of the MMAM graph: impulse disturbance rejection (Section 6), ensembles, the multi-process graph launcher, shutdown stress, CI smoke and the reproduced documentation tables.</description>
+  <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>mmam_msgs</exec_depend>
+  <exec_depend>mmam_common</exec_depend>
+  <exec_depend>mmam_plant_sim</exec_depend>
+  <exec_depend>mmam_estimator</exec_depend>
+  <exec_depend>mmam_controller</exec_depend>
+  <exec_depend>mmam_bag</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,31 @@
+from setuptools import find_packages, setup
+
+package_name = "mmam_experiments"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="mmam developers",
+    maintainer_email="mmam-dev@example.com",
+    description="The experiments of the MMAM graph: impulse disturbance rejection, ensembles, graph launcher, "
+    "shutdown stress, CI smoke, reproduced documentation tables.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "impulse_experiment = mmam_experiments.impulse_experiment:main",
+            "run_graph = mmam_experiments.run_graph:main",
+            "stress_shutdown = mmam_experiments.stress_shutdown:main",
+            "smoke = mmam_experiments.smoke:main",
+            "ensemble = mmam_experiments.ensemble:main",
+            "reproduce = mmam_experiments.reproduce:main",
+        ],
+    },
+)
