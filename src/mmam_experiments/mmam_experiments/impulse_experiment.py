@@ -10,7 +10,10 @@ Other entries:
 
 * ``--from-bag DIR``: the same metrics (and ``--plot``) from a recorded bag (the demo, where
   the nodes run as separate processes).
-* ``--core``: the closed loop on the plant core directly (ideal sensors, no ROS; fast).
+* ``--core``: the node cores in one loop without ROS (:mod:`mmam_experiments.closed_loop`):
+  the same numbers as the graph, about 20 times faster.
+* ``--ideal-sensors``: the tuning model (:mod:`mmam_experiments.simulation`): plant core and
+  controller on the plant's true outputs, no sensor noise, no estimator.
 * ``--tune``: pick weights by optimisation (:mod:`mmam_experiments.tuning`), then run them.
 
 Bad arguments or files: one ``error: ...`` line on stderr, exit code 2.
@@ -25,11 +28,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
+from mmam_common import topics
 from mmam_common.cli import ArgumentParser as _Parser
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
-from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
+from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
+from mmam_experiments.case import ImpulseCase, node_parameters
 
 __all__ = ["REPORT_KEYS", "run_graph_experiment", "main", "build_parser"]
 
@@ -39,125 +45,89 @@ REPORT_KEYS = (
 )
 """The keys every report starts with (docs/controller.md, "Metrics")."""
 
-_RECORDED = {
-    # topic: (message class name, bag msgtype)
-    "mmam/truth": ("PlantState", "mmam_msgs/msg/PlantState"),
-    "mmam/lvdt": ("LvdtStroke", "mmam_msgs/msg/LvdtStroke"),
-    "mmam/encoder": ("BaseEncoder", "mmam_msgs/msg/BaseEncoder"),
-    "mmam/accel": ("TipAcceleration", "mmam_msgs/msg/TipAcceleration"),
-    "mmam/vision": ("VisionPosition", "mmam_msgs/msg/VisionPosition"),
-    "mmam/estimate": ("EndPointEstimate", "mmam_msgs/msg/EndPointEstimate"),
-    "mmam/command": ("ActuatorCommand", "mmam_msgs/msg/ActuatorCommand"),
-    "mmam/controller/status": ("ControllerStatus", "mmam_msgs/msg/ControllerStatus"),
-}
-
-
 class ExperimentError(ValueError):
     """The experiment could not run to the end (graph stalled, bad setup)."""
 
 
+RECORDED_TOPICS = (
+    topics.TRUTH, topics.SENSOR_LVDT, topics.SENSOR_ENCODER, topics.SENSOR_ACCEL, topics.SENSOR_VISION,
+    topics.ESTIMATE, topics.COMMAND, topics.CONTROLLER_STATUS,
+)
+"""What the in-process run records (the multi-process recorder takes these and more)."""
+
+
 def run_graph_experiment(
-    mode: str,
-    weights: LqrWeights,
+    case: ImpulseCase,
     *,
-    weight_units: str = "paper",
-    impulse_Ns: float = 0.05,
-    strike_time_s: float = 0.5,
-    duration_s: float = 5.0,
     bag_dir: str | None = None,
-    plant_params: dict[str, Any] | None = None,
-    controller_params: dict[str, Any] | None = None,
-    sensor_params: dict[str, dict[str, Any]] | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
     kill_estimator_at_s: float | None = None,
     wall_timeout_s: float = 600.0,
 ) -> dict[str, Any]:
-    """Run the full graph in lockstep for ``duration_s`` of sim time; return series + metrics.
+    """Run ``case`` through the whole graph in one process, lockstep; return series + metrics.
+
+    The nodes get :func:`mmam_experiments.case.node_parameters` (as the multi-process graph
+    and the closed loop do), then ``overrides``.
 
     Parameters
     ----------
-    mode, weights, weight_units
-        The controller's design (ROS parameters of the controller node).
-    impulse_Ns, strike_time_s : float
-        The plant's scheduled strike (one 2 ms force pulse).
-    duration_s : float
-        Simulated time [s]; the plant stops there (``stop_after_s``).
+    case : ImpulseCase
     bag_dir : str, optional
         Record truth, sensors, estimate, command and status there (mmam_bag.writer).
-    plant_params, controller_params : dict, optional
-        Extra ROS parameter overrides.
-    sensor_params : dict, optional
-        ``{"accelerometer": {...}, "vision": {...}, "estimator": {...}}`` overrides.
+    overrides : dict, optional
+        ``{node: {parameter: value}}`` on top (tests: a short watchdog timeout, quiet sensors).
     kill_estimator_at_s : float, optional
         Remove the estimator node once the plant reaches this time (watchdog tests).
+    wall_timeout_s : float
+        Give up when the plant has not finished after this much wall time [s].
 
     Returns
     -------
     dict
         ``{"series": analysis series, "metrics": ..., "messages": {topic: [msgs]},
-        "watchdog_steps": int, "controller": ControllerNode}``.
+        "watchdog_steps": int, "steps": int}``.
     """
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from mmam_common import qos
     from mmam_common.graph_harness import GraphHarness
-    from mmam_common.stamps import stamp_to_ns
     from mmam_controller.controller_node import ControllerNode
     from mmam_estimator.estimator_node import EstimatorNode
-    from mmam_msgs import msg as mmam_msg
     from mmam_plant_sim.accelerometer_node import AccelerometerNode
     from mmam_plant_sim.plant_node import PlantNode
     from mmam_plant_sim.vision_node import VisionNode
 
-    if not (duration_s > strike_time_s >= 0):
-        raise ExperimentError(f"duration: must exceed the strike time {strike_time_s} s, got {duration_s} s")
+    params = node_parameters(case, separate_processes=False)
+    for node_name, values in (overrides or {}).items():
+        if node_name not in params:
+            raise ExperimentError(f"overrides: unknown node {node_name!r} ({', '.join(sorted(params))})")
+        params[node_name].update(values)
 
-    def overrides(values: dict[str, Any]) -> list:
-        return [Parameter(name, value=value) for name, value in values.items()]
+    def parameters(node_name: str) -> list:
+        return [Parameter(name, value=value) for name, value in params[node_name].items()]
 
-    plant_values = {
-        "mode": "lockstep",
-        "clamp_proof_mass": mode != "mmam",
-        "stop_after_s": float(duration_s),
-        "strike_time_s": float(strike_time_s),
-        "strike_impulse_Ns": float(impulse_Ns),
-        **(plant_params or {}),
-    }
-    controller_values = {
-        "mode": mode,
-        "weight_units": weight_units,
-        "sync_mode": "lockstep",
-        # Generous: a loaded machine may stall a step; a stall must not look like a dead input.
-        "input_timeout_s": 2.0,
-        **{k: float(v) for k, v in weights.as_dict().items()},
-        **(controller_params or {}),
-    }
     writer = None
     if bag_dir is not None:
         from mmam_bag.writer import BagWriter
 
         writer = BagWriter(bag_dir, storage="mcap")
-        for topic, (_cls, msgtype) in _RECORDED.items():
-            writer.add_topic("/" + topic, msgtype)
-    received: dict[str, list] = {topic: [] for topic in _RECORDED}
+        for topic in RECORDED_TOPICS:
+            writer.add_topic("/" + topic, GRAPH_TOPIC_TYPES[topic])
+    received: dict[str, list] = {topic: [] for topic in RECORDED_TOPICS}
     graph = GraphHarness()
     # No parameter services: nobody sets parameters in this run, and six services per node
     # would be in every wait set of the one executor (most of its cost).
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}
     try:
-        controller = graph.add(ControllerNode(**kwargs, parameter_overrides=overrides(controller_values)))
-        sensors = sensor_params or {}
-        unknown = sorted(set(sensors) - {"accelerometer", "vision", "estimator"})
-        if unknown:
-            raise ExperimentError(f"sensor_params: unknown node {unknown[0]!r} (accelerometer, vision, estimator)")
-        estimator = graph.add(EstimatorNode(**kwargs, parameter_overrides=overrides(sensors.get("estimator", {}))))
-        graph.add(AccelerometerNode(**kwargs, parameter_overrides=overrides(sensors.get("accelerometer", {}))))
-        graph.add(VisionNode(**kwargs, parameter_overrides=overrides(sensors.get("vision", {}))))
-        graph.add(_make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos, mmam_msg))
-        plant = PlantNode(**kwargs, parameter_overrides=overrides(plant_values))
+        controller = graph.add(ControllerNode(**kwargs, parameter_overrides=parameters("controller")))
+        estimator = graph.add(EstimatorNode(**kwargs, parameter_overrides=parameters("estimator")))
+        graph.add(AccelerometerNode(**kwargs, parameter_overrides=parameters("accelerometer")))
+        graph.add(VisionNode(**kwargs, parameter_overrides=parameters("vision")))
+        graph.add(_make_recorder(kwargs, received, writer, serialize_message))
+        plant = PlantNode(**kwargs, parameter_overrides=parameters("plant"))
         # Every graph publisher must be matched before the plant's first step goes out, or
         # the first samples are lost and the lockstep waits for a re-publish.
-        graph_topics = {"/" + t for t in _RECORDED}
+        graph_topics = {"/" + t for t in RECORDED_TOPICS}
         publishers = [pub for node in (*graph.nodes, plant) for pub in node.publishers
                       if pub.topic_name in graph_topics]
         if not graph.spin_until(lambda: all(pub.get_subscription_count() > 0 for pub in publishers),
@@ -178,23 +148,23 @@ def run_graph_experiment(
             raise ExperimentError(
                 f"graph stalled at t = {plant.stepper.t_ns / 1e9:.3f} s (wall timeout {wall_timeout_s} s)"
             )
-        n_steps = plant.stepper.k
-        graph.spin_until(lambda: len(received["mmam/controller/status"]) >= n_steps
-                         and len(received["mmam/command"]) >= n_steps, wall_timeout_s=5.0)
+        # The controller answers every published state, the last one (t = duration) too.
+        n_answers = plant.stepper.k + 1
+        graph.spin_until(lambda: len(received[topics.CONTROLLER_STATUS]) >= n_answers
+                         and len(received[topics.COMMAND]) >= n_answers, wall_timeout_s=5.0)
         series = series_from_messages(
-            received["mmam/truth"], received["mmam/command"],
-            vision=received["mmam/vision"], statuses=received["mmam/controller/status"],
-            estimates=received["mmam/estimate"],
+            received[topics.TRUTH], received[topics.COMMAND],
+            vision=received[topics.SENSOR_VISION], statuses=received[topics.CONTROLLER_STATUS],
+            estimates=received[topics.ESTIMATE],
         )
         metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
-                                  series["base_voltage"], strike_time_s)
+                                  series["base_voltage"], case.strike_time_s)
         return {
             "series": series,
             "metrics": metrics,
             "messages": received,
             "watchdog_steps": controller.watchdog_steps,
             "steps": controller.steps,
-            "controller": controller,
         }
     finally:
         graph.close()
@@ -202,20 +172,24 @@ def run_graph_experiment(
             writer.close()
 
 
-def _make_recorder(kwargs, received, writer, serialize_message, stamp_to_ns, qos_module, msg_module):
+def _make_recorder(kwargs: dict[str, Any], received: dict[str, list], writer: Any, serialize_message: Any) -> Any:
     from rclpy.node import Node
 
-    node = Node("impulse_recorder", **kwargs)
-    for topic, (cls_name, _msgtype) in _RECORDED.items():
-        profile = qos_module.STATUS_QOS if topic == "mmam/controller/status" else (
-            qos_module.COMMAND_QOS if topic == "mmam/command" else qos_module.SENSOR_QOS)
+    from mmam_bag.graph_types import message_class
+    from mmam_common import qos
+    from mmam_common.stamps import stamp_to_ns
 
-        def callback(msg, topic=topic):
+    profiles = {topics.CONTROLLER_STATUS: qos.STATUS_QOS, topics.COMMAND: qos.COMMAND_QOS}
+    node = Node("impulse_recorder", **kwargs)
+    for topic in RECORDED_TOPICS:
+
+        def callback(msg: Any, topic: str = topic) -> None:
             received[topic].append(msg)
             if writer is not None:
                 writer.write("/" + topic, stamp_to_ns(msg.header.stamp), serialize_message(msg))
 
-        node.create_subscription(getattr(msg_module, cls_name), topic, callback, profile)
+        node.create_subscription(message_class(GRAPH_TOPIC_TYPES[topic]), topic, callback,
+                                 profiles.get(topic, qos.SENSOR_QOS))
     return node
 
 
@@ -237,7 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--bag", metavar="DIR", help="record the run to this rosbag2 bag (must not exist)")
     parser.add_argument("--plot", metavar="DIR", help="write Figs. 18-20 style figures here")
     parser.add_argument("--from-bag", metavar="DIR", help="analyse a recorded bag instead of running")
-    parser.add_argument("--core", action="store_true", help="run on the plant core (ideal sensors, no ROS)")
+    parser.add_argument("--core", action="store_true",
+                        help="run the node cores in one loop, no ROS (closed_loop: the graph's numbers, fast)")
+    parser.add_argument("--ideal-sensors", action="store_true",
+                        help="the tuning model: plant core and controller, ideal sensors, no estimator")
     parser.add_argument("--tune", action="store_true",
                         help="optimise the weights on the plant core first (stroke <= 0.18 in, |V| <= 10 V)")
     parser.add_argument("--tune-evaluations", type=int, default=60, metavar="N", help="simulations for --tune (60)")
@@ -266,8 +243,10 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ParameterError(f"--duration: {args.duration} s is above the 600 s maximum")
     if args.bag is not None and Path(args.bag).exists():
         raise ParameterError(f"--bag: {args.bag} exists already")
-    if args.bag is not None and (args.core or args.from_bag):
-        raise ParameterError("--bag: only with a graph run (not with --core or --from-bag)")
+    if args.bag is not None and (args.core or args.ideal_sensors or args.from_bag):
+        raise ParameterError("--bag: only with a graph run (not with --core, --ideal-sensors or --from-bag)")
+    if args.core and args.ideal_sensors:
+        raise ParameterError("--core: not together with --ideal-sensors")
     if args.tune_evaluations < 1:
         raise ParameterError(f"--tune-evaluations: must be >= 1, got {args.tune_evaluations}")
 
@@ -324,26 +303,28 @@ def main(argv: list[str] | None = None) -> int:
                                "objective_rms_y_m": tuned.objective}
         extra["weights"] = weights.as_dict()
         extra["weight_units"] = args.weight_units
-        if args.core:
+        case = ImpulseCase(mode=args.mode, weights=weights, weight_units=args.weight_units,
+                           impulse_Ns=args.impulse, strike_time_s=args.strike_time, duration_s=args.duration,
+                           linear_plant=args.plant == "linear")
+        if args.ideal_sensors:
             from mmam_experiments.simulation import simulate_impulse
 
             run = simulate_impulse(rig, args.mode, weights, weight_units=args.weight_units,
                                    impulse_Ns=args.impulse, strike_time_s=args.strike_time,
                                    duration_s=args.duration, plant=args.plant)
             series, metrics = run.series, run.metrics
+            extra["source"] = "ideal_sensors"
+        elif args.core:
+            from mmam_experiments.closed_loop import run_case
+
+            closed = run_case(case, controller_rig=rig)
+            series, metrics = closed.series, closed.metrics
             extra["source"] = "core"
         else:
-            plant_params = {}
-            if args.plant == "linear":
-                plant_params = {k: False for k in ("saturation", "dead_zone", "friction", "backlash", "end_stops")}
-            run = run_graph_experiment(
-                args.mode, weights, weight_units=args.weight_units, impulse_Ns=args.impulse,
-                strike_time_s=args.strike_time, duration_s=args.duration, bag_dir=args.bag,
-                plant_params=plant_params,
-            )
-            series, metrics = run["series"], run["metrics"]
+            graph_run = run_graph_experiment(case, bag_dir=args.bag)
+            series, metrics = graph_run["series"], graph_run["metrics"]
             extra["source"] = "graph"
-            extra["watchdog_steps"] = run["watchdog_steps"]
+            extra["watchdog_steps"] = graph_run["watchdog_steps"]
             if args.bag:
                 extra["bag"] = str(args.bag)
         if args.plot:

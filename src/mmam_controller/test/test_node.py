@@ -1,0 +1,161 @@
+"""The controller node on its own in a GraphHarness: parameters, run-time changes, watchdogs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+
+from mmam_common.params import ParameterError, validate_values
+from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
+from mmam_msgs.msg import ControllerStatus
+
+
+@pytest.mark.parametrize(
+    "values, match",
+    [
+        ({"q1": -1.0}, r"q1: value -1.0 is below the minimum 0.0"),
+        ({"r1": 0.0}, r"r1: value 0.0 is below the minimum"),
+        ({"input_timeout_s": float("nan")}, r"input_timeout_s: value nan is not finite"),
+        ({"q9": 1.0}, r"q9: unknown parameter"),
+    ],
+)
+def test_param_specs_reject_bad_values(values, match):
+    with pytest.raises(ParameterError, match=match):
+        validate_values(CONTROLLER_PARAMS, values)
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ([Parameter("mode", value="both")], r"mode: 'both' is not one of base, base_integral, mmam"),
+        ([Parameter("sync_mode", value="fast")], r"sync_mode: 'fast' is not one of lockstep, wall_clock"),
+        ([Parameter("weight_units", value="mm")], r"weight_units: 'mm' is not one of paper, si"),
+        ([Parameter("mode", value="base"), Parameter("q1", value=0.0), Parameter("q3", value=0.0)],
+         r"not detectable"),
+    ],
+)
+def test_node_rejects_bad_parameters(graph, params, match):
+    with pytest.raises(ParameterError, match=match):
+        ControllerNode(**graph.node_kwargs, parameter_overrides=params)
+
+
+def test_runtime_change_redesigns_or_is_refused(graph):
+    node = graph.add(ControllerNode(**graph.node_kwargs))
+    old_gain = node.core.gain.lqr.K.copy()
+    result = node.set_parameters([Parameter("r1", value=3.0)])[0]
+    assert result.successful
+    assert node.redesigns == 1 and not np.allclose(node.core.gain.lqr.K, old_gain)
+    good_gain = node.core.gain.lqr.K.copy()
+    # q1 = q2 = q3 = q4 = 0: the cost sees nothing, the design fails -> refused, gain kept.
+    result = node.set_parameters_atomically(
+        [Parameter(name, value=0.0) for name in ("q1", "q2", "q3", "q4")]
+    )
+    assert not result.successful and "not detectable" in result.reason
+    np.testing.assert_array_equal(node.core.gain.lqr.K, good_gain)
+    assert node.get_parameter("q1").value == 1.0
+    result = node.set_parameters([Parameter("sync_mode", value="wall_clock")])[0]
+    assert not result.successful and "cannot be changed at run time" in result.reason
+    result = node.set_parameters([Parameter("mode", value="base")])[0]
+    assert result.successful and node.core.mode == "base" and node.core.plant.n_states == 6
+
+
+def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
+    from mmam_common import qos, topics
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
+
+    params = [Parameter("sync_mode", value="wall_clock"), Parameter("input_timeout_s", value=0.1)]
+    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
+    feeder = graph.add(__import__("rclpy.node", fromlist=["Node"]).Node("feeder", **graph.node_kwargs))
+    pubs = {
+        "estimate": feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS),
+        "lvdt": feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS),
+        "encoder": feeder.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS),
+    }
+    statuses, commands = [], []
+    feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, statuses.append, qos.STATUS_QOS)
+    feeder.create_subscription(ActuatorCommand, topics.COMMAND, commands.append, qos.COMMAND_QOS)
+    assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WAITING for s in statuses))
+    assert all(c.coil_voltage == 0.0 and c.base_voltage == 0.0 for c in commands)
+
+    def feed():
+        estimate = EndPointEstimate(position=0.005, velocity=0.0)
+        pubs["estimate"].publish(estimate)
+        pubs["lvdt"].publish(LvdtStroke(stroke=0.0))
+        pubs["encoder"].publish(BaseEncoder(position=0.0))
+
+    feed_timer = feeder.create_timer(0.005, feed)
+    assert graph.spin_until(lambda: any(c.base_voltage != 0.0 for c in commands))  # 5 mm off: it acts
+    assert any(s.state == ControllerStatus.STATE_OK for s in statuses)
+    feed_timer.cancel()
+    # Inputs stop: after the timeout the commands go to zero and the status says why.
+    n_before = len(statuses)
+    assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WATCHDOG for s in statuses[n_before:]))
+    tripped = [s for s in statuses[n_before:] if s.state == ControllerStatus.STATE_WATCHDOG]
+    # All three fell silent at once; the first trip names whichever crossed the timeout first.
+    assert tripped[0].reason.startswith("no ") and "for more than 0.1 s" in tripped[0].reason
+    assert graph.spin_until(lambda: any("no estimate, lvdt, encoder" in s.reason for s in statuses[n_before:]))
+    assert tripped[-1].coil_voltage == 0.0 and tripped[-1].base_voltage == 0.0
+
+
+def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
+    import math
+
+    from mmam_common import qos, topics
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
+    from rclpy.node import Node
+
+    node = graph.add(ControllerNode(**graph.node_kwargs))  # lockstep
+    feeder = graph.add(Node("feeder", **graph.node_kwargs))
+    pub_e = feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS)
+    pub_l = feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
+    pub_n = feeder.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS)
+    statuses, commands = [], []
+    feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, statuses.append, qos.STATUS_QOS)
+    feeder.create_subscription(ActuatorCommand, topics.COMMAND, commands.append, qos.COMMAND_QOS)
+    for pub in (pub_e, pub_l, pub_n):
+        assert graph.wait_for_discovery(pub)
+    for k, y in enumerate([0.004, float("nan"), float("inf"), 0.004]):
+        stamp = {"sec": 0, "nanosec": 2_000_000 * (k + 1)}
+        e = EndPointEstimate(position=y, velocity=0.0)
+        e.header.stamp.sec, e.header.stamp.nanosec = stamp["sec"], stamp["nanosec"]
+        lv = LvdtStroke(stroke=0.0)
+        lv.header.stamp = e.header.stamp
+        en = BaseEncoder(position=0.0)
+        en.header.stamp = e.header.stamp
+        pub_l.publish(lv)
+        pub_n.publish(en)
+        pub_e.publish(e)
+        assert graph.spin_until(lambda n=k + 1: len(statuses) >= n and len(commands) >= n)
+    assert [s.state for s in statuses] == [ControllerStatus.STATE_OK, ControllerStatus.STATE_INVALID_INPUT,
+                                           ControllerStatus.STATE_INVALID_INPUT, ControllerStatus.STATE_OK]
+    assert "non-finite input ignored: y" in statuses[1].reason
+    assert all(math.isfinite(c.coil_voltage) and math.isfinite(c.base_voltage) for c in commands)
+    assert statuses[-1].rejected_inputs == 2
+    assert node.steps == 4
+
+
+def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
+    # Steady time is injected (the node's clock read is replaced), the poll timer's callback is
+    # called at the timer's own period: the first zero answer must come no later than
+    # input_timeout_s + 2 periods after the step's first input.
+    from mmam_msgs.msg import BaseEncoder, LvdtStroke
+
+    timeout_s, period_s = 0.1, 0.002
+    params = [Parameter("input_timeout_s", value=timeout_s), Parameter("period_s", value=period_s)]
+    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
+    poll_ns = node._timer.timer_period_ns
+    assert 0 < poll_ns <= period_s * 1e9
+    now = {"ns": 5_000_000_000}
+    node._steady_ns = lambda: now["ns"]
+    start_ns = now["ns"]
+    lvdt, encoder = LvdtStroke(stroke=0.0), BaseEncoder(position=0.0)
+    lvdt.header.stamp.nanosec = encoder.header.stamp.nanosec = 2_000_000
+    node._on_lvdt(lvdt)
+    node._on_encoder(encoder)  # the estimate for this step never comes
+    while node.watchdog_steps == 0:
+        now["ns"] += poll_ns
+        node._on_watchdog_poll()
+        assert now["ns"] - start_ns <= (timeout_s + 2 * period_s) * 1e9, "no zero answer in time"
+    assert now["ns"] - start_ns > timeout_s * 1e9  # and not before the timeout
+    assert node.lockstep.missing == ("estimate",)
