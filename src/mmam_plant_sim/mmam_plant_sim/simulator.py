@@ -32,7 +32,26 @@ from mmam_plant_sim.model import (
     zoh_matrices,
 )
 
-__all__ = ["NonlinearOptions", "PlantOutputs", "PlantSimulator", "BatchPlantSimulator"]
+__all__ = ["EVENT_TOLERANCE_M", "NonlinearOptions", "PlantOutputs", "PlantSimulator", "BatchPlantSimulator"]
+
+EVENT_TOLERANCE_M = 1e-12
+"""How far past an end stop or the end of the chain play a coordinate must be for an impact [m].
+
+A unilateral constraint is released *at* its boundary (when its force changes sign), and the
+coordinate then sits on the boundary up to round-off (``X_m = X + b/2`` is a sum: its last bit
+depends on the CPU's floating-point path). An exact ``>`` test there decided, by that last bit,
+whether the chain re-engaged at once, and the stick-slip run that followed differed by 11 mm
+between OpenBLAS kernels (issue 9: ``OPENBLAS_CORETYPE=Sandybridge`` against the default on
+one machine). 1 pm is far above round-off at these sizes (1e-19 m) and far below what a
+coordinate moves in one 0.2 ms sub-step (1e-7 m or more when it moves at all), so a real
+impact is never missed or delayed by more than a sub-step."""
+
+REST_VELOCITY_MPS = 1e-12
+"""A slide velocity at or below this is rest, up to round-off [m/s]: Coulomb friction then acts
+against the breakaway direction, not against the sign of the round-off. (Issue 9: a slide
+stuck at +2e-18 m/s on one CPU path and -5e-19 m/s on another took the friction in opposite
+directions; the runs then ended 11 mm apart.) The slide moves at 1e-5 m/s or more one
+sub-step after any breakaway, so no real motion is this slow."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -471,10 +490,13 @@ class PlantSimulator:
         """Generalized forces of the inputs and (sliding) friction, without constraints."""
         f = self._gen.input_matrix @ np.array(self._last_input)
         if self._friction and not self._stuck:
-            v = self._gd[self._i_x]
-            direction = math.copysign(1.0, v) if v != 0.0 else self._slip_direction
-            f[self._i_x] -= self.rig.coulomb_friction * direction
+            f[self._i_x] -= self.rig.coulomb_friction * self._sliding_direction()
         return f
+
+    def _sliding_direction(self) -> float:
+        """Sign of the slide's velocity; at rest (within round-off) the breakaway direction."""
+        v = self._gd[self._i_x]
+        return math.copysign(1.0, v) if abs(v) > REST_VELOCITY_MPS else self._slip_direction
 
     def _release_constraints(self) -> None:
         """Drop unilateral constraints whose force has the wrong sign; break stiction."""
@@ -505,8 +527,7 @@ class PlantSimulator:
         forces = self._applied_forces()
         sliding_direction = None
         if self._friction and not self._stuck:
-            v = self._gd[self._i_x]
-            sliding_direction = math.copysign(1.0, v) if v != 0.0 else self._slip_direction
+            sliding_direction = self._sliding_direction()
         z = phi @ np.concatenate((self._g, self._gd)) + gamma @ forces
         n_g = self._g.size
         self._g, self._gd = z[:n_g], z[n_g:]
@@ -531,12 +552,12 @@ class PlantSimulator:
         impact = False
         if self._end_stops and not self._stop:
             s = self._g[self._i_s]
-            if abs(s) > self.rig.stroke_limit:
+            if abs(s) > self.rig.stroke_limit + EVENT_TOLERANCE_M:
                 self._stop = int(math.copysign(1, s))
                 impact = True
         if self._backlash and not self._contact:
             gap = self._g[self._i_m] - self._g[self._i_x]
-            if abs(gap) > 0.5 * self.rig.backlash:
+            if abs(gap) > 0.5 * self.rig.backlash + EVENT_TOLERANCE_M:
                 self._contact = int(math.copysign(1, gap))
                 impact = True
                 self._stuck = False  # the chain's impulse breaks the slide free
@@ -548,11 +569,17 @@ class PlantSimulator:
             self._stuck = True
             self._stuck_at = self._g[self._i_x]
         if impact or stick:
+            if self._stuck:
+                self._stuck_at = self._g[self._i_x]
             cset, targets = self._active()
             self._g = self._project_position(self._g, cset, targets)
             self._gd = self._project_velocity(self._gd, cset)
             if self._stuck:
                 self._stuck_at = self._g[self._i_x]
+                targets = self._active()[1]
+            # Exact values on the constraints (the projection leaves round-off, e.g. a stuck
+            # slide at 1e-18 m/s, whose sign then decided the Coulomb friction's direction).
+            self._snap_to_constraints(cset, targets)
 
     # ----------------------------------------------------------------------------- outputs
     def outputs(self) -> PlantOutputs:

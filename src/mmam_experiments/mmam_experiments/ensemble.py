@@ -1,0 +1,450 @@
+"""``ensemble``: the impulse experiment over a seeded family of runs, reported as bands.
+
+::
+
+    ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J]
+             [--graph N] [--duration 5] [--out DIR] [--markdown FILE] [--json] [--quiet]
+
+One run of the saturated, stick-slip loop is not a result: its numbers move with the last bit
+of a float (another CPU, another BLAS kernel) and with 0.2 % of the impulse (issue 9). This
+tool runs each *variant* (a control mode with its weights; default: the paper's three figures)
+over the same seeded family of N cases (:func:`sample_cases`):
+
+* strike time uniform over 0.4-1.0 s (on the 2 ms grid), impulse 0.05 N s +/-20 %,
+* slide stiction and Coulomb friction each +/-20 % (independently),
+* fresh seeds of the LVDT, accelerometer and vision noise,
+
+on the non-linear closed loop of the node cores (:mod:`mmam_experiments.closed_loop`, the
+graph's numbers), on every core (``multiprocessing``), with a progress bar. It reports, for
+every metric, the median and the 10-90 % band over the family, and the same for the ratios
+between variants, sample by sample (the paper's "2.5 times better" is ``base_integral`` over
+``mmam``). ``--graph N`` also runs the first N cases of each variant through the six-process
+graph and reports how far its metrics are from the core's (they are equal on one machine).
+
+A variant's weights file is JSON with a ``weights`` object (what ``impulse_experiment --tune
+--json`` prints), or the weights object itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser
+from mmam_common.params import ParameterError
+from mmam_common.units import INCH_M
+from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_experiments.case import ImpulseCase, write_rig_variant
+
+__all__ = [
+    "BAND_METRICS",
+    "CaseSample",
+    "EnsembleResult",
+    "Variant",
+    "band",
+    "run_ensemble",
+    "sample_cases",
+    "main",
+]
+
+PERIOD_S = 0.002
+"""Grid of the strike times [s] (the control period)."""
+
+BAND_METRICS = (
+    "peak_y_m", "rms_y_m", "settling_s", "steady_state_error_m", "peak_stroke_m",
+    "peak_vm_v", "peak_vb_v", "end_stop_steps",
+)
+"""Metrics reported as median and 10-90 % band (analysis.compute_metrics, closed_loop)."""
+
+RATIO_METRICS = ("peak_y_m", "rms_y_m")
+"""Metrics whose per-sample ratios between variants are reported."""
+
+BAND_QUANTILES = (0.1, 0.5, 0.9)
+"""The band: 10 %, median, 90 %."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """A control design run over the family: a label, a mode, its weights."""
+
+    label: str
+    mode: str
+    weights: LqrWeights
+    weight_units: str = "paper"
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseSample:
+    """The i-th member of the family (what varies; see :func:`sample_cases`)."""
+
+    index: int
+    strike_time_s: float
+    impulse_Ns: float
+    stiction_factor: float
+    coulomb_factor: float
+    seeds: tuple[int, int, int]
+
+    def case(self, variant: Variant, rig_dir: Path, duration_s: float) -> ImpulseCase:
+        """The :class:`ImpulseCase` of this sample for ``variant`` (writes its rig file once)."""
+        rig_file = rig_dir / f"rig_{self.index:04d}.yaml"
+        if not rig_file.exists():
+            write_rig_variant(rig_file, stiction_factor=self.stiction_factor, coulomb_factor=self.coulomb_factor)
+        lvdt, accel, vision = self.seeds
+        return ImpulseCase(mode=variant.mode, weights=variant.weights, weight_units=variant.weight_units,
+                           impulse_Ns=self.impulse_Ns, strike_time_s=self.strike_time_s, duration_s=duration_s,
+                           rig_file=str(rig_file), lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
+
+
+def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05) -> list[CaseSample]:
+    """The seeded family of issue 9 (module docstring); sample i depends only on (seed, i)."""
+    samples = []
+    for i in range(n):
+        rng = np.random.default_rng([seed, i])
+        strike_steps = int(round(rng.uniform(0.4, 1.0) / PERIOD_S))
+        samples.append(CaseSample(
+            index=i,
+            strike_time_s=round(strike_steps * PERIOD_S, 9),
+            impulse_Ns=float(nominal_impulse_Ns * rng.uniform(0.8, 1.2)),
+            stiction_factor=float(rng.uniform(0.8, 1.2)),
+            coulomb_factor=float(rng.uniform(0.8, 1.2)),
+            seeds=tuple(int(s) for s in rng.integers(0, 2**31 - 1, size=3)),
+        ))
+    return samples
+
+
+def band(values: Iterable[float]) -> dict[str, float]:
+    """``{"p10", "median", "p90"}`` of ``values`` (numpy's linear quantiles)."""
+    arr = np.asarray(list(values), dtype=float)
+    if arr.size == 0:
+        return {"p10": math.nan, "median": math.nan, "p90": math.nan}
+    p10, median, p90 = np.quantile(arr, BAND_QUANTILES)
+    return {"p10": float(p10), "median": float(median), "p90": float(p90)}
+
+
+@dataclasses.dataclass
+class EnsembleResult:
+    """Per-sample metrics of every variant, and their bands.
+
+    Attributes
+    ----------
+    variants : list of Variant
+    samples : list of CaseSample
+    metrics : dict
+        ``{label: [metrics dict of sample i]}``.
+    graph : dict
+        ``{label: [{"index", "metrics", "max_rel_diff"}]}`` of the ``--graph`` runs.
+    """
+
+    variants: list[Variant]
+    samples: list[CaseSample]
+    metrics: dict[str, list[dict[str, Any]]]
+    graph: dict[str, list[dict[str, Any]]] = dataclasses.field(default_factory=dict)
+
+    def bands(self) -> dict[str, dict[str, dict[str, float]]]:
+        """``{label: {metric: band}}`` plus the fractions settled and inside the stroke."""
+        out: dict[str, dict[str, Any]] = {}
+        for variant in self.variants:
+            runs = self.metrics[variant.label]
+            entry: dict[str, Any] = {m: band(r[m] for r in runs) for m in BAND_METRICS}
+            entry["settled_fraction"] = float(np.mean([bool(r["settled"]) for r in runs]))
+            entry["stroke_ok_fraction"] = float(np.mean([bool(r["stroke_ok"]) for r in runs]))
+            out[variant.label] = entry
+        return out
+
+    def ratios(self) -> dict[str, dict[str, dict[str, float]]]:
+        """``{"A/B": {metric: band of A_i / B_i}}`` for every ordered pair of variants."""
+        out: dict[str, dict[str, dict[str, float]]] = {}
+        for a in self.variants:
+            for b in self.variants:
+                if a.label == b.label:
+                    continue
+                out[f"{a.label}/{b.label}"] = {
+                    m: band(ra[m] / rb[m] for ra, rb in zip(self.metrics[a.label], self.metrics[b.label]) if rb[m] > 0)
+                    for m in RATIO_METRICS
+                }
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "n": len(self.samples),
+            "variants": [{"label": v.label, "mode": v.mode, "weights": v.weights.as_dict(),
+                          "weight_units": v.weight_units} for v in self.variants],
+            "family": {"strike_time_s": [0.4, 1.0], "impulse_Ns": [0.04, 0.06], "stiction_factor": [0.8, 1.2],
+                       "coulomb_factor": [0.8, 1.2], "quantiles": list(BAND_QUANTILES)},
+            "bands": self.bands(),
+            "ratios": self.ratios(),
+            "graph": self.graph,
+        }
+
+
+def _run_core(task: tuple[Variant, CaseSample, str, float]) -> tuple[str, int, dict[str, Any]]:
+    from mmam_experiments.closed_loop import run_case
+
+    variant, sample, rig_dir, duration_s = task
+    run = run_case(sample.case(variant, Path(rig_dir), duration_s))
+    return variant.label, sample.index, run.metrics
+
+
+def _worker_init() -> None:
+    import signal
+
+    # The parent handles Ctrl-C and terminates the pool; workers must not print tracebacks.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+class Progress:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True) -> None:
+        self.total, self.label, self.enabled = total, label, enabled
+        self.done = 0
+        self.started = time.monotonic()
+        self._tty = sys.stderr.isatty()
+        self._last_decile = -1
+
+    def step(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self.started
+        eta = elapsed / self.done * (self.total - self.done)
+        width = 30
+        filled = int(width * self.done / self.total)
+        text = (f"{self.label}: [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                f"{elapsed:.0f} s, ETA {eta:.0f} s")
+        if self._tty:
+            sys.stderr.write("\r" + text + ("\n" if self.done == self.total else ""))
+            sys.stderr.flush()
+        else:
+            decile = 10 * self.done // self.total
+            if decile != self._last_decile:
+                self._last_decile = decile
+                print(text, file=sys.stderr, flush=True)
+
+
+def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
+                 duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
+                 graph_n: int = 0, graph_out: str | Path | None = None) -> EnsembleResult:
+    """Run every variant over the first ``n`` samples of the family (module docstring)."""
+    if n < 1:
+        raise ParameterError(f"--n: must be >= 1, got {n}")
+    samples = sample_cases(n, seed)
+    temporary = None
+    if rig_dir is None:
+        temporary = tempfile.TemporaryDirectory(prefix="mmam_ensemble_rigs_")
+        rig_dir = temporary.name
+    rig_dir = Path(rig_dir)
+    rig_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        tasks = [(v, s, str(rig_dir), duration_s) for v in variants for s in samples]
+        for s in samples:  # write the rig files once, before the workers read them
+            s.case(variants[0], rig_dir, duration_s)
+        results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
+        bar = Progress(len(tasks), "ensemble", progress)
+        jobs = jobs or os.cpu_count() or 1
+        if jobs == 1:
+            for task in tasks:
+                label, index, metrics = _run_core(task)
+                results[label][index] = metrics
+                bar.step()
+        else:
+            context = multiprocessing.get_context("fork")
+            with context.Pool(jobs, initializer=_worker_init) as pool:
+                try:
+                    for label, index, metrics in pool.imap_unordered(_run_core, tasks):
+                        results[label][index] = metrics
+                        bar.step()
+                except KeyboardInterrupt:
+                    pool.terminate()
+                    raise
+        result = EnsembleResult(list(variants), samples, {k: list(v) for k, v in results.items()})  # type: ignore[arg-type]
+        if graph_n:
+            result.graph = _run_graph_subset(result, min(graph_n, n), rig_dir, duration_s, graph_out, progress)
+        return result
+    finally:
+        if temporary is not None:
+            temporary.cleanup()
+
+
+def _run_graph_subset(result: EnsembleResult, graph_n: int, rig_dir: Path, duration_s: float,
+                      graph_out: str | Path | None, progress: bool) -> dict[str, list[dict[str, Any]]]:
+    """The first ``graph_n`` samples of each variant through the six-process graph."""
+    import shutil
+
+    from mmam_experiments.analysis import analyze_bag
+    from mmam_experiments.run_graph import run_case as run_graph_case
+
+    out = Path(graph_out) if graph_out else Path(tempfile.mkdtemp(prefix="mmam_ensemble_graph_"))
+    report: dict[str, list[dict[str, Any]]] = {}
+    bar = Progress(graph_n * len(result.variants), "ensemble --graph", progress)
+    for variant in result.variants:
+        rows = []
+        for sample in result.samples[:graph_n]:
+            run_dir = out / f"{variant.label}_{sample.index:04d}"
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            graph = run_graph_case(sample.case(variant, rig_dir, duration_s), run_dir, log=lambda _line: None)
+            row: dict[str, Any] = {"index": sample.index, "errors": graph.errors}
+            if graph.ok:
+                metrics = analyze_bag(graph.bag)
+                core = result.metrics[variant.label][sample.index]
+                row["metrics"] = {m: metrics[m] for m in BAND_METRICS if m in metrics}
+                row["max_abs_diff"] = max(abs(metrics[m] - core[m]) for m in BAND_METRICS if m in metrics)
+            rows.append(row)
+            bar.step()
+        report[variant.label] = rows
+    return report
+
+
+def load_weights(path: str | Path) -> LqrWeights:
+    """Weights from a JSON file: ``{"weights": {...}}`` or the weights object itself."""
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"weights file {path}: cannot be read: {exc}") from None
+    weights = document.get("weights", document) if isinstance(document, dict) else None
+    if not isinstance(weights, dict):
+        raise ParameterError(f"weights file {path}: expected a JSON object with the weights")
+    try:
+        return LqrWeights(**{k: float(v) for k, v in weights.items()})
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"weights file {path}: {exc}") from None
+
+
+def parse_variant(text: str) -> Variant:
+    """``LABEL:MODE`` (the paper's weights) or ``LABEL:MODE:WEIGHTS_JSON``."""
+    parts = text.split(":", 2)
+    if len(parts) < 2 or not parts[0]:
+        raise argparse.ArgumentTypeError(f"expected LABEL:MODE[:WEIGHTS_JSON], got {text!r}")
+    label, mode = parts[0], parts[1]
+    if mode not in MODES:
+        raise argparse.ArgumentTypeError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    try:
+        weights = load_weights(parts[2]) if len(parts) == 3 else paper_weights(mode)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return Variant(label, mode, weights)
+
+
+def markdown_tables(result: EnsembleResult, ratio_pairs: Sequence[tuple[str, str]] = ()) -> str:
+    """The bands (inches for lengths, like the paper) and the ratio bands as markdown."""
+    inch = 1.0 / INCH_M
+    bands = result.bands()
+
+    def cell(entry: Mapping[str, float], scale: float = 1.0, digits: int = 3) -> str:
+        return (f"{entry['median'] * scale:.{digits}f} [{entry['p10'] * scale:.{digits}f}, "
+                f"{entry['p90'] * scale:.{digits}f}]")
+
+    lines = [
+        f"N = {len(result.samples)} cases; median [10 %, 90 %]; lengths in inches.",
+        "",
+        "| variant | peak y | rms y | settling [s] | steady-state y | peak stroke | peak V_m [V] | peak V_b [V] "
+        "| settled | on a stop (steps) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for variant in result.variants:
+        b = bands[variant.label]
+        lines.append(
+            f"| {variant.label} | {cell(b['peak_y_m'], inch)} | {cell(b['rms_y_m'], inch, 4)} | "
+            f"{cell(b['settling_s'], 1.0, 2)} | {cell(b['steady_state_error_m'], inch, 4)} | "
+            f"{cell(b['peak_stroke_m'], inch)} | {cell(b['peak_vm_v'], 1.0, 2)} | {cell(b['peak_vb_v'], 1.0, 2)} | "
+            f"{100 * b['settled_fraction']:.0f} % | {cell(b['end_stop_steps'], 1.0, 0)} |"
+        )
+    ratios = result.ratios()
+    if ratio_pairs:
+        lines += ["", "| ratio (per case) | peak y | rms y |", "|---|---|---|"]
+        for a, b in ratio_pairs:
+            key = f"{a}/{b}"
+            if key in ratios:
+                lines.append(f"| {key} | {cell(ratios[key]['peak_y_m'], 1.0, 2)} | {cell(ratios[key]['rms_y_m'], 1.0, 2)} |")
+    return "\n".join(lines) + "\n"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="ensemble", description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=50, help="cases in the family (50)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the family (0)")
+    parser.add_argument("--variant", type=parse_variant, action="append", metavar="LABEL:MODE[:WEIGHTS_JSON]",
+                        help="a design to run (repeat); default: base, base_integral, mmam with the paper's weights")
+    parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper", help="units of the weights (paper)")
+    parser.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time per run [s] (5)")
+    parser.add_argument("--graph", type=int, default=0, metavar="N",
+                        help="also run the first N cases of each variant through the six-process graph")
+    parser.add_argument("--out", help="directory for the rig variants, graph runs and results.json")
+    parser.add_argument("--markdown", metavar="FILE", help="write the band tables here")
+    parser.add_argument("--ratio", action="append", metavar="A/B", default=None,
+                        help="ratio rows of the table (default base_integral/mmam when both run)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``ensemble``."""
+    args = build_parser().parse_args(argv)
+    shutdown.install(raise_interrupt=True, deadline_s=5.0)
+    try:
+        if not (math.isfinite(args.duration) and 1.0 < args.duration <= 60.0):
+            raise ParameterError(f"--duration: must be in (1, 60] s (strikes come at up to 1 s), got {args.duration!r}")
+        if args.jobs is not None and args.jobs < 1:
+            raise ParameterError(f"--jobs: must be >= 1, got {args.jobs}")
+        if args.graph < 0:
+            raise ParameterError(f"--graph: must be >= 0, got {args.graph}")
+        variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in MODES]
+        variants = [dataclasses.replace(v, weight_units=args.weight_units) for v in variants]
+        labels = [v.label for v in variants]
+        if len(set(labels)) != len(labels):
+            raise ParameterError(f"--variant: labels must differ, got {', '.join(labels)}")
+        pairs = []
+        for text in args.ratio or (["base_integral/mmam"] if {"base_integral", "mmam"} <= set(labels) else []):
+            a, _, b = text.partition("/")
+            if a not in labels or b not in labels:
+                raise ParameterError(f"--ratio: {text!r} names a variant not run ({', '.join(labels)})")
+            pairs.append((a, b))
+        out = Path(args.out) if args.out else None
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+        result = run_ensemble(variants, args.n, seed=args.seed, jobs=args.jobs, duration_s=args.duration,
+                              rig_dir=(out / "rigs") if out else None, progress=not args.quiet,
+                              graph_n=args.graph, graph_out=(out / "graph") if out else None)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ensemble: interrupted", file=sys.stderr)
+        return 130
+    document = result.to_dict()
+    document["ratio_rows"] = [f"{a}/{b}" for a, b in pairs]
+    table = markdown_tables(result, pairs)
+    if out is not None:
+        (out / "results.json").write_text(json.dumps({**document, "per_case": result.metrics}, indent=1), encoding="utf-8")
+    if args.markdown:
+        Path(args.markdown).write_text(table, encoding="utf-8")
+    if args.json:
+        print(json.dumps(document))
+    else:
+        print(table, end="")
+    graph_errors = [f"{label} case {row['index']}: {e}" for label, rows in result.graph.items()
+                    for row in rows for e in row["errors"]]
+    for line in graph_errors:
+        print(f"ensemble: ERROR: graph run {line}", file=sys.stderr)
+    return 1 if graph_errors else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
