@@ -81,3 +81,4 @@ controller:
     period_s: 0.002                     # control period T (design discretisation, wall-clock timer) [s]
     input_timeout_s: 0.25               # steady-clock watchdog timeout of the inputs [s]
     rig_file: ""                        # rig parameter YAML (paper units)
+    engage_position_std: 0.00025        # bumpless start: act once the estimate's position std <= this [m]

@@ -38,6 +38,7 @@ from mmam_controller.observer import ObserverGain, ObserverNoise, StateObserver,
 
 __all__ = [
     "CONTROL_PERIOD_S",
+    "EngageGate",
     "N_DESIGN_MODES",
     "Measurement",
     "ControlStep",
@@ -109,6 +110,32 @@ class ControlStep:
     rejected_inputs: int
     coil_demand: float = 0.0
     base_demand: float = 0.0
+
+
+class EngageGate:
+    """Bumpless engagement: the controller acts only once the end-point estimate has converged.
+
+    Until the estimate's position standard deviation first falls to ``threshold_m``, the
+    controller observes (:meth:`LqrController.observe`) and commands zero; from then on it
+    acts, for good (a latch: a later vision dropout does not disengage it mid-experiment).
+
+    Parameters
+    ----------
+    threshold_m : float
+        Engage when ``sqrt(P_yy) <= threshold_m`` [m]; 0 engages at once.
+    """
+
+    def __init__(self, threshold_m: float) -> None:
+        if not (math.isfinite(threshold_m) and threshold_m >= 0):
+            raise DesignError(f"engage_position_std: must be finite and >= 0 m, got {threshold_m!r}")
+        self.threshold_m = float(threshold_m)
+        self.engaged = self.threshold_m == 0.0
+
+    def ready(self, position_variance_m2: float) -> bool:
+        """Whether to act now, given the estimate's position variance [m^2]."""
+        if not self.engaged and math.isfinite(position_variance_m2) and position_variance_m2 >= 0:
+            self.engaged = math.sqrt(position_variance_m2) <= self.threshold_m
+        return self.engaged
 
 
 class LqrController:
@@ -207,6 +234,19 @@ class LqrController:
         coil, base, cs, bs = self._as_commands(u_sat, saturated)
         coil_demand, base_demand, _, _ = self._as_commands(u, saturated)
         return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand)
+
+    def observe(self, measurement: Measurement) -> ControlStep:
+        """A period before engagement: correct the observer, command zero, hold the integral."""
+        by_name = measurement.by_output_name()
+        z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
+        x, rejected = self.observer.correct(z)
+        zero = np.zeros_like(self._limits)
+        if not np.all(np.isfinite(x)):
+            self.reset()
+            x = self.observer.estimate
+            rejected += 1
+        self.observer.predict(zero)
+        return ControlStep(0.0, 0.0, False, False, self._integral, True, x, rejected)
 
     def coast(self) -> ControlStep:
         """A period without usable inputs: command zero, predict with zero, hold the integral."""

@@ -29,7 +29,7 @@ from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.ros_params import declare_and_read, on_change
 from mmam_common.stamps import set_stamp, stamp_to_ns
-from mmam_controller.controller import ControlStep, LqrController, Measurement
+from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
 from mmam_controller.inputs import FreshnessWatchdog, LockstepInputs
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
@@ -66,6 +66,7 @@ class ControllerNode(Node):
         v = self.values
         self.rig = load_rig_parameters(v["rig_file"] or None)
         self.core: LqrController = design_from_values(self.rig, v)
+        self.gate = EngageGate(v["engage_position_std"])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         timeout_ns = int(round(v["input_timeout_s"] * 1e9))
         self.lockstep = LockstepInputs(timeout_ns)
@@ -137,7 +138,7 @@ class ControllerNode(Node):
             self._zero(decision.stamp_ns, decision.reason)
 
     def _on_estimate(self, msg: EndPointEstimate) -> None:
-        self._input("estimate", msg, (msg.position, msg.velocity))
+        self._input("estimate", msg, (msg.position, msg.velocity, msg.covariance[0]))
 
     def _on_lvdt(self, msg: LvdtStroke) -> None:
         self._input("lvdt", msg, msg.stroke)
@@ -147,8 +148,16 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ stepping
     def _compute(self, stamp_ns: int, values: dict[str, Any]) -> None:
-        y, y_dot = values["estimate"]
+        y, y_dot, p_yy = values["estimate"]
         measurement = Measurement(float(y), float(y_dot), float(values["lvdt"]), float(values["encoder"]))
+        if not self.gate.ready(float(p_yy)):
+            step = self.core.observe(measurement)
+            self.steps += 1
+            std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
+            self._publish(stamp_ns, step, ControllerStatus.STATE_WAITING,
+                          f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
+                          f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
+            return
         step = self.core.update(measurement)
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs

@@ -19,6 +19,16 @@ __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "SYNC_MODES", "design_from_valu
 SYNC_MODES = ("lockstep", "wall_clock")
 """Values of the ``sync_mode`` parameter."""
 
+ENGAGE_POSITION_STD_M = 2.5e-4
+"""Default engagement threshold on the estimate's position std [m]. With the paper's sensors
+(0.05 m/s^2, 0.5 mm every 30 ms) the converged filter's std is 0.22-0.245 mm
+(``kalman_design``), and a start from one vision sample has 0.5 mm: 0.25 mm is reached once
+the estimate has (nearly) converged, after 0.12 s. Measured over 12 seeds with the paper's
+weights (``mmam_experiments`` test_bumpless_start): before the strike the slide moves at most
+0.04 mm (mmam) and 0.19 mm (base, median 0.04 mm: the loop's answer to estimator noise),
+against 0.13-0.59 mm engaging at once. With noisier sensors raise it (the status says
+STATE_WAITING and why until the controller engages)."""
+
 _WEIGHT_MAX = 1e12
 _R_MIN = 1e-12
 
@@ -43,6 +53,8 @@ CONTROLLER_PARAMS = (
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control period T (design discretisation, wall-clock timer)"),
     ParamSpec("input_timeout_s", 0.25, 1e-3, 60.0, "s", "steady-clock watchdog timeout of the inputs"),
     ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
+    ParamSpec("engage_position_std", ENGAGE_POSITION_STD_M, 0.0, 1.0, "m",
+              "bumpless start: command zero until the estimate's position std first falls to this (0: at once)"),
 )
 """ROS parameters of the controller node."""
 

@@ -145,12 +145,13 @@ class KalmanConfig:
         2x2 symmetric positive definite ``P_0`` [m^2, m^2/s; m^2/s, m^2/s^2].
     initialise_at_rest : bool
         Bumpless start (issue 9): the first vision sample fused sets ``y`` to its position and
-        ``y_dot`` to 0 (the rig is at rest until then), with the covariance of the converged
-        filter just after a vision update (:func:`periodic_steady_state`, ``P_post``), instead
-        of a Kalman update of the guess ``initial_state``/``initial_covariance``. Without it
-        the first vision samples drive a velocity transient of about (vision noise) / T_v:
-        0.9 in/s with the paper's figures, which the base-motor loops answer with full
-        voltage before any strike.
+        ``y_dot`` to 0 (the rig is at rest until then), with covariance
+        ``diag(R_v, P_post[1, 1])``: the position is as good as one vision sample, the velocity
+        as good as the converged filter's (:func:`periodic_steady_state`). The default is a
+        Kalman update of the guess ``initial_state``/``initial_covariance``, whose velocity
+        variance then lets the first vision samples drive a velocity transient of about
+        (vision noise) / T_v: 0.9 in/s with the paper's figures, which the base-motor loops
+        answered with full voltage before any strike.
     """
 
     accel_noise_var: float
@@ -608,8 +609,10 @@ class MultirateKalman:
         self._history: deque[tuple] = deque(maxlen=int(config.history_length))
         self._p_rest: tuple[float, float, float] | None = None
         if config.initialise_at_rest:
+            # Position: one vision sample's error (R_v). Velocity: at rest, known as well as the
+            # converged filter knows it (its posterior variance); uncorrelated.
             post = periodic_steady_state(int(config.vision_every), float(config.period_s), self._R_w, self._R_v).P_post
-            self._p_rest = (float(post[0, 0]), float(post[0, 1]), float(post[1, 1]))
+            self._p_rest = (self._R_v, 0.0, float(post[1, 1]))
         self._history_is_complete = True  # history[0] is the filter's start (no truncation)
         self._start_ns: int | None = None
         self._start_seed: tuple | None = None  # the first record before any vision fusion

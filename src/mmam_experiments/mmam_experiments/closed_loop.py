@@ -27,7 +27,7 @@ import numpy as np
 
 from mmam_common.params import RigParameters, load_rig_parameters, validate_values
 from mmam_common.stamps import s_to_ns
-from mmam_controller.controller import Measurement
+from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_experiments.analysis import compute_metrics
@@ -104,11 +104,13 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
                           seed=vv["seed"])
     estimator = EstimatorCore(ev)
     controller = design_from_values(controller_rig or load_rig_parameters(cv["rig_file"] or None), cv)
+    gate = EngageGate(cv["engage_position_std"])
 
     rows: list[tuple[float, ...]] = []
     vision_rows: list[tuple[float, float]] = []
     estimate_rows: list[tuple[float, float, float]] = []
     end_stop_steps = 0
+    waiting_steps = 0
     while True:
         t_ns = stepper.t_ns
         out = stepper.outputs()
@@ -128,8 +130,12 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
             raise RuntimeError(f"estimator released {len(estimates)} estimates at t = {t_ns} ns (expected its own)")
         estimate = estimates[0]
         estimate_rows.append((_stamp_s(t_ns), float(estimate.position), float(estimate.velocity)))
-        step = controller.update(Measurement(float(estimate.position), float(estimate.velocity),
-                                             stroke_reading, slide_reading))
+        measurement = Measurement(float(estimate.position), float(estimate.velocity), stroke_reading, slide_reading)
+        if gate.ready(float(estimate.covariance[0, 0])):
+            step = controller.update(measurement)
+        else:
+            step = controller.observe(measurement)
+            waiting_steps += 1
         rows.append((round(_stamp_s(t_ns), 9), float(out.tip_position), float(out.tip_velocity), float(out.stroke),
                      float(out.base_position), float(step.coil_voltage), float(step.base_voltage),
                      float(out.stroke_at_stop), float(out.base_stuck)))
@@ -148,4 +154,5 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
     metrics: dict[str, Any] = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
                                               series["base_voltage"], case.strike_time_s)
     metrics["end_stop_steps"] = int(end_stop_steps)
+    metrics["waiting_steps"] = int(waiting_steps)
     return CaseRun(series=series, metrics=metrics)

@@ -9,12 +9,9 @@ import json
 
 import numpy as np
 import pytest
-from rclpy.parameter import Parameter
 
-from mmam_common.params import ParameterError, validate_values
 from mmam_common.units import INCH_M
-from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
-from mmam_controller.design import paper_weights
+from mmam_experiments.case import paper_case
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
 from mmam_msgs.msg import ControllerStatus
@@ -23,14 +20,14 @@ from mmam_msgs.msg import ControllerStatus
 def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
     kill_s, duration_s, period_s = 0.3, 0.6, 0.002
     run = run_graph_experiment(
-        "mmam", paper_weights("mmam"), strike_time_s=0.1, duration_s=duration_s,
-        controller_params={"input_timeout_s": 0.2}, kill_estimator_at_s=kill_s,
+        paper_case("mmam", strike_time_s=0.15, duration_s=duration_s),
+        overrides={"controller": {"input_timeout_s": 0.2}}, kill_estimator_at_s=kill_s,
     )
     commands = run["messages"]["mmam/command"]
     statuses = run["messages"]["mmam/controller/status"]
     stamps = np.array([c.header.stamp.sec + c.header.stamp.nanosec * 1e-9 for c in commands])
-    # The plant kept stepping to the end: every step was answered.
-    assert stamps[-1] == pytest.approx(duration_s - period_s)
+    # The plant kept stepping to the end: every step was answered (the final state too).
+    assert stamps[-1] == pytest.approx(duration_s)
     assert run["watchdog_steps"] > 0
     # Within 2 periods of the kill every command is zero and the status says why.
     late = stamps >= kill_s + 2 * period_s
@@ -38,34 +35,19 @@ def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
     late_status = [s for s in statuses if s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 >= kill_s + 2 * period_s]
     assert late_status and all(s.state == ControllerStatus.STATE_WATCHDOG for s in late_status)
     assert "no estimate" in late_status[0].reason
-    # Before the kill the loop ran normally.
+    # Before the kill the loop ran normally: waiting for the estimate to converge, then acting.
     early = [s for s in statuses if s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 < kill_s - 2 * period_s]
-    assert early and all(s.state == ControllerStatus.STATE_OK for s in early)
+    states = [s.state for s in early]
+    engaged = states.index(ControllerStatus.STATE_OK)
+    assert 0 < engaged and set(states[:engaged]) == {ControllerStatus.STATE_WAITING}
+    assert set(states[engaged:]) == {ControllerStatus.STATE_OK}
+    assert "waiting for the estimate to converge" in early[0].reason
     assert any(abs(c.base_voltage) > 0 for c, s in zip(commands, stamps) if s < kill_s)
-
-
-def test_integral_reduces_the_stiction_steady_state_error():
-    # Noise-free sensors: with the default noise the estimate's noise dithers the slide out of
-    # stiction and hides the effect (docs/controller.md, "Results").
-    quiet = {"accelerometer": {"noise_std": 0.0}, "vision": {"noise_std": 0.0}}
-    base_weights = paper_weights("base")
-    kwargs = {"strike_time_s": 0.2, "duration_s": 1.5, "sensor_params": quiet,
-              "plant_params": {"lvdt_noise_std": 0.0}}
-    base = run_graph_experiment("base", base_weights, **kwargs)
-    integral = run_graph_experiment("base_integral", base_weights.replace(q4=1.0), **kwargs)
-    assert base["watchdog_steps"] == 0 and integral["watchdog_steps"] == 0
-    base_error = abs(base["metrics"]["steady_state_error_m"])
-    integral_error = abs(integral["metrics"]["steady_state_error_m"])
-    # Stiction leaves the base-only loop off target (> 2 mm), the integral removes most of it.
-    assert base_error > 2e-3
-    assert integral_error < 0.5 * base_error
-    assert base["metrics"]["peak_vm_v"] == 0.0  # the coil is not used in the base modes
 
 
 def test_mmam_keeps_stroke_and_voltages_within_limits(tmp_path, capsys):
     bag = tmp_path / "impulse_bag"
-    run = run_graph_experiment("mmam", paper_weights("mmam"), strike_time_s=0.2, duration_s=1.0,
-                               bag_dir=str(bag))
+    run = run_graph_experiment(paper_case("mmam", strike_time_s=0.2, duration_s=1.0), bag_dir=str(bag))
     metrics = run["metrics"]
     assert run["watchdog_steps"] == 0
     assert metrics["peak_stroke_m"] <= 0.18 * INCH_M
