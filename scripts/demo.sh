@@ -2,32 +2,39 @@
 # The main job: the disturbance-rejection experiment of the paper's Section 6 (Figs 18-20)
 # through the node graph, one run per control mode, with plots and a summary table.
 #
-#   scripts/demo.sh [--duration S] [--impulse NS] [--out DIR]
+#   scripts/demo.sh [--duration S] [--impulse NS] [--ensemble N] [--out DIR]
 #
 # For each mode (base: Fig. 18, base_integral: Fig. 19, mmam: Fig. 20, with the paper's
 # weights) it runs scripts/run_graph.sh: plant, accelerometer, vision, estimator, controller
 # and recorder as separate processes started with scripts/ros2run, the tip struck at 0.5 s;
-# then analyses the recorded bag (impulse_experiment --from-bag) into metrics and figures.
-# Then, beyond the paper, the base_integral and mmam modes again with weights found by
-# optimization (impulse_experiment --tune).
-# Output: DIR/<run>/{bag,plots,logs,metrics.json}, DIR/summary.md (default DIR: output/demo).
-# Any failed step (a node exiting with an error, a run whose controller watchdog tripped, a
-# bag that cannot be analysed) stops the demo with "demo: ERROR: ..." and a non-zero exit.
+# checks the recorded bag for completeness (bag_check) and analyses it
+# (impulse_experiment --from-bag) into metrics and figures. Then, beyond the paper, the
+# base_integral and mmam modes again with weights found by optimization
+# (impulse_experiment --tune). Last, the ensemble: the five designs over a seeded family of
+# N cases (default 50; strike time, impulse and friction +/-20 %, sensor seeds) on the node
+# cores, whose bands and ratio bands the summary reports (docs/controller.md, "Results").
+# Output: DIR/<run>/{bag,plots,logs,params.yaml,bag_check.json,metrics.json},
+# DIR/ensemble/{bands.json,bands.md,results.json}, DIR/summary.md (default DIR: output/demo).
+# Any failed step (a node exiting with an error or not stopping, an incomplete bag, a run
+# whose controller watchdog tripped, a bag that cannot be analysed) stops the demo with
+# "demo: ERROR: ..." and a non-zero exit.
 set -Eeuo pipefail
 current="set-up"; current_logs="the output above"
 trap 'rc=$?; echo "demo: ERROR: ${current}: \"${BASH_COMMAND}\" failed with exit code ${rc} (see ${current_logs})" >&2; exit "$rc"' ERR
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
-duration=5.0; impulse=0.05; out="$ROOT/output/demo"
+duration=5.0; impulse=0.05; ensemble_n=50; out="$ROOT/output/demo"
 while [ $# -gt 0 ]; do
     case "$1" in
         --duration) duration="$2"; shift 2;;
         --impulse) impulse="$2"; shift 2;;
+        --ensemble) ensemble_n="$2"; shift 2;;
         --out) out="$2"; shift 2;;
-        *) echo "demo: error: unknown argument '$1' (use --duration, --impulse, --out)" >&2; exit 2;;
+        *) echo "demo: error: unknown argument '$1' (use --duration, --impulse, --ensemble, --out)" >&2; exit 2;;
     esac
 done
 is_positive_number() { [[ "$1" =~ ^([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?$ ]] && [[ ! "$1" =~ ^[0.]+([eE].*)?$ ]]; }
+[[ "$ensemble_n" =~ ^[1-9][0-9]*$ ]] || { echo "demo: error: --ensemble must be a whole number >= 1, got '$ensemble_n'" >&2; exit 2; }
 for pair in "duration:$duration" "impulse:$impulse"; do
     is_positive_number "${pair#*:}" || {
         echo "demo: error: --${pair%%:*} must be a positive number, got '${pair#*:}'" >&2; exit 2; }
@@ -51,6 +58,8 @@ run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
     current="run $name"; current_logs="$run/logs"
     rm -rf "$run"
     bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
+    # Every per-step topic must hold every step from step 0 (a lost message fails the demo).
+    scripts/ros2run mmam_bag bag_check "$run/bag" --json >"$run/bag_check.json"
     scripts/ros2run mmam_experiments impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \
         >"$run/metrics.json"
     echo "demo: $name metrics: $(cat "$run/metrics.json")"
@@ -85,6 +94,15 @@ for k, v in json.load(open(sys.argv[1]))["weights"].items():
     run_mode "${mode}_tuned" "$mode" "${tuned[@]}"
     mv "$out/${mode}_tuned.tuning.json" "$out/${mode}_tuned/tuning.json"
 done
+echo "demo: === ensemble: the five designs over $ensemble_n cases (node cores, every core) ==="
+current="ensemble"; current_logs="the output above"
+mkdir -p "$out/ensemble"
+scripts/ros2run mmam_experiments ensemble --n "$ensemble_n" --duration "$duration" \
+    --variant base:base --variant base_integral:base_integral --variant mmam:mmam \
+    --variant "base_integral_tuned:base_integral:$out/base_integral_tuned/tuning.json" \
+    --variant "mmam_tuned:mmam:$out/mmam_tuned/tuning.json" \
+    --ratio base_integral/mmam --ratio base_integral_tuned/mmam_tuned \
+    --out "$out/ensemble" --markdown "$out/ensemble/bands.md" --json >"$out/ensemble/bands.json"
 current="summary"; current_logs="the output above"
-python "$ROOT/scripts/demo_summary.py" "$out" | tee "$out/summary.md"
+scripts/ros2run mmam_experiments demo_summary "$out" | tee "$out/summary.md"
 echo "demo: done. Figures: $out/<mode>/plots/, bags: $out/<mode>/bag, summary: $out/summary.md"

@@ -26,6 +26,7 @@ setup(
             "smoke = mmam_experiments.smoke:main",
             "ensemble = mmam_experiments.ensemble:main",
             "reproduce = mmam_experiments.reproduce:main",
+            "demo_summary = mmam_experiments.summary:main",
         ],
     },
 )

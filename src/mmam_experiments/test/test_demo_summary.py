@@ -1,21 +1,22 @@
-"""scripts/demo_summary.py: the demo's summary table and ratios from metrics files."""
+"""demo_summary: the demo's summary table and ratios from metrics files."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "demo_summary.py"
+from mmam_experiments import summary
+
 RUNS = ("base", "base_integral", "mmam", "base_integral_tuned", "mmam_tuned")
 
 
-def run_summary(out_dir: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(SCRIPT), str(out_dir)], capture_output=True, text=True,
-                          timeout=60, check=False)
+def run_summary(out_dir: Path, capsys) -> SimpleNamespace:
+    code = summary.main([str(out_dir)])
+    captured = capsys.readouterr()
+    return SimpleNamespace(returncode=code, stdout=captured.out, stderr=captured.err)
 
 
 def write_metrics(out_dir: Path, **per_run: dict) -> None:
@@ -28,7 +29,7 @@ def write_metrics(out_dir: Path, **per_run: dict) -> None:
         (out_dir / run / "metrics.json").write_text(json.dumps(metrics))
 
 
-def test_ratios_table_and_explanation(tmp_path):
+def test_ratios_table_and_explanation(tmp_path, capsys):
     write_metrics(
         tmp_path,
         base_integral={"peak_y_m": 0.03, "rms_y_m": 0.012, "peak_vb_v": 10.0},
@@ -36,7 +37,7 @@ def test_ratios_table_and_explanation(tmp_path):
         base_integral_tuned={"peak_y_m": 0.009, "rms_y_m": 0.0018},
         mmam_tuned={"peak_y_m": 0.006, "rms_y_m": 0.0015, "peak_stroke_m": 0.004, "peak_vm_v": 0.5},
     )
-    result = run_summary(tmp_path)
+    result = run_summary(tmp_path, capsys)
     assert result.returncode == 0, result.stderr
     text = result.stdout
     assert "ratio base_integral / mmam of peak y: 3.75 (paper: about 2.5)" in text
@@ -51,19 +52,33 @@ def test_ratios_table_and_explanation(tmp_path):
     # the stroke share of the tuned MMAM run (4 mm of 4.572 mm).
     assert "into the +/-10 V clip and its peak (30 mm) is worse than base-only's (10 mm)" in text
     assert "uses 4 mm of its 4.57 mm stroke (87%)" in text
-    assert text.startswith("| mode | paper |")
+    assert text.splitlines()[2].startswith("| mode | paper |")
+    assert "ensemble" not in text  # no ensemble run in this directory
 
 
 @pytest.mark.parametrize("content", [None, "not json", "[1, 2]"])
-def test_missing_or_bad_metrics_give_one_error_line(tmp_path, content):
+def test_missing_or_bad_metrics_give_one_error_line(tmp_path, content, capsys):
     write_metrics(tmp_path)
     path = tmp_path / "mmam" / "metrics.json"
     if content is None:
         path.unlink()
     else:
         path.write_text(content)
-    result = run_summary(tmp_path)
+    result = run_summary(tmp_path, capsys)
     assert result.returncode == 2
     assert result.stdout == ""
     assert len(result.stderr.strip().splitlines()) == 1
     assert result.stderr.startswith("error: ") and "mmam/metrics.json" in result.stderr
+
+
+def test_the_ensemble_bands_join_the_discussion(tmp_path, capsys):
+    write_metrics(tmp_path)
+    (tmp_path / "ensemble").mkdir()
+    band = {"p10": 1.2, "median": 1.26, "p90": 1.3}
+    (tmp_path / "ensemble" / "bands.json").write_text(json.dumps(
+        {"n": 50, "ratios": {"base_integral_tuned/mmam_tuned": {"peak_y_m": band, "rms_y_m": band}}}))
+    (tmp_path / "ensemble" / "bands.md").write_text("| variant | peak y |\n|---|---|\n")
+    result = run_summary(tmp_path, capsys)
+    assert result.returncode == 0, result.stderr
+    assert "Ensemble (50 cases" in result.stdout and "| variant | peak y |" in result.stdout
+    assert "ensemble: ratio base_integral_tuned/mmam_tuned of peak y: 1.26 [1.20, 1.30]" in result.stdout

@@ -1,6 +1,7 @@
-"""Summary table of the demo's runs (scripts/demo.sh), with the paper's ratio.
+"""``demo_summary``: the summary of the demo's runs (scripts/demo.sh), with the paper's ratio.
 
-Usage: python scripts/demo_summary.py OUT_DIR   (reads OUT_DIR/<run>/metrics.json)
+Usage: ``demo_summary OUT_DIR`` (reads ``OUT_DIR/<run>/metrics.json`` of the five graph runs and
+``OUT_DIR/ensemble/bands.json``, the ensemble's JSON, when it is there).
 
 The paper (Section 6.2) says disturbance rejection with both actuators is "about 2.5 times
 better" than with the base motor only, comparing Figs 19(a) and 20(a); it does not name the
@@ -9,12 +10,15 @@ its RMS after the strike (definitions: docs/controller.md, "Metrics"), and say f
 own numbers why the ratio is not the paper's (docs/controller.md, "The paper's ...").
 """
 
+from __future__ import annotations
+
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-STROKE_LIMIT_M = 0.18 * 0.0254  # the proof mass's working range, +/-0.18 in (Section 6)
-AMP_LIMIT_V = 10.0  # the amplifiers' +/-10 V
+from mmam_common.params import load_rig_parameters
 
 MODES = (
     ("base", "Fig. 18"),
@@ -46,8 +50,15 @@ def _ratio(a, b):
     return a / b if a and b else None
 
 
-def summary_lines(metrics: dict) -> list[str]:
-    """The summary (markdown lines) of the runs' metrics, keyed by run name (MODES)."""
+def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] | None = None,
+                  ensemble_table: str = "") -> list[str]:
+    """The summary (markdown lines) of the runs' metrics, keyed by run name (MODES).
+
+    ``ensemble`` (the ``ensemble --json`` document) adds the family's ratio bands to the
+    discussion, ``ensemble_table`` its band table.
+    """
+    rig = load_rig_parameters()
+    stroke_limit_m, amp_limit_v = rig.stroke_limit, rig.amp_limit_base
     header = "| mode | paper | " + " | ".join(label for _, label, _ in COLUMNS) + " | settled | watchdog steps |"
     lines = [header, "|" + "---|" * (len(COLUMNS) + 4)]
     for mode, fig in MODES:
@@ -55,6 +66,8 @@ def summary_lines(metrics: dict) -> list[str]:
         cells = [_cell(m.get(key), scale) for key, _, scale in COLUMNS]
         cells += [str(m.get("settled", "n/a")), str(m.get("watchdog_steps", "n/a"))]
         lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
+    lines.insert(0, "Graph runs (six processes each, one case: the default seeds, 0.05 N s at 0.5 s):")
+    lines.insert(1, "")
     lines += [
         "",
         "Metric: y is the true end-point position from mmam/truth relative to its value just before "
@@ -74,29 +87,43 @@ def summary_lines(metrics: dict) -> list[str]:
         ratio = _ratio(metrics[mode + "_tuned"].get("rms_y_m"), metrics[mode].get("rms_y_m"))
         if ratio is not None:
             lines.append(f"- {mode}: rms y with tuned weights / paper's weights: {ratio:.2f}")
+    if ensemble is not None:
+        n = ensemble.get("n")
+        lines += ["", f"Ensemble ({n} cases: strike time, impulse +/-20 %, friction +/-20 %, sensor seeds; "
+                  "median [10 %, 90 %]):", ""]
+        if ensemble_table:
+            lines += ensemble_table.rstrip("\n").splitlines()
+        for key, band in sorted(ensemble.get("ratios", {}).items()):
+            if key in ("base_integral/mmam", "base_integral_tuned/mmam_tuned"):
+                for metric, label in (("peak_y_m", "peak y"), ("rms_y_m", "rms y")):
+                    b = band[metric]
+                    lines.append(f"- ensemble: ratio {key} of {label}: {b['median']:.2f} "
+                                 f"[{b['p10']:.2f}, {b['p90']:.2f}] (paper: about 2.5)")
     bi, base, mm_t = metrics["base_integral"], metrics["base"], metrics["mmam_tuned"]
     lines += ["", "Why the ratio is not the paper's 2.5 (details: docs/controller.md):"]
-    if bi.get("peak_vb_v", 0.0) >= AMP_LIMIT_V - 1e-9 and bi.get("peak_y_m", 0.0) > base.get("peak_y_m", 0.0):
+    if bi.get("peak_vb_v", 0.0) >= amp_limit_v - 1e-9 and bi.get("peak_y_m", 0.0) > base.get("peak_y_m", 0.0):
         lines.append(
-            f"- paper's weights: base_integral (R = 1e-5) drives V_b into the +/-10 V clip and its peak "
+            f"- paper's weights: base_integral (R = 1e-5) drives V_b into the +/-{amp_limit_v:g} V clip and its peak "
             f"({bi['peak_y_m'] * 1e3:.3g} mm) is worse than base-only's ({base['peak_y_m'] * 1e3:.3g} mm), "
             "so the paper-weight ratio measures saturation, not the proof mass."
         )
     if mm_t.get("peak_stroke_m") is not None and mm_t.get("peak_vm_v") is not None:
         lines.append(
             f"- tuned weights: the MMAM uses {mm_t['peak_stroke_m'] * 1e3:.3g} mm of its "
-            f"{STROKE_LIMIT_M * 1e3:.3g} mm stroke ({mm_t['peak_stroke_m'] / STROKE_LIMIT_M:.0%}) but only "
-            f"{mm_t['peak_vm_v']:.2g} V of the coil's 10 V: the stroke, not the coil's force, caps the "
+            f"{stroke_limit_m * 1e3:.3g} mm stroke ({mm_t['peak_stroke_m'] / stroke_limit_m:.0%}) but only "
+            f"{mm_t['peak_vm_v']:.2g} V of the coil's {rig.amp_limit_coil:g} V: the stroke, not the coil's force, caps the "
             "momentum the proof mass can take from the strike."
         )
     return lines
 
 
-def main(argv: list[str]) -> int:
-    if len(argv) != 2:
-        print("usage: demo_summary.py OUT_DIR", file=sys.stderr)
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``demo_summary``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) != 1:
+        print("usage: demo_summary OUT_DIR", file=sys.stderr)
         return 2
-    out = Path(argv[1])
+    out = Path(argv[0])
     metrics = {}
     for mode, _ in MODES:
         path = out / mode / "metrics.json"
@@ -108,9 +135,18 @@ def main(argv: list[str]) -> int:
         if not isinstance(metrics[mode], dict):
             print(f"error: {path}: expected one JSON object", file=sys.stderr)
             return 2
-    print("\n".join(summary_lines(metrics)))
+    ensemble, table = None, ""
+    bands = out / "ensemble" / "bands.json"
+    if bands.exists():
+        try:
+            ensemble = json.loads(bands.read_text())
+            table = (out / "ensemble" / "bands.md").read_text() if (out / "ensemble" / "bands.md").exists() else ""
+        except (OSError, ValueError) as exc:
+            print(f"error: cannot read {bands}: {exc}", file=sys.stderr)
+            return 2
+    print("\n".join(summary_lines(metrics, ensemble, table)))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    raise SystemExit(main())

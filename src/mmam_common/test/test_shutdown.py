@@ -1,0 +1,102 @@
+"""Bounded shutdown: the handlers, and a real node process stopped in every state."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mmam_common import shutdown
+from mmam_common.graph_harness import next_domain_id
+
+ROS2RUN = Path(__file__).resolve().parents[3] / "scripts" / "ros2run"
+
+
+@pytest.fixture
+def restore_handlers():
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
+def test_the_handler_records_the_first_signal_and_raises_only_when_asked(restore_handlers, monkeypatch):
+    forced = []
+    monkeypatch.setattr(shutdown, "_force_exit", lambda *args: forced.append(args))
+    request = shutdown.install(deadline_s=0.05)
+    assert not request.requested
+    os.kill(os.getpid(), signal.SIGTERM)
+    assert request.requested and request.signum == signal.SIGTERM
+    os.kill(os.getpid(), signal.SIGINT)  # a second signal changes nothing
+    assert request.signum == signal.SIGTERM
+    deadline = time.monotonic() + 5
+    while not forced and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert forced == [(signal.SIGTERM, 0.05)]  # the deadline guard fired (here: recorded, not exiting)
+
+    request = shutdown.install(raise_interrupt=True, deadline_s=60)
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)  # the handler runs at the next bytecode
+    request.raise_interrupt = False
+
+
+class _Node:
+    """A node process whose output is collected by a thread (to wait for a log line)."""
+
+    def __init__(self, executable: str, *ros_args: str) -> None:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain_id()))
+        self.process = subprocess.Popen([str(ROS2RUN), "mmam_plant_sim", executable, "--ros-args", *ros_args],
+                                        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                        start_new_session=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=lambda: self.lines.extend(self.process.stdout), daemon=True)
+        self._reader.start()
+
+    def wait_for(self, text: str, timeout_s: float = 60.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and self.process.poll() is None:
+            if any(text in line for line in self.lines):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def stop(self, signum: int) -> tuple[float, int, str]:
+        started = time.monotonic()
+        os.killpg(self.process.pid, signum)
+        try:
+            self.process.wait(timeout=10)
+        finally:
+            if self.process.poll() is None:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        seconds = time.monotonic() - started
+        self._reader.join(timeout=5)
+        return seconds, self.process.returncode, "".join(self.lines)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_spinning_node_exits_cleanly_within_the_bound(signum):
+    # The plant waiting in the start-up handshake for nodes that never come: it spins, idle in
+    # rcl_wait between its timers, the state in which issue 9 found nodes hung after SIGINT.
+    node = _Node("plant", "-p", "wait_for_nodes:=controller")
+    assert node.wait_for("plant: mode"), "the plant did not start"
+    seconds, code, output = node.stop(signum)
+    assert code == 0, output
+    assert seconds < 2.0, f"exit took {seconds:.2f} s"
+    assert "deadline exceeded" not in output and "Traceback" not in output
+
+
+def test_a_node_stopped_while_starting_exits_at_once():
+    # A signal during imports or the constructor ends the process within the bound too.
+    node = _Node("plant")
+    time.sleep(1.0)
+    seconds, code, output = node.stop(signal.SIGINT)
+    assert seconds < 2.0, f"exit took {seconds:.2f} s"
+    assert code in (0, 1, -signal.SIGINT), output  # 1 / -2: the signal came before main() ran
+    assert "deadline exceeded" not in output

@@ -1,0 +1,284 @@
+"""``reproduce``: write (or check) every results table of docs/ from a fresh run.
+
+::
+
+    reproduce [NAME ...] [--check] [--fast | --slow] [--docs DIR] [--jobs J] [--json]
+
+Each table lives in a doc between two markers that name it and the command that writes it::
+
+    <!-- reproduce:NAME begin: scripts/reproduce.sh NAME -->
+    ...generated markdown...
+    <!-- reproduce:NAME end -->
+
+Without ``--check`` the blocks are rewritten in place. With ``--check`` nothing is written:
+each block is regenerated and its numbers compared with the committed ones, pairwise in
+order, within the table's stated tolerance (:class:`Table`); a block whose text (numbers
+aside) differs, or whose numbers differ beyond the tolerance, fails the check (exit 1) with the
+first differences. ``--fast`` takes the tables that regenerate in seconds (the test suite
+checks those); ``--slow`` the rest (the CI smoke checks those). ``scripts/reproduce.sh`` is this
+tool.
+
+Tolerances come from measurement, not from hope: the ensemble's per-case metrics differ by at
+most 3.5e-4 (relative) between the default OpenBLAS kernel and ``OPENBLAS_CORETYPE=Sandybridge``
+with ``NPY_DISABLE_CPU_FEATURES`` (AVX-512 off) on one machine (issue 9), so a band edge over
+50 cases moves less than that; the check allows 1 % (30 times more) plus a floor of one unit
+in the last printed digit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import re
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser
+from mmam_common.params import ParameterError
+from mmam_experiments.processes import repo_root
+
+__all__ = ["TABLES", "Table", "compare_blocks", "replace_block", "read_block", "main"]
+
+_NUMBER = re.compile(r"[-+−]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """One generated table.
+
+    Attributes
+    ----------
+    name : str
+        Its marker name.
+    doc : str
+        The doc it lives in, relative to the repository.
+    fast : bool
+        Regenerates in seconds (checked by the test suite) or not (checked by the CI smoke).
+    rel_tol : float
+        Relative tolerance of every number in ``--check``.
+    why : str
+        The reason for the tolerance (printed by ``--check`` on failure).
+    make : callable
+        ``make(jobs) -> str``: the markdown of the block.
+    """
+
+    name: str
+    doc: str
+    fast: bool
+    rel_tol: float
+    why: str
+    make: Callable[[int | None], str]
+
+
+# ----------------------------------------------------------------------------- the tables
+def _model_modes(_jobs: int | None) -> str:
+    from mmam_common.params import load_rig_parameters
+    from mmam_plant_sim.beam import solve_modes
+    from mmam_plant_sim.model import actuator_natural_frequency
+
+    rig = load_rig_parameters()
+    modes = solve_modes(rig, 3)
+    lines = ["| mode | β_i L | frequency [Hz] | φ_i(L) [1/√kg] |", "|---|---|---|---|"]
+    for i in range(3):
+        lines.append(f"| {i + 1} | {modes.beta[i] * rig.L:.4f} | {modes.freq_hz[i]:.3f} | {modes.phi_L[i]:.4f} |")
+    f_act, zeta = actuator_natural_frequency(rig)
+    lines += ["", f"Actuator (proof mass on its flexure, housing held): {f_act:.3f} Hz, ζ = {zeta:.3f}."]
+    return "\n".join(lines) + "\n"
+
+
+def _estimator_design(_jobs: int | None) -> str:
+    from mmam_estimator.kalman import periodic_steady_state
+
+    lines = ["| accel std [m/s²] | vision std [mm] | N | std y before / after vision [mm] | "
+             "std ẏ before / after [mm/s] | gain L_y, L_ẏ [–, 1/s] |", "|---|---|---|---|---|---|"]
+    for accel_std, vision_std, n in ((0.05, 0.0005, 15), (0.05, 0.0005, 5), (0.2, 0.0005, 15), (0.05, 0.002, 15)):
+        ss = periodic_steady_state(n, 0.002, accel_std**2, vision_std**2)
+        d = ss.as_dict()
+        lines.append(
+            f"| {accel_std:g} | {vision_std * 1e3:g} | {n} | {d['std_y_prior_m'] * 1e3:.4f} / {d['std_y_post_m'] * 1e3:.4f} | "
+            f"{d['std_ydot_prior_mps'] * 1e3:.3f} / {d['std_ydot_post_mps'] * 1e3:.3f} | "
+            f"{d['gain'][0]:.4f}, {d['gain'][1]:.4f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+_TUNED_CACHE: dict[str, Any] = {}
+
+
+def _tuned_weights() -> dict[str, Any]:
+    """Tune base_integral and mmam once per process (``impulse_experiment --tune``'s method)."""
+    if not _TUNED_CACHE:
+        from mmam_common.params import load_rig_parameters
+        from mmam_controller.design import paper_weights
+        from mmam_experiments.tuning import tune_weights
+
+        rig = load_rig_parameters()
+        for mode in ("base_integral", "mmam"):
+            _TUNED_CACHE[mode] = tune_weights(rig, mode, initial=paper_weights(mode), impulse_Ns=0.05)
+    return _TUNED_CACHE
+
+
+ENSEMBLE_N = 50
+"""Cases of the documented ensemble (issue 9's default)."""
+
+
+def _controller_ensemble(jobs: int | None) -> str:
+    from mmam_controller.design import paper_weights
+    from mmam_experiments.ensemble import Variant, markdown_tables, run_ensemble
+
+    tuned = _tuned_weights()
+    variants = [Variant(m, m, paper_weights(m)) for m in ("base", "base_integral", "mmam")]
+    variants += [Variant(f"{m}_tuned", m, tuned[m].weights) for m in ("base_integral", "mmam")]
+    result = run_ensemble(variants, ENSEMBLE_N, seed=0, jobs=jobs, progress=sys.stderr.isatty())
+    return markdown_tables(result, [("base_integral", "mmam"), ("base_integral_tuned", "mmam_tuned"),
+                                    ("mmam_tuned", "mmam"), ("base_integral_tuned", "base_integral")])
+
+
+def _controller_tuned_weights(_jobs: int | None) -> str:
+    tuned = _tuned_weights()
+    lines = ["| mode | tuned weights (paper units) | evaluations | feasible |", "|---|---|---|---|"]
+    for mode, result in tuned.items():
+        text = ", ".join(f"{k} = {v:.3g}" for k, v in result.weights.as_dict().items())
+        lines.append(f"| `{mode}` | {text} | {result.evaluations} | {'yes' if result.feasible else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+TABLES: dict[str, Table] = {t.name: t for t in (
+    Table("model_modes", "docs/model.md", True, 1e-6,
+          "closed-form beam modes (root finding to 1e-12): only the printed rounding can differ", _model_modes),
+    Table("estimator_design", "docs/estimator.md", True, 1e-6,
+          "a Riccati solution (scipy.linalg.solve_discrete_are): printed digits only", _estimator_design),
+    Table("controller_ensemble", "docs/controller.md", False, 1e-2,
+          "ensemble bands of the non-linear loop: per-case metrics move <= 3.5e-4 between CPU code paths",
+          _controller_ensemble),
+    Table("controller_tuned_weights", "docs/controller.md", False, 5e-2,
+          "Nelder-Mead on the tuning model: its path can move with the last bits; 5 % of a log-weight search",
+          _controller_tuned_weights),
+)}
+"""Every generated table of docs/."""
+
+
+# ----------------------------------------------------------------------------- blocks
+def _markers(name: str) -> tuple[re.Pattern[str], str]:
+    begin = re.compile(rf"<!-- reproduce:{re.escape(name)} begin[^>]*-->\n")
+    return begin, f"<!-- reproduce:{name} end -->"
+
+
+def read_block(text: str, name: str) -> str | None:
+    """The content of block ``name`` in ``text`` (None if the doc has no such block)."""
+    begin, end = _markers(name)
+    match = begin.search(text)
+    if match is None:
+        return None
+    stop = text.find(end, match.end())
+    if stop < 0:
+        raise ParameterError(f"reproduce:{name}: begin marker without its end marker")
+    return text[match.end():stop]
+
+
+def replace_block(text: str, name: str, content: str) -> str:
+    """``text`` with block ``name``'s content replaced."""
+    begin, end = _markers(name)
+    match = begin.search(text)
+    if match is None:
+        raise ParameterError(f"reproduce:{name}: no block in the doc (add the two markers)")
+    stop = text.find(end, match.end())
+    if stop < 0:
+        raise ParameterError(f"reproduce:{name}: begin marker without its end marker")
+    return text[:match.end()] + content + text[stop:]
+
+
+def _to_float(token: str) -> float:
+    return float(token.replace("−", "-"))
+
+
+def _last_digit(token: str) -> float:
+    mantissa = token.lower().split("e")[0]
+    exponent = int(token.lower().split("e")[1]) if "e" in token.lower() else 0
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    return 10.0 ** (exponent - decimals)
+
+
+def compare_blocks(committed: str, fresh: str, rel_tol: float) -> list[str]:
+    """Differences between two generated blocks: text outside numbers, and numbers beyond
+    ``rel_tol`` relative plus one unit of the committed number's last printed digit."""
+    if _NUMBER.sub("#", committed) != _NUMBER.sub("#", fresh):
+        return ["the text (numbers aside) differs: regenerate the block"]
+    problems = []
+    for old, new in zip(_NUMBER.findall(committed), _NUMBER.findall(fresh)):
+        a, b = _to_float(old), _to_float(new)
+        if abs(a - b) > rel_tol * abs(a) + _last_digit(old) * 1.0000001:
+            problems.append(f"{old} -> {new}")
+    return problems
+
+
+# ----------------------------------------------------------------------------- CLI
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="reproduce", description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", metavar="NAME", help=f"tables ({', '.join(TABLES)}); default: all")
+    parser.add_argument("--check", action="store_true", help="compare with the committed docs, write nothing")
+    speed = parser.add_mutually_exclusive_group()
+    speed.add_argument("--fast", action="store_true", help="only the tables that regenerate in seconds")
+    speed.add_argument("--slow", action="store_true", help="only the others")
+    parser.add_argument("--docs", help="repository root holding docs/ (default: this checkout)")
+    parser.add_argument("--jobs", type=int, help="worker processes for the ensemble (default: every core)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``reproduce``."""
+    args = build_parser().parse_args(argv)
+    shutdown.install(raise_interrupt=True, deadline_s=5.0)
+    root = Path(args.docs) if args.docs else repo_root()
+    unknown = [n for n in args.names if n not in TABLES]
+    if unknown:
+        print(f"error: unknown table {unknown[0]!r}; known: {', '.join(TABLES)}", file=sys.stderr)
+        return 2
+    tables = [TABLES[n] for n in (args.names or TABLES)]
+    if args.fast:
+        tables = [t for t in tables if t.fast]
+    if args.slow:
+        tables = [t for t in tables if not t.fast]
+    report: dict[str, Any] = {}
+    failed = False
+    try:
+        for table in tables:
+            path = root / table.doc
+            text = path.read_text(encoding="utf-8")
+            committed = read_block(text, table.name)
+            if committed is None:
+                raise ParameterError(f"{table.doc}: has no reproduce:{table.name} block")
+            fresh = table.make(args.jobs)
+            if args.check:
+                problems = compare_blocks(committed, fresh, table.rel_tol)
+                report[table.name] = {"doc": table.doc, "ok": not problems, "differences": problems[:10],
+                                      "rel_tol": table.rel_tol}
+                if problems:
+                    failed = True
+                    print(f"reproduce: {table.name} ({table.doc}): {len(problems)} difference(s) beyond "
+                          f"{table.rel_tol:g} relative ({table.why}): {'; '.join(problems[:5])}", file=sys.stderr)
+                else:
+                    print(f"reproduce: {table.name} ({table.doc}): agrees within {table.rel_tol:g}", file=sys.stderr)
+            else:
+                path.write_text(replace_block(text, table.name, fresh), encoding="utf-8")
+                report[table.name] = {"doc": table.doc, "written": True}
+                print(f"reproduce: {table.name}: written to {table.doc}", file=sys.stderr)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("reproduce: interrupted", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(report))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

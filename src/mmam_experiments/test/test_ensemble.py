@@ -1,0 +1,78 @@
+"""The ensemble: its seeded family, its bands and ratios, its command line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mmam_controller.design import paper_weights
+from mmam_experiments import ensemble
+from mmam_experiments.ensemble import Variant, band, run_ensemble, sample_cases
+
+
+def test_the_family_is_seeded_and_within_its_ranges():
+    samples = sample_cases(200, seed=5)
+    assert sample_cases(200, seed=5) == samples
+    assert sample_cases(3, seed=5) == samples[:3]  # sample i depends on (seed, i) only
+    assert sample_cases(3, seed=6) != samples[:3]
+    strike = np.array([s.strike_time_s for s in samples])
+    assert strike.min() >= 0.4 and strike.max() <= 1.0
+    np.testing.assert_allclose(strike / 0.002, np.round(strike / 0.002), atol=1e-9)  # on the 2 ms grid
+    impulse = np.array([s.impulse_Ns for s in samples])
+    assert 0.04 <= impulse.min() and impulse.max() <= 0.06 and impulse.std() > 0.004
+    for name in ("stiction_factor", "coulomb_factor"):
+        values = np.array([getattr(s, name) for s in samples])
+        assert 0.8 <= values.min() and values.max() <= 1.2
+    assert len({s.seeds for s in samples}) == 200
+
+
+def test_band_is_numpys_10_50_90_quantiles():
+    assert band(range(11)) == {"p10": 1.0, "median": 5.0, "p90": 9.0}
+    assert band([2.0]) == {"p10": 2.0, "median": 2.0, "p90": 2.0}
+    assert all(np.isnan(v) for v in band([]).values())
+
+
+def test_a_small_ensemble_runs_pairs_and_reports(tmp_path):
+    variants = [Variant("base", "base", paper_weights("base")), Variant("mmam", "mmam", paper_weights("mmam"))]
+    result = run_ensemble(variants, 2, seed=1, jobs=2, duration_s=1.5, rig_dir=tmp_path, progress=False)
+    assert [len(result.metrics[v.label]) for v in variants] == [2, 2]
+    bands = result.bands()
+    assert set(bands) == {"base", "mmam"} and bands["base"]["peak_stroke_m"]["median"] == 0.0
+    ratios = result.ratios()["base/mmam"]["peak_y_m"]
+    expected = sorted(result.metrics["base"][i]["peak_y_m"] / result.metrics["mmam"][i]["peak_y_m"] for i in range(2))
+    assert ratios["median"] == pytest.approx(np.mean(expected))
+    # one worker gives the same numbers (each case is independent and seeded)
+    serial = run_ensemble(variants, 2, seed=1, jobs=1, duration_s=1.5, rig_dir=tmp_path, progress=False)
+    assert serial.metrics == result.metrics
+    text = ensemble.markdown_tables(result, [("base", "mmam")])
+    assert "| base | " in text and "| base/mmam |" in text
+
+
+def test_command_line(tmp_path, capsys):
+    weights = tmp_path / "w.json"
+    weights.write_text(json.dumps({"weights": paper_weights("mmam").as_dict()}))
+    code = ensemble.main(["--n", "1", "--duration", "1.5", "--quiet", "--json", "--jobs", "1",
+                          "--variant", f"mine:mmam:{weights}", "--out", str(tmp_path / "out")])
+    assert code == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["n"] == 1 and document["variants"][0]["label"] == "mine"
+    assert (tmp_path / "out" / "results.json").exists()
+    for argv, match in (  # argparse errors: one line, exit 2
+        (["--variant", "x:fast"], "mode 'fast' is not one of"),
+        (["--variant", f"x:mmam:{tmp_path / 'missing.json'}"], "cannot be read"),
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            ensemble.main(argv)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert match in err and err.startswith("error: ") and err.count("\n") == 1, err
+    for argv, match in (  # checked values: one line, exit 2
+        (["--duration", "0.5"], "--duration: must be in"),
+        (["--n", "0", "--quiet"], "--n: must be >= 1"),
+        (["--ratio", "base/zzz", "--quiet"], "--ratio: 'base/zzz' names a variant not run"),
+    ):
+        assert ensemble.main(argv) == 2
+        err = capsys.readouterr().err
+        assert match in err and err.startswith("error: "), err

@@ -1,0 +1,46 @@
+"""The six-process graph: a run, its refusal of a used directory, and bounded shutdown cycles."""
+
+from __future__ import annotations
+
+import random
+import signal
+
+import pytest
+
+from mmam_common.params import ParameterError
+from mmam_experiments import stress_shutdown
+from mmam_experiments.case import paper_case
+from mmam_experiments.processes import NodeExit
+from mmam_experiments.run_graph import run_case
+
+
+def test_classify_a_node_exit():
+    ok = NodeExit("vision", 0, 0.4, False, False)
+    assert stress_shutdown._classify(ok, "", "stepping") == (None, False)
+    slow = NodeExit("vision", 0, 2.3, False, False)
+    assert stress_shutdown._classify(slow, "", "stepping")[0] == "vision: took 2.30 s (bound 2 s)"
+    killed = NodeExit("vision", None, 3.0, True, False)
+    assert "killed" in stress_shutdown._classify(killed, "", "stepping")[0]
+    forced = NodeExit("vision", 3, 1.7, False, True)
+    assert "deadline guard" in stress_shutdown._classify(forced, "", "stepping")[0]
+    early = NodeExit("vision", -signal.SIGTERM, 0.1, False, False)
+    assert stress_shutdown._classify(early, "", "startup") == (None, True)  # before main(): Python's own end
+    assert stress_shutdown._classify(early, "", "stepping")[0] == f"vision: exit code {-signal.SIGTERM}"
+
+
+@pytest.mark.slow
+def test_shutdown_cycles_in_each_state(tmp_path):
+    # One cycle per state; scripts/stress_shutdown.sh (CI) runs 30.
+    rng = random.Random(0)
+    for index, (state, signum) in enumerate((("startup", signal.SIGINT), ("stepping", signal.SIGTERM),
+                                            ("after_plant", signal.SIGINT))):
+        result = stress_shutdown.run_cycle(index, state, signum, tmp_path, rng)
+        assert result.failures == [], result.failures
+        assert result.slowest_s < 2.0
+
+
+@pytest.mark.slow
+def test_a_used_output_directory_is_refused(tmp_path):
+    (tmp_path / "bag").mkdir()
+    with pytest.raises(ParameterError, match="exists; choose another --out"):
+        run_case(paper_case("mmam", duration_s=1.0), tmp_path)
