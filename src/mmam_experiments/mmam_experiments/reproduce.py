@@ -148,6 +148,80 @@ def _controller_tuned_weights(_jobs: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+_IDENT_CACHE: dict[str, dict[str, Any]] = {}
+
+_IDENT_RUNS = {
+    "actuator": ["identify_actuator.sh"],
+    "base_linear": ["identify_base.sh", "--linear"],
+    "base": ["identify_base.sh"],
+}
+
+
+def _identification(name: str) -> dict[str, Any]:
+    """Run one identification experiment (scripts/identify_*.sh) once per process; its JSON."""
+    if name not in _IDENT_CACHE:
+        import subprocess
+        import tempfile
+
+        script, *options = _IDENT_RUNS[name]
+        with tempfile.TemporaryDirectory(prefix=f"mmam_reproduce_{name}_") as tmp:
+            out = Path(tmp) / name
+            completed = subprocess.run(["bash", str(repo_root() / "scripts" / script), *options, "--out", str(out)],
+                                       capture_output=True, text=True, check=False)
+            if completed.returncode != 0:
+                raise ParameterError(f"{script} {' '.join(options)} failed ({completed.returncode}): "
+                                     f"{completed.stderr.strip().splitlines()[-1:] or completed.stdout[-300:]}")
+            _IDENT_CACHE[name] = json.loads((out / "identify.json").read_text(encoding="utf-8"))
+    return _IDENT_CACHE[name]
+
+
+def _fits(result: dict[str, Any]) -> str:
+    parts = []
+    for kind in ("arx", "armax", "oe"):
+        fit = result["models"][kind]["fit_percent"]
+        parts.append(f"{kind.upper()} {fit['validation_simulation']:.1f} / {fit['validation_one_step_prediction']:.1f}")
+    return ", ".join(parts)
+
+
+def _identification_actuator(_jobs: int | None) -> str:
+    from mmam_common.params import load_rig_parameters
+    from mmam_common.units import from_si
+
+    result = _identification("actuator")
+    rig = load_rig_parameters()
+    eq20, refined = result["physical"]["paper_units"], result["physical_rig_model"]["paper_units"]
+    lines = [
+        f"Validation fits [%] (simulation / one-step): {_fits(result)}; chosen: "
+        f"{result['chosen_model'].upper()}. Plant-model refinement: validation simulation fit "
+        f"{result['physical_rig_model']['validation_simulation_fit']:.2f} %.",
+        "",
+        "| parameter | Table 1 | Eq. 20 match of the chosen model | through the plant model (written) |",
+        "|---|---|---|---|",
+    ]
+    for key, label in (("Kt1", "K_t1"), ("Ke1", "K_e1"), ("K1", "K_1"), ("B1", "B_1")):
+        unit = eq20[key]["unit"]
+        table1 = from_si(getattr(rig, key), unit)
+        lines.append(f"| {label} [{unit}] | {table1:.5g} | {eq20[key]['value']:.4g} ± {eq20[key]['std']:.2g} | "
+                     f"{refined[key]['value']:.6g} ± {refined[key]['std']:.2g} |")
+    return "\n".join(lines) + "\n"
+
+
+def _identification_base(_jobs: int | None) -> str:
+    lines = ["| plant | validation fits [%] (simulation / one-step) | chosen | J [ozf·in·s²], B_2 [N·m/(rad/s)] "
+             "of the chosen model | through the plant model (validation fit) |", "|---|---|---|---|---|"]
+    for name, label in (("base_linear", "linear (`--linear`)"), ("base", "non-linearities on")):
+        result = _identification(name)
+        tf, rig_model = result["physical"]["paper_units"], result["physical_rig_model"]
+        b2_unit = rig_model["paper_units"]["B2"]["unit"]
+        lines.append(
+            f"| {label} | {_fits(result)} | {result['chosen_model'].upper()} | "
+            f"{tf['J']['value']:.4g} ± {tf['J']['std']:.2g}, {tf['B2']['value']:.3g} ± {tf['B2']['std']:.2g} | "
+            f"{rig_model['paper_units']['J']['value']:.5g}, {rig_model['paper_units']['B2']['value']:.4g} {b2_unit} "
+            f"({rig_model['validation_simulation_fit']:.2f} %) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 TABLES: dict[str, Table] = {t.name: t for t in (
     Table("model_modes", "docs/model.md", True, 1e-6,
           "closed-form beam modes (root finding to 1e-12): only the printed rounding can differ", _model_modes),
@@ -159,6 +233,12 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     Table("controller_tuned_weights", "docs/controller.md", False, 5e-2,
           "Nelder-Mead on the tuning model: its path can move with the last bits; 5 % of a log-weight search",
           _controller_tuned_weights),
+    Table("identification_actuator", "docs/identification.md", False, 1e-2,
+          "deterministic lockstep PRBS runs and least-squares / Gauss-Newton fits; 1 % covers the optimiser's stop",
+          _identification_actuator),
+    Table("identification_base", "docs/identification.md", False, 2e-2,
+          "as the actuator table; the non-linear base fit is poorly conditioned (its fits are low), so 2 %",
+          _identification_base),
 )}
 """Every generated table of docs/."""
 
