@@ -39,7 +39,8 @@ def make_stream(steps: int):
         p = plant(h(stamp, "base"), *v[:9], v[9:13].copy(), v[12:16].copy(), *rng.normal(size=4), False, False, False)
         a = accel(h(stamp, "tip"), float(v[0]))
         stream.append(("/mmam/truth", "mmam_msgs/msg/PlantState", k * 2_000_000, bytes(store.serialize_cdr(p, p.__msgtype__))))
-        stream.append(("/mmam/accel", "mmam_msgs/msg/TipAcceleration", k * 2_000_000 + 1, bytes(store.serialize_cdr(a, a.__msgtype__))))
+        data = bytes(store.serialize_cdr(a, a.__msgtype__))
+        stream.append(("/mmam/accel", "mmam_msgs/msg/TipAcceleration", k * 2_000_000 + 1, data))
     return stream
 
 

@@ -34,7 +34,8 @@ def main(argv=None) -> int:
     args = _parse(argv)
     from filterpy.kalman import KalmanFilter
 
-    from mmam_estimator.kalman import KalmanConfig, MultirateKalman
+    from mmam_estimator.config import KalmanConfig
+    from mmam_estimator.kalman import MultirateKalman
     from mmam_estimator.synthetic import simulate
 
     T, N, accel_std, vision_std = 0.002, 15, 0.05, 0.0005

@@ -144,7 +144,7 @@ def run(repeats: int) -> dict:
         u, y0, y = make_data(noise)
         rows = []
         baseline = {}
-        for name, (module, factory, kinds) in TOOLBOXES.items():
+        for name, (_module, factory, kinds) in TOOLBOXES.items():
             if name in results["skipped"]:
                 continue
             for kind in kinds:

@@ -16,6 +16,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- scripts/lint.sh (pip: requirements.txt pins both) -->
+  <test_depend>python3-mypy</test_depend>
+  <test_depend>ruff</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

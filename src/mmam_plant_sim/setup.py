@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer="mmam developers",
     maintainer_email="mmam-dev@example.com",
-    description="Simulator of the flexible beam, MMAM proof-mass actuator and slide base (Section 3), with accelerometer and landmark-vision sensor nodes.",
+    description="Simulator of the flexible beam, MMAM proof-mass actuator and slide base (Section 3), "
+    "with accelerometer and landmark-vision sensor nodes.",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

@@ -25,7 +25,7 @@ from mmam_bag.completeness import (
 )
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
-from mmam_common.cli import ArgumentParser as _Parser
+from mmam_common.cli import ArgumentParser
 
 __all__ = ["main", "report_dict", "format_report"]
 
@@ -117,7 +117,7 @@ def _period_ns(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (also raised as SystemExit by the console script)."""
-    parser = _Parser(prog="bag_check", description="Check (and repair) a rosbag2 bag directory.")
+    parser = ArgumentParser(prog="bag_check", description="Check (and repair) a rosbag2 bag directory.")
     parser.add_argument("bag", help="bag directory (holding metadata.yaml and the .mcap/.db3 file)")
     parser.add_argument("--repair", action="store_true", help="write metadata.yaml / rewrite a crashed MCAP file")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")

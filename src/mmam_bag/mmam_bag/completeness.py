@@ -449,7 +449,8 @@ def _check_vision(
     if entry.missing_steps:
         report.notes.append(
             f"{VISION_TOPIC}: missing {_plural(entry.missing_steps, 'sample')} of its "
-            f"every-{entry.every_steps}-steps grid in " + _format_ranges(entry.missing_ranges_ns, decimals) + " (information, not a problem)"
+            f"every-{entry.every_steps}-steps grid in " + _format_ranges(entry.missing_ranges_ns, decimals)
+            + " (information, not a problem)"
         )
     if entry.off_own_grid_stamps:
         report.notes.append(
@@ -564,7 +565,7 @@ def check_completeness(
 
 
 # ---------------------------------------------------------------------------------- bag wiring
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _header_is_first_field(msgtype: str) -> bool:
     from mmam_bag.typestore import get_typestore
 

@@ -64,7 +64,7 @@ class RecorderNode(Node):
         wanted = parse_topic_list(values["topics"]) or list(topics.ALL_GRAPH_TOPICS)
         if values["include_clock"] and topics.CLOCK not in wanted:
             wanted.append(topics.CLOCK)
-        output = values["output"] or default_output_name(datetime.datetime.now(datetime.timezone.utc))
+        output = values["output"] or default_output_name(datetime.datetime.now(datetime.UTC))
         try:
             self.writer = BagWriter(
                 output,

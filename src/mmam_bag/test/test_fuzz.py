@@ -96,7 +96,7 @@ def test_random_byte_flips(tmp_path, storage, accel_message):
     bag = tmp_path / "flip"
     shutil.copytree(tmp_path / "orig", bag)
     target = bag / original.name
-    for case in range(120):
+    for _case in range(120):
         corrupted = bytearray(data)
         for position in rng.integers(0, len(data), int(rng.integers(1, 4))):
             corrupted[position] ^= int(rng.integers(1, 256))

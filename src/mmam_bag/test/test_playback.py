@@ -67,8 +67,10 @@ def test_prepare_items_selects_remaps_and_reads_stamps():
     ]
     items = prepare_items(messages, TYPES, topics=["mmam/accel", "/mmam/other"], remap={"/mmam/accel": "/x"},
                           available=["/mmam/accel", "/mmam/truth", "/mmam/other"])
-    assert [(i.topic, i.source_topic, i.stamp_ns) for i in items] == [("/x", "/mmam/accel", 2_000_000), ("/mmam/other", "/mmam/other", 102)]
-    with pytest.raises(PlaybackError, match=r"topic '/mmam/nope' is not in the bag; it has: /mmam/accel, /mmam/other, /mmam/truth"):
+    assert [(i.topic, i.source_topic, i.stamp_ns) for i in items] == [
+        ("/x", "/mmam/accel", 2_000_000), ("/mmam/other", "/mmam/other", 102)]
+    with pytest.raises(PlaybackError,
+                       match=r"topic '/mmam/nope' is not in the bag; it has: /mmam/accel, /mmam/other, /mmam/truth"):
         prepare_items(messages, TYPES, topics=["mmam/nope"], available=["/mmam/accel", "/mmam/truth", "/mmam/other"])
 
 

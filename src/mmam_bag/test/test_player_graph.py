@@ -44,8 +44,9 @@ class EchoEstimator(Node):
 class Collector(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("collector", **kwargs)
-        from mmam_msgs.msg import EndPointEstimate, LvdtStroke
         from rosgraph_msgs.msg import Clock
+
+        from mmam_msgs.msg import EndPointEstimate, LvdtStroke
 
         self.estimates: list[tuple[int, float, float]] = []
         self.clock: list[int] = []

@@ -24,7 +24,7 @@ def test_parameter_checks_and_default_name():
         check_values(dict(defaults, compression="gzip"))
     with pytest.raises(ParameterError, match="flush_period: value 0.0 is below the minimum 0.01 s"):
         validate_values(PARAMS, {"flush_period": 0.0})
-    when = datetime.datetime(2026, 1, 2, 3, 4, 5, tzinfo=datetime.timezone.utc)
+    when = datetime.datetime(2026, 1, 2, 3, 4, 5, tzinfo=datetime.UTC)
     assert default_output_name(when) == "mmam_2026_01_02-03_04_05"
 
 
@@ -34,8 +34,9 @@ def test_unknown_type_has_a_clear_error():
 
 
 def test_records_graph_and_discovered_topics(graph, tmp_path):
-    from mmam_msgs.msg import LvdtStroke
     from std_msgs.msg import String
+
+    from mmam_msgs.msg import LvdtStroke
 
     bag = tmp_path / "rec"
     recorder = graph.add(
@@ -69,9 +70,10 @@ def test_records_graph_and_discovered_topics(graph, tmp_path):
 
 def _record_backlog(graph, tmp_path, n_messages):
     """Publish n_messages while the recorder's executor is not spinning, then let it catch up."""
-    from mmam_msgs.msg import LvdtStroke
     from rclpy.duration import Duration
     from rclpy.qos import HistoryPolicy, QoSProfile
+
+    from mmam_msgs.msg import LvdtStroke
 
     recorder = graph.add(
         RecorderNode(**graph.node_kwargs, parameter_overrides=[

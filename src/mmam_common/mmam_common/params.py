@@ -147,7 +147,7 @@ class RigParameters:
     Ke2: float
     Kt2: float
     r: float
-    I: float
+    I: float  # noqa: E741 (Table 2's symbol for the area moment of inertia)
     E: float
     N: float
     J: float

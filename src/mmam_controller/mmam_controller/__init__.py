@@ -1,1 +1,1 @@
-"""LQR output-feedback controller with observer, integral action and anti-windup; the disturbance-rejection experiment (Section 6)."""
+"""LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6)."""

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import numpy as np
 
+from mmam_common.params import RigParameters
 from mmam_controller.design import (
     MODES,
     ControllerGain,
@@ -257,7 +257,7 @@ class LqrController:
 
 
 def design_plant_for_mode(
-    rig: Any,
+    rig: RigParameters,
     mode: str,
     *,
     dt: float = CONTROL_PERIOD_S,
@@ -271,19 +271,19 @@ def design_plant_for_mode(
     """
     if mode not in MODES:
         raise DesignError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
-    from mmam_plant_sim.model import build_linear_model, discretize
+    from mmam_plant_sim.model import build_linear_model
 
     clamped = mode != "mmam"
     model = build_linear_model(rig, n_modes=n_modes, clamp_proof_mass=clamped)
     inputs = ("V_b",) if clamped else ("V_m", "V_b")
     outputs = ("y", "y_dot", "X") if clamped else ("y", "y_dot", "s", "X")
     return design_plant_from_linear_model(
-        model, dt, inputs=inputs, outputs=outputs, disturbance_input="F_ext", discretize=discretize
+        model, dt, inputs=inputs, outputs=outputs, disturbance_input="F_ext"
     )
 
 
 def build_controller(
-    rig: Any,
+    rig: RigParameters,
     mode: str,
     weights: LqrWeights,
     *,

@@ -72,7 +72,6 @@ class ControllerNode(Node):
         self.lockstep = LockstepInputs(timeout_ns)
         self.freshness = FreshnessWatchdog(timeout_ns, self._steady_ns())
         self._latest: dict[str, Any] = {}
-        self._latest_stamp_ns: int | None = None
         self.rejected_inputs = 0
         self.watchdog_steps = 0
         self.steps = 0
@@ -125,8 +124,6 @@ class ControllerNode(Node):
         now = self._steady_ns()
         self.freshness.feed(kind, now)
         self._latest[kind] = value
-        if self._latest_stamp_ns is None or stamp_ns > self._latest_stamp_ns:
-            self._latest_stamp_ns = stamp_ns
         if self.values["sync_mode"] != "lockstep":
             return
         decision = self.lockstep.add(kind, stamp_ns, value, now)
@@ -218,3 +215,7 @@ class ControllerNode(Node):
 def main(args=None) -> int:
     """Entry point ``controller``."""
     return spin_node(lambda: ControllerNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

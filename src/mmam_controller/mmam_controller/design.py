@@ -25,6 +25,7 @@ import scipy.linalg
 
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
+from mmam_plant_sim.model import zoh_matrices
 
 __all__ = [
     "DesignError",
@@ -197,7 +198,6 @@ def design_plant_from_linear_model(
     inputs: Sequence[str],
     outputs: Sequence[str],
     disturbance_input: str | None = "F_ext",
-    discretize: Any = None,
 ) -> DesignPlant:
     """Select inputs/outputs of a plant ``LinearModel`` and discretise it (Eq. 29).
 
@@ -212,8 +212,6 @@ def design_plant_from_linear_model(
         Names of the control inputs and measured outputs to keep.
     disturbance_input : str or None
         Input kept separately as the disturbance column (observer process noise).
-    discretize : callable, optional
-        ``discretize(model, dt) -> LinearModel`` (exact ZOH); scipy's ZOH when omitted.
     """
     names_in = list(model.input_names)
     names_out = list(model.output_names)
@@ -224,11 +222,7 @@ def design_plant_from_linear_model(
         if name not in names_out:
             raise DesignError(f"output {name!r} is not in the model (has {', '.join(names_out)})")
     if model.dt is None:
-        if discretize is not None:
-            model = discretize(model, dt)
-            a, b = np.asarray(model.A, float), np.asarray(model.B, float)
-        else:
-            a, b = _zoh(np.asarray(model.A, float), np.asarray(model.B, float), dt)
+        a, b = zoh_matrices(np.asarray(model.A, float), np.asarray(model.B, float), dt)
     else:
         if not math.isclose(float(model.dt), dt, rel_tol=1e-9):
             raise DesignError(f"dt: model is discrete at {model.dt} s, not {dt} s")
@@ -249,15 +243,6 @@ def design_plant_from_linear_model(
         output_names=tuple(outputs),
         disturbance=dist,
     )
-
-
-def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = a * dt
-    block[:n, n:] = b * dt
-    expm = scipy.linalg.expm(block)
-    return expm[:n, :n], expm[:n, n:]
 
 
 def augment_with_integral(plant: DesignPlant, output: str = "y") -> DesignPlant:

@@ -75,7 +75,6 @@ class LockstepInputs:
         self._done_stamp: int | None = None
         self._missing: frozenset[str] | None = None
         self.late_inputs = 0
-        self.latest_stamp_ns: int | None = None
 
     @property
     def tripped(self) -> bool:
@@ -113,8 +112,6 @@ class LockstepInputs:
                 remaining = self._missing - {kind}
                 self._missing = remaining or None
             return None
-        if self.latest_stamp_ns is None or stamp_ns > self.latest_stamp_ns:
-            self.latest_stamp_ns = stamp_ns
         entry = self._pending.setdefault(stamp_ns, {})
         self._started.setdefault(stamp_ns, steady_ns)
         entry[kind] = value

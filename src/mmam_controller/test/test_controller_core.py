@@ -105,7 +105,7 @@ def test_integral_holds_under_saturation_and_recovers(chain_plant):
 
 def test_non_finite_inputs_never_give_non_finite_command(chain_plant, rng):
     controller = make_controller(chain_plant, "base_integral")
-    for i in range(200):
+    for _ in range(200):
         values = rng.normal(scale=1e-3, size=4)
         values[rng.integers(0, 4)] = rng.choice([np.nan, np.inf, -np.inf])
         step = controller.update(Measurement(*values))

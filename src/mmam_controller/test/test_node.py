@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mmam_common.params import ParameterError, validate_values
@@ -65,8 +66,8 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
 
     params = [Parameter("sync_mode", value="wall_clock"), Parameter("input_timeout_s", value=0.1)]
-    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
-    feeder = graph.add(__import__("rclpy.node", fromlist=["Node"]).Node("feeder", **graph.node_kwargs))
+    graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=params))
+    feeder = graph.add(Node("feeder", **graph.node_kwargs))
     pubs = {
         "estimate": feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS),
         "lvdt": feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS),
@@ -101,9 +102,10 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
 def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
     import math
 
+    from rclpy.node import Node
+
     from mmam_common import qos, topics
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
-    from rclpy.node import Node
 
     node = graph.add(ControllerNode(**graph.node_kwargs))  # lockstep
     feeder = graph.add(Node("feeder", **graph.node_kwargs))

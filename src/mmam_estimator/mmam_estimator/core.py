@@ -10,12 +10,13 @@ import math
 from typing import Any
 
 from mmam_common.params import ParamSpec
-from mmam_estimator.kalman import Estimate, KalmanConfig, MultirateKalman
+from mmam_common.stamps import NS_PER_S
+from mmam_estimator.config import KalmanConfig
+from mmam_estimator.kalman import Estimate, MultirateKalman
 from mmam_estimator.ordering import AccelInput, StampOrder, VisionInput
 
 __all__ = ["ESTIMATOR_PARAMS", "INPUT_ORDERS", "EstimatorCore", "config_from_values", "stamp_order_from_values"]
 
-NS_PER_S = 1_000_000_000
 
 INPUT_ORDERS = ("stamp", "arrival")
 """Values of the estimator's ``input_order`` parameter (:mod:`mmam_estimator.ordering`)."""
@@ -78,8 +79,6 @@ def stamp_order_from_values(values: dict) -> StampOrder | None:
     period_ns = int(round(values["period_s"] * NS_PER_S)) * values["vision_every"]
     return StampOrder(period_ns, int(round(values["vision_latency_s"] * NS_PER_S)),
                       int(round(values["vision_wait_timeout_s"] * NS_PER_S)))
-
-
 
 
 class EstimatorCore:

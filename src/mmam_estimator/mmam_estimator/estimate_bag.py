@@ -20,14 +20,14 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser as _Parser
+from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError, validate_values
+from mmam_common.stamps import NS_PER_S
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 
 ESTIMATE_MSGTYPE = "mmam_msgs/msg/EndPointEstimate"
 ACCEL_MSGTYPE = "mmam_msgs/msg/TipAcceleration"
 VISION_MSGTYPE = "mmam_msgs/msg/VisionPosition"
-NS_PER_S = 1_000_000_000
 
 # Command-line option -> estimator parameter (the node's ESTIMATOR_PARAMS, same ranges).
 _OPTIONS = {
@@ -46,7 +46,7 @@ _OPTIONS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="estimate_bag", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="estimate_bag", description=__doc__.splitlines()[0])
     parser.add_argument("--bag", required=True, help="input bag directory")
     parser.add_argument("--out", required=True, help="output bag directory (must not exist)")
     parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

@@ -20,14 +20,14 @@ Noise conventions
 (the paper's ``R_w = E{w w^T}``, a per-sample variance, not a continuous-time density), and
 ``R_v`` [m^2] the variance of the error of *one* vision sample.
 
-Functions
----------
-:func:`time_update` (Eq. 24), :func:`n_step_covariance` (Eq. 25 closed form),
-:func:`measurement_update` (Eqs. 26-28, Joseph or standard form),
-:func:`lifted_system` and :func:`periodic_steady_state` (steady state of the periodic filter),
-and :class:`MultirateKalman`, the on-line filter with vision by timestamp, late vision
-(re-propagation from a short history), dropouts, Mahalanobis gating and input checks.
-See docs/estimator.md.
+The estimator in three modules
+------------------------------
+:mod:`mmam_estimator.config` (:class:`KalmanConfig` and its validation),
+:mod:`mmam_estimator.equations` (the paper's Eqs. 22-28 as functions, the periodic steady state
+of ``kalman_design``) and this one: :class:`MultirateKalman`, the on-line filter with vision by
+timestamp, late vision (re-propagation from a short history), dropouts, Mahalanobis gating,
+the start at rest and input checks, with one gate-and-fuse for every vision sample. See
+docs/estimator.md.
 """
 
 from __future__ import annotations
@@ -39,30 +39,21 @@ from collections import deque
 from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.linalg
 
-from mmam_common.params import ParameterError
+from mmam_common.stamps import NS_PER_S
+from mmam_estimator.config import KalmanConfig, validate_kalman_config
+from mmam_estimator.equations import periodic_steady_state
 
 __all__ = [
-    "KalmanConfig",
-    "validate_kalman_config",
-    "Estimate",
-    "VisionResult",
-    "GateStatistics",
-    "PeriodicSteadyState",
-    "MultirateKalman",
-    "REJECT_REASONS",
     "EVENT_NAMES",
-    "transition",
-    "time_update",
-    "n_step_covariance",
-    "n_step_noise_coefficients",
-    "measurement_update",
-    "lifted_system",
-    "periodic_steady_state",
+    "REJECT_REASONS",
+    "Estimate",
+    "FilterStep",
+    "GateStatistics",
+    "MultirateKalman",
+    "VisionResult",
 ]
 
-NS_PER_S = 1_000_000_000
 
 REJECT_REASONS = (
     "accel_bad_stamp",
@@ -92,380 +83,6 @@ EVENT_NAMES = (
     "replayed_steps",
 )
 """Counters of :attr:`MultirateKalman.events` (not rejections)."""
-
-
-# ---------------------------------------------------------------------------------------
-# Configuration
-# ---------------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class KalmanConfig:
-    """Settings of :class:`MultirateKalman`; check with :func:`validate_kalman_config`.
-
-    Attributes
-    ----------
-    accel_noise_var : float
-        ``R_w`` [m^2/s^4]: variance of each 2 ms accelerometer sample's error (Eq. 24), > 0.
-    vision_noise_var : float
-        ``R_v`` [m^2]: variance of one vision sample's error (Eq. 27), > 0.
-    period_s : float
-        Nominal accelerometer period ``T`` [s], > 0.
-    vision_every : int
-        Nominal ``N`` with ``T_v = N T`` (used for the design figures only; vision is fused
-        by timestamp), >= 1.
-    gate_threshold : float
-        Mahalanobis gate on the squared normalized innovation ``nu^2 / S`` (chi-square,
-        1 degree of freedom), > 0. The first vision sample fused is never gated.
-    max_latency_s : float
-        Oldest vision exposure, relative to the newest accelerometer stamp, still fused
-        (retroactively) [s], >= 0.
-    dropout_after_s : float
-        Vision is flagged overdue when the last accepted sample is older than this [s], > 0.
-    history_length : int
-        Accelerometer steps kept for re-propagation; must cover ``max_latency_s / period_s``
-        plus 2.
-    max_vision_lead_s : float
-        A vision exposure more than this ahead of the newest accelerometer stamp is rejected
-        [s], >= 0.
-    max_accel_gap_s : float
-        A gap between accelerometer stamps longer than this restarts the filter (history
-        cleared, covariance widened by the initial covariance) [s], > period_s.
-    accel_limit : float
-        Accelerometer samples with ``|a|`` above this are rejected [m/s^2], > 0.
-    position_limit : float
-        Vision samples with ``|z|`` above this are rejected [m], > 0.
-    max_consecutive_gated : int
-        After this many consecutive gated vision samples the next one is fused anyway, with
-        ``initial_covariance`` added to the prior first so that the estimate jumps to it
-        (recovery from a diverged estimate or a real jump); 0 never forces, >= 0.
-    initial_state : tuple of float
-        ``(y, y_dot)`` at the first accelerometer sample [m, m/s].
-    initial_covariance : tuple of tuple of float
-        2x2 symmetric positive definite ``P_0`` [m^2, m^2/s; m^2/s, m^2/s^2].
-    initialise_at_rest : bool
-        Bumpless start (issue 9): the first vision sample fused sets ``y`` to its position and
-        ``y_dot`` to 0 (the rig is at rest until then), with covariance
-        ``diag(R_v, P_post[1, 1])``: the position is as good as one vision sample, the velocity
-        as good as the converged filter's (:func:`periodic_steady_state`). The default is a
-        Kalman update of the guess ``initial_state``/``initial_covariance``, whose velocity
-        variance then lets the first vision samples drive a velocity transient of about
-        (vision noise) / T_v: 0.9 in/s with the paper's figures, which the base-motor loops
-        answered with full voltage before any strike.
-    """
-
-    accel_noise_var: float
-    vision_noise_var: float
-    period_s: float = 0.002
-    vision_every: int = 15
-    gate_threshold: float = 16.0
-    max_latency_s: float = 0.1
-    dropout_after_s: float = 0.1
-    history_length: int = 256
-    max_vision_lead_s: float = 0.1
-    max_accel_gap_s: float = 0.1
-    accel_limit: float = 1000.0
-    position_limit: float = 100.0
-    max_consecutive_gated: int = 10
-    initial_state: tuple[float, float] = (0.0, 0.0)
-    initial_covariance: tuple[tuple[float, float], tuple[float, float]] = ((1e-4, 0.0), (0.0, 1e-2))
-    initialise_at_rest: bool = False
-
-    @classmethod
-    def from_std(cls, accel_noise_std: float, vision_noise_std: float, **kwargs: Any) -> KalmanConfig:
-        """Build from standard deviations: ``R_w = accel_noise_std^2``, ``R_v = vision_noise_std^2``.
-
-        Parameters
-        ----------
-        accel_noise_std : float
-            Per-sample accelerometer error std [m/s^2].
-        vision_noise_std : float
-            Per-sample vision error std [m].
-        """
-        return cls(
-            accel_noise_var=_number("accel_noise_std", accel_noise_std) ** 2,
-            vision_noise_var=_number("vision_noise_std", vision_noise_std) ** 2,
-            **kwargs,
-        )
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: value {value!r} is not finite")
-    return value
-
-
-def _integer(name: str, value: Any) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ParameterError(f"{name}: expected an integer, got {value!r}")
-    return int(value)
-
-
-def validate_kalman_config(config: KalmanConfig) -> KalmanConfig:
-    """Check every field of ``config``; return it unchanged if valid.
-
-    Raises
-    ------
-    ParameterError
-        Naming the field, for a wrong type, a non-finite value, a value out of range, a
-        history too short for ``max_latency_s``, or an initial covariance that is not
-        symmetric positive definite.
-    """
-    if not isinstance(config, KalmanConfig):
-        raise ParameterError(f"config: expected a KalmanConfig, got {type(config).__name__}")
-    positive = ("accel_noise_var", "vision_noise_var", "period_s", "gate_threshold",
-                "dropout_after_s", "accel_limit", "position_limit")
-    for name in positive:
-        if not _number(name, getattr(config, name)) > 0:
-            raise ParameterError(f"{name}: value {getattr(config, name)!r} must be > 0")
-    for name in ("max_latency_s", "max_vision_lead_s"):
-        if not _number(name, getattr(config, name)) >= 0:
-            raise ParameterError(f"{name}: value {getattr(config, name)!r} must be >= 0")
-    if not _number("max_accel_gap_s", config.max_accel_gap_s) > config.period_s:
-        raise ParameterError(
-            f"max_accel_gap_s: value {config.max_accel_gap_s!r} must be > period_s ({config.period_s})"
-        )
-    if _integer("vision_every", config.vision_every) < 1:
-        raise ParameterError(f"vision_every: value {config.vision_every!r} must be >= 1")
-    if _integer("max_consecutive_gated", config.max_consecutive_gated) < 0:
-        raise ParameterError(f"max_consecutive_gated: value {config.max_consecutive_gated!r} must be >= 0")
-    needed = math.ceil(config.max_latency_s / config.period_s) + 2
-    if _integer("history_length", config.history_length) < needed:
-        raise ParameterError(
-            f"history_length: value {config.history_length!r} must be >= {needed} "
-            f"(max_latency_s / period_s + 2)"
-        )
-    x0 = np.asarray(config.initial_state, dtype=float) if _is_numeric_seq(config.initial_state) else None
-    if x0 is None or x0.shape != (2,):
-        raise ParameterError(f"initial_state: expected (y, y_dot), got {config.initial_state!r}")
-    if not np.all(np.isfinite(x0)):
-        raise ParameterError("initial_state: has non-finite entries")
-    p0 = np.asarray(config.initial_covariance, dtype=float) if _is_numeric_seq(config.initial_covariance) else None
-    if p0 is None or p0.shape != (2, 2):
-        raise ParameterError(f"initial_covariance: expected a 2x2 matrix, got {config.initial_covariance!r}")
-    if not np.all(np.isfinite(p0)):
-        raise ParameterError("initial_covariance: has non-finite entries")
-    if abs(p0[0, 1] - p0[1, 0]) > 1e-12 * max(1.0, abs(p0[0, 1])):
-        raise ParameterError("initial_covariance: must be symmetric")
-    if not (p0[0, 0] > 0 and p0[0, 0] * p0[1, 1] - p0[0, 1] ** 2 > 0):
-        raise ParameterError("initial_covariance: must be positive definite")
-    return config
-
-
-def _is_numeric_seq(value: Any) -> bool:
-    try:
-        np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-# ---------------------------------------------------------------------------------------
-# The paper's equations as plain functions
-# ---------------------------------------------------------------------------------------
-
-
-def transition(dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``F`` (2x2) and ``G`` (2,) of Eq. 22 for a step of ``dt`` [s]."""
-    return np.array([[1.0, dt], [0.0, 1.0]]), np.array([0.5 * dt * dt, dt])
-
-
-def time_update(x: np.ndarray, P: np.ndarray, u: float, dt: float, R_w: float) -> tuple[np.ndarray, np.ndarray]:
-    """One time update (Eq. 24): ``x+ = F x + G u``, ``P+ = F P F^T + G R_w G^T``.
-
-    Parameters
-    ----------
-    x : ndarray, shape (2,)
-        State ``[y, y_dot]`` [m, m/s].
-    P : ndarray, shape (2, 2)
-        Its error covariance.
-    u : float
-        Measured acceleration held over the step [m/s^2].
-    dt : float
-        Step [s].
-    R_w : float
-        Variance of the acceleration sample's error [m^2/s^4].
-
-    Returns
-    -------
-    x_next : ndarray, shape (2,)
-    P_next : ndarray, shape (2, 2)
-    """
-    F, G = transition(dt)
-    return F @ x + G * u, F @ P @ F.T + R_w * np.outer(G, G)
-
-
-def n_step_noise_coefficients(N: int, T: float) -> tuple[float, float, float]:
-    """``(a1, a2, a3)`` of Eq. 25: the ``R_w`` coefficients of ``N`` steps of Eq. 24.
-
-    ``sum_{j=0}^{N-1} F^j G G^T F^jT = [[a1, a2], [a2, a3]]`` with ``F^j G = [T^2 (j + 1/2), T]``:
-    ``a1 = T^4 sum (j + 1/2)^2 = T^4 (N^3/3 - N/12)`` (the same as the seed's
-    ``N^3 T^4/3 - N T^4/12``), ``a2 = T^3 sum (j + 1/2) = N^2 T^3 / 2``, ``a3 = N T^2``.
-
-    Parameters
-    ----------
-    N : int
-        Number of accelerometer steps per vision sample.
-    T : float
-        Accelerometer period [s].
-
-    Returns
-    -------
-    tuple of float
-        ``a1`` [s^4], ``a2`` [s^3], ``a3`` [s^2].
-    """
-    return T**4 * (N**3 / 3.0 - N / 12.0), N**2 * T**3 / 2.0, N * T**2
-
-
-def n_step_covariance(P: np.ndarray, N: int, T: float, R_w: float) -> np.ndarray:
-    """Covariance just before the next vision sample, ``N`` steps after ``P`` (Eq. 25).
-
-    (The seed writes ``F_{(k+1)N}`` for the covariance ``P^-_{(k+1)N}``.)
-
-    Parameters
-    ----------
-    P : ndarray, shape (2, 2)
-        Covariance just after a vision update ``P_{kN}``.
-    N : int
-        Steps between vision samples.
-    T : float
-        Accelerometer period [s].
-    R_w : float
-        Per-sample accelerometer error variance [m^2/s^4].
-
-    Returns
-    -------
-    ndarray, shape (2, 2)
-        ``P^-_{(k+1)N}``.
-    """
-    a1, a2, a3 = n_step_noise_coefficients(N, T)
-    p_y, p_yv, p_v = P[0, 0], P[0, 1], P[1, 1]
-    nt = N * T
-    pyy = a1 * R_w + p_y + 2.0 * nt * p_yv + nt * nt * p_v
-    pyv = a2 * R_w + p_yv + nt * p_v
-    pvv = a3 * R_w + p_v
-    return np.array([[pyy, pyv], [pyv, pvv]])
-
-
-def measurement_update(
-    x: np.ndarray, P: np.ndarray, z: float, R_v: float, joseph: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Vision measurement update (Eqs. 26-28) with ``H = [1, 0]``.
-
-    Parameters
-    ----------
-    x : ndarray, shape (2,)
-        Prior state ``x^-``.
-    P : ndarray, shape (2, 2)
-        Prior covariance ``P^-``.
-    z : float
-        Vision position [m].
-    R_v : float
-        Vision error variance [m^2].
-    joseph : bool
-        Joseph form ``(I - L H) P (I - L H)^T + L R_v L^T`` (default, stays PSD) instead of
-        Eq. 28's ``(I - L H) P``; equal in exact arithmetic for the optimal gain. The Joseph
-        result is symmetrized.
-
-    Returns
-    -------
-    x_post : ndarray, shape (2,)
-    P_post : ndarray, shape (2, 2)
-    gain : ndarray, shape (2,)
-        ``L`` of Eq. 27 [-, 1/s].
-    nis : float
-        Squared normalized innovation ``nu^2 / S`` (chi-square with 1 dof when consistent).
-    """
-    H = np.array([1.0, 0.0])
-    S = float(H @ P @ H) + R_v
-    gain = P @ H / S
-    innovation = z - float(H @ x)
-    x_post = x + gain * innovation
-    A = np.eye(2) - np.outer(gain, H)
-    if joseph:
-        P_post = A @ P @ A.T + R_v * np.outer(gain, gain)
-        P_post = 0.5 * (P_post + P_post.T)
-    else:
-        P_post = A @ P
-    return x_post, P_post, gain, innovation * innovation / S
-
-
-def lifted_system(N: int, T: float, R_w: float) -> tuple[np.ndarray, np.ndarray]:
-    """The N-step (vision-rate) system: ``F_N = F^N`` and ``Q_N = R_w [[a1, a2], [a2, a3]]`` (Eq. 25)."""
-    a1, a2, a3 = n_step_noise_coefficients(N, T)
-    return np.array([[1.0, N * T], [0.0, 1.0]]), R_w * np.array([[a1, a2], [a2, a3]])
-
-
-@dataclasses.dataclass(frozen=True)
-class PeriodicSteadyState:
-    """Steady state of the periodic multirate filter, just before/after a vision update.
-
-    Attributes
-    ----------
-    P_prior, P_post : ndarray, shape (2, 2)
-        Covariance just before and just after the vision update.
-    gain : ndarray, shape (2,)
-        Steady Kalman gain ``[L_y, L_ydot]`` (Eq. 27) [-, 1/s].
-    """
-
-    P_prior: np.ndarray
-    P_post: np.ndarray
-    gain: np.ndarray
-
-    def as_dict(self) -> dict[str, Any]:
-        """The figures printed by ``kalman_design --json``."""
-        return {
-            "std_y_prior_m": math.sqrt(self.P_prior[0, 0]),
-            "std_y_post_m": math.sqrt(self.P_post[0, 0]),
-            "std_ydot_prior_mps": math.sqrt(self.P_prior[1, 1]),
-            "std_ydot_post_mps": math.sqrt(self.P_post[1, 1]),
-            "gain": [float(self.gain[0]), float(self.gain[1])],
-        }
-
-
-def periodic_steady_state(N: int, T: float, R_w: float, R_v: float) -> PeriodicSteadyState:
-    """Solve the periodic Riccati equation exactly, as the DARE of the lifted system.
-
-    Between vision samples the covariance obeys Eq. 25, ``P^-_{next} = F_N P F_N^T + Q_N``,
-    with ``P`` from Eq. 28; the prior is the stabilizing solution of the filter DARE of
-    ``(F_N, H, Q_N, R_v)``.
-
-    Parameters
-    ----------
-    N : int
-        Accelerometer steps per vision sample (>= 1).
-    T : float
-        Accelerometer period [s] (> 0).
-    R_w, R_v : float
-        Per-sample accelerometer [m^2/s^4] and vision [m^2] error variances (> 0).
-
-    Raises
-    ------
-    ValueError
-        If an argument is out of range.
-    """
-    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
-        raise ValueError(f"N: expected an integer >= 1, got {N!r}")
-    for name, value in (("T", T), ("R_w", R_w), ("R_v", R_v)):
-        if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
-    F_N, Q_N = lifted_system(int(N), float(T), float(R_w))
-    H = np.array([[1.0, 0.0]])
-    P_prior = scipy.linalg.solve_discrete_are(F_N.T, H.T, Q_N, np.array([[float(R_v)]]))
-    P_prior = 0.5 * (P_prior + P_prior.T)
-    S = P_prior[0, 0] + R_v
-    gain = P_prior[:, 0] / S
-    P_post = P_prior - np.outer(gain, P_prior[0, :])
-    P_post = 0.5 * (P_post + P_post.T)
-    return PeriodicSteadyState(P_prior=P_prior, P_post=P_post, gain=gain)
-
-
-# ---------------------------------------------------------------------------------------
-# On-line filter
-# ---------------------------------------------------------------------------------------
 
 
 class Estimate(NamedTuple):
@@ -566,9 +183,41 @@ class _Vision:
         self.nis = math.nan
 
 
-# One accelerometer step, posterior at t_ns:
-# (t_ns, held_accel, y, v, p00, p01, p11, last_vision_ns, consecutive_gated, vision_updated)
-_T, _U, _Y, _V, _P00, _P01, _P11, _LASTV, _CONSEC, _UPDATED = range(10)
+class FilterStep(NamedTuple):
+    """One accelerometer step of the filter's history: the posterior at ``t_ns``.
+
+    Attributes
+    ----------
+    t_ns : int
+        Stamp [ns].
+    held_accel : float
+        Acceleration sample held over the step that starts here [m/s^2].
+    y, v : float
+        Posterior ``y`` [m], ``y_dot`` [m/s].
+    p00, p01, p11 : float
+        Posterior covariance entries [m^2, m^2/s, m^2/s^2].
+    last_vision_ns : int or None
+        Exposure of the last fused vision sample (None before any).
+    consecutive_gated : int
+        Vision samples gated in a row.
+    vision_updated : bool
+        A vision sample was fused in the step that ended here.
+    """
+
+    t_ns: int
+    held_accel: float
+    y: float
+    v: float
+    p00: float
+    p01: float
+    p11: float
+    last_vision_ns: int | None
+    consecutive_gated: int
+    vision_updated: bool
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, P)``: ``[y, y_dot]`` and its 2x2 covariance."""
+        return np.array([self.y, self.v]), np.array([[self.p00, self.p01], [self.p01, self.p11]])
 
 
 class MultirateKalman:
@@ -606,7 +255,7 @@ class MultirateKalman:
         self._max_lead_ns = int(round(config.max_vision_lead_s * NS_PER_S))
         self._max_gap_ns = int(round(config.max_accel_gap_s * NS_PER_S))
         self._dropout_ns = int(round(config.dropout_after_s * NS_PER_S))
-        self._history: deque[tuple] = deque(maxlen=int(config.history_length))
+        self._history: deque[FilterStep] = deque(maxlen=int(config.history_length))
         self._p_rest: tuple[float, float, float] | None = None
         if config.initialise_at_rest:
             # Position: one vision sample's error (R_v). Velocity: at rest, known as well as the
@@ -615,7 +264,7 @@ class MultirateKalman:
             self._p_rest = (self._R_v, 0.0, float(post[1, 1]))
         self._history_is_complete = True  # history[0] is the filter's start (no truncation)
         self._start_ns: int | None = None
-        self._start_seed: tuple | None = None  # the first record before any vision fusion
+        self._start_seed: FilterStep | None = None  # the first record before any vision fusion
         self._visions: list[_Vision] = []  # sorted by t_ns; fused, gated or pending
         self._vision_times: list[int] = []
         self.rejected: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
@@ -635,7 +284,7 @@ class MultirateKalman:
     @property
     def last_stamp_ns(self) -> int | None:
         """Stamp of the newest accelerometer step, None before the first."""
-        return self._history[-1][_T] if self._history else None
+        return self._history[-1].t_ns if self._history else None
 
     def estimate(self) -> Estimate:
         """The estimate at the newest accelerometer stamp.
@@ -666,7 +315,7 @@ class MultirateKalman:
         if not self._history:
             return 0.0
         record = self._history[-1]
-        return (record[_T] - self._last_vision_or_start(record)) / NS_PER_S
+        return (record.t_ns - self._last_vision_or_start(record)) / NS_PER_S
 
     def accel_update(self, t_ns: int, acceleration: Any) -> Estimate:
         """Advance to the accelerometer stamp ``t_ns`` and take its sample (Eqs. 22, 24).
@@ -709,7 +358,7 @@ class MultirateKalman:
             record = self._restart(t_ns, 0.0 if accel is None else accel)
         else:
             prev = self._history[-1]
-            held = prev[_U] if accel is None else accel
+            held = prev.held_accel if accel is None else accel
             record = self._advance(prev, t_ns, held)
             if record is None:
                 self.rejected["numerical"] += 1
@@ -755,7 +404,7 @@ class MultirateKalman:
                 return self._reject_vision("vision_too_early")
             if t_e < last - self._max_latency_ns:
                 return self._reject_vision("vision_too_late")
-            first = self._history[0][_T]
+            first = self._history[0].t_ns
             if t_e < first or (t_e == first and not self._history_is_complete):
                 return self._reject_vision("vision_before_start" if self._history_is_complete else "vision_too_late")
         index = bisect.bisect_left(self._vision_times, t_e)
@@ -809,33 +458,33 @@ class MultirateKalman:
             return None, f"{prefix}_out_of_range"
         return number, None
 
-    def _last_vision_or_start(self, record: tuple) -> int:
-        return record[_LASTV] if record[_LASTV] is not None else self._start_ns
+    def _last_vision_or_start(self, record: FilterStep) -> int:
+        return record.last_vision_ns if record.last_vision_ns is not None else self._start_ns
 
-    def _make_estimate(self, record: tuple, stepped: bool = True, rejected: str | None = None) -> Estimate:
-        last_vision = record[_LASTV]
-        since_ns = record[_T] - (self._start_ns if last_vision is None else last_vision)
-        p01 = record[_P01]
+    def _make_estimate(self, record: FilterStep, stepped: bool = True, rejected: str | None = None) -> Estimate:
+        last_vision = record.last_vision_ns
+        since_ns = record.t_ns - (self._start_ns if last_vision is None else last_vision)
+        p01 = record.p01
         return Estimate(
-            record[_T],
-            record[_Y],
-            record[_V],
-            np.array([[record[_P00], p01], [p01, record[_P11]]]),
+            record.t_ns,
+            record.y,
+            record.v,
+            np.array([[record.p00, p01], [p01, record.p11]]),
             since_ns / NS_PER_S,
             since_ns > self._dropout_ns,
-            record[_UPDATED],
+            record.vision_updated,
             stepped,
             rejected,
         )
 
-    def _restart(self, t_ns: int, accel: float) -> tuple:
+    def _restart(self, t_ns: int, accel: float) -> FilterStep:
         """A first step at ``t_ns``: from the initial state, or after a gap from the last one."""
         if self._history:
             prev = self._history[-1]
-            y, v = prev[_Y], prev[_V]
-            p00, p01, p11 = prev[_P00] + self._p0[0], prev[_P01] + self._p0[1], prev[_P11] + self._p0[2]
-            last_vision = prev[_LASTV]
-            consecutive = prev[_CONSEC]
+            y, v = prev.y, prev.v
+            p00, p01, p11 = prev.p00 + self._p0[0], prev.p01 + self._p0[1], prev.p11 + self._p0[2]
+            last_vision = prev.last_vision_ns
+            consecutive = prev.consecutive_gated
         else:
             y, v = self._x0
             p00, p01, p11 = self._p0
@@ -845,20 +494,19 @@ class MultirateKalman:
         self._history_is_complete = True
         self._start_ns = t_ns
         self._drop_visions_before(t_ns, "vision_before_start")
-        self._start_seed = (t_ns, accel, y, v, p00, p01, p11, last_vision, consecutive, False)
+        self._start_seed = FilterStep(t_ns, accel, y, v, p00, p01, p11, last_vision, consecutive, False)
         return self._fuse_at_start(self._start_seed)
 
-    def _fuse_at_start(self, seed: tuple) -> tuple:
+    def _fuse_at_start(self, seed: FilterStep) -> FilterStep:
         """Fuse a vision sample exposed exactly at the start stamp, if any."""
-        t_ns = seed[_T]
+        t_ns = seed.t_ns
         index = bisect.bisect_left(self._vision_times, t_ns)
         if index < len(self._vision_times) and self._vision_times[index] == t_ns:
-            state = np.array([seed[_Y], seed[_V]])
-            P = np.array([[seed[_P00], seed[_P01]], [seed[_P01], seed[_P11]]])
-            state, P, consecutive, fused = self._fuse(self._visions[index], state, P, seed[_CONSEC],
-                                                     seed[_LASTV] is None)
-            return (t_ns, seed[_U], state[0], state[1], P[0, 0], P[0, 1], P[1, 1],
-                    t_ns if fused else seed[_LASTV], consecutive, fused)
+            x, P = seed.state()
+            x, P, consecutive, fused = self._gate_and_fuse(self._visions[index], x, P, seed.consecutive_gated,
+                                                           seed.last_vision_ns is None)
+            return FilterStep(t_ns, seed.held_accel, float(x[0]), float(x[1]), float(P[0, 0]), float(P[0, 1]),
+                              float(P[1, 1]), t_ns if fused else seed.last_vision_ns, consecutive, fused)
         return seed
 
     def _drop_visions_before(self, t_ns: int, reason: str) -> None:
@@ -872,142 +520,135 @@ class MultirateKalman:
     def _after_append(self) -> None:
         # Once the deque has dropped its first record, the start can no longer be replayed.
         if self._history.maxlen is not None and len(self._history) == self._history.maxlen:
-            self._history_is_complete = self._history[0][_T] == self._start_ns
-        oldest = self._history[0][_T]
+            self._history_is_complete = self._history[0].t_ns == self._start_ns
+        oldest = self._history[0].t_ns
         if self._vision_times and self._vision_times[0] < oldest:
             index = bisect.bisect_left(self._vision_times, oldest)
             del self._visions[:index]
             del self._vision_times[:index]
 
-    def _advance(self, prev: tuple, t_ns: int, held_next: float) -> tuple | None:
+    def _advance(self, prev: FilterStep, t_ns: int, held_next: float) -> FilterStep | None:
         """From the posterior ``prev`` to the posterior at ``t_ns`` (None if non-finite).
 
-        ``prev[_U]`` is held over ``(prev_t, t_ns]``; ``held_next`` is stored for the next step.
+        ``prev.held_accel`` is held over ``(prev.t_ns, t_ns]``; ``held_next`` is stored for the
+        next step.
         """
-        t_prev = prev[_T]
-        u = prev[_U]
-        lo = bisect.bisect_right(self._vision_times, t_prev)
+        lo = bisect.bisect_right(self._vision_times, prev.t_ns)
         hi = bisect.bisect_right(self._vision_times, t_ns)
-        consecutive = prev[_CONSEC]
-        last_vision = prev[_LASTV]
-        updated = False
-        dt = (t_ns - t_prev) / NS_PER_S
-        R_w = self._R_w
         if lo == hi or (hi - lo == 1 and self._vision_times[lo] == t_ns):
-            # Common path: whole step, then at most one vision sample at t_ns (scalar algebra).
-            y = prev[_Y] + dt * prev[_V] + 0.5 * dt * dt * u
-            v = prev[_V] + dt * u
-            p00, p01, p11 = prev[_P00], prev[_P01], prev[_P11]
-            p00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + 0.25 * dt**4 * R_w
-            p01 = p01 + dt * p11 + 0.5 * dt**3 * R_w
-            p11 = p11 + dt * dt * R_w
+            # Common path: the whole step (Eq. 24 in scalars), then at most one vision sample
+            # exposed at t_ns.
+            dt = (t_ns - prev.t_ns) / NS_PER_S
+            u, R_w = prev.held_accel, self._R_w
+            y = prev.y + dt * prev.v + 0.5 * dt * dt * u
+            v = prev.v + dt * u
+            p00 = prev.p00 + 2.0 * dt * prev.p01 + dt * dt * prev.p11 + 0.25 * dt**4 * R_w
+            p01 = prev.p01 + dt * prev.p11 + 0.5 * dt**3 * R_w
+            p11 = prev.p11 + dt * dt * R_w
+            record = FilterStep(t_ns, held_next, y, v, p00, p01, p11, prev.last_vision_ns, prev.consecutive_gated,
+                                False)
             if lo != hi:
-                vision = self._visions[lo]
-                innovation = vision.z - y
-                S = p00 + self._R_v
-                nis = innovation * innovation / S
-                decision, consecutive = self._decide(nis, consecutive, last_vision is None)
-                self._record_decision(vision, decision, nis)
-                if last_vision is None and self._p_rest is not None:
-                    y, v = vision.z, 0.0
-                    p00, p01, p11 = self._p_rest
-                    last_vision = t_ns
-                    updated = True
-                elif decision != "gated":
-                    if decision == "forced":
-                        p00, p01, p11 = p00 + self._p0[0], p01 + self._p0[1], p11 + self._p0[2]
-                        S = p00 + self._R_v
-                    l0 = p00 / S
-                    l1 = p01 / S
-                    y += l0 * innovation
-                    v += l1 * innovation
-                    # Joseph form (Eq. 28 made PSD-preserving), expanded for H = [1, 0].
-                    a = 1.0 - l0
-                    R_v = self._R_v
-                    n00 = a * a * p00 + l0 * l0 * R_v
-                    n01 = a * (p01 - l1 * p00) + l0 * l1 * R_v
-                    n11 = p11 - 2.0 * l1 * p01 + l1 * l1 * p00 + l1 * l1 * R_v
-                    p00, p01, p11 = n00, n01, n11
-                    last_vision = t_ns
-                    updated = True
-            record = (t_ns, held_next, y, v, p00, p01, p11, last_vision, consecutive, updated)
+                record = self._fuse_into(record, self._visions[lo])
         else:
             record = self._advance_split(prev, t_ns, held_next, lo, hi)
-        y, v, p00, p01, p11 = record[_Y:_P11 + 1]
         # finite (an inf or nan fails every comparison below or makes the sum non-finite)
-        if not math.isfinite(y + v + p00 + p01 + p11):
+        if not math.isfinite(record.y + record.v + record.p00 + record.p01 + record.p11):
             return None
-        if not (p00 > 0 and p11 > 0 and p00 * p11 >= p01 * p01):
+        if not (record.p00 > 0 and record.p11 > 0 and record.p00 * record.p11 >= record.p01 * record.p01):
             return None
         return record
 
-    def _advance_split(self, prev: tuple, t_ns: int, held_next: float, lo: int, hi: int) -> tuple:
+    def _fuse_into(self, prior: FilterStep, vision: _Vision) -> FilterStep:
+        """``prior`` (at the vision sample's exposure) after the sample's gate-and-fuse."""
+        x, P = prior.state()
+        x, P, consecutive, fused = self._gate_and_fuse(vision, x, P, prior.consecutive_gated,
+                                                       prior.last_vision_ns is None)
+        if not fused:
+            return prior._replace(consecutive_gated=consecutive)
+        return FilterStep(prior.t_ns, prior.held_accel, float(x[0]), float(x[1]), float(P[0, 0]),
+                          float(0.5 * (P[0, 1] + P[1, 0])), float(P[1, 1]), vision.t_ns, consecutive, True)
+
+    def _advance_split(self, prev: FilterStep, t_ns: int, held_next: float, lo: int, hi: int) -> FilterStep:
         """A step with vision exposures inside it: augmented state ``[y, y_dot, w]``.
 
         The held sample's error ``w`` is one random variable over the whole step, so it is
         carried as a third state (prior variance ``R_w``) across the exposures and
         marginalized at ``t_ns``; this equals Eq. 24 when nothing splits the step.
         """
-        z = np.array([prev[_Y], prev[_V], 0.0])
+        z = np.array([prev.y, prev.v, 0.0])
         P = np.zeros((3, 3))
-        P[0, 0], P[0, 1], P[1, 0], P[1, 1] = prev[_P00], prev[_P01], prev[_P01], prev[_P11]
+        P[0, 0], P[0, 1], P[1, 0], P[1, 1] = prev.p00, prev.p01, prev.p01, prev.p11
         P[2, 2] = self._R_w
-        u = prev[_U]
-        t = prev[_T]
-        consecutive = prev[_CONSEC]
-        last_vision = prev[_LASTV]
+        u = prev.held_accel
+        t = prev.t_ns
+        consecutive = prev.consecutive_gated
+        last_vision = prev.last_vision_ns
         updated = False
 
-        def propagate(z, P, dt):
+        def propagate(z: np.ndarray, P: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
             A = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
             return A @ z + np.array([0.5 * dt * dt, dt, 0.0]) * u, A @ P @ A.T
 
         for vision in self._visions[lo:hi]:
             z, P = propagate(z, P, (vision.t_ns - t) / NS_PER_S)
             t = vision.t_ns
-            innovation = vision.z - z[0]
-            S = P[0, 0] + self._R_v
-            nis = innovation * innovation / S
-            decision, consecutive = self._decide(nis, consecutive, last_vision is None)
-            self._record_decision(vision, decision, nis)
-            if last_vision is None and self._p_rest is not None:
-                z[0], z[1] = vision.z, 0.0
-                P[:2, :] = 0.0
-                P[:, :2] = 0.0
-                P[0, 0], P[0, 1], P[1, 0], P[1, 1] = self._p_rest[0], self._p_rest[1], self._p_rest[1], self._p_rest[2]
-                last_vision = t
-                updated = True
-            elif decision != "gated":
-                if decision == "forced":
-                    P[:2, :2] += np.array([[self._p0[0], self._p0[1]], [self._p0[1], self._p0[2]]])
-                    S = P[0, 0] + self._R_v
-                gain = P[:, 0] / S
-                z = z + gain * innovation
-                A = np.eye(3)
-                A[:, 0] -= gain
-                P = A @ P @ A.T + self._R_v * np.outer(gain, gain)
-                P = 0.5 * (P + P.T)
+            z, P, consecutive, fused = self._gate_and_fuse(vision, z, P, consecutive, last_vision is None)
+            if fused:
                 last_vision = t
                 updated = True
         if t < t_ns:
             z, P = propagate(z, P, (t_ns - t) / NS_PER_S)
-        return (t_ns, held_next, float(z[0]), float(z[1]), float(P[0, 0]), float(0.5 * (P[0, 1] + P[1, 0])),
-                float(P[1, 1]), last_vision, consecutive, updated)
+        return FilterStep(t_ns, held_next, float(z[0]), float(z[1]), float(P[0, 0]),
+                          float(0.5 * (P[0, 1] + P[1, 0])), float(P[1, 1]), last_vision, consecutive, updated)
 
-    def _fuse(self, vision: _Vision, x: np.ndarray, P: np.ndarray, consecutive: int, first: bool):
+    def _gate_and_fuse(self, vision: _Vision, x: np.ndarray, P: np.ndarray, consecutive: int,
+                       first: bool) -> tuple[np.ndarray, np.ndarray, int, bool]:
+        """The one gate-and-fuse of a vision sample (Eqs. 26-28 with ``H = e_0``).
+
+        Parameters
+        ----------
+        vision : _Vision
+            The sample; its decision and NIS are recorded.
+        x : ndarray, shape (n,)
+            Prior state, position first (``[y, y_dot]``, or ``[y, y_dot, w]`` inside a split step).
+        P : ndarray, shape (n, n)
+            Its covariance.
+        consecutive : int
+            Samples gated in a row before this one.
+        first : bool
+            No vision sample fused yet (never gated; the start at rest applies).
+
+        Returns
+        -------
+        (x, P, consecutive, fused)
+            The posterior (the prior when gated), the updated gate counter, whether it fused.
+        """
         innovation = vision.z - x[0]
         S = P[0, 0] + self._R_v
         nis = innovation * innovation / S
         decision, consecutive = self._decide(nis, consecutive, first)
         self._record_decision(vision, decision, nis)
         if first and self._p_rest is not None:
-            p00, p01, p11 = self._p_rest
-            return np.array([vision.z, 0.0]), np.array([[p00, p01], [p01, p11]]), consecutive, True
+            # Bumpless start: the tip is at rest; position from this sample (KalmanConfig).
+            x = x.copy()
+            x[0], x[1] = vision.z, 0.0
+            P = P.copy()
+            P[:2, :] = 0.0
+            P[:, :2] = 0.0
+            P[0, 0], P[0, 1], P[1, 0], P[1, 1] = self._p_rest[0], self._p_rest[1], self._p_rest[1], self._p_rest[2]
+            return x, P, consecutive, True
         if decision == "gated":
             return x, P, consecutive, False
         if decision == "forced":
-            P = P + np.array([[self._p0[0], self._p0[1]], [self._p0[1], self._p0[2]]])
-        x, P, _gain, _nis = measurement_update(x, P, vision.z, self._R_v, joseph=True)
+            P = P.copy()
+            P[:2, :2] += np.array([[self._p0[0], self._p0[1]], [self._p0[1], self._p0[2]]])
+            S = P[0, 0] + self._R_v
+        gain = P[:, 0] / S
+        x = x + gain * innovation
+        A = np.eye(x.size)
+        A[:, 0] -= gain
+        # Joseph form (Eq. 28 made PSD-preserving), symmetrized.
+        P = A @ P @ A.T + self._R_v * np.outer(gain, gain)
         return x, 0.5 * (P + P.T), consecutive, True
 
     def _decide(self, nis: float, consecutive: int, first: bool) -> tuple[str, int]:
@@ -1039,7 +680,7 @@ class MultirateKalman:
 
         Returns the number of steps recomputed.
         """
-        times = [record[_T] for record in self._history]
+        times = [record.t_ns for record in self._history]
         j = bisect.bisect_left(times, t_e)  # first step with t_j >= t_e
         old = list(self._history)
         if j == 0:
@@ -1050,7 +691,7 @@ class MultirateKalman:
             new = old[:j]
             first_recomputed = j
         for record in old[first_recomputed:]:
-            advanced = self._advance(new[-1], record[_T], record[_U])
+            advanced = self._advance(new[-1], record.t_ns, record.held_accel)
             if advanced is None:
                 self.rejected["numerical"] += 1
                 return 0

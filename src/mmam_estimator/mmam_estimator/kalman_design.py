@@ -11,42 +11,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
-from mmam_common.cli import ArgumentParser as _Parser
-from mmam_estimator.kalman import periodic_steady_state
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+from mmam_common.cli import ArgumentParser, int_in_range, positive_float
+from mmam_estimator.equations import periodic_steady_state
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="kalman_design", description=__doc__.splitlines()[0])
-    parser.add_argument("--period", type=_positive_float, default=0.002,
+    parser = ArgumentParser(prog="kalman_design", description=__doc__.splitlines()[0])
+    parser.add_argument("--period", type=positive_float, default=0.002,
                         help="accelerometer period T [s] (default 0.002)")
-    parser.add_argument("--vision-every", type=_positive_int, default=15,
+    parser.add_argument("--vision-every", type=int_in_range(1), default=15,
                         help="N: vision every N accelerometer samples (default 15)")
-    parser.add_argument("--accel-std", type=_positive_float, default=0.05,
+    parser.add_argument("--accel-std", type=positive_float, default=0.05,
                         help="std of each accelerometer sample's error [m/s^2] (R_w = std^2)")
-    parser.add_argument("--vision-std", type=_positive_float, default=0.0005,
+    parser.add_argument("--vision-std", type=positive_float, default=0.0005,
                         help="std of one vision sample's error [m] (R_v = std^2)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser

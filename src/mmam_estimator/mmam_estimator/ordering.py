@@ -32,7 +32,6 @@ accelerometer sample at or after ``t_e + L``.
 from __future__ import annotations
 
 import dataclasses
-from typing import Union
 
 __all__ = ["AccelInput", "VisionInput", "StampOrder", "ORDER_COUNTERS"]
 
@@ -54,7 +53,7 @@ class VisionInput:
     valid: bool
 
 
-Input = Union[AccelInput, VisionInput]
+Input = AccelInput | VisionInput
 
 ORDER_COUNTERS = ("vision_wait_timeouts", "vision_skipped", "vision_late", "vision_off_grid", "accel_held")
 """Counters of :class:`StampOrder` (in ``StampOrder.counts``)."""

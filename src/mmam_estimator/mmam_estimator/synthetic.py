@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-NS_PER_S = 1_000_000_000
+from mmam_common.stamps import NS_PER_S
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from mmam_estimator.kalman import (
-    KalmanConfig,
-    MultirateKalman,
+from mmam_estimator.config import KalmanConfig
+from mmam_estimator.equations import (
     lifted_system,
     measurement_update,
     n_step_covariance,
@@ -13,6 +12,7 @@ from mmam_estimator.kalman import (
     periodic_steady_state,
     time_update,
 )
+from mmam_estimator.kalman import MultirateKalman
 
 
 def _random_spd(rng, scale=(1e-6, 1e-3)):

@@ -94,11 +94,11 @@ def test_node_publishes_the_core_estimate_at_every_accel_stamp(graph):
         value = math.nan if k == nan_step else float(run.acceleration[k])
         feeder.accel(t_ns, value)
         expected.append(reference.accel_update(t_ns, value))
-        assert graph.spin_until(lambda: len(feeder.estimates) == k + 1)
+        assert graph.spin_until(lambda k=k: len(feeder.estimates) == k + 1)
         if k == repeat_step:
             rejected = estimator.kalman.rejected["accel_repeated_stamp"]
             feeder.accel(t_ns, 0.0)
-            assert graph.spin_until(lambda: estimator.kalman.rejected["accel_repeated_stamp"] == rejected + 1)
+            assert graph.spin_until(lambda n=rejected + 1: estimator.kalman.rejected["accel_repeated_stamp"] == n)
         if k in late:
             deliver_vision(*late.pop(k))
     assert graph.spin_until(lambda: len(feeder.diagnostics) >= 2)
@@ -200,7 +200,7 @@ def _stamp_order_run(graph, steps, run, vision_first: bool):
             assert graph.spin_until(lambda: estimator.order.held == 1)
             assert len(feeder.estimates) == k
             feeder.vision(t_ns, vision[k])
-        assert graph.spin_until(lambda: len(feeder.estimates) == k + 1)
+        assert graph.spin_until(lambda k=k: len(feeder.estimates) == k + 1)
     graph.remove(feeder)
     graph.remove(estimator)
     return [(stamp_to_ns(m.header.stamp), m.position, m.velocity, tuple(m.covariance)) for m in feeder.estimates]

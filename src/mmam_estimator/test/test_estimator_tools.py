@@ -11,7 +11,8 @@ import pytest
 from mmam_common.params import validate_values
 from mmam_estimator import estimate_bag, kalman_design
 from mmam_estimator.core import ESTIMATOR_PARAMS, config_from_values
-from mmam_estimator.kalman import MultirateKalman, periodic_steady_state
+from mmam_estimator.equations import periodic_steady_state
+from mmam_estimator.kalman import MultirateKalman
 from mmam_estimator.synthetic import simulate
 
 ROS2RUN = Path(__file__).resolve().parents[3] / "scripts" / "ros2run"

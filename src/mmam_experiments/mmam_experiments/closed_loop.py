@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from mmam_common.params import RigParameters, load_rig_parameters, validate_values
-from mmam_common.stamps import s_to_ns
+from mmam_common.stamps import NS_PER_S, s_to_ns
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
@@ -38,8 +38,6 @@ from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, PeriodMeanAccel
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["CaseRun", "run_case"]
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,7 +30,7 @@ from typing import Any
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser as _Parser
+from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
@@ -194,7 +194,7 @@ def _make_recorder(kwargs: dict[str, Any], received: dict[str, list], writer: An
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = ArgumentParser(
         prog="impulse_experiment",
         description="Impulse disturbance-rejection experiment (Section 6, Figs. 18-20).",
     )

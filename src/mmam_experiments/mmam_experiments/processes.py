@@ -205,7 +205,7 @@ class ProcessGraph:
 
     def close(self) -> None:
         """Kill anything left, close the logs, release the domain."""
-        for name, process in self.processes.items():
+        for process in self.processes.values():
             if process.poll() is None:
                 try:
                     os.killpg(process.pid, signal.SIGKILL)

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -92,7 +91,7 @@ def _model_modes(_jobs: int | None) -> str:
 
 
 def _estimator_design(_jobs: int | None) -> str:
-    from mmam_estimator.kalman import periodic_steady_state
+    from mmam_estimator.equations import periodic_steady_state
 
     lines = ["| accel std [m/s²] | vision std [mm] | N | std y before / after vision [mm] | "
              "std ẏ before / after [mm/s] | gain L_y, L_ẏ [–, 1/s] |", "|---|---|---|---|---|---|"]

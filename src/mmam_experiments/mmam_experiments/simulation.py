@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from mmam_experiments.analysis import compute_metrics
+from mmam_common.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement, build_controller
 from mmam_controller.design import LqrWeights
+from mmam_experiments.analysis import compute_metrics
 
 __all__ = ["ImpulseRun", "simulate_impulse", "plant_options"]
 
@@ -44,7 +45,7 @@ def plant_options(plant: str) -> Any:
 
 
 def simulate_impulse(
-    rig: Any,
+    rig: RigParameters,
     mode: str,
     weights: LqrWeights,
     *,

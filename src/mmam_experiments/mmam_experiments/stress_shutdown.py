@@ -142,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cycles", type=int, default=30, help="start/stop cycles (30)")
     parser.add_argument("--out", help="output directory (default output/stress; logs of each cycle)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the stop times (0)")
+    parser.add_argument("--states", default=",".join(STATES),
+                        help=f"comma-separated states to cycle through (default {','.join(STATES)})")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     return parser
 
@@ -152,6 +154,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.cycles < 1:
         print("error: --cycles: must be >= 1", file=sys.stderr)
         return 2
+    states = tuple(s.strip() for s in args.states.split(",") if s.strip())
+    unknown = [s for s in states if s not in STATES]
+    if not states or unknown:
+        print(f"error: --states: expected some of {', '.join(STATES)}, got {args.states!r}", file=sys.stderr)
+        return 2
     shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
     out = Path(args.out) if args.out else repo_root() / "output" / "stress"
     out.mkdir(parents=True, exist_ok=True)
@@ -160,8 +167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.monotonic()
     try:
         for index in range(args.cycles):
-            state = STATES[index % len(STATES)]
-            signum = (signal.SIGINT, signal.SIGTERM)[(index // len(STATES)) % 2]
+            state = states[index % len(states)]
+            signum = (signal.SIGINT, signal.SIGTERM)[(index // len(states)) % 2]
             result = run_cycle(index, state, signum, out, rng)
             results.append(result)
             verdict = "ok" if not result.failures else "FAILED: " + "; ".join(result.failures)

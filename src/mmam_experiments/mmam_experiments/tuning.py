@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from mmam_common.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
 from mmam_experiments.simulation import simulate_impulse
 
@@ -81,7 +82,7 @@ def tuning_objective(metrics: dict[str, Any], stroke_limit_m: float, voltage_lim
 
 
 def tune_weights(
-    rig: Any,
+    rig: RigParameters,
     mode: str,
     *,
     initial: LqrWeights | None = None,

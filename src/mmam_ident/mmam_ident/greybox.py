@@ -20,7 +20,6 @@ import numpy as np
 from scipy import optimize
 
 from mmam_common.params import ParameterError, RigParameters
-
 from mmam_ident.models import IdentificationError, check_record
 from mmam_ident.physical import ContinuousModel, PhysicalEstimate
 

@@ -23,9 +23,8 @@ from pathlib import Path
 
 import yaml
 
-from mmam_common.cli import ArgumentParser as _Parser
+from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
 from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
-
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
 from mmam_ident.records import EXPERIMENT_DEFAULTS, infer_experiment, load_record, parse_topic_spec
@@ -33,29 +32,12 @@ from mmam_ident.workflow import EXPERIMENTS, identify_record, plot_evaluations
 
 __all__ = ["main", "run"]
 
-
-def _order(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 0 <= value <= 20:
-        raise argparse.ArgumentTypeError(f"must be in 0..20, got {value}")
-    return value
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite time > 0 s, got {text!r}")
-    return value
+_ORDER = int_in_range(0, 20)
+"""Model orders na, nb, nk."""
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = ArgumentParser(
         prog="identify",
         description="Identify ARX/ARMAX/OE models and the rig's physical parameters from a PRBS bag (Section 4).",
     )
@@ -68,12 +50,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--input", help="input TOPIC[:FIELD] (default: mmam/command:coil_voltage or :base_voltage)")
     parser.add_argument("--output", help="output TOPIC[:FIELD] (default: mmam/lvdt:stroke or mmam/encoder:position)")
     parser.add_argument("--model", choices=(*MODEL_KINDS, "all"), default="all", help="model structure (default all)")
-    parser.add_argument("--na", type=_order, default=2, help="order of A (ARX/ARMAX), C (ARMAX) and F (OE); Eq. 21: 2")
-    parser.add_argument("--nb", type=_order, default=2, help="number of B coefficients; Eq. 21: 2")
-    parser.add_argument("--nk", type=_order, default=1, help="input delay [samples]; 1 in lockstep")
-    parser.add_argument("--sample-time", type=_positive_seconds, default=0.002, help="grid period [s] (default 0.002)")
-    parser.add_argument("--duration", type=_positive_seconds, default=8.0, help="record length used from the first input [s] (default 8)")
-    parser.add_argument("--estimation", type=_positive_seconds, default=2.0, help="estimation part [s] (default 2; the rest validates)")
+    parser.add_argument("--na", type=_ORDER, default=2, help="order of A (ARX/ARMAX), C (ARMAX) and F (OE); Eq. 21: 2")
+    parser.add_argument("--nb", type=_ORDER, default=2, help="number of B coefficients; Eq. 21: 2")
+    parser.add_argument("--nk", type=_ORDER, default=1, help="input delay [samples]; 1 in lockstep")
+    parser.add_argument("--sample-time", type=positive_seconds, default=0.002, help="grid period [s] (default 0.002)")
+    parser.add_argument("--duration", type=positive_seconds, default=8.0,
+                        help="record length used from the first input [s] (default 8)")
+    parser.add_argument("--estimation", type=positive_seconds, default=2.0,
+                        help="estimation part [s] (default 2; the rest validates)")
     parser.add_argument("--rig", help="rig parameter YAML with the known parameters (default config/rig.yaml)")
     parser.add_argument(
         "--physical",

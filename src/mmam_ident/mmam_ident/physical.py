@@ -45,7 +45,6 @@ from scipy import linalg, signal
 
 from mmam_common.params import RigParameters, load_rig_parameters
 from mmam_common.units import from_si
-
 from mmam_ident.models import IdentificationError, PolynomialModel
 
 __all__ = [

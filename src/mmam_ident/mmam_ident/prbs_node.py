@@ -24,9 +24,8 @@ from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, ParamSpec
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import set_stamp, stamp_to_ns
-from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, PlantState
-
 from mmam_ident.prbs import PrbsSignal
+from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, PlantState
 
 __all__ = ["PRBS_PARAMS", "PrbsNode", "main", "TRIGGERS", "CHANNELS"]
 
@@ -195,3 +194,7 @@ class PrbsNode(Node):
 def main(args=None) -> int:
     """Console script ``prbs``."""
     return spin_node(lambda: PrbsNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

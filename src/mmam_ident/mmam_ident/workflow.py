@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from mmam_common.params import RigParameters
-
-from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.greybox import FREE_PARAMETERS, refine_on_rig_model, simulate_rig_model
+from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters
 
 __all__ = ["ModelEvaluation", "IdentificationResult", "identify_record", "plot_evaluations", "EXPERIMENTS"]

@@ -6,8 +6,8 @@ from scipy import signal
 
 from mmam_ident.models import (
     IdentificationError,
-    fit_arx,
     fit_armax,
+    fit_arx,
     fit_iv,
     fit_model,
     fit_oe,

@@ -18,9 +18,10 @@ from mmam_common.node_main import spin_node
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import PlantState, TipAcceleration
-from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration, check_sampling
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
+from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration, check_sampling
+
 
 class AccelerometerNode(Node):
     """Tip accelerometer on the truth stream; see the module docstring.

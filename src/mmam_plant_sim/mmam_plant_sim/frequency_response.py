@@ -26,8 +26,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_common.cli import ArgumentParser, fail
+from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_plant_sim.model import (
     build_linear_model,
     build_reaction_ignored_model,
@@ -38,6 +38,8 @@ from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 INPUTS = {"coil": "V_m", "base": "V_b"}
 OUTPUTS = {"tip_accel": ("y_ddot", "(m/s^2)/V"), "base_pos": ("X", "m/V")}
+_ALL_NONLINEARITIES = NonlinearOptions()
+
 DEFAULT_DWELL_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 80.0)
 CONTROL_PERIOD_S = 2e-3
 DEFAULT_AMPLITUDE_V = {"coil": 1.0, "base": 10.0}
@@ -163,7 +165,7 @@ def compute(
     n_modes: int = 3,
     dwell_hz: Sequence[float] = DEFAULT_DWELL_HZ,
     amplitude: float | None = None,
-    options: NonlinearOptions = NonlinearOptions(),
+    options: NonlinearOptions = _ALL_NONLINEARITIES,
     n_points: int = 400,
 ) -> dict:
     """The analytic and measured responses as a JSON-ready dict (see module docstring)."""

@@ -11,8 +11,8 @@ import json
 import sys
 from collections.abc import Sequence
 
-from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.cli import ArgumentParser, fail
+from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES, solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
 

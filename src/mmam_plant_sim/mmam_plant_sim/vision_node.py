@@ -20,6 +20,7 @@ from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
 from mmam_plant_sim.node_params import VISION_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import VisionCamera
 
+
 class VisionNode(Node):
     """Landmark vision on the truth stream; see the module docstring.
 

@@ -9,14 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mmam_common import qos, topics
-from mmam_common.params import ParameterError, default_config_dir, validate_values
+from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import (
     ActuatorCommand,
@@ -204,7 +203,9 @@ def test_lockstep_steps_to_stop_and_strike_moves_the_tip(graph):
     stamps = collector.stamps("truth")
     assert sorted(set(stamps)) == list(range(0, 200 * MS + 1, T_NS))
     assert plant.stepper.k == 100 and plant.stepper.counts.steps == 100
-    last_clock = lambda: collector.got["clock"] and stamp_to_ns(collector.got["clock"][-1].clock)
+    def last_clock():
+        return collector.got["clock"] and stamp_to_ns(collector.got["clock"][-1].clock)
+
     assert graph.spin_until(lambda: last_clock() == 200 * MS, wall_timeout_s=10)
     forces = {stamp_to_ns(m.header.stamp): m.external_force for m in collector.got["truth"]}
     # The force reported at t_k is the one held over [t_{k-1}, t_k): the pulse [60, 62) ms.
@@ -309,11 +310,13 @@ def drive(graph, driver, sensors, collector, steps, position, acceleration):
         t_ns = k * T_NS
         before = sum(getattr(s, "published", 0) for s in sensors if isinstance(s, VisionNode))
         driver.send(t_ns, position(t_ns), acceleration(t_ns))
-        assert graph.spin_until(lambda: all(s.filter.last_ns == t_ns for s in sensors), wall_timeout_s=10)
+        assert graph.spin_until(lambda t_ns=t_ns: all(s.filter.last_ns == t_ns for s in sensors), wall_timeout_s=10)
         after = sum(getattr(s, "published", 0) for s in sensors if isinstance(s, VisionNode))
         published_at += [t_ns] * (after - before)
     expected = sum(s.published for s in sensors)
-    got = lambda: len(collector.got["accel"]) + len(collector.got["vision"])
+    def got():
+        return len(collector.got["accel"]) + len(collector.got["vision"])
+
     assert graph.spin_until(lambda: got() >= expected, wall_timeout_s=10)
     return published_at
 
@@ -347,10 +350,12 @@ def test_accelerometer_every_step_with_bias_and_no_noise(graph):
 
 def test_accelerometer_period_mean_sampling_reads_the_velocity_change(graph):
     collector, driver, accel, vision = sensor_graph(graph, [p("noise_std", 0.0), p("sampling", "period_mean")])
-    velocity_of = lambda t_ns: 0.3 * math.sin(2 * math.pi * 4.0 * t_ns * 1e-9) + 1e-3 * (t_ns // T_NS) ** 2
+    def velocity_of(t_ns):
+        return 0.3 * math.sin(2 * math.pi * 4.0 * t_ns * 1e-9) + 1e-3 * (t_ns // T_NS) ** 2
+
     for k in range(12):
         driver.send(k * T_NS, position_of(k * T_NS), accel_of(k * T_NS), velocity_of(k * T_NS))
-        assert graph.spin_until(lambda: accel.filter.last_ns == k * T_NS, wall_timeout_s=10)
+        assert graph.spin_until(lambda k=k: accel.filter.last_ns == k * T_NS, wall_timeout_s=10)
     assert graph.spin_until(lambda: len(collector.got["accel"]) == 12, wall_timeout_s=10)
     got = [msg.acceleration for msg in collector.got["accel"]]
     assert got[0] == pytest.approx(accel_of(0), abs=1e-12)  # no previous sample: instantaneous
