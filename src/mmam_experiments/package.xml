@@ -14,6 +14,7 @@
   <exec_depend>mmam_estimator</exec_depend>
   <exec_depend>mmam_controller</exec_depend>
   <exec_depend>mmam_bag</exec_depend>
+  <exec_depend>mmam_ident</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -27,6 +27,7 @@ setup(
             "ensemble = mmam_experiments.ensemble:main",
             "reproduce = mmam_experiments.reproduce:main",
             "demo_summary = mmam_experiments.summary:main",
+            "identify_experiment = mmam_experiments.identification:main",
         ],
     },
 )

@@ -6,12 +6,13 @@ import argparse
 import math
 import sys
 from collections.abc import Callable
+from typing import NoReturn
 
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse that reports a usage error as one ``error: ...`` line and exits 2."""
 
-    def error(self, message: str) -> None:  # noqa: D102 - argparse hook
+    def error(self, message: str) -> NoReturn:  # noqa: D102 - argparse hook
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(2)
 

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import IO, Any
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from mmam_common.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id  # noqa: F401 (re-exported)
 
@@ -33,7 +35,7 @@ class GraphHarness:
     """
 
     def __init__(self, domain_id: int | None = None) -> None:
-        self._domain_lock = None
+        self._domain_lock: IO[str] | None = None
         if domain_id is None:
             domain_id, self._domain_lock = claim_domain_id()
         self.domain_id = domain_id
@@ -43,7 +45,7 @@ class GraphHarness:
         self.nodes: list[Node] = []
 
     @property
-    def node_kwargs(self) -> dict:
+    def node_kwargs(self) -> dict[str, Any]:
         """Keyword arguments every node of this graph must be built with."""
         return {"context": self.context}
 
@@ -92,7 +94,7 @@ class GraphHarness:
             self.executor.spin_once(timeout_sec=0.05)
         return condition()
 
-    def wait_for_discovery(self, publisher, count: int = 1, wall_timeout_s: float = 20.0) -> bool:
+    def wait_for_discovery(self, publisher: Publisher, count: int = 1, wall_timeout_s: float = 20.0) -> bool:
         """Spin until ``publisher`` has at least ``count`` matched subscriptions."""
         return self.spin_until(
             lambda: publisher.get_subscription_count() >= count, wall_timeout_s=wall_timeout_s
@@ -116,5 +118,5 @@ class GraphHarness:
     def __enter__(self) -> GraphHarness:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

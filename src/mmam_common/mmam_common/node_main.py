@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -16,7 +16,7 @@ from mmam_common.params import ParameterError
 
 def spin_node(
     factory: Callable[[], Node],
-    args: Sequence[str] | None = None,
+    args: list[str] | None = None,
     *,
     executor_factory: Callable[..., Executor] = SingleThreadedExecutor,
 ) -> int:
@@ -35,7 +35,7 @@ def spin_node(
     ----------
     factory : callable
         Builds the node (called after ``rclpy.init``).
-    args : sequence of str, optional
+    args : list of str, optional
         Command-line arguments (``--ros-args ...``); None = ``sys.argv``.
     executor_factory : callable
         Executor class (called with ``context=``).

@@ -6,13 +6,15 @@ an exclusively claimed ROS domain, one SingleThreadedExecutor), closed after the
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import pytest
 
 from mmam_common.graph_harness import GraphHarness
 
 
 @pytest.fixture()
-def graph():
+def graph() -> Iterator[GraphHarness]:
     """An isolated rclpy graph for one test."""
     harness = GraphHarness()
     try:

@@ -16,6 +16,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from mmam_common.params import ParameterError, ParamSpec, validate_values
 
@@ -74,7 +75,7 @@ def on_change(
     """
     names = {spec.name for spec in specs}
 
-    def callback(params):
+    def callback(params: list[Parameter]) -> SetParametersResult:
         proposed = dict(current())
         for p in params:
             if p.name in names:

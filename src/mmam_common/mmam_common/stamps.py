@@ -6,10 +6,29 @@ integer nanoseconds so that the 2 ms lockstep never drifts by floating-point rou
 
 from __future__ import annotations
 
+from typing import Protocol, SupportsInt
+
 NS_PER_S = 1_000_000_000
 
 
-def stamp_to_ns(stamp) -> int:
+class StampLike(Protocol):
+    """Read access to a builtin_interfaces/Time: ``sec`` and ``nanosec``."""
+
+    @property
+    def sec(self) -> SupportsInt: ...
+
+    @property
+    def nanosec(self) -> SupportsInt: ...
+
+
+class MutableStamp(Protocol):
+    """A builtin_interfaces/Time that :func:`set_stamp` writes into."""
+
+    sec: int
+    nanosec: int
+
+
+def stamp_to_ns(stamp: StampLike) -> int:
     """builtin_interfaces/Time (or anything with sec, nanosec) -> int nanoseconds."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
@@ -21,7 +40,7 @@ def ns_to_sec_nsec(t_ns: int) -> tuple[int, int]:
     return divmod(int(t_ns), NS_PER_S)
 
 
-def set_stamp(stamp, t_ns: int) -> None:
+def set_stamp(stamp: MutableStamp, t_ns: int) -> None:
     """Write int nanoseconds into a builtin_interfaces/Time in place."""
     stamp.sec, stamp.nanosec = ns_to_sec_nsec(t_ns)
 

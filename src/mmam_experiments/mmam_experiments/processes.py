@@ -37,8 +37,10 @@ EXECUTABLES = {
     "accelerometer": ("mmam_plant_sim", "accelerometer"),
     "vision": ("mmam_plant_sim", "vision"),
     "plant": ("mmam_plant_sim", "plant"),
+    "prbs": ("mmam_ident", "prbs"),
 }
-"""(package, executable) of each node of :data:`mmam_experiments.case.GRAPH_NODES`."""
+"""(package, executable) of each node of :data:`mmam_experiments.case.GRAPH_NODES`, and the PRBS
+command source of the identification experiment (:mod:`mmam_experiments.identification`)."""
 
 STOP_BOUND_S = 2.0
 """Issue 9's bound: every node exits within this time of SIGINT or SIGTERM [s]."""

@@ -39,4 +39,4 @@ def test_script_refuses_bad_options():
     proc = subprocess.run(["bash", str(REPO / "scripts" / "identify_actuator.sh"), "--amplitude", "x"],
                           cwd=REPO, capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
-    assert proc.stderr.startswith("error: --amplitude") and proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith("error: argument --amplitude") and proc.stderr.count("\n") == 1

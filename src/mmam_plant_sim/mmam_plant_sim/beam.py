@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TypeAlias, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from mmam_common.params import RigParameters
@@ -25,8 +27,10 @@ MAX_MODES = 20
 
 _QUADRATURE_POINTS_PER_MODE = 48
 
+FloatArray: TypeAlias = NDArray[np.float64]
 
-def frequency_equation(beta_l: np.ndarray | float, mass_ratio: float) -> np.ndarray:
+
+def frequency_equation(beta_l: ArrayLike, mass_ratio: float) -> FloatArray:
     """Left side of Eq. 5 divided by cosh(beta L) (same roots, bounded values).
 
     Parameters
@@ -79,18 +83,18 @@ class BeamModes:
         Beam length L [m].
     """
 
-    beta: np.ndarray
-    omega: np.ndarray
-    freq_hz: np.ndarray
-    phi_L: np.ndarray
-    dphi2_0: np.ndarray
-    dphi3_0: np.ndarray
-    participation: np.ndarray
-    integral_m_phi: np.ndarray
-    coefficients: np.ndarray
-    gamma: np.ndarray
+    beta: FloatArray
+    omega: FloatArray
+    freq_hz: FloatArray
+    phi_L: FloatArray
+    dphi2_0: FloatArray
+    dphi3_0: FloatArray
+    participation: FloatArray
+    integral_m_phi: FloatArray
+    coefficients: FloatArray
+    gamma: FloatArray
     length: float
-    _gamma_minus_one: np.ndarray = dataclasses.field(repr=False, default=None)
+    _gamma_minus_one: FloatArray | None = dataclasses.field(repr=False, default=None)
 
     @property
     def n_modes(self) -> int:
@@ -98,11 +102,11 @@ class BeamModes:
         return int(self.beta.size)
 
     @property
-    def beta_L(self) -> np.ndarray:
+    def beta_L(self) -> FloatArray:
         """Dimensionless roots beta_i L of Eq. 5 [-]."""
         return self.beta * self.length
 
-    def shape(self, x: np.ndarray, derivative: int = 0) -> np.ndarray:
+    def shape(self, x: ArrayLike, derivative: int = 0) -> FloatArray:
         """Mode shapes phi_i(x) of Eq. 4 (or their x-derivatives).
 
         Parameters
@@ -130,7 +134,7 @@ class BeamModes:
         return self.coefficients[:, None] * _shape(self.beta, self.gamma, self._gamma_minus_one, xs, derivative)
 
 
-def _shape(beta, gamma, gamma_minus_one, x, derivative):
+def _shape(beta: FloatArray, gamma: FloatArray, gamma_minus_one: FloatArray, x: FloatArray, derivative: int) -> FloatArray:
     """Eq. 4 without c_i (and its x-derivatives), shape (n, len(x)), without cancellation.
 
     sin - sinh - gamma (cos - cosh) = sin - gamma cos + (gamma - 1) cosh + e^{-beta x}:

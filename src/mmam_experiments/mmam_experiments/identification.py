@@ -1,0 +1,238 @@
+"""``identify_experiment``: the Section 4 identification experiment, end to end.
+
+::
+
+    identify_experiment [--experiment actuator|base] [--out DIR] [--amplitude V] [--bit-steps N]
+                        [--duration S] [--linear] [--lvdt-noise M] [--real-rig] [--record-all]
+                        [--domain ID] [-- IDENTIFY_ARGS...]
+
+Runs, as separate processes on a claimed ROS domain (:class:`mmam_experiments.processes.ProcessGraph`,
+the one launcher of the project): the recorder, the PRBS node (the lockstep command source,
+``mmam_ident prbs``) and the plant (slide held for the actuator experiment, Fig. 8), which
+starts stepping once every endpoint of the three has matched (the start-up handshake); with
+``--real-rig`` the plant is not started (a hardware bridge, already running on the same domain,
+replaces it, and the PRBS node waits for the recorder itself). When the PRBS and the plant are
+done the recorder is stopped and ``identify`` fits ARX, ARMAX and OE and the physical
+parameters (``identify --bag DIR/bag --model all --plot DIR/plots --write-params
+DIR/rig_identified.yaml --json``); its JSON is printed and saved as ``DIR/identify.json``.
+``scripts/identify_actuator.sh`` and ``scripts/identify_base.sh`` are this tool.
+
+Exit code 0 on success, 2 for bad options, 1 when a step failed (its log is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser, int_in_range, positive_float, positive_seconds
+from mmam_common.params import ParameterError
+from mmam_experiments.processes import STOP_BOUND_S, ProcessGraph, repo_root
+
+__all__ = ["EXPERIMENTS", "IdentificationCase", "node_parameters", "run_identification", "main"]
+
+EXPERIMENTS = {
+    # experiment: (PRBS channel, hold the slide, the step topic the PRBS answers, amplitude [V], bit steps)
+    "actuator": ("coil", True, "lvdt", 1.0, 1),
+    "base": ("base", False, "encoder", 5.0, 5),
+}
+"""The two experiments of Section 4 (4.1 the MMAM actuator with the slide held, 4.2 the slide)."""
+
+_WAIT_LIMIT_S = float(os.environ.get("MMAM_IDENT_WAIT_S", "300"))
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentificationCase:
+    """One identification run.
+
+    Attributes
+    ----------
+    experiment : {"actuator", "base"}
+    amplitude_v : float
+        PRBS level +/- [V].
+    bit_steps : int
+        PRBS clock in 2 ms steps.
+    duration_s : float
+        Excitation length [s] (seed: 8 s).
+    linear : bool
+        Every plant non-linearity off.
+    lvdt_noise_std : float or None
+        The plant's LVDT noise [m] (None: its default).
+    record_all : bool
+        Also record the other sensor topics and the truth (the recorder then carries more
+        load; identification needs only the command and one sensor topic).
+    real_rig : bool
+        No plant: a hardware bridge on the same domain answers.
+    """
+
+    experiment: str
+    amplitude_v: float
+    bit_steps: int
+    duration_s: float = 8.0
+    linear: bool = False
+    lvdt_noise_std: float | None = None
+    record_all: bool = False
+    real_rig: bool = False
+
+    def __post_init__(self) -> None:
+        if self.experiment not in EXPERIMENTS:
+            raise ParameterError(f"experiment: {self.experiment!r} is not one of {', '.join(EXPERIMENTS)}")
+
+    @property
+    def trigger(self) -> str:
+        return EXPERIMENTS[self.experiment][2]
+
+
+def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[str, Any]]:
+    """The ROS parameters of the recorder, PRBS and plant nodes for ``case``."""
+    channel, hold_base, trigger, _amplitude, _bits = EXPERIMENTS[case.experiment]
+    topics = "mmam/command,mmam/lvdt,mmam/encoder,mmam/truth" if case.record_all else f"mmam/command,mmam/{trigger}"
+    params: dict[str, dict[str, Any]] = {
+        "recorder": {"output": bag_dir, "overwrite": True, "topics": topics},
+        "prbs": {
+            "channel": channel, "amplitude": float(case.amplitude_v), "bit_steps": int(case.bit_steps),
+            "duration_s": float(case.duration_s), "trigger": trigger, "exit_on_done": True,
+            # With a simulated plant, the plant's start-up handshake covers the recorder.
+            "wait_for_recorder": case.real_rig,
+        },
+    }
+    if not case.real_rig:
+        plant: dict[str, Any] = {
+            "mode": "lockstep", "stop_after_s": float(case.duration_s) + 0.2, "exit_on_stop": True,
+            "hold_base": hold_base, "wait_for_nodes": "recorder,prbs",
+        }
+        if case.linear:
+            plant.update(dict.fromkeys(("saturation", "dead_zone", "friction", "backlash", "end_stops"), False))
+        if case.lvdt_noise_std is not None:
+            plant["lvdt_noise_std"] = float(case.lvdt_noise_std)
+        params["plant"] = plant
+    return params
+
+
+class StepFailed(RuntimeError):
+    """A process of the run failed (the message names it and its log)."""
+
+
+def _tail(path: Path, lines: int = 20) -> str:
+    try:
+        return "\n".join(path.read_text(encoding="utf-8", errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: int | None = None,
+                       identify_args: Sequence[str] = ()) -> dict[str, Any]:
+    """Record the PRBS experiment into ``out/bag`` and identify it; the identify JSON.
+
+    Raises
+    ------
+    StepFailed
+        When a node or ``identify`` fails, or a wait passes ``MMAM_IDENT_WAIT_S`` (300 s).
+    """
+    out = Path(out)
+    for stale in ("bag", "plots"):
+        if (out / stale).exists():
+            shutil.rmtree(out / stale)
+    graph = ProcessGraph(out, node_parameters(case, str(out / "bag")), domain_id=domain_id)
+    print(f"identify: experiment {case.experiment}, ROS_DOMAIN_ID={graph.domain_id}, output in {out}", file=sys.stderr)
+    try:
+        graph.start_all(["recorder", "prbs"] + ([] if case.real_rig else ["plant"]))
+        for name in ["prbs"] + ([] if case.real_rig else ["plant"]):
+            code = graph.wait_exit(name, _WAIT_LIMIT_S)
+            if code is None:
+                raise StepFailed(f"the {name} node did not finish within {_WAIT_LIMIT_S:g} s "
+                                 f"(log: {graph.logs / (name + '.log')})\n{_tail(graph.logs / (name + '.log'))}")
+            if code != 0:
+                raise StepFailed(f"the {name} node failed with exit code {code} "
+                                 f"(log: {graph.logs / (name + '.log')})\n{_tail(graph.logs / (name + '.log'))}")
+        recorder = graph.stop(["recorder"])["recorder"]
+        if not recorder.clean:
+            raise StepFailed(f"the recorder did not stop cleanly (exit {recorder.returncode}, {recorder.seconds:.2f} s) "
+                             f"(log: {graph.logs / 'recorder.log'})\n{_tail(graph.logs / 'recorder.log')}")
+    finally:
+        if any(graph.alive(name) for name in graph.processes):
+            graph.stop(bound_s=STOP_BOUND_S)
+        graph.close()
+    root = repo_root()
+    log = graph.logs / "identify.log"
+    argv = [str(root / "scripts" / "ros2run"), "mmam_ident", "identify", "--bag", str(out / "bag"),
+            "--experiment", case.experiment, "--model", "all", "--duration", repr(float(case.duration_s)),
+            "--plot", str(out / "plots"), "--write-params", str(out / "rig_identified.yaml"), "--json",
+            *identify_args]
+    with open(log, "w", encoding="utf-8") as stderr:
+        completed = subprocess.run(argv, stdout=subprocess.PIPE, stderr=stderr, text=True, check=False)
+    if completed.returncode != 0:
+        text = log.read_text(encoding="utf-8", errors="replace")
+        hint = ""
+        if "samples on the grid" in text:
+            hint = ("\nhint: the recorder fell behind the lockstep graph and dropped samples (machine busy); "
+                    "run again when it is quieter (a lockstep run is deterministic: same data)")
+        raise StepFailed(f"identify failed with exit code {completed.returncode} (log: {log})\n{text.strip()}{hint}")
+    (out / "identify.json").write_text(completed.stdout, encoding="utf-8")
+    result: dict[str, Any] = json.loads(completed.stdout)
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="identify_experiment", description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", choices=tuple(EXPERIMENTS), default="actuator",
+                        help="actuator (coil PRBS, slide held) or base (motor PRBS) (default actuator)")
+    parser.add_argument("--out", help="output folder (default output/identify_<experiment>)")
+    parser.add_argument("--amplitude", type=positive_float, help="PRBS level [V] (default 1 actuator, 5 base)")
+    parser.add_argument("--bit-steps", type=int_in_range(1), help="PRBS clock in 2 ms steps (default 1 actuator, 5 base)")
+    parser.add_argument("--duration", type=positive_seconds, default=8.0, help="excitation length [s] (default 8)")
+    parser.add_argument("--linear", action="store_true", help="switch the plant's non-linearities off")
+    parser.add_argument("--lvdt-noise", type=float, metavar="M", help="the plant's LVDT noise std [m]")
+    parser.add_argument("--real-rig", action="store_true", help="do not start the plant (a hardware bridge is running)")
+    parser.add_argument("--record-all", action="store_true",
+                        help="also record mmam/lvdt, mmam/encoder and mmam/truth (default: the command and the "
+                        "experiment's sensor topic)")
+    parser.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 215-232)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``identify_experiment``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    identify_args: list[str] = []
+    if "--" in argv:
+        index = argv.index("--")
+        argv, identify_args = argv[:index], argv[index + 1:]
+    args = build_parser().parse_args(argv)
+    shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
+    _channel, _hold, _trigger, amplitude, bits = EXPERIMENTS[args.experiment]
+    try:
+        if args.lvdt_noise is not None and not (0.0 <= args.lvdt_noise <= 1e-2):
+            raise ParameterError(f"--lvdt-noise: must be in [0, 0.01] m, got {args.lvdt_noise!r}")
+        case = IdentificationCase(
+            args.experiment, args.amplitude if args.amplitude is not None else amplitude,
+            args.bit_steps if args.bit_steps is not None else bits, args.duration, args.linear,
+            args.lvdt_noise, args.record_all, args.real_rig,
+        )
+        out = Path(args.out) if args.out else repo_root() / "output" / f"identify_{args.experiment}"
+        result = run_identification(case, out, domain_id=args.domain, identify_args=identify_args)
+    except (ParameterError, RuntimeError) as exc:
+        code = 1 if isinstance(exc, StepFailed) else 2
+        print(f"error: {exc}", file=sys.stderr)
+        return code
+    except KeyboardInterrupt:
+        print("identify: interrupted", file=sys.stderr)
+        return 130
+    print(json.dumps(result))
+    for label, path in (("bag", out / "bag"), ("plots", out / "plots"), ("parameters", out / "rig_identified.yaml"),
+                        ("json", out / "identify.json")):
+        print(f"{label + ':':12s}{path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
