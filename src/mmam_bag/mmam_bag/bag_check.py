@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any, cast
 
 from mmam_bag.completeness import (
     CompletenessError,
@@ -30,7 +31,7 @@ from mmam_common.cli import ArgumentParser
 __all__ = ["main", "report_dict", "format_report"]
 
 
-def report_dict(contents: BagContents, completeness: CompletenessReport | None = None) -> dict:
+def report_dict(contents: BagContents, completeness: CompletenessReport | None = None) -> dict[str, Any]:
     """The JSON-ready summary of an inspected bag.
 
     Parameters
@@ -46,7 +47,7 @@ def report_dict(contents: BagContents, completeness: CompletenessReport | None =
     end = max(times) if times else None
     counts = contents.counts()
     problems = list(contents.problems) + (list(completeness.problems) if completeness is not None else [])
-    report = {
+    report: dict[str, Any] = {
         "bag": str(contents.path),
         "storage": contents.storage,
         "files": [f.name for f in contents.files],
@@ -55,7 +56,7 @@ def report_dict(contents: BagContents, completeness: CompletenessReport | None =
         "message_count": len(contents.messages),
         "start_ns": start,
         "end_ns": end,
-        "duration_s": (end - start) / 1e9 if times else 0.0,
+        "duration_s": (cast(int, end) - cast(int, start)) / 1e9 if times else 0.0,  # both set when times
         "topics": {
             topic: {"type": msgtype, "count": counts.get(topic, 0)} for topic, msgtype in sorted(contents.topics.items())
         },
@@ -67,7 +68,7 @@ def report_dict(contents: BagContents, completeness: CompletenessReport | None =
     return report
 
 
-def _format_completeness(entry: dict) -> list[str]:
+def _format_completeness(entry: dict[str, Any]) -> list[str]:
     """Text lines of the ``completeness`` entry of :func:`report_dict`."""
     if not entry["lockstep"]:
         return [f"completeness: not checked ({entry['reason']})"]
@@ -84,7 +85,7 @@ def _format_completeness(entry: dict) -> list[str]:
     return lines
 
 
-def format_report(report: dict) -> str:
+def format_report(report: dict[str, Any]) -> str:
     """Human-readable text of :func:`report_dict`."""
     lines = [
         f"bag:       {report['bag']} ({report['storage']}: {', '.join(report['files'])})",
@@ -143,11 +144,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         contents = inspect_bag(args.bag)
         completeness = check_bag_completeness(contents, period_ns=args.period, lockstep=args.lockstep)
         report = report_dict(contents, completeness)
+    except CompletenessError as exc:  # (a BagError that does not name the bag itself)
+        print(f"error: {args.bag}: {exc}", file=sys.stderr)
+        return 2
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except CompletenessError as exc:
-        print(f"error: {args.bag}: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: {args.bag}: {exc.strerror or exc}", file=sys.stderr)

@@ -41,8 +41,9 @@ import math
 import statistics
 import struct
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
+from mmam_bag.errors import BagError
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 
 __all__ = [
@@ -99,7 +100,7 @@ StampedPayload = tuple[int, bytes]
 """``(header stamp [ns], CDR bytes)`` of one message."""
 
 
-class CompletenessError(ValueError):
+class CompletenessError(BagError):
     """Bad input to the completeness check (a period that is not a positive whole number of ns)."""
 
 
@@ -607,7 +608,7 @@ def header_stamp_ns(msgtype: str, rawdata: bytes, message: Any = None) -> int:
         sec, nanosec = decoded.header.stamp.sec, decoded.header.stamp.nanosec
     if not 0 <= nanosec < 1_000_000_000:
         raise ValueError(f"header stamp nanosec {nanosec} is out of range [0, 1e9)")
-    return sec * 1_000_000_000 + nanosec
+    return cast(int, sec * 1_000_000_000 + nanosec)
 
 
 def plant_mode_from_diagnostics(messages: Iterable[Any]) -> str | None:

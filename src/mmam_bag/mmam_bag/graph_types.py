@@ -7,6 +7,7 @@ taken from the ROS graph once a publisher appears.
 from __future__ import annotations
 
 import importlib
+from typing import cast
 
 from mmam_common import topics
 
@@ -41,6 +42,6 @@ def message_class(msgtype: str) -> type:
         raise ValueError(f"bad message type {msgtype!r}; expected 'package/msg/Name'")
     try:
         module = importlib.import_module(f"{parts[0]}.msg")
-        return getattr(module, parts[2])
+        return cast(type, getattr(module, parts[2]))
     except (ImportError, AttributeError):
         raise ValueError(f"message type {msgtype!r} is not installed (no {parts[0]}.msg.{parts[2]})") from None

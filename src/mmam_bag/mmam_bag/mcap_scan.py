@@ -13,6 +13,7 @@ import dataclasses
 import struct
 import zlib
 from pathlib import Path
+from typing import cast
 
 __all__ = ["MAGIC", "McapScan", "ScannedChannel", "ScannedSchema", "scan_mcap"]
 
@@ -99,13 +100,13 @@ class _Cursor:
         return value
 
     def u16(self) -> int:
-        return struct.unpack("<H", self.take(2))[0]
+        return cast(int, struct.unpack("<H", self.take(2))[0])
 
     def u32(self) -> int:
-        return struct.unpack("<I", self.take(4))[0]
+        return cast(int, struct.unpack("<I", self.take(4))[0])
 
     def u64(self) -> int:
-        return struct.unpack("<Q", self.take(8))[0]
+        return cast(int, struct.unpack("<Q", self.take(8))[0])
 
     def string(self) -> str:
         try:
@@ -137,7 +138,7 @@ def _decompress(compression: str, payload: bytes, size: int) -> bytes:
         if compression == "lz4":
             import lz4.frame
 
-            return lz4.frame.decompress(payload)
+            return cast(bytes, lz4.frame.decompress(payload))
     except Exception as exc:  # the decompressors raise their own error types
         raise _Corrupt(f"{compression} data does not decompress ({type(exc).__name__}: {exc})") from None
     raise _Corrupt(f"unsupported chunk compression {compression!r}")

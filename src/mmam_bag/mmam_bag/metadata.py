@@ -11,7 +11,7 @@ import io
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
@@ -116,7 +116,7 @@ def qos_dicts(qos: Any = None) -> list[dict[str, Any]]:
 
 def qos_yaml(profiles: list[dict[str, Any]]) -> str:
     """The YAML string form of offered QoS profiles (MCAP channel metadata, sqlite3 topics)."""
-    return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).strip()
+    return cast(str, yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).strip())
 
 
 def build_metadata(

@@ -31,6 +31,9 @@ from __future__ import annotations
 import dataclasses
 import struct
 from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, cast
+
+from mmam_bag.errors import BagError
 
 __all__ = [
     "PlaybackItem",
@@ -49,7 +52,7 @@ __all__ = [
 _STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
 
 
-class PlaybackError(ValueError):
+class PlaybackError(BagError):
     """Bad playback settings (remap syntax, rate, unknown topic); the message says which."""
 
 
@@ -136,11 +139,11 @@ def cdr_stamp_ns(rawdata: bytes, first_field_type: str | None) -> int | None:
         return None
     endian = "<" if rawdata[1] & 1 else ">"
     sec, nanosec = struct.unpack_from(endian + "iI", rawdata, 4)
-    return sec * 1_000_000_000 + nanosec
+    return cast(int, sec * 1_000_000_000 + nanosec)
 
 
 def prepare_items(
-    messages: Iterable,
+    messages: Iterable[Any],
     first_field_types: Mapping[str, str | None],
     topics: Sequence[str] | None = None,
     remap: Mapping[str, str] | None = None,
@@ -204,16 +207,16 @@ def build_steps(items: Sequence[PlaybackItem], trigger_topics: Iterable[str] | N
     triggers = None if trigger_topics is None else {_absolute(t) for t in trigger_topics}
     steps: list[Step] = []
     current: list[PlaybackItem] = []
-    running = None
+    running: int | None = None
     for item in items:
         stamp = item.stamp_ns if running is None else max(running, item.stamp_ns)
         if current and stamp != running:
-            steps.append(_make_step(running, current, triggers))
+            steps.append(_make_step(cast(int, running), current, triggers))  # set with the first item
             current = []
         running = stamp
         current.append(item)
     if current:
-        steps.append(_make_step(running, current, triggers))
+        steps.append(_make_step(cast(int, running), current, triggers))
     return steps
 
 

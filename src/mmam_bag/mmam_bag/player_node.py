@@ -12,14 +12,18 @@ docs/bags.md. Messages are published as the recorded CDR bytes.
 from __future__ import annotations
 
 import time
+from typing import Any, cast
 
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
 from mmam_bag.graph_types import message_class
 from mmam_bag.playback import (
     LockstepPlayback,
     PlaybackError,
+    Step,
     WallPlayback,
     build_steps,
     parse_remap,
@@ -58,7 +62,7 @@ _QOS_BY_TOPIC = {
 }
 
 
-def check_values(values: dict) -> dict:
+def check_values(values: dict[str, Any]) -> dict[str, Any]:
     """Checks beyond the ranges of :data:`PARAMS` (pure; raises ParameterError)."""
     if not values["bag"]:
         raise ParameterError("bag: no bag directory given (--ros-args -p bag:=DIR)")
@@ -82,7 +86,7 @@ def _first_field_types() -> dict[str, str | None]:
 class PlayerNode(Node):
     """Publishes a bag's messages (raw CDR) on a wall schedule or in lockstep."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("player", **kwargs)
         values = check_values(declare_and_read(self, PARAMS))
         self.values = values
@@ -100,7 +104,7 @@ class PlayerNode(Node):
             raise ParameterError(f"bag: {exc}") from None
         triggers = parse_topic_list(values["trigger_topics"]) or None
         self.steps = build_steps(items, triggers)
-        self._outputs = {}
+        self._outputs: dict[str, Publisher] = {}
         for item in items:
             if item.topic not in self._outputs:
                 try:
@@ -116,6 +120,7 @@ class PlayerNode(Node):
                 f"lockstep_topic: {values['lockstep_topic']} is also played from the bag (it would "
                 "acknowledge itself); leave it out with the topics parameter"
             )
+        self.machine: LockstepPlayback | WallPlayback
         if self.lockstep:
             self.machine = LockstepPlayback(self.steps, values["lockstep_timeout"])
             ack_type = contents.topics.get("/" + values["lockstep_topic"].lstrip("/"))
@@ -128,7 +133,7 @@ class PlayerNode(Node):
         self.published = 0
         self.started = False
         self._created = time.monotonic()
-        self._timer = self.create_timer(_TICK_S, self._tick)
+        self._timer: Timer | None = self.create_timer(_TICK_S, self._tick)
         self.get_logger().info(
             f"playing {len(items)} messages in {len(self.steps)} steps from {values['bag']} ({values['mode']})"
         )
@@ -146,7 +151,7 @@ class PlayerNode(Node):
             return False
         return not self.lockstep or self._ack_subscription.get_publisher_count() >= 1
 
-    def _publish_step(self, step) -> None:
+    def _publish_step(self, step: Step) -> None:
         if self._clock_publisher is not None:
             clock = Clock()
             set_stamp(clock.clock, step.stamp_ns)
@@ -162,28 +167,28 @@ class PlayerNode(Node):
                 return
             self.started = True
             if not self.lockstep:
-                self.machine.start(now_ns)
+                cast(WallPlayback, self.machine).start(now_ns)
         if self.lockstep:
-            if self.machine.poll(now_ns):
+            if cast(LockstepPlayback, self.machine).poll(now_ns):
                 self.get_logger().warning(f"no ack on {self.values['lockstep_topic']} in time; moving on")
             self._advance(now_ns)
         else:
-            for step in self.machine.due(now_ns):
+            for step in cast(WallPlayback, self.machine).due(now_ns):
                 self._publish_step(step)
         self._finish_if_done()
 
     def _advance(self, now_ns: int) -> None:
         while True:
-            step = self.machine.take_step(now_ns)
+            step = cast(LockstepPlayback, self.machine).take_step(now_ns)  # lockstep only
             if step is None:
                 return
             self._publish_step(step)
 
-    def _on_ack(self, message) -> None:
+    def _on_ack(self, message: Any) -> None:
         stamp = getattr(getattr(message, "header", None), "stamp", None)
         if stamp is None or not self.started:
             return
-        if self.machine.on_ack(stamp_to_ns(stamp)):
+        if cast(LockstepPlayback, self.machine).on_ack(stamp_to_ns(stamp)):  # subscribed in lockstep only
             self._advance(time.monotonic_ns())
             self._finish_if_done()
 
@@ -193,13 +198,14 @@ class PlayerNode(Node):
             self._timer = None
             summary = f"played {self.published} messages"
             if self.lockstep:
-                summary += f" ({self.machine.acks} acks, {self.machine.timeouts} timeouts)"
+                machine = cast(LockstepPlayback, self.machine)
+                summary += f" ({machine.acks} acks, {machine.timeouts} timeouts)"
             self.get_logger().info(summary)
             if self.values["exit_when_done"]:
                 self.context.try_shutdown()
 
 
-def _ack_class(topic: str):
+def _ack_class(topic: str) -> type:
     from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 
     msgtype = GRAPH_TOPIC_TYPES.get(topic.lstrip("/")) or GRAPH_TOPIC_TYPES.get(topic)
@@ -208,7 +214,7 @@ def _ack_class(topic: str):
     return message_class(msgtype)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
     return spin_node(lambda: PlayerNode(), args)
 

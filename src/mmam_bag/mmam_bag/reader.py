@@ -17,11 +17,13 @@ import sqlite3
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias, cast
 
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 
+from mmam_bag.errors import BagError
 from mmam_bag.mcap_scan import McapScan, scan_mcap
 from mmam_bag.metadata import METADATA_FILE
 from mmam_bag.typestore import get_typestore
@@ -37,9 +39,8 @@ __all__ = [
     "read_arrays",
 ]
 
-
-class BagError(Exception):
-    """A bag is missing, truncated, corrupt, or lacks what was asked; the message says which file and why."""
+_Row: TypeAlias = tuple[int, int, str, str, bytes]
+"""One message read from a storage file: (timestamp [ns], file order, topic, msgtype, CDR bytes)."""
 
 
 @dataclasses.dataclass
@@ -113,7 +114,7 @@ class BagContents:
     problems: list[str]
     has_metadata: bool
     closed_cleanly: bool
-    metadata: dict | None = None
+    metadata: dict[str, Any] | None = None
 
     def counts(self) -> dict[str, int]:
         """Messages per topic (every topic, zeros included)."""
@@ -123,7 +124,7 @@ class BagContents:
         return result
 
 
-def _load_metadata(bag: Path, problems: list[str]) -> dict | None:
+def _load_metadata(bag: Path, problems: list[str]) -> dict[str, Any] | None:
     file = bag / METADATA_FILE
     if not file.is_file():
         problems.append(
@@ -144,7 +145,7 @@ def _load_metadata(bag: Path, problems: list[str]) -> dict | None:
         return None
 
 
-def _storage_files(bag: Path, info: dict | None) -> tuple[str, list[Path]]:
+def _storage_files(bag: Path, info: dict[str, Any] | None) -> tuple[str, list[Path]]:
     if info is not None:
         files = [bag / str(name) for name in info["relative_file_paths"]]
         storage = str(info["storage_identifier"])
@@ -161,7 +162,7 @@ def _storage_files(bag: Path, info: dict | None) -> tuple[str, list[Path]]:
     return storage, files
 
 
-def _read_mcap(file: Path, topics: dict[str, str], out: list[tuple], problems: list[str]) -> bool:
+def _read_mcap(file: Path, topics: dict[str, str], out: list[_Row], problems: list[str]) -> bool:
     try:
         scan: McapScan = scan_mcap(file)
     except OSError as exc:
@@ -202,7 +203,7 @@ def _sqlite_truncation(file: Path) -> str | None:
     return None
 
 
-def _read_sqlite(file: Path, topics: dict[str, str], out: list[tuple], problems: list[str], recover: bool) -> bool:
+def _read_sqlite(file: Path, topics: dict[str, str], out: list[_Row], problems: list[str], recover: bool) -> bool:
     wal = Path(f"{file}-wal")
     closed_cleanly = not (wal.exists() and wal.stat().st_size > 0)
     if not closed_cleanly:
@@ -286,7 +287,7 @@ def _read(bag_dir: str | os.PathLike[str], recover: bool) -> BagContents:
     info = _load_metadata(bag, problems)
     storage, files = _storage_files(bag, info)
     topics: dict[str, str] = {}
-    rows: list[tuple] = []
+    rows: list[_Row] = []
     closed = True
     for file in files:
         if storage == "mcap":
@@ -391,7 +392,7 @@ def read_arrays(
     topic: str,
     fields: Sequence[str],
     recover: bool = False,
-) -> dict[str, np.ndarray]:
+) -> dict[str, NDArray[Any]]:
     """One topic's messages as numpy arrays.
 
     Parameters
@@ -418,9 +419,9 @@ def read_arrays(
         does not have, or a non-numeric field.
     """
     contents = read_bag(bag_dir, recover=recover)
-    (name,) = _select(contents, [topic])
+    (name,) = cast(set[str], _select(contents, [topic]))  # a set for a list of topics
     messages = [m for m in contents.messages if m.topic == name]
-    result: dict[str, np.ndarray] = {
+    result: dict[str, NDArray[Any]] = {
         "timestamp_ns": np.array([m.timestamp_ns for m in messages], dtype=np.int64)
     }
     decoded = [m.message for m in messages]

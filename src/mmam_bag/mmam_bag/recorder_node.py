@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import datetime
 import sys
+from collections.abc import Callable
+from typing import Any, cast
 
 from rclpy.node import Node
 
@@ -41,7 +43,7 @@ _TICK_S = 0.05
 
 
 
-def check_values(values: dict) -> dict:
+def check_values(values: dict[str, Any]) -> dict[str, Any]:
     """Checks beyond the ranges of :data:`PARAMS` (pure; raises ParameterError)."""
     if values["storage"] not in STORAGES:
         raise ParameterError(f"storage: unknown storage {values['storage']!r}; expected mcap or sqlite3")
@@ -58,7 +60,7 @@ def default_output_name(now: datetime.datetime) -> str:
 class RecorderNode(Node):
     """Subscribes (raw) to the chosen topics and writes every message to a :class:`BagWriter`."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
         values = check_values(declare_and_read(self, PARAMS))
         wanted = parse_topic_list(values["topics"]) or list(topics.ALL_GRAPH_TOPICS)
@@ -104,7 +106,8 @@ class RecorderNode(Node):
             self.get_logger().error(f"{topic}: not recorded: {exc}")
             return
         self._recorded[name] = self.create_subscription(
-            cls, topic, lambda data, name=name: self._on_message(name, data), qos.RECORDER_QOS, raw=True
+            cls, topic, cast(Callable[[bytes], None], lambda data, name=name: self._on_message(name, data)),
+            qos.RECORDER_QOS, raw=True,
         )
 
     def _on_message(self, topic: str, data: bytes) -> None:
@@ -137,7 +140,7 @@ class RecorderNode(Node):
             print(f"recorder: closed {self.writer.path}: {self.writer.message_count()} messages", file=sys.stderr)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
     return spin_node(lambda: RecorderNode(), args)
 

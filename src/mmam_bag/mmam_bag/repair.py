@@ -19,6 +19,7 @@ import dataclasses
 import os
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -58,7 +59,7 @@ class RepairResult:
     problems_before: list[str]
 
 
-def _parse_qos(text: str | None) -> list[dict]:
+def _parse_qos(text: str | None) -> list[dict[str, Any]]:
     if not text:
         return qos_dicts(None)
     try:
@@ -101,7 +102,7 @@ def _repair_mcap(file: Path, actions: list[str]) -> tuple[list[TopicRecord], int
         return list(records.values()), start, end, False
     temporary = file.with_name(file.name + ".repairing")
     with open(temporary, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
+        writer: Any = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)  # partly annotated
         writer.start(profile="ros2", library="mmam_bag repair")
         schema_ids = {}
         for schema in scan.schemas.values():

@@ -11,17 +11,23 @@ from __future__ import annotations
 import functools
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rosbags.typesys import Stores, get_types_from_msg
 from rosbags.typesys import get_typestore as _rosbags_typestore
 from rosbags.typesys.store import Typestore
+
+from mmam_bag.errors import BagError
+
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import Typesdict
 
 __all__ = ["get_typestore", "message_definition", "type_hash", "mmam_msg_dir", "TypestoreError"]
 
 MMAM_PACKAGE = "mmam_msgs"
 
 
-class TypestoreError(LookupError):
+class TypestoreError(BagError, LookupError):
     """A message type is unknown to the type store (the message names it)."""
 
 
@@ -63,7 +69,7 @@ def get_typestore() -> Typestore:
     rosbags.typesys.store.Typestore
     """
     store = _rosbags_typestore(Stores.ROS2_JAZZY)
-    types: dict = {}
+    types: Typesdict = {}
     for path in sorted(mmam_msg_dir().glob("*.msg")):
         types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{MMAM_PACKAGE}/msg/{path.stem}"))
     store.register(types)

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from mmam_bag.errors import BagError
 from mmam_bag.metadata import (
     METADATA_VERSION,
     ROS_DISTRO,
@@ -62,7 +63,7 @@ CREATE INDEX timestamp_idx ON messages (timestamp ASC);
 SQLITE_SCHEMA_VERSION = 4
 
 
-class BagWriteError(ValueError):
+class BagWriteError(BagError):
     """Bad use of :class:`BagWriter` (unknown topic/type/storage, existing path, closed bag)."""
 
 
@@ -78,7 +79,7 @@ class _McapStorage:
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
         self.stream = open(file, "xb")
         # chunk_size is only a backstop: chunks are normally closed by the periodic flush.
-        self.writer = Writer(
+        self.writer: Any = Writer(  # mcap's Writer is only partly annotated
             self.stream, chunk_size=4 * 1024 * 1024, compression=kinds[compression], enable_data_crcs=True
         )
         self.writer.start(profile="ros2", library="mmam_bag")
@@ -94,7 +95,7 @@ class _McapStorage:
                 data=message_definition(record.msgtype).encode("utf-8"),
             )
             self.schemas[record.msgtype] = schema_id
-        channel_id = self.writer.register_channel(
+        channel_id: int = self.writer.register_channel(
             topic=record.topic,
             message_encoding="cdr",
             schema_id=schema_id,
@@ -358,7 +359,7 @@ class BagWriter:
         self._storage.flush(self._fsync)
         self._last_flush = self._clock()
 
-    def metadata_document(self) -> dict:
+    def metadata_document(self) -> dict[str, Any]:
         """The ``metadata.yaml`` document for the messages written so far."""
         return build_metadata(
             storage_identifier=self.storage,

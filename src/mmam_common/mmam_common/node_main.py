@@ -61,23 +61,33 @@ def spin_node(
     node = None
     executor = None
     code = 0
+    spinning = False
     try:
         node = factory()
         executor = executor_factory(context=node.context)
         executor.add_node(node)
         request.raise_interrupt = False
+        spinning = True
         while not request.requested and node.context.ok():
             executor.spin_once(timeout_sec=shutdown.SPIN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        code = 2
-    except RuntimeError:
-        # rclpy's RCLError "the given context is not valid": the node shut its own context
-        # down (e.g. the plant's exit_on_stop) while the executor was building its wait set.
-        # That is a normal end; any other RuntimeError (context still valid) is re-raised.
-        if node is None or node.context.ok():
+    except Exception as exc:
+        if request.requested and not spinning:
+            # A signal during the constructor raises KeyboardInterrupt wherever the
+            # constructor is; inside an extension module's import Python turns it into
+            # ImportError ("initialization failed"). Once shutdown was asked for, whatever
+            # the constructor raised is that interrupt: a clean end.
+            pass
+        elif isinstance(exc, (ParameterError, ValueError)):
+            print(f"error: {exc}", file=sys.stderr)
+            code = 2
+        elif isinstance(exc, RuntimeError) and node is not None and not node.context.ok():
+            # rclpy's RCLError "the given context is not valid": the node shut its own
+            # context down (e.g. the plant's exit_on_stop) while the executor was building its
+            # wait set. That is a normal end.
+            pass
+        else:
             raise
     finally:
         if executor is not None:

@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from mmam_common.units import to_si
@@ -34,6 +35,7 @@ __all__ = [
     "rig_from_paper_units",
     "validate_values",
     "check_finite",
+    "check_number",
 ]
 
 
@@ -194,11 +196,69 @@ class RigParameters:
         return dataclasses.asdict(self)
 
 
+def check_number(
+    name: str,
+    value: object,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+    integer: bool = False,
+    unit: str = "",
+    error: type[ValueError] = ParameterError,
+) -> float:
+    """The one check of a number from outside (a parameter, an argument, a message value).
+
+    Parameters
+    ----------
+    name : str
+        What the value is; every message starts with it.
+    value : object
+        A real number (Python or numpy; bool is not a number here).
+    minimum, maximum : float, optional
+        Inclusive bounds.
+    above : float, optional
+        Exclusive lower bound (``value > above``).
+    integer : bool
+        The value must be integral (an int, or a float with no fraction).
+    unit : str
+        Unit for the messages.
+    error : type
+        The exception class to raise: :class:`ParameterError` for configuration, the
+        package's own error class for data (the rule: docs/architecture.md, "Errors").
+
+    Returns
+    -------
+    float
+        ``float(value)`` (an exact conversion; ``int(...)`` it for an integer).
+
+    Raises
+    ------
+    error
+        ``"<name>: expected a number, got X"``, ``"... expected an integer ..."``,
+        ``"<name>: value X is not finite"``, ``"... is below the minimum M <unit>"``,
+        ``"... must be > A <unit>"`` or ``"... is above the maximum M <unit>"``.
+    """
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise error(f"{name}: expected {kind}, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise error(f"{name}: value {value!r} is not finite")
+    if integer and not number.is_integer():
+        raise error(f"{name}: expected an integer, got {value!r}")
+    suffix = f" {unit}" if unit else ""
+    if minimum is not None and number < minimum:
+        raise error(f"{name}: value {value!r} is below the minimum {minimum}{suffix}")
+    if above is not None and not number > above:
+        raise error(f"{name}: value {value!r} must be > {above}{suffix}")
+    if maximum is not None and number > maximum:
+        raise error(f"{name}: value {value!r} is above the maximum {maximum}{suffix}")
+    return number
+
+
 def _check_constraint(name: str, value: Any, constraint: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: value {value!r} is not finite")
+    check_number(name, value)
     if constraint == "pos" and not value > 0:
         raise ParameterError(f"{name}: value {value!r} must be > 0")
     if constraint == "nonneg" and not value >= 0:
@@ -357,25 +417,9 @@ class ParamSpec:
             if self.choices and value not in self.choices:
                 raise ParameterError(f"{self.name}: {value!r} is not one of {', '.join(self.choices)}")
             return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{self.name}: expected a number, got {value!r}")
-        if kind is int:
-            if isinstance(value, float) and not value.is_integer():
-                raise ParameterError(f"{self.name}: expected an integer, got {value!r}")
-            value = int(value)
-        else:
-            value = float(value)
-        if not math.isfinite(value):
-            raise ParameterError(f"{self.name}: value {value!r} is not finite")
-        if self.low is not None and value < self.low:
-            raise ParameterError(
-                f"{self.name}: value {value!r} is below the minimum {self.low} {self.unit}".rstrip()
-            )
-        if self.high is not None and value > self.high:
-            raise ParameterError(
-                f"{self.name}: value {value!r} is above the maximum {self.high} {self.unit}".rstrip()
-            )
-        return value
+        number = check_number(self.name, value, minimum=self.low, maximum=self.high, integer=kind is int,
+                              unit=self.unit)
+        return int(number) if kind is int else number
 
 
 def validate_values(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> dict[str, Any]:
@@ -399,8 +443,6 @@ def validate_values(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> di
 
 def check_finite(name: str, array: Any) -> None:
     """Raise ParameterError naming ``name`` if ``array`` has a non-finite entry."""
-    import numpy as np
-
     a = np.asarray(array, dtype=float)
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name}: has non-finite entries")

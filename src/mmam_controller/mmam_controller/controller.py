@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TypeAlias
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters
 from mmam_controller.design import (
@@ -52,6 +54,8 @@ CONTROL_PERIOD_S = 0.002
 
 N_DESIGN_MODES = 2
 """Beam modes kept in the design model (Section 6: the third contributes 0.14 %)."""
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +110,7 @@ class ControlStep:
     base_saturated: bool
     integral_state: float
     integral_held: bool
-    state_estimate: np.ndarray
+    state_estimate: FloatArray
     rejected_inputs: int
     coil_demand: float = 0.0
     base_demand: float = 0.0
@@ -195,7 +199,7 @@ class LqrController:
         self.observer.reset()
         self._integral = 0.0
 
-    def _as_commands(self, u: np.ndarray, saturated: np.ndarray) -> tuple[float, float, bool, bool]:
+    def _as_commands(self, u: FloatArray, saturated: NDArray[np.bool_]) -> tuple[float, float, bool, bool]:
         values = {"V_m": (0.0, False), "V_b": (0.0, False)}
         for name, ui, si in zip(self.plant.input_names, u, saturated):
             values[name] = (float(ui), bool(si))

@@ -60,7 +60,7 @@ class ControllerNode(Node):
         On an invalid parameter or a design that fails validation, naming it.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", **kwargs)
         self.values = declare_and_read(self, CONTROLLER_PARAMS)
         v = self.values
@@ -212,7 +212,7 @@ class ControllerNode(Node):
         self._status_pub.publish(status)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Entry point ``controller``."""
     return spin_node(lambda: ControllerNode(), args)
 

@@ -18,12 +18,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeAlias, cast
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import NDArray
 
-from mmam_common.params import ParameterError
+from mmam_common.params import ParameterError, check_number
 from mmam_common.units import INCH_M
 from mmam_plant_sim.model import zoh_matrices
 
@@ -50,6 +51,8 @@ MODES = ("base", "base_integral", "mmam")
 WEIGHT_UNITS = ("paper", "si")
 """Units the weights apply to: ``paper`` = outputs in inches and in/s (integral in in*s),
 voltages in V (the paper's model was in inches); ``si`` = metres, m/s, m*s, V."""
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 # Eigenvalues with modulus at or above this are "unstable or marginal" for the PBH tests.
 _MARGINAL_MODULUS = 1.0 - 1e-9
@@ -78,14 +81,14 @@ class DesignPlant:
         Column of the tip-force input ``F_ext`` [N] (process noise of the observer).
     """
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
     dt: float
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
-    disturbance: np.ndarray | None = None
+    disturbance: FloatArray | None = None
 
     def __post_init__(self) -> None:
         a, b, c = (np.asarray(self.A, float), np.asarray(self.B, float), np.asarray(self.C, float))
@@ -120,12 +123,12 @@ class DesignPlant:
 
     @property
     def n_states(self) -> int:
-        return self.A.shape[0]
+        return cast(int, self.A.shape[0])
 
-    def output_row(self, name: str) -> np.ndarray:
+    def output_row(self, name: str) -> FloatArray:
         """Row of C for the output ``name`` (shape (n,))."""
         try:
-            return self.C[self.output_names.index(name)]
+            return cast(FloatArray, self.C[self.output_names.index(name)])
         except ValueError:
             raise DesignError(
                 f"output {name!r} is not in the design model (has {', '.join(self.output_names)})"
@@ -151,10 +154,7 @@ class LqrWeights:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DesignError(f"{field.name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise DesignError(f"{field.name}: weight {value!r} is not finite")
+            check_number(field.name, value, error=DesignError)
             if field.name.startswith("q") and value < 0:
                 raise DesignError(f"{field.name}: state weight {value!r} must be >= 0 (Q >= 0)")
             if field.name.startswith("r") and not value > 0:
@@ -182,7 +182,7 @@ def _check_mode(mode: str) -> None:
         raise DesignError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
 
 
-def _check_matrix(name: str, a: np.ndarray) -> None:
+def _check_matrix(name: str, a: FloatArray) -> None:
     if a.ndim != 2:
         raise DesignError(f"{name}: must be a 2-D matrix, got {a.ndim} dimension(s)")
     if a.size == 0:
@@ -278,10 +278,10 @@ def weight_matrices(
     *,
     integral: bool,
     weight_units: str = "paper",
-    tip_position: np.ndarray,
-    tip_velocity: np.ndarray,
-    stroke: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray]:
+    tip_position: FloatArray,
+    tip_velocity: FloatArray,
+    stroke: FloatArray | None,
+) -> tuple[FloatArray, FloatArray]:
     """State and input weights of Eqs. 30/33/34: ``Q = C_w^T W C_w``, ``R = diag(r)``.
 
     Parameters
@@ -310,7 +310,7 @@ def weight_matrices(
     n_plant = n - 1 if integral else n
     rows, w = [], []
 
-    def pad(row: np.ndarray) -> np.ndarray:
+    def pad(row: FloatArray) -> FloatArray:
         full = np.zeros(n)
         full[:n_plant] = row
         return full
@@ -352,20 +352,20 @@ class LqrDesign:
         ``max |eig(A - B K)|`` (< 1).
     """
 
-    K: np.ndarray
-    S: np.ndarray
-    closed_loop_eigenvalues: np.ndarray
+    K: FloatArray
+    S: FloatArray
+    closed_loop_eigenvalues: NDArray[np.complex128]
     spectral_radius: float
 
 
-def _rank(m: np.ndarray, rtol: float = 1e-10) -> int:
+def _rank(m: NDArray[Any], rtol: float = 1e-10) -> int:
     sv = np.linalg.svd(m, compute_uv=False)
     if sv.size == 0 or sv[0] == 0:
         return 0
     return int(np.sum(sv > rtol * sv[0]))
 
 
-def validate_lqr_problem(a: Any, b: Any, q: Any, r: Any) -> tuple[np.ndarray, ...]:
+def validate_lqr_problem(a: Any, b: Any, q: Any, r: Any) -> tuple[FloatArray, ...]:
     """Check a discrete LQR problem before solving it; return the arrays as float.
 
     Checks: finite entries; shapes (A n x n, B n x m, Q n x n, R m x m); Q and R symmetric;
@@ -491,8 +491,8 @@ class ControllerGain:
 
     mode: str
     plant: DesignPlant
-    K_state: np.ndarray
-    K_integral: np.ndarray | None
+    K_state: FloatArray
+    K_integral: FloatArray | None
     lqr: LqrDesign
     weights: LqrWeights
     weight_units: str

@@ -17,10 +17,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
+from typing import TypeAlias, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mmam_controller.design import DesignError, DesignPlant, solve_lqr
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 __all__ = [
     "DEFAULT_MEASUREMENT_STD",
@@ -84,8 +88,8 @@ class ObserverGain:
         ``max |eig(A (I - L C))|`` (< 1): the a-priori error dynamics.
     """
 
-    L: np.ndarray
-    P: np.ndarray
+    L: FloatArray
+    P: FloatArray
     error_spectral_radius: float
 
 
@@ -106,7 +110,7 @@ def design_observer(plant: DesignPlant, noise: ObserverNoise | None = None) -> O
     if any(s is None for s in stds):
         missing = [n_ for n_, s in zip(plant.output_names, stds) if s is None]
         raise DesignError(f"measurement_std: no noise level for output(s) {', '.join(missing)}")
-    v = np.diag(np.square(stds))
+    v = np.diag(np.square(cast("list[float]", stds)))  # no None left: checked just above
     try:
         dual = solve_lqr(plant.A.T, plant.C.T, w, v)
     except DesignError as exc:
@@ -144,23 +148,23 @@ class StateObserver:
         self._prior = np.zeros(plant.n_states)
         self._posterior = np.zeros(plant.n_states)
 
-    def reset(self, state: np.ndarray | None = None) -> None:
+    def reset(self, state: ArrayLike | None = None) -> None:
         """Set the prior to ``state`` (zeros when omitted)."""
         x = np.zeros(self.plant.n_states) if state is None else np.asarray(state, float).copy()
         self._prior = x
         self._posterior = x.copy()
 
     @property
-    def estimate(self) -> np.ndarray:
+    def estimate(self) -> FloatArray:
         """Latest corrected estimate x(k|k), shape (n,)."""
         return self._posterior.copy()
 
     @property
-    def prior(self) -> np.ndarray:
+    def prior(self) -> FloatArray:
         """Prediction x(k|k-1), shape (n,)."""
         return self._prior.copy()
 
-    def correct(self, z: np.ndarray) -> tuple[np.ndarray, int]:
+    def correct(self, z: ArrayLike) -> tuple[FloatArray, int]:
         """Correct with the measurements ``z`` (shape (p,), ``plant.output_names`` order).
 
         Non-finite entries are ignored (their innovation is set to zero).
@@ -181,7 +185,7 @@ class StateObserver:
         self._posterior = self._prior + self.gain.L @ innovation
         return self._posterior.copy(), int(bad.sum())
 
-    def predict(self, u_applied: np.ndarray) -> None:
+    def predict(self, u_applied: ArrayLike) -> None:
         """Propagate to the next sample with the input actually applied (shape (m,))."""
         u = np.asarray(u_applied, dtype=float).reshape(-1)
         self._prior = self.plant.A @ self._posterior + self.plant.B @ u

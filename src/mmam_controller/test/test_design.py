@@ -187,7 +187,7 @@ def test_weights_reject_bad_values():
         LqrWeights(r1=0.0)
     with pytest.raises(DesignError, match=r"q2: state weight -1.0 must be >= 0"):
         LqrWeights(q2=-1.0)
-    with pytest.raises(DesignError, match=r"q1: weight nan is not finite"):
+    with pytest.raises(DesignError, match=r"q1: value nan is not finite"):
         LqrWeights(q1=float("nan"))
     with pytest.raises(DesignError, match=r"mode: 'both' is not one of"):
         paper_weights("both")

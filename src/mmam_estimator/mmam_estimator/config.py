@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.params import ParameterError
+from mmam_common.params import ParameterError, check_number
 
 __all__ = ["KalmanConfig", "validate_kalman_config"]
 
@@ -107,19 +107,14 @@ class KalmanConfig:
         )
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: value {value!r} is not finite")
-    return value
+def _number(name: str, value: object) -> float:
+    return check_number(name, value)
 
 
 def _integer(name: str, value: Any) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, (float, np.floating)):  # an integer field takes no float, even 15.0
         raise ParameterError(f"{name}: expected an integer, got {value!r}")
-    return int(value)
+    return int(check_number(name, value, integer=True))
 
 
 def validate_kalman_config(config: KalmanConfig) -> KalmanConfig:

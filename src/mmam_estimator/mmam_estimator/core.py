@@ -13,7 +13,7 @@ from mmam_common.params import ParamSpec
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.config import KalmanConfig
 from mmam_estimator.kalman import Estimate, MultirateKalman
-from mmam_estimator.ordering import AccelInput, StampOrder, VisionInput
+from mmam_estimator.ordering import AccelInput, Input, StampOrder, VisionInput
 
 __all__ = ["ESTIMATOR_PARAMS", "INPUT_ORDERS", "EstimatorCore", "config_from_values", "stamp_order_from_values"]
 
@@ -49,7 +49,7 @@ ESTIMATOR_PARAMS = (
 """The estimator's ROS parameters (validated by ``mmam_common.params.validate_values``)."""
 
 
-def config_from_values(values: dict) -> KalmanConfig:
+def config_from_values(values: dict[str, Any]) -> KalmanConfig:
     """The :class:`KalmanConfig` for validated ``ESTIMATOR_PARAMS`` values.
 
     The history covers ``max_latency_s`` with a margin (at least 64 steps).
@@ -72,7 +72,7 @@ def config_from_values(values: dict) -> KalmanConfig:
     )
 
 
-def stamp_order_from_values(values: dict) -> StampOrder | None:
+def stamp_order_from_values(values: dict[str, Any]) -> StampOrder | None:
     """The :class:`StampOrder` of validated ``ESTIMATOR_PARAMS`` values (None for arrival order)."""
     if values["input_order"] != "stamp":
         return None
@@ -114,7 +114,7 @@ class EstimatorCore:
         """The estimates a vision wait timeout releases at steady time ``now_ns``."""
         return [] if self.order is None else self._take(self.order.poll(now_ns))
 
-    def _take(self, inputs: list) -> list[Estimate]:
+    def _take(self, inputs: list[Input]) -> list[Estimate]:
         estimates = []
         for item in inputs:
             if isinstance(item, VisionInput):

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import NDArray
 
 __all__ = [
     "PeriodicSteadyState",
@@ -26,12 +27,14 @@ __all__ = [
     "transition",
 ]
 
-def transition(dt: float) -> tuple[np.ndarray, np.ndarray]:
+FloatArray: TypeAlias = NDArray[np.float64]
+
+def transition(dt: float) -> tuple[FloatArray, FloatArray]:
     """``F`` (2x2) and ``G`` (2,) of Eq. 22 for a step of ``dt`` [s]."""
     return np.array([[1.0, dt], [0.0, 1.0]]), np.array([0.5 * dt * dt, dt])
 
 
-def time_update(x: np.ndarray, P: np.ndarray, u: float, dt: float, R_w: float) -> tuple[np.ndarray, np.ndarray]:
+def time_update(x: FloatArray, P: FloatArray, u: float, dt: float, R_w: float) -> tuple[FloatArray, FloatArray]:
     """One time update (Eq. 24): ``x+ = F x + G u``, ``P+ = F P F^T + G R_w G^T``.
 
     Parameters
@@ -78,7 +81,7 @@ def n_step_noise_coefficients(N: int, T: float) -> tuple[float, float, float]:
     return T**4 * (N**3 / 3.0 - N / 12.0), N**2 * T**3 / 2.0, N * T**2
 
 
-def n_step_covariance(P: np.ndarray, N: int, T: float, R_w: float) -> np.ndarray:
+def n_step_covariance(P: FloatArray, N: int, T: float, R_w: float) -> FloatArray:
     """Covariance just before the next vision sample, ``N`` steps after ``P`` (Eq. 25).
 
     (The seed writes ``F_{(k+1)N}`` for the covariance ``P^-_{(k+1)N}``.)
@@ -109,8 +112,8 @@ def n_step_covariance(P: np.ndarray, N: int, T: float, R_w: float) -> np.ndarray
 
 
 def measurement_update(
-    x: np.ndarray, P: np.ndarray, z: float, R_v: float, joseph: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    x: FloatArray, P: FloatArray, z: float, R_v: float, joseph: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
     """Vision measurement update (Eqs. 26-28) with ``H = [1, 0]``.
 
     Parameters
@@ -151,7 +154,7 @@ def measurement_update(
     return x_post, P_post, gain, innovation * innovation / S
 
 
-def lifted_system(N: int, T: float, R_w: float) -> tuple[np.ndarray, np.ndarray]:
+def lifted_system(N: int, T: float, R_w: float) -> tuple[FloatArray, FloatArray]:
     """The N-step (vision-rate) system: ``F_N = F^N`` and ``Q_N = R_w [[a1, a2], [a2, a3]]`` (Eq. 25)."""
     a1, a2, a3 = n_step_noise_coefficients(N, T)
     return np.array([[1.0, N * T], [0.0, 1.0]]), R_w * np.array([[a1, a2], [a2, a3]])
@@ -169,9 +172,9 @@ class PeriodicSteadyState:
         Steady Kalman gain ``[L_y, L_ydot]`` (Eq. 27) [-, 1/s].
     """
 
-    P_prior: np.ndarray
-    P_post: np.ndarray
-    gain: np.ndarray
+    P_prior: FloatArray
+    P_post: FloatArray
+    gain: FloatArray
 
     def as_dict(self) -> dict[str, Any]:
         """The figures printed by ``kalman_design --json``."""

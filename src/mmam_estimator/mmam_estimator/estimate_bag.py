@@ -16,6 +16,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
+from mmam_estimator.kalman import Estimate
 
 ESTIMATE_MSGTYPE = "mmam_msgs/msg/EndPointEstimate"
 ACCEL_MSGTYPE = "mmam_msgs/msg/TipAcceleration"
@@ -134,11 +136,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     header_type = store.types["std_msgs/msg/Header"]
     time_type = store.types["builtin_interfaces/msg/Time"]
     counts = {"accel_messages": 0, "vision_messages": 0, "estimates_written": 0}
-    last = None
+    last: Estimate | None = None
     with BagWriter(out, storage=args.storage, overwrite=args.overwrite, fsync=False,
                    custom_data={"source_bag": str(Path(args.bag).resolve())}) as writer:
         writer.add_topic(args.estimate_topic, ESTIMATE_MSGTYPE)
-        def write(estimates, record_ns: int, frame_id: str) -> None:
+        def write(estimates: list[Estimate], record_ns: int, frame_id: str) -> None:
             nonlocal last
             for estimate in estimates:
                 sec, nanosec = divmod(estimate.t_ns, NS_PER_S)
@@ -229,7 +231,7 @@ def compare_estimates(live: dict[int, tuple[float, float]], offline: dict[int, t
     }
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``estimate_bag``; returns the exit code."""
     args = build_parser().parse_args(argv)
     from mmam_bag.reader import BagError

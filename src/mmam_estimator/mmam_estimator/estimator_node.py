@@ -9,6 +9,8 @@ its inputs in, ``input_order``); this file only wires it.
 
 from __future__ import annotations
 
+from typing import Any
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -81,7 +83,7 @@ def diagnostic_status(kalman: MultirateKalman, name: str, order: StampOrder | No
 class EstimatorNode(Node):
     """Wires :class:`EstimatorCore` to the accel/vision topics; see the module docstring."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("estimator", **kwargs)
         self.values = declare_and_read(self, ESTIMATOR_PARAMS)
         self.core = EstimatorCore(self.values)
@@ -126,7 +128,7 @@ class EstimatorNode(Node):
         self.diagnostics_pub.publish(array)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script ``estimator``."""
     return spin_node(lambda: EstimatorNode(), args)
 

@@ -36,9 +36,10 @@ import bisect
 import dataclasses
 import math
 from collections import deque
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeAlias, cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.config import KalmanConfig, validate_kalman_config
@@ -53,6 +54,8 @@ __all__ = [
     "MultirateKalman",
     "VisionResult",
 ]
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 REJECT_REASONS = (
@@ -115,7 +118,7 @@ class Estimate(NamedTuple):
     t_ns: int
     position: float
     velocity: float
-    covariance: np.ndarray
+    covariance: FloatArray
     time_since_vision_s: float
     vision_dropout: bool
     vision_updated: bool
@@ -215,7 +218,7 @@ class FilterStep(NamedTuple):
     consecutive_gated: int
     vision_updated: bool
 
-    def state(self) -> tuple[np.ndarray, np.ndarray]:
+    def state(self) -> tuple[FloatArray, FloatArray]:
         """``(x, P)``: ``[y, y_dot]`` and its 2x2 covariance."""
         return np.array([self.y, self.v]), np.array([[self.p00, self.p01], [self.p01, self.p11]])
 
@@ -352,6 +355,7 @@ class MultirateKalman:
             self.rejected[bad_value] += 1
         self.events["accel_samples"] += 1
 
+        record: FilterStep | None
         if last is None or t_ns - last > self._max_gap_ns:
             if last is not None:
                 self.events["accel_gap_resets"] += 1
@@ -410,7 +414,7 @@ class MultirateKalman:
         index = bisect.bisect_left(self._vision_times, t_e)
         if index < len(self._vision_times) and self._vision_times[index] == t_e:
             return self._reject_vision("vision_duplicate")
-        vision = _Vision(t_e, z)
+        vision = _Vision(t_e, cast(float, z))  # z is a float when bad_value is None
         self._vision_times.insert(index, t_e)
         self._visions.insert(index, vision)
         if last is None and len(self._visions) > self.config.history_length:
@@ -459,11 +463,12 @@ class MultirateKalman:
         return number, None
 
     def _last_vision_or_start(self, record: FilterStep) -> int:
-        return record.last_vision_ns if record.last_vision_ns is not None else self._start_ns
+        # _start_ns is set by the first accelerometer step, before any record exists.
+        return record.last_vision_ns if record.last_vision_ns is not None else cast(int, self._start_ns)
 
     def _make_estimate(self, record: FilterStep, stepped: bool = True, rejected: str | None = None) -> Estimate:
         last_vision = record.last_vision_ns
-        since_ns = record.t_ns - (self._start_ns if last_vision is None else last_vision)
+        since_ns = record.t_ns - (cast(int, self._start_ns) if last_vision is None else last_vision)
         p01 = record.p01
         return Estimate(
             record.t_ns,
@@ -585,7 +590,7 @@ class MultirateKalman:
         last_vision = prev.last_vision_ns
         updated = False
 
-        def propagate(z: np.ndarray, P: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        def propagate(z: FloatArray, P: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
             A = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
             return A @ z + np.array([0.5 * dt * dt, dt, 0.0]) * u, A @ P @ A.T
 
@@ -601,8 +606,8 @@ class MultirateKalman:
         return FilterStep(t_ns, held_next, float(z[0]), float(z[1]), float(P[0, 0]),
                           float(0.5 * (P[0, 1] + P[1, 0])), float(P[1, 1]), last_vision, consecutive, updated)
 
-    def _gate_and_fuse(self, vision: _Vision, x: np.ndarray, P: np.ndarray, consecutive: int,
-                       first: bool) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    def _gate_and_fuse(self, vision: _Vision, x: FloatArray, P: FloatArray, consecutive: int,
+                       first: bool) -> tuple[FloatArray, FloatArray, int, bool]:
         """The one gate-and-fuse of a vision sample (Eqs. 26-28 with ``H = e_0``).
 
         Parameters
@@ -685,7 +690,7 @@ class MultirateKalman:
         old = list(self._history)
         if j == 0:
             # Exposed exactly at the start stamp (vision_update checked the history is complete).
-            new = [self._fuse_at_start(self._start_seed)]
+            new = [self._fuse_at_start(cast(FilterStep, self._start_seed))]  # set by _restart
             first_recomputed = 1
         else:
             new = old[:j]

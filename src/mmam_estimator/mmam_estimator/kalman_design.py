@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 
 from mmam_common.cli import ArgumentParser, int_in_range, positive_float
 from mmam_estimator.equations import periodic_steady_state
@@ -31,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``kalman_design``; returns the exit code."""
     args = build_parser().parse_args(argv)
     try:

@@ -9,10 +9,15 @@ Eq. 22, and the sensors add white noise of known variance: ``u_k = a_k + w_k``,
 from __future__ import annotations
 
 import dataclasses
+from typing import TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.stamps import NS_PER_S
+
+FloatArray: TypeAlias = NDArray[np.float64]
+IntArray: TypeAlias = NDArray[np.int64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,12 +42,12 @@ class SyntheticRun:
     vision_every : int
     """
 
-    t_ns: np.ndarray
-    truth: np.ndarray
-    true_acceleration: np.ndarray
-    acceleration: np.ndarray
-    vision_steps: np.ndarray
-    vision: np.ndarray
+    t_ns: IntArray
+    truth: FloatArray
+    true_acceleration: FloatArray
+    acceleration: FloatArray
+    vision_steps: IntArray
+    vision: FloatArray
     period_s: float
     vision_every: int
 
@@ -58,7 +63,7 @@ def simulate(
     amplitude_m: float = 0.005,
     frequency_hz: float = 3.0,
     random_accel_std: float = 0.5,
-    initial_state: np.ndarray | None = None,
+    initial_state: ArrayLike | None = None,
 ) -> SyntheticRun:
     """Simulate ``steps`` accelerometer periods of a vibrating tip with noisy sensors.
 

@@ -10,6 +10,8 @@ keeps the impulsive velocity changes of strikes and end-stop impacts.
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 from mmam_common import qos, topics
@@ -39,7 +41,7 @@ class AccelerometerNode(Node):
         Truth messages ignored (stamp older than the last one, or non-finite value).
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("accelerometer", **kwargs)
         self.values = declare_and_read(self, ACCEL_PARAMS)
         v = self.values
@@ -85,7 +87,7 @@ class AccelerometerNode(Node):
         self.published += 1
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script ``accelerometer``."""
     return spin_node(lambda: AccelerometerNode(), args)
 

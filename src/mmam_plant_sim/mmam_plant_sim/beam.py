@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from mmam_common.params import RigParameters
+from mmam_plant_sim.errors import PlantError
 
 __all__ = ["BeamModes", "solve_modes", "frequency_equation", "MAX_MODES"]
 
@@ -47,7 +48,7 @@ def frequency_equation(beta_l: ArrayLike, mass_ratio: float) -> FloatArray:
         Eq. 5 multiplied by L/L: (M/m) beta = mu z.
     """
     z = np.asarray(beta_l, dtype=float)
-    return mass_ratio * z * (np.cos(z) * np.tanh(z) - np.sin(z)) + 1.0 / np.cosh(z) + np.cos(z)
+    return cast(FloatArray, mass_ratio * z * (np.cos(z) * np.tanh(z) - np.sin(z)) + 1.0 / np.cosh(z) + np.cos(z))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,10 +129,12 @@ class BeamModes:
         """
         xs = np.atleast_1d(np.asarray(x, dtype=float))
         if not np.all(np.isfinite(xs)) or np.any(xs < 0) or np.any(xs > self.length * (1 + 1e-12)):
-            raise ValueError(f"x: positions must be finite and within [0, L = {self.length} m]")
+            raise PlantError(f"x: positions must be finite and within [0, L = {self.length} m]")
         if derivative not in (0, 1, 2, 3, 4):
-            raise ValueError(f"derivative: must be 0..4, got {derivative!r}")
-        return self.coefficients[:, None] * _shape(self.beta, self.gamma, self._gamma_minus_one, xs, derivative)
+            raise PlantError(f"derivative: must be 0..4, got {derivative!r}")
+        # _gamma_minus_one is None only for a BeamModes not built by solve_modes (none is).
+        gamma_minus_one = cast(FloatArray, self._gamma_minus_one)
+        return self.coefficients[:, None] * _shape(self.beta, self.gamma, gamma_minus_one, xs, derivative)
 
 
 def _shape(beta: FloatArray, gamma: FloatArray, gamma_minus_one: FloatArray, x: FloatArray, derivative: int) -> FloatArray:
@@ -178,7 +181,7 @@ def solve_modes(rig: RigParameters, n_modes: int = 3) -> BeamModes:
     With M = 0 the roots are the clamped-free ones, 1.8751, 4.6941, 7.8548, ...
     """
     if isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer)) or not 1 <= n_modes <= MAX_MODES:
-        raise ValueError(f"n_modes: must be an integer in 1..{MAX_MODES}, got {n_modes!r}")
+        raise PlantError(f"n_modes: must be an integer in 1..{MAX_MODES}, got {n_modes!r}")
     n = int(n_modes)
     length, m, tip_mass = rig.L, rig.m, rig.M
     mass_ratio = tip_mass / (m * length)
@@ -190,7 +193,7 @@ def solve_modes(rig: RigParameters, n_modes: int = 3) -> BeamModes:
         if len(roots) == n:
             break
     if len(roots) < n:  # cannot happen for finite M: one root per interval of pi
-        raise ValueError(f"n_modes: found only {len(roots)} roots of Eq. 5")
+        raise PlantError(f"n_modes: found only {len(roots)} roots of Eq. 5")
     beta_l = np.array(roots)
     beta = beta_l / length
     cos_bl, cosh_bl, sin_bl = np.cos(beta_l), np.cosh(beta_l), np.sin(beta_l)

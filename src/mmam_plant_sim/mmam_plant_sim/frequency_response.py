@@ -23,18 +23,20 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, fail
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
     build_linear_model,
     build_reaction_ignored_model,
     discretize,
     frequency_response,
 )
-from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+from mmam_plant_sim.simulator import NonlinearOptions, PlantOutputs, PlantSimulator
 
 INPUTS = {"coil": "V_m", "base": "V_b"}
 OUTPUTS = {"tip_accel": ("y_ddot", "(m/s^2)/V"), "base_pos": ("X", "m/V")}
@@ -108,9 +110,9 @@ def sine_dwell(
         factors divided out.
     """
     if not (math.isfinite(freq_hz) and 0 < freq_hz < 0.5 / period_s):
-        raise ValueError(f"freq_hz: must be in (0, {0.5 / period_s}) Hz, got {freq_hz!r}")
+        raise PlantError(f"freq_hz: must be in (0, {0.5 / period_s}) Hz, got {freq_hz!r}")
     if not (math.isfinite(amplitude) and amplitude > 0):
-        raise ValueError(f"amplitude: must be finite and > 0, got {amplitude!r}")
+        raise PlantError(f"amplitude: must be finite and > 0, got {amplitude!r}")
     omega = 2 * math.pi * freq_hz
     j_in = simulator.linear_model.input_names.index(input_name)
     discrete = discretize(simulator.linear_model, period_s)
@@ -154,7 +156,7 @@ def sine_dwell(
     return complex(coef[0], coef[1]) / (amplitude * sinc ** (2 if period_mean else 1))
 
 
-def _pick(out, output_name: str) -> float:
+def _pick(out: PlantOutputs, output_name: str) -> float:
     return {"y_ddot": out.tip_acceleration, "X": out.base_position, "y": out.tip_position, "s": out.stroke}[output_name]
 
 
@@ -167,23 +169,23 @@ def compute(
     amplitude: float | None = None,
     options: NonlinearOptions = _ALL_NONLINEARITIES,
     n_points: int = 400,
-) -> dict:
+) -> dict[str, Any]:
     """The analytic and measured responses as a JSON-ready dict (see module docstring)."""
     if input_key not in INPUTS:
-        raise ValueError(f"input: {input_key!r} is not one of {', '.join(INPUTS)}")
+        raise PlantError(f"input: {input_key!r} is not one of {', '.join(INPUTS)}")
     if output_key not in OUTPUTS:
-        raise ValueError(f"output: {output_key!r} is not one of {', '.join(OUTPUTS)}")
+        raise PlantError(f"output: {output_key!r} is not one of {', '.join(OUTPUTS)}")
     input_name = INPUTS[input_key]
     output_name, unit = OUTPUTS[output_key]
     hold_base = input_key == "coil"
     if hold_base and output_key == "base_pos":
-        raise ValueError("output: base_pos needs --input base (the slide is held for --input coil, as in Eq. 9)")
+        raise PlantError("output: base_pos needs --input base (the slide is held for --input coil, as in Eq. 9)")
     if amplitude is None:
         amplitude = DEFAULT_AMPLITUDE_V[input_key]
     model = build_linear_model(rig, n_modes, hold_base=hold_base)
     freqs = np.logspace(-1, math.log10(200.0), n_points)
     analytic = frequency_response(model, input_name, output_name, freqs)
-    result = {
+    result: dict[str, Any] = {
         "input": input_key,
         "output": output_key,
         "unit": unit,
@@ -204,14 +206,14 @@ def compute(
     return result
 
 
-def dataclass_dict(options: NonlinearOptions) -> dict:
+def dataclass_dict(options: NonlinearOptions) -> dict[str, Any]:
     """NonlinearOptions as a plain dict."""
     import dataclasses
 
     return dataclasses.asdict(options)
 
 
-def _curve(freqs: np.ndarray, response: np.ndarray) -> dict:
+def _curve(freqs: np.ndarray, response: np.ndarray) -> dict[str, Any]:
     return {
         "freq_hz": [float(f) for f in freqs],
         "magnitude": [float(abs(h)) for h in response],
@@ -219,7 +221,7 @@ def _curve(freqs: np.ndarray, response: np.ndarray) -> dict:
     }
 
 
-def plot(result: dict, path: str) -> None:
+def plot(result: dict[str, Any], path: str) -> None:
     """Magnitude plot like Figs. 4, 6, 7: analytic line, dashed reaction-ignored, 'x' marks."""
     import matplotlib
 

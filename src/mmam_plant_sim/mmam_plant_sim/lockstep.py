@@ -25,6 +25,7 @@ import math
 from typing import Any, Protocol
 
 from mmam_common.params import ParameterError
+from mmam_plant_sim.errors import PlantError
 
 MODES = ("lockstep", "free_run", "wall_clock")
 """Values of the plant's ``mode`` parameter."""
@@ -135,7 +136,7 @@ class ForceSchedule:
     def add(self, pulse: ForcePulse) -> None:
         """Schedule a pulse (``end_ns > start_ns``)."""
         if pulse.end_ns <= pulse.start_ns:
-            raise ValueError(f"force pulse: end {pulse.end_ns} ns is not after start {pulse.start_ns} ns")
+            raise PlantError(f"force pulse: end {pulse.end_ns} ns is not after start {pulse.start_ns} ns")
         self._pulses.append(pulse)
 
     def mean_force(self, t0_ns: int, t1_ns: int) -> float:
@@ -147,7 +148,7 @@ class ForceSchedule:
             The step, ``t1_ns > t0_ns`` [ns].
         """
         if t1_ns <= t0_ns:
-            raise ValueError(f"step [{t0_ns}, {t1_ns}) ns is empty")
+            raise PlantError(f"step [{t0_ns}, {t1_ns}) ns is empty")
         total = 0.0
         for pulse in self._pulses:
             overlap = min(t1_ns, pulse.end_ns) - max(t0_ns, pulse.start_ns)
@@ -177,9 +178,9 @@ def make_pulse(start_ns: int, duration_s: float, force: float, period_ns: int) -
         On a non-finite force, or a negative or non-finite duration.
     """
     if not math.isfinite(force):
-        raise ValueError(f"external force: force {force!r} N is not finite")
+        raise PlantError(f"external force: force {force!r} N is not finite")
     if not math.isfinite(duration_s) or duration_s < 0:
-        raise ValueError(f"external force: duration {duration_s!r} s must be finite and >= 0")
+        raise PlantError(f"external force: duration {duration_s!r} s must be finite and >= 0")
     duration_ns = int(round(duration_s * 1e9)) or period_ns
     return ForcePulse(start_ns=int(start_ns), end_ns=int(start_ns) + duration_ns, force=float(force))
 
@@ -224,9 +225,9 @@ class PlantStepper:
         self, simulator: Simulator, period_ns: int, stop_after_ns: int = 0, start_ns: int = 0
     ) -> None:
         if period_ns <= 0:
-            raise ValueError(f"period_ns: {period_ns} must be > 0")
+            raise PlantError(f"period_ns: {period_ns} must be > 0")
         if stop_after_ns < 0:
-            raise ValueError(f"stop_after_ns: {stop_after_ns} must be >= 0")
+            raise PlantError(f"stop_after_ns: {stop_after_ns} must be >= 0")
         self.simulator = simulator
         self.period_ns = int(period_ns)
         self.stop_after_ns = int(stop_after_ns)

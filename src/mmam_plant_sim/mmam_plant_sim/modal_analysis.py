@@ -10,14 +10,15 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from mmam_common.cli import ArgumentParser, fail
-from mmam_common.params import ParameterError, load_rig_parameters
+from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES, solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
 
 
-def analyse(rig, n_modes: int) -> dict:
+def analyse(rig: RigParameters, n_modes: int) -> dict[str, Any]:
     """The JSON-ready report: beam modes (SI) and the actuator's Eq. 20 resonance."""
     modes = solve_modes(rig, n_modes)
     freq, zeta = actuator_natural_frequency(rig)

@@ -23,16 +23,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
 from mmam_common.params import RigParameters
 from mmam_plant_sim.beam import BeamModes, solve_modes
+from mmam_plant_sim.errors import PlantError
 
 if TYPE_CHECKING:
     import control
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 __all__ = [
     "GeneralizedModel",
@@ -70,10 +74,10 @@ class GeneralizedModel:
     modes : BeamModes
     """
 
-    mass: np.ndarray
-    damping: np.ndarray
-    stiffness: np.ndarray
-    input_matrix: np.ndarray
+    mass: FloatArray
+    damping: FloatArray
+    stiffness: FloatArray
+    input_matrix: FloatArray
     coordinate_names: tuple[str, ...]
     modes: BeamModes
 
@@ -156,10 +160,10 @@ class LinearModel:
         The beam modes the model was built from.
     """
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    D: FloatArray
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
@@ -168,8 +172,8 @@ class LinearModel:
 
 
 def _state_space_from_second_order(
-    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray, forces: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+    mass: FloatArray, damping: FloatArray, stiffness: FloatArray, forces: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Interleaved [g1, g1', g2, g2', ...] first-order form of M g'' + D g' + K g = F u."""
     n_g = mass.shape[0]
     minv = np.linalg.inv(mass)
@@ -183,7 +187,9 @@ def _state_space_from_second_order(
     return a, b
 
 
-def _outputs(state_names: tuple[str, ...], a: np.ndarray, b: np.ndarray, phi_l: np.ndarray):
+def _outputs(
+    state_names: tuple[str, ...], a: FloatArray, b: FloatArray, phi_l: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """C, D for [y, y_dot, s, X, y_ddot] from the interleaved state of named coordinates."""
     c = np.zeros((5, len(state_names)))
     n = phi_l.size
@@ -301,14 +307,14 @@ def discretize(model: LinearModel, dt: float) -> LinearModel:
         If ``dt`` is not finite and positive, or the model is already discrete.
     """
     if model.dt is not None:
-        raise ValueError(f"model: already discrete (dt = {model.dt} s)")
+        raise PlantError(f"model: already discrete (dt = {model.dt} s)")
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ValueError(f"dt: must be a finite positive period in seconds, got {dt!r}")
+        raise PlantError(f"dt: must be a finite positive period in seconds, got {dt!r}")
     ad, bd = zoh_matrices(model.A, model.B, float(dt))
     return dataclasses.replace(model, A=ad, B=bd, dt=float(dt))
 
 
-def zoh_matrices(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh_matrices(a: FloatArray, b: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """(e^{A dt}, int_0^dt e^{A t} dt B) from the exponential of the augmented matrix."""
     n, m = b.shape
     aug = np.zeros((n + m, n + m))
@@ -318,11 +324,11 @@ def zoh_matrices(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, n
     return e[:n, :n], e[:n, n:]
 
 
-def _siso(model: LinearModel, input_name: str, output_name: str) -> tuple[np.ndarray, ...]:
+def _siso(model: LinearModel, input_name: str, output_name: str) -> tuple[FloatArray, ...]:
     if input_name not in model.input_names:
-        raise ValueError(f"input_name: {input_name!r} is not one of {', '.join(model.input_names)}")
+        raise PlantError(f"input_name: {input_name!r} is not one of {', '.join(model.input_names)}")
     if output_name not in model.output_names:
-        raise ValueError(f"output_name: {output_name!r} is not one of {', '.join(model.output_names)}")
+        raise PlantError(f"output_name: {output_name!r} is not one of {', '.join(model.output_names)}")
     j = model.input_names.index(input_name)
     i = model.output_names.index(output_name)
     return model.A, model.B[:, [j]], model.C[[i]], model.D[[i]][:, [j]]
@@ -343,7 +349,9 @@ def transfer_function(model: LinearModel, input_name: str, output_name: str) -> 
     return control.ss2tf(sys)
 
 
-def frequency_response(model: LinearModel, input_name: str, output_name: str, freqs_hz) -> np.ndarray:
+def frequency_response(
+    model: LinearModel, input_name: str, output_name: str, freqs_hz: ArrayLike
+) -> NDArray[np.complex128]:
     """Complex response C (j w I - A)^-1 B + D at the given frequencies (continuous model).
 
     Parameters
@@ -357,10 +365,10 @@ def frequency_response(model: LinearModel, input_name: str, output_name: str, fr
         In output units per input unit.
     """
     if model.dt is not None:
-        raise ValueError("model: frequency_response needs the continuous model")
+        raise PlantError("model: frequency_response needs the continuous model")
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     if not np.all(np.isfinite(f)) or np.any(f < 0):
-        raise ValueError("freqs_hz: frequencies must be finite and >= 0 Hz")
+        raise PlantError("freqs_hz: frequencies must be finite and >= 0 Hz")
     a, b, c, d = _siso(model, input_name, output_name)
     eye = np.eye(a.shape[0])
     out = np.empty(f.size, dtype=complex)

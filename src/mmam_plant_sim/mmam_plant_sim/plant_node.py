@@ -8,9 +8,13 @@ physics in :mod:`mmam_plant_sim.simulator`. See docs/interfaces.md.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mmam_common import qos, topics
@@ -44,7 +48,7 @@ class PlantNode(Node):
         On an invalid parameter or rig file, naming it.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("plant", **kwargs)
         self.values = declare_and_read(self, PLANT_PARAMS)
         v = self.values
@@ -84,16 +88,16 @@ class PlantNode(Node):
         self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command, qos.COMMAND_QOS)
         self.create_subscription(ExternalForce, topics.EXTERNAL_FORCE, self._on_force, qos.COMMAND_QOS)
 
-        self._step_messages: list = []
+        self._step_messages: list[tuple[Publisher, Any]] = []
         self._build_step_messages()
         self._stop_handled = False
         self._started = False
         self.waiting_for: list[str] = []
         """Why step 0 has not gone out yet (empty once started)."""
         self._last_diagnostics_ns: int | None = None
-        self._timeout_timer = None
-        self._step_timer = None
-        self._exit_timer = None
+        self._timeout_timer: Timer | None = None
+        self._step_timer: Timer | None = None
+        self._exit_timer: Timer | None = None
         self._wait_for_nodes = parse_node_list(v["wait_for_nodes"])
         self.readiness = ReadinessMonitor(self) if self._wait_for_nodes else None
         self._next_wait_log_ns = 0
@@ -117,7 +121,7 @@ class PlantNode(Node):
         """Build (and keep, for a re-publish) the messages of the current step ``t_k``."""
         t_ns = self.stepper.t_ns
         out = self.stepper.outputs()
-        messages = []
+        messages: list[tuple[Publisher, Any]] = []
         if self._clock_pub is not None:
             clock = ClockMsg()
             set_stamp(clock.clock, t_ns)
@@ -290,12 +294,12 @@ class PlantNode(Node):
             self._exit_timer = self.create_timer(_EXIT_DELAY_S, self._exit, clock=self._steady)
 
     def _exit(self) -> None:
-        self._exit_timer.cancel()
+        cast(Timer, self._exit_timer).cancel()  # set by _on_stopped, which created this timer
         self.get_logger().info("plant: exit_on_stop: shutting down")
         self.context.try_shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script ``plant``."""
     return spin_node(lambda: PlantNode(), args)
 

@@ -11,33 +11,22 @@ import math
 
 import numpy as np
 
-from mmam_common.params import ParameterError
+from mmam_common.params import ParameterError, check_number
+from mmam_plant_sim.errors import PlantError
 
 __all__ = ["Accelerometer", "VisionCamera", "Encoder", "Lvdt"]
 
 
-def _nonneg(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value < 0:
-        raise ValueError(f"{name}: must be finite and >= 0, got {value!r}")
-    return value
+def _nonneg(name: str, value: object) -> float:
+    return check_number(name, value, minimum=0.0, error=PlantError)
 
 
-def _finite(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name}: value {value!r} is not finite")
-    return value
+def _finite(name: str, value: object) -> float:
+    return check_number(name, value, error=PlantError)
 
 
-def _integer(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
-    return int(value)
+def _integer(name: str, value: object, low: int) -> int:
+    return int(check_number(name, value, minimum=low, integer=True, error=PlantError))
 
 
 class Accelerometer:
@@ -100,7 +89,7 @@ class PeriodMeanAcceleration:
         a = _finite("instantaneous_acceleration", instantaneous_acceleration)
         t_ns = int(t_ns)
         if self._last is not None and t_ns <= self._last[0]:
-            raise ValueError(f"t_ns: {t_ns} ns does not increase (last {self._last[0]} ns)")
+            raise PlantError(f"t_ns: {t_ns} ns does not increase (last {self._last[0]} ns)")
         previous, self._last = self._last, (t_ns, v)
         if previous is None:
             return a
@@ -130,7 +119,7 @@ class VisionCamera:
         self.latency_ns = _integer("latency_ns", latency_ns, 0)
         p = _nonneg("dropout_probability", dropout_probability)
         if p > 1:
-            raise ValueError(f"dropout_probability: must be in [0, 1], got {dropout_probability!r}")
+            raise PlantError(f"dropout_probability: must be in [0, 1], got {dropout_probability!r}")
         self.dropout_probability = p
         self._rng = np.random.default_rng(_integer("seed", seed, 0))
         self._next_exposure_ns: int | None = None
@@ -160,7 +149,7 @@ class VisionCamera:
         t = _integer("t_ns", t_ns, 0)
         y = _finite("true_position", true_position)
         if self._last_t_ns is not None and t < self._last_t_ns:
-            raise ValueError(f"t_ns: time went backwards ({t} < {self._last_t_ns})")
+            raise PlantError(f"t_ns: time went backwards ({t} < {self._last_t_ns})")
         self._last_t_ns = t
         if self._next_exposure_ns is None:
             self._next_exposure_ns = -(-t // self.period_ns) * self.period_ns

@@ -20,12 +20,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
+from typing import TypeAlias, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import null_space
 
-from mmam_common.params import RigParameters
+from mmam_common.params import RigParameters, check_number
+from mmam_plant_sim.beam import BeamModes
+from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
+    GeneralizedModel,
     build_generalized_model,
     build_linear_model,
     discretize,
@@ -33,6 +39,8 @@ from mmam_plant_sim.model import (
 )
 
 __all__ = ["EVENT_TOLERANCE_M", "NonlinearOptions", "PlantOutputs", "PlantSimulator", "BatchPlantSimulator"]
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 EVENT_TOLERANCE_M = 1e-12
 """How far past an end stop or the end of the chain play a coordinate must be for an impact [m].
@@ -131,8 +139,8 @@ class PlantOutputs:
     base_position: float
     base_velocity: float
     motor_angle: float
-    modal_coordinates: np.ndarray
-    modal_velocities: np.ndarray
+    modal_coordinates: FloatArray
+    modal_velocities: FloatArray
     coil_voltage_applied: float
     base_voltage_applied: float
     coil_current: float
@@ -144,13 +152,8 @@ class PlantOutputs:
 
 def _check_input(name: str, value: float) -> float:
     if type(value) is float and math.isfinite(value):
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name}: value {value!r} is not finite")
-    return value
+        return value  # the 2 ms path: a finite Python float needs no more
+    return check_number(name, value, error=PlantError)
 
 
 class _ConstraintSet:
@@ -160,7 +163,18 @@ class _ConstraintSet:
     (X_m), ``clamp``/``stop`` (s), ``merge``/``contact`` (X_m - X).
     """
 
-    def __init__(self, names, a, t, lam_op, impulse_op, acceleration_op, reduced, fixed, tied):
+    def __init__(
+        self,
+        names: tuple[str, ...],
+        a: FloatArray,
+        t: FloatArray,
+        lam_op: FloatArray,
+        impulse_op: FloatArray,
+        acceleration_op: FloatArray,
+        reduced: tuple[FloatArray, FloatArray],
+        fixed: list[tuple[int, int]],
+        tied: int | None,
+    ) -> None:
         self.names = names
         self.a = a
         self.t = t
@@ -170,14 +184,17 @@ class _ConstraintSet:
         self._reduced = reduced
         self.fixed = fixed
         self.tied = tied
-        self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._zoh: dict[float, tuple[FloatArray, FloatArray]] = {}
 
     @classmethod
-    def build(cls, names, gen, mass_inv, i_m, i_x, i_s) -> _ConstraintSet:
+    def build(
+        cls, names: tuple[str, ...], gen: GeneralizedModel, mass_inv: FloatArray, i_m: int, i_x: int, i_s: int
+    ) -> _ConstraintSet:
         n_g = gen.mass.shape[0]
         coordinate = {"hold_X": i_x, "stuck": i_x, "hold_Xm": i_m, "clamp": i_s, "stop": i_s}
         a = np.zeros((len(names), n_g))
-        fixed, tied = [], None
+        fixed: list[tuple[int, int]] = []
+        tied: int | None = None
         for k, name in enumerate(names):
             if name in ("merge", "contact"):
                 a[k, i_m], a[k, i_x] = 1.0, -1.0
@@ -205,7 +222,7 @@ class _ConstraintSet:
         b_red[k:] = mr_inv @ t.T
         return cls(names, a, t, lam_op, impulse_op, t @ mr_inv @ t.T, (a_red, b_red), fixed, tied)
 
-    def zoh(self, h: float, stiffness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def zoh(self, h: float, stiffness: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Sub-step transition in full coordinates: [g; g'] <- Phi [g; g'] + Gamma f (cached).
 
         Built from the exact ZOH of the reduced dynamics: with g0 = (I - T T^T) g the fixed
@@ -259,28 +276,29 @@ class PlantSimulator:
         hold_base: bool = False,
     ) -> None:
         if not isinstance(rig, RigParameters):
-            raise ValueError(f"rig: expected RigParameters, got {type(rig).__name__}")
+            raise PlantError(f"rig: expected RigParameters, got {type(rig).__name__}")
         if not isinstance(options, NonlinearOptions):
-            raise ValueError(f"options: expected NonlinearOptions, got {type(options).__name__}")
+            raise PlantError(f"options: expected NonlinearOptions, got {type(options).__name__}")
         if isinstance(max_substep_s, bool) or not isinstance(max_substep_s, (int, float)) \
                 or not math.isfinite(max_substep_s) or max_substep_s <= 0:
-            raise ValueError(f"max_substep_s: must be a finite positive time in s, got {max_substep_s!r}")
+            raise PlantError(f"max_substep_s: must be a finite positive time in s, got {max_substep_s!r}")
         self.rig = rig
         self.options = options
         self.clamp_proof_mass = bool(clamp_proof_mass)
         self.hold_base = bool(hold_base)
         self.max_substep_s = float(max_substep_s)
         self.linear_model = build_linear_model(rig, n_modes, clamp_proof_mass, hold_base)
-        self.modes = self.linear_model.modes
+        # build_linear_model always sets modes (None only on a LinearModel built by hand).
+        self.modes = cast(BeamModes, self.linear_model.modes)
         self._n = self.modes.n_modes
         self._phi_l = self.modes.phi_L
         self._meters_per_rad = rig.meters_per_motor_rad
         self._linear = not options.any
-        self._zoh_cache: dict = {}
+        self._zoh_cache: dict[tuple[str, float], tuple[FloatArray, FloatArray]] = {}
         # Generalized model with the motor side of the chain split off (backlash-ready).
         gen = build_generalized_model(rig, n_modes, split_motor=True)
         self._gen = gen
-        self._mass_inv = np.linalg.inv(gen.mass)
+        self._mass_inv = cast(FloatArray, np.linalg.inv(gen.mass))
         self._i_m, self._i_x, self._i_s = gen.index("X_m"), gen.index("X"), gen.index("s")
         self._friction = options.friction and not self.hold_base and (rig.stiction > 0 or rig.coulomb_friction > 0)
         # stiction = 0 disables the breakaway peak (RigParameters): break away at Coulomb.
@@ -306,7 +324,7 @@ class PlantSimulator:
         self._last_input = (0.0, 0.0, 0.0)
 
     @property
-    def state(self) -> np.ndarray:
+    def state(self) -> FloatArray:
         """Copy of the state in the order of ``linear_model.state_names``."""
         if self._linear:
             return self._x.copy()
@@ -317,7 +335,7 @@ class PlantSimulator:
                 x[self._state_index[name + "_dot"]] = self._gd[k]
         return x
 
-    def set_state(self, x) -> None:
+    def set_state(self, x: ArrayLike) -> None:
         """Set the state (order of ``linear_model.state_names``).
 
         The motor side of the chain is put at the slide (play centred); the constraint
@@ -332,9 +350,9 @@ class PlantSimulator:
         arr = np.asarray(x, dtype=float)
         expected = (len(self.linear_model.state_names),)
         if arr.shape != expected:
-            raise ValueError(f"state: expected shape {expected}, got {arr.shape}")
+            raise PlantError(f"state: expected shape {expected}, got {arr.shape}")
         if not np.all(np.isfinite(arr)):
-            raise ValueError("state: has non-finite entries")
+            raise PlantError("state: has non-finite entries")
         g = np.zeros_like(self._g)
         gd = np.zeros_like(self._gd)
         for k, name in enumerate(self._gen.coordinate_names):
@@ -344,7 +362,7 @@ class PlantSimulator:
         g[self._i_m], gd[self._i_m] = g[self._i_x], gd[self._i_x]
         limit = self.rig.stroke_limit
         if self._end_stops and abs(g[self._i_s]) > limit:
-            raise ValueError(f"state: stroke {g[self._i_s]} m is beyond the end stops +/-{limit} m")
+            raise PlantError(f"state: stroke {g[self._i_s]} m is beyond the end stops +/-{limit} m")
         self._x = arr.copy()
         self._g, self._gd = g, gd
         self._contact = 0
@@ -392,7 +410,7 @@ class PlantSimulator:
         """
         period = _check_input("period_s", period_s)
         if period <= 0:
-            raise ValueError(f"period_s: must be > 0, got {period_s!r}")
+            raise PlantError(f"period_s: must be > 0, got {period_s!r}")
         vm_cmd = _check_input("coil_voltage", coil_voltage)
         vb_cmd = _check_input("base_voltage", base_voltage)
         force = _check_input("external_force", external_force)
@@ -434,7 +452,7 @@ class PlantSimulator:
             self._slip_direction = math.copysign(1.0, v) if v else 0.0
         return self.outputs()
 
-    def _linear_zoh(self, period: float) -> tuple[np.ndarray, np.ndarray]:
+    def _linear_zoh(self, period: float) -> tuple[FloatArray, FloatArray]:
         key = ("linear", period)
         hit = self._zoh_cache.get(key)
         if hit is None:
@@ -474,21 +492,21 @@ class PlantSimulator:
             cset = self._sets[key] = _ConstraintSet.build(key, self._gen, self._mass_inv, self._i_m, self._i_x, self._i_s)
         return cset, targets
 
-    def _project_velocity(self, gd: np.ndarray, cset: _ConstraintSet) -> np.ndarray:
+    def _project_velocity(self, gd: FloatArray, cset: _ConstraintSet) -> FloatArray:
         """Remove the velocity along the constraints by the impulse M^-1 A^T mu."""
         if not cset.names:
             return gd
         return gd - cset.impulse_op @ (cset.a @ gd)
 
-    def _project_position(self, g: np.ndarray, cset: _ConstraintSet, targets) -> np.ndarray:
+    def _project_position(self, g: FloatArray, cset: _ConstraintSet, targets: Sequence[float]) -> FloatArray:
         """Mass-weighted projection of the positions onto the constraints."""
         if not cset.names:
             return g
-        return g - cset.impulse_op @ (cset.a @ g - np.asarray(targets))
+        return cast(FloatArray, g - cset.impulse_op @ (cset.a @ g - np.asarray(targets)))
 
-    def _applied_forces(self) -> np.ndarray:
+    def _applied_forces(self) -> FloatArray:
         """Generalized forces of the inputs and (sliding) friction, without constraints."""
-        f = self._gen.input_matrix @ np.array(self._last_input)
+        f: FloatArray = self._gen.input_matrix @ np.array(self._last_input)
         if self._friction and not self._stuck:
             f[self._i_x] -= self.rig.coulomb_friction * self._sliding_direction()
         return f
@@ -534,7 +552,7 @@ class PlantSimulator:
         self._snap_to_constraints(cset, targets)
         self._handle_events(sliding_direction)
 
-    def _snap_to_constraints(self, cset: _ConstraintSet, targets) -> None:
+    def _snap_to_constraints(self, cset: _ConstraintSet, targets: Sequence[float]) -> None:
         """Remove the round-off drift of the null-space step off the active constraints.
 
         Every constraint ties one coordinate to a value, or X_m to X: set them exactly, so a
@@ -548,7 +566,7 @@ class PlantSimulator:
             g[self._i_m] = g[self._i_x] + targets[cset.tied]
             gd[self._i_m] = gd[self._i_x]
 
-    def _handle_events(self, sliding_direction) -> None:
+    def _handle_events(self, sliding_direction: float | None) -> None:
         impact = False
         if self._end_stops and not self._stop:
             s = self._g[self._i_s]
@@ -628,7 +646,7 @@ class PlantSimulator:
             g, gd = self._g, self._gd
         return float(0.5 * gd @ self._gen.mass @ gd + 0.5 * g @ self._gen.stiffness @ g)
 
-    def _general_from_linear(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _general_from_linear(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         g = np.zeros(self._g.size)
         gd = np.zeros(self._g.size)
         for k, name in enumerate(self._gen.coordinate_names):
@@ -658,7 +676,7 @@ class BatchPlantSimulator:
 
     def __init__(self, rig: RigParameters, n_plants: int, n_modes: int = 3, period_s: float = 2e-3) -> None:
         if isinstance(n_plants, bool) or not isinstance(n_plants, (int, np.integer)) or n_plants < 1:
-            raise ValueError(f"n_plants: must be an integer >= 1, got {n_plants!r}")
+            raise PlantError(f"n_plants: must be an integer >= 1, got {n_plants!r}")
         model = discretize(build_linear_model(rig, n_modes), period_s)
         self.model = model
         self.n_plants = int(n_plants)
@@ -667,7 +685,7 @@ class BatchPlantSimulator:
         self._bd = np.ascontiguousarray(model.B)
         self.states = np.zeros((model.A.shape[0], self.n_plants))
 
-    def step(self, inputs: np.ndarray) -> np.ndarray:
+    def step(self, inputs: ArrayLike) -> FloatArray:
         """Advance every plant by one period.
 
         Parameters
@@ -682,8 +700,8 @@ class BatchPlantSimulator:
         """
         u = np.asarray(inputs, dtype=float)
         if u.shape != (3, self.n_plants):
-            raise ValueError(f"inputs: expected shape (3, {self.n_plants}), got {u.shape}")
+            raise PlantError(f"inputs: expected shape (3, {self.n_plants}), got {u.shape}")
         if not np.all(np.isfinite(u)):
-            raise ValueError("inputs: has non-finite entries")
+            raise PlantError("inputs: has non-finite entries")
         self.states = self._ad @ self.states + self._bd @ u
-        return self.model.C @ self.states + self.model.D @ u
+        return cast(FloatArray, self.model.C @ self.states + self.model.D @ u)

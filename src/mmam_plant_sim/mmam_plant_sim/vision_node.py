@@ -8,6 +8,8 @@ due on ``mmam/vision``, stamped with its exposure time (the sample itself appear
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 from mmam_common import qos, topics
@@ -37,7 +39,7 @@ class VisionNode(Node):
         Truth messages ignored (older stamp, or non-finite position).
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("vision", **kwargs)
         self.values = declare_and_read(self, VISION_PARAMS)
         v = self.values
@@ -77,7 +79,7 @@ class VisionNode(Node):
             self.published += 1
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script ``vision``."""
     return spin_node(lambda: VisionNode(), args)
 

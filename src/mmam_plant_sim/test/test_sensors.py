@@ -134,3 +134,19 @@ def test_period_mean_acceleration_rejects_bad_input():
     assert check_sampling("period_mean") == "period_mean"
     with pytest.raises(ParameterError, match="sampling: 'mean' is not one of instantaneous, period_mean"):
         check_sampling("mean")
+
+
+def test_every_bad_value_is_a_plant_error_naming_it():
+    from mmam_common.params import ParameterError
+    from mmam_plant_sim.errors import PlantError
+    from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt
+
+    with pytest.raises(PlantError, match=r"^noise_std: value -1.0 is below the minimum 0.0"):
+        Lvdt(noise_std=-1.0, seed=1)
+    with pytest.raises(PlantError, match=r"^bias: value nan is not finite"):
+        Accelerometer(noise_std=0.0, bias=float("nan"), seed=1)
+    with pytest.raises(PlantError, match=r"^counts_per_rev: expected an integer, got 2.5"):
+        Encoder(counts_per_rev=2.5)
+    with pytest.raises(PlantError, match=r"^seed: expected an integer, got True"):
+        Lvdt(noise_std=0.0, seed=True)
+    assert issubclass(PlantError, ValueError) and not issubclass(PlantError, ParameterError)
