@@ -47,7 +47,7 @@ def test_custom_messages_reach_another_node(graph):
 
 
 def test_two_harnesses_are_isolated():
-    from mmam_common.graph_harness import GraphHarness
+    from mmam_testing.graph_harness import GraphHarness
 
     with GraphHarness() as first, GraphHarness() as second:
         assert first.domain_id != second.domain_id

@@ -16,6 +16,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags, mcap, lz4, zstandard: PyPI only (requirements.txt / requirements-system.txt) -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>mmam_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

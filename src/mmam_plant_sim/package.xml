@@ -18,6 +18,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- python-control: PyPI only (requirements.txt / requirements-system.txt) -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>mmam_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

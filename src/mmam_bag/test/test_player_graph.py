@@ -9,9 +9,9 @@ from rclpy.parameter import Parameter
 from mmam_bag.player_node import PARAMS, PlayerNode, check_values
 from mmam_bag.writer import BagWriter
 from mmam_common import qos, topics
-from mmam_common.graph_harness import GraphHarness
 from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import stamp_to_ns
+from mmam_testing.graph_harness import GraphHarness
 
 N_STEPS = 150
 

@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 from mmam_bag.reader import BagError, inspect_bag, read_messages
 from mmam_bag.typestore import get_typestore
 from mmam_common import qos
-from mmam_common.graph_harness import GraphHarness, next_domain_id
+from mmam_testing.graph_harness import GraphHarness, next_domain_id
 
 ROOT = Path(__file__).resolve().parents[3]
 ROS2RUN = ROOT / "scripts" / "ros2run"

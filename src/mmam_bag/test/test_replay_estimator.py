@@ -13,8 +13,8 @@ from mmam_bag.player_node import PlayerNode
 from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter
 from mmam_common import qos, topics
-from mmam_common.graph_harness import GraphHarness
 from mmam_common.stamps import stamp_to_ns
+from mmam_testing.graph_harness import GraphHarness
 
 estimator_node = pytest.importorskip("mmam_estimator.estimator_node")
 

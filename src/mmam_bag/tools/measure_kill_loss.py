@@ -31,7 +31,7 @@ def _helpers():
 
 def measure(storage: str, seconds: float) -> dict:
     from mmam_bag.reader import read_messages
-    from mmam_common.graph_harness import GraphHarness, next_domain_id
+    from mmam_testing.graph_harness import GraphHarness, next_domain_id
 
     helpers = _helpers()
     bag = Path(tempfile.mkdtemp(prefix="mmam_kill_")) / "bag"

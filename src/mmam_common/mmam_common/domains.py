@@ -4,7 +4,7 @@ Pure module (no rclpy). A domain is *claimed* with an exclusive, non-blocking ``
 ``DOMAIN_LOCK_DIR/<id>.lock``, held until the handle is closed or the process dies, so two
 graphs on one machine (two pytest processes, a demo and a test) never share a domain.
 
-* Graph tests (``mmam_common.graph_harness``) take ids 1-100.
+* Graph tests (``mmam_testing.graph_harness``) take ids 1-100.
 * Multi-process runs (``mmam_experiments``, ``scripts/*.sh``) take 215-232, valid Fast DDS
   domains on Linux that the tests never use.
 """

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from mmam_common import shutdown
-from mmam_common.graph_harness import next_domain_id
+from mmam_common.domains import next_domain_id
 
 ROS2RUN = Path(__file__).resolve().parents[3] / "scripts" / "ros2run"
 

@@ -8,9 +8,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mmam_common import qos, topics
-from mmam_common.graph_harness import GraphHarness
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState
+from mmam_testing.graph_harness import GraphHarness
 
 plant_sim = pytest.importorskip("mmam_plant_sim.plant_node")
 from mmam_estimator.estimator_node import EstimatorNode  # noqa: E402

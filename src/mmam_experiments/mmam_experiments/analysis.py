@@ -24,11 +24,13 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.units import INCH_M
+from mmam_experiments.errors import ExperimentError
 
 __all__ = [
     "STEADY_STATE_WINDOW_S",
@@ -62,12 +64,17 @@ BAG_TOPICS = {
 }
 """The topics the analysis reads from a bag (the graph's names, mmam_common.topics)."""
 
+FloatArray: TypeAlias = NDArray[np.float64]
 
-class AnalysisError(ValueError):
+Series: TypeAlias = dict[str, NDArray[Any]]
+"""Named sample arrays of one run: float series, plus counters (``watchdog_steps``) and flags."""
+
+
+class AnalysisError(ExperimentError):
     """The data cannot be analysed (too short, non-finite, missing topics)."""
 
 
-def _series(name: str, values: Any, n: int | None = None) -> np.ndarray:
+def _series(name: str, values: ArrayLike, n: int | None = None) -> FloatArray:
     arr = np.asarray(values, dtype=float).reshape(-1)
     if n is not None and arr.size != n:
         raise AnalysisError(f"{name}: expected {n} samples like t, got {arr.size}")
@@ -77,11 +84,11 @@ def _series(name: str, values: Any, n: int | None = None) -> np.ndarray:
 
 
 def compute_metrics(
-    t: Sequence[float],
-    y: Sequence[float],
-    stroke: Sequence[float],
-    coil_voltage: Sequence[float],
-    base_voltage: Sequence[float],
+    t: ArrayLike,
+    y: ArrayLike,
+    stroke: ArrayLike,
+    coil_voltage: ArrayLike,
+    base_voltage: ArrayLike,
     strike_time_s: float,
     *,
     settle_fraction: float = SETTLE_FRACTION,
@@ -166,7 +173,7 @@ def series_from_messages(
     vision: Sequence[Any] = (),
     statuses: Sequence[Any] = (),
     estimates: Sequence[Any] = (),
-) -> dict[str, np.ndarray]:
+) -> Series:
     """Align truth and command messages by header stamp into arrays.
 
     Returns ``{"t", "y", "y_dot", "stroke", "base_position", "coil_voltage",
@@ -284,7 +291,7 @@ def analyze_bag(
 
 
 def plot_run(
-    series: Mapping[str, np.ndarray],
+    series: Mapping[str, NDArray[Any]],
     plot_dir: str | os.PathLike[str],
     *,
     title: str = "",

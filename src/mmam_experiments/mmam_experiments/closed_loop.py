@@ -30,7 +30,7 @@ from mmam_common.stamps import NS_PER_S, s_to_ns
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
-from mmam_experiments.analysis import compute_metrics
+from mmam_experiments.analysis import Series, compute_metrics
 from mmam_experiments.case import ImpulseCase, node_parameters
 from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_period
 from mmam_plant_sim.node_params import ACCEL_PARAMS, NONLINEARITIES, PLANT_PARAMS, VISION_PARAMS
@@ -56,7 +56,7 @@ class CaseRun:
         ``end_stop_steps`` (steps with the proof mass on a stop).
     """
 
-    series: dict[str, np.ndarray]
+    series: Series
     metrics: dict[str, Any]
 
 

@@ -38,7 +38,7 @@ import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -120,7 +120,7 @@ def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05) -> 
             impulse_Ns=float(nominal_impulse_Ns * rng.uniform(0.8, 1.2)),
             stiction_factor=float(rng.uniform(0.8, 1.2)),
             coulomb_factor=float(rng.uniform(0.8, 1.2)),
-            seeds=tuple(int(s) for s in rng.integers(0, 2**31 - 1, size=3)),
+            seeds=cast(tuple[int, int, int], tuple(int(s) for s in rng.integers(0, 2**31 - 1, size=3))),
         ))
     return samples
 
@@ -145,7 +145,7 @@ class EnsembleResult:
     metrics : dict
         ``{label: [metrics dict of sample i]}``.
     graph : dict
-        ``{label: [{"index", "metrics", "max_rel_diff"}]}`` of the ``--graph`` runs.
+        ``{label: [{"index", "errors", "metrics", "max_abs_diff"}]}`` of the ``--graph`` runs.
     """
 
     variants: list[Variant]
@@ -153,7 +153,7 @@ class EnsembleResult:
     metrics: dict[str, list[dict[str, Any]]]
     graph: dict[str, list[dict[str, Any]]] = dataclasses.field(default_factory=dict)
 
-    def bands(self) -> dict[str, dict[str, dict[str, float]]]:
+    def bands(self) -> dict[str, dict[str, Any]]:
         """``{label: {metric: band}}`` plus the fractions settled and inside the stroke."""
         out: dict[str, dict[str, Any]] = {}
         for variant in self.variants:
@@ -367,8 +367,8 @@ def markdown_tables(result: EnsembleResult, ratio_pairs: Sequence[tuple[str, str
     ratios = result.ratios()
     if ratio_pairs:
         lines += ["", "| ratio (per case) | peak y | rms y |", "|---|---|---|"]
-        for a, b in ratio_pairs:
-            key = f"{a}/{b}"
+        for numerator, denominator in ratio_pairs:
+            key = f"{numerator}/{denominator}"
             if key in ratios:
                 lines.append(f"| {key} | {cell(ratios[key]['peak_y_m'], 1.0, 2)} | {cell(ratios[key]['rms_y_m'], 1.0, 2)} |")
     return "\n".join(lines) + "\n"

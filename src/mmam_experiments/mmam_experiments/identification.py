@@ -36,6 +36,7 @@ from typing import Any
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, int_in_range, positive_float, positive_seconds
 from mmam_common.params import ParameterError
+from mmam_experiments.errors import ExperimentError
 from mmam_experiments.processes import STOP_BOUND_S, ProcessGraph, repo_root
 
 __all__ = ["EXPERIMENTS", "IdentificationCase", "node_parameters", "run_identification", "main"]
@@ -118,7 +119,7 @@ def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[st
     return params
 
 
-class StepFailed(RuntimeError):
+class StepFailed(ExperimentError):
     """A process of the run failed (the message names it and its log)."""
 
 
@@ -220,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         out = Path(args.out) if args.out else repo_root() / "output" / f"identify_{args.experiment}"
         result = run_identification(case, out, domain_id=args.domain, identify_args=identify_args)
-    except (ParameterError, RuntimeError) as exc:
+    except (ParameterError, ExperimentError, RuntimeError) as exc:  # RuntimeError: a domain that is taken
         code = 1 if isinstance(exc, StepFailed) else 2
         print(f"error: {exc}", file=sys.stderr)
         return code

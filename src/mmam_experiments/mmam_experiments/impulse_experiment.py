@@ -2,7 +2,7 @@
 
 ``impulse_experiment --mode base|base_integral|mmam`` runs the whole graph (plant,
 accelerometer, vision, estimator, controller) in sim-time lockstep in one process on one
-executor (isolated context and ROS domain, like ``mmam_common.graph_harness``), strikes the
+executor (isolated context and ROS domain: ``mmam_common.in_process.InProcessGraph``), strikes the
 tip with the plant node's scheduled strike, and prints the metrics of
 :mod:`mmam_experiments.analysis` (``--json``: exactly one JSON object on stdout).
 
@@ -25,8 +25,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 from mmam_common import topics
@@ -36,6 +37,12 @@ from mmam_common.units import INCH_M
 from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_experiments.case import ImpulseCase, node_parameters
+from mmam_experiments.errors import ExperimentError
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+    from mmam_bag.writer import BagWriter
 
 __all__ = ["REPORT_KEYS", "run_graph_experiment", "main", "build_parser"]
 
@@ -44,10 +51,6 @@ REPORT_KEYS = (
     "peak_vm_v", "peak_vb_v",
 )
 """The keys every report starts with (docs/controller.md, "Metrics")."""
-
-class ExperimentError(ValueError):
-    """The experiment could not run to the end (graph stalled, bad setup)."""
-
 
 RECORDED_TOPICS = (
     topics.TRUTH, topics.SENSOR_LVDT, topics.SENSOR_ENCODER, topics.SENSOR_ACCEL, topics.SENSOR_VISION,
@@ -90,7 +93,7 @@ def run_graph_experiment(
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from mmam_common.graph_harness import GraphHarness
+    from mmam_common.in_process import InProcessGraph
     from mmam_controller.controller_node import ControllerNode
     from mmam_estimator.estimator_node import EstimatorNode
     from mmam_plant_sim.accelerometer_node import AccelerometerNode
@@ -103,23 +106,23 @@ def run_graph_experiment(
             raise ExperimentError(f"overrides: unknown node {node_name!r} ({', '.join(sorted(params))})")
         params[node_name].update(values)
 
-    def parameters(node_name: str) -> list:
+    def parameters(node_name: str) -> list[Parameter]:
         return [Parameter(name, value=value) for name, value in params[node_name].items()]
 
-    writer = None
+    writer: BagWriter | None = None
     if bag_dir is not None:
         from mmam_bag.writer import BagWriter
 
         writer = BagWriter(bag_dir, storage="mcap")
         for topic in RECORDED_TOPICS:
             writer.add_topic("/" + topic, GRAPH_TOPIC_TYPES[topic])
-    received: dict[str, list] = {topic: [] for topic in RECORDED_TOPICS}
-    graph = GraphHarness()
+    received: dict[str, list[Any]] = {topic: [] for topic in RECORDED_TOPICS}
+    graph = InProcessGraph()
     # No parameter services: nobody sets parameters in this run, and six services per node
     # would be in every wait set of the one executor (most of its cost).
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}
     try:
-        controller = graph.add(ControllerNode(**kwargs, parameter_overrides=parameters("controller")))
+        controller = cast(ControllerNode, graph.add(ControllerNode(**kwargs, parameter_overrides=parameters("controller"))))
         estimator = graph.add(EstimatorNode(**kwargs, parameter_overrides=parameters("estimator")))
         graph.add(AccelerometerNode(**kwargs, parameter_overrides=parameters("accelerometer")))
         graph.add(VisionNode(**kwargs, parameter_overrides=parameters("vision")))
@@ -172,7 +175,8 @@ def run_graph_experiment(
             writer.close()
 
 
-def _make_recorder(kwargs: dict[str, Any], received: dict[str, list], writer: Any, serialize_message: Any) -> Any:
+def _make_recorder(kwargs: dict[str, Any], received: dict[str, list[Any]], writer: BagWriter | None,
+                   serialize_message: Callable[[Any], bytes]) -> Node:
     from rclpy.node import Node
 
     from mmam_bag.graph_types import message_class
@@ -252,7 +256,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _report(mode: str, metrics: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    report = {"mode": mode}
+    report: dict[str, Any] = {"mode": mode}
     report.update({k: metrics[k] for k in REPORT_KEYS if k != "mode"})
     report.update({k: v for k, v in metrics.items() if k not in report})
     report.update(extra)

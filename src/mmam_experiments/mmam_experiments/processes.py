@@ -99,6 +99,9 @@ class ProcessGraph:
         ``{node: [ros args]}`` appended after the params file (e.g. ``-p q1:=2.0``).
     """
 
+    _domain_lock: IO[str] | None
+    """The claim on :attr:`domain_id` (None once released by :meth:`close`)."""
+
     def __init__(self, run_dir: str | Path, parameters: Mapping[str, Mapping[str, Any]], *,
                  domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None) -> None:
         self.run_dir = Path(run_dir)

@@ -24,7 +24,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mmam_common import shutdown
@@ -66,7 +66,7 @@ class GraphRunResult:
 
 
 def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
-             controller_args: Sequence[str] = (), log=print) -> GraphRunResult:
+             controller_args: Sequence[str] = (), log: Callable[[str], object] = print) -> GraphRunResult:
     """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
 
     Raises

@@ -9,9 +9,10 @@ the graph experiment (``impulse_experiment``) runs the real sensor chain.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement, build_controller
@@ -19,6 +20,8 @@ from mmam_controller.design import LqrWeights
 from mmam_experiments.analysis import compute_metrics
 
 __all__ = ["ImpulseRun", "simulate_impulse", "plant_options"]
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +32,7 @@ class ImpulseRun:
     coil_demand, base_demand (SI; demands = commands before saturation).
     """
 
-    series: dict[str, np.ndarray]
+    series: dict[str, FloatArray]
     metrics: dict[str, Any]
 
 

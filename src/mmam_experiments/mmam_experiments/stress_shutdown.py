@@ -37,6 +37,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
@@ -181,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     failed = [r for r in results if r.failures]
     exit_times = [e.seconds for r in results for e in r.exits.values() if e.seconds > 0]
-    summary = {
+    summary: dict[str, Any] = {
         "cycles": len(results),
         "failed_cycles": len(failed),
         "failures": [f"cycle {r.index + 1} ({r.state}, {r.signal_name}): {f}" for r in failed for f in r.failures],

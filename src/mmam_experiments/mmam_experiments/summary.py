@@ -38,7 +38,7 @@ COLUMNS = (
 )
 
 
-def _cell(value, scale: float) -> str:
+def _cell(value: float | None, scale: float) -> str:
     if value is None:
         return "n/a"
     scaled = value * scale
@@ -46,7 +46,7 @@ def _cell(value, scale: float) -> str:
     return "0" if abs(scaled) < 1e-9 else f"{scaled:.3g}"
 
 
-def _ratio(a, b):
+def _ratio(a: float | None, b: float | None) -> float | None:
     return a / b if a and b else None
 
 

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import scipy.optimize
+from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
@@ -36,6 +37,8 @@ FREE_WEIGHTS = {
     "mmam": ("q2", "q3", "q4", "r1", "r2"),
 }
 """Weights the optimiser moves, per mode (the others keep their initial values)."""
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 _PENALTY = 10.0
 _LOG_BOUNDS = (-8.0, 8.0)
@@ -128,11 +131,11 @@ def tune_weights(
     evaluations = 0
     best: dict[str, Any] = {}
 
-    def weights_of(z: np.ndarray) -> LqrWeights:
+    def weights_of(z: FloatArray) -> LqrWeights:
         z = np.clip(z, *_LOG_BOUNDS)
         return start.replace(**{name: float(10.0**zi) for name, zi in zip(free, z)})
 
-    def evaluate(z: np.ndarray) -> float:
+    def evaluate(z: FloatArray) -> float:
         nonlocal evaluations
         evaluations += 1
         weights = weights_of(z)
@@ -158,6 +161,8 @@ def tune_weights(
             options={"maxfev": max_evaluations - 1, "xatol": 1e-2, "fatol": 1e-9,
                      "initial_simplex": np.vstack([z0] + [z0 + np.eye(len(free))[i] for i in range(len(free))])},
         )
+    if not best:
+        raise DesignError(f"tuning {mode}: none of the {evaluations} weight sets tried gave a design and a finite run")
     return TuningResult(
         weights=best["weights"],
         objective=float(best["value"]),

@@ -16,7 +16,10 @@ Uncertainties come from the Jacobian of the residuals (the same delta method as 
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
 from mmam_common.params import ParameterError, RigParameters
@@ -30,6 +33,8 @@ FREE_PARAMETERS = {"actuator": ("Kt1", "K1", "B1"), "base": ("J", "B2")}
 
 _CHANNELS = {"actuator": ("V_m", "s"), "base": ("V_b", "X")}
 
+FloatArray: TypeAlias = NDArray[np.float64]
+
 
 def _rig_with(rig: RigParameters, experiment: str, values: dict[str, float]) -> RigParameters:
     changes = dict(values)
@@ -39,8 +44,8 @@ def _rig_with(rig: RigParameters, experiment: str, values: dict[str, float]) -> 
 
 
 def simulate_rig_model(
-    rig: RigParameters, experiment: str, u: np.ndarray, sample_time: float, n_modes: int = 3
-) -> np.ndarray:
+    rig: RigParameters, experiment: str, u: FloatArray, sample_time: float, n_modes: int = 3
+) -> FloatArray:
     """Output of the plant's linear model from rest: stroke s [m] (actuator, slide held) or
     slide position X [m] (base), for the input voltage ``u`` [V] held over each period.
 
@@ -62,8 +67,8 @@ def simulate_rig_model(
 
 
 def refine_on_rig_model(
-    u,
-    y,
+    u: ArrayLike,
+    y: ArrayLike,
     rig: RigParameters,
     experiment: str,
     sample_time: float,
@@ -105,7 +110,7 @@ def refine_on_rig_model(
     # Non-physical starts (e.g. a negative B1) are replaced by the rig file's value.
     x0 = np.array([start[n] / s if start.get(n, 0) > 0 else getattr(rig, n) / s for n, s in zip(names, scale)])
 
-    def residuals(x):
+    def residuals(x: FloatArray) -> FloatArray:
         try:
             trial = _rig_with(rig, experiment, {n: float(v * s) for n, v, s in zip(names, x, scale)})
         except ParameterError:

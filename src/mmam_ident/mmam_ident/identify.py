@@ -20,6 +20,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -27,7 +28,7 @@ from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
 from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
-from mmam_ident.records import EXPERIMENT_DEFAULTS, infer_experiment, load_record, parse_topic_spec
+from mmam_ident.records import EXPERIMENT_DEFAULTS, TopicSpec, infer_experiment, load_record, parse_topic_spec
 from mmam_ident.workflow import EXPERIMENTS, identify_record, plot_evaluations
 
 __all__ = ["main", "run"]
@@ -72,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _topic_spec(text: str, experiment: str, bag: str):
+def _topic_spec(text: str, experiment: str, bag: str) -> TopicSpec:
     """:func:`parse_topic_spec`; for a topic with no default field, first check the bag has it,
     so ``--output mmam/accel`` on a bag without it names the topics the bag has."""
     try:
@@ -89,7 +90,7 @@ def _topic_spec(text: str, experiment: str, bag: str):
         raise
 
 
-def run(args: argparse.Namespace) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     """Do the identification described by parsed ``args``; return the JSON-ready report.
 
     Raises
@@ -143,7 +144,7 @@ def run(args: argparse.Namespace) -> dict:
     return report
 
 
-def format_report(report: dict) -> str:
+def format_report(report: dict[str, Any]) -> str:
     """Human-readable summary of :func:`run`'s report."""
     lines = [
         f"bag:        {report['bag']}",
@@ -183,7 +184,7 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
-def _finite(value):
+def _finite(value: Any) -> Any:
     """The report with every non-finite float as null (strict JSON)."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None

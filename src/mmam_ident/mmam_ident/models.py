@@ -31,9 +31,11 @@ experiment.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable
+from typing import Any, TypeAlias, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
 __all__ = [
@@ -50,6 +52,11 @@ __all__ = [
 ]
 
 MODEL_KINDS = ("arx", "armax", "oe")
+
+FloatArray: TypeAlias = NDArray[np.float64]
+
+_ResidualAndJacobian: TypeAlias = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+"""theta -> (residuals, Jacobian of the residuals) of a prediction-error problem."""
 
 
 class IdentificationError(ValueError):
@@ -80,13 +87,13 @@ class PolynomialModel:
     """
 
     kind: str
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    f: np.ndarray
+    a: FloatArray
+    b: FloatArray
+    c: FloatArray
+    f: FloatArray
     nk: int
     sample_time: float
-    covariance: np.ndarray
+    covariance: FloatArray
     noise_variance: float
     n_iterations: int = 0
 
@@ -100,16 +107,16 @@ class PolynomialModel:
         return names
 
     @property
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> FloatArray:
         """Free parameters in :attr:`parameter_names` order."""
         return np.concatenate([self.a[1:], self.b, self.c[1:], self.f[1:]])
 
     @property
-    def standard_errors(self) -> np.ndarray:
+    def standard_errors(self) -> FloatArray:
         """Standard deviation of each free parameter."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return cast(FloatArray, np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)))
 
-    def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
+    def transfer_function(self) -> tuple[FloatArray, FloatArray]:
         """The deterministic part ``G(q) = B / (A F)`` as (num, den) in powers of z^-1.
 
         Returns
@@ -122,12 +129,12 @@ class PolynomialModel:
         size = max(len(num), len(den))
         return np.pad(num, (0, size - len(num))), np.pad(den, (0, size - len(den)))
 
-    def simulate(self, u: np.ndarray) -> np.ndarray:
+    def simulate(self, u: ArrayLike) -> FloatArray:
         """Simulated (noise-free) output ``B / (A F) u`` from rest."""
         num, den = self.transfer_function()
-        return signal.lfilter(num, den, np.asarray(u, dtype=float))
+        return cast(FloatArray, signal.lfilter(num, den, np.asarray(u, dtype=float)))
 
-    def predict(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def predict(self, u: ArrayLike, y: ArrayLike) -> FloatArray:
         """One-step-ahead prediction ``y_hat(t | t-1)`` from measured ``u`` and ``y``.
 
         For ARX ``(1 - A) y + B u``; ARMAX ``y - (A y - B u) / C``; OE (noise model 1) the
@@ -140,9 +147,9 @@ class PolynomialModel:
             bu = signal.lfilter([1.0], self.f, bu)
         ay = signal.lfilter(self.a, [1.0], y)
         innovation = signal.lfilter([1.0], self.c, ay - bu)
-        return y - innovation
+        return cast(FloatArray, y - innovation)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary: coefficients, their standard errors, nk, sample time."""
         return {
             "kind": self.kind,
@@ -159,7 +166,7 @@ class PolynomialModel:
         }
 
 
-def fit_percent(measured: np.ndarray, model_output: np.ndarray) -> float:
+def fit_percent(measured: ArrayLike, model_output: ArrayLike) -> float:
     """Normalised fit, ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)`` [%] (MATLAB ``compare``).
 
     Raises
@@ -180,7 +187,7 @@ def _check_orders(na: int, nb: int, nk: int, nc: int = 0) -> None:
             raise IdentificationError(f"{name}: must be an integer >= {low}, got {value!r}")
 
 
-def check_record(u: Sequence[float], y: Sequence[float], n_parameters: int) -> tuple[np.ndarray, np.ndarray]:
+def check_record(u: ArrayLike, y: ArrayLike, n_parameters: int) -> tuple[FloatArray, FloatArray]:
     """Validate an estimation record; return it as float arrays.
 
     Raises
@@ -212,7 +219,7 @@ def check_record(u: Sequence[float], y: Sequence[float], n_parameters: int) -> t
     return u, y
 
 
-def _lagged(x: np.ndarray, lag: int) -> np.ndarray:
+def _lagged(x: FloatArray, lag: int) -> FloatArray:
     """x(t - lag) with zeros before the start (rest initial conditions)."""
     if lag == 0:
         return x.copy()
@@ -221,13 +228,13 @@ def _lagged(x: np.ndarray, lag: int) -> np.ndarray:
     return out
 
 
-def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> np.ndarray:
+def _regressors(u: FloatArray, y: FloatArray, na: int, nb: int, nk: int) -> FloatArray:
     columns = [-_lagged(y, i) for i in range(1, na + 1)]
     columns += [_lagged(u, nk + j) for j in range(nb)]
     return np.column_stack(columns)
 
 
-def _stabilise(poly: np.ndarray) -> np.ndarray:
+def _stabilise(poly: FloatArray) -> FloatArray:
     """Reflect roots of a monic polynomial in q^-1 outside the unit circle to 1/conj(root)."""
     if len(poly) <= 1:
         return poly
@@ -236,19 +243,19 @@ def _stabilise(poly: np.ndarray) -> np.ndarray:
     if not np.any(outside):
         return poly
     roots[outside] = 1.0 / np.conj(roots[outside])
-    return np.real(np.poly(roots))
+    return cast(FloatArray, np.real(np.poly(roots)))
 
 
-def _scale(n_data: int, residuals: np.ndarray, n_par: int) -> float:
+def _scale(n_data: int, residuals: FloatArray, n_par: int) -> float:
     dof = max(n_data - n_par, 1)
     return float(residuals @ residuals / dof)
 
 
-def _covariance(jacobian: np.ndarray, variance: float) -> np.ndarray:
-    return variance * np.linalg.pinv(jacobian.T @ jacobian)
+def _covariance(jacobian: FloatArray, variance: float) -> FloatArray:
+    return cast(FloatArray, variance * np.linalg.pinv(jacobian.T @ jacobian))
 
 
-def fit_arx(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
+def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
     """Least-squares ARX fit (Ljung 1987).
 
     Parameters
@@ -276,7 +283,7 @@ def fit_arx(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.
     return PolynomialModel(
         kind="arx",
         a=np.concatenate([[1.0], theta[:na]]),
-        b=theta[na:].copy(),
+        b=cast(FloatArray, theta[na:].copy()),
         c=np.ones(1),
         f=np.ones(1),
         nk=nk,
@@ -286,7 +293,9 @@ def fit_arx(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.
     )
 
 
-def fit_iv(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002, iterations: int = 3) -> PolynomialModel:
+def fit_iv(
+    u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002, iterations: int = 3
+) -> PolynomialModel:
     """Instrumental-variable fit of ``A y = B u`` (Ljung 1987, IV with model instruments).
 
     Instruments are the lagged noise-free output ``x = B/A u`` of the previous estimate
@@ -319,7 +328,7 @@ def fit_iv(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.0
     return PolynomialModel(
         kind="iv",
         a=_stabilise(np.concatenate([[1.0], theta[:na]])),
-        b=theta[na:].copy(),
+        b=cast(FloatArray, theta[na:].copy()),
         c=np.ones(1),
         f=np.ones(1),
         nk=nk,
@@ -329,34 +338,36 @@ def fit_iv(u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.0
     )
 
 
-def _steiglitz_mcbride(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int, iterations: int = 20) -> PolynomialModel:
+def _steiglitz_mcbride(u: FloatArray, y: FloatArray, na: int, nb: int, nk: int, iterations: int = 20) -> PolynomialModel:
     """Steiglitz-McBride: ARX on data prefiltered by 1/A of the previous pass (Ljung 1987).
 
     Its fixed point is the OE estimate for white noise; it converges from ``A = 1``, where a
     local PEM search started from a biased ARX fit can stall.
     """
     a = np.ones(1)
-    model = None
+    model: PolynomialModel | None = None
     for _ in range(iterations):
         model = fit_arx(signal.lfilter([1.0], a, u), signal.lfilter([1.0], a, y), na, nb, nk)
         a_new = _stabilise(model.a)
         if a_new.shape == a.shape and np.allclose(a_new, a, rtol=1e-9, atol=1e-12):
             break
         a = a_new
+    assert model is not None  # the callers pass iterations >= 1
     return dataclasses.replace(model, a=_stabilise(model.a))
 
 
-def _run_least_squares(residual_and_jacobian, theta0: np.ndarray, max_iterations: int):
-    cache: dict = {}
+def _run_least_squares(residual_and_jacobian: _ResidualAndJacobian, theta0: FloatArray, max_iterations: int) -> Any:
+    """``scipy.optimize.least_squares`` (Levenberg-Marquardt); its ``OptimizeResult``."""
+    cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
-    def fun(theta):
+    def fun(theta: FloatArray) -> FloatArray:
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
             cache[key] = residual_and_jacobian(theta)
         return cache[key][0]
 
-    def jac(theta):
+    def jac(theta: FloatArray) -> FloatArray:
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
@@ -371,7 +382,7 @@ def _run_least_squares(residual_and_jacobian, theta0: np.ndarray, max_iterations
 
 
 def fit_oe(
-    u, y, nb: int = 2, nf: int = 2, nk: int = 1, sample_time: float = 0.002, max_iterations: int = 100
+    u: ArrayLike, y: ArrayLike, nb: int = 2, nf: int = 2, nk: int = 1, sample_time: float = 0.002, max_iterations: int = 100
 ) -> PolynomialModel:
     """Output-error fit ``y = B/F u + e`` by prediction-error minimisation.
 
@@ -393,12 +404,12 @@ def fit_oe(
     starts = [np.concatenate([iv.b, iv.a[1:]]), np.concatenate([sm.b, sm.a[1:]])]
     delays = np.concatenate([np.zeros(nk), [1.0]])
 
-    def parts(theta):
+    def parts(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         b = theta[:nb]
         f = _stabilise(np.concatenate([[1.0], theta[nb:]]))
         return b, f
 
-    def residual_and_jacobian(theta):
+    def residual_and_jacobian(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         b, f = parts(theta)
         y_hat = signal.lfilter(np.concatenate([np.zeros(nk), b]), f, u)
         u_f = signal.lfilter(delays, f, u)  # q^-nk u / F
@@ -429,7 +440,14 @@ def fit_oe(
 
 
 def fit_armax(
-    u, y, na: int = 2, nb: int = 2, nc: int = 2, nk: int = 1, sample_time: float = 0.002, max_iterations: int = 100
+    u: ArrayLike,
+    y: ArrayLike,
+    na: int = 2,
+    nb: int = 2,
+    nc: int = 2,
+    nk: int = 1,
+    sample_time: float = 0.002,
+    max_iterations: int = 100,
 ) -> PolynomialModel:
     """ARMAX fit ``A y = B u + C e`` by prediction-error minimisation.
 
@@ -449,13 +467,13 @@ def fit_armax(
     starts = [np.concatenate([arx.a[1:], arx.b, np.zeros(nc)]), np.concatenate([sm.a[1:], sm.b, c_sm])]
     delays = np.concatenate([np.zeros(nk), [1.0]])
 
-    def parts(theta):
+    def parts(theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         a = np.concatenate([[1.0], theta[:na]])
         b = theta[na : na + nb]
         c = _stabilise(np.concatenate([[1.0], theta[na + nb :]]))
         return a, b, c
 
-    def residual_and_jacobian(theta):
+    def residual_and_jacobian(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         a, b, c = parts(theta)
         e = signal.lfilter([1.0], c, signal.lfilter(a, [1.0], y) - signal.lfilter(np.concatenate([np.zeros(nk), b]), [1.0], u))
         y_c = signal.lfilter([1.0], c, y)
@@ -485,7 +503,9 @@ def fit_armax(
     )
 
 
-def fit_model(kind: str, u, y, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
+def fit_model(
+    kind: str, u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002
+) -> PolynomialModel:
     """Fit one model by name (``"arx"``, ``"armax"``, ``"oe"``); ``na`` is the order of A
     (ARX, ARMAX), of C (ARMAX: ``nc = na``) and of F (OE)."""
     if kind == "arx":

@@ -38,9 +38,11 @@ import math
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 from scipy import linalg, signal
 
 from mmam_common.params import RigParameters, load_rig_parameters
@@ -68,6 +70,8 @@ IDENTIFIED_ENTRIES: dict[str, tuple[str, str]] = {
     "B2": ("choices", "B2"),
 }
 """Rig-file section and key of every parameter this module can identify."""
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,16 +116,16 @@ class PhysicalEstimate:
     continuous: ContinuousModel
     notes: list[str]
 
-    def paper_units(self, rig_document: Mapping | None = None) -> dict[str, dict]:
+    def paper_units(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
         """``{name: {"value", "std", "unit"}}`` in the paper's units (those of ``rig.yaml``)."""
         units = _paper_units(rig_document)
-        out = {}
+        out: dict[str, dict[str, Any]] = {}
         for name, value in self.values.items():
             unit = units[name]
             out[name] = {"value": from_si(value, unit), "std": from_si(self.std[name], unit), "unit": unit}
         return out
 
-    def to_dict(self, rig_document: Mapping | None = None) -> dict:
+    def to_dict(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """JSON-ready: SI values/std, paper-unit values, continuous model, notes."""
         c = self.continuous
         return {
@@ -140,7 +144,7 @@ class PhysicalEstimate:
         }
 
 
-def _json_float(x: float):
+def _json_float(x: float) -> float | None:
     return None if not math.isfinite(x) else x
 
 
@@ -154,7 +158,7 @@ _DEFAULT_UNITS = {
 }
 
 
-def _paper_units(rig_document: Mapping | None) -> dict[str, str]:
+def _paper_units(rig_document: Mapping[str, Any] | None) -> dict[str, str]:
     units = dict(_DEFAULT_UNITS)
     if rig_document:
         for name, (section, key) in IDENTIFIED_ENTRIES.items():
@@ -164,7 +168,7 @@ def _paper_units(rig_document: Mapping | None) -> dict[str, str]:
     return units
 
 
-def _continuous_from_tf(num: np.ndarray, den: np.ndarray, sample_time: float) -> ContinuousModel:
+def _continuous_from_tf(num: FloatArray, den: FloatArray, sample_time: float) -> ContinuousModel:
     """d2c of ``num/den`` (equal-length arrays in z^-1) for a second-order, nk = 1 model."""
     if len(den) != 3 or abs(num[0]) > 0.0:
         raise IdentificationError(
@@ -217,7 +221,9 @@ def discrete_to_continuous(model: PolynomialModel) -> ContinuousModel:
     return _continuous_from_tf(num, den, model.sample_time)
 
 
-def _deterministic_parameters(model: PolynomialModel) -> tuple[np.ndarray, np.ndarray, Callable]:
+def _deterministic_parameters(
+    model: PolynomialModel,
+) -> tuple[FloatArray, FloatArray, Callable[[FloatArray], tuple[FloatArray, FloatArray]]]:
     """(g, cov_g, rebuild): the parameters of B/(A F) only, their covariance, and g -> (num, den)."""
     names = model.parameter_names
     index = {name: i for i, name in enumerate(names)}
@@ -232,7 +238,7 @@ def _deterministic_parameters(model: PolynomialModel) -> tuple[np.ndarray, np.nd
     n_den = len(den_poly) - 1
     nk = model.nk
 
-    def rebuild(g_vec):
+    def rebuild(g_vec: FloatArray) -> tuple[FloatArray, FloatArray]:
         den = np.concatenate([[1.0], g_vec[:n_den]])
         num = np.concatenate([np.zeros(nk), g_vec[n_den:]])
         size = max(len(num), len(den))
@@ -241,11 +247,13 @@ def _deterministic_parameters(model: PolynomialModel) -> tuple[np.ndarray, np.nd
     return g, cov, rebuild
 
 
-def _propagate(model: PolynomialModel, mapping: Callable[[ContinuousModel], dict[str, float]]):
+def _propagate(
+    model: PolynomialModel, mapping: Callable[[ContinuousModel], dict[str, float]]
+) -> tuple[dict[str, float], dict[str, float]]:
     """Values and first-order std of ``mapping(d2c(model))`` from the fit covariance."""
     g, cov, rebuild = _deterministic_parameters(model)
 
-    def evaluate(g_vec):
+    def evaluate(g_vec: FloatArray) -> dict[str, float]:
         num, den = rebuild(g_vec)
         return mapping(_continuous_from_tf(num, den, model.sample_time))
 

@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["PRIMITIVE_TAPS", "PrbsSignal", "mls", "order_for_length"]
+
+FloatArray: TypeAlias = NDArray[np.float64]
+BitArray: TypeAlias = NDArray[np.uint8]
 
 PRIMITIVE_TAPS: dict[int, tuple[int, ...]] = {
     2: (2, 1),
@@ -49,7 +54,7 @@ def _check_order(order: int) -> int:
     return int(order)
 
 
-def mls(order: int, initial_state: int = 1) -> np.ndarray:
+def mls(order: int, initial_state: int = 1) -> BitArray:
     """One period of the maximum-length sequence of ``order``.
 
     Parameters
@@ -121,6 +126,10 @@ class PrbsSignal:
     bit_steps: int = 1
     order: int = 0
     initial_state: int = 1
+    if TYPE_CHECKING:
+        # Set in __post_init__; declared for the type checker only, so that the runtime
+        # dataclass keeps its five fields (fields(), asdict(), replace() are unchanged).
+        _bits: BitArray = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0):
@@ -137,7 +146,7 @@ class PrbsSignal:
     @property
     def period_bits(self) -> int:
         """Period of the underlying m-sequence [bits], ``2**order - 1``."""
-        return 2**self.order - 1
+        return int(2**self.order - 1)
 
     def value(self, k: int) -> float:
         """The excitation at sample ``k`` [V] (0 before the start and after the end)."""
@@ -146,7 +155,7 @@ class PrbsSignal:
         bit = self._bits[(k // self.bit_steps) % self.period_bits]
         return self.amplitude if bit else -self.amplitude
 
-    def samples(self) -> np.ndarray:
+    def samples(self) -> FloatArray:
         """All ``n_samples`` values [V], shape (n_samples,)."""
         k = np.arange(self.n_samples)
         bits = self._bits[(k // self.bit_steps) % self.period_bits]

@@ -15,8 +15,11 @@ topic loses its publisher (the plant or bridge has exited).
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.timer import Timer
 
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
@@ -25,6 +28,8 @@ from mmam_common.params import ParameterError, ParamSpec
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_ident.prbs import PrbsSignal
+
+# The ignore is for mypy run from src/, where src/mmam_msgs (no Python) shadows the built package.
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, PlantState
 
 __all__ = ["PRBS_PARAMS", "PrbsNode", "main", "TRIGGERS", "CHANNELS"]
@@ -69,7 +74,7 @@ _WATCH_PERIOD_S = 0.5
 """Steady-time period of the check for a vanished trigger publisher (exit only)."""
 
 
-def check_choices(values: dict) -> None:
+def check_choices(values: dict[str, Any]) -> None:
     """Raise ParameterError for a channel or trigger outside the known names."""
     if values["channel"] not in CHANNELS:
         raise ParameterError(f"channel: must be one of {', '.join(CHANNELS)}, got {values['channel']!r}")
@@ -102,7 +107,7 @@ class PrbsNode(Node):
         On an invalid parameter, naming it.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("prbs", **kwargs)
         v = declare_and_read(self, PRBS_PARAMS)
         check_choices(v)
@@ -119,7 +124,7 @@ class PrbsNode(Node):
         self.published = 0
         self._trigger_seen = False
         self._recorder_seen_ns: int | None = None
-        self._exit_timer = None
+        self._exit_timer: Timer | None = None
         msg_type, topic = TRIGGERS[v["trigger"]]
         self._trigger_topic = topic
         # COMMAND_QOS is depth 200: a reliable KEEP_LAST writer drops unacknowledged samples
@@ -157,7 +162,7 @@ class PrbsNode(Node):
             self._recorder_seen_ns = now
         return now - self._recorder_seen_ns >= self.values["recorder_settle_s"] * 1e9
 
-    def _on_step(self, msg) -> None:
+    def _on_step(self, msg: LvdtStroke | BaseEncoder | PlantState) -> None:
         t_ns = stamp_to_ns(msg.header.stamp)
         self._trigger_seen = True
         if self.t0_ns is None:
@@ -186,12 +191,13 @@ class PrbsNode(Node):
             self._exit_timer = self.create_timer(_EXIT_DELAY_S, self._exit, clock=self._steady)
 
     def _exit(self) -> None:
+        assert self._exit_timer is not None  # this is its callback
         self._exit_timer.cancel()
         self.get_logger().info("prbs: exit_on_done: shutting down")
         self.context.try_shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script ``prbs``."""
     return spin_node(lambda: PrbsNode(), args)
 

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from typing import TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mmam_ident.models import IdentificationError
 
@@ -51,6 +53,8 @@ DEFAULT_FIELDS: dict[str, dict[str, str]] = {
 }
 """Field taken from a topic when its spec names none, per experiment."""
 
+FloatArray: TypeAlias = NDArray[np.float64]
+
 
 @dataclasses.dataclass(frozen=True)
 class TopicSpec:
@@ -81,8 +85,8 @@ class Record:
         with the excitation, as it must to start from rest).
     """
 
-    u: np.ndarray
-    y: np.ndarray
+    u: FloatArray
+    y: FloatArray
     t0_ns: int
     sample_time: float
     late_output_samples: int = 0
@@ -135,7 +139,12 @@ def parse_topic_spec(spec: str, experiment: str) -> TopicSpec:
 
 
 def align_on_grid(
-    input_stamps_ns, u, output_stamps_ns, y, sample_time: float, duration_s: float | None = None
+    input_stamps_ns: ArrayLike,
+    u: ArrayLike,
+    output_stamps_ns: ArrayLike,
+    y: ArrayLike,
+    sample_time: float,
+    duration_s: float | None = None,
 ) -> Record:
     """Put input and output samples on the common grid ``t0 + k T`` by header stamp.
 

@@ -10,10 +10,12 @@ avoids the initial-condition transient the seed's Figs. 9-14 show at 2 s.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.params import RigParameters
 from mmam_ident.greybox import FREE_PARAMETERS, refine_on_rig_model, simulate_rig_model
@@ -26,6 +28,8 @@ EXPERIMENTS = ("actuator", "base")
 
 _TITLES = {"actuator": "MMAM actuator", "base": "slide base mechanism"}
 _OUTPUT_LABELS = {"actuator": "proof-mass stroke [mm]", "base": "slide position X [mm]"}
+
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,9 +51,9 @@ class ModelEvaluation:
     simulation_fit: float
     prediction_fit: float
     estimation_simulation_fit: float
-    simulated: np.ndarray
+    simulated: FloatArray
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = self.model.to_dict()
         d["fit_percent"] = {
             "validation_simulation": self.simulation_fit,
@@ -82,8 +86,8 @@ class IdentificationResult:
     """
 
     experiment: str
-    u: np.ndarray
-    y: np.ndarray
+    u: FloatArray
+    y: FloatArray
     sample_time: float
     evaluations: dict[str, ModelEvaluation]
     chosen: str
@@ -95,7 +99,7 @@ class IdentificationResult:
     rig_model_error: str | None = None
     rig_model_fit: float | None = None
 
-    def to_dict(self, rig_document=None) -> dict:
+    def to_dict(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, Any]:
         return {
             "experiment": self.experiment,
             "sample_time_s": self.sample_time,
@@ -116,8 +120,8 @@ class IdentificationResult:
 
 
 def identify_record(
-    u,
-    y,
+    u: ArrayLike,
+    y: ArrayLike,
     sample_time: float,
     experiment: str = "actuator",
     kinds: Sequence[str] = MODEL_KINDS,

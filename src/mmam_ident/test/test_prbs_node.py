@@ -5,12 +5,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mmam_common import qos, topics
-from mmam_common.graph_harness import GraphHarness
 from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_ident.prbs import PrbsSignal
 from mmam_ident.prbs_node import PRBS_PARAMS, PrbsNode, check_choices
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke
+from mmam_testing.graph_harness import GraphHarness
 
 PERIOD_NS = 2_000_000
 

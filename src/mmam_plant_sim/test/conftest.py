@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from mmam_common.graph_harness import GraphHarness, claim_domain_id
+from mmam_testing.graph_harness import GraphHarness, claim_domain_id
 
 
 @contextlib.contextmanager

@@ -1,12 +1,13 @@
-"""A deterministic test harness for rclpy graphs: one isolated context, one executor.
+"""A graph of nodes in one process: one isolated rclpy context, one executor.
 
-Each :class:`GraphHarness` owns a private ``rclpy`` context on its own ROS domain, so tests
-share no state and see none of each other's traffic. Nodes are created with
-``context=harness.context`` (pass ``**harness.node_kwargs``) and spun by
-:meth:`GraphHarness.spin_until`, which runs the executor until a condition holds, never
+Each :class:`InProcessGraph` owns a private ``rclpy`` context on its own ROS domain, so two
+graphs in one machine share no state and see none of each other's traffic. Nodes are created
+with ``context=graph.context`` (pass ``**graph.node_kwargs``) and spun by
+:meth:`InProcessGraph.spin_until`, which runs the executor until a condition holds, never
 sleeping for correctness.
 
-Used by ``test/`` and by the packages' graph tests (fixture ``graph`` in their conftest).
+Used by ``impulse_experiment`` (the whole experiment graph in one process); the tests use it
+through ``mmam_testing.graph_harness``.
 """
 
 from __future__ import annotations
@@ -19,12 +20,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.publisher import Publisher
 
-from mmam_common.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id  # noqa: F401 (re-exported)
+from mmam_common.domains import claim_domain_id
 
 
-class GraphHarness:
+class InProcessGraph:
     """An isolated rclpy context + SingleThreadedExecutor, with a spin-until helper.
 
     Parameters
@@ -94,12 +94,6 @@ class GraphHarness:
             self.executor.spin_once(timeout_sec=0.05)
         return condition()
 
-    def wait_for_discovery(self, publisher: Publisher, count: int = 1, wall_timeout_s: float = 20.0) -> bool:
-        """Spin until ``publisher`` has at least ``count`` matched subscriptions."""
-        return self.spin_until(
-            lambda: publisher.get_subscription_count() >= count, wall_timeout_s=wall_timeout_s
-        )
-
     def close(self) -> None:
         """Destroy every node and shut the context down."""
         for node in list(self.nodes):
@@ -115,7 +109,7 @@ class GraphHarness:
             self._domain_lock.close()
             self._domain_lock = None
 
-    def __enter__(self) -> GraphHarness:
+    def __enter__(self) -> InProcessGraph:
         return self
 
     def __exit__(self, *exc: object) -> None:

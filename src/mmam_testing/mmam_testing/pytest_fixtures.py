@@ -1,6 +1,6 @@
 """pytest fixtures shared by every package's tests (loaded by ``-p`` in pytest.ini).
 
-``graph``: a fresh :class:`mmam_common.graph_harness.GraphHarness` (isolated rclpy context on
+``graph``: a fresh :class:`mmam_testing.graph_harness.GraphHarness` (isolated rclpy context on
 an exclusively claimed ROS domain, one SingleThreadedExecutor), closed after the test.
 """
 
@@ -10,7 +10,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from mmam_common.graph_harness import GraphHarness
+from mmam_testing.graph_harness import GraphHarness
 
 
 @pytest.fixture()

@@ -1,0 +1,1 @@
+"""Test-only helpers of the mmam workspace (graph harness, pytest fixtures); not a runtime dependency."""
