@@ -26,7 +26,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-from mmam_common.params import RigParameters
+from mmam_common.params import RigParameters, check_number
 from mmam_controller.design import (
     MODES,
     ControllerGain,
@@ -51,6 +51,11 @@ __all__ = [
 
 CONTROL_PERIOD_S = 0.002
 """The paper's control period, 2 ms."""
+
+PERIOD_TOLERANCE = 0.5
+"""How far a control period may be from the design period (relative) [-]. A wall-clock loop
+jitters (issue 12 measures it); a period half again as long is a missed step, not jitter, and
+the discrete design no longer describes it."""
 
 N_DESIGN_MODES = 2
 """Beam modes kept in the design model (Section 6: the third contributes 0.14 %)."""
@@ -205,12 +210,28 @@ class LqrController:
             values[name] = (float(ui), bool(si))
         return values["V_m"][0], values["V_b"][0], values["V_m"][1], values["V_b"][1]
 
-    def update(self, measurement: Measurement) -> ControlStep:
+    def update(self, measurement: Measurement, period_s: float) -> ControlStep:
         """Run one control period on ``measurement`` (see module docstring).
+
+        Parameters
+        ----------
+        measurement : Measurement
+            The inputs of this period.
+        period_s : float
+            The period that starts now [s] (like ``PlantSimulator.step``'s): the time the
+            integral of y integrates over. The observer and the gain are discrete at the design
+            period ``plant.dt``; a period far from it (beyond
+            :data:`PERIOD_TOLERANCE`) is refused, since the design no longer holds.
 
         Non-finite measurement entries are ignored by the observer; if the state estimate
         becomes non-finite anyway the controller resets and commands zero.
+
+        Raises
+        ------
+        DesignError
+            If ``period_s`` is not finite and within ``PERIOD_TOLERANCE`` of ``plant.dt``.
         """
+        period = self._check_period(period_s)
         by_name = measurement.by_output_name()
         z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
         x, rejected = self.observer.correct(z)
@@ -228,7 +249,7 @@ class LqrController:
         integral_now = self._integral
         held = False
         if self.gain.K_integral is not None:
-            increment = self.plant.dt * float(self._tip_row @ x)
+            increment = period * float(self._tip_row @ x)
             if self.anti_windup and np.any(saturated):
                 push = -self.gain.K_integral * increment
                 held = bool(np.any(saturated & (np.sign(push) == np.sign(u)) & (push != 0)))
@@ -239,8 +260,21 @@ class LqrController:
         coil_demand, base_demand, _, _ = self._as_commands(u, saturated)
         return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand)
 
-    def observe(self, measurement: Measurement) -> ControlStep:
-        """A period before engagement: correct the observer, command zero, hold the integral."""
+    def _check_period(self, period_s: float) -> float:
+        period = check_number("period_s", period_s, above=0.0, unit="s", error=DesignError)
+        if abs(period - self.plant.dt) > PERIOD_TOLERANCE * self.plant.dt:
+            raise DesignError(
+                f"period_s: {period_s!r} s is not the design period {self.plant.dt} s "
+                f"(within {PERIOD_TOLERANCE:.0%}); redesign for it"
+            )
+        return period
+
+    def observe(self, measurement: Measurement, period_s: float) -> ControlStep:
+        """A period before engagement: correct the observer, command zero, hold the integral.
+
+        ``period_s`` as for :meth:`update`.
+        """
+        self._check_period(period_s)
         by_name = measurement.by_output_name()
         z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
         x, rejected = self.observer.correct(z)
@@ -252,8 +286,12 @@ class LqrController:
         self.observer.predict(zero)
         return ControlStep(0.0, 0.0, False, False, self._integral, True, x, rejected)
 
-    def coast(self) -> ControlStep:
-        """A period without usable inputs: command zero, predict with zero, hold the integral."""
+    def coast(self, period_s: float) -> ControlStep:
+        """A period without usable inputs: command zero, predict with zero, hold the integral.
+
+        ``period_s`` as for :meth:`update`.
+        """
+        self._check_period(period_s)
         zero = np.zeros_like(self._limits)
         x = self.observer.estimate
         self.observer.predict(zero)

@@ -67,6 +67,7 @@ class ControllerNode(Node):
         self.rig = load_rig_parameters(v["rig_file"] or None)
         self.core: LqrController = design_from_values(self.rig, v)
         self.gate = EngageGate(v["engage_position_std"])
+        self._period_s: float = v["period_s"]
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         timeout_ns = int(round(v["input_timeout_s"] * 1e9))
         self.lockstep = LockstepInputs(timeout_ns)
@@ -148,14 +149,14 @@ class ControllerNode(Node):
         y, y_dot, p_yy = values["estimate"]
         measurement = Measurement(float(y), float(y_dot), float(values["lvdt"]), float(values["encoder"]))
         if not self.gate.ready(float(p_yy)):
-            step = self.core.observe(measurement)
+            step = self.core.observe(measurement, self._period_s)
             self.steps += 1
             std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
             self._publish(stamp_ns, step, ControllerStatus.STATE_WAITING,
                           f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
                           f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
             return
-        step = self.core.update(measurement)
+        step = self.core.update(measurement, self._period_s)
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
         if step.rejected_inputs:
@@ -167,7 +168,7 @@ class ControllerNode(Node):
             self._publish(stamp_ns, step, ControllerStatus.STATE_OK, "")
 
     def _zero(self, stamp_ns: int, reason: str, state: int = ControllerStatus.STATE_WATCHDOG) -> None:
-        step = self.core.coast()
+        step = self.core.coast(self._period_s)
         if state == ControllerStatus.STATE_WATCHDOG:
             self.watchdog_steps += 1
             self.get_logger().warning(f"watchdog: {reason}", throttle_duration_sec=1.0)

@@ -9,6 +9,9 @@ from mmam_controller.controller import LqrController, Measurement
 from mmam_controller.design import DesignError, LqrWeights, design_controller_gain, paper_weights
 from mmam_controller.observer import ObserverNoise, StateObserver, design_observer
 
+DT = 0.002
+"""The chain plant's design period [s] (conftest.chain_plant)."""
+
 
 def make_controller(plant, mode="base_integral", weights=None, limit=10.0, anti_windup=True):
     gain = design_controller_gain(plant, mode, weights or paper_weights(mode))
@@ -62,7 +65,7 @@ def test_closed_loop_regulates_chain(chain_plant):
     controller = LqrController(gain, design_observer(chain_plant))
     x = np.array([0.005, 0.0, 0.0, 0.0])
     for _ in range(3000):
-        step = controller.update(measurement_of(chain_plant, x))
+        step = controller.update(measurement_of(chain_plant, x), DT)
         x = chain_plant.A @ x + chain_plant.B @ np.array([step.base_voltage])
         assert abs(step.base_voltage) <= 10.0
         assert step.coil_voltage == 0.0
@@ -79,7 +82,7 @@ def run_saturated_push(plant, anti_windup):
     x = np.zeros(4)
     log = []
     for k in range(4000):
-        step = controller.update(measurement_of(plant, x))
+        step = controller.update(measurement_of(plant, x), DT)
         force = 1.5 if k < 250 else 0.0
         x = plant.A @ x + plant.B @ np.array([step.base_voltage]) + plant.disturbance * force
         log.append((float((plant.C @ x)[0]), step.integral_state, step.integral_held, step.base_saturated))
@@ -108,19 +111,33 @@ def test_non_finite_inputs_never_give_non_finite_command(chain_plant, rng):
     for _ in range(200):
         values = rng.normal(scale=1e-3, size=4)
         values[rng.integers(0, 4)] = rng.choice([np.nan, np.inf, -np.inf])
-        step = controller.update(Measurement(*values))
+        step = controller.update(Measurement(*values), DT)
         assert np.isfinite(step.coil_voltage) and np.isfinite(step.base_voltage)
         assert step.rejected_inputs >= 0
-    all_bad = controller.update(Measurement(np.nan, np.nan, np.nan, np.nan))
+    all_bad = controller.update(Measurement(np.nan, np.nan, np.nan, np.nan), DT)
     assert np.isfinite(all_bad.base_voltage)
     assert all_bad.rejected_inputs == 3  # y, y_dot, X (stroke unused when clamped)
 
 
 def test_coast_commands_zero_and_holds_integral(chain_plant):
     controller = make_controller(chain_plant, "base_integral")
-    controller.update(Measurement(0.01, 0.0, 0.0, 0.0))
-    controller.update(Measurement(0.01, 0.0, 0.0, 0.0))
+    controller.update(Measurement(0.01, 0.0, 0.0, 0.0), DT)
+    controller.update(Measurement(0.01, 0.0, 0.0, 0.0), DT)
     held = controller.integral_state
-    step = controller.coast()
+    step = controller.coast(DT)
     assert (step.coil_voltage, step.base_voltage) == (0.0, 0.0)
     assert controller.integral_state == held
+
+
+def test_update_refuses_a_period_the_design_does_not_hold_for(chain_plant):
+    controller = make_controller(chain_plant, "base_integral", anti_windup=False)
+    with pytest.raises(DesignError, match=r"^period_s: 0.004 s is not the design period 0.002 s"):
+        controller.update(Measurement(0.0, 0.0, 0.0, 0.0), 0.004)
+    with pytest.raises(DesignError, match=r"^period_s: value nan is not finite"):
+        controller.coast(float("nan"))
+    # within the tolerance: the integral integrates the estimated y over the period given
+    first = controller.update(Measurement(0.01, 0.0, 0.0, 0.0), 0.0025)
+    second = controller.update(Measurement(0.01, 0.0, 0.0, 0.0), 0.0025)
+    y_estimate = float(controller.observer.plant.output_row("y") @ first.state_estimate)
+    assert second.integral_state - first.integral_state == pytest.approx(0.0025 * y_estimate, rel=1e-12)
+

@@ -20,6 +20,7 @@ Metrics (docs/controller.md, "Metrics"), from samples at the control instants ``
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -29,6 +30,8 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mmam_common import topics
+from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 
@@ -49,20 +52,22 @@ STEADY_STATE_WINDOW_S = 0.5
 SETTLE_FRACTION = 0.05
 """Settling band as a fraction of the peak displacement."""
 
-STROKE_LIMIT_M = 0.18 * INCH_M
-"""Proof-mass working range, +/-0.18 in (Section 6.2)."""
+@functools.cache
+def rig_stroke_limit_m() -> float:
+    """The proof mass's working range +/- [m] of config/rig.yaml (0.18 in, Section 6.2)."""
+    return load_rig_parameters().stroke_limit
 
 BAG_TOPICS = {
-    "truth": "mmam/truth",
-    "command": "mmam/command",
-    "status": "mmam/controller/status",
-    "estimate": "mmam/estimate",
-    "vision": "mmam/vision",
-    "lvdt": "mmam/lvdt",
-    "encoder": "mmam/encoder",
-    "accel": "mmam/accel",
+    "truth": topics.TRUTH,
+    "command": topics.COMMAND,
+    "status": topics.CONTROLLER_STATUS,
+    "estimate": topics.ESTIMATE,
+    "vision": topics.SENSOR_VISION,
+    "lvdt": topics.SENSOR_LVDT,
+    "encoder": topics.SENSOR_ENCODER,
+    "accel": topics.SENSOR_ACCEL,
 }
-"""The topics the analysis reads from a bag (the graph's names, mmam_common.topics)."""
+"""The topics the analysis reads from a bag, by role."""
 
 FloatArray: TypeAlias = NDArray[np.float64]
 
@@ -93,7 +98,7 @@ def compute_metrics(
     *,
     settle_fraction: float = SETTLE_FRACTION,
     steady_window_s: float = STEADY_STATE_WINDOW_S,
-    stroke_limit_m: float = STROKE_LIMIT_M,
+    stroke_limit_m: float | None = None,
 ) -> dict[str, float | bool]:
     """The impulse-experiment metrics (module docstring) of one run.
 
@@ -116,6 +121,8 @@ def compute_metrics(
         If the series differ in length, are non-finite, not increasing, or hold no sample
         after the strike.
     """
+    if stroke_limit_m is None:
+        stroke_limit_m = rig_stroke_limit_m()
     t = _series("t", t)
     n = t.size
     y = _series("y", y, n)
@@ -296,7 +303,7 @@ def plot_run(
     *,
     title: str = "",
     strike_time_s: float | None = None,
-    stroke_limit_m: float = STROKE_LIMIT_M,
+    stroke_limit_m: float | None = None,
 ) -> list[str]:
     """Figures like Figs. 18-20: tip displacement (truth, the Kalman estimate, vision samples
     marked 'x'), velocity (truth and estimate), proof-mass stroke with the +/-0.18 in stops,
@@ -331,8 +338,9 @@ def plot_run(
         axes[1].legend(loc="upper right")
     axes[1].set_ylabel("velocity [in/s]")
     axes[2].plot(t - t0, series["stroke"] * inch)
+    limit = rig_stroke_limit_m() if stroke_limit_m is None else stroke_limit_m
     for sign in (1, -1):
-        axes[2].axhline(sign * stroke_limit_m * inch, color="r", ls="--", lw=0.8)
+        axes[2].axhline(sign * limit * inch, color="r", ls="--", lw=0.8)
     axes[2].set_ylabel("stroke Y - y [in]")
     axes[3].plot(t - t0, series["base_position"] * inch)
     axes[3].set_ylabel("slide X [in]")

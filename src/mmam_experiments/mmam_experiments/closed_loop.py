@@ -130,9 +130,9 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
         estimate_rows.append((_stamp_s(t_ns), float(estimate.position), float(estimate.velocity)))
         measurement = Measurement(float(estimate.position), float(estimate.velocity), stroke_reading, slide_reading)
         if gate.ready(float(estimate.covariance[0, 0])):
-            step = controller.update(measurement)
+            step = controller.update(measurement, cv["period_s"])
         else:
-            step = controller.observe(measurement)
+            step = controller.observe(measurement, cv["period_s"])
             waiting_steps += 1
         rows.append((round(_stamp_s(t_ns), 9), float(out.tip_position), float(out.tip_velocity), float(out.stroke),
                      float(out.base_position), float(step.coil_voltage), float(step.base_voltage),

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common import shutdown
+from mmam_common import shutdown, topics
 from mmam_common.cli import ArgumentParser, int_in_range, positive_float, positive_seconds
 from mmam_common.params import ParameterError
 from mmam_experiments.errors import ExperimentError
@@ -47,6 +47,9 @@ EXPERIMENTS = {
     "base": ("base", False, "encoder", 5.0, 5),
 }
 """The two experiments of Section 4 (4.1 the MMAM actuator with the slide held, 4.2 the slide)."""
+
+TRIGGER_TOPICS = {"lvdt": topics.SENSOR_LVDT, "encoder": topics.SENSOR_ENCODER, "truth": topics.TRUTH}
+"""The topic of each PRBS trigger (the PRBS node's ``trigger`` parameter)."""
 
 _WAIT_LIMIT_S = float(os.environ.get("MMAM_IDENT_WAIT_S", "300"))
 
@@ -96,9 +99,10 @@ class IdentificationCase:
 def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[str, Any]]:
     """The ROS parameters of the recorder, PRBS and plant nodes for ``case``."""
     channel, hold_base, trigger, _amplitude, _bits = EXPERIMENTS[case.experiment]
-    topics = "mmam/command,mmam/lvdt,mmam/encoder,mmam/truth" if case.record_all else f"mmam/command,mmam/{trigger}"
+    recorded = ([topics.COMMAND, topics.SENSOR_LVDT, topics.SENSOR_ENCODER, topics.TRUTH] if case.record_all
+                else [topics.COMMAND, TRIGGER_TOPICS[trigger]])
     params: dict[str, dict[str, Any]] = {
-        "recorder": {"output": bag_dir, "overwrite": True, "topics": topics},
+        "recorder": {"output": bag_dir, "overwrite": True, "topics": ",".join(recorded)},
         "prbs": {
             "channel": channel, "amplitude": float(case.amplitude_v), "bit_steps": int(case.bit_steps),
             "duration_s": float(case.duration_s), "trigger": trigger, "exit_on_done": True,

@@ -96,7 +96,7 @@ def simulate_impulse(
     data = np.zeros((len(names), n_steps))
     out = sim.outputs()
     for k in range(n_steps):
-        step = ctrl.update(Measurement(out.tip_position, out.tip_velocity, out.stroke, out.base_position))
+        step = ctrl.update(Measurement(out.tip_position, out.tip_velocity, out.stroke, out.base_position), period)
         data[:, k] = (k * period, out.tip_position, out.tip_velocity, out.stroke, out.base_position,
                       step.coil_voltage, step.base_voltage, step.coil_demand, step.base_demand)
         out = sim.step(period, step.coil_voltage, step.base_voltage, pulse if k == strike_step else 0.0)

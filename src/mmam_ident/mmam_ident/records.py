@@ -18,6 +18,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mmam_common import topics
 from mmam_ident.models import IdentificationError
 
 __all__ = [
@@ -32,23 +33,23 @@ __all__ = [
 ]
 
 EXPERIMENT_DEFAULTS: dict[str, tuple[str, str]] = {
-    "actuator": ("mmam/command:coil_voltage", "mmam/lvdt:stroke"),
-    "base": ("mmam/command:base_voltage", "mmam/encoder:position"),
+    "actuator": (f"{topics.COMMAND}:coil_voltage", f"{topics.SENSOR_LVDT}:stroke"),
+    "base": (f"{topics.COMMAND}:base_voltage", f"{topics.SENSOR_ENCODER}:position"),
 }
 """Default (input, output) specs per experiment: V_m -> LVDT stroke, V_b -> slide X."""
 
 DEFAULT_FIELDS: dict[str, dict[str, str]] = {
     "actuator": {
-        "mmam/command": "coil_voltage",
-        "mmam/lvdt": "stroke",
-        "mmam/truth": "stroke",
-        "mmam/encoder": "position",
+        topics.COMMAND: "coil_voltage",
+        topics.SENSOR_LVDT: "stroke",
+        topics.TRUTH: "stroke",
+        topics.SENSOR_ENCODER: "position",
     },
     "base": {
-        "mmam/command": "base_voltage",
-        "mmam/lvdt": "stroke",
-        "mmam/truth": "base_position",
-        "mmam/encoder": "position",
+        topics.COMMAND: "base_voltage",
+        topics.SENSOR_LVDT: "stroke",
+        topics.TRUTH: "base_position",
+        topics.SENSOR_ENCODER: "position",
     },
 }
 """Field taken from a topic when its spec names none, per experiment."""
@@ -106,7 +107,7 @@ def infer_experiment(input_spec: str | None, output_spec: str | None) -> str:
     for spec in (input_spec, output_spec):
         if isinstance(spec, str) and spec.partition(":")[2].strip() in _BASE_FIELDS:
             return "base"
-    if isinstance(output_spec, str) and output_spec.partition(":")[0].strip().strip("/") == "mmam/encoder":
+    if isinstance(output_spec, str) and output_spec.partition(":")[0].strip().strip("/") == topics.SENSOR_ENCODER:
         return "base"
     return "actuator"
 
