@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_common.params import ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
 
 __all__ = [
@@ -91,17 +91,14 @@ class ImpulseCase:
             raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(MODES)}")
         if self.weight_units not in WEIGHT_UNITS:
             raise ParameterError(f"weight_units: {self.weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
-        for name in ("impulse_Ns", "strike_time_s", "duration_s"):
-            if not math.isfinite(getattr(self, name)):
-                raise ParameterError(f"{name}: {getattr(self, name)!r} is not finite")
-        if abs(self.impulse_Ns) > 10.0:
-            raise ParameterError(f"impulse_Ns: {self.impulse_Ns!r} N s is outside +/-10 N s (the plant's strike range)")
-        if not (self.duration_s > self.strike_time_s >= 0):
+        # The plant's own ranges (its strike_impulse_Ns parameter; at most 600 s of a run).
+        check_number("impulse_Ns", self.impulse_Ns, minimum=-10.0, maximum=10.0, unit="N s")
+        check_number("strike_time_s", self.strike_time_s, minimum=0.0, unit="s")
+        check_number("duration_s", self.duration_s, maximum=600.0, unit="s")
+        if not self.duration_s > self.strike_time_s:
             raise ParameterError(
                 f"duration_s: must exceed strike_time_s >= 0 (got {self.duration_s} and {self.strike_time_s})"
             )
-        if self.duration_s > 600:
-            raise ParameterError(f"duration_s: {self.duration_s} s is above the 600 s maximum")
 
     def replace(self, **changes: Any) -> ImpulseCase:
         """A copy with ``changes`` applied (validated again)."""

@@ -24,7 +24,7 @@ import enum
 import math
 from typing import Any, Protocol
 
-from mmam_common.params import ParameterError
+from mmam_common.params import ParameterError, check_number
 from mmam_plant_sim.errors import PlantError
 
 MODES = ("lockstep", "free_run", "wall_clock")
@@ -177,10 +177,8 @@ def make_pulse(start_ns: int, duration_s: float, force: float, period_ns: int) -
     ValueError
         On a non-finite force, or a negative or non-finite duration.
     """
-    if not math.isfinite(force):
-        raise PlantError(f"external force: force {force!r} N is not finite")
-    if not math.isfinite(duration_s) or duration_s < 0:
-        raise PlantError(f"external force: duration {duration_s!r} s must be finite and >= 0")
+    check_number("external force: force", force, unit="N", error=PlantError)
+    check_number("external force: duration", duration_s, minimum=0.0, unit="s", error=PlantError)
     duration_ns = int(round(duration_s * 1e9)) or period_ns
     return ForcePulse(start_ns=int(start_ns), end_ns=int(start_ns) + duration_ns, force=float(force))
 

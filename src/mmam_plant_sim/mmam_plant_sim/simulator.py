@@ -20,47 +20,29 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 from typing import TypeAlias, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import null_space
 
 from mmam_common.params import RigParameters, check_number
 from mmam_plant_sim.beam import BeamModes
+from mmam_plant_sim.constraints import (  # noqa: F401 (EVENT_TOLERANCE_M, REST_VELOCITY_MPS re-exported)
+    EVENT_TOLERANCE_M,
+    REST_VELOCITY_MPS,
+    ConstraintSet,
+    ConstraintState,
+)
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
-    GeneralizedModel,
     build_generalized_model,
     build_linear_model,
     discretize,
-    zoh_matrices,
 )
 
 __all__ = ["EVENT_TOLERANCE_M", "NonlinearOptions", "PlantOutputs", "PlantSimulator", "BatchPlantSimulator"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
-
-EVENT_TOLERANCE_M = 1e-12
-"""How far past an end stop or the end of the chain play a coordinate must be for an impact [m].
-
-A unilateral constraint is released *at* its boundary (when its force changes sign), and the
-coordinate then sits on the boundary up to round-off (``X_m = X + b/2`` is a sum: its last bit
-depends on the CPU's floating-point path). An exact ``>`` test there decided, by that last bit,
-whether the chain re-engaged at once, and the stick-slip run that followed differed by 11 mm
-between OpenBLAS kernels (issue 9: ``OPENBLAS_CORETYPE=Sandybridge`` against the default on
-one machine). 1 pm is far above round-off at these sizes (1e-19 m) and far below what a
-coordinate moves in one 0.2 ms sub-step (1e-7 m or more when it moves at all), so a real
-impact is never missed or delayed by more than a sub-step."""
-
-REST_VELOCITY_MPS = 1e-12
-"""A slide velocity at or below this is rest, up to round-off [m/s]: Coulomb friction then acts
-against the breakaway direction, not against the sign of the round-off. (Issue 9: a slide
-stuck at +2e-18 m/s on one CPU path and -5e-19 m/s on another took the friction in opposite
-directions; the runs then ended 11 mm apart.) The slide moves at 1e-5 m/s or more one
-sub-step after any breakaway, so no real motion is this slow."""
-
 
 @dataclasses.dataclass(frozen=True)
 class NonlinearOptions:
@@ -156,98 +138,6 @@ def _check_input(name: str, value: float) -> float:
     return check_number(name, value, error=PlantError)
 
 
-class _ConstraintSet:
-    """One combination of active constraints and the matrices it needs (built once).
-
-    Each constraint is a row a of A with a g = target: ``hold_X``/``stuck`` (X), ``hold_Xm``
-    (X_m), ``clamp``/``stop`` (s), ``merge``/``contact`` (X_m - X).
-    """
-
-    def __init__(
-        self,
-        names: tuple[str, ...],
-        a: FloatArray,
-        t: FloatArray,
-        lam_op: FloatArray,
-        impulse_op: FloatArray,
-        acceleration_op: FloatArray,
-        reduced: tuple[FloatArray, FloatArray],
-        fixed: list[tuple[int, int]],
-        tied: int | None,
-    ) -> None:
-        self.names = names
-        self.a = a
-        self.t = t
-        self.lam_op = lam_op
-        self.impulse_op = impulse_op
-        self.acceleration_op = acceleration_op
-        self._reduced = reduced
-        self.fixed = fixed
-        self.tied = tied
-        self._zoh: dict[float, tuple[FloatArray, FloatArray]] = {}
-
-    @classmethod
-    def build(
-        cls, names: tuple[str, ...], gen: GeneralizedModel, mass_inv: FloatArray, i_m: int, i_x: int, i_s: int
-    ) -> _ConstraintSet:
-        n_g = gen.mass.shape[0]
-        coordinate = {"hold_X": i_x, "stuck": i_x, "hold_Xm": i_m, "clamp": i_s, "stop": i_s}
-        a = np.zeros((len(names), n_g))
-        fixed: list[tuple[int, int]] = []
-        tied: int | None = None
-        for k, name in enumerate(names):
-            if name in ("merge", "contact"):
-                a[k, i_m], a[k, i_x] = 1.0, -1.0
-                tied = k
-            else:
-                a[k, coordinate[name]] = 1.0
-                fixed.append((coordinate[name], k))
-        if names:
-            t = null_space(a)
-            ma = mass_inv @ a.T
-            gram_inv = np.linalg.inv(a @ ma)
-            lam_op = -gram_inv @ (a @ mass_inv)
-            impulse_op = ma @ gram_inv
-        else:
-            t = np.eye(n_g)
-            lam_op = np.zeros((0, n_g))
-            impulse_op = np.zeros((n_g, 0))
-        mr_inv = np.linalg.inv(t.T @ gen.mass @ t)
-        k = t.shape[1]
-        a_red = np.zeros((2 * k, 2 * k))
-        a_red[:k, k:] = np.eye(k)
-        a_red[k:, :k] = -mr_inv @ (t.T @ gen.stiffness @ t)
-        a_red[k:, k:] = -mr_inv @ (t.T @ gen.damping @ t)
-        b_red = np.zeros((2 * k, n_g))
-        b_red[k:] = mr_inv @ t.T
-        return cls(names, a, t, lam_op, impulse_op, t @ mr_inv @ t.T, (a_red, b_red), fixed, tied)
-
-    def zoh(self, h: float, stiffness: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Sub-step transition in full coordinates: [g; g'] <- Phi [g; g'] + Gamma f (cached).
-
-        Built from the exact ZOH of the reduced dynamics: with g0 = (I - T T^T) g the fixed
-        constrained part, xi = T^T g, the reduced input is T^T (f - K g0), so
-        g+ = g0 + T xi+, g'+ = T xi'+ is linear in (g, g', f).
-        """
-        hit = self._zoh.get(h)
-        if hit is None:
-            if len(self._zoh) > 32:
-                self._zoh.clear()
-            ad, bd = zoh_matrices(*self._reduced, h)
-            t = self.t
-            n_g, k = t.shape
-            p0 = np.eye(n_g) - t @ t.T
-            lift = np.zeros((2 * n_g, 2 * k))
-            lift[:n_g, :k] = t
-            lift[n_g:, k:] = t
-            restrict = lift.T
-            phi = lift @ ad @ restrict
-            phi[:n_g, :n_g] += p0
-            phi[:, :n_g] -= lift @ bd @ stiffness @ p0
-            hit = self._zoh[h] = (phi, lift @ bd)
-        return hit
-
-
 class PlantSimulator:
     """The rig: beam + MMAM actuator + slide base, stepped with ZOH inputs.
 
@@ -305,7 +195,7 @@ class PlantSimulator:
         self._breakaway = max(rig.stiction, rig.coulomb_friction)
         self._backlash = options.backlash and not self.hold_base and rig.backlash > 0
         self._end_stops = options.end_stops and not self.clamp_proof_mass
-        self._sets: dict[tuple[str, ...], _ConstraintSet] = {}
+        self._sets: dict[tuple[str, ...], ConstraintSet] = {}
         self._state_index = {name: i for i, name in enumerate(self.linear_model.state_names)}
         self.reset()
 
@@ -316,11 +206,7 @@ class PlantSimulator:
         self._x = np.zeros(len(self.linear_model.state_names))
         self._g = np.zeros(n_g)
         self._gd = np.zeros(n_g)
-        self._stop = 0
-        self._contact = 0
-        self._stuck = self._friction
-        self._stuck_at = 0.0
-        self._slip_direction = 0.0
+        self._c = ConstraintState(stuck=self._friction)
         self._last_input = (0.0, 0.0, 0.0)
 
     @property
@@ -365,12 +251,12 @@ class PlantSimulator:
             raise PlantError(f"state: stroke {g[self._i_s]} m is beyond the end stops +/-{limit} m")
         self._x = arr.copy()
         self._g, self._gd = g, gd
-        self._contact = 0
-        self._stop = 0
+        self._c.contact = 0
+        self._c.stop = 0
         if self._end_stops and abs(g[self._i_s]) == limit:
-            self._stop = int(np.sign(g[self._i_s]))
-        self._stuck = self._friction and gd[self._i_x] == 0.0
-        self._stuck_at = g[self._i_x]
+            self._c.stop = int(np.sign(g[self._i_s]))
+        self._c.stuck = self._friction and gd[self._i_x] == 0.0
+        self._c.stuck_at = g[self._i_x]
 
     # ----------------------------------------------------------------------------- inputs
     def applied_voltages(self, coil_voltage: float, base_voltage: float) -> tuple[float, float]:
@@ -443,13 +329,13 @@ class PlantSimulator:
         else:
             # Unilateral constraints are let go: they re-engage, inelastically, at the next
             # sub-step end if the impulse drives into them (stiction cannot hold an impulse).
-            self._stuck, self._stop, self._contact = False, 0, 0
+            self._c.stuck, self._c.stop, self._c.contact = False, 0, 0
             cset, _targets = self._active()
-            self._gd = self._gd + self._project_velocity(self._mass_inv @ self._gen.input_matrix[:, 2] * j, cset)
+            self._gd = self._gd + cset.project_velocity(self._mass_inv @ self._gen.input_matrix[:, 2] * j)
             v = self._gd[self._i_x]
             if self._friction and v == 0.0:
-                self._stuck, self._stuck_at = True, self._g[self._i_x]
-            self._slip_direction = math.copysign(1.0, v) if v else 0.0
+                self._c.stuck, self._c.stuck_at = True, self._g[self._i_x]
+            self._c.slip_direction = math.copysign(1.0, v) if v else 0.0
         return self.outputs()
 
     def _linear_zoh(self, period: float) -> tuple[FloatArray, FloatArray]:
@@ -463,77 +349,46 @@ class PlantSimulator:
         return hit
 
     # ----------------------------------------------------------------------------- constraints
-    def _active(self) -> tuple[_ConstraintSet, list[float]]:
+    def _active(self) -> tuple[ConstraintSet, list[float]]:
         """The active constraint set (cached per combination) and its target values."""
-        names: list[str] = []
-        targets: list[float] = []
-        if self.hold_base:
-            names += ["hold_X", "hold_Xm"]
-            targets += [0.0, 0.0]
-        else:
-            if not self._backlash:
-                names.append("merge")
-                targets.append(0.0)
-            elif self._contact:
-                names.append("contact")
-                targets.append(self._contact * 0.5 * self.rig.backlash)
-            if self._stuck:
-                names.append("stuck")
-                targets.append(self._stuck_at)
-        if self.clamp_proof_mass:
-            names.append("clamp")
-            targets.append(0.0)
-        elif self._stop:
-            names.append("stop")
-            targets.append(self._stop * self.rig.stroke_limit)
-        key = tuple(names)
-        cset = self._sets.get(key)
+        names, targets = self._c.active(hold_base=self.hold_base, backlash=self._backlash,
+                                        clamp_proof_mass=self.clamp_proof_mass, rig=self.rig)
+        cset = self._sets.get(names)
         if cset is None:
-            cset = self._sets[key] = _ConstraintSet.build(key, self._gen, self._mass_inv, self._i_m, self._i_x, self._i_s)
+            cset = self._sets[names] = ConstraintSet.build(names, self._gen, self._mass_inv, self._i_m, self._i_x,
+                                                           self._i_s)
         return cset, targets
-
-    def _project_velocity(self, gd: FloatArray, cset: _ConstraintSet) -> FloatArray:
-        """Remove the velocity along the constraints by the impulse M^-1 A^T mu."""
-        if not cset.names:
-            return gd
-        return gd - cset.impulse_op @ (cset.a @ gd)
-
-    def _project_position(self, g: FloatArray, cset: _ConstraintSet, targets: Sequence[float]) -> FloatArray:
-        """Mass-weighted projection of the positions onto the constraints."""
-        if not cset.names:
-            return g
-        return cast(FloatArray, g - cset.impulse_op @ (cset.a @ g - np.asarray(targets)))
 
     def _applied_forces(self) -> FloatArray:
         """Generalized forces of the inputs and (sliding) friction, without constraints."""
         f: FloatArray = self._gen.input_matrix @ np.array(self._last_input)
-        if self._friction and not self._stuck:
+        if self._friction and not self._c.stuck:
             f[self._i_x] -= self.rig.coulomb_friction * self._sliding_direction()
         return f
 
     def _sliding_direction(self) -> float:
         """Sign of the slide's velocity; at rest (within round-off) the breakaway direction."""
         v = self._gd[self._i_x]
-        return math.copysign(1.0, v) if abs(v) > REST_VELOCITY_MPS else self._slip_direction
+        return math.copysign(1.0, v) if abs(v) > REST_VELOCITY_MPS else self._c.slip_direction
 
     def _release_constraints(self) -> None:
         """Drop unilateral constraints whose force has the wrong sign; break stiction."""
-        if not (self._stop or self._contact or self._stuck):
+        if not (self._c.stop or self._c.contact or self._c.stuck):
             return
         for _ in range(4):
             cset, _targets = self._active()
             total = self._applied_forces() - self._gen.damping @ self._gd - self._gen.stiffness @ self._g
             lam = dict(zip(cset.names, cset.lam_op @ total))
             changed = False
-            if "stop" in lam and lam["stop"] * self._stop > 0:
-                self._stop = 0
+            if "stop" in lam and lam["stop"] * self._c.stop > 0:
+                self._c.stop = 0
                 changed = True
-            if "contact" in lam and lam["contact"] * self._contact > 0:
-                self._contact = 0
+            if "contact" in lam and lam["contact"] * self._c.contact > 0:
+                self._c.contact = 0
                 changed = True
             if "stuck" in lam and abs(lam["stuck"]) > self._breakaway:
-                self._stuck = False
-                self._slip_direction = -math.copysign(1.0, lam["stuck"])
+                self._c.stuck = False
+                self._c.slip_direction = -math.copysign(1.0, lam["stuck"])
                 changed = True
             if not changed:
                 return
@@ -544,60 +399,46 @@ class PlantSimulator:
         phi, gamma = cset.zoh(h, self._gen.stiffness)
         forces = self._applied_forces()
         sliding_direction = None
-        if self._friction and not self._stuck:
+        if self._friction and not self._c.stuck:
             sliding_direction = self._sliding_direction()
         z = phi @ np.concatenate((self._g, self._gd)) + gamma @ forces
         n_g = self._g.size
         self._g, self._gd = z[:n_g], z[n_g:]
-        self._snap_to_constraints(cset, targets)
+        cset.snap(self._g, self._gd, targets)
         self._handle_events(sliding_direction)
-
-    def _snap_to_constraints(self, cset: _ConstraintSet, targets: Sequence[float]) -> None:
-        """Remove the round-off drift of the null-space step off the active constraints.
-
-        Every constraint ties one coordinate to a value, or X_m to X: set them exactly, so a
-        stuck slide or a held stroke stays bit-exact where it is.
-        """
-        g, gd = self._g, self._gd
-        for index, position in cset.fixed:
-            g[index] = targets[position]
-            gd[index] = 0.0
-        if cset.tied is not None:
-            g[self._i_m] = g[self._i_x] + targets[cset.tied]
-            gd[self._i_m] = gd[self._i_x]
 
     def _handle_events(self, sliding_direction: float | None) -> None:
         impact = False
-        if self._end_stops and not self._stop:
+        if self._end_stops and not self._c.stop:
             s = self._g[self._i_s]
             if abs(s) > self.rig.stroke_limit + EVENT_TOLERANCE_M:
-                self._stop = int(math.copysign(1, s))
+                self._c.stop = int(math.copysign(1, s))
                 impact = True
-        if self._backlash and not self._contact:
+        if self._backlash and not self._c.contact:
             gap = self._g[self._i_m] - self._g[self._i_x]
             if abs(gap) > 0.5 * self.rig.backlash + EVENT_TOLERANCE_M:
-                self._contact = int(math.copysign(1, gap))
+                self._c.contact = int(math.copysign(1, gap))
                 impact = True
-                self._stuck = False  # the chain's impulse breaks the slide free
+                self._c.stuck = False  # the chain's impulse breaks the slide free
         stick = False
-        if sliding_direction is not None and not self._stuck:
+        if sliding_direction is not None and not self._c.stuck:
             if self._gd[self._i_x] * sliding_direction <= 0.0:
                 stick = True
         if stick:
-            self._stuck = True
-            self._stuck_at = self._g[self._i_x]
+            self._c.stuck = True
+            self._c.stuck_at = self._g[self._i_x]
         if impact or stick:
-            if self._stuck:
-                self._stuck_at = self._g[self._i_x]
+            if self._c.stuck:
+                self._c.stuck_at = self._g[self._i_x]
             cset, targets = self._active()
-            self._g = self._project_position(self._g, cset, targets)
-            self._gd = self._project_velocity(self._gd, cset)
-            if self._stuck:
-                self._stuck_at = self._g[self._i_x]
+            self._g = cset.project_position(self._g, targets)
+            self._gd = cset.project_velocity(self._gd)
+            if self._c.stuck:
+                self._c.stuck_at = self._g[self._i_x]
                 targets = self._active()[1]
             # Exact values on the constraints (the projection leaves round-off, e.g. a stuck
             # slide at 1e-18 m/s, whose sign then decided the Coulomb friction's direction).
-            self._snap_to_constraints(cset, targets)
+            cset.snap(self._g, self._gd, targets)
 
     # ----------------------------------------------------------------------------- outputs
     def outputs(self) -> PlantOutputs:
@@ -635,7 +476,7 @@ class PlantSimulator:
             float(g[i_s]), float(gd[i_s]), float(g[i_x]), float(gd[i_x]),
             float(g[self._i_m] / self._meters_per_rad),
             q, qd, vm, vb, float((vm - self.rig.Ke1 * gd[i_s]) / self.rig.R1), force,
-            bool(self._stop != 0), bool(self._stuck), bool(self._backlash and self._contact == 0),
+            bool(self._c.stop != 0), bool(self._c.stuck), bool(self._backlash and self._c.contact == 0),
         )
 
     def energy(self) -> float:
