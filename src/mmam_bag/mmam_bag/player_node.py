@@ -40,7 +40,7 @@ from mmam_common.stamps import set_stamp, stamp_to_ns
 
 PARAMS = (
     ParamSpec("bag", "", description="bag directory to play"),
-    ParamSpec("mode", "wall", description="wall (original timing x rate) or lockstep"),
+    ParamSpec("mode", "wall", description="wall (original timing x rate) or lockstep", choices=("wall", "lockstep")),
     ParamSpec("rate", 1.0, 0.01, 100.0, "1", "wall-mode speed factor"),
     ParamSpec("topics", "", description="comma-separated topics to play (empty: all except /clock)"),
     ParamSpec("topic_remap", "", description="comma-separated from:=to topic remappings"),
@@ -66,8 +66,6 @@ def check_values(values: dict[str, Any]) -> dict[str, Any]:
     """Checks beyond the ranges of :data:`PARAMS` (pure; raises ParameterError)."""
     if not values["bag"]:
         raise ParameterError("bag: no bag directory given (--ros-args -p bag:=DIR)")
-    if values["mode"] not in ("wall", "lockstep"):
-        raise ParameterError(f"mode: unknown mode {values['mode']!r}; expected wall or lockstep")
     try:
         parse_remap(values["topic_remap"])
     except PlaybackError as exc:

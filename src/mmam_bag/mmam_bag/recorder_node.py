@@ -30,26 +30,18 @@ from mmam_common.ros_params import declare_and_read
 
 PARAMS = (
     ParamSpec("output", "", description="bag directory to create (empty: mmam_<UTC date-time> in the working directory)"),
-    ParamSpec("storage", "mcap", description="storage format: mcap or sqlite3"),
+    ParamSpec("storage", "mcap", description="storage format: mcap or sqlite3", choices=STORAGES),
     ParamSpec("topics", "", description="comma-separated topics to record (empty: all graph topics)"),
     ParamSpec("include_clock", False, description="also record /clock"),
     ParamSpec("flush_period", 0.25, 0.01, 5.0, "s", "longest time a message stays only in memory"),
     ParamSpec("overwrite", False, description="replace an existing output directory"),
-    ParamSpec("compression", "zstd", description="MCAP chunk compression: zstd, lz4 or none"),
+    ParamSpec("compression", "zstd", description="MCAP chunk compression: zstd, lz4 or none",
+              choices=("zstd", "lz4", "none")),
     ParamSpec("discovery_period", 0.2, 0.01, 10.0, "s", "how often to look up types of topics not yet typed"),
 )
 
 _TICK_S = 0.05
 
-
-
-def check_values(values: dict[str, Any]) -> dict[str, Any]:
-    """Checks beyond the ranges of :data:`PARAMS` (pure; raises ParameterError)."""
-    if values["storage"] not in STORAGES:
-        raise ParameterError(f"storage: unknown storage {values['storage']!r}; expected mcap or sqlite3")
-    if values["compression"] not in ("zstd", "lz4", "none"):
-        raise ParameterError(f"compression: unknown {values['compression']!r}; expected zstd, lz4 or none")
-    return values
 
 
 def default_output_name(now: datetime.datetime) -> str:
@@ -62,7 +54,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
-        values = check_values(declare_and_read(self, PARAMS))
+        values = declare_and_read(self, PARAMS)
         wanted = parse_topic_list(values["topics"]) or list(topics.ALL_GRAPH_TOPICS)
         if values["include_clock"] and topics.CLOCK not in wanted:
             wanted.append(topics.CLOCK)

@@ -160,8 +160,8 @@ def test_player_parameters_are_checked(tmp_path, recorded_bag):
     defaults = validate_values(PARAMS, {})
     with pytest.raises(ParameterError, match="bag: no bag directory given"):
         check_values(defaults)
-    with pytest.raises(ParameterError, match="mode: unknown mode 'fast'"):
-        check_values(dict(defaults, bag="x", mode="fast"))
+    with pytest.raises(ParameterError, match="mode: 'fast' is not one of wall, lockstep"):
+        validate_values(PARAMS, {"bag": "x", "mode": "fast"})
     with pytest.raises(ParameterError, match="topic_remap: bad entry"):
         check_values(dict(defaults, bag="x", topic_remap="a=b"))
     with pytest.raises(ParameterError, match="rate: value 0.0 is below the minimum"):

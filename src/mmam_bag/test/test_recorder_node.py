@@ -9,7 +9,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from mmam_bag.reader import read_messages
-from mmam_bag.recorder_node import PARAMS, RecorderNode, check_values, default_output_name
+from mmam_bag.recorder_node import PARAMS, RecorderNode, default_output_name
 from mmam_bag.typestore import TypestoreError, message_definition
 from mmam_common import qos
 from mmam_common.params import ParameterError, validate_values
@@ -17,11 +17,11 @@ from mmam_common.params import ParameterError, validate_values
 
 def test_parameter_checks_and_default_name():
     defaults = validate_values(PARAMS, {})
-    assert check_values(defaults)["storage"] == "mcap"
-    with pytest.raises(ParameterError, match="storage: unknown storage 'bag1'"):
-        check_values(dict(defaults, storage="bag1"))
-    with pytest.raises(ParameterError, match="compression: unknown 'gzip'"):
-        check_values(dict(defaults, compression="gzip"))
+    assert defaults["storage"] == "mcap"
+    with pytest.raises(ParameterError, match="storage: 'bag1' is not one of mcap, sqlite3"):
+        validate_values(PARAMS, {"storage": "bag1"})
+    with pytest.raises(ParameterError, match="compression: 'gzip' is not one of zstd, lz4, none"):
+        validate_values(PARAMS, {"compression": "gzip"})
     with pytest.raises(ParameterError, match="flush_period: value 0.0 is below the minimum 0.01 s"):
         validate_values(PARAMS, {"flush_period": 0.0})
     when = datetime.datetime(2026, 1, 2, 3, 4, 5, tzinfo=datetime.UTC)

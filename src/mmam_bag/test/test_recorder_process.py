@@ -141,4 +141,4 @@ def test_recorder_rejects_bad_parameters(tmp_path):
     process = start("recorder", next_domain_id(), "--ros-args", "-p", f"output:={tmp_path / 'x'}", "-p", "storage:=rosbag1")
     out, err = process.communicate(timeout=60)
     assert process.returncode == 2
-    assert "error: storage: unknown storage 'rosbag1'" in err and "Traceback" not in err
+    assert "error: storage: 'rosbag1' is not one of mcap, sqlite3" in err and "Traceback" not in err

@@ -44,14 +44,15 @@ TRIGGERS = {
 CHANNELS = ("coil", "base")
 
 PRBS_PARAMS = (
-    ParamSpec("channel", "coil", description="coil (V_m, MMAM actuator) | base (V_b, slide motor)"),
+    ParamSpec("channel", "coil", description="coil (V_m, MMAM actuator) | base (V_b, slide motor)", choices=CHANNELS),
     ParamSpec("amplitude", 1.0, 1e-6, 10.0, "V", "PRBS level +/-amplitude (seed: 1 V)"),
     ParamSpec("bit_steps", 1, 1, 10000, "", "PRBS clock as a whole number of periods (1: 2 ms)"),
     ParamSpec("order", 0, 0, 20, "", "LFSR order 2..20; 0 = smallest whose period covers the experiment"),
     ParamSpec("lfsr_state", 1, 1, 2**20 - 1, "", "initial LFSR register (non-zero; selects the phase)"),
     ParamSpec("duration_s", 8.0, 0.002, 3600.0, "s", "length of the excitation (seed: 8 s)"),
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant step T"),
-    ParamSpec("trigger", "lvdt", description="per-step plant topic answered: lvdt | encoder | truth"),
+    ParamSpec("trigger", "lvdt", description="per-step plant topic answered: lvdt | encoder | truth",
+              choices=tuple(TRIGGERS)),
     ParamSpec("zeros_after_s", 0.2, 0.0, 3600.0, "s", "zeros sent after the excitation before exit_on_done exits"),
     ParamSpec("exit_on_done", False, description="shut the node down when the experiment is over"),
     ParamSpec(
@@ -75,11 +76,7 @@ _WATCH_PERIOD_S = 0.5
 
 
 def check_choices(values: dict[str, Any]) -> None:
-    """Raise ParameterError for a channel or trigger outside the known names."""
-    if values["channel"] not in CHANNELS:
-        raise ParameterError(f"channel: must be one of {', '.join(CHANNELS)}, got {values['channel']!r}")
-    if values["trigger"] not in TRIGGERS:
-        raise ParameterError(f"trigger: must be one of {', '.join(TRIGGERS)}, got {values['trigger']!r}")
+    """Checks beyond the ranges and choices of :data:`PRBS_PARAMS` (raises ParameterError)."""
     if values["order"] == 1:
         raise ParameterError("order: 1 is not a valid LFSR order; use 2..20 or 0 (automatic)")
 

@@ -22,7 +22,7 @@ from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import PlantState, TipAcceleration
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
-from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration, check_sampling
+from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration
 
 
 class AccelerometerNode(Node):
@@ -47,7 +47,7 @@ class AccelerometerNode(Node):
         v = self.values
         self.sensor = Accelerometer(noise_std=v["noise_std"], bias=v["bias"], seed=v["seed"])
         self.decimation = v["decimation"]
-        self.sampling = check_sampling(v["sampling"])
+        self.sampling: str = v["sampling"]
         self._period_mean = PeriodMeanAcceleration()
         self.filter = StampFilter()
         self.published = 0

@@ -197,13 +197,6 @@ def check_period(period_s: float) -> int:
     return period_ns
 
 
-def check_mode(mode: str) -> str:
-    """Return ``mode`` if it is one of :data:`MODES`, else raise ParameterError naming it."""
-    if mode not in MODES:
-        raise ParameterError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
-    return mode
-
-
 class PlantStepper:
     """Advance a simulator on the 2 ms grid from commands, pulses and a stop time.
 

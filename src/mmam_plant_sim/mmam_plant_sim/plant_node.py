@@ -25,7 +25,7 @@ from mmam_common.readiness import parse_node_list, unmatched_endpoints
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
-from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_mode, check_period
+from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_period
 from mmam_plant_sim.node_params import NONLINEARITIES, PLANT_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Encoder, Lvdt
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
@@ -52,7 +52,7 @@ class PlantNode(Node):
         super().__init__("plant", **kwargs)
         self.values = declare_and_read(self, PLANT_PARAMS)
         v = self.values
-        self.mode = check_mode(v["mode"])
+        self.mode: str = v["mode"]
         self.period_ns = check_period(v["period_s"])
         rig = load_rig_parameters(v["rig_file"] or None)
         self.rig = rig

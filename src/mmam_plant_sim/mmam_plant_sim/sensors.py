@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from mmam_common.params import ParameterError, check_number
+from mmam_common.params import check_number
 from mmam_plant_sim.errors import PlantError
 
 __all__ = ["Accelerometer", "VisionCamera", "Encoder", "Lvdt"]
@@ -55,13 +55,6 @@ class Accelerometer:
 
 ACCEL_SAMPLINGS = ("instantaneous", "period_mean")
 """How the accelerometer turns the continuous acceleration into one 2 ms sample."""
-
-
-def check_sampling(sampling: str) -> str:
-    """Return ``sampling`` if it is one of :data:`ACCEL_SAMPLINGS`, else raise ParameterError."""
-    if sampling not in ACCEL_SAMPLINGS:
-        raise ParameterError(f"sampling: {sampling!r} is not one of {', '.join(ACCEL_SAMPLINGS)}")
-    return sampling
 
 
 class PeriodMeanAcceleration:

@@ -16,7 +16,6 @@ from mmam_plant_sim.lockstep import (
     StampFilter,
     StampVerdict,
     Verdict,
-    check_mode,
     check_period,
     make_pulse,
 )
@@ -168,9 +167,12 @@ def test_diagnostics_due_once_per_simulated_second():
 
 
 def test_check_mode_and_period():
-    assert check_mode("free_run") == "free_run"
+    from mmam_common.params import validate_values
+    from mmam_plant_sim.node_params import PLANT_PARAMS
+
+    assert validate_values(PLANT_PARAMS, {"mode": "free_run"})["mode"] == "free_run"
     with pytest.raises(ParameterError, match="^mode: .* is not one of lockstep"):
-        check_mode("fast")
+        validate_values(PLANT_PARAMS, {"mode": "fast"})
     assert check_period(0.002) == T_NS
     with pytest.raises(ParameterError, match="^period_s"):
         check_period(1.5e-10)

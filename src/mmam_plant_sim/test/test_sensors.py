@@ -12,7 +12,6 @@ from mmam_plant_sim.sensors import (
     Lvdt,
     PeriodMeanAcceleration,
     VisionCamera,
-    check_sampling,
 )
 
 
@@ -131,9 +130,12 @@ def test_period_mean_acceleration_rejects_bad_input():
         sampler.update(2_000_000, 0.1, 0.0)
     with pytest.raises(ValueError, match="velocity"):
         sampler.update(4_000_000, math.nan, 0.0)
-    assert check_sampling("period_mean") == "period_mean"
+    from mmam_common.params import validate_values
+    from mmam_plant_sim.node_params import ACCEL_PARAMS
+
+    assert validate_values(ACCEL_PARAMS, {"sampling": "period_mean"})["sampling"] == "period_mean"
     with pytest.raises(ParameterError, match="sampling: 'mean' is not one of instantaneous, period_mean"):
-        check_sampling("mean")
+        validate_values(ACCEL_PARAMS, {"sampling": "mean"})
 
 
 def test_every_bad_value_is_a_plant_error_naming_it():
