@@ -9,6 +9,7 @@ plant:
     n_modes: 3
     clamp_proof_mass: false
     hold_base: false
+    hold_housing: false         # actuator housing on a fixed mount (Eq. 20's bench)
     saturation: true
     dead_zone: true
     friction: true

@@ -26,6 +26,8 @@
 #   --duration S                excitation length (default 8 s)
 #   --linear                    switch the plant's non-linearities off
 #   --lvdt-noise M              LVDT noise std [m] (plant parameter lvdt_noise_std)
+#   --mount slide|housing       actuator: slide held, beam free (default), or the housing on a
+#                               fixed mount: Eq. 20's bench (docs/identification.md)
 #   --real-rig                  do not start the plant (a hardware bridge is running)
 #   --record-all                also record mmam/lvdt, mmam/encoder and mmam/truth (default:
 #                               only mmam/command and the experiment's sensor topic)

@@ -51,6 +51,9 @@ EXPERIMENTS = {
 TRIGGER_TOPICS = {"lvdt": topics.SENSOR_LVDT, "encoder": topics.SENSOR_ENCODER, "truth": topics.TRUTH}
 """The topic of each PRBS trigger (the PRBS node's ``trigger`` parameter)."""
 
+MOUNTS = ("slide", "housing")
+"""How the actuator experiment is held (:class:`IdentificationCase`)."""
+
 _WAIT_LIMIT_S = float(os.environ.get("MMAM_IDENT_WAIT_S", "300"))
 
 
@@ -76,6 +79,10 @@ class IdentificationCase:
         load; identification needs only the command and one sensor topic).
     real_rig : bool
         No plant: a hardware bridge on the same domain answers.
+    mount : {"slide", "housing"}
+        Actuator experiment: only the slide held, the beam tip (the housing) free to bend
+        (``slide``, the default: Section 2 says Fig. 8 shows the actuator on the beam's end);
+        or the housing on a fixed mount, Eq. 20 exactly (``housing``). docs/identification.md.
     """
 
     experiment: str
@@ -86,10 +93,15 @@ class IdentificationCase:
     lvdt_noise_std: float | None = None
     record_all: bool = False
     real_rig: bool = False
+    mount: str = "slide"
 
     def __post_init__(self) -> None:
         if self.experiment not in EXPERIMENTS:
             raise ParameterError(f"experiment: {self.experiment!r} is not one of {', '.join(EXPERIMENTS)}")
+        if self.mount not in MOUNTS:
+            raise ParameterError(f"mount: {self.mount!r} is not one of {', '.join(MOUNTS)}")
+        if self.mount == "housing" and self.experiment != "actuator":
+            raise ParameterError("mount: 'housing' is the actuator bench (Eq. 20); the base experiment has none")
 
     @property
     def trigger(self) -> str:
@@ -113,7 +125,7 @@ def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[st
     if not case.real_rig:
         plant: dict[str, Any] = {
             "mode": "lockstep", "stop_after_s": float(case.duration_s) + 0.2, "exit_on_stop": True,
-            "hold_base": hold_base, "wait_for_nodes": "recorder,prbs",
+            "hold_base": hold_base, "hold_housing": case.mount == "housing", "wait_for_nodes": "recorder,prbs",
         }
         if case.linear:
             plant.update(dict.fromkeys(("saturation", "dead_zone", "friction", "backlash", "end_stops"), False))
@@ -201,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record-all", action="store_true",
                         help="also record mmam/lvdt, mmam/encoder and mmam/truth (default: the command and the "
                         "experiment's sensor topic)")
+    parser.add_argument("--mount", choices=MOUNTS, default="slide",
+                        help="actuator experiment: slide held, beam free (default), or housing on a fixed mount "
+                        "(Eq. 20's bench)")
     parser.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 215-232)")
     return parser
 
@@ -221,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         case = IdentificationCase(
             args.experiment, args.amplitude if args.amplitude is not None else amplitude,
             args.bit_steps if args.bit_steps is not None else bits, args.duration, args.linear,
-            args.lvdt_noise, args.record_all, args.real_rig,
+            args.lvdt_noise, args.record_all, args.real_rig, args.mount,
         )
         out = Path(args.out) if args.out else repo_root() / "output" / f"identify_{args.experiment}"
         result = run_identification(case, out, domain_id=args.domain, identify_args=identify_args)

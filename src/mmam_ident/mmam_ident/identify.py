@@ -15,6 +15,7 @@ or unusable data print one ``error: ...`` line on stderr and exit with code 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -62,10 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rig", help="rig parameter YAML with the known parameters (default config/rig.yaml)")
     parser.add_argument(
         "--physical",
-        choices=("tf", "rig-model"),
-        default="rig-model",
-        help="parameters to write: 'tf' = second-order match of the chosen model (Eq. 20 / Eqs. 10-11); "
-        "'rig-model' (default) = that, refined through the full plant model (flexible beam)",
+        choices=("auto", "fixed-mount", "slide-held", "tf", "rig-model"),
+        default="auto",
+        help="parameters to write: 'auto' (default) = fitted through each physical structure the experiment "
+        "can have run on (actuator: housing on a fixed mount, Eq. 20; slide held, beam free), the one the data "
+        "support (none: exit 1, no parameters); 'fixed-mount' / 'slide-held' = that structure; 'tf' = the "
+        "second-order match of the chosen black-box model (Eq. 20 / Eqs. 10-11); 'rig-model' = 'auto'",
     )
     parser.add_argument("--plot", metavar="DIR", help="write Figs. 9-14 style PNGs (measured vs simulated) here")
     parser.add_argument("--write-params", metavar="FILE", help="write a rig.yaml-format file with the identified values")
@@ -110,10 +113,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     rig_document = yaml.safe_load(rig_file.read_text(encoding="utf-8"))
     record = load_record(args.bag, input_spec, output_spec, args.sample_time, args.duration)
     kinds = MODEL_KINDS if args.model == "all" else (args.model,)
+    forced = {"fixed-mount": ["fixed_mount"], "slide-held": ["slide_held"]}.get(args.physical)
+    if forced and args.experiment != "actuator":
+        raise IdentificationError(f"--physical {args.physical}: only for the actuator experiment")
+    refine: bool | list[str] = forced if forced else args.physical in ("auto", "rig-model")
     result = identify_record(
         record.u, record.y, record.sample_time, args.experiment, kinds, args.na, args.nb, args.nk, args.estimation, rig,
-        refine=(args.physical == "rig-model"),
+        refine=refine,
     )
+    if forced and result.chosen_structure is None and result.structures[forced[0]].estimate is not None:
+        # A structure given by hand is used even outside the margin; the report says how well it fits.
+        result = dataclasses.replace(result, chosen_structure=forced[0])
     report = {
         "bag": str(args.bag),
         "input": str(input_spec),
@@ -127,11 +137,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         report["plots"] = [str(p) for p in plot_evaluations(result, args.plot)]
     if args.write_params:
         chosen = result.evaluations[result.chosen]
-        if args.physical == "rig-model":
+        if args.physical != "tf":
             if result.rig_model is None:
-                raise IdentificationError(f"--write-params: no physical parameters to write: {result.rig_model_error}")
+                raise NoStructure(f"--write-params: no parameters written: {result.rig_model_error}", report)
             estimate = result.rig_model
-            how = (f"plant-model fit started from the {result.chosen.upper()} model, "
+            how = (f"plant-model fit ({result.chosen_structure}) started from the {result.chosen.upper()} model, "
                    f"validation simulation fit {result.rig_model_fit:.1f} %")
         else:
             if result.physical is None:
@@ -141,7 +151,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         write_rig_yaml(rig_file, args.write_params, estimate, how)
         report["params_file"] = str(args.write_params)
         report["params_written_from"] = args.physical
+    if args.physical in ("auto", "rig-model") and result.chosen_structure is None:
+        raise NoStructure(str(result.rig_model_error), report)
     return report
+
+
+class NoStructure(IdentificationError):
+    """No physical structure explains the record: nothing is written (exit code 1)."""
+
+    def __init__(self, message: str, report: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.report = report
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -170,9 +190,15 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"  {name:4s} = {entry['value']:.6g} +/- {entry['std']:.2g} {entry['unit']}")
     elif report.get("physical_error"):
         lines.append(f"physical:   not matched: {report['physical_error']}")
+    for name, entry in report.get("structures", {}).items():
+        fit = entry.get("validation_simulation_fit")
+        lines.append(f"structure:  {name:12s} " + (f"validation fit {fit:6.2f} %" if fit is not None
+                                                   else f"failed: {entry.get('error')}")
+                     + ("  (chosen)" if name == report.get("chosen_structure") else ""))
     refined = report.get("physical_rig_model")
     if refined:
-        lines.append(f"refined through the plant model (validation fit {refined['validation_simulation_fit']:.2f} %):")
+        lines.append(f"through the plant model, {refined.get('structure')} "
+                     f"(validation fit {refined['validation_simulation_fit']:.2f} %):")
         for name, entry in refined["paper_units"].items():
             lines.append(f"  {name:4s} = {entry['value']:.6g} +/- {entry['std']:.2g} {entry['unit']}")
     elif report.get("physical_rig_model_error"):
@@ -200,6 +226,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         report = run(args)
+    except NoStructure as exc:
+        # The fits are the answer: print them, say why nothing was written, exit 1.
+        print(json.dumps(_finite(exc.report), allow_nan=False) if args.json else format_report(exc.report))
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except (IdentificationError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

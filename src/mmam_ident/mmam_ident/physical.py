@@ -119,6 +119,7 @@ class PhysicalEstimate:
     def paper_units(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
         """``{name: {"value", "std", "unit"}}`` in the paper's units (those of ``rig.yaml``)."""
         units = _paper_units(rig_document)
+        units.setdefault("c", units["B1"])  # total stroke damping: B1's unit
         out: dict[str, dict[str, Any]] = {}
         for name, value in self.values.items():
             unit = units[name]
@@ -412,6 +413,8 @@ def write_rig_yaml(
     document = yaml.safe_load(input_path.read_text(encoding="utf-8"))
     units = _paper_units(document)
     for name, value in estimate.values.items():
+        if name not in IDENTIFIED_ENTRIES:
+            continue  # derived (the total damping c), not a rig-file entry
         section, key = IDENTIFIED_ENTRIES[name]
         unit = units[name]
         document[section][key] = {

@@ -10,6 +10,7 @@ avoids the initial-condition transient the seed's Figs. 9-14 show at 2 s.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -18,13 +19,36 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.params import RigParameters
-from mmam_ident.greybox import FREE_PARAMETERS, refine_on_rig_model, simulate_rig_model
+from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters
 
-__all__ = ["ModelEvaluation", "IdentificationResult", "identify_record", "plot_evaluations", "EXPERIMENTS"]
+__all__ = [
+    "EXPERIMENTS",
+    "STRUCTURE_MARGIN_PERCENT",
+    "TIE_MARGIN_PERCENT",
+    "IdentificationResult",
+    "ModelEvaluation",
+    "StructureFit",
+    "choose_model",
+    "identify_record",
+    "plot_evaluations",
+]
 
 EXPERIMENTS = ("actuator", "base")
+
+TIE_MARGIN_PERCENT = 0.5
+"""Models whose validation simulation fits are within this of the best are a tie [% points];
+the one with the fewest parameters wins (OE over ARMAX at the same orders). Measured: over 50
+noise seeds of the bench experiment the OE fit's own spread is 0.1-0.2 points, and ARMAX and
+OE differed by 0.001 points on the slide-held bag (docs/identification.md): a choice made on
+such a difference is noise, the simpler model is the honest one."""
+
+STRUCTURE_MARGIN_PERCENT = 2.0
+"""A physical structure explains a record when its validation simulation fit is at least the
+best black-box fit minus this [% points]. Measured: the right structure comes within 0.3
+points of (or above) the best black-box fit on every bag here; a wrong one falls 25-50 points
+below it (the bench bag through the slide-held model: 49 % against 98 %)."""
 
 _TITLES = {"actuator": "MMAM actuator", "base": "slide base mechanism"}
 _OUTPUT_LABELS = {"actuator": "proof-mass stroke [mm]", "base": "slide position X [mm]"}
@@ -64,6 +88,34 @@ class ModelEvaluation:
 
 
 @dataclasses.dataclass(frozen=True)
+class StructureFit:
+    """The physical parameters fitted through one structure, and how well they explain the data.
+
+    Attributes
+    ----------
+    structure : str
+        One of ``greybox.STRUCTURES``.
+    estimate : PhysicalEstimate or None
+        None when the fit failed (``error`` says why).
+    fit : float or None
+        Validation simulation fit [%].
+    error : str or None
+    """
+
+    structure: str
+    estimate: PhysicalEstimate | None
+    fit: float | None
+    error: str | None = None
+
+    def to_dict(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        return {
+            "validation_simulation_fit": self.fit,
+            "error": self.error,
+            **({} if self.estimate is None else self.estimate.to_dict(rig_document)),
+        }
+
+
+@dataclasses.dataclass(frozen=True)
 class IdentificationResult:
     """Everything :func:`identify_record` found.
 
@@ -95,9 +147,22 @@ class IdentificationResult:
     physical_error: str | None
     n_estimation: int
     n_validation: int
-    rig_model: PhysicalEstimate | None = None
-    rig_model_error: str | None = None
-    rig_model_fit: float | None = None
+    structures: dict[str, StructureFit] = dataclasses.field(default_factory=dict)
+    chosen_structure: str | None = None
+    structure_error: str | None = None
+
+    @property
+    def rig_model(self) -> PhysicalEstimate | None:
+        """The physical parameters of the chosen structure (None when none explains the data)."""
+        return None if self.chosen_structure is None else self.structures[self.chosen_structure].estimate
+
+    @property
+    def rig_model_fit(self) -> float | None:
+        return None if self.chosen_structure is None else self.structures[self.chosen_structure].fit
+
+    @property
+    def rig_model_error(self) -> str | None:
+        return self.structure_error
 
     def to_dict(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, Any]:
         return {
@@ -108,14 +173,18 @@ class IdentificationResult:
             "validation_samples": self.n_validation,
             "models": {kind: ev.to_dict() for kind, ev in self.evaluations.items()},
             "chosen_model": self.chosen,
-            "chosen_by": "best validation simulation fit",
+            "chosen_by": f"best validation simulation fit; within {TIE_MARGIN_PERCENT:g} points, the fewest parameters",
             "physical": None if self.physical is None else self.physical.to_dict(rig_document),
             "physical_error": self.physical_error,
             "physical_rig_model": None if self.rig_model is None else {
                 **self.rig_model.to_dict(rig_document),
                 "validation_simulation_fit": self.rig_model_fit,
+                "structure": self.chosen_structure,
             },
             "physical_rig_model_error": self.rig_model_error,
+            "structures": {name: fit.to_dict(rig_document) for name, fit in self.structures.items()},
+            "chosen_structure": self.chosen_structure,
+            "structure_margin_percent": STRUCTURE_MARGIN_PERCENT,
         }
 
 
@@ -130,7 +199,7 @@ def identify_record(
     nk: int = 1,
     estimation_s: float = 2.0,
     rig: RigParameters | None = None,
-    refine: bool = False,
+    refine: bool | Sequence[str] = False,
 ) -> IdentificationResult:
     """Fit ``kinds`` on the estimation part, evaluate on the validation part, match physics.
 
@@ -150,9 +219,11 @@ def identify_record(
         Length of the estimation part [s] (2 s in the seed).
     rig : RigParameters, optional
         Known parameters for the physical match; skipped when None.
-    refine : bool
-        Also fit the physical parameters through the full plant model (``greybox``; needs
-        ``rig``), which accounts for the flexible beam that Eq. 20 leaves out.
+    refine : bool or sequence of str
+        Also fit the physical parameters through the plant's linear model (``greybox``; needs
+        ``rig``) for these structures (``greybox.STRUCTURES``; True: all of the experiment's),
+        and keep the one whose fit comes within :data:`STRUCTURE_MARGIN_PERCENT` of the best
+        black-box fit (``chosen_structure``; None, with ``structure_error``, if none does).
 
     Raises
     ------
@@ -196,7 +267,7 @@ def identify_record(
             estimation_simulation_fit=fit_percent(y[:n_est], simulated[:n_est]),
             simulated=simulated,
         )
-    chosen = max(evaluations, key=lambda k: evaluations[k].simulation_fit)
+    chosen = choose_model(evaluations)
     physical, error = None, None
     if rig is not None:
         match = actuator_parameters if experiment == "actuator" else base_parameters
@@ -204,19 +275,49 @@ def identify_record(
             physical = match(evaluations[chosen].model, rig)
         except IdentificationError as exc:
             error = str(exc)
-    refined, refined_error, refined_fit = None, None, None
-    if refine and rig is not None:
+    structures: dict[str, StructureFit] = {}
+    chosen_structure, structure_error = None, None
+    wanted = (STRUCTURES[experiment] if refine is True else tuple(refine or ())) if rig is not None else ()
+    if wanted:
         start = physical.values if physical is not None else {n: getattr(rig, n) for n in FREE_PARAMETERS[experiment]}
-        try:
-            refined = refine_on_rig_model(u[:n_est], y[:n_est], rig, experiment, sample_time, start)
-            trial = rig.replace(**refined.values)
-            refined_fit = fit_percent(y[n_est:], simulate_rig_model(trial, experiment, u, sample_time)[n_est:])
-        except IdentificationError as exc:
-            refined_error = str(exc)
+        assert rig is not None
+        for structure in wanted:
+            try:
+                estimate = refine_on_rig_model(u[:n_est], y[:n_est], rig, experiment, sample_time, start,
+                                               structure=structure)
+                trial = rig.replace(**{k: v for k, v in estimate.values.items() if k != "c"})
+                simulated_fit = fit_percent(y[n_est:], simulate_rig_model(trial, experiment, u, sample_time,
+                                                                          structure=structure)[n_est:])
+                structures[structure] = StructureFit(structure, estimate, simulated_fit)
+            except IdentificationError as exc:
+                structures[structure] = StructureFit(structure, None, None, str(exc))
+        fitted = {k: f for k, f in structures.items() if f.fit is not None}
+        best_black_box = max(ev.simulation_fit for ev in evaluations.values())
+        if fitted:
+            best = max(fitted, key=lambda k: fitted[k].fit or -math.inf)
+            if (fitted[best].fit or -math.inf) >= best_black_box - STRUCTURE_MARGIN_PERCENT:
+                chosen_structure = best
+        if chosen_structure is None:
+            fits = ", ".join(f"{k} {f.fit:.1f} %" if f.fit is not None else f"{k} failed ({f.error})"
+                             for k, f in structures.items())
+            structure_error = (f"no physical structure explains the data: {fits}, against the best black-box "
+                               f"fit {best_black_box:.1f} % (a structure must come within {STRUCTURE_MARGIN_PERCENT:g} "
+                               "points)")
     return IdentificationResult(
         experiment, u, y, float(sample_time), evaluations, chosen, physical, error, n_est, n_val,
-        refined, refined_error, refined_fit,
+        structures, chosen_structure, structure_error,
     )
+
+
+def choose_model(evaluations: Mapping[str, ModelEvaluation]) -> str:
+    """The best validation simulation fit; within :data:`TIE_MARGIN_PERCENT`, the fewest parameters.
+
+    Among models whose fits are within the margin of the best, the one with the fewest free
+    parameters (then the better fit) is chosen.
+    """
+    best = max(ev.simulation_fit for ev in evaluations.values())
+    tied = [k for k, ev in evaluations.items() if ev.simulation_fit >= best - TIE_MARGIN_PERCENT]
+    return min(tied, key=lambda k: (len(evaluations[k].model.parameter_names), -evaluations[k].simulation_fit))
 
 
 def plot_evaluations(result: IdentificationResult, directory: str | Path) -> list[Path]:

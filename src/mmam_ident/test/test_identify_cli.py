@@ -102,7 +102,10 @@ def test_rig_model_refinement_on_the_held_slide_plant(tmp_path, capsys, rig):
     code, out, err = _run(capsys, ["--bag", bag, "--model", "oe", "--write-params", params, "--json"])
     assert code == 0, err
     report = json.loads(out)
-    assert report["params_written_from"] == "rig-model"
+    assert report["params_written_from"] == "auto"
+    assert report["chosen_structure"] == "slide_held"  # a slide-held bag still picks the rig model
+    fits = {k: v["validation_simulation_fit"] for k, v in report["structures"].items()}
+    assert fits["fixed_mount"] < fits["slide_held"] - 10
     refined = report["physical_rig_model"]["paper_units"]
     assert refined["Kt1"]["value"] == pytest.approx(0.54376, rel=0.005)
     assert refined["K1"]["value"] == pytest.approx(0.68771, rel=0.005)
@@ -224,3 +227,74 @@ def test_topic_spec_syntax():
     assert str(parse_topic_spec("mmam/lvdt", "actuator")) == "mmam/lvdt:stroke"
     assert str(parse_topic_spec("/mmam/truth", "base")) == "/mmam/truth:base_position"
     assert str(parse_topic_spec("mmam/truth:tip_position", "base")) == "mmam/truth:tip_position"
+
+
+def _bench_bag(path, rig, seed=5, noise=0.02):
+    """The Eq. 20 bench through the plant (housing on a fixed mount): +/-1 V PRBS, 2 ms, 8 s."""
+    from mmam_ident.prbs import PrbsSignal
+    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+    u = PrbsSignal(1.0, 4000).samples()
+    plant = PlantSimulator(rig, options=NonlinearOptions.linear(), hold_housing=True)
+    y = np.empty(u.size)
+    y[0] = plant.outputs().stroke
+    for k in range(u.size - 1):
+        y[k + 1] = plant.step(0.002, u[k], 0.0).stroke
+    y += np.random.default_rng(seed).normal(0.0, noise * y.std(), u.size)
+    write_experiment_bag(path, u, y)
+    return path
+
+
+@pytest.mark.parametrize("variant", ["table1", "other"])
+def test_the_eq20_bench_is_identified_right_with_the_default_options(tmp_path, capsys, rig, variant):
+    # Issue 11: the bench's bag, identified as a user would, gives Table 1 (or the other rig's
+    # truth) within 1 % (Kt1, K1) and 5 % (total damping c); the structure is chosen from the data.
+    import yaml as yaml_module
+
+    from mmam_common.params import default_rig_file
+
+    truth = rig
+    rig_file = default_rig_file()
+    if variant == "other":
+        document = yaml_module.safe_load(default_rig_file().read_text())
+        document["table1"]["K1"]["value"] *= 1.12
+        document["table1"]["B1"]["value"] *= 0.80
+        document["table1"]["Kt1"]["value"] *= 1.08
+        document["table1"]["Ke1"]["value"] *= 1.08
+        rig_file = tmp_path / "other.yaml"
+        rig_file.write_text(yaml_module.safe_dump(document))
+        truth = load_rig_parameters(rig_file)
+    bag = _bench_bag(tmp_path / "bench", truth)
+    params = tmp_path / "written.yaml"
+    # identify knows only R1 and m_c of the truth: it is given the nominal rig file
+    code, out, err = _run(capsys, ["--bag", bag, "--write-params", params, "--json"])
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["chosen_structure"] == "fixed_mount"
+    si = report["physical_rig_model"]["si"]
+    assert si["Kt1"]["value"] == pytest.approx(truth.Kt1, rel=0.01)
+    assert si["K1"]["value"] == pytest.approx(truth.K1, rel=0.01)
+    c_true = truth.Kt1 * truth.Ke1 / truth.R1 + truth.B1
+    assert si["c"]["value"] == pytest.approx(c_true, rel=0.05)
+    assert load_rig_parameters(params).K1 == pytest.approx(truth.K1, rel=0.01)
+
+
+def test_a_bag_no_structure_explains_is_refused(tmp_path, capsys):
+    # A third-order system with nothing of the actuator in it: no parameters are written.
+    from scipy import signal
+
+    from mmam_ident.prbs import PrbsSignal
+
+    u = PrbsSignal(1.0, 4000).samples()
+    bd, ad, _ = signal.cont2discrete(([5e3], [1.0, 30.0, 900.0, 5000.0]), 0.002, method="zoh")
+    y = signal.lfilter(np.ravel(bd), ad, u) * 1e-3
+    y += np.random.default_rng(3).normal(0.0, 0.01 * y.std(), u.size)
+    bag = tmp_path / "other"
+    write_experiment_bag(bag, u, y)
+    params = tmp_path / "never.yaml"
+    code, out, err = _run(capsys, ["--bag", bag, "--write-params", params, "--json"])
+    assert code == 1
+    assert "no physical structure explains the data" in err and "fixed_mount" in err and "slide_held" in err
+    assert not params.exists()
+    report = json.loads(out)  # the fits are still reported
+    assert report["chosen_structure"] is None and set(report["structures"]) == {"fixed_mount", "slide_held"}

@@ -137,3 +137,33 @@ def test_plant_with_flexible_beam_biases_eq20_and_the_rig_model_fit_removes_it(r
     for name in ("Kt1", "K1", "B1"):
         assert refined.values[name] == pytest.approx(getattr(rig, name), rel=0.005), name
         assert abs(refined.values[name] - getattr(rig, name)) < 5.0 * refined.std[name], name
+
+
+@pytest.mark.slow
+def test_the_one_sigma_of_the_bench_fit_covers_the_truth(rig):
+    # Issue 11: 1-sigma from the residuals means something: over 50 seeded noise realizations
+    # of the bench experiment (Eq. 20, +/-1 V PRBS, 2 % noise), the truth lies within 3 sigma
+    # in at least 90 % of them, for Kt1, K1 and the total damping c.
+    from mmam_ident.prbs import PrbsSignal
+    from mmam_ident.workflow import identify_record
+    from mmam_plant_sim.model import build_linear_model, discretize
+
+    model = discretize(build_linear_model(rig, hold_housing=True), 0.002)
+    b = model.B[:, 0]
+    c_row = model.C[2]
+    u = PrbsSignal(1.0, 4000).samples()
+    x = np.zeros(model.A.shape[0])
+    clean = np.empty(u.size)
+    for k, value in enumerate(u):
+        clean[k] = c_row @ x
+        x = model.A @ x + b * value
+    c_true = rig.Kt1 * rig.Ke1 / rig.R1 + rig.B1
+    inside = {"Kt1": 0, "K1": 0, "c": 0}
+    seeds = range(50)
+    for seed in seeds:
+        y = clean + np.random.default_rng(seed).normal(0.0, 0.02 * clean.std(), u.size)
+        result = identify_record(u, y, 0.002, "actuator", ("oe",), rig=rig, refine=["fixed_mount"])
+        estimate = result.structures["fixed_mount"].estimate
+        for name, true in (("Kt1", rig.Kt1), ("K1", rig.K1), ("c", c_true)):
+            inside[name] += abs(estimate.values[name] - true) <= 3 * estimate.std[name]
+    assert all(n >= 45 for n in inside.values()), inside

@@ -82,6 +82,7 @@ class ConstraintSet:
     ) -> ConstraintSet:
         n_g = gen.mass.shape[0]
         coordinate = {"hold_X": i_x, "stuck": i_x, "hold_Xm": i_m, "clamp": i_s, "stop": i_s}
+        coordinate.update({f"hold_{c}": i for i, c in enumerate(gen.coordinate_names) if c.startswith("q")})
         a = np.zeros((len(names), n_g))
         fixed: list[tuple[int, int]] = []
         tied: int | None = None
@@ -190,10 +191,14 @@ class ConstraintState:
     slip_direction: float = 0.0
 
     def active(self, *, hold_base: bool, backlash: bool, clamp_proof_mass: bool,
-               rig: RigParameters) -> tuple[tuple[str, ...], list[float]]:
-        """The names of the active constraints (a :class:`ConstraintSet` key) and their targets."""
-        names: list[str] = []
-        targets: list[float] = []
+               rig: RigParameters, held_modes: int = 0) -> tuple[tuple[str, ...], list[float]]:
+        """The names of the active constraints (a :class:`ConstraintSet` key) and their targets.
+
+        ``held_modes``: with the actuator housing on a fixed mount, the beam's modal
+        coordinates q1..q<held_modes> are held at 0 too (``hold_base`` then holds the slide).
+        """
+        names: list[str] = [f"hold_q{i + 1}" for i in range(held_modes)]
+        targets: list[float] = [0.0] * held_modes
         if hold_base:
             names += ["hold_X", "hold_Xm"]
             targets += [0.0, 0.0]

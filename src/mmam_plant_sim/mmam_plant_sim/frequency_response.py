@@ -22,7 +22,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -31,6 +31,7 @@ from mmam_common.cli import ArgumentParser, fail
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
+    LinearModel,
     build_linear_model,
     build_reaction_ignored_model,
     discretize,
@@ -48,20 +49,41 @@ DEFAULT_AMPLITUDE_V = {"coil": 1.0, "base": 10.0}
 """Sine-dwell amplitudes [V]: the paper drove the base at the full 10 V (Section 3.2)."""
 
 
-def find_peaks(freqs_hz: np.ndarray, magnitude: np.ndarray) -> list[float]:
+PEAK_RTOL = 1e-7
+"""Relative tolerance of a refined resonance peak's frequency [-] (issue 11 asks 0.01 %)."""
+
+
+def find_peaks(freqs_hz: np.ndarray, magnitude: np.ndarray,
+               response: Callable[[float], float] | None = None) -> list[float]:
     """Frequencies of the strict local maxima of ``magnitude`` (resonance peaks) [Hz].
 
-    Each maximum is refined by a parabola through the three log-log grid points around it.
+    Each grid maximum ``k`` is refined: with ``response`` (the exact ``|H(f)|``), by a bounded
+    golden-section search on ``[f_(k-1), f_(k+1)]`` to :data:`PEAK_RTOL`; without it, by a
+    parabola through the three log-log grid points (a grid estimate, good to a fraction of the
+    grid step: 0.4 % on the tool's 400-point grid).
     """
+    from scipy.optimize import minimize_scalar
+
     lf, lm = np.log(freqs_hz), np.log(magnitude)
     peaks = []
     for k in range(1, lm.size - 1):
         if lm[k] > lm[k - 1] and lm[k] > lm[k + 1]:
+            if response is not None:
+                lo, hi = float(freqs_hz[k - 1]), float(freqs_hz[k + 1])
+                best = minimize_scalar(lambda f: -response(f), bounds=(lo, hi), method="bounded",
+                                       options={"xatol": PEAK_RTOL * float(freqs_hz[k])})
+                peaks.append(float(best.x))
+                continue
             denom = lm[k - 1] - 2 * lm[k] + lm[k + 1]
             shift = 0.5 * (lm[k - 1] - lm[k + 1]) / denom if denom else 0.0
             step = 0.5 * (lf[k + 1] - lf[k - 1])
             peaks.append(float(np.exp(lf[k] + shift * step)))
     return peaks
+
+
+def _magnitude(model: LinearModel, input_name: str, output_name: str) -> Callable[[float], float]:
+    """``f -> |H(f)|`` of the model's exact (continuous) response [Hz] -> [output unit / input unit]."""
+    return lambda f: float(abs(frequency_response(model, input_name, output_name, [f])[0]))
 
 
 def sine_dwell(
@@ -191,13 +213,15 @@ def compute(
         "unit": unit,
         "n_modes": n_modes,
         "slide_held": hold_base,
-        "peaks_hz": find_peaks(freqs, np.abs(analytic)),
+        "peaks_hz": find_peaks(freqs, np.abs(analytic), _magnitude(model, input_name, output_name)),
         "analytic": _curve(freqs, analytic),
     }
     if not hold_base:
         ignored = frequency_response(build_reaction_ignored_model(rig, n_modes), input_name, output_name, freqs)
         result["reaction_ignored"] = _curve(freqs, ignored)
-        result["reaction_ignored"]["peaks_hz"] = find_peaks(freqs, np.abs(ignored))
+        ignored_model = build_reaction_ignored_model(rig, n_modes)
+        result["reaction_ignored"]["peaks_hz"] = find_peaks(freqs, np.abs(ignored),
+                                                            _magnitude(ignored_model, input_name, output_name))
     simulator = PlantSimulator(rig, n_modes, options, hold_base=hold_base)
     measured = np.array([sine_dwell(simulator, input_name, output_name, f, amplitude) for f in dwell_hz])
     result["measured"] = _curve(np.asarray(dwell_hz, dtype=float), measured)

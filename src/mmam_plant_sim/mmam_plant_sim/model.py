@@ -194,8 +194,9 @@ def _outputs(
     c = np.zeros((5, len(state_names)))
     n = phi_l.size
     for i in range(n):
-        c[0, state_names.index(f"q{i + 1}")] = phi_l[i]
-        c[1, state_names.index(f"q{i + 1}_dot")] = phi_l[i]
+        if f"q{i + 1}" in state_names:  # (not with the housing held)
+            c[0, state_names.index(f"q{i + 1}")] = phi_l[i]
+            c[1, state_names.index(f"q{i + 1}_dot")] = phi_l[i]
     if "X" in state_names:
         c[0, state_names.index("X")] = 1.0
         c[1, state_names.index("X_dot")] = 1.0
@@ -210,7 +211,8 @@ def _outputs(
 
 
 def build_linear_model(
-    rig: RigParameters, n_modes: int = 3, clamp_proof_mass: bool = False, hold_base: bool = False
+    rig: RigParameters, n_modes: int = 3, clamp_proof_mass: bool = False, hold_base: bool = False,
+    hold_housing: bool = False,
 ) -> LinearModel:
     """The continuous linear model of the whole plant.
 
@@ -222,8 +224,12 @@ def build_linear_model(
     clamp_proof_mass : bool
         Proof mass locked to the tip (s = 0): states s, s_dot dropped; output s stays, = 0.
     hold_base : bool
-        Slide clamped (X = 0, the Fig. 8 identification rig): states X, X_dot dropped; the
-        motor input V_b then has no effect (its B column is 0).
+        Slide clamped (X = 0, one reading of the Fig. 8 identification rig): states X, X_dot
+        dropped; the motor input V_b then has no effect (its B column is 0).
+    hold_housing : bool
+        The actuator housing on a fixed mount (the other reading of Fig. 8, and the model of
+        Eq. 20 exactly): the beam and the slide do not move, only the stroke s remains
+        (``m_c s'' + (B1 + Kt1 Ke1 / R1) s' + K1 s = (Kt1 / R1) V_m``); implies ``hold_base``.
 
     Returns
     -------
@@ -233,8 +239,11 @@ def build_linear_model(
         [m, m/s, m, m, m/s^2], ``dt = None``.
     """
     gen = build_generalized_model(rig, n_modes)
+    if hold_housing and clamp_proof_mass:
+        raise PlantError("hold_housing: with the proof mass clamped too, nothing is left to move")
     keep = [i for i, name in enumerate(gen.coordinate_names)
-            if not (hold_base and name == "X") and not (clamp_proof_mass and name == "s")]
+            if not ((hold_base or hold_housing) and name == "X") and not (clamp_proof_mass and name == "s")
+            and not (hold_housing and name.startswith("q"))]
     names = [gen.coordinate_names[i] for i in keep]
     sub = np.ix_(keep, keep)
     a, b = _state_space_from_second_order(gen.mass[sub], gen.damping[sub], gen.stiffness[sub], gen.input_matrix[keep])

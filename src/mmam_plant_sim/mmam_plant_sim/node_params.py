@@ -21,7 +21,9 @@ PLANT_PARAMS = (
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control/integration period T"),
     ParamSpec("n_modes", 3, 1, 10, "", "beam modes retained (Eq. 3)"),
     ParamSpec("clamp_proof_mass", False, description="proof mass locked to the tip (passive-beam runs)"),
-    ParamSpec("hold_base", False, description="slide clamped (the Fig. 8 identification rig)"),
+    ParamSpec("hold_base", False, description="slide clamped (one reading of the Fig. 8 identification rig)"),
+    ParamSpec("hold_housing", False,
+              description="actuator housing on a fixed mount (Eq. 20's bench: beam and slide held, only the stroke moves)"),
     *(ParamSpec(name, True, description=f"model the {name.replace('_', ' ')} non-linearity")
       for name in NONLINEARITIES),
     ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),

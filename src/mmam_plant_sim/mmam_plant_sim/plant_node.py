@@ -63,6 +63,7 @@ class PlantNode(Node):
             options=options,
             clamp_proof_mass=v["clamp_proof_mass"],
             hold_base=v["hold_base"],
+            hold_housing=v["hold_housing"],
         )
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._created_ns = self._steady.now().nanoseconds

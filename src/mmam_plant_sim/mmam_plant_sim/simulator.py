@@ -152,6 +152,9 @@ class PlantSimulator:
         Proof mass locked to the tip (s = 0).
     max_substep_s : float
         Longest sub-step of the non-linear path [s].
+    hold_housing : bool
+        The actuator housing on a fixed mount: Eq. 20's experiment (the beam and the slide
+        held, only the stroke moves); implies ``hold_base``.
     hold_base : bool
         Slide clamped (X = 0; V_b has no effect), as in the Fig. 8 identification rig.
     """
@@ -164,6 +167,7 @@ class PlantSimulator:
         clamp_proof_mass: bool = False,
         max_substep_s: float = 2e-4,
         hold_base: bool = False,
+        hold_housing: bool = False,
     ) -> None:
         if not isinstance(rig, RigParameters):
             raise PlantError(f"rig: expected RigParameters, got {type(rig).__name__}")
@@ -175,9 +179,10 @@ class PlantSimulator:
         self.rig = rig
         self.options = options
         self.clamp_proof_mass = bool(clamp_proof_mass)
-        self.hold_base = bool(hold_base)
+        self.hold_housing = bool(hold_housing)
+        self.hold_base = bool(hold_base) or self.hold_housing
         self.max_substep_s = float(max_substep_s)
-        self.linear_model = build_linear_model(rig, n_modes, clamp_proof_mass, hold_base)
+        self.linear_model = build_linear_model(rig, n_modes, clamp_proof_mass, self.hold_base, self.hold_housing)
         # build_linear_model always sets modes (None only on a LinearModel built by hand).
         self.modes = cast(BeamModes, self.linear_model.modes)
         self._n = self.modes.n_modes
@@ -352,7 +357,8 @@ class PlantSimulator:
     def _active(self) -> tuple[ConstraintSet, list[float]]:
         """The active constraint set (cached per combination) and its target values."""
         names, targets = self._c.active(hold_base=self.hold_base, backlash=self._backlash,
-                                        clamp_proof_mass=self.clamp_proof_mass, rig=self.rig)
+                                        clamp_proof_mass=self.clamp_proof_mass, rig=self.rig,
+                                        held_modes=self._n if self.hold_housing else 0)
         cset = self._sets.get(names)
         if cset is None:
             cset = self._sets[names] = ConstraintSet.build(names, self._gen, self._mass_inv, self._i_m, self._i_x,
@@ -449,8 +455,11 @@ class PlantSimulator:
             x = self._x
             lm = self.linear_model
             y_out = lm.C @ x + lm.D @ np.array(self._last_input)
-            q = x[0:2 * n:2].copy()
-            qd = x[1:2 * n:2].copy()
+            if self.hold_housing:  # the beam is held: no modal states
+                q, qd = np.zeros(n), np.zeros(n)
+            else:
+                q = x[0:2 * n:2].copy()
+                qd = x[1:2 * n:2].copy()
             idx = self._state_index
             s = x[idx["s"]] if "s" in idx else 0.0
             sd = x[idx["s_dot"]] if "s_dot" in idx else 0.0

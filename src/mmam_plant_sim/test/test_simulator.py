@@ -286,3 +286,31 @@ def test_invalid_parameters_are_clear_errors():
         PlantSimulator({"K1": 1.0})
     with pytest.raises(ValueError, match="options: expected NonlinearOptions"):
         PlantSimulator(RIG, 2, options=True)
+
+
+@pytest.mark.parametrize("nonlinear", [False, True])
+def test_the_housing_held_bench_is_eq_20_exactly(nonlinear):
+    # Eq. 20 (corrected): m_c s'' + (B1 + Kt1 Ke1 / R1) s' + K1 s = (Kt1 / R1) V_m, the proof
+    # mass against a fixed housing. The bench must be that and nothing else: no beam, no slide.
+    from scipy import signal
+
+    from mmam_common.params import load_rig_parameters
+    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+    rig = load_rig_parameters()
+    options = NonlinearOptions() if nonlinear else NonlinearOptions.linear()
+    sim = PlantSimulator(rig, options=options, hold_housing=True)
+    c = rig.B1 + rig.Kt1 * rig.Ke1 / rig.R1
+    num, den = [rig.Kt1 / rig.R1 / rig.m_c], [1.0, c / rig.m_c, rig.K1 / rig.m_c]
+    T = 0.002
+    bd, ad, _ = signal.cont2discrete((num, den), T, method="zoh")
+    rng = np.random.default_rng(1)
+    u = np.repeat(rng.choice([-1.0, 1.0], size=100), 5)  # +/-1 V PRBS-like, 10 ms bits
+    s = []
+    for value in u:
+        s.append(sim.outputs().stroke)
+        out = sim.step(T, value, 3.0)  # V_b has no effect on the bench
+        assert out.tip_position == 0.0 and out.base_position == 0.0
+    expected = signal.lfilter(bd.ravel(), ad, u)  # bd[0] = 0: s[k] is before the k-th input acts
+    assert np.max(np.abs(np.array(s))) < rig.stroke_limit  # no end-stop contact in this run
+    np.testing.assert_allclose(s, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))

@@ -84,6 +84,19 @@ def test_frequency_response_coil_peaks_are_three_modes_and_the_actuator(capsys):
     assert code == 0, err
     peaks = json.loads(out)["peaks_hz"]
     assert len(peaks) == 4  # Fig. 4: three beam modes and the actuator resonance
+    # Each refined peak is a maximum of the exact |H| to 0.01 % (issue 11): 0.01 % either side is lower.
+    model = build_linear_model(RIG, 3, hold_base=True)
+    for peak in peaks:
+        at, below, above = np.abs(frequency_response(model, "V_m", "y_ddot",
+                                                     [peak, peak * (1 - 1e-4), peak * (1 + 1e-4)]))
+        assert at > below and at > above, peak
+
+
+def test_grid_peaks_without_the_exact_response_are_the_log_log_parabola():
+    # |H| = exp(-(ln f - ln 3)^2) is a parabola in log-log: the grid estimate is exact.
+    freqs = np.geomspace(1.0, 10.0, 41)
+    magnitude = np.exp(-(np.log(freqs) - np.log(3.0)) ** 2)
+    assert fr_tool.find_peaks(freqs, magnitude) == [pytest.approx(3.0, rel=1e-12)]
 
 
 def test_sine_dwell_equals_the_exact_discrete_response():
