@@ -28,6 +28,7 @@ setup(
             "reproduce = mmam_experiments.reproduce:main",
             "demo_summary = mmam_experiments.summary:main",
             "identify_experiment = mmam_experiments.identification:main",
+            "base_prbs_study = mmam_experiments.base_prbs_study:main",
         ],
     },
 )

@@ -39,14 +39,41 @@ from mmam_common.params import ParameterError
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.processes import STOP_BOUND_S, ProcessGraph, repo_root
 
-__all__ = ["EXPERIMENTS", "IdentificationCase", "node_parameters", "run_identification", "main"]
+__all__ = ["EXPERIMENTS", "IdentificationCase", "default_prbs_clock", "node_parameters", "run_identification", "main"]
 
 EXPERIMENTS = {
-    # experiment: (PRBS channel, hold the slide, the step topic the PRBS answers, amplitude [V], bit steps)
+    # experiment: (PRBS channel, hold the slide, the step topic the PRBS answers, amplitude [V],
+    # bit steps: None = designed from the slide's rise time, default_prbs_clock)
     "actuator": ("coil", True, "lvdt", 1.0, 1),
-    "base": ("base", False, "encoder", 5.0, 5),
+    "base": ("base", False, "encoder", 5.0, None),
 }
 """The two experiments of Section 4 (4.1 the MMAM actuator with the slide held, 4.2 the slide)."""
+
+SAMPLE_TIME_S = 2e-3
+"""The PRBS and sensor period of Section 4 [s]."""
+
+
+def default_prbs_clock(experiment: str, duration_s: float) -> tuple[int, int]:
+    """(bit steps, LFSR order; 0 = automatic) of an experiment's PRBS by default.
+
+    The actuator: the seed's one bit per 2 ms step. The base: Landau's rule
+    (:func:`mmam_ident.prbs.design_for_rise_time`) on the slide's 10-90 % velocity rise time,
+    ``ln 9 * J_tot / (B2 + K_t2 K_e2 / R2)`` from Table 2 (0.57 s: 48 steps of 2 ms, order 6,
+    for 8 s). docs/identification.md "PRBS bit length of the base".
+    """
+    bits = EXPERIMENTS[experiment][4]
+    if bits is not None:
+        return bits, 0
+    from mmam_common.params import load_rig_parameters
+    from mmam_ident.physical import base_time_constant
+    from mmam_ident.prbs import RISE_TIME_PER_TIME_CONSTANT, design_for_rise_time
+
+    rise = RISE_TIME_PER_TIME_CONSTANT * base_time_constant(load_rig_parameters())
+    try:
+        design = design_for_rise_time(rise, int(round(duration_s / SAMPLE_TIME_S)), SAMPLE_TIME_S)
+    except ValueError as exc:
+        raise ParameterError(f"--duration: {exc}; give --bit-steps") from exc
+    return design.bit_steps, design.order
 
 TRIGGER_TOPICS = {"lvdt": topics.SENSOR_LVDT, "encoder": topics.SENSOR_ENCODER, "truth": topics.TRUTH}
 """The topic of each PRBS trigger (the PRBS node's ``trigger`` parameter)."""
@@ -68,6 +95,8 @@ class IdentificationCase:
         PRBS level +/- [V].
     bit_steps : int
         PRBS clock in 2 ms steps.
+    prbs_order : int
+        LFSR order (0: the smallest whose period covers the excitation).
     duration_s : float
         Excitation length [s] (seed: 8 s).
     linear : bool
@@ -94,6 +123,7 @@ class IdentificationCase:
     record_all: bool = False
     real_rig: bool = False
     mount: str = "slide"
+    prbs_order: int = 0
 
     def __post_init__(self) -> None:
         if self.experiment not in EXPERIMENTS:
@@ -117,6 +147,7 @@ def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[st
         "recorder": {"output": bag_dir, "overwrite": True, "topics": ",".join(recorded)},
         "prbs": {
             "channel": channel, "amplitude": float(case.amplitude_v), "bit_steps": int(case.bit_steps),
+            "order": int(case.prbs_order),
             "duration_s": float(case.duration_s), "trigger": trigger, "exit_on_done": True,
             # With a simulated plant, the plant's start-up handshake covers the recorder.
             "wait_for_recorder": case.real_rig,
@@ -205,7 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="actuator (coil PRBS, slide held) or base (motor PRBS) (default actuator)")
     parser.add_argument("--out", help="output folder (default output/identify_<experiment>)")
     parser.add_argument("--amplitude", type=positive_float, help="PRBS level [V] (default 1 actuator, 5 base)")
-    parser.add_argument("--bit-steps", type=int_in_range(1), help="PRBS clock in 2 ms steps (default 1 actuator, 5 base)")
+    parser.add_argument("--bit-steps", type=int_in_range(1),
+                        help="PRBS clock in 2 ms steps (default: 1 actuator; base: designed from the slide's "
+                        "rise time, 48 for 8 s)")
     parser.add_argument("--duration", type=positive_seconds, default=8.0, help="excitation length [s] (default 8)")
     parser.add_argument("--linear", action="store_true", help="switch the plant's non-linearities off")
     parser.add_argument("--lvdt-noise", type=float, metavar="M", help="the plant's LVDT noise std [m]")
@@ -229,14 +262,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv, identify_args = argv[:index], argv[index + 1:]
     args = build_parser().parse_args(argv)
     shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
-    _channel, _hold, _trigger, amplitude, bits = EXPERIMENTS[args.experiment]
+    amplitude = EXPERIMENTS[args.experiment][3]
     try:
+        bits, order = default_prbs_clock(args.experiment, args.duration) if args.bit_steps is None \
+            else (args.bit_steps, 0)
         if args.lvdt_noise is not None and not (0.0 <= args.lvdt_noise <= 1e-2):
             raise ParameterError(f"--lvdt-noise: must be in [0, 0.01] m, got {args.lvdt_noise!r}")
         case = IdentificationCase(
             args.experiment, args.amplitude if args.amplitude is not None else amplitude,
-            args.bit_steps if args.bit_steps is not None else bits, args.duration, args.linear,
-            args.lvdt_noise, args.record_all, args.real_rig, args.mount,
+            bits, args.duration, args.linear, args.lvdt_noise, args.record_all, args.real_rig, args.mount, order,
         )
         out = Path(args.out) if args.out else repo_root() / "output" / f"identify_{args.experiment}"
         result = run_identification(case, out, domain_id=args.domain, identify_args=identify_args)

@@ -151,6 +151,7 @@ _IDENT_CACHE: dict[str, dict[str, Any]] = {}
 
 _IDENT_RUNS = {
     "actuator": ["identify_actuator.sh"],
+    "bench": ["identify_actuator.sh", "--mount", "housing"],
     "base_linear": ["identify_base.sh", "--linear"],
     "base": ["identify_base.sh"],
 }
@@ -205,6 +206,26 @@ def _identification_actuator(_jobs: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _identification_structures(_jobs: int | None) -> str:
+    from mmam_common.params import load_rig_parameters
+
+    rig = load_rig_parameters()
+    truth = {"Kt1": rig.Kt1, "K1": rig.K1, "c": rig.Kt1 * rig.Ke1 / rig.R1 + rig.B1}
+    lines = ["| bag | best black-box fit [%] | fixed_mount fit [%] | slide_held fit [%] | written from "
+             "| K_t1 error | K_1 error | c error |", "|---|---|---|---|---|---|---|---|"]
+    for name, label in (("actuator", "slide held (`identify_actuator.sh`)"),
+                        ("bench", "housing held (`identify_actuator.sh --mount housing`)")):
+        result = _identification(name)
+        best = max(m["fit_percent"]["validation_simulation"] for m in result["models"].values())
+        fits = {k: v["validation_simulation_fit"] for k, v in result["structures"].items()}
+        chosen = result["chosen_structure"]
+        si = result["structures"][chosen]["si"]
+        errors = " | ".join(f"{100 * (si[k]['value'] / truth[k] - 1):+.2f} %" for k in ("Kt1", "K1", "c"))
+        lines.append(f"| {label} | {best:.2f} ({result['chosen_model'].upper()}) | {fits['fixed_mount']:.2f} | "
+                     f"{fits['slide_held']:.2f} | {chosen} | {errors} |")
+    return "\n".join(lines) + "\n"
+
+
 def _identification_base(_jobs: int | None) -> str:
     lines = ["| plant | validation fits [%] (simulation / one-step) | chosen | J [ozf·in·s²], B_2 [N·m/(rad/s)] "
              "of the chosen model | through the plant model (validation fit) |", "|---|---|---|---|---|"]
@@ -221,6 +242,15 @@ def _identification_base(_jobs: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _identification_base_bits(jobs: int | None) -> str:
+    from mmam_experiments.base_prbs_study import default_clocks, markdown, study
+
+    return ("Plant non-linearities on (the default; `base_prbs_study`):\n\n"
+            + markdown(study(default_clocks(), jobs=jobs))
+            + "\nLinear plant (`base_prbs_study --linear`):\n\n"
+            + markdown(study(default_clocks(), linear=True, jobs=jobs)))
+
+
 TABLES: dict[str, Table] = {t.name: t for t in (
     Table("model_modes", "docs/model.md", True, 1e-6,
           "closed-form beam modes (root finding to 1e-12): only the printed rounding can differ", _model_modes),
@@ -235,9 +265,14 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     Table("identification_actuator", "docs/identification.md", False, 1e-2,
           "deterministic lockstep PRBS runs and least-squares / Gauss-Newton fits; 1 % covers the optimiser's stop",
           _identification_actuator),
+    Table("identification_structures", "docs/identification.md", False, 1e-2,
+          "as the actuator table (the same runs and fits)", _identification_structures),
     Table("identification_base", "docs/identification.md", False, 2e-2,
           "as the actuator table; the non-linear base fit is poorly conditioned (its fits are low), so 2 %",
           _identification_base),
+    Table("identification_base_bits", "docs/identification.md", False, 2e-2,
+          "eight deterministic in-process runs per clock; medians and ranges of poorly conditioned fits, so 2 %",
+          _identification_base_bits),
 )}
 """Every generated table of docs/."""
 

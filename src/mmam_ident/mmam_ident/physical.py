@@ -50,6 +50,7 @@ from mmam_common.units import from_si
 from mmam_ident.models import IdentificationError, PolynomialModel
 
 __all__ = [
+    "base_time_constant",
     "ContinuousModel",
     "PhysicalEstimate",
     "discrete_to_continuous",
@@ -284,6 +285,13 @@ def actuator_transfer_function(rig: RigParameters) -> tuple[list[float], list[fl
 def base_load_mass(rig: RigParameters) -> float:
     """Mass the slide carries: beam, tip mass and proof mass, ``m L + M + m_c`` [kg]."""
     return rig.m * rig.L + rig.M + rig.m_c
+
+
+def base_time_constant(rig: RigParameters) -> float:
+    """Mechanical time constant of the slide with its rigid load, ``J_tot / (B2 + K_t2 K_e2 / R2)`` [s]
+    (Eqs. 10-11: the lag between the base voltage and the slide's velocity)."""
+    _num, den = base_transfer_function(rig)
+    return 1.0 / den[1]
 
 
 def base_transfer_function(rig: RigParameters) -> tuple[list[float], list[float]]:

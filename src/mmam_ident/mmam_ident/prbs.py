@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PRIMITIVE_TAPS", "PrbsSignal", "mls", "order_for_length"]
+__all__ = ["PRIMITIVE_TAPS", "PrbsDesign", "PrbsSignal", "design_for_rise_time", "mls", "order_for_length"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
 BitArray: TypeAlias = NDArray[np.uint8]
@@ -160,3 +160,78 @@ class PrbsSignal:
         k = np.arange(self.n_samples)
         bits = self._bits[(k // self.bit_steps) % self.period_bits]
         return np.where(bits == 1, self.amplitude, -self.amplitude).astype(float)
+
+
+RISE_TIME_PER_TIME_CONSTANT = 2.0 * math.log(3.0)
+"""10-90 % rise time of a first-order lag per time constant, ln 9 = 2.197 [-]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PrbsDesign:
+    """A PRBS clock and register chosen for a plant (:func:`design_for_rise_time`).
+
+    Attributes
+    ----------
+    order : int
+        LFSR order n (period ``2**n - 1`` bits).
+    bit_steps : int
+        Samples per bit p (bit length ``p T``).
+    rise_time_s : float
+        The plant's rise time the design covers [s].
+    """
+
+    order: int
+    bit_steps: int
+    rise_time_s: float
+
+    def bit_s(self, sample_time: float) -> float:
+        """Bit length p T [s]."""
+        return self.bit_steps * sample_time
+
+    def flat_band_hz(self, sample_time: float) -> float:
+        """Frequency where the PRBS power spectrum ``sinc^2(pi f p T)`` is 3 dB down [Hz]."""
+        return 0.4429 / self.bit_s(sample_time)
+
+
+def design_for_rise_time(rise_time_s: float, record_samples: int, sample_time: float) -> PrbsDesign:
+    """Landau's rule for a PRBS: the longest pulse covers the rise time, a period fits the record.
+
+    An m-sequence of order n has ``n`` equal bits as its longest run; with ``p`` samples per bit
+    that pulse, ``n p T``, must last at least the plant's rise time so that the data show its
+    steady-state gain, and one period ``(2**n - 1) p T`` must fit in the record so that the
+    spectrum is the designed one. Among the (n, p) that meet both, the smallest p is kept (the
+    PRBS spectrum is flat up to ``0.443 / (p T)``: the widest band), then the smallest n.
+    (I. D. Landau, G. Zito, *Digital Control Systems*, Springer 2006, Sec. 5.2.)
+
+    Parameters
+    ----------
+    rise_time_s : float
+        10-90 % rise time of the plant (or of its slowest non-integrating part) [s], > 0.
+    record_samples : int
+        Length of the excitation [samples].
+    sample_time : float
+        T [s], > 0.
+
+    Raises
+    ------
+    ValueError
+        For bad numbers, or when no order of :data:`PRIMITIVE_TAPS` fits (record too short
+        for the rise time).
+    """
+    for name, value in (("rise_time_s", rise_time_s), ("sample_time", sample_time)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+    if isinstance(record_samples, bool) or not isinstance(record_samples, int) or record_samples < 1:
+        raise ValueError(f"record_samples: must be an integer >= 1, got {record_samples!r}")
+    candidates = []
+    for order in sorted(PRIMITIVE_TAPS):
+        p_min = max(1, math.ceil(rise_time_s / (order * sample_time) - 1e-9))
+        if (2**order - 1) * p_min <= record_samples:
+            candidates.append((p_min, order))
+    if not candidates:
+        raise ValueError(
+            f"rise_time_s: a {rise_time_s:g} s rise time needs a longer record than {record_samples} samples of "
+            f"{sample_time:g} s (Landau's rule: n p T >= rise time and (2^n - 1) p <= samples)"
+        )
+    p, order = min(candidates)
+    return PrbsDesign(order, p, float(rise_time_s))

@@ -87,3 +87,43 @@ def test_bad_order_for_mls():
         mls(1)
     with pytest.raises(ValueError, match="initial_state"):
         mls(4, 0)
+
+
+def _longest_run(bits):
+    best = run = 1
+    doubled = np.concatenate([bits, bits])  # circular
+    for a, b in zip(doubled[:-1], doubled[1:]):
+        run = run + 1 if a == b else 1
+        best = max(best, run)
+    return min(best, len(bits))
+
+
+def test_landau_design_covers_the_rise_time_with_one_period_in_the_record():
+    from mmam_ident.prbs import design_for_rise_time
+
+    design = design_for_rise_time(0.5687, 4000, 2e-3)
+    assert (design.order, design.bit_steps) == (6, 48)
+    # The longest run of an order-n m-sequence is n bits: n p T >= rise time.
+    assert _longest_run(mls(design.order)) == design.order
+    assert design.order * design.bit_s(2e-3) >= 0.5687
+    assert (2**design.order - 1) * design.bit_steps <= 4000
+    # Minimal p: one step shorter, no order meets both conditions.
+    for order in PRIMITIVE_TAPS:
+        p = design.bit_steps - 1
+        assert order * p * 2e-3 < 0.5687 or (2**order - 1) * p > 4000
+    assert design.flat_band_hz(2e-3) == pytest.approx(0.4429 / 0.096)
+    # sinc^2 is 3 dB down there: sin(x)/x = 1/sqrt(2) at x = 1.3916.
+    assert np.pi * design.flat_band_hz(2e-3) * 0.096 == pytest.approx(1.3916, rel=1e-3)
+
+
+def test_landau_design_refuses_a_record_too_short_and_bad_numbers():
+    from mmam_ident.prbs import design_for_rise_time
+
+    with pytest.raises(ValueError, match="needs a longer record"):
+        design_for_rise_time(10.0, 4000, 2e-3)
+    with pytest.raises(ValueError, match="rise_time_s: must be a finite number > 0"):
+        design_for_rise_time(float("nan"), 4000, 2e-3)
+    with pytest.raises(ValueError, match="record_samples: must be an integer >= 1"):
+        design_for_rise_time(0.5, 0, 2e-3)
+    # A fast plant: one bit per step suffices.
+    assert design_for_rise_time(1e-3, 4000, 2e-3).bit_steps == 1
