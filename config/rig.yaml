@@ -37,3 +37,8 @@ choices:
   stiction:        {value: 0.3,     unit: lbf,         source: "slide breakaway force, chosen (Section 6.1)"}
   backlash:        {value: 0.002,   unit: in,          source: "chain-drive total backlash at the slide, chosen (Section 3.2)"}
   dead_zone:       {value: 0.3,     unit: V,           source: "base amplifier/motor dead zone, chosen (Section 6.1)"}
+  amplifier:       {value: voltage, unit: "1",      source: "voltage (Fig. 3, Eqs. 9-12) or current (Section 2: current-controlled); docs/model.md Amplifiers"}
+  coil_transconductance: {value: 0.25, unit: A/V,   source: "current amplifier only; assumed 1/R1 (Tables 1-2 give none): the stall current of 1 V"}
+  base_transconductance: {value: 0.121951, unit: A/V, source: "current amplifier only; assumed 1/R2"}
+  coil_current_limit: {value: 2.5,  unit: A,         source: "current amplifier only; assumed 10 V / R1: what the +/-10 V drives at stall"}
+  base_current_limit: {value: 1.21951, unit: A,      source: "current amplifier only; assumed 10 V / R2"}

@@ -26,6 +26,7 @@ import yaml
 from mmam_common.units import to_si
 
 __all__ = [
+    "AMPLIFIERS",
     "ParameterError",
     "RigParameters",
     "ParamSpec",
@@ -76,6 +77,19 @@ _FIELDS: dict[str, tuple[str, str, str]] = {
     "stiction": ("choices", "stiction", "nonneg"),
     "backlash": ("choices", "backlash", "nonneg"),
     "dead_zone": ("choices", "dead_zone", "nonneg"),
+}
+
+AMPLIFIERS = ("voltage", "current")
+"""The amplifier kinds a rig file may name (``choices.amplifier``, docs/model.md "Amplifiers")."""
+
+# Optional entries: (section, key, constraint); missing -> the documented default (None for
+# the numbers: the stall assumption, see RigParameters).
+_OPTIONAL_FIELDS: dict[str, tuple[str, str, str]] = {
+    "amplifier": ("choices", "amplifier", "amplifier"),
+    "coil_transconductance": ("choices", "coil_transconductance", "pos"),
+    "base_transconductance": ("choices", "base_transconductance", "pos"),
+    "coil_current_limit": ("choices", "coil_current_limit", "pos"),
+    "base_current_limit": ("choices", "base_current_limit", "pos"),
 }
 
 
@@ -134,6 +148,18 @@ class RigParameters:
         Total chain-drive play at the slide [m].
     dead_zone : float
         Base amplifier dead zone, +/- [V].
+    amplifier : {"voltage", "current"}
+        The power amplifiers of both motors (docs/model.md "Amplifiers"). ``voltage`` (Fig. 3,
+        Eqs. 9-12): the command is the motor voltage, clipped at ``amp_limit_*``, and the back
+        EMF through R damps the motion. ``current`` (Section 2, l.36, "current-controlled"):
+        the command sets the current ``G u``, clipped at the current limit; the current loop
+        cancels the back EMF, so its damping is gone.
+    coil_transconductance, base_transconductance : float or None
+        Current amplifier gain G [A/V]. None: ``1 / R`` (the stall current of a volt through
+        R: the same force per volt at rest as the voltage amplifier). Tables 1-2 give none.
+    coil_current_limit, base_current_limit : float or None
+        Current amplifier limit [A]. None: ``amp_limit / R`` (the current the +/-10 V drives
+        through R at stall).
     """
 
     R1: float
@@ -162,15 +188,58 @@ class RigParameters:
     stiction: float
     backlash: float
     dead_zone: float
+    amplifier: str = "voltage"
+    coil_transconductance: float | None = None
+    base_transconductance: float | None = None
+    coil_current_limit: float | None = None
+    base_current_limit: float | None = None
 
     def __post_init__(self) -> None:
         for name, (_section, _key, constraint) in _FIELDS.items():
             _check_constraint(name, getattr(self, name), constraint)
+        for name, (_section, _key, constraint) in _OPTIONAL_FIELDS.items():
+            if getattr(self, name) is not None:
+                _check_constraint(name, getattr(self, name), constraint)
         if self.stiction and self.stiction < self.coulomb_friction:
             raise ParameterError(
                 f"stiction: breakaway force {self.stiction} N is below the Coulomb "
                 f"friction {self.coulomb_friction} N; it must be >= it (or 0 to disable)"
             )
+
+    @property
+    def current_amplifier(self) -> bool:
+        """The amplifiers are current-controlled (no back-EMF damping)."""
+        return self.amplifier == "current"
+
+    @property
+    def coil_gain(self) -> float:
+        """Coil current per command volt, G1 [A/V] (1/R1 at stall for a voltage amplifier)."""
+        if self.current_amplifier and self.coil_transconductance is not None:
+            return self.coil_transconductance
+        return 1.0 / self.R1
+
+    @property
+    def base_gain(self) -> float:
+        """Base motor current per command volt at stall, G2 [A/V]."""
+        if self.current_amplifier and self.base_transconductance is not None:
+            return self.base_transconductance
+        return 1.0 / self.R2
+
+    @property
+    def coil_command_limit(self) -> float:
+        """Largest coil command [V]: ``amp_limit_coil``, or the current limit over G1."""
+        if not self.current_amplifier:
+            return self.amp_limit_coil
+        limit = self.coil_current_limit if self.coil_current_limit is not None else self.amp_limit_coil / self.R1
+        return limit / self.coil_gain
+
+    @property
+    def base_command_limit(self) -> float:
+        """Largest base command [V]: ``amp_limit_base``, or the current limit over G2."""
+        if not self.current_amplifier:
+            return self.amp_limit_base
+        limit = self.base_current_limit if self.base_current_limit is not None else self.amp_limit_base / self.R2
+        return limit / self.base_gain
 
     @property
     def EI(self) -> float:
@@ -187,12 +256,12 @@ class RigParameters:
         """J reflected to the slide as a translational mass, J (N / r)^2 [kg]."""
         return self.J / self.meters_per_motor_rad**2
 
-    def replace(self, **changes: float) -> RigParameters:
+    def replace(self, **changes: Any) -> RigParameters:
         """Return a copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def as_dict(self) -> dict[str, float]:
-        """All fields as a plain ``{name: SI value}`` dict."""
+    def as_dict(self) -> dict[str, Any]:
+        """All fields as a plain ``{name: SI value}`` dict (``amplifier``: its kind)."""
         return dataclasses.asdict(self)
 
 
@@ -258,6 +327,10 @@ def check_number(
 
 
 def _check_constraint(name: str, value: Any, constraint: str) -> None:
+    if constraint == "amplifier":
+        if value not in AMPLIFIERS:
+            raise ParameterError(f"{name}: {value!r} is not one of {', '.join(AMPLIFIERS)}")
+        return
     check_number(name, value)
     if constraint == "pos" and not value > 0:
         raise ParameterError(f"{name}: value {value!r} must be > 0")
@@ -312,7 +385,26 @@ def rig_from_paper_units(document: Mapping[str, Any]) -> RigParameters:
             values[name] = to_si(raw, str(entry["unit"]))
         except ValueError as exc:
             raise ParameterError(f"{name}: {exc}") from None
-    return RigParameters(**values)
+    optional: dict[str, Any] = {}
+    for name, (section, key, constraint) in _OPTIONAL_FIELDS.items():
+        entry = (document.get(section) or {}).get(key)
+        if entry is None:
+            continue
+        if not isinstance(entry, Mapping) or "value" not in entry:
+            raise ParameterError(f"{name}: entry {section}.{key} must have 'value'")
+        if constraint == "amplifier":
+            _check_constraint(name, entry["value"], constraint)
+            optional[name] = entry["value"]
+            continue
+        if "unit" not in entry:
+            raise ParameterError(f"{name}: entry {section}.{key} must have 'value' and 'unit'")
+        raw = _as_number(name, entry["value"])
+        _check_constraint(name, raw, constraint)
+        try:
+            optional[name] = to_si(raw, str(entry["unit"]))
+        except ValueError as exc:
+            raise ParameterError(f"{name}: {exc}") from None
+    return RigParameters(**values, **optional)
 
 
 def default_config_dir() -> Path:

@@ -342,7 +342,7 @@ def build_controller(
     return LqrController(
         gain,
         observer_gain,
-        coil_limit_v=rig.amp_limit_coil,
-        base_limit_v=rig.amp_limit_base,
+        coil_limit_v=rig.coil_command_limit,
+        base_limit_v=rig.base_command_limit,
         anti_windup=anti_windup,
     )

@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from mmam_common.params import ParameterError, check_number, default_rig_file, load_rig_parameters
+from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
 
 __all__ = [
@@ -169,8 +169,9 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
 
 
 def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
-                      source: str | Path | None = None) -> Path:
-    """Write a rig file: ``source`` (default config/rig.yaml) with the slide friction scaled.
+                      source: str | Path | None = None, amplifier: str | None = None) -> Path:
+    """Write a rig file: ``source`` (default config/rig.yaml) with the slide friction scaled
+    and, if given, the ``amplifier`` kind (:data:`mmam_common.params.AMPLIFIERS`) set.
 
     The values stay in the file's (paper) units; the file loads back with
     :func:`mmam_common.params.load_rig_parameters` (checked here).
@@ -188,9 +189,15 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
         entry = document["choices"][key]
         entry["value"] = float(entry["value"]) * float(factor)
         entry["source"] = f"{entry['source']}; scaled by {factor!r} (ensemble variant)"
+    if amplifier is not None:
+        if amplifier not in AMPLIFIERS:
+            raise ParameterError(f"amplifier: {amplifier!r} is not one of {', '.join(AMPLIFIERS)}")
+        entry = document["choices"].setdefault("amplifier", {"unit": "1", "source": ""})
+        entry["value"] = amplifier
+        entry["source"] = f"{entry.get('source', '')}; set to {amplifier} (ensemble variant)"
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("# Rig variant written by mmam_experiments (slide friction scaled).\n"
+    path.write_text("# Rig variant written by mmam_experiments (slide friction scaled, amplifier set).\n"
                     + yaml.safe_dump(document, sort_keys=False, width=200), encoding="utf-8")
     load_rig_parameters(path)
     return path

@@ -4,6 +4,7 @@
 
     ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J]
              [--graph N] [--duration 5] [--out DIR] [--markdown FILE] [--json] [--quiet]
+             [--amplifier voltage|current]
 
 One run of the saturated, stick-slip loop is not a result: its numbers move with the last bit
 of a float (another CPU, another BLAS kernel) and with 0.2 % of the impulse (issue 9). This
@@ -44,7 +45,7 @@ import numpy as np
 
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
-from mmam_common.params import ParameterError
+from mmam_common.params import AMPLIFIERS, ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_experiments.case import ImpulseCase, write_rig_variant
@@ -96,20 +97,25 @@ class CaseSample:
     stiction_factor: float
     coulomb_factor: float
     seeds: tuple[int, int, int]
+    amplifier: str | None = None
 
     def case(self, variant: Variant, rig_dir: Path, duration_s: float) -> ImpulseCase:
         """The :class:`ImpulseCase` of this sample for ``variant`` (writes its rig file once)."""
-        rig_file = rig_dir / f"rig_{self.index:04d}.yaml"
+        suffix = f"_{self.amplifier}" if self.amplifier else ""
+        rig_file = rig_dir / f"rig_{self.index:04d}{suffix}.yaml"
         if not rig_file.exists():
-            write_rig_variant(rig_file, stiction_factor=self.stiction_factor, coulomb_factor=self.coulomb_factor)
+            write_rig_variant(rig_file, stiction_factor=self.stiction_factor, coulomb_factor=self.coulomb_factor,
+                              amplifier=self.amplifier)
         lvdt, accel, vision = self.seeds
         return ImpulseCase(mode=variant.mode, weights=variant.weights, weight_units=variant.weight_units,
                            impulse_Ns=self.impulse_Ns, strike_time_s=self.strike_time_s, duration_s=duration_s,
                            rig_file=str(rig_file), lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
 
 
-def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05) -> list[CaseSample]:
-    """The seeded family of issue 9 (module docstring); sample i depends only on (seed, i)."""
+def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05,
+                 amplifier: str | None = None) -> list[CaseSample]:
+    """The seeded family of issue 9 (module docstring); sample i depends only on (seed, i).
+    ``amplifier`` sets the rig's amplifier kind for the whole family (None: the rig file's)."""
     samples = []
     for i in range(n):
         rng = np.random.default_rng([seed, i])
@@ -121,6 +127,7 @@ def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05) -> 
             stiction_factor=float(rng.uniform(0.8, 1.2)),
             coulomb_factor=float(rng.uniform(0.8, 1.2)),
             seeds=cast(tuple[int, int, int], tuple(int(s) for s in rng.integers(0, 2**31 - 1, size=3))),
+            amplifier=amplifier,
         ))
     return samples
 
@@ -183,7 +190,8 @@ class EnsembleResult:
             "variants": [{"label": v.label, "mode": v.mode, "weights": v.weights.as_dict(),
                           "weight_units": v.weight_units} for v in self.variants],
             "family": {"strike_time_s": [0.4, 1.0], "impulse_Ns": [0.04, 0.06], "stiction_factor": [0.8, 1.2],
-                       "coulomb_factor": [0.8, 1.2], "quantiles": list(BAND_QUANTILES)},
+                       "coulomb_factor": [0.8, 1.2], "quantiles": list(BAND_QUANTILES),
+                       "amplifier": self.samples[0].amplifier if self.samples else None},
             "bands": self.bands(),
             "ratios": self.ratios(),
             "graph": self.graph,
@@ -238,11 +246,13 @@ class Progress:
 
 def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
                  duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
-                 graph_n: int = 0, graph_out: str | Path | None = None) -> EnsembleResult:
-    """Run every variant over the first ``n`` samples of the family (module docstring)."""
+                 graph_n: int = 0, graph_out: str | Path | None = None,
+                 amplifier: str | None = None) -> EnsembleResult:
+    """Run every variant over the first ``n`` samples of the family (module docstring);
+    ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's)."""
     if n < 1:
         raise ParameterError(f"--n: must be >= 1, got {n}")
-    samples = sample_cases(n, seed)
+    samples = sample_cases(n, seed, amplifier=amplifier)
     temporary = None
     if rig_dir is None:
         temporary = tempfile.TemporaryDirectory(prefix="mmam_ensemble_rigs_")
@@ -391,6 +401,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="ratio rows of the table (default base_integral/mmam when both run)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--amplifier", choices=AMPLIFIERS,
+                        help="the rig's amplifiers for every case (default: config/rig.yaml's, voltage)")
     return parser
 
 
@@ -421,7 +433,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             out.mkdir(parents=True, exist_ok=True)
         result = run_ensemble(variants, args.n, seed=args.seed, jobs=args.jobs, duration_s=args.duration,
                               rig_dir=(out / "rigs") if out else None, progress=not args.quiet,
-                              graph_n=args.graph, graph_out=(out / "graph") if out else None)
+                              graph_n=args.graph, graph_out=(out / "graph") if out else None,
+                              amplifier=args.amplifier)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

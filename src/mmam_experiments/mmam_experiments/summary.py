@@ -58,7 +58,7 @@ def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] |
     discussion, ``ensemble_table`` its band table.
     """
     rig = load_rig_parameters()
-    stroke_limit_m, amp_limit_v = rig.stroke_limit, rig.amp_limit_base
+    stroke_limit_m, amp_limit_v = rig.stroke_limit, rig.base_command_limit
     header = "| mode | paper | " + " | ".join(label for _, label, _ in COLUMNS) + " | settled | watchdog steps |"
     lines = [header, "|" + "---|" * (len(COLUMNS) + 4)]
     for mode, fig in MODES:
@@ -111,7 +111,7 @@ def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] |
         lines.append(
             f"- tuned weights: the MMAM uses {mm_t['peak_stroke_m'] * 1e3:.3g} mm of its "
             f"{stroke_limit_m * 1e3:.3g} mm stroke ({mm_t['peak_stroke_m'] / stroke_limit_m:.0%}) but only "
-            f"{mm_t['peak_vm_v']:.2g} V of the coil's {rig.amp_limit_coil:g} V: the stroke, not the coil's force, caps the "
+            f"{mm_t['peak_vm_v']:.2g} V of the coil's {rig.coil_command_limit:g} V: the stroke, not the coil's force, caps the "
             "momentum the proof mass can take from the strike."
         )
     return lines

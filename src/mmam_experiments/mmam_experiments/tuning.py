@@ -127,7 +127,7 @@ def tune_weights(
     start = initial or paper_weights(mode)
     free = FREE_WEIGHTS[mode]
     stroke_limit = stroke_margin * rig.stroke_limit
-    voltage_limit = min(rig.amp_limit_coil, rig.amp_limit_base)
+    voltage_limit = min(rig.coil_command_limit, rig.base_command_limit)
     evaluations = 0
     best: dict[str, Any] = {}
 

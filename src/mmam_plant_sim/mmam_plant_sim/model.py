@@ -87,13 +87,28 @@ class GeneralizedModel:
 
 
 def _force_constants(rig: RigParameters) -> dict[str, float]:
+    """Forces per command volt and dampings of the two drives (the one place the amplifier acts).
+
+    Voltage amplifiers (Fig. 3, Eqs. 9-12): force Kt V / R and back-EMF damping Kt Ke / R.
+    Current amplifiers (``rig.amplifier == "current"``, Section 2): force Kt G u, no back-EMF
+    damping (the current loop supplies whatever voltage the back EMF takes).
+    """
     n_over_r = 1.0 / rig.meters_per_motor_rad
+    electrical = not rig.current_amplifier
     return {
-        "coil_force_per_volt": rig.Kt1 / rig.R1,  # [N/V], Eq. 20 corrected
-        "stroke_damping": rig.B1 + rig.Kt1 * rig.Ke1 / rig.R1,  # [N s/m], Eq. 20
-        "motor_force_per_volt": n_over_r * rig.Kt2 / rig.R2,  # [N/V] at the slide, Eq. 10
-        "slide_damping": (rig.B2 + rig.Kt2 * rig.Ke2 / rig.R2) * n_over_r**2,  # [N s/m]
+        "coil_force_per_volt": rig.Kt1 * rig.coil_gain,  # [N/V], Eq. 20 corrected
+        "stroke_damping": rig.B1 + (rig.Kt1 * rig.Ke1 / rig.R1 if electrical else 0.0),  # [N s/m], Eq. 20
+        "motor_force_per_volt": n_over_r * rig.Kt2 * rig.base_gain,  # [N/V] at the slide, Eq. 10
+        "slide_damping": (rig.B2 + (rig.Kt2 * rig.Ke2 / rig.R2 if electrical else 0.0)) * n_over_r**2,  # [N s/m]
     }
+
+
+def coil_current(rig: RigParameters, command_v: float, stroke_velocity: float) -> float:
+    """Coil current [A] for an applied command [V] at stroke velocity s' [m/s]:
+    ``(V - Ke1 s') / R1`` (voltage amplifier) or ``G1 u`` (current amplifier)."""
+    if rig.current_amplifier:
+        return rig.coil_gain * command_v
+    return (command_v - rig.Ke1 * stroke_velocity) / rig.R1
 
 
 def build_generalized_model(rig: RigParameters, n_modes: int = 3, split_motor: bool = False) -> GeneralizedModel:
@@ -392,5 +407,5 @@ def actuator_natural_frequency(rig: RigParameters) -> tuple[float, float]:
     Eq. 20 corrected: Y/V_m = (Kt1/(R1 m_c)) / (s^2 + (Kt1 Ke1/R1 + B1)/m_c s + K1/m_c).
     """
     omega = math.sqrt(rig.K1 / rig.m_c)
-    zeta = (rig.B1 + rig.Kt1 * rig.Ke1 / rig.R1) / (2.0 * math.sqrt(rig.K1 * rig.m_c))
+    zeta = _force_constants(rig)["stroke_damping"] / (2.0 * math.sqrt(rig.K1 * rig.m_c))
     return omega / (2 * math.pi), zeta

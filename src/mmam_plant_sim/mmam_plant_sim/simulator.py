@@ -37,6 +37,7 @@ from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
     build_generalized_model,
     build_linear_model,
+    coil_current,
     discretize,
 )
 
@@ -103,9 +104,10 @@ class PlantOutputs:
     modal_coordinates, modal_velocities : ndarray, shape (n,)
         q_i [sqrt(kg) m], q_i'.
     coil_voltage_applied, base_voltage_applied : float
-        Voltages after saturation / dead zone [V].
+        Commands after saturation / dead zone [V] (with current amplifiers: the command the
+        current G u follows).
     coil_current : float
-        (V_m - Ke1 s') / R1 [A].
+        (V_m - Ke1 s') / R1 [A], or G1 V_m with a current amplifier (``model.coil_current``).
     external_force : float
         External tip force [N].
     stroke_at_stop, base_stuck, in_backlash : bool
@@ -268,8 +270,9 @@ class PlantSimulator:
         """(coil, base) voltages after amplifier saturation and base dead zone [V]."""
         vm, vb = coil_voltage, base_voltage
         if self.options.saturation:
-            vm = min(max(vm, -self.rig.amp_limit_coil), self.rig.amp_limit_coil)
-            vb = min(max(vb, -self.rig.amp_limit_base), self.rig.amp_limit_base)
+            coil_limit, base_limit = self.rig.coil_command_limit, self.rig.base_command_limit
+            vm = min(max(vm, -coil_limit), coil_limit)
+            vb = min(max(vb, -base_limit), base_limit)
         if self.options.dead_zone:
             dz = self.rig.dead_zone
             vb = 0.0 if abs(vb) <= dz else vb - math.copysign(dz, vb)
@@ -468,7 +471,7 @@ class PlantSimulator:
             return PlantOutputs(
                 float(y_out[0]), float(y_out[1]), float(y_out[4]), float(self._phi_l @ q),
                 float(s), float(sd), float(xb), float(xbd), float(xb / self._meters_per_rad),
-                q, qd, vm, vb, float((vm - self.rig.Ke1 * sd) / self.rig.R1), force, False, False, False,
+                q, qd, vm, vb, coil_current(self.rig, vm, float(sd)), force, False, False, False,
             )
         g, gd = self._g, self._gd
         cset, _targets = self._active()
@@ -484,7 +487,7 @@ class PlantSimulator:
             deflection,
             float(g[i_s]), float(gd[i_s]), float(g[i_x]), float(gd[i_x]),
             float(g[self._i_m] / self._meters_per_rad),
-            q, qd, vm, vb, float((vm - self.rig.Ke1 * gd[i_s]) / self.rig.R1), force,
+            q, qd, vm, vb, coil_current(self.rig, vm, float(gd[i_s])), force,
             bool(self._c.stop != 0), bool(self._c.stuck), bool(self._backlash and self._c.contact == 0),
         )
 
