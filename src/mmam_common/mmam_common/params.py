@@ -404,7 +404,8 @@ def rig_from_paper_units(document: Mapping[str, Any]) -> RigParameters:
             optional[name] = to_si(raw, str(entry["unit"]))
         except ValueError as exc:
             raise ParameterError(f"{name}: {exc}") from None
-    return RigParameters(**values, **optional)  # type: ignore[arg-type]  # the floats go to the float fields
+    fields: dict[str, Any] = {**values, **optional}
+    return RigParameters(**fields)
 
 
 def default_config_dir() -> Path:
