@@ -38,7 +38,8 @@ choices:
   backlash:        {value: 0.002,   unit: in,          source: "chain-drive total backlash at the slide, chosen (Section 3.2)"}
   dead_zone:       {value: 0.3,     unit: V,           source: "base amplifier/motor dead zone, chosen (Section 6.1)"}
   amplifier:       {value: voltage, unit: "1",      source: "voltage (Fig. 3, Eqs. 9-12) or current (Section 2: current-controlled); docs/model.md Amplifiers"}
-  coil_transconductance: {value: 0.25, unit: A/V,   source: "current amplifier only; assumed 1/R1 (Tables 1-2 give none): the stall current of 1 V"}
-  base_transconductance: {value: 0.121951, unit: A/V, source: "current amplifier only; assumed 1/R2"}
-  coil_current_limit: {value: 2.5,  unit: A,         source: "current amplifier only; assumed 10 V / R1: what the +/-10 V drives at stall"}
-  base_current_limit: {value: 1.21951, unit: A,      source: "current amplifier only; assumed 10 V / R2"}
+  # Current amplifier only, optional (Tables 1-2 give neither; docs/model.md "Amplifiers"):
+  #   coil_transconductance / base_transconductance {unit: A/V}: default 1/R1, 1/R2 (the stall
+  #     current of a volt: the same force per volt at rest as the voltage amplifier);
+  #   coil_current_limit / base_current_limit {unit: A}: default amp_limit / R (the current the
+  #     +/-10 V drives through R at stall).

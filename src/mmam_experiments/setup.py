@@ -29,6 +29,7 @@ setup(
             "demo_summary = mmam_experiments.summary:main",
             "identify_experiment = mmam_experiments.identification:main",
             "base_prbs_study = mmam_experiments.base_prbs_study:main",
+            "paper_claims = mmam_experiments.paper_claims:main",
         ],
     },
 )

@@ -39,6 +39,7 @@ from typing import Any
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError
+from mmam_experiments import shared_runs
 from mmam_experiments.processes import repo_root
 
 __all__ = ["TABLES", "Table", "compare_blocks", "replace_block", "read_block", "main"]
@@ -106,73 +107,21 @@ def _estimator_design(_jobs: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-_TUNED_CACHE: dict[str, Any] = {}
-
-
-def _tuned_weights() -> dict[str, Any]:
-    """Tune base_integral and mmam once per process (``impulse_experiment --tune``'s method)."""
-    if not _TUNED_CACHE:
-        from mmam_common.params import load_rig_parameters
-        from mmam_controller.design import paper_weights
-        from mmam_experiments.tuning import tune_weights
-
-        rig = load_rig_parameters()
-        for mode in ("base_integral", "mmam"):
-            _TUNED_CACHE[mode] = tune_weights(rig, mode, initial=paper_weights(mode), impulse_Ns=0.05)
-    return _TUNED_CACHE
-
-
-ENSEMBLE_N = 50
-"""Cases of the documented ensemble (issue 9's default)."""
-
-
 def _controller_ensemble(jobs: int | None) -> str:
-    from mmam_controller.design import paper_weights
-    from mmam_experiments.ensemble import Variant, markdown_tables, run_ensemble
+    from mmam_experiments.ensemble import markdown_tables
 
-    tuned = _tuned_weights()
-    variants = [Variant(m, m, paper_weights(m)) for m in ("base", "base_integral", "mmam")]
-    variants += [Variant(f"{m}_tuned", m, tuned[m].weights) for m in ("base_integral", "mmam")]
-    result = run_ensemble(variants, ENSEMBLE_N, seed=0, jobs=jobs, progress=sys.stderr.isatty())
+    result = shared_runs.paper_ensemble("voltage", jobs)
     return markdown_tables(result, [("base_integral", "mmam"), ("base_integral_tuned", "mmam_tuned"),
                                     ("mmam_tuned", "mmam"), ("base_integral_tuned", "base_integral")])
 
 
 def _controller_tuned_weights(_jobs: int | None) -> str:
-    tuned = _tuned_weights()
+    tuned = shared_runs.tuned_weights()
     lines = ["| mode | tuned weights (paper units) | evaluations | feasible |", "|---|---|---|---|"]
     for mode, result in tuned.items():
         text = ", ".join(f"{k} = {v:.3g}" for k, v in result.weights.as_dict().items())
         lines.append(f"| `{mode}` | {text} | {result.evaluations} | {'yes' if result.feasible else 'no'} |")
     return "\n".join(lines) + "\n"
-
-
-_IDENT_CACHE: dict[str, dict[str, Any]] = {}
-
-_IDENT_RUNS = {
-    "actuator": ["identify_actuator.sh"],
-    "bench": ["identify_actuator.sh", "--mount", "housing"],
-    "base_linear": ["identify_base.sh", "--linear"],
-    "base": ["identify_base.sh"],
-}
-
-
-def _identification(name: str) -> dict[str, Any]:
-    """Run one identification experiment (scripts/identify_*.sh) once per process; its JSON."""
-    if name not in _IDENT_CACHE:
-        import subprocess
-        import tempfile
-
-        script, *options = _IDENT_RUNS[name]
-        with tempfile.TemporaryDirectory(prefix=f"mmam_reproduce_{name}_") as tmp:
-            out = Path(tmp) / name
-            completed = subprocess.run(["bash", str(repo_root() / "scripts" / script), *options, "--out", str(out)],
-                                       capture_output=True, text=True, check=False)
-            if completed.returncode != 0:
-                raise ParameterError(f"{script} {' '.join(options)} failed ({completed.returncode}): "
-                                     f"{completed.stderr.strip().splitlines()[-1:] or completed.stdout[-300:]}")
-            _IDENT_CACHE[name] = json.loads((out / "identify.json").read_text(encoding="utf-8"))
-    return _IDENT_CACHE[name]
 
 
 def _fits(result: dict[str, Any]) -> str:
@@ -187,7 +136,7 @@ def _identification_actuator(_jobs: int | None) -> str:
     from mmam_common.params import load_rig_parameters
     from mmam_common.units import from_si
 
-    result = _identification("actuator")
+    result = shared_runs.identification("actuator")
     rig = load_rig_parameters()
     eq20, refined = result["physical"]["paper_units"], result["physical_rig_model"]["paper_units"]
     lines = [
@@ -215,7 +164,7 @@ def _identification_structures(_jobs: int | None) -> str:
              "| K_t1 error | K_1 error | c error |", "|---|---|---|---|---|---|---|---|"]
     for name, label in (("actuator", "slide held (`identify_actuator.sh`)"),
                         ("bench", "housing held (`identify_actuator.sh --mount housing`)")):
-        result = _identification(name)
+        result = shared_runs.identification(name)
         best = max(m["fit_percent"]["validation_simulation"] for m in result["models"].values())
         fits = {k: v["validation_simulation_fit"] for k, v in result["structures"].items()}
         chosen = result["chosen_structure"]
@@ -230,7 +179,7 @@ def _identification_base(_jobs: int | None) -> str:
     lines = ["| plant | validation fits [%] (simulation / one-step) | chosen | J [ozf·in·s²], B_2 [N·m/(rad/s)] "
              "of the chosen model | through the plant model (validation fit) |", "|---|---|---|---|---|"]
     for name, label in (("base_linear", "linear (`--linear`)"), ("base", "non-linearities on")):
-        result = _identification(name)
+        result = shared_runs.identification(name)
         tf, rig_model = result["physical"]["paper_units"], result["physical_rig_model"]
         b2_unit = rig_model["paper_units"]["B2"]["unit"]
         lines.append(
@@ -243,12 +192,18 @@ def _identification_base(_jobs: int | None) -> str:
 
 
 def _identification_base_bits(jobs: int | None) -> str:
-    from mmam_experiments.base_prbs_study import default_clocks, markdown, study
+    from mmam_experiments.base_prbs_study import markdown
 
     return ("Plant non-linearities on (the default; `base_prbs_study`):\n\n"
-            + markdown(study(default_clocks(), jobs=jobs))
+            + markdown(shared_runs.base_study(False, jobs))
             + "\nLinear plant (`base_prbs_study --linear`):\n\n"
-            + markdown(study(default_clocks(), linear=True, jobs=jobs)))
+            + markdown(shared_runs.base_study(True, jobs)))
+
+
+def _paper_claims(jobs: int | None) -> str:
+    from mmam_experiments.paper_claims import evaluate, markdown
+
+    return markdown(evaluate(jobs=jobs))
 
 
 TABLES: dict[str, Table] = {t.name: t for t in (
@@ -273,6 +228,9 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     Table("identification_base_bits", "docs/identification.md", False, 2e-2,
           "eight deterministic in-process runs per clock; medians and ranges of poorly conditioned fits, so 2 %",
           _identification_base_bits),
+    Table("paper_claims", "docs/paper_claims.md", False, 2e-2,
+          "the numbers of the tables above (identification, base study, ensembles): their largest tolerance",
+          _paper_claims),
 )}
 """Every generated table of docs/."""
 
