@@ -18,30 +18,33 @@ from typing import IO, Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from mmam_common.domains import claim_domain_id
+from mmam_common.executors import make_executor
 
 
 class InProcessGraph:
-    """An isolated rclpy context + SingleThreadedExecutor, with a spin-until helper.
+    """An isolated rclpy context + one executor (:func:`~mmam_common.executors.make_executor`),
+    with a spin-until helper.
 
     Parameters
     ----------
     domain_id : int, optional
         ROS domain; when omitted, one claimed exclusively with :func:`claim_domain_id`
         (held until :meth:`close`).
+    executor : {"events", "single"}, optional
+        Executor kind (default: ``MMAM_EXECUTOR``, else the events executor).
     """
 
-    def __init__(self, domain_id: int | None = None) -> None:
+    def __init__(self, domain_id: int | None = None, executor: str | None = None) -> None:
         self._domain_lock: IO[str] | None = None
         if domain_id is None:
             domain_id, self._domain_lock = claim_domain_id()
         self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context, executor)
         self.nodes: list[Node] = []
 
     @property

@@ -6,11 +6,12 @@ import sys
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from mmam_common import shutdown
+from mmam_common.executors import make_executor
 from mmam_common.params import ParameterError
 
 
@@ -18,7 +19,7 @@ def spin_node(
     factory: Callable[[], Node],
     args: list[str] | None = None,
     *,
-    executor_factory: Callable[..., Executor] = SingleThreadedExecutor,
+    executor_factory: Callable[..., Executor] | None = None,
 ) -> int:
     """Initialise rclpy, build the node, spin until SIGINT, SIGTERM or external shutdown.
 
@@ -37,8 +38,10 @@ def spin_node(
         Builds the node (called after ``rclpy.init``).
     args : list of str, optional
         Command-line arguments (``--ros-args ...``); None = ``sys.argv``.
-    executor_factory : callable
-        Executor class (called with ``context=``).
+    executor_factory : callable, optional
+        Executor class (called with ``context=``); default
+        :func:`mmam_common.executors.make_executor` (the events executor unless
+        ``MMAM_EXECUTOR=single``).
 
     Returns
     -------
@@ -64,7 +67,7 @@ def spin_node(
     spinning = False
     try:
         node = factory()
-        executor = executor_factory(context=node.context)
+        executor = (executor_factory or make_executor)(context=node.context)
         executor.add_node(node)
         request.raise_interrupt = False
         spinning = True

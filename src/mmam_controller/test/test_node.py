@@ -87,7 +87,8 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
 
     feed_timer = feeder.create_timer(0.005, feed)
     assert graph.spin_until(lambda: any(c.base_voltage != 0.0 for c in commands))  # 5 mm off: it acts
-    assert any(s.state == ControllerStatus.STATE_OK for s in statuses)
+    # The status is another topic: its sample may be taken after the command's.
+    assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_OK for s in statuses))
     feed_timer.cancel()
     # Inputs stop: after the timeout the commands go to zero and the status says why.
     n_before = len(statuses)
