@@ -30,6 +30,8 @@ setup(
             "identify_experiment = mmam_experiments.identification:main",
             "base_prbs_study = mmam_experiments.base_prbs_study:main",
             "paper_claims = mmam_experiments.paper_claims:main",
+            "bare_graph = mmam_experiments.bare_graph:main",
+            "bench = mmam_experiments.bench:main",
         ],
     },
 )

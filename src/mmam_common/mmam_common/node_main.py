@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -13,6 +14,9 @@ from rclpy.signals import SignalHandlerOptions
 from mmam_common import shutdown
 from mmam_common.executors import make_executor
 from mmam_common.params import ParameterError
+
+CPU_REPORT_PREFIX = "mmam-cpu:"
+"""Start of the line every node prints at exit: process CPU time, wall time, share."""
 
 
 def spin_node(
@@ -65,6 +69,7 @@ def spin_node(
     executor = None
     code = 0
     spinning = False
+    started_wall = time.monotonic()
     try:
         node = factory()
         executor = (executor_factory or make_executor)(context=node.context)
@@ -101,4 +106,10 @@ def spin_node(
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        if spinning:
+            wall = time.monotonic() - started_wall
+            cpu = time.process_time()
+            # One line per process for the run tools' CPU report (run_graph --wall-clock).
+            print(f"{CPU_REPORT_PREFIX} {cpu:.3f} s in {wall:.3f} s ({100 * cpu / max(wall, 1e-9):.1f} %)",
+                  file=sys.stderr, flush=True)
     return code

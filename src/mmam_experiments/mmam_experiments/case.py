@@ -116,7 +116,8 @@ def paper_case(mode: str, **changes: Any) -> ImpulseCase:
     return ImpulseCase(mode=mode, weights=paper_weights(mode), **changes)
 
 
-def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None) -> dict[str, dict[str, Any]]:
+def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None,
+                    wall_clock: bool = False) -> dict[str, dict[str, Any]]:
     """The ROS parameters of each node for ``case`` (on top of the nodes' defaults).
 
     Parameters
@@ -127,6 +128,12 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         start-up handshake and exits at the end, a recorder node writes ``bag_dir``).
     bag_dir : str, optional
         The recorder's output directory (separate processes only).
+    wall_clock : bool
+        Separate processes on the wall clock, as against a rig: the plant in ``wall_clock``
+        mode (its own 2 ms steady timer, stamps from the system clock), ``use_sim_time``
+        false everywhere; the controller still answers each stamped step as it comes
+        (``sync_mode: lockstep`` means "per stamped step", the lowest latency), with its
+        steady-clock watchdog.
 
     Returns
     -------
@@ -164,7 +171,13 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         if bag_dir is not None:
             params["recorder"] = {"output": str(bag_dir)}
         for values in params.values():
-            values["use_sim_time"] = True
+            values["use_sim_time"] = not wall_clock
+        if wall_clock:
+            plant["mode"] = "wall_clock"
+            # Never hold the 2 ms path for a camera frame: fuse it when it comes (retroactively).
+            params["estimator"]["input_order"] = "arrival"
+    elif wall_clock:
+        raise ParameterError("wall_clock: only for separate processes")
     return params
 
 

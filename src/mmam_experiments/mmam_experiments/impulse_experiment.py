@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -88,7 +89,7 @@ def run_graph_experiment(
     -------
     dict
         ``{"series": analysis series, "metrics": ..., "messages": {topic: [msgs]},
-        "watchdog_steps": int, "steps": int}``.
+        "watchdog_steps": int, "steps": int, "stepping_wall_s": wall time from step 0 to the stop [s]}``.
     """
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
@@ -137,6 +138,7 @@ def run_graph_experiment(
                                 wall_timeout_s=30.0):
             raise ExperimentError("graph discovery: not every publisher matched within 30 s")
         graph.add(plant)
+        stepping_started = time.perf_counter()
         estimator_alive = True
 
         def done() -> bool:
@@ -151,6 +153,7 @@ def run_graph_experiment(
             raise ExperimentError(
                 f"graph stalled at t = {plant.stepper.t_ns / 1e9:.3f} s (wall timeout {wall_timeout_s} s)"
             )
+        stepping_wall_s = time.perf_counter() - stepping_started
         # The controller answers every published state, the last one (t = duration) too.
         n_answers = plant.stepper.k + 1
         graph.spin_until(lambda: len(received[topics.CONTROLLER_STATUS]) >= n_answers
@@ -168,6 +171,7 @@ def run_graph_experiment(
             "messages": received,
             "watchdog_steps": controller.watchdog_steps,
             "steps": controller.steps,
+            "stepping_wall_s": stepping_wall_s,
         }
     finally:
         graph.close()

@@ -97,13 +97,16 @@ class ProcessGraph:
         ROS domain (claimed; an error if another run holds it); default: a free one of 215-232.
     extra_args : mapping, optional
         ``{node: [ros args]}`` appended after the params file (e.g. ``-p q1:=2.0``).
+    executables : mapping, optional
+        ``{node: (package, executable)}`` instead of :data:`EXECUTABLES` (the bench's bare graph).
     """
 
     _domain_lock: IO[str] | None
     """The claim on :attr:`domain_id` (None once released by :meth:`close`)."""
 
     def __init__(self, run_dir: str | Path, parameters: Mapping[str, Mapping[str, Any]], *,
-                 domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None) -> None:
+                 domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None,
+                 executables: Mapping[str, tuple[str, str]] | None = None) -> None:
         self.run_dir = Path(run_dir)
         self.logs = self.run_dir / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
@@ -114,6 +117,7 @@ class ProcessGraph:
         document = merged_parameters(parameters, default_config_dir() / "nodes.yaml")
         self.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
         self._extra = {k: list(v) for k, v in (extra_args or {}).items()}
+        self._executables = dict(executables or EXECUTABLES)
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
         self._log_files: dict[str, IO[bytes]] = {}
         self.started_at: dict[str, float] = {}
@@ -121,13 +125,16 @@ class ProcessGraph:
     # ------------------------------------------------------------------ start
     def start(self, name: str) -> None:
         """Start node ``name`` (a key of :data:`EXECUTABLES`)."""
-        package, executable = EXECUTABLES[name]
+        package, executable = self._executables[name]
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         log = open(self.logs / f"{name}.log", "wb")
         self._log_files[name] = log
         argv = [str(self._ros2run), package, executable, "--ros-args", "--params-file", str(self.params_file),
                 *self._extra.get(name, [])]
+        if os.environ.get("MMAM_SCHED_FIFO"):
+            # Real-time scheduling for every node (bench: what SCHED_FIFO buys); needs CAP_SYS_NICE.
+            argv = ["chrt", "-f", os.environ["MMAM_SCHED_FIFO"], *argv]
         self.processes[name] = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT,
                                                 stdin=subprocess.DEVNULL, start_new_session=True)
         self.started_at[name] = time.monotonic()

@@ -4,7 +4,7 @@
 
     run_graph --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
-              [--seeds LVDT,ACCEL,VISION] [-- CONTROLLER_ROS_ARGS...]
+              [--seeds LVDT,ACCEL,VISION] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
 
 Starts recorder, estimator, controller, accelerometer and vision, then the plant, which owns
 ``/clock``, waits for the start-up handshake (every endpoint matched), steps in lockstep,
@@ -14,6 +14,13 @@ with SIGINT; each must exit cleanly within 2 s. The bag is ``DIR/bag``, the logs
 paper's weights for the mode; anything after ``--`` is appended to its ``--ros-args`` (e.g.
 ``-- -p q1:=2.0 -p r1:=10.0``). ``scripts/run_graph.sh`` is this tool.
 
+``--wall-clock`` runs the same six processes as against a rig: ``use_sim_time`` false, the
+plant in ``wall_clock`` mode (a 2 ms steady timer; it steps whether or not a command came),
+the controller answering each stamped step as it arrives. It then prints one JSON object
+with the impulse metrics (from the bag), the loop timing (:class:`mmam_plant_sim.timing.CommandTiming`:
+sample-to-command latency, periods without their command, step period), each process's CPU
+share, and the recorder's drops (steps published by the plant and not in the bag).
+
 Exit code 0 when every node ended cleanly, 1 when a node failed, hung or the graph stalled
 (each said on one ``run_graph: ERROR:`` line), 2 for bad arguments, 130 when interrupted.
 """
@@ -21,11 +28,13 @@ Exit code 0 when every node ended cleanly, 1 when a node failed, hung or the gra
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
@@ -54,11 +63,13 @@ class GraphRunResult:
         Wall time of the run [s].
     """
 
-    def __init__(self, bag: Path, exits: dict[str, NodeExit], errors: list[str], wall_s: float) -> None:
+    def __init__(self, bag: Path, exits: dict[str, NodeExit], errors: list[str], wall_s: float,
+                 logs: Path | None = None) -> None:
         self.bag = bag
         self.exits = exits
         self.errors = errors
         self.wall_s = wall_s
+        self.logs = logs
 
     @property
     def ok(self) -> bool:
@@ -66,7 +77,8 @@ class GraphRunResult:
 
 
 def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
-             controller_args: Sequence[str] = (), log: Callable[[str], object] = print) -> GraphRunResult:
+             controller_args: Sequence[str] = (), log: Callable[[str], object] = print,
+             wall_clock: bool = False) -> GraphRunResult:
     """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
 
     Raises
@@ -80,7 +92,7 @@ def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None
         raise ParameterError(f"--out: {bag} exists; choose another --out")
     started = time.monotonic()
     errors: list[str] = []
-    graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag)),
+    graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag), wall_clock=wall_clock),
                          domain_id=domain_id, extra_args={"controller": list(controller_args)})
     exits: dict[str, NodeExit] = {}
     try:
@@ -104,7 +116,37 @@ def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None
         raise
     finally:
         graph.close()
-    return GraphRunResult(bag, exits, errors, time.monotonic() - started)
+    return GraphRunResult(bag, exits, errors, time.monotonic() - started, graph.logs)
+
+
+def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str, Any]:
+    """The ``--wall-clock`` report of a finished run (module docstring)."""
+    from mmam_bag.reader import read_bag
+    from mmam_common import topics
+    from mmam_common.node_main import CPU_REPORT_PREFIX
+    from mmam_experiments.analysis import analyze_bag
+
+    assert result.logs is not None
+    timing: dict[str, Any] | None = None
+    cpu: dict[str, dict[str, float]] = {}
+    for name in GRAPH_NODES:
+        text = (result.logs / f"{name}.log").read_text(encoding="utf-8", errors="replace")
+        for line in text.splitlines():
+            if "plant: timing " in line:
+                timing = json.loads(line.split("plant: timing ", 1)[1])
+            if line.startswith(CPU_REPORT_PREFIX):
+                parts = line[len(CPU_REPORT_PREFIX):].split()
+                cpu[name] = {"cpu_s": float(parts[0]), "wall_s": float(parts[3]), "share": float(parts[3 + 2].strip("(")) / 100}
+    if timing is None:
+        raise ParameterError(f"the plant's log has no timing line (see {result.logs / 'plant.log'})")
+    counts = read_bag(result.bag).counts()
+    published = timing["periods"] + timing["startup_steps"] + 1
+    truth = "/" + topics.TRUTH.lstrip("/")
+    recorded = counts.get(truth, counts.get(topics.TRUTH, 0))
+    metrics = analyze_bag(result.bag, strike_time_s=None)
+    return {"metrics": metrics, "timing": timing, "cpu": cpu,
+            "recorder": {"truth_published": published, "truth_recorded": recorded,
+                         "dropped": max(0, published - recorded)}}
 
 
 def _exit_errors(node_exit: NodeExit, graph: ProcessGraph) -> list[str]:
@@ -142,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rig-file", default="", metavar="F", help="the plant's rig YAML (default config/rig.yaml)")
     parser.add_argument("--seeds", type=parse_seeds, default=(1, 2, 3), metavar="L,A,V",
                         help="LVDT, accelerometer and vision noise seeds (1,2,3)")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="run on the wall clock as against a rig (2 ms plant timer), print the timing report")
     return parser
 
 
@@ -162,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           duration_s=args.duration, rig_file=args.rig_file,
                           lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
         result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
-                          controller_args=controller_args)
+                          controller_args=controller_args, wall_clock=args.wall_clock)
     except (ParameterError, RuntimeError) as exc:
         print(f"{_TAG}: error: {exc}", file=sys.stderr)
         return 2
@@ -174,6 +218,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not result.ok:
         print(f"{_TAG}: FAILED (mode {args.mode}): see the errors above and {Path(args.out) / 'logs'}", file=sys.stderr)
         return 1
+    if args.wall_clock:
+        try:
+            print(json.dumps(wall_clock_report(result, args.strike_time)))
+        except (ParameterError, OSError, ValueError) as exc:
+            print(f"{_TAG}: error: wall-clock report: {exc}", file=sys.stderr)
+            return 1
     slowest = max((e.seconds for e in result.exits.values()), default=0.0)
     print(f"{_TAG}: all nodes stopped (slowest {slowest:.2f} s after SIGINT); bag in {result.bag}; "
           f"{result.wall_s:.1f} s wall")

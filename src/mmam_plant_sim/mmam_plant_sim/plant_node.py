@@ -8,6 +8,7 @@ physics in :mod:`mmam_plant_sim.simulator`. See docs/interfaces.md.
 
 from __future__ import annotations
 
+import json
 from typing import Any, cast
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -29,6 +30,7 @@ from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_period
 from mmam_plant_sim.node_params import NONLINEARITIES, PLANT_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Encoder, Lvdt
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+from mmam_plant_sim.timing import CommandTiming
 
 _EXIT_DELAY_S = 0.5
 """Steady time between the last step and the shutdown, so reliable delivery can finish."""
@@ -68,7 +70,8 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._created_ns = self._steady.now().nanoseconds
         start_ns = self.get_clock().now().nanoseconds if self.mode == "wall_clock" else 0
-        stop_ns = s_to_ns(v["stop_after_s"]) if self.mode != "wall_clock" else 0
+        # wall_clock: stop_after_s counts from t_0 (the node's clock at start).
+        stop_ns = start_ns + s_to_ns(v["stop_after_s"]) if v["stop_after_s"] > 0 else 0
         self.stepper = PlantStepper(simulator, self.period_ns, stop_after_ns=stop_ns, start_ns=start_ns)
         if v["strike_time_s"] >= 0:
             self.stepper.add_force(
@@ -76,6 +79,8 @@ class PlantNode(Node):
                 v["strike_duration_s"],
                 v["strike_impulse_Ns"] / v["strike_duration_s"],
             )
+        self.timing = CommandTiming() if self.mode == "wall_clock" else None
+        """Command latency and missed periods (wall_clock only; plant.timing.CommandTiming)."""
         self.lvdt = Lvdt(noise_std=v["lvdt_noise_std"], seed=v["seed"])
         self.encoder = Encoder(counts_per_rev=v["encoder_counts_per_rev"])
 
@@ -160,6 +165,8 @@ class PlantNode(Node):
     def _publish_step(self) -> None:
         for publisher, message in self._step_messages:
             publisher.publish(message)
+        if self.timing is not None:
+            self.timing.on_step(self.stepper.t_ns, self._steady.now().nanoseconds)
         if self.stepper.diagnostics_due():
             self._publish_diagnostics()
 
@@ -226,6 +233,8 @@ class PlantNode(Node):
 
     def _on_command(self, msg: ActuatorCommand) -> None:
         if self.mode != "lockstep":
+            if self.timing is not None:
+                self.timing.on_command(stamp_to_ns(msg.header.stamp), self._steady.now().nanoseconds)
             if self.stepper.hold_command(msg.coil_voltage, msg.base_voltage) is Verdict.NON_FINITE:
                 self._warn_rejected(Verdict.NON_FINITE, msg)
             return
@@ -278,6 +287,8 @@ class PlantNode(Node):
         if self.stepper.stopped:
             self._on_stopped()
             return
+        if self.timing is not None:
+            self.timing.on_advance(self.stepper.t_ns)
         self.stepper.advance()
         self._after_step()
 
@@ -291,6 +302,8 @@ class PlantNode(Node):
         if self._last_diagnostics_ns != self.stepper.t_ns:
             self._publish_diagnostics()
         self.get_logger().info(f"plant: stopped at t = {self.stepper.t_ns * 1e-9:g} s after {self.stepper.k} steps")
+        if self.timing is not None:
+            self.get_logger().info(f"plant: timing {json.dumps(self.timing.report())}")
         if self.values["exit_on_stop"]:
             self._exit_timer = self.create_timer(_EXIT_DELAY_S, self._exit, clock=self._steady)
 
