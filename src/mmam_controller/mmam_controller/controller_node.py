@@ -46,6 +46,10 @@ from mmam_msgs.msg import (
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
 
+STATUS_IDLE_EVERY = 50
+"""Steps between status messages when ``mmam/controller/status`` has no subscriber (10 Hz at 2 ms)."""
+
+
 class ControllerNode(Node):
     """The LQR controller node (module docstring).
 
@@ -77,6 +81,8 @@ class ControllerNode(Node):
         self.watchdog_steps = 0
         self.steps = 0
         self.redesigns = 0
+        self._last_status_state: int | None = None
+        self.status_published = 0
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
@@ -198,6 +204,8 @@ class ControllerNode(Node):
         command.coil_voltage = step.coil_voltage
         command.base_voltage = step.base_voltage
         self._command_pub.publish(command)
+        if not self._status_due(state):
+            return
         status = ControllerStatus()
         status.header.stamp = command.header.stamp
         status.state = state
@@ -211,6 +219,19 @@ class ControllerNode(Node):
         status.state_estimate = [float(x) for x in step.state_estimate]
         status.rejected_inputs = self.rejected_inputs + self.lockstep.late_inputs
         self._status_pub.publish(status)
+        self.status_published += 1
+
+    def _status_due(self, state: int) -> bool:
+        """Every step while someone subscribes; else on a change of state and every STATUS_IDLE_EVERY steps.
+
+        The status is a third of the controller's publishing per step; unread, it is cost only
+        (docs/benchmarks.md, "Messages per step").
+        """
+        changed = state != self._last_status_state
+        self._last_status_state = state
+        if changed or self.steps % STATUS_IDLE_EVERY == 0:
+            return True
+        return self._status_pub.get_subscription_count() > 0
 
 
 def main(args: list[str] | None = None) -> int:

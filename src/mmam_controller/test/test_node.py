@@ -162,3 +162,32 @@ def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
         assert now["ns"] - start_ns <= (timeout_s + 2 * period_s) * 1e9, "no zero answer in time"
     assert now["ns"] - start_ns > timeout_s * 1e9  # and not before the timeout
     assert node.lockstep.missing == ("estimate",)
+
+
+@pytest.mark.parametrize("subscribed", [True, False])
+def test_status_every_step_while_subscribed_else_decimated(graph, subscribed):
+    from mmam_common import qos, topics
+    from mmam_controller.controller_node import STATUS_IDLE_EVERY
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
+
+    node = graph.add(ControllerNode(**graph.node_kwargs))  # lockstep
+    feeder = graph.add(Node("feeder", **graph.node_kwargs))
+    pubs = [feeder.create_publisher(t, name, qos.SENSOR_QOS) for t, name in (
+        (EndPointEstimate, topics.ESTIMATE), (LvdtStroke, topics.SENSOR_LVDT), (BaseEncoder, topics.SENSOR_ENCODER))]
+    commands: list = []
+    feeder.create_subscription(ActuatorCommand, topics.COMMAND, commands.append, qos.COMMAND_QOS)
+    if subscribed:
+        feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, lambda _m: None, qos.STATUS_QOS)
+        assert graph.spin_until(lambda: node._status_pub.get_subscription_count() > 0)
+    for pub in pubs:
+        assert graph.wait_for_discovery(pub)
+    steps = 2 * STATUS_IDLE_EVERY + 3
+    for k in range(steps):
+        msgs = [EndPointEstimate(position=0.0, velocity=0.0), LvdtStroke(stroke=0.0), BaseEncoder(position=0.0)]
+        for pub, msg in zip(pubs, msgs):
+            msg.header.stamp.nanosec = 2_000_000 * (k + 1)
+            pub.publish(msg)
+        assert graph.spin_until(lambda n=k + 1: len(commands) >= n)
+    assert node.steps == steps
+    # Unsubscribed: the first step (a change of state, from none), then steps 50 and 100.
+    assert node.status_published == (steps if subscribed else 3)
