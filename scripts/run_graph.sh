@@ -3,7 +3,7 @@
 #
 #   scripts/run_graph.sh --mode base|base_integral|mmam --out DIR [--duration S]
 #                        [--impulse NS] [--strike-time S] [--domain ID] [--timeout S]
-#                        [--rig-file F] [--seeds L,A,V] [-- CONTROLLER_ROS_ARGS...]
+#                        [--rig-file F] [--seeds L,A,V] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
 #
 # Starts recorder, estimator, controller, accelerometer, vision, then the plant, each with
 # scripts/ros2run and its own log in DIR/logs/; the plant waits until every endpoint of the
@@ -12,6 +12,12 @@
 # must exit cleanly within 2 s. The bag is DIR/bag; DIR/params.yaml holds every node's
 # parameters. Anything after `--` is appended to the controller's --ros-args
 # (e.g. -- -p q1:=2.0 -p r1:=10.0). The work is done by `mmam_experiments run_graph`.
+#
+# --wall-clock: the loop as against a rig: use_sim_time false everywhere, the plant in
+# wall_clock mode (its own 2 ms steady timer), the controller answering each stamped step as
+# it comes; prints the latency report (sample-to-command latency p50/p99/max, periods without
+# their command, CPU share per process, recorder drops) beside the metrics
+# (docs/benchmarks.md, "The graph").
 set -eo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091

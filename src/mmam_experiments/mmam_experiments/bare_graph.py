@@ -18,6 +18,7 @@ executor; the command line runs one per process (the plant exits after N steps).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Sequence
@@ -30,17 +31,47 @@ from mmam_common import qos, topics
 from mmam_common.cli import int_in_range
 from mmam_common.stamps import set_stamp, stamp_to_ns
 
-__all__ = ["BARE_NODES", "PERIOD_NS", "VISION_EVERY", "make_bare_node", "run_in_process", "main"]
+__all__ = ["BARE_NODES", "PERIOD_NS", "VISION_EVERY", "BareVariant", "make_bare_node", "run_in_process", "main"]
 
 PERIOD_NS = 2_000_000
 VISION_EVERY = 15
 BARE_NODES = ("accelerometer", "vision", "estimator", "controller", "plant")
 STEPPING_REPORT = "bare_graph: plant:"
 """Start of the bare plant's last line: ``<n> steps in <s> s`` (from its step 0 answered)."""
+BUNDLE_TOPIC = "mmam/bench/sensors"
+"""The bundled variant's one sensor message per step (measured only: not a graph topic)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BareVariant:
+    """A change to the message pattern, measured against the graph's own (``bench`` row 4).
+
+    Attributes
+    ----------
+    bundled : bool
+        The plant publishes one sensor message per step (LVDT and encoder in one, on
+        :data:`BUNDLE_TOPIC`) instead of two; the controller waits for two inputs, not three.
+    sensor_depth : int or None
+        History depth of the 2 ms topics instead of ``SENSOR_QOS``'s.
+    """
+
+    bundled: bool = False
+    sensor_depth: int | None = None
+
+    def sensor_qos(self) -> Any:
+        if self.sensor_depth is None:
+            return qos.SENSOR_QOS
+        from rclpy.qos import QoSProfile
+
+        return QoSProfile(history=qos.SENSOR_QOS.history, depth=self.sensor_depth,
+                          reliability=qos.SENSOR_QOS.reliability, durability=qos.SENSOR_QOS.durability)
+
+
+_GRAPH = BareVariant()
 
 
 class _BarePlant(Node):
-    def __init__(self, steps: int, exit_when_done: bool, **kwargs: Any) -> None:
+    def __init__(self, steps: int, exit_when_done: bool, variant: BareVariant = _GRAPH, **kwargs: Any) -> None:
         from rosgraph_msgs.msg import Clock
 
         from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, PlantState
@@ -51,11 +82,15 @@ class _BarePlant(Node):
         self.answered_s: float | None = None
         self.started_s: float | None = None
         self.finished_s: float | None = None
+        sensor = variant.sensor_qos()
         self._messages = [(self.create_publisher(Clock, topics.CLOCK, qos.CLOCK_QOS), Clock(), "clock"),
-                          (self.create_publisher(PlantState, topics.TRUTH, qos.SENSOR_QOS), PlantState(), "header"),
-                          (self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS), LvdtStroke(), "header"),
-                          (self.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS), BaseEncoder(),
-                           "header")]
+                          (self.create_publisher(PlantState, topics.TRUTH, sensor), PlantState(), "header")]
+        if variant.bundled:
+            self._messages.append((self.create_publisher(PlantState, BUNDLE_TOPIC, sensor), PlantState(), "header"))
+        else:
+            self._messages += [(self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, sensor), LvdtStroke(), "header"),
+                               (self.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, sensor), BaseEncoder(),
+                                "header")]
         self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command, qos.COMMAND_QOS)
 
     @property
@@ -91,9 +126,10 @@ class _BarePlant(Node):
             self.publish_step()
 
 
-def _relay(name: str, in_type: Any, in_topic: str, out_type: Any, out_topic: str, every: int, **kwargs: Any) -> Node:
+def _relay(name: str, in_type: Any, in_topic: str, out_type: Any, out_topic: str, every: int, variant: BareVariant,
+           **kwargs: Any) -> Node:
     node = Node(name, **kwargs)
-    publisher = node.create_publisher(out_type, out_topic, qos.SENSOR_QOS)
+    publisher = node.create_publisher(out_type, out_topic, variant.sensor_qos())
     out = out_type()
     count = [0]
 
@@ -103,12 +139,12 @@ def _relay(name: str, in_type: Any, in_topic: str, out_type: Any, out_topic: str
             out.header.stamp = msg.header.stamp
             publisher.publish(out)
 
-    node.create_subscription(in_type, in_topic, callback, qos.SENSOR_QOS)
+    node.create_subscription(in_type, in_topic, callback, variant.sensor_qos())
     return node
 
 
-def _bare_controller(**kwargs: Any) -> Node:
-    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ControllerStatus, EndPointEstimate, LvdtStroke
+def _bare_controller(variant: BareVariant, **kwargs: Any) -> Node:
+    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ControllerStatus, EndPointEstimate, LvdtStroke, PlantState
 
     node = Node("controller", **kwargs)
     command_pub = node.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
@@ -119,37 +155,45 @@ def _bare_controller(**kwargs: Any) -> Node:
     def on_input(msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         seen[stamp] = seen.get(stamp, 0) + 1
-        if seen[stamp] == 3:
+        if seen[stamp] == len(inputs):
             del seen[stamp]
             command.header.stamp = msg.header.stamp
             status.header.stamp = msg.header.stamp
             command_pub.publish(command)
             status_pub.publish(status)
 
-    for msg_type, topic in ((EndPointEstimate, topics.ESTIMATE), (LvdtStroke, topics.SENSOR_LVDT),
-                            (BaseEncoder, topics.SENSOR_ENCODER)):
-        node.create_subscription(msg_type, topic, on_input, qos.SENSOR_QOS)
+    inputs: list[tuple[Any, str]] = [(EndPointEstimate, topics.ESTIMATE)]
+    if variant.bundled:
+        inputs.append((PlantState, BUNDLE_TOPIC))
+    else:
+        inputs += [(LvdtStroke, topics.SENSOR_LVDT), (BaseEncoder, topics.SENSOR_ENCODER)]
+    for msg_type, topic in inputs:
+        node.create_subscription(msg_type, topic, on_input, variant.sensor_qos())
     return node
 
 
-def make_bare_node(name: str, steps: int = 0, exit_when_done: bool = False, **kwargs: Any) -> Node:
+def make_bare_node(name: str, steps: int = 0, exit_when_done: bool = False, variant: BareVariant = _GRAPH,
+                   **kwargs: Any) -> Node:
     """One bare node of :data:`BARE_NODES` (``steps``: the plant's run length)."""
     from mmam_msgs.msg import EndPointEstimate, PlantState, TipAcceleration, VisionPosition
 
     if name == "plant":
-        return _BarePlant(steps, exit_when_done, **kwargs)
+        return _BarePlant(steps, exit_when_done, variant, **kwargs)
     if name == "accelerometer":
-        return _relay(name, PlantState, topics.TRUTH, TipAcceleration, topics.SENSOR_ACCEL, 1, **kwargs)
+        return _relay(name, PlantState, topics.TRUTH, TipAcceleration, topics.SENSOR_ACCEL, 1, variant, **kwargs)
     if name == "vision":
-        return _relay(name, PlantState, topics.TRUTH, VisionPosition, topics.SENSOR_VISION, VISION_EVERY, **kwargs)
+        return _relay(name, PlantState, topics.TRUTH, VisionPosition, topics.SENSOR_VISION, VISION_EVERY, variant,
+                      **kwargs)
     if name == "estimator":
-        return _relay(name, TipAcceleration, topics.SENSOR_ACCEL, EndPointEstimate, topics.ESTIMATE, 1, **kwargs)
+        return _relay(name, TipAcceleration, topics.SENSOR_ACCEL, EndPointEstimate, topics.ESTIMATE, 1, variant,
+                      **kwargs)
     if name == "controller":
-        return _bare_controller(**kwargs)
+        return _bare_controller(variant, **kwargs)
     raise ValueError(f"node: {name!r} is not one of {', '.join(BARE_NODES)}")
 
 
-def run_in_process(steps: int, executor: str | None = None, record: bool = True) -> float:
+def run_in_process(steps: int, executor: str | None = None, record: bool = True,
+                   variant: BareVariant = _GRAPH) -> float:
     """Run the bare graph for ``steps`` steps on one executor; seconds of wall time per step.
 
     ``record``: a recorder node subscribed to every graph topic (as ``impulse_experiment``'s),
@@ -162,11 +206,11 @@ def run_in_process(steps: int, executor: str | None = None, record: bool = True)
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}
     try:
         for name in BARE_NODES[:-1]:
-            graph.add(make_bare_node(name, **kwargs))
+            graph.add(make_bare_node(name, variant=variant, **kwargs))
         if record:
             received: dict[str, list[Any]] = {topic: [] for topic in RECORDED_TOPICS}
             graph.add(_make_recorder(kwargs, received, None, lambda _m: b""))
-        plant = make_bare_node("plant", steps, **kwargs)
+        plant = make_bare_node("plant", steps, variant=variant, **kwargs)
         assert isinstance(plant, _BarePlant)
         publishers = [pub for node in (*graph.nodes, plant) for pub in node.publishers if pub.topic_name != "/rosout"]
         if not graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers

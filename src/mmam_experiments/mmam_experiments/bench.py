@@ -145,6 +145,26 @@ def processes_limit(steps: int, out: Path, env: dict[str, str] | None = None) ->
     return n * PERIOD_S / seconds
 
 
+# ----------------------------------------------------------------------------- 4. choices
+CHOICES: dict[str, dict[str, Any]] = {
+    "graph's pattern (SENSOR_QOS depth 200)": {}, "bundled sensor message (LVDT + encoder in one)": {"bundled": True},
+    "sensor depth 1": {"sensor_depth": 1}, "sensor depth 10": {"sensor_depth": 10}}
+
+
+def choices(steps: int, rounds: int) -> dict[str, float]:
+    """The bare graph in one process (events executor) per variant of the message pattern.
+
+    Interleaved ``rounds`` times, best of each: simulated s per wall s.
+    """
+    from mmam_experiments.bare_graph import BareVariant, run_in_process
+
+    best = {name: 0.0 for name in CHOICES}
+    for _ in range(rounds):
+        for name, change in CHOICES.items():
+            best[name] = max(best[name], PERIOD_S / run_in_process(steps, "events", variant=BareVariant(**change)))
+    return best
+
+
 # ----------------------------------------------------------------------------- 3. load, FIFO
 def _burn(stop_at: float) -> None:
     while time.monotonic() < stop_at:
@@ -252,7 +272,9 @@ def run_bench(quick: bool = False, load: int = 2,
             report = with_load(load, wall_s + 60.0, lambda: _with_env(
                 {"MMAM_SCHED_FIFO": "10"}, lambda: processes_real(wall_s, root / "wall_fifo", wall_clock=True)))
             out["wall_clock"][f"load_{load}_sched_fifo"] = _wall_summary(report)
-        log("bench: 4/5 the plant step")
+        log("bench: 4/5 the choices (bare graph, one process)")
+        out["choices"] = choices(500 if quick else 2000, 2 if quick else 3)
+        log("bench: 5/5 the plant step")
         out["plant_step"] = plant_step_us(400 if quick else 2000)
     out["lockstep_one_process_rtf"] = out["one_process"]["events"]["rtf"]
     out["lockstep_one_process_limit_rtf"] = out["one_process"]["events"]["limit_rtf"]
@@ -260,7 +282,7 @@ def run_bench(quick: bool = False, load: int = 2,
     out["wall_clock_latency_p99_ms"] = out["wall_clock"]["quiet"]["latency_p99_ms"]
     out["wall_clock_missed_fraction"] = out["wall_clock"]["quiet"]["missed_fraction"]
     out["plant_step_nonlinear_us"] = out["plant_step"]["nonlinear_us"]
-    log("bench: 5/5 done")
+    log("bench: done")
     return out
 
 
@@ -316,6 +338,11 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(f"| {label} | {w['latency_p50_ms']:.2f} / {w['latency_p99_ms']:.2f} / {w['latency_max_ms']:.1f} | "
                      f"{w['missed_fraction']:.1%} | {w['period_p99_ms']:.2f} | {w['recorder_dropped']} | {shares} | "
                      "p99 < 1 ms, < 0.5 %, 0 drops |")
+    if "choices" in result:
+        base = next(iter(result["choices"].values()))
+        lines += ["", "| 4. message pattern (bare graph, one process, events executor, best of interleaved runs) | "
+                  "× real time | vs the graph's pattern |", "|---|---|---|"]
+        lines += [f"| {name} | {rtf:.2f} | {rtf / base:.2f} |" for name, rtf in result["choices"].items()]
     lines += ["", f"SCHED_FIFO: {wall['sched_fifo']}.", "",
               "| plant step (2 ms) | µs | vs numpy ZOH | goal |", "|---|---|---|---|",
               f"| numpy ZOH `A x + B u` | {plant['baseline_us']:.1f} | 1 | – |",

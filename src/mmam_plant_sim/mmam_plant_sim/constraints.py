@@ -63,11 +63,14 @@ class ConstraintSet:
         fixed: list[tuple[int, int]],
         tied: int | None,
         tie: tuple[int, int] = (0, 0),
+        lam_state: FloatArray | None = None,
     ) -> None:
         self.names = names
         self.a = a
         self.t = t
         self.lam_op = lam_op
+        # lam = lam_op (f - D g' - K g) = lam_op f + lam_state [g; g']
+        self.lam_state = np.zeros((len(names), 2 * a.shape[1])) if lam_state is None else lam_state
         self.impulse_op = impulse_op
         self.acceleration_op = acceleration_op
         self._reduced = reduced
@@ -75,6 +78,7 @@ class ConstraintSet:
         self.tied = tied
         self._tie = tie  # (index of X_m, index of X): the coordinates a tie constraint couples
         self._zoh: dict[float, tuple[FloatArray, FloatArray]] = {}
+        self._runs: dict[tuple[float, int], tuple[FloatArray, FloatArray]] = {}
 
     @classmethod
     def build(
@@ -111,7 +115,9 @@ class ConstraintSet:
         a_red[k:, k:] = -mr_inv @ (t.T @ gen.damping @ t)
         b_red = np.zeros((2 * k, n_g))
         b_red[k:] = mr_inv @ t.T
-        return cls(names, a, t, lam_op, impulse_op, t @ mr_inv @ t.T, (a_red, b_red), fixed, tied, (i_m, i_x))
+        lam_state = -lam_op @ np.hstack((gen.stiffness, gen.damping))
+        return cls(names, a, t, lam_op, impulse_op, t @ mr_inv @ t.T, (a_red, b_red), fixed, tied, (i_m, i_x),
+                   lam_state)
 
     def zoh(self, h: float, stiffness: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Sub-step transition in full coordinates: [g; g'] <- Phi [g; g'] + Gamma f (cached).
@@ -136,6 +142,29 @@ class ConstraintSet:
             phi[:n_g, :n_g] += p0
             phi[:, :n_g] -= lift @ bd @ stiffness @ p0
             hit = self._zoh[h] = (phi, lift @ bd)
+        return hit
+
+    def zoh_run(self, h: float, m: int, stiffness: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``m`` sub-steps at once: z_i = Phi^i z_0 + (sum_{j<i} Phi^j) Gamma f for i = 1..m (cached).
+
+        Returns
+        -------
+        powers : ndarray, shape (m * 2 n_g, 2 n_g)
+            Phi^1 .. Phi^m stacked by rows.
+        drives : ndarray, shape (m * 2 n_g, n_g)
+            The matching input matrices, stacked the same way.
+        """
+        key = (h, m)
+        hit = self._runs.get(key)
+        if hit is None:
+            if len(self._runs) > 64:
+                self._runs.clear()
+            phi, gamma = self.zoh(h, stiffness)
+            powers, drives = [phi], [gamma]
+            for _ in range(m - 1):
+                powers.append(phi @ powers[-1])
+                drives.append(phi @ drives[-1] + gamma)
+            hit = self._runs[key] = (np.vstack(powers), np.vstack(drives))
         return hit
 
     def project_velocity(self, gd: FloatArray) -> FloatArray:

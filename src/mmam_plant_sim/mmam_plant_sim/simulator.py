@@ -316,8 +316,9 @@ class PlantSimulator:
         else:
             n_sub = max(1, math.ceil(period / self.max_substep_s - 1e-9))
             h = period / n_sub
-            for _ in range(n_sub):
-                self._substep(h)
+            done = 0
+            while done < n_sub:
+                done += self._substeps(h, n_sub - done)
         return self.outputs()
 
     def apply_tip_impulse(self, impulse: float) -> PlantOutputs:
@@ -402,19 +403,61 @@ class PlantSimulator:
             if not changed:
                 return
 
-    def _substep(self, h: float) -> None:
+    def _substeps(self, h: float, m: int) -> int:
+        """Up to ``m`` sub-steps of length ``h`` under one constraint set; returns how many were taken.
+
+        The same sub-steps as one at a time (release, ZOH under the active constraints, snap,
+        events), computed as one stacked product: the run stops at the first sub-step end
+        where something would change (an impact, a stick, a released constraint or a new
+        friction direction), which is handled there exactly as a single sub-step would be.
+        Only round-off differs from stepping one by one (Phi^i applied at once).
+        """
         self._release_constraints()
         cset, targets = self._active()
-        phi, gamma = cset.zoh(h, self._gen.stiffness)
         forces = self._applied_forces()
         sliding_direction = None
         if self._friction and not self._c.stuck:
             sliding_direction = self._sliding_direction()
-        z = phi @ np.concatenate((self._g, self._gd)) + gamma @ forces
         n_g = self._g.size
-        self._g, self._gd = z[:n_g], z[n_g:]
+        powers, drives = cset.zoh_run(h, m, self._gen.stiffness)
+        z = (powers @ np.concatenate((self._g, self._gd)) + drives @ forces).reshape(m, 2 * n_g)
+        taken = self._first_change(z, n_g, cset, forces, sliding_direction) + 1 if m > 1 else 1
+        end = z[taken - 1]
+        self._g, self._gd = end[:n_g].copy(), end[n_g:].copy()
         cset.snap(self._g, self._gd, targets)
         self._handle_events(sliding_direction)
+        return taken
+
+    def _first_change(self, z: FloatArray, n_g: int, cset: ConstraintSet, forces: FloatArray,
+                      sliding_direction: float | None) -> int:
+        """Index of the first sub-step end of ``z`` (shape (m, 2 n_g)) after which stepping on
+        under the same constraints and forces would be wrong; m - 1 if none.
+
+        The tests are those of :meth:`_handle_events` (impacts, stick) and
+        :meth:`_release_constraints` (constraint forces), vectorised over the sub-steps.
+        """
+        # The last sub-step end is handled by the caller whatever happens there.
+        z = z[:-1]
+        change = np.zeros(z.shape[0], dtype=bool)
+        if self._end_stops and not self._c.stop:
+            change |= np.abs(z[:, self._i_s]) > self.rig.stroke_limit + EVENT_TOLERANCE_M
+        if self._backlash and not self._c.contact:
+            change |= np.abs(z[:, self._i_m] - z[:, self._i_x]) > 0.5 * self.rig.backlash + EVENT_TOLERANCE_M
+        if sliding_direction is not None:
+            v = z[:, n_g + self._i_x]
+            change |= v * sliding_direction <= 0.0
+            change |= (np.abs(v) <= REST_VELOCITY_MPS) & (self._c.slip_direction != sliding_direction)
+        if self._c.stop or self._c.contact or self._c.stuck:
+            lam = z @ cset.lam_state.T + cset.lam_op @ forces
+            for k, name in enumerate(cset.names):
+                if name == "stop":
+                    change |= lam[:, k] * self._c.stop > 0
+                elif name == "contact":
+                    change |= lam[:, k] * self._c.contact > 0
+                elif name == "stuck":
+                    change |= np.abs(lam[:, k]) > self._breakaway
+        hits = np.flatnonzero(change)
+        return int(hits[0]) if hits.size else z.shape[0]
 
     def _handle_events(self, sliding_direction: float | None) -> None:
         impact = False
