@@ -1,12 +1,14 @@
-"""Command-line plumbing shared by every mmam tool: usage errors as one line, exit code 2."""
+"""Command-line plumbing shared by every mmam tool: usage errors as one line, exit code 2;
+argument types with stated ranges; strict JSON output (never ``NaN``/``Infinity``)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from typing import Any, NoReturn
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -62,3 +64,117 @@ def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def number_in(
+    low: float | None,
+    high: float | None,
+    unit: str = "",
+    *,
+    integer: bool = False,
+    low_open: bool = False,
+) -> Callable[[str], float]:
+    """An argument type: a finite number (or integer) in ``[low, high]`` (``(low, high]`` with ``low_open``).
+
+    The range is meant to be chosen from physics and written into the option's help (use
+    :func:`range_text`); out of it argparse reports ``error: argument --x: must be in ...``.
+
+    Parameters
+    ----------
+    low, high : float or None
+        Inclusive bounds (``None``: unbounded on that side).
+    unit : str
+        Unit shown in the message.
+    integer : bool
+        Whole numbers only (returned as ``int``).
+    low_open : bool
+        Exclude ``low`` itself.
+    """
+    text_range = range_text(low, high, unit, low_open=low_open)
+
+    def parse(text: str) -> float:
+        try:
+            value: float = int(text) if integer else float(text)
+        except ValueError:
+            kind = "an integer" if integer else "a number"
+            raise argparse.ArgumentTypeError(f"expected {kind} in {text_range}, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, in {text_range}, got {text!r}")
+        below = low is not None and (value <= low if low_open else value < low)
+        above = high is not None and value > high
+        if below or above:
+            raise argparse.ArgumentTypeError(f"must be in {text_range}, got {text}")
+        return value
+
+    return parse
+
+
+def range_text(low: float | None, high: float | None, unit: str = "", *, low_open: bool = False) -> str:
+    """``[low, high] unit`` as printed by :func:`number_in` (and meant for the option's help)."""
+    left = "(-inf" if low is None else f"{'(' if low_open else '['}{low:g}"
+    right = "inf)" if high is None else f"{high:g}]"
+    return f"{left}, {right}" + (f" {unit}" if unit else "")
+
+
+def spec_type(spec: Any) -> Callable[[str], Any]:
+    """An argument type from a :class:`mmam_common.params.ParamSpec` (its range and type, one place)."""
+    integer = type(spec.default) is int
+    return number_in(spec.low, spec.high, spec.unit, integer=integer)
+
+
+def spec_help(spec: Any, text: str | None = None) -> str:
+    """The help of an option mirroring a ParamSpec: its description (or ``text``), range and default."""
+    return f"{text or spec.description}; {range_text(spec.low, spec.high, spec.unit)} (default {spec.default})"
+
+
+class JsonOutputError(ValueError):
+    """A document that is not valid JSON (a non-finite number, or a type JSON has not)."""
+
+
+def _non_finite_path(document: Any, path: str = "") -> str | None:
+    if isinstance(document, float) and not math.isfinite(document):
+        return f"{path or '(top level)'} = {document!r}"
+    if isinstance(document, dict):
+        for key, value in document.items():
+            found = _non_finite_path(value, f"{path}.{key}" if path else str(key))
+            if found:
+                return found
+    if isinstance(document, (list, tuple)):
+        for i, value in enumerate(document):
+            found = _non_finite_path(value, f"{path}[{i}]")
+            if found:
+                return found
+    return None
+
+
+def json_text(document: Any, **kwargs: Any) -> str:
+    """``json.dumps(document, allow_nan=False)``; raises :class:`JsonOutputError` naming a non-finite value.
+
+    Raises
+    ------
+    JsonOutputError
+        ``... holds a non-finite number at metrics.rms_m = inf`` (NaN and infinities are not
+        JSON: Python's ``Infinity``/``NaN`` tokens break strict parsers), or a value JSON cannot hold.
+    """
+    try:
+        return json.dumps(document, allow_nan=False, **kwargs)
+    except ValueError:
+        where = _non_finite_path(document) or "an unknown place"
+        raise JsonOutputError(f"the result holds a non-finite number at {where}: not representable in JSON") from None
+    except TypeError as exc:
+        raise JsonOutputError(f"the result is not representable in JSON ({exc})") from None
+
+
+def print_json(document: Any, prog: str = "", **kwargs: Any) -> int:
+    """Print ``document`` as one line of strict JSON; return 0, or print ``error: ...`` on stderr and return 1.
+
+    Nothing is printed on stdout when the document cannot be written, so ``--json`` never
+    emits non-JSON. ``prog`` prefixes the error message.
+    """
+    try:
+        text = json_text(document, **kwargs)
+    except JsonOutputError as exc:
+        sys.stderr.write(f"error: {prog + ': ' if prog else ''}{exc}\n")
+        return 1
+    print(text)
+    return 0

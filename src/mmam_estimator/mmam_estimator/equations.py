@@ -215,10 +215,26 @@ def periodic_steady_state(N: int, T: float, R_w: float, R_v: float) -> PeriodicS
             raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
     F_N, Q_N = lifted_system(int(N), float(T), float(R_w))
     H = np.array([[1.0, 0.0]])
-    P_prior = scipy.linalg.solve_discrete_are(F_N.T, H.T, Q_N, np.array([[float(R_v)]]))
+    try:
+        P_prior = scipy.linalg.solve_discrete_are(F_N.T, H.T, Q_N, np.array([[float(R_v)]]))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ArithmeticError(
+            f"the Riccati equation of N = {int(N)}, T = {float(T)!r} s (vision every {int(N) * float(T):g} s) "
+            f"cannot be solved in double precision ({exc})"
+        ) from None
+    if not np.all(np.isfinite(P_prior)):
+        raise ArithmeticError(f"the Riccati solution of N = {int(N)}, T = {float(T)!r} s is not finite")
     P_prior = 0.5 * (P_prior + P_prior.T)
+    R_v = float(R_v)
     S = P_prior[0, 0] + R_v
     gain = P_prior[:, 0] / S
-    P_post = P_prior - np.outer(gain, P_prior[0, :])
-    P_post = 0.5 * (P_post + P_post.T)
+    # Eq. 28, P+ = P- - L P-[0, :], written without cancellation where it matters: the
+    # position entries as P-[0, j] R_v / S (a sum of positive terms). The naive P-00 - L0 P-00
+    # subtracts two numbers near P-00 whose difference is ~R_v: once P-00 / R_v exceeds
+    # 1/eps (vision every >= ~10^8 steps at the default noises) it came out 0.0.
+    # The velocity entry keeps Eq. 28 (its result is of the order of P-11, no cancellation).
+    p_yy = P_prior[0, 0] * R_v / S
+    p_yv = P_prior[0, 1] * R_v / S
+    p_vv = P_prior[1, 1] - gain[1] * P_prior[0, 1]
+    P_post = np.array([[p_yy, p_yv], [p_yv, p_vv]])
     return PeriodicSteadyState(P_prior=P_prior, P_post=P_post, gain=gain)

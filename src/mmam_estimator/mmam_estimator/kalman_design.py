@@ -10,24 +10,27 @@ just after ("post") a vision update, and the steady gain (Eq. 27)::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 
-from mmam_common.cli import ArgumentParser, int_in_range, positive_float
+from mmam_common.cli import ArgumentParser, print_json, spec_help, spec_type
+from mmam_estimator.core import ESTIMATOR_PARAMS
 from mmam_estimator.equations import periodic_steady_state
+
+_SPECS = {spec.name: spec for spec in ESTIMATOR_PARAMS}
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # The estimator node's own ranges (ESTIMATOR_PARAMS): a design is asked for what the node accepts.
     parser = ArgumentParser(prog="kalman_design", description=__doc__.splitlines()[0])
-    parser.add_argument("--period", type=positive_float, default=0.002,
-                        help="accelerometer period T [s] (default 0.002)")
-    parser.add_argument("--vision-every", type=int_in_range(1), default=15,
-                        help="N: vision every N accelerometer samples (default 15)")
-    parser.add_argument("--accel-std", type=positive_float, default=0.05,
-                        help="std of each accelerometer sample's error [m/s^2] (R_w = std^2)")
-    parser.add_argument("--vision-std", type=positive_float, default=0.0005,
-                        help="std of one vision sample's error [m] (R_v = std^2)")
+    parser.add_argument("--period", type=spec_type(_SPECS["period_s"]), default=0.002,
+                        help=spec_help(_SPECS["period_s"], "accelerometer period T"))
+    parser.add_argument("--vision-every", type=spec_type(_SPECS["vision_every"]), default=15,
+                        help=spec_help(_SPECS["vision_every"], "N: vision every N accelerometer samples"))
+    parser.add_argument("--accel-std", type=spec_type(_SPECS["accel_noise_std"]), default=0.05,
+                        help=spec_help(_SPECS["accel_noise_std"], "std of each accelerometer sample's error (R_w = std^2)"))
+    parser.add_argument("--vision-std", type=spec_type(_SPECS["vision_noise_std"]), default=0.0005,
+                        help=spec_help(_SPECS["vision_noise_std"], "std of one vision sample's error (R_v = std^2)"))
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
@@ -42,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     figures = result.as_dict()
     if args.json:
-        print(json.dumps(figures))
+        return print_json(figures, "kalman_design")
     else:
         print(f"N = {args.vision_every}, T = {args.period} s, T_v = {args.vision_every * args.period:g} s")
         print(f"std y     prior {figures['std_y_prior_m']:.6g} m    post {figures['std_y_post_m']:.6g} m")

@@ -112,3 +112,25 @@ def test_periodic_steady_state_rejects_bad_arguments():
         periodic_steady_state(15, 0.002, 1.0, float("nan"))
     with pytest.raises(ValueError, match="T: expected a finite number > 0"):
         periodic_steady_state(15, -1.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("N", [15, 10_000, 100_000, 100_000_000, 10**12])
+def test_posterior_is_the_information_form_even_when_the_prior_dwarfs_r_v(N):
+    # Issue 13: vision every 10^8 steps gave a posterior position std of 0.0 (P-00 - L0 P-00
+    # with P-00 / R_v > 1/eps). Closed form of Eq. 28 for H = [1, 0]: (P+)^-1 = (P-)^-1 + H^T H / R_v,
+    # so P+00 = P-00 R_v / (P-00 + R_v) -> R_v, and P+ is positive definite.
+    R_v = 0.0005**2
+    steady = periodic_steady_state(N, 0.002, 0.05**2, R_v)
+    information = np.linalg.inv(np.linalg.inv(steady.P_prior) + np.diag([1.0 / R_v, 0.0]))
+    np.testing.assert_allclose(steady.P_post, information, rtol=1e-6)
+    assert steady.P_post[0, 0] == pytest.approx(steady.P_prior[0, 0] * R_v / (steady.P_prior[0, 0] + R_v), rel=1e-12)
+    assert 0 < steady.P_post[0, 0] <= R_v
+    assert np.all(np.linalg.eigvalsh(steady.P_post) > 0)
+    # the prior is the propagated posterior (the periodic fixed point, Eq. 25)
+    F_N, Q_N = lifted_system(N, 0.002, 0.05**2)
+    np.testing.assert_allclose(F_N @ steady.P_post @ F_N.T + Q_N, steady.P_prior, rtol=1e-6)
+
+
+def test_periodic_steady_state_says_when_double_precision_cannot_solve_it():
+    with pytest.raises(ArithmeticError, match=r"N = 10{29}, T = 0.002 s .* cannot be solved in double precision"):
+        periodic_steady_state(10**29, 0.002, 0.05**2, 0.0005**2)

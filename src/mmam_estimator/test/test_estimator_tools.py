@@ -35,9 +35,12 @@ def test_kalman_design_json_is_the_lifted_riccati_solution(capsys):
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["--period", "-1"], "argument --period: expected a finite number > 0, got '-1'"),
-        (["--vision-every", "0"], "argument --vision-every: expected an integer >= 1"),
-        (["--accel-std", "abc"], "argument --accel-std: expected a number, got 'abc'"),
+        (["--period", "-1"], "argument --period: must be in [1e-05, 1] s, got -1"),
+        (["--vision-every", "0"], "argument --vision-every: must be in [1, 100000], got 0"),
+        # issue 13: 10^8 gave a posterior std of 0.0; the node's range (T_v <= 200 s) bounds it
+        (["--vision-every", "100000000"], "argument --vision-every: must be in [1, 100000], got 100000000"),
+        (["--vision-std", "inf"], "argument --vision-std: must be finite, in [1e-09, 10] m, got 'inf'"),
+        (["--accel-std", "abc"], "argument --accel-std: expected a number in [1e-09, 10000] m/s^2, got 'abc'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
     ],
 )
