@@ -37,6 +37,7 @@ __all__ = [
     "read_bag",
     "read_messages",
     "read_arrays",
+    "select_messages",
 ]
 
 _Row: TypeAlias = tuple[int, int, str, str, bytes]
@@ -372,10 +373,19 @@ def read_messages(
         For a damaged bag (unless ``recover``), or a requested topic the bag does not
         have (the message lists the topics it has). Raised on the call, before iteration.
     """
-    contents = read_bag(bag_dir, recover=recover)
+    return iter(select_messages(read_bag(bag_dir, recover=recover), topics))
+
+
+def select_messages(contents: BagContents, topics: Sequence[str] | None = None) -> list[BagMessage]:
+    """The messages of a read bag on ``topics`` (as :func:`read_messages`, without reading again).
+
+    Raises
+    ------
+    BagError
+        For a topic the bag does not have (the message lists the topics it has).
+    """
     wanted = _select(contents, topics)
-    selected = [m for m in contents.messages if wanted is None or m.topic in wanted]
-    return iter(selected)
+    return [m for m in contents.messages if wanted is None or m.topic in wanted]
 
 
 def _field(message: Any, path: str, topic: str) -> Any:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -142,3 +143,67 @@ def test_recorder_rejects_bad_parameters(tmp_path):
     out, err = process.communicate(timeout=60)
     assert process.returncode == 2
     assert "error: storage: 'rosbag1' is not one of mcap, sqlite3" in err and "Traceback" not in err
+
+
+def _run_tool(package: str, executable: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(ROS2RUN), package, executable, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_estimate_bag_recover_reads_a_killed_recorders_bag_as_bag_check_repair_does(tmp_path, storage):
+    # Issue 13: estimate_bag --recover refused a killed recorder's bag ("metadata.yaml: missing").
+    from mmam_msgs.msg import VisionPosition
+
+    bag = tmp_path / "killed"
+    domain = next_domain_id()
+    recorder = start(
+        "recorder", domain, "--ros-args", "-p", f"output:={bag}", "-p", "topics:=mmam/accel,mmam/vision",
+        "-p", f"storage:={storage}", "-p", "flush_period:=0.25",
+    )
+    try:
+        with GraphHarness(domain_id=domain) as harness:
+            from mmam_msgs.msg import TipAcceleration
+
+            node = harness.add(rclpy.create_node("test_publisher", **harness.node_kwargs))
+            publisher, cls = node.create_publisher(TipAcceleration, "mmam/accel", qos.SENSOR_QOS), TipAcceleration
+            vision = node.create_publisher(VisionPosition, "mmam/vision", qos.SENSOR_QOS)
+            wait_for_subscriber(harness, publisher, recorder)
+            assert harness.spin_until(lambda: vision.get_subscription_count() >= 1, wall_timeout_s=60)
+            for k in range(600):
+                if k % 15 == 0:
+                    sample = VisionPosition()
+                    sample.header.stamp.sec, sample.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+                    sample.position, sample.valid = 0.0, True
+                    vision.publish(sample)
+                publish(publisher, cls, k)
+                time.sleep(0.002)  # pacing of the 2 ms stream, not a correctness wait
+            # Condition, not a sleep: the first 300 samples are on disk (flushed), then kill.
+            assert harness.spin_until(lambda: len(inspect_bag(bag).messages) >= 300, wall_timeout_s=60)
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait()
+    assert not (bag / "metadata.yaml").exists()
+    repaired = tmp_path / "repaired"
+    shutil.copytree(bag, repaired)
+    assert _run_tool("mmam_bag", "bag_check", str(repaired), "--repair", "--no-completeness").returncode == 0
+
+    refused = _run_tool("mmam_estimator", "estimate_bag", "--bag", str(bag), "--out", str(tmp_path / "no"))
+    assert refused.returncode == 2 and "not closed cleanly" in refused.stderr and "Traceback" not in refused.stderr
+    recovered = _run_tool("mmam_estimator", "estimate_bag", "--bag", str(bag), "--out", str(tmp_path / "e1"),
+                          "--recover", "--json")
+    assert recovered.returncode == 0, recovered.stderr
+    plain = _run_tool("mmam_estimator", "estimate_bag", "--bag", str(repaired), "--out", str(tmp_path / "e2"),
+                      "--json")
+    assert plain.returncode == 0, plain.stderr
+    first, second = json.loads(recovered.stdout), json.loads(plain.stdout)
+    assert any("metadata.yaml: missing" in p for p in first["recovered_from"])
+    assert second["recovered_from"] == []
+    for key in ("accel_messages", "vision_messages", "estimates_written", "gate", "final"):
+        assert first[key] == second[key], key
+    assert first["accel_messages"] >= 300 and first["vision_messages"] >= 20
+    # the same estimates, byte for byte; the killed bag itself was not modified by reading it
+    assert [m.rawdata for m in read_messages(tmp_path / "e1")] == [m.rawdata for m in read_messages(tmp_path / "e2")]
+    assert not (bag / "metadata.yaml").exists()

@@ -13,7 +13,6 @@ record timestamp of the accelerometer message it answers and its header stamp::
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -21,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import ArgumentParser, print_json, spec_help, spec_type
 from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
@@ -30,6 +29,7 @@ from mmam_estimator.kalman import Estimate
 ESTIMATE_MSGTYPE = "mmam_msgs/msg/EndPointEstimate"
 ACCEL_MSGTYPE = "mmam_msgs/msg/TipAcceleration"
 VISION_MSGTYPE = "mmam_msgs/msg/VisionPosition"
+_SPECS = {spec.name: spec for spec in ESTIMATOR_PARAMS}
 
 # Command-line option -> estimator parameter (the node's ESTIMATOR_PARAMS, same ranges).
 _OPTIONS = {
@@ -59,18 +59,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--recover", action="store_true", help="read what is intact of a damaged bag")
     parser.add_argument("--compare-topic", help="an EndPointEstimate topic of the input bag (e.g. the live "
                         "node's /mmam/estimate) to compare the offline estimates with, stamp by stamp")
-    parser.add_argument("--accel-std", type=float, help="accelerometer sample error std [m/s^2]")
-    parser.add_argument("--vision-std", type=float, help="vision sample error std [m]")
-    parser.add_argument("--period", type=float, help="accelerometer period [s]")
-    parser.add_argument("--vision-every", type=int, help="nominal N")
-    parser.add_argument("--gate-threshold", type=float, help="chi-square gate on nu^2/S")
-    parser.add_argument("--max-latency", type=float, help="max vision latency fused retroactively [s]")
-    parser.add_argument("--dropout-after", type=float, help="vision overdue after [s]")
-    parser.add_argument("--initial-position-std", type=float, help="initial position std [m]")
-    parser.add_argument("--initial-velocity-std", type=float, help="initial velocity std [m/s]")
+    parser.add_argument("--accel-std", type=spec_type(_SPECS["accel_noise_std"]), help=spec_help(_SPECS["accel_noise_std"], "accelerometer sample error std [m/s^2]"))
+    parser.add_argument("--vision-std", type=spec_type(_SPECS["vision_noise_std"]), help=spec_help(_SPECS["vision_noise_std"], "vision sample error std [m]"))
+    parser.add_argument("--period", type=spec_type(_SPECS["period_s"]), help=spec_help(_SPECS["period_s"], "accelerometer period [s]"))
+    parser.add_argument("--vision-every", type=spec_type(_SPECS["vision_every"]), help=spec_help(_SPECS["vision_every"], "nominal N"))
+    parser.add_argument("--gate-threshold", type=spec_type(_SPECS["gate_threshold"]), help=spec_help(_SPECS["gate_threshold"], "chi-square gate on nu^2/S"))
+    parser.add_argument("--max-latency", type=spec_type(_SPECS["max_latency_s"]), help=spec_help(_SPECS["max_latency_s"], "max vision latency fused retroactively [s]"))
+    parser.add_argument("--dropout-after", type=spec_type(_SPECS["dropout_after_s"]), help=spec_help(_SPECS["dropout_after_s"], "vision overdue after [s]"))
+    parser.add_argument("--initial-position-std", type=spec_type(_SPECS["initial_position_std"]), help=spec_help(_SPECS["initial_position_std"], "initial position std [m]"))
+    parser.add_argument("--initial-velocity-std", type=spec_type(_SPECS["initial_velocity_std"]), help=spec_help(_SPECS["initial_velocity_std"], "initial velocity std [m/s]"))
     parser.add_argument("--input-order", choices=("stamp", "arrival"),
                         help="stamp (default, as the live node in simulation) or arrival (record order)")
-    parser.add_argument("--vision-latency", type=float, help="nominal camera latency L [s] (input order stamp)")
+    parser.add_argument("--vision-latency", type=spec_type(_SPECS["vision_latency_s"]), help=spec_help(_SPECS["vision_latency_s"], "nominal camera latency L [s] (input order stamp)"))
     parser.add_argument("--moving-start", action="store_true",
                         help="the tip may move at start-up: no start at rest (initialise_at_rest false)")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -105,13 +105,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """
     import numpy as np
 
-    from mmam_bag.reader import BagError, bag_topics, read_messages
+    from mmam_bag.reader import BagError, read_bag, select_messages
     from mmam_bag.typestore import get_typestore
     from mmam_bag.writer import BagWriter
     values = estimator_values(args)
     core = EstimatorCore(values)
     kalman = core.kalman
-    available = bag_topics(args.bag)
+    # One read, checked; with --recover the reading of `bag_check --repair` (reader.inspect_bag):
+    # a killed recorder's bag (no metadata.yaml, MCAP without footer, sqlite3 WAL) gives its
+    # intact messages, and what was wrong is reported in the summary ("recovered_from").
+    contents = read_bag(args.bag, recover=args.recover)
+    available = contents.topics
     selected = {}
     for role, topic, msgtype in (("accel", args.accel_topic, ACCEL_MSGTYPE), ("vision", args.vision_topic, VISION_MSGTYPE)):
         name = topic if topic in available else "/" + topic.lstrip("/")
@@ -129,7 +133,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out = Path(args.out)
     if out.resolve() == Path(args.bag).resolve():
         raise BagError(f"{args.out}: the output bag must differ from the input bag")
-    messages = read_messages(args.bag, topics=[selected["accel"], selected["vision"]], recover=args.recover)
+    messages = select_messages(contents, [selected["accel"], selected["vision"]])
     offline: dict[int, tuple[float, float]] = {}
     store = get_typestore()
     estimate_type = store.types[ESTIMATE_MSGTYPE]
@@ -179,7 +183,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     comparison = None
     if "compare" in selected:
         live = {_stamp_ns(r.message): (float(r.message.position), float(r.message.velocity))
-                for r in read_messages(args.bag, topics=[selected["compare"]], recover=args.recover)}
+                for r in select_messages(contents, [selected["compare"]])}
         comparison = compare_estimates(live, offline)
         comparison["topic"] = selected["compare"]
 
@@ -204,6 +208,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "std_y_m": math.sqrt(last.covariance[0, 0]), "std_ydot_mps": math.sqrt(last.covariance[1, 1]),
         },
         "parameters": values,
+        "recovered_from": list(contents.problems),
         **({} if comparison is None else {"comparison": comparison}),
     }
 
@@ -243,10 +248,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(summary))
+        return print_json(summary, "estimate_bag")
     else:
         print(f"{summary['estimates_written']} estimates from {summary['accel_messages']} accelerometer and "
               f"{summary['vision_messages']} vision messages -> {summary['out']} ({summary['estimate_topic']})")
+        if summary["recovered_from"]:
+            print(f"read with --recover despite: {'; '.join(summary['recovered_from'])}")
         rejected = {k: v for k, v in summary["rejected"].items() if v}
         print(f"rejected: {rejected or 'none'}; gate: {summary['gate']}")
         if "comparison" in summary:

@@ -125,8 +125,6 @@ def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
          "has no accel topic '/imu'; it has: /mmam/accel (mmam_msgs/msg/TipAcceleration)"),
         (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o3"), "--vision-topic", "/mmam/accel"],
          "topic /mmam/accel is mmam_msgs/msg/TipAcceleration, expected mmam_msgs/msg/VisionPosition"),
-        (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o4"), "--accel-std", "-1"],
-         "accel_noise_std: value -1.0 is below the minimum"),
         (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "in")], "the output bag must differ from the input"),
         (["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "taken")], "exists already"),
     ]
@@ -139,6 +137,15 @@ def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
         estimate_bag.main(["--out", "x"])
     assert exit_info.value.code == 2
     assert "the following arguments are required: --bag" in capsys.readouterr().err
+    # out of the node's range: refused by argparse, naming the option and the range
+    for option, value, match in [("--accel-std", "-1", "must be in [1e-09, 10000] m/s^2, got -1"),
+                                 ("--vision-every", "1e300", "expected an integer in [1, 100000], got '1e300'"),
+                                 ("--gate-threshold", "nan", "must be finite, in [0.001, 1e+09], got 'nan'")]:
+        with pytest.raises(SystemExit) as exit_info:
+            estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o4"), option, value])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert err == f"error: argument {option}: {match}\n"
 
 
 def test_estimate_bag_output_passes_bag_check_and_is_compared_with_the_live_topic(tmp_path, capsys):
