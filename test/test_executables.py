@@ -66,7 +66,7 @@ def test_arguments_reach_the_executable_unchanged():
         [str(ROS2RUN), "mmam_estimator", "kalman_design", "--period", "-1"], capture_output=True, text=True
     )
     assert result.returncode == 2, result.stderr
-    assert result.stderr.strip().splitlines() == ["error: argument --period: expected a finite number > 0, got '-1'"]
+    assert result.stderr.strip().splitlines() == ["error: argument --period: must be in [1e-05, 1] s, got -1"]
 
 
 def test_a_real_ros2_cli_is_called_with_the_arguments(tmp_path):

@@ -13,7 +13,6 @@ such directory, no storage file).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from typing import Any, cast
@@ -26,7 +25,7 @@ from mmam_bag.completeness import (
 )
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import ArgumentParser, number_in, print_json
 
 __all__ = ["main", "report_dict", "format_report"]
 
@@ -107,13 +106,17 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+MAX_PERIOD_S = 1.0
+"""Longest ``--period`` [s]: ten times the longest control period the controller takes (0.1 s)."""
+
+
 def _period_ns(text: str) -> int:
     """``--period`` value [s] as whole nanoseconds (argparse type)."""
+    seconds = number_in(0.0, MAX_PERIOD_S, "s", low_open=True)(text)
     try:
-        return period_ns_from_seconds(float(text))
-    except ValueError as exc:  # float() and CompletenessError
-        message = str(exc) if isinstance(exc, CompletenessError) else f"not a number of seconds: {text!r}"
-        raise argparse.ArgumentTypeError(message) from None
+        return period_ns_from_seconds(seconds)
+    except CompletenessError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -124,7 +127,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     parser.add_argument(
         "--period", type=_period_ns, metavar="S", default=None,
-        help="step period of the lockstep grid [s] (default: the median step of the /mmam/truth stamps)",
+        help=f"step period of the lockstep grid; (0, {MAX_PERIOD_S:g}] s, a whole number of ns "
+        "(default: the median step of the /mmam/truth stamps)",
     )
     which = parser.add_mutually_exclusive_group()
     which.add_argument(
@@ -156,7 +160,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.repair:
         report["repair_actions"] = repair_actions
     if args.json:
-        print(json.dumps(report))
+        if print_json(report, "bag_check"):
+            return 2
     else:
         print(format_report(report))
     return 0 if report["ok"] else 1

@@ -9,15 +9,15 @@ samples every ~2 ms for ``--seconds``, SIGKILLs it, reads the bag back with
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
-import json
 import os
 import signal
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from mmam_common.cli import ArgumentParser, number_in, print_json
 
 HERE = Path(__file__).resolve().parent
 
@@ -61,18 +61,16 @@ def measure(storage: str, seconds: float) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--seconds", type=float, default=2.0)
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=number_in(1, 100, integer=True), default=3, help="kills; [1, 100] (3)")
+    parser.add_argument("--seconds", type=number_in(0.0, 600.0, "s", low_open=True), default=2.0,
+                        help="publishing before each kill; (0, 600] s (2)")
     parser.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    if args.runs < 1 or args.seconds <= 0:
-        print("error: --runs must be >= 1 and --seconds > 0", file=sys.stderr)
-        return 2
     results = [measure(args.storage, args.seconds) for _ in range(args.runs)]
     if args.json:
-        print(json.dumps({"runs": results}))
+        return print_json({"runs": results}, "measure_kill_loss")
     else:
         for r in results:
             print(f"{r['storage']}: published {r['published']}, recovered {r['recovered']}, lost {r['lost']}, "

@@ -10,6 +10,11 @@ import sys
 from collections.abc import Callable
 from typing import Any, NoReturn
 
+MAX_SEED = 2**32 - 1
+"""Largest ``--seed`` a tool takes: numpy's legacy seed range (every seed also fits a SeedSequence)."""
+MAX_JOBS = 64
+"""Most worker processes a tool starts (``--jobs``)."""
+
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse that reports a usage error as one ``error: ...`` line and exits 2."""
@@ -27,43 +32,10 @@ def fail(message: str) -> int:
 
 # Argument types: each raises argparse.ArgumentTypeError, which ArgumentParser reports as one
 # ``error: argument --x: ...`` line.
-def positive_float(text: str) -> float:
-    """A finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def positive_seconds(text: str) -> float:
-    """A finite time > 0 [s]."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite time > 0 s, got {text!r}")
-    return value
-
-
 def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
-    """An argument type: an integer in ``low..high`` (``high`` None: no upper bound)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if high is None and value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
-        if high is not None and not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"must be in {low}..{high}, got {value}")
-        return value
-
-    return parse
+    """An argument type: an integer in ``[low, high]`` (``high`` None: no upper bound); see :func:`number_in`."""
+    parse = number_in(low, high, integer=True)
+    return lambda text: int(parse(text))
 
 
 def number_in(
@@ -73,8 +45,9 @@ def number_in(
     *,
     integer: bool = False,
     low_open: bool = False,
+    high_open: bool = False,
 ) -> Callable[[str], float]:
-    """An argument type: a finite number (or integer) in ``[low, high]`` (``(low, high]`` with ``low_open``).
+    """An argument type: a finite number (or integer) in ``[low, high]`` (open ends with ``low_open``, ``high_open``).
 
     The range is meant to be chosen from physics and written into the option's help (use
     :func:`range_text`); out of it argparse reports ``error: argument --x: must be in ...``.
@@ -87,10 +60,10 @@ def number_in(
         Unit shown in the message.
     integer : bool
         Whole numbers only (returned as ``int``).
-    low_open : bool
-        Exclude ``low`` itself.
+    low_open, high_open : bool
+        Exclude ``low`` / ``high`` itself.
     """
-    text_range = range_text(low, high, unit, low_open=low_open)
+    text_range = range_text(low, high, unit, low_open=low_open, high_open=high_open)
 
     def parse(text: str) -> float:
         try:
@@ -101,7 +74,7 @@ def number_in(
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"must be finite, in {text_range}, got {text!r}")
         below = low is not None and (value <= low if low_open else value < low)
-        above = high is not None and value > high
+        above = high is not None and (value >= high if high_open else value > high)
         if below or above:
             raise argparse.ArgumentTypeError(f"must be in {text_range}, got {text}")
         return value
@@ -109,11 +82,17 @@ def number_in(
     return parse
 
 
-def range_text(low: float | None, high: float | None, unit: str = "", *, low_open: bool = False) -> str:
+def range_text(
+    low: float | None, high: float | None, unit: str = "", *, low_open: bool = False, high_open: bool = False
+) -> str:
     """``[low, high] unit`` as printed by :func:`number_in` (and meant for the option's help)."""
-    left = "(-inf" if low is None else f"{'(' if low_open else '['}{low:g}"
-    right = "inf)" if high is None else f"{high:g}]"
+    left = "(-inf" if low is None else f"{'(' if low_open else '['}{_number(low)}"
+    right = "inf)" if high is None else f"{_number(high)}{')' if high_open else ']'}"
     return f"{left}, {right}" + (f" {unit}" if unit else "")
+
+
+def _number(value: float) -> str:
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 def spec_type(spec: Any) -> Callable[[str], Any]:

@@ -20,12 +20,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
-__all__ = ["DOMAIN_LOCK_DIR", "RUN_DOMAINS", "claim_domain_id", "claim_run_domain", "next_domain_id"]
+__all__ = ["MAX_DOMAIN_ID", "DOMAIN_LOCK_DIR", "RUN_DOMAINS", "claim_domain_id", "claim_run_domain", "next_domain_id"]
 
 _counter = itertools.count()
 
 RUN_DOMAINS = tuple(range(215, 233))
 """Domains of multi-process runs (215-232)."""
+
+MAX_DOMAIN_ID = 232
+"""Largest valid ROS domain id on Linux (Fast DDS: 0-101 and 215-232; the ports of higher ids overflow)."""
 
 
 def next_domain_id() -> int:

@@ -47,6 +47,11 @@ _OPTIONS = {
 }
 
 
+def _spec_option(parser: argparse.ArgumentParser, option: str, name: str, text: str) -> None:
+    """An option with the range of the estimator parameter ``name`` (one place: ESTIMATOR_PARAMS)."""
+    parser.add_argument(option, type=spec_type(_SPECS[name]), help=spec_help(_SPECS[name], text))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="estimate_bag", description=__doc__.splitlines()[0])
     parser.add_argument("--bag", required=True, help="input bag directory")
@@ -59,18 +64,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--recover", action="store_true", help="read what is intact of a damaged bag")
     parser.add_argument("--compare-topic", help="an EndPointEstimate topic of the input bag (e.g. the live "
                         "node's /mmam/estimate) to compare the offline estimates with, stamp by stamp")
-    parser.add_argument("--accel-std", type=spec_type(_SPECS["accel_noise_std"]), help=spec_help(_SPECS["accel_noise_std"], "accelerometer sample error std [m/s^2]"))
-    parser.add_argument("--vision-std", type=spec_type(_SPECS["vision_noise_std"]), help=spec_help(_SPECS["vision_noise_std"], "vision sample error std [m]"))
-    parser.add_argument("--period", type=spec_type(_SPECS["period_s"]), help=spec_help(_SPECS["period_s"], "accelerometer period [s]"))
-    parser.add_argument("--vision-every", type=spec_type(_SPECS["vision_every"]), help=spec_help(_SPECS["vision_every"], "nominal N"))
-    parser.add_argument("--gate-threshold", type=spec_type(_SPECS["gate_threshold"]), help=spec_help(_SPECS["gate_threshold"], "chi-square gate on nu^2/S"))
-    parser.add_argument("--max-latency", type=spec_type(_SPECS["max_latency_s"]), help=spec_help(_SPECS["max_latency_s"], "max vision latency fused retroactively [s]"))
-    parser.add_argument("--dropout-after", type=spec_type(_SPECS["dropout_after_s"]), help=spec_help(_SPECS["dropout_after_s"], "vision overdue after [s]"))
-    parser.add_argument("--initial-position-std", type=spec_type(_SPECS["initial_position_std"]), help=spec_help(_SPECS["initial_position_std"], "initial position std [m]"))
-    parser.add_argument("--initial-velocity-std", type=spec_type(_SPECS["initial_velocity_std"]), help=spec_help(_SPECS["initial_velocity_std"], "initial velocity std [m/s]"))
+    _spec_option(parser, "--accel-std", "accel_noise_std", "accelerometer sample error std [m/s^2]")
+    _spec_option(parser, "--vision-std", "vision_noise_std", "vision sample error std [m]")
+    _spec_option(parser, "--period", "period_s", "accelerometer period [s]")
+    _spec_option(parser, "--vision-every", "vision_every", "nominal N")
+    _spec_option(parser, "--gate-threshold", "gate_threshold", "chi-square gate on nu^2/S")
+    _spec_option(parser, "--max-latency", "max_latency_s", "max vision latency fused retroactively [s]")
+    _spec_option(parser, "--dropout-after", "dropout_after_s", "vision overdue after [s]")
+    _spec_option(parser, "--initial-position-std", "initial_position_std", "initial position std [m]")
+    _spec_option(parser, "--initial-velocity-std", "initial_velocity_std", "initial velocity std [m/s]")
     parser.add_argument("--input-order", choices=("stamp", "arrival"),
                         help="stamp (default, as the live node in simulation) or arrival (record order)")
-    parser.add_argument("--vision-latency", type=spec_type(_SPECS["vision_latency_s"]), help=spec_help(_SPECS["vision_latency_s"], "nominal camera latency L [s] (input order stamp)"))
+    _spec_option(parser, "--vision-latency", "vision_latency_s", "nominal camera latency L [s] (input order stamp)")
     parser.add_argument("--moving-start", action="store_true",
                         help="the tip may move at start-up: no start at rest (initialise_at_rest false)")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")

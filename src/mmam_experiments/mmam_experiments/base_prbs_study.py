@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, int_in_range
+from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
 
 __all__ = ["StudyRun", "run_one", "study", "markdown", "main"]
 
@@ -170,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--states", type=int_in_range(1, 4095), nargs="+", default=list(DEFAULT_STATES),
                         help="LFSR start states (default: 8 of them)")
     parser.add_argument("--linear", action="store_true", help="the plant's non-linearities off")
-    parser.add_argument("--jobs", type=int_in_range(1, 64), help="processes (default: all cores)")
+    parser.add_argument("--jobs", type=int_in_range(1, MAX_JOBS), help=f"processes; [1, {MAX_JOBS}] (default: all cores)")
     parser.add_argument("--json", action="store_true", help="one JSON list of the runs instead of the table")
     return parser
 
@@ -189,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if args.json:
         payload: list[dict[str, Any]] = [dataclasses.asdict(r) for r in runs]
-        print(json.dumps(payload))
+        return print_json(payload, "base_prbs_study")
     else:
         print(markdown(runs), end="")
     return 0

@@ -30,7 +30,6 @@ at this hour: nothing here is a test.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing
 import os
 import platform
@@ -43,7 +42,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, int_in_range
+from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
 
 __all__ = ["run_bench", "markdown", "main"]
 
@@ -343,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="shorter runs, no load or transport rows (< 3 min)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--write-docs", action="store_true", help="write the tables into docs/benchmarks.md")
-    parser.add_argument("--load", type=int_in_range(0, 64), default=2, help="busy processes for the loaded row (2)")
+    parser.add_argument("--load", type=int_in_range(0, MAX_JOBS), default=2,
+                        help=f"busy processes for the loaded row; [0, {MAX_JOBS}] (2)")
     return parser
 
 
@@ -360,10 +360,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, subprocess.SubprocessError, OSError) as exc:
         print(f"bench: error: {exc}", file=sys.stderr)
         return 1
-    text = markdown(result)
     if args.write_docs:
-        write_docs(text, repo_root() / "docs" / "benchmarks.md")
-    print(json.dumps(result) if args.json else text, end="" if not args.json else "\n")
+        write_docs(markdown(result), repo_root() / "docs" / "benchmarks.md")
+    if args.json:
+        return print_json(result, "bench")
+    print(markdown(result), end="")
     return 0
 
 

@@ -13,6 +13,7 @@ run the same experiment:
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -21,10 +22,14 @@ from typing import Any
 
 import yaml
 
+from mmam_common.cli import number_in, range_text, spec_type
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = [
+    "MAX_DURATION_S",
+    "add_case_arguments",
     "GRAPH_NODES",
     "WAITED_NODES",
     "ImpulseCase",
@@ -32,6 +37,9 @@ __all__ = [
     "paper_case",
     "write_rig_variant",
 ]
+
+MAX_DURATION_S = 600.0
+"""Longest simulated run of a case [s]: 300,000 steps of 2 ms, the series held in memory."""
 
 GRAPH_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision", "plant")
 """The nodes of the experiment graph, in start order (the plant, which owns time, last)."""
@@ -94,7 +102,7 @@ class ImpulseCase:
         # The plant's own ranges (its strike_impulse_Ns parameter; at most 600 s of a run).
         check_number("impulse_Ns", self.impulse_Ns, minimum=-10.0, maximum=10.0, unit="N s")
         check_number("strike_time_s", self.strike_time_s, minimum=0.0, unit="s")
-        check_number("duration_s", self.duration_s, maximum=600.0, unit="s")
+        check_number("duration_s", self.duration_s, maximum=MAX_DURATION_S, unit="s")
         if not self.duration_s > self.strike_time_s:
             raise ParameterError(
                 f"duration_s: must exceed strike_time_s >= 0 (got {self.duration_s} and {self.strike_time_s})"
@@ -114,6 +122,22 @@ class ImpulseCase:
 def paper_case(mode: str, **changes: Any) -> ImpulseCase:
     """The case of the paper's figure for ``mode`` (its weights, 0.05 N s at 0.5 s, 5 s)."""
     return ImpulseCase(mode=mode, weights=paper_weights(mode), **changes)
+
+
+def add_case_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--impulse``, ``--strike-time``, ``--duration`` of a command line, with the case's ranges.
+
+    The ranges are the case's own (:class:`ImpulseCase` checks them again): the plant's
+    ``strike_impulse_Ns`` (+-10 N s, 200 times the paper's 0.05 N s ball), a run of at most
+    :data:`MAX_DURATION_S`, a strike inside it (checked after parsing).
+    """
+    impulse = next(spec for spec in PLANT_PARAMS if spec.name == "strike_impulse_Ns")
+    parser.add_argument("--impulse", type=spec_type(impulse), default=0.05, metavar="N_s",
+                        help=f"strike impulse; {range_text(impulse.low, impulse.high, impulse.unit)} (0.05)")
+    parser.add_argument("--strike-time", type=number_in(0.0, MAX_DURATION_S, "s"), default=0.5, metavar="S",
+                        help=f"strike time; {range_text(0.0, MAX_DURATION_S, 's')}, before --duration (0.5)")
+    parser.add_argument("--duration", type=number_in(0.0, MAX_DURATION_S, "s", low_open=True), default=5.0,
+                        metavar="S", help=f"simulated time; {range_text(0.0, MAX_DURATION_S, 's', low_open=True)} (5)")
 
 
 def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None,

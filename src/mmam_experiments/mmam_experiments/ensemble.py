@@ -44,7 +44,7 @@ from typing import Any, cast
 import numpy as np
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, number_in, print_json
 from mmam_common.params import AMPLIFIERS, ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
@@ -383,18 +383,25 @@ def markdown_tables(result: EnsembleResult, ratio_pairs: Sequence[tuple[str, str
                 lines.append(f"| {key} | {cell(ratios[key]['peak_y_m'], 1.0, 2)} | {cell(ratios[key]['rms_y_m'], 1.0, 2)} |")
     return "\n".join(lines) + "\n"
 
+MAX_CASES = 100_000
+"""Most cases in a family (each a seconds-long simulation per variant; the demo runs 50)."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="ensemble", description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=50, help="cases in the family (50)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the family (0)")
+    parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
+                        help=f"cases in the family; [1, {MAX_CASES}] (50)")
+    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
+                        help=f"seed of the family; [0, {MAX_SEED}] (0)")
     parser.add_argument("--variant", type=parse_variant, action="append", metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="a design to run (repeat); default: base, base_integral, mmam with the paper's weights")
     parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper", help="units of the weights (paper)")
-    parser.add_argument("--jobs", type=int, help="worker processes (default: every core)")
-    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time per run [s] (5)")
-    parser.add_argument("--graph", type=int, default=0, metavar="N",
-                        help="also run the first N cases of each variant through the six-process graph")
+    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True),
+                        help=f"worker processes; [1, {MAX_JOBS}] (default: every core)")
+    parser.add_argument("--duration", type=number_in(1.0, 60.0, "s", low_open=True), default=5.0, metavar="S",
+                        help="simulated time per run; (1, 60] s: strikes come at up to 1 s (5)")
+    parser.add_argument("--graph", type=number_in(0, MAX_CASES, integer=True), default=0, metavar="N",
+                        help=f"also run the first N cases of each variant through the six-process graph; [0, {MAX_CASES}]")
     parser.add_argument("--out", help="directory for the rig variants, graph runs and results.json")
     parser.add_argument("--markdown", metavar="FILE", help="write the band tables here")
     parser.add_argument("--ratio", action="append", metavar="A/B", default=None,
@@ -411,12 +418,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     shutdown.install(raise_interrupt=True, deadline_s=5.0)
     try:
-        if not (math.isfinite(args.duration) and 1.0 < args.duration <= 60.0):
-            raise ParameterError(f"--duration: must be in (1, 60] s (strikes come at up to 1 s), got {args.duration!r}")
-        if args.jobs is not None and args.jobs < 1:
-            raise ParameterError(f"--jobs: must be >= 1, got {args.jobs}")
-        if args.graph < 0:
-            raise ParameterError(f"--graph: must be >= 0, got {args.graph}")
         variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in MODES]
         variants = [dataclasses.replace(v, weight_units=args.weight_units) for v in variants]
         labels = [v.label for v in variants]
@@ -449,7 +450,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.markdown:
         Path(args.markdown).write_text(table, encoding="utf-8")
     if args.json:
-        print(json.dumps(document))
+        if print_json(document, "ensemble"):
+            return 1
     else:
         print(table, end="")
     graph_errors = [f"{label} case {row['index']}: {e}" for label, rows in result.graph.items()

@@ -34,10 +34,12 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown, topics
-from mmam_common.cli import ArgumentParser, int_in_range, positive_float, positive_seconds
+from mmam_common.cli import ArgumentParser, number_in, print_json, range_text, spec_type
+from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.processes import STOP_BOUND_S, ProcessGraph, repo_root
+from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["EXPERIMENTS", "IdentificationCase", "default_prbs_clock", "node_parameters", "run_identification", "main"]
 
@@ -229,19 +231,26 @@ def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: 
     result: dict[str, Any] = json.loads(completed.stdout)
     return result
 
+_LVDT_NOISE = next(spec for spec in PLANT_PARAMS if spec.name == "lvdt_noise_std")
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="identify_experiment", description=__doc__.splitlines()[0])
     parser.add_argument("--experiment", choices=tuple(EXPERIMENTS), default="actuator",
                         help="actuator (coil PRBS, slide held) or base (motor PRBS) (default actuator)")
     parser.add_argument("--out", help="output folder (default output/identify_<experiment>)")
-    parser.add_argument("--amplitude", type=positive_float, help="PRBS level [V] (default 1 actuator, 5 base)")
-    parser.add_argument("--bit-steps", type=int_in_range(1),
-                        help="PRBS clock in 2 ms steps (default: 1 actuator; base: designed from the slide's "
-                        "rise time, 48 for 8 s)")
-    parser.add_argument("--duration", type=positive_seconds, default=8.0, help="excitation length [s] (default 8)")
+    # Ranges: the PRBS node's (mmam_ident.prbs_node PRBS_PARAMS: +-10 V amplifiers, at most an
+    # hour of excitation) and the plant's lvdt_noise_std.
+    parser.add_argument("--amplitude", type=number_in(1e-6, 10.0, "V"),
+                        help="PRBS level; [1e-06, 10] V, the amplifier limit (default 1 actuator, 5 base)")
+    parser.add_argument("--bit-steps", type=number_in(1, 10000, integer=True),
+                        help="PRBS clock in 2 ms steps; [1, 10000] (default: 1 actuator; base: designed from the "
+                        "slide's rise time, 48 for 8 s)")
+    parser.add_argument("--duration", type=number_in(0.002, 3600.0, "s"), default=8.0,
+                        help="excitation length; [0.002, 3600] s (default 8)")
     parser.add_argument("--linear", action="store_true", help="switch the plant's non-linearities off")
-    parser.add_argument("--lvdt-noise", type=float, metavar="M", help="the plant's LVDT noise std [m]")
+    parser.add_argument("--lvdt-noise", type=spec_type(_LVDT_NOISE), metavar="M",
+                        help=f"the plant's LVDT noise std; {range_text(_LVDT_NOISE.low, _LVDT_NOISE.high, 'm')}")
     parser.add_argument("--real-rig", action="store_true", help="do not start the plant (a hardware bridge is running)")
     parser.add_argument("--record-all", action="store_true",
                         help="also record mmam/lvdt, mmam/encoder and mmam/truth (default: the command and the "
@@ -249,7 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--mount", choices=MOUNTS, default="slide",
                         help="actuator experiment: slide held, beam free (default), or housing on a fixed mount "
                         "(Eq. 20's bench)")
-    parser.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 215-232)")
+    parser.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True),
+                        help=f"ROS_DOMAIN_ID; [0, {MAX_DOMAIN_ID}], Fast DDS's ids on Linux (default: a free one of 215-232)")
     return parser
 
 
@@ -281,7 +291,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("identify: interrupted", file=sys.stderr)
         return 130
-    print(json.dumps(result))
+    if print_json(result, "identify_experiment"):
+        return 1
     for label, path in (("bag", out / "bag"), ("plots", out / "plots"), ("parameters", out / "rig_identified.yaml"),
                         ("json", out / "identify.json")):
         print(f"{label + ':':12s}{path}", file=sys.stderr)

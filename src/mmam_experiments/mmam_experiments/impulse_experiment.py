@@ -22,7 +22,6 @@ Bad arguments or files: one ``error: ...`` line on stderr, exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -32,12 +31,13 @@ from typing import TYPE_CHECKING, Any, cast
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import ArgumentParser, number_in, print_json, range_text, spec_type
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
+from mmam_controller.node_params import CONTROLLER_PARAMS
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
-from mmam_experiments.case import ImpulseCase, node_parameters
+from mmam_experiments.case import ImpulseCase, add_case_arguments, node_parameters
 from mmam_experiments.errors import ExperimentError
 
 if TYPE_CHECKING:
@@ -46,6 +46,10 @@ if TYPE_CHECKING:
     from mmam_bag.writer import BagWriter
 
 __all__ = ["REPORT_KEYS", "run_graph_experiment", "main", "build_parser"]
+
+MAX_TUNE_EVALUATIONS = 10_000
+"""Most simulations of --tune (each of them a seconds-long simulation)."""
+_CONTROLLER_SPECS = {spec.name: spec for spec in CONTROLLER_PARAMS}
 
 REPORT_KEYS = (
     "mode", "peak_y_m", "rms_y_m", "settling_s", "steady_state_error_m", "peak_stroke_m",
@@ -207,11 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Impulse disturbance-rejection experiment (Section 6, Figs. 18-20).",
     )
     parser.add_argument("--mode", choices=MODES, help="control mode (required unless --from-bag)")
-    parser.add_argument("--impulse", type=float, default=0.05, metavar="N_s", help="strike impulse [N s] (0.05)")
-    parser.add_argument("--strike-time", type=float, default=0.5, metavar="S", help="strike time [s] (0.5)")
-    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
+    add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
     for name in ("q1", "q2", "q3", "q4", "r1", "r2"):
-        parser.add_argument(f"--{name}", type=float, help=f"weight {name} (default: the paper's for the mode)")
+        spec = _CONTROLLER_SPECS[name]
+        parser.add_argument(f"--{name}", type=spec_type(spec),
+                            help=f"weight {name}; {range_text(spec.low, spec.high, spec.unit)} "
+                            "(default: the paper's for the mode)")
     parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper",
                         help="units the weights apply to: paper (in, in/s, in*s) or si (default paper)")
     parser.add_argument("--plant", choices=("nonlinear", "linear"), default="nonlinear",
@@ -225,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the tuning model: plant core and controller, ideal sensors, no estimator")
     parser.add_argument("--tune", action="store_true",
                         help="optimise the weights on the plant core first (stroke <= 0.18 in, |V| <= 10 V)")
-    parser.add_argument("--tune-evaluations", type=int, default=60, metavar="N", help="simulations for --tune (60)")
+    parser.add_argument("--tune-evaluations", type=number_in(1, MAX_TUNE_EVALUATIONS, integer=True), default=60,
+                        metavar="N", help=f"simulations for --tune; [1, {MAX_TUNE_EVALUATIONS}] (60)")
     parser.add_argument("--json", action="store_true", help="print exactly one JSON object")
     return parser
 
@@ -247,16 +253,12 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ParameterError(
             f"--duration: must exceed --strike-time >= 0 (got {args.duration} and {args.strike_time})"
         )
-    if args.duration > 600:
-        raise ParameterError(f"--duration: {args.duration} s is above the 600 s maximum")
     if args.bag is not None and Path(args.bag).exists():
         raise ParameterError(f"--bag: {args.bag} exists already")
     if args.bag is not None and (args.core or args.ideal_sensors or args.from_bag):
         raise ParameterError("--bag: only with a graph run (not with --core, --ideal-sensors or --from-bag)")
     if args.core and args.ideal_sensors:
         raise ParameterError("--core: not together with --ideal-sensors")
-    if args.tune_evaluations < 1:
-        raise ParameterError(f"--tune-evaluations: must be >= 1, got {args.tune_evaluations}")
 
 
 def _report(mode: str, metrics: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
@@ -267,10 +269,10 @@ def _report(mode: str, metrics: dict[str, Any], extra: dict[str, Any]) -> dict[s
     return report
 
 
-def _print_report(report: dict[str, Any], as_json: bool) -> None:
+def _print_report(report: dict[str, Any], as_json: bool) -> int:
+    """Print the report; the exit code (1: not representable as JSON, nothing on stdout)."""
     if as_json:
-        print(json.dumps(report, sort_keys=False))
-        return
+        return print_json(report, "impulse_experiment")
     inch = 1.0 / INCH_M
     print(f"mode {report['mode']} ({report.get('source', '')})")
     for key in REPORT_KEYS[1:]:
@@ -282,6 +284,7 @@ def _print_report(report: dict[str, Any], as_json: bool) -> None:
     for key in ("settled", "stroke_ok", "watchdog_steps", "figures", "bag", "weights"):
         if key in report:
             print(f"  {key:22s} {report[key]}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -294,8 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             result = analyze_bag(args.from_bag, plot_dir=args.plot, mode=args.mode)
             metrics = {k: v for k, v in result.items() if k != "mode"}
             report = _report(result["mode"], metrics, {"source": "bag", "bag": str(args.from_bag)})
-            _print_report(report, args.json)
-            return 0
+            return _print_report(report, args.json)
         weights = _weights_from_args(args)
         extra: dict[str, Any] = {}
         from mmam_common.params import load_rig_parameters
@@ -337,8 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                 extra["bag"] = str(args.bag)
         if args.plot:
             extra["figures"] = plot_run(series, args.plot, title=f"mode {args.mode}", strike_time_s=args.strike_time)
-        _print_report(_report(args.mode, metrics, extra), args.json)
-        return 0
+        return _print_report(_report(args.mode, metrics, extra), args.json)
     except (ParameterError, DesignError, AnalysisError, ExperimentError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

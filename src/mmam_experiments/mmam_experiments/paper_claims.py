@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -36,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, int_in_range
+from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 
@@ -536,7 +535,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="paper_claims", description=__doc__.splitlines()[0])
     parser.add_argument("--fast", action="store_true", help="only the claims that take seconds")
     parser.add_argument("--json", action="store_true", help="a JSON list of claim objects instead of the table")
-    parser.add_argument("--jobs", type=int_in_range(1, 64), help="processes for the ensembles (default: every core)")
+    parser.add_argument("--jobs", type=int_in_range(1, MAX_JOBS),
+                        help=f"processes for the ensembles; [1, {MAX_JOBS}] (default: every core)")
     return parser
 
 
@@ -552,7 +552,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("paper_claims: interrupted", file=sys.stderr)
         return 130
     if args.json:
-        print(json.dumps([dataclasses.asdict(c) for c in claims]))
+        return print_json([dataclasses.asdict(c) for c in claims], "paper_claims")
     else:
         print(markdown(claims), end="")
     return 0

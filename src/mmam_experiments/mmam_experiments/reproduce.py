@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -37,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import MAX_JOBS, ArgumentParser, number_in, print_json
 from mmam_common.params import ParameterError
 from mmam_experiments import shared_runs
 from mmam_experiments.processes import repo_root
@@ -298,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     speed.add_argument("--fast", action="store_true", help="only the tables that regenerate in seconds")
     speed.add_argument("--slow", action="store_true", help="only the others")
     parser.add_argument("--docs", help="repository root holding docs/ (default: this checkout)")
-    parser.add_argument("--jobs", type=int, help="worker processes for the ensemble (default: every core)")
+    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True),
+                        help=f"worker processes for the ensemble; [1, {MAX_JOBS}] (default: every core)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
@@ -347,8 +347,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("reproduce: interrupted", file=sys.stderr)
         return 130
-    if args.json:
-        print(json.dumps(report))
+    if args.json and print_json(report, "reproduce"):
+        return 1
     return 1 if failed else 0
 
 

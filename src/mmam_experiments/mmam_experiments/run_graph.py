@@ -37,10 +37,11 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import MODES
-from mmam_experiments.case import GRAPH_NODES, ImpulseCase, node_parameters, paper_case
+from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
 from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph
 
 __all__ = ["GraphRunResult", "run_case", "main"]
@@ -175,12 +176,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
     parser.add_argument("--mode", required=True, choices=MODES, help="control mode")
     parser.add_argument("--out", required=True, help="output directory (DIR/bag must not exist)")
-    parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
-    parser.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
-    parser.add_argument("--strike-time", type=float, default=0.5, metavar="S", help="strike time [s] (0.5)")
-    parser.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
-    parser.add_argument("--timeout", type=float, default=600.0, metavar="S",
-                        help="wall-time limit for the plant to finish [s] (600)")
+    add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
+    parser.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True), metavar="ID",
+                        help=f"ROS domain; [0, {MAX_DOMAIN_ID}] (default: a free one of 215-232)")
+    parser.add_argument("--timeout", type=number_in(0.0, 86400.0, "s", low_open=True), default=600.0, metavar="S",
+                        help="wall-time limit for the plant to finish; (0, 86400] s (600)")
     parser.add_argument("--rig-file", default="", metavar="F", help="the plant's rig YAML (default config/rig.yaml)")
     parser.add_argument("--seeds", type=parse_seeds, default=(1, 2, 3), metavar="L,A,V",
                         help="LVDT, accelerometer and vision noise seeds (1,2,3)")
@@ -220,9 +220,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     if args.wall_clock:
         try:
-            print(json.dumps(wall_clock_report(result, args.strike_time)))
+            report = wall_clock_report(result, args.strike_time)
         except (ParameterError, OSError, ValueError) as exc:
             print(f"{_TAG}: error: wall-clock report: {exc}", file=sys.stderr)
+            return 1
+        if print_json(report, _TAG):
             return 1
     slowest = max((e.seconds for e in result.exits.values()), default=0.0)
     print(f"{_TAG}: all nodes stopped (slowest {slowest:.2f} s after SIGINT); bag in {result.bag}; "

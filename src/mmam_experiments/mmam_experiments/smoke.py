@@ -15,7 +15,6 @@ a node that hangs or exits with an error, a lost message, or a watchdog trip.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from collections.abc import Sequence
@@ -25,7 +24,7 @@ from typing import Any
 from mmam_bag.completeness import check_bag_completeness
 from mmam_bag.reader import inspect_bag
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import ArgumentParser, number_in, print_json
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import AnalysisError, analyze_bag
 from mmam_experiments.case import paper_case
@@ -69,7 +68,8 @@ def smoke_mode(mode: str, out: Path, duration_s: float) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="smoke", description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=1.5, metavar="S", help="simulated time per mode [s] (1.5)")
+    parser.add_argument("--duration", type=number_in(0.5, 60.0, "s", low_open=True), default=1.5, metavar="S",
+                        help="simulated time per mode; (0.5, 60] s: the strike is at 0.5 s (1.5)")
     parser.add_argument("--out", help="output directory (default output/smoke)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
@@ -78,10 +78,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``smoke``."""
     args = build_parser().parse_args(argv)
-    if not 0.5 < args.duration <= 60:
-        print(f"error: --duration: must be in (0.5, 60] s (the strike is at 0.5 s), got {args.duration!r}",
-              file=sys.stderr)
-        return 2
     shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
     out = Path(args.out) if args.out else repo_root() / "output" / "smoke"
     out.mkdir(parents=True, exist_ok=True)
@@ -91,8 +87,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("smoke: interrupted", file=sys.stderr)
         return 130
     failed = [r for r in reports if r["errors"]]
-    if args.json:
-        print(json.dumps({"ok": not failed, "modes": reports}))
+    if args.json and print_json({"ok": not failed, "modes": reports}, "smoke"):
+        return 1
     for report in reports:
         for line in report["errors"]:
             print(f"smoke: ERROR: {report['mode']}: {line}", file=sys.stderr)

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import random
 import shutil
 import signal
@@ -40,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
 from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
 
@@ -137,12 +136,17 @@ def run_cycle(index: int, state: str, signum: int, out: Path, rng: random.Random
             before_main.append(name)
     return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main)
 
+MAX_CYCLES = 10_000
+"""Most start/stop cycles (each starts six processes; the CI runs 30)."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="stress_shutdown", description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=30, help="start/stop cycles (30)")
+    parser.add_argument("--cycles", type=number_in(1, MAX_CYCLES, integer=True), default=30,
+                        help=f"start/stop cycles; [1, {MAX_CYCLES}] (30)")
     parser.add_argument("--out", help="output directory (default output/stress; logs of each cycle)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the stop times (0)")
+    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
+                        help=f"seed of the stop times; [0, {MAX_SEED}] (0)")
     parser.add_argument("--states", default=",".join(STATES),
                         help=f"comma-separated states to cycle through (default {','.join(STATES)})")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -152,9 +156,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``stress_shutdown``."""
     args = build_parser().parse_args(argv)
-    if args.cycles < 1:
-        print("error: --cycles: must be >= 1", file=sys.stderr)
-        return 2
     states = tuple(s.strip() for s in args.states.split(",") if s.strip())
     unknown = [s for s in states if s not in STATES]
     if not states or unknown:
@@ -194,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "out": str(out),
     }
     if args.json:
-        print(json.dumps(summary))
+        return print_json(summary, "stress_shutdown") or (1 if failed else 0)
     else:
         print(f"stress_shutdown: {summary['cycles']} cycles, {summary['failed_cycles']} failed; "
               f"{summary['node_stops']} node stops, median {summary['median_exit_s']:.2f} s, "

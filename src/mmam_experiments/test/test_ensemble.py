@@ -62,6 +62,8 @@ def test_command_line(tmp_path, capsys):
     for argv, match in (  # argparse errors: one line, exit 2
         (["--variant", "x:fast"], "mode 'fast' is not one of"),
         (["--variant", f"x:mmam:{tmp_path / 'missing.json'}"], "cannot be read"),
+        (["--duration", "0.5"], "argument --duration: must be in (1, 60] s, got 0.5"),
+        (["--n", "0", "--quiet"], "argument --n: must be in [1, 100000], got 0"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             ensemble.main(argv)
@@ -69,8 +71,6 @@ def test_command_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert match in err and err.startswith("error: ") and err.count("\n") == 1, err
     for argv, match in (  # checked values: one line, exit 2
-        (["--duration", "0.5"], "--duration: must be in"),
-        (["--n", "0", "--quiet"], "--n: must be >= 1"),
         (["--ratio", "base/zzz", "--quiet"], "--ratio: 'base/zzz' names a variant not run"),
     ):
         assert ensemble.main(argv) == 2

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -25,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
+from mmam_common.cli import ArgumentParser, int_in_range, number_in, print_json
 from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
@@ -52,14 +51,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--input", help="input TOPIC[:FIELD] (default: mmam/command:coil_voltage or :base_voltage)")
     parser.add_argument("--output", help="output TOPIC[:FIELD] (default: mmam/lvdt:stroke or mmam/encoder:position)")
     parser.add_argument("--model", choices=(*MODEL_KINDS, "all"), default="all", help="model structure (default all)")
-    parser.add_argument("--na", type=_ORDER, default=2, help="order of A (ARX/ARMAX), C (ARMAX) and F (OE); Eq. 21: 2")
-    parser.add_argument("--nb", type=_ORDER, default=2, help="number of B coefficients; Eq. 21: 2")
-    parser.add_argument("--nk", type=_ORDER, default=1, help="input delay [samples]; 1 in lockstep")
-    parser.add_argument("--sample-time", type=positive_seconds, default=0.002, help="grid period [s] (default 0.002)")
-    parser.add_argument("--duration", type=positive_seconds, default=8.0,
-                        help="record length used from the first input [s] (default 8)")
-    parser.add_argument("--estimation", type=positive_seconds, default=2.0,
-                        help="estimation part [s] (default 2; the rest validates)")
+    parser.add_argument("--na", type=_ORDER, default=2, help="order of A (ARX/ARMAX), C (ARMAX) and F (OE); [0, 20]; Eq. 21: 2")
+    parser.add_argument("--nb", type=_ORDER, default=2, help="number of B coefficients; [0, 20]; Eq. 21: 2")
+    parser.add_argument("--nk", type=_ORDER, default=1, help="input delay; [0, 20] samples; 1 in lockstep")
+    # Ranges: the PRBS node's (prbs_node PRBS_PARAMS: period_s, duration_s).
+    parser.add_argument("--sample-time", type=number_in(1e-4, 0.1, "s"), default=0.002,
+                        help="grid period; [0.0001, 0.1] s (default 0.002)")
+    parser.add_argument("--duration", type=number_in(0.002, 3600.0, "s"), default=8.0,
+                        help="record length used from the first input; [0.002, 3600] s (default 8)")
+    parser.add_argument("--estimation", type=number_in(0.002, 3600.0, "s"), default=2.0,
+                        help="estimation part; [0.002, 3600] s (default 2; the rest validates)")
     parser.add_argument("--rig", help="rig parameter YAML with the known parameters (default config/rig.yaml)")
     parser.add_argument(
         "--physical",
@@ -228,7 +229,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = run(args)
     except NoStructure as exc:
         # The fits are the answer: print them, say why nothing was written, exit 1.
-        print(json.dumps(_finite(exc.report), allow_nan=False) if args.json else format_report(exc.report))
+        if args.json:
+            print_json(_finite(exc.report), "identify")
+        else:
+            print(format_report(exc.report))
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except (IdentificationError, ParameterError) as exc:
@@ -238,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(_finite(report), allow_nan=False))
+        return print_json(_finite(report), "identify")
     else:
         print(format_report(report))
     return 0

@@ -18,7 +18,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -27,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, fail
+from mmam_common.cli import ArgumentParser, fail, number_in, print_json
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_plant_sim.beam import MAX_MODES
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
     LinearModel,
@@ -282,11 +282,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--plot", metavar="FILE.png", help="write the Bode magnitude plot")
     parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--modes", type=int, default=3, metavar="N", help="beam modes (default 3)")
-    parser.add_argument("--amplitude", type=float, default=None, metavar="V",
-                        help="sine-dwell amplitude [V] (default 1 V coil, 10 V base)")
-    parser.add_argument("--dwell-hz", type=float, nargs="+", metavar="F", default=list(DEFAULT_DWELL_HZ),
-                        help="sine-dwell frequencies [Hz], each in (0, 250)")
+    # Ranges: the model's modes; the amplifiers' +-10 V (above it the dwell measures the
+    # saturation, not the plant); below the 250 Hz Nyquist frequency of the 2 ms sampling.
+    parser.add_argument("--modes", type=number_in(1, MAX_MODES, integer=True), default=3, metavar="N",
+                        help=f"beam modes; [1, {MAX_MODES}] (default 3)")
+    parser.add_argument("--amplitude", type=number_in(0.0, 10.0, "V", low_open=True), default=None, metavar="V",
+                        help="sine-dwell amplitude; (0, 10] V, the amplifier limit (default 1 V coil, 10 V base)")
+    parser.add_argument("--dwell-hz", type=number_in(0.0, 250.0, "Hz", low_open=True, high_open=True), nargs="+",
+                        metavar="F", default=list(DEFAULT_DWELL_HZ),
+                        help="sine-dwell frequencies, each in (0, 250) Hz (below Nyquist of the 2 ms sampling)")
     parser.add_argument("--linear", action="store_true", help="sine dwell without the non-linearities")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     if args.plot is not None and not args.plot.lower().endswith(".png"):
@@ -306,8 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, ValueError) as exc:
         return fail(str(exc))
     if args.json:
-        print(json.dumps(result))
-        return 0
+        return print_json(result, "frequency_response")
     print(f"{result['output']} / {result['input']}: resonance peaks at "
           + ", ".join(f"{f:.3f}" for f in result["peaks_hz"]) + " Hz")
     m = result["measured"]

@@ -7,12 +7,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Sequence
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, fail
+from mmam_common.cli import ArgumentParser, fail, number_in, print_json
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES, solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
@@ -46,7 +45,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = ArgumentParser(prog="modal_analysis", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
-    parser.add_argument("--modes", type=int, default=3, metavar="N", help=f"number of modes, 1..{MAX_MODES}")
+    parser.add_argument("--modes", type=number_in(1, MAX_MODES, integer=True), default=3, metavar="N",
+                        help=f"number of modes; [1, {MAX_MODES}] (default 3)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         rig = load_rig_parameters(args.params)
@@ -54,8 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, ValueError) as exc:
         return fail(str(exc))
     if args.json:
-        print(json.dumps(report))
-        return 0
+        return print_json(report, "modal_analysis")
     print(f"{'mode':>4} {'beta_L':>10} {'freq [Hz]':>10} {'phi_L':>10} {'Gamma':>10}")
     for i, m in enumerate(report["modes"], start=1):
         print(f"{i:>4} {m['beta_L']:10.5f} {m['freq_hz']:10.4f} {m['phi_L']:10.5f} {m['participation']:10.5f}")

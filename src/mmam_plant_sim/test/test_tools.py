@@ -42,8 +42,8 @@ def test_modal_analysis_json(capsys):
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--modes", "0"], "n_modes"),
-    (["--modes", "x"], "invalid int value"),
+    (["--modes", "0"], "argument --modes: must be in [1, 20], got 0"),
+    (["--modes", "x"], "argument --modes: expected an integer in [1, 20]"),
     (["--params", "/nonexistent/rig.yaml"], "cannot read"),
     (["--bogus"], "unrecognized arguments"),
 ])
@@ -148,7 +148,7 @@ def test_nonlinear_base_dwell_shows_the_dead_response_at_high_frequency():
 
 @pytest.mark.parametrize("argv, match", [
     (["--input", "coil", "--output", "base_pos"], "base_pos needs --input base"),
-    (["--input", "base", "--output", "base_pos", "--dwell-hz", "300"], "freq_hz"),
+    (["--input", "base", "--output", "base_pos", "--dwell-hz", "300"], "argument --dwell-hz: must be in (0, 250) Hz, got 300"),
     (["--input", "base", "--output", "base_pos", "--plot", "x.pdf"], "must end in .png"),
     (["--input", "base", "--output", "base_pos", "--plot", "/nonexistent/dir/x.png", "--dwell-hz", "1"],
      "cannot write"),
