@@ -87,6 +87,50 @@ def one_process(duration_s: float, executor: str) -> dict[str, float]:
     return {"rtf": rtf, "limit_rtf": limit_rtf, "of_limit": rtf / limit_rtf}
 
 
+_PROFILE_PARTS = {
+    "plant simulator (PlantSimulator.step)": [("simulator.py", "step")],
+    "controller core (LqrController.update / observe)": [("controller.py", "update"), ("controller.py", "observe")],
+    "estimator core (MultirateKalman updates)": [("kalman.py", "accel_update"), ("kalman.py", "vision_update")],
+    "publish (serialisation, middleware hand-off)": [("publisher.py", "publish")],
+}
+_CALLBACKS = [("plant_node.py", "_on_command"), ("controller_node.py", "_on_estimate"),
+              ("controller_node.py", "_on_lvdt"), ("controller_node.py", "_on_encoder"),
+              ("estimator_node.py", "_on_accel"), ("estimator_node.py", "_on_vision"),
+              ("accelerometer_node.py", "_on_truth"), ("vision_node.py", "_on_truth"),
+              ("impulse_experiment.py", "callback")]
+
+
+def profile_one_process(duration_s: float) -> dict[str, float]:
+    """Where the one-process lockstep graph's time goes, as shares of the run under cProfile.
+
+    cProfile slows Python code more than the executor's C++, so the Python shares are upper
+    bounds. Shares of the stepping time (step 0 to the stop); "executor, timers, middleware"
+    is that minus every subscription callback.
+    """
+    import cProfile
+    import pstats
+
+    from mmam_experiments.case import paper_case
+    from mmam_experiments.impulse_experiment import run_graph_experiment
+
+    profiler = cProfile.Profile()
+    profiler.enable()
+    result = run_graph_experiment(paper_case("mmam", duration_s=duration_s))
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+
+    def cumulative(keys: list[tuple[str, str]]) -> float:
+        return sum(entry[3] for (file, _line, name), entry in stats.items()
+                   if any(file.endswith("/" + f) and name == n for f, n in keys))
+
+    total = result["stepping_wall_s"]  # step 0 to the stop; the callbacks run only then
+    shares = {label: cumulative(keys) / total for label, keys in _PROFILE_PARTS.items()}
+    callbacks = cumulative(_CALLBACKS) / total
+    shares["node callbacks, all (incl. the above and their publish calls)"] = callbacks
+    shares["executor, timers, middleware (the rest)"] = 1.0 - callbacks
+    return shares
+
+
 # ----------------------------------------------------------------------------- 2. processes
 def _log_seconds(text: str, first: str, last: str) -> float:
     start = stop = None
@@ -198,7 +242,7 @@ def sched_fifo_permitted() -> str:
 
 # ----------------------------------------------------------------------------- 5. plant step
 def plant_step_us(steps: int) -> dict[str, float]:
-    """Microseconds per 2 ms step: numpy ZOH baseline, linear and non-linear PlantSimulator."""
+    """CPU microseconds per 2 ms step: numpy ZOH baseline, linear and non-linear PlantSimulator."""
     import numpy as np
 
     from mmam_common.params import load_rig_parameters
@@ -210,12 +254,14 @@ def plant_step_us(steps: int) -> dict[str, float]:
     inputs = rng.normal(size=(steps, 3))
     d = discretize(build_linear_model(rig, 3), PERIOD_S)
 
-    def best(fn: Callable[[int], None], n: int, repeats: int = 3) -> float:
+    def best(fn: Callable[[int], None], n: int, repeats: int = 5) -> float:
+        # CPU time of this process, best of the repeats: the step's cost without the waits
+        # of a shared machine (wall time there also counts the other jobs' turns).
         times = []
         for _ in range(repeats):
-            start = time.perf_counter()
+            start = time.process_time()
             fn(n)
-            times.append((time.perf_counter() - start) / n)
+            times.append((time.process_time() - start) / n)
         return min(times) * 1e6
 
     def baseline(n: int) -> None:
@@ -235,7 +281,7 @@ def plant_step_us(steps: int) -> dict[str, float]:
 
     base = best(baseline, steps)
     return {"baseline_us": base, "linear_us": best(run(linear, 1.0), steps),
-            "nonlinear_us": best(run(nonlinear, 3.0), max(50, steps // 4))}
+            "nonlinear_us": best(run(nonlinear, 3.0), max(200, steps // 2))}
 
 
 # ----------------------------------------------------------------------------- all
@@ -273,8 +319,9 @@ def run_bench(quick: bool = False, load: int = 2,
             out["wall_clock"][f"load_{load}_sched_fifo"] = _wall_summary(report)
         log("bench: 4/5 the choices (bare graph, one process)")
         out["choices"] = choices(500 if quick else 2000, 2 if quick else 3)
-        log("bench: 5/5 the plant step")
+        log("bench: 5/5 the plant step; a profile of row 1")
         out["plant_step"] = plant_step_us(400 if quick else 2000)
+        out["profile_one_process"] = profile_one_process(sim_s)
     out["lockstep_one_process_rtf"] = out["one_process"]["events"]["rtf"]
     out["lockstep_one_process_limit_rtf"] = out["one_process"]["events"]["limit_rtf"]
     out["lockstep_processes_rtf"] = out["processes"]["rtf"]
@@ -342,8 +389,11 @@ def markdown(result: dict[str, Any]) -> str:
         lines += ["", "| 4. message pattern (bare graph, one process, events executor, best of interleaved runs) | "
                   "× real time | vs the graph's pattern |", "|---|---|---|"]
         lines += [f"| {name} | {rtf:.2f} | {rtf / base:.2f} |" for name, rtf in result["choices"].items()]
+    if "profile_one_process" in result:
+        lines += ["", "| where row 1's time goes (cProfile: Python parts are upper bounds) | share |", "|---|---|"]
+        lines += [f"| {label} | {share:.0%} |" for label, share in result["profile_one_process"].items()]
     lines += ["", f"SCHED_FIFO: {wall['sched_fifo']}.", "",
-              "| plant step (2 ms) | µs | vs numpy ZOH | goal |", "|---|---|---|---|",
+              "| plant step (2 ms), CPU time, best of 5 | µs | vs numpy ZOH | goal |", "|---|---|---|---|",
               f"| numpy ZOH `A x + B u` | {plant['baseline_us']:.1f} | 1 | – |",
               f"| linear path | {plant['linear_us']:.1f} | {plant['linear_us'] / plant['baseline_us']:.1f} | – |",
               f"| non-linear path (0.2 ms sub-steps) | {plant['nonlinear_us']:.1f} | "

@@ -21,6 +21,7 @@ def _result() -> dict:
         "wall_clock": {"quiet": wall, "sched_fifo": "permitted"},
         "choices": {"graph": 4.0, "bundled": 5.0},
         "plant_step": {"baseline_us": 3.0, "linear_us": 15.0, "nonlinear_us": 60.0},
+        "profile_one_process": {"plant simulator": 0.1, "executor": 0.5},
     }
 
 
@@ -31,6 +32,7 @@ def test_markdown_has_every_row_and_the_ratios():
     assert "| quiet | 0.80 / 2.50 / 9.0 | 1.0% | 2.10 | 0 | plant 30% |" in text
     assert "| bundled | 5.00 | 1.25 |" in text
     assert "| non-linear path (0.2 ms sub-steps) | 60.0 | 20.0 | ≤ 100 |" in text
+    assert "| plant simulator | 10% |" in text and "| executor | 50% |" in text
 
 
 def test_write_docs_replaces_only_the_marked_block(tmp_path):
