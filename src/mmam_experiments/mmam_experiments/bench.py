@@ -19,7 +19,8 @@ Measures (docs/benchmarks.md, section "The graph"):
    shared memory vs UDP loopback (bare processes), three sensor messages vs one bundled;
 5. the plant step (linear and non-linear path) against a bare numpy ZOH update.
 
-``--quick`` (under 3 minutes) runs shorter and skips the load and transport rows.
+``--quick`` (under 3 minutes) runs shorter and skips the load and transport rows;
+``--sched-fifo`` adds the loaded wall-clock row with every node under SCHED_FIFO.
 ``--json`` prints one object (keys include ``lockstep_one_process_rtf``,
 ``lockstep_one_process_limit_rtf``, ``lockstep_processes_rtf``, ``wall_clock_latency_p99_ms``,
 ``wall_clock_missed_fraction``, ``plant_step_nonlinear_us``); ``--write-docs`` writes the
@@ -286,7 +287,8 @@ def plant_step_us(steps: int) -> dict[str, float]:
 
 # ----------------------------------------------------------------------------- all
 def run_bench(quick: bool = False, load: int = 2,
-              log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> dict[str, Any]:
+              log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
+              sched_fifo: bool = False) -> dict[str, Any]:
     """Every measurement of the module docstring; a JSON-ready dict."""
     out: dict[str, Any] = {"machine": _machine(), "quick": quick}
     sim_s = 2.0 if quick else 6.0
@@ -313,7 +315,7 @@ def run_bench(quick: bool = False, load: int = 2,
             report = with_load(load, wall_s + 60.0, lambda: processes_real(wall_s, root / "wall_load", wall_clock=True))
             out["wall_clock"][f"load_{load}"] = _wall_summary(report)
         out["wall_clock"]["sched_fifo"] = sched_fifo_permitted()
-        if not quick and out["wall_clock"]["sched_fifo"] == "permitted" and load > 0:
+        if sched_fifo and out["wall_clock"]["sched_fifo"] == "permitted" and load > 0:
             report = with_load(load, wall_s + 60.0, lambda: _with_env(
                 {"MMAM_SCHED_FIFO": "10"}, lambda: processes_real(wall_s, root / "wall_fifo", wall_clock=True)))
             out["wall_clock"][f"load_{load}_sched_fifo"] = _wall_summary(report)
@@ -430,7 +432,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        result = run_bench(args.quick, args.load)
+        result = run_bench(args.quick, args.load, sched_fifo=args.sched_fifo)
     except KeyboardInterrupt:
         print("bench: interrupted", file=sys.stderr)
         return 130
