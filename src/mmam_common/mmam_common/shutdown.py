@@ -31,9 +31,10 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from types import FrameType
 
-__all__ = ["EXIT_FORCED", "SHUTDOWN_DEADLINE_S", "SPIN_POLL_S", "ShutdownRequest", "install"]
+__all__ = ["EXIT_FORCED", "SHUTDOWN_DEADLINE_S", "SPIN_POLL_S", "ShutdownRequest", "install", "on_forced_exit"]
 
 SPIN_POLL_S = 0.05
 """Longest time the main thread stays inside one ``spin_once`` [s]: the worst-case delay
@@ -80,8 +81,29 @@ class ShutdownRequest:
         self._guard.start()
 
 
+_FORCED_EXIT_HOOKS: dict[int, Callable[[], None]] = {}
+
+
+def on_forced_exit(key: int, hook: Callable[[], None] | None) -> None:
+    """Register (or, with ``None``, remove) ``hook``, run just before a forced exit.
+
+    A launcher's children live in sessions of their own and outlive an ``os._exit``: the
+    launcher registers a hook that kills them, so a forced exit leaves no orphan nodes. Hooks
+    must be quick and must not raise (errors are ignored).
+    """
+    if hook is None:
+        _FORCED_EXIT_HOOKS.pop(key, None)
+    else:
+        _FORCED_EXIT_HOOKS[key] = hook
+
+
 def _force_exit(signum: int, deadline_s: float) -> None:
     name = signal.Signals(signum).name
+    for hook in list(_FORCED_EXIT_HOOKS.values()):
+        try:
+            hook()
+        except Exception:  # noqa: BLE001 (a failing hook must not stop the exit)
+            pass
     try:
         sys.stderr.write(
             f"error: shutdown deadline exceeded: still running {deadline_s} s after "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -100,3 +101,34 @@ def test_a_node_stopped_while_starting_exits_at_once():
     assert seconds < 2.0, f"exit took {seconds:.2f} s"
     assert code in (0, 1, -signal.SIGINT), output  # 1 / -2: the signal came before main() ran
     assert "deadline exceeded" not in output
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in state  # a zombie is dead (killed, waiting for its reaper)
+
+
+def test_a_forced_exit_runs_its_hooks_so_a_launcher_leaves_no_orphans(tmp_path):
+    # A launcher's child runs in a session of its own (as ProcessGraph starts nodes): a
+    # forced exit (os._exit) would leave it running, unless the hook kills it first.
+    script = tmp_path / "launcher.py"
+    script.write_text(
+        "import os, signal, subprocess, sys\n"
+        "from mmam_common import shutdown\n"
+        "child = subprocess.Popen(['sleep', '120'], start_new_session=True)\n"
+        "shutdown.on_forced_exit(1, lambda: os.killpg(child.pid, signal.SIGKILL))\n"
+        "print(child.pid, flush=True)\n"
+        "shutdown._force_exit(signal.SIGTERM, 0.0)\n",
+        encoding="utf-8",
+    )
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == shutdown.EXIT_FORCED
+    assert "shutdown deadline exceeded" in done.stderr
+    pid = int(done.stdout.split()[0])
+    deadline = time.monotonic() + 10.0
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(pid), "the child outlived its launcher's forced exit"

@@ -24,6 +24,7 @@ from typing import IO, Any
 
 import yaml
 
+from mmam_common import shutdown
 from mmam_common.domains import claim_run_domain
 from mmam_common.params import default_config_dir
 from mmam_experiments.case import GRAPH_NODES, merged_parameters
@@ -121,6 +122,16 @@ class ProcessGraph:
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
         self._log_files: dict[str, IO[bytes]] = {}
         self.started_at: dict[str, float] = {}
+        shutdown.on_forced_exit(id(self), self._kill_all)
+
+    def _kill_all(self) -> None:
+        """SIGKILL every child's process group (a forced exit of the launcher: no orphans)."""
+        for process in self.processes.values():
+            if process.poll() is None:
+                try:
+                    os.killpg(process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
 
     # ------------------------------------------------------------------ start
     def start(self, name: str) -> None:
@@ -217,13 +228,10 @@ class ProcessGraph:
 
     def close(self) -> None:
         """Kill anything left, close the logs, release the domain."""
+        shutdown.on_forced_exit(id(self), None)
+        self._kill_all()
         for process in self.processes.values():
-            if process.poll() is None:
-                try:
-                    os.killpg(process.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                process.wait()
+            process.wait()
         for log in self._log_files.values():
             log.close()
         if self._domain_lock is not None:
