@@ -320,10 +320,10 @@ def run_bench(quick: bool = False, load: int = 2,
                 {"MMAM_SCHED_FIFO": "10"}, lambda: processes_real(wall_s, root / "wall_fifo", wall_clock=True)))
             out["wall_clock"][f"load_{load}_sched_fifo"] = _wall_summary(report)
         log("bench: 4/5 the choices (bare graph, one process)")
-        out["choices"] = choices(500 if quick else 2000, 2 if quick else 3)
+        out["choices"] = choices(300 if quick else 2000, 2 if quick else 3)
         log("bench: 5/5 the plant step; a profile of row 1")
         out["plant_step"] = plant_step_us(400 if quick else 2000)
-        out["profile_one_process"] = profile_one_process(sim_s)
+        out["profile_one_process"] = profile_one_process(1.0 if quick else sim_s)
     out["lockstep_one_process_rtf"] = out["one_process"]["events"]["rtf"]
     out["lockstep_one_process_limit_rtf"] = out["one_process"]["events"]["limit_rtf"]
     out["lockstep_processes_rtf"] = out["processes"]["rtf"]
