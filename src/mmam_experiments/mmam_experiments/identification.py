@@ -179,15 +179,46 @@ def _tail(path: Path, lines: int = 20) -> str:
         return ""
 
 
+RECORDER_ATTEMPTS = 3
+"""Runs of a simulated experiment whose recorder fell behind and dropped samples, before giving up.
+
+The recorder is not part of the lockstep handshake: on a very busy machine it can fall more
+than the publishers' history (``SENSOR_QOS`` depth, 0.4 s) behind, and those samples are lost
+to it. The run is deterministic, so running it again gives the same data when the recorder
+keeps up; the bag is checked each time (``identify`` refuses a bag with samples missing from
+its grid)."""
+
+
 def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: int | None = None,
                        identify_args: Sequence[str] = ()) -> dict[str, Any]:
     """Record the PRBS experiment into ``out/bag`` and identify it; the identify JSON.
+
+    A simulated run whose recorder dropped samples is run again, up to
+    :data:`RECORDER_ATTEMPTS` times in all.
 
     Raises
     ------
     StepFailed
         When a node or ``identify`` fails, or a wait passes ``MMAM_IDENT_WAIT_S`` (300 s).
     """
+    attempts = 1 if case.real_rig else RECORDER_ATTEMPTS
+    for attempt in range(1, attempts + 1):
+        try:
+            return _run_identification_once(case, out, domain_id=domain_id, identify_args=identify_args)
+        except _RecorderBehind as exc:
+            if attempt == attempts:
+                raise StepFailed(str(exc)) from None
+            print(f"identify: the recorder fell behind (attempt {attempt} of {attempts}); running again",
+                  file=sys.stderr)
+    raise AssertionError("unreachable")
+
+
+class _RecorderBehind(StepFailed):
+    """``identify`` found samples missing from the grid: the recorder fell behind."""
+
+
+def _run_identification_once(case: IdentificationCase, out: str | Path, *, domain_id: int | None,
+                             identify_args: Sequence[str]) -> dict[str, Any]:
     out = Path(out)
     for stale in ("bag", "plots"):
         if (out / stale).exists():
@@ -222,11 +253,12 @@ def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: 
         completed = subprocess.run(argv, stdout=subprocess.PIPE, stderr=stderr, text=True, check=False)
     if completed.returncode != 0:
         text = log.read_text(encoding="utf-8", errors="replace")
-        hint = ""
+        message = f"identify failed with exit code {completed.returncode} (log: {log})\n{text.strip()}"
         if "samples on the grid" in text:
-            hint = ("\nhint: the recorder fell behind the lockstep graph and dropped samples (machine busy); "
-                    "run again when it is quieter (a lockstep run is deterministic: same data)")
-        raise StepFailed(f"identify failed with exit code {completed.returncode} (log: {log})\n{text.strip()}{hint}")
+            raise _RecorderBehind(
+                f"{message}\nhint: the recorder fell behind the lockstep graph and dropped samples (machine busy); "
+                "run again when it is quieter (a lockstep run is deterministic: same data)")
+        raise StepFailed(message)
     (out / "identify.json").write_text(completed.stdout, encoding="utf-8")
     result: dict[str, Any] = json.loads(completed.stdout)
     return result
