@@ -268,6 +268,16 @@ def _to_float(token: str) -> float:
     return float(token.replace("−", "-"))
 
 
+UNCERTAINTY_REL_TOL = 0.25
+"""Relative tolerance of a number printed after ``±``: a standard error, itself an estimate.
+
+A 1-σ from a fit's residual and its conditioning moves more between CPU paths than the value
+it qualifies: the linear base fit's B2 uncertainty read 3.1e-08 on the default OpenBLAS
+kernel and 2.9e-08 with ``OPENBLAS_CORETYPE=Sandybridge`` and AVX-512 off (7 %), while B2
+itself agreed to 4 digits. A quarter is far below what would change its reading (the order of
+the uncertainty) and 3.5 times the spread seen."""
+
+
 def _last_digit(token: str) -> float:
     mantissa = token.lower().split("e")[0]
     exponent = int(token.lower().split("e")[1]) if "e" in token.lower() else 0
@@ -281,10 +291,13 @@ def compare_blocks(committed: str, fresh: str, rel_tol: float) -> list[str]:
     if _NUMBER.sub("#", committed) != _NUMBER.sub("#", fresh):
         return ["the text (numbers aside) differs: regenerate the block"]
     problems = []
-    for old, new in zip(_NUMBER.findall(committed), _NUMBER.findall(fresh)):
+    for match, new in zip(_NUMBER.finditer(committed), _NUMBER.findall(fresh)):
+        old = match.group(0)
         a, b = _to_float(old), _to_float(new)
-        if abs(a - b) > rel_tol * abs(a) + _last_digit(old) * 1.0000001:
-            problems.append(f"{old} -> {new}")
+        uncertainty = committed[:match.start()].rstrip().endswith("±")
+        tol = max(rel_tol, UNCERTAINTY_REL_TOL) if uncertainty else rel_tol
+        if abs(a - b) > tol * abs(a) + _last_digit(old) * 1.0000001:
+            problems.append(f"{old} -> {new}" + (" (an uncertainty)" if uncertainty else ""))
     return problems
 
 

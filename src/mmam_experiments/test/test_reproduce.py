@@ -66,3 +66,12 @@ def test_a_stale_table_fails_the_check(tmp_path, capsys):
     assert "2.250 -> 2.246" in capsys.readouterr().err
     assert reproduce.main(["nonesuch"]) == 2
     assert "unknown table 'nonesuch'" in capsys.readouterr().err
+
+
+def test_an_uncertainty_after_plus_minus_has_its_own_tolerance():
+    committed = "| B2 | 9.97e-06 ± 3.1e-08 |\n"
+    assert reproduce.compare_blocks(committed, "| B2 | 9.97e-06 ± 2.9e-08 |\n", 0.02) == []
+    assert reproduce.compare_blocks(committed, "| B2 | 9.97e-06 ± 2.0e-08 |\n", 0.02) == [
+        "3.1e-08 -> 2.0e-08 (an uncertainty)"]
+    # the value itself keeps the table's tolerance
+    assert reproduce.compare_blocks(committed, "| B2 | 9.50e-06 ± 3.1e-08 |\n", 0.02) == ["9.97e-06 -> 9.50e-06"]
