@@ -38,6 +38,7 @@ __all__ = [
     "read_messages",
     "read_arrays",
     "select_messages",
+    "verify_messages",
 ]
 
 _Row: TypeAlias = tuple[int, int, str, str, bytes]
@@ -221,7 +222,8 @@ def _read_sqlite(file: Path, topics: dict[str, str], out: list[_Row], problems: 
         try:
             connection = sqlite3.connect(str(copy))
             try:
-                status = connection.execute("PRAGMA quick_check").fetchall()
+                # integrity_check (not quick_check): also that the timestamp index matches the rows.
+                status = connection.execute("PRAGMA integrity_check").fetchall()
                 if status != [("ok",)]:
                     problems.append(f"{file}: sqlite integrity check failed: {status[0][0]}")
                     if not recover:
@@ -291,27 +293,166 @@ def _read(bag_dir: str | os.PathLike[str], recover: bool) -> BagContents:
     rows: list[_Row] = []
     closed = True
     for file in files:
+        first = len(rows)
         if storage == "mcap":
             closed &= _read_mcap(file, topics, rows, problems)
         else:
             closed &= _read_sqlite(file, topics, rows, problems, recover)
+        _check_record_order(file, rows[first:], problems)
     rows.sort(key=lambda row: (row[0], row[1]))
     messages = [BagMessage(topic, timestamp, msgtype, data) for timestamp, _i, topic, msgtype, data in rows]
+    messages = verify_messages(bag, messages, problems, drop_bad=recover)
     if info is not None:
         expected = int(info["message_count"])
         if expected != len(messages):
             problems.append(
                 f"{bag / METADATA_FILE}: says {expected} messages, the storage holds {len(messages)} intact ones"
             )
+        counted: dict[str, int] = {}
+        for message in messages:
+            counted[message.topic] = counted.get(message.topic, 0) + 1
         for entry in info.get("topics_with_message_count") or []:
             try:
-                name = entry["topic_metadata"]["name"]
-                msgtype = entry["topic_metadata"]["type"]
-            except (KeyError, TypeError):
+                name = str(entry["topic_metadata"]["name"])
+                msgtype = str(entry["topic_metadata"]["type"])
+                listed = int(entry["message_count"])
+            except (KeyError, TypeError, ValueError):
                 problems.append(f"{bag / METADATA_FILE}: malformed topics_with_message_count entry")
                 continue
-            topics.setdefault(str(name), str(msgtype))
+            topics.setdefault(name, msgtype)
+            if topics[name] != msgtype:
+                problems.append(f"{bag / METADATA_FILE}: {name} is {msgtype}, the storage says {topics[name]}")
+            if listed != counted.get(name, 0) and expected == len(messages):
+                problems.append(
+                    f"{bag / METADATA_FILE}: says {listed} messages on {name}, the storage holds {counted.get(name, 0)}"
+                )
     return BagContents(bag, storage, files, topics, messages, problems, info is not None, closed, info)
+
+
+def _check_record_order(file: Path, rows: Sequence[_Row], problems: list[str]) -> None:
+    """A recorder writes in receive order with its clock: record times never go back in a file."""
+    backwards = [i for i in range(1, len(rows)) if rows[i][0] < rows[i - 1][0]]
+    if backwards:
+        i = backwards[0]
+        problems.append(
+            f"{file}: record times go backwards {len(backwards)} time(s) in storage order (first at message {i}: "
+            f"{rows[i - 1][0]} then {rows[i][0]} ns): corrupt, or a recorder clock that jumped back"
+        )
+
+
+def _stamp_of(message: Any) -> tuple[int, int] | None:
+    """``(sec, nanosec)`` of a message's ``header.stamp`` (or ``rosgraph_msgs/Clock``'s clock), else None."""
+    stamp = getattr(getattr(message, "header", None), "stamp", None)
+    if stamp is None:
+        stamp = getattr(message, "clock", None)
+    if stamp is None or not hasattr(stamp, "nanosec"):
+        return None
+    return int(stamp.sec), int(stamp.nanosec)
+
+
+def _is_canonical(store: Any, rawdata: bytes, decoded: Any, msgtype: str) -> bool:
+    """Whether ``rawdata`` is ``decoded`` serialized again, up to the content of padding bytes.
+
+    Fast CDR (rclpy) leaves alignment padding uninitialised (e.g. the 5 bytes after a
+    ``"camera"`` frame_id hold stale buffer bytes) and pads the message to a multiple of 4
+    bytes (rosbags does not), so the bytes may differ there: a difference
+    is accepted where the canonical byte is 0 and the decoder ignores the byte (set to 0xFF it
+    decodes to the same message). Anything else (a bool byte not 0/1, a changed encapsulation
+    header, a length that differs) is not canonical.
+    """
+    canonical = bytes(store.serialize_cdr(decoded, msgtype))
+    if canonical == rawdata:
+        return True
+    extra = len(rawdata) - len(canonical)
+    if extra and not (0 < extra < 4 and len(rawdata) % 4 == 0):  # Fast DDS pads the whole message to 4 bytes
+        return False
+    rawdata = rawdata[: len(canonical)]
+    if canonical == rawdata:
+        return True
+    differ = np.flatnonzero(np.frombuffer(canonical, np.uint8) != np.frombuffer(rawdata, np.uint8))
+    probe = np.frombuffer(canonical, np.uint8).copy()
+    if differ[0] < 4 or probe[differ].any():
+        return False
+    probe[differ] = 0xFF
+    return bool(bytes(store.serialize_cdr(store.deserialize_cdr(probe.tobytes(), msgtype), msgtype)) == canonical)
+
+
+def verify_messages(
+    bag: Path, messages: list[BagMessage], problems: list[str], drop_bad: bool = False
+) -> list[BagMessage]:
+    """Check every message of a known type; the messages that pass (all of them unless ``drop_bad``).
+
+    Checks, per message: it deserializes as its type; serialized again it gives the same bytes
+    but for the content of padding bytes (:func:`_is_canonical`: the encapsulation header,
+    bools 0 or 1, no trailing bytes; a flipped bit there is caught); its ``header.stamp`` (or ``/clock``'s time) is a
+    valid time (``sec >= 0``, ``nanosec < 10^9``). Per topic: header stamps never go back in
+    record order (every graph topic has one publisher that stamps in order; a re-send repeats
+    a stamp, and a re-send of an earlier stamp is no fault either). Found problems are appended to ``problems`` (one line per topic and kind).
+    Messages of a type the typestore does not know are not checked.
+
+    Parameters
+    ----------
+    bag : Path
+        For the messages.
+    messages : list of BagMessage
+        Time-ordered (record time).
+    problems : list of str
+        Appended to.
+    drop_bad : bool
+        Leave out the messages that fail a per-message check (recovery); stamps going back
+        drop nothing (which of the two is wrong cannot be told).
+    """
+    store = get_typestore()
+    bad: dict[tuple[str, str], list[int]] = {}
+    kept = []
+    last_stamp: dict[str, tuple[int, int]] = {}
+    sent: dict[str, set[tuple[int, int]]] = {}
+    backwards: dict[str, list[tuple[int, int, int]]] = {}
+    for message in messages:
+        if message.msgtype not in store.types:
+            kept.append(message)
+            continue
+        try:
+            decoded = store.deserialize_cdr(message.rawdata, message.msgtype)
+            canonical = _is_canonical(store, message.rawdata, decoded, message.msgtype)
+        except Exception:  # rosbags raises SerdeError, struct.error, UnicodeDecodeError ...
+            bad.setdefault((message.topic, f"do not deserialize as {message.msgtype}"), []).append(message.timestamp_ns)
+            continue
+        if not canonical:
+            bad.setdefault((message.topic, "are not canonical CDR (bytes differ when serialized again)"),
+                           []).append(message.timestamp_ns)
+            continue
+        stamp = _stamp_of(decoded)
+        if stamp is not None and not (stamp[0] >= 0 and 0 <= stamp[1] < 1_000_000_000):
+            bad.setdefault((message.topic, "have an invalid header stamp (sec < 0 or nanosec >= 1e9)"),
+                           []).append(message.timestamp_ns)
+            continue
+        message.__dict__["message"] = decoded  # the cached_property's value: decoded once
+        kept.append(message)
+        if stamp is None:
+            continue
+        seen = sent.setdefault(message.topic, set())
+        previous = last_stamp.get(message.topic)
+        if previous is not None and stamp < previous:
+            # A stamp seen before is a re-send (identical: no fault; different bytes: a conflict,
+            # which bag_check's completeness check names for lockstep bags).
+            if stamp not in seen:
+                backwards.setdefault(message.topic, []).append((message.timestamp_ns, *stamp))
+            continue
+        seen.add(stamp)
+        last_stamp[message.topic] = stamp
+    for (topic, what), times in sorted(bad.items()):
+        problems.append(
+            f"{bag}: {topic}: {len(times)} message(s) {what} (first recorded at {times[0]} ns)"
+            + ("; left out" if drop_bad else "")
+        )
+    for topic, events in sorted(backwards.items()):
+        record_ns, sec, nanosec = events[0]
+        problems.append(
+            f"{bag}: {topic}: header stamps go backwards {len(events)} time(s) (first to {sec}.{nanosec:09d} s, "
+            f"recorded at {record_ns} ns): corrupt, or a publisher stamping out of order"
+        )
+    return kept if drop_bad else messages
 
 
 def inspect_bag(bag_dir: str | os.PathLike[str]) -> BagContents:

@@ -391,8 +391,9 @@ def test_bag_check_leaves_non_lockstep_bags_alone(tmp_path, capsys):
 def test_bag_check_argument_errors_are_one_line(tmp_path, capsys):
     bag = write_bag(tmp_path / "one", {COMMAND: [0]})
     for argv, message in (
-        ([str(bag), "--period", "-1"], "error: argument --period: the step period must be a positive number"),
-        ([str(bag), "--period", "2ms"], "error: argument --period: not a number of seconds: '2ms'"),
+        ([str(bag), "--period", "-1"], "error: argument --period: must be in (0, 1] s, got -1"),
+        ([str(bag), "--period", "2ms"], "error: argument --period: expected a number in (0, 1] s, got '2ms'"),
+        ([str(bag), "--period", "1e-10"], "error: argument --period: the step period 1e-10 s is not a whole number"),
         ([str(bag), "--lockstep", "--no-completeness"], "not allowed with argument --lockstep"),
     ):
         with pytest.raises(SystemExit) as exc:

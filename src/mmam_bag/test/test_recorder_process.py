@@ -188,7 +188,8 @@ def test_estimate_bag_recover_reads_a_killed_recorders_bag_as_bag_check_repair_d
     assert not (bag / "metadata.yaml").exists()
     repaired = tmp_path / "repaired"
     shutil.copytree(bag, repaired)
-    assert _run_tool("mmam_bag", "bag_check", str(repaired), "--repair", "--no-completeness").returncode == 0
+    repair = _run_tool("mmam_bag", "bag_check", str(repaired), "--repair", "--no-completeness")
+    assert repair.returncode == 0, repair.stdout + repair.stderr
 
     refused = _run_tool("mmam_estimator", "estimate_bag", "--bag", str(bag), "--out", str(tmp_path / "no"))
     assert refused.returncode == 2 and "not closed cleanly" in refused.stderr and "Traceback" not in refused.stderr
