@@ -436,9 +436,9 @@ def verify_messages(
         if previous is not None and stamp < previous:
             # A stamp seen before is a re-send (identical: no fault; different bytes: a conflict,
             # which bag_check's completeness check names for lockstep bags).
-            if stamp not in seen:
-                backwards.setdefault(message.topic, []).append((message.timestamp_ns, *stamp))
-            continue
+            if stamp in seen:
+                continue
+            backwards.setdefault(message.topic, []).append((message.timestamp_ns, *stamp))
         seen.add(stamp)
         last_stamp[message.topic] = stamp
     for (topic, what), times in sorted(bad.items()):
