@@ -330,13 +330,23 @@ def _read(bag_dir: str | os.PathLike[str], recover: bool) -> BagContents:
 
 
 def _check_record_order(file: Path, rows: Sequence[_Row], problems: list[str]) -> None:
-    """A recorder writes in receive order with its clock: record times never go back in a file."""
-    backwards = [i for i in range(1, len(rows)) if rows[i][0] < rows[i - 1][0]]
-    if backwards:
-        i = backwards[0]
+    """Per topic, a recorder writes in receive order: record times never go back in a file.
+
+    (Across topics they may: a writer that records header stamps as record times, e.g.
+    ``impulse_experiment --bag``, writes a late vision sample with its earlier exposure time.)
+    """
+    last: dict[str, int] = {}
+    backwards: dict[str, list[tuple[int, int, int]]] = {}
+    for i, (timestamp, _order, topic, _msgtype, _data) in enumerate(rows):
+        previous = last.get(topic)
+        if previous is not None and timestamp < previous:
+            backwards.setdefault(topic, []).append((i, previous, timestamp))
+        last[topic] = timestamp
+    for topic, events in sorted(backwards.items()):
+        i, before, after = events[0]
         problems.append(
-            f"{file}: record times go backwards {len(backwards)} time(s) in storage order (first at message {i}: "
-            f"{rows[i - 1][0]} then {rows[i][0]} ns): corrupt, or a recorder clock that jumped back"
+            f"{file}: {topic}: record times go backwards {len(events)} time(s) in storage order (first at message "
+            f"{i}: {before} then {after} ns): corrupt, or a recorder clock that jumped back"
         )
 
 

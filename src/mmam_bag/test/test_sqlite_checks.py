@@ -87,7 +87,7 @@ def test_a_clean_sqlite_bag_passes(tmp_path, capsys):
         ("bool_byte", f"{VISION}: 1 message(s) are not canonical CDR"),
         ("nanosec", f"{ACCEL}: 1 message(s) have an invalid header stamp"),
         ("stamp_ahead", f"{ACCEL}: header stamps go backwards 1 time(s)"),
-        ("record_time", "record times go backwards 1 time(s) in storage order"),
+        ("record_time", f"{ACCEL}: record times go backwards 1 time(s) in storage order"),
         ("topic_id", f"says {N} messages on {ACCEL}, the storage holds {N - 1}"),
         ("truncated_blob", f"{ACCEL}: 1 message(s) do not deserialize as mmam_msgs/msg/TipAcceleration"),
         ("trailing_bytes", f"{LVDT}: 1 message(s) do not deserialize as mmam_msgs/msg/LvdtStroke"),
