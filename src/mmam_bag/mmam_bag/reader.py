@@ -394,10 +394,11 @@ def verify_messages(
 
     Checks, per message: it deserializes as its type; serialized again it gives the same bytes
     but for the content of padding bytes (:func:`_is_canonical`: the encapsulation header,
-    bools 0 or 1, no trailing bytes; a flipped bit there is caught); its ``header.stamp`` (or ``/clock``'s time) is a
-    valid time (``sec >= 0``, ``nanosec < 10^9``). Per topic: header stamps never go back in
-    record order (every graph topic has one publisher that stamps in order; a re-send repeats
-    a stamp, and a re-send of an earlier stamp is no fault either). Found problems are appended to ``problems`` (one line per topic and kind).
+    bools 0 or 1, no trailing bytes; a flipped bit there is caught); its ``header.stamp``
+    (or ``/clock``'s time) is a valid time (``sec >= 0``, ``nanosec < 10^9``). Per topic:
+    header stamps never go back in record order (every graph topic has one publisher that
+    stamps in order; a re-send repeats a stamp, and a re-send of an earlier stamp is no fault
+    either). Found problems are appended to ``problems`` (one line per topic and kind).
     Messages of a type the typestore does not know are not checked.
 
     Parameters
