@@ -75,6 +75,12 @@ class Table:
 
 
 # ----------------------------------------------------------------------------- the tables
+def _topic_qos(_jobs: int | None) -> str:
+    from mmam_common.qos_table import markdown
+
+    return markdown()
+
+
 def _model_modes(_jobs: int | None) -> str:
     from mmam_common.params import load_rig_parameters
     from mmam_plant_sim.beam import solve_modes
@@ -206,6 +212,9 @@ def _paper_claims(jobs: int | None) -> str:
 
 
 TABLES: dict[str, Table] = {t.name: t for t in (
+    Table("topic_qos", "docs/interfaces.md", True, 1e-9,
+          "generated from the declarations in mmam_common.qos_table (checked against the graph): no numbers move",
+          _topic_qos),
     Table("model_modes", "docs/model.md", True, 1e-6,
           "closed-form beam modes (root finding to 1e-12): only the printed rounding can differ", _model_modes),
     Table("estimator_design", "docs/estimator.md", True, 1e-6,

@@ -28,7 +28,7 @@ Each run is classified against the tool's result on the unmutated bag:
     answer within ``timeout_s``; a non-zero exit without an error naming the bag. These
     are the failures: none is allowed.
 
-Run it with ``python -m mmam_testing.bag_fuzz --mutations 1000 --seed 13 [--json]``
+Run it with ``python -m mmam_experiments.bag_fuzz --mutations 1000 --seed 13 [--json]``
 (``scripts/fault_bags.sh``).
 """
 
@@ -567,7 +567,7 @@ def run_fuzz(mutations: list[Mutation], base: dict[str, dict[str, Path]], work: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m mmam_testing.bag_fuzz``: the fuzz, its table (or JSON), exit 1 on any failure."""
+    """``python -m mmam_experiments.bag_fuzz``: the fuzz, its table (or JSON), exit 1 on any failure."""
     from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
 
     parser = ArgumentParser(prog="bag_fuzz", description=__doc__.splitlines()[0])

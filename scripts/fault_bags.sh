@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The full bag-mutation fuzz (issue 13): >= 1000 seeded mutations (MCAP and sqlite3: bit flips,
+# byte sets, truncations, inserted/deleted bytes, metadata.yaml edits) through every
+# bag-reading tool (bag_check, estimate_bag [--recover], impulse_experiment --from-bag, the
+# player, identify). Fails on any silent change, traceback, hang or unclear error.
+#
+#   scripts/fault_bags.sh            # 1000 mutations, seed 13 (docs/reliability.md, "Bags and tools")
+#   MMAM_FAULT_BAGS=2000 scripts/fault_bags.sh
+#
+# Writes output/faults/bag_fuzz.json (counts per tool and storage, failures) and
+# output/faults/bag_fuzz.md (the table), and prints the table. The default suite runs a
+# 20-mutation subset (test/faults/test_bag_fuzz.py).
+set -eo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup.sh" >/dev/null
+# shellcheck disable=SC1091
+source "$ROOT/scripts/env.sh"
+cd "$ROOT"
+set +e
+python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" -o timeout=0 \
+    -m faults_long test/faults/test_bag_fuzz.py -q "$@"
+code=$?
+set -e
+if [ -f "$ROOT/output/faults/bag_fuzz.md" ]; then
+    python -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f"{d[\"mutations\"]} mutations (seed {d[\"seed\"]}), {d[\"wall_s\"]:.0f} s, {len(d[\"failures\"])} failures")' \
+        "$ROOT/output/faults/bag_fuzz.json"
+    cat "$ROOT/output/faults/bag_fuzz.md"
+fi
+exit "$code"
