@@ -18,8 +18,9 @@ ALLOWED = {
     "mmam_controller": {"mmam_common", "mmam_msgs", "mmam_plant_sim"},  # the design model
     "mmam_bag": {"mmam_common", "mmam_msgs"},
     "mmam_ident": {"mmam_common", "mmam_msgs", "mmam_plant_sim", "mmam_bag"},
+    "mmam_bridge": {"mmam_common", "mmam_msgs", "mmam_plant_sim"},  # the emulator's plant core
     "mmam_experiments": {"mmam_common", "mmam_msgs", "mmam_plant_sim", "mmam_estimator", "mmam_controller",
-                         "mmam_bag", "mmam_ident"},
+                         "mmam_bag", "mmam_ident", "mmam_bridge"},
     "mmam_testing": {"mmam_common"},
 }
 """Allowed mmam imports of each package's code (its tests are free). No one imports

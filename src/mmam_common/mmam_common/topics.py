@@ -53,3 +53,12 @@ ALL_GRAPH_TOPICS = (
     CONTROLLER_STATUS,
 )
 """The graph's own data topics (what the recorder takes by default), without /clock."""
+
+ESTOP = "mmam/estop"
+"""std_msgs/Bool: the rig's e-stop input (true: disarm at once and refuse arming until false)."""
+
+BRIDGE_ARM_SERVICE = "mmam/bridge/arm"
+"""std_srvs/Trigger: ask the hardware bridge to enable the amplifiers (checked: docs/hardware_protocol.md)."""
+
+BRIDGE_ESTOP_SERVICE = "mmam/bridge/estop"
+"""std_srvs/Trigger: disarm the hardware bridge at once."""

@@ -1,0 +1,252 @@
+"""The rig emulator's device side, without sockets or clocks: the plant core behind the frame
+protocol. Pure (numpy via mmam_plant_sim).
+
+One :meth:`RigEmulatorCore.tick` per 2 ms period, like the plant's ``wall_clock`` mode:
+integrate ``[t_{k-1}, t_k)`` with the command in effect, then sample the sensors at ``t_k``
+and return sensor frame ``k``. What the device does with commands, as a rig must:
+
+* a command is used only if it is new (a higher command sequence number than any before:
+  a late or duplicated command is counted and ignored) and finite;
+* the amplifiers are enabled only while the newest command has ``COMMAND_ARM``;
+* the **watchdog**: when no valid command arrived for ``watchdog_timeout_ns`` the outputs are
+  zero and the status says ``STATUS_WATCHDOG`` (it clears with the next valid command);
+* the voltages are saturated at the amplifier limits by the plant model itself.
+
+Sensors read as a device's A/D and counter would (the constants of :class:`DeviceConstants`):
+accelerometer and LVDT in volts (sensitivity, offset, noise), encoder in counts from a home
+offset. The truth of every tick is returned as a :class:`TruthRow` for the metrics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+from mmam_bridge.errors import BridgeError
+from mmam_bridge.protocol import (
+    COMMAND_ARM,
+    STATUS_AMP_FAULT,
+    STATUS_ARMED,
+    STATUS_END_STOP,
+    STATUS_WATCHDOG,
+    CommandFrame,
+    SensorFrame,
+    VisionFrame,
+)
+from mmam_bridge.sequence import SequenceTracker
+from mmam_common.params import RigParameters
+from mmam_plant_sim.lockstep import PlantStepper
+from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, VisionCamera
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+__all__ = ["DeviceConstants", "EmulatorConfig", "RigEmulatorCore", "TruthRow", "TRUTH_FIELDS"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceConstants:
+    """How the emulated device's sensors read (what calibration must find).
+
+    Attributes
+    ----------
+    accel_v_per_mps2 : float
+        Accelerometer sensitivity [V/(m/s^2)] (10.2 mV/(m/s^2) = 100 mV/g).
+    accel_bias_v : float
+        Accelerometer output at rest [V].
+    accel_noise_mps2 : float
+        Accelerometer noise [m/s^2] (the simulation's 0.05).
+    lvdt_v_per_m : float
+        LVDT sensitivity [V/m] (1 V/mm: +/-4.6 V over the +/-0.18 in stroke).
+    lvdt_zero_v : float
+        LVDT output at zero stroke [V].
+    lvdt_noise_m : float
+        LVDT noise [m].
+    encoder_counts_per_rev : int
+    encoder_home_counts : int
+        Counter value with the slide at its home (X = 0).
+    camera_px_per_m : float
+        Camera scale [px/m] (2000 px/m = 0.5 mm per pixel).
+    camera_u0_px : float
+        Image column of y = 0 [px].
+    camera_noise_m : float
+        Landmark position noise [m].
+    camera_period_ns, camera_latency_ns : int
+        Exposure period and processing delay [ns] (30 ms, 0).
+    camera_dropout : float
+        Probability of no detection.
+    slide_travel_m : float
+        Slide end-stop switches close at |X| >= slide_travel_m / 2 [m].
+    """
+
+    accel_v_per_mps2: float = 0.0102
+    accel_bias_v: float = 0.0031
+    accel_noise_mps2: float = 0.05
+    lvdt_v_per_m: float = 1000.0
+    lvdt_zero_v: float = 0.042
+    lvdt_noise_m: float = 2e-6
+    encoder_counts_per_rev: int = 2000
+    encoder_home_counts: int = 1000
+    camera_px_per_m: float = 2000.0
+    camera_u0_px: float = 320.0
+    camera_noise_m: float = 0.0005
+    camera_period_ns: int = 30_000_000
+    camera_latency_ns: int = 0
+    camera_dropout: float = 0.0
+    slide_travel_m: float = 0.4
+
+
+@dataclasses.dataclass(frozen=True)
+class EmulatorConfig:
+    """One emulated rig.
+
+    Attributes
+    ----------
+    period_ns : int
+        Sample period [ns] (2 ms).
+    n_modes : int
+    clamp_proof_mass : bool
+        The base modes' rig (proof mass locked).
+    linear : bool
+        Every plant non-linearity off.
+    watchdog_timeout_ns : int
+        Longest time without a valid command before the outputs are zeroed [ns] (20 ms:
+        ten periods, far above the loop's latency, far below the beam's 1.4 s settling).
+    strike_time_ns, strike_impulse_Ns, strike_duration_s
+        The ball strike: a pulse of impulse/duration from strike_time_ns (device time since
+        start; negative: no strike).
+    seeds : tuple of int
+        LVDT, accelerometer and camera noise seeds.
+    """
+
+    period_ns: int = 2_000_000
+    n_modes: int = 3
+    clamp_proof_mass: bool = False
+    linear: bool = False
+    watchdog_timeout_ns: int = 20_000_000
+    strike_time_ns: int = -1
+    strike_impulse_Ns: float = 0.05
+    strike_duration_s: float = 0.002
+    seeds: tuple[int, int, int] = (1, 2, 3)
+    device: DeviceConstants = DeviceConstants()
+
+    def __post_init__(self) -> None:
+        if self.period_ns <= 0 or self.watchdog_timeout_ns <= 0:
+            raise BridgeError(f"period_ns, watchdog_timeout_ns: must be > 0, got {self.period_ns}, "
+                              f"{self.watchdog_timeout_ns}")
+        if not math.isfinite(self.strike_impulse_Ns) or not (math.isfinite(self.strike_duration_s)
+                                                             and self.strike_duration_s > 0):
+            raise BridgeError("strike_impulse_Ns, strike_duration_s: must be finite (duration > 0)")
+
+
+class TruthRow(NamedTuple):
+    """The emulated rig's true state at one tick (the reference sensor of a real rig)."""
+
+    seq: int
+    t_s: float
+    tip_position: float
+    tip_velocity: float
+    stroke: float
+    base_position: float
+    coil_command: float
+    base_command: float
+    coil_applied: float
+    base_applied: float
+    stroke_at_stop: bool
+    watchdog: bool
+    armed: bool
+
+
+TRUTH_FIELDS = TruthRow._fields
+
+
+class RigEmulatorCore:
+    """The device (module docstring)."""
+
+    def __init__(self, rig: RigParameters, config: EmulatorConfig = EmulatorConfig()) -> None:
+        self.config = config
+        options = NonlinearOptions.linear() if config.linear else NonlinearOptions()
+        self.simulator = PlantSimulator(rig, config.n_modes, options, clamp_proof_mass=config.clamp_proof_mass)
+        self.stepper = PlantStepper(self.simulator, config.period_ns)
+        d = config.device
+        lvdt_seed, accel_seed, camera_seed = config.seeds
+        self._accel = Accelerometer(d.accel_noise_mps2, 0.0, accel_seed)
+        self._lvdt = Lvdt(d.lvdt_noise_m, lvdt_seed)
+        self._encoder = Encoder(d.encoder_counts_per_rev)
+        self._camera = VisionCamera(d.camera_period_ns, d.camera_noise_m, d.camera_latency_ns, d.camera_dropout,
+                                    camera_seed)
+        if config.strike_time_ns >= 0:
+            force = config.strike_impulse_Ns / config.strike_duration_s
+            self.stepper.add_force(config.strike_time_ns, config.strike_duration_s, force)
+        self.commands = SequenceTracker()
+        self.rejected_non_finite = 0
+        self.watchdog_trips = 0
+        self.seq = 0
+        self.vision_seq = 0
+        self._last_command_ns: int | None = None
+        self._command = (0.0, 0.0)
+        self._armed = False
+        self._watchdog = False
+        self._outputs = self.simulator.outputs()
+        self.amp_fault = False
+
+    # ------------------------------------------------------------------ commands
+    def on_command(self, frame: CommandFrame, now_ns: int) -> bool:
+        """Take a decoded command frame received at device time ``now_ns``; True if used."""
+        arrival = self.commands.on_frame(frame.seq)
+        if arrival.kind != "new":
+            return False
+        if not (math.isfinite(frame.coil_v) and math.isfinite(frame.base_v)):
+            self.rejected_non_finite += 1
+            return False
+        self._command = (float(frame.coil_v), float(frame.base_v))
+        self._armed = bool(frame.flags & COMMAND_ARM)
+        self._last_command_ns = int(now_ns)
+        return True
+
+    def _effective_command(self, now_ns: int) -> tuple[float, float]:
+        timed_out = self._last_command_ns is None or now_ns - self._last_command_ns > self.config.watchdog_timeout_ns
+        if timed_out and not self._watchdog and self._last_command_ns is not None:
+            self.watchdog_trips += 1
+        self._watchdog = timed_out and self._last_command_ns is not None
+        if timed_out or not self._armed or self.amp_fault:
+            return 0.0, 0.0
+        return self._command
+
+    # ------------------------------------------------------------------ time
+    @property
+    def t_ns(self) -> int:
+        """Device time of the current sample [ns] (k T)."""
+        return self.stepper.t_ns
+
+    def tick(self) -> tuple[SensorFrame, list[VisionFrame], TruthRow]:
+        """Integrate one period and sample: sensor frame ``k``, camera results due, truth."""
+        now = self.stepper.t_ns
+        coil, base = self._effective_command(now)
+        self.stepper.coil_voltage, self.stepper.base_voltage = coil, base
+        out = self.stepper.advance()
+        self._outputs = out
+        t = self.stepper.t_ns
+        self.seq = (self.seq + 1) % 2**32
+        d = self.config.device
+        accel_v = d.accel_bias_v + d.accel_v_per_mps2 * self._accel.sample(out.tip_acceleration)
+        lvdt_v = d.lvdt_zero_v + d.lvdt_v_per_m * self._lvdt.read(out.stroke)
+        counts, _ = self._encoder.read(out.motor_angle)
+        status = 0
+        if self._watchdog:
+            status |= STATUS_WATCHDOG
+        if self._armed and not self._watchdog:
+            status |= STATUS_ARMED
+        if self.amp_fault:
+            status |= STATUS_AMP_FAULT
+        if abs(out.base_position) >= d.slide_travel_m / 2:
+            status |= STATUS_END_STOP
+        frame = SensorFrame(self.seq, t, accel_v, lvdt_v, counts + d.encoder_home_counts, status)
+        vision: list[VisionFrame] = []
+        for exposure_ns, position, valid in self._camera.observe(t, out.tip_position):
+            self.vision_seq = (self.vision_seq + 1) % 2**32
+            u = d.camera_u0_px + d.camera_px_per_m * position if valid else math.nan
+            vision.append(VisionFrame(self.vision_seq, exposure_ns, u, 0.0, valid))
+        truth = TruthRow(self.seq, t * 1e-9, out.tip_position, out.tip_velocity, out.stroke, out.base_position,
+                         coil, base, out.coil_voltage_applied, out.base_voltage_applied, bool(out.stroke_at_stop),
+                         self._watchdog, self._armed and not self._watchdog)
+        return frame, vision, truth

@@ -1,0 +1,272 @@
+"""``rig_emulator``: the plant core behind the frame protocol, in real time, over loopback UDP.
+
+::
+
+    rig_emulator [--mode base|base_integral|mmam] [--duration S] [--strike-time S] [--impulse NS]
+                 [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--delay S] [--jitter S]
+                 [--fault-seed N] [--command-faults] [--watchdog-timeout S] [--drift-ppm PPM]
+                 [--device-port N] [--host-port N] [--camera-port N] [--truth-log F] [--report F]
+
+A device, not a ROS node (no rclpy): every 2 ms (steady clock) it integrates one period with
+the command in effect (:class:`~mmam_bridge.emulator_core.RigEmulatorCore`: arming, its own
+command watchdog), and sends sensor frame ``k`` to ``127.0.0.1:host-port`` through the seeded
+fault injector (:mod:`mmam_bridge.faults`). It listens for command frames on
+``127.0.0.1:device-port`` (with ``--command-faults`` the same faults, another seed, act on
+them). A smart camera on its own socket sends vision frames (landmark column in pixels,
+exposure on the device clock) to ``127.0.0.1:camera-port``. The strike is physical: scheduled
+on the command line (device time). ``--truth-log`` writes every tick's true state (CSV, the
+reference sensor for the metrics); at exit one line ``rig_emulator: report {json}`` (and
+``--report F``) gives the injected faults, the command counts, the watchdog trips and the
+late ticks. Addresses are loopback only: this is a test device.
+
+Exit 0 at ``--duration`` or on SIGINT/SIGTERM, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import heapq
+import json
+import socket
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+from mmam_bridge.emulator_core import TRUTH_FIELDS, DeviceConstants, EmulatorConfig, RigEmulatorCore
+from mmam_bridge.errors import BridgeError
+from mmam_bridge.faults import FaultConfig, FaultInjector
+from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, decode, encode
+from mmam_common import shutdown
+from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
+from mmam_common.params import ParameterError, load_rig_parameters
+
+__all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
+
+LOOPBACK = "127.0.0.1"
+DEFAULT_PORTS = {"device": 47100, "host": 47101, "camera": 47102}
+"""UDP ports: the device listens on ``device``; sensor frames go to ``host``, camera frames to ``camera``."""
+
+_TAG = "rig_emulator"
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1), got {text!r}")
+    return value
+
+
+def _seconds_or_zero(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a time in [0, 1] s, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog=_TAG, description="The plant core behind the rig protocol over loopback UDP.")
+    p.add_argument("--mode", default="mmam", choices=("base", "base_integral", "mmam"),
+                   help="which rig: the base modes clamp the proof mass (mmam)")
+    p.add_argument("--linear", action="store_true", help="every plant non-linearity off")
+    p.add_argument("--rig-file", default="", help="rig YAML (default config/rig.yaml)")
+    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S", help="exit after S (default: run)")
+    p.add_argument("--strike-time", type=float, default=-1.0, metavar="S",
+                   help="strike the tip at device time S (negative: never) (-1)")
+    p.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
+    p.add_argument("--strike-duration", type=positive_seconds, default=0.002, metavar="S", help="pulse length (0.002)")
+    for name in ("loss", "corrupt", "duplicate", "reorder"):
+        p.add_argument(f"--{name}", type=_probability, default=0.0, metavar="P", help=f"{name} probability per frame")
+    p.add_argument("--delay", type=_seconds_or_zero, default=0.0, metavar="S", help="fixed sensor-frame delay [s]")
+    p.add_argument("--jitter", type=_seconds_or_zero, default=0.0, metavar="S",
+                   help="uniform extra delay 0..S, order kept [s]")
+    p.add_argument("--fault-seed", type=int_in_range(0), default=0, metavar="N", help="fault generator seed (0)")
+    p.add_argument("--command-faults", action="store_true", help="apply the faults to received commands too")
+    p.add_argument("--watchdog-timeout", type=positive_seconds, default=0.1, metavar="S",
+                   help="zero the outputs after S without a valid command (0.1)")
+    p.add_argument("--drift-ppm", type=float, default=0.0, metavar="PPM", help="device clock rate error (0)")
+    p.add_argument("--seeds", default="1,2,3", metavar="L,A,C", help="LVDT, accelerometer, camera noise seeds")
+    p.add_argument("--camera-dropout", type=_probability, default=0.0, metavar="P", help="camera: no detection")
+    for name, port in DEFAULT_PORTS.items():
+        p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
+    p.add_argument("--truth-log", default=None, metavar="F", help="CSV of the true state of every tick")
+    p.add_argument("--report", default=None, metavar="F", help="JSON report at exit")
+    return p
+
+
+class _Emulator:
+    """Sockets and the real-time loop around a :class:`RigEmulatorCore`."""
+
+    def __init__(self, args: argparse.Namespace, core: RigEmulatorCore) -> None:
+        self.args = args
+        self.core = core
+        self.period_ns = core.config.period_ns
+        self.rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.rx.bind((LOOPBACK, args.device_port))
+        self.rx.setblocking(False)
+        self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        config = FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder, args.delay, args.jitter,
+                             args.fault_seed)
+        self.sensor_faults = FaultInjector(config)
+        self.command_faults = FaultInjector(FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder,
+                                                        args.delay, args.jitter, args.fault_seed + 1)) \
+            if args.command_faults else None
+        self.command_drops = DropCounts()
+        self._outbox: list[tuple[int, int, bytes, int]] = []  # (send_ns, order, data, socket index)
+        self._inbox: list[tuple[int, int, bytes]] = []
+        self._order = 0
+        self.late_ticks = 0
+        self.drift = args.drift_ppm * 1e-6
+        self.truth_file: IO[str] | None = None
+        self.truth: Any = None
+        if args.truth_log:
+            Path(args.truth_log).parent.mkdir(parents=True, exist_ok=True)
+            self.truth_file = open(args.truth_log, "w", newline="", encoding="utf-8")
+            self.truth = csv.writer(self.truth_file)
+            self.truth.writerow(TRUTH_FIELDS)
+        self.first_watchdog_s: float | None = None
+
+    def device_ns(self, t_ns: int) -> int:
+        """The device clock reading at true time t (its rate error applied)."""
+        return int(round(t_ns * (1.0 + self.drift)))
+
+    def _queue(self, items: list[tuple[int, bytes]], target: int) -> None:
+        for send_ns, data in items:
+            self._order += 1
+            heapq.heappush(self._outbox, (send_ns, self._order, data, target))
+
+    def _send_due(self, now_ns: int) -> None:
+        while self._outbox and self._outbox[0][0] <= now_ns:
+            _, _, data, target = heapq.heappop(self._outbox)
+            sock, port = (self.tx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
+            try:
+                sock.sendto(data, (LOOPBACK, port))
+            except OSError:
+                pass  # nobody listening (ECONNREFUSED on loopback): a frame into the void
+
+    def _receive(self, now_ns: int, t_dev: int) -> None:
+        while True:
+            try:
+                data = self.rx.recv(256)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if self.command_faults is not None:
+                for due, d in self.command_faults.push(data, now_ns):
+                    self._order += 1
+                    heapq.heappush(self._inbox, (due, self._order, d))
+            else:
+                self._take(data, t_dev)
+        while self._inbox and self._inbox[0][0] <= now_ns:
+            self._take(heapq.heappop(self._inbox)[2], t_dev)
+
+    def _take(self, data: bytes, t_dev: int) -> None:
+        result = decode(data, Kind.COMMAND)
+        if isinstance(result, Drop):
+            self.command_drops.add(result)
+            return
+        assert isinstance(result, CommandFrame)
+        self.core.on_command(result, t_dev)
+
+    def run(self, request: shutdown.ShutdownRequest) -> None:
+        start = time.monotonic_ns()
+        stop_ns = None if self.args.duration is None else int(round(self.args.duration * 1e9))
+        print(f"{_TAG}: ready, sensor frames to {LOOPBACK}:{self.args.host_port}, commands on "
+              f"{LOOPBACK}:{self.args.device_port}", flush=True)
+        next_flush = start + 500_000_000
+        while not request.requested:
+            t_next = self.core.t_ns + self.period_ns  # true time of the next tick since start
+            if stop_ns is not None and t_next > stop_ns:
+                break
+            due = start + t_next
+            while True:
+                now = time.monotonic_ns()
+                self._receive(now, self.core.t_ns)
+                self._send_due(now)
+                if now >= due or request.requested:
+                    break
+                wake = min(due, self._outbox[0][0]) if self._outbox else due
+                time.sleep(max(0.0, min(wake - now, 1_000_000)) / 1e9)
+            if now - due > self.period_ns:
+                self.late_ticks += 1
+            frame, vision, truth = self.core.tick()
+            frame = frame.__class__(frame.seq, self.device_ns(frame.device_time_ns), frame.accel_v, frame.lvdt_v,
+                                    frame.encoder_counts, frame.status)
+            self._queue(self.sensor_faults.push(encode(frame), due), 0)
+            for v in vision:
+                v = v.__class__(v.seq, self.device_ns(v.exposure_ns), v.u_px, v.v_px, v.valid)
+                self._queue([(due, encode(v))], 1)
+            if truth.watchdog and self.first_watchdog_s is None:
+                self.first_watchdog_s = truth.t_s
+                print(f"{_TAG}: watchdog tripped at t={truth.t_s:.3f} s: outputs zero", flush=True)
+            if self.truth is not None:
+                self.truth.writerow([int(v) if isinstance(v, bool) else v for v in truth])
+                if now >= next_flush and self.truth_file is not None:
+                    self.truth_file.flush()
+                    next_flush = now + 500_000_000
+            self._send_due(time.monotonic_ns())
+
+    def report(self) -> dict[str, Any]:
+        core = self.core
+        return {
+            "ticks": core.seq, "late_ticks": self.late_ticks, "watchdog_trips": core.watchdog_trips,
+            "first_watchdog_s": self.first_watchdog_s,
+            "sensor_faults": dict(self.sensor_faults.injected),
+            "sensor_held_at_end": self.sensor_faults.held,
+            "command_faults": dict(self.command_faults.injected) if self.command_faults else None,
+            "commands": core.commands.counts.as_dict(), "command_drops": dict(self.command_drops.by_reason),
+            "commands_non_finite": core.rejected_non_finite,
+        }
+
+    def close(self) -> None:
+        for sock in (self.rx, self.tx, self.camera):
+            sock.close()
+        if self.truth_file is not None:
+            self.truth_file.close()
+
+
+def _seeds(text: str) -> tuple[int, int, int]:
+    parts = text.split(",")
+    if len(parts) != 3 or not all(p.strip().isdigit() for p in parts):
+        raise ParameterError(f"--seeds: expected three integers >= 0 as L,A,C, got {text!r}")
+    a, b, c = (int(p) for p in parts)
+    return a, b, c
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``rig_emulator``."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    request = shutdown.install()
+    try:
+        rig = load_rig_parameters(args.rig_file or None)
+        config = EmulatorConfig(
+            clamp_proof_mass=args.mode != "mmam", linear=args.linear,
+            watchdog_timeout_ns=int(round(args.watchdog_timeout * 1e9)),
+            strike_time_ns=int(round(args.strike_time * 1e9)) if args.strike_time >= 0 else -1,
+            strike_impulse_Ns=args.impulse, strike_duration_s=args.strike_duration, seeds=_seeds(args.seeds),
+            device=DeviceConstants(camera_dropout=args.camera_dropout))
+        emulator = _Emulator(args, RigEmulatorCore(rig, config))
+    except (ParameterError, BridgeError) as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"cannot open the emulator's sockets on {LOOPBACK}: {exc.strerror or exc}")
+    try:
+        emulator.run(request)
+    finally:
+        report = emulator.report()
+        emulator.close()
+        line = json.dumps(report, sort_keys=True)
+        print(f"{_TAG}: report {line}", flush=True)
+        if args.report:
+            Path(args.report).write_text(line + "\n", encoding="utf-8")
+    return 0
