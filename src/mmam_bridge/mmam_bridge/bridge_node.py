@@ -151,10 +151,7 @@ class BridgeNode(Node):
     def _on_timer(self) -> None:
         now = self._now()
         with self._lock:
-            if self.core.state == SafetyState.DEVICE_LOST or not self.core.sensors_live(now):
-                self._send(self.core.on_tick(now), now)
-            else:
-                self.core.on_tick(now)
+            self._send(self.core.on_tick(now), now)
         self._after_events()
 
     # ------------------------------------------------------------------ safety

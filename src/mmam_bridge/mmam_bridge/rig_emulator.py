@@ -14,7 +14,8 @@ fault injector (:mod:`mmam_bridge.faults`). It listens for command frames on
 ``127.0.0.1:device-port`` (with ``--command-faults`` the same faults, another seed, act on
 them). A smart camera on its own socket sends vision frames (landmark column in pixels,
 exposure on the device clock) to ``127.0.0.1:camera-port``. The strike is physical: scheduled
-on the command line (device time). ``--truth-log`` writes every tick's true state (CSV, the
+on the command line (device time), or requested on the control port (``strike IMPULSE_NS DURATION_S``, a test's
+ball, applied two periods later). ``--truth-log`` writes every tick's true state (CSV, the
 reference sensor for the metrics); at exit one line ``rig_emulator: report {json}`` (and
 ``--report F``) gives the injected faults, the command counts, the watchdog trips and the
 late ticks. Addresses are loopback only: this is a test device.
@@ -46,8 +47,13 @@ from mmam_common.params import ParameterError, load_rig_parameters
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
 
 LOOPBACK = "127.0.0.1"
-DEFAULT_PORTS = {"device": 47100, "host": 47101, "camera": 47102}
-"""UDP ports: the device listens on ``device``; sensor frames go to ``host``, camera frames to ``camera``."""
+DEFAULT_PORTS = {"device": 47100, "host": 47101, "camera": 47102, "control": 47103}
+"""UDP ports: the device listens on ``device``; sensor frames go to ``host``, camera frames to
+``camera``; ``control`` takes test requests (``strike IMPULSE_NS DURATION_S``)."""
+
+STRIKE_LEAD_NS = 4_000_000
+"""A strike requested on the control port starts this long after the current tick [ns] (two
+periods: on the grid, never in the past)."""
 
 _TAG = "rig_emulator"
 
@@ -112,6 +118,13 @@ class _Emulator:
         self.rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.rx.bind((LOOPBACK, args.device_port))
         self.rx.setblocking(False)
+        self.control = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.control.bind((LOOPBACK, args.control_port))
+        self.control.setblocking(False)
+        self.strikes: list[dict[str, float]] = []
+        if core.config.strike_time_ns >= 0:
+            self.strikes.append({"t_s": core.config.strike_time_ns * 1e-9, "impulse_Ns": core.config.strike_impulse_Ns,
+                                 "duration_s": core.config.strike_duration_s})
         self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         config = FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder, args.delay, args.jitter,
@@ -169,6 +182,28 @@ class _Emulator:
                 self._take(data, t_dev)
         while self._inbox and self._inbox[0][0] <= now_ns:
             self._take(heapq.heappop(self._inbox)[2], t_dev)
+        while True:
+            try:
+                request = self.control.recv(256).decode("ascii", "replace").split()
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            self._control(request, t_dev)
+
+    def _control(self, request: list[str], t_dev: int) -> None:
+        try:
+            if len(request) != 3 or request[0] != "strike":
+                raise ValueError("expected 'strike IMPULSE_NS DURATION_S'")
+            impulse, duration = float(request[1]), float(request[2])
+            start = t_dev + STRIKE_LEAD_NS
+            if not self.core.stepper.add_force(start, duration, impulse / duration):
+                raise ValueError("impulse or duration not finite / positive")
+        except (ValueError, ZeroDivisionError) as exc:
+            print(f"{_TAG}: control request {' '.join(request)!r} refused: {exc}", flush=True)
+            return
+        self.strikes.append({"t_s": start * 1e-9, "impulse_Ns": impulse, "duration_s": duration})
+        print(f"{_TAG}: strike {impulse} N s at t={start * 1e-9:.3f} s", flush=True)
 
     def _take(self, data: bytes, t_dev: int) -> None:
         result = decode(data, Kind.COMMAND)
@@ -225,11 +260,11 @@ class _Emulator:
             "sensor_held_at_end": self.sensor_faults.held,
             "command_faults": dict(self.command_faults.injected) if self.command_faults else None,
             "commands": core.commands.counts.as_dict(), "command_drops": dict(self.command_drops.by_reason),
-            "commands_non_finite": core.rejected_non_finite,
+            "commands_non_finite": core.rejected_non_finite, "strikes": self.strikes,
         }
 
     def close(self) -> None:
-        for sock in (self.rx, self.tx, self.camera):
+        for sock in (self.rx, self.tx, self.camera, self.control):
             sock.close()
         if self.truth_file is not None:
             self.truth_file.close()

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The graph against a rig over the frame protocol (docs/hardware_protocol.md): by default the
+# rig emulator (the plant core behind the protocol, 2 ms real time, loopback UDP), with the
+# estimator, controller (wall clock), recorder and the hardware bridge. Strikes the tip and
+# prints the demo's metrics from the emulator's truth log, the bridge's counts and latencies.
+#
+#   scripts/run_rig.sh --mode mmam --out output/rig [--loss 0.05 --corrupt 0.01 --jitter 0.002] [--json]
+#
+# The work is done by `mmam_experiments run_rig` (--help for every option).
+set -eo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck disable=SC1091
+source "$ROOT/scripts/env.sh"
+exec "$ROOT/scripts/ros2run" mmam_experiments run_rig "$@"

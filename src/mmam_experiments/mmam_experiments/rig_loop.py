@@ -1,0 +1,103 @@
+"""The experiment through the frame protocol without ROS or sockets: the rig emulator's
+device core, the bridge core and the estimator and controller cores in one loop. Pure.
+
+Each period: the device ticks (:class:`~mmam_bridge.emulator_core.RigEmulatorCore`) and its
+sensor frame (encoded, through a seeded :class:`~mmam_bridge.faults.FaultInjector`) reaches
+the :class:`~mmam_bridge.bridge_core.BridgeCore` ``delay_ns`` later (host time = device time +
+delay); each sample the bridge releases goes to the estimator (with the camera frames) and the
+controller, whose command goes back through the bridge (saturation, arming) as a command
+frame, which the device takes before its next tick. So the command computed from sample
+``k`` acts over ``[t_k, t_{k+1})``, as in the lockstep graph: with no faults this loop differs
+from :func:`mmam_experiments.closed_loop.run_case` only by the float32 wire format of the
+readings and by the stamps' constant offset (``delay_ns``). A lost sensor frame is a step the
+controller does not compute: the device holds the last command.
+
+The deterministic reference for the real-time ``run_rig`` (which adds the wall clock, UDP and
+the machine's scheduling) and the test of the counts under faults.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mmam_bridge.bridge_core import BridgeConfig, BridgeCore
+from mmam_bridge.calibration import Calibration
+from mmam_bridge.emulator_core import DeviceConstants, EmulatorConfig, RigEmulatorCore
+from mmam_bridge.faults import FaultConfig, FaultInjector
+from mmam_bridge.protocol import CommandFrame, decode, encode
+from mmam_common.params import load_rig_parameters, validate_values
+from mmam_common.stamps import s_to_ns
+from mmam_controller.controller import EngageGate, Measurement
+from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
+from mmam_experiments.case import ImpulseCase, node_parameters
+
+__all__ = ["run_protocol_loop", "device_calibration"]
+
+
+def device_calibration(device: DeviceConstants) -> Calibration:
+    """The exact calibration of an emulated device (what the calibration tool should find)."""
+    return Calibration(device.accel_v_per_mps2, device.accel_bias_v, device.lvdt_v_per_m, device.lvdt_zero_v,
+                       device.encoder_counts_per_rev, device.encoder_home_counts, device.camera_px_per_m,
+                       device.camera_u0_px)
+
+
+def run_protocol_loop(case: ImpulseCase, faults: FaultConfig | None = None, delay_ns: int = 300_000,
+                      device: DeviceConstants | None = None) -> dict[str, Any]:
+    """Run ``case`` through the protocol (module docstring).
+
+    Returns
+    -------
+    dict
+        ``truth``: arrays by :data:`~mmam_bridge.emulator_core.TRUTH_FIELDS`; ``bridge``: the
+        bridge core's report; ``injected``: the fault counts; ``held``: a reordered frame
+        still held at the end (never sent).
+    """
+    device = device or DeviceConstants()
+    params = node_parameters(case, separate_processes=False)
+    ev = validate_values(ESTIMATOR_PARAMS, {**params["estimator"], "input_order": "arrival"})
+    cv = validate_values(CONTROLLER_PARAMS, params["controller"])
+    rig = load_rig_parameters(case.rig_file or None)
+    period_ns = 2_000_000
+    emulator = RigEmulatorCore(rig, EmulatorConfig(
+        period_ns=period_ns, clamp_proof_mass=case.mode != "mmam", linear=case.linear_plant,
+        strike_time_ns=s_to_ns(case.strike_time_s), strike_impulse_Ns=case.impulse_Ns,
+        seeds=(case.lvdt_seed, case.accel_seed, case.vision_seed), device=device))
+    bridge = BridgeCore(device_calibration(device), BridgeConfig(meters_per_motor_rad=rig.meters_per_motor_rad))
+    injector = FaultInjector(faults or FaultConfig())
+    estimator = EstimatorCore(ev)
+    controller = design_from_values(load_rig_parameters(cv["rig_file"] or None), cv)
+    gate = EngageGate(cv["engage_position_std"])
+    rows = []
+    n_steps = int(round(case.duration_s * 1e9 / period_ns))
+    for _ in range(n_steps):
+        frame, vision, truth = emulator.tick()
+        rows.append(truth)
+        now = frame.device_time_ns + delay_ns
+        for v in vision:
+            sample_v = bridge.on_vision_datagram(encode(v), now)
+            if sample_v is not None:
+                estimator.vision(sample_v.stamp_ns, sample_v.position_m, sample_v.valid, 0)
+        for _send_ns, data in injector.push(encode(frame), frame.device_time_ns):
+            sample = bridge.on_sensor_datagram(data, now)
+            if sample is None:
+                continue
+            if not bridge.armed:
+                bridge.arm(now)
+            estimates = estimator.accel(sample.stamp_ns, sample.acceleration_mps2, 0)
+            if not estimates:
+                continue
+            e = estimates[-1]
+            measurement = Measurement(float(e.position), float(e.velocity), sample.stroke_m, sample.base_position_m)
+            if gate.ready(float(e.covariance[0, 0])):
+                step = controller.update(measurement, cv["period_s"])
+            else:
+                step = controller.observe(measurement, cv["period_s"])
+            command = decode(bridge.on_command(sample.stamp_ns, step.coil_voltage, step.base_voltage, now))
+            assert isinstance(command, CommandFrame)
+            emulator.on_command(command, emulator.t_ns)
+    truth_arrays = {name: np.array([getattr(r, name) for r in rows], dtype=float) for name in rows[0]._fields}
+    return {"truth": truth_arrays, "bridge": bridge.report(), "injected": dict(injector.injected),
+            "held": injector.held}

@@ -1,0 +1,299 @@
+"""``run_rig``: the graph against a rig over the frame protocol (by default the rig emulator).
+
+::
+
+    run_rig --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS] [--settle S]
+            [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
+            [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--json]
+
+Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
+loopback UDP, the faults asked for), then recorder, estimator, controller (the case's
+wall-clock parameters, :func:`mmam_experiments.case.node_parameters` with ``wall_clock=True``)
+and the ``bridge`` (``auto_arm``: it arms once the sensors are live and the rig is inside its
+limits). Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to
+strike the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and
+the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
+log** (the reference sensor; the bridge publishes no truth), plus the bridge's counts and
+latencies and what the emulator injected. The ROS nodes never see the truth.
+
+Exit 0 when every process ended cleanly, 1 when one failed or the graph did not come up, 2 for
+bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from mmam_bridge.emulator_core import TRUTH_FIELDS
+from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
+from mmam_common.params import ParameterError, default_config_dir
+from mmam_controller.design import MODES
+from mmam_experiments.analysis import compute_metrics
+from mmam_experiments.case import merged_parameters, node_parameters, paper_case
+from mmam_experiments.processes import EXECUTABLES, ProcessGraph, repo_root
+
+__all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
+
+_TAG = "run_rig"
+
+RIG_NODES = ("recorder", "estimator", "controller", "bridge")
+"""The ROS nodes of a rig run, in start order (the bridge replaces plant, accelerometer, vision)."""
+
+RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge")}
+
+UP_TIMEOUT_S = 90.0
+"""Wall time for the graph to come up (processes start slowly on a loaded 2-core machine) [s]."""
+
+
+def ports_for(domain_id: int) -> dict[str, int]:
+    """The run's UDP ports, from its (claimed, exclusive) ROS domain: runs in parallel never collide."""
+    base = 40_000 + 10 * int(domain_id)
+    return {"device": base, "host": base + 1, "camera": base + 2, "control": base + 3}
+
+
+def read_truth(path: str | Path) -> dict[str, np.ndarray]:
+    """The emulator's truth CSV as arrays by field (``TRUTH_FIELDS``)."""
+    with open(path, newline="", encoding="utf-8") as handle:
+        reader = csv.reader(handle)
+        header = next(reader)
+        if tuple(header) != TRUTH_FIELDS:
+            raise ParameterError(f"{path}: not a truth log (header {header[:3]}...)")
+        rows = [r for r in reader if len(r) == len(header)]
+    data = np.array(rows, dtype=float).reshape(-1, len(header))
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def rig_metrics(truth: dict[str, np.ndarray], strike_time_s: float, before_s: float = 0.5) -> dict[str, Any]:
+    """The demo's impulse metrics (:func:`compute_metrics`) over ``[strike - before_s, end]``,
+    plus the rig's own: end-stop contact after the start, the final |y| against the peak."""
+    window = truth["t_s"] >= strike_time_s - before_s
+    t = truth["t_s"][window]
+    metrics = compute_metrics(t, truth["tip_position"][window], truth["stroke"][window],
+                              truth["coil_command"][window], truth["base_command"][window], strike_time_s)
+    y0 = float(truth["tip_position"][window][0])
+    tail = np.abs(truth["tip_position"][window][t >= t[-1] - 0.1] - y0)
+    out: dict[str, Any] = dict(metrics)
+    out["end_stop_contact"] = bool(np.any(truth["stroke_at_stop"][window] > 0))
+    out["final_abs_y_m"] = float(np.max(tail))
+    out["final_over_peak"] = float(np.max(tail) / metrics["peak_y_m"]) if metrics["peak_y_m"] > 0 else math.nan
+    out["watchdog_ticks_after_strike"] = int(np.sum(truth["watchdog"][window] > 0))
+    out["peak_base_position_m"] = float(np.max(np.abs(truth["base_position"][window])))
+    return out
+
+
+class RigRun:
+    """A rig run's processes (module docstring); usable step by step by the tests."""
+
+    def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
+                 fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
+                 log: Callable[[str], object] = print) -> None:
+        self.out = Path(out)
+        if (self.out / "bag").exists():
+            raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
+        self.mode = mode
+        self.log = log
+        case = paper_case(mode)
+        params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
+        for name in ("plant", "accelerometer", "vision"):
+            params.pop(name)
+        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=RIG_EXECUTABLES)
+        # The ports follow from the domain the graph claimed: add the bridge's section now.
+        self.ports = ports_for(self.graph.domain_id)
+        params["bridge"] = {"use_sim_time": False, "auto_arm": True, "device_port": self.ports["device"],
+                            "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
+                            "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
+        document = merged_parameters(params, default_config_dir() / "nodes.yaml")
+        self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
+        self.faults = dict(faults or {})
+        self.fault_seed = fault_seed
+        self.watchdog_timeout_s = watchdog_timeout_s
+        self.emulator: subprocess.Popen[bytes] | None = None
+        self.truth_log = self.out / "truth.csv"
+        self.emulator_report = self.out / "emulator.json"
+
+    # ------------------------------------------------------------------ processes
+    def start_emulator(self) -> None:
+        argv = [str(repo_root() / "scripts" / "ros2run"), "mmam_bridge", "rig_emulator", "--mode", self.mode,
+                "--truth-log", str(self.truth_log), "--report", str(self.emulator_report),
+                "--watchdog-timeout", repr(self.watchdog_timeout_s), "--fault-seed", str(self.fault_seed)]
+        for name, port in self.ports.items():
+            argv += [f"--{name}-port", str(port)]
+        for name, value in self.faults.items():
+            argv += [f"--{name}", repr(float(value))]
+        self._emulator_log = open(self.graph.logs / "emulator.log", "wb")
+        self.emulator = subprocess.Popen(argv, stdout=self._emulator_log, stderr=subprocess.STDOUT,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def emulator_log(self) -> str:
+        return (self.graph.logs / "emulator.log").read_text(encoding="utf-8", errors="replace")
+
+    def start(self) -> list[str]:
+        """Emulator, then the nodes; wait until the bridge is armed and the controller is up."""
+        self.start_emulator()
+        self.graph.start_all(RIG_NODES)
+        errors = []
+        for name, text in (("controller", "controller: mode"), ("bridge", "state armed")):
+            if not self.graph.wait_for_log(name, text, UP_TIMEOUT_S):
+                errors.append(f"{name} did not log {text!r} within {UP_TIMEOUT_S:g} s (see {self.graph.logs})")
+        return errors
+
+    def strike(self, impulse_Ns: float, duration_s: float = 0.002) -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.sendto(f"strike {impulse_Ns!r} {duration_s!r}".encode("ascii"), ("127.0.0.1", self.ports["control"]))
+
+    def stop_emulator(self, signum: int = signal.SIGINT) -> int | None:
+        if self.emulator is None:
+            return None
+        if self.emulator.poll() is None:
+            try:
+                os.killpg(self.emulator.pid, signum)
+            except ProcessLookupError:
+                pass
+        try:
+            return self.emulator.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.emulator.pid, signal.SIGKILL)
+            self.emulator.wait()
+            return None
+
+    def close(self) -> None:
+        self.graph.close()
+        if self.emulator is not None and self.emulator.poll() is None:
+            self.stop_emulator(signal.SIGKILL)
+        if self.emulator is not None:
+            self._emulator_log.close()
+
+    # ------------------------------------------------------------------ results
+    def results(self) -> dict[str, Any]:
+        emulator = json.loads(self.emulator_report.read_text(encoding="utf-8"))
+        bridge_file = self.out / "bridge.json"
+        bridge = json.loads(bridge_file.read_text(encoding="utf-8")) if bridge_file.exists() else None
+        truth = read_truth(self.truth_log)
+        out: dict[str, Any] = {"mode": self.mode, "faults": self.faults, "emulator": emulator, "bridge": bridge}
+        if emulator.get("strikes"):
+            out["metrics"] = rig_metrics(truth, float(emulator["strikes"][-1]["t_s"]))
+        if bridge is not None:
+            out["counts_check"] = counts_check(bridge, emulator)
+        return out
+
+
+def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, Any]:
+    """The bridge's sensor counts against what the emulator injected. Frames still in flight
+    when the bridge stopped (sent after its last one received) cannot be known lost: the
+    difference ``unseen`` is reported, not hidden."""
+    frames, drops, injected = bridge["sensor_frames"], bridge["sensor_drops"], emulator["sensor_faults"]
+    return {
+        "duplicate": [frames["duplicate"], injected["duplicated"]],
+        "late": [frames["late"], injected["reordered"]],
+        "corrupt_dropped": [sum(drops.values()), injected["corrupted"]],
+        "lost": [frames["lost"], injected["lost"] + injected["corrupted"]],
+        "unseen": injected["frames"] - frames["received"] - frames["lost"],
+    }
+
+
+def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
+            faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
+            log: Callable[[str], object] = print) -> tuple[dict[str, Any], list[str]]:
+    """One rig run (module docstring); (results, errors)."""
+    run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log)
+    errors: list[str] = []
+    try:
+        log(f"{_TAG}: mode {mode}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
+            f"ports {run.ports}, logs in {run.graph.logs}")
+        errors += run.start()
+        if not errors:
+            time.sleep(settle_s)
+            run.strike(impulse_Ns)
+            time.sleep(duration_s)
+        exits = run.graph.stop(list(RIG_NODES))
+        for name, node_exit in exits.items():
+            if not node_exit.clean:
+                errors.append(f"{name} did not exit cleanly ({node_exit}) (see {run.graph.logs / (name + '.log')})")
+        rc = run.stop_emulator()
+        if rc != 0:
+            errors.append(f"rig_emulator exited with {rc} (see {run.graph.logs / 'emulator.log'})")
+        results = run.results() if run.emulator_report.exists() else {}
+    finally:
+        run.close()
+    return results, errors
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog=_TAG, description="The graph against the rig emulator over the frame protocol.")
+    p.add_argument("--mode", required=True, choices=MODES)
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
+    p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",
+                   help="wait after the graph is up, before the strike [s] (2)")
+    p.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
+    for name in ("loss", "corrupt", "duplicate", "reorder"):
+        p.add_argument(f"--{name}", type=float, default=0.0, metavar="P", help=f"{name} probability per frame")
+    p.add_argument("--jitter", type=float, default=0.0, metavar="S", help="sensor-frame jitter 0..S [s]")
+    p.add_argument("--delay", type=float, default=0.0, metavar="S", help="sensor-frame delay [s]")
+    p.add_argument("--fault-seed", type=int_in_range(0), default=0, metavar="N")
+    p.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    return p
+
+
+def summary_lines(results: dict[str, Any]) -> list[str]:
+    """The human-readable summary of a run."""
+    lines = []
+    m = results.get("metrics")
+    if m:
+        lines.append(f"impulse response (emulator truth): peak {m['peak_y_m'] * 1e3:.3f} mm, rms "
+                     f"{m['rms_y_m'] * 1e3:.3f} mm, settling {m['settling_s']:.3f} s (settled {m['settled']}), "
+                     f"final |y| {100 * m['final_over_peak']:.1f} % of peak, peak stroke "
+                     f"{m['peak_stroke_m'] * 1e3:.3f} mm, end-stop contact {m['end_stop_contact']}, "
+                     f"peak V_m {m['peak_vm_v']:.2f} V, peak V_b {m['peak_vb_v']:.2f} V")
+    b = results.get("bridge")
+    if b:
+        lines.append(f"bridge: sensor frames {b['sensor_frames']}, drops {b['sensor_drops']}")
+        lines.append(f"bridge: commands {b['commands']}")
+        lines.append(f"bridge: sample-to-command latency {b['command_latency']}, clock {b['clock']}")
+    e = results.get("emulator")
+    if e:
+        lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
+                     f"{e['watchdog_trips']}, late ticks {e['late_ticks']} of {e['ticks']}")
+    if "counts_check" in results:
+        lines.append(f"counts (bridge, injected): {results['counts_check']}")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``run_rig``."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    faults = {k: getattr(args, k) for k in ("loss", "corrupt", "duplicate", "reorder", "jitter", "delay")
+              if getattr(args, k)}
+    try:
+        results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
+                                  settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
+                                  domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)))
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    Path(args.out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
+    if args.json:
+        print(json.dumps(results, sort_keys=True))
+    else:
+        print("\n".join(summary_lines(results)))
+    for error in errors:
+        print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
+    return 1 if errors else 0
