@@ -212,6 +212,11 @@ class RigEmulatorCore:
             return 0.0, 0.0
         return self._command
 
+    @property
+    def last_command_s(self) -> float | None:
+        """Device time of the last valid command [s] (None before any)."""
+        return None if self._last_command_ns is None else self._last_command_ns * 1e-9
+
     # ------------------------------------------------------------------ time
     @property
     def t_ns(self) -> int:

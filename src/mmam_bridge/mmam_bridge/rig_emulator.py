@@ -255,7 +255,7 @@ class _Emulator:
         core = self.core
         return {
             "ticks": core.seq, "late_ticks": self.late_ticks, "watchdog_trips": core.watchdog_trips,
-            "first_watchdog_s": self.first_watchdog_s,
+            "first_watchdog_s": self.first_watchdog_s, "last_command_s": core.last_command_s,
             "sensor_faults": dict(self.sensor_faults.injected),
             "sensor_held_at_end": self.sensor_faults.held,
             "command_faults": dict(self.command_faults.injected) if self.command_faults else None,

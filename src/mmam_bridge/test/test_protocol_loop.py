@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 
 from mmam_bridge.faults import FaultConfig
-from mmam_controller.design import LqrWeights
 from mmam_experiments.case import ImpulseCase, paper_case
 from mmam_experiments.closed_loop import run_case
-from mmam_experiments.rig_loop import run_protocol_loop
+from mmam_experiments.rig_loop import SETTLING_MMAM_WEIGHTS, run_protocol_loop
 from mmam_experiments.rig_run import rig_metrics
 
 # docs/hardware_protocol.md "Tests": the protocol loop differs from the lockstep closed loop only
@@ -17,13 +16,6 @@ from mmam_experiments.rig_run import rig_metrics
 # (rms) for base and mmam: the stated bound is 5 %.
 SAME_LOOP_TOLERANCE = 0.05
 
-TUNED_MMAM = LqrWeights(q1=1.0, q2=1.740685522349693, q3=0.35601029026085546, q4=0.5368816069801774,
-                        r1=1.5405020266707035, r2=0.06316997070724127)
-"""A design that settles (an input of the test, not a result): the weights of
-``scripts/ros2run mmam_experiments impulse_experiment --mode mmam --tune --json`` (the
-``mmam_tuned`` row of docs/controller.md). The paper's mmam weights leave the stiction-held
-slide ~20 % of the peak away at 5 s even without faults (steady-state 0.057 in of a 0.292 in
-peak), so "|y| below 10 % of the peak by the end" needs a design that settles."""
 
 
 @pytest.mark.parametrize("mode", ["base", "mmam"])
@@ -39,7 +31,7 @@ def test_the_protocol_loop_rejects_the_impulse_as_the_closed_loop_does(mode):
 
 
 def test_with_loss_corruption_duplication_and_reordering_the_loop_is_stable_and_counts_match():
-    case = ImpulseCase(mode="mmam", weights=TUNED_MMAM)
+    case = ImpulseCase(mode="mmam", weights=SETTLING_MMAM_WEIGHTS)
     faults = FaultConfig(loss=0.05, corrupt=0.01, duplicate=0.01, reorder=0.01, seed=7)
     run = run_protocol_loop(case, faults)
     m = rig_metrics(run["truth"], case.strike_time_s)

@@ -18,6 +18,7 @@ the machine's scheduling) and the test of the counts under faults.
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -30,11 +31,20 @@ from mmam_bridge.protocol import CommandFrame, decode, encode
 from mmam_common.params import load_rig_parameters, validate_values
 from mmam_common.stamps import s_to_ns
 from mmam_controller.controller import EngageGate, Measurement
+from mmam_controller.design import LqrWeights
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_experiments.case import ImpulseCase, node_parameters
 
-__all__ = ["run_protocol_loop", "device_calibration"]
+__all__ = ["run_protocol_loop", "device_calibration", "SETTLING_MMAM_WEIGHTS"]
+
+SETTLING_MMAM_WEIGHTS = LqrWeights(q1=1.0, q2=1.740685522349693, q3=0.35601029026085546, q4=0.5368816069801774,
+                                   r1=1.5405020266707035, r2=0.06316997070724127)
+"""An mmam design that settles, for the fault tests (an input, not a result): the weights
+``scripts/ros2run mmam_experiments impulse_experiment --mode mmam --tune --json`` printed here
+(the ``mmam_tuned`` row of docs/controller.md), paper units. The paper's mmam weights leave the
+stiction-held slide ~20 % of the peak away at 5 s even without faults (steady state 0.057 in of a
+0.292 in peak), so "|y| below 10 % of the peak by the end" needs a design that settles."""
 
 
 def device_calibration(device: DeviceConstants) -> Calibration:
@@ -45,8 +55,11 @@ def device_calibration(device: DeviceConstants) -> Calibration:
 
 
 def run_protocol_loop(case: ImpulseCase, faults: FaultConfig | None = None, delay_ns: int = 300_000,
-                      device: DeviceConstants | None = None) -> dict[str, Any]:
+                      device: DeviceConstants | None = None, command_delay_steps: int = 0) -> dict[str, Any]:
     """Run ``case`` through the protocol (module docstring).
+
+    ``command_delay_steps`` > 0 holds every command frame that many periods before the device
+    takes it (a host that answers late: the latency budget of the real-time run).
 
     Returns
     -------
@@ -71,6 +84,7 @@ def run_protocol_loop(case: ImpulseCase, faults: FaultConfig | None = None, dela
     controller = design_from_values(load_rig_parameters(cv["rig_file"] or None), cv)
     gate = EngageGate(cv["engage_position_std"])
     rows = []
+    in_flight: deque[CommandFrame] = deque()
     n_steps = int(round(case.duration_s * 1e9 / period_ns))
     for _ in range(n_steps):
         frame, vision, truth = emulator.tick()
@@ -97,7 +111,9 @@ def run_protocol_loop(case: ImpulseCase, faults: FaultConfig | None = None, dela
                 step = controller.observe(measurement, cv["period_s"])
             command = decode(bridge.on_command(sample.stamp_ns, step.coil_voltage, step.base_voltage, now))
             assert isinstance(command, CommandFrame)
-            emulator.on_command(command, emulator.t_ns)
+            in_flight.append(command)
+        while len(in_flight) > command_delay_steps:
+            emulator.on_command(in_flight.popleft(), emulator.t_ns)
     truth_arrays = {name: np.array([getattr(r, name) for r in rows], dtype=float) for name in rows[0]._fields}
     return {"truth": truth_arrays, "bridge": bridge.report(), "injected": dict(injector.injected),
             "held": injector.held}

@@ -44,7 +44,7 @@ from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
 from mmam_common.params import ParameterError, default_config_dir
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
-from mmam_experiments.case import merged_parameters, node_parameters, paper_case
+from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.processes import EXECUTABLES, ProcessGraph, repo_root
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -101,13 +101,15 @@ class RigRun:
 
     def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
-                 log: Callable[[str], object] = print) -> None:
+                 log: Callable[[str], object] = print, case: ImpulseCase | None = None) -> None:
         self.out = Path(out)
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
         self.mode = mode
         self.log = log
-        case = paper_case(mode)
+        case = case or paper_case(mode)
+        if case.mode != mode:
+            raise ParameterError(f"case: mode {case.mode!r} is not the run's {mode!r}")
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
@@ -208,9 +210,10 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
 
 def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
-            log: Callable[[str], object] = print) -> tuple[dict[str, Any], list[str]]:
-    """One rig run (module docstring); (results, errors)."""
-    run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log)
+            log: Callable[[str], object] = print, case: ImpulseCase | None = None) -> tuple[dict[str, Any], list[str]]:
+    """One rig run (module docstring); (results, errors). ``case``: the controller's weights
+    (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
+    run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case)
     errors: list[str] = []
     try:
         log(f"{_TAG}: mode {mode}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
