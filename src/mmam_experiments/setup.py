@@ -33,6 +33,7 @@ setup(
             "bare_graph = mmam_experiments.bare_graph:main",
             "bench = mmam_experiments.bench:main",
             "run_rig = mmam_experiments.rig_run:main",
+            "rig_loop = mmam_experiments.rig_loop:main",
         ],
     },
 )

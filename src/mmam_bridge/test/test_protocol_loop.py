@@ -12,8 +12,8 @@ from mmam_experiments.rig_run import rig_metrics
 
 # docs/hardware_protocol.md "Tests": the protocol loop differs from the lockstep closed loop only
 # by the float32 readings (relative 6e-8) and a constant stamp offset; the non-linear loop
-# amplifies round-off (the ensemble's reason to exist), measured here at 0.3 % (peak) and 1 %
-# (rms) for base and mmam: the stated bound is 5 %.
+# amplifies round-off (the ensemble's reason to exist), measured at <= 0.3 % (peak) and 1.1 %
+# (rms) for base and mmam (`rig_loop`): the stated bound is 5 %.
 SAME_LOOP_TOLERANCE = 0.05
 
 

@@ -117,3 +117,49 @@ def run_protocol_loop(case: ImpulseCase, faults: FaultConfig | None = None, dela
     truth_arrays = {name: np.array([getattr(r, name) for r in rows], dtype=float) for name in rows[0]._fields}
     return {"truth": truth_arrays, "bridge": bridge.report(), "injected": dict(injector.injected),
             "held": injector.held}
+
+
+def latency_table(modes: tuple[str, ...] = ("base", "mmam"),
+                  delays: tuple[int, ...] = (0, 1, 2, 5, 10, 25, 50, 100)) -> str:
+    """The markdown table of docs/hardware_protocol.md "Commands late", and the protocol loop
+    against the closed loop (the paper case of each mode)."""
+    from mmam_experiments.case import paper_case
+    from mmam_experiments.closed_loop import run_case
+    from mmam_experiments.rig_run import rig_metrics
+
+    lines = ["| d (periods) | " + " | ".join(str(d) for d in delays) + " |",
+             "|---|" + "---|" * len(delays)]
+    compare = []
+    for mode in modes:
+        case = paper_case(mode)
+        cells = []
+        for d in delays:
+            m = rig_metrics(run_protocol_loop(case, command_delay_steps=d)["truth"], case.strike_time_s)
+            cells.append(f"{m['peak_y_m'] * 1e3:.3g} / {m['rms_y_m'] * 1e3:.3g}")
+            if d == 0:
+                ref = run_case(case).metrics
+                peak = 100 * abs(m["peak_y_m"] / ref["peak_y_m"] - 1)
+                rms = 100 * abs(m["rms_y_m"] / ref["rms_y_m"] - 1)
+                compare.append(f"{mode}: protocol loop vs closed loop: peak {peak:.2f} %, rms {rms:.2f} %")
+        lines.append(f"| {mode} peak / rms [mm] | " + " | ".join(cells) + " |")
+    return "\n".join(lines + [""] + compare)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point ``rig_loop``: print :func:`latency_table`."""
+    import sys
+
+    from mmam_common.cli import ArgumentParser
+
+    parser = ArgumentParser(prog="rig_loop", description="The loop through the protocol: commands late, "
+                            "and against the closed loop (docs/hardware_protocol.md).")
+    parser.add_argument("--delays", default="0,1,2,5,10,25,50,100", help="periods, comma-separated")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        delays = tuple(int(d) for d in args.delays.split(","))
+    except ValueError:
+        parser.error(f"argument --delays: expected integers, got {args.delays!r}")
+    if any(d < 0 for d in delays):
+        parser.error("argument --delays: periods must be >= 0")
+    print(latency_table(delays=delays))
+    return 0
