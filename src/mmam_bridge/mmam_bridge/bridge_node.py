@@ -210,7 +210,12 @@ class BridgeNode(Node):
 
     def report(self) -> dict[str, Any]:
         with self._lock:
-            return self.core.report()
+            report = self.core.report()
+        deframer = getattr(self.transport, "deframer", None)
+        if deframer is not None:
+            report["serial"] = {"skipped_bytes": deframer.counts.skipped_bytes, "drops": dict(deframer.counts.by_reason)}
+        report["send_errors"] = getattr(self.transport, "send_errors", 0)
+        return report
 
     def destroy_node(self) -> None:
         self._running = False

@@ -29,9 +29,11 @@ import argparse
 import csv
 import heapq
 import json
+import os
 import socket
 import sys
 import time
+import tty
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
@@ -39,7 +41,7 @@ from typing import IO, Any
 from mmam_bridge.emulator_core import TRUTH_FIELDS, DeviceConstants, EmulatorConfig, RigEmulatorCore
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
-from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, decode, encode
+from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
 from mmam_common.params import ParameterError, load_rig_parameters
@@ -103,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-dropout", type=_probability, default=0.0, metavar="P", help="camera: no detection")
     for name, port in DEFAULT_PORTS.items():
         p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
+    p.add_argument("--serial", action="store_true",
+                   help="sensor and command frames over a pseudo-terminal pair instead of UDP (the slave's path is "
+                        "printed: 'rig_emulator: serial on PATH'); camera frames stay on UDP")
     p.add_argument("--truth-log", default=None, metavar="F", help="CSV of the true state of every tick")
     p.add_argument("--report", default=None, metavar="F", help="JSON report at exit")
     return p
@@ -147,6 +152,16 @@ class _Emulator:
             self.truth = csv.writer(self.truth_file)
             self.truth.writerow(TRUTH_FIELDS)
         self.first_watchdog_s: float | None = None
+        self.serial_fd: int | None = None
+        self.serial_path = ""
+        self.serial_deframer = StreamDeframer(Kind.COMMAND)
+        self.serial_overruns = 0
+        if args.serial:
+            master, slave = os.openpty()
+            tty.setraw(slave)  # no echo, no line discipline, before the host opens it
+            os.set_blocking(master, False)
+            self.serial_fd, self._serial_slave = master, slave
+            self.serial_path = os.ttyname(slave)
 
     def device_ns(self, t_ns: int) -> int:
         """The device clock reading at true time t (its rate error applied)."""
@@ -160,6 +175,12 @@ class _Emulator:
     def _send_due(self, now_ns: int) -> None:
         while self._outbox and self._outbox[0][0] <= now_ns:
             _, _, data, target = heapq.heappop(self._outbox)
+            if target == 0 and self.serial_fd is not None:
+                try:
+                    os.write(self.serial_fd, data)
+                except (BlockingIOError, OSError):
+                    self.serial_overruns += 1  # the host does not read: bytes lost, as on a UART
+                continue
             sock, port = (self.tx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
             try:
                 sock.sendto(data, (LOOPBACK, port))
@@ -167,6 +188,13 @@ class _Emulator:
                 pass  # nobody listening (ECONNREFUSED on loopback): a frame into the void
 
     def _receive(self, now_ns: int, t_dev: int) -> None:
+        if self.serial_fd is not None:
+            try:
+                chunk = os.read(self.serial_fd, 4096)
+            except (BlockingIOError, OSError):
+                chunk = b""
+            for frame in self.serial_deframer.feed(chunk):
+                self._receive_datagram(encode(frame), now_ns, t_dev)
         while True:
             try:
                 data = self.rx.recv(256)
@@ -174,12 +202,7 @@ class _Emulator:
                 break
             except OSError:
                 break
-            if self.command_faults is not None:
-                for due, d in self.command_faults.push(data, now_ns):
-                    self._order += 1
-                    heapq.heappush(self._inbox, (due, self._order, d))
-            else:
-                self._take(data, t_dev)
+            self._receive_datagram(data, now_ns, t_dev)
         while self._inbox and self._inbox[0][0] <= now_ns:
             self._take(heapq.heappop(self._inbox)[2], t_dev)
         while True:
@@ -190,6 +213,14 @@ class _Emulator:
             except OSError:
                 break
             self._control(request, t_dev)
+
+    def _receive_datagram(self, data: bytes, now_ns: int, t_dev: int) -> None:
+        if self.command_faults is not None:
+            for due, d in self.command_faults.push(data, now_ns):
+                self._order += 1
+                heapq.heappush(self._inbox, (due, self._order, d))
+        else:
+            self._take(data, t_dev)
 
     def _control(self, request: list[str], t_dev: int) -> None:
         try:
@@ -216,8 +247,11 @@ class _Emulator:
     def run(self, request: shutdown.ShutdownRequest) -> None:
         start = time.monotonic_ns()
         stop_ns = None if self.args.duration is None else int(round(self.args.duration * 1e9))
-        print(f"{_TAG}: ready, sensor frames to {LOOPBACK}:{self.args.host_port}, commands on "
-              f"{LOOPBACK}:{self.args.device_port}", flush=True)
+        if self.serial_fd is not None:
+            print(f"{_TAG}: serial on {self.serial_path}", flush=True)
+        else:
+            print(f"{_TAG}: ready, sensor frames to {LOOPBACK}:{self.args.host_port}, commands on "
+                  f"{LOOPBACK}:{self.args.device_port}", flush=True)
         next_flush = start + 500_000_000
         while not request.requested:
             t_next = self.core.t_ns + self.period_ns  # true time of the next tick since start
@@ -261,11 +295,17 @@ class _Emulator:
             "command_faults": dict(self.command_faults.injected) if self.command_faults else None,
             "commands": core.commands.counts.as_dict(), "command_drops": dict(self.command_drops.by_reason),
             "commands_non_finite": core.rejected_non_finite, "strikes": self.strikes,
+            "serial": {"path": self.serial_path, "overruns": self.serial_overruns,
+                       "skipped_bytes": self.serial_deframer.counts.skipped_bytes,
+                       "drops": dict(self.serial_deframer.counts.by_reason)} if self.serial_fd is not None else None,
         }
 
     def close(self) -> None:
         for sock in (self.rx, self.tx, self.camera, self.control):
             sock.close()
+        if self.serial_fd is not None:
+            os.close(self.serial_fd)
+            os.close(self._serial_slave)
         if self.truth_file is not None:
             self.truth_file.close()
 

@@ -124,3 +124,13 @@ def test_killing_the_emulator_makes_the_bridge_report_it_and_command_zero(tmp_pa
     after = [f for t, f in sent if t > last_sensor + 50_000_000 + 20_000_000]
     assert len(after) > 10  # zero commands keep coming (every 10 ms)
     assert all(f.coil_v == 0.0 and f.base_v == 0.0 and f.flags == 0 for f in after)
+
+
+def test_the_serial_path_over_a_pty_closes_the_loop(tmp_path):
+    results, errors = run_rig("base", tmp_path / "run", duration_s=2.0, serial=True)
+    assert errors == []
+    b, e = results["bridge"], results["emulator"]
+    assert b["sensor_frames"]["received"] > 1000 and sum(b["sensor_drops"].values()) == 0
+    assert b["serial"]["drops"]["bad_crc"] == 0
+    assert e["commands"]["received"] > 1000 and e["serial"]["drops"]["bad_crc"] == 0
+    assert results["metrics"]["peak_y_m"] > 0

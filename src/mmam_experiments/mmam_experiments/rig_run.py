@@ -101,8 +101,10 @@ class RigRun:
 
     def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
-                 log: Callable[[str], object] = print, case: ImpulseCase | None = None) -> None:
+                 log: Callable[[str], object] = print, case: ImpulseCase | None = None,
+                 serial: bool = False) -> None:
         self.out = Path(out)
+        self.serial = serial
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
         self.mode = mode
@@ -119,14 +121,18 @@ class RigRun:
         params["bridge"] = {"use_sim_time": False, "auto_arm": True, "device_port": self.ports["device"],
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
-        document = merged_parameters(params, default_config_dir() / "nodes.yaml")
-        self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
+        self.params = params
+        self._write_params()
         self.faults = dict(faults or {})
         self.fault_seed = fault_seed
         self.watchdog_timeout_s = watchdog_timeout_s
         self.emulator: subprocess.Popen[bytes] | None = None
         self.truth_log = self.out / "truth.csv"
         self.emulator_report = self.out / "emulator.json"
+
+    def _write_params(self) -> None:
+        document = merged_parameters(self.params, default_config_dir() / "nodes.yaml")
+        self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
 
     # ------------------------------------------------------------------ processes
     def start_emulator(self) -> None:
@@ -137,6 +143,8 @@ class RigRun:
             argv += [f"--{name}-port", str(port)]
         for name, value in self.faults.items():
             argv += [f"--{name}", repr(float(value))]
+        if self.serial:
+            argv.append("--serial")
         self._emulator_log = open(self.graph.logs / "emulator.log", "wb")
         self.emulator = subprocess.Popen(argv, stdout=self._emulator_log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL, start_new_session=True)
@@ -147,12 +155,29 @@ class RigRun:
     def start(self) -> list[str]:
         """Emulator, then the nodes; wait until the bridge is armed and the controller is up."""
         self.start_emulator()
-        self.graph.start_all(RIG_NODES)
         errors = []
+        if self.serial:
+            path = self._serial_path()
+            if path is None:
+                return [f"rig_emulator did not open its pseudo-terminal (see {self.graph.logs / 'emulator.log'})"]
+            self.params["bridge"].update({"transport": "serial", "serial_port": path})
+            self._write_params()
+        self.graph.start_all(RIG_NODES)
         for name, text in (("controller", "controller: mode"), ("bridge", "state armed")):
             if not self.graph.wait_for_log(name, text, UP_TIMEOUT_S):
                 errors.append(f"{name} did not log {text!r} within {UP_TIMEOUT_S:g} s (see {self.graph.logs})")
         return errors
+
+    def _serial_path(self, timeout_s: float = 30.0) -> str | None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in self.emulator_log().splitlines():
+                if line.startswith("rig_emulator: serial on "):
+                    return line.split(" on ", 1)[1].strip()
+            if self.emulator is not None and self.emulator.poll() is not None:
+                return None
+            time.sleep(0.05)
+        return None
 
     def strike(self, impulse_Ns: float, duration_s: float = 0.002) -> None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
@@ -210,13 +235,16 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
 
 def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
-            log: Callable[[str], object] = print, case: ImpulseCase | None = None) -> tuple[dict[str, Any], list[str]]:
+            log: Callable[[str], object] = print, case: ImpulseCase | None = None,
+            serial: bool = False) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
-    run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case)
+    run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
+                 serial=serial)
     errors: list[str] = []
     try:
-        log(f"{_TAG}: mode {mode}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
+        transport = "serial (pty)" if serial else "UDP"
+        log(f"{_TAG}: mode {mode}, {transport}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
             f"ports {run.ports}, logs in {run.graph.logs}")
         errors += run.start()
         if not errors:
@@ -250,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", type=float, default=0.0, metavar="S", help="sensor-frame delay [s]")
     p.add_argument("--fault-seed", type=int_in_range(0), default=0, metavar="N")
     p.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
+    p.add_argument("--serial", action="store_true",
+                   help="sensor and command frames over a pseudo-terminal pair (pyserial) instead of UDP")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -286,7 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
-                                  domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)))
+                                  domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
+                                  serial=args.serial)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
