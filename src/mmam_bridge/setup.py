@@ -22,6 +22,7 @@ setup(
             "bridge = mmam_bridge.bridge_node:main",
             "rig_emulator = mmam_bridge.rig_emulator:main",
             "replay_frames = mmam_bridge.frame_log:main",
+            "calibrate = mmam_bridge.calibrate:main",
         ],
     },
 )

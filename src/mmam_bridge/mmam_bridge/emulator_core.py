@@ -128,6 +128,9 @@ class EmulatorConfig:
     strike_duration_s: float = 0.002
     seeds: tuple[int, int, int] = (1, 2, 3)
     device: DeviceConstants = DeviceConstants()
+    initial_slide_m: float = 0.0
+    """Slide (and undeflected beam) at rest at X = this at start [m]: a rig owner who moved the
+    slide by hand (the calibration tool's second position)."""
 
     def __post_init__(self) -> None:
         if self.period_ns <= 0 or self.watchdog_timeout_ns <= 0:
@@ -166,6 +169,10 @@ class RigEmulatorCore:
         self.config = config
         options = NonlinearOptions.linear() if config.linear else NonlinearOptions()
         self.simulator = PlantSimulator(rig, config.n_modes, options, clamp_proof_mass=config.clamp_proof_mass)
+        if config.initial_slide_m:
+            state = self.simulator.state
+            state[self.simulator.linear_model.state_names.index("X")] = config.initial_slide_m
+            self.simulator.set_state(state)
         self.stepper = PlantStepper(self.simulator, config.period_ns)
         d = config.device
         lvdt_seed, accel_seed, camera_seed = config.seeds

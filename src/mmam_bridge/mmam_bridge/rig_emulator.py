@@ -102,6 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="zero the outputs after S without a valid command (0.1)")
     p.add_argument("--drift-ppm", type=float, default=0.0, metavar="PPM", help="device clock rate error (0)")
     p.add_argument("--seeds", default="1,2,3", metavar="L,A,C", help="LVDT, accelerometer, camera noise seeds")
+    p.add_argument("--initial-slide", type=float, default=0.0, metavar="M",
+                   help="slide at rest at X = M at start [m] (calibration's second position) (0)")
     p.add_argument("--camera-dropout", type=_probability, default=0.0, metavar="P", help="camera: no detection")
     for name, port in DEFAULT_PORTS.items():
         p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
@@ -329,7 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             watchdog_timeout_ns=int(round(args.watchdog_timeout * 1e9)),
             strike_time_ns=int(round(args.strike_time * 1e9)) if args.strike_time >= 0 else -1,
             strike_impulse_Ns=args.impulse, strike_duration_s=args.strike_duration, seeds=_seeds(args.seeds),
-            device=DeviceConstants(camera_dropout=args.camera_dropout))
+            device=DeviceConstants(camera_dropout=args.camera_dropout), initial_slide_m=args.initial_slide)
         emulator = _Emulator(args, RigEmulatorCore(rig, config))
     except (ParameterError, BridgeError) as exc:
         return fail(str(exc))
