@@ -23,6 +23,8 @@ setup(
             "rig_emulator = mmam_bridge.rig_emulator:main",
             "replay_frames = mmam_bridge.frame_log:main",
             "calibrate = mmam_bridge.calibrate:main",
+            "camera_vision = mmam_bridge.camera_vision_node:main",
+            "camera_emulator = mmam_bridge.camera_emulator_node:main",
         ],
     },
 )

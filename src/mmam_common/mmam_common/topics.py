@@ -62,3 +62,7 @@ BRIDGE_ARM_SERVICE = "mmam/bridge/arm"
 
 BRIDGE_ESTOP_SERVICE = "mmam/bridge/estop"
 """std_srvs/Trigger: disarm the hardware bridge at once."""
+
+CAMERA_IMAGE = "mmam/camera/image"
+"""sensor_msgs/Image (mono8): the landmark camera's frames, stamped at exposure (camera driver or
+the rig's camera emulator); the camera vision node turns them into ``mmam/vision``."""

@@ -54,7 +54,11 @@ _TAG = "run_rig"
 RIG_NODES = ("recorder", "estimator", "controller", "bridge")
 """The ROS nodes of a rig run, in start order (the bridge replaces plant, accelerometer, vision)."""
 
-RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge")}
+RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge"), "camera": ("mmam_bridge", "camera_emulator"),
+                   "camera_vision": ("mmam_bridge", "camera_vision")}
+CAMERA_NODES = ("camera", "camera_vision")
+"""With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
+vision node, instead of the smart-camera frames into the bridge."""
 
 UP_TIMEOUT_S = 90.0
 """Wall time for the graph to come up (processes start slowly on a loaded 2-core machine) [s]."""
@@ -102,9 +106,12 @@ class RigRun:
     def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-                 serial: bool = False) -> None:
+                 serial: bool = False, camera: str = "smart") -> None:
         self.out = Path(out)
         self.serial = serial
+        if camera not in ("smart", "image"):
+            raise ParameterError(f"camera: {camera!r} is not one of smart, image")
+        self.nodes = RIG_NODES + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
         self.mode = mode
@@ -121,6 +128,10 @@ class RigRun:
         params["bridge"] = {"use_sim_time": False, "auto_arm": True, "device_port": self.ports["device"],
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
+        if camera == "image":
+            params["bridge"]["camera_port"] = 0
+            params["camera"] = {"use_sim_time": False, "camera_port": self.ports["camera"]}
+            params["camera_vision"] = {"use_sim_time": False}
         self.params = params
         self._write_params()
         self.faults = dict(faults or {})
@@ -162,7 +173,7 @@ class RigRun:
                 return [f"rig_emulator did not open its pseudo-terminal (see {self.graph.logs / 'emulator.log'})"]
             self.params["bridge"].update({"transport": "serial", "serial_port": path})
             self._write_params()
-        self.graph.start_all(RIG_NODES)
+        self.graph.start_all(self.nodes)
         for name, text in (("controller", "controller: mode"), ("bridge", "state armed")):
             if not self.graph.wait_for_log(name, text, UP_TIMEOUT_S):
                 errors.append(f"{name} did not log {text!r} within {UP_TIMEOUT_S:g} s (see {self.graph.logs})")
@@ -236,11 +247,11 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
 def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
             log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-            serial: bool = False) -> tuple[dict[str, Any], list[str]]:
+            serial: bool = False, camera: str = "smart") -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
-                 serial=serial)
+                 serial=serial, camera=camera)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
@@ -251,7 +262,7 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             time.sleep(settle_s)
             run.strike(impulse_Ns)
             time.sleep(duration_s)
-        exits = run.graph.stop(list(RIG_NODES))
+        exits = run.graph.stop(list(run.nodes))
         for name, node_exit in exits.items():
             if not node_exit.clean:
                 errors.append(f"{name} did not exit cleanly ({node_exit}) (see {run.graph.logs / (name + '.log')})")
@@ -280,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
     p.add_argument("--serial", action="store_true",
                    help="sensor and command frames over a pseudo-terminal pair (pyserial) instead of UDP")
+    p.add_argument("--camera", default="smart", choices=("smart", "image"),
+                   help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
+                        "frames (camera_emulator) and the camera_vision node")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -317,7 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
-                                  serial=args.serial)
+                                  serial=args.serial, camera=args.camera)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
