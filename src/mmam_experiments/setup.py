@@ -32,6 +32,7 @@ setup(
             "paper_claims = mmam_experiments.paper_claims:main",
             "bare_graph = mmam_experiments.bare_graph:main",
             "bench = mmam_experiments.bench:main",
+            "rejection_bound = mmam_experiments.rejection_bound:main",
         ],
     },
 )

@@ -1,0 +1,552 @@
+"""``rejection_bound``: the best impulse rejection any controller could reach (issue 15).
+
+Pure module (numpy/scipy/clarabel, no rclpy). The controller knows the strike's time and size
+in advance but acts only from the strike on (the rig is at rest before it): so the bound
+measures rejection, not anticipation. On the linear 3-mode plant, exactly as the plant core
+steps it (:func:`mmam_plant_sim.model.discretize` at the control period, the strike a
+one-period force pulse of ``impulse / T``), it solves the finite-horizon optimal-control
+problem over the experiment's own window (samples ``k = 0..N`` after the strike, ``N T`` =
+the window, 5 s by default)::
+
+    minimise   sum_{k=0..N} y_k^2                        (the experiment's rms, squared, times N+1)
+    subject to x_0 = 0,  x_{k+1} = A x_k + B u_k + b_F w_k,  w_0 = impulse / T, w_k = 0 otherwise
+               |s_k| <= 0.18 in            (k = 1..N, the stroke at the samples)
+               |V_m,k|, |V_b,k| <= 10 V    (k = 0..N-1; u_N does not reach the window)
+
+as one sparse QP over the whole horizon: inputs and states are all variables, the dynamics
+equality constraints (block-banded KKT system). The condensed form (inputs only) has a dense
+Hessian of size (2N)^2 and dense stroke rows; it is offered (``formulation="condensed"``) for
+the measurement in docs/beyond_paper.md, which chose the sparse one.
+
+The solver is Clarabel (interior point): it converges to tight tolerances (1e-9 here) in a few
+dozen iterations whatever the active set, and reports the dual objective, a certified lower
+bound on the optimum. A causal controller that keeps within the same limits on the same plant
+cannot reach a lower cost (``no_controller_beats_the_bound`` in the tests): its inputs are
+one feasible point of this QP. ``plant="clamped"`` is the same problem for the proof mass
+locked to the tip (the base modes' plant, V_b only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import multiprocessing
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TypeAlias
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from mmam_common.cli import ArgumentParser
+from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_common.units import INCH_M
+from mmam_experiments.analysis import compute_metrics
+from mmam_experiments.errors import ExperimentError
+
+__all__ = [
+    "BOUND_PLANTS",
+    "BOUND_TOLERANCE",
+    "COST_TOLERANCE",
+    "BoundProblem",
+    "RejectionBound",
+    "bound_problem",
+    "solve_rejection_bound",
+    "trajectory_cost",
+    "simulate_inputs",
+    "main",
+]
+
+FloatArray: TypeAlias = NDArray[np.float64]
+
+BOUND_PLANTS = ("mmam", "clamped")
+"""Plants of the bound: proof mass free (inputs V_m, V_b) or clamped to the tip (V_b only)."""
+
+BOUND_TOLERANCE = 1e-9
+"""Clarabel's absolute and relative gap and feasibility tolerances (of the scaled problem)."""
+
+COST_TOLERANCE = 1e-6
+"""Relative slack of the claim "no feasible controller costs less than the bound": 1000 x the
+solver's relative gap tolerance, so the solver's last digits never decide it (docs/beyond_paper.md)."""
+
+_SCALE_M = 1e-3
+"""States are solved in mm (and mm/s): the positions of a 0.05 N s strike are O(1) there."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BoundProblem:
+    """The discrete plant and limits of the bound (everything :func:`solve_rejection_bound` needs).
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+        ZOH state matrix at ``period_s`` (3 beam modes).
+    B : ndarray, shape (n, m)
+        Control inputs ``input_names`` [V].
+    b_force : ndarray, shape (n,)
+        Column of the tip force F_ext [N].
+    c_y, c_stroke : ndarray, shape (n,)
+        Rows of y [m] and of the stroke s [m] (zeros when clamped).
+    period_s : float
+    stroke_limit_m : float
+    voltage_limits_v : tuple of float
+        Per input.
+    input_names : tuple of str
+    plant : str
+    """
+
+    A: FloatArray
+    B: FloatArray
+    b_force: FloatArray
+    c_y: FloatArray
+    c_stroke: FloatArray
+    period_s: float
+    stroke_limit_m: float
+    voltage_limits_v: tuple[float, ...]
+    input_names: tuple[str, ...]
+    plant: str
+
+
+def bound_problem(rig: RigParameters, plant: str = "mmam", *, period_s: float = 0.002, n_modes: int = 3) -> BoundProblem:
+    """The linear plant the plant core steps (``NonlinearOptions.linear()``), discretised.
+
+    Raises
+    ------
+    ExperimentError
+        For an unknown ``plant``.
+    """
+    from mmam_plant_sim.model import build_linear_model, discretize
+
+    if plant not in BOUND_PLANTS:
+        raise ExperimentError(f"plant: {plant!r} is not one of {', '.join(BOUND_PLANTS)}")
+    model = discretize(build_linear_model(rig, n_modes, clamp_proof_mass=plant == "clamped"), period_s)
+    inputs = ("V_m", "V_b") if plant == "mmam" else ("V_b",)
+    cols = [model.input_names.index(name) for name in inputs]
+    limits = {"V_m": rig.coil_command_limit, "V_b": rig.base_command_limit}
+    return BoundProblem(
+        A=model.A, B=model.B[:, cols], b_force=model.B[:, model.input_names.index("F_ext")],
+        c_y=model.C[model.output_names.index("y")], c_stroke=model.C[model.output_names.index("s")],
+        period_s=float(period_s), stroke_limit_m=float(rig.stroke_limit),
+        voltage_limits_v=tuple(float(limits[name]) for name in inputs), input_names=inputs, plant=plant,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class RejectionBound:
+    """The optimal post-strike trajectory and its cost.
+
+    Attributes
+    ----------
+    impulse_Ns, horizon_s : float
+    plant : str
+    cost_m2 : float
+        ``sum_k y_k^2`` [m^2] of the optimal inputs re-simulated on the plant (:func:`simulate_inputs`).
+    lower_bound_m2 : float
+        Clarabel's dual objective (and not above ``cost_m2``): no feasible input sequence costs
+        less, up to the solver's tolerance.
+    rms_y_m : float
+        ``sqrt(cost_m2 / (N + 1))``, the experiment's rms of the bound.
+    series : dict
+        ``t`` (from the strike) [s], ``y``, ``stroke`` [m], one key per input [V]; N+1 samples.
+    metrics : dict
+        :func:`compute_metrics` of ``series`` (peak, settling: of the optimal trajectory, not bounds).
+    status : str
+    iterations : int
+    solve_time_s : float
+        Clarabel's solve time (setup excluded).
+    n_variables : int
+    formulation : str
+    """
+
+    impulse_Ns: float
+    horizon_s: float
+    plant: str
+    cost_m2: float
+    lower_bound_m2: float
+    rms_y_m: float
+    series: dict[str, FloatArray]
+    metrics: dict[str, Any]
+    status: str
+    iterations: int
+    solve_time_s: float
+    n_variables: int
+    formulation: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no series)."""
+        return {
+            "impulse_Ns": self.impulse_Ns, "horizon_s": self.horizon_s, "plant": self.plant,
+            "cost_m2": self.cost_m2, "lower_bound_m2": self.lower_bound_m2, "rms_y_m": self.rms_y_m,
+            "lower_bound_rms_y_m": math.sqrt(max(self.lower_bound_m2, 0.0) / self.series["t"].size),
+            "peak_y_m": self.metrics["peak_y_m"], "settling_s": self.metrics["settling_s"],
+            "settled": self.metrics["settled"], "peak_stroke_m": self.metrics["peak_stroke_m"],
+            "peak_vm_v": self.metrics["peak_vm_v"], "peak_vb_v": self.metrics["peak_vb_v"],
+            "status": self.status, "iterations": self.iterations, "solve_time_s": self.solve_time_s,
+            "n_variables": self.n_variables, "formulation": self.formulation,
+        }
+
+
+def simulate_inputs(problem: BoundProblem, inputs: FloatArray, impulse_Ns: float) -> tuple[FloatArray, FloatArray]:
+    """y and stroke [m] at samples 0..N after the strike for inputs of shape (N, m) (rest before).
+
+    The same recursion as the plant core's linear step (exact ZOH).
+    """
+    u = np.asarray(inputs, dtype=float)
+    n_steps = u.shape[0]
+    x = np.zeros(problem.A.shape[0])
+    y = np.zeros(n_steps + 1)
+    s = np.zeros(n_steps + 1)
+    for k in range(n_steps):
+        x = problem.A @ x + problem.B @ u[k] + (problem.b_force * (impulse_Ns / problem.period_s) if k == 0 else 0.0)
+        y[k + 1] = problem.c_y @ x
+        s[k + 1] = problem.c_stroke @ x
+    return y, s
+
+
+def trajectory_cost(y: FloatArray) -> float:
+    """``sum y_k^2`` [m^2]: the cost of the bound (and of any run's post-strike samples)."""
+    return float(np.sum(np.square(np.asarray(y, dtype=float))))
+
+
+def _check(impulse_Ns: float, horizon_s: float, period_s: float) -> int:
+    for name, value in (("impulse_Ns", impulse_Ns), ("horizon_s", horizon_s)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ExperimentError(f"{name}: must be a finite number > 0, got {value!r}")
+    n_steps = int(round(horizon_s / period_s))
+    if n_steps < 2:
+        raise ExperimentError(f"horizon_s: must hold at least 2 periods of {period_s} s, got {horizon_s!r}")
+    return n_steps
+
+
+def _sparse_qp(problem: BoundProblem, n_steps: int, impulse_Ns: float) -> tuple[Any, ...]:
+    """Variables v = [u_0, z_1, u_1, z_2, ..., u_{N-1}, z_N] (z = x / 1 mm), block-banded."""
+    n, m = problem.B.shape
+    blk = m + n
+    nv = n_steps * blk
+    # Hessian: 2 c_y c_y^T on every z block (1/2 v'Pv = sum y^2 in mm^2); upper triangle.
+    hblk = np.zeros((blk, blk))
+    hblk[m:, m:] = 2.0 * np.outer(problem.c_y, problem.c_y)
+    p = sp.kron(sp.identity(n_steps), sp.csc_matrix(np.triu(hblk)), format="csc")
+    # Dynamics, block row k: z_{k+1} - A z_k - B u_k = b_F w_k / 1 mm.
+    diag = np.hstack([-problem.B / _SCALE_M, np.eye(n)])
+    sub = np.hstack([np.zeros((n, m)), -problem.A])
+    eq = (sp.kron(sp.identity(n_steps), sp.csc_matrix(diag))
+          + sp.kron(sp.eye(n_steps, k=-1), sp.csc_matrix(sub))).tocsc()
+    rhs_eq = np.zeros(n_steps * n)
+    rhs_eq[:n] = problem.b_force * (impulse_Ns / problem.period_s) / _SCALE_M
+    # Inequalities G v <= h per block: +-stroke of z, +-every input.
+    g_rows, h_blk = [], []
+    if np.any(problem.c_stroke):
+        for sign in (1.0, -1.0):
+            g_rows.append(np.concatenate([np.zeros(m), sign * problem.c_stroke]))
+            h_blk.append(problem.stroke_limit_m / _SCALE_M)
+    for j in range(m):
+        for sign in (1.0, -1.0):
+            row = np.zeros(blk)
+            row[j] = sign
+            g_rows.append(row)
+            h_blk.append(problem.voltage_limits_v[j])
+    g = sp.kron(sp.identity(n_steps), sp.csc_matrix(np.vstack(g_rows)), format="csc")
+    h = np.tile(np.asarray(h_blk), n_steps)
+    return p, np.zeros(nv), eq, rhs_eq, g, h, blk
+
+
+def _condensed_qp(problem: BoundProblem, n_steps: int, impulse_Ns: float) -> tuple[Any, ...]:
+    """Variables u_0..u_{N-1} only: z = z_free + Phi u, dense."""
+    n, m = problem.B.shape
+    b = problem.B / _SCALE_M
+    w = problem.b_force * (impulse_Ns / problem.period_s) / _SCALE_M
+    # markov[j] = A^j B (response of z_{k+1+j} to u_k); free response z_{k} = A^{k-1} w.
+    markov = np.zeros((n_steps, n, m))
+    free = np.zeros((n_steps, n))
+    mk, fk = b.copy(), w.copy()
+    for j in range(n_steps):
+        markov[j], free[j] = mk, fk
+        mk, fk = problem.A @ mk, problem.A @ fk
+    cy = problem.c_y @ markov  # (N, m): y response
+    cs = problem.c_stroke @ markov
+    toe_y = np.zeros((n_steps, n_steps * m))
+    toe_s = np.zeros((n_steps, n_steps * m))
+    for k in range(n_steps):  # row k: y_{k+1} = sum_{i<=k} cy[k-i] u_i
+        for i in range(k + 1):
+            toe_y[k, i * m:(i + 1) * m] = cy[k - i]
+            toe_s[k, i * m:(i + 1) * m] = cs[k - i]
+    y_free = free @ problem.c_y
+    s_free = free @ problem.c_stroke
+    p = sp.csc_matrix(np.triu(2.0 * toe_y.T @ toe_y))
+    q = 2.0 * toe_y.T @ y_free
+    lim = problem.stroke_limit_m / _SCALE_M
+    nu = n_steps * m
+    g_blocks, h_blocks = [], []
+    if np.any(problem.c_stroke):
+        g_blocks += [toe_s, -toe_s]
+        h_blocks += [lim - s_free, lim + s_free]
+    g_blocks += [np.eye(nu), -np.eye(nu)]
+    vl = np.tile(problem.voltage_limits_v, n_steps)
+    h_blocks += [vl, vl]
+    const = float(y_free @ y_free)
+    return p, q, sp.csc_matrix(np.vstack(g_blocks)), np.concatenate(h_blocks), const
+
+
+def solve_rejection_bound(
+    rig: RigParameters,
+    impulse_Ns: float = 0.05,
+    horizon_s: float = 5.0,
+    *,
+    plant: str = "mmam",
+    period_s: float = 0.002,
+    n_modes: int = 3,
+    formulation: str = "sparse",
+    tolerance: float = BOUND_TOLERANCE,
+    problem: BoundProblem | None = None,
+) -> RejectionBound:
+    """Solve the bound's QP (module docstring) for one strike.
+
+    Parameters
+    ----------
+    rig : RigParameters
+    impulse_Ns : float
+        Strike impulse [N s], > 0.
+    horizon_s : float
+        Window after the strike [s] (the experiment's ``duration - strike_time``).
+    plant : {"mmam", "clamped"}
+    formulation : {"sparse", "condensed"}
+    tolerance : float
+        Clarabel's gap and feasibility tolerances.
+    problem : BoundProblem, optional
+        Reuse a built plant (else :func:`bound_problem`).
+
+    Raises
+    ------
+    ExperimentError
+        Bad arguments, or the solver does not report an optimal solution.
+    """
+    import clarabel
+
+    problem = problem or bound_problem(rig, plant, period_s=period_s, n_modes=n_modes)
+    n_steps = _check(impulse_Ns, horizon_s, problem.period_s)
+    if formulation not in ("sparse", "condensed"):
+        raise ExperimentError(f"formulation: {formulation!r} is not one of sparse, condensed")
+    m = problem.B.shape[1]
+    if formulation == "sparse":
+        p, q, eq, rhs_eq, g, h, blk = _sparse_qp(problem, n_steps, impulse_Ns)
+        a_all = sp.vstack([eq, g], format="csc")
+        b_all = np.concatenate([rhs_eq, h])
+        cones = [clarabel.ZeroConeT(eq.shape[0]), clarabel.NonnegativeConeT(g.shape[0])]
+        const = 0.0
+    else:
+        p, q, a_all, b_all, const = _condensed_qp(problem, n_steps, impulse_Ns)
+        cones = [clarabel.NonnegativeConeT(a_all.shape[0])]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = tolerance
+    settings.tol_feas = tolerance
+    settings.max_iter = 200
+    solver = clarabel.DefaultSolver(p, q, a_all, b_all, cones, settings)
+    sol = solver.solve()
+    status = str(sol.status)
+    if "Solved" not in status:
+        raise ExperimentError(f"rejection bound: Clarabel ended with {status} after {sol.iterations} iterations")
+    v = np.asarray(sol.x)
+    if formulation == "sparse":
+        u = v.reshape(n_steps, blk)[:, :m]
+    else:
+        u = v.reshape(n_steps, m)
+    # Clip the last-digit excess of the interior-point solution (|u| <= limit exactly).
+    u = np.clip(u, -np.asarray(problem.voltage_limits_v), np.asarray(problem.voltage_limits_v))
+    y, s = simulate_inputs(problem, u, impulse_Ns)
+    cost = trajectory_cost(y)
+    lower = min(float(sol.obj_val_dual) + const, float(sol.obj_val) + const) * _SCALE_M**2
+    t: FloatArray = np.arange(n_steps + 1, dtype=float) * problem.period_s
+    u_full = np.vstack([u, np.zeros((1, m))])
+    series: dict[str, FloatArray] = {"t": t, "y": y, "stroke": s}
+    for j, name in enumerate(problem.input_names):
+        series[name] = u_full[:, j]
+    vm = series.get("V_m", np.zeros_like(t))
+    metrics = compute_metrics(t, y, s, vm, series["V_b"], 0.0, stroke_limit_m=problem.stroke_limit_m * (1 + 1e-6))
+    return RejectionBound(
+        impulse_Ns=float(impulse_Ns), horizon_s=n_steps * problem.period_s, plant=problem.plant,
+        cost_m2=cost, lower_bound_m2=min(lower, cost), rms_y_m=math.sqrt(cost / (n_steps + 1)),
+        series=series, metrics=metrics, status=status, iterations=int(sol.iterations),
+        solve_time_s=float(sol.solve_time), n_variables=int(p.shape[0]), formulation=formulation,
+    )
+
+
+def lqr_on_bound_plant(rig: RigParameters, mode: str, weights: Any, impulse_Ns: float, horizon_s: float,
+                       strike_time_s: float = 0.5, weight_units: str = "paper") -> dict[str, FloatArray]:
+    """The LQR's post-strike samples (``t`` from the strike, ``y``, ``stroke``, ``V_m``, ``V_b``) on
+    the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`),
+    the same window as the bound's."""
+    from mmam_controller.controller import CONTROL_PERIOD_S
+    from mmam_experiments.simulation import simulate_impulse
+
+    run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+                           strike_time_s=strike_time_s, duration_s=strike_time_s + horizon_s, plant="linear")
+    s = run.series
+    k0 = int(round(strike_time_s / CONTROL_PERIOD_S))
+    y0 = s["y"][k0 - 1] if k0 else s["y"][0]  # the metrics' y_0: the last sample before the strike
+    return {"t": s["t"][k0:] - s["t"][k0], "y": s["y"][k0:] - y0,
+            "stroke": s["stroke"][k0:], "V_m": s["coil_voltage"][k0:], "V_b": s["base_voltage"][k0:]}
+
+
+def _ensemble_task(task: tuple[int, float, float, str]) -> dict[str, Any]:
+    index, impulse, horizon, plant = task
+    rig = load_rig_parameters()
+    result = solve_rejection_bound(rig, impulse, horizon, plant=plant)
+    return {"index": index, **result.to_dict()}
+
+
+def ensemble_bounds(n: int, *, seed: int = 0, duration_s: float = 5.0, plant: str = "mmam",
+                    jobs: int | None = None, progress: bool = True) -> list[dict[str, Any]]:
+    """The bound of every case of the ensemble's family (``ensemble.sample_cases``): its impulse,
+    and its window ``duration_s - strike_time_s`` (what the experiment's rms covers)."""
+    from mmam_experiments.ensemble import Progress, _worker_init, sample_cases
+
+    samples = sample_cases(n, seed)
+    tasks = [(s.index, s.impulse_Ns, round(duration_s - s.strike_time_s, 9), plant) for s in samples]
+    bar = Progress(len(tasks), "rejection_bound", progress)
+    out: list[dict[str, Any]] = []
+    jobs = jobs or multiprocessing.cpu_count()
+    if jobs == 1:
+        for task in tasks:
+            out.append(_ensemble_task(task))
+            bar.step()
+    else:
+        with multiprocessing.get_context("spawn").Pool(jobs, initializer=_worker_init) as pool:
+            for row in pool.imap_unordered(_ensemble_task, tasks):
+                out.append(row)
+                bar.step()
+    for row, sample in zip(sorted(out, key=lambda r: r["index"]), samples):
+        row["strike_time_s"] = sample.strike_time_s
+    return sorted(out, key=lambda r: r["index"])
+
+
+def plot_bound(bound: RejectionBound, lqr_runs: dict[str, dict[str, FloatArray]], path: str | Path,
+               show_s: float = 2.0) -> None:
+    """The optimal trajectory beside the LQR runs: y, stroke, V_m, V_b over the first ``show_s``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inch = 1.0 / INCH_M
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    runs = {"bound (optimal, knows the strike)": bound.series, **lqr_runs}
+    for label, s in runs.items():
+        keep = s["t"] <= show_s
+        t = s["t"][keep]
+        style = {"lw": 2.0, "color": "k"} if label.startswith("bound") else {"lw": 1.0}
+        axes[0].plot(t, s["y"][keep] * inch, label=label, **style)
+        axes[1].plot(t, s["stroke"][keep] * inch, **style)
+        axes[2].plot(t, s.get("V_m", np.zeros_like(s["t"]))[keep], **style)
+        axes[3].plot(t, s["V_b"][keep], **style)
+    lim = bound.metrics["peak_stroke_m"] * inch if bound.plant == "mmam" else 0.18
+    for sign in (1, -1):
+        axes[1].axhline(sign * lim, color="r", ls=":", lw=0.8)
+    axes[0].set_ylabel("tip y [in]")
+    axes[1].set_ylabel("stroke [in]")
+    axes[2].set_ylabel("V_m [V]")
+    axes[3].set_ylabel("V_b [V]")
+    axes[3].set_xlabel("time after the strike [s]")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"Impulse {bound.impulse_Ns:g} N s, linear plant: the bound beside LQR designs")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from mmam_common.cli import positive_float, positive_seconds
+
+    parser = ArgumentParser(prog="rejection_bound", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--impulse", type=positive_float, default=0.05, help="strike impulse [N s] (one case)")
+    parser.add_argument("--horizon", type=positive_seconds, default=5.0, help="window after the strike [s]")
+    parser.add_argument("--plant", choices=BOUND_PLANTS, default="mmam")
+    parser.add_argument("--ensemble", type=int, default=0, metavar="N",
+                        help="the bound of each of the first N cases of the ensemble's family")
+    parser.add_argument("--seed", type=int, default=0, help="family seed (with --ensemble)")
+    parser.add_argument("--duration", type=positive_seconds, default=5.0,
+                        help="run length of the family's cases [s] (window = duration - strike time)")
+    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--plot", default=None, help="PNG: the optimal trajectory beside the LQR's")
+    parser.add_argument("--compare", action="append", default=[], metavar="LABEL:MODE[:WEIGHTS_JSON]",
+                        help="LQR designs in the plot (default: mmam with the paper's weights)")
+    parser.add_argument("--tune", action="store_true", help="also plot impulse_experiment --tune's mmam design")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``rejection_bound``."""
+    from mmam_common.cli import fail
+
+    args = build_parser().parse_args(argv)
+    try:
+        from mmam_experiments.ensemble import parse_variant
+
+        compare = [parse_variant(text) for text in args.compare]
+        if args.ensemble < 0:
+            raise ExperimentError(f"--ensemble: must be >= 0, got {args.ensemble}")
+        rig = load_rig_parameters()
+        started = time.monotonic()
+        result = solve_rejection_bound(rig, args.impulse, args.horizon, plant=args.plant)
+        doc: dict[str, Any] = {"bound": result.to_dict()}
+        inch = 1.0 / INCH_M
+        if not args.json:
+            d = result.to_dict()
+            print(f"rejection bound ({args.plant}, {args.impulse:g} N s, {result.horizon_s:g} s after the strike): "
+                  f"rms y {d['rms_y_m'] * inch:.4f} in (certified >= {d['lower_bound_rms_y_m'] * inch:.4f} in); "
+                  f"optimal trajectory: peak {d['peak_y_m'] * inch:.4f} in, settling {d['settling_s']:.3f} s, "
+                  f"peak stroke {d['peak_stroke_m'] * inch:.4f} in; {d['n_variables']} variables, "
+                  f"{d['iterations']} iterations, {d['solve_time_s']:.2f} s")
+        if args.ensemble:
+            rows = ensemble_bounds(args.ensemble, seed=args.seed, duration_s=args.duration, plant=args.plant,
+                                   jobs=args.jobs, progress=not args.quiet)
+            doc["ensemble"] = rows
+            if not args.json:
+                print("| case | impulse [N s] | window [s] | bound rms y [in] | peak y [in] | settling [s] |")
+                print("|---|---|---|---|---|---|")
+                for r in rows:
+                    print(f"| {r['index']} | {r['impulse_Ns']:.4f} | {r['horizon_s']:.3f} | {r['rms_y_m'] * inch:.4f} | "
+                          f"{r['peak_y_m'] * inch:.4f} | {r['settling_s']:.3f} |")
+        if args.plot:
+            from mmam_controller.design import paper_weights
+            from mmam_experiments.ensemble import Variant
+
+            variants = compare or ([Variant("mmam (paper)", "mmam", paper_weights("mmam"))] if args.plant == "mmam"
+                                   else [Variant("base_integral (paper)", "base_integral", paper_weights("base_integral"))])
+            if args.tune:
+                from mmam_experiments.tuning import tune_weights
+
+                mode = "mmam" if args.plant == "mmam" else "base_integral"
+                variants.append(Variant(f"{mode} (--tune)", mode, tune_weights(rig, mode).weights))
+            lqr = {}
+            for v in variants:
+                if (v.mode == "mmam") != (args.plant == "mmam"):
+                    raise ExperimentError(f"--compare {v.label}: mode {v.mode} runs another plant than --plant {args.plant}")
+                lqr[v.label] = lqr_on_bound_plant(rig, v.mode, v.weights, args.impulse, result.horizon_s)
+            plot_bound(result, lqr, args.plot)
+            doc["lqr"] = {label: {"cost_m2": trajectory_cost(s["y"]),
+                                  "rms_y_m": math.sqrt(trajectory_cost(s["y"]) / s["y"].size),
+                                  "ratio_to_bound": math.sqrt(trajectory_cost(s["y"]) / result.cost_m2)}
+                          for label, s in lqr.items()}
+            if not args.json:
+                for label, entry in doc["lqr"].items():
+                    print(f"{label}: rms y {entry['rms_y_m'] * inch:.4f} in = {entry['ratio_to_bound']:.2f} x the bound")
+                print(f"plot: {args.plot}")
+        doc["elapsed_s"] = time.monotonic() - started
+        if args.json:
+            json.dump(doc, sys.stdout, indent=2)
+            print()
+        return 0
+    except (ExperimentError, ParameterError, argparse.ArgumentTypeError) as exc:
+        return fail(str(exc))
