@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters, check_number
 from mmam_controller.design import (
+    CONTROL_MODES,
     MODES,
     ControllerGain,
     DesignError,
@@ -107,6 +108,8 @@ class ControlStep:
         Non-finite measurement entries ignored this period.
     coil_demand, base_demand : float
         Commands before saturation [V] (``-K x``).
+    note : str
+        What the node adds to its status (``stroke_aware``: a fallback to the LQR, the solve times).
     """
 
     coil_voltage: float
@@ -119,6 +122,7 @@ class ControlStep:
     rejected_inputs: int
     coil_demand: float = 0.0
     base_demand: float = 0.0
+    note: str = ""
 
 
 class EngageGate:
@@ -235,9 +239,7 @@ class LqrController:
         by_name = measurement.by_output_name()
         z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
         x, rejected = self.observer.correct(z)
-        u = -self.gain.K_state @ x
-        if self.gain.K_integral is not None:
-            u = u - self.gain.K_integral * self._integral
+        u = self._command(x)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(x))):
             self.reset()
             zero = np.zeros_like(self._limits)
@@ -258,7 +260,19 @@ class LqrController:
         self.observer.predict(u_sat)
         coil, base, cs, bs = self._as_commands(u_sat, saturated)
         coil_demand, base_demand, _, _ = self._as_commands(u, saturated)
-        return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand)
+        return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand,
+                           self._note())
+
+    def _command(self, x: FloatArray) -> FloatArray:
+        """The command before the clip for the estimate ``x``: ``-K_x x - K_I x_I`` (Eqs. 31, 34)."""
+        u = -self.gain.K_state @ x
+        if self.gain.K_integral is not None:
+            u = u - self.gain.K_integral * self._integral
+        return np.asarray(u, dtype=float)
+
+    def _note(self) -> str:
+        """The status note of the step just computed ("" for the LQR)."""
+        return ""
 
     def _check_period(self, period_s: float) -> float:
         period = check_number("period_s", period_s, above=0.0, unit="s", error=DesignError)
@@ -335,14 +349,21 @@ def build_controller(
     anti_windup: bool = True,
     plant: DesignPlant | None = None,
 ) -> LqrController:
-    """Design model + LQR gain + observer for ``mode``, limits from the rig."""
-    plant = plant if plant is not None else design_plant_for_mode(rig, mode, dt=dt)
-    gain = design_controller_gain(plant, mode, weights, weight_units=weight_units)
+    """Design model + LQR gain + observer for ``mode``, limits from the rig.
+
+    ``stroke_aware`` is the ``mmam`` design with the MPC correction of :mod:`mmam_controller.mpc`.
+    """
+    if mode not in CONTROL_MODES:
+        raise DesignError(f"mode: {mode!r} is not one of {', '.join(CONTROL_MODES)}")
+    design_mode = "mmam" if mode == "stroke_aware" else mode
+    plant = plant if plant is not None else design_plant_for_mode(rig, design_mode, dt=dt)
+    gain = design_controller_gain(plant, design_mode, weights, weight_units=weight_units)
     observer_gain = design_observer(plant, noise)
-    return LqrController(
-        gain,
-        observer_gain,
-        coil_limit_v=rig.coil_command_limit,
-        base_limit_v=rig.base_command_limit,
-        anti_windup=anti_windup,
-    )
+    if mode == "stroke_aware":
+        from mmam_controller.mpc import StrokeAwareController
+
+        return StrokeAwareController(gain, observer_gain, stroke_limit_m=rig.stroke_limit,
+                                     coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
+                                     anti_windup=anti_windup)
+    return LqrController(gain, observer_gain, coil_limit_v=rig.coil_command_limit,
+                         base_limit_v=rig.base_command_limit, anti_windup=anti_windup)

@@ -171,7 +171,7 @@ class ControllerNode(Node):
             self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
                           f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
         else:
-            self._publish(stamp_ns, step, ControllerStatus.STATE_OK, "")
+            self._publish(stamp_ns, step, ControllerStatus.STATE_OK, step.note)
 
     def _zero(self, stamp_ns: int, reason: str, state: int = ControllerStatus.STATE_WATCHDOG) -> None:
         step = self.core.coast(self._period_s)

@@ -31,6 +31,9 @@ from mmam_plant_sim.model import zoh_matrices
 __all__ = [
     "DesignError",
     "MODES",
+    "CONTROL_MODES",
+    "FREE_PROOF_MASS_MODES",
+    "default_weights",
     "WEIGHT_UNITS",
     "DesignPlant",
     "LqrWeights",
@@ -47,6 +50,13 @@ __all__ = [
 
 MODES = ("base", "base_integral", "mmam")
 """Control modes: base motor only, base motor + integral, both actuators + integral."""
+
+CONTROL_MODES = MODES + ("stroke_aware",)
+"""Modes of the controller: the paper's LQR designs and ``stroke_aware`` (the ``mmam`` design with
+a constrained MPC correction, :mod:`mmam_controller.mpc`; issue 15)."""
+
+FREE_PROOF_MASS_MODES = ("mmam", "stroke_aware")
+"""Modes that use the proof mass (the others clamp it, in the plant too)."""
 
 WEIGHT_UNITS = ("paper", "si")
 """Units the weights apply to: ``paper`` = outputs in inches and in/s (integral in in*s),
@@ -175,6 +185,15 @@ def paper_weights(mode: str) -> LqrWeights:
     if mode == "base_integral":
         return LqrWeights(q1=1.0, q2=0.0, q3=1.0, q4=0.1, r1=1.0, r2=1e-5)
     return LqrWeights(q1=1.0, q2=1.0, q3=1.0, q4=0.1, r1=30.0, r2=0.01)
+
+
+def default_weights(mode: str) -> LqrWeights:
+    """The paper's weights of an LQR mode; ``stroke_aware``: its own (``mpc.STROKE_AWARE_WEIGHTS``)."""
+    if mode == "stroke_aware":
+        from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
+
+        return STROKE_AWARE_WEIGHTS
+    return paper_weights(mode)
 
 
 def _check_mode(mode: str) -> None:

@@ -11,7 +11,7 @@ from typing import Any
 
 from mmam_common.params import ParamSpec, RigParameters
 from mmam_controller.controller import LqrController, build_controller
-from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights
+from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, LqrWeights
 from mmam_controller.observer import DEFAULT_MEASUREMENT_STD, ObserverNoise
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "SYNC_MODES", "design_from_values"]
@@ -33,7 +33,8 @@ _WEIGHT_MAX = 1e12
 _R_MIN = 1e-12
 
 CONTROLLER_PARAMS = (
-    ParamSpec("mode", "mmam", description="base | base_integral | mmam (docs/controller.md)", choices=MODES),
+    ParamSpec("mode", "mmam", description="base | base_integral | mmam | stroke_aware (docs/controller.md, "
+              "docs/beyond_paper.md)", choices=CONTROL_MODES),
     ParamSpec("q1", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y"),
     ParamSpec("q2", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on Y - y (stroke)"),
     ParamSpec("q3", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y_dot"),

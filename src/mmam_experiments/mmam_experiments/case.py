@@ -22,7 +22,7 @@ from typing import Any
 import yaml
 
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
-from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_controller.design import CONTROL_MODES, FREE_PROOF_MASS_MODES, WEIGHT_UNITS, LqrWeights, default_weights
 
 __all__ = [
     "GRAPH_NODES",
@@ -87,8 +87,8 @@ class ImpulseCase:
     linear_plant: bool = False
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.mode not in CONTROL_MODES:
+            raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(CONTROL_MODES)}")
         if self.weight_units not in WEIGHT_UNITS:
             raise ParameterError(f"weight_units: {self.weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
         # The plant's own ranges (its strike_impulse_Ns parameter; at most 600 s of a run).
@@ -113,7 +113,7 @@ class ImpulseCase:
 
 def paper_case(mode: str, **changes: Any) -> ImpulseCase:
     """The case of the paper's figure for ``mode`` (its weights, 0.05 N s at 0.5 s, 5 s)."""
-    return ImpulseCase(mode=mode, weights=paper_weights(mode), **changes)
+    return ImpulseCase(mode=mode, weights=default_weights(mode), **changes)
 
 
 def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None,
@@ -143,7 +143,7 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
     """
     plant: dict[str, Any] = {
         "mode": "lockstep",
-        "clamp_proof_mass": case.mode != "mmam",
+        "clamp_proof_mass": case.mode not in FREE_PROOF_MASS_MODES,
         "stop_after_s": float(case.duration_s),
         "strike_time_s": float(case.strike_time_s),
         "strike_impulse_Ns": float(case.impulse_Ns),

@@ -47,7 +47,7 @@ from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
 from mmam_common.params import AMPLIFIERS, ParameterError
 from mmam_common.units import INCH_M
-from mmam_controller.design import MODES, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_controller.design import CONTROL_MODES, MODES, WEIGHT_UNITS, LqrWeights, default_weights, paper_weights
 from mmam_experiments.case import ImpulseCase, write_rig_variant
 
 __all__ = [
@@ -341,10 +341,10 @@ def parse_variant(text: str) -> Variant:
     if len(parts) < 2 or not parts[0]:
         raise argparse.ArgumentTypeError(f"expected LABEL:MODE[:WEIGHTS_JSON], got {text!r}")
     label, mode = parts[0], parts[1]
-    if mode not in MODES:
-        raise argparse.ArgumentTypeError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    if mode not in CONTROL_MODES:
+        raise argparse.ArgumentTypeError(f"mode {mode!r} is not one of {', '.join(CONTROL_MODES)}")
     try:
-        weights = load_weights(parts[2]) if len(parts) == 3 else paper_weights(mode)
+        weights = load_weights(parts[2]) if len(parts) == 3 else default_weights(mode)
     except ParameterError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return Variant(label, mode, weights)

@@ -35,7 +35,7 @@ from mmam_common import topics
 from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
-from mmam_controller.design import MODES, WEIGHT_UNITS, DesignError, LqrWeights, paper_weights
+from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, DesignError, LqrWeights, default_weights
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_experiments.case import ImpulseCase, node_parameters
 from mmam_experiments.errors import ExperimentError
@@ -179,6 +179,20 @@ def run_graph_experiment(
             writer.close()
 
 
+def controller_notes(statuses: list[Any]) -> dict[str, Any]:
+    """What the controller's status said beyond its state (``stroke_aware``): the last solve-time
+    line (p50/p99/max of the QP solves, every 500 steps) and the steps that fell back to the LQR."""
+    timing = [s.reason[s.reason.index("stroke_aware: "):] for s in statuses if "stroke_aware: " in s.reason]
+    fallbacks = [s.reason for s in statuses if s.reason.startswith("fallback to LQR")]
+    out: dict[str, Any] = {}
+    if timing:
+        out["solve_timing"] = timing[-1]
+    if timing or fallbacks:
+        out["fallback_steps"] = len(fallbacks)
+        out["first_fallback"] = fallbacks[0].split("; ")[0] if fallbacks else ""
+    return out
+
+
 def _make_recorder(kwargs: dict[str, Any], received: dict[str, list[Any]], writer: BagWriter | None,
                    serialize_message: Callable[[Any], bytes]) -> Node:
     from rclpy.node import Node
@@ -206,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="impulse_experiment",
         description="Impulse disturbance-rejection experiment (Section 6, Figs. 18-20).",
     )
-    parser.add_argument("--mode", choices=MODES, help="control mode (required unless --from-bag)")
+    parser.add_argument("--mode", choices=CONTROL_MODES, help="control mode (required unless --from-bag)")
     parser.add_argument("--impulse", type=float, default=0.05, metavar="N_s", help="strike impulse [N s] (0.05)")
     parser.add_argument("--strike-time", type=float, default=0.5, metavar="S", help="strike time [s] (0.5)")
     parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
@@ -231,14 +245,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _weights_from_args(args: argparse.Namespace) -> LqrWeights:
-    base = paper_weights(args.mode)
+    base = default_weights(args.mode)
     changes = {k: getattr(args, k) for k in ("q1", "q2", "q3", "q4", "r1", "r2") if getattr(args, k) is not None}
     return base.replace(**changes)
 
 
 def _check_args(args: argparse.Namespace) -> None:
     if args.from_bag is None and args.mode is None:
-        raise ParameterError("--mode: required (base, base_integral or mmam) unless --from-bag")
+        raise ParameterError("--mode: required (base, base_integral, mmam or stroke_aware) unless --from-bag")
     for name in ("impulse", "strike_time", "duration"):
         value = getattr(args, name)
         if not math.isfinite(value):
@@ -333,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
             series, metrics = graph_run["series"], graph_run["metrics"]
             extra["source"] = "graph"
             extra["watchdog_steps"] = graph_run["watchdog_steps"]
+            extra.update(controller_notes(graph_run["messages"][topics.CONTROLLER_STATUS]))
             if args.bag:
                 extra["bag"] = str(args.bag)
         if args.plot:
