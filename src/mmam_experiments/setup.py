@@ -33,6 +33,8 @@ setup(
             "bare_graph = mmam_experiments.bare_graph:main",
             "bench = mmam_experiments.bench:main",
             "rejection_bound = mmam_experiments.rejection_bound:main",
+            "pareto_tune = mmam_experiments.pareto:main",
+            "beyond_table = mmam_experiments.beyond:main",
         ],
     },
 )

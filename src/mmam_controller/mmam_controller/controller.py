@@ -164,6 +164,8 @@ class LqrController:
         Amplifier saturation limits, +/- [V] (10 V).
     anti_windup : bool
         Conditional integration on (default) or off (plain integration, for comparison).
+    mode_label : str, optional
+        The mode to report when it is not the design's (``lqr_pareto``).
     """
 
     def __init__(
@@ -174,6 +176,7 @@ class LqrController:
         coil_limit_v: float = 10.0,
         base_limit_v: float = 10.0,
         anti_windup: bool = True,
+        mode_label: str | None = None,
     ) -> None:
         for name, value in (("coil_limit_v", coil_limit_v), ("base_limit_v", base_limit_v)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -186,10 +189,12 @@ class LqrController:
         self._limits = np.array([limits[name] for name in self.plant.input_names])
         self._tip_row = self.plant.output_row("y")
         self._integral = 0.0
+        self._mode_label = mode_label
 
     @property
     def mode(self) -> str:
-        return self.gain.mode
+        """The control mode (``lqr_pareto`` for that label on the ``mmam`` design)."""
+        return self._mode_label or self.gain.mode
 
     @property
     def integral_state(self) -> float:
@@ -355,7 +360,7 @@ def build_controller(
     """
     if mode not in CONTROL_MODES:
         raise DesignError(f"mode: {mode!r} is not one of {', '.join(CONTROL_MODES)}")
-    design_mode = "mmam" if mode == "stroke_aware" else mode
+    design_mode = "mmam" if mode in ("stroke_aware", "lqr_pareto") else mode
     plant = plant if plant is not None else design_plant_for_mode(rig, design_mode, dt=dt)
     gain = design_controller_gain(plant, design_mode, weights, weight_units=weight_units)
     observer_gain = design_observer(plant, noise)
@@ -366,4 +371,5 @@ def build_controller(
                                      coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
                                      anti_windup=anti_windup)
     return LqrController(gain, observer_gain, coil_limit_v=rig.coil_command_limit,
-                         base_limit_v=rig.base_command_limit, anti_windup=anti_windup)
+                         base_limit_v=rig.base_command_limit, anti_windup=anti_windup,
+                         mode_label=mode if mode == "lqr_pareto" else None)

@@ -34,6 +34,7 @@ __all__ = [
     "CONTROL_MODES",
     "FREE_PROOF_MASS_MODES",
     "default_weights",
+    "pareto_weights",
     "WEIGHT_UNITS",
     "DesignPlant",
     "LqrWeights",
@@ -51,11 +52,12 @@ __all__ = [
 MODES = ("base", "base_integral", "mmam")
 """Control modes: base motor only, base motor + integral, both actuators + integral."""
 
-CONTROL_MODES = MODES + ("stroke_aware",)
-"""Modes of the controller: the paper's LQR designs and ``stroke_aware`` (the ``mmam`` design with
-a constrained MPC correction, :mod:`mmam_controller.mpc`; issue 15)."""
+CONTROL_MODES = MODES + ("stroke_aware", "lqr_pareto")
+"""Modes of the controller: the paper's LQR designs, ``stroke_aware`` (the ``mmam`` design with a
+constrained MPC correction, :mod:`mmam_controller.mpc`) and ``lqr_pareto`` (the ``mmam`` design
+with the Pareto tuner's weights, ``config/lqr_pareto.yaml``); issue 15."""
 
-FREE_PROOF_MASS_MODES = ("mmam", "stroke_aware")
+FREE_PROOF_MASS_MODES = ("mmam", "stroke_aware", "lqr_pareto")
 """Modes that use the proof mass (the others clamp it, in the plant too)."""
 
 WEIGHT_UNITS = ("paper", "si")
@@ -188,12 +190,37 @@ def paper_weights(mode: str) -> LqrWeights:
 
 
 def default_weights(mode: str) -> LqrWeights:
-    """The paper's weights of an LQR mode; ``stroke_aware``: its own (``mpc.STROKE_AWARE_WEIGHTS``)."""
+    """The paper's weights of an LQR mode; ``stroke_aware``: its own (``mpc.STROKE_AWARE_WEIGHTS``);
+    ``lqr_pareto``: the committed pick (:func:`pareto_weights`)."""
     if mode == "stroke_aware":
         from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 
         return STROKE_AWARE_WEIGHTS
+    if mode == "lqr_pareto":
+        return pareto_weights()
     return paper_weights(mode)
+
+
+def pareto_weights(path: str | None = None) -> LqrWeights:
+    """The weights of a ``pareto_tune`` parameter file (``config/lqr_pareto.yaml`` by default).
+
+    Raises
+    ------
+    DesignError
+        If the file cannot be read or holds no controller weights.
+    """
+    from pathlib import Path
+
+    import yaml
+
+    from mmam_common.params import default_config_dir
+
+    file = Path(path) if path else default_config_dir() / "lqr_pareto.yaml"
+    try:
+        values = yaml.safe_load(file.read_text(encoding="utf-8"))["controller"]["ros__parameters"]
+        return LqrWeights(**{k: float(values[k]) for k in ("q1", "q2", "q3", "q4", "r1", "r2")})
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        raise DesignError(f"lqr_pareto parameter file {file}: cannot be read: {exc}") from None
 
 
 def _check_mode(mode: str) -> None:

@@ -33,8 +33,8 @@ _WEIGHT_MAX = 1e12
 _R_MIN = 1e-12
 
 CONTROLLER_PARAMS = (
-    ParamSpec("mode", "mmam", description="base | base_integral | mmam | stroke_aware (docs/controller.md, "
-              "docs/beyond_paper.md)", choices=CONTROL_MODES),
+    ParamSpec("mode", "mmam", description="base | base_integral | mmam | stroke_aware | lqr_pareto "
+              "(docs/controller.md, docs/beyond_paper.md)", choices=CONTROL_MODES),
     ParamSpec("q1", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y"),
     ParamSpec("q2", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on Y - y (stroke)"),
     ParamSpec("q3", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y_dot"),

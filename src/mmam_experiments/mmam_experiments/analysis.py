@@ -44,6 +44,7 @@ __all__ = [
     "series_from_messages",
     "analyze_bag",
     "plot_run",
+    "save_figure",
 ]
 
 STEADY_STATE_WINDOW_S = 0.5
@@ -358,3 +359,16 @@ def plot_run(
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return [str(path)]
+
+
+def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int = 110) -> None:
+    """Grid and legend on ``legend_ax`` (if given), tight layout, write ``path`` (its folder made), close."""
+    import matplotlib.pyplot as plt
+
+    if legend_ax is not None:
+        legend_ax.grid(True, alpha=0.3)
+        legend_ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_common.units import INCH_M
-from mmam_experiments.analysis import compute_metrics
+from mmam_experiments.analysis import compute_metrics, save_figure
 from mmam_experiments.errors import ExperimentError
 
 __all__ = [
@@ -453,14 +453,10 @@ def plot_bound(bound: RejectionBound, lqr_runs: dict[str, dict[str, FloatArray]]
     axes[2].set_ylabel("V_m [V]")
     axes[3].set_ylabel("V_b [V]")
     axes[3].set_xlabel("time after the strike [s]")
-    axes[0].legend(fontsize=8)
     axes[0].set_title(f"Impulse {bound.impulse_Ns:g} N s, linear plant: the bound beside LQR designs")
-    for ax in axes:
+    for ax in axes[1:]:
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, legend_ax=axes[0])
 
 
 def build_parser() -> argparse.ArgumentParser:

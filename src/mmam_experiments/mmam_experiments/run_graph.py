@@ -2,7 +2,7 @@
 
 ::
 
-    run_graph --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS]
+    run_graph --mode base|base_integral|mmam|stroke_aware|lqr_pareto --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
               [--seeds LVDT,ACCEL,VISION] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
 
@@ -39,7 +39,7 @@ from typing import Any
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser
 from mmam_common.params import ParameterError
-from mmam_controller.design import MODES
+from mmam_controller.design import CONTROL_MODES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, node_parameters, paper_case
 from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph
 
@@ -173,7 +173,7 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
-    parser.add_argument("--mode", required=True, choices=MODES, help="control mode")
+    parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
     parser.add_argument("--out", required=True, help="output directory (DIR/bag must not exist)")
     parser.add_argument("--duration", type=float, default=5.0, metavar="S", help="simulated time [s] (5)")
     parser.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")

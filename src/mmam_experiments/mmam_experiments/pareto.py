@@ -1,0 +1,363 @@
+"""``pareto_tune``: a Pareto front of the LQR weights, median rms against peak stroke (issue 15).
+
+Pure module (numpy/scipy, no rclpy). The seed says there is "no systematic way" to choose Q and
+R beyond many simulations; this tool makes the many simulations systematic. Weights (paper
+units: q1 on y [1/in^2], q2 on the stroke Y - y [1/in^2], q3 on y_dot [1/(in/s)^2], q4 on the
+integral of y [1/(in s)^2], r1 on V_m and r2 on V_b [1/V^2]) of the ``mmam`` design; q1 stays 1
+(only ratios matter). For every candidate:
+
+1. **Design constraints** (cheap, first): the closed loop of the LQR state feedback on the
+   design model with its integral has spectral radius <= 0.999, and a gain margin >= 6 dB at
+   each input with the loop broken there and the other closed: the loop stays stable for every
+   gain factor in [1/2, 2] on that input (:func:`input_gain_margins`).
+2. **Voltage constraint**: the commands *before* the clip stay within 10 V for the family's
+   largest strike (0.06 N s) on the tuning model (linear plant, ideal sensors), as ``--tune``
+   checks: the design never relies on the amplifier clipping.
+3. **Ensemble**: the non-linear closed loop of the node cores (the graph's numbers) over the
+   first ``n`` cases of the ensemble's family, on every core (``ensemble.run_ensemble``, with
+   its progress bar): median rms y, and the peak stroke and end-stop contacts over the cases.
+   Stroke constraint: peak stroke <= 0.18 in in every case, no end-stop contact.
+
+Candidates: the paper's and ``--tune``'s weights, then seeded samples (half log-uniform over
+:data:`LOG_RANGES`, half log-normal around ``--tune``'s point), then (``--generations``) rounds
+of perturbations of the front's points.
+
+The front is the feasible candidates not dominated in (median rms, peak stroke). The pick is
+the front's point of lowest median rms whose peak stroke stays within 90 % of the limit. It is
+written as a controller parameter file (``mode: lqr_pareto`` and its weights), which
+``config/lqr_pareto.yaml`` holds for the committed pick, and a plot of the candidates with the
+front, the pick, the paper's weights and ``--tune``'s marked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from mmam_common.cli import ArgumentParser, fail
+from mmam_common.params import ParameterError, RigParameters, default_config_dir, load_rig_parameters
+from mmam_common.units import INCH_M
+from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_experiments.errors import ExperimentError
+
+__all__ = [
+    "GAIN_MARGIN_DB",
+    "SPECTRAL_RADIUS_MAX",
+    "STROKE_PICK_FRACTION",
+    "TUNED_MMAM_WEIGHTS",
+    "Candidate",
+    "input_gain_margins",
+    "design_checks",
+    "pareto_front",
+    "run_pareto",
+    "write_parameter_file",
+    "default_parameter_file",
+    "main",
+]
+
+SPECTRAL_RADIUS_MAX = 0.999
+"""Closed-loop spectral radius allowed (the slide's rigid-body mode sits at 1 without control)."""
+
+GAIN_MARGIN_DB = 6.0
+"""Gain margin required at each input, both ways: stable for a gain factor in [1/2, 2]."""
+
+STROKE_PICK_FRACTION = 0.9
+"""The pick's peak stroke over the ensemble stays within this fraction of 0.18 in."""
+
+VOLTAGE_CHECK_IMPULSE_NS = 0.06
+"""Strike of the voltage check [N s]: the family's largest (0.05 N s + 20 %)."""
+
+TUNED_MMAM_WEIGHTS = LqrWeights(q1=1.0, q2=1.74, q3=0.356, q4=0.537, r1=1.54, r2=0.0632)
+"""``impulse_experiment --mode mmam --tune`` today (docs/controller.md's table), marked on the plot."""
+
+FREE = ("q2", "q3", "q4", "r1", "r2")
+"""Weights the tuner moves (log-uniform, :data:`LOG_RANGES`); q1 = 1."""
+
+LOG_RANGES = {"q2": (-3.0, 1.0), "q3": (-3.0, 0.5), "q4": (-2.0, 1.0), "r1": (-3.0, 1.0), "r2": (-4.5, -0.5)}
+"""log10 ranges of the sampled weights (paper units), around the paper's and --tune's points."""
+
+
+@dataclasses.dataclass
+class Candidate:
+    """One weight set and what the tuner found for it."""
+
+    label: str
+    weights: LqrWeights
+    spectral_radius: float = math.nan
+    gain_margins_db: tuple[float, ...] = ()
+    peak_demand_v: float = math.nan
+    median_rms_m: float = math.nan
+    peak_stroke_m: float = math.nan
+    end_stop_steps: int = 0
+    reason: str = ""  # why infeasible ("" = feasible)
+
+    @property
+    def feasible(self) -> bool:
+        return not self.reason
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "weights": self.weights.as_dict(), "spectral_radius": self.spectral_radius,
+                "gain_margins_db": list(self.gain_margins_db), "peak_demand_v": self.peak_demand_v,
+                "median_rms_m": self.median_rms_m, "peak_stroke_m": self.peak_stroke_m,
+                "end_stop_steps": self.end_stop_steps, "feasible": self.feasible, "reason": self.reason}
+
+
+def input_gain_margins(a: np.ndarray, b: np.ndarray, k: np.ndarray, *, max_factor: float = 100.0) -> list[float]:
+    """Gain margin [dB] at each input of ``u = -K x`` on ``x+ = A x + B u``, the loop broken there.
+
+    Input i's gain is multiplied by a factor g (the others unchanged); the margin is
+    ``20 log10(min(g_up, 1 / g_low))`` with ``[g_low, g_up]`` the interval around 1 where the
+    closed loop's spectral radius stays below 1 (bisection; capped at ``max_factor``).
+    """
+    out = []
+    for i in range(b.shape[1]):
+        others = a - np.delete(b, i, axis=1) @ np.delete(k, i, axis=0)
+        bi, ki = b[:, [i]], k[[i]]
+
+        def stable(g: float, others: np.ndarray = others, bi: np.ndarray = bi, ki: np.ndarray = ki) -> bool:
+            return bool(np.max(np.abs(np.linalg.eigvals(others - g * bi @ ki))) < 1.0)
+
+        if not stable(1.0):
+            out.append(-math.inf)
+            continue
+        edges = []
+        for far in (max_factor, 1.0 / max_factor):
+            near = 1.0
+            if stable(far):
+                edges.append(far)
+                continue
+            for _ in range(40):  # bisection in log g
+                mid = math.sqrt(near * far)
+                near, far = (mid, far) if stable(mid) else (near, mid)
+            edges.append(near)
+        out.append(20.0 * math.log10(min(edges[0], 1.0 / edges[1])))
+    return out
+
+
+def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[float], str]:
+    """Spectral radius, gain margins [dB] per input, and "" or why the design fails the limits."""
+    from mmam_controller.controller import build_controller
+    from mmam_controller.design import augment_with_integral
+
+    try:
+        ctrl = build_controller(rig, "mmam", weights)
+    except DesignError as exc:
+        return math.nan, [], f"design: {exc}"
+    aug = augment_with_integral(ctrl.plant, "y")
+    rho = float(ctrl.gain.lqr.spectral_radius)
+    margins = input_gain_margins(aug.A, aug.B, ctrl.gain.lqr.K)
+    if rho > SPECTRAL_RADIUS_MAX:
+        return rho, margins, f"spectral radius {rho:.5f} > {SPECTRAL_RADIUS_MAX}"
+    low = [f"{name} {m:.1f} dB" for name, m in zip(ctrl.plant.input_names, margins) if m < GAIN_MARGIN_DB]
+    if low:
+        return rho, margins, f"gain margin < {GAIN_MARGIN_DB:g} dB at {', '.join(low)}"
+    return rho, margins, ""
+
+
+def _voltage_demand(rig: RigParameters, weights: LqrWeights) -> float:
+    from mmam_experiments.simulation import simulate_impulse
+
+    run = simulate_impulse(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear")
+    return max(run.metrics["peak_vm_demand_v"], run.metrics["peak_vb_demand_v"])
+
+
+def sample_candidates(n: int, seed: int = 0) -> list[Candidate]:
+    """The paper's and --tune's weights, then ``n`` seeded samples: half log-uniform over
+    :data:`LOG_RANGES`, half log-normal around --tune's point (0.5 decades)."""
+    rng = np.random.default_rng([seed, 15])
+    out = [Candidate("paper", paper_weights("mmam")), Candidate("tune", TUNED_MMAM_WEIGHTS)]
+    for i in range(n):
+        if i % 2 == 0:
+            values = {name: float(10.0 ** rng.uniform(*LOG_RANGES[name])) for name in FREE}
+        else:
+            values = {name: float(getattr(TUNED_MMAM_WEIGHTS, name) * 10.0 ** rng.normal(0.0, 0.5)) for name in FREE}
+        out.append(Candidate(f"c{i:03d}", LqrWeights(q1=1.0, **values)))
+    return out
+
+
+def refine_candidates(front: Sequence[Candidate], n: int, seed: int, generation: int) -> list[Candidate]:
+    """``n`` seeded log-normal perturbations (0.25 decades) of the front's points, in turn."""
+    rng = np.random.default_rng([seed, 15, generation])
+    out = []
+    for i in range(n if front else 0):
+        parent = front[i % len(front)].weights
+        values = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, 0.25)) for name in FREE}
+        out.append(Candidate(f"g{generation}c{i:03d}", LqrWeights(q1=1.0, **values)))
+    return out
+
+
+def pareto_front(candidates: Sequence[Candidate]) -> list[Candidate]:
+    """The feasible candidates no other feasible one beats in both median rms and peak stroke."""
+    ok = [c for c in candidates if c.feasible]
+    front = [c for c in ok if not any(
+        (o.median_rms_m <= c.median_rms_m and o.peak_stroke_m <= c.peak_stroke_m)
+        and (o.median_rms_m < c.median_rms_m or o.peak_stroke_m < c.peak_stroke_m) for o in ok)]
+    return sorted(front, key=lambda c: c.peak_stroke_m)
+
+
+def pick(front: Sequence[Candidate], stroke_limit_m: float) -> Candidate:
+    """Lowest median rms with peak stroke <= 90 % of the limit (:data:`STROKE_PICK_FRACTION`)."""
+    within = [c for c in front if c.peak_stroke_m <= STROKE_PICK_FRACTION * stroke_limit_m]
+    if not within:
+        raise ExperimentError(f"pareto: no front point keeps the peak stroke within "
+                              f"{STROKE_PICK_FRACTION * 100:.0f} % of the limit (front of {len(front)})")
+    return min(within, key=lambda c: c.median_rms_m)
+
+
+def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
+              progress: bool, duration_s: float, label: str) -> None:
+    """Design and voltage checks, then the ensemble of the candidates that pass (in place)."""
+    from mmam_experiments.ensemble import Progress, Variant, run_ensemble
+
+    bar = Progress(len(candidates), f"pareto {label}: design checks", progress)
+    for c in candidates:
+        c.spectral_radius, margins, c.reason = design_checks(rig, c.weights)
+        c.gain_margins_db = tuple(margins)
+        if not c.reason:
+            c.peak_demand_v = _voltage_demand(rig, c.weights)
+            if c.peak_demand_v > min(rig.coil_command_limit, rig.base_command_limit):
+                c.reason = f"command before the clip {c.peak_demand_v:.1f} V > 10 V at {VOLTAGE_CHECK_IMPULSE_NS} N s"
+        bar.step()
+    # The reference points are simulated whatever the checks say (they are marked on the plot).
+    simulate = [c for c in candidates if c.feasible or c.label in ("paper", "tune")]
+    if not simulate:
+        return
+    variants = [Variant(c.label, "mmam", c.weights) for c in simulate]
+    result = run_ensemble(variants, n_cases, seed=seed, jobs=jobs, duration_s=duration_s, progress=progress)
+    for c in simulate:
+        runs = result.metrics[c.label]
+        c.median_rms_m = float(np.median([r["rms_y_m"] for r in runs]))
+        c.peak_stroke_m = float(max(r["peak_stroke_m"] for r in runs))
+        c.end_stop_steps = int(sum(r["end_stop_steps"] for r in runs))
+        if c.feasible and (c.peak_stroke_m > rig.stroke_limit or c.end_stop_steps):
+            c.reason = (f"peak stroke {c.peak_stroke_m / INCH_M:.3f} in, {c.end_stop_steps} steps on a stop "
+                        f"over {n_cases} cases")
+
+
+def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs: int | None = None,
+               progress: bool = True, duration_s: float = 5.0, generations: int = 1) -> dict[str, Any]:
+    """Evaluate the candidates (module docstring), then ``generations - 1`` rounds of
+    ``n_candidates / 2`` perturbations of the front; return ``{"candidates", "front", "pick", ...}``."""
+    if n_candidates < 0 or n_cases < 1 or generations < 1:
+        raise ExperimentError(f"pareto: needs candidates >= 0, cases >= 1, generations >= 1, got "
+                              f"{n_candidates}, {n_cases}, {generations}")
+    rig = load_rig_parameters()
+    candidates = sample_candidates(n_candidates, seed)
+    kwargs: dict[str, Any] = {"seed": seed, "jobs": jobs, "progress": progress, "duration_s": duration_s}
+    _evaluate(rig, candidates, n_cases, label="1", **kwargs)
+    for gen in range(2, generations + 1):
+        more = refine_candidates(pareto_front(candidates), max(1, n_candidates // 2), seed, gen)
+        _evaluate(rig, more, n_cases, label=str(gen), **kwargs)
+        candidates += more
+    front = pareto_front(candidates)
+    chosen = pick(front, rig.stroke_limit)
+    return {"candidates": candidates, "front": front, "pick": chosen, "n_cases": n_cases, "seed": seed,
+            "stroke_limit_m": rig.stroke_limit, "generations": generations}
+
+
+def default_parameter_file() -> Path:
+    """``config/lqr_pareto.yaml``: the committed pick (``mode: lqr_pareto``)."""
+    return default_config_dir() / "lqr_pareto.yaml"
+
+
+def write_parameter_file(path: str | Path, chosen: Candidate, note: str) -> None:
+    """The controller's parameter file of the pick (ROS 2 params-file format)."""
+    doc = {"controller": {"ros__parameters": {"mode": "lqr_pareto", "weight_units": "paper",
+                                              **chosen.weights.as_dict()}}}
+    header = "".join(f"# {line}\n" for line in note.splitlines())
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(header + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+
+
+def plot_front(result: dict[str, Any], path: str | Path) -> None:
+    """Candidates (median rms vs peak stroke), the front, the pick, paper and --tune."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inch = 1.0 / INCH_M
+    fig, ax = plt.subplots(figsize=(7, 5))
+    sim = [c for c in result["candidates"] if math.isfinite(c.median_rms_m)]
+    ok = [c for c in sim if c.feasible]
+    bad = [c for c in sim if not c.feasible]
+    ax.scatter([c.peak_stroke_m * inch for c in ok], [c.median_rms_m * inch for c in ok], s=14, c="0.5",
+               label="feasible candidates")
+    ax.scatter([c.peak_stroke_m * inch for c in bad], [c.median_rms_m * inch for c in bad], s=14, marker="x",
+               c="0.75", label="infeasible (simulated)")
+    front = result["front"]
+    ax.plot([c.peak_stroke_m * inch for c in front], [c.median_rms_m * inch for c in front], "b.-", label="Pareto front")
+    chosen = result["pick"]
+    ax.plot(chosen.peak_stroke_m * inch, chosen.median_rms_m * inch, "r*", ms=14, label="pick (lqr_pareto)")
+    for c in sim:
+        if c.label in ("paper", "tune"):
+            ax.plot(c.peak_stroke_m * inch, c.median_rms_m * inch, "s" if c.label == "paper" else "D", ms=8,
+                    label="paper weights" if c.label == "paper" else "--tune weights")
+    limit = result["stroke_limit_m"] * inch
+    ax.axvline(limit, color="r", ls=":", lw=0.8, label="stroke limit 0.18 in")
+    ax.axvline(STROKE_PICK_FRACTION * limit, color="r", ls="--", lw=0.8, label="90 % of the limit")
+    ax.set_xlabel("peak stroke over the cases [in]")
+    ax.set_ylabel("median rms y [in]")
+    ax.set_title(f"LQR weights (mmam): {len(result['candidates'])} candidates, {result['n_cases']} cases each, "
+                 f"{result['generations']} generation(s)")
+    from mmam_experiments.analysis import save_figure
+
+    save_figure(fig, path, legend_ax=ax)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="pareto_tune", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--candidates", type=int, default=40, help="sampled weight sets (plus paper and --tune)")
+    parser.add_argument("--cases", type=int, default=12, help="ensemble cases per candidate")
+    parser.add_argument("--generations", type=int, default=1, help="rounds: the first samples, then refinements of the front")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--out", default="output/pareto", help="directory: lqr_pareto.yaml, pareto.png, pareto.json")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``pareto_tune``."""
+    args = build_parser().parse_args(argv)
+    try:
+        started = time.monotonic()
+        result = run_pareto(args.candidates, args.cases, seed=args.seed, jobs=args.jobs, progress=not args.quiet,
+                            generations=args.generations)
+        out = Path(args.out)
+        chosen = result["pick"]
+        note = (f"pareto_tune --candidates {args.candidates} --cases {args.cases} --generations {args.generations} "
+                f"--seed {args.seed}: the pick "
+                f"(median rms {chosen.median_rms_m / INCH_M:.4f} in, peak stroke {chosen.peak_stroke_m / INCH_M:.4f} in)\n"
+                "scripts/ros2run mmam_controller controller --ros-args --params-file THIS_FILE")
+        write_parameter_file(out / "lqr_pareto.yaml", chosen, note)
+        plot_front(result, out / "pareto.png")
+        doc = {"pick": chosen.to_dict(), "front": [c.to_dict() for c in result["front"]],
+               "candidates": [c.to_dict() for c in result["candidates"]], "n_cases": args.cases,
+               "seed": args.seed, "generations": args.generations, "elapsed_s": time.monotonic() - started}
+        (out / "pareto.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        if args.json:
+            json.dump(doc, sys.stdout, indent=2)
+            print()
+        else:
+            inch = 1.0 / INCH_M
+            n_ok = sum(c.feasible for c in result["candidates"])
+            print(f"pareto: {len(result['candidates'])} candidates, {n_ok} feasible, front of {len(result['front'])}")
+            for c in result["front"]:
+                print(f"  {c.label}: median rms {c.median_rms_m * inch:.4f} in, peak stroke {c.peak_stroke_m * inch:.4f} in, "
+                      f"{c.weights.as_dict()}")
+            print(f"pick {chosen.label}: {chosen.weights.as_dict()} -> {out / 'lqr_pareto.yaml'}, plot {out / 'pareto.png'}")
+        return 0
+    except (ExperimentError, ParameterError, OSError) as exc:
+        return fail(str(exc))
