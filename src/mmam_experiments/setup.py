@@ -34,6 +34,9 @@ setup(
             "bench = mmam_experiments.bench:main",
             "run_rig = mmam_experiments.rig_run:main",
             "rig_loop = mmam_experiments.rig_loop:main",
+            "rejection_bound = mmam_experiments.rejection_bound:main",
+            "pareto_tune = mmam_experiments.pareto:main",
+            "beyond_table = mmam_experiments.beyond:main",
         ],
     },
 )

@@ -2,7 +2,7 @@
 
 ::
 
-    run_graph --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS]
+    run_graph --mode base|base_integral|mmam|stroke_aware|lqr_pareto --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
               [--seeds LVDT,ACCEL,VISION] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
 
@@ -40,7 +40,7 @@ from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, number_in, print_json
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
-from mmam_controller.design import MODES
+from mmam_controller.design import CONTROL_MODES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
 from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph
 
@@ -174,7 +174,7 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
-    parser.add_argument("--mode", required=True, choices=MODES, help="control mode")
+    parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
     parser.add_argument("--out", required=True, help="output directory (DIR/bag must not exist)")
     add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
     parser.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True), metavar="ID",
