@@ -82,6 +82,13 @@ def number_in(
     return parse
 
 
+positive_float = number_in(0.0, None, low_open=True)
+"""An argument type: a finite number > 0 (where no physical range applies, e.g. a pace factor)."""
+
+positive_seconds = number_in(0.0, None, "s", low_open=True)
+"""An argument type: a finite time > 0 [s]."""
+
+
 def range_text(
     low: float | None, high: float | None, unit: str = "", *, low_open: bool = False, high_open: bool = False
 ) -> str:
