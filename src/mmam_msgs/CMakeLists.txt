@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EndPointEstimate.msg"
   "msg/ControllerStatus.msg"
   "msg/NodeEndpoints.msg"
+  "msg/EStop.msg"
   DEPENDENCIES std_msgs
 )
 

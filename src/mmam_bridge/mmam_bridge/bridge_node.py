@@ -5,7 +5,7 @@ It replaces ``plant``, ``accelerometer`` and ``vision``: every sensor frame beco
 ROS time), every smart-camera frame ``mmam/vision`` stamped at exposure. It subscribes to
 ``mmam/command`` and sends each as a command frame, saturated and safety-checked by
 :class:`~mmam_bridge.bridge_core.BridgeCore`. Safety: services ``mmam/bridge/arm`` and
-``mmam/bridge/estop`` (std_srvs/Trigger), topic ``mmam/estop`` (std_msgs/Bool). It publishes
+``mmam/bridge/estop`` (std_srvs/Trigger), topic ``mmam/estop`` (mmam_msgs/EStop). It publishes
 ``/diagnostics`` every ``diagnostics_period_s`` and on each change of state. It publishes no
 ``mmam/truth`` and no ``/clock``. A receiver thread waits on the transport; everything the
 core does is under one lock.
@@ -20,19 +20,18 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter
 from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
-from mmam_common import qos, topics
+from mmam_common import qos, services, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import set_stamp, stamp_to_ns
-from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, TipAcceleration, VisionPosition
+from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
 
 REPORT_PREFIX = "bridge: report "
 """Start of the JSON line the node prints at exit (its counts)."""
@@ -72,9 +71,9 @@ class BridgeNode(Node):
         self._vision = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.STATUS_QOS)
         self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command, qos.COMMAND_QOS)
-        self.create_subscription(Bool, topics.ESTOP, self._on_estop_topic, qos.COMMAND_QOS)
-        self.create_service(Trigger, topics.BRIDGE_ARM_SERVICE, self._on_arm)
-        self.create_service(Trigger, topics.BRIDGE_ESTOP_SERVICE, self._on_estop_service)
+        self.create_subscription(EStop, topics.ESTOP, self._on_estop_topic, qos.COMMAND_QOS)
+        self.create_service(Trigger, services.BRIDGE_ARM, self._on_arm)
+        self.create_service(Trigger, services.BRIDGE_ESTOP, self._on_estop_service)
         self.create_timer(0.01, self._on_timer)
         self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics)
         self._events_seen = 0
@@ -169,9 +168,9 @@ class BridgeNode(Node):
         self._after_events()
         return response
 
-    def _on_estop_topic(self, msg: Bool) -> None:
+    def _on_estop_topic(self, msg: EStop) -> None:
         with self._lock:
-            if msg.data:
+            if msg.engaged:
                 now = self._now()
                 self._send(self.core.estop(now, held=True, source="e-stop topic"), now)
             else:

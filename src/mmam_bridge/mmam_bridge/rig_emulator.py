@@ -43,7 +43,7 @@ from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
+from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
 from mmam_common.params import ParameterError, load_rig_parameters
 
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
@@ -58,16 +58,6 @@ STRIKE_LEAD_NS = 4_000_000
 periods: on the grid, never in the past)."""
 
 _TAG = "rig_emulator"
-
-
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1), got {text!r}")
-    return value
 
 
 def _seconds_or_zero(text: str) -> float:
@@ -92,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
     p.add_argument("--strike-duration", type=positive_seconds, default=0.002, metavar="S", help="pulse length (0.002)")
     for name in ("loss", "corrupt", "duplicate", "reorder"):
-        p.add_argument(f"--{name}", type=_probability, default=0.0, metavar="P", help=f"{name} probability per frame")
+        p.add_argument(f"--{name}", type=probability, default=0.0, metavar="P", help=f"{name} probability per frame")
     p.add_argument("--delay", type=_seconds_or_zero, default=0.0, metavar="S", help="fixed sensor-frame delay [s]")
     p.add_argument("--jitter", type=_seconds_or_zero, default=0.0, metavar="S",
                    help="uniform extra delay 0..S, order kept [s]")
@@ -104,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default="1,2,3", metavar="L,A,C", help="LVDT, accelerometer, camera noise seeds")
     p.add_argument("--initial-slide", type=float, default=0.0, metavar="M",
                    help="slide at rest at X = M at start [m] (calibration's second position) (0)")
-    p.add_argument("--camera-dropout", type=_probability, default=0.0, metavar="P", help="camera: no detection")
+    p.add_argument("--camera-dropout", type=probability, default=0.0, metavar="P", help="camera: no detection")
     for name, port in DEFAULT_PORTS.items():
         p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
     p.add_argument("--serial", action="store_true",

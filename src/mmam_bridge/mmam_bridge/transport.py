@@ -8,13 +8,14 @@ No rclpy. :meth:`Transport.receive` waits at most ``timeout_s`` and returns
 
 from __future__ import annotations
 
+import queue
 import select
 import socket
 from typing import Any, Protocol
 
 from mmam_bridge.protocol import StreamDeframer, encode
 
-__all__ = ["Transport", "UdpTransport", "SerialTransport"]
+__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport"]
 
 
 class Transport(Protocol):
@@ -96,3 +97,26 @@ class SerialTransport:
 
     def close(self) -> None:
         self._port.close()
+
+
+class QueueTransport:
+    """In memory: datagrams put into :attr:`inbox` as ``(channel, bytes)`` are received; sent
+    frames are appended to :attr:`sent` (decoded). For tests and for feeding recorded frames."""
+
+    def __init__(self) -> None:
+        self.inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self.sent: list[object] = []
+
+    def receive(self, timeout_s: float) -> list[tuple[str, bytes]]:
+        try:
+            return [self.inbox.get(timeout=timeout_s)]
+        except queue.Empty:
+            return []
+
+    def send(self, data: bytes) -> None:
+        from mmam_bridge.protocol import decode
+
+        self.sent.append(decode(data))
+
+    def close(self) -> None:
+        pass

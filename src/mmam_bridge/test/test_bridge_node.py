@@ -2,41 +2,20 @@
 e-stop, commands out as frames, /diagnostics on a change of state."""
 
 import math
-import queue
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from mmam_bridge.bridge_node import BridgeNode
-from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, decode, encode
-from mmam_common import qos, topics
+from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, encode
+from mmam_bridge.transport import QueueTransport
+from mmam_common import qos, services, topics
 from mmam_common.stamps import set_stamp, stamp_to_ns
-from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, TipAcceleration, VisionPosition
+from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
 
 T = 2_000_000
-
-
-class FakeTransport:
-    """Datagrams the test puts in; frames the bridge sends out."""
-
-    def __init__(self):
-        self.inbox = queue.Queue()
-        self.sent = []
-
-    def receive(self, timeout_s):
-        try:
-            return [self.inbox.get(timeout=timeout_s)]
-        except queue.Empty:
-            return []
-
-    def send(self, data):
-        self.sent.append(decode(data))
-
-    def close(self):
-        pass
 
 
 class Collector(Node):
@@ -49,8 +28,8 @@ class Collector(Node):
             self.create_subscription(kind, topic, lambda m, n=name: self.got[n].append(m), qos.SENSOR_QOS)
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.got["diagnostics"].append, qos.STATUS_QOS)
         self.command = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
-        self.estop = self.create_publisher(Bool, topics.ESTOP, qos.COMMAND_QOS)
-        self.arm = self.create_client(Trigger, topics.BRIDGE_ARM_SERVICE)
+        self.estop = self.create_publisher(EStop, topics.ESTOP, qos.COMMAND_QOS)
+        self.arm = self.create_client(Trigger, services.BRIDGE_ARM)
 
 
 def _call(graph, client):
@@ -61,7 +40,7 @@ def _call(graph, client):
 
 
 def test_bridge_node_publishes_commands_and_guards(graph):
-    fake = FakeTransport()
+    fake = QueueTransport()
     bridge = graph.add(BridgeNode(transport=fake, **graph.node_kwargs, parameter_overrides=[
         Parameter("sensor_timeout_s", value=1.0), Parameter("command_timeout_s", value=1.0)]))
     c = graph.add(Collector(**graph.node_kwargs))
@@ -102,7 +81,7 @@ def test_bridge_node_publishes_commands_and_guards(graph):
     assert (held.coil_v, held.base_v) == (10.0, -1.0)
     # E-stop topic: disarmed at once, a zero frame out, /diagnostics says so, arming refused.
     before = len(fake.sent)
-    c.estop.publish(Bool(data=True))
+    c.estop.publish(EStop(engaged=True))
     assert graph.spin_until(lambda: bridge.core.state == "estop" and len(fake.sent) > before, wall_timeout_s=30)
     zero = fake.sent[-1]
     assert (zero.coil_v, zero.base_v, zero.flags) == (0.0, 0.0, 0)

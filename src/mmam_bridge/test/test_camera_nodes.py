@@ -2,37 +2,20 @@
 stamped at exposure; camera_vision turns them into mmam/vision (valid = false on a dropout)."""
 
 import math
-import queue
 
 from rclpy.node import Node
 
 from mmam_bridge.camera_emulator_node import CameraEmulatorNode
 from mmam_bridge.camera_vision_node import CameraVisionNode
 from mmam_bridge.protocol import VisionFrame, encode
+from mmam_bridge.transport import QueueTransport
 from mmam_common import qos, topics
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import VisionPosition
 
 
-class FakeTransport:
-    def __init__(self):
-        self.inbox = queue.Queue()
-
-    def receive(self, timeout_s):
-        try:
-            return [self.inbox.get(timeout=timeout_s)]
-        except queue.Empty:
-            return []
-
-    def send(self, data):
-        pass
-
-    def close(self):
-        pass
-
-
 def test_emulated_camera_images_become_vision_samples(graph):
-    fake = FakeTransport()
+    fake = QueueTransport()
     camera = graph.add(CameraEmulatorNode(transport=fake, **graph.node_kwargs))
     vision = graph.add(CameraVisionNode(**graph.node_kwargs))
     got = []

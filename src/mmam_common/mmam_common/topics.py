@@ -55,13 +55,7 @@ ALL_GRAPH_TOPICS = (
 """The graph's own data topics (what the recorder takes by default), without /clock."""
 
 ESTOP = "mmam/estop"
-"""std_msgs/Bool: the rig's e-stop input (true: disarm at once and refuse arming until false)."""
-
-BRIDGE_ARM_SERVICE = "mmam/bridge/arm"
-"""std_srvs/Trigger: ask the hardware bridge to enable the amplifiers (checked: docs/hardware_protocol.md)."""
-
-BRIDGE_ESTOP_SERVICE = "mmam/bridge/estop"
-"""std_srvs/Trigger: disarm the hardware bridge at once."""
+"""mmam_msgs/EStop: the rig's e-stop input (engaged: the bridge disarms at once and refuses to arm)."""
 
 CAMERA_IMAGE = "mmam/camera/image"
 """sensor_msgs/Image (mono8): the landmark camera's frames, stamped at exposure (camera driver or
