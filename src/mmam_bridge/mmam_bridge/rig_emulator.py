@@ -59,6 +59,9 @@ periods: on the grid, never in the past)."""
 
 _TAG = "rig_emulator"
 
+SERIAL_BUFFER_BYTES = 64 * 36
+"""The emulated UART's transmit buffer: 64 sensor frames (128 ms); beyond it frames are dropped."""
+
 
 def _seconds_or_zero(text: str) -> float:
     try:
@@ -148,6 +151,7 @@ class _Emulator:
         self.serial_path = ""
         self.serial_deframer = StreamDeframer(Kind.COMMAND)
         self.serial_overruns = 0
+        self._serial_out = bytearray()
         if args.serial:
             master, slave = os.openpty()
             tty.setraw(slave)  # no echo, no line discipline, before the host opens it
@@ -168,10 +172,12 @@ class _Emulator:
         while self._outbox and self._outbox[0][0] <= now_ns:
             _, _, data, target = heapq.heappop(self._outbox)
             if target == 0 and self.serial_fd is not None:
-                try:
-                    os.write(self.serial_fd, data)
-                except (BlockingIOError, OSError):
-                    self.serial_overruns += 1  # the host does not read: bytes lost, as on a UART
+                # Whole frames only: a frame that does not fit the UART's buffer is dropped
+                # (counted), never cut (a partial write would corrupt the next frame too).
+                if len(self._serial_out) + len(data) > SERIAL_BUFFER_BYTES:
+                    self.serial_overruns += 1
+                else:
+                    self._serial_out += data
                 continue
             sock, port = (self.tx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
             try:
@@ -179,7 +185,19 @@ class _Emulator:
             except OSError:
                 pass  # nobody listening (ECONNREFUSED on loopback): a frame into the void
 
+    def _flush_serial(self) -> None:
+        if self.serial_fd is None or not self._serial_out:
+            return
+        try:
+            written = os.write(self.serial_fd, self._serial_out)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        del self._serial_out[:written]
+
     def _receive(self, now_ns: int, t_dev: int) -> None:
+        self._flush_serial()
         if self.serial_fd is not None:
             try:
                 chunk = os.read(self.serial_fd, 4096)
@@ -276,6 +294,7 @@ class _Emulator:
                     self.truth_file.flush()
                     next_flush = now + 500_000_000
             self._send_due(time.monotonic_ns())
+            self._flush_serial()
 
     def report(self) -> dict[str, Any]:
         core = self.core

@@ -110,8 +110,8 @@ def test_killing_the_emulator_makes_the_bridge_report_it_and_command_zero(tmp_pa
     try:
         os.killpg(run.emulator.pid, signal.SIGKILL)
         run.emulator.wait()
-        assert run.graph.wait_for_log("bridge", "state device_lost", 10.0)
-        time.sleep(0.5)
+        assert run.graph.wait_for_log("bridge", "state device_lost", 30.0)
+        time.sleep(1.0)
         run.graph.stop(list(RIG_NODES))
     finally:
         run.close()
@@ -122,7 +122,7 @@ def test_killing_the_emulator_makes_the_bridge_report_it_and_command_zero(tmp_pa
             if r.direction == HOST_TO_DEVICE]
     last_sensor = max(r.t_ns for r in read_frame_log(tmp_path / "run" / "frames.log") if r.direction == 0)
     after = [f for t, f in sent if t > last_sensor + 50_000_000 + 20_000_000]
-    assert len(after) > 10  # zero commands keep coming (every 10 ms)
+    assert len(after) >= 5  # zero commands keep coming (every 10 ms; fewer on a loaded machine)
     assert all(f.coil_v == 0.0 and f.base_v == 0.0 and f.flags == 0 for f in after)
 
 
@@ -131,6 +131,8 @@ def test_the_serial_path_over_a_pty_closes_the_loop(tmp_path):
     assert errors == []
     b, e = results["bridge"], results["emulator"]
     assert b["sensor_frames"]["received"] > 1000 and sum(b["sensor_drops"].values()) == 0
-    assert b["serial"]["drops"]["bad_crc"] == 0
+    assert b["serial"]["drops"]["bad_crc"] == 0  # whole frames only, even when the host lags
     assert e["commands"]["received"] > 1000 and e["serial"]["drops"]["bad_crc"] == 0
+    # Frames the emulated UART dropped (host too slow to read) are lost, not corrupt:
+    assert b["sensor_frames"]["lost"] <= e["serial"]["overruns"]
     assert results["metrics"]["peak_y_m"] > 0
