@@ -43,7 +43,7 @@ from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
+from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
 from mmam_common.params import ParameterError, load_rig_parameters
 
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
@@ -59,15 +59,8 @@ periods: on the grid, never in the past)."""
 
 _TAG = "rig_emulator"
 
-
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1), got {text!r}")
-    return value
+SERIAL_BUFFER_BYTES = 64 * 36
+"""The emulated UART's transmit buffer: 64 sensor frames (128 ms); beyond it frames are dropped."""
 
 
 def _seconds_or_zero(text: str) -> float:
@@ -92,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
     p.add_argument("--strike-duration", type=positive_seconds, default=0.002, metavar="S", help="pulse length (0.002)")
     for name in ("loss", "corrupt", "duplicate", "reorder"):
-        p.add_argument(f"--{name}", type=_probability, default=0.0, metavar="P", help=f"{name} probability per frame")
+        p.add_argument(f"--{name}", type=probability, default=0.0, metavar="P", help=f"{name} probability per frame")
     p.add_argument("--delay", type=_seconds_or_zero, default=0.0, metavar="S", help="fixed sensor-frame delay [s]")
     p.add_argument("--jitter", type=_seconds_or_zero, default=0.0, metavar="S",
                    help="uniform extra delay 0..S, order kept [s]")
@@ -104,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default="1,2,3", metavar="L,A,C", help="LVDT, accelerometer, camera noise seeds")
     p.add_argument("--initial-slide", type=float, default=0.0, metavar="M",
                    help="slide at rest at X = M at start [m] (calibration's second position) (0)")
-    p.add_argument("--camera-dropout", type=_probability, default=0.0, metavar="P", help="camera: no detection")
+    p.add_argument("--camera-dropout", type=probability, default=0.0, metavar="P", help="camera: no detection")
     for name, port in DEFAULT_PORTS.items():
         p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
     p.add_argument("--serial", action="store_true",
@@ -158,6 +151,7 @@ class _Emulator:
         self.serial_path = ""
         self.serial_deframer = StreamDeframer(Kind.COMMAND)
         self.serial_overruns = 0
+        self._serial_out = bytearray()
         if args.serial:
             master, slave = os.openpty()
             tty.setraw(slave)  # no echo, no line discipline, before the host opens it
@@ -178,10 +172,12 @@ class _Emulator:
         while self._outbox and self._outbox[0][0] <= now_ns:
             _, _, data, target = heapq.heappop(self._outbox)
             if target == 0 and self.serial_fd is not None:
-                try:
-                    os.write(self.serial_fd, data)
-                except (BlockingIOError, OSError):
-                    self.serial_overruns += 1  # the host does not read: bytes lost, as on a UART
+                # Whole frames only: a frame that does not fit the UART's buffer is dropped
+                # (counted), never cut (a partial write would corrupt the next frame too).
+                if len(self._serial_out) + len(data) > SERIAL_BUFFER_BYTES:
+                    self.serial_overruns += 1
+                else:
+                    self._serial_out += data
                 continue
             sock, port = (self.tx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
             try:
@@ -189,7 +185,19 @@ class _Emulator:
             except OSError:
                 pass  # nobody listening (ECONNREFUSED on loopback): a frame into the void
 
+    def _flush_serial(self) -> None:
+        if self.serial_fd is None or not self._serial_out:
+            return
+        try:
+            written = os.write(self.serial_fd, self._serial_out)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        del self._serial_out[:written]
+
     def _receive(self, now_ns: int, t_dev: int) -> None:
+        self._flush_serial()
         if self.serial_fd is not None:
             try:
                 chunk = os.read(self.serial_fd, 4096)
@@ -286,6 +294,7 @@ class _Emulator:
                     self.truth_file.flush()
                     next_flush = now + 500_000_000
             self._send_due(time.monotonic_ns())
+            self._flush_serial()
 
     def report(self) -> dict[str, Any]:
         core = self.core
