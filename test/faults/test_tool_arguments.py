@@ -42,6 +42,10 @@ TOOLS = {
     "base_prbs_study": "mmam_experiments.base_prbs_study",
     "measure_kill_loss": "src/mmam_bag/tools/measure_kill_loss.py",
     "run_graph": "mmam_experiments.run_graph",
+    "bag_fuzz": "mmam_experiments.bag_fuzz",
+    "pareto_tune": "mmam_experiments.pareto",
+    "rejection_bound": "mmam_experiments.rejection_bound",
+    "run_rig": "mmam_experiments.rig_run",
 }
 
 

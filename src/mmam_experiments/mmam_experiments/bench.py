@@ -423,6 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--write-docs", action="store_true", help="write the tables into docs/benchmarks.md")
     parser.add_argument("--load", type=int_in_range(0, MAX_JOBS), default=2,
                         help=f"busy processes for the loaded row; [0, {MAX_JOBS}] (2)")
+    parser.add_argument("--sched-fifo", action="store_true",
+                        help="also the loaded wall-clock row with every node under SCHED_FIFO (opt-in: see "
+                             "docs/benchmarks.md, it starved this machine once)")
     return parser
 
 

@@ -35,7 +35,6 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -44,7 +43,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mmam_common.cli import ArgumentParser, fail
+from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, fail, number_in, print_json
 from mmam_common.params import ParameterError, RigParameters, default_config_dir, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
@@ -317,11 +316,15 @@ def plot_front(result: dict[str, Any], path: str | Path) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="pareto_tune", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--candidates", type=int, default=40, help="sampled weight sets (plus paper and --tune)")
-    parser.add_argument("--cases", type=int, default=12, help="ensemble cases per candidate")
-    parser.add_argument("--generations", type=int, default=1, help="rounds: the first samples, then refinements of the front")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--candidates", type=number_in(1, 10_000, integer=True), default=40,
+                        help="sampled weight sets (plus paper and --tune); [1, 10000] (40)")
+    parser.add_argument("--cases", type=number_in(1, 10_000, integer=True), default=12,
+                        help="ensemble cases per candidate; [1, 10000] (12)")
+    parser.add_argument("--generations", type=number_in(1, 100, integer=True), default=1,
+                        help="rounds: the first samples, then refinements of the front; [1, 100] (1)")
+    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0, help=f"[0, {MAX_SEED}] (0)")
+    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
+                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
     parser.add_argument("--out", default="output/pareto", help="directory: lqr_pareto.yaml, pareto.png, pareto.json")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -348,8 +351,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                "seed": args.seed, "generations": args.generations, "elapsed_s": time.monotonic() - started}
         (out / "pareto.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
         if args.json:
-            json.dump(doc, sys.stdout, indent=2)
-            print()
+            if print_json(doc, "pareto_tune"):
+                return 1
         else:
             inch = 1.0 / INCH_M
             n_ok = sum(c.feasible for c in result["candidates"])

@@ -30,10 +30,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import multiprocessing
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -43,7 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from mmam_common.cli import ArgumentParser
+from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, number_in, print_json
 from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_experiments.analysis import compute_metrics, save_figure
@@ -466,12 +464,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--impulse", type=positive_float, default=0.05, help="strike impulse [N s] (one case)")
     parser.add_argument("--horizon", type=positive_seconds, default=5.0, help="window after the strike [s]")
     parser.add_argument("--plant", choices=BOUND_PLANTS, default="mmam")
-    parser.add_argument("--ensemble", type=int, default=0, metavar="N",
-                        help="the bound of each of the first N cases of the ensemble's family")
-    parser.add_argument("--seed", type=int, default=0, help="family seed (with --ensemble)")
+    parser.add_argument("--ensemble", type=number_in(0, 10_000, integer=True), default=0, metavar="N",
+                        help="the bound of each of the first N cases of the ensemble's family; [0, 10000] (0)")
+    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
+                        help=f"family seed (with --ensemble); [0, {MAX_SEED}] (0)")
     parser.add_argument("--duration", type=positive_seconds, default=5.0,
                         help="run length of the family's cases [s] (window = duration - strike time)")
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
+                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
     parser.add_argument("--plot", default=None, help="PNG: the optimal trajectory beside the LQR's")
     parser.add_argument("--compare", action="append", default=[], metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="LQR designs in the plot (default: mmam with the paper's weights)")
@@ -541,8 +541,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"plot: {args.plot}")
         doc["elapsed_s"] = time.monotonic() - started
         if args.json:
-            json.dump(doc, sys.stdout, indent=2)
-            print()
+            return print_json(doc, "rejection_bound")
         return 0
     except (ExperimentError, ParameterError, argparse.ArgumentTypeError) as exc:
         return fail(str(exc))

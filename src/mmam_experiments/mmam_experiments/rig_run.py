@@ -40,12 +40,14 @@ import numpy as np
 import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
-from mmam_common.cli import ArgumentParser, int_in_range, positive_seconds
+from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, positive_seconds, print_json, probability, spec_type
+from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError, default_config_dir
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.processes import EXECUTABLES, ProcessGraph, repo_root
+from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
 
@@ -62,6 +64,11 @@ vision node, instead of the smart-camera frames into the bridge."""
 
 UP_TIMEOUT_S = 90.0
 """Wall time for the graph to come up (processes start slowly on a loaded 2-core machine) [s]."""
+
+
+_IMPULSE = next(spec for spec in PLANT_PARAMS if spec.name == "strike_impulse_Ns")
+MAX_FRAME_DELAY_S = 0.1
+"""Longest injected delay or jitter [s]: 50 periods, where the loop is long past useful."""
 
 
 def ports_for(domain_id: int) -> dict[str, int]:
@@ -282,13 +289,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",
                    help="wait after the graph is up, before the strike [s] (2)")
-    p.add_argument("--impulse", type=float, default=0.05, metavar="NS", help="strike impulse [N s] (0.05)")
+    p.add_argument("--impulse", type=spec_type(_IMPULSE), default=0.05, metavar="NS",
+                   help="strike impulse; [-10, 10] N s, the plant's strike_impulse_Ns range (0.05)")
     for name in ("loss", "corrupt", "duplicate", "reorder"):
-        p.add_argument(f"--{name}", type=float, default=0.0, metavar="P", help=f"{name} probability per frame")
-    p.add_argument("--jitter", type=float, default=0.0, metavar="S", help="sensor-frame jitter 0..S [s]")
-    p.add_argument("--delay", type=float, default=0.0, metavar="S", help="sensor-frame delay [s]")
-    p.add_argument("--fault-seed", type=int_in_range(0), default=0, metavar="N")
-    p.add_argument("--domain", type=int, metavar="ID", help="ROS domain (default: a free one of 215-232)")
+        p.add_argument(f"--{name}", type=probability, default=0.0, metavar="P", help=f"{name} probability per frame; [0, 1) (0)")
+    p.add_argument("--jitter", type=number_in(0.0, MAX_FRAME_DELAY_S, "s"), default=0.0, metavar="S",
+                   help=f"sensor-frame jitter 0..S; [0, {MAX_FRAME_DELAY_S:g}] s (0)")
+    p.add_argument("--delay", type=number_in(0.0, MAX_FRAME_DELAY_S, "s"), default=0.0, metavar="S",
+                   help=f"sensor-frame delay; [0, {MAX_FRAME_DELAY_S:g}] s (0)")
+    p.add_argument("--fault-seed", type=number_in(0, MAX_SEED, integer=True), default=0, metavar="N",
+                   help=f"seed of the injected faults; [0, {MAX_SEED}] (0)")
+    p.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True), metavar="ID",
+                   help=f"ROS domain; [0, {MAX_DOMAIN_ID}] (default: a free one of 215-232)")
     p.add_argument("--serial", action="store_true",
                    help="sensor and command frames over a pseudo-terminal pair (pyserial) instead of UDP")
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
@@ -339,7 +351,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     Path(args.out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
-        print(json.dumps(results, sort_keys=True))
+        if print_json(results, "run_rig", sort_keys=True):
+            return 1
     else:
         print("\n".join(summary_lines(results)))
     for error in errors:
