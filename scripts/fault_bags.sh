@@ -22,7 +22,7 @@ python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.in
 code=$?
 set -e
 if [ -f "$ROOT/output/faults/bag_fuzz.md" ]; then
-    python -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f"{d[\"mutations\"]} mutations (seed {d[\"seed\"]}), {d[\"wall_s\"]:.0f} s, {len(d[\"failures\"])} failures")' \
+    python -c 'import json,sys; d=json.load(open(sys.argv[1])); print("%d mutations (seed %d), %.0f s, %d failures" % (d["mutations"], d["seed"], d["wall_s"], len(d["failures"])))' \
         "$ROOT/output/faults/bag_fuzz.json"
     cat "$ROOT/output/faults/bag_fuzz.md"
 fi

@@ -42,6 +42,7 @@ TOOLS = {
     "base_prbs_study": "mmam_experiments.base_prbs_study",
     "measure_kill_loss": "src/mmam_bag/tools/measure_kill_loss.py",
     "run_graph": "mmam_experiments.run_graph",
+    "bag_fuzz": "mmam_experiments.bag_fuzz",
 }
 
 
@@ -140,6 +141,7 @@ CASES = [
     ("identify_experiment", ["--domain", "233"], "argument --domain: must be in [0, 232], got 233"),
     ("run_graph", ["--mode", "mmam", "--out", "o", "--impulse", "-11"], "argument --impulse: must be in [-10, 10] N*s"),
     ("run_graph", ["--mode", "mmam", "--out", "o", "--timeout", "0"], "argument --timeout: must be in (0, 86400] s"),
+    ("bag_fuzz", ["--mutations", "0", "--json"], "argument --mutations: must be in [1, 100000], got 0"),
     ("bench", ["--load", "65", "--json"], "argument --load: must be in [0, 64], got 65"),
     ("reproduce", ["--jobs", "0", "--json"], "argument --jobs: must be in [1, 64], got 0"),
     ("paper_claims", ["--jobs", "0", "--json"], "argument --jobs: must be in [1, 64], got 0"),

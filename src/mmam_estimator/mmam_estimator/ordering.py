@@ -138,8 +138,11 @@ class StampOrder:
                     self._waiting_since_ns = None
                     continue
                 if self._silent:
-                    self.counts["vision_skipped"] += 1
-                    self._next_due_ns += self.period_ns
+                    # Every due exposure up to due_by at once: a sample stamped far ahead (a
+                    # corrupt or hostile stamp) must not cost one iteration per camera period.
+                    skipped = (due_by - self._next_due_ns) // self.period_ns + 1
+                    self.counts["vision_skipped"] += skipped
+                    self._next_due_ns += skipped * self.period_ns
                     continue
                 if self._waiting_since_ns is None:
                     self._waiting_since_ns = now_ns

@@ -93,3 +93,15 @@ def test_bad_construction_is_refused():
         StampOrder(T, -1, 1)
     with pytest.raises(ValueError, match="wait_timeout_ns"):
         StampOrder(T, 0, 0)
+
+
+def test_a_sample_stamped_far_ahead_skips_the_silent_camera_grid_at_once():
+    # Issue 13 (bag fuzz): one accel stamp with a flipped high bit made the release loop step one
+    # camera period at a time (2^62 ns ahead: 1.5e11 iterations, a hang of estimate_bag).
+    order = StampOrder(N * T, 0, wait_timeout_ns=1)
+    assert [s.t_ns for s in order.add_accel(AccelInput(0, 0.0), 0)] == []  # waits for the vision at 0
+    assert [s.t_ns for s in order.poll(10)] == [0]  # timed out: the camera is silent
+    far = 2**62
+    released = order.add_accel(AccelInput(far, 1.0), 10)
+    assert [s.t_ns for s in released] == [far]
+    assert order.counts["vision_skipped"] == far // (N * T)  # every exposure in (0, far], counted

@@ -359,7 +359,7 @@ def _bag_check(bag: Path, work: Path, timeout_s: float) -> ToolRun:
         run.result = json.loads(_normalise(json.dumps(report), bag))
     if run.code == 1 and report is not None and report.get("problems"):
         # problems found: the refusal is the report itself (exit 1), each problem names the file
-        run.err = "error: " + "; ".join(report["problems"])
+        run.err = f"error: {report['bag']}: " + "; ".join(report["problems"])  # the report names the bag
     return run
 
 

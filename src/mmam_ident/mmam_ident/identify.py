@@ -233,10 +233,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print_json(_finite(exc.report), "identify")
         else:
             print(format_report(exc.report))
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {args.bag}: {exc}", file=sys.stderr)
         return 1
     except (IdentificationError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        # Name the bag: a data error (a gap, a stamp off the grid) may come from a damaged bag.
+        text = str(exc) if str(args.bag) in str(exc) else f"{args.bag}: {exc}"
+        print(f"error: {text}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
