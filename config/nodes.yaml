@@ -21,7 +21,9 @@ plant:
     seed: 1
     stop_after_s: 0.0           # [s], 0 = run forever
     exit_on_stop: false
-    lockstep_timeout_s: 1.0     # [s] steady time
+    lockstep_timeout_s: 1.0     # [s] steady time; a stall this long is a WARN on /diagnostics
+    stall_error_s: 5.0          # [s] steady time; a lockstep stall this long is an ERROR
+    command_timeout_s: 0.1      # [s] wall_clock: no command this long -> zero applied
     wait_truth_subscribers: 0   # multi-process runs: wait for this many mmam/truth subscribers
     wait_lvdt_subscribers: 0    # ... and mmam/lvdt subscribers before step 0
     wait_for_nodes: ""          # comma-separated nodes whose endpoints must all match before step 0
@@ -31,6 +33,7 @@ plant:
 
 accelerometer:
   ros__parameters:
+    period_s: 0.002             # [s] plant period T (bound of the time rule)
     noise_std: 0.05             # [m/s^2]
     bias: 0.0                   # [m/s^2]
     seed: 2

@@ -8,6 +8,9 @@
 #   paper were identified, not measured).
 # choices: values the paper does not give or gives inconsistently; each one is argued in
 #   docs/parameters.md with the equation number it concerns.
+# sensors: the measuring ranges behind the plausibility limits of every measured input
+#   (mmam_common.plausibility, docs/reliability.md); the paper gives none of them, so each
+#   is an assumption, argued in docs/parameters.md.
 table1:
   R1:   {value: 4.0,        unit: ohm,              source: "Table 1, coil resistance"}
   Ke1:  {value: 0.061441,   unit: V/(in/s),         source: "Table 1*, back-EMF constant"}
@@ -43,3 +46,8 @@ choices:
   #     current of a volt: the same force per volt at rest as the voltage amplifier);
   #   coil_current_limit / base_current_limit {unit: A}: default amp_limit / R (the current the
   #     +/-10 V drives through R at stall).
+sensors:
+  slide_travel:    {value: 12.0,    unit: in,          source: "slide half-travel +/-12 in, assumed (Fig. 1 shows an x-y table, no travel given)"}
+  accel_range:     {value: 50.0,    unit: g,           source: "accelerometer range +/-50 g, assumed (Section 5: piezoresistive; only C1 = 386.4 (in/s^2)/g given)"}
+  vision_field:    {value: 6.0,     unit: in,          source: "camera field +/-6 in about the rest position of the tip, assumed (Section 5: landmark tracking, no field given)"}
+  limit_margin:    {value: 0.25,    unit: "1",         source: "readings accepted up to 25 % beyond each physical limit (calibration, end-stop compliance), chosen"}

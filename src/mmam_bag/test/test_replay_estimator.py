@@ -51,7 +51,7 @@ def sensor_bag(tmp_path_factory):
             t_ns = k * 2_000_000
             record = 1_000_000_000 + t_ns
             a = -(omega**2) * amplitude * math.sin(omega * t_ns / 1e9) + rng.normal(0, 0.05)
-            writer.write_message("/mmam/accel", record, accel(header(time_cls(0, t_ns), "tip"), a))
+            writer.write_message("/mmam/accel", record, accel(header(time_cls(0, t_ns), "tip_accelerometer"), a))
             if k % VISION_EVERY == 0:
                 y = amplitude * math.sin(omega * t_ns / 1e9) + rng.normal(0, 5e-4)
                 sample = vision(header(time_cls(0, t_ns), "camera"), y, True)

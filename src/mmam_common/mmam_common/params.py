@@ -32,6 +32,7 @@ __all__ = [
     "ParamSpec",
     "default_config_dir",
     "default_rig_file",
+    "load_rig_document",
     "load_rig_parameters",
     "rig_from_paper_units",
     "validate_values",
@@ -433,6 +434,29 @@ def default_rig_file() -> Path:
     return default_config_dir() / "rig.yaml"
 
 
+def load_rig_document(path: str | os.PathLike[str] | None = None) -> tuple[Any, Path]:
+    """Read a rig parameter YAML file; returns ``(parsed document, file)``.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or parsed, naming the file.
+    """
+    file = Path(path) if path is not None else default_rig_file()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"rig parameters: cannot read {file}: {exc.strerror}") from None
+    try:
+        return yaml.safe_load(text), file
+    except yaml.YAMLError as exc:
+        # One line: the parser's own message spans several (context, snippet, caret).
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ParameterError(f"rig parameters: {file} is not valid YAML{where}: {problem}") from None
+
+
 def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParameters:
     """Read a rig parameter YAML file (paper units) and return SI parameters.
 
@@ -447,19 +471,7 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
         If the file cannot be read or parsed, naming the file, or if a value is invalid,
         naming the parameter.
     """
-    file = Path(path) if path is not None else default_rig_file()
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ParameterError(f"rig parameters: cannot read {file}: {exc.strerror}") from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        # One line: the parser's own message spans several (context, snippet, caret).
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ParameterError(f"rig parameters: {file} is not valid YAML{where}: {problem}") from None
+    document, file = load_rig_document(path)
     try:
         return rig_from_paper_units(document)
     except ParameterError as exc:

@@ -88,3 +88,32 @@ def on_change(
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(callback)
+
+
+def apply_or_refuse(
+    node: Node,
+    specs: Sequence[ParamSpec],
+    values: dict[str, Any],
+    setters: Mapping[str, Callable[[Any], None]],
+) -> None:
+    """Run-time changes: the parameters in ``setters`` are applied, every other one refused.
+
+    A node never answers "successful" to a change it ignores (docs/reliability.md,
+    "Parameters"): a change of a parameter with a setter is validated (its spec), applied by
+    the setter and written into ``values``; a change of any other parameter of ``specs`` is
+    refused with ``"<name>: cannot be changed at run time (restart the node)"``.
+    """
+
+    def apply(proposed: dict[str, Any]) -> None:
+        changed = sorted(k for k in proposed if proposed[k] != values[k])
+        fixed = [k for k in changed if k not in setters]
+        if fixed:
+            raise ParameterError(
+                f"{fixed[0]}: cannot be changed at run time (restart the node); "
+                f"run-time parameters: {', '.join(sorted(setters)) or 'none'}"
+            )
+        for name in changed:
+            setters[name](proposed[name])
+            values[name] = proposed[name]
+
+    on_change(node, specs, lambda: values, apply)

@@ -47,6 +47,7 @@ UNIT_TO_SI: dict[str, float] = {
     "kg*m^2": 1.0,
     "Pa": 1.0,
     "m^4": 1.0,
+    "g": STANDARD_GRAVITY_MPS2,
     "in": INCH_M,
     "in^4": INCH_M**4,
     "lbm": POUND_MASS_KG,

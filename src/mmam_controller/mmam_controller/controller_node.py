@@ -11,6 +11,12 @@ Thin wiring around the pure cores (:mod:`mmam_controller.controller`,
 * ``sync_mode = wall_clock``: a 2 ms steady-clock timer computes from the latest inputs;
   inputs silent for more than ``input_timeout_s`` zero the commands.
 
+Every input goes through the time rule (:mod:`mmam_common.time_rule`: a stamp too far ahead
+or behind is rejected and counted, a repeated stamp is the plant re-sending its step, which is
+answered with the last command again) and the plausibility limits of the rig
+(:mod:`mmam_common.plausibility`: a value beyond them, or a message of another frame, is
+replaced by NaN, which the core ignores, and the status says STATE_INVALID_INPUT).
+
 Weights, mode and observer noise are ROS parameters (:data:`CONTROLLER_PARAMS`); changing
 them at run time re-designs the gain, or is refused (old gain kept) if the design fails.
 """
@@ -24,13 +30,16 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, load_rig_parameters
+from mmam_common.plausibility import FRAMES, load_input_limits
 from mmam_common.ros_params import declare_and_read, on_change
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
-from mmam_controller.inputs import FreshnessWatchdog, LockstepInputs
+from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
     DESIGN_PARAMS,
@@ -45,6 +54,11 @@ from mmam_msgs.msg import (
 )
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
+
+RESEND_MIN_INTERVAL_NS = 10_000_000
+"""Steady time between two re-sends of one command [ns]: the plant re-sends a step at most once
+per ``lockstep_timeout_s``, whose minimum is 10 ms; so a burst of repeated stamps costs at
+most one command per 10 ms (docs/reliability.md)."""
 
 STATUS_IDLE_EVERY = 50
 """Steps between status messages when ``mmam/controller/status`` has no subscriber (10 Hz at 2 ms)."""
@@ -69,6 +83,8 @@ class ControllerNode(Node):
         self.values = declare_and_read(self, CONTROLLER_PARAMS)
         v = self.values
         self.rig = load_rig_parameters(v["rig_file"] or None)
+        self.limits = load_input_limits(v["rig_file"] or None)
+        self.clock_guard = guard_clock(self)
         self.core: LqrController = design_from_values(self.rig, v)
         self.gate = EngageGate(v["engage_position_std"])
         self._period_s: float = v["period_s"]
@@ -77,6 +93,18 @@ class ControllerNode(Node):
         self.lockstep = LockstepInputs(timeout_ns)
         self.freshness = FreshnessWatchdog(timeout_ns, self._steady_ns())
         self._latest: dict[str, Any] = {}
+        self._latest_invalid: dict[str, str] = {}
+        self._invalid: dict[int, list[str]] = {}
+        self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"])) for kind in INPUT_KINDS}
+        self.implausible = dict.fromkeys(INPUT_KINDS, 0)
+        """Inputs rejected by the plausibility limits or for their frame, per kind."""
+        self.wrong_frame = dict.fromkeys(INPUT_KINDS, 0)
+        self.resent_commands = 0
+        """Commands sent again for a step the plant re-sent (lockstep healing)."""
+        self._last_command: ActuatorCommand | None = None
+        self._last_command_sent_ns = 0
+        self.resends_skipped = 0
+        """Repeats not answered: within RESEND_MIN_INTERVAL_NS of the last send (a burst)."""
         self.rejected_inputs = 0
         self.watchdog_steps = 0
         self.steps = 0
@@ -126,13 +154,31 @@ class ControllerNode(Node):
     def _steady_ns(self) -> int:
         return self._steady.now().nanoseconds
 
-    def _input(self, kind: str, msg: Any, value: Any) -> None:
+    def _input(self, kind: str, msg: Any, value: tuple[float, ...]) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        verdict = self.stamp_rules[kind].check(stamp_ns)
+        if verdict is TimeVerdict.REPEAT:
+            self._on_repeat(kind, stamp_ns)
+            return
+        if not verdict.accepted:
+            self.get_logger().warning(
+                f"{kind} stamped {stamp_ns} ns rejected ({verdict.value}; the stream is at "
+                f"{self.stamp_rules[kind].now_ns} ns)", throttle_duration_sec=1.0)
+            return
+        if verdict is TimeVerdict.RESYNC:
+            self.lockstep.resync(kind, stamp_ns)
+        value, invalid = self._plausible(kind, msg.header.frame_id, value)
         now = self._steady_ns()
         self.freshness.feed(kind, now)
         self._latest[kind] = value
+        if invalid:
+            self._latest_invalid[kind] = invalid
+        else:
+            self._latest_invalid.pop(kind, None)
         if self.values["sync_mode"] != "lockstep":
             return
+        if invalid:
+            self._invalid.setdefault(stamp_ns, []).append(invalid)
         decision = self.lockstep.add(kind, stamp_ns, value, now)
         if decision is None:
             return
@@ -141,35 +187,80 @@ class ControllerNode(Node):
         else:
             self._zero(decision.stamp_ns, decision.reason)
 
+    _QUANTITIES = {"estimate": ("position", "velocity"), "lvdt": ("stroke",), "encoder": ("slide",)}
+
+    def _plausible(self, kind: str, frame_id: str, value: tuple[float, ...]) -> tuple[tuple[float, ...], str]:
+        """``value`` with every implausible entry replaced by NaN, and the reason ('' if none)."""
+        if frame_id != FRAMES[kind]:
+            self.wrong_frame[kind] += 1
+            self.implausible[kind] += 1
+            return tuple(math.nan for _ in value), f"{kind}: frame {frame_id!r} is not {FRAMES[kind]!r}"
+        out = list(value)
+        reasons = []
+        for i, quantity in enumerate(self._QUANTITIES[kind]):
+            reason = self.limits.check(quantity, value[i])
+            if reason and math.isfinite(value[i]):  # non-finite values: the core's own count
+                out[i] = math.nan
+                reasons.append(reason)
+        if kind == "estimate" and not (math.isfinite(value[2]) and value[2] >= 0):
+            out[2] = math.nan
+        if reasons:
+            self.implausible[kind] += 1
+        return tuple(out), (f"{kind}: {'; '.join(reasons)}" if reasons else "")
+
+    def _on_repeat(self, kind: str, stamp_ns: int) -> None:
+        """A repeated stamp: the plant re-sent its step. Answered again (once per re-send,
+        on its LVDT sample) if this step's command went out; else the watchdog answers it."""
+        last = self._last_command
+        if kind != "lvdt" or last is None or stamp_to_ns(last.header.stamp) != stamp_ns:
+            return
+        now = self._steady_ns()
+        if now - self._last_command_sent_ns < RESEND_MIN_INTERVAL_NS:
+            self.resends_skipped += 1
+            return
+        self._last_command_sent_ns = now
+        self._command_pub.publish(last)
+        self.resent_commands += 1
+        self.get_logger().warning(
+            f"step t={stamp_ns / 1e9:.3f} s re-sent by the plant: its command sent again",
+            throttle_duration_sec=1.0)
+
     def _on_estimate(self, msg: EndPointEstimate) -> None:
-        self._input("estimate", msg, (msg.position, msg.velocity, msg.covariance[0]))
+        covariance = msg.covariance[0] if len(msg.covariance) else math.nan
+        self._input("estimate", msg, (msg.position, msg.velocity, covariance))
 
     def _on_lvdt(self, msg: LvdtStroke) -> None:
-        self._input("lvdt", msg, msg.stroke)
+        self._input("lvdt", msg, (msg.stroke,))
 
     def _on_encoder(self, msg: BaseEncoder) -> None:
-        self._input("encoder", msg, msg.position)
+        self._input("encoder", msg, (msg.position,))
 
     # ------------------------------------------------------------------ stepping
-    def _compute(self, stamp_ns: int, values: dict[str, Any]) -> None:
+    def _compute(self, stamp_ns: int, values: dict[str, Any], invalid: list[str] | None = None) -> None:
+        if invalid is None:
+            invalid = self._invalid.pop(stamp_ns, [])
+        for stamp in [s for s in self._invalid if s < stamp_ns]:
+            del self._invalid[stamp]
         y, y_dot, p_yy = values["estimate"]
-        measurement = Measurement(float(y), float(y_dot), float(values["lvdt"]), float(values["encoder"]))
-        if not self.gate.ready(float(p_yy)):
-            step = self.core.observe(measurement, self._period_s)
-            self.steps += 1
+        (stroke,), (slide,) = values["lvdt"], values["encoder"]
+        measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
+        engaged = self.gate.ready(float(p_yy))
+        step = (self.core.update if engaged else self.core.observe)(measurement, self._period_s)
+        self.steps += 1
+        self.rejected_inputs += step.rejected_inputs
+        if invalid:
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
+                          f"implausible input ignored: {'; '.join(invalid)}")
+        elif step.rejected_inputs:
+            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, stroke, slide))
+                   if not math.isfinite(x)]
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
+                          f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
+        elif not engaged:
             std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
             self._publish(stamp_ns, step, ControllerStatus.STATE_WAITING,
                           f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
                           f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
-            return
-        step = self.core.update(measurement, self._period_s)
-        self.steps += 1
-        self.rejected_inputs += step.rejected_inputs
-        if step.rejected_inputs:
-            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, values["lvdt"], values["encoder"]))
-                   if not math.isfinite(x)]
-            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
-                          f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
         else:
             self._publish(stamp_ns, step, ControllerStatus.STATE_OK, "")
 
@@ -196,7 +287,7 @@ class ControllerNode(Node):
             self._zero(stamp_ns, "waiting for the first estimate, LVDT and encoder samples",
                        ControllerStatus.STATE_WAITING)
             return
-        self._compute(stamp_ns, self._latest)
+        self._compute(stamp_ns, self._latest, list(self._latest_invalid.values()))
 
     def _publish(self, stamp_ns: int, step: ControlStep, state: int, reason: str) -> None:
         command = ActuatorCommand()
@@ -204,6 +295,8 @@ class ControllerNode(Node):
         command.coil_voltage = step.coil_voltage
         command.base_voltage = step.base_voltage
         self._command_pub.publish(command)
+        self._last_command = command
+        self._last_command_sent_ns = self._steady_ns()
         if not self._status_due(state):
             return
         status = ControllerStatus()
@@ -217,9 +310,15 @@ class ControllerNode(Node):
         status.base_saturated = step.base_saturated
         status.integral_state = float(step.integral_state)
         status.state_estimate = [float(x) for x in step.state_estimate]
-        status.rejected_inputs = self.rejected_inputs + self.lockstep.late_inputs
+        status.rejected_inputs = self.rejected_inputs_total
         self._status_pub.publish(status)
         self.status_published += 1
+
+    @property
+    def rejected_inputs_total(self) -> int:
+        """Every input rejected so far: non-finite (core), late, by the time rule, implausible."""
+        return (self.rejected_inputs + self.lockstep.late_inputs
+                + sum(rule.rejected for rule in self.stamp_rules.values()) + sum(self.implausible.values()))
 
     def _status_due(self, state: int) -> bool:
         """Every step while someone subscribes; else on a change of state and every STATUS_IDLE_EVERY steps.

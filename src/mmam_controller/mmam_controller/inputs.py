@@ -127,11 +127,27 @@ class LockstepInputs:
                 )
         return None
 
+    def resync(self, kind: str, stamp_ns: int) -> None:
+        """The time rule re-synchronised the ``kind`` stream to ``stamp_ns``
+        (:mod:`mmam_common.time_rule`): forget its inputs stamped after it, and start again
+        if it went back to or before the last decided step (a restarted plant)."""
+        for stamp in [s for s in self._pending if s > stamp_ns]:
+            self._pending[stamp].pop(kind, None)
+            if not self._pending[stamp]:
+                del self._pending[stamp]
+                del self._started[stamp]
+        if self._done_stamp is not None and stamp_ns <= self._done_stamp:
+            self._done_stamp = None
+
     def poll(self, steady_ns: int) -> StepDecision | None:
-        """Watchdog check; returns a zero-command decision when the newest step timed out."""
+        """Watchdog check; returns a zero-command decision when the step in progress timed out.
+
+        The step in progress is the newest of the pending steps with the most inputs, so that
+        one input of a stray stamp (the only one of its step) is not taken for the plant's step.
+        """
         if not self._pending:
             return None
-        stamp_ns = max(self._pending)
+        stamp_ns = max(self._pending, key=lambda s: (len(self._pending[s]), s))
         if steady_ns - self._started[stamp_ns] <= self.timeout_ns:
             return None
         entry = self._pending[stamp_ns]

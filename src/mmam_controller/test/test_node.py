@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mmam_common.params import ParameterError, validate_values
+from mmam_common.plausibility import FRAMES
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
 from mmam_msgs.msg import ControllerStatus
 
@@ -79,11 +82,16 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
     assert graph.spin_until(lambda: any(s.state == ControllerStatus.STATE_WAITING for s in statuses))
     assert all(c.coil_voltage == 0.0 and c.base_voltage == 0.0 for c in commands)
 
+    fed = {"k": 0}
+
     def feed():
-        estimate = EndPointEstimate(position=0.005, velocity=0.0)
-        pubs["estimate"].publish(estimate)
-        pubs["lvdt"].publish(LvdtStroke(stroke=0.0))
-        pubs["encoder"].publish(BaseEncoder(position=0.0))
+        fed["k"] += 1  # a new stamp each time: the time rule takes a repeated stamp for a re-send
+        stamp = {"sec": 0, "nanosec": 2_000_000 * fed["k"]}
+        for kind, msg in (("estimate", EndPointEstimate(position=0.005, velocity=0.0)),
+                          ("lvdt", LvdtStroke(stroke=0.0)), ("encoder", BaseEncoder(position=0.0))):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp["sec"], stamp["nanosec"]
+            msg.header.frame_id = FRAMES[kind]
+            pubs[kind].publish(msg)
 
     feed_timer = feeder.create_timer(0.005, feed)
     assert graph.spin_until(lambda: any(c.base_voltage != 0.0 for c in commands))  # 5 mm off: it acts
@@ -122,10 +130,13 @@ def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
         stamp = {"sec": 0, "nanosec": 2_000_000 * (k + 1)}
         e = EndPointEstimate(position=y, velocity=0.0)
         e.header.stamp.sec, e.header.stamp.nanosec = stamp["sec"], stamp["nanosec"]
+        e.header.frame_id = FRAMES["estimate"]
         lv = LvdtStroke(stroke=0.0)
         lv.header.stamp = e.header.stamp
+        lv.header.frame_id = FRAMES["lvdt"]
         en = BaseEncoder(position=0.0)
         en.header.stamp = e.header.stamp
+        en.header.frame_id = FRAMES["encoder"]
         pub_l.publish(lv)
         pub_n.publish(en)
         pub_e.publish(e)
@@ -184,10 +195,76 @@ def test_status_every_step_while_subscribed_else_decimated(graph, subscribed):
     steps = 2 * STATUS_IDLE_EVERY + 3
     for k in range(steps):
         msgs = [EndPointEstimate(position=0.0, velocity=0.0), LvdtStroke(stroke=0.0), BaseEncoder(position=0.0)]
-        for pub, msg in zip(pubs, msgs):
+        for pub, msg, kind in zip(pubs, msgs, ("estimate", "lvdt", "encoder")):
             msg.header.stamp.nanosec = 2_000_000 * (k + 1)
+            msg.header.frame_id = FRAMES[kind]
             pub.publish(msg)
         assert graph.spin_until(lambda n=k + 1: len(commands) >= n)
     assert node.steps == steps
     # Unsubscribed: the first step (a change of state, from none), then steps 50 and 100.
     assert node.status_published == (steps if subscribed else 3)
+
+
+def _feed_step(node, k, stroke=0.0, position=0.002, frame=None):
+    """Feed step k's three inputs straight into the node's callbacks (no executor)."""
+    from mmam_msgs.msg import BaseEncoder, EndPointEstimate, LvdtStroke
+
+    msgs = {"estimate": EndPointEstimate(position=position, velocity=0.0, covariance=[1e-12, 0.0, 0.0, 1e-12]),
+            "lvdt": LvdtStroke(stroke=stroke), "encoder": BaseEncoder(position=0.0)}
+    for kind, msg in msgs.items():
+        msg.header.stamp.nanosec = 2_000_000 * k
+        msg.header.frame_id = frame or FRAMES[kind]
+    node._on_lvdt(msgs["lvdt"])
+    node._on_encoder(msgs["encoder"])
+    node._on_estimate(msgs["estimate"])
+
+
+def _commands_with(graph, bad_stroke, steps=60, bad_steps=range(10, 15)):
+    node = graph.add(ControllerNode(**graph.node_kwargs))
+    commands = []
+    node._command_pub.publish = lambda m: commands.append((m.coil_voltage, m.base_voltage))
+    statuses = []
+    node._status_pub.publish = statuses.append
+    for k in range(1, steps + 1):
+        _feed_step(node, k, stroke=bad_stroke if k in bad_steps else 0.0)
+    graph.remove(node)
+    return commands, statuses, node
+
+
+@pytest.mark.parametrize("bad", [1e300, 1.0, -0.01])
+def test_implausible_lvdt_never_drives_a_command(graph, bad):
+    """The issue's case: five LVDT samples of 1e300 (or +1 m) left both amplifiers at +-10 V with STATE_OK.
+
+    Now they are ignored exactly as a missing (NaN) sample: the same commands, bit for bit.
+    """
+    commands, statuses, node = _commands_with(graph, bad)
+    reference, _, _ = _commands_with(graph, math.nan)
+    assert commands == reference
+    assert node.implausible["lvdt"] == 5
+    states = [s.state for s in statuses]
+    assert ControllerStatus.STATE_INVALID_INPUT in states and "beyond the plausible" in statuses[
+        states.index(ControllerStatus.STATE_INVALID_INPUT)].reason
+    assert max(abs(c) for pair in commands for c in pair) < 10.0
+
+
+def test_plausible_lvdt_is_used(graph):
+    commands, statuses, node = _commands_with(graph, 0.004)  # within the 4.57 mm end stops
+    reference, _, _ = _commands_with(graph, math.nan)
+    assert node.implausible["lvdt"] == 0 and commands != reference
+
+
+def test_a_re_sent_step_is_answered_with_the_same_command_again(graph):
+    from mmam_controller.controller_node import RESEND_MIN_INTERVAL_NS
+
+    node = graph.add(ControllerNode(**graph.node_kwargs))
+    now = {"ns": 10**9}
+    node._steady_ns = lambda: now["ns"]  # steady time injected
+    commands = []
+    node._command_pub.publish = commands.append
+    _feed_step(node, 1)
+    now["ns"] += RESEND_MIN_INTERVAL_NS
+    _feed_step(node, 1)  # the plant re-sent step 1 (its command was lost)
+    assert len(commands) == 2 and commands[1] is commands[0] and node.resent_commands == 1
+    assert node.steps == 1  # computed once
+    _feed_step(node, 1)  # a burst of repeats: at most one answer per RESEND_MIN_INTERVAL_NS
+    assert len(commands) == 2 and node.resends_skipped == 1

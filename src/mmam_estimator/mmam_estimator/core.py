@@ -10,6 +10,7 @@ import math
 from typing import Any
 
 from mmam_common.params import ParamSpec
+from mmam_common.plausibility import load_input_limits
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.config import KalmanConfig
 from mmam_estimator.kalman import Estimate, MultirateKalman
@@ -52,8 +53,11 @@ ESTIMATOR_PARAMS = (
 def config_from_values(values: dict[str, Any]) -> KalmanConfig:
     """The :class:`KalmanConfig` for validated ``ESTIMATOR_PARAMS`` values.
 
-    The history covers ``max_latency_s`` with a margin (at least 64 steps).
+    The history covers ``max_latency_s`` with a margin (at least 64 steps). The accelerometer
+    and position limits are the plausibility limits of ``config/rig.yaml``
+    (:mod:`mmam_common.plausibility`).
     """
+    limits = load_input_limits()  # the rig's plausibility limits (docs/reliability.md)
     period = values["period_s"]
     history = max(64, math.ceil(values["max_latency_s"] / period) + 8)
     return KalmanConfig.from_std(
@@ -69,6 +73,8 @@ def config_from_values(values: dict[str, Any]) -> KalmanConfig:
         initial_covariance=((values["initial_position_std"] ** 2, 0.0),
                             (0.0, values["initial_velocity_std"] ** 2)),
         initialise_at_rest=values["initialise_at_rest"],
+        accel_limit=limits.accel,
+        position_limit=limits.position,
     )
 
 

@@ -5,6 +5,13 @@ publishes ``mmam/estimate`` (EndPointEstimate) at every accepted accelerometer s
 stamped with its stamp, and ``/diagnostics`` once per second of sample time. All the
 filtering is :class:`mmam_estimator.core.EstimatorCore` (the filter and the order it takes
 its inputs in, ``input_order``); this file only wires it.
+
+In front of the core (docs/reliability.md): the time rule (:mod:`mmam_common.time_rule`) per
+stream (an accelerometer stamp too far ahead, a negative one, or a vision stamp not accepted is
+dropped and counted; a stream re-synchronised backwards, i.e. a restarted plant, restarts the
+filter) and the frame check (an accelerometer sample of another frame is taken as a bad value,
+a vision sample of another frame is dropped). Every run-time parameter change is refused (the
+filter's design is fixed at start; restart the node).
 """
 
 from __future__ import annotations
@@ -16,10 +23,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.ros_params import declare_and_read
-from mmam_common.stamps import NS_PER_S, stamp_to_ns
+from mmam_common.plausibility import FRAMES
+from mmam_common.ros_params import apply_or_refuse, declare_and_read
+from mmam_common.stamps import NS_PER_S, s_to_ns, stamp_to_ns
+from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_estimator.core import (  # noqa: F401  (re-exported: the node's parameters)
     ESTIMATOR_PARAMS,
     INPUT_ORDERS,
@@ -50,7 +60,8 @@ def estimate_message(estimate: Estimate, frame_id: str = "") -> EndPointEstimate
     return msg
 
 
-def diagnostic_status(kalman: MultirateKalman, name: str, order: StampOrder | None = None) -> DiagnosticStatus:
+def diagnostic_status(kalman: MultirateKalman, name: str, order: StampOrder | None = None,
+                      inputs: dict[str, int] | None = None) -> DiagnosticStatus:
     """The filter's health: rejected inputs per reason, events, vision age, gate statistics."""
     gate = kalman.gate_statistics()
     since = kalman.time_since_vision_s()
@@ -77,6 +88,7 @@ def diagnostic_status(kalman: MultirateKalman, name: str, order: StampOrder | No
         KeyValue(key="gate.last_nis", value=f"{gate.last_nis:.6g}"),
     ]
     values += [KeyValue(key=f"order.{k}", value=str(v)) for k, v in order_counts.items()]
+    values += [KeyValue(key=f"input.{k}", value=str(v)) for k, v in (inputs or {}).items()]
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id="", values=values)
 
 
@@ -99,16 +111,64 @@ class EstimatorNode(Node):
         if self.order is not None:
             self.create_timer(_ORDER_POLL_S, self._on_order_poll, clock=self._steady)
         self.endpoint_reporter = EndpointReporter(self)
+        self.clock_guard = guard_clock(self)
+        period_ns = s_to_ns(self.values["period_s"])
+        self.stamp_rules = {"accel": StampRule(period_ns), "vision": StampRule(period_ns * self.values["vision_every"])}
+        self.input_counts = {f"{stream}_{what}": 0 for stream in self.stamp_rules
+                             for what in ("ahead", "old", "negative", "repeat", "resync", "wrong_frame")}
+        """Inputs the node dropped or flagged before the filter (the ``input.*`` diagnostics)."""
+        apply_or_refuse(self, ESTIMATOR_PARAMS, self.values, {})
+
+    def _time_rule(self, stream: str, msg: Any) -> int | None:
+        """The stamp if the time rule lets the sample through to the core, else None (counted).
+
+        Accelerometer samples repeated or before the stream's now go on (the filter rejects and
+        counts them itself); vision samples only when accepted (a burst costs one check each).
+        """
+        t_ns = stamp_to_ns(msg.header.stamp)
+        verdict = self.stamp_rules[stream].check(t_ns)
+        if verdict is not TimeVerdict.NEW:
+            self.input_counts[f"{stream}_{verdict.value}"] += 1
+        if verdict is TimeVerdict.RESYNC and self._restart_needed(t_ns):
+            self.get_logger().warning(f"{stream} re-synchronised back to {t_ns} ns: filter restarted")
+            self.core = EstimatorCore(self.values)
+            self.kalman, self.order = self.core.kalman, self.core.order
+            self._next_diagnostics_ns = None
+        if verdict.accepted or (stream == "accel" and verdict in (TimeVerdict.REPEAT, TimeVerdict.OLD)):
+            return t_ns
+        if verdict is not TimeVerdict.REPEAT:
+            self.get_logger().warning(
+                f"{stream} stamped {t_ns} ns dropped ({verdict.value}; the stream is at "
+                f"{self.stamp_rules[stream].now_ns} ns)", throttle_duration_sec=1.0)
+        return None
+
+    def _restart_needed(self, t_ns: int) -> bool:
+        last = self.kalman.last_stamp_ns
+        return last is not None and t_ns <= last
 
     def _now_ns(self) -> int:
         return self._steady.now().nanoseconds
 
     def _on_accel(self, msg: TipAcceleration) -> None:
-        self._frame_id = msg.header.frame_id
-        self._publish(self.core.accel(stamp_to_ns(msg.header.stamp), msg.acceleration, self._now_ns()))
+        t_ns = self._time_rule("accel", msg)
+        if t_ns is None:
+            return
+        acceleration = msg.acceleration
+        if msg.header.frame_id != FRAMES["accel"]:
+            self.input_counts["accel_wrong_frame"] += 1
+            acceleration = float("nan")  # a bad value: the filter steps on, holding the last good one
+        else:
+            self._frame_id = msg.header.frame_id
+        self._publish(self.core.accel(t_ns, acceleration, self._now_ns()))
 
     def _on_vision(self, msg: VisionPosition) -> None:
-        self._publish(self.core.vision(stamp_to_ns(msg.header.stamp), msg.position, msg.valid, self._now_ns()))
+        if msg.header.frame_id != FRAMES["vision"]:
+            self.input_counts["vision_wrong_frame"] += 1
+            return
+        t_ns = self._time_rule("vision", msg)
+        if t_ns is None:
+            return
+        self._publish(self.core.vision(t_ns, msg.position, msg.valid, self._now_ns()))
 
     def _on_order_poll(self) -> None:
         self._publish(self.core.poll(self._now_ns()))
@@ -124,7 +184,8 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self, t_ns: int) -> None:
         array = DiagnosticArray()
         array.header.stamp.sec, array.header.stamp.nanosec = divmod(t_ns, NS_PER_S)
-        array.status = [diagnostic_status(self.kalman, f"{self.get_name()}: multirate kalman", self.order)]
+        array.status = [diagnostic_status(self.kalman, f"{self.get_name()}: multirate kalman", self.order,
+                                          self.input_counts)]
         self.diagnostics_pub.publish(array)
 
 

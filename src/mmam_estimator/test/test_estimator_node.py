@@ -38,6 +38,7 @@ class _Feeder(Node):
     def vision(self, t_ns, position, valid=True):
         msg = VisionPosition(position=position, valid=valid)
         set_stamp(msg.header.stamp, t_ns)
+        msg.header.frame_id = "camera"
         self.vision_pub.publish(msg)
 
 

@@ -6,6 +6,9 @@ Section 5) of the true absolute tip acceleration: the instantaneous value at the
 (``sampling: instantaneous``, the default), or its mean over the sample period
 (``sampling: period_mean``, :class:`mmam_plant_sim.sensors.PeriodMeanAcceleration`), which
 keeps the impulsive velocity changes of strikes and end-stop impacts.
+
+Truth stamps go through the time rule (:mod:`mmam_common.time_rule`); ``noise_std`` and
+``bias`` can be changed at run time, every other parameter is refused at run time.
 """
 
 from __future__ import annotations
@@ -15,12 +18,13 @@ from typing import Any
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.ros_params import declare_and_read
+from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import PlantState, TipAcceleration
-from mmam_plant_sim.lockstep import StampFilter, StampVerdict
+from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration
 
@@ -49,7 +53,8 @@ class AccelerometerNode(Node):
         self.decimation = v["decimation"]
         self.sampling: str = v["sampling"]
         self._period_mean = PeriodMeanAcceleration()
-        self.filter = StampFilter()
+        self.filter = StampFilter(check_period(v["period_s"]))
+        self.clock_guard = guard_clock(self)
         self.published = 0
         self.ignored = 0
         self._last: TipAcceleration | None = None
@@ -57,6 +62,10 @@ class AccelerometerNode(Node):
         self._pub = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
         self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
         self.endpoint_reporter = EndpointReporter(self)
+        apply_or_refuse(self, ACCEL_PARAMS, self.values, {
+            "noise_std": lambda x: setattr(self.sensor, "noise_std", float(x)),
+            "bias": lambda x: setattr(self.sensor, "bias", float(x)),
+        })
 
     def _on_truth(self, truth: PlantState) -> None:
         t_ns = stamp_to_ns(truth.header.stamp)

@@ -25,6 +25,7 @@ import math
 from typing import Any, Protocol
 
 from mmam_common.params import ParameterError, check_number
+from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_plant_sim.errors import PlantError
 
 MODES = ("lockstep", "free_run", "wall_clock")
@@ -32,6 +33,24 @@ MODES = ("lockstep", "free_run", "wall_clock")
 
 DIAGNOSTICS_PERIOD_NS = 1_000_000_000
 """Diagnostics are published once per second of simulated time."""
+
+MAX_EXTERNAL_FORCE_N = 1.0e4
+"""Largest accepted |force| of an ExternalForce request [N]. A force held at the tip yields the beam at
+about sigma_y I / (L c) = 23 N (sigma_y = 270 MPa, c = h/2; docs/reliability.md "Overflow
+limits"); a 0.05 N s strike is 25 N over 2 ms. 1e4 N is 400 times that and keeps every per-step sum of pulses finite."""
+
+MAX_FORCE_DURATION_S = 1.0e6
+"""Longest accepted pulse [s]: the longest run ``stop_after_s`` allows. Keeps ``duration * 1e9``
+an integer number of nanoseconds (1e300 s overflowed)."""
+
+MAX_PENDING_PULSES = 1000
+"""Pulses held at once; a request beyond is rejected and counted (a burst cannot grow the
+per-step sum without bound)."""
+
+MAX_COMMAND_V = 1.0e3
+"""Largest accepted |command| [V]: 100 times the +/-10 V amplifiers (Section 3.2). Beyond it a
+command is not a voltage anyone meant (rejected as ``out_of_range``); below it the
+amplifier model saturates it."""
 
 
 class Verdict(enum.Enum):
@@ -41,6 +60,8 @@ class Verdict(enum.Enum):
     """Finite and, in lockstep, stamped ``t_k``: used for the step from ``t_k``."""
     NON_FINITE = "non_finite"
     """A NaN/inf voltage: rejected, the last valid command is held instead."""
+    OUT_OF_RANGE = "out_of_range"
+    """A voltage beyond :data:`MAX_COMMAND_V`: rejected as NON_FINITE is."""
     STALE = "stale"
     """Lockstep only: stamped before ``t_k`` (a duplicate or late answer): ignored."""
     FUTURE = "future"
@@ -175,10 +196,13 @@ def make_pulse(start_ns: int, duration_s: float, force: float, period_ns: int) -
     Raises
     ------
     ValueError
-        On a non-finite force, or a negative or non-finite duration.
+        On a force beyond +/-:data:`MAX_EXTERNAL_FORCE_N` or non-finite, or a duration
+        negative, non-finite or beyond :data:`MAX_FORCE_DURATION_S`.
     """
-    check_number("external force: force", force, unit="N", error=PlantError)
-    check_number("external force: duration", duration_s, minimum=0.0, unit="s", error=PlantError)
+    check_number("external force: force", force, minimum=-MAX_EXTERNAL_FORCE_N, maximum=MAX_EXTERNAL_FORCE_N,
+                 unit="N", error=PlantError)
+    check_number("external force: duration", duration_s, minimum=0.0, maximum=MAX_FORCE_DURATION_S, unit="s",
+                 error=PlantError)
     duration_ns = int(round(duration_s * 1e9)) or period_ns
     return ForcePulse(start_ns=int(start_ns), end_ns=int(start_ns) + duration_ns, force=float(force))
 
@@ -240,10 +264,14 @@ class PlantStepper:
         return self.simulator.outputs()
 
     def hold_command(self, coil_voltage: float, base_voltage: float) -> Verdict:
-        """Keep a command for the next steps (free_run, wall_clock); NON_FINITE rejects it."""
+        """Keep a command for the next steps (free_run, wall_clock); NON_FINITE or OUT_OF_RANGE
+        rejects it (the last valid command is held)."""
         if not (math.isfinite(coil_voltage) and math.isfinite(base_voltage)):
             self.counts.rejected[Verdict.NON_FINITE.value] += 1
             return Verdict.NON_FINITE
+        if abs(coil_voltage) > MAX_COMMAND_V or abs(base_voltage) > MAX_COMMAND_V:
+            self.counts.rejected[Verdict.OUT_OF_RANGE.value] += 1
+            return Verdict.OUT_OF_RANGE
         self.coil_voltage = float(coil_voltage)
         self.base_voltage = float(base_voltage)
         return Verdict.ACCEPTED
@@ -283,6 +311,9 @@ class PlantStepper:
         try:
             pulse = make_pulse(start_ns, duration_s, force, self.period_ns)
         except ValueError:
+            self.counts.rejected_forces += 1
+            return False
+        if len(self.forces.pending) >= MAX_PENDING_PULSES:
             self.counts.rejected_forces += 1
             return False
         if pulse.start_ns < self.t_ns:
@@ -328,41 +359,52 @@ class StampVerdict(enum.Enum):
     """How a sensor node treats one truth message (see :class:`StampFilter`)."""
 
     NEW = "new"
-    """A later stamp than any before, with finite values: sample it."""
+    """Accepted by the time rule (a new step), with finite values: sample it."""
     DUPLICATE = "duplicate"
     """The last stamp again (a lockstep re-publish): re-send, do not sample again."""
     OLD = "old"
-    """A stamp before the last one: ignored."""
+    """Rejected by the time rule (before the stream's now, too far ahead, negative): ignored."""
     NON_FINITE = "non_finite"
     """A non-finite value: ignored."""
 
 
 class StampFilter:
-    """Per-stamp bookkeeping of a sensor node fed by ``mmam/truth``.
+    """Per-stamp bookkeeping of a sensor node fed by ``mmam/truth``: the time rule
+    (:class:`mmam_common.time_rule.StampRule`) plus a finiteness check.
 
     Sensor noise is drawn once per plant step, so that a re-published step (after a
     lockstep timeout) gives the same sample and the run stays deterministic.
+
+    Parameters
+    ----------
+    period_ns : int
+        The plant period [ns] (the time rule's bound is a few of them).
 
     Attributes
     ----------
     accepted : int
         NEW stamps seen so far.
-    last_ns : int or None
-        The last NEW stamp [ns].
+    rule : StampRule
+        Its counts say why stamps were rejected.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, period_ns: int) -> None:
         self.accepted = 0
-        self.last_ns: int | None = None
+        self.rule = StampRule(period_ns)
+
+    @property
+    def last_ns(self) -> int | None:
+        """The stream's now: the last accepted stamp [ns]."""
+        return self.rule.now_ns
 
     def check(self, t_ns: int, *values: float) -> StampVerdict:
         """Classify a truth message stamped ``t_ns`` carrying ``values``."""
-        if self.last_ns is not None and t_ns == self.last_ns:
-            return StampVerdict.DUPLICATE
-        if self.last_ns is not None and t_ns < self.last_ns:
-            return StampVerdict.OLD
         if not all(math.isfinite(x) for x in values):
             return StampVerdict.NON_FINITE
-        self.last_ns = int(t_ns)
+        verdict = self.rule.check(t_ns)
+        if verdict is TimeVerdict.REPEAT:
+            return StampVerdict.DUPLICATE
+        if not verdict.accepted:
+            return StampVerdict.OLD
         self.accepted += 1
         return StampVerdict.NEW

@@ -34,7 +34,15 @@ PLANT_PARAMS = (
     ParamSpec("exit_on_stop", False, description="shut the node down when stop_after_s is reached"),
     ParamSpec(
         "lockstep_timeout_s", 1.0, 0.01, 3600.0, "s",
-        "steady time without a command after which the current step is re-published",
+        "steady time without a command after which the current step is re-published (and a WARN stall)",
+    ),
+    ParamSpec(
+        "stall_error_s", 5.0, 0.01, 3600.0, "s",
+        "lockstep: steady time without a step after which /diagnostics says ERROR (docs/reliability.md)",
+    ),
+    ParamSpec(
+        "command_timeout_s", 0.1, 0.004, 10.0, "s",
+        "wall_clock: steady time without a command after which zero is applied (docs/reliability.md)",
     ),
     ParamSpec(
         "wait_truth_subscribers", 0, 0, 100, "",
@@ -56,6 +64,7 @@ PLANT_PARAMS = (
 """ROS parameters of the plant node (defaults also in config/nodes.yaml)."""
 
 ACCEL_PARAMS = (
+    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant period T (the bound of the time rule, mmam_common.time_rule)"),
     ParamSpec("noise_std", 0.05, 0.0, 100.0, "m/s^2", "white-noise standard deviation"),
     ParamSpec("bias", 0.0, -100.0, 100.0, "m/s^2", "constant bias"),
     ParamSpec("seed", 2, 0, 2**31 - 1, "", "seed of the noise"),

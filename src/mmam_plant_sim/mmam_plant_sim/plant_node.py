@@ -4,6 +4,13 @@ Publishes ``/clock``, ``mmam/truth``, ``mmam/lvdt``, ``mmam/encoder`` (all stamp
 and ``/diagnostics`` (1 Hz of simulated time); subscribes to ``mmam/command`` and
 ``mmam/external_force``. The stepping rules live in :mod:`mmam_plant_sim.lockstep`; the
 physics in :mod:`mmam_plant_sim.simulator`. See docs/interfaces.md.
+
+Reliability (docs/reliability.md): in lockstep, a stall (no command for the current step) is
+a WARN on ``/diagnostics`` once it lasts ``lockstep_timeout_s`` (each re-send publishes the
+diagnostics) and an ERROR after ``stall_error_s``, naming the step and topic waited for; the
+next step publishes them again (OK). In ``wall_clock`` mode zero is applied once no command
+came for ``command_timeout_s``. ``lvdt_noise_std``, ``stall_error_s`` and
+``command_timeout_s`` can be changed at run time; every other parameter is refused.
 """
 
 from __future__ import annotations
@@ -19,14 +26,22 @@ from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import ReadinessMonitor
 from mmam_common.node_main import spin_node
 from mmam_common.params import load_rig_parameters
 from mmam_common.readiness import parse_node_list, unmatched_endpoints
-from mmam_common.ros_params import declare_and_read
+from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
-from mmam_plant_sim.lockstep import PlantStepper, Verdict, check_period
+from mmam_plant_sim.lockstep import (
+    MAX_EXTERNAL_FORCE_N,
+    MAX_FORCE_DURATION_S,
+    MAX_PENDING_PULSES,
+    PlantStepper,
+    Verdict,
+    check_period,
+)
 from mmam_plant_sim.node_params import NONLINEARITIES, PLANT_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Encoder, Lvdt
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
@@ -83,6 +98,13 @@ class PlantNode(Node):
         """Command latency and missed periods (wall_clock only; plant.timing.CommandTiming)."""
         self.lvdt = Lvdt(noise_std=v["lvdt_noise_std"], seed=v["seed"])
         self.encoder = Encoder(counts_per_rev=v["encoder_counts_per_rev"])
+        self.clock_guard = guard_clock(self)
+        self._last_step_steady_ns = self._created_ns
+        self._last_command_steady_ns: int | None = None
+        self.command_timeouts = 0
+        """wall_clock: times zero was applied because no command came for command_timeout_s."""
+        self._command_timed_out = False
+        self._stalled = False
 
         self._clock_pub = (
             self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS) if self.mode != "wall_clock" else None
@@ -117,6 +139,11 @@ class PlantNode(Node):
         else:
             tick_s = 0.0 if self.mode == "free_run" else self.period_ns * 1e-9
             self._step_timer = self.create_timer(tick_s, self._on_free_run_tick, clock=self._steady)
+        apply_or_refuse(self, PLANT_PARAMS, self.values, {
+            "lvdt_noise_std": lambda x: setattr(self.lvdt, "noise_std", float(x)),
+            "stall_error_s": lambda x: None,  # read from self.values where used
+            "command_timeout_s": lambda x: None,
+        })
         self.get_logger().info(
             f"plant: mode {self.mode}, T = {self.period_ns * 1e-6:g} ms, {v['n_modes']} modes, "
             f"non-linearities {[n for n in NONLINEARITIES if v[n]]}"
@@ -170,20 +197,51 @@ class PlantNode(Node):
         if self.stepper.diagnostics_due():
             self._publish_diagnostics()
 
+    def stall_s(self) -> float:
+        """Steady time since the last step (or start-up) [s]."""
+        return (self._steady.now().nanoseconds - self._last_step_steady_ns) * 1e-9
+
+    def _health(self) -> tuple[int, str, list[tuple[str, str]]]:
+        """Level, message and extra key-values of the plant's diagnostics."""
+        counts = self.stepper.counts
+        extra: list[tuple[str, str]] = []
+        if self.mode == "lockstep" and self._started and not self.stepper.stopped:
+            stall = self.stall_s()
+            extra += [("stall_s", f"{stall:.3f}"), ("waiting_for", self.waiting_for_text() if self._stalled else "")]
+            if self._stalled and stall > self.values["stall_error_s"]:
+                return DiagnosticStatus.ERROR, f"lockstep stalled {stall:.1f} s: {self.waiting_for_text()}", extra
+            if self._stalled:
+                return DiagnosticStatus.WARN, f"lockstep stalled {stall:.1f} s: {self.waiting_for_text()}", extra
+        if self.mode == "wall_clock":
+            extra += [("command_timeouts", str(self.command_timeouts)),
+                      ("command_timed_out", str(self._command_timed_out).lower())]
+            if self._command_timed_out:
+                return (DiagnosticStatus.WARN,
+                        f"no command for more than command_timeout_s = {self.values['command_timeout_s']} s: "
+                        "applying zero", extra)
+        errors = counts.rejected[Verdict.FUTURE.value]
+        warnings = (counts.rejected[Verdict.NON_FINITE.value] + counts.rejected[Verdict.OUT_OF_RANGE.value]
+                    + counts.rejected_forces + counts.republished + self.command_timeouts)
+        if errors:
+            return DiagnosticStatus.ERROR, "commands stamped in the future", extra
+        if warnings:
+            return DiagnosticStatus.WARN, "rejected inputs or lockstep timeouts", extra
+        return DiagnosticStatus.OK, "ok", extra
+
+    def waiting_for_text(self) -> str:
+        """What a stalled lockstep plant waits for."""
+        publishers = self.count_publishers(topics.COMMAND)
+        return (f"waiting for {topics.COMMAND} stamped t_k = {self.stepper.t_ns * 1e-9:.6f} s (step "
+                f"{self.stepper.k}; {publishers} publisher{'s' if publishers != 1 else ''})")
+
     def _publish_diagnostics(self) -> None:
         counts = self.stepper.counts
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: plant simulator"
         status.hardware_id = "mmam_plant_sim"
-        errors = counts.rejected[Verdict.FUTURE.value]
-        warnings = counts.rejected[Verdict.NON_FINITE.value] + counts.rejected_forces + counts.republished
-        if errors:
-            status.level, status.message = DiagnosticStatus.ERROR, "commands stamped in the future"
-        elif warnings:
-            status.level, status.message = DiagnosticStatus.WARN, "rejected inputs or lockstep timeouts"
-        else:
-            status.level, status.message = DiagnosticStatus.OK, "ok"
-        pairs = [("mode", self.mode), ("sim_time_s", f"{self.stepper.t_ns * 1e-9:.6f}")]
+        status.level, status.message, extra = self._health()
+        pairs = [("mode", self.mode), ("sim_time_s", f"{self.stepper.t_ns * 1e-9:.6f}")] + extra
+        pairs += [(f"clock_{k}", str(n)) for k, n in self.clock_guard.counts.items() if k != "accepted"]
         status.values = [KeyValue(key=k, value=val) for k, val in pairs + counts.as_key_values()]
         self._last_diagnostics_ns = self.stepper.t_ns
         array = DiagnosticArray()
@@ -193,8 +251,14 @@ class PlantNode(Node):
 
     def _after_step(self) -> None:
         self._started = True
+        self._last_step_steady_ns = self._steady.now().nanoseconds
         self._build_step_messages()
         self._publish_step()
+        if self._stalled:
+            self._stalled = False
+            self.get_logger().info(f"plant: lockstep goes on at step {self.stepper.k}")
+            if self._last_diagnostics_ns != self.stepper.t_ns:
+                self._publish_diagnostics()
         if self._timeout_timer is not None:
             self._timeout_timer.reset()
         if self.stepper.stopped:
@@ -235,13 +299,17 @@ class PlantNode(Node):
         if self.mode != "lockstep":
             if self.timing is not None:
                 self.timing.on_command(stamp_to_ns(msg.header.stamp), self._steady.now().nanoseconds)
-            if self.stepper.hold_command(msg.coil_voltage, msg.base_voltage) is Verdict.NON_FINITE:
-                self._warn_rejected(Verdict.NON_FINITE, msg)
+            verdict = self.stepper.hold_command(msg.coil_voltage, msg.base_voltage)
+            if verdict is not Verdict.ACCEPTED:
+                self._warn_rejected(verdict, msg)
+                return
+            self._last_command_steady_ns = self._steady.now().nanoseconds
+            self._command_timed_out = False
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         verdict = self.stepper.on_lockstep_command(stamp_ns, msg.coil_voltage, msg.base_voltage)
-        if verdict in (Verdict.ACCEPTED, Verdict.NON_FINITE):
-            if verdict is Verdict.NON_FINITE:
+        if verdict in (Verdict.ACCEPTED, Verdict.NON_FINITE, Verdict.OUT_OF_RANGE):
+            if verdict is not Verdict.ACCEPTED:
                 self._warn_rejected(verdict, msg)
             self._after_step()
         elif verdict is Verdict.FUTURE:
@@ -263,7 +331,8 @@ class PlantNode(Node):
         if not self.stepper.add_force(stamp_to_ns(msg.header.stamp), msg.duration, msg.force):
             self.get_logger().warning(
                 f"external force rejected: force {msg.force!r} N, duration {msg.duration!r} s "
-                "(force must be finite, duration finite and >= 0)",
+                f"(|force| <= {MAX_EXTERNAL_FORCE_N:g} N, 0 <= duration <= {MAX_FORCE_DURATION_S:g} s, "
+                f"at most {MAX_PENDING_PULSES} pulses pending)",
                 throttle_duration_sec=1.0,
             )
 
@@ -271,6 +340,7 @@ class PlantNode(Node):
         if self.stepper.stopped or not self._started:
             return
         self.stepper.counts.republished += 1
+        self._stalled = True
         self.get_logger().warning(
             f"no command stamped t_k = {self.stepper.t_ns} ns within "
             f"{self.values['lockstep_timeout_s']} s; re-publishing step {self.stepper.k}",
@@ -278,6 +348,7 @@ class PlantNode(Node):
         )
         for publisher, message in self._step_messages:
             publisher.publish(message)
+        self._publish_diagnostics()
 
     def _on_free_run_tick(self) -> None:
         if not self._started:
@@ -289,8 +360,26 @@ class PlantNode(Node):
             return
         if self.timing is not None:
             self.timing.on_advance(self.stepper.t_ns)
+        if self.mode == "wall_clock":
+            self._check_command_timeout()
         self.stepper.advance()
         self._after_step()
+
+    def _check_command_timeout(self) -> None:
+        """wall_clock: apply zero once no command came for ``command_timeout_s`` (counted once per silence)."""
+        since = self._last_command_steady_ns if self._last_command_steady_ns is not None else self._created_ns
+        silent_s = (self._steady.now().nanoseconds - since) * 1e-9
+        if silent_s <= self.values["command_timeout_s"] or self._command_timed_out:
+            return
+        if self._last_command_steady_ns is None and self.stepper.coil_voltage == 0 == self.stepper.base_voltage:
+            return  # no controller yet: the plant holds zero already
+        self._command_timed_out = True
+        self.command_timeouts += 1
+        self.stepper.hold_command(0.0, 0.0)
+        self.get_logger().warning(
+            f"no command for {silent_s:.3f} s (> command_timeout_s = {self.values['command_timeout_s']} s): "
+            "applying zero until the next command")
+        self._publish_diagnostics()
 
     def _on_stopped(self) -> None:
         if self._stop_handled:

@@ -159,6 +159,10 @@ class VisionCamera:
         return out
 
 
+COUNTS_LIMIT = 2**63 - 1
+"""The int64 range of ``BaseEncoder.counts``: :meth:`Encoder.read` saturates there."""
+
+
 class Encoder:
     """Incremental optical encoder on the motor shaft.
 
@@ -173,9 +177,14 @@ class Encoder:
         self.rad_per_count = 2.0 * math.pi / self.counts_per_rev
 
     def read(self, motor_angle: float) -> tuple[int, float]:
-        """(counts, quantized angle [rad]) for the true motor angle [rad]; counts = floor."""
+        """(counts, quantized angle [rad]) for the true motor angle [rad]; counts = floor.
+
+        The counts saturate at the int64 range of ``BaseEncoder.counts`` (a counter that
+        cannot go further, instead of an overflow in the message); the angle is then the
+        saturated count's.
+        """
         angle = _finite("motor_angle", motor_angle)
-        counts = math.floor(angle / self.rad_per_count + 1e-9)
+        counts = min(max(math.floor(angle / self.rad_per_count + 1e-9), -COUNTS_LIMIT), COUNTS_LIMIT)
         return counts, counts * self.rad_per_count
 
 

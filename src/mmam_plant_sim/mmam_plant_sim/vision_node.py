@@ -4,6 +4,9 @@ On each ``mmam/truth`` message it calls :meth:`mmam_plant_sim.sensors.VisionCame
 with the truth stamp and the true absolute tip position, and publishes every sample that is
 due on ``mmam/vision``, stamped with its exposure time (the sample itself appears
 ``latency_s`` later). T_v = N T (Section 5, Fig. 17).
+
+Truth stamps go through the time rule (:mod:`mmam_common.time_rule`); ``noise_std`` and
+``dropout_probability`` can be changed at run time, every other parameter is refused at run time.
 """
 
 from __future__ import annotations
@@ -13,9 +16,10 @@ from typing import Any
 from rclpy.node import Node
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
-from mmam_common.ros_params import declare_and_read
+from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_msgs.msg import PlantState, VisionPosition
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
@@ -51,12 +55,17 @@ class VisionNode(Node):
             dropout_probability=v["dropout_probability"],
             seed=v["seed"],
         )
-        self.filter = StampFilter()
+        self.filter = StampFilter(period_ns)
+        self.clock_guard = guard_clock(self)
         self.published = 0
         self.ignored = 0
         self._pub = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
         self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
         self.endpoint_reporter = EndpointReporter(self)
+        apply_or_refuse(self, VISION_PARAMS, self.values, {
+            "noise_std": lambda x: setattr(self.camera, "noise_std", float(x)),
+            "dropout_probability": lambda x: setattr(self.camera, "dropout_probability", float(x)),
+        })
 
     def _on_truth(self, truth: PlantState) -> None:
         t_ns = stamp_to_ns(truth.header.stamp)

@@ -186,10 +186,13 @@ def test_stepper_rejects_bad_construction():
 
 
 def test_stamp_filter():
-    f = StampFilter()
+    f = StampFilter(10)
     assert f.check(10, 1.0) is StampVerdict.NEW
     assert f.check(10, 1.0) is StampVerdict.DUPLICATE
     assert f.check(5, 1.0) is StampVerdict.OLD
     assert f.check(20, math.nan) is StampVerdict.NON_FINITE
     assert f.check(20, 2.0) is StampVerdict.NEW
     assert (f.accepted, f.last_ns) == (2, 20)
+    # The time rule: a stamp more than 5 periods ahead is rejected and does not move now.
+    assert f.check(20 + 5 * 10 + 1, 1.0) is StampVerdict.OLD
+    assert f.check(30, 1.0) is StampVerdict.NEW and f.last_ns == 30
