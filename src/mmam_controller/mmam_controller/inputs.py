@@ -142,14 +142,20 @@ class LockstepInputs:
     def poll(self, steady_ns: int) -> StepDecision | None:
         """Watchdog check; returns a zero-command decision when the step in progress timed out.
 
-        The step in progress is the newest of the pending steps with the most inputs, so that
-        one input of a stray stamp (the only one of its step) is not taken for the plant's step.
+        The candidates are the pending steps with the most inputs (so that one input of a stray
+        stamp, the only one of its step, is never taken for the plant's step). The watchdog
+        trips when the oldest candidate has waited longer than the timeout, and answers the
+        newest: in lockstep there is one candidate, the plant's step; against a wall-clock
+        plant, which goes on stepping, new steps keep arriving and the oldest one's age is what
+        tells that an input went silent.
         """
         if not self._pending:
             return None
-        stamp_ns = max(self._pending, key=lambda s: (len(self._pending[s]), s))
-        if steady_ns - self._started[stamp_ns] <= self.timeout_ns:
+        most = max(len(entry) for entry in self._pending.values())
+        candidates = [s for s, entry in self._pending.items() if len(entry) == most]
+        if steady_ns - min(self._started[s] for s in candidates) <= self.timeout_ns:
             return None
+        stamp_ns = max(candidates)
         entry = self._pending[stamp_ns]
         missing = tuple(k for k in self.kinds if k not in entry)
         self._missing = frozenset(missing)

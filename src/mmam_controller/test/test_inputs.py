@@ -72,3 +72,33 @@ def test_bad_arguments():
         LockstepInputs(0)
     with pytest.raises(ValueError, match=r"input kind 'gps' is not one of"):
         LockstepInputs(TIMEOUT).add("gps", 0, 0.0, 0)
+
+
+def test_watchdog_trips_against_a_plant_that_keeps_stepping():
+    """A wall-clock plant steps on: the newest step is always fresh, the oldest one's age trips."""
+    from mmam_controller.inputs import LockstepInputs
+
+    timeout = 100
+    inputs = LockstepInputs(timeout)
+    decision = None
+    for k in range(200):  # lvdt and encoder every 2 ns of steady time, the estimate never
+        inputs.add("lvdt", k, 0.0, 2 * k)
+        inputs.add("encoder", k, 0.0, 2 * k)
+        decision = inputs.poll(2 * k) or decision
+        if decision:
+            break
+    assert decision is not None and decision.missing == ("estimate",)
+    assert decision.stamp_ns == timeout // 2 + 1  # the newest step, when the oldest passed the timeout
+
+
+def test_a_stray_single_input_is_not_taken_for_the_step():
+    from mmam_controller.inputs import LockstepInputs
+
+    inputs = LockstepInputs(100)
+    inputs.add("estimate", 10**12, 0.0, 0)  # one stray estimate, far ahead
+    inputs.add("lvdt", 0, 0.0, 0)
+    inputs.add("encoder", 0, 0.0, 0)
+    decision = inputs.poll(1000)
+    assert decision.stamp_ns == 0 and decision.missing == ("estimate",)
+    inputs.resync("estimate", 2)  # the time rule re-synchronised the estimate stream
+    assert inputs.poll(10**6) is None  # the stray is gone

@@ -69,10 +69,13 @@ class FaultGraph:
         ``{node: {parameter: value}}`` on top of the case's parameters.
     strike_time_s : float
         The case's tip strike (0.05 N s).
+    keep_messages : bool
+        Keep every command, status and diagnostics message received (False: count them only,
+        in ``received``; the soak's memory stays flat).
     """
 
     def __init__(self, duration_s: float = 0.0, overrides: dict[str, dict[str, Any]] | None = None,
-                 strike_time_s: float = 0.05) -> None:
+                 strike_time_s: float = 0.05, keep_messages: bool = True) -> None:
         from rclpy.parameter import Parameter
 
         from mmam_experiments.case import node_parameters
@@ -96,6 +99,8 @@ class FaultGraph:
         self.statuses: list[Any] = []
         self.diagnostics: list[Any] = []
         self._drops: dict[str, int] = {}
+        self.keep_messages = keep_messages
+        self.received = {"command": 0, "status": 0, "diagnostics": 0}
         self._killed: list[Any] = []
         try:
             self._build()
@@ -126,9 +131,21 @@ class FaultGraph:
         profiles = {"command": qos.COMMAND_QOS, "force": qos.COMMAND_QOS, "clock": qos.CLOCK_QOS}
         self.publishers = {kind: injector.create_publisher(self.types[kind], topic, profiles.get(kind, qos.SENSOR_QOS))
                            for kind, topic in TOPIC_KINDS.items()}
-        injector.create_subscription(ActuatorCommand, topics.COMMAND, self.commands.append, qos.COMMAND_QOS)
-        injector.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, self.statuses.append, qos.STATUS_QOS)
-        injector.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, qos.STATUS_QOS)
+        def keeper(kind: str, store: list[Any]) -> Callable[[Any], None]:
+            def callback(msg: Any) -> None:
+                self.received[kind] += 1
+                if self.keep_messages or kind == "diagnostics":
+                    store.append(msg)
+                    if not self.keep_messages:
+                        del store[:-1]  # the last one only
+            return callback
+
+        injector.create_subscription(ActuatorCommand, topics.COMMAND, keeper("command", self.commands),
+                                     qos.COMMAND_QOS)
+        injector.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, keeper("status", self.statuses),
+                                     qos.STATUS_QOS)
+        injector.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, keeper("diagnostics", self.diagnostics),
+                                     qos.STATUS_QOS)
         self.injector = self.graph.add(injector)
         for name in NODE_NAMES[1:]:
             self.nodes[name] = self.graph.add(self._make(name))
@@ -156,7 +173,7 @@ class FaultGraph:
 
     def run_until(self, condition: Callable[[], bool], wall_timeout_s: float = 60.0) -> bool:
         """Spin until ``condition()``; False if the wall timeout (a safety net) passed first."""
-        return self.graph.spin_until(condition, wall_timeout_s=wall_timeout_s)
+        return self.graph.spin_until(condition, max_callbacks=2**62, wall_timeout_s=wall_timeout_s)
 
     def run_to(self, t_s: float, wall_timeout_s: float = 60.0) -> bool:
         """Spin until the plant's time reaches ``t_s`` [s]."""

@@ -303,6 +303,10 @@ class PlantNode(Node):
             if verdict is not Verdict.ACCEPTED:
                 self._warn_rejected(verdict, msg)
                 return
+            if self._last_command_steady_ns is None:
+                self.get_logger().info("plant: first command received")
+            elif self._command_timed_out:
+                self.get_logger().info("plant: commands are back")
             self._last_command_steady_ns = self._steady.now().nanoseconds
             self._command_timed_out = False
             return
