@@ -10,18 +10,9 @@ from __future__ import annotations
 import pytest
 
 from mmam_common import qos
-from mmam_experiments.fault_graph import FaultGraph
 
 BURST = 10_000
 
-
-@pytest.fixture()
-def faults():
-    graph = FaultGraph(duration_s=0.3)
-    try:
-        yield graph
-    finally:
-        graph.close()
 
 
 def _vision_exposure(faults, ahead: int) -> int:

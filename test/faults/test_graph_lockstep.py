@@ -12,15 +12,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from mmam_experiments.fault_graph import FaultGraph
 
 
-@pytest.fixture()
-def faults():
-    graph = FaultGraph(duration_s=0.3)
-    try:
-        yield graph
-    finally:
-        graph.close()
-
-
 def test_a_lost_command_is_answered_again_for_the_re_sent_step(faults):
     assert faults.run_to(0.1)
     faults.drop_next("controller", "_command_pub")

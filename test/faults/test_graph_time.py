@@ -24,14 +24,6 @@ STREAMS = {
 }
 
 
-@pytest.fixture()
-def faults():
-    graph = FaultGraph(duration_s=0.3)
-    try:
-        yield graph
-    finally:
-        graph.close()
-
 
 @pytest.mark.parametrize("kind", sorted(STREAMS))
 def test_one_far_future_stamp_is_rejected_and_counted_and_lockstep_goes_on(faults, kind):

@@ -12,7 +12,6 @@ import math
 
 import pytest
 
-from mmam_experiments.fault_graph import FaultGraph
 from mmam_msgs.msg import ControllerStatus
 
 BAD = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf, "1e300": 1e300, "spike": 1.0}
@@ -25,14 +24,6 @@ FIELDS = {"lvdt": "stroke", "encoder": "position", "estimate": "position", "acce
 def _controller_counts(node, kind):
     return node.implausible[kind] + node.rejected_inputs + node.wrong_frame[kind]
 
-
-@pytest.fixture()
-def faults():
-    graph = FaultGraph(duration_s=0.25)
-    try:
-        yield graph
-    finally:
-        graph.close()
 
 
 def _settle(faults, kind):

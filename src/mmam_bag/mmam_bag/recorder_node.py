@@ -23,6 +23,7 @@ from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
 from mmam_bag.playback import parse_topic_list
 from mmam_bag.writer import STORAGES, BagWriteError, BagWriter
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, ParamSpec
@@ -80,6 +81,7 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(_TICK_S, self.writer.flush_if_due)
         self._discovery_timer = self.create_timer(values["discovery_period"], self._discover)
         self.endpoint_reporter = EndpointReporter(self)
+        self.clock_guard = guard_clock(self)  # /clock rule: docs/reliability.md "Time"
         self.get_logger().info(
             f"recording {len(wanted)} topics to {self.writer.path} ({values['storage']}); "
             f"waiting for the type of: {', '.join(self._pending) or 'none'}"

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.timer import Timer
 
 from mmam_common import qos, topics
+from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, ParamSpec
@@ -132,6 +133,7 @@ class PrbsNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._watch_timer = self.create_timer(_WATCH_PERIOD_S, self._watch_trigger, clock=self._steady)
         self.endpoint_reporter = EndpointReporter(self)
+        self.clock_guard = guard_clock(self)  # /clock rule: docs/reliability.md "Time"
         self.get_logger().info(
             f"prbs: +/-{v['amplitude']:g} V on the {v['channel']}, bit {v['bit_steps']} x {v['period_s'] * 1e3:g} ms, "
             f"order {self.signal.order} (period {self.signal.period_bits} bits), {v['duration_s']:g} s, "
