@@ -30,6 +30,8 @@ def test_vision_burst_is_bounded_and_counted(faults, stamp):
     estimator = faults.nodes["estimator"]
     counts = estimator.input_counts
     dropped = counts["vision_repeat"] + counts["vision_old"] + counts["vision_ahead"]
+    print(f"burst: vision {stamp}: {dropped} of {BURST} taken and dropped by the time rule, "
+          f"{faults.nodes['controller'].watchdog_steps} zero-command steps")
     # Taken: at most the queue depth plus what the executor took while the burst was sent.
     assert 1 <= dropped <= BURST
     # Nothing of the burst went further than the time rule (the filter saw at most one sample of it).
