@@ -316,9 +316,10 @@ class ControllerNode(Node):
 
     @property
     def rejected_inputs_total(self) -> int:
-        """Every input rejected so far: non-finite (core), late, by the time rule, implausible."""
+        """Every input not used so far: entries the core ignored (non-finite, or implausible and
+        so replaced by NaN: counted once, there), late inputs, stamps the time rule rejected."""
         return (self.rejected_inputs + self.lockstep.late_inputs
-                + sum(rule.rejected for rule in self.stamp_rules.values()) + sum(self.implausible.values()))
+                + sum(rule.rejected for rule in self.stamp_rules.values()))
 
     def _status_due(self, state: int) -> bool:
         """Every step while someone subscribes; else on a change of state and every STATUS_IDLE_EVERY steps.

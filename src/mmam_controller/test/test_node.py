@@ -241,6 +241,7 @@ def test_implausible_lvdt_never_drives_a_command(graph, bad):
     reference, _, _ = _commands_with(graph, math.nan)
     assert commands == reference
     assert node.implausible["lvdt"] == 5
+    assert node.rejected_inputs_total == 5  # each counted once (the core ignored its NaN)
     states = [s.state for s in statuses]
     assert ControllerStatus.STATE_INVALID_INPUT in states and "beyond the plausible" in statuses[
         states.index(ControllerStatus.STATE_INVALID_INPUT)].reason
