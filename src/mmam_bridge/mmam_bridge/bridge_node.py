@@ -29,6 +29,7 @@ from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
 from mmam_common import qos, services, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
+from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import declare_and_read
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
@@ -121,7 +122,7 @@ class BridgeNode(Node):
         lvdt.stroke = float(s.stroke_m)
         enc.counts, enc.motor_angle, enc.position = int(s.encoder_counts), float(s.motor_angle_rad), \
             float(s.base_position_m)
-        acc.header.frame_id = "tip_accelerometer"
+        lvdt.header.frame_id, enc.header.frame_id, acc.header.frame_id = FRAMES["lvdt"], FRAMES["encoder"], FRAMES["accel"]
         acc.acceleration = float(s.acceleration_mps2)
         self._lvdt.publish(lvdt)
         self._encoder.publish(enc)
@@ -130,6 +131,7 @@ class BridgeNode(Node):
     def _publish_vision(self, s: VisionSample) -> None:
         msg = VisionPosition()
         set_stamp(msg.header.stamp, max(0, s.stamp_ns))
+        msg.header.frame_id = FRAMES["vision"]
         msg.position, msg.valid = float(s.position_m), bool(s.valid)
         self._vision.publish(msg)
 

@@ -21,6 +21,7 @@ from mmam_bridge.landmark import find_landmark, image_to_array
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
 from mmam_common.node_main import spin_node
+from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import declare_and_read
 from mmam_msgs.msg import VisionPosition
 
@@ -40,7 +41,7 @@ class CameraVisionNode(Node):
         self.counts["images"] += 1
         msg = VisionPosition()
         msg.header.stamp = image.header.stamp
-        msg.header.frame_id = image.header.frame_id
+        msg.header.frame_id = FRAMES["vision"]  # the estimator takes the vision stream's frame
         msg.position, msg.valid = math.nan, False
         try:
             pixels = image_to_array(image.height, image.width, image.encoding, image.step, bytes(image.data))

@@ -61,7 +61,7 @@ def test_rig_emulator_bad_arguments_are_one_line():
     result = subprocess.run([ROS2RUN, "mmam_bridge", "rig_emulator", "--loss", "1.5"], capture_output=True, text=True)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "error: argument --loss: expected a probability in [0, 1), got '1.5'"]
+        "error: argument --loss: must be in [0, 1), got 1.5"]
 
 
 def test_replay_sends_the_device_datagrams_at_their_pace(tmp_path, capsys):

@@ -9,6 +9,7 @@ from rclpy.parameter import Parameter
 
 from mmam_common import qos, topics
 from mmam_common.params import load_rig_parameters
+from mmam_common.plausibility import FRAMES
 from mmam_controller.controller import Measurement, build_controller
 from mmam_controller.controller_node import ControllerNode
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
@@ -41,6 +42,7 @@ def test_the_node_falls_back_to_the_lqr_and_says_so_when_the_solver_fails(graph)
     e.header.stamp.nanosec = 2_000_000
     lv, en = LvdtStroke(stroke=3e-3), BaseEncoder(position=0.0)
     lv.header.stamp = en.header.stamp = e.header.stamp
+    e.header.frame_id, lv.header.frame_id, en.header.frame_id = FRAMES["estimate"], FRAMES["lvdt"], FRAMES["encoder"]
     pubs[1].publish(lv)
     pubs[2].publish(en)
     pubs[0].publish(e)
