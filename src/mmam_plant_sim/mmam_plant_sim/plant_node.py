@@ -350,9 +350,11 @@ class PlantNode(Node):
             f"{self.values['lockstep_timeout_s']} s; re-publishing step {self.stepper.k}",
             throttle_duration_sec=5.0,
         )
+        # Say so first: a re-publish towards a peer that died can block in the middleware
+        # (reliable, shared memory) for longer than the WARN window.
+        self._publish_diagnostics()
         for publisher, message in self._step_messages:
             publisher.publish(message)
-        self._publish_diagnostics()
 
     def _on_free_run_tick(self) -> None:
         if not self._started:
