@@ -31,6 +31,7 @@ at this hour: nothing here is a test.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing
 import os
 import platform
@@ -39,7 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -73,16 +74,9 @@ def one_process(duration_s: float, executor: str) -> dict[str, float]:
     from mmam_experiments.case import paper_case
     from mmam_experiments.impulse_experiment import run_graph_experiment
 
-    saved = os.environ.get("MMAM_EXECUTOR")
-    os.environ["MMAM_EXECUTOR"] = executor
-    try:
+    with _environment({"MMAM_EXECUTOR": executor}):
         real = run_graph_experiment(paper_case("mmam", duration_s=duration_s))
         limit = run_in_process(int(round(duration_s / PERIOD_S)), executor)
-    finally:
-        if saved is None:
-            os.environ.pop("MMAM_EXECUTOR", None)
-        else:
-            os.environ["MMAM_EXECUTOR"] = saved
     rtf = duration_s / real["stepping_wall_s"]
     limit_rtf = PERIOD_S / limit
     return {"rtf": rtf, "limit_rtf": limit_rtf, "of_limit": rtf / limit_rtf}
@@ -171,19 +165,13 @@ def processes_limit(steps: int, out: Path, env: dict[str, str] | None = None) ->
     extra = {name: ["--node", name, "--steps", str(steps)] for name in BARE_NODES}
     params: dict[str, dict[str, Any]] = {name: {"use_sim_time": True} for name in BARE_NODES}
     params["recorder"] = {"output": str(out / "bag"), "use_sim_time": True}
-    saved = dict(os.environ)
-    os.environ.update(env or {})
-    try:
-        with ProcessGraph(out, params, extra_args=extra, executables=executables) as graph:
-            graph.start_all(["recorder", *BARE_NODES])
-            rc = graph.wait_exit("plant", 600.0)
-            graph.stop([n for n in ("recorder", *BARE_NODES) if n != "plant"])
-            if rc != 0:
-                raise RuntimeError(f"bare plant exited with {rc} (see {graph.logs / 'plant.log'})")
-            text = graph.log_text("plant")
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
+    with _environment(env or {}), ProcessGraph(out, params, extra_args=extra, executables=executables) as graph:
+        graph.start_all(["recorder", *BARE_NODES])
+        rc = graph.wait_exit("plant", 600.0)
+        graph.stop([n for n in ("recorder", *BARE_NODES) if n != "plant"])
+        if rc != 0:
+            raise RuntimeError(f"bare plant exited with {rc} (see {graph.logs / 'plant.log'})")
+        text = graph.log_text("plant")
     line = next(row for row in text.splitlines() if row.startswith(STEPPING_REPORT))
     n, seconds = int(line.split()[2]), float(line.split()[5])
     return n * PERIOD_S / seconds
@@ -334,14 +322,21 @@ def run_bench(quick: bool = False, load: int = 2,
     return out
 
 
-def _with_env(env: dict[str, str], work: Callable[[], Any]) -> Any:
+@contextlib.contextmanager
+def _environment(changes: dict[str, str]) -> Iterator[None]:
+    """``os.environ`` with ``changes`` inside the block, as it was after it."""
     saved = dict(os.environ)
-    os.environ.update(env)
+    os.environ.update(changes)
     try:
-        return work()
+        yield
     finally:
         os.environ.clear()
         os.environ.update(saved)
+
+
+def _with_env(env: dict[str, str], work: Callable[[], Any]) -> Any:
+    with _environment(env):
+        return work()
 
 
 def _wall_summary(report: dict[str, Any]) -> dict[str, Any]:

@@ -202,15 +202,13 @@ def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: 
         When a node or ``identify`` fails, or a wait passes ``MMAM_IDENT_WAIT_S`` (300 s).
     """
     attempts = 1 if case.real_rig else RECORDER_ATTEMPTS
-    for attempt in range(1, attempts + 1):
+    for attempt in range(1, attempts):
         try:
             return _run_identification_once(case, out, domain_id=domain_id, identify_args=identify_args)
-        except _RecorderBehind as exc:
-            if attempt == attempts:
-                raise StepFailed(str(exc)) from None
+        except _RecorderBehind:
             print(f"identify: the recorder fell behind (attempt {attempt} of {attempts}); running again",
                   file=sys.stderr)
-    raise AssertionError("unreachable")
+    return _run_identification_once(case, out, domain_id=domain_id, identify_args=identify_args)
 
 
 class _RecorderBehind(StepFailed):
