@@ -20,6 +20,7 @@ from mmam_bridge.errors import BridgeError
 from mmam_bridge.landmark import find_landmark, image_to_array
 from mmam_common import qos, topics
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import declare_and_read
@@ -31,6 +32,7 @@ class CameraVisionNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("camera_vision", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values, self.calibration = vision_settings(declare_and_read(self, CAMERA_VISION_PARAMS))
         self.counts = {"images": 0, "found": 0, "not_found": 0, "bad_images": 0}
         self._pub = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
@@ -47,7 +49,7 @@ class CameraVisionNode(Node):
             pixels = image_to_array(image.height, image.width, image.encoding, image.step, bytes(image.data))
         except BridgeError as exc:
             self.counts["bad_images"] += 1
-            self.get_logger().warning(f"image ignored: {exc}", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"image ignored: {exc}", 1.0)
             self._pub.publish(msg)
             return
         v = self.values

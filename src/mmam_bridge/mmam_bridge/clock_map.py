@@ -14,6 +14,13 @@ which is the sample instant in ROS time *plus* ``delay_min`` (one-way latency is
 observable from one direction; a round trip would be needed: docs/hardware_protocol.md).
 Until the first block is complete the running minimum of ``a - d`` is the offset (rho = 0).
 Stamps are made strictly increasing (a fit update never moves a stamp back).
+
+Once the first block is fitted, the offset the stamps use follows the fit at a bounded rate,
+:data:`MAX_SLEW`, as ntpd slews a clock: a refit never steps the stamps. Why: on a loaded
+host a lag that lasts a whole block raises that block's minimum (every frame of it waited), and
+the fit then jumps by the lag, tens of milliseconds. Stepped stamps would lead the streams'
+time rule by more than its bound (5 periods), and the graph would drop good samples until it
+re-synchronised. A real drift (crystals: within +-100 ppm each) is far inside the slew bound.
 """
 
 from __future__ import annotations
@@ -23,7 +30,11 @@ from collections import deque
 
 from mmam_bridge.errors import BridgeError
 
-__all__ = ["ClockMapper", "ClockEstimate"]
+__all__ = ["ClockMapper", "ClockEstimate", "MAX_SLEW"]
+
+MAX_SLEW = 500e-6
+"""Fastest change of the stamps' offset once fitted: 500 ppm of device time (ntpd's slew limit;
+two crystals' relative drift is within 200 ppm, so the fit is still followed)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +88,7 @@ class ClockMapper:
         self._rho = 0.0
         self._jitter = 0.0
         self._last_stamp: int | None = None
+        self._applied: tuple[int, float] | None = None  # (device time, offset used) of the last stamp
 
     def observe(self, device_ns: int, arrival_ns: int) -> None:
         """Record one frame's device time and arrival time (ROS) [ns]."""
@@ -138,14 +150,28 @@ class ClockMapper:
         """
         if not self.ready:
             raise BridgeError("to_ros: no frame observed yet")
-        stamp = int(device_ns) + int(round(self._predicted_delta(int(device_ns))))
+        delta = self._slewed_delta(int(device_ns))
+        if self._points:
+            self._applied = (int(device_ns), delta)
+        stamp = int(device_ns) + int(round(delta))
         if self._last_stamp is not None and stamp <= self._last_stamp:
             stamp = self._last_stamp + 1
         self._last_stamp = stamp
         return stamp
 
     def map_only(self, device_ns: int) -> int:
-        """ROS time of ``device_ns`` without the monotonic guard (a vision exposure in the past)."""
+        """ROS time of ``device_ns`` without the monotonic guard (a vision exposure in the past),
+        with the offset the stamps use (slew-limited, module docstring)."""
         if not self.ready:
             raise BridgeError("map_only: no frame observed yet")
-        return int(device_ns) + int(round(self._predicted_delta(int(device_ns))))
+        return int(device_ns) + int(round(self._slewed_delta(int(device_ns))))
+
+    def _slewed_delta(self, device_ns: int) -> float:
+        """The fitted offset at ``device_ns``, moved from the last stamp's offset by at most
+        :data:`MAX_SLEW` times the device time between them."""
+        target = self._predicted_delta(device_ns)
+        if self._applied is None:
+            return target
+        at, applied = self._applied
+        step = MAX_SLEW * abs(device_ns - at)
+        return min(max(target, applied - step), applied + step)

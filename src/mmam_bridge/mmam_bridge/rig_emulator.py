@@ -45,6 +45,7 @@ from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDef
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
 from mmam_common.params import ParameterError, load_rig_parameters
+from mmam_common.runtime import settle_garbage_collector
 
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
 
@@ -346,6 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot open the emulator's sockets on {LOOPBACK}: {exc.strerror or exc}")
+    settle_garbage_collector()  # a device holds its 2 ms tick: no collector pass over start-up's objects
     try:
         emulator.run(request)
     finally:

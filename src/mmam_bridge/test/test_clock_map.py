@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mmam_bridge.clock_map import ClockMapper
+from mmam_bridge.clock_map import MAX_SLEW, ClockMapper
 from mmam_bridge.errors import BridgeError
 
 T_NS = 2_000_000
@@ -54,3 +54,30 @@ def test_stamps_increase_strictly_and_before_a_fit_use_the_running_minimum():
 def test_bad_sizes_are_refused():
     with pytest.raises(BridgeError, match="blocks"):
         ClockMapper(blocks=1)
+
+
+def test_a_refit_that_jumps_is_followed_at_the_slew_limit_not_stepped():
+    # Two blocks of 10 frames with a 1 ms floor, then a whole block delayed by 80 ms (a host
+    # lag): the fit jumps by tens of ms, the stamps may move by at most MAX_SLEW per device ns.
+    mapper = ClockMapper(block=10, blocks=3)
+    d = 0
+    stamps, fitted = [], []
+    for k in range(60):
+        delay = 80_000_000 if 20 <= k < 30 else 1_000_000
+        d = k * T_NS
+        mapper.observe(d, d + delay)
+        stamps.append(mapper.to_ros(d))
+        fitted.append(mapper.estimate().offset_ns)
+    assert max(fitted) > 10_000_000  # the fit did jump (a block of 80 ms lag)
+    steps = np.diff(stamps)
+    # Each step is one period plus at most the slew over it (+1 ns rounding each side).
+    assert np.all(np.abs(steps - T_NS) <= MAX_SLEW * T_NS + 2)
+    assert np.all(steps > 0)
+
+
+def test_before_the_first_fit_the_running_minimum_is_not_slew_limited():
+    mapper = ClockMapper(block=10, blocks=3)
+    mapper.observe(0, 50_000_000)
+    assert mapper.to_ros(0) == 50_000_000
+    mapper.observe(T_NS, T_NS + 1_000_000)  # the running minimum drops by 49 ms at once
+    assert mapper.map_only(T_NS) == T_NS + 1_000_000

@@ -17,7 +17,7 @@ from mmam_controller.design import paper_weights
 from mmam_experiments.case import ImpulseCase
 from mmam_experiments.ensemble import Variant, run_ensemble
 from mmam_experiments.rig_loop import SETTLING_MMAM_WEIGHTS
-from mmam_experiments.rig_run import RIG_NODES, RigRun, read_truth, run_rig
+from mmam_experiments.rig_run import RigRun, read_truth, run_rig
 
 pytestmark = [
     pytest.mark.slow,
@@ -83,11 +83,12 @@ def _started(tmp_path, **kwargs):
 def test_killing_the_bridge_makes_the_emulator_watchdog_zero_the_outputs(tmp_path):
     run = _started(tmp_path, watchdog_timeout_s=0.1)
     try:
-        bridge = run.graph.processes["bridge"]
+        # The bridge's process (with --compose, the loop's: estimator and controller die with it).
+        bridge = run.graph.processes[run.process_of("bridge")]
         os.killpg(bridge.pid, signal.SIGKILL)
         bridge.wait()
         time.sleep(1.0)
-        run.graph.stop([n for n in RIG_NODES if n != "bridge"])
+        run.graph.stop([n for n in run.nodes if n != run.process_of("bridge")])
         assert run.stop_emulator() == 0
         report = __import__("json").loads(run.emulator_report.read_text())
     finally:
@@ -110,12 +111,12 @@ def test_killing_the_emulator_makes_the_bridge_report_it_and_command_zero(tmp_pa
     try:
         os.killpg(run.emulator.pid, signal.SIGKILL)
         run.emulator.wait()
-        assert run.graph.wait_for_log("bridge", "state device_lost", 30.0)
+        assert run.graph.wait_for_log(run.process_of("bridge"), "state device_lost", 30.0)
         time.sleep(1.0)
-        run.graph.stop(list(RIG_NODES))
+        run.graph.stop(list(run.nodes))
     finally:
         run.close()
-    log = run.graph.log_text("bridge")
+    log = run.graph.log_text(run.process_of("bridge"))
     lost_at = log.index("state device_lost")
     assert "no sensor frame for" in log[lost_at:]
     sent = [(r.t_ns, decode(r.data)) for r in read_frame_log(tmp_path / "run" / "frames.log")

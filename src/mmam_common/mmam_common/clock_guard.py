@@ -17,6 +17,7 @@ from typing import Any
 
 from rclpy.node import Node
 
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.stamps import stamp_to_ns
 from mmam_common.time_rule import ClockVerdict, clock_verdict
 
@@ -36,6 +37,7 @@ class ClockGuard:
 
     def __init__(self, node: Node) -> None:
         self._node = node
+        self._log = ThrottledLog(node.get_logger())
         source = node._time_source  # private: see the module docstring
         self._inner = source.clock_callback
         self.counts = {v.value: 0 for v in ClockVerdict}
@@ -52,16 +54,10 @@ class ClockGuard:
         verdict = clock_verdict(t_ns, self.last_ns)
         self.counts[verdict.value] += 1
         if verdict is ClockVerdict.NEGATIVE:
-            self._node.get_logger().warning(
-                f"/clock of {t_ns} ns is negative: ignored (the clock stays at {self.last_ns} ns)",
-                throttle_duration_sec=1.0,
-            )
+            self._log("warning", f"/clock of {t_ns} ns is negative: ignored (the clock stays at {self.last_ns} ns)", 1.0)
             return
         if verdict is ClockVerdict.RESET:
-            self._node.get_logger().warning(
-                f"/clock went back from {self.last_ns} ns to {t_ns} ns: taken as a reset",
-                throttle_duration_sec=1.0,
-            )
+            self._log("warning", f"/clock went back from {self.last_ns} ns to {t_ns} ns: taken as a reset", 1.0)
         self.last_ns = t_ns
         self._inner(msg)
 

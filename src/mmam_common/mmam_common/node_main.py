@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
@@ -14,6 +14,7 @@ from rclpy.signals import SignalHandlerOptions
 from mmam_common import shutdown
 from mmam_common.executors import make_executor
 from mmam_common.params import ParameterError
+from mmam_common.runtime import settle_garbage_collector
 
 CPU_REPORT_PREFIX = "mmam-cpu:"
 """Start of the line every node prints at exit: process CPU time, wall time, share."""
@@ -27,6 +28,25 @@ def spin_node(
 ) -> int:
     """Initialise rclpy, build the node, spin until SIGINT, SIGTERM or external shutdown.
 
+    One node: :func:`spin_nodes` with one factory (see there).
+    """
+    return spin_nodes([factory], args, executor_factory=executor_factory)
+
+
+def spin_nodes(
+    factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    *,
+    executor_factory: Callable[..., Executor] | None = None,
+) -> int:
+    """Initialise rclpy, build the nodes, spin them on one executor until SIGINT, SIGTERM or
+    external shutdown.
+
+    Several factories compose nodes in one process (``mmam_experiments compose``): each stays a
+    node of its own (name, parameters, topics), and their callbacks run in one thread, so a
+    message between them costs no process switch. The nodes are built in order and torn down
+    in reverse order; the process ends when any node shuts the context down.
+
     Shutdown is bounded (:mod:`mmam_common.shutdown`): rclpy's signal handlers are not
     installed; ours record the signal, and the node spins in ``spin_once`` calls of at most
     ``shutdown.SPIN_POLL_S``, so it notices the signal within one poll period whatever the
@@ -38,8 +58,8 @@ def spin_node(
 
     Parameters
     ----------
-    factory : callable
-        Builds the node (called after ``rclpy.init``).
+    factories : sequence of callable
+        Each builds one node (called after ``rclpy.init``, in order).
     args : list of str, optional
         Command-line arguments (``--ros-args ...``); None = ``sys.argv``.
     executor_factory : callable, optional
@@ -54,6 +74,8 @@ def spin_node(
         itself), 2 on bad parameters or arguments; ``shutdown.EXIT_FORCED`` comes from the
         deadline guard when the teardown hangs.
     """
+    if not factories:
+        raise ValueError("spin_nodes: no node to spin")
     # Until the node spins, a signal interrupts at once (a constructor may take seconds on a
     # loaded machine); from then on it is polled between callbacks.
     request = shutdown.install(raise_interrupt=True)
@@ -65,18 +87,22 @@ def spin_node(
     except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
-    node = None
+    nodes: list[Node] = []
     executor = None
     code = 0
     spinning = False
     started_wall = time.monotonic()
     try:
-        node = factory()
-        executor = (executor_factory or make_executor)(context=node.context)
-        executor.add_node(node)
+        for factory in factories:
+            nodes.append(factory())
+        context = nodes[0].context
+        executor = (executor_factory or make_executor)(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        settle_garbage_collector()
         request.raise_interrupt = False
         spinning = True
-        while not request.requested and node.context.ok():
+        while not request.requested and context.ok():
             executor.spin_once(timeout_sec=shutdown.SPIN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -90,7 +116,7 @@ def spin_node(
         elif isinstance(exc, (ParameterError, ValueError)):
             print(f"error: {exc}", file=sys.stderr)
             code = 2
-        elif isinstance(exc, RuntimeError) and node is not None and not node.context.ok():
+        elif isinstance(exc, RuntimeError) and nodes and not nodes[0].context.ok():
             # rclpy's RCLError "the given context is not valid": the node shut its own
             # context down (e.g. the plant's exit_on_stop) while the executor was building its
             # wait set. That is a normal end.
@@ -100,7 +126,7 @@ def spin_node(
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=0.5)
-        if node is not None:
+        for node in reversed(nodes):
             close = getattr(node, "close", None)
             if callable(close):
                 close()

@@ -32,6 +32,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.plausibility import FRAMES, load_input_limits
@@ -80,6 +81,7 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, CONTROLLER_PARAMS)
         v = self.values
         self.rig = load_rig_parameters(v["rig_file"] or None)
@@ -161,9 +163,8 @@ class ControllerNode(Node):
             self._on_repeat(kind, stamp_ns)
             return
         if not verdict.accepted:
-            self.get_logger().warning(
-                f"{kind} stamped {stamp_ns} ns rejected ({verdict.value}; the stream is at "
-                f"{self.stamp_rules[kind].now_ns} ns)", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"{kind} stamped {stamp_ns} ns rejected ({verdict.value}; the stream is at "
+                f"{self.stamp_rules[kind].now_ns} ns)", 1.0)
             return
         if verdict is TimeVerdict.RESYNC:
             self.lockstep.resync(kind, stamp_ns)
@@ -221,9 +222,7 @@ class ControllerNode(Node):
         self._last_command_sent_ns = now
         self._command_pub.publish(last)
         self.resent_commands += 1
-        self.get_logger().warning(
-            f"step t={stamp_ns / 1e9:.3f} s re-sent by the plant: its command sent again",
-            throttle_duration_sec=1.0)
+        self.log_throttled("warning", f"step t={stamp_ns / 1e9:.3f} s re-sent by the plant: its command sent again", 1.0)
 
     def _on_estimate(self, msg: EndPointEstimate) -> None:
         covariance = msg.covariance[0] if len(msg.covariance) else math.nan
@@ -268,7 +267,7 @@ class ControllerNode(Node):
         step = self.core.coast(self._period_s)
         if state == ControllerStatus.STATE_WATCHDOG:
             self.watchdog_steps += 1
-            self.get_logger().warning(f"watchdog: {reason}", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"watchdog: {reason}", 1.0)
         self._publish(stamp_ns, step, state, reason)
 
     def _on_watchdog_poll(self) -> None:

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import apply_or_refuse, declare_and_read
@@ -97,6 +98,7 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("estimator", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, ESTIMATOR_PARAMS)
         self.core = EstimatorCore(self.values)
         self.kalman: MultirateKalman = self.core.kalman
@@ -137,9 +139,8 @@ class EstimatorNode(Node):
         if verdict.accepted or (stream == "accel" and verdict in (TimeVerdict.REPEAT, TimeVerdict.OLD)):
             return t_ns
         if verdict is not TimeVerdict.REPEAT:
-            self.get_logger().warning(
-                f"{stream} stamped {t_ns} ns dropped ({verdict.value}; the stream is at "
-                f"{self.stamp_rules[stream].now_ns} ns)", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"{stream} stamped {t_ns} ns dropped ({verdict.value}; the stream is at "
+                               f"{self.stamp_rules[stream].now_ns} ns)", 1.0)
         return None
 
     def _restart_needed(self, t_ns: int) -> bool:

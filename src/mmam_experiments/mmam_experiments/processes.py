@@ -99,7 +99,9 @@ class ProcessGraph:
     extra_args : mapping, optional
         ``{node: [ros args]}`` appended after the params file (e.g. ``-p q1:=2.0``).
     executables : mapping, optional
-        ``{node: (package, executable)}`` instead of :data:`EXECUTABLES` (the bench's bare graph).
+        ``{node: (package, executable, *arguments)}`` instead of :data:`EXECUTABLES` (the bench's
+        bare graph; a composed process: ``("mmam_experiments", "compose", "estimator", ...)``,
+        whose name is then one process for several nodes).
     """
 
     _domain_lock: IO[str] | None
@@ -107,7 +109,7 @@ class ProcessGraph:
 
     def __init__(self, run_dir: str | Path, parameters: Mapping[str, Mapping[str, Any]], *,
                  domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None,
-                 executables: Mapping[str, tuple[str, str]] | None = None) -> None:
+                 executables: Mapping[str, tuple[str, ...]] | None = None) -> None:
         self.run_dir = Path(run_dir)
         self.logs = self.run_dir / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
@@ -136,12 +138,12 @@ class ProcessGraph:
     # ------------------------------------------------------------------ start
     def start(self, name: str) -> None:
         """Start node ``name`` (a key of :data:`EXECUTABLES`)."""
-        package, executable = self._executables[name]
+        package, executable, *arguments = self._executables[name]
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         log = open(self.logs / f"{name}.log", "wb")
         self._log_files[name] = log
-        argv = [str(self._ros2run), package, executable, "--ros-args", "--params-file", str(self.params_file),
+        argv = [str(self._ros2run), package, executable, *arguments, "--ros-args", "--params-file", str(self.params_file),
                 *self._extra.get(name, [])]
         if os.environ.get("MMAM_SCHED_FIFO"):
             # Real-time scheduling for every node (bench: what SCHED_FIFO buys); needs CAP_SYS_NICE.

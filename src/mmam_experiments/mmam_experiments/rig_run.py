@@ -58,6 +58,11 @@ RIG_NODES = ("recorder", "estimator", "controller", "bridge")
 
 RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge"), "camera": ("mmam_bridge", "camera_emulator"),
                    "camera_vision": ("mmam_bridge", "camera_vision")}
+LOOP_PROCESS = "loop"
+LOOP_NODES = ("estimator", "controller", "bridge")
+"""With ``--compose`` (the default): the nodes of the 2 ms loop in one process,
+``compose estimator controller bridge`` (:mod:`mmam_experiments.compose`), its log
+``logs/loop.log``. Without: one process per node, four process hops per sample."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
@@ -113,12 +118,14 @@ class RigRun:
     def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-                 serial: bool = False, camera: str = "smart") -> None:
+                 serial: bool = False, camera: str = "smart", compose: bool = True) -> None:
         self.out = Path(out)
         self.serial = serial
         if camera not in ("smart", "image"):
             raise ParameterError(f"camera: {camera!r} is not one of smart, image")
-        self.nodes = RIG_NODES + (CAMERA_NODES if camera == "image" else ())
+        self.compose = compose
+        loop = (LOOP_PROCESS,) if compose else LOOP_NODES
+        self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
         self.mode = mode
@@ -129,7 +136,8 @@ class RigRun:
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
-        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=RIG_EXECUTABLES)
+        executables = dict(RIG_EXECUTABLES, **{LOOP_PROCESS: ("mmam_experiments", "compose", *LOOP_NODES)})
+        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=executables)
         # The ports follow from the domain the graph claimed: add the bridge's section now.
         self.ports = ports_for(self.graph.domain_id)
         params["bridge"] = {"use_sim_time": False, "auto_arm": True, "device_port": self.ports["device"],
@@ -182,9 +190,14 @@ class RigRun:
             self._write_params()
         self.graph.start_all(self.nodes)
         for name, text in (("controller", "controller: mode"), ("bridge", "state armed")):
+            name = self.process_of(name)
             if not self.graph.wait_for_log(name, text, UP_TIMEOUT_S):
                 errors.append(f"{name} did not log {text!r} within {UP_TIMEOUT_S:g} s (see {self.graph.logs})")
         return errors
+
+    def process_of(self, node: str) -> str:
+        """The process (a key of the graph's processes) that runs ``node``."""
+        return LOOP_PROCESS if self.compose and node in LOOP_NODES else node
 
     def _serial_path(self, timeout_s: float = 30.0) -> str | None:
         deadline = time.monotonic() + timeout_s
@@ -254,15 +267,16 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
 def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
             log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-            serial: bool = False, camera: str = "smart") -> tuple[dict[str, Any], list[str]]:
+            serial: bool = False, camera: str = "smart", compose: bool = True) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
-                 serial=serial, camera=camera)
+                 serial=serial, camera=camera, compose=compose)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
-        log(f"{_TAG}: mode {mode}, {transport}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
+        processes = "the loop composed in one process" if compose else "one process per node"
+        log(f"{_TAG}: mode {mode}, {transport}, {processes}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
             f"ports {run.ports}, logs in {run.graph.logs}")
         errors += run.start()
         if not errors:
@@ -306,6 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
                    help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
                         "frames (camera_emulator) and the camera_vision node")
+    p.add_argument("--no-compose", dest="compose", action="store_false",
+                   help="one process per node (default: estimator, controller and bridge composed in one "
+                        "process, `compose`)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -343,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
-                                  serial=args.serial, camera=args.camera)
+                                  serial=args.serial, camera=args.camera, compose=args.compose)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -4,7 +4,7 @@
 
     run_graph --mode base|base_integral|mmam|stroke_aware|lqr_pareto --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
-              [--seeds LVDT,ACCEL,VISION] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
+              [--seeds LVDT,ACCEL,VISION] [--compose A,B,...] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
 
 Starts recorder, estimator, controller, accelerometer and vision, then the plant, which owns
 ``/clock``, waits for the start-up handshake (every endpoint matched), steps in lockstep,
@@ -13,6 +13,9 @@ with SIGINT; each must exit cleanly within 2 s. The bag is ``DIR/bag``, the logs
 ``DIR/logs/``, the parameters every node ran with ``DIR/params.yaml``. The controller runs the
 paper's weights for the mode; anything after ``--`` is appended to its ``--ros-args`` (e.g.
 ``-- -p q1:=2.0 -p r1:=10.0``). ``scripts/run_graph.sh`` is this tool.
+
+``--compose estimator,controller`` runs those nodes in one process (``logs/loop.log``,
+:mod:`mmam_experiments.compose`): the same nodes, topics and parameters, fewer process hops.
 
 ``--wall-clock`` runs the same six processes as against a rig: ``use_sim_time`` false, the
 plant in ``wall_clock`` mode (a 2 ms steady timer; it steps whether or not a command came),
@@ -42,9 +45,9 @@ from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import CONTROL_MODES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
-from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph
+from mmam_experiments.processes import EXECUTABLES, STOP_BOUND_S, NodeExit, ProcessGraph
 
-__all__ = ["GraphRunResult", "run_case", "main"]
+__all__ = ["COMPOSED_PROCESS", "GraphRunResult", "graph_processes", "run_case", "main"]
 
 _TAG = "run_graph"
 
@@ -77,39 +80,86 @@ class GraphRunResult:
         return not self.errors
 
 
-def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
-             controller_args: Sequence[str] = (), log: Callable[[str], object] = print,
-             wall_clock: bool = False) -> GraphRunResult:
-    """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
+COMPOSED_PROCESS = "loop"
+"""The process name (and log name) of the nodes ``--compose`` puts in one process."""
+
+
+def graph_processes(compose: Sequence[str] = ()) -> tuple[list[str], dict[str, tuple[str, ...]]]:
+    """The processes of the graph in start order, and their executables.
+
+    Parameters
+    ----------
+    compose : sequence of str
+        Nodes of :data:`GRAPH_NODES` to run in one process, :data:`COMPOSED_PROCESS`
+        (``mmam_experiments compose``), started where the first of them would be.
 
     Raises
     ------
     ParameterError
-        If ``out/bag`` exists already.
+        A name that is not a graph node, or one given twice.
+    """
+    for name in compose:
+        if name not in GRAPH_NODES:
+            raise ParameterError(f"--compose: {name!r} is not one of {', '.join(GRAPH_NODES)}")
+    if len(set(compose)) != len(compose):
+        raise ParameterError(f"--compose: a node named twice in {','.join(compose)}")
+    executables: dict[str, tuple[str, ...]] = dict(EXECUTABLES)
+    if not compose:
+        return list(GRAPH_NODES), executables
+    ordered = [n for n in GRAPH_NODES if n in compose]  # start order of the graph, whatever the order given
+    executables[COMPOSED_PROCESS] = ("mmam_experiments", "compose", *ordered)
+    processes: list[str] = []
+    for name in GRAPH_NODES:
+        if name not in compose:
+            processes.append(name)
+        elif COMPOSED_PROCESS not in processes:
+            processes.append(COMPOSED_PROCESS)
+    return processes, executables
+
+
+def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
+             controller_args: Sequence[str] = (), log: Callable[[str], object] = print,
+             wall_clock: bool = False, compose: Sequence[str] = ()) -> GraphRunResult:
+    """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
+
+    ``compose``: nodes run in one process (:func:`graph_processes`); the exits and errors are
+    then those of the processes.
+
+    Raises
+    ------
+    ParameterError
+        If ``out/bag`` exists already, or ``compose`` names a node badly.
     """
     out = Path(out)
     bag = out / "bag"
     if bag.exists():
         raise ParameterError(f"--out: {bag} exists; choose another --out")
+    processes, executables = graph_processes(compose)
+    if "controller" in compose and controller_args:
+        raise ParameterError("controller arguments after '--' apply to the controller's own process; "
+                             "not with the controller composed (use a parameter file)")
+    plant = COMPOSED_PROCESS if "plant" in compose else "plant"
     started = time.monotonic()
     errors: list[str] = []
     graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag), wall_clock=wall_clock),
-                         domain_id=domain_id, extra_args={"controller": list(controller_args)})
+                         domain_id=domain_id, extra_args={"controller": list(controller_args)},
+                         executables=executables)
     exits: dict[str, NodeExit] = {}
     try:
         log(f"{_TAG}: mode {case.mode}, {case.duration_s} s, impulse {case.impulse_Ns} N s at "
-            f"{case.strike_time_s} s, ROS_DOMAIN_ID {graph.domain_id}, logs in {graph.logs}")
-        graph.start_all(GRAPH_NODES)
-        plant_rc = graph.wait_exit("plant", timeout_s)
+            f"{case.strike_time_s} s, ROS_DOMAIN_ID {graph.domain_id}, logs in {graph.logs}"
+            + (f", {', '.join(compose)} in one process" if compose else ""))
+        graph.start_all(processes)
+        plant_rc = graph.wait_exit(plant, timeout_s)
         if plant_rc is None:
             errors.append(f"the graph did not finish {case.duration_s} s of sim time within {timeout_s:g} s of "
                           f"wall time; stopped (see {graph.logs})")
-        others = [name for name in GRAPH_NODES if name != "plant"]
-        exits = graph.stop(others + (["plant"] if plant_rc is None else []))
+        others = [name for name in processes if name != plant]
+        exits = graph.stop(others + ([plant] if plant_rc is None else []))
         if plant_rc is not None:
-            exits["plant"] = NodeExit("plant", plant_rc, 0.0, False, False)
+            exits[plant] = NodeExit(plant, plant_rc, 0.0, False, False)
             if plant_rc != 0:
-                errors.append(f"plant exited with {plant_rc} (see {graph.logs / 'plant.log'})")
+                errors.append(f"{plant} exited with {plant_rc} (see {graph.logs / (plant + '.log')})")
         for name in others:
             errors += _exit_errors(exits[name], graph)
     except KeyboardInterrupt:
@@ -130,7 +180,7 @@ def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str,
     assert result.logs is not None
     timing: dict[str, Any] | None = None
     cpu: dict[str, dict[str, float]] = {}
-    for name in GRAPH_NODES:
+    for name in sorted(result.exits):
         text = (result.logs / f"{name}.log").read_text(encoding="utf-8", errors="replace")
         for line in text.splitlines():
             if "plant: timing " in line:
@@ -172,6 +222,15 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
     return lvdt, accel, vision
 
 
+def _node_list(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    try:
+        graph_processes(names)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--compose: ")) from None
+    return names
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
     parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
@@ -184,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rig-file", default="", metavar="F", help="the plant's rig YAML (default config/rig.yaml)")
     parser.add_argument("--seeds", type=parse_seeds, default=(1, 2, 3), metavar="L,A,V",
                         help="LVDT, accelerometer and vision noise seeds (1,2,3)")
+    parser.add_argument("--compose", type=_node_list, default=(), metavar="A,B,...",
+                        help=f"run these nodes in one process ({COMPOSED_PROCESS}.log), e.g. estimator,controller; "
+                             f"of {','.join(GRAPH_NODES)} (default: one process each)")
     parser.add_argument("--wall-clock", action="store_true",
                         help="run on the wall clock as against a rig (2 ms plant timer), print the timing report")
     return parser
@@ -206,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           duration_s=args.duration, rig_file=args.rig_file,
                           lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
         result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
-                          controller_args=controller_args, wall_clock=args.wall_clock)
+                          controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose)
     except (ParameterError, RuntimeError) as exc:
         print(f"{_TAG}: error: {exc}", file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import stamp_to_ns
@@ -47,6 +48,7 @@ class AccelerometerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("accelerometer", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, ACCEL_PARAMS)
         v = self.values
         self.sensor = Accelerometer(noise_std=v["noise_std"], bias=v["bias"], seed=v["seed"])
@@ -78,9 +80,7 @@ class AccelerometerNode(Node):
             return
         if verdict is not StampVerdict.NEW:
             self.ignored += 1
-            self.get_logger().warning(
-                f"truth stamped {t_ns} ns ignored ({verdict.value})", throttle_duration_sec=1.0
-            )
+            self.log_throttled("warning", f"truth stamped {t_ns} ns ignored ({verdict.value})", 1.0)
             return
         if (self.filter.accepted - 1) % self.decimation:
             return

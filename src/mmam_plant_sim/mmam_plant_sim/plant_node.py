@@ -28,6 +28,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import ReadinessMonitor
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.params import load_rig_parameters
 from mmam_common.readiness import parse_node_list, unmatched_endpoints
@@ -67,6 +68,7 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("plant", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, PLANT_PARAMS)
         v = self.values
         self.mode: str = v["mode"]
@@ -317,39 +319,27 @@ class PlantNode(Node):
                 self._warn_rejected(verdict, msg)
             self._after_step()
         elif verdict is Verdict.FUTURE:
-            self.get_logger().error(
-                f"command stamped {stamp_ns} ns is ahead of the plant's step t_k = "
-                f"{self.stepper.t_ns} ns; ignored (a controller must answer the step it was given)",
-                throttle_duration_sec=1.0,
-            )
+            self.log_throttled("error", f"command stamped {stamp_ns} ns is ahead of the plant's step t_k = "
+                f"{self.stepper.t_ns} ns; ignored (a controller must answer the step it was given)", 1.0)
 
     def _warn_rejected(self, verdict: Verdict, msg: ActuatorCommand) -> None:
-        self.get_logger().warning(
-            f"command rejected ({verdict.value}): coil {msg.coil_voltage!r} V, base "
+        self.log_throttled("warning", f"command rejected ({verdict.value}): coil {msg.coil_voltage!r} V, base "
             f"{msg.base_voltage!r} V; holding coil {self.stepper.coil_voltage} V, base "
-            f"{self.stepper.base_voltage} V",
-            throttle_duration_sec=1.0,
-        )
+            f"{self.stepper.base_voltage} V", 1.0)
 
     def _on_force(self, msg: ExternalForce) -> None:
         if not self.stepper.add_force(stamp_to_ns(msg.header.stamp), msg.duration, msg.force):
-            self.get_logger().warning(
-                f"external force rejected: force {msg.force!r} N, duration {msg.duration!r} s "
+            self.log_throttled("warning", f"external force rejected: force {msg.force!r} N, duration {msg.duration!r} s "
                 f"(|force| <= {MAX_EXTERNAL_FORCE_N:g} N, 0 <= duration <= {MAX_FORCE_DURATION_S:g} s, "
-                f"at most {MAX_PENDING_PULSES} pulses pending)",
-                throttle_duration_sec=1.0,
-            )
+                f"at most {MAX_PENDING_PULSES} pulses pending)", 1.0)
 
     def _on_lockstep_timeout(self) -> None:
         if self.stepper.stopped or not self._started:
             return
         self.stepper.counts.republished += 1
         self._stalled = True
-        self.get_logger().warning(
-            f"no command stamped t_k = {self.stepper.t_ns} ns within "
-            f"{self.values['lockstep_timeout_s']} s; re-publishing step {self.stepper.k}",
-            throttle_duration_sec=5.0,
-        )
+        self.log_throttled("warning", f"no command stamped t_k = {self.stepper.t_ns} ns within "
+            f"{self.values['lockstep_timeout_s']} s; re-publishing step {self.stepper.k}", 5.0)
         # Say so first: a re-publish towards a peer that died can block in the middleware
         # (reliable, shared memory) for longer than the WARN window.
         self._publish_diagnostics()

@@ -18,6 +18,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
@@ -45,6 +46,7 @@ class VisionNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("vision", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, VISION_PARAMS)
         v = self.values
         period_ns = check_period(v["period_s"])
@@ -74,9 +76,7 @@ class VisionNode(Node):
             return  # a re-published plant step: this step's samples were already sent
         if verdict is not StampVerdict.NEW:
             self.ignored += 1
-            self.get_logger().warning(
-                f"truth stamped {t_ns} ns ignored ({verdict.value})", throttle_duration_sec=1.0
-            )
+            self.log_throttled("warning", f"truth stamped {t_ns} ns ignored ({verdict.value})", 1.0)
             return
         for exposure_ns, position, valid in self.camera.observe(t_ns, truth.tip_position):
             msg = VisionPosition()

@@ -1,0 +1,77 @@
+"""Composition: several nodes in one process, the same numbers as one process each."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mmam_common.params import ParameterError
+from mmam_experiments import compose
+from mmam_experiments.case import GRAPH_NODES
+from mmam_experiments.run_graph import COMPOSED_PROCESS, graph_processes
+
+
+def test_arguments_split_into_nodes_and_ros_arguments():
+    names, ros = compose.parse_arguments(["estimator", "controller", "--ros-args", "-p", "x:=1"])
+    assert names == ["estimator", "controller"]
+    assert ros == ["--ros-args", "-p", "x:=1"]
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    ([], "no node given"),
+    (["--ros-args"], "no node given"),
+    (["estimator", "kalman"], "unknown node 'kalman'"),
+    (["controller", "controller"], "node 'controller' named twice"),
+])
+def test_bad_node_lists_are_refused(argv, match):
+    with pytest.raises(compose.ComposeError, match=match):
+        compose.parse_arguments(argv)
+
+
+def test_the_entry_point_says_what_is_wrong_in_one_line(capsys):
+    assert compose.main(["estimator", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: compose: unknown node 'nope'")
+
+
+def test_every_graph_node_is_composable_and_its_class_is_found():
+    assert set(GRAPH_NODES) <= set(compose.COMPOSABLE_NODES)
+    for name, factory in zip(compose.COMPOSABLE_NODES, compose.node_factories(list(compose.COMPOSABLE_NODES))):
+        assert factory.__name__ == compose.COMPOSABLE_NODES[name].split(":")[1]
+
+
+def test_the_composed_process_starts_where_its_first_node_would():
+    processes, executables = graph_processes(("controller", "estimator"))
+    assert processes == ["recorder", COMPOSED_PROCESS, "accelerometer", "vision", "plant"]
+    assert executables[COMPOSED_PROCESS] == ("mmam_experiments", "compose", "estimator", "controller")
+    assert graph_processes(())[0] == list(GRAPH_NODES)
+    with pytest.raises(ParameterError, match="'kalman' is not one of"):
+        graph_processes(("kalman",))
+    with pytest.raises(ParameterError, match="named twice"):
+        graph_processes(("plant", "plant"))
+
+
+@pytest.mark.slow
+def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_bit(tmp_path):
+    # Lockstep is deterministic (docs/architecture.md): composition changes the processes, not
+    # one message, so every recorded series is the same.
+    from mmam_bag.reader import read_messages
+    from mmam_experiments.analysis import series_from_messages
+    from mmam_experiments.case import paper_case
+    from mmam_experiments.run_graph import run_case
+
+    case = paper_case("mmam", strike_time_s=0.2, duration_s=0.6, lvdt_seed=11, accel_seed=12, vision_seed=13)
+    series = []
+    for label, nodes in (("separate", ()), ("composed", ("estimator", "controller"))):
+        result = run_case(case, tmp_path / label, log=lambda _line: None, compose=nodes)
+        assert result.ok, result.errors
+        assert sorted(result.exits) == sorted(graph_processes(nodes)[0])
+        grouped: dict[str, list] = {}
+        for record in read_messages(result.bag):
+            grouped.setdefault(record.topic, []).append(record.message)
+        series.append(series_from_messages(grouped["/mmam/truth"], grouped["/mmam/command"],
+                                           vision=grouped["/mmam/vision"], estimates=grouped["/mmam/estimate"]))
+    assert len(series[0]["t"]) > 250
+    for key in ("t", "y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage",
+                "estimate_t", "estimate_y", "estimate_y_dot", "vision_t", "vision_y"):
+        np.testing.assert_array_equal(series[0][key], series[1][key], err_msg=key)
