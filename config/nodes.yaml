@@ -62,6 +62,7 @@ estimator:
     initial_velocity_std: 0.1           # std of the initial velocity [m/s]
     initialise_at_rest: true            # bumpless start: first vision sample sets y, y_dot = 0
     input_order: stamp                  # stamp (repeatable, simulation) | arrival (a real rig)
+    input_depth: 200                    # accel subscription depth: 200 lockstep; 2 on the wall clock (sheds a backlog)
     vision_latency_s: 0.0               # nominal camera latency L [s] (= the vision node's latency_s)
     vision_wait_timeout_s: 0.2          # stamp order: longest wait for a due vision sample [s]
 
@@ -84,5 +85,6 @@ controller:
     sync_mode: lockstep                 # lockstep (sim time, per stamped step) | wall_clock
     period_s: 0.002                     # control period T (design discretisation, wall-clock timer) [s]
     input_timeout_s: 0.25               # steady-clock watchdog timeout of the inputs [s]
+    input_depth: 200                    # input subscriptions' depth: 200 lockstep; 2 on the wall clock
     rig_file: ""                        # rig parameter YAML (paper units)
     engage_position_std: 0.00025        # bumpless start: act once the estimate's position std <= this [m]

@@ -38,6 +38,7 @@ setup(
             "pareto_tune = mmam_experiments.pareto:main",
             "beyond_table = mmam_experiments.beyond:main",
             "compose = mmam_experiments.compose:main",
+            "rig_bench = mmam_experiments.rig_bench:main",
         ],
     },
 )

@@ -46,6 +46,7 @@ TOOLS = {
     "pareto_tune": "mmam_experiments.pareto",
     "rejection_bound": "mmam_experiments.rejection_bound",
     "run_rig": "mmam_experiments.rig_run",
+    "rig_bench": "mmam_experiments.rig_bench",
 }
 
 

@@ -71,7 +71,8 @@ class BridgeNode(Node):
         self._accel = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
         self._vision = self.create_publisher(VisionPosition, topics.SENSOR_VISION, qos.SENSOR_QOS)
         self._diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.STATUS_QOS)
-        self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command, qos.COMMAND_QOS)
+        self.create_subscription(ActuatorCommand, topics.COMMAND, self._on_command,
+                                 qos.loop_input_qos(qos.COMMAND_QOS, int(v["input_depth"])))
         self.create_subscription(EStop, topics.ESTOP, self._on_estop_topic, qos.COMMAND_QOS)
         self.create_service(Trigger, services.BRIDGE_ARM, self._on_arm)
         self.create_service(Trigger, services.BRIDGE_ESTOP, self._on_estop_service)

@@ -33,6 +33,34 @@ STATUS_QOS = QoSProfile(
 )
 """Controller status and diagnostics."""
 
+LOOP_INPUT_DEPTH_MAX = SENSOR_QOS.depth
+"""The ``input_depth`` parameter's top (and default): :data:`SENSOR_QOS`'s depth."""
+
+WALL_CLOCK_INPUT_DEPTH = 2
+"""``input_depth`` of the 2 ms loop's subscriptions when it runs on the wall clock (a rig, or
+``run_graph --wall-clock``). In lockstep nothing may be lost, so the readers are as deep as
+:data:`SENSOR_QOS`; on the wall clock a sample that waited behind others is stale when it is
+taken, and a deep queue, once a busy moment has filled it, holds that lag: every later sample
+waits as long (measured: a 100 ms stall of the loop became 0.2-1 s of latency that persisted,
+docs/benchmarks.md "Composition"). Two, not one: the three samples of one stamp and a second
+stamp arriving together after a scheduling hiccup of one period are all kept; a backlog beyond
+that is shed (the estimator predicts across the gap, the controller answers the newest stamp),
+so the lag per hop stays within two periods."""
+
+
+def loop_input_qos(profile: QoSProfile, depth: int) -> QoSProfile:
+    """``profile`` with KEEP_LAST ``depth`` (the ``input_depth`` parameter of the loop's nodes).
+
+    Raises
+    ------
+    ValueError
+        ``depth`` not an integer in [1, :data:`LOOP_INPUT_DEPTH_MAX`].
+    """
+    if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= LOOP_INPUT_DEPTH_MAX:
+        raise ValueError(f"input_depth: expected an integer in [1, {LOOP_INPUT_DEPTH_MAX}], got {depth!r}")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=profile.reliability,
+                      durability=profile.durability)
+
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,

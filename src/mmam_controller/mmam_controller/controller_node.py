@@ -116,9 +116,10 @@ class ControllerNode(Node):
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
-        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, qos.SENSOR_QOS)
-        self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, qos.SENSOR_QOS)
-        self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, qos.SENSOR_QOS)
+        inputs = qos.loop_input_qos(qos.SENSOR_QOS, int(v["input_depth"]))
+        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, inputs)
+        self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, inputs)
+        self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, inputs)
         if v["sync_mode"] == "lockstep":
             # Polled every control period: a dead input is answered with zero within
             # input_timeout_s + one period (+ executor latency) of steady time.

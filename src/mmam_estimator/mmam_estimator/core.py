@@ -39,6 +39,9 @@ ESTIMATOR_PARAMS = (
     ParamSpec("initial_velocity_std", 0.1, 1e-9, 1000.0, "m/s", "std of the initial velocity"),
     ParamSpec("initialise_at_rest", True,
               description="bumpless start: the first vision sample sets y, y_dot = 0, steady-state P"),
+    ParamSpec("input_depth", 200, 1, 200, "",
+              "KEEP_LAST depth of the accelerometer subscriptions: 200 loses nothing (lockstep); "
+              "2 on the wall clock sheds a backlog instead of holding its lag (qos.WALL_CLOCK_INPUT_DEPTH)"),
     ParamSpec("input_order", "stamp", choices=INPUT_ORDERS,
               description="stamp: inputs taken in stamp order, repeatable (simulation); "
               "arrival: as they come (a real rig, docs/estimator.md)"),

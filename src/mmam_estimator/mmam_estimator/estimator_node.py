@@ -108,7 +108,8 @@ class EstimatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.estimate_pub = self.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.STATUS_QOS)
-        self.create_subscription(TipAcceleration, topics.SENSOR_ACCEL, self._on_accel, qos.SENSOR_QOS)
+        self.create_subscription(TipAcceleration, topics.SENSOR_ACCEL, self._on_accel,
+                                 qos.loop_input_qos(qos.SENSOR_QOS, int(self.values["input_depth"])))
         self.create_subscription(VisionPosition, topics.SENSOR_VISION, self._on_vision, qos.SENSOR_QOS)
         if self.order is not None:
             self.create_timer(_ORDER_POLL_S, self._on_order_poll, clock=self._steady)

@@ -24,6 +24,7 @@ import yaml
 
 from mmam_common.cli import number_in, range_text, spec_type
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
+from mmam_common.qos import WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import CONTROL_MODES, FREE_PROOF_MASS_MODES, WEIGHT_UNITS, LqrWeights, default_weights
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
@@ -157,7 +158,8 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         mode (its own 2 ms steady timer, stamps from the system clock), ``use_sim_time``
         false everywhere; the controller still answers each stamped step as it comes
         (``sync_mode: lockstep`` means "per stamped step", the lowest latency), with its
-        steady-clock watchdog.
+        steady-clock watchdog; the loop's subscriptions are
+        :data:`~mmam_common.qos.WALL_CLOCK_INPUT_DEPTH` deep.
 
     Returns
     -------
@@ -200,6 +202,9 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
             plant["mode"] = "wall_clock"
             # Never hold the 2 ms path for a camera frame: fuse it when it comes (retroactively).
             params["estimator"]["input_order"] = "arrival"
+            # Shed a backlog rather than hold its lag (qos.WALL_CLOCK_INPUT_DEPTH).
+            for name in ("estimator", "controller"):
+                params[name]["input_depth"] = WALL_CLOCK_INPUT_DEPTH
     elif wall_clock:
         raise ParameterError("wall_clock: only for separate processes")
     return params

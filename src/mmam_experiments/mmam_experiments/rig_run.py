@@ -4,7 +4,7 @@
 
     run_rig --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
-            [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--json]
+            [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none] [--input-depth N] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
 loopback UDP, the faults asked for), then recorder, estimator, controller (the case's
@@ -43,6 +43,7 @@ from mmam_bridge.emulator_core import TRUTH_FIELDS
 from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, positive_seconds, print_json, probability, spec_type
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError, default_config_dir
+from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
@@ -60,9 +61,9 @@ RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge"), "camera":
                    "camera_vision": ("mmam_bridge", "camera_vision")}
 LOOP_PROCESS = "loop"
 LOOP_NODES = ("estimator", "controller", "bridge")
-"""With ``--compose`` (the default): the nodes of the 2 ms loop in one process,
-``compose estimator controller bridge`` (:mod:`mmam_experiments.compose`), its log
-``logs/loop.log``. Without: one process per node, four process hops per sample."""
+"""The nodes of the 2 ms loop. ``--compose`` (default all three) runs the ones it names in one
+process, ``compose ...`` (:mod:`mmam_experiments.compose`), its log ``logs/loop.log``;
+``--compose none``: one process per node, four process hops per sample."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
@@ -118,13 +119,20 @@ class RigRun:
     def __init__(self, mode: str, out: str | Path, *, faults: dict[str, float] | None = None,
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-                 serial: bool = False, camera: str = "smart", compose: bool = True) -> None:
+                 serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
+                 input_depth: int = WALL_CLOCK_INPUT_DEPTH) -> None:
         self.out = Path(out)
         self.serial = serial
         if camera not in ("smart", "image"):
             raise ParameterError(f"camera: {camera!r} is not one of smart, image")
-        self.compose = compose
-        loop = (LOOP_PROCESS,) if compose else LOOP_NODES
+        bad = [n for n in compose if n not in LOOP_NODES]
+        if bad or len(set(compose)) != len(compose):
+            raise ParameterError(f"compose: {','.join(compose)} is not a list of distinct nodes of "
+                                 f"{','.join(LOOP_NODES)}")
+        self.compose = tuple(n for n in LOOP_NODES if n in compose) if len(compose) > 1 else ()
+        loop = [n for n in LOOP_NODES if n not in self.compose]
+        if self.compose:
+            loop.insert(LOOP_NODES.index(self.compose[0]), LOOP_PROCESS)
         self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
@@ -136,11 +144,14 @@ class RigRun:
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
-        executables = dict(RIG_EXECUTABLES, **{LOOP_PROCESS: ("mmam_experiments", "compose", *LOOP_NODES)})
+        executables = dict(RIG_EXECUTABLES, **{LOOP_PROCESS: ("mmam_experiments", "compose", *self.compose)})
         self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=executables)
         # The ports follow from the domain the graph claimed: add the bridge's section now.
         self.ports = ports_for(self.graph.domain_id)
-        params["bridge"] = {"use_sim_time": False, "auto_arm": True, "device_port": self.ports["device"],
+        for name in ("estimator", "controller"):
+            params[name]["input_depth"] = int(input_depth)
+        params["bridge"] = {"use_sim_time": False, "auto_arm": True, "input_depth": int(input_depth),
+                            "device_port": self.ports["device"],
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
         if camera == "image":
@@ -197,7 +208,7 @@ class RigRun:
 
     def process_of(self, node: str) -> str:
         """The process (a key of the graph's processes) that runs ``node``."""
-        return LOOP_PROCESS if self.compose and node in LOOP_NODES else node
+        return LOOP_PROCESS if node in self.compose else node
 
     def _serial_path(self, timeout_s: float = 30.0) -> str | None:
         deadline = time.monotonic() + timeout_s
@@ -267,15 +278,17 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
 def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
             log: Callable[[str], object] = print, case: ImpulseCase | None = None,
-            serial: bool = False, camera: str = "smart", compose: bool = True) -> tuple[dict[str, Any], list[str]]:
+            serial: bool = False, camera: str = "smart",
+            compose: Sequence[str] = LOOP_NODES,
+            input_depth: int = WALL_CLOCK_INPUT_DEPTH) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
-                 serial=serial, camera=camera, compose=compose)
+                 serial=serial, camera=camera, compose=compose, input_depth=input_depth)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
-        processes = "the loop composed in one process" if compose else "one process per node"
+        processes = f"{', '.join(run.compose)} in one process" if run.compose else "one process per node"
         log(f"{_TAG}: mode {mode}, {transport}, {processes}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
             f"ports {run.ports}, logs in {run.graph.logs}")
         errors += run.start()
@@ -294,6 +307,15 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
     finally:
         run.close()
     return results, errors
+
+
+def _loop_nodes(text: str) -> tuple[str, ...]:
+    if text.strip() == "none":
+        return ()
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names or any(n not in LOOP_NODES for n in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected distinct nodes of {','.join(LOOP_NODES)}, or none; got {text!r}")
+    return names
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -320,9 +342,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
                    help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
                         "frames (camera_emulator) and the camera_vision node")
-    p.add_argument("--no-compose", dest="compose", action="store_false",
-                   help="one process per node (default: estimator, controller and bridge composed in one "
-                        "process, `compose`)")
+    p.add_argument("--compose", type=_loop_nodes, default=LOOP_NODES, metavar="A,B,...|none",
+                   help=f"loop nodes run in one process (`compose`); of {','.join(LOOP_NODES)}, or none for "
+                        f"one process each (default: all three)")
+    p.add_argument("--input-depth", type=number_in(1, LOOP_INPUT_DEPTH_MAX, integer=True), default=WALL_CLOCK_INPUT_DEPTH,
+                   metavar="N", help=f"history depth of the loop's input subscriptions; [1, {LOOP_INPUT_DEPTH_MAX}] "
+                                     f"({WALL_CLOCK_INPUT_DEPTH}: qos.WALL_CLOCK_INPUT_DEPTH)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -360,7 +385,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
-                                  serial=args.serial, camera=args.camera, compose=args.compose)
+                                  serial=args.serial, camera=args.camera, compose=args.compose,
+                                  input_depth=args.input_depth)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

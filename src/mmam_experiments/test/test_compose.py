@@ -75,3 +75,23 @@ def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_
     for key in ("t", "y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage",
                 "estimate_t", "estimate_y", "estimate_y_dot", "vision_t", "vision_y"):
         np.testing.assert_array_equal(series[0][key], series[1][key], err_msg=key)
+
+
+def test_rig_bench_summarises_runs_as_median_and_range():
+    from mmam_experiments.rig_bench import FIGURES, markdown, summarise
+
+    runs = [dict.fromkeys(FIGURES, float(v)) for v in (3.0, 1.0, 2.0)]
+    summary = summarise(runs)
+    assert summary["latency_p99_ms"] == {"median": 2.0, "min": 1.0, "max": 3.0}
+    table = markdown({"composed": summary}, [1.5, 2.5], runs=3)
+    assert "| composed | 2.00 [1.00, 3.00] | 2.0 [1.0, 3.0] |" in table
+    assert "Load average (1 min) at the runs: 1.5-2.5." in table
+
+
+def test_rig_bench_refuses_an_unknown_variant(capsys):
+    from mmam_experiments import rig_bench
+
+    with pytest.raises(SystemExit) as exit_info:
+        rig_bench.main(["--variants", "composed,fast"])
+    assert exit_info.value.code == 2
+    assert "expected distinct names of composed" in capsys.readouterr().err

@@ -1,0 +1,188 @@
+"""``rig_bench``: the real-time rig loop in several process layouts, interleaved, as ratios of one run.
+
+::
+
+    rig_bench [--runs N] [--mode M] [--duration S] [--variants A,B,...] [--out DIR] [--json]
+
+Runs :func:`mmam_experiments.rig_run.run_rig` (emulator, recorder and the loop's nodes over
+loopback UDP, a strike, no injected faults) ``--runs`` times for each variant, the variants
+interleaved run by run so that each sees the same machine load, and prints per variant the
+median and [min, max] over the runs of: the sample-to-command latency p50, p99 and max the
+bridge measured, the fraction of emulator ticks without a fresh command (late ticks), the
+final |y| over the peak, the rms of y, and the loop's processes' CPU. The load average at each
+run is printed with it: on a shared machine that is what the figures mean.
+
+Variants (:data:`VARIANTS`): ``composed`` (estimator, controller and bridge in one process,
+input queues ``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default), ``composed_deep``
+(the same, queues 200 deep), ``separate`` (one process per node, shallow queues),
+``separate_deep`` (one process per node, deep queues: the rig loop before composition).
+
+Exit 0 when every run ended cleanly, 1 otherwise, 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import statistics
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mmam_common.cli import ArgumentParser, number_in, positive_seconds, print_json
+from mmam_common.node_main import CPU_REPORT_PREFIX
+from mmam_common.params import ParameterError
+from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
+from mmam_controller.design import MODES
+from mmam_experiments.rig_run import LOOP_NODES, run_rig
+
+__all__ = ["VARIANTS", "Variant", "summarise", "markdown", "run_bench", "main"]
+
+_TAG = "rig_bench"
+MAX_RUNS = 50
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """A process layout of the loop: the nodes composed in one process, the input queue depth."""
+
+    compose: tuple[str, ...]
+    input_depth: int
+
+
+VARIANTS = {
+    "composed": Variant(LOOP_NODES, WALL_CLOCK_INPUT_DEPTH),
+    "composed_deep": Variant(LOOP_NODES, LOOP_INPUT_DEPTH_MAX),
+    "separate": Variant((), WALL_CLOCK_INPUT_DEPTH),
+    "separate_deep": Variant((), LOOP_INPUT_DEPTH_MAX),
+}
+
+FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "late_tick_fraction", "final_over_peak",
+           "rms_y_mm", "loop_cpu_share")
+
+
+def _loop_cpu(logs: Path) -> float:
+    """Sum of the CPU shares the loop's processes printed at exit (``mmam-cpu:`` lines), in cores."""
+    total = 0.0
+    for name in (*LOOP_NODES, "loop"):
+        path = logs / f"{name}.log"
+        if not path.exists():
+            continue
+        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.startswith(CPU_REPORT_PREFIX):
+                parts = line[len(CPU_REPORT_PREFIX):].split()
+                total += float(parts[0]) / max(float(parts[3]), 1e-9)
+    return total
+
+
+def figures(results: dict[str, Any], logs: Path) -> dict[str, float]:
+    """The figures of one run (module docstring) from ``run_rig``'s results."""
+    latency, metrics, emulator = results["bridge"]["command_latency"], results["metrics"], results["emulator"]
+    return {
+        "latency_p50_ms": float(latency["p50_ms"]), "latency_p99_ms": float(latency["p99_ms"]),
+        "latency_max_ms": float(latency["max_ms"]),
+        "late_tick_fraction": float(emulator["late_ticks"]) / max(1, int(emulator["ticks"])),
+        "final_over_peak": float(metrics["final_over_peak"]), "rms_y_mm": 1e3 * float(metrics["rms_y_m"]),
+        "loop_cpu_share": _loop_cpu(logs),
+    }
+
+
+def summarise(runs: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Per figure: median, min and max over ``runs`` (each a :func:`figures` dict)."""
+    return {k: {"median": statistics.median(r[k] for r in runs), "min": min(r[k] for r in runs),
+                "max": max(r[k] for r in runs)} for k in FIGURES}
+
+
+def markdown(summary: dict[str, dict[str, dict[str, float]]], loads: Sequence[float], runs: int) -> str:
+    """The table: one row per variant, ``median [min, max]`` over the runs."""
+    head = ("| variant (runs: " + str(runs) + ") | latency p50 [ms] | p99 [ms] | max [ms] | late ticks | "
+            "final \\|y\\| / peak | rms y [mm] | loop CPU [cores] |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    formats = {"late_tick_fraction": "{:.1%}", "final_over_peak": "{:.3f}", "loop_cpu_share": "{:.2f}"}
+    for name, stats in summary.items():
+        cells = []
+        for key in FIGURES:
+            fmt = formats.get(key, "{:.2f}" if key in ("latency_p50_ms", "rms_y_mm") else "{:.1f}")
+            s = stats[key]
+            cells.append(f"{fmt.format(s['median'])} [{fmt.format(s['min'])}, {fmt.format(s['max'])}]")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Load average (1 min) at the runs: {min(loads):.1f}-{max(loads):.1f}.")
+    return "\n".join(lines) + "\n"
+
+
+def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mmam", duration_s: float = 4.5,
+              log: Callable[[str], object] = print) -> tuple[dict[str, Any], list[str]]:
+    """Run every variant ``runs`` times, interleaved; (report, errors)."""
+    per_variant: dict[str, list[dict[str, float]]] = {v: [] for v in variants}
+    loads: list[float] = []
+    errors: list[str] = []
+    for index in range(runs):
+        for name in variants:
+            variant = VARIANTS[name]
+            run_dir = out / f"{name}_{index}"
+            loads.append(os.getloadavg()[0])
+            results, run_errors = run_rig(mode, run_dir, duration_s=duration_s, log=lambda _line: None,
+                                          compose=variant.compose, input_depth=variant.input_depth)
+            if run_errors or "metrics" not in results:
+                errors += [f"{name} run {index}: {e}" for e in run_errors or ["no metrics"]]
+                continue
+            per_variant[name].append(figures(results, run_dir / "logs"))
+            f = per_variant[name][-1]
+            log(f"{_TAG}: {name} run {index + 1}/{runs}: latency p50 {f['latency_p50_ms']:.2f} ms, p99 "
+                f"{f['latency_p99_ms']:.1f} ms; late ticks {f['late_tick_fraction']:.1%}; load {loads[-1]:.1f}")
+    summary = {name: summarise(r) for name, r in per_variant.items() if r}
+    report = {"mode": mode, "duration_s": duration_s, "runs": runs, "loads": loads, "summary": summary,
+              "runs_by_variant": per_variant}
+    return report, errors
+
+
+def _variant_list(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in VARIANTS]
+    if not names or bad or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected distinct names of {','.join(VARIANTS)}; got {text!r}")
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog=_TAG, description="The rig loop in several process layouts, interleaved.")
+    p.add_argument("--runs", type=number_in(1, MAX_RUNS, integer=True), default=3, metavar="N",
+                   help=f"runs per variant; [1, {MAX_RUNS}] (3)")
+    p.add_argument("--mode", default="mmam", choices=MODES)
+    p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
+    p.add_argument("--variants", type=_variant_list, default=tuple(VARIANTS), metavar="A,B,...",
+                   help=f"of {','.join(VARIANTS)} (all)")
+    p.add_argument("--out", default="", help="directory for the runs (default: a temporary one, removed)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``rig_bench``."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    with tempfile.TemporaryDirectory(prefix="rig_bench_") as scratch:
+        out = Path(args.out) if args.out else Path(scratch)
+        try:
+            report, errors = run_bench(args.variants, args.runs, out, mode=args.mode, duration_s=args.duration,
+                                       log=lambda s: print(s, file=sys.stderr))
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            return 130
+    if args.json:
+        if print_json(report, _TAG, sort_keys=True):
+            return 1
+    elif report["summary"]:
+        print(markdown(report["summary"], report["loads"], args.runs), end="")
+    for error in errors:
+        print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
