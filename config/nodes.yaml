@@ -63,6 +63,7 @@ estimator:
     initialise_at_rest: true            # bumpless start: first vision sample sets y, y_dot = 0
     input_order: stamp                  # stamp (repeatable, simulation) | arrival (a real rig)
     input_depth: 200                    # accel subscription depth: 200 lockstep; 2 on the wall clock (sheds a backlog)
+    max_ahead_periods: 5                # time rule bound: 5 lockstep; 50 on the wall clock
     vision_latency_s: 0.0               # nominal camera latency L [s] (= the vision node's latency_s)
     vision_wait_timeout_s: 0.2          # stamp order: longest wait for a due vision sample [s]
 
@@ -86,5 +87,6 @@ controller:
     period_s: 0.002                     # control period T (design discretisation, wall-clock timer) [s]
     input_timeout_s: 0.25               # steady-clock watchdog timeout of the inputs [s]
     input_depth: 200                    # input subscriptions' depth: 200 lockstep; 2 on the wall clock
+    max_ahead_periods: 5                # time rule bound: 5 lockstep; 50 on the wall clock
     rig_file: ""                        # rig parameter YAML (paper units)
     engage_position_std: 0.00025        # bumpless start: act once the estimate's position std <= this [m]

@@ -33,6 +33,7 @@ import enum
 
 __all__ = [
     "MAX_AHEAD_PERIODS",
+    "WALL_CLOCK_MAX_AHEAD_PERIODS",
     "RESYNC_SAMPLES",
     "TimeVerdict",
     "StampRule",
@@ -42,6 +43,15 @@ __all__ = [
 
 MAX_AHEAD_PERIODS = 5
 """A stamp may lead the stream's now by at most this many nominal periods (module docstring)."""
+
+WALL_CLOCK_MAX_AHEAD_PERIODS = 50
+"""The bound ``A`` on the wall clock (a rig, ``run_graph --wall-clock``; the nodes'
+``max_ahead_periods`` parameter). There a gap is samples lost on the wire or shed by a shallow
+input queue (``qos.WALL_CLOCK_INPUT_DEPTH``), not a step the protocol cannot produce: with 5 %
+frame loss and a loaded host, gaps of 6-10 periods came every second and each cost three
+rejected samples before the re-synchronisation. 50 periods (0.1 s at 2 ms) is the estimator's
+``max_accel_gap_s``, past which it restarts its filter anyway; a stamp further ahead than that
+is still rejected."""
 
 RESYNC_SAMPLES = 3
 """Consistent rejected samples in a row after which a stream is re-synchronised to them."""

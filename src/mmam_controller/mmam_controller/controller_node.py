@@ -97,7 +97,7 @@ class ControllerNode(Node):
         self._latest: dict[str, Any] = {}
         self._latest_invalid: dict[str, str] = {}
         self._invalid: dict[int, list[str]] = {}
-        self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"])) for kind in INPUT_KINDS}
+        self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"]), int(v["max_ahead_periods"])) for kind in INPUT_KINDS}
         self.implausible = dict.fromkeys(INPUT_KINDS, 0)
         """Inputs rejected by the plausibility limits or for their frame, per kind."""
         self.wrong_frame = dict.fromkeys(INPUT_KINDS, 0)

@@ -116,7 +116,10 @@ class EstimatorNode(Node):
         self.endpoint_reporter = EndpointReporter(self)
         self.clock_guard = guard_clock(self)
         period_ns = s_to_ns(self.values["period_s"])
-        self.stamp_rules = {"accel": StampRule(period_ns), "vision": StampRule(period_ns * self.values["vision_every"])}
+        # The bound is the accelerometer's (its gaps are what wall-clock shedding makes); vision
+        # keeps the default 5 of its own periods (150 ms at N = 15).
+        self.stamp_rules = {"accel": StampRule(period_ns, int(self.values["max_ahead_periods"])),
+                            "vision": StampRule(period_ns * self.values["vision_every"])}
         self.input_counts = {f"{stream}_{what}": 0 for stream in self.stamp_rules
                              for what in ("ahead", "old", "negative", "repeat", "resync", "wrong_frame")}
         """Inputs the node dropped or flagged before the filter (the ``input.*`` diagnostics)."""

@@ -25,6 +25,7 @@ import yaml
 from mmam_common.cli import number_in, range_text, spec_type
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_common.qos import WALL_CLOCK_INPUT_DEPTH
+from mmam_common.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
 from mmam_controller.design import CONTROL_MODES, FREE_PROOF_MASS_MODES, WEIGHT_UNITS, LqrWeights, default_weights
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
@@ -202,9 +203,11 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
             plant["mode"] = "wall_clock"
             # Never hold the 2 ms path for a camera frame: fuse it when it comes (retroactively).
             params["estimator"]["input_order"] = "arrival"
-            # Shed a backlog rather than hold its lag (qos.WALL_CLOCK_INPUT_DEPTH).
+            # Shed a backlog rather than hold its lag (qos.WALL_CLOCK_INPUT_DEPTH); a gap is
+            # then lost or shed samples, not a protocol error (WALL_CLOCK_MAX_AHEAD_PERIODS).
             for name in ("estimator", "controller"):
                 params[name]["input_depth"] = WALL_CLOCK_INPUT_DEPTH
+                params[name]["max_ahead_periods"] = WALL_CLOCK_MAX_AHEAD_PERIODS
     elif wall_clock:
         raise ParameterError("wall_clock: only for separate processes")
     return params
