@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerStatus.msg"
   "msg/NodeEndpoints.msg"
   "msg/EStop.msg"
+  "msg/Setpoint.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -69,6 +69,8 @@ class InputLimits:
         Estimated tip velocity [m/s].
     margin : float
         The ``limit_margin`` they include [-].
+    slide_travel : float
+        The slide's half-travel itself, without the margin [m] (the range of a setpoint).
     """
 
     stroke: float
@@ -77,6 +79,7 @@ class InputLimits:
     position: float
     velocity: float
     margin: float
+    slide_travel: float = math.inf
 
     def check(self, quantity: str, value: float) -> str:
         """'' if ``value`` is plausible for ``quantity`` (a field name), else the reason."""
@@ -122,6 +125,7 @@ def limits_from_document(document: Mapping[str, Any]) -> InputLimits:
         position=grow * field,
         velocity=grow * math.sqrt(2.0 * accel * 2.0 * field),
         margin=values["limit_margin"],
+        slide_travel=values["slide_travel"],
     )
 
 

@@ -25,6 +25,17 @@ COMMAND_QOS = QoSProfile(
 """Actuator commands and external-force requests (as deep as SENSOR_QOS: a recorder lagging
 behind a free-running PRBS source lost commands at depth 50)."""
 
+SETPOINT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""End-point setpoints (``mmam/setpoint``): reliable (a lost step would leave the tip at the old
+setpoint) and as deep as COMMAND_QOS, so a trajectory streamed every 2 ms loses nothing while
+the controller is briefly busy. Volatile: a setpoint is a command for now, not a state to replay
+to a controller started later."""
+
 STATUS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=50,

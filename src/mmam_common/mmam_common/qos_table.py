@@ -28,6 +28,7 @@ TIME_SOURCE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 PROFILES: dict[str, QoSProfile] = {
     "SENSOR_QOS": qos.SENSOR_QOS,
     "COMMAND_QOS": qos.COMMAND_QOS,
+    "SETPOINT_QOS": qos.SETPOINT_QOS,
     "STATUS_QOS": qos.STATUS_QOS,
     "CLOCK_QOS": qos.CLOCK_QOS,
     "RECORDER_QOS": qos.RECORDER_QOS,
@@ -81,6 +82,7 @@ TOPIC_TYPES: dict[str, str] = {
     topics.COMMAND: "mmam_msgs/ActuatorCommand",
     topics.EXTERNAL_FORCE: "mmam_msgs/ExternalForce",
     topics.ESTIMATE: "mmam_msgs/EndPointEstimate",
+    topics.SETPOINT: "mmam_msgs/Setpoint",
     topics.CONTROLLER_STATUS: "mmam_msgs/ControllerStatus",
     topics.GRAPH_ENDPOINTS: "mmam_msgs/NodeEndpoints",
     topics.DIAGNOSTICS: "diagnostic_msgs/DiagnosticArray",
@@ -118,6 +120,10 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
     topics.ESTIMATE: (
         _pub("estimator", "SENSOR_QOS"), _PLAYED,
         _sub("controller", "SENSOR_QOS"), _sub("player", "SENSOR_QOS", "lockstep ack"), _RECORDED,
+    ),
+    topics.SETPOINT: (
+        _pub("setpoint source", "SETPOINT_QOS", "an application, step_experiment --graph, tests"),
+        _sub("controller", "SETPOINT_QOS"),
     ),
     topics.CONTROLLER_STATUS: (
         _pub("controller", "STATUS_QOS"), _pub("player", "STATUS_QOS", "when in the bag"), _RECORDED,

@@ -32,6 +32,9 @@ SENSOR_VISION = "mmam/vision"
 ESTIMATE = "mmam/estimate"
 """mmam_msgs/EndPointEstimate: the multirate Kalman estimate of y and y_dot."""
 
+SETPOINT = "mmam/setpoint"
+"""mmam_msgs/Setpoint: the end-point setpoint y_ref (and its rate) the controller tracks; none = 0."""
+
 CONTROLLER_STATUS = "mmam/controller/status"
 """mmam_msgs/ControllerStatus."""
 

@@ -3,10 +3,16 @@
 Per control period ``k`` (:meth:`LqrController.update`)::
 
     x(k|k)   = observer correction with z(k) = [y, y_dot, (Y - y), X]
-    u(k)     = -K_x x(k|k) - K_I x_I(k)                         (Eq. 31, Eq. 34)
+    u(k)     = u_ff - K_x (x(k|k) - x_ref) - K_I x_I(k)         (Eq. 31, Eq. 34)
     u_sat(k) = clip(u(k), -limit, +limit)                        (+/-10 V amplifiers)
-    x_I(k+1) = x_I(k) + T C_y x(k|k)    unless held by the anti-windup rule
+    x_I(k+1) = x_I(k) + T (C_y x(k|k) - y_ref)    unless held by the anti-windup rule
     x(k+1|k) = A x(k|k) + B u_sat(k)                             (observer prediction)
+
+``x_ref`` and ``u_ff`` come from the end-point setpoint ``y_ref`` (and its rate) passed to
+:meth:`LqrController.update` (:mod:`mmam_controller.reference`, docs/controller.md "Reference
+input"); the integral acts on the error, so a step of ``y_ref`` is held with zero steady-state
+error. Without a setpoint the reference is 0 and the update is computed exactly as the paper's
+regulator (the same operations, bit for bit).
 
 Anti-windup is *conditional integration*: the integral is held whenever a saturated channel
 would be driven further into saturation by the integral's increment (``-K_I dx_I`` has the
@@ -38,6 +44,7 @@ from mmam_controller.design import (
     design_plant_from_linear_model,
 )
 from mmam_controller.observer import ObserverGain, ObserverNoise, StateObserver, design_observer
+from mmam_controller.reference import ZERO_REFERENCE, Reference, ReferenceModel, SetpointError
 
 __all__ = [
     "CONTROL_PERIOD_S",
@@ -190,6 +197,8 @@ class LqrController:
         self._tip_row = self.plant.output_row("y")
         self._integral = 0.0
         self._mode_label = mode_label
+        self._reference = ZERO_REFERENCE
+        self._reference_model: ReferenceModel | SetpointError | None = None
 
     @property
     def mode(self) -> str:
@@ -219,13 +228,28 @@ class LqrController:
             values[name] = (float(ui), bool(si))
         return values["V_m"][0], values["V_b"][0], values["V_m"][1], values["V_b"][1]
 
-    def update(self, measurement: Measurement, period_s: float) -> ControlStep:
+    @property
+    def reference_model(self) -> ReferenceModel:
+        """The state reference of this design (built on first use; :class:`SetpointError` if none)."""
+        if self._reference_model is None:
+            try:
+                self._reference_model = ReferenceModel(self.plant)
+            except SetpointError as exc:
+                self._reference_model = exc
+        if isinstance(self._reference_model, SetpointError):
+            raise self._reference_model
+        return self._reference_model
+
+    def update(self, measurement: Measurement, period_s: float, reference: Reference = ZERO_REFERENCE) -> ControlStep:
         """Run one control period on ``measurement`` (see module docstring).
 
         Parameters
         ----------
         measurement : Measurement
             The inputs of this period.
+        reference : Reference
+            The end-point setpoint of this period (already checked, :func:`check_setpoint`);
+            default 0, the paper's regulator.
         period_s : float
             The period that starts now [s] (like ``PlantSimulator.step``'s): the time the
             integral of y integrates over. The observer and the gain are discrete at the design
@@ -238,9 +262,14 @@ class LqrController:
         Raises
         ------
         DesignError
-            If ``period_s`` is not finite and within ``PERIOD_TOLERANCE`` of ``plant.dt``.
+            If ``period_s`` is not finite and within ``PERIOD_TOLERANCE`` of ``plant.dt``;
+            :class:`SetpointError` if ``reference`` is non-zero and the design model has no
+            state reference (a slide held).
         """
         period = self._check_period(period_s)
+        if not reference.is_zero:
+            self.reference_model  # noqa: B018 - raises before anything changes
+        self._reference = reference
         by_name = measurement.by_output_name()
         z = np.array([by_name[name] for name in self.plant.output_names], dtype=float)
         x, rejected = self.observer.correct(z)
@@ -256,7 +285,10 @@ class LqrController:
         integral_now = self._integral
         held = False
         if self.gain.K_integral is not None:
-            increment = period * float(self._tip_row @ x)
+            error = float(self._tip_row @ x)
+            if not self._reference.is_zero:
+                error = error - self._reference.position_m
+            increment = period * error
             if self.anti_windup and np.any(saturated):
                 push = -self.gain.K_integral * increment
                 held = bool(np.any(saturated & (np.sign(push) == np.sign(u)) & (push != 0)))
@@ -268,11 +300,21 @@ class LqrController:
         return ControlStep(coil, base, cs, bs, integral_now, held, x, rejected, coil_demand, base_demand,
                            self._note())
 
+    def _deviation(self, x: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        """``x - x_ref`` and ``u_ff`` (None) for the reference of this period; ``x`` itself at 0."""
+        if self._reference.is_zero:
+            return x, None
+        model = self.reference_model
+        return x - model.state(self._reference), model.feed_forward(self._reference)
+
     def _command(self, x: FloatArray) -> FloatArray:
-        """The command before the clip for the estimate ``x``: ``-K_x x - K_I x_I`` (Eqs. 31, 34)."""
-        u = -self.gain.K_state @ x
+        """The command before the clip for the estimate ``x``: ``u_ff - K_x (x - x_ref) - K_I x_I`` (Eqs. 31, 34)."""
+        dx, u_ff = self._deviation(x)
+        u = -self.gain.K_state @ dx
         if self.gain.K_integral is not None:
             u = u - self.gain.K_integral * self._integral
+        if u_ff is not None:
+            u = u + u_ff
         return np.asarray(u, dtype=float)
 
     def _note(self) -> str:

@@ -17,6 +17,12 @@ answered with the last command again) and the plausibility limits of the rig
 (:mod:`mmam_common.plausibility`: a value beyond them, or a message of another frame, is
 replaced by NaN, which the core ignores, and the status says STATE_INVALID_INPUT).
 
+The end-point setpoint comes on ``mmam/setpoint`` (:mod:`mmam_controller.reference`): each
+applies from the step stamped at or after it; one that is non-finite, outside the slide's
+travel or of another frame than ``world`` is refused, counted (``rejected_setpoints``, and in
+the status's ``rejected_inputs``) and the next status says why (STATE_INVALID_INPUT); the
+previous setpoint stays. No setpoint: 0, the paper's regulator.
+
 Weights, mode and observer noise are ROS parameters (:data:`CONTROLLER_PARAMS`); changing
 them at run time re-designs the gain, or is refused (old gain kept) if the design fails.
 """
@@ -40,6 +46,7 @@ from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
+from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
     DESIGN_PARAMS,
@@ -51,6 +58,7 @@ from mmam_msgs.msg import (
     ControllerStatus,
     EndPointEstimate,
     LvdtStroke,
+    Setpoint,
 )
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
@@ -111,12 +119,17 @@ class ControllerNode(Node):
         self.redesigns = 0
         self._last_status_state: int | None = None
         self.status_published = 0
+        self.setpoints = SetpointSchedule()
+        self.rejected_setpoints = 0
+        """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
+        self._setpoint_notice = ""
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
         self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, qos.SENSOR_QOS)
         self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, qos.SENSOR_QOS)
         self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, qos.SENSOR_QOS)
+        self.create_subscription(Setpoint, topics.SETPOINT, self._on_setpoint, qos.SETPOINT_QOS)
         if v["sync_mode"] == "lockstep":
             # Polled every control period: a dead input is answered with zero within
             # input_timeout_s + one period (+ executor latency) of steady time.
@@ -229,6 +242,18 @@ class ControllerNode(Node):
         covariance = msg.covariance[0] if len(msg.covariance) else math.nan
         self._input("estimate", msg, (msg.position, msg.velocity, covariance))
 
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        try:
+            if msg.header.frame_id != FRAMES["truth"]:
+                raise SetpointError(f"setpoint refused: frame {msg.header.frame_id!r} is not {FRAMES['truth']!r}")
+            reference = check_setpoint(msg.position, msg.velocity, travel_m=self.limits.slide_travel,
+                                       max_rate_mps=self.limits.velocity)
+            self.setpoints.add(stamp_to_ns(msg.header.stamp), reference)
+        except SetpointError as exc:
+            self.rejected_setpoints += 1
+            self._setpoint_notice = str(exc)
+            self.get_logger().warning(f"{exc} (previous setpoint kept)", throttle_duration_sec=1.0)
+
     def _on_lvdt(self, msg: LvdtStroke) -> None:
         self._input("lvdt", msg, (msg.stroke,))
 
@@ -245,10 +270,17 @@ class ControllerNode(Node):
         (stroke,), (slide,) = values["lvdt"], values["encoder"]
         measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
         engaged = self.gate.ready(float(p_yy))
-        step = (self.core.update if engaged else self.core.observe)(measurement, self._period_s)
+        reference = self.setpoints.at(stamp_ns)
+        if engaged:
+            step = self.core.update(measurement, self._period_s, reference)
+        else:
+            step = self.core.observe(measurement, self._period_s)
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
-        if invalid:
+        notice, self._setpoint_notice = self._setpoint_notice, ""
+        if notice:
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT, f"{notice} (previous setpoint kept)")
+        elif invalid:
             self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
                           f"implausible input ignored: {'; '.join(invalid)}")
         elif step.rejected_inputs:
@@ -316,9 +348,9 @@ class ControllerNode(Node):
 
     @property
     def rejected_inputs_total(self) -> int:
-        """Every input not used so far: entries the core ignored (non-finite, or implausible and
+        """Every input not used so far: refused setpoints, entries the core ignored (non-finite, or implausible and
         so replaced by NaN: counted once, there), late inputs, stamps the time rule rejected."""
-        return (self.rejected_inputs + self.lockstep.late_inputs
+        return (self.rejected_inputs + self.lockstep.late_inputs + self.rejected_setpoints
                 + sum(rule.rejected for rule in self.stamp_rules.values()))
 
     def _status_due(self, state: int) -> bool:

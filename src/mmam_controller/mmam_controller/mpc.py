@@ -205,6 +205,7 @@ class StrokeAwareMpc:
         self.stroke_limit_m = lim_s
         self.stats = MpcStats()
         self._stroke_rows = len(stroke_steps)
+        self._n_blocks = len(self.settings.blocks)
         self._gs = gs
 
     def predicted_stroke(self, x_aug: FloatArray, v: FloatArray | None = None) -> FloatArray:
@@ -214,23 +215,29 @@ class StrokeAwareMpc:
             s = s + self._gs @ v
         return np.asarray(s, dtype=float)
 
-    def plan(self, x_aug: FloatArray) -> tuple[FloatArray, str]:
+    def plan(self, x_aug: FloatArray, u_offset: FloatArray | None = None) -> tuple[FloatArray, str]:
         """The whole correction ``v`` (all blocks) and "" or the fallback reason (see :meth:`correction`)."""
-        return self._solve(x_aug)
+        return self._solve(x_aug, u_offset)
 
-    def correction(self, x_aug: FloatArray) -> tuple[FloatArray, str]:
+    def correction(self, x_aug: FloatArray, u_offset: FloatArray | None = None) -> tuple[FloatArray, str]:
         """``v_0`` [V] to add to the LQR command, and "" or the reason it is zero (a fallback).
 
+        ``x_aug`` is the augmented state's deviation from the reference (``x - x_ref``,
+        ``x_I``); ``u_offset`` the reference's feed-forward ``u_ff`` [V] (None: 0), which the
+        voltage constraints include (the stroke of ``x_ref`` is 0: the proof mass centred).
         The statistics (:attr:`stats`) count the step, the solve and its time.
         """
         started = self.clock()
-        v, reason = self._solve(x_aug)
+        v, reason = self._solve(x_aug, u_offset)
         self.stats.step_times_s.append(self.clock() - started)
         return v[:self.n_inputs], reason
 
-    def _solve(self, x_aug: FloatArray) -> tuple[FloatArray, str]:
+    def _solve(self, x_aug: FloatArray, u_offset: FloatArray | None = None) -> tuple[FloatArray, str]:
         self.stats.steps += 1
         slack = self._h0 - self._f @ x_aug  # G v <= slack
+        if u_offset is not None:  # |u_ff - K x_j + v_j| <= limit: the rows of +u, then of -u
+            tiled = np.tile(np.asarray(u_offset, dtype=float), self._n_blocks)
+            slack = slack - np.concatenate([np.zeros(2 * self._stroke_rows), tiled, -tiled])
         zero = np.zeros(self.n_variables)
         if not np.all(np.isfinite(slack)):
             return self._fallback("non-finite state")
@@ -299,7 +306,8 @@ class StrokeAwareController(LqrController):
 
     def _command(self, x: FloatArray) -> FloatArray:
         u = super()._command(x)
-        v, self.note = self.mpc.correction(np.append(x, self._integral))
+        dx, u_ff = self._deviation(x)
+        v, self.note = self.mpc.correction(np.append(dx, self._integral), u_ff)
         return np.asarray(u + v, dtype=float)
 
     def _note(self) -> str:
