@@ -37,6 +37,7 @@ setup(
             "rejection_bound = mmam_experiments.rejection_bound:main",
             "pareto_tune = mmam_experiments.pareto:main",
             "beyond_table = mmam_experiments.beyond:main",
+            "step_experiment = mmam_experiments.step_experiment:main",
         ],
     },
 )

@@ -46,6 +46,7 @@ TOOLS = {
     "pareto_tune": "mmam_experiments.pareto",
     "rejection_bound": "mmam_experiments.rejection_bound",
     "run_rig": "mmam_experiments.rig_run",
+    "step_experiment": "mmam_experiments.step_experiment",
 }
 
 
@@ -150,6 +151,8 @@ CASES = [
     ("paper_claims", ["--jobs", "0", "--json"], "argument --jobs: must be in [1, 64], got 0"),
     ("base_prbs_study", ["--bit-steps", "1001", "--json"], "argument --bit-steps: must be in [1, 1000], got 1001"),
     ("measure_kill_loss", ["--seconds=-inf", "--json"], "argument --seconds: must be finite, in (0, 600] s"),
+    ("step_experiment", ["--step", "13", "--json"], "argument --step: must be in [0.01, 12] in, got 13"),
+    ("step_experiment", ["--duration", "nan", "--json"], "argument --duration: must be finite, in [2, 60] s"),
 ]
 
 

@@ -46,12 +46,12 @@ from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
-from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
     DESIGN_PARAMS,
     design_from_values,
 )
+from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,

@@ -21,6 +21,7 @@ in-process graph, which is what lets the ensemble run the non-linear plant many 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,7 @@ from mmam_common.params import RigParameters, load_rig_parameters, validate_valu
 from mmam_common.stamps import NS_PER_S, s_to_ns
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_controller.reference import Reference, SetpointSchedule
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_experiments.analysis import Series, compute_metrics
 from mmam_experiments.case import ImpulseCase, node_parameters
@@ -65,7 +67,8 @@ def _stamp_s(t_ns: int) -> float:
     return int(sec) + int(nanosec) * 1e-9  # as analysis._stamp_s reads a message stamp
 
 
-def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) -> CaseRun:
+def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
+             setpoints: Sequence[tuple[int, Reference]] = ()) -> CaseRun:
     """Run ``case`` in closed loop, as the lockstep graph would (module docstring).
 
     Parameters
@@ -74,6 +77,10 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
     controller_rig : RigParameters, optional
         The controller's design rig (default config/rig.yaml, as the node loads it); pass it
         to save the file read in a loop.
+    setpoints : sequence of (int, Reference)
+        End-point setpoints by stamp [ns], as ``mmam/setpoint`` messages the controller node
+        received before the run (each applies from the step stamped at or after it; checked
+        by the caller, :func:`mmam_controller.reference.check_setpoint`). None: 0.
     """
     params = node_parameters(case, separate_processes=False)
     pv = validate_values(PLANT_PARAMS, params["plant"])
@@ -103,6 +110,9 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
     estimator = EstimatorCore(ev)
     controller = design_from_values(controller_rig or load_rig_parameters(cv["rig_file"] or None), cv)
     gate = EngageGate(cv["engage_position_std"])
+    schedule = SetpointSchedule()
+    for stamp_ns, reference in setpoints:
+        schedule.add(stamp_ns, reference)
 
     rows: list[tuple[float, ...]] = []
     vision_rows: list[tuple[float, float]] = []
@@ -129,8 +139,9 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None) 
         estimate = estimates[0]
         estimate_rows.append((_stamp_s(t_ns), float(estimate.position), float(estimate.velocity)))
         measurement = Measurement(float(estimate.position), float(estimate.velocity), stroke_reading, slide_reading)
+        reference = schedule.at(t_ns)
         if gate.ready(float(estimate.covariance[0, 0])):
-            step = controller.update(measurement, cv["period_s"])
+            step = controller.update(measurement, cv["period_s"], reference)
         else:
             step = controller.observe(measurement, cv["period_s"])
             waiting_steps += 1

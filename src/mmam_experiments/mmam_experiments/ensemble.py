@@ -37,7 +37,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -247,9 +247,13 @@ class Progress:
 def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
                  duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
                  graph_n: int = 0, graph_out: str | Path | None = None,
-                 amplifier: str | None = None) -> EnsembleResult:
+                 amplifier: str | None = None,
+                 runner: Callable[[tuple[Variant, CaseSample, str, float]], tuple[str, int, dict[str, Any]]] | None = None,
+                 ) -> EnsembleResult:
     """Run every variant over the first ``n`` samples of the family (module docstring);
-    ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's)."""
+    ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's);
+    ``runner``: what one task runs (default the impulse case on the closed loop; the step
+    experiment passes its own, a picklable module-level callable)."""
     if n < 1:
         raise ParameterError(f"--n: must be >= 1, got {n}")
     samples = sample_cases(n, seed, amplifier=amplifier)
@@ -266,16 +270,17 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
         bar = Progress(len(tasks), "ensemble", progress)
         jobs = jobs or os.cpu_count() or 1
+        run_one = runner or _run_core
         if jobs == 1:
             for task in tasks:
-                label, index, metrics = _run_core(task)
+                label, index, metrics = run_one(task)
                 results[label][index] = metrics
                 bar.step()
         else:
             context = multiprocessing.get_context("fork")
             with context.Pool(jobs, initializer=_worker_init) as pool:
                 try:
-                    for label, index, metrics in pool.imap_unordered(_run_core, tasks):
+                    for label, index, metrics in pool.imap_unordered(run_one, tasks):
                         results[label][index] = metrics
                         bar.step()
                 except KeyboardInterrupt:

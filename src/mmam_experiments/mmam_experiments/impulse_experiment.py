@@ -25,7 +25,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -36,6 +36,7 @@ from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, DesignError, LqrWeights, default_weights
 from mmam_controller.node_params import CONTROLLER_PARAMS
+from mmam_controller.reference import Reference
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_experiments.case import ImpulseCase, add_case_arguments, node_parameters
 from mmam_experiments.errors import ExperimentError
@@ -71,6 +72,7 @@ def run_graph_experiment(
     overrides: dict[str, dict[str, Any]] | None = None,
     kill_estimator_at_s: float | None = None,
     wall_timeout_s: float = 600.0,
+    setpoints: Sequence[tuple[int, Reference]] = (),
 ) -> dict[str, Any]:
     """Run ``case`` through the whole graph in one process, lockstep; return series + metrics.
 
@@ -88,6 +90,10 @@ def run_graph_experiment(
         Remove the estimator node once the plant reaches this time (watchdog tests).
     wall_timeout_s : float
         Give up when the plant has not finished after this much wall time [s].
+    setpoints : sequence of (int, Reference)
+        End-point setpoints [ns stamp, reference] published on ``mmam/setpoint`` by a
+        ``setpoint_source`` node before the first step (received by the controller before it
+        starts: a condition, not a wait); as :func:`mmam_experiments.closed_loop.run_case`.
 
     Returns
     -------
@@ -95,12 +101,17 @@ def run_graph_experiment(
         ``{"series": analysis series, "metrics": ..., "messages": {topic: [msgs]},
         "watchdog_steps": int, "steps": int, "stepping_wall_s": wall time from step 0 to the stop [s]}``.
     """
+    from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
+    from mmam_common import qos
     from mmam_common.in_process import InProcessGraph
+    from mmam_common.plausibility import FRAMES
+    from mmam_common.stamps import set_stamp
     from mmam_controller.controller_node import ControllerNode
     from mmam_estimator.estimator_node import EstimatorNode
+    from mmam_msgs.msg import Setpoint
     from mmam_plant_sim.accelerometer_node import AccelerometerNode
     from mmam_plant_sim.plant_node import PlantNode
     from mmam_plant_sim.vision_node import VisionNode
@@ -136,11 +147,22 @@ def run_graph_experiment(
         # Every graph publisher must be matched before the plant's first step goes out, or
         # the first samples are lost and the lockstep waits for a re-publish.
         graph_topics = {"/" + t for t in RECORDED_TOPICS}
+        source = graph.add(Node("setpoint_source", **kwargs)) if setpoints else None
+        setpoint_pub = source.create_publisher(Setpoint, topics.SETPOINT, qos.SETPOINT_QOS) if source else None
         publishers = [pub for node in (*graph.nodes, plant) for pub in node.publishers
-                      if pub.topic_name in graph_topics]
+                      if pub.topic_name in graph_topics or pub is setpoint_pub]
         if not graph.spin_until(lambda: all(pub.get_subscription_count() > 0 for pub in publishers),
                                 wall_timeout_s=30.0):
             raise ExperimentError("graph discovery: not every publisher matched within 30 s")
+        if setpoint_pub is not None:
+            for stamp_ns, reference in setpoints:
+                msg = Setpoint(position=reference.position_m, velocity=reference.rate_mps)
+                msg.header.frame_id = FRAMES["truth"]
+                set_stamp(msg.header.stamp, stamp_ns)
+                setpoint_pub.publish(msg)
+            if not graph.spin_until(lambda: controller.setpoints.pending + controller.rejected_setpoints
+                                    >= len(setpoints), wall_timeout_s=30.0):
+                raise ExperimentError("setpoints: the controller did not receive them within 30 s")
         graph.add(plant)
         stepping_started = time.perf_counter()
         estimator_alive = True
