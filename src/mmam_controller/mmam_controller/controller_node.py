@@ -122,7 +122,7 @@ class ControllerNode(Node):
         self.setpoints = SetpointSchedule()
         self.rejected_setpoints = 0
         """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
-        self._setpoint_notice = ""
+        self._setpoint_notices: list[str] = []
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
@@ -251,7 +251,8 @@ class ControllerNode(Node):
             self.setpoints.add(stamp_to_ns(msg.header.stamp), reference)
         except SetpointError as exc:
             self.rejected_setpoints += 1
-            self._setpoint_notice = str(exc)
+            if len(self._setpoint_notices) < 3:  # the first few in the status; all counted
+                self._setpoint_notices.append(str(exc))
             self.get_logger().warning(f"{exc} (previous setpoint kept)", throttle_duration_sec=1.0)
 
     def _on_lvdt(self, msg: LvdtStroke) -> None:
@@ -277,9 +278,10 @@ class ControllerNode(Node):
             step = self.core.observe(measurement, self._period_s)
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
-        notice, self._setpoint_notice = self._setpoint_notice, ""
-        if notice:
-            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT, f"{notice} (previous setpoint kept)")
+        notices, self._setpoint_notices = self._setpoint_notices, []
+        if notices:
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
+                          f"{'; '.join(notices)} (previous setpoint kept)")
         elif invalid:
             self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
                           f"implausible input ignored: {'; '.join(invalid)}")

@@ -174,3 +174,53 @@ def test_it_needs_the_free_proof_mass_design(rig):
     base = build_controller(rig, "base_integral", STROKE_AWARE_WEIGHTS)
     with pytest.raises(DesignError, match="stroke_aware: needs an integral design with the proof mass free"):
         StrokeAwareMpc(base.gain, rig.stroke_limit, (10.0,))
+
+
+def test_with_a_reference_the_plan_meets_the_same_constraints_with_the_feed_forward(controller):
+    """In deviation coordinates, with a feed-forward u_ff: G v <= h - F (x - x_ref) - offset(u_ff)."""
+    from mmam_controller.reference import Reference
+
+    mpc = controller.mpc
+    g = -(mpc._e_t.T / mpc._row_scale[:, None]) @ np.linalg.inv(mpc._minv)
+    u_ff = controller.reference_model.feed_forward(Reference(0.0, 0.05))  # 0.05 m/s: 6.2 V of V_b
+    assert u_ff[1] > 5.0
+    offset = np.concatenate([np.zeros(2 * len(mpc.stroke_steps)), np.tile(u_ff, len(mpc.settings.blocks)),
+                             -np.tile(u_ff, len(mpc.settings.blocks))])
+    solved = 0
+    for x in _states(controller, 40, seed=4):
+        v, reason = mpc.plan(x, u_ff)
+        if reason:
+            continue
+        solved += 1
+        assert np.all(g @ v <= mpc._h0 - mpc._f @ x - offset + 1e-9 * np.abs(mpc._h0))
+    assert solved >= 20
+
+
+def test_it_tracks_a_step_and_keeps_the_modelled_stroke_within_its_limit(rig, controller):
+    """A 1 in step of the setpoint on the design model: the LQR with the same weights goes past the stop.
+
+    After 6 s the tip is within 1 % of the step: the slowest pole (0.9986 per period, the
+    integral's) leaves about e^-4.2 of a transient that is a fraction of the step (measured
+    0.3 %); the bound is not a float-last-bits matter."""
+    from mmam_common.units import INCH_M
+    from mmam_controller.reference import Reference
+
+    reference = Reference(1.0 * INCH_M, 0.0)
+
+    def run(ctrl):
+        plant = ctrl.plant
+        x = np.zeros(plant.n_states)
+        strokes, ys = [], []
+        for _ in range(int(6.0 / PERIOD)):
+            z = dict(zip(plant.output_names, plant.C @ x))
+            step = ctrl.update(Measurement(z["y"], z["y_dot"], z["s"], z["X"]), PERIOD, reference)
+            x = plant.A @ x + plant.B @ np.array([step.coil_voltage, step.base_voltage])
+            strokes.append(plant.output_row("s") @ x)
+            ys.append(plant.output_row("y") @ x)
+        return np.abs(strokes).max(), ys[-1]
+
+    stroke, y_end = run(controller)
+    assert stroke <= rig.stroke_limit and controller.mpc.stats.solves > 0
+    assert abs(y_end - reference.position_m) <= 0.01 * reference.position_m
+    lqr_stroke, _ = run(build_controller(rig, "mmam", STROKE_AWARE_WEIGHTS))
+    assert lqr_stroke > rig.stroke_limit

@@ -269,3 +269,45 @@ def test_a_re_sent_step_is_answered_with_the_same_command_again(graph):
     assert node.steps == 1  # computed once
     _feed_step(node, 1)  # a burst of repeats: at most one answer per RESEND_MIN_INTERVAL_NS
     assert len(commands) == 2 and node.resends_skipped == 1
+
+
+def test_setpoints_are_applied_from_their_stamp_and_bad_ones_refused_and_counted(graph):
+    from mmam_common import qos, topics
+    from mmam_common.units import INCH_M
+    from mmam_controller.reference import Reference
+    from mmam_msgs.msg import BaseEncoder, EndPointEstimate, LvdtStroke, Setpoint
+
+    node = graph.add(ControllerNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("engage_position_std", value=0.0)]))  # lockstep, acting at once
+    feeder = graph.add(Node("feeder", **graph.node_kwargs))
+    pub_s = feeder.create_publisher(Setpoint, topics.SETPOINT, qos.SETPOINT_QOS)
+    pubs = {"estimate": feeder.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS),
+            "lvdt": feeder.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS),
+            "encoder": feeder.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS)}
+    statuses = []
+    feeder.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, statuses.append, qos.STATUS_QOS)
+    for pub in (pub_s, *pubs.values()):
+        assert graph.wait_for_discovery(pub)
+    for position, frame, nanosec in ((13 * INCH_M, "world", 0), (0.01, "base_encoder", 0),
+                                     (0.01, "world", 4_000_000)):
+        msg = Setpoint(position=position, velocity=0.0)
+        msg.header.frame_id = frame
+        msg.header.stamp.nanosec = nanosec
+        pub_s.publish(msg)
+    assert graph.spin_until(lambda: node.rejected_setpoints == 2 and node.setpoints.pending == 1)
+    applied = []
+    for k in (1, 2, 3):
+        msgs = {"estimate": EndPointEstimate(position=0.0, velocity=0.0, covariance=[1e-8, 0.0, 0.0, 1e-6]),
+                "lvdt": LvdtStroke(stroke=0.0), "encoder": BaseEncoder(position=0.0)}
+        for kind, msg in msgs.items():
+            msg.header.stamp.nanosec = 2_000_000 * k
+            msg.header.frame_id = FRAMES[kind]
+            pubs[kind].publish(msg)
+        assert graph.spin_until(lambda k=k: node.steps == k)
+        applied.append(node.setpoints.current)
+    assert applied == [Reference(), Reference(0.01), Reference(0.01)]
+    assert graph.spin_until(lambda: len(statuses) >= 3)
+    reasons = [s.reason for s in statuses if s.state == ControllerStatus.STATE_INVALID_INPUT]
+    assert reasons == ["setpoint refused: position 0.3302 m is outside the slide's travel +/-0.3048 m; "
+                       "setpoint refused: frame 'base_encoder' is not 'world' (previous setpoint kept)"]
+    assert statuses[-1].rejected_inputs == 2
