@@ -166,3 +166,24 @@ def test_the_schedule_refuses_beyond_its_capacity():
         schedule.add(10**12 + k, ZERO_REFERENCE)
     with pytest.raises(SetpointError, match="already wait for later steps"):
         schedule.add(10**13, ZERO_REFERENCE)
+
+
+def test_a_1_in_step_drives_the_papers_base_integral_into_a_limit_cycle_and_half_of_it_not():
+    """Why step_experiment's step is 0.5 in (docs/beyond_paper.md "Reference input"): on its design
+    model the paper's base_integral (r2 = 1e-5) answers 1 in with a saturated oscillation growing
+    past twice the step within 10 s; 0.5 in overshoots by less than a quarter and stays."""
+    peaks = {}
+    for step_in in (0.5, 1.0):
+        controller = _controller("base_integral")
+        plant = controller.plant
+        x = np.zeros(plant.A.shape[0])
+        reference = Reference(step_in * INCH_M, 0.0)
+        ys = []
+        for _ in range(5000):
+            z = dict(zip(plant.output_names, plant.C @ x))
+            step = controller.update(Measurement(z["y"], z["y_dot"], 0.0, z["X"]), plant.dt, reference)
+            x = plant.A @ x + plant.B @ np.array([step.base_voltage])
+            ys.append(z["y"] / reference.position_m)
+        peaks[step_in] = (max(ys), abs(ys[-1] - 1.0))
+    assert peaks[0.5][0] < 1.25 and peaks[0.5][1] < 0.05
+    assert peaks[1.0][0] > 2.0
