@@ -39,6 +39,7 @@ setup(
             "beyond_table = mmam_experiments.beyond:main",
             "compose = mmam_experiments.compose:main",
             "rig_bench = mmam_experiments.rig_bench:main",
+            "step_experiment = mmam_experiments.step_experiment:main",
         ],
     },
 )

@@ -7,7 +7,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 MAX_SEED = 2**32 - 1
@@ -78,6 +78,23 @@ def number_in(
         if below or above:
             raise argparse.ArgumentTypeError(f"must be in {text_range}, got {text}")
         return value
+
+    return parse
+
+
+def name_list(choices: Sequence[str], *, none: str | None = None) -> Callable[[str], tuple[str, ...]]:
+    """An argparse type: ``"a,b"`` -> ``("a", "b")``, each one of ``choices``, none repeated;
+    ``none`` (if given) is the word for the empty list."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        if none is not None and text.strip() == none:
+            return ()
+        names = tuple(n.strip() for n in text.split(",") if n.strip())
+        if not names or any(n not in choices for n in names) or len(set(names)) != len(names):
+            alternatives = f", or {none}" if none is not None else ""
+            raise argparse.ArgumentTypeError(f"expected distinct names of {','.join(choices)}{alternatives}; "
+                                             f"got {text!r}")
+        return names
 
     return parse
 

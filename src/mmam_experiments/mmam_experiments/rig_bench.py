@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, number_in, positive_seconds, print_json
+from mmam_common.cli import ArgumentParser, name_list, number_in, positive_seconds, print_json
 from mmam_common.node_main import CPU_REPORT_PREFIX
 from mmam_common.params import ParameterError
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
@@ -140,21 +140,13 @@ def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mma
     return report, errors
 
 
-def _variant_list(text: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    bad = [n for n in names if n not in VARIANTS]
-    if not names or bad or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"expected distinct names of {','.join(VARIANTS)}; got {text!r}")
-    return names
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The rig loop in several process layouts, interleaved.")
     p.add_argument("--runs", type=number_in(1, MAX_RUNS, integer=True), default=3, metavar="N",
                    help=f"runs per variant; [1, {MAX_RUNS}] (3)")
     p.add_argument("--mode", default="mmam", choices=MODES)
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
-    p.add_argument("--variants", type=_variant_list, default=tuple(VARIANTS), metavar="A,B,...",
+    p.add_argument("--variants", type=name_list(tuple(VARIANTS)), default=tuple(VARIANTS), metavar="A,B,...",
                    help=f"of {','.join(VARIANTS)} (all)")
     p.add_argument("--out", default="", help="directory for the runs (default: a temporary one, removed)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")

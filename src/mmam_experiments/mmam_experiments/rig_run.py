@@ -40,7 +40,7 @@ import numpy as np
 import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
-from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, positive_seconds, print_json, probability, spec_type
+from mmam_common.cli import MAX_SEED, ArgumentParser, name_list, number_in, positive_seconds, print_json, probability, spec_type
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError, default_config_dir
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
@@ -309,15 +309,6 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
     return results, errors
 
 
-def _loop_nodes(text: str) -> tuple[str, ...]:
-    if text.strip() == "none":
-        return ()
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    if not names or any(n not in LOOP_NODES for n in names) or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"expected distinct nodes of {','.join(LOOP_NODES)}, or none; got {text!r}")
-    return names
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The graph against the rig emulator over the frame protocol.")
     p.add_argument("--mode", required=True, choices=MODES)
@@ -342,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
                    help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
                         "frames (camera_emulator) and the camera_vision node")
-    p.add_argument("--compose", type=_loop_nodes, default=LOOP_NODES, metavar="A,B,...|none",
+    p.add_argument("--compose", type=name_list(LOOP_NODES, none="none"), default=LOOP_NODES, metavar="A,B,...|none",
                    help=f"loop nodes run in one process (`compose`); of {','.join(LOOP_NODES)}, or none for "
                         f"one process each (default: all three)")
     p.add_argument("--input-depth", type=number_in(1, LOOP_INPUT_DEPTH_MAX, integer=True), default=WALL_CLOCK_INPUT_DEPTH,

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, name_list, number_in, print_json
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import CONTROL_MODES
@@ -222,15 +222,6 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
     return lvdt, accel, vision
 
 
-def _node_list(text: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    try:
-        graph_processes(names)
-    except ParameterError as exc:
-        raise argparse.ArgumentTypeError(str(exc).removeprefix("--compose: ")) from None
-    return names
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
     parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
@@ -243,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rig-file", default="", metavar="F", help="the plant's rig YAML (default config/rig.yaml)")
     parser.add_argument("--seeds", type=parse_seeds, default=(1, 2, 3), metavar="L,A,V",
                         help="LVDT, accelerometer and vision noise seeds (1,2,3)")
-    parser.add_argument("--compose", type=_node_list, default=(), metavar="A,B,...",
+    parser.add_argument("--compose", type=name_list(GRAPH_NODES), default=(), metavar="A,B,...",
                         help=f"run these nodes in one process ({COMPOSED_PROCESS}.log), e.g. estimator,controller; "
                              f"of {','.join(GRAPH_NODES)} (default: one process each)")
     parser.add_argument("--wall-clock", action="store_true",
