@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--serial", action="store_true",
                    help="sensor and command frames over a pseudo-terminal pair instead of UDP (the slave's path is "
                         "printed: 'rig_emulator: serial on PATH'); camera frames stay on UDP")
+    p.add_argument("--fifo-priority", type=int_in_range(0, 99), default=0, metavar="N",
+                   help="run under SCHED_FIFO at priority N, as a device's own timer would (0: normal "
+                        "scheduling; refused without CAP_SYS_NICE, then said and run normally) (0)")
     p.add_argument("--truth-log", default=None, metavar="F", help="CSV of the true state of every tick")
     p.add_argument("--report", default=None, metavar="F", help="JSON report at exit")
     return p
@@ -139,6 +142,7 @@ class _Emulator:
         self._inbox: list[tuple[int, int, bytes]] = []
         self._order = 0
         self.late_ticks = 0
+        self.scheduling = "normal"
         self.drift = args.drift_ppm * 1e-6
         self.truth_file: IO[str] | None = None
         self.truth: Any = None
@@ -301,6 +305,7 @@ class _Emulator:
         core = self.core
         return {
             "ticks": core.seq, "late_ticks": self.late_ticks, "watchdog_trips": core.watchdog_trips,
+            "scheduling": self.scheduling,
             "first_watchdog_s": self.first_watchdog_s, "last_command_s": core.last_command_s,
             "sensor_faults": dict(self.sensor_faults.injected),
             "sensor_held_at_end": self.sensor_faults.held,
@@ -320,6 +325,24 @@ class _Emulator:
             os.close(self._serial_slave)
         if self.truth_file is not None:
             self.truth_file.close()
+
+
+def set_fifo_priority(priority: int) -> str:
+    """Put this process under SCHED_FIFO at ``priority`` (0: leave it); what it runs under, as text.
+
+    The emulator stands for a device whose 2 ms tick is a hardware timer. Under normal
+    scheduling a loaded host delays it (docs/benchmarks.md, "The wall-clock loop": 22 % late ticks
+    with only niced jobs running), and the run then measures the emulator, not the graph. It
+    sleeps between ticks (about 0.2 ms of work per tick), so a real-time priority cannot starve
+    the machine; the kernel's RT throttling (95 % per second) is the backstop.
+    """
+    if priority <= 0:
+        return "normal"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return f"normal (SCHED_FIFO {priority} refused: {exc.strerror or exc})"
+    return f"SCHED_FIFO {priority}"
 
 
 def _seeds(text: str) -> tuple[int, int, int]:
@@ -347,6 +370,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot open the emulator's sockets on {LOOPBACK}: {exc.strerror or exc}")
+    emulator.scheduling = set_fifo_priority(args.fifo_priority)
+    if args.fifo_priority:
+        print(f"{_TAG}: scheduling {emulator.scheduling}", flush=True)
     settle_garbage_collector()  # a device holds its 2 ms tick: no collector pass over start-up's objects
     try:
         emulator.run(request)

@@ -65,9 +65,10 @@ def test_with_loss_corruption_and_jitter_the_loop_is_stable_and_counts_match(tmp
     assert m["final_over_peak"] < 0.10
     c = results["counts_check"]
     assert c["duplicate"] == [0, 0] and c["late"] == [0, 0]
-    assert c["corrupt_dropped"][0] == c["corrupt_dropped"][1] > 0
     # Frames the emulator sent after the bridge stopped are unseen (neither received nor lost):
-    # the injected lost frames among them are the difference.
+    # the injected corruptions and losses among them are the difference.
+    bridge_dropped, injected_corrupt = c["corrupt_dropped"]
+    assert bridge_dropped > 0 and 0 <= injected_corrupt - bridge_dropped <= c["unseen"]
     bridge_lost, injected_lost = c["lost"]
     assert 0 <= injected_lost - bridge_lost <= c["unseen"]
 

@@ -4,7 +4,8 @@
 
     run_rig --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
-            [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none] [--input-depth N] [--json]
+            [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
+            [--input-depth N] [--device-priority N] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
 loopback UDP, the faults asked for), then recorder, estimator, controller (the case's
@@ -68,6 +69,12 @@ CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
 
+DEVICE_PRIORITY = 20
+"""The emulator's SCHED_FIFO priority by default (``rig_emulator --fifo-priority``): the device's
+tick is a hardware timer on a real rig; only the emulator gets it, never the ROS nodes
+(docs/benchmarks.md: a blanket ``chrt`` on every node starved this machine). Where the kernel
+refuses it, the emulator says so in its report (``scheduling``) and runs normally."""
+
 UP_TIMEOUT_S = 90.0
 """Wall time for the graph to come up (processes start slowly on a loaded 2-core machine) [s]."""
 
@@ -120,7 +127,7 @@ class RigRun:
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
-                 input_depth: int = WALL_CLOCK_INPUT_DEPTH) -> None:
+                 input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY) -> None:
         self.out = Path(out)
         self.serial = serial
         if camera not in ("smart", "image"):
@@ -163,6 +170,7 @@ class RigRun:
         self.faults = dict(faults or {})
         self.fault_seed = fault_seed
         self.watchdog_timeout_s = watchdog_timeout_s
+        self.device_priority = int(device_priority)
         self.emulator: subprocess.Popen[bytes] | None = None
         self.truth_log = self.out / "truth.csv"
         self.emulator_report = self.out / "emulator.json"
@@ -175,7 +183,8 @@ class RigRun:
     def start_emulator(self) -> None:
         argv = [str(repo_root() / "scripts" / "ros2run"), "mmam_bridge", "rig_emulator", "--mode", self.mode,
                 "--truth-log", str(self.truth_log), "--report", str(self.emulator_report),
-                "--watchdog-timeout", repr(self.watchdog_timeout_s), "--fault-seed", str(self.fault_seed)]
+                "--watchdog-timeout", repr(self.watchdog_timeout_s), "--fault-seed", str(self.fault_seed),
+                "--fifo-priority", str(self.device_priority)]
         for name, port in self.ports.items():
             argv += [f"--{name}-port", str(port)]
         for name, value in self.faults.items():
@@ -280,11 +289,13 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             log: Callable[[str], object] = print, case: ImpulseCase | None = None,
             serial: bool = False, camera: str = "smart",
             compose: Sequence[str] = LOOP_NODES,
-            input_depth: int = WALL_CLOCK_INPUT_DEPTH) -> tuple[dict[str, Any], list[str]]:
+            input_depth: int = WALL_CLOCK_INPUT_DEPTH,
+            device_priority: int = DEVICE_PRIORITY) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
-                 serial=serial, camera=camera, compose=compose, input_depth=input_depth)
+                 serial=serial, camera=camera, compose=compose, input_depth=input_depth,
+                 device_priority=device_priority)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
@@ -339,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input-depth", type=number_in(1, LOOP_INPUT_DEPTH_MAX, integer=True), default=WALL_CLOCK_INPUT_DEPTH,
                    metavar="N", help=f"history depth of the loop's input subscriptions; [1, {LOOP_INPUT_DEPTH_MAX}] "
                                      f"({WALL_CLOCK_INPUT_DEPTH}: qos.WALL_CLOCK_INPUT_DEPTH)")
+    p.add_argument("--device-priority", type=number_in(0, 99, integer=True), default=DEVICE_PRIORITY, metavar="N",
+                   help=f"the emulator's SCHED_FIFO priority, as a device's hardware timer; 0 = normal "
+                        f"scheduling; [0, 99] ({DEVICE_PRIORITY})")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -361,7 +375,7 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
     e = results.get("emulator")
     if e:
         lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
-                     f"{e['watchdog_trips']}, late ticks {e['late_ticks']} of {e['ticks']}")
+                     f"{e['watchdog_trips']}, late ticks {e['late_ticks']} of {e['ticks']} ({e.get('scheduling', 'normal')})")
     if "counts_check" in results:
         lines.append(f"counts (bridge, injected): {results['counts_check']}")
     return lines
@@ -377,7 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
                                   serial=args.serial, camera=args.camera, compose=args.compose,
-                                  input_depth=args.input_depth)
+                                  input_depth=args.input_depth, device_priority=args.device_priority)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
