@@ -81,3 +81,19 @@ def test_replay_sends_the_device_datagrams_at_their_pace(tmp_path, capsys):
     sock.close()
     assert got == list(range(20))
     assert json.loads(capsys.readouterr().out) == {"sent": 20}
+
+
+def test_rig_emulator_says_how_it_was_scheduled(tmp_path):
+    from mmam_bridge.rig_emulator import set_fifo_priority
+
+    assert set_fifo_priority(0) == "normal"
+    report = tmp_path / "report.json"
+    argv = [ROS2RUN, "mmam_bridge", "rig_emulator", "--duration", "0.2", "--fifo-priority", "5",
+            "--host-port", str(_free_port()), "--device-port", str(_free_port()), "--camera-port", str(_free_port()),
+            "--control-port", str(_free_port()), "--report", str(report)]
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    scheduling = json.loads(report.read_text())["scheduling"]
+    # Granted (CAP_SYS_NICE) or refused and said; either way the run went on, and says which.
+    assert scheduling == "SCHED_FIFO 5" or scheduling.startswith("normal (SCHED_FIFO 5 refused: ")
+    assert f"rig_emulator: scheduling {scheduling}" in result.stdout
