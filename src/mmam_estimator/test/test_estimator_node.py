@@ -236,3 +236,25 @@ def test_stamp_order_does_not_wait_for_ever_for_a_silent_camera(graph):
     assert graph.spin_until(lambda: len(feeder.estimates) == 40, wall_timeout_s=30)
     assert estimator.order.counts["vision_wait_timeouts"] == 1  # then the camera counts as silent
     assert estimator.order.counts["vision_skipped"] == 2
+
+
+@pytest.mark.parametrize(("depth", "taken"), [(200, 12), (2, 2)])
+def test_a_burst_beyond_input_depth_is_shed_and_the_newest_samples_are_taken(graph, depth, taken):
+    # Twelve samples published while the estimator cannot run (the executor is not spun): a
+    # reader of depth 2 keeps the newest two (the wall-clock setting, qos.WALL_CLOCK_INPUT_DEPTH),
+    # one of depth 200 keeps all. The stamps are one period apart, so the time rule (5 periods)
+    # accepts the jump over the shed ones only with the wall-clock bound.
+    overrides = {"input_order": "arrival", "input_depth": depth, "max_ahead_periods": 50}
+    estimator = graph.add(EstimatorNode(**graph.node_kwargs,
+                                        parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
+    feeder = graph.add(_Feeder(**graph.node_kwargs))
+    assert graph.spin_until(lambda: feeder.accel_pub.get_subscription_count() >= 1
+                            and estimator.estimate_pub.get_subscription_count() >= 1, wall_timeout_s=30)
+    feeder.accel(T_NS, 0.0)
+    assert graph.spin_until(lambda: len(feeder.estimates) == 1)
+    for k in range(2, 14):
+        feeder.accel(k * T_NS, 0.0)
+    assert graph.spin_until(lambda: len(feeder.estimates) == 1 + taken)
+    # The last taken is the newest: had the reader kept the oldest, it would be stamped 3 T.
+    assert stamp_to_ns(feeder.estimates[-1].header.stamp) == 13 * T_NS
+    assert estimator.kalman.events["accel_samples"] == 1 + taken
