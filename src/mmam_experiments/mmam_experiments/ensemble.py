@@ -37,7 +37,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -244,6 +244,30 @@ class Progress:
                 print(text, file=sys.stderr, flush=True)
 
 
+def parallel_map(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | None = None, label: str,
+                 progress: bool = True, start_method: str = "fork") -> list[Any]:
+    """``fn`` over ``tasks`` on ``jobs`` worker processes (all cores by default; 1: in this
+    process), with a :class:`Progress` bar; the results in the order they finish. ``fn`` must
+    be picklable (a module-level function); Ctrl-C terminates the pool."""
+    bar = Progress(len(tasks), label, progress)
+    jobs = jobs or os.cpu_count() or 1
+    out = []
+    if jobs == 1:
+        for task in tasks:
+            out.append(fn(task))
+            bar.step()
+        return out
+    with multiprocessing.get_context(start_method).Pool(jobs, initializer=_worker_init) as pool:
+        try:
+            for row in pool.imap_unordered(fn, tasks):
+                out.append(row)
+                bar.step()
+        except KeyboardInterrupt:
+            pool.terminate()
+            raise
+    return out
+
+
 def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
                  duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
                  graph_n: int = 0, graph_out: str | Path | None = None,
@@ -264,23 +288,8 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
         for s in samples:  # write the rig files once, before the workers read them
             s.case(variants[0], rig_dir, duration_s)
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
-        bar = Progress(len(tasks), "ensemble", progress)
-        jobs = jobs or os.cpu_count() or 1
-        if jobs == 1:
-            for task in tasks:
-                label, index, metrics = _run_core(task)
-                results[label][index] = metrics
-                bar.step()
-        else:
-            context = multiprocessing.get_context("fork")
-            with context.Pool(jobs, initializer=_worker_init) as pool:
-                try:
-                    for label, index, metrics in pool.imap_unordered(_run_core, tasks):
-                        results[label][index] = metrics
-                        bar.step()
-                except KeyboardInterrupt:
-                    pool.terminate()
-                    raise
+        for label, index, metrics in parallel_map(_run_core, tasks, jobs=jobs, label="ensemble", progress=progress):
+            results[label][index] = metrics
         result = EnsembleResult(list(variants), samples, {k: list(v) for k, v in results.items()})  # type: ignore[arg-type]
         if graph_n:
             result.graph = _run_graph_subset(result, min(graph_n, n), rig_dir, duration_s, graph_out, progress)

@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import multiprocessing
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -403,22 +402,12 @@ def ensemble_bounds(n: int, *, seed: int = 0, duration_s: float = 5.0, plant: st
                     jobs: int | None = None, progress: bool = True) -> list[dict[str, Any]]:
     """The bound of every case of the ensemble's family (``ensemble.sample_cases``): its impulse,
     and its window ``duration_s - strike_time_s`` (what the experiment's rms covers)."""
-    from mmam_experiments.ensemble import Progress, _worker_init, sample_cases
+    from mmam_experiments.ensemble import parallel_map, sample_cases
 
     samples = sample_cases(n, seed)
     tasks = [(s.index, s.impulse_Ns, round(duration_s - s.strike_time_s, 9), plant) for s in samples]
-    bar = Progress(len(tasks), "rejection_bound", progress)
-    out: list[dict[str, Any]] = []
-    jobs = jobs or multiprocessing.cpu_count()
-    if jobs == 1:
-        for task in tasks:
-            out.append(_ensemble_task(task))
-            bar.step()
-    else:
-        with multiprocessing.get_context("spawn").Pool(jobs, initializer=_worker_init) as pool:
-            for row in pool.imap_unordered(_ensemble_task, tasks):
-                out.append(row)
-                bar.step()
+    out: list[dict[str, Any]] = parallel_map(_ensemble_task, tasks, jobs=jobs, label="rejection_bound",
+                                             progress=progress, start_method="spawn")
     for row, sample in zip(sorted(out, key=lambda r: r["index"]), samples):
         row["strike_time_s"] = sample.strike_time_s
     return sorted(out, key=lambda r: r["index"])
