@@ -36,6 +36,7 @@ setup(
             "rig_loop = mmam_experiments.rig_loop:main",
             "rejection_bound = mmam_experiments.rejection_bound:main",
             "pareto_tune = mmam_experiments.pareto:main",
+            "stroke_aware_grid = mmam_experiments.stroke_aware_grid:main",
             "beyond_table = mmam_experiments.beyond:main",
         ],
     },

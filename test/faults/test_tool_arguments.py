@@ -44,6 +44,7 @@ TOOLS = {
     "run_graph": "mmam_experiments.run_graph",
     "bag_fuzz": "mmam_experiments.bag_fuzz",
     "pareto_tune": "mmam_experiments.pareto",
+    "stroke_aware_grid": "mmam_experiments.stroke_aware_grid",
     "rejection_bound": "mmam_experiments.rejection_bound",
     "run_rig": "mmam_experiments.rig_run",
 }
@@ -150,6 +151,9 @@ CASES = [
     ("paper_claims", ["--jobs", "0", "--json"], "argument --jobs: must be in [1, 64], got 0"),
     ("base_prbs_study", ["--bit-steps", "1001", "--json"], "argument --bit-steps: must be in [1, 1000], got 1001"),
     ("measure_kill_loss", ["--seconds=-inf", "--json"], "argument --seconds: must be finite, in (0, 600] s"),
+    ("stroke_aware_grid", ["--impulse", "1", "--json"], "argument --impulse: must be in [0.001, 0.2] N*s, got 1"),
+    ("stroke_aware_grid", ["--window", "0.1", "--json"], "argument --window: must be in [0.5, 20] s, got 0.1"),
+    ("pareto_tune", ["--confirm-tolerance", "2", "--json"], "argument --confirm-tolerance: must be in [0, 1], got 2"),
 ]
 
 
