@@ -85,11 +85,12 @@ GAIN_MARGIN_DB = 6.0
 STROKE_PICK_FRACTION = 0.9
 """The pick's peak stroke over the ensemble stays within this fraction of 0.18 in."""
 
-CONFIRM_TOLERANCE = 0.05
-"""Relative margin of :func:`near_front` (5 %): measured, going from 8 to 50 cases moved the
-median rms of a design by 0.5 % (the first pick) to 2.6 % (``--tune``'s weights) and the peak
-stroke of the first pick from 0.160 in to the 50 cases' ~0.16-0.17 in; twice the larger shift
-keeps every candidate the extra cases could move onto the front (docs/beyond_paper.md)."""
+CONFIRM_TOLERANCE = 0.15
+"""Relative margin of :func:`near_front` (15 %), from a measurement: confirming the 8-case
+screening of ``pareto_tune --candidates 40 --cases 8 --generations 2`` over 50 cases moved the
+candidates' median rms by -6 % to +5 % and their peak stroke by +1 % to +14 %
+(docs/beyond_paper.md); 15 % covers the larger shift, so a candidate the extra cases could move
+onto the front is re-simulated."""
 
 VOLTAGE_CHECK_IMPULSE_NS = 0.06
 """Strike of the voltage check [N s]: the family's largest (0.05 N s + 20 %)."""
@@ -301,22 +302,32 @@ def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int,
 
 def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *,
             tolerance: float = CONFIRM_TOLERANCE, seed: int = 0, jobs: int | None = None, progress: bool = True,
-            duration_s: float = 5.0) -> list[Candidate]:
+            duration_s: float = 5.0, reuse: Sequence[Candidate] = ()) -> list[Candidate]:
     """Re-simulate :func:`near_front` of the screened ``candidates`` over ``n_cases`` cases.
 
     Returns new :class:`Candidate` objects (same labels, weights and design-check results; the
     ensemble's numbers and the stroke verdict from the ``n_cases`` cases), sorted by their
-    screening peak stroke; the screened candidates are not changed.
+    screening peak stroke; the screened candidates are not changed. ``reuse``: candidates
+    already confirmed (an earlier ``pareto.json``); one with the same label, weights and
+    ``n_cases`` is taken as it is instead of simulated again (the runs are deterministic).
     """
     chosen = near_front(candidates, tolerance)
-    out = [dataclasses.replace(c, median_rms_m=math.nan, peak_stroke_m=math.nan, end_stop_steps=0, reason="",
-                               n_cases=0) for c in chosen]
+    known = {c.label: c for c in reuse if c.n_cases == n_cases}
+    out, fresh = [], []
+    for c in chosen:
+        old = known.get(c.label)
+        if old is not None and old.weights == c.weights:
+            out.append(dataclasses.replace(old))
+        else:
+            out.append(dataclasses.replace(c, median_rms_m=math.nan, peak_stroke_m=math.nan, end_stop_steps=0,
+                                           reason="", n_cases=0))
+            fresh.append(out[-1])
     if progress:
         import sys
 
-        print(f"pareto confirm: {len(out)} candidates (front and near it, {tolerance * 100:g} %) over {n_cases} cases",
-              file=sys.stderr, flush=True)
-    _simulate(rig, out, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s)
+        print(f"pareto confirm: {len(out)} candidates (front and near it, {tolerance * 100:g} %) over {n_cases} cases, "
+              f"{len(out) - len(fresh)} of them from the screening file", file=sys.stderr, flush=True)
+    _simulate(rig, fresh, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s)
     return out
 
 
@@ -342,13 +353,14 @@ def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int,
 def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs: int | None = None,
                progress: bool = True, duration_s: float = 5.0, generations: int = 1, confirm_cases: int = 0,
                confirm_tolerance: float = CONFIRM_TOLERANCE,
-               screening: Sequence[Candidate] | None = None) -> dict[str, Any]:
+               screening: Sequence[Candidate] | None = None, reuse: Sequence[Candidate] = ()) -> dict[str, Any]:
     """Evaluate the candidates (module docstring), then ``generations - 1`` rounds of
     ``n_candidates / 2`` perturbations of the front; with ``confirm_cases`` > ``n_cases``, the
     confirmation stage (:func:`confirm`) decides the front and the pick.
 
     ``screening``: candidates already screened over ``n_cases`` cases (``--screening``; the
-    search is skipped). Returns ``{"candidates", "screening_front", "screening_pick", "confirmed",
+    search is skipped); ``reuse``: confirmed candidates of an earlier run (:func:`confirm`).
+    Returns ``{"candidates", "screening_front", "screening_pick", "confirmed",
     "front", "pick", "pick_error", ...}``: ``front`` and ``pick`` are the confirmed ones when
     there is a confirmation, the screening's otherwise. When no confirmed front point keeps the
     stroke within 90 % of the limit, ``pick`` is None and ``pick_error`` says so (the caller
@@ -384,7 +396,7 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
     final_pick: Candidate | None = screening_pick
     pick_error = ""
     if confirm_cases:
-        confirmed = confirm(rig, candidates, confirm_cases, tolerance=confirm_tolerance, **kwargs)
+        confirmed = confirm(rig, candidates, confirm_cases, tolerance=confirm_tolerance, reuse=reuse, **kwargs)
         final_front = pareto_front(confirmed)
         try:
             final_pick = pick(final_front, rig.stroke_limit)
@@ -398,7 +410,8 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
 
 
 def load_screening(path: str | Path) -> dict[str, Any]:
-    """The candidates, cases, seed and generations of an earlier ``pareto.json`` (``--screening``).
+    """The candidates, cases, seed and generations of an earlier ``pareto.json`` (``--screening``),
+    and the candidates it confirmed (reused where the new confirmation needs them).
 
     Raises
     ------
@@ -410,7 +423,8 @@ def load_screening(path: str | Path) -> dict[str, Any]:
         out: dict[str, Any] = {"candidates": [Candidate.from_dict(c) for c in doc["candidates"]],
                                "n_cases": int(doc["n_cases"]),
                "seed": int(doc["seed"]), "generations": int(doc["generations"]),
-               "n_candidates": int(doc.get("n_candidates", 0))}
+               "n_candidates": int(doc.get("n_candidates", 0)),
+                               "confirmed": [Candidate.from_dict(c) for c in doc.get("confirmed", [])]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ExperimentError(f"pareto: --screening {path}: cannot be read as a pareto.json ({exc!r})") from None
     if not out["candidates"] or out["n_cases"] < 1:
@@ -502,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
                              f"[0, 1] ({CONFIRM_TOLERANCE:g})")
     parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
                         help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
-                             "instead of searching; with --confirm-cases")
+                             "instead of searching, and the candidates it confirmed; with --confirm-cases")
     parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0, help=f"[0, {MAX_SEED}] (0)")
     parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
                         help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
@@ -530,16 +544,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         started = time.monotonic()
         kwargs: dict[str, Any] = {"n_candidates": args.candidates, "n_cases": args.cases, "seed": args.seed,
                                   "generations": args.generations}
-        screening = None
+        screening, reuse = None, []
         if args.screening:
             if not args.confirm_cases:
                 return fail("pareto: --screening only makes sense with --confirm-cases")
             loaded = load_screening(args.screening)
-            screening = loaded["candidates"]
+            screening, reuse = loaded["candidates"], loaded["confirmed"]
             kwargs = {"n_candidates": loaded["n_candidates"], "n_cases": loaded["n_cases"], "seed": loaded["seed"],
                       "generations": loaded["generations"]}
         result = run_pareto(jobs=args.jobs, progress=not args.quiet, confirm_cases=args.confirm_cases,
-                            confirm_tolerance=args.confirm_tolerance, screening=screening, **kwargs)
+                            confirm_tolerance=args.confirm_tolerance, screening=screening, reuse=reuse, **kwargs)
         out = Path(args.out)
         chosen = result["pick"]
         out.mkdir(parents=True, exist_ok=True)

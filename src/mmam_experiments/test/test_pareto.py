@@ -3,6 +3,7 @@ file the controller loads, and a small tuning whose pick meets its constraints t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -171,7 +172,8 @@ def test_the_confirmation_re_simulates_the_near_front_and_picks_on_it(fake_ensem
     assert [c.label for c in pareto_front(screened)] == ["b", "a"]  # d, f, c dominated on the screening case
     assert pick(pareto_front(screened), LIMIT).label == "a"
     fake_ensemble.clear()
-    result = run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False)
+    result = run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False,
+                        confirm_tolerance=0.05)
     # One confirmation ensemble: the near-front (a, b, d, f), over 3 cases; c and e not re-run.
     assert fake_ensemble == [(["b", "d", "a", "f"], 3)]
     by = {c.label: c for c in result["confirmed"]}
@@ -184,11 +186,24 @@ def test_the_confirmation_re_simulates_the_near_front_and_picks_on_it(fake_ensem
     # The screened candidates keep their screening numbers.
     assert {c.label: c.median_rms_m for c in result["candidates"] if c.feasible}["d"] == 1.12
     assert result["pick_error"] == ""
+    # Confirmed results of an earlier run are reused (same label, weights, cases): nothing re-run
+    # but what is new; a 30 % margin now also takes c (beaten by b by 18 % and 17 %).
+    fake_ensemble.clear()
+    again = run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False, confirm_tolerance=0.3,
+                       reuse=result["confirmed"])
+    assert fake_ensemble == [(["c"], 3)]
+    assert {c.label: c.median_rms_m for c in again["confirmed"]} == {"b": 1.1, "d": 0.9, "a": 1.0, "f": 1.03, "c": 0.5}
+    assert again["pick"].label == "c"  # over 3 cases c is best (median 0.5 at 70 % of the stroke)
+    fake_ensemble.clear()
+    run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False, confirm_tolerance=0.05,
+               reuse=[dataclasses.replace(c, n_cases=2) for c in result["confirmed"]])
+    assert fake_ensemble == [(["b", "d", "a", "f"], 3)]  # other cases: not reused
 
 
 def test_the_confirmation_says_when_no_confirmed_point_keeps_90_percent(fake_ensemble):
     screened = _screened(("a", "f"))  # a ends at 95 % of the limit, f on a stop
-    result = run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False)
+    result = run_pareto(n_cases=1, confirm_cases=3, screening=screened, jobs=1, progress=False,
+                        confirm_tolerance=0.05)
     assert result["pick"] is None and [c.label for c in result["front"]] == ["a"]
     assert result["pick_error"].startswith("pareto: no front point keeps the peak stroke within 90 %")
     assert result["pick_error"].endswith("after the confirmation over 3 cases")
@@ -206,8 +221,8 @@ def test_pareto_tune_confirms_a_screening_file_and_writes_strict_json(fake_ensem
     path = tmp_path / "screen.json"
     path.write_text(json.dumps({"candidates": [c.to_dict() for c in screened], "n_cases": 1, "seed": 0,
                                 "generations": 1}))
-    assert main(["--screening", str(path), "--confirm-cases", "3", "--out", str(tmp_path / "out"), "--json",
-                 "--quiet", "--jobs", "1"]) == 0
+    assert main(["--screening", str(path), "--confirm-cases", "3", "--confirm-tolerance", "0.05",
+                 "--out", str(tmp_path / "out"), "--json", "--quiet", "--jobs", "1"]) == 0
     doc = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
     assert doc["pick"]["label"] == "d" and doc["screening_pick"]["label"] == "a"
     assert [c["label"] for c in doc["confirmed"]] == ["b", "d", "a", "f"] and doc["confirm_cases"] == 3
@@ -229,7 +244,7 @@ def test_a_small_confirmation_on_the_real_closed_loop():
     set is the screening's near front, and no peak stroke fell (case 0 is in both)."""
     result = run_pareto(2, 1, jobs=1, progress=False, duration_s=2.0, confirm_cases=2)
     screened = {c.label: c for c in result["candidates"]}
-    assert [c.label for c in result["confirmed"]] == [c.label for c in near_front(result["candidates"])]
+    assert [c.label for c in result["confirmed"]] == [c.label for c in near_front(result["candidates"], 0.15)]
     for c in result["confirmed"]:
         assert c.n_cases == 2 and c.peak_stroke_m >= screened[c.label].peak_stroke_m
     if result["pick"] is not None:
