@@ -145,9 +145,20 @@ def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str,
     truth = "/" + topics.TRUTH.lstrip("/")
     recorded = counts.get(truth, counts.get(topics.TRUTH, 0))
     metrics = analyze_bag(result.bag, strike_time_s=None)
-    return {"metrics": metrics, "timing": timing, "cpu": cpu,
+    return {"metrics": metrics, "timing": timing, "cpu": cpu, "controller": controller_report(result.bag),
             "recorder": {"truth_published": published, "truth_recorded": recorded,
                          "dropped": max(0, published - recorded)}}
+
+
+def controller_report(bag: str | Path) -> dict[str, Any]:
+    """What the controller's recorded status said beyond its state (``stroke_aware``: the last
+    solve-time line, the steps that fell back to the LQR; :func:`impulse_experiment.controller_notes`);
+    ``{}`` for the other modes."""
+    from mmam_bag.reader import read_messages
+    from mmam_common import topics
+    from mmam_experiments.impulse_experiment import controller_notes
+
+    return controller_notes([m.message for m in read_messages(bag, [topics.CONTROLLER_STATUS])])
 
 
 def _exit_errors(node_exit: NodeExit, graph: ProcessGraph) -> list[str]:
@@ -226,6 +237,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         if print_json(report, _TAG):
             return 1
+    else:
+        try:
+            notes = controller_report(result.bag)
+        except (OSError, ValueError) as exc:  # BagError is a ValueError; the run itself succeeded
+            notes = {"solve_timing": f"status unreadable from the bag ({exc})"}
+        if notes:
+            print(f"{_TAG}: controller: {notes.get('solve_timing', 'no solve-time line')}; "
+                  f"{notes.get('fallback_steps', 0)} steps fell back to the LQR"
+                  + (f" (first: {notes['first_fallback']})" if notes.get("first_fallback") else ""))
     slowest = max((e.seconds for e in result.exits.values()), default=0.0)
     print(f"{_TAG}: all nodes stopped (slowest {slowest:.2f} s after SIGINT); bag in {result.bag}; "
           f"{result.wall_s:.1f} s wall")
