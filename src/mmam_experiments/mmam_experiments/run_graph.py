@@ -12,7 +12,10 @@ strikes the tip at ``--strike-time`` and exits at ``--duration``. Then the other
 with SIGINT; each must exit cleanly within 2 s. The bag is ``DIR/bag``, the logs
 ``DIR/logs/``, the parameters every node ran with ``DIR/params.yaml``. The controller runs the
 paper's weights for the mode; anything after ``--`` is appended to its ``--ros-args`` (e.g.
-``-- -p q1:=2.0 -p r1:=10.0``). ``scripts/run_graph.sh`` is this tool.
+``-- -p q1:=2.0 -p r1:=10.0``). ``scripts/run_graph.sh`` is this tool. For ``stroke_aware`` it
+also prints a ``controller:`` line from the recorded controller status: the last solve-time
+line (per step and per QP solve, p50/p99/max, every 500 steps) and the steps that fell back to
+the LQR (:func:`controller_report`).
 
 ``--wall-clock`` runs the same six processes as against a rig: ``use_sim_time`` false, the
 plant in ``wall_clock`` mode (a 2 ms steady timer; it steps whether or not a command came),
