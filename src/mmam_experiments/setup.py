@@ -38,6 +38,9 @@ setup(
             "pareto_tune = mmam_experiments.pareto:main",
             "stroke_aware_grid = mmam_experiments.stroke_aware_grid:main",
             "beyond_table = mmam_experiments.beyond:main",
+            "compose = mmam_experiments.compose:main",
+            "rig_bench = mmam_experiments.rig_bench:main",
+            "step_experiment = mmam_experiments.step_experiment:main",
         ],
     },
 )

@@ -47,6 +47,8 @@ TOOLS = {
     "stroke_aware_grid": "mmam_experiments.stroke_aware_grid",
     "rejection_bound": "mmam_experiments.rejection_bound",
     "run_rig": "mmam_experiments.rig_run",
+    "rig_bench": "mmam_experiments.rig_bench",
+    "step_experiment": "mmam_experiments.step_experiment",
 }
 
 
@@ -154,6 +156,8 @@ CASES = [
     ("stroke_aware_grid", ["--impulse", "1", "--json"], "argument --impulse: must be in [0.001, 0.2] N*s, got 1"),
     ("stroke_aware_grid", ["--window", "0.1", "--json"], "argument --window: must be in [0.5, 20] s, got 0.1"),
     ("pareto_tune", ["--confirm-tolerance", "2", "--json"], "argument --confirm-tolerance: must be in [0, 1], got 2"),
+    ("step_experiment", ["--step", "13", "--json"], "argument --step: must be in [0.01, 12] in, got 13"),
+    ("step_experiment", ["--duration", "nan", "--json"], "argument --duration: must be finite, in [2, 60] s"),
 ]
 
 

@@ -17,6 +17,12 @@ answered with the last command again) and the plausibility limits of the rig
 (:mod:`mmam_common.plausibility`: a value beyond them, or a message of another frame, is
 replaced by NaN, which the core ignores, and the status says STATE_INVALID_INPUT).
 
+The end-point setpoint comes on ``mmam/setpoint`` (:mod:`mmam_controller.reference`): each
+applies from the step stamped at or after it; one that is non-finite, outside the slide's
+travel or of another frame than ``world`` is refused, counted (``rejected_setpoints``, and in
+the status's ``rejected_inputs``) and the next status says why (STATE_INVALID_INPUT); the
+previous setpoint stays. No setpoint: 0, the paper's regulator.
+
 Weights, mode and observer noise are ROS parameters (:data:`CONTROLLER_PARAMS`); changing
 them at run time re-designs the gain, or is refused (old gain kept) if the design fails.
 """
@@ -32,6 +38,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.plausibility import FRAMES, load_input_limits
@@ -45,12 +52,14 @@ from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     DESIGN_PARAMS,
     design_from_values,
 )
+from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
     ControllerStatus,
     EndPointEstimate,
     LvdtStroke,
+    Setpoint,
 )
 
 __all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "ControllerNode", "main"]
@@ -80,6 +89,7 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, CONTROLLER_PARAMS)
         v = self.values
         self.rig = load_rig_parameters(v["rig_file"] or None)
@@ -95,7 +105,7 @@ class ControllerNode(Node):
         self._latest: dict[str, Any] = {}
         self._latest_invalid: dict[str, str] = {}
         self._invalid: dict[int, list[str]] = {}
-        self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"])) for kind in INPUT_KINDS}
+        self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"]), int(v["max_ahead_periods"])) for kind in INPUT_KINDS}
         self.implausible = dict.fromkeys(INPUT_KINDS, 0)
         """Inputs rejected by the plausibility limits or for their frame, per kind."""
         self.wrong_frame = dict.fromkeys(INPUT_KINDS, 0)
@@ -111,12 +121,18 @@ class ControllerNode(Node):
         self.redesigns = 0
         self._last_status_state: int | None = None
         self.status_published = 0
+        self.setpoints = SetpointSchedule()
+        self.rejected_setpoints = 0
+        """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
+        self._setpoint_notices: list[str] = []
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
-        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, qos.SENSOR_QOS)
-        self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, qos.SENSOR_QOS)
-        self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, qos.SENSOR_QOS)
+        inputs = qos.loop_input_qos(qos.SENSOR_QOS, int(v["input_depth"]))
+        self.create_subscription(EndPointEstimate, topics.ESTIMATE, self._on_estimate, inputs)
+        self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self._on_lvdt, inputs)
+        self.create_subscription(BaseEncoder, topics.SENSOR_ENCODER, self._on_encoder, inputs)
+        self.create_subscription(Setpoint, topics.SETPOINT, self._on_setpoint, qos.SETPOINT_QOS)
         if v["sync_mode"] == "lockstep":
             # Polled every control period: a dead input is answered with zero within
             # input_timeout_s + one period (+ executor latency) of steady time.
@@ -161,9 +177,8 @@ class ControllerNode(Node):
             self._on_repeat(kind, stamp_ns)
             return
         if not verdict.accepted:
-            self.get_logger().warning(
-                f"{kind} stamped {stamp_ns} ns rejected ({verdict.value}; the stream is at "
-                f"{self.stamp_rules[kind].now_ns} ns)", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"{kind} stamped {stamp_ns} ns rejected ({verdict.value}; the stream is at "
+                f"{self.stamp_rules[kind].now_ns} ns)", 1.0)
             return
         if verdict is TimeVerdict.RESYNC:
             self.lockstep.resync(kind, stamp_ns)
@@ -221,13 +236,24 @@ class ControllerNode(Node):
         self._last_command_sent_ns = now
         self._command_pub.publish(last)
         self.resent_commands += 1
-        self.get_logger().warning(
-            f"step t={stamp_ns / 1e9:.3f} s re-sent by the plant: its command sent again",
-            throttle_duration_sec=1.0)
+        self.log_throttled("warning", f"step t={stamp_ns / 1e9:.3f} s re-sent by the plant: its command sent again", 1.0)
 
     def _on_estimate(self, msg: EndPointEstimate) -> None:
         covariance = msg.covariance[0] if len(msg.covariance) else math.nan
         self._input("estimate", msg, (msg.position, msg.velocity, covariance))
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        try:
+            if msg.header.frame_id != FRAMES["truth"]:
+                raise SetpointError(f"setpoint refused: frame {msg.header.frame_id!r} is not {FRAMES['truth']!r}")
+            reference = check_setpoint(msg.position, msg.velocity, travel_m=self.limits.slide_travel,
+                                       max_rate_mps=self.limits.velocity)
+            self.setpoints.add(stamp_to_ns(msg.header.stamp), reference)
+        except SetpointError as exc:
+            self.rejected_setpoints += 1
+            if len(self._setpoint_notices) < 3:  # the first few in the status; all counted
+                self._setpoint_notices.append(str(exc))
+            self.get_logger().warning(f"{exc} (previous setpoint kept)", throttle_duration_sec=1.0)
 
     def _on_lvdt(self, msg: LvdtStroke) -> None:
         self._input("lvdt", msg, (msg.stroke,))
@@ -245,10 +271,18 @@ class ControllerNode(Node):
         (stroke,), (slide,) = values["lvdt"], values["encoder"]
         measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
         engaged = self.gate.ready(float(p_yy))
-        step = (self.core.update if engaged else self.core.observe)(measurement, self._period_s)
+        reference = self.setpoints.at(stamp_ns)
+        if engaged:
+            step = self.core.update(measurement, self._period_s, reference)
+        else:
+            step = self.core.observe(measurement, self._period_s)
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
-        if invalid:
+        notices, self._setpoint_notices = self._setpoint_notices, []
+        if notices:
+            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
+                          f"{'; '.join(notices)} (previous setpoint kept)")
+        elif invalid:
             self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
                           f"implausible input ignored: {'; '.join(invalid)}")
         elif step.rejected_inputs:
@@ -268,7 +302,7 @@ class ControllerNode(Node):
         step = self.core.coast(self._period_s)
         if state == ControllerStatus.STATE_WATCHDOG:
             self.watchdog_steps += 1
-            self.get_logger().warning(f"watchdog: {reason}", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"watchdog: {reason}", 1.0)
         self._publish(stamp_ns, step, state, reason)
 
     def _on_watchdog_poll(self) -> None:
@@ -316,9 +350,9 @@ class ControllerNode(Node):
 
     @property
     def rejected_inputs_total(self) -> int:
-        """Every input not used so far: entries the core ignored (non-finite, or implausible and
+        """Every input not used so far: refused setpoints, entries the core ignored (non-finite, or implausible and
         so replaced by NaN: counted once, there), late inputs, stamps the time rule rejected."""
-        return (self.rejected_inputs + self.lockstep.late_inputs
+        return (self.rejected_inputs + self.lockstep.late_inputs + self.rejected_setpoints
                 + sum(rule.rejected for rule in self.stamp_rules.values()))
 
     def _status_due(self, state: int) -> bool:

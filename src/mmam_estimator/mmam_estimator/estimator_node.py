@@ -25,6 +25,7 @@ from rclpy.node import Node
 from mmam_common import qos, topics
 from mmam_common.clock_guard import guard_clock
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import apply_or_refuse, declare_and_read
@@ -97,6 +98,7 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("estimator", **kwargs)
+        self.log_throttled = ThrottledLog(self.get_logger())
         self.values = declare_and_read(self, ESTIMATOR_PARAMS)
         self.core = EstimatorCore(self.values)
         self.kalman: MultirateKalman = self.core.kalman
@@ -106,14 +108,18 @@ class EstimatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.estimate_pub = self.create_publisher(EndPointEstimate, topics.ESTIMATE, qos.SENSOR_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.STATUS_QOS)
-        self.create_subscription(TipAcceleration, topics.SENSOR_ACCEL, self._on_accel, qos.SENSOR_QOS)
+        self.create_subscription(TipAcceleration, topics.SENSOR_ACCEL, self._on_accel,
+                                 qos.loop_input_qos(qos.SENSOR_QOS, int(self.values["input_depth"])))
         self.create_subscription(VisionPosition, topics.SENSOR_VISION, self._on_vision, qos.SENSOR_QOS)
         if self.order is not None:
             self.create_timer(_ORDER_POLL_S, self._on_order_poll, clock=self._steady)
         self.endpoint_reporter = EndpointReporter(self)
         self.clock_guard = guard_clock(self)
         period_ns = s_to_ns(self.values["period_s"])
-        self.stamp_rules = {"accel": StampRule(period_ns), "vision": StampRule(period_ns * self.values["vision_every"])}
+        # The bound is the accelerometer's (its gaps are what wall-clock shedding makes); vision
+        # keeps the default 5 of its own periods (150 ms at N = 15).
+        self.stamp_rules = {"accel": StampRule(period_ns, int(self.values["max_ahead_periods"])),
+                            "vision": StampRule(period_ns * self.values["vision_every"])}
         self.input_counts = {f"{stream}_{what}": 0 for stream in self.stamp_rules
                              for what in ("ahead", "old", "negative", "repeat", "resync", "wrong_frame")}
         """Inputs the node dropped or flagged before the filter (the ``input.*`` diagnostics)."""
@@ -137,9 +143,8 @@ class EstimatorNode(Node):
         if verdict.accepted or (stream == "accel" and verdict in (TimeVerdict.REPEAT, TimeVerdict.OLD)):
             return t_ns
         if verdict is not TimeVerdict.REPEAT:
-            self.get_logger().warning(
-                f"{stream} stamped {t_ns} ns dropped ({verdict.value}; the stream is at "
-                f"{self.stamp_rules[stream].now_ns} ns)", throttle_duration_sec=1.0)
+            self.log_throttled("warning", f"{stream} stamped {t_ns} ns dropped ({verdict.value}; the stream is at "
+                               f"{self.stamp_rules[stream].now_ns} ns)", 1.0)
         return None
 
     def _restart_needed(self, t_ns: int) -> bool:

@@ -271,9 +271,13 @@ def parallel_map(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | 
 def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
                  duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
                  graph_n: int = 0, graph_out: str | Path | None = None,
-                 amplifier: str | None = None) -> EnsembleResult:
+                 amplifier: str | None = None,
+                 runner: Callable[[tuple[Variant, CaseSample, str, float]], tuple[str, int, dict[str, Any]]] | None = None,
+                 ) -> EnsembleResult:
     """Run every variant over the first ``n`` samples of the family (module docstring);
-    ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's)."""
+    ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's);
+    ``runner``: what one task runs (default the impulse case on the closed loop; the step
+    experiment passes its own, a picklable module-level callable)."""
     if n < 1:
         raise ParameterError(f"--n: must be >= 1, got {n}")
     samples = sample_cases(n, seed, amplifier=amplifier)
@@ -288,7 +292,8 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
         for s in samples:  # write the rig files once, before the workers read them
             s.case(variants[0], rig_dir, duration_s)
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
-        for label, index, metrics in parallel_map(_run_core, tasks, jobs=jobs, label="ensemble", progress=progress):
+        run_one = runner or _run_core
+        for label, index, metrics in parallel_map(run_one, tasks, jobs=jobs, label="ensemble", progress=progress):
             results[label][index] = metrics
         result = EnsembleResult(list(variants), samples, {k: list(v) for k, v in results.items()})  # type: ignore[arg-type]
         if graph_n:
