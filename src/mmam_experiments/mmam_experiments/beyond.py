@@ -33,7 +33,7 @@ from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, default_weights, paper_weights
 from mmam_experiments.errors import ExperimentError
 
-__all__ = ["DESIGNS", "table", "main"]
+__all__ = ["DESIGNS", "band", "band_cell", "table", "main"]
 
 DESIGNS = ("base_integral", "mmam", "mmam_tuned", "lqr_pareto", "stroke_aware")
 """Rows of the table (labels), in order; the bound is the last row."""
@@ -50,14 +50,14 @@ def _variants() -> list[Any]:
             Variant("stroke_aware", "stroke_aware", default_weights("stroke_aware"))]
 
 
-def _band(values: Sequence[float]) -> tuple[float, float, float]:
+def band(values: Sequence[float]) -> tuple[float, float, float]:
     arr = np.asarray(values, dtype=float)
     p10, med, p90 = np.quantile(arr, (0.1, 0.5, 0.9))
     return float(med), float(p10), float(p90)
 
 
-def _cell(values: Sequence[float], scale: float = 1.0, digits: int = 3) -> str:
-    med, lo, hi = _band(values)
+def band_cell(values: Sequence[float], scale: float = 1.0, digits: int = 3) -> str:
+    med, lo, hi = band(values)
     return f"{med * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
 
 
@@ -77,19 +77,19 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, A
             raise ExperimentError(f"{label}: {len(runs)} cases, but {n} bounds")
         rms = [r["rms_y_m"] for r in runs]
         contacts = [int(r["end_stop_steps"]) for r in runs]
-        vs_base = _cell([b["rms_y_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
+        vs_base = band_cell([b["rms_y_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
         lines.append(
-            f"| {label} | {_cell([r['peak_y_m'] for r in runs], inch)} | {_cell(rms, inch, 4)} | "
-            f"{_cell([r['settling_s'] for r in runs], digits=2)} | {_cell([r['peak_stroke_m'] for r in runs], inch)} | "
-            f"{_cell([r['peak_vm_v'] for r in runs], digits=2)} | {_cell([r['peak_vb_v'] for r in runs], digits=2)} | "
+            f"| {label} | {band_cell([r['peak_y_m'] for r in runs], inch)} | {band_cell(rms, inch, 4)} | "
+            f"{band_cell([r['settling_s'] for r in runs], digits=2)} | {band_cell([r['peak_stroke_m'] for r in runs], inch)} | "
+            f"{band_cell([r['peak_vm_v'] for r in runs], digits=2)} | {band_cell([r['peak_vb_v'] for r in runs], digits=2)} | "
             f"{sum(c > 0 for c in contacts)}, {sum(contacts)} | {vs_base} | "
-            f"{_cell([r / b for r, b in zip(rms, bound_rms)], digits=2)} |")
-    vs_base = _cell([b["rms_y_m"] / r for b, r in zip(base, bound_rms)], digits=2) if base else "–"
+            f"{band_cell([r / b for r, b in zip(rms, bound_rms)], digits=2)} |")
+    vs_base = band_cell([b["rms_y_m"] / r for b, r in zip(base, bound_rms)], digits=2) if base else "–"
     lines.append(
-        f"| **bound** (linear plant, knows the strike) | {_cell([b['peak_y_m'] for b in bounds], inch)} | "
-        f"{_cell(bound_rms, inch, 4)} | {_cell([b['settling_s'] for b in bounds], digits=2)} | "
-        f"{_cell([b['peak_stroke_m'] for b in bounds], inch)} | {_cell([b['peak_vm_v'] for b in bounds], digits=2)} | "
-        f"{_cell([b['peak_vb_v'] for b in bounds], digits=2)} | – | {vs_base} | 1 |")
+        f"| **bound** (linear plant, knows the strike) | {band_cell([b['peak_y_m'] for b in bounds], inch)} | "
+        f"{band_cell(bound_rms, inch, 4)} | {band_cell([b['settling_s'] for b in bounds], digits=2)} | "
+        f"{band_cell([b['peak_stroke_m'] for b in bounds], inch)} | {band_cell([b['peak_vm_v'] for b in bounds], digits=2)} | "
+        f"{band_cell([b['peak_vb_v'] for b in bounds], digits=2)} | – | {vs_base} | 1 |")
     return "\n".join(lines) + "\n"
 
 

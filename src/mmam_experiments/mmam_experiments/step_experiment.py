@@ -48,7 +48,7 @@ from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, default_weights, paper_weights
 from mmam_controller.reference import check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S
-from mmam_experiments.beyond import _band, _cell
+from mmam_experiments.beyond import band, band_cell
 from mmam_experiments.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 from mmam_experiments.errors import ExperimentError
 
@@ -155,14 +155,14 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], step_m: float) -> str:
         runs = per_case[label]
         rms = [r["rms_error_m"] for r in runs]
         contacts = [int(r["end_stop_steps"]) for r in runs]
-        vs_base = _cell([b["rms_error_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
+        vs_base = band_cell([b["rms_error_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
         lines.append(
-            f"| {label} | {_cell([r['peak_y_m'] for r in runs], inch)} | "
-            f"{_cell([r['overshoot'] for r in runs], 100.0, 1)} | {_cell(rms, inch, 4)} | "
-            f"{_cell([r['settling_s'] for r in runs], digits=2)} | {sum(bool(r['settled']) for r in runs)}/{len(runs)} | "
-            f"{_cell([r['steady_state_error_m'] for r in runs], inch, 4)} | "
-            f"{_cell([r['peak_stroke_m'] for r in runs], inch)} | {_cell([r['peak_vm_v'] for r in runs], digits=2)} | "
-            f"{_cell([r['peak_vb_v'] for r in runs], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)} | "
+            f"| {label} | {band_cell([r['peak_y_m'] for r in runs], inch)} | "
+            f"{band_cell([r['overshoot'] for r in runs], 100.0, 1)} | {band_cell(rms, inch, 4)} | "
+            f"{band_cell([r['settling_s'] for r in runs], digits=2)} | {sum(bool(r['settled']) for r in runs)}/{len(runs)} | "
+            f"{band_cell([r['steady_state_error_m'] for r in runs], inch, 4)} | "
+            f"{band_cell([r['peak_stroke_m'] for r in runs], inch)} | {band_cell([r['peak_vm_v'] for r in runs], digits=2)} | "
+            f"{band_cell([r['peak_vb_v'] for r in runs], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)} | "
             f"{vs_base} |")
     return "\n".join(lines) + "\n"
 
@@ -206,7 +206,7 @@ def bands(per_case: Mapping[str, list[dict[str, Any]]]) -> dict[str, dict[str, A
     for label, runs in per_case.items():
         entry: dict[str, Any] = {}
         for key in keys:
-            med, lo, hi = _band([float(r[key]) for r in runs])
+            med, lo, hi = band([float(r[key]) for r in runs])
             entry[key] = {"median": med, "p10": lo, "p90": hi}
         entry["settled_fraction"] = float(np.mean([bool(r["settled"]) for r in runs]))
         out[label] = entry
