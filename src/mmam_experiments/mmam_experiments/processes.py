@@ -26,10 +26,11 @@ import yaml
 
 from mmam_common import shutdown
 from mmam_common.domains import claim_run_domain
-from mmam_common.params import default_config_dir
+from mmam_common.params import ParameterError, default_config_dir
 from mmam_experiments.case import GRAPH_NODES, merged_parameters
 
-__all__ = ["EXECUTABLES", "NodeExit", "ProcessGraph", "STOP_BOUND_S", "repo_root"]
+__all__ = ["COMPOSED_PROCESS", "EXECUTABLES", "NodeExit", "ProcessGraph", "STOP_BOUND_S", "composed_processes",
+           "repo_root"]
 
 EXECUTABLES = {
     "recorder": ("mmam_bag", "recorder"),
@@ -42,6 +43,41 @@ EXECUTABLES = {
 }
 """(package, executable) of each node of :data:`mmam_experiments.case.GRAPH_NODES`, and the PRBS
 command source of the identification experiment (:mod:`mmam_experiments.identification`)."""
+
+COMPOSED_PROCESS = "loop"
+"""The process name (and log name) of the nodes a run composes in one process
+(``mmam_experiments compose``)."""
+
+
+def composed_processes(nodes: Sequence[str], compose: Sequence[str],
+                       executables: Mapping[str, tuple[str, ...]]) -> tuple[list[str], dict[str, tuple[str, ...]]]:
+    """The processes of ``nodes`` (in start order) with ``compose`` in one, and their executables.
+
+    The composed process, :data:`COMPOSED_PROCESS`, runs its nodes in the order of ``nodes``
+    (whatever the order given) and starts where the first of them would.
+
+    Raises
+    ------
+    ParameterError
+        A name of ``compose`` that is not in ``nodes``, or one given twice.
+    """
+    for name in compose:
+        if name not in nodes:
+            raise ParameterError(f"--compose: {name!r} is not one of {', '.join(nodes)}")
+    if len(set(compose)) != len(compose):
+        raise ParameterError(f"--compose: a node named twice in {','.join(compose)}")
+    out = dict(executables)
+    if not compose:
+        return list(nodes), out
+    out[COMPOSED_PROCESS] = ("mmam_experiments", "compose", *[n for n in nodes if n in compose])
+    processes: list[str] = []
+    for name in nodes:
+        if name not in compose:
+            processes.append(name)
+        elif COMPOSED_PROCESS not in processes:
+            processes.append(COMPOSED_PROCESS)
+    return processes, out
+
 
 STOP_BOUND_S = 2.0
 """Issue 9's bound: every node exits within this time of SIGINT or SIGTERM [s]."""

@@ -48,7 +48,7 @@ from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
-from mmam_experiments.processes import EXECUTABLES, ProcessGraph, repo_root
+from mmam_experiments.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -60,7 +60,6 @@ RIG_NODES = ("recorder", "estimator", "controller", "bridge")
 
 RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge"), "camera": ("mmam_bridge", "camera_emulator"),
                    "camera_vision": ("mmam_bridge", "camera_vision")}
-LOOP_PROCESS = "loop"
 LOOP_NODES = ("estimator", "controller", "bridge")
 """The nodes of the 2 ms loop. ``--compose`` (default all three) runs the ones it names in one
 process, ``compose ...`` (:mod:`mmam_experiments.compose`), its log ``logs/loop.log``;
@@ -132,14 +131,9 @@ class RigRun:
         self.serial = serial
         if camera not in ("smart", "image"):
             raise ParameterError(f"camera: {camera!r} is not one of smart, image")
-        bad = [n for n in compose if n not in LOOP_NODES]
-        if bad or len(set(compose)) != len(compose):
-            raise ParameterError(f"compose: {','.join(compose)} is not a list of distinct nodes of "
-                                 f"{','.join(LOOP_NODES)}")
+        composed_processes(LOOP_NODES, compose, {})  # refuses a name not in the loop, or one twice
         self.compose = tuple(n for n in LOOP_NODES if n in compose) if len(compose) > 1 else ()
-        loop = [n for n in LOOP_NODES if n not in self.compose]
-        if self.compose:
-            loop.insert(LOOP_NODES.index(self.compose[0]), LOOP_PROCESS)
+        loop, loop_executables = composed_processes(LOOP_NODES, self.compose, RIG_EXECUTABLES)
         self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
@@ -151,8 +145,7 @@ class RigRun:
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
-        executables = dict(RIG_EXECUTABLES, **{LOOP_PROCESS: ("mmam_experiments", "compose", *self.compose)})
-        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=executables)
+        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=loop_executables)
         # The ports follow from the domain the graph claimed: add the bridge's section now.
         self.ports = ports_for(self.graph.domain_id)
         for name in ("estimator", "controller"):
@@ -217,7 +210,7 @@ class RigRun:
 
     def process_of(self, node: str) -> str:
         """The process (a key of the graph's processes) that runs ``node``."""
-        return LOOP_PROCESS if node in self.compose else node
+        return COMPOSED_PROCESS if node in self.compose else node
 
     def _serial_path(self, timeout_s: float = 30.0) -> str | None:
         deadline = time.monotonic() + timeout_s

@@ -48,7 +48,14 @@ from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import CONTROL_MODES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
-from mmam_experiments.processes import EXECUTABLES, STOP_BOUND_S, NodeExit, ProcessGraph
+from mmam_experiments.processes import (
+    COMPOSED_PROCESS,
+    EXECUTABLES,
+    STOP_BOUND_S,
+    NodeExit,
+    ProcessGraph,
+    composed_processes,
+)
 
 __all__ = ["COMPOSED_PROCESS", "GraphRunResult", "graph_processes", "run_case", "main"]
 
@@ -83,41 +90,16 @@ class GraphRunResult:
         return not self.errors
 
 
-COMPOSED_PROCESS = "loop"
-"""The process name (and log name) of the nodes ``--compose`` puts in one process."""
-
-
 def graph_processes(compose: Sequence[str] = ()) -> tuple[list[str], dict[str, tuple[str, ...]]]:
-    """The processes of the graph in start order, and their executables.
-
-    Parameters
-    ----------
-    compose : sequence of str
-        Nodes of :data:`GRAPH_NODES` to run in one process, :data:`COMPOSED_PROCESS`
-        (``mmam_experiments compose``), started where the first of them would be.
+    """The processes of the graph in start order, and their executables: :data:`GRAPH_NODES`
+    with ``compose`` in one process (:func:`~mmam_experiments.processes.composed_processes`).
 
     Raises
     ------
     ParameterError
         A name that is not a graph node, or one given twice.
     """
-    for name in compose:
-        if name not in GRAPH_NODES:
-            raise ParameterError(f"--compose: {name!r} is not one of {', '.join(GRAPH_NODES)}")
-    if len(set(compose)) != len(compose):
-        raise ParameterError(f"--compose: a node named twice in {','.join(compose)}")
-    executables: dict[str, tuple[str, ...]] = dict(EXECUTABLES)
-    if not compose:
-        return list(GRAPH_NODES), executables
-    ordered = [n for n in GRAPH_NODES if n in compose]  # start order of the graph, whatever the order given
-    executables[COMPOSED_PROCESS] = ("mmam_experiments", "compose", *ordered)
-    processes: list[str] = []
-    for name in GRAPH_NODES:
-        if name not in compose:
-            processes.append(name)
-        elif COMPOSED_PROCESS not in processes:
-            processes.append(COMPOSED_PROCESS)
-    return processes, executables
+    return composed_processes(GRAPH_NODES, compose, EXECUTABLES)
 
 
 def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
