@@ -20,6 +20,15 @@ CPU_REPORT_PREFIX = "mmam-cpu:"
 """Start of the line every node prints at exit: process CPU time, wall time, share."""
 
 
+def parse_cpu_report(line: str) -> dict[str, float] | None:
+    """``{"cpu_s", "wall_s", "share"}`` of a :data:`CPU_REPORT_PREFIX` line (as :func:`spin_nodes`
+    prints it: ``mmam-cpu: 1.234 s in 5.678 s (21.7 %)``); None for any other line."""
+    if not line.startswith(CPU_REPORT_PREFIX):
+        return None
+    parts = line[len(CPU_REPORT_PREFIX):].split()
+    return {"cpu_s": float(parts[0]), "wall_s": float(parts[3]), "share": float(parts[5].strip("(")) / 100}
+
+
 def spin_node(
     factory: Callable[[], Node],
     args: list[str] | None = None,

@@ -61,3 +61,10 @@ def test_rcl_error_after_shutdown_is_a_normal_exit_but_not_before():
     with pytest.raises(RuntimeError, match=r"context is not valid"):
         spin_node(lambda: Raced(False), ["exe"])
     assert not rclpy.ok()
+
+
+def test_the_cpu_report_line_parses_back():
+    from mmam_common.node_main import parse_cpu_report
+
+    assert parse_cpu_report("mmam-cpu: 1.500 s in 6.000 s (25.0 %)") == {"cpu_s": 1.5, "wall_s": 6.0, "share": 0.25}
+    assert parse_cpu_report("[INFO] [controller]: controller: mode mmam") is None

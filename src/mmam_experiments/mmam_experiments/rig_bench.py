@@ -33,10 +33,11 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, name_list, number_in, positive_seconds, print_json
-from mmam_common.node_main import CPU_REPORT_PREFIX
+from mmam_common.node_main import parse_cpu_report
 from mmam_common.params import ParameterError
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
+from mmam_experiments.processes import COMPOSED_PROCESS
 from mmam_experiments.rig_run import LOOP_NODES, run_rig
 
 __all__ = ["VARIANTS", "Variant", "summarise", "markdown", "run_bench", "main"]
@@ -67,14 +68,14 @@ FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "late_tick_frac
 def _loop_cpu(logs: Path) -> float:
     """Sum of the CPU shares the loop's processes printed at exit (``mmam-cpu:`` lines), in cores."""
     total = 0.0
-    for name in (*LOOP_NODES, "loop"):
+    for name in (*LOOP_NODES, COMPOSED_PROCESS):
         path = logs / f"{name}.log"
         if not path.exists():
             continue
         for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-            if line.startswith(CPU_REPORT_PREFIX):
-                parts = line[len(CPU_REPORT_PREFIX):].split()
-                total += float(parts[0]) / max(float(parts[3]), 1e-9)
+            report = parse_cpu_report(line)
+            if report is not None:
+                total += report["cpu_s"] / max(report["wall_s"], 1e-9)
     return total
 
 

@@ -159,7 +159,7 @@ def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str,
     """The ``--wall-clock`` report of a finished run (module docstring)."""
     from mmam_bag.reader import read_bag
     from mmam_common import topics
-    from mmam_common.node_main import CPU_REPORT_PREFIX
+    from mmam_common.node_main import parse_cpu_report
     from mmam_experiments.analysis import analyze_bag
 
     assert result.logs is not None
@@ -170,9 +170,9 @@ def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str,
         for line in text.splitlines():
             if "plant: timing " in line:
                 timing = json.loads(line.split("plant: timing ", 1)[1])
-            if line.startswith(CPU_REPORT_PREFIX):
-                parts = line[len(CPU_REPORT_PREFIX):].split()
-                cpu[name] = {"cpu_s": float(parts[0]), "wall_s": float(parts[3]), "share": float(parts[3 + 2].strip("(")) / 100}
+            report = parse_cpu_report(line)
+            if report is not None:
+                cpu[name] = report
     if timing is None:
         raise ParameterError(f"the plant's log has no timing line (see {result.logs / 'plant.log'})")
     counts = read_bag(result.bag).counts()
