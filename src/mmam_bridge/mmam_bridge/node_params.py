@@ -9,6 +9,7 @@ from typing import Any
 
 from mmam_bridge.bridge_core import BridgeConfig
 from mmam_bridge.calibration import Calibration, load_calibration
+from mmam_common.loop_params import input_depth_spec
 from mmam_common.params import ParameterError, ParamSpec, default_config_dir, load_rig_parameters, validate_values
 
 __all__ = ["BRIDGE_PARAMS", "BridgeSettings", "bridge_settings", "default_calibration_file"]
@@ -27,9 +28,7 @@ BRIDGE_PARAMS = (
     ParamSpec("rig_file", "", description="rig YAML for r / N; '' = config/rig.yaml"),
     ParamSpec("voltage_limit", 10.0, 0.1, 10.0, "V", "command saturation (the +/-10 V amplifier input)"),
     ParamSpec("command_timeout_s", 0.05, 0.004, 1.0, "s", "no command this long: zero commands"),
-    ParamSpec("input_depth", 200, 1, 200, "",
-              "KEEP_LAST depth of the command subscriptions: 200 loses nothing (lockstep); "
-              "2 on the wall clock sheds a backlog instead of holding its lag (qos.WALL_CLOCK_INPUT_DEPTH)"),
+    input_depth_spec("command"),
     ParamSpec("sensor_timeout_s", 0.05, 0.004, 1.0, "s", "no sensor frame this long: device lost, disarmed"),
     ParamSpec("stroke_arm_limit_m", 0.002, 1e-5, 0.01, "m", "largest |stroke| at which arming is allowed"),
     ParamSpec("slide_soft_limit_m", 0.15, 0.001, 1.0, "m", "|X| beyond which outward base commands are zeroed"),

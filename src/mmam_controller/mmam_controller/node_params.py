@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from mmam_common.loop_params import input_depth_spec, max_ahead_periods_spec
 from mmam_common.params import ParamSpec, RigParameters
 from mmam_controller.controller import LqrController, build_controller
 from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, LqrWeights
@@ -54,12 +55,8 @@ CONTROLLER_PARAMS = (
               choices=SYNC_MODES),
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control period T (design discretisation, wall-clock timer)"),
     ParamSpec("input_timeout_s", 0.25, 1e-3, 60.0, "s", "steady-clock watchdog timeout of the inputs"),
-    ParamSpec("max_ahead_periods", 5, 1, 1000, "",
-              "time rule: a stamp may lead its stream by at most this many periods (5 lockstep; "
-              "50 on the wall clock, time_rule.WALL_CLOCK_MAX_AHEAD_PERIODS)"),
-    ParamSpec("input_depth", 200, 1, 200, "",
-              "KEEP_LAST depth of the estimate, LVDT and encoder subscriptions: 200 loses nothing (lockstep); "
-              "2 on the wall clock sheds a backlog instead of holding its lag (qos.WALL_CLOCK_INPUT_DEPTH)"),
+    max_ahead_periods_spec("a stamp"),
+    input_depth_spec("estimate, LVDT and encoder"),
     ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
     ParamSpec("engage_position_std", ENGAGE_POSITION_STD_M, 0.0, 1.0, "m",
               "bumpless start: command zero until the estimate's position std first falls to this (0: at once)"),

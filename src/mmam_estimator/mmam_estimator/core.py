@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from mmam_common.loop_params import input_depth_spec, max_ahead_periods_spec
 from mmam_common.params import ParamSpec
 from mmam_common.plausibility import load_input_limits
 from mmam_common.stamps import NS_PER_S
@@ -39,12 +40,8 @@ ESTIMATOR_PARAMS = (
     ParamSpec("initial_velocity_std", 0.1, 1e-9, 1000.0, "m/s", "std of the initial velocity"),
     ParamSpec("initialise_at_rest", True,
               description="bumpless start: the first vision sample sets y, y_dot = 0, steady-state P"),
-    ParamSpec("max_ahead_periods", 5, 1, 1000, "",
-              "time rule: an accelerometer stamp may lead its stream by at most this many periods (5 lockstep; "
-              "50 on the wall clock, time_rule.WALL_CLOCK_MAX_AHEAD_PERIODS)"),
-    ParamSpec("input_depth", 200, 1, 200, "",
-              "KEEP_LAST depth of the accelerometer subscriptions: 200 loses nothing (lockstep); "
-              "2 on the wall clock sheds a backlog instead of holding its lag (qos.WALL_CLOCK_INPUT_DEPTH)"),
+    max_ahead_periods_spec("an accelerometer stamp"),
+    input_depth_spec("accelerometer"),
     ParamSpec("input_order", "stamp", choices=INPUT_ORDERS,
               description="stamp: inputs taken in stamp order, repeatable (simulation); "
               "arrival: as they come (a real rig, docs/estimator.md)"),
