@@ -31,7 +31,7 @@ def test_nodes_yaml_matches_the_param_specs(section):
 def test_rig_host_yaml_is_what_run_rig_runs_and_valid():
     from mmam_bridge.node_params import BRIDGE_PARAMS
     from mmam_experiments.case import node_parameters, paper_case
-    from mmam_experiments.rig_run import LOOP_NODES
+    from mmam_experiments.runners.run_rig import LOOP_NODES
 
     document = yaml.safe_load((default_config_dir() / "rig_host.yaml").read_text())
     assert set(document) == set(LOOP_NODES)

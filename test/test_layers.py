@@ -39,7 +39,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def _modules(package: str) -> list[Path]:
-    return sorted((REPO / "src" / package / package).glob("*.py"))
+    return sorted((REPO / "src" / package / package).rglob("*.py"))
 
 
 def test_every_package_is_in_the_table():
@@ -66,8 +66,8 @@ def test_the_strict_modules_are_pure():
     assert len(modules) > 40
     impure = []
     for module in modules:
-        package, name = module.split(".")
-        path = REPO / "src" / package / package / f"{name}.py"
+        package, *names = module.split(".")
+        path = REPO / "src" / package / package / Path(*names).with_suffix(".py")
         assert path.exists(), module
         if any(n.split(".")[0] == "rclpy" for n in _imports(path)):
             impure.append(module)

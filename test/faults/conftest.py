@@ -6,12 +6,12 @@ from collections.abc import Iterator
 
 import pytest
 
-from mmam_experiments.fault_graph import FaultGraph
+from mmam_experiments.runners.fault_graph import FaultGraph
 
 
 @pytest.fixture()
 def faults() -> Iterator[FaultGraph]:
-    """The lockstep graph of :class:`~mmam_experiments.fault_graph.FaultGraph`, stopping at 0.3 s
+    """The lockstep graph of :class:`~mmam_experiments.runners.fault_graph.FaultGraph`, stopping at 0.3 s
     of simulated time, on its own claimed ROS domain; closed after the test."""
     graph = FaultGraph(duration_s=0.3)
     try:

@@ -1,4 +1,4 @@
-"""Seeded bag mutations through every bag-reading tool (mmam_experiments.bag_fuzz; issue 13).
+"""Seeded bag mutations through every bag-reading tool (mmam_experiments.checks.bag_fuzz; issue 13).
 
 The default suite runs a small seeded subset; the full run (>= 1000 mutations, both storages)
 is behind the ``faults_long`` marker and ``scripts/fault_bags.sh``, which writes the figures
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from mmam_experiments import bag_fuzz
-from mmam_experiments.bag_fuzz import FAILURES, ToolRun, classify, make_base_bags, make_mutations, run_fuzz
+from mmam_experiments.checks import bag_fuzz
+from mmam_experiments.checks.bag_fuzz import FAILURES, ToolRun, classify, make_base_bags, make_mutations, run_fuzz
 
 ROOT = Path(__file__).resolve().parents[2]
 SUBSET = 20

@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from mmam_experiments.fault_graph import FaultGraph
+from mmam_experiments.runners.fault_graph import FaultGraph
 
 
 def test_a_lost_command_is_answered_again_for_the_re_sent_step(faults):

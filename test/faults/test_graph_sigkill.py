@@ -1,4 +1,4 @@
-"""Fault suite, SIGKILL: the graph as separate processes (mmam_experiments.processes), one killed
+"""Fault suite, SIGKILL: the graph as separate processes (mmam_experiments.runners.processes), one killed
 at a time, in lockstep and in wall_clock mode (docs/reliability.md "Fault suite").
 
 Lockstep: a killed controller stalls simulated time by design; the plant says so (WARN, then
@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mmam_common import qos, topics
 from mmam_common.in_process import InProcessGraph
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
-from mmam_experiments.processes import ProcessGraph
+from mmam_experiments.runners.processes import ProcessGraph
 
 NODES = [n for n in GRAPH_NODES if n != "recorder"]
 

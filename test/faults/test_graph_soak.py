@@ -12,7 +12,7 @@ import os
 
 import pytest
 
-from mmam_experiments.fault_graph import FaultGraph
+from mmam_experiments.runners.fault_graph import FaultGraph
 
 SOAK_S = float(os.environ.get("MMAM_SOAK_S", "600"))
 

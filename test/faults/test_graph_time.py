@@ -1,6 +1,6 @@
 """Fault suite, time: far-ahead, repeated, backwards and negative stamps; a bad /clock.
 
-Each test runs the whole lockstep graph (mmam_experiments.fault_graph) on its own claimed ROS
+Each test runs the whole lockstep graph (mmam_experiments.runners.fault_graph) on its own claimed ROS
 domain and injects one fault. "No stall" is: the plant reaches its stop time (every step was
 answered); the wall timeouts are safety nets only. docs/reliability.md "Time".
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_experiments.fault_graph import FaultGraph
+from mmam_experiments.runners.fault_graph import FaultGraph
 
 AHEAD_NS = 100 * 10**9  # the issue's case: a stamp 100 s ahead
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from mmam_experiments.fault_graph import FaultGraph
+from mmam_experiments.runners.fault_graph import FaultGraph
 
 
 def test_dead_controller_gives_zero_and_a_warning_then_its_return_is_obeyed():

@@ -34,7 +34,7 @@ def _absolute(topic: str) -> str:
 
 
 def test_the_table_in_docs_is_the_generated_one():
-    from mmam_experiments.reproduce import read_block
+    from mmam_experiments.reports.reproduce import read_block
 
     block = read_block((ROOT / "docs" / "interfaces.md").read_text(encoding="utf-8"), "topic_qos")
     assert block is not None, "docs/interfaces.md has no reproduce:topic_qos block"

@@ -31,24 +31,24 @@ TOOLS = {
     "identify": "mmam_ident.identify",
     "frequency_response": "mmam_plant_sim.frequency_response",
     "modal_analysis": "mmam_plant_sim.modal_analysis",
-    "impulse_experiment": "mmam_experiments.impulse_experiment",
-    "stress_shutdown": "mmam_experiments.stress_shutdown",
-    "smoke": "mmam_experiments.smoke",
-    "ensemble": "mmam_experiments.ensemble",
-    "identify_experiment": "mmam_experiments.identification",
-    "bench": "mmam_experiments.bench",
-    "reproduce": "mmam_experiments.reproduce",
-    "paper_claims": "mmam_experiments.paper_claims",
-    "base_prbs_study": "mmam_experiments.base_prbs_study",
+    "impulse_experiment": "mmam_experiments.runners.impulse_experiment",
+    "stress_shutdown": "mmam_experiments.checks.stress_shutdown",
+    "smoke": "mmam_experiments.checks.smoke",
+    "ensemble": "mmam_experiments.studies.ensemble",
+    "identify_experiment": "mmam_experiments.studies.identify_experiment",
+    "bench": "mmam_experiments.checks.bench",
+    "reproduce": "mmam_experiments.reports.reproduce",
+    "paper_claims": "mmam_experiments.reports.paper_claims",
+    "base_prbs_study": "mmam_experiments.studies.base_prbs_study",
     "measure_kill_loss": "src/mmam_bag/tools/measure_kill_loss.py",
-    "run_graph": "mmam_experiments.run_graph",
-    "bag_fuzz": "mmam_experiments.bag_fuzz",
-    "pareto_tune": "mmam_experiments.pareto",
-    "stroke_aware_grid": "mmam_experiments.stroke_aware_grid",
-    "rejection_bound": "mmam_experiments.rejection_bound",
-    "run_rig": "mmam_experiments.rig_run",
-    "rig_bench": "mmam_experiments.rig_bench",
-    "step_experiment": "mmam_experiments.step_experiment",
+    "run_graph": "mmam_experiments.runners.run_graph",
+    "bag_fuzz": "mmam_experiments.checks.bag_fuzz",
+    "pareto_tune": "mmam_experiments.studies.pareto",
+    "stroke_aware_grid": "mmam_experiments.studies.stroke_aware_grid",
+    "rejection_bound": "mmam_experiments.studies.rejection_bound",
+    "run_rig": "mmam_experiments.runners.run_rig",
+    "rig_bench": "mmam_experiments.checks.rig_bench",
+    "step_experiment": "mmam_experiments.studies.step_experiment",
 }
 
 
@@ -83,7 +83,7 @@ def _parser_of(tool: str, monkeypatch) -> argparse.ArgumentParser:
 
 
 def test_every_json_tool_is_listed():
-    sources = [p for p in (ROOT / "src").glob("*/*/*.py") if "/test/" not in str(p)]
+    sources = [p for p in (ROOT / "src").glob("*/*/**/*.py") if "/test/" not in str(p)]
     sources += list((ROOT / "src").glob("*/tools/*.py"))
     with_json = set()
     for path in sources:
@@ -210,7 +210,7 @@ JSON_FAULTS = [
      ["--bag", "b", "--out", "o", "--json"], "final.std_y_m = inf"),
     ("bag_check", "mmam_bag.bag_check", "report_dict", lambda *a, **k: {"duration_s": math.nan, "ok": True},
      ["b", "--json"], "duration_s = nan"),
-    ("bench", "mmam_experiments.bench", "run_bench", lambda *a, **k: {"rtf": math.inf}, ["--json"], "rtf = inf"),
+    ("bench", "mmam_experiments.checks.bench", "run_bench", lambda *a, **k: {"rtf": math.inf}, ["--json"], "rtf = inf"),
 ]
 
 

@@ -7,8 +7,8 @@ import pytest
 from mmam_bridge.faults import FaultConfig
 from mmam_experiments.case import ImpulseCase, paper_case
 from mmam_experiments.closed_loop import run_case
-from mmam_experiments.rig_loop import SETTLING_MMAM_WEIGHTS, run_protocol_loop
-from mmam_experiments.rig_run import rig_metrics
+from mmam_experiments.runners.rig_loop import SETTLING_MMAM_WEIGHTS, run_protocol_loop
+from mmam_experiments.runners.run_rig import rig_metrics
 
 # docs/hardware_protocol.md "Tests": the protocol loop differs from the lockstep closed loop only
 # by the float32 readings (relative 6e-8) and a constant stamp offset; the non-linear loop

@@ -15,9 +15,9 @@ import pytest
 
 from mmam_controller.design import paper_weights
 from mmam_experiments.case import ImpulseCase
-from mmam_experiments.ensemble import Variant, run_ensemble
-from mmam_experiments.rig_loop import SETTLING_MMAM_WEIGHTS
-from mmam_experiments.rig_run import RigRun, read_truth, run_rig
+from mmam_experiments.runners.rig_loop import SETTLING_MMAM_WEIGHTS
+from mmam_experiments.runners.run_rig import RigRun, read_truth, run_rig
+from mmam_experiments.studies.ensemble import Variant, run_ensemble
 
 pytestmark = [
     pytest.mark.slow,

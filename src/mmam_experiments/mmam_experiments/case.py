@@ -7,8 +7,8 @@ the ROS parameters of each node. The three ways of running a case all start from
 run the same experiment:
 
 * :mod:`mmam_experiments.closed_loop`: the node cores in one loop, no ROS (fast, the ensemble);
-* :func:`mmam_experiments.impulse_experiment.run_graph_experiment`: the nodes in one process;
-* :mod:`mmam_experiments.processes`: the nodes as separate processes (``scripts/run_graph.sh``).
+* :func:`mmam_experiments.runners.impulse_experiment.run_graph_experiment`: the nodes in one process;
+* :mod:`mmam_experiments.runners.processes`: the nodes as separate processes (``scripts/run_graph.sh``).
 """
 
 from __future__ import annotations

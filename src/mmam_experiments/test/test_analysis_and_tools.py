@@ -12,7 +12,7 @@ from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_experiments.analysis import AnalysisError, compute_metrics
-from mmam_experiments.impulse_experiment import REPORT_KEYS, main
+from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.tuning import tune_weights, tuning_objective
 

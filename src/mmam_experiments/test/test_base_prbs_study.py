@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mmam_common.params import load_rig_parameters
-from mmam_experiments import base_prbs_study
-from mmam_experiments.identification import default_prbs_clock
+from mmam_experiments.studies import base_prbs_study
+from mmam_experiments.studies.identify_experiment import default_prbs_clock
 from mmam_ident.physical import base_time_constant
 from mmam_plant_sim.model import build_linear_model
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_experiments import bench
-from mmam_experiments.bare_graph import BareVariant, run_in_process
+from mmam_experiments.checks import bench
+from mmam_experiments.runners.bare_graph import BareVariant, run_in_process
 
 
 def _result() -> dict:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_experiments.beyond import figure, main, table
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.reports.beyond_table import figure, main, table
 
 
 def _run(rms, stops=0):

@@ -15,7 +15,7 @@ from mmam_controller.design import paper_weights
 from mmam_experiments.analysis import series_from_messages
 from mmam_experiments.case import ImpulseCase, paper_case
 from mmam_experiments.closed_loop import run_case
-from mmam_experiments.ensemble import Variant, sample_cases
+from mmam_experiments.studies.ensemble import Variant, sample_cases
 
 COMPARED = ("t", "y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage",
             "estimate_t", "estimate_y", "estimate_y_dot", "vision_t", "vision_y")
@@ -28,7 +28,7 @@ def assert_same_series(core, other):
 
 @pytest.mark.parametrize("mode", ["base_integral", "mmam"])
 def test_closed_loop_equals_the_in_process_graph_bit_for_bit(mode):
-    from mmam_experiments.impulse_experiment import run_graph_experiment
+    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
 
     case = paper_case(mode, strike_time_s=0.2, duration_s=0.6)
     graph = run_graph_experiment(case)
@@ -41,7 +41,7 @@ def test_closed_loop_equals_the_in_process_graph_bit_for_bit(mode):
 @pytest.mark.slow
 def test_closed_loop_equals_the_six_process_graph_bit_for_bit(tmp_path):
     from mmam_bag.reader import read_messages
-    from mmam_experiments.run_graph import run_case as run_graph_case
+    from mmam_experiments.runners.run_graph import run_case as run_graph_case
 
     case = paper_case("mmam", strike_time_s=0.2, duration_s=0.6, lvdt_seed=11, accel_seed=12, vision_seed=13)
     result = run_graph_case(case, tmp_path / "run", log=lambda _line: None)

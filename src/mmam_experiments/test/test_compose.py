@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from mmam_common.params import ParameterError
-from mmam_experiments import compose
 from mmam_experiments.case import GRAPH_NODES
-from mmam_experiments.run_graph import COMPOSED_PROCESS, graph_processes
+from mmam_experiments.runners import compose
+from mmam_experiments.runners.run_graph import COMPOSED_PROCESS, graph_processes
 
 
 def test_arguments_split_into_nodes_and_ros_arguments():
@@ -58,7 +58,7 @@ def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_
     from mmam_bag.reader import read_messages
     from mmam_experiments.analysis import series_from_messages
     from mmam_experiments.case import paper_case
-    from mmam_experiments.run_graph import run_case
+    from mmam_experiments.runners.run_graph import run_case
 
     case = paper_case("mmam", strike_time_s=0.2, duration_s=0.6, lvdt_seed=11, accel_seed=12, vision_seed=13)
     series = []
@@ -78,7 +78,7 @@ def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_
 
 
 def test_rig_bench_summarises_runs_as_median_and_range():
-    from mmam_experiments.rig_bench import FIGURES, markdown, summarise
+    from mmam_experiments.checks.rig_bench import FIGURES, markdown, summarise
 
     runs = [dict.fromkeys(FIGURES, float(v)) for v in (3.0, 1.0, 2.0)]
     summary = summarise(runs)
@@ -89,7 +89,7 @@ def test_rig_bench_summarises_runs_as_median_and_range():
 
 
 def test_rig_bench_refuses_an_unknown_variant(capsys):
-    from mmam_experiments import rig_bench
+    from mmam_experiments.checks import rig_bench
 
     with pytest.raises(SystemExit) as exit_info:
         rig_bench.main(["--variants", "composed,fast"])

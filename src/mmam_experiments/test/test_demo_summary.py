@@ -8,13 +8,13 @@ from types import SimpleNamespace
 
 import pytest
 
-from mmam_experiments import summary
+from mmam_experiments.reports import demo_summary
 
 RUNS = ("base", "base_integral", "mmam", "base_integral_tuned", "mmam_tuned")
 
 
 def run_summary(out_dir: Path, capsys) -> SimpleNamespace:
-    code = summary.main([str(out_dir)])
+    code = demo_summary.main([str(out_dir)])
     captured = capsys.readouterr()
     return SimpleNamespace(returncode=code, stdout=captured.out, stderr=captured.err)
 

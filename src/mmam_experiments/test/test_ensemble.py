@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mmam_controller.design import paper_weights
-from mmam_experiments import ensemble
-from mmam_experiments.ensemble import Variant, band, run_ensemble, sample_cases
+from mmam_experiments.studies import ensemble
+from mmam_experiments.studies.ensemble import Variant, band, run_ensemble, sample_cases
 
 
 def test_the_family_is_seeded_and_within_its_ranges():

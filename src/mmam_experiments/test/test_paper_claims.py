@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mmam_common.params import load_rig_parameters
-from mmam_experiments import paper_claims
+from mmam_experiments.reports import paper_claims
 from mmam_plant_sim.beam import solve_modes
 
 SEED = Path(__file__).resolve().parents[3].parent / "shared" / "seeds" / "000_55924c3756268c1d.txt"

@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from mmam_common.params import load_rig_parameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights, pareto_weights
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.pareto import (
+from mmam_experiments.studies.pareto import (
     GAIN_MARGIN_DB,
     SPECTRAL_RADIUS_MAX,
     Candidate,
@@ -96,8 +96,8 @@ def test_a_small_tuning_and_its_pick_through_the_graph(tmp_path):
     """Two sampled candidates and the two references on one case of 2 s; the pick re-simulated
     through the in-process node graph (mode lqr_pareto) keeps the stroke within 90 % of the limit
     it was picked for, off the stops, and the commands within 10 V."""
-    from mmam_experiments.ensemble import Variant, sample_cases
-    from mmam_experiments.impulse_experiment import run_graph_experiment
+    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
+    from mmam_experiments.studies.ensemble import Variant, sample_cases
 
     result = run_pareto(2, 1, jobs=1, progress=False, duration_s=2.0)
     chosen = result["pick"]
@@ -137,7 +137,7 @@ class _FakeEnsemble:
 
 @pytest.fixture
 def fake_ensemble(monkeypatch):
-    import mmam_experiments.ensemble as ensemble
+    import mmam_experiments.studies.ensemble as ensemble
 
     calls: list = []
     monkeypatch.setattr(ensemble, "run_ensemble", lambda variants, n, **_: _FakeEnsemble(variants, n, calls))
@@ -145,7 +145,7 @@ def fake_ensemble(monkeypatch):
 
 
 def _screened(labels=("a", "b", "c", "d", "f", "e")):
-    from mmam_experiments.pareto import _simulate
+    from mmam_experiments.studies.pareto import _simulate
 
     rig = load_rig_parameters()
     cands = [Candidate(x, LqrWeights(q1=1.0, q2=0.1 * (i + 1), q3=0.5, q4=0.5, r1=1.0, r2=0.01),
@@ -214,7 +214,7 @@ def test_the_confirmation_says_when_no_confirmed_point_keeps_90_percent(fake_ens
 def test_pareto_tune_confirms_a_screening_file_and_writes_strict_json(fake_ensemble, tmp_path, capsys):
     import json
 
-    from mmam_experiments.pareto import main
+    from mmam_experiments.studies.pareto import main
 
     screened = _screened()
     screened[0].gain_margins_db = (-math.inf, 7.0)  # a non-finite value: null in the file, -inf read back

@@ -8,10 +8,10 @@ import signal
 import pytest
 
 from mmam_common.params import ParameterError
-from mmam_experiments import stress_shutdown
 from mmam_experiments.case import paper_case
-from mmam_experiments.processes import NodeExit
-from mmam_experiments.run_graph import run_case
+from mmam_experiments.checks import stress_shutdown
+from mmam_experiments.runners.processes import NodeExit
+from mmam_experiments.runners.run_graph import run_case
 
 
 def test_classify_a_node_exit():

@@ -17,7 +17,7 @@ import pytest
 from mmam_common.params import load_rig_parameters
 from mmam_controller.design import LqrWeights, paper_weights
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.rejection_bound import (
+from mmam_experiments.studies.rejection_bound import (
     BOUND_TOLERANCE,
     COST_TOLERANCE,
     bound_problem,

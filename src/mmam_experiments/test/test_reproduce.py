@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from mmam_common.params import ParameterError
-from mmam_experiments import reproduce
-from mmam_experiments.processes import repo_root
+from mmam_experiments.reports import reproduce
+from mmam_experiments.runners.processes import repo_root
 
 DOC = """intro
 <!-- reproduce:t begin: scripts/reproduce.sh t -->

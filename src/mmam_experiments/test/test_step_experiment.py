@@ -23,7 +23,7 @@ from mmam_controller.design import LqrWeights
 from mmam_controller.reference import Reference
 from mmam_experiments.analysis import SETTLE_FRACTION
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.step_experiment import DESIGNS, main, step_metrics, table
+from mmam_experiments.studies.step_experiment import DESIGNS, main, step_metrics, table
 
 STEP_M = 0.5 * INCH_M
 FAST_BASE = LqrWeights(q1=1.0, q2=0.0, q3=0.1, q4=0.0, r1=1.0, r2=1e-4)
@@ -33,7 +33,7 @@ def test_a_setpoint_published_to_the_controller_node_is_tracked_and_a_bad_one_re
     from mmam_common import topics
     from mmam_experiments.case import paper_case
     from mmam_experiments.closed_loop import run_case
-    from mmam_experiments.impulse_experiment import run_graph_experiment
+    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
 
     case = paper_case("base", impulse_Ns=0.0, strike_time_s=0.2, duration_s=2.5, linear_plant=True)
     case = case.replace(weights=FAST_BASE)

@@ -10,9 +10,9 @@ import pytest
 
 from mmam_common.params import load_rig_parameters
 from mmam_controller.design import LqrWeights
-from mmam_experiments import stroke_aware_grid as grid
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.pareto import TUNED_MMAM_WEIGHTS
+from mmam_experiments.studies import stroke_aware_grid as grid
+from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
 W = TUNED_MMAM_WEIGHTS
 

@@ -28,7 +28,7 @@ Each run is classified against the tool's result on the unmutated bag:
     answer within ``timeout_s``; a non-zero exit without an error naming the bag. These
     are the failures: none is allowed.
 
-Run it with ``python -m mmam_experiments.bag_fuzz --mutations 1000 --seed 13 [--json]``
+Run it with ``python -m mmam_experiments.checks.bag_fuzz --mutations 1000 --seed 13 [--json]``
 (``scripts/fault_bags.sh``).
 """
 
@@ -97,7 +97,7 @@ def _convert(source: Path, target: Path, storage: str) -> Path:
 
 def _graph_bag(path: Path) -> Path:
     """A lockstep run of the whole graph in one process, recorded (``impulse_experiment --bag``)."""
-    from mmam_experiments.impulse_experiment import main
+    from mmam_experiments.runners.impulse_experiment import main
 
     with contextlib.redirect_stdout(io.StringIO()):
         code = main(["--mode", "mmam", "--duration", str(GRAPH_DURATION_S), "--strike-time", "0.05",
@@ -384,7 +384,7 @@ def _estimate_recover(bag: Path, work: Path, timeout_s: float) -> ToolRun:
 
 
 def _impulse(bag: Path, work: Path, timeout_s: float) -> ToolRun:
-    from mmam_experiments.impulse_experiment import main
+    from mmam_experiments.runners.impulse_experiment import main
 
     run = _call(main, ["--from-bag", str(bag), "--json"], timeout_s)
     report = _json_or_none(run.out)
@@ -567,7 +567,7 @@ def run_fuzz(mutations: list[Mutation], base: dict[str, dict[str, Path]], work: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m mmam_experiments.bag_fuzz``: the fuzz, its table (or JSON), exit 1 on any failure."""
+    """``python -m mmam_experiments.checks.bag_fuzz``: the fuzz, its table (or JSON), exit 1 on any failure."""
     from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
 
     parser = ArgumentParser(prog="bag_fuzz", description=__doc__.splitlines()[0])

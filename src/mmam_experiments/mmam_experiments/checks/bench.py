@@ -8,7 +8,7 @@ Measures (docs/benchmarks.md, section "The graph"):
 
 1. lockstep, one process: the experiment graph (``impulse_experiment``'s, recorder included)
    in simulated seconds per wall second from step 0 to the stop, and the limit: the bare graph
-   (:mod:`mmam_experiments.bare_graph`: same messages, no work) on the same executor;
+   (:mod:`mmam_experiments.runners.bare_graph`: same messages, no work) on the same executor;
 2. lockstep, separate processes, recorder on (``run_graph``), from the plant's log (step 0 to
    the stop), and the bare graph as processes with the real recorder;
 3. wall clock, 2 ms, separate processes, recorder on (``run_graph --wall-clock``): the
@@ -70,9 +70,9 @@ def _machine() -> dict[str, Any]:
 # ----------------------------------------------------------------------------- 1. one process
 def one_process(duration_s: float, executor: str) -> dict[str, float]:
     """Real and bare graph in one process on ``executor``: simulated s per wall s."""
-    from mmam_experiments.bare_graph import run_in_process
     from mmam_experiments.case import paper_case
-    from mmam_experiments.impulse_experiment import run_graph_experiment
+    from mmam_experiments.runners.bare_graph import run_in_process
+    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
 
     with _environment({"MMAM_EXECUTOR": executor}):
         real = run_graph_experiment(paper_case("mmam", duration_s=duration_s))
@@ -106,7 +106,7 @@ def profile_one_process(duration_s: float) -> dict[str, float]:
     import pstats
 
     from mmam_experiments.case import paper_case
-    from mmam_experiments.impulse_experiment import run_graph_experiment
+    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
 
     profiler = cProfile.Profile()
     profiler.enable()
@@ -143,7 +143,7 @@ def _log_seconds(text: str, first: str, last: str) -> float:
 def processes_real(duration_s: float, out: Path, wall_clock: bool = False) -> dict[str, Any]:
     """``run_graph`` (lockstep, or ``--wall-clock``) of ``mmam``: rtf from the plant's log, or the report."""
     from mmam_experiments.case import paper_case
-    from mmam_experiments.run_graph import run_case, wall_clock_report
+    from mmam_experiments.runners.run_graph import run_case, wall_clock_report
 
     result = run_case(paper_case("mmam", duration_s=duration_s), out, log=lambda _l: None, wall_clock=wall_clock)
     if not result.ok:
@@ -157,8 +157,8 @@ def processes_real(duration_s: float, out: Path, wall_clock: bool = False) -> di
 
 def processes_limit(steps: int, out: Path, env: dict[str, str] | None = None) -> float:
     """The bare graph as processes with the real recorder: simulated s per wall s."""
-    from mmam_experiments.bare_graph import BARE_NODES, STEPPING_REPORT
-    from mmam_experiments.processes import ProcessGraph
+    from mmam_experiments.runners.bare_graph import BARE_NODES, STEPPING_REPORT
+    from mmam_experiments.runners.processes import ProcessGraph
 
     executables = {name: ("mmam_experiments", "bare_graph") for name in BARE_NODES}
     executables["recorder"] = ("mmam_bag", "recorder")
@@ -188,7 +188,7 @@ def choices(steps: int, rounds: int) -> dict[str, float]:
 
     Interleaved ``rounds`` times, best of each: simulated s per wall s.
     """
-    from mmam_experiments.bare_graph import BareVariant, run_in_process
+    from mmam_experiments.runners.bare_graph import BareVariant, run_in_process
 
     best = {name: 0.0 for name in CHOICES}
     for _ in range(rounds):
@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``bench``."""
-    from mmam_experiments.processes import repo_root
+    from mmam_experiments.runners.processes import repo_root
 
     args = build_parser().parse_args(argv)
     try:

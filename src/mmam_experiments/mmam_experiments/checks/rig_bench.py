@@ -4,7 +4,7 @@
 
     rig_bench [--runs N] [--mode M] [--duration S] [--variants A,B,...] [--out DIR] [--json]
 
-Runs :func:`mmam_experiments.rig_run.run_rig` (emulator, recorder and the loop's nodes over
+Runs :func:`mmam_experiments.runners.run_rig.run_rig` (emulator, recorder and the loop's nodes over
 loopback UDP, a strike, no injected faults) ``--runs`` times for each variant, the variants
 interleaved run by run so that each sees the same machine load, and prints per variant the
 median and [min, max] over the runs of: the sample-to-command latency p50, p99 and max the
@@ -37,8 +37,8 @@ from mmam_common.node_main import parse_cpu_report
 from mmam_common.params import ParameterError
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
-from mmam_experiments.processes import COMPOSED_PROCESS
-from mmam_experiments.rig_run import LOOP_NODES, run_rig
+from mmam_experiments.runners.processes import COMPOSED_PROCESS
+from mmam_experiments.runners.run_rig import LOOP_NODES, run_rig
 
 __all__ = ["VARIANTS", "Variant", "summarise", "markdown", "run_bench", "main"]
 

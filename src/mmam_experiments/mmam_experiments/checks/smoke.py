@@ -5,7 +5,7 @@
     smoke [--duration 1.5] [--out DIR] [--json]
 
 For each of ``base``, ``base_integral`` and ``mmam`` (the paper's weights, the tip struck at
-0.5 s) it runs the six-process graph (:func:`mmam_experiments.run_graph.run_case`) for
+0.5 s) it runs the six-process graph (:func:`mmam_experiments.runners.run_graph.run_case`) for
 ``--duration`` seconds of simulated time, then checks the bag with ``bag_check``'s checks
 (corruption and lockstep completeness: every per-step topic has every step) and the
 controller status for watchdog trips. It fails (exit 1, one ``smoke: ERROR:`` line each) on
@@ -28,8 +28,8 @@ from mmam_common.cli import ArgumentParser, number_in, print_json
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import AnalysisError, analyze_bag
 from mmam_experiments.case import paper_case
-from mmam_experiments.processes import STOP_BOUND_S, repo_root
-from mmam_experiments.run_graph import run_case
+from mmam_experiments.runners.processes import STOP_BOUND_S, repo_root
+from mmam_experiments.runners.run_graph import run_case
 
 __all__ = ["smoke_mode", "main"]
 

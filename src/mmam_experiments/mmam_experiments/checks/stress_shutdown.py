@@ -41,7 +41,7 @@ from typing import Any
 from mmam_common import shutdown
 from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
-from mmam_experiments.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
+from mmam_experiments.runners.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
 
 __all__ = ["STATES", "CycleResult", "run_cycle", "main"]
 

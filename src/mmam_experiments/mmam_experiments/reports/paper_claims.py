@@ -18,7 +18,7 @@ the project's figure, a status and why, and the command that produced the figure
 ``--fast`` computes only the claims that take seconds (model, frequency responses, Kalman
 figures; the test suite runs them); the others run the identification experiments, the base
 PRBS study and two N = 50 ensembles (voltage and current amplifiers; several minutes, shared
-with ``reproduce`` through :mod:`mmam_experiments.shared_runs`). The markdown table is
+with ``reproduce`` through :mod:`mmam_experiments.reports.shared_runs`). The markdown table is
 docs/paper_claims.md (``scripts/reproduce.sh paper_claims`` regenerates it); ``--json``
 prints a list of objects with the keys ``claim``, ``seed_line``, ``paper``, ``ours``,
 ``status``, ``why``, ``command``.
@@ -280,7 +280,7 @@ def _errors(values: dict[str, Any], truth: dict[str, float]) -> dict[str, float]
 
 
 def _table1(_jobs: int | None) -> Claim:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
 
     rig = _rig()
     truth = {"Kt1": rig.Kt1, "K1": rig.K1, "B1": rig.B1}
@@ -308,7 +308,7 @@ def _table1(_jobs: int | None) -> Claim:
 
 
 def _table2(_jobs: int | None) -> Claim:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
 
     rig = _rig()
     lin, nonlin = shared_runs.identification("base_linear"), shared_runs.identification("base")
@@ -333,7 +333,7 @@ def _fit(result: dict[str, Any], kind: str) -> float:
 
 
 def _arx_worst(_jobs: int | None) -> Claim:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
 
     rows = {name: {k: _fit(shared_runs.identification(name), k) for k in ("arx", "armax", "oe")}
             for name in ("actuator", "bench")}
@@ -349,7 +349,7 @@ def _arx_worst(_jobs: int | None) -> Claim:
 
 
 def _oe_better(_jobs: int | None) -> Claim:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
     from mmam_ident.workflow import TIE_MARGIN_PERCENT
 
     diff = {name: _fit(shared_runs.identification(name), "oe") - _fit(shared_runs.identification(name), "armax")
@@ -372,7 +372,7 @@ ARX_MAJORITY = 7
 
 
 def _arx_best_base(jobs: int | None) -> Claim:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
 
     runs = [r for r in shared_runs.base_study(False, jobs) if r.bit_steps != 5]
     wins = {k: sum(r.best == k for r in runs) for k in ("arx", "armax", "oe")}
@@ -404,7 +404,7 @@ def _ratio_band(result: Any, a: str, b: str, metric: str = "peak_y_m") -> tuple[
 
 
 def _ensembles(jobs: int | None) -> dict[str, Any]:
-    from mmam_experiments import shared_runs
+    from mmam_experiments.reports import shared_runs
 
     return {amp: shared_runs.paper_ensemble(amp, jobs) for amp in ("voltage", "current")}
 

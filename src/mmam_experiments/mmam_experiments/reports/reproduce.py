@@ -38,8 +38,8 @@ from typing import Any
 from mmam_common import shutdown
 from mmam_common.cli import MAX_JOBS, ArgumentParser, number_in, print_json
 from mmam_common.params import ParameterError
-from mmam_experiments import shared_runs
-from mmam_experiments.processes import repo_root
+from mmam_experiments.reports import shared_runs
+from mmam_experiments.runners.processes import repo_root
 
 __all__ = ["TABLES", "Table", "compare_blocks", "replace_block", "read_block", "main"]
 
@@ -113,7 +113,7 @@ def _estimator_design(_jobs: int | None) -> str:
 
 
 def _controller_ensemble(jobs: int | None) -> str:
-    from mmam_experiments.ensemble import markdown_tables
+    from mmam_experiments.studies.ensemble import markdown_tables
 
     result = shared_runs.paper_ensemble("voltage", jobs)
     return markdown_tables(result, [("base_integral", "mmam"), ("base_integral_tuned", "mmam_tuned"),
@@ -197,7 +197,7 @@ def _identification_base(_jobs: int | None) -> str:
 
 
 def _identification_base_bits(jobs: int | None) -> str:
-    from mmam_experiments.base_prbs_study import markdown
+    from mmam_experiments.studies.base_prbs_study import markdown
 
     return ("Plant non-linearities on (the default; `base_prbs_study`):\n\n"
             + markdown(shared_runs.base_study(False, jobs))
@@ -206,7 +206,7 @@ def _identification_base_bits(jobs: int | None) -> str:
 
 
 def _paper_claims(jobs: int | None) -> str:
-    from mmam_experiments.paper_claims import evaluate, markdown
+    from mmam_experiments.reports.paper_claims import evaluate, markdown
 
     return markdown(evaluate(jobs=jobs))
 

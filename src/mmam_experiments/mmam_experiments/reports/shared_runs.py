@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.params import ParameterError
-from mmam_experiments.processes import repo_root
+from mmam_experiments.runners.processes import repo_root
 
 __all__ = ["ENSEMBLE_N", "IDENTIFICATION_RUNS", "identification", "tuned_weights", "paper_ensemble", "base_study"]
 
@@ -78,7 +78,7 @@ def paper_ensemble(amplifier: str = "voltage", jobs: int | None = None) -> Any:
     """
     if amplifier not in _ENSEMBLES:
         from mmam_controller.design import paper_weights
-        from mmam_experiments.ensemble import Variant, run_ensemble
+        from mmam_experiments.studies.ensemble import Variant, run_ensemble
 
         variants = [Variant(m, m, paper_weights(m)) for m in ("base", "base_integral", "mmam")]
         if amplifier == "voltage":
@@ -92,7 +92,7 @@ def paper_ensemble(amplifier: str = "voltage", jobs: int | None = None) -> Any:
 def base_study(linear: bool = False, jobs: int | None = None) -> Any:
     """``base_prbs_study [--linear]``'s runs (list of ``StudyRun``), once per process."""
     if linear not in _STUDIES:
-        from mmam_experiments.base_prbs_study import default_clocks, study
+        from mmam_experiments.studies.base_prbs_study import default_clocks, study
 
         _STUDIES[linear] = study(default_clocks(), linear=linear, jobs=jobs)
     return _STUDIES[linear]

@@ -200,7 +200,7 @@ def run_in_process(steps: int, executor: str | None = None, record: bool = True,
     keeping the messages in lists.
     """
     from mmam_common.in_process import InProcessGraph
-    from mmam_experiments.impulse_experiment import RECORDED_TOPICS, _make_recorder
+    from mmam_experiments.runners.impulse_experiment import RECORDED_TOPICS, _make_recorder
 
     graph = InProcessGraph(executor=executor)
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}

@@ -7,7 +7,7 @@ stops them with a signal, timing each exit. The parameters file is config/nodes.
 case's values merged in (:func:`mmam_experiments.case.node_parameters`); it stays in the run
 directory as the record of what ran.
 
-``scripts/run_graph.sh`` (:mod:`mmam_experiments.run_graph`), the shutdown stress test, the
+``scripts/run_graph.sh`` (:mod:`mmam_experiments.runners.run_graph`), the shutdown stress test, the
 CI smoke and the graph ensemble all use this one composition.
 """
 
@@ -42,7 +42,7 @@ EXECUTABLES = {
     "prbs": ("mmam_ident", "prbs"),
 }
 """(package, executable) of each node of :data:`mmam_experiments.case.GRAPH_NODES`, and the PRBS
-command source of the identification experiment (:mod:`mmam_experiments.identification`)."""
+command source of the identification experiment (:mod:`mmam_experiments.studies.identify_experiment`)."""
 
 COMPOSED_PROCESS = "loop"
 """The process name (and log name) of the nodes a run composes in one process

@@ -125,7 +125,7 @@ def latency_table(modes: tuple[str, ...] = ("base", "mmam"),
     against the closed loop (the paper case of each mode)."""
     from mmam_experiments.case import paper_case
     from mmam_experiments.closed_loop import run_case
-    from mmam_experiments.rig_run import rig_metrics
+    from mmam_experiments.runners.run_rig import rig_metrics
 
     lines = ["| d (periods) | " + " | ".join(str(d) for d in delays) + " |",
              "|---|" + "---|" * len(delays)]

@@ -18,7 +18,7 @@ line (per step and per QP solve, p50/p99/max, every 500 steps) and the steps tha
 the LQR (:func:`controller_report`).
 
 ``--compose estimator,controller`` runs those nodes in one process (``logs/loop.log``,
-:mod:`mmam_experiments.compose`): the same nodes, topics and parameters, fewer process hops.
+:mod:`mmam_experiments.runners.compose`): the same nodes, topics and parameters, fewer process hops.
 
 ``--wall-clock`` runs the same six processes as against a rig: ``use_sim_time`` false, the
 plant in ``wall_clock`` mode (a 2 ms steady timer; it steps whether or not a command came),
@@ -48,7 +48,7 @@ from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import CONTROL_MODES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
-from mmam_experiments.processes import (
+from mmam_experiments.runners.processes import (
     COMPOSED_PROCESS,
     EXECUTABLES,
     STOP_BOUND_S,
@@ -92,7 +92,7 @@ class GraphRunResult:
 
 def graph_processes(compose: Sequence[str] = ()) -> tuple[list[str], dict[str, tuple[str, ...]]]:
     """The processes of the graph in start order, and their executables: :data:`GRAPH_NODES`
-    with ``compose`` in one process (:func:`~mmam_experiments.processes.composed_processes`).
+    with ``compose`` in one process (:func:`~mmam_experiments.runners.processes.composed_processes`).
 
     Raises
     ------
@@ -191,7 +191,7 @@ def controller_report(bag: str | Path) -> dict[str, Any]:
     ``{}`` for the other modes."""
     from mmam_bag.reader import read_messages
     from mmam_common import topics
-    from mmam_experiments.impulse_experiment import controller_notes
+    from mmam_experiments.runners.impulse_experiment import controller_notes
 
     return controller_notes([m.message for m in read_messages(bag, [topics.CONTROLLER_STATUS])])
 

@@ -48,7 +48,7 @@ from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
-from mmam_experiments.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
+from mmam_experiments.runners.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -62,7 +62,7 @@ RIG_EXECUTABLES = {**EXECUTABLES, "bridge": ("mmam_bridge", "bridge"), "camera":
                    "camera_vision": ("mmam_bridge", "camera_vision")}
 LOOP_NODES = ("estimator", "controller", "bridge")
 """The nodes of the 2 ms loop. ``--compose`` (default all three) runs the ones it names in one
-process, ``compose ...`` (:mod:`mmam_experiments.compose`), its log ``logs/loop.log``;
+process, ``compose ...`` (:mod:`mmam_experiments.runners.compose`), its log ``logs/loop.log``;
 ``--compose none``: one process per node, four process hops per sample."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera

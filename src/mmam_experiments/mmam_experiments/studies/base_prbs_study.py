@@ -14,7 +14,7 @@ which model had the best validation simulation fit how often, each model's fit (
 range over the sequences), the rig-model fit, how many records ``identify`` would refuse (no
 structure within its margin), and J and B2 against Table 2. Default bit
 lengths: the old default (5 steps) and the designed one
-(:func:`mmam_experiments.identification.default_prbs_clock`). docs/identification.md.
+(:func:`mmam_experiments.studies.identify_experiment.default_prbs_clock`). docs/identification.md.
 """
 
 from __future__ import annotations
@@ -157,7 +157,7 @@ def markdown(runs: Sequence[StudyRun]) -> str:
 
 def default_clocks() -> list[tuple[int, int]]:
     """The old default (5 steps, automatic order) and the designed clock."""
-    from mmam_experiments.identification import default_prbs_clock
+    from mmam_experiments.studies.identify_experiment import default_prbs_clock
 
     return [(5, 0), default_prbs_clock("base", DURATION_S)]
 

@@ -6,7 +6,7 @@
                         [--duration S] [--linear] [--lvdt-noise M] [--real-rig] [--record-all]
                         [--domain ID] [-- IDENTIFY_ARGS...]
 
-Runs, as separate processes on a claimed ROS domain (:class:`mmam_experiments.processes.ProcessGraph`,
+Runs, as separate processes on a claimed ROS domain (:class:`mmam_experiments.runners.processes.ProcessGraph`,
 the one launcher of the project): the recorder, the PRBS node (the lockstep command source,
 ``mmam_ident prbs``) and the plant (slide held for the actuator experiment, Fig. 8), which
 starts stepping once every endpoint of the three has matched (the start-up handshake); with
@@ -38,7 +38,7 @@ from mmam_common.cli import ArgumentParser, number_in, print_json, range_text, s
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.processes import STOP_BOUND_S, ProcessGraph, repo_root
+from mmam_experiments.runners.processes import STOP_BOUND_S, ProcessGraph, repo_root
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["EXPERIMENTS", "IdentificationCase", "default_prbs_clock", "node_parameters", "run_identification", "main"]

@@ -283,7 +283,7 @@ def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int,
               progress: bool, duration_s: float) -> None:
     """The ensemble over the first ``n_cases`` cases: median rms, peak stroke, end-stop steps, and
     the stroke constraint's verdict (in place; a reason already set is kept)."""
-    from mmam_experiments.ensemble import Variant, run_ensemble
+    from mmam_experiments.studies.ensemble import Variant, run_ensemble
 
     if not candidates:
         return
@@ -334,7 +334,7 @@ def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *
 def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
               progress: bool, duration_s: float, label: str) -> None:
     """Design and voltage checks, then the ensemble of the candidates that pass (in place)."""
-    from mmam_experiments.ensemble import Progress
+    from mmam_experiments.studies.ensemble import Progress
 
     bar = Progress(len(candidates), f"pareto {label}: design checks", progress)
     for c in candidates:

@@ -402,7 +402,7 @@ def ensemble_bounds(n: int, *, seed: int = 0, duration_s: float = 5.0, plant: st
                     jobs: int | None = None, progress: bool = True) -> list[dict[str, Any]]:
     """The bound of every case of the ensemble's family (``ensemble.sample_cases``): its impulse,
     and its window ``duration_s - strike_time_s`` (what the experiment's rms covers)."""
-    from mmam_experiments.ensemble import parallel_map, sample_cases
+    from mmam_experiments.studies.ensemble import parallel_map, sample_cases
 
     samples = sample_cases(n, seed)
     tasks = [(s.index, s.impulse_Ns, round(duration_s - s.strike_time_s, 9), plant) for s in samples]
@@ -476,7 +476,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        from mmam_experiments.ensemble import parse_variant
+        from mmam_experiments.studies.ensemble import parse_variant
 
         compare = [parse_variant(text) for text in args.compare]
         if args.ensemble < 0:
@@ -505,7 +505,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f"{r['peak_y_m'] * inch:.4f} | {r['settling_s']:.3f} |")
         if args.plot:
             from mmam_controller.design import paper_weights
-            from mmam_experiments.ensemble import Variant
+            from mmam_experiments.studies.ensemble import Variant
 
             variants = compare or ([Variant("mmam (paper)", "mmam", paper_weights("mmam"))] if args.plant == "mmam"
                                    else [Variant("base_integral (paper)", "base_integral", paper_weights("base_integral"))])

@@ -5,7 +5,7 @@
     step_experiment [--step 0.5] [--n 50] [--seed 0] [--jobs J] [--duration 10] [--out DIR]
                     [--markdown FILE] [--json] [--quiet]
 
-Beside the impulse experiment: the same seeded family (:func:`mmam_experiments.ensemble.sample_cases`:
+Beside the impulse experiment: the same seeded family (:func:`mmam_experiments.studies.ensemble.sample_cases`:
 slide stiction and Coulomb friction +/-20 %, fresh sensor seeds), the same non-linear closed
 loop of the node cores (:mod:`mmam_experiments.closed_loop`, the graph's numbers bit for bit),
 but no strike: at the case's strike time (0.4-1.0 s) the setpoint ``y_ref`` steps from 0 to
@@ -48,9 +48,9 @@ from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, default_weights, paper_weights
 from mmam_controller.reference import check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S
-from mmam_experiments.beyond import band, band_cell
-from mmam_experiments.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.reports.beyond_table import band, band_cell
+from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 
 __all__ = ["DEFAULT_STEP_IN", "DESIGNS", "step_metrics", "run_step_case", "table", "main"]
 
@@ -66,7 +66,7 @@ TRACE_CASE = 0
 
 def variants() -> list[Variant]:
     """Every mode with its weights (:data:`DESIGNS`)."""
-    from mmam_experiments.pareto import TUNED_MMAM_WEIGHTS
+    from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
     weights = {"mmam_tuned": TUNED_MMAM_WEIGHTS, "base": paper_weights("base"),
                "base_integral": paper_weights("base_integral"), "mmam": paper_weights("mmam")}

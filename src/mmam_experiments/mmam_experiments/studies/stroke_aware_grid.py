@@ -39,7 +39,7 @@ from mmam_common.params import ParameterError, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.pareto import TUNED_MMAM_WEIGHTS
+from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
 __all__ = ["GRID_1", "GRID_2_FACTORS", "GRID_2_Q4", "STRIKE_TIME_S", "grid_sets", "evaluate_set", "run_grid", "main"]
 
@@ -112,7 +112,7 @@ def _best(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
 
 def _run_stage(sets: Sequence[LqrWeights], first_index: int, *, impulse_Ns: float, window_s: float, plant: str,
                jobs: int | None, progress: bool, label: str) -> list[dict[str, Any]]:
-    from mmam_experiments.ensemble import parallel_map
+    from mmam_experiments.studies.ensemble import parallel_map
 
     tasks = [(first_index + i, w, impulse_Ns, window_s, plant) for i, w in enumerate(sets)]
     rows = parallel_map(evaluate_set, tasks, jobs=jobs, label=label, progress=progress)
