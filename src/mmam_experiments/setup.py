@@ -35,7 +35,7 @@ setup(
             "run_rig = mmam_experiments.runners.run_rig:main",
             "rig_loop = mmam_experiments.runners.rig_loop:main",
             "rejection_bound = mmam_experiments.studies.rejection_bound:main",
-            "pareto_tune = mmam_experiments.studies.pareto:main",
+            "pareto_tune = mmam_experiments.studies.pareto_tune:main",
             "stroke_aware_grid = mmam_experiments.studies.stroke_aware_grid:main",
             "beyond_table = mmam_experiments.reports.beyond_table:main",
             "compose = mmam_experiments.runners.compose:main",

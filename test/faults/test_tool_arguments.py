@@ -43,7 +43,7 @@ TOOLS = {
     "measure_kill_loss": "src/mmam_bag/tools/measure_kill_loss.py",
     "run_graph": "mmam_experiments.runners.run_graph",
     "bag_fuzz": "mmam_experiments.checks.bag_fuzz",
-    "pareto_tune": "mmam_experiments.studies.pareto",
+    "pareto_tune": "mmam_experiments.studies.pareto_tune",
     "stroke_aware_grid": "mmam_experiments.studies.stroke_aware_grid",
     "rejection_bound": "mmam_experiments.studies.rejection_bound",
     "run_rig": "mmam_experiments.runners.run_rig",

@@ -23,8 +23,8 @@ from mmam_experiments.studies.pareto import (
     pareto_front,
     pick,
     run_pareto,
-    write_parameter_file,
 )
+from mmam_experiments.studies.pareto_io import write_parameter_file
 
 LIMIT = 0.18 * 0.0254
 
@@ -214,7 +214,7 @@ def test_the_confirmation_says_when_no_confirmed_point_keeps_90_percent(fake_ens
 def test_pareto_tune_confirms_a_screening_file_and_writes_strict_json(fake_ensemble, tmp_path, capsys):
     import json
 
-    from mmam_experiments.studies.pareto import main
+    from mmam_experiments.studies.pareto_tune import main
 
     screened = _screened()
     screened[0].gain_margins_db = (-math.inf, 7.0)  # a non-finite value: null in the file, -inf read back

@@ -1,4 +1,5 @@
-"""``pareto_tune``: a Pareto front of the LQR weights, median rms against peak stroke (issue 15).
+"""The Pareto search over the LQR weights, median rms against peak stroke: the computation of
+``pareto_tune`` (its files: :mod:`.pareto_io`; its command line: :mod:`.pareto_tune`).
 
 Pure module (numpy/scipy, no rclpy). The seed says there is "no systematic way" to choose Q and
 R beyond many simulations; this tool makes the many simulations systematic. Weights (paper
@@ -39,20 +40,14 @@ front, the pick, the paper's weights and ``--tune``'s marked.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
-import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, fail, json_text, number_in, print_json
-from mmam_common.params import ParameterError, RigParameters, default_config_dir, load_rig_parameters
+from mmam_common.params import RigParameters, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
 from mmam_experiments.errors import ExperimentError
@@ -69,21 +64,21 @@ __all__ = [
     "pareto_front",
     "near_front",
     "confirm",
-    "load_screening",
     "run_pareto",
-    "write_parameter_file",
-    "default_parameter_file",
-    "main",
 ]
+
 
 SPECTRAL_RADIUS_MAX = 0.999
 """Closed-loop spectral radius allowed (the slide's rigid-body mode sits at 1 without control)."""
 
+
 GAIN_MARGIN_DB = 6.0
 """Gain margin required at each input, both ways: stable for a gain factor in [1/2, 2]."""
 
+
 STROKE_PICK_FRACTION = 0.9
 """The pick's peak stroke over the ensemble stays within this fraction of 0.18 in."""
+
 
 CONFIRM_TOLERANCE = 0.15
 """Relative margin of :func:`near_front` (15 %), from a measurement: confirming the 8-case
@@ -92,14 +87,18 @@ candidates' median rms by -6 % to +5 % and their peak stroke by +1 % to +14.5 %
 (docs/beyond_paper.md); 15 % covers the larger shift, so a candidate the extra cases could move
 onto the front is re-simulated."""
 
+
 VOLTAGE_CHECK_IMPULSE_NS = 0.06
 """Strike of the voltage check [N s]: the family's largest (0.05 N s + 20 %)."""
+
 
 TUNED_MMAM_WEIGHTS = LqrWeights(q1=1.0, q2=1.74, q3=0.356, q4=0.537, r1=1.54, r2=0.0632)
 """``impulse_experiment --mode mmam --tune`` today (docs/controller.md's table), marked on the plot."""
 
+
 FREE = ("q2", "q3", "q4", "r1", "r2")
 """Weights the tuner moves (log-uniform, :data:`LOG_RANGES`); q1 = 1."""
+
 
 LOG_RANGES = {"q2": (-3.0, 1.0), "q3": (-3.0, 0.5), "q4": (-2.0, 1.0), "r1": (-3.0, 1.0), "r2": (-4.5, -0.5)}
 """log10 ranges of the sampled weights (paper units), around the paper's and --tune's points."""
@@ -407,198 +406,3 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
             "n_cases": n_cases,
             "confirm_cases": confirm_cases, "confirm_tolerance": confirm_tolerance, "seed": seed,
             "stroke_limit_m": rig.stroke_limit, "generations": generations}
-
-
-def load_screening(path: str | Path) -> dict[str, Any]:
-    """The candidates, cases, seed and generations of an earlier ``pareto.json`` (``--screening``),
-    and the candidates it confirmed (reused where the new confirmation needs them).
-
-    Raises
-    ------
-    ExperimentError
-        The file cannot be read, is not JSON, or lacks a field.
-    """
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-        out: dict[str, Any] = {"candidates": [Candidate.from_dict(c) for c in doc["candidates"]],
-                               "n_cases": int(doc["n_cases"]),
-               "seed": int(doc["seed"]), "generations": int(doc["generations"]),
-               "n_candidates": int(doc.get("n_candidates", 0)),
-                               "confirmed": [Candidate.from_dict(c) for c in doc.get("confirmed", [])]}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ExperimentError(f"pareto: --screening {path}: cannot be read as a pareto.json ({exc!r})") from None
-    if not out["candidates"] or out["n_cases"] < 1:
-        raise ExperimentError(f"pareto: --screening {path}: no candidates, or no cases")
-    return out
-
-
-def default_parameter_file() -> Path:
-    """``config/lqr_pareto.yaml``: the committed pick (``mode: lqr_pareto``)."""
-    return default_config_dir() / "lqr_pareto.yaml"
-
-
-def write_parameter_file(path: str | Path, chosen: Candidate, note: str) -> None:
-    """The controller's parameter file of the pick (ROS 2 params-file format)."""
-    doc = {"controller": {"ros__parameters": {"mode": "lqr_pareto", "weight_units": "paper",
-                                              **chosen.weights.as_dict()}}}
-    header = "".join(f"# {line}\n" for line in note.splitlines())
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(header + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
-
-
-def plot_front(result: dict[str, Any], path: str | Path) -> None:
-    """Candidates (median rms vs peak stroke), the front, the pick, paper and --tune; with a
-    confirmation, the screening's points in grey and the confirmed ones over them."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    inch = 1.0 / INCH_M
-    fig, ax = plt.subplots(figsize=(7, 5))
-    confirmed = result.get("confirmed") or []
-    screen = f" ({result['n_cases']} cases)" if confirmed else ""
-    sim = [c for c in result["candidates"] if math.isfinite(c.median_rms_m)]
-    ok = [c for c in sim if c.feasible]
-    bad = [c for c in sim if not c.feasible]
-    ax.scatter([c.peak_stroke_m * inch for c in ok], [c.median_rms_m * inch for c in ok], s=14, c="0.5",
-               label="feasible candidates" + screen)
-    ax.scatter([c.peak_stroke_m * inch for c in bad], [c.median_rms_m * inch for c in bad], s=14, marker="x",
-               c="0.75", label="infeasible (simulated)" + screen)
-    if confirmed:
-        sf = result["screening_front"]
-        ax.plot([c.peak_stroke_m * inch for c in sf], [c.median_rms_m * inch for c in sf], ".-", c="0.6",
-                label=f"front over {result['n_cases']} cases")
-        cok = [c for c in confirmed if c.feasible]
-        cbad = [c for c in confirmed if not c.feasible]
-        ax.scatter([c.peak_stroke_m * inch for c in cok], [c.median_rms_m * inch for c in cok], s=22, c="tab:green",
-                   label=f"confirmed over {result['confirm_cases']} cases")
-        ax.scatter([c.peak_stroke_m * inch for c in cbad], [c.median_rms_m * inch for c in cbad], s=22, marker="x",
-                   c="tab:orange", label=f"infeasible over {result['confirm_cases']} cases")
-    front = result["front"]
-    ax.plot([c.peak_stroke_m * inch for c in front], [c.median_rms_m * inch for c in front], "b.-",
-            label="Pareto front" + (f" ({result['confirm_cases']} cases)" if confirmed else ""))
-    chosen = result["pick"]
-    if chosen is not None:
-        ax.plot(chosen.peak_stroke_m * inch, chosen.median_rms_m * inch, "r*", ms=14, label="pick (lqr_pareto)")
-    for c in sim:
-        if c.label in ("paper", "tune"):
-            ax.plot(c.peak_stroke_m * inch, c.median_rms_m * inch, "s" if c.label == "paper" else "D", ms=8,
-                    label=("paper weights" if c.label == "paper" else "--tune weights") + screen)
-    limit = result["stroke_limit_m"] * inch
-    ax.axvline(limit, color="r", ls=":", lw=0.8, label="stroke limit 0.18 in")
-    ax.axvline(STROKE_PICK_FRACTION * limit, color="r", ls="--", lw=0.8, label="90 % of the limit")
-    ax.set_xlabel("peak stroke over the cases [in]")
-    ax.set_ylabel("median rms y [in]")
-    title = (f"LQR weights (mmam): {len(result['candidates'])} candidates, {result['n_cases']} cases each, "
-             f"{result['generations']} generation(s)")
-    if confirmed:
-        title += f"\n{len(confirmed)} confirmed over {result['confirm_cases']} cases"
-    ax.set_title(title, fontsize=9)
-    from mmam_experiments.analysis import save_figure
-
-    save_figure(fig, path, legend_ax=ax)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(prog="pareto_tune", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--candidates", type=number_in(1, 10_000, integer=True), default=40,
-                        help="sampled weight sets (plus paper and --tune); [1, 10000] (40)")
-    parser.add_argument("--cases", type=number_in(1, 10_000, integer=True), default=12,
-                        help="screening: ensemble cases per candidate; [1, 10000] (12)")
-    parser.add_argument("--generations", type=number_in(1, 100, integer=True), default=1,
-                        help="rounds: the first samples, then refinements of the front; [1, 100] (1)")
-    parser.add_argument("--confirm-cases", type=number_in(0, 10_000, integer=True), default=0,
-                        help="re-simulate the front and the candidates near it over this many cases (more than "
-                             "--cases) and pick on those; 0: no confirmation; [0, 10000] (0)")
-    parser.add_argument("--confirm-tolerance", type=number_in(0.0, 1.0), default=CONFIRM_TOLERANCE,
-                        help="relative margin of 'near the front' in both objectives; "
-                             f"[0, 1] ({CONFIRM_TOLERANCE:g})")
-    parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
-                        help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
-                             "instead of searching, and the candidates it confirmed; with --confirm-cases")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0, help=f"[0, {MAX_SEED}] (0)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
-    parser.add_argument("--out", default="output/pareto", help="directory: lqr_pareto.yaml, pareto.png, pareto.json")
-    parser.add_argument("--json", action="store_true")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    return parser
-
-
-def _command_line(args: argparse.Namespace) -> str:
-    if args.screening:
-        text = f"pareto_tune --screening {args.screening}"
-    else:
-        text = (f"pareto_tune --candidates {args.candidates} --cases {args.cases} --generations {args.generations} "
-                f"--seed {args.seed}")
-    if args.confirm_cases:
-        text += f" --confirm-cases {args.confirm_cases} --confirm-tolerance {args.confirm_tolerance:g}"
-    return text
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point ``pareto_tune``."""
-    args = build_parser().parse_args(argv)
-    try:
-        started = time.monotonic()
-        kwargs: dict[str, Any] = {"n_candidates": args.candidates, "n_cases": args.cases, "seed": args.seed,
-                                  "generations": args.generations}
-        screening, reuse = None, []
-        if args.screening:
-            if not args.confirm_cases:
-                return fail("pareto: --screening only makes sense with --confirm-cases")
-            loaded = load_screening(args.screening)
-            screening, reuse = loaded["candidates"], loaded["confirmed"]
-            kwargs = {"n_candidates": loaded["n_candidates"], "n_cases": loaded["n_cases"], "seed": loaded["seed"],
-                      "generations": loaded["generations"]}
-        result = run_pareto(jobs=args.jobs, progress=not args.quiet, confirm_cases=args.confirm_cases,
-                            confirm_tolerance=args.confirm_tolerance, screening=screening, reuse=reuse, **kwargs)
-        out = Path(args.out)
-        chosen = result["pick"]
-        out.mkdir(parents=True, exist_ok=True)
-        plot_front(result, out / "pareto.png")
-
-        def dicts(cands: Sequence[Candidate]) -> list[dict[str, Any]]:
-            return [c.to_dict() for c in cands]
-
-        doc = {"pick": chosen.to_dict() if chosen else None, "pick_error": result["pick_error"],
-               "front": dicts(result["front"]), "screening_pick": result["screening_pick"].to_dict(),
-               "screening_front": dicts(result["screening_front"]), "confirmed": dicts(result["confirmed"]),
-               "candidates": dicts(result["candidates"]), "n_cases": kwargs["n_cases"],
-               "n_candidates": kwargs["n_candidates"], "confirm_cases": args.confirm_cases,
-               "confirm_tolerance": args.confirm_tolerance, "seed": kwargs["seed"],
-               "generations": kwargs["generations"], "command": _command_line(args),
-               "elapsed_s": time.monotonic() - started}
-        (out / "pareto.json").write_text(json_text(doc, indent=2), encoding="utf-8")
-        if chosen is None:
-            return fail(f"{result['pick_error']}; every result is in {out / 'pareto.json'}")
-        n_stage = args.confirm_cases or kwargs["n_cases"]
-        note = (f"{_command_line(args)}: the pick (median rms {chosen.median_rms_m / INCH_M:.4f} in, "
-                f"peak stroke {chosen.peak_stroke_m / INCH_M:.4f} in over {n_stage} cases)\n"
-                "scripts/ros2run mmam_controller controller --ros-args --params-file THIS_FILE")
-        write_parameter_file(out / "lqr_pareto.yaml", chosen, note)
-        if args.json:
-            if print_json(doc, "pareto_tune"):
-                return 1
-        else:
-            inch = 1.0 / INCH_M
-            n_ok = sum(c.feasible for c in result["candidates"])
-            print(f"pareto: {len(result['candidates'])} candidates, {n_ok} feasible over {kwargs['n_cases']} cases, "
-                  f"front of {len(result['screening_front'])}")
-            for c in result["screening_front"]:
-                print(f"  {c.label}: median rms {c.median_rms_m * inch:.4f} in, peak stroke {c.peak_stroke_m * inch:.4f} in, "
-                      f"{c.weights.as_dict()}")
-            if result["confirmed"]:
-                screened = {c.label: c for c in result["candidates"]}
-                print(f"confirmation over {args.confirm_cases} cases: {len(result['confirmed'])} candidates "
-                      f"(front and within {args.confirm_tolerance * 100:g} % of it), front of {len(result['front'])}")
-                for c in result["confirmed"]:
-                    s0 = screened[c.label]
-                    mark = "front" if c in result["front"] else ("infeasible: " + c.reason if c.reason else "")
-                    print(f"  {c.label}: median rms {c.median_rms_m * inch:.4f} in (screening {s0.median_rms_m * inch:.4f}), "
-                          f"peak stroke {c.peak_stroke_m * inch:.4f} in ({s0.peak_stroke_m * inch:.4f}) {mark}")
-            print(f"pick {chosen.label}: {chosen.weights.as_dict()} -> {out / 'lqr_pareto.yaml'}, plot {out / 'pareto.png'}")
-        return 0
-    except (ExperimentError, ParameterError, OSError) as exc:
-        return fail(str(exc))
