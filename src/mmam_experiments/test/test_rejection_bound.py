@@ -17,16 +17,16 @@ import pytest
 from mmam_common.params import load_rig_parameters
 from mmam_controller.design import LqrWeights, paper_weights
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.studies.rejection_bound import (
+from mmam_experiments.studies.bound import (
     BOUND_TOLERANCE,
     COST_TOLERANCE,
     bound_problem,
     lqr_on_bound_plant,
-    main,
     simulate_inputs,
     solve_rejection_bound,
     trajectory_cost,
 )
+from mmam_experiments.studies.rejection_bound import main
 
 PERIOD = 0.002
 

@@ -4,7 +4,7 @@ Pure module (no rclpy). Over the ensemble's family (``ensemble.sample_cases``, t
 closed loop of the node cores: the graph's numbers, bit for bit, ``test_closed_loop``): the
 paper's ``base_integral`` (Fig. 19) and ``mmam`` (Fig. 20) weights, ``--tune``'s ``mmam``, the
 Pareto pick (``lqr_pareto``), ``stroke_aware``, and the rejection bound of every case (its impulse
-and its window, :mod:`mmam_experiments.studies.rejection_bound`). One table (markdown) and one figure
+and its window, :mod:`mmam_experiments.studies.bound`). One table (markdown) and one figure
 (per-case rms over the case's bound, per design).
 
 ::
@@ -130,8 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``beyond_table``."""
+    from mmam_experiments.studies.bound import ensemble_bounds
     from mmam_experiments.studies.ensemble import run_ensemble
-    from mmam_experiments.studies.rejection_bound import ensemble_bounds
 
     args = build_parser().parse_args(argv)
     try:
