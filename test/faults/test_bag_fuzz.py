@@ -14,8 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from mmam_experiments.checks import bag_fuzz
-from mmam_experiments.checks.bag_fuzz import FAILURES, ToolRun, classify, make_base_bags, make_mutations, run_fuzz
+from mmam_experiments.checks import bag_tool_runs
+from mmam_experiments.checks.bag_fuzz import run_fuzz
+from mmam_experiments.checks.bag_mutations import KINDS, make_base_bags, make_mutations
+from mmam_experiments.checks.bag_tool_runs import FAILURES, ToolRun, classify
 
 ROOT = Path(__file__).resolve().parents[2]
 SUBSET = 20
@@ -31,7 +33,7 @@ def base_bags(tmp_path_factory):
 def test_mutations_are_seeded_and_cover_every_kind_and_both_storages():
     first, again = make_mutations(200, SEED), make_mutations(200, SEED)
     assert first == again and make_mutations(200, SEED + 1) != first
-    assert {m.kind for m in first} == set(bag_fuzz.KINDS)
+    assert {m.kind for m in first} == set(KINDS)
     assert {m.storage for m in first} == {"mcap", "sqlite3"}
 
 
@@ -48,7 +50,7 @@ def test_classification_names_every_failure(tmp_path):
 
 def test_a_tool_that_hangs_is_stopped_and_counted():
     started = time.monotonic()
-    run = bag_fuzz._call(lambda argv: time.sleep(60) or 0, [], timeout_s=0.2)
+    run = bag_tool_runs._call(lambda argv: time.sleep(60) or 0, [], timeout_s=0.2)
     assert run.hang and time.monotonic() - started < 30
 
 
