@@ -1,6 +1,6 @@
 """Every console script resolves the way `ros2 run` resolves it, and imports."""
 
-import ast
+import configparser
 import importlib
 import os
 import subprocess
@@ -13,18 +13,16 @@ ROS2RUN = REPO / "scripts" / "ros2run"
 
 
 def _entry_points():
-    """(package, executable, module, function) for every console script in src/*/setup.py."""
+    """(package, executable, module, function) for every console script in src/*/setup.cfg."""
     found = []
-    for setup in sorted(REPO.glob("src/*/setup.py")):
-        tree = ast.parse(setup.read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Dict):
-                for key, value in zip(node.keys, node.values):
-                    if isinstance(key, ast.Constant) and key.value == "console_scripts":
-                        for item in value.elts:
-                            exe, target = (part.strip() for part in item.value.split("="))
-                            module, func = target.split(":")
-                            found.append((setup.parent.name, exe, module, func))
+    for config_file in sorted(REPO.glob("src/*/setup.cfg")):
+        config = configparser.ConfigParser()
+        config.read(config_file, encoding="utf-8")
+        scripts = config.get("options.entry_points", "console_scripts", fallback="")
+        for line in filter(None, (s.strip() for s in scripts.splitlines())):
+            exe, target = (part.strip() for part in line.split("="))
+            module, func = target.split(":")
+            found.append((config_file.parent.name, exe, module, func))
     return found
 
 

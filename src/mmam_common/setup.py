@@ -1,24 +1,5 @@
-import glob
+"""Build of this package: its metadata, files and console scripts are in setup.cfg."""
 
-from setuptools import find_packages, setup
+from setuptools import setup
 
-package_name = "mmam_common"
-
-setup(
-    name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob.glob("../../config/*.yaml")),
-    ],
-    install_requires=["setuptools"],
-    zip_safe=True,
-    maintainer="mmam developers",
-    maintainer_email="mmam-dev@example.com",
-    description="Shared pieces of the MMAM graph.",
-    license="Apache-2.0",
-    tests_require=["pytest"],
-    entry_points={"console_scripts": []},
-)
+setup()

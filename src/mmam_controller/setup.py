@@ -1,25 +1,5 @@
-from setuptools import find_packages, setup
+"""Build of this package: its metadata, files and console scripts are in setup.cfg."""
 
-package_name = "mmam_controller"
+from setuptools import setup
 
-setup(
-    name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-    ],
-    install_requires=["setuptools"],
-    zip_safe=True,
-    maintainer="mmam developers",
-    maintainer_email="mmam-dev@example.com",
-    description="LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6).",
-    license="Apache-2.0",
-    tests_require=["pytest"],
-    entry_points={
-        "console_scripts": [
-            "controller = mmam_controller.controller_node:main",
-        ],
-    },
-)
+setup()
