@@ -25,7 +25,7 @@ from mmam_bag.completeness import (
 )
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
-from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json
 
 __all__ = ["main", "report_dict", "format_report"]
 
@@ -124,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = ArgumentParser(prog="bag_check", description="Check (and repair) a rosbag2 bag directory.")
     parser.add_argument("bag", help="bag directory (holding metadata.yaml and the .mcap/.db3 file)")
     parser.add_argument("--repair", action="store_true", help="write metadata.yaml / rewrite a crashed MCAP file")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    add_standard_options(parser, "json")
     parser.add_argument(
         "--period", type=_period_ns, metavar="S", default=None,
         help=f"step period of the lockstep grid; (0, {MAX_PERIOD_S:g}] s, a whole number of ns "

@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json
 
 HERE = Path(__file__).resolve().parent
 
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=number_in(0.0, 600.0, "s", low_open=True), default=2.0,
                         help="publishing before each kill; (0, 600] s (2)")
     parser.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
-    parser.add_argument("--json", action="store_true")
+    add_standard_options(parser, "json")
     args = parser.parse_args(argv)
     results = [measure(args.storage, args.seconds) for _ in range(args.runs)]
     if args.json:

@@ -140,7 +140,7 @@ def replay_into_core(path: str | os.PathLike[str], calibration_file: str | None 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``replay_frames``."""
-    from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_float
+    from mmam_common.cli import ArgumentParser, int_in_range, positive_float, run_tool
 
     parser = ArgumentParser(prog="replay_frames", description="Replay a bridge frame log.")
     parser.add_argument("log", help="the frame log")
@@ -150,7 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--camera-port", type=int_in_range(1024, 65535), default=None, metavar="PORT")
     parser.add_argument("--speed", type=positive_float, default=1.0, metavar="X", help="pace factor (1)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
+
+    def work() -> int:
         if args.send is None:
             print(json.dumps(replay_into_core(args.log, args.calibration), sort_keys=True))
             return 0
@@ -175,7 +176,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         sock.close()
         print(json.dumps({"sent": sent}))
         return 0
-    except BridgeError as exc:
-        return fail(str(exc))
-    except KeyboardInterrupt:
-        return 130
+    return run_tool("replay_frames", work, config_errors=(BridgeError,))

@@ -4,11 +4,14 @@ argument types with stated ranges; strict JSON output (never ``NaN``/``Infinity`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
+
+from mmam_common.params import ParameterError
 
 MAX_SEED = 2**32 - 1
 """Largest ``--seed`` a tool takes: numpy's legacy seed range (every seed also fits a SeedSequence)."""
@@ -185,3 +188,122 @@ positive_seconds = number_in(0.0, None, "s", low_open=True)
 
 probability = number_in(0.0, 1.0, high_open=True)
 """An argument type: a probability in [0, 1)."""
+
+
+# --- The tool layer: exit codes, the standard options, the `--` pass-through, one error mapping.
+
+EXIT_OK = 0
+"""The tool did its work (a check: found nothing wrong)."""
+EXIT_FAILED = 1
+"""The work ran and failed: an experiment step, a check that found a problem, a result that cannot be written."""
+EXIT_CONFIG = 2
+"""A configuration error: a usage error, a :class:`~mmam_common.params.ParameterError`, a package's own error
+on the given input (docs/architecture.md, "Errors")."""
+EXIT_INTERRUPTED = 130
+"""SIGINT (128 + 2), as a shell reports it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StandardOption:
+    """One standard option: its flag, its help (one text for every tool) and its argparse settings."""
+
+    flag: str
+    help: str
+    kwargs: Callable[[Any], dict[str, Any]]
+    """argparse settings from the tool's default (``None``: the option's own)."""
+
+
+STANDARD_OPTIONS: dict[str, StandardOption] = {
+    "json": StandardOption("--json", "print one strict JSON object on stdout instead of the text",
+                           lambda _default: {"action": "store_true"}),
+    "jobs": StandardOption("--jobs", f"worker processes; [1, {MAX_JOBS}] (default: every core)",
+                           lambda default: {"type": number_in(1, MAX_JOBS, integer=True), "default": default,
+                                            "metavar": "J"}),
+    "seed": StandardOption("--seed", f"random seed; [0, {MAX_SEED}]",
+                           lambda default: {"type": number_in(0, MAX_SEED, integer=True),
+                                            "default": 0 if default is None else default, "metavar": "SEED"}),
+    "out": StandardOption("--out", "output directory",
+                          lambda default: {"default": default, "metavar": "DIR"}),
+    "quiet": StandardOption("--quiet", "no progress output on stderr", lambda _default: {"action": "store_true"}),
+    # Later standard options go here, declared once for every tool: the fast-sweep issue's
+    # --reference-loop and the scale-out issue's --cluster.
+}
+"""The options every tool spells the same way (one flag, one help text, one type)."""
+
+
+def add_standard_options(parser: argparse.ArgumentParser, *names: str, jobs: int | None = None,
+                         seed: int | None = None, out: str | None = None, out_holds: str = "",
+                         out_required: bool = False) -> None:
+    """Declare the standard options ``names`` (keys of :data:`STANDARD_OPTIONS`) on ``parser``.
+
+    Parameters
+    ----------
+    jobs, seed, out : optional
+        The tool's default of ``--jobs`` (None: every core), ``--seed`` (None: 0), ``--out``.
+    out_holds : str
+        What the tool writes into ``--out`` (shown after the common help, e.g. ``"results.json, step.png"``).
+    out_required : bool
+        ``--out`` must be given (no default).
+    """
+    defaults = {"jobs": jobs, "seed": seed, "out": out}
+    for name in names:
+        option = STANDARD_OPTIONS[name]
+        text = option.help
+        if name == "out" and out_holds:
+            text += f": {out_holds}"
+        if name in ("seed", "out") and defaults[name] is not None:
+            text += f" ({defaults[name]})"
+        settings = option.kwargs(defaults.get(name))
+        if name == "out" and out_required:
+            settings = {"required": True, "metavar": "DIR"}
+        parser.add_argument(option.flag, help=text, **settings)
+
+
+def split_passthrough(argv: Sequence[str] | None) -> tuple[list[str], list[str]]:
+    """``argv`` (None: ``sys.argv[1:]``) split at the first ``--``: the tool's own arguments, and
+    the ones it passes on unread (e.g. a node's ``--ros-args``)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--" in args:
+        index = args.index("--")
+        return args[:index], args[index + 1:]
+    return args, []
+
+
+def run_tool(prog: str, body: Callable[[], int], *, config_errors: tuple[type[BaseException], ...] = (),
+             failures: tuple[type[BaseException], ...] = (), interrupted: Callable[[], str] | None = None) -> int:
+    """Run a tool's ``body`` with the one error-to-exit-code mapping of docs/architecture.md ("Errors").
+
+    * ``ParameterError`` and ``config_errors`` (each package's error class): one ``error: ...``
+      line, :data:`EXIT_CONFIG`;
+    * ``JsonOutputError`` (a result JSON cannot hold) and ``failures`` (an experiment step that
+      ran and failed): one ``error: ...`` line, :data:`EXIT_FAILED`;
+    * ``KeyboardInterrupt``: ``prog: interrupted`` (or ``prog: `` and what ``interrupted()``
+      says), :data:`EXIT_INTERRUPTED`.
+
+    Anything else escapes: a traceback is a bug.
+    """
+    failed: tuple[type[BaseException], ...] = (JsonOutputError, *failures)
+    config: tuple[type[BaseException], ...] = (ParameterError, *config_errors)
+    try:
+        return body()
+    except failed as exc:
+        sys.stderr.write(f"error: {prog}: {exc}\n" if isinstance(exc, JsonOutputError) else f"error: {exc}\n")
+        return EXIT_FAILED
+    except config as exc:
+        return fail(str(exc))
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{prog}: {interrupted() if interrupted else 'interrupted'}\n")
+        return EXIT_INTERRUPTED
+
+
+def finite_or_null(document: Any) -> Any:
+    """``document`` with every non-finite float as ``None``: the one way a tool writes a value
+    that may be undefined (not simulated, no margin) into JSON. :func:`json_text` refuses any
+    other non-finite number."""
+    if isinstance(document, float):
+        return float(document) if math.isfinite(document) else None
+    if isinstance(document, dict):
+        return {key: finite_or_null(value) for key, value in document.items()}
+    if isinstance(document, (list, tuple)):
+        return [finite_or_null(value) for value in document]
+    return document

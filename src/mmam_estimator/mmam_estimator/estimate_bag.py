@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser, print_json, spec_help, spec_type
-from mmam_common.params import ParameterError, validate_values
+from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, print_json, run_tool, spec_help, spec_type
+from mmam_common.params import validate_values
 from mmam_common.stamps import NS_PER_S
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_estimator.kalman import Estimate
@@ -55,7 +54,7 @@ def _spec_option(parser: argparse.ArgumentParser, option: str, name: str, text: 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="estimate_bag", description=__doc__.splitlines()[0])
     parser.add_argument("--bag", required=True, help="input bag directory")
-    parser.add_argument("--out", required=True, help="output bag directory (must not exist)")
+    add_standard_options(parser, "out", "json", out_required=True, out_holds="the bag of the estimates (must not exist)")
     parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="output storage")
     parser.add_argument("--accel-topic", default=topics.SENSOR_ACCEL, help="TipAcceleration topic")
@@ -78,7 +77,6 @@ def build_parser() -> argparse.ArgumentParser:
     _spec_option(parser, "--vision-latency", "vision_latency_s", "nominal camera latency L [s] (input order stamp)")
     parser.add_argument("--moving-start", action="store_true",
                         help="the tip may move at start-up: no start at rest (initialise_at_rest false)")
-    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     return parser
 
 
@@ -192,9 +190,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         comparison = compare_estimates(live, offline)
         comparison["topic"] = selected["compare"]
 
-    def finite_or_none(value: float) -> float | None:
-        return float(value) if math.isfinite(value) else None
-
     return {
         "bag": str(args.bag),
         "out": str(out),
@@ -207,7 +202,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "events": dict(kalman.events),
         "order": {} if core.order is None else dict(core.order.counts),
         "gate": {"fused": gate.fused, "gated": gate.gated, "forced": gate.forced,
-                 "mean_nis_fused": finite_or_none(gate.mean_nis_fused), "max_nis": finite_or_none(gate.max_nis)},
+                 "mean_nis_fused": finite_or_null(gate.mean_nis_fused), "max_nis": finite_or_null(gate.max_nis)},
         "final": None if last is None else {
             "t_ns": last.t_ns, "position_m": last.position, "velocity_mps": last.velocity,
             "std_y_m": math.sqrt(last.covariance[0, 0]), "std_ydot_mps": math.sqrt(last.covariance[1, 1]),
@@ -247,25 +242,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mmam_bag.reader import BagError
     from mmam_bag.writer import BagWriteError
 
-    try:
+    def work() -> int:
         summary = run(args)
-    except (ParameterError, BagError, BagWriteError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.json:
-        return print_json(summary, "estimate_bag")
-    else:
-        print(f"{summary['estimates_written']} estimates from {summary['accel_messages']} accelerometer and "
-              f"{summary['vision_messages']} vision messages -> {summary['out']} ({summary['estimate_topic']})")
-        if summary["recovered_from"]:
-            print(f"read with --recover despite: {'; '.join(summary['recovered_from'])}")
-        rejected = {k: v for k, v in summary["rejected"].items() if v}
-        print(f"rejected: {rejected or 'none'}; gate: {summary['gate']}")
-        if "comparison" in summary:
-            c = summary["comparison"]
-            print(f"vs {c['topic']}: {c['differing']} of {c['stamps_compared']} stamps differ, max "
-                  f"{c['max_abs_position_diff_m']:.3g} m, {c['max_abs_velocity_diff_mps']:.3g} m/s")
-    return 0
+        if args.json:
+            return print_json(summary, "estimate_bag")
+        else:
+            print(f"{summary['estimates_written']} estimates from {summary['accel_messages']} accelerometer and "
+                  f"{summary['vision_messages']} vision messages -> {summary['out']} ({summary['estimate_topic']})")
+            if summary["recovered_from"]:
+                print(f"read with --recover despite: {'; '.join(summary['recovered_from'])}")
+            rejected = {k: v for k, v in summary["rejected"].items() if v}
+            print(f"rejected: {rejected or 'none'}; gate: {summary['gate']}")
+            if "comparison" in summary:
+                c = summary["comparison"]
+                print(f"vs {c['topic']}: {c['differing']} of {c['stamps_compared']} stamps differ, max "
+                      f"{c['max_abs_position_diff_m']:.3g} m, {c['max_abs_velocity_diff_mps']:.3g} m/s")
+        return 0
+    return run_tool("estimate_bag", work, config_errors=(BagError, BagWriteError, OSError))
 
 
 if __name__ == "__main__":

@@ -10,10 +10,9 @@ just after ("post") a vision update, and the steady gain (Eq. 27)::
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
-from mmam_common.cli import ArgumentParser, print_json, spec_help, spec_type
+from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool, spec_help, spec_type
 from mmam_estimator.core import ESTIMATOR_PARAMS
 from mmam_estimator.equations import periodic_steady_state
 
@@ -31,27 +30,26 @@ def build_parser() -> argparse.ArgumentParser:
                         help=spec_help(_SPECS["accel_noise_std"], "std of each accelerometer sample's error (R_w = std^2)"))
     parser.add_argument("--vision-std", type=spec_type(_SPECS["vision_noise_std"]), default=0.0005,
                         help=spec_help(_SPECS["vision_noise_std"], "std of one vision sample's error (R_v = std^2)"))
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``kalman_design``; returns the exit code."""
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         result = periodic_steady_state(args.vision_every, args.period, args.accel_std**2, args.vision_std**2)
-    except (ValueError, ArithmeticError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    figures = result.as_dict()
-    if args.json:
-        return print_json(figures, "kalman_design")
-    else:
-        print(f"N = {args.vision_every}, T = {args.period} s, T_v = {args.vision_every * args.period:g} s")
-        print(f"std y     prior {figures['std_y_prior_m']:.6g} m    post {figures['std_y_post_m']:.6g} m")
-        print(f"std y_dot prior {figures['std_ydot_prior_mps']:.6g} m/s  post {figures['std_ydot_post_mps']:.6g} m/s")
-        print(f"gain L = [{figures['gain'][0]:.6g}, {figures['gain'][1]:.6g} 1/s]")
-    return 0
+        figures = result.as_dict()
+        if args.json:
+            return print_json(figures, "kalman_design")
+        else:
+            print(f"N = {args.vision_every}, T = {args.period} s, T_v = {args.vision_every * args.period:g} s")
+            print(f"std y     prior {figures['std_y_prior_m']:.6g} m    post {figures['std_y_post_m']:.6g} m")
+            print(f"std y_dot prior {figures['std_ydot_prior_mps']:.6g} m/s  post {figures['std_ydot_post_mps']:.6g} m/s")
+            print(f"gain L = [{figures['gain'][0]:.6g}, {figures['gain'][1]:.6g} 1/s]")
+        return 0
+    return run_tool("kalman_design", work, config_errors=(ValueError, ArithmeticError))
 
 
 if __name__ == "__main__":

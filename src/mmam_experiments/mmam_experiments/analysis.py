@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mmam_common import topics
 from mmam_common.params import load_rig_parameters
+from mmam_common.plotting import pyplot
 from mmam_common.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 
@@ -309,10 +310,7 @@ def plot_run(
     """Figures like Figs. 18-20: tip displacement (truth, the Kalman estimate, vision samples
     marked 'x'), velocity (truth and estimate), proof-mass stroke with the +/-0.18 in stops,
     slide displacement, commands. Inches, like the paper. Returns the written file paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out = Path(plot_dir)
     try:
@@ -363,12 +361,10 @@ def plot_run(
 
 def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int = 110) -> None:
     """Grid and legend on ``legend_ax`` (if given), tight layout, write ``path`` (its folder made), close."""
-    import matplotlib.pyplot as plt
-
     if legend_ax is not None:
         legend_ax.grid(True, alpha=0.3)
         legend_ax.legend(fontsize=8)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    pyplot().close(fig)

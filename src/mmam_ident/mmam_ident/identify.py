@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,7 +23,7 @@ from typing import Any
 
 import yaml
 
-from mmam_common.cli import ArgumentParser, int_in_range, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, int_in_range, number_in, print_json
 from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
@@ -73,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--plot", metavar="DIR", help="write Figs. 9-14 style PNGs (measured vs simulated) here")
     parser.add_argument("--write-params", metavar="FILE", help="write a rig.yaml-format file with the identified values")
-    parser.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    add_standard_options(parser, "json")
     return parser
 
 
@@ -211,17 +210,6 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _finite(value: Any) -> Any:
-    """The report with every non-finite float as null (strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     args = build_parser().parse_args(argv)
@@ -230,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except NoStructure as exc:
         # The fits are the answer: print them, say why nothing was written, exit 1.
         if args.json:
-            print_json(_finite(exc.report), "identify")
+            print_json(finite_or_null(exc.report), "identify")
         else:
             print(format_report(exc.report))
         print(f"error: {args.bag}: {exc}", file=sys.stderr)
@@ -244,7 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     if args.json:
-        return print_json(_finite(report), "identify")
+        return print_json(finite_or_null(report), "identify")
     else:
         print(format_report(report))
     return 0

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.params import RigParameters
+from mmam_common.plotting import pyplot
 from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters
@@ -328,10 +329,7 @@ def plot_evaluations(result: IdentificationResult, directory: str | Path) -> lis
     list of Path
         The files written, ``<directory>/<experiment>_<kind>.png``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

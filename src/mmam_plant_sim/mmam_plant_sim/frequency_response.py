@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, fail, number_in, print_json
-from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_common.cli import ArgumentParser, add_standard_options, fail, number_in, print_json, run_tool
+from mmam_common.params import RigParameters, load_rig_parameters
+from mmam_common.plotting import pyplot
 from mmam_plant_sim.beam import MAX_MODES
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (
@@ -247,10 +248,7 @@ def _curve(freqs: np.ndarray, response: np.ndarray) -> dict[str, Any]:
 
 def plot(result: dict[str, Any], path: str) -> None:
     """Magnitude plot like Figs. 4, 6, 7: analytic line, dashed reaction-ignored, 'x' marks."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     a = result["analytic"]
@@ -281,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--output", required=True, choices=sorted(OUTPUTS))
     parser.add_argument("--plot", metavar="FILE.png", help="write the Bode magnitude plot")
     parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     # Ranges: the model's modes; the amplifiers' +-10 V (above it the dwell measures the
     # saturation, not the plant); below the 250 Hz Nyquist frequency of the 2 ms sampling.
     parser.add_argument("--modes", type=number_in(1, MAX_MODES, integer=True), default=3, metavar="N",
@@ -297,7 +295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(f"--plot: {args.plot!r} must end in .png")
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         return fail(f"--plot: cannot write {args.plot}: no such directory")
-    try:
+
+    def work() -> int:
         rig = load_rig_parameters(args.params)
         options = NonlinearOptions.linear() if args.linear else NonlinearOptions()
         result = compute(rig, args.input, args.output, args.modes, args.dwell_hz, args.amplitude, options)
@@ -307,16 +306,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             except OSError as exc:
                 return fail(f"--plot: cannot write {args.plot}: {exc.strerror or exc}")
             result["plot"] = args.plot
-    except (ParameterError, ValueError) as exc:
-        return fail(str(exc))
-    if args.json:
-        return print_json(result, "frequency_response")
-    print(f"{result['output']} / {result['input']}: resonance peaks at "
-          + ", ".join(f"{f:.3f}" for f in result["peaks_hz"]) + " Hz")
-    m = result["measured"]
-    for f, mag, ph in zip(m["freq_hz"], m["magnitude"], m["phase_deg"]):
-        print(f"  dwell {f:8.3f} Hz: |H| = {mag:.5g} {result['unit']}, phase {ph:7.2f} deg")
-    return 0
+        if args.json:
+            return print_json(result, "frequency_response")
+        print(f"{result['output']} / {result['input']}: resonance peaks at "
+              + ", ".join(f"{f:.3f}" for f in result["peaks_hz"]) + " Hz")
+        m = result["measured"]
+        for f, mag, ph in zip(m["freq_hz"], m["magnitude"], m["phase_deg"]):
+            print(f"  dwell {f:8.3f} Hz: |H| = {mag:.5g} {result['unit']}, phase {ph:7.2f} deg")
+        return 0
+    return run_tool("frequency_response", work, config_errors=(ValueError,))
 
 
 if __name__ == "__main__":

@@ -11,8 +11,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, fail, number_in, print_json
-from mmam_common.params import ParameterError, RigParameters, load_rig_parameters
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
+from mmam_common.params import RigParameters, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES, solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
 
@@ -43,24 +43,24 @@ def analyse(rig: RigParameters, n_modes: int) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad arguments or parameter file)."""
     parser = ArgumentParser(prog="modal_analysis", description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
     parser.add_argument("--modes", type=number_in(1, MAX_MODES, integer=True), default=3, metavar="N",
                         help=f"number of modes; [1, {MAX_MODES}] (default 3)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
+
+    def work() -> int:
         rig = load_rig_parameters(args.params)
         report = analyse(rig, args.modes)
-    except (ParameterError, ValueError) as exc:
-        return fail(str(exc))
-    if args.json:
-        return print_json(report, "modal_analysis")
-    print(f"{'mode':>4} {'beta_L':>10} {'freq [Hz]':>10} {'phi_L':>10} {'Gamma':>10}")
-    for i, m in enumerate(report["modes"], start=1):
-        print(f"{i:>4} {m['beta_L']:10.5f} {m['freq_hz']:10.4f} {m['phi_L']:10.5f} {m['participation']:10.5f}")
-    act = report["actuator"]
-    print(f"actuator (Eq. 20, fixed tip): {act['freq_hz']:.4f} Hz, damping ratio {act['damping_ratio']:.4f}")
-    return 0
+        if args.json:
+            return print_json(report, "modal_analysis")
+        print(f"{'mode':>4} {'beta_L':>10} {'freq [Hz]':>10} {'phi_L':>10} {'Gamma':>10}")
+        for i, m in enumerate(report["modes"], start=1):
+            print(f"{i:>4} {m['beta_L']:10.5f} {m['freq_hz']:10.4f} {m['phi_L']:10.5f} {m['participation']:10.5f}")
+        act = report["actuator"]
+        print(f"actuator (Eq. 20, fixed tip): {act['freq_hz']:.4f} Hz, damping ratio {act['damping_ratio']:.4f}")
+        return 0
+    return run_tool("modal_analysis", work, config_errors=(ValueError,))
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json
 from mmam_experiments.checks.bag_mutations import Mutation, make_base_bags, make_mutations
 from mmam_experiments.checks.bag_tool_runs import CATEGORIES, FAILURES, PlayerTool, ToolRun, bag_messages, classify, tools
 
@@ -121,10 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="bag_fuzz", description=__doc__.splitlines()[0])
     parser.add_argument("--mutations", type=number_in(1, 100_000, integer=True), default=1000,
                         help="mutations, half MCAP, half sqlite3; [1, 100000] (1000)")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=13,
-                        help=f"seed of the mutations; [0, {MAX_SEED}] (13)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_standard_options(parser, "seed", "json", "quiet", seed=13)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="mmam_bag_fuzz_") as scratch:
         work = Path(scratch)

@@ -44,7 +44,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
+from mmam_common.cli import MAX_JOBS, ArgumentParser, add_standard_options, int_in_range, print_json, run_tool
 
 __all__ = ["run_bench", "markdown", "main"]
 
@@ -414,7 +414,7 @@ def write_docs(text: str, doc: Path) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs, no load or transport rows (< 3 min)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     parser.add_argument("--write-docs", action="store_true", help="write the tables into docs/benchmarks.md")
     parser.add_argument("--load", type=int_in_range(0, MAX_JOBS), default=2,
                         help=f"busy processes for the loaded row; [0, {MAX_JOBS}] (2)")
@@ -429,20 +429,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mmam_experiments.runners.processes import repo_root
 
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         result = run_bench(args.quick, args.load, sched_fifo=args.sched_fifo)
-    except KeyboardInterrupt:
-        print("bench: interrupted", file=sys.stderr)
-        return 130
-    except (RuntimeError, subprocess.SubprocessError, OSError) as exc:
-        print(f"bench: error: {exc}", file=sys.stderr)
-        return 1
-    if args.write_docs:
-        write_docs(markdown(result), repo_root() / "docs" / "benchmarks.md")
-    if args.json:
-        return print_json(result, "bench")
-    print(markdown(result), end="")
-    return 0
+        if args.write_docs:
+            write_docs(markdown(result), repo_root() / "docs" / "benchmarks.md")
+        if args.json:
+            return print_json(result, "bench")
+        print(markdown(result), end="")
+        return 0
+    return run_tool("bench", work, failures=(RuntimeError, subprocess.SubprocessError, OSError))
 
 
 if __name__ == "__main__":

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, fail
-from mmam_common.params import ParameterError
+from mmam_common.cli import ArgumentParser, add_standard_options, run_tool
+from mmam_common.plotting import pyplot
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, default_weights, paper_weights
 from mmam_experiments.errors import ExperimentError
@@ -95,10 +95,7 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, A
 
 def figure(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, Any]], path: str | Path) -> None:
     """Per-case rms y over the case's bound, one box per design (1 = the bound)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     labels = [d for d in DESIGNS if d in per_case]
     data = [[r["rms_y_m"] / b["rms_y_m"] for r, b in zip(per_case[d], bounds)] for d in labels]
@@ -118,13 +115,11 @@ def figure(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="beyond_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, default=50, help="cases of the family")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=None)
-    parser.add_argument("--out", default="output/beyond", help="directory: results.json, bounds.json, beyond.png")
+    add_standard_options(parser, "seed", "jobs", "out", "quiet",
+                         out="output/beyond", out_holds="results.json, bounds.json, beyond.png")
     parser.add_argument("--from", dest="sources", action="append", default=[], metavar="DIR",
                         help="reuse an ensemble --out DIR (results.json) and its bounds.json")
     parser.add_argument("--markdown", metavar="FILE", help="also write the table here")
-    parser.add_argument("--quiet", action="store_true")
     return parser
 
 
@@ -134,7 +129,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mmam_experiments.studies.ensemble import run_ensemble
 
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         per_case: dict[str, list[dict[str, Any]]] = {}
@@ -165,8 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(text)
         print(f"figure: {out / 'beyond.png'}")
         return 0
-    except (ExperimentError, ParameterError, DesignError, KeyError) as exc:
-        return fail(str(exc))
+    return run_tool("beyond_table", work, config_errors=(ExperimentError, DesignError, KeyError))
 
 
 if __name__ == "__main__":

@@ -29,14 +29,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
-from mmam_common.params import ParameterError
+from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool
 from mmam_common.units import INCH_M
 
 __all__ = ["STATUSES", "Claim", "ClaimCheck", "CLAIMS", "evaluate", "markdown", "main"]
@@ -534,28 +532,22 @@ def markdown(claims: Sequence[Claim]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="paper_claims", description=__doc__.splitlines()[0])
     parser.add_argument("--fast", action="store_true", help="only the claims that take seconds")
-    parser.add_argument("--json", action="store_true", help="a JSON list of claim objects instead of the table")
-    parser.add_argument("--jobs", type=int_in_range(1, MAX_JOBS),
-                        help=f"processes for the ensembles; [1, {MAX_JOBS}] (default: every core)")
+    add_standard_options(parser, "json", "jobs")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``paper_claims``."""
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         claims = evaluate(args.fast, args.jobs)
-    except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("paper_claims: interrupted", file=sys.stderr)
-        return 130
-    if args.json:
-        return print_json([dataclasses.asdict(c) for c in claims], "paper_claims")
-    else:
-        print(markdown(claims), end="")
-    return 0
+        if args.json:
+            return print_json([dataclasses.asdict(c) for c in claims], "paper_claims")
+        else:
+            print(markdown(claims), end="")
+        return 0
+    return run_tool("paper_claims", work)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 from mmam_common import topics
-from mmam_common.cli import ArgumentParser, number_in, print_json, range_text, spec_type
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, range_text, run_tool, spec_type
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, DesignError, LqrWeights, default_weights
@@ -268,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="optimise the weights on the plant core first (stroke <= 0.18 in, |V| <= 10 V)")
     parser.add_argument("--tune-evaluations", type=number_in(1, MAX_TUNE_EVALUATIONS, integer=True), default=60,
                         metavar="N", help=f"simulations for --tune; [1, {MAX_TUNE_EVALUATIONS}] (60)")
-    parser.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    add_standard_options(parser, "json")
     return parser
 
 
@@ -327,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point ``impulse_experiment``; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv if argv is not None else _strip_ros_args(sys.argv[1:]))
-    try:
+
+    def work() -> int:
         _check_args(args)
         if args.from_bag is not None:
             result = analyze_bag(args.from_bag, plot_dir=args.plot, mode=args.mode)
@@ -377,11 +378,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.plot:
             extra["figures"] = plot_run(series, args.plot, title=f"mode {args.mode}", strike_time_s=args.strike_time)
         return _print_report(_report(args.mode, metrics, extra), args.json)
-    except (ParameterError, DesignError, AnalysisError, ExperimentError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    return run_tool("impulse_experiment", work, config_errors=(DesignError, AnalysisError, ExperimentError, ValueError, OSError))
 
 
 def _strip_ros_args(argv: list[str]) -> list[str]:

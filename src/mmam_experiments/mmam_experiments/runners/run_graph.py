@@ -43,7 +43,17 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown
-from mmam_common.cli import ArgumentParser, name_list, number_in, print_json
+from mmam_common.cli import (
+    EXIT_FAILED,
+    EXIT_OK,
+    ArgumentParser,
+    add_standard_options,
+    name_list,
+    number_in,
+    print_json,
+    run_tool,
+    split_passthrough,
+)
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_controller.design import CONTROL_MODES
@@ -221,7 +231,7 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
     parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
-    parser.add_argument("--out", required=True, help="output directory (DIR/bag must not exist)")
+    add_standard_options(parser, "out", out_required=True, out_holds="bag (must not exist), logs/, params.yaml")
     add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
     parser.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True), metavar="ID",
                         help=f"ROS domain; [0, {MAX_DOMAIN_ID}] (default: a free one of 215-232)")
@@ -240,41 +250,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``run_graph``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    controller_args: list[str] = []
-    if "--" in argv:
-        index = argv.index("--")
-        argv, controller_args = argv[:index], argv[index + 1:]
+    argv, controller_args = split_passthrough(argv)
     args = build_parser().parse_args(argv)
     request = shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
-    try:
-        if not (math.isfinite(args.timeout) and args.timeout > 0):
-            raise ParameterError(f"--timeout: must be a positive number of seconds, got {args.timeout!r}")
-        lvdt, accel, vision = args.seeds
-        case = paper_case(args.mode, impulse_Ns=args.impulse, strike_time_s=args.strike_time,
-                          duration_s=args.duration, rig_file=args.rig_file,
-                          lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
-        result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
-                          controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose)
-    except (ParameterError, RuntimeError) as exc:
-        print(f"{_TAG}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{_TAG}: interrupted ({'signal' if request.requested else 'Ctrl-C'}); nodes stopped", file=sys.stderr)
-        return 130
+    return run_tool(_TAG, lambda: _run(args, controller_args), config_errors=(RuntimeError,),
+                    interrupted=lambda: f"interrupted ({'signal' if request.requested else 'Ctrl-C'}); nodes stopped")
+
+
+def _run(args: argparse.Namespace, controller_args: list[str]) -> int:
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ParameterError(f"--timeout: must be a positive number of seconds, got {args.timeout!r}")
+    lvdt, accel, vision = args.seeds
+    case = paper_case(args.mode, impulse_Ns=args.impulse, strike_time_s=args.strike_time,
+                      duration_s=args.duration, rig_file=args.rig_file,
+                      lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
+    result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
+                      controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose)
     for line in result.errors:
         print(f"{_TAG}: ERROR: {line}", file=sys.stderr)
     if not result.ok:
         print(f"{_TAG}: FAILED (mode {args.mode}): see the errors above and {Path(args.out) / 'logs'}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     if args.wall_clock:
         try:
             report = wall_clock_report(result, args.strike_time)
-        except (ParameterError, OSError, ValueError) as exc:
-            print(f"{_TAG}: error: wall-clock report: {exc}", file=sys.stderr)
-            return 1
+        except (ParameterError, OSError, ValueError) as exc:  # the run itself succeeded: its report failed
+            print(f"error: {_TAG}: wall-clock report: {exc}", file=sys.stderr)
+            return EXIT_FAILED
         if print_json(report, _TAG):
-            return 1
+            return EXIT_FAILED
     else:
         try:
             notes = controller_report(result.bag)
@@ -287,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     slowest = max((e.seconds for e in result.exits.values()), default=0.0)
     print(f"{_TAG}: all nodes stopped (slowest {slowest:.2f} s after SIGINT); bag in {result.bag}; "
           f"{result.wall_s:.1f} s wall")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

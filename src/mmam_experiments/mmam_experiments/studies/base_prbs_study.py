@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import MAX_JOBS, ArgumentParser, int_in_range, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, int_in_range, print_json, run_tool
 
 __all__ = ["StudyRun", "run_one", "study", "markdown", "main"]
 
@@ -169,8 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--states", type=int_in_range(1, 4095), nargs="+", default=list(DEFAULT_STATES),
                         help="LFSR start states (default: 8 of them)")
     parser.add_argument("--linear", action="store_true", help="the plant's non-linearities off")
-    parser.add_argument("--jobs", type=int_in_range(1, MAX_JOBS), help=f"processes; [1, {MAX_JOBS}] (default: all cores)")
-    parser.add_argument("--json", action="store_true", help="one JSON list of the runs instead of the table")
+    add_standard_options(parser, "jobs", "json")
     return parser
 
 
@@ -178,20 +176,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``base_prbs_study``."""
     args = build_parser().parse_args(argv)
     clocks = [(b, 0) for b in args.bit_steps] if args.bit_steps else default_clocks()
-    try:
+
+    def work() -> int:
         runs = study(clocks, args.states, args.linear, args.jobs)
-    except KeyboardInterrupt:
-        print("base_prbs_study: interrupted", file=sys.stderr)
-        return 130
-    except ValueError as exc:  # a register state out of range for the order
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.json:
-        payload: list[dict[str, Any]] = [dataclasses.asdict(r) for r in runs]
-        return print_json(payload, "base_prbs_study")
-    else:
-        print(markdown(runs), end="")
-    return 0
+        if args.json:
+            payload: list[dict[str, Any]] = [dataclasses.asdict(r) for r in runs]
+            return print_json(payload, "base_prbs_study")
+        else:
+            print(markdown(runs), end="")
+        return 0
+    return run_tool("base_prbs_study", work, config_errors=(ValueError,))
 
 
 if __name__ == "__main__":

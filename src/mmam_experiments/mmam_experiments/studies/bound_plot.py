@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mmam_common.plotting import pyplot
 from mmam_common.units import INCH_M
 from mmam_experiments.analysis import save_figure
 from mmam_experiments.studies.bound import FloatArray, RejectionBound
@@ -16,10 +17,7 @@ __all__ = ["plot_bound"]
 def plot_bound(bound: RejectionBound, lqr_runs: dict[str, dict[str, FloatArray]], path: str | Path,
                show_s: float = 2.0) -> None:
     """The optimal trajectory beside the LQR runs: y, stroke, V_m, V_b over the first ``show_s``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     inch = 1.0 / INCH_M
     fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)

@@ -44,7 +44,7 @@ from typing import Any, cast
 import numpy as np
 
 from mmam_common import shutdown
-from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.params import AMPLIFIERS, ParameterError
 from mmam_common.units import INCH_M
 from mmam_controller.design import CONTROL_MODES, MODES, WEIGHT_UNITS, LqrWeights, default_weights, paper_weights
@@ -405,23 +405,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="ensemble", description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases in the family; [1, {MAX_CASES}] (50)")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
-                        help=f"seed of the family; [0, {MAX_SEED}] (0)")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out_holds="rig variants, graph runs and results.json")
     parser.add_argument("--variant", type=parse_variant, action="append", metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="a design to run (repeat); default: base, base_integral, mmam with the paper's weights")
     parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper", help="units of the weights (paper)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True),
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: every core)")
     parser.add_argument("--duration", type=number_in(1.0, 60.0, "s", low_open=True), default=5.0, metavar="S",
                         help="simulated time per run; (1, 60] s: strikes come at up to 1 s (5)")
     parser.add_argument("--graph", type=number_in(0, MAX_CASES, integer=True), default=0, metavar="N",
                         help=f"also run the first N cases of each variant through the six-process graph; [0, {MAX_CASES}]")
-    parser.add_argument("--out", help="directory for the rig variants, graph runs and results.json")
     parser.add_argument("--markdown", metavar="FILE", help="write the band tables here")
     parser.add_argument("--ratio", action="append", metavar="A/B", default=None,
                         help="ratio rows of the table (default base_integral/mmam when both run)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--amplifier", choices=AMPLIFIERS,
                         help="the rig's amplifiers for every case (default: config/rig.yaml's, voltage)")
     return parser
@@ -431,7 +425,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``ensemble``."""
     args = build_parser().parse_args(argv)
     shutdown.install(raise_interrupt=True, deadline_s=5.0)
-    try:
+
+    def work() -> int:
         variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in MODES]
         variants = [dataclasses.replace(v, weight_units=args.weight_units) for v in variants]
         labels = [v.label for v in variants]
@@ -450,29 +445,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                               rig_dir=(out / "rigs") if out else None, progress=not args.quiet,
                               graph_n=args.graph, graph_out=(out / "graph") if out else None,
                               amplifier=args.amplifier)
-    except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("ensemble: interrupted", file=sys.stderr)
-        return 130
-    document = result.to_dict()
-    document["ratio_rows"] = [f"{a}/{b}" for a, b in pairs]
-    table = markdown_tables(result, pairs)
-    if out is not None:
-        (out / "results.json").write_text(json.dumps({**document, "per_case": result.metrics}, indent=1), encoding="utf-8")
-    if args.markdown:
-        Path(args.markdown).write_text(table, encoding="utf-8")
-    if args.json:
-        if print_json(document, "ensemble"):
-            return 1
-    else:
-        print(table, end="")
-    graph_errors = [f"{label} case {row['index']}: {e}" for label, rows in result.graph.items()
-                    for row in rows for e in row["errors"]]
-    for line in graph_errors:
-        print(f"ensemble: ERROR: graph run {line}", file=sys.stderr)
-    return 1 if graph_errors else 0
+        document = result.to_dict()
+        document["ratio_rows"] = [f"{a}/{b}" for a, b in pairs]
+        table = markdown_tables(result, pairs)
+        if out is not None:
+            (out / "results.json").write_text(json.dumps({**document, "per_case": result.metrics}, indent=1), encoding="utf-8")
+        if args.markdown:
+            Path(args.markdown).write_text(table, encoding="utf-8")
+        if args.json:
+            if print_json(document, "ensemble"):
+                return 1
+        else:
+            print(table, end="")
+        graph_errors = [f"{label} case {row['index']}: {e}" for label, rows in result.graph.items()
+                        for row in rows for e in row["errors"]]
+        for line in graph_errors:
+            print(f"ensemble: ERROR: graph run {line}", file=sys.stderr)
+        return 1 if graph_errors else 0
+    return run_tool("ensemble", work)
 
 
 if __name__ == "__main__":

@@ -34,7 +34,16 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common import shutdown, topics
-from mmam_common.cli import ArgumentParser, number_in, print_json, range_text, spec_type
+from mmam_common.cli import (
+    ArgumentParser,
+    add_standard_options,
+    number_in,
+    print_json,
+    range_text,
+    run_tool,
+    spec_type,
+    split_passthrough,
+)
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
 from mmam_experiments.errors import ExperimentError
@@ -268,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="identify_experiment", description=__doc__.splitlines()[0])
     parser.add_argument("--experiment", choices=tuple(EXPERIMENTS), default="actuator",
                         help="actuator (coil PRBS, slide held) or base (motor PRBS) (default actuator)")
-    parser.add_argument("--out", help="output folder (default output/identify_<experiment>)")
+    add_standard_options(parser, "out",
+                         out_holds="the bag, logs and identification report; default output/identify_<experiment>")
     # Ranges: the PRBS node's (mmam_ident.prbs_node PRBS_PARAMS: +-10 V amplifiers, at most an
     # hour of excitation) and the plant's lvdt_noise_std.
     parser.add_argument("--amplitude", type=number_in(1e-6, 10.0, "V"),
@@ -295,15 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``identify_experiment``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    identify_args: list[str] = []
-    if "--" in argv:
-        index = argv.index("--")
-        argv, identify_args = argv[:index], argv[index + 1:]
+    argv, identify_args = split_passthrough(argv)
     args = build_parser().parse_args(argv)
     shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
     amplitude = EXPERIMENTS[args.experiment][3]
-    try:
+
+    def work() -> int:
         bits, order = default_prbs_clock(args.experiment, args.duration) if args.bit_steps is None \
             else (args.bit_steps, 0)
         if args.lvdt_noise is not None and not (0.0 <= args.lvdt_noise <= 1e-2):
@@ -314,19 +321,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         out = Path(args.out) if args.out else repo_root() / "output" / f"identify_{args.experiment}"
         result = run_identification(case, out, domain_id=args.domain, identify_args=identify_args)
-    except (ParameterError, ExperimentError, RuntimeError) as exc:  # RuntimeError: a domain that is taken
-        code = 1 if isinstance(exc, StepFailed) else 2
-        print(f"error: {exc}", file=sys.stderr)
-        return code
-    except KeyboardInterrupt:
-        print("identify: interrupted", file=sys.stderr)
-        return 130
-    if print_json(result, "identify_experiment"):
-        return 1
-    for label, path in (("bag", out / "bag"), ("plots", out / "plots"), ("parameters", out / "rig_identified.yaml"),
-                        ("json", out / "identify.json")):
-        print(f"{label + ':':12s}{path}", file=sys.stderr)
-    return 0
+        if print_json(result, "identify_experiment"):
+            return 1
+        for label, path in (("bag", out / "bag"), ("plots", out / "plots"), ("parameters", out / "rig_identified.yaml"),
+                            ("json", out / "identify.json")):
+            print(f"{label + ':':12s}{path}", file=sys.stderr)
+        return 0
+    return run_tool("identify_experiment", work, config_errors=(ExperimentError, RuntimeError), failures=(StepFailed,))
 
 
 if __name__ == "__main__":

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from mmam_common.cli import finite_or_null
 from mmam_common.params import RigParameters, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
@@ -125,15 +126,12 @@ class Candidate:
 
     def to_dict(self) -> dict[str, Any]:
         """Strict-JSON form: a value that is not finite (not simulated: NaN; a loop unstable at
-        gain 1: a margin of -inf) is ``None``."""
-        def num(value: float) -> float | None:
-            return float(value) if math.isfinite(value) else None
-
-        return {"label": self.label, "weights": self.weights.as_dict(), "spectral_radius": num(self.spectral_radius),
-                "gain_margins_db": [num(m) for m in self.gain_margins_db], "peak_demand_v": num(self.peak_demand_v),
-                "median_rms_m": num(self.median_rms_m), "peak_stroke_m": num(self.peak_stroke_m),
+        gain 1: a margin of -inf) is ``None`` (:func:`mmam_common.cli.finite_or_null`)."""
+        return finite_or_null({"label": self.label, "weights": self.weights.as_dict(), "spectral_radius": self.spectral_radius,
+                "gain_margins_db": list(self.gain_margins_db), "peak_demand_v": self.peak_demand_v,
+                "median_rms_m": self.median_rms_m, "peak_stroke_m": self.peak_stroke_m,
                 "end_stop_steps": self.end_stop_steps, "n_cases": self.n_cases, "feasible": self.feasible,
-                "reason": self.reason}
+                "reason": self.reason})
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any]) -> Candidate:

@@ -11,6 +11,7 @@ from typing import Any
 import yaml
 
 from mmam_common.params import default_config_dir
+from mmam_common.plotting import pyplot
 from mmam_common.units import INCH_M
 from mmam_experiments.analysis import save_figure
 from mmam_experiments.errors import ExperimentError
@@ -59,10 +60,7 @@ def write_parameter_file(path: str | Path, chosen: Candidate, note: str) -> None
 def plot_front(result: dict[str, Any], path: str | Path) -> None:
     """Candidates (median rms vs peak stroke), the front, the pick, paper and --tune; with a
     confirmation, the screening's points in grey and the confirmed ones over them."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     inch = 1.0 / INCH_M
     fig, ax = plt.subplots(figsize=(7, 5))

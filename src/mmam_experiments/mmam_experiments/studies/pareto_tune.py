@@ -12,8 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, fail, json_text, number_in, print_json
-from mmam_common.params import ParameterError
+from mmam_common.cli import ArgumentParser, add_standard_options, fail, json_text, number_in, print_json, run_tool
 from mmam_common.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import CONFIRM_TOLERANCE, Candidate, run_pareto
@@ -39,12 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
                         help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
                              "instead of searching, and the candidates it confirmed; with --confirm-cases")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0, help=f"[0, {MAX_SEED}] (0)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
-    parser.add_argument("--out", default="output/pareto", help="directory: lqr_pareto.yaml, pareto.png, pareto.json")
-    parser.add_argument("--json", action="store_true")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet",
+                         out="output/pareto", out_holds="lqr_pareto.yaml, pareto.png, pareto.json")
     return parser
 
 
@@ -62,7 +57,8 @@ def _command_line(args: argparse.Namespace) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``pareto_tune``."""
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         started = time.monotonic()
         kwargs: dict[str, Any] = {"n_candidates": args.candidates, "n_cases": args.cases, "seed": args.seed,
                                   "generations": args.generations}
@@ -122,8 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f"peak stroke {c.peak_stroke_m * inch:.4f} in ({s0.peak_stroke_m * inch:.4f}) {mark}")
             print(f"pick {chosen.label}: {chosen.weights.as_dict()} -> {out / 'lqr_pareto.yaml'}, plot {out / 'pareto.png'}")
         return 0
-    except (ExperimentError, ParameterError, OSError) as exc:
-        return fail(str(exc))
+    return run_tool("pareto_tune", work, config_errors=(ExperimentError, OSError))
 
 
 if __name__ == "__main__":

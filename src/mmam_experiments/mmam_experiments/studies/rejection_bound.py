@@ -11,8 +11,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, number_in, print_json
-from mmam_common.params import ParameterError, load_rig_parameters
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
+from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import (
@@ -36,27 +36,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plant", choices=BOUND_PLANTS, default="mmam")
     parser.add_argument("--ensemble", type=number_in(0, 10_000, integer=True), default=0, metavar="N",
                         help="the bound of each of the first N cases of the ensemble's family; [0, 10000] (0)")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
-                        help=f"family seed (with --ensemble); [0, {MAX_SEED}] (0)")
+    add_standard_options(parser, "seed", "jobs", "json", "quiet")
     parser.add_argument("--duration", type=positive_seconds, default=5.0,
                         help="run length of the family's cases [s] (window = duration - strike time)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
     parser.add_argument("--plot", default=None, help="PNG: the optimal trajectory beside the LQR's")
     parser.add_argument("--compare", action="append", default=[], metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="LQR designs in the plot (default: mmam with the paper's weights)")
     parser.add_argument("--tune", action="store_true", help="also plot impulse_experiment --tune's mmam design")
-    parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``rejection_bound``."""
-    from mmam_common.cli import fail
 
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         from mmam_experiments.studies.ensemble import parse_variant
 
         compare = [parse_variant(text) for text in args.compare]
@@ -113,8 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.json:
             return print_json(doc, "rejection_bound")
         return 0
-    except (ExperimentError, ParameterError, argparse.ArgumentTypeError) as exc:
-        return fail(str(exc))
+    return run_tool("rejection_bound", work, config_errors=(ExperimentError, argparse.ArgumentTypeError))
 
 
 if __name__ == "__main__":

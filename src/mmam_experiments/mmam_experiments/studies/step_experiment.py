@@ -40,9 +40,9 @@ from typing import Any
 import numpy as np
 
 from mmam_common import shutdown
-from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, fail, number_in, print_json
-from mmam_common.params import ParameterError
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.plausibility import load_input_limits
+from mmam_common.plotting import pyplot
 from mmam_common.stamps import s_to_ns
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, default_weights, paper_weights
@@ -170,10 +170,7 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], step_m: float) -> str:
 def figure(per_case: Mapping[str, list[dict[str, Any]]], traces: Mapping[str, Mapping[str, list[float]]],
            step_m: float, path: str | Path) -> None:
     """Left: the first case's tip response per design (in steps); right: rms error per case, boxes 10-90 %."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from mmam_experiments.analysis import save_figure
 
@@ -219,16 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"the setpoint's step; [0.01, 12] in, inside the slide's travel ({DEFAULT_STEP_IN})")
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases of the family; [1, {MAX_CASES}] (50)")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
-                        help=f"seed of the family; [0, {MAX_SEED}] (0)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True),
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: every core)")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out="output/step", out_holds="results.json, step.png")
     parser.add_argument("--duration", type=number_in(2.0, 60.0, "s"), default=10.0, metavar="S",
                         help="simulated time per run; [2, 60] s: steps come at up to 1 s (10)")
-    parser.add_argument("--out", default="output/step", help="directory: results.json, step.png (output/step)")
     parser.add_argument("--markdown", metavar="FILE", help="also write the table here")
-    parser.add_argument("--json", action="store_true", help="print one JSON object (bands per design)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -236,7 +227,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``step_experiment``."""
     args = build_parser().parse_args(argv)
     shutdown.install(raise_interrupt=True, deadline_s=5.0)
-    try:
+
+    def work() -> int:
         step_m = args.step * INCH_M
         limits = load_input_limits(None)
         check_setpoint(step_m, 0.0, travel_m=limits.slide_travel)
@@ -253,17 +245,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         figure(per_case, traces, step_m, out / "step.png")
         if args.markdown:
             Path(args.markdown).write_text(text, encoding="utf-8")
-    except (ExperimentError, ParameterError, DesignError) as exc:
-        return fail(str(exc))
-    except KeyboardInterrupt:
-        print("step_experiment: interrupted", file=sys.stderr)
-        return 130
-    if args.json:
-        return 1 if print_json({"n": args.n, "step_m": step_m, "bands": bands(per_case),
-                                "figure": str(out / "step.png")}, "step_experiment") else 0
-    sys.stdout.write(text)
-    print(f"figure: {out / 'step.png'}")
-    return 0
+        if args.json:
+            return 1 if print_json({"n": args.n, "step_m": step_m, "bands": bands(per_case),
+                                    "figure": str(out / "step.png")}, "step_experiment") else 0
+        sys.stdout.write(text)
+        print(f"figure: {out / 'step.png'}")
+        return 0
+    return run_tool("step_experiment", work, config_errors=(ExperimentError, DesignError))
 
 
 if __name__ == "__main__":

@@ -34,8 +34,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from mmam_common.cli import MAX_JOBS, ArgumentParser, fail, number_in, print_json
-from mmam_common.params import ParameterError, load_rig_parameters
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
+from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights
 from mmam_experiments.errors import ExperimentError
@@ -168,10 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="window after the strike (at 0.5 s) the rms covers [s]; [0.5, 20] s (5)")
     parser.add_argument("--plant", choices=("linear", "nonlinear"), default="linear",
                         help="plant core: linear (the tuning model, default) or every non-linearity on")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True), default=None,
-                        help=f"worker processes; [1, {MAX_JOBS}] (default: all cores)")
-    parser.add_argument("--json", action="store_true", help="one line of strict JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_standard_options(parser, "jobs", "json", "quiet")
     return parser
 
 
@@ -180,35 +177,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 
     args = build_parser().parse_args(argv)
-    try:
+
+    def work() -> int:
         result = run_grid(impulse_Ns=args.impulse, window_s=args.window, plant=args.plant, jobs=args.jobs,
                           progress=not args.quiet)
-    except (ExperimentError, ParameterError, DesignError, OSError) as exc:
-        return fail(str(exc))
-    rows = result["grid_1"] + result["grid_2"]
-    rank = _rank_of(rows, STROKE_AWARE_WEIGHTS)
-    result["committed"] = {"weights": STROKE_AWARE_WEIGHTS.as_dict(), "rank": rank,
-                           "is_best": rank == 1}
-    if args.json:
-        return print_json(result, "stroke_aware_grid")
-    inch = 1.0 / INCH_M
-    print(f"stroke_aware_grid: {result['n_sets']} sets ({len(result['grid_1'])} + {len(result['grid_2'])}), "
-          f"{result['n_feasible']} feasible; {args.plant} plant, {args.impulse:g} N s, {args.window:g} s window")
-    print("| set | q2 | q3 | q4 | r1 | r2 | rms y [in] | peak stroke [in] | peak V_m | peak V_b | QP solves | verdict |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        w = r["weights"]
-        if "rms_y_m" in r:
-            nums = (f"{r['rms_y_m'] * inch:.4f} | {r['peak_stroke_m'] * inch:.4f} | {r['peak_vm_v']:.2f} | "
-                    f"{r['peak_vb_v']:.2f} | {r['solves']}")
-        else:
-            nums = "– | – | – | – | –"
-        print(f"| {r['index']} | {w['q2']:.3g} | {w['q3']:.3g} | {w['q4']:.3g} | {w['r1']:.3g} | {w['r2']:.3g} | {nums} | "
-              f"{'ok' if r['feasible'] else r['reason']} |")
-    for key, text in (("best_1", "best of grid 1"), ("best", "best of both")):
-        b = result[key]
-        print(f"{text}: set {b['index']}, rms {b['rms_y_m'] * inch:.4f} in, {b['weights']}")
-    where = ("the best of the grid" if rank == 1 else f"rank {rank} of {result['n_feasible']} feasible sets" if rank
-             else "not in the grid (or infeasible)")
-    print(f"committed STROKE_AWARE_WEIGHTS {STROKE_AWARE_WEIGHTS.as_dict()}: {where}")
-    return 0
+        rows = result["grid_1"] + result["grid_2"]
+        rank = _rank_of(rows, STROKE_AWARE_WEIGHTS)
+        result["committed"] = {"weights": STROKE_AWARE_WEIGHTS.as_dict(), "rank": rank,
+                               "is_best": rank == 1}
+        if args.json:
+            return print_json(result, "stroke_aware_grid")
+        inch = 1.0 / INCH_M
+        print(f"stroke_aware_grid: {result['n_sets']} sets ({len(result['grid_1'])} + {len(result['grid_2'])}), "
+              f"{result['n_feasible']} feasible; {args.plant} plant, {args.impulse:g} N s, {args.window:g} s window")
+        print("| set | q2 | q3 | q4 | r1 | r2 | rms y [in] | peak stroke [in] | peak V_m | peak V_b | QP solves | verdict |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            w = r["weights"]
+            if "rms_y_m" in r:
+                nums = (f"{r['rms_y_m'] * inch:.4f} | {r['peak_stroke_m'] * inch:.4f} | {r['peak_vm_v']:.2f} | "
+                        f"{r['peak_vb_v']:.2f} | {r['solves']}")
+            else:
+                nums = "– | – | – | – | –"
+            print(f"| {r['index']} | {w['q2']:.3g} | {w['q3']:.3g} | {w['q4']:.3g} | {w['r1']:.3g} | {w['r2']:.3g} | {nums} | "
+                  f"{'ok' if r['feasible'] else r['reason']} |")
+        for key, text in (("best_1", "best of grid 1"), ("best", "best of both")):
+            b = result[key]
+            print(f"{text}: set {b['index']}, rms {b['rms_y_m'] * inch:.4f} in, {b['weights']}")
+        where = ("the best of the grid" if rank == 1 else f"rank {rank} of {result['n_feasible']} feasible sets" if rank
+                 else "not in the grid (or infeasible)")
+        print(f"committed STROKE_AWARE_WEIGHTS {STROKE_AWARE_WEIGHTS.as_dict()}: {where}")
+        return 0
+    return run_tool("stroke_aware_grid", work, config_errors=(ExperimentError, DesignError, OSError))
