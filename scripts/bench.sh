@@ -8,8 +8,7 @@
 # wall_clock_latency_p99_ms, wall_clock_missed_fraction, plant_step_nonlinear_us and the rest.
 # --write-docs: the tables into docs/benchmarks.md. Timings, not tests.
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$ROOT/scripts/setup.sh" >/dev/null
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments bench "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+mmam_tool mmam_experiments bench "$@"

@@ -35,10 +35,8 @@
 # Environment: MMAM_IDENT_WAIT_S bounds each wait for a process (default 300 s).
 # Exit code: 0 on success, 2 for bad options, 1 if a step failed (its log is printed).
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-case "${1:-}" in
-    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
-esac
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments identify_experiment "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_help "$0" "${1:-}"
+mmam_prepare
+mmam_tool mmam_experiments identify_experiment "$@"

@@ -7,8 +7,7 @@
 # `<!-- reproduce:NAME end -->`. --fast tables are checked by the test suite, --slow ones by
 # the CI smoke (.ci/run). The work is done by `mmam_experiments reproduce`.
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$ROOT/scripts/setup.sh" >/dev/null
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments reproduce "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+mmam_tool mmam_experiments reproduce "$@"

@@ -19,7 +19,7 @@
 # their command, CPU share per process, recorder drops) beside the metrics
 # (docs/benchmarks.md, "The graph").
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments run_graph "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+mmam_tool mmam_experiments run_graph "$@"

@@ -7,8 +7,7 @@
 # Exit code 0 when every node of every cycle exited cleanly in time; 1 otherwise (each
 # failure on one line). The work is done by `mmam_experiments stress_shutdown`.
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$ROOT/scripts/setup.sh" >/dev/null
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments stress_shutdown "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+mmam_tool mmam_experiments stress_shutdown "$@"

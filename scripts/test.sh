@@ -1,18 +1,26 @@
 #!/usr/bin/env bash
-# Run every test of the project: set-up first (idempotent), then the packages' unit tests
+# Run the tests of the project: set-up first (idempotent), then the packages' unit tests
 # (src/*/test) and the graph-level tests (test/), then the lint and type checks
 # (scripts/lint.sh: ruff, mypy). Prints pytest's summary; exits non-zero on any test failure,
-# any lint or type finding, or when no test ran. Extra arguments go to pytest (e.g. -k
-# estimator; the lint still runs).
+# any lint or type finding, or when no test ran.
+#
+#   scripts/test.sh [--fast] [PYTEST_ARGS...]
+#
+# No flag: the whole suite (what the README and CI run). --fast: the inner loop, every test
+# not marked `graph` (it starts a ROS graph or a process; conftest.py fails an unmarked one
+# that does) or `slow`, then the lint. Extra arguments go to pytest (e.g. -k estimator).
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$ROOT"
-bash scripts/setup.sh
 # shellcheck disable=SC1091
-set +u; source scripts/env.sh; set -u
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+cd "$ROOT"
+tier=()
+if [ "${1:-}" = "--fast" ]; then
+    tier=(-m "not graph and not slow and not faults_long and not soak")
+    shift
+fi
+mmam_prepare
 set +e
-python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" \
-    src/*/test test "$@"
+mmam_pytest src/*/test test ${tier[@]+"${tier[@]}"} "$@"
 code=$?
 bash scripts/lint.sh
 lint=$?

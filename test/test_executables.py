@@ -34,6 +34,7 @@ def test_there_are_executables():
     assert {"mmam_plant_sim", "mmam_estimator", "mmam_controller", "mmam_bag", "mmam_ident"} <= packages
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(("pkg", "exe", "module", "func"), ENTRY_POINTS, ids=lambda v: str(v))
 def test_executable_resolves_in_lib_pkg(pkg, exe, module, func):
     result = subprocess.run(
@@ -46,6 +47,7 @@ def test_executable_resolves_in_lib_pkg(pkg, exe, module, func):
     assert callable(getattr(importlib.import_module(module), func))
 
 
+@pytest.mark.graph
 def test_unknown_package_and_executable_are_clear_errors():
     result = subprocess.run([str(ROS2RUN), "no_such_pkg", "x"], capture_output=True, text=True)
     assert result.returncode == 1
@@ -58,6 +60,7 @@ def test_unknown_package_and_executable_are_clear_errors():
     assert result.returncode == 2 and "usage" in result.stderr
 
 
+@pytest.mark.graph
 def test_arguments_reach_the_executable_unchanged():
     # A bad value for a real tool's option comes back as that tool's own argparse error.
     result = subprocess.run(
@@ -67,6 +70,7 @@ def test_arguments_reach_the_executable_unchanged():
     assert result.stderr.strip().splitlines() == ["error: argument --period: must be in [1e-05, 1] s, got -1"]
 
 
+@pytest.mark.graph
 def test_a_real_ros2_cli_is_called_with_the_arguments(tmp_path):
     fake_bin = tmp_path / "bin"
     fake_bin.mkdir()

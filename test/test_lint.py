@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -17,6 +19,7 @@ def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.graph
 def test_ruff_with_the_project_settings_finds_an_unused_import(tmp_path):
     (tmp_path / "pyproject.toml").write_text((REPO / "pyproject.toml").read_text())
     (tmp_path / "bad.py").write_text("import os\n")
@@ -26,6 +29,7 @@ def test_ruff_with_the_project_settings_finds_an_unused_import(tmp_path):
     assert result.returncode == 1 and "F401" in result.stdout
 
 
+@pytest.mark.graph
 def test_mypy_finds_a_type_error_and_strict_finds_a_missing_annotation(tmp_path):
     (tmp_path / "typed.py").write_text("def f(x: int) -> int:\n    return x\n\n\nf('a')\n")
     result = _run("mypy", "--no-incremental", "typed.py", cwd=tmp_path)

@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 from rclpy.node import Node
 
 from mmam_common import qos, topics
@@ -25,6 +26,7 @@ class _Listener(Node):
         self.create_subscription(PlantState, topics.TRUTH, self.truths.append, qos.SENSOR_QOS)
 
 
+@pytest.mark.graph
 def test_custom_messages_reach_another_node(graph):
     talker = graph.add(_Talker(**graph.node_kwargs))
     listener = graph.add(_Listener(**graph.node_kwargs))
@@ -46,6 +48,7 @@ def test_custom_messages_reach_another_node(graph):
     assert listener.truths[0].stroke_at_stop is True
 
 
+@pytest.mark.graph
 def test_two_harnesses_are_isolated():
     from mmam_testing.graph_harness import GraphHarness
 

@@ -7,6 +7,10 @@ a missing CMake dependency), as colcon writes them to log/setup/colcon.log.
 import subprocess
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 REPO = Path(__file__).resolve().parents[1]
 SETUP = REPO / "scripts" / "setup.sh"
 

@@ -54,6 +54,7 @@ def test_a_tool_that_hangs_is_stopped_and_counted():
     assert run.hang and time.monotonic() - started < 30
 
 
+@pytest.mark.graph
 def test_a_seeded_subset_through_every_tool(base_bags, tmp_path):
     result = run_fuzz(make_mutations(SUBSET, SEED), base_bags, tmp_path)
     assert result.failures == []
@@ -64,6 +65,7 @@ def test_a_seeded_subset_through_every_tool(base_bags, tmp_path):
 
 
 @pytest.mark.faults_long
+@pytest.mark.graph
 def test_at_least_1000_mutations_through_every_tool(base_bags, tmp_path):
     assert FULL >= 1000 or os.environ.get("MMAM_FAULT_BAGS")
     result = run_fuzz(make_mutations(FULL, SEED), base_bags, tmp_path, progress=True)

@@ -11,6 +11,8 @@ import pytest
 
 from mmam_common import qos
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 BURST = 10_000
 
 

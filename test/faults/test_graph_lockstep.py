@@ -11,6 +11,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from mmam_experiments.runners.fault_graph import FaultGraph
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 
 def test_a_lost_command_is_answered_again_for_the_re_sent_step(faults):
     assert faults.run_to(0.1)

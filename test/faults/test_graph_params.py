@@ -19,6 +19,8 @@ from mmam_plant_sim.accelerometer_node import AccelerometerNode
 from mmam_plant_sim.plant_node import PlantNode
 from mmam_plant_sim.vision_node import VisionNode
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 NODES = {"plant": PlantNode, "accelerometer": AccelerometerNode, "vision": VisionNode,
          "estimator": EstimatorNode, "controller": ControllerNode}
 

@@ -19,6 +19,8 @@ from mmam_common.in_process import InProcessGraph
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
 from mmam_experiments.runners.processes import ProcessGraph
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 NODES = [n for n in GRAPH_NODES if n != "recorder"]
 
 

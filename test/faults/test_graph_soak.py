@@ -34,6 +34,7 @@ def _rss_mb() -> float:
 
 
 @pytest.mark.soak
+@pytest.mark.graph
 def test_soak_in_sim_time():
     with FaultGraph(duration_s=SOAK_S, keep_messages=False) as faults:
         warm_s = min(60.0, SOAK_S / 10)

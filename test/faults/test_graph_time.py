@@ -11,6 +11,8 @@ import pytest
 
 from mmam_experiments.runners.fault_graph import FaultGraph
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 AHEAD_NS = 100 * 10**9  # the case: a stamp 100 s ahead
 
 # (topic, node whose stream rule must count the stamp, how to read its counts)

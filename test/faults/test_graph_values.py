@@ -14,6 +14,8 @@ import pytest
 
 from mmam_msgs.msg import ControllerStatus
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 BAD = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf, "1e300": 1e300, "spike": 1.0}
 """The bad values; ``spike`` is +1 m (or +1 m/s^2 on the accelerometer: within its range)."""
 

@@ -6,9 +6,12 @@ it applies zero and says so on /diagnostics. A controller that comes back is obe
 
 from __future__ import annotations
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from mmam_experiments.runners.fault_graph import FaultGraph
+
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
 
 def test_dead_controller_gives_zero_and_a_warning_then_its_return_is_obeyed():

@@ -124,6 +124,7 @@ def _graph_endpoints(node, topic: str) -> set[tuple[str, str, tuple[str, ...]]]:
     return found
 
 
+@pytest.mark.graph
 def test_the_graph_has_exactly_the_declared_endpoints_and_every_pair_is_compatible(whole_graph):
     graph, nodes = whole_graph
     names = {n.get_name() for n in nodes}

@@ -13,6 +13,8 @@ from mmam_common.params import ParameterError, validate_values
 from mmam_common.stamps import stamp_to_ns
 from mmam_testing.graph_harness import GraphHarness
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 N_STEPS = 150
 
 

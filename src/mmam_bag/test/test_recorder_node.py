@@ -33,6 +33,7 @@ def test_unknown_type_has_a_clear_error():
         message_definition("nope/msg/X")
 
 
+@pytest.mark.graph
 def test_records_graph_and_discovered_topics(graph, tmp_path):
     from std_msgs.msg import String
 
@@ -96,6 +97,7 @@ def _record_backlog(graph, tmp_path, n_messages):
     return [int(m.message.stroke) for m in read_messages(tmp_path / "backlog")]
 
 
+@pytest.mark.graph
 def test_a_recorder_that_falls_behind_loses_nothing(graph, tmp_path):
     # 3x the graph QoS depth (200) queued while the executor is busy elsewhere.
     assert _record_backlog(graph, tmp_path, 600) == list(range(600))

@@ -19,6 +19,8 @@ from mmam_bag.typestore import get_typestore
 from mmam_common import qos
 from mmam_testing.graph_harness import GraphHarness, next_domain_id
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 ROOT = Path(__file__).resolve().parents[3]
 ROS2RUN = ROOT / "scripts" / "ros2run"
 KILL_LOSS_BOUND_NS = 500_000_000

@@ -16,6 +16,8 @@ from mmam_common import qos, topics
 from mmam_common.stamps import stamp_to_ns
 from mmam_testing.graph_harness import GraphHarness
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 estimator_node = pytest.importorskip("mmam_estimator.estimator_node")
 
 N_STEPS = 300

@@ -3,6 +3,7 @@ e-stop, commands out as frames, /diagnostics on a change of state."""
 
 import math
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -14,6 +15,8 @@ from mmam_bridge.transport import QueueTransport
 from mmam_common import qos, services, topics
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
+
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
 T = 2_000_000
 

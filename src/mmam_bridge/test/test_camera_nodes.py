@@ -3,6 +3,7 @@ stamped at exposure; camera_vision turns them into mmam/vision (valid = false on
 
 import math
 
+import pytest
 from rclpy.node import Node
 
 from mmam_bridge.camera_emulator_node import CameraEmulatorNode
@@ -12,6 +13,8 @@ from mmam_bridge.transport import QueueTransport
 from mmam_common import qos, topics
 from mmam_common.stamps import stamp_to_ns
 from mmam_msgs.msg import VisionPosition
+
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
 
 def test_emulated_camera_images_become_vision_samples(graph):

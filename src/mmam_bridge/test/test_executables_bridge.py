@@ -5,6 +5,8 @@ import socket
 import subprocess
 import time
 
+import pytest
+
 from mmam_bridge.frame_log import DEVICE_TO_HOST, FrameLogWriter
 from mmam_bridge.frame_log import main as replay_main
 from mmam_bridge.protocol import Drop, SensorFrame, decode, encode
@@ -26,6 +28,7 @@ def _free_port():
         return s.getsockname()[1]
 
 
+@pytest.mark.graph
 def test_rig_emulator_sends_every_tick_through_its_faults(tmp_path):
     sock, port = _socket()
     report = tmp_path / "report.json"
@@ -57,6 +60,7 @@ def test_rig_emulator_sends_every_tick_through_its_faults(tmp_path):
     assert "rig_emulator: report {" in out
 
 
+@pytest.mark.graph
 def test_rig_emulator_bad_arguments_are_one_line():
     result = subprocess.run([ROS2RUN, "mmam_bridge", "rig_emulator", "--loss", "1.5"], capture_output=True, text=True)
     assert result.returncode == 2
@@ -83,6 +87,7 @@ def test_replay_sends_the_device_datagrams_at_their_pace(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out) == {"sent": 20}
 
 
+@pytest.mark.graph
 def test_rig_emulator_says_how_it_was_scheduled(tmp_path):
     from mmam_bridge.rig_emulator import set_fifo_priority
 

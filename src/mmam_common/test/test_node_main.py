@@ -8,6 +8,7 @@ from mmam_common.node_main import spin_node
 from mmam_common.params import ParameterError
 
 
+@pytest.mark.graph
 def test_unparsable_ros_arguments_are_one_error_line(capsys):
     built = []
     code = spin_node(lambda: built.append(1), ["exe", "--ros-args", "-p"])
@@ -17,6 +18,7 @@ def test_unparsable_ros_arguments_are_one_error_line(capsys):
     assert not rclpy.ok()
 
 
+@pytest.mark.graph
 def test_parameter_error_while_building_is_one_line_and_shuts_down(capsys):
     def factory():
         raise ParameterError("noise_std: must be >= 0, got -1.0")
@@ -26,6 +28,7 @@ def test_parameter_error_while_building_is_one_line_and_shuts_down(capsys):
     assert not rclpy.ok()
 
 
+@pytest.mark.graph
 def test_a_node_that_asks_for_shutdown_exits_cleanly():
     class Quitter(Node):
         def __init__(self):
@@ -42,6 +45,7 @@ def test_a_node_that_asks_for_shutdown_exits_cleanly():
     assert not rclpy.ok()
 
 
+@pytest.mark.graph
 def test_rcl_error_after_shutdown_is_a_normal_exit_but_not_before():
     # The SIGINT race: the context is shut down while rclpy.spin builds its wait set, and
     # spin raises RCLError (a RuntimeError) instead of ExternalShutdownException.

@@ -81,6 +81,7 @@ class _Node:
         return seconds, self.process.returncode, "".join(self.lines)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_spinning_node_exits_cleanly_within_the_bound(signum):
     # The plant waiting in the start-up handshake for nodes that never come: it spins, idle in
@@ -93,6 +94,7 @@ def test_a_spinning_node_exits_cleanly_within_the_bound(signum):
     assert "deadline exceeded" not in output and "Traceback" not in output
 
 
+@pytest.mark.graph
 def test_a_node_stopped_while_starting_exits_at_once():
     # A signal during imports or the constructor ends the process within the bound too.
     node = _Node("plant")
@@ -111,6 +113,7 @@ def _alive(pid: int) -> bool:
     return "\nState:\tZ" not in state  # a zombie is dead (killed, waiting for its reaper)
 
 
+@pytest.mark.graph
 def test_a_forced_exit_runs_its_hooks_so_a_launcher_leaves_no_orphans(tmp_path):
     # A launcher's child runs in a session of its own (as ProcessGraph starts nodes): a
     # forced exit (os._exit) would leave it running, unless the hook kills it first.

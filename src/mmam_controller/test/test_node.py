@@ -29,6 +29,7 @@ def test_param_specs_reject_bad_values(values, match):
         validate_values(CONTROLLER_PARAMS, values)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(
     "params, match",
     [
@@ -44,6 +45,7 @@ def test_node_rejects_bad_parameters(graph, params, match):
         ControllerNode(**graph.node_kwargs, parameter_overrides=params)
 
 
+@pytest.mark.graph
 def test_runtime_change_redesigns_or_is_refused(graph):
     node = graph.add(ControllerNode(**graph.node_kwargs))
     old_gain = node.core.gain.lqr.K.copy()
@@ -64,6 +66,7 @@ def test_runtime_change_redesigns_or_is_refused(graph):
     assert result.successful and node.core.mode == "base" and node.core.plant.n_states == 6
 
 
+@pytest.mark.graph
 def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
     from mmam_common import qos, topics
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
@@ -108,6 +111,7 @@ def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
     assert tripped[-1].coil_voltage == 0.0 and tripped[-1].base_voltage == 0.0
 
 
+@pytest.mark.graph
 def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
     import math
 
@@ -149,6 +153,7 @@ def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
     assert node.steps == 4
 
 
+@pytest.mark.graph
 def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
     # Steady time is injected (the node's clock read is replaced), the poll timer's callback is
     # called at the timer's own period: the first zero answer must come no later than
@@ -175,6 +180,7 @@ def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
     assert node.lockstep.missing == ("estimate",)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("subscribed", [True, False])
 def test_status_every_step_while_subscribed_else_decimated(graph, subscribed):
     from mmam_common import qos, topics
@@ -231,6 +237,7 @@ def _commands_with(graph, bad_stroke, steps=60, bad_steps=range(10, 15)):
     return commands, statuses, node
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("bad", [1e300, 1.0, -0.01])
 def test_implausible_lvdt_never_drives_a_command(graph, bad):
     """The issue's case: five LVDT samples of 1e300 (or +1 m) left both amplifiers at +-10 V with STATE_OK.
@@ -248,12 +255,14 @@ def test_implausible_lvdt_never_drives_a_command(graph, bad):
     assert max(abs(c) for pair in commands for c in pair) < 10.0
 
 
+@pytest.mark.graph
 def test_plausible_lvdt_is_used(graph):
     commands, statuses, node = _commands_with(graph, 0.004)  # within the 4.57 mm end stops
     reference, _, _ = _commands_with(graph, math.nan)
     assert node.implausible["lvdt"] == 0 and commands != reference
 
 
+@pytest.mark.graph
 def test_a_re_sent_step_is_answered_with_the_same_command_again(graph):
     from mmam_controller.controller_node import RESEND_MIN_INTERVAL_NS
 
@@ -271,6 +280,7 @@ def test_a_re_sent_step_is_answered_with_the_same_command_again(graph):
     assert len(commands) == 2 and node.resends_skipped == 1
 
 
+@pytest.mark.graph
 def test_setpoints_are_applied_from_their_stamp_and_bad_ones_refused_and_counted(graph):
     from mmam_common import qos, topics
     from mmam_common.units import INCH_M

@@ -4,6 +4,7 @@ the node commands the LQR's value and says so in its status."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -14,6 +15,8 @@ from mmam_controller.controller import Measurement, build_controller
 from mmam_controller.controller_node import ControllerNode
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ControllerStatus, EndPointEstimate, LvdtStroke
+
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
 
 def _weights():

@@ -55,11 +55,13 @@ def test_parameters_validate_with_the_same_specs():
         validate_values(ESTIMATOR_PARAMS, {"gain": 1.0})
 
 
+@pytest.mark.graph
 def test_out_of_range_override_is_a_parameter_error(graph):
     with pytest.raises(ParameterError, match="vision_noise_std"):
         EstimatorNode(**graph.node_kwargs, parameter_overrides=[Parameter("vision_noise_std", value=-0.1)])
 
 
+@pytest.mark.graph
 def test_node_publishes_the_core_estimate_at_every_accel_stamp(graph):
     # Arrival order: every input goes to the filter as it comes (late vision is replayed). The
     # synthetic trajectory moves from t = 0, so no start at rest.
@@ -207,6 +209,7 @@ def _stamp_order_run(graph, steps, run, vision_first: bool):
     return [(stamp_to_ns(m.header.stamp), m.position, m.velocity, tuple(m.covariance)) for m in feeder.estimates]
 
 
+@pytest.mark.graph
 def test_stamp_order_makes_the_estimates_independent_of_arrival_order(graph):
     steps = 120
     run = simulate(np.random.default_rng(11), steps, accel_std=0.05, vision_std=0.0005)
@@ -224,6 +227,7 @@ def test_stamp_order_makes_the_estimates_independent_of_arrival_order(graph):
     assert before == expected
 
 
+@pytest.mark.graph
 def test_stamp_order_does_not_wait_for_ever_for_a_silent_camera(graph):
     estimator = graph.add(EstimatorNode(**graph.node_kwargs, parameter_overrides=[
         Parameter("vision_wait_timeout_s", value=0.05)]))
@@ -238,6 +242,7 @@ def test_stamp_order_does_not_wait_for_ever_for_a_silent_camera(graph):
     assert estimator.order.counts["vision_skipped"] == 2
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(("depth", "taken"), [(200, 12), (2, 2)])
 def test_a_burst_beyond_input_depth_is_shed_and_the_newest_samples_are_taken(graph, depth, taken):
     # Twelve samples published while the estimator cannot run (the executor is not spun): a

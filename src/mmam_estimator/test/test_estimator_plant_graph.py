@@ -17,6 +17,8 @@ from mmam_estimator.estimator_node import EstimatorNode  # noqa: E402
 from mmam_plant_sim.accelerometer_node import AccelerometerNode  # noqa: E402
 from mmam_plant_sim.vision_node import VisionNode  # noqa: E402
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 T_NS = 2_000_000
 
 

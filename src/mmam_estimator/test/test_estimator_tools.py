@@ -52,6 +52,7 @@ def test_kalman_design_bad_arguments_exit_2_with_one_line(argv, match, capsys):
     assert err.startswith("error: ") and match in err and err.count("\n") == 1
 
 
+@pytest.mark.graph
 def test_kalman_design_through_ros2run():
     result = subprocess.run([str(ROS2RUN), "mmam_estimator", "kalman_design", "--json"],
                             capture_output=True, text=True, env=os.environ.copy(), timeout=60)

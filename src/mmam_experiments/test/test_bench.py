@@ -45,6 +45,7 @@ def test_write_docs_replaces_only_the_marked_block(tmp_path):
         bench.write_docs("new\n", tmp_path / "plain.md")
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("variant", [BareVariant(), BareVariant(bundled=True), BareVariant(sensor_depth=1)])
 def test_bare_graph_completes_its_steps(variant):
     assert run_in_process(20, "events", variant=variant) > 0.0

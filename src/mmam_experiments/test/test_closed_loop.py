@@ -26,6 +26,7 @@ def assert_same_series(core, other):
         np.testing.assert_array_equal(core[key], other[key], err_msg=key)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("mode", ["base_integral", "mmam"])
 def test_closed_loop_equals_the_in_process_graph_bit_for_bit(mode):
     from mmam_experiments.runners.impulse_experiment import run_graph_experiment
@@ -38,6 +39,7 @@ def test_closed_loop_equals_the_in_process_graph_bit_for_bit(mode):
     assert core.metrics["peak_y_m"] == graph["metrics"]["peak_y_m"] > 1e-3
 
 
+@pytest.mark.graph
 @pytest.mark.slow
 def test_closed_loop_equals_the_six_process_graph_bit_for_bit(tmp_path):
     from mmam_bag.reader import read_messages
@@ -54,6 +56,7 @@ def test_closed_loop_equals_the_six_process_graph_bit_for_bit(tmp_path):
     assert_same_series(run_case(case).series, series)
 
 
+@pytest.mark.slow
 def test_integral_action_reduces_the_stiction_steady_state_error_over_the_family(tmp_path):
     # Section 6.1: stiction and the dead zone leave the base-only loop off target; the
     # integral of y (Eq. 34) removes most of it. Ten cases of the seeded family (strike time,
@@ -70,6 +73,7 @@ def test_integral_action_reduces_the_stiction_steady_state_error_over_the_family
     assert np.count_nonzero(integral_errors < base_errors) >= 8
 
 
+@pytest.mark.slow
 def test_bumpless_start_keeps_the_slide_still_before_the_strike():
     # The estimator starts at rest from the first vision sample and the controller engages
     # once the estimate has converged: no start-up transient reaches the actuators. What is

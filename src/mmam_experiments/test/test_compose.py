@@ -51,6 +51,7 @@ def test_the_composed_process_starts_where_its_first_node_would():
         graph_processes(("plant", "plant"))
 
 
+@pytest.mark.graph
 @pytest.mark.slow
 def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_bit(tmp_path):
     # Lockstep is deterministic (docs/architecture.md): composition changes the processes, not

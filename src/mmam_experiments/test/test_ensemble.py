@@ -34,6 +34,7 @@ def test_band_is_numpys_10_50_90_quantiles():
     assert all(np.isnan(v) for v in band([]).values())
 
 
+@pytest.mark.graph
 def test_a_small_ensemble_runs_pairs_and_reports(tmp_path):
     variants = [Variant("base", "base", paper_weights("base")), Variant("mmam", "mmam", paper_weights("mmam"))]
     result = run_ensemble(variants, 2, seed=1, jobs=2, duration_s=1.5, rig_dir=tmp_path, progress=False)

@@ -16,6 +16,8 @@ from mmam_experiments.case import paper_case
 from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main, run_graph_experiment
 from mmam_msgs.msg import ControllerStatus
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 
 def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
     kill_s, duration_s, period_s = 0.3, 0.6, 0.002

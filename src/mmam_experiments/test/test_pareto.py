@@ -68,6 +68,7 @@ def test_front_and_pick_rules():
         pick([_c("d", 0.7, 0.95 * LIMIT)], LIMIT)
 
 
+@pytest.mark.graph
 def test_the_parameter_file_round_trips_and_the_node_loads_it(tmp_path, graph):
     from mmam_controller.controller_node import ControllerNode
 
@@ -92,6 +93,7 @@ def test_the_committed_pick_is_a_valid_design():
     assert reason == ""
 
 
+@pytest.mark.graph
 def test_a_small_tuning_and_its_pick_through_the_graph(tmp_path):
     """Two sampled candidates and the two references on one case of 2 s; the pick re-simulated
     through the in-process node graph (mode lqr_pareto) keeps the stroke within 90 % of the limit

@@ -28,6 +28,7 @@ def test_classify_a_node_exit():
     assert stress_shutdown._classify(early, "", "stepping")[0] == f"vision: exit code {-signal.SIGTERM}"
 
 
+@pytest.mark.graph
 @pytest.mark.slow
 def test_shutdown_cycles_in_each_state(tmp_path):
     # One cycle per state; scripts/stress_shutdown.sh (CI) runs 30.

@@ -29,6 +29,7 @@ STEP_M = 0.5 * INCH_M
 FAST_BASE = LqrWeights(q1=1.0, q2=0.0, q3=0.1, q4=0.0, r1=1.0, r2=1e-4)
 
 
+@pytest.mark.graph
 def test_a_setpoint_published_to_the_controller_node_is_tracked_and_a_bad_one_refused():
     from mmam_common import topics
     from mmam_experiments.case import paper_case

@@ -9,6 +9,8 @@ import pytest
 
 from mmam_common.params import load_rig_parameters
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 REPO = Path(__file__).resolve().parents[3]
 
 

@@ -44,6 +44,7 @@ def _overrides(**values):
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(("channel", "trigger", "msg_type", "topic"), [
     ("coil", "lvdt", LvdtStroke, topics.SENSOR_LVDT),
     ("base", "encoder", BaseEncoder, topics.SENSOR_ENCODER),
@@ -68,6 +69,7 @@ def test_lockstep_commands_follow_the_prbs(channel, trigger, msg_type, topic):
         assert idle == [0.0] * len(idle)
 
 
+@pytest.mark.graph
 def test_republished_step_gets_the_same_answer():
     with GraphHarness() as graph:
         prbs = graph.add(PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(duration_s=0.05)))
@@ -102,6 +104,7 @@ def test_parameter_specs_validate():
         check_choices(validate_values(PRBS_PARAMS, {"order": 1}))
 
 
+@pytest.mark.graph
 def test_bad_parameter_refuses_to_build_the_node():
     with GraphHarness() as graph:
         with pytest.raises(ParameterError, match="channel"):
@@ -110,6 +113,7 @@ def test_bad_parameter_refuses_to_build_the_node():
             PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(order=3, lfsr_state=9))
 
 
+@pytest.mark.graph
 def test_wait_for_recorder_holds_the_start_until_a_recorder_subscribes():
     with GraphHarness() as graph:
         prbs = graph.add(PrbsNode(**graph.node_kwargs, parameter_overrides=_overrides(

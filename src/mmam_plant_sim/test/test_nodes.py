@@ -186,6 +186,7 @@ def run_lockstep(graph, *, stop_s, plant_params=(), sensors=True, **controller_k
     return plant, collector
 
 
+@pytest.mark.graph
 def test_lockstep_graph_is_deterministic(graph, new_graph):
     runs = []
     for harness in (graph, new_graph()):
@@ -198,6 +199,7 @@ def test_lockstep_graph_is_deterministic(graph, new_graph):
         assert first[key] == second[key], f"{key} differs between two identical runs"
 
 
+@pytest.mark.graph
 def test_lockstep_steps_to_stop_and_strike_moves_the_tip(graph):
     plant, collector = run_lockstep(graph, stop_s=0.2, sensors=False, strike_at=(5, 60 * MS))
     stamps = collector.stamps("truth")
@@ -213,6 +215,7 @@ def test_lockstep_steps_to_stop_and_strike_moves_the_tip(graph):
     assert forces[62 * MS] == pytest.approx(25.0)
 
 
+@pytest.mark.graph
 def test_scheduled_strike_equals_an_external_force_request(graph, new_graph):
     _, by_request = run_lockstep(graph, stop_s=0.1, sensors=False, strike_at=(5, 60 * MS))
     _, by_parameter = run_lockstep(
@@ -222,6 +225,7 @@ def test_scheduled_strike_equals_an_external_force_request(graph, new_graph):
     assert by_parameter.unique("truth") == by_request.unique("truth")
 
 
+@pytest.mark.graph
 def test_hold_base_clamps_the_slide(graph, new_graph):
     _, free = run_lockstep(graph, stop_s=0.3, sensors=False)
     _, held = run_lockstep(new_graph(), stop_s=0.3, sensors=False, plant_params=[p("hold_base", True)])
@@ -229,6 +233,7 @@ def test_hold_base_clamps_the_slide(graph, new_graph):
     assert max(abs(m.base_position) for m in held.got["truth"]) < 1e-12  # zero up to rounding
 
 
+@pytest.mark.graph
 def test_non_finite_stale_and_future_commands_are_counted(graph):
     extra = {
         5: [(T_NS, 1.0, 1.0)],  # one step ahead: future
@@ -266,6 +271,7 @@ def _diag(array, key):
     return {kv.key: kv.value for kv in array.status[0].values}.get(key)
 
 
+@pytest.mark.graph
 def test_free_run_records_a_passive_impulse_response(graph):
     collector = graph.add(Collector(**graph.node_kwargs))
     plant = PlantNode(
@@ -283,6 +289,7 @@ def test_free_run_records_a_passive_impulse_response(graph):
     assert plant.stepper.stopped and plant.stepper.counts.steps == 100
 
 
+@pytest.mark.graph
 def test_lockstep_republishes_step_zero_for_late_joiners(graph):
     plant = graph.add(PlantNode(**graph.node_kwargs, parameter_overrides=[p("lockstep_timeout_s", 0.05)]))
     assert graph.spin_until(lambda: plant._started, wall_timeout_s=10)
@@ -292,6 +299,7 @@ def test_lockstep_republishes_step_zero_for_late_joiners(graph):
     assert plant.stepper.k == 0 and plant.stepper.counts.republished >= 2
 
 
+@pytest.mark.graph
 def test_wall_clock_mode_steps_without_commands_and_no_clock(graph):
     collector = graph.add(Collector(**graph.node_kwargs))
     plant = PlantNode(**graph.node_kwargs, parameter_overrides=[p("mode", "wall_clock")])
@@ -338,6 +346,7 @@ def sensor_graph(graph, accel_params=(), vision_params=()):
     return collector, driver, accel, vision
 
 
+@pytest.mark.graph
 def test_accelerometer_every_step_with_bias_and_no_noise(graph):
     collector, driver, accel, vision = sensor_graph(
         graph, [p("noise_std", 0.0), p("bias", 0.25)], [p("noise_std", 0.0)]
@@ -348,6 +357,7 @@ def test_accelerometer_every_step_with_bias_and_no_noise(graph):
         assert msg.acceleration == pytest.approx(accel_of(stamp_to_ns(msg.header.stamp)) + 0.25, abs=1e-12)
 
 
+@pytest.mark.graph
 def test_accelerometer_period_mean_sampling_reads_the_velocity_change(graph):
     collector, driver, accel, vision = sensor_graph(graph, [p("noise_std", 0.0), p("sampling", "period_mean")])
     def velocity_of(t_ns):
@@ -363,12 +373,14 @@ def test_accelerometer_period_mean_sampling_reads_the_velocity_change(graph):
     np.testing.assert_allclose(got[1:], expected, rtol=1e-9)
 
 
+@pytest.mark.graph
 def test_accelerometer_decimation(graph):
     collector, driver, accel, vision = sensor_graph(graph, [p("decimation", 4)])
     drive(graph, driver, [accel, vision], collector, 20, position_of, accel_of)
     assert collector.stamps("accel") == [k * T_NS for k in range(0, 20, 4)]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(("n_steps", "latency_s"), [(15, 0.0), (7, 0.0), (7, 0.01), (4, 0.003)])
 def test_vision_rate_and_latency_in_sim_time(graph, n_steps, latency_s):
     collector, driver, accel, vision = sensor_graph(
@@ -388,6 +400,7 @@ def test_vision_rate_and_latency_in_sim_time(graph, n_steps, latency_s):
         assert msg.position == pytest.approx(position_of(stamp_to_ns(msg.header.stamp)), abs=1e-12)
 
 
+@pytest.mark.graph
 def test_vision_dropouts_at_the_configured_rate(graph):
     collector, driver, accel, vision = sensor_graph(
         graph, [], [p("period_steps", 1), p("dropout_probability", 0.3), p("seed", 11)]
@@ -400,6 +413,7 @@ def test_vision_dropouts_at_the_configured_rate(graph):
     assert abs(invalid - 0.3 * n) < 4 * sigma
 
 
+@pytest.mark.graph
 def test_sensor_nodes_ignore_old_stamps_and_resend_duplicates_identically(graph):
     collector, driver, accel, vision = sensor_graph(graph)
     drive(graph, driver, [accel, vision], collector, 3, position_of, accel_of)
@@ -431,6 +445,7 @@ def test_validate_values_rejects_bad_parameters(specs, values, match):
         validate_values(specs, values)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(
     ("node_class", "params", "match"),
     [
@@ -458,12 +473,14 @@ def _run_plant(env, *ros_args, timeout=60):
     )
 
 
+@pytest.mark.graph
 def test_exit_on_stop_ends_the_process_cleanly(domain_env):
     result = _run_plant(domain_env, "-p", "mode:=free_run", "-p", "stop_after_s:=0.05", "-p", "exit_on_stop:=true")
     assert result.returncode == 0, result.stderr
     assert "Traceback" not in result.stderr
 
 
+@pytest.mark.graph
 def test_bad_parameter_on_the_command_line_is_one_error_line(domain_env):
     result = _run_plant(domain_env, "-p", "n_modes:=0")
     assert result.returncode == 2

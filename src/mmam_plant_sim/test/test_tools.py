@@ -158,6 +158,7 @@ def test_frequency_response_bad_arguments(argv, match, capsys):
     assert code == 2 and out == "" and err.startswith("error: ") and match in err and err.count("\n") == 1
 
 
+@pytest.mark.graph
 def test_console_script_through_ros2run():
     env = dict(os.environ)
     proc = subprocess.run(["bash", str(ROOT / "scripts" / "ros2run"), "mmam_plant_sim", "modal_analysis", "--json"],
