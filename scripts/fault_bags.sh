@@ -11,14 +11,12 @@
 # output/faults/bag_fuzz.md (the table), and prints the table. The default suite runs a
 # 20-mutation subset (test/faults/test_bag_fuzz.py).
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$ROOT/scripts/setup.sh" >/dev/null
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
 cd "$ROOT"
 set +e
-python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" -o timeout=0 \
-    -m faults_long test/faults/test_bag_fuzz.py -q "$@"
+mmam_pytest -o timeout=0 -m faults_long test/faults/test_bag_fuzz.py -q "$@"
 code=$?
 set -e
 if [ -f "$ROOT/output/faults/bag_fuzz.md" ]; then

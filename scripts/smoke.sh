@@ -10,7 +10,8 @@
 #
 #   scripts/smoke.sh [--out DIR]
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck disable=SC1091
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 out="$ROOT/output/smoke"
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -18,11 +19,7 @@ while [ $# -gt 0 ]; do
         *) echo "smoke: error: unknown argument '$1' (use --out DIR)" >&2; exit 2;;
     esac
 done
-bash "$ROOT/scripts/setup.sh" >/dev/null
-set +u
-# shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-set -u
+mmam_prepare
 started=$SECONDS
 echo "smoke: 1/3 the three modes as separate processes"
 "$ROOT/scripts/ros2run" mmam_experiments smoke --duration 1.5 --out "$out/modes"

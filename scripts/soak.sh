@@ -5,10 +5,9 @@
 # below 20 MB). Prints the figures ("soak: {...}"). MMAM_SOAK_S=60 for a shorter run.
 # Takes about 20-40 min of wall time (a few hundred steps per second; docs/reliability.md).
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$ROOT"
 # shellcheck disable=SC1091
-set +u; source scripts/env.sh; set -u
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+cd "$ROOT"
 # The per-test timeout of pytest.ini is for the CI suite; the soak sets its own safety net.
-exec python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" \
-    -m soak -s -q -o timeout=0 test/faults/test_graph_soak.py "$@"
+mmam_pytest -m soak -s -q -o timeout=0 test/faults/test_graph_soak.py "$@"

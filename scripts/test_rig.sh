@@ -4,8 +4,7 @@
 # 2 ms jitter, killing the bridge, killing the emulator. Each run takes 15-30 s of wall time
 # and needs a machine that holds the 2 ms loop (docs/hardware_protocol.md "Real-time runs").
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-MMAM_RIG_TESTS=1 exec python -m pytest -p no:cacheprovider --import-mode=importlib -c "$ROOT/pytest.ini" \
-    "$ROOT/src/mmam_bridge/test/test_rig_realtime.py" "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_prepare
+MMAM_RIG_TESTS=1 mmam_pytest "$ROOT/src/mmam_bridge/test/test_rig_realtime.py" "$@"
