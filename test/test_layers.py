@@ -72,3 +72,56 @@ def test_the_strict_modules_are_pure():
         if any(n.split(".")[0] == "rclpy" for n in _imports(path)):
             impure.append(module)
     assert impure == []
+
+
+def _module_name(path: Path) -> str:
+    relative = path.relative_to(REPO / "src" / path.relative_to(REPO / "src").parts[0])
+    return ".".join(relative.with_suffix("").parts).removesuffix(".__init__")
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """What ``path`` imports, ``from a import b`` counted as ``a`` and ``a.b`` (b may be a module)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str]:
+    """One import cycle of ``graph`` (module -> modules it imports), or []."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str]:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = 2
+        return []
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return []
+
+
+@pytest.mark.parametrize("package", sorted(ALLOWED))
+def test_no_import_cycle_inside_a_package(package):
+    """Deferred imports included: a cycle hidden in a function body is still a cycle (the
+    controller's registry of designs, mmam_controller.designs, is what keeps its modules apart)."""
+    modules = {_module_name(p): p for p in _modules(package)}
+    graph = {name: {m for m in _imported_modules(path) if m in modules and m != name} for name, path in modules.items()}
+    assert _cycle(graph) == []

@@ -19,8 +19,9 @@ would be driven further into saturation by the integral's increment (``-K_I dx_I
 sign of the violation); it integrates normally otherwise, so it unwinds as soon as the error
 changes sign.
 
-Builders :func:`design_plant_for_mode` and :func:`build_controller` derive the design model
-from the plant's exported linear model (``mmam_plant_sim.model``) for a mode.
+:func:`design_plant_for_mode` derives the design model from the plant's exported linear model
+(``mmam_plant_sim.model``) for one of the paper's LQR designs; :mod:`mmam_controller.designs`
+builds a whole controller for any design.
 """
 
 from __future__ import annotations
@@ -34,16 +35,13 @@ from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters, check_number
 from mmam_controller.design import (
-    CONTROL_MODES,
-    MODES,
+    LQR_DESIGNS,
     ControllerGain,
     DesignError,
     DesignPlant,
-    LqrWeights,
-    design_controller_gain,
     design_plant_from_linear_model,
 )
-from mmam_controller.observer import ObserverGain, ObserverNoise, StateObserver, design_observer
+from mmam_controller.observer import ObserverGain, StateObserver
 from mmam_controller.reference import ZERO_REFERENCE, Reference, ReferenceModel, SetpointError
 
 __all__ = [
@@ -54,7 +52,6 @@ __all__ = [
     "ControlStep",
     "LqrController",
     "design_plant_for_mode",
-    "build_controller",
 ]
 
 CONTROL_PERIOD_S = 0.002
@@ -372,8 +369,8 @@ def design_plant_for_mode(
     inputs ``[V_m, V_b]``, outputs ``[y, y_dot, s, X]``. ``base``/``base_integral``: proof
     mass clamped, 6 states, input ``[V_b]``, outputs ``[y, y_dot, X]``.
     """
-    if mode not in MODES:
-        raise DesignError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
+    if mode not in LQR_DESIGNS:
+        raise DesignError(f"mode: {mode!r} is not one of {', '.join(LQR_DESIGNS)}")
     from mmam_plant_sim.model import build_linear_model
 
     clamped = mode != "mmam"
@@ -383,35 +380,3 @@ def design_plant_for_mode(
     return design_plant_from_linear_model(
         model, dt, inputs=inputs, outputs=outputs, disturbance_input="F_ext"
     )
-
-
-def build_controller(
-    rig: RigParameters,
-    mode: str,
-    weights: LqrWeights,
-    *,
-    weight_units: str = "paper",
-    noise: ObserverNoise | None = None,
-    dt: float = CONTROL_PERIOD_S,
-    anti_windup: bool = True,
-    plant: DesignPlant | None = None,
-) -> LqrController:
-    """Design model + LQR gain + observer for ``mode``, limits from the rig.
-
-    ``stroke_aware`` is the ``mmam`` design with the MPC correction of :mod:`mmam_controller.mpc`.
-    """
-    if mode not in CONTROL_MODES:
-        raise DesignError(f"mode: {mode!r} is not one of {', '.join(CONTROL_MODES)}")
-    design_mode = "mmam" if mode in ("stroke_aware", "lqr_pareto") else mode
-    plant = plant if plant is not None else design_plant_for_mode(rig, design_mode, dt=dt)
-    gain = design_controller_gain(plant, design_mode, weights, weight_units=weight_units)
-    observer_gain = design_observer(plant, noise)
-    if mode == "stroke_aware":
-        from mmam_controller.mpc import StrokeAwareController
-
-        return StrokeAwareController(gain, observer_gain, stroke_limit_m=rig.stroke_limit,
-                                     coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
-                                     anti_windup=anti_windup)
-    return LqrController(gain, observer_gain, coil_limit_v=rig.coil_command_limit,
-                         base_limit_v=rig.base_command_limit, anti_windup=anti_windup,
-                         mode_label=mode if mode == "lqr_pareto" else None)

@@ -30,10 +30,7 @@ from mmam_plant_sim.model import zoh_matrices
 
 __all__ = [
     "DesignError",
-    "MODES",
-    "CONTROL_MODES",
-    "FREE_PROOF_MASS_MODES",
-    "default_weights",
+    "LQR_DESIGNS",
     "pareto_weights",
     "WEIGHT_UNITS",
     "DesignPlant",
@@ -49,16 +46,9 @@ __all__ = [
     "ControllerGain",
 ]
 
-MODES = ("base", "base_integral", "mmam")
-"""Control modes: base motor only, base motor + integral, both actuators + integral."""
-
-CONTROL_MODES = MODES + ("stroke_aware", "lqr_pareto")
-"""Modes of the controller: the paper's LQR designs, ``stroke_aware`` (the ``mmam`` design with a
-constrained MPC correction, :mod:`mmam_controller.mpc`) and ``lqr_pareto`` (the ``mmam`` design
-with the Pareto tuner's weights, ``config/lqr_pareto.yaml``); issue 15."""
-
-FREE_PROOF_MASS_MODES = ("mmam", "stroke_aware", "lqr_pareto")
-"""Modes that use the proof mass (the others clamp it, in the plant too)."""
+LQR_DESIGNS = ("base", "base_integral", "mmam")
+"""The paper's LQR designs: base motor only, base motor + integral, both actuators + integral.
+Every control design (:mod:`mmam_controller.designs`) is built on one of them."""
 
 WEIGHT_UNITS = ("paper", "si")
 """Units the weights apply to: ``paper`` = outputs in inches and in/s (integral in in*s),
@@ -189,18 +179,6 @@ def paper_weights(mode: str) -> LqrWeights:
     return LqrWeights(q1=1.0, q2=1.0, q3=1.0, q4=0.1, r1=30.0, r2=0.01)
 
 
-def default_weights(mode: str) -> LqrWeights:
-    """The paper's weights of an LQR mode; ``stroke_aware``: its own (``mpc.STROKE_AWARE_WEIGHTS``);
-    ``lqr_pareto``: the committed pick (:func:`pareto_weights`)."""
-    if mode == "stroke_aware":
-        from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
-
-        return STROKE_AWARE_WEIGHTS
-    if mode == "lqr_pareto":
-        return pareto_weights()
-    return paper_weights(mode)
-
-
 def pareto_weights(path: str | None = None) -> LqrWeights:
     """The weights of a ``pareto_tune`` parameter file (``config/lqr_pareto.yaml`` by default).
 
@@ -224,8 +202,8 @@ def pareto_weights(path: str | None = None) -> LqrWeights:
 
 
 def _check_mode(mode: str) -> None:
-    if mode not in MODES:
-        raise DesignError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
+    if mode not in LQR_DESIGNS:
+        raise DesignError(f"mode: {mode!r} is not one of {', '.join(LQR_DESIGNS)}")
 
 
 def _check_matrix(name: str, a: FloatArray) -> None:
@@ -522,7 +500,7 @@ class ControllerGain:
     Attributes
     ----------
     mode : str
-        One of :data:`MODES`.
+        One of :data:`LQR_DESIGNS`.
     plant : DesignPlant
         The design model without the integral state (observer model).
     K_state : ndarray, shape (m, n)

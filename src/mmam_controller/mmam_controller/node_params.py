@@ -11,14 +11,15 @@ from typing import Any
 
 from mmam_common.loop_params import input_depth_spec, max_ahead_periods_spec
 from mmam_common.params import ParamSpec, RigParameters
-from mmam_controller.controller import LqrController, build_controller
-from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, LqrWeights
+from mmam_controller.controller import LqrController
+from mmam_controller.design import WEIGHT_UNITS, LqrWeights
+from mmam_controller.designs import DESIGN_NAMES, build_controller
 from mmam_controller.observer import DEFAULT_MEASUREMENT_STD, ObserverNoise
 
-__all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "SYNC_MODES", "design_from_values"]
+__all__ = ["CONTROLLER_PARAMS", "DESIGN_PARAMS", "SYNC_CLOCKS", "design_from_values"]
 
-SYNC_MODES = ("lockstep", "wall_clock")
-"""Values of the ``sync_mode`` parameter."""
+SYNC_CLOCKS = ("lockstep", "wall_clock")
+"""How the controller keeps time: the values of its ``sync_mode`` parameter."""
 
 ENGAGE_POSITION_STD_M = 2.5e-4
 """Default engagement threshold on the estimate's position std [m]. With the paper's sensors
@@ -35,7 +36,7 @@ _R_MIN = 1e-12
 
 CONTROLLER_PARAMS = (
     ParamSpec("mode", "mmam", description="base | base_integral | mmam | stroke_aware | lqr_pareto "
-              "(docs/controller.md, docs/beyond_paper.md)", choices=CONTROL_MODES),
+              "(docs/controller.md, docs/beyond_paper.md)", choices=DESIGN_NAMES),
     ParamSpec("q1", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y"),
     ParamSpec("q2", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on Y - y (stroke)"),
     ParamSpec("q3", 1.0, 0.0, _WEIGHT_MAX, "1/weight_units^2", "Eq. 33 weight on y_dot"),
@@ -52,7 +53,7 @@ CONTROLLER_PARAMS = (
     ParamSpec("lvdt_std", DEFAULT_MEASUREMENT_STD["s"], 1e-12, 1.0, "m", "observer: LVDT noise"),
     ParamSpec("encoder_std", DEFAULT_MEASUREMENT_STD["X"], 1e-12, 1.0, "m", "observer: encoder noise at the slide"),
     ParamSpec("sync_mode", "lockstep", description="lockstep (sim time, per stamped step) | wall_clock (own timer)",
-              choices=SYNC_MODES),
+              choices=SYNC_CLOCKS),
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control period T (design discretisation, wall-clock timer)"),
     ParamSpec("input_timeout_s", 0.25, 1e-3, 60.0, "s", "steady-clock watchdog timeout of the inputs"),
     max_ahead_periods_spec("a stamp"),

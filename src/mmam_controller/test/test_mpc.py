@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from mmam_common.params import load_rig_parameters
-from mmam_controller.controller import Measurement, build_controller
+from mmam_controller.controller import Measurement
 from mmam_controller.design import DesignError
+from mmam_controller.designs import build_controller
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS, MpcSettings, StrokeAwareController
 
 PERIOD = 0.002

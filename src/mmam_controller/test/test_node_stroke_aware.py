@@ -11,8 +11,9 @@ from rclpy.parameter import Parameter
 from mmam_common import qos, topics
 from mmam_common.params import load_rig_parameters
 from mmam_common.plausibility import FRAMES
-from mmam_controller.controller import Measurement, build_controller
+from mmam_controller.controller import Measurement
 from mmam_controller.controller_node import ControllerNode
+from mmam_controller.designs import build_controller
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ControllerStatus, EndPointEstimate, LvdtStroke
 

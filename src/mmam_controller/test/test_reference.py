@@ -20,8 +20,8 @@ import pytest
 
 from mmam_common.params import load_rig_parameters
 from mmam_common.units import INCH_M
-from mmam_controller.controller import Measurement, build_controller
-from mmam_controller.design import CONTROL_MODES, default_weights
+from mmam_controller.controller import Measurement
+from mmam_controller.designs import DESIGN_NAMES, build_controller, default_weights
 from mmam_controller.reference import (
     MAX_PENDING_SETPOINTS,
     ZERO_REFERENCE,
@@ -68,7 +68,7 @@ def test_the_state_reference_is_the_slide_there_and_the_feed_forward_its_damping
     assert abs(ff.get("V_m", 0.0)) < 1e-12
 
 
-@pytest.mark.parametrize("mode", CONTROL_MODES)
+@pytest.mark.parametrize("mode", DESIGN_NAMES)
 def test_the_steady_state_of_a_setpoint_is_an_equilibrium_of_the_closed_loop(mode):
     controller = _controller(mode)
     reference = Reference(0.5 * INCH_M, 0.0)

@@ -26,7 +26,8 @@ from mmam_common.cli import number_in, range_text, spec_type
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_common.qos import WALL_CLOCK_INPUT_DEPTH
 from mmam_common.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
-from mmam_controller.design import CONTROL_MODES, FREE_PROOF_MASS_MODES, WEIGHT_UNITS, LqrWeights, default_weights
+from mmam_controller.design import WEIGHT_UNITS, LqrWeights
+from mmam_controller.designs import DESIGN_NAMES, FREE_PROOF_MASS_DESIGNS, default_weights
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = [
@@ -97,8 +98,8 @@ class ImpulseCase:
     linear_plant: bool = False
 
     def __post_init__(self) -> None:
-        if self.mode not in CONTROL_MODES:
-            raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(CONTROL_MODES)}")
+        if self.mode not in DESIGN_NAMES:
+            raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(DESIGN_NAMES)}")
         if self.weight_units not in WEIGHT_UNITS:
             raise ParameterError(f"weight_units: {self.weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
         # The plant's own ranges (its strike_impulse_Ns parameter; at most 600 s of a run).
@@ -170,7 +171,7 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
     """
     plant: dict[str, Any] = {
         "mode": "lockstep",
-        "clamp_proof_mass": case.mode not in FREE_PROOF_MASS_MODES,
+        "clamp_proof_mass": case.mode not in FREE_PROOF_MASS_DESIGNS,
         "stop_after_s": float(case.duration_s),
         "strike_time_s": float(case.strike_time_s),
         "strike_impulse_Ns": float(case.impulse_Ns),

@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mmam_common.params import RigParameters
-from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement, build_controller
-from mmam_controller.design import FREE_PROOF_MASS_MODES, LqrWeights
+from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement
+from mmam_controller.design import LqrWeights
+from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
 from mmam_experiments.analysis import compute_metrics
 
 __all__ = ["ImpulseRun", "simulate_impulse", "plant_options"]
@@ -87,7 +88,7 @@ def simulate_impulse(
     ctrl = controller or build_controller(rig, mode, weights, weight_units=weight_units)
     ctrl.reset()
     sim = PlantSimulator(rig, n_modes=plant_modes, options=plant_options(plant),
-                         clamp_proof_mass=mode not in FREE_PROOF_MASS_MODES)
+                         clamp_proof_mass=mode not in FREE_PROOF_MASS_DESIGNS)
     n_steps = int(round(duration_s / period)) + 1
     strike_step = int(round(strike_time_s / period))
     pulse = impulse_Ns / period

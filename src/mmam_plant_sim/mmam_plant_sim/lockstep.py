@@ -28,8 +28,8 @@ from mmam_common.params import ParameterError, check_number
 from mmam_common.time_rule import StampRule, TimeVerdict
 from mmam_plant_sim.errors import PlantError
 
-MODES = ("lockstep", "free_run", "wall_clock")
-"""Values of the plant's ``mode`` parameter."""
+CLOCKS = ("lockstep", "free_run", "wall_clock")
+"""How the plant keeps time: the values of its ``mode`` parameter (docs/interfaces.md, "The plant's clocks")."""
 
 DIAGNOSTICS_PERIOD_NS = 1_000_000_000
 """Diagnostics are published once per second of simulated time."""

@@ -8,7 +8,7 @@ The nodes declare them (``mmam_common.ros_params``); offline code (the closed lo
 from __future__ import annotations
 
 from mmam_common.params import ParamSpec
-from mmam_plant_sim.lockstep import MODES
+from mmam_plant_sim.lockstep import CLOCKS
 from mmam_plant_sim.sensors import ACCEL_SAMPLINGS
 
 __all__ = ["NONLINEARITIES", "PLANT_PARAMS", "ACCEL_PARAMS", "VISION_PARAMS"]
@@ -17,7 +17,7 @@ NONLINEARITIES = ("saturation", "dead_zone", "friction", "backlash", "end_stops"
 """The boolean parameters switching each non-linearity of ``NonlinearOptions``."""
 
 PLANT_PARAMS = (
-    ParamSpec("mode", "lockstep", description="lockstep | free_run | wall_clock (docs/interfaces.md)", choices=MODES),
+    ParamSpec("mode", "lockstep", description="lockstep | free_run | wall_clock (docs/interfaces.md)", choices=CLOCKS),
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "control/integration period T"),
     ParamSpec("n_modes", 3, 1, 10, "", "beam modes retained (Eq. 3)"),
     ParamSpec("clamp_proof_mass", False, description="proof mass locked to the tip (passive-beam runs)"),

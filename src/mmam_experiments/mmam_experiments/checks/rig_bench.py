@@ -36,7 +36,7 @@ from mmam_common.cli import ArgumentParser, name_list, number_in, positive_secon
 from mmam_common.node_main import parse_cpu_report
 from mmam_common.params import ParameterError
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
-from mmam_controller.design import MODES
+from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.runners.processes import COMPOSED_PROCESS
 from mmam_experiments.runners.run_rig import LOOP_NODES, run_rig
 
@@ -145,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The rig loop in several process layouts, interleaved.")
     p.add_argument("--runs", type=number_in(1, MAX_RUNS, integer=True), default=3, metavar="N",
                    help=f"runs per variant; [1, {MAX_RUNS}] (3)")
-    p.add_argument("--mode", default="mmam", choices=MODES)
+    p.add_argument("--mode", default="mmam", choices=LQR_DESIGNS)
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--variants", type=name_list(tuple(VARIANTS)), default=tuple(VARIANTS), metavar="A,B,...",
                    help=f"of {','.join(VARIANTS)} (all)")

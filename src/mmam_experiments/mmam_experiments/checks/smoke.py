@@ -25,7 +25,7 @@ from mmam_bag.completeness import check_bag_completeness
 from mmam_bag.reader import inspect_bag
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, number_in, print_json
-from mmam_controller.design import MODES
+from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import AnalysisError, analyze_bag
 from mmam_experiments.case import paper_case
 from mmam_experiments.runners.processes import STOP_BOUND_S, repo_root
@@ -82,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else repo_root() / "output" / "smoke"
     out.mkdir(parents=True, exist_ok=True)
     try:
-        reports = [smoke_mode(mode, out, args.duration) for mode in MODES]
+        reports = [smoke_mode(mode, out, args.duration) for mode in LQR_DESIGNS]
     except KeyboardInterrupt:
         print("smoke: interrupted", file=sys.stderr)
         return 130

@@ -20,7 +20,7 @@ from typing import Any
 
 from mmam_common.params import load_rig_parameters
 
-MODES = (
+RUNS = (
     ("base", "Fig. 18"),
     ("base_integral", "Fig. 19"),
     ("mmam", "Fig. 20"),
@@ -52,7 +52,7 @@ def _ratio(a: float | None, b: float | None) -> float | None:
 
 def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] | None = None,
                   ensemble_table: str = "") -> list[str]:
-    """The summary (markdown lines) of the runs' metrics, keyed by run name (MODES).
+    """The summary (markdown lines) of the runs' metrics, keyed by run name (RUNS).
 
     ``ensemble`` (the ``ensemble --json`` document) adds the family's ratio bands to the
     discussion, ``ensemble_table`` its band table.
@@ -61,7 +61,7 @@ def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] |
     stroke_limit_m, amp_limit_v = rig.stroke_limit, rig.base_command_limit
     header = "| mode | paper | " + " | ".join(label for _, label, _ in COLUMNS) + " | settled | watchdog steps |"
     lines = [header, "|" + "---|" * (len(COLUMNS) + 4)]
-    for mode, fig in MODES:
+    for mode, fig in RUNS:
         m = metrics[mode]
         cells = [_cell(m.get(key), scale) for key, _, scale in COLUMNS]
         cells += [str(m.get("settled", "n/a")), str(m.get("watchdog_steps", "n/a"))]
@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = Path(argv[0])
     metrics = {}
-    for mode, _ in MODES:
+    for mode, _ in RUNS:
         path = out / mode / "metrics.json"
         try:
             metrics[mode] = json.loads(path.read_text())

@@ -34,7 +34,8 @@ from mmam_common import topics
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, range_text, run_tool, spec_type
 from mmam_common.params import ParameterError
 from mmam_common.units import INCH_M
-from mmam_controller.design import CONTROL_MODES, WEIGHT_UNITS, DesignError, LqrWeights, default_weights
+from mmam_controller.design import WEIGHT_UNITS, DesignError, LqrWeights
+from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_controller.node_params import CONTROLLER_PARAMS
 from mmam_controller.reference import Reference
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
@@ -246,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="impulse_experiment",
         description="Impulse disturbance-rejection experiment (Section 6, Figs. 18-20).",
     )
-    parser.add_argument("--mode", choices=CONTROL_MODES, help="control mode (required unless --from-bag)")
+    parser.add_argument("--mode", choices=DESIGN_NAMES, help="control mode (required unless --from-bag)")
     add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
     for name in ("q1", "q2", "q3", "q4", "r1", "r2"):
         spec = _CONTROLLER_SPECS[name]

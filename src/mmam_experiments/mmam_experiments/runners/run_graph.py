@@ -56,7 +56,7 @@ from mmam_common.cli import (
 )
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError
-from mmam_controller.design import CONTROL_MODES
+from mmam_controller.designs import DESIGN_NAMES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
 from mmam_experiments.runners.processes import (
     COMPOSED_PROCESS,
@@ -230,7 +230,7 @@ def parse_seeds(text: str) -> tuple[int, int, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="run_graph", description="The MMAM graph as separate processes, recorded.")
-    parser.add_argument("--mode", required=True, choices=CONTROL_MODES, help="control mode")
+    parser.add_argument("--mode", required=True, choices=DESIGN_NAMES, help="control mode")
     add_standard_options(parser, "out", out_required=True, out_holds="bag (must not exist), logs/, params.yaml")
     add_case_arguments(parser)  # --impulse, --strike-time, --duration with their ranges
     parser.add_argument("--domain", type=number_in(0, MAX_DOMAIN_ID, integer=True), metavar="ID",

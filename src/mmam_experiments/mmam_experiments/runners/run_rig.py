@@ -45,7 +45,7 @@ from mmam_common.cli import MAX_SEED, ArgumentParser, name_list, number_in, posi
 from mmam_common.domains import MAX_DOMAIN_ID
 from mmam_common.params import ParameterError, default_config_dir
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
-from mmam_controller.design import MODES
+from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.runners.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
@@ -315,7 +315,7 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The graph against the rig emulator over the frame protocol.")
-    p.add_argument("--mode", required=True, choices=MODES)
+    p.add_argument("--mode", required=True, choices=LQR_DESIGNS)
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",

@@ -47,7 +47,8 @@ from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.params import AMPLIFIERS, ParameterError
 from mmam_common.units import INCH_M
-from mmam_controller.design import CONTROL_MODES, MODES, WEIGHT_UNITS, LqrWeights, default_weights, paper_weights
+from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.case import ImpulseCase, write_rig_variant
 
 __all__ = [
@@ -355,8 +356,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) < 2 or not parts[0]:
         raise argparse.ArgumentTypeError(f"expected LABEL:MODE[:WEIGHTS_JSON], got {text!r}")
     label, mode = parts[0], parts[1]
-    if mode not in CONTROL_MODES:
-        raise argparse.ArgumentTypeError(f"mode {mode!r} is not one of {', '.join(CONTROL_MODES)}")
+    if mode not in DESIGN_NAMES:
+        raise argparse.ArgumentTypeError(f"mode {mode!r} is not one of {', '.join(DESIGN_NAMES)}")
     try:
         weights = load_weights(parts[2]) if len(parts) == 3 else default_weights(mode)
     except ParameterError as exc:
@@ -427,7 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     shutdown.install(raise_interrupt=True, deadline_s=5.0)
 
     def work() -> int:
-        variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in MODES]
+        variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in LQR_DESIGNS]
         variants = [dataclasses.replace(v, weight_units=args.weight_units) for v in variants]
         labels = [v.label for v in variants]
         if len(set(labels)) != len(labels):

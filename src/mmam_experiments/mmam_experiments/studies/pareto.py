@@ -191,8 +191,8 @@ def input_gain_margins(a: np.ndarray, b: np.ndarray, k: np.ndarray, *, max_facto
 
 def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[float], str]:
     """Spectral radius, gain margins [dB] per input, and "" or why the design fails the limits."""
-    from mmam_controller.controller import build_controller
     from mmam_controller.design import augment_with_integral
+    from mmam_controller.designs import build_controller
 
     try:
         ctrl = build_controller(rig, "mmam", weights)

@@ -45,7 +45,8 @@ from mmam_common.plausibility import load_input_limits
 from mmam_common.plotting import pyplot
 from mmam_common.stamps import s_to_ns
 from mmam_common.units import INCH_M
-from mmam_controller.design import DesignError, default_weights, paper_weights
+from mmam_controller.design import DesignError, paper_weights
+from mmam_controller.designs import default_weights
 from mmam_controller.reference import check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S
 from mmam_experiments.errors import ExperimentError

@@ -78,7 +78,7 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
 def evaluate_set(task: tuple[int, LqrWeights, float, float, str]) -> dict[str, Any]:
     """One set: ``stroke_aware`` with these weights after a strike of ``impulse_Ns`` (task:
     index, weights, impulse [N s], window [s], plant). Module-level for the worker pool."""
-    from mmam_controller.controller import build_controller
+    from mmam_controller.designs import build_controller
     from mmam_experiments.simulation import simulate_impulse
 
     index, weights, impulse_Ns, window_s, plant = task
