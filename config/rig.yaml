@@ -1,15 +1,15 @@
 # The rig's physical parameters, kept once, in the paper's units.
 #
-# Every entry is {value, unit, source}. `unit` is a key of mmam_common.units.UNIT_TO_SI,
+# Every entry is {value, unit, source}. `unit` is a key of mmam_common.rig.units.UNIT_TO_SI,
 # which holds every conversion factor of the project in one place. The loader
-# (mmam_common.params.load_rig_parameters) converts to SI and validates each value.
+# (mmam_common.rig.params.load_rig_parameters) converts to SI and validates each value.
 #
 # table1 / table2: the seed paper's Tables 1 and 2, as printed (values marked * in the
 #   paper were identified, not measured).
 # choices: values the paper does not give or gives inconsistently; each one is argued in
 #   docs/parameters.md with the equation number it concerns.
 # sensors: the measuring ranges behind the plausibility limits of every measured input
-#   (mmam_common.plausibility, docs/reliability.md); the paper gives none of them, so each
+#   (mmam_common.rig.plausibility, docs/reliability.md); the paper gives none of them, so each
 #   is an assumption, argued in docs/parameters.md.
 table1:
   R1:   {value: 4.0,        unit: ohm,              source: "Table 1, coil resistance"}

@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 from scipy import signal
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.models import fit_model, fit_percent
 from mmam_ident.physical import actuator_transfer_function
 from mmam_ident.prbs import PrbsSignal

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark: a suppressed warning through rclpy's throttle against mmam_common.log_throttle.
+"""Benchmark: a suppressed warning through rclpy's throttle against mmam_common.ros.log_throttle.
 
 rclpy's ``logger.warning(text, throttle_duration_sec=...)`` looks up its caller before it
 checks the throttle; ``ThrottledLog`` checks first. Both are timed on suppressed calls (the
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.node import Node
 
-    from mmam_common.log_throttle import ThrottledLog
+    from mmam_common.ros.log_throttle import ThrottledLog
 
     rclpy.init()
     node = Node("bench_log_throttle")

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.model import build_linear_model, discretize
 from mmam_plant_sim.simulator import BatchPlantSimulator, NonlinearOptions, PlantSimulator
 

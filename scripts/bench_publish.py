@@ -30,8 +30,8 @@ def _timer_case(seconds: float, subscriber: bool) -> float:
     import rclpy
     from rclpy.node import Node
 
-    from mmam_common import qos
-    from mmam_common.executors import make_executor
+    from mmam_common.ros import qos
+    from mmam_common.ros.executors import make_executor
     from mmam_msgs.msg import LvdtStroke
 
     context = rclpy.Context()
@@ -64,7 +64,7 @@ def _tight_loop(n: int = 3000) -> float:
     import rclpy
     from rclpy.node import Node
 
-    from mmam_common import qos
+    from mmam_common.ros import qos
     from mmam_msgs.msg import LvdtStroke
 
     context = rclpy.Context()

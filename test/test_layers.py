@@ -4,6 +4,8 @@ pure cores import no rclpy. Read from the sources with ``ast``, so a new module 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -125,3 +127,26 @@ def test_no_import_cycle_inside_a_package(package):
     modules = {_module_name(p): p for p in _modules(package)}
     graph = {name: {m for m in _imported_modules(path) if m in modules and m != name} for name, path in modules.items()}
     assert _cycle(graph) == []
+
+
+COMMON = REPO / "src" / "mmam_common" / "mmam_common"
+
+
+def test_the_rig_domain_does_not_import_the_ros_runtime():
+    """mmam_common.rig (units, parameters, plausibility, stamps, the time rule) is the floor a
+    pure core stands on: it imports neither mmam_common.ros nor rclpy."""
+    bad = []
+    for path in sorted((COMMON / "rig").glob("*.py")):
+        for name in _imports(path):
+            if name.startswith("mmam_common.ros") or name.split(".")[0] == "rclpy":
+                bad.append(f"{path.relative_to(REPO)} imports {name}")
+    assert bad == []
+
+
+@pytest.mark.graph  # a fresh interpreter: what importing the domain loads
+def test_importing_the_rig_domain_loads_no_rclpy():
+    modules = ", ".join(f"mmam_common.rig.{p.stem}" for p in sorted((COMMON / "rig").glob("*.py")) if p.stem != "__init__")
+    code = f"import sys, {modules}; print(sorted(m for m in sys.modules if m.startswith(('rclpy', 'mmam_common.ros'))))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"

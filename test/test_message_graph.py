@@ -5,8 +5,8 @@ import math
 import pytest
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
 from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState
 
 

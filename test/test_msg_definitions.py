@@ -1,6 +1,6 @@
 """Every topic of the graph has a type that exists, is Header-stamped and documents its units.
 
-The checks read ``src/mmam_msgs/msg/*.msg`` and ``mmam_common/topics.py`` as text, so a new
+The checks read ``src/mmam_msgs/msg/*.msg`` and ``mmam_common/ros/topics.py`` as text, so a new
 message or topic is covered without editing this file.
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 MSG_DIR = REPO / "src" / "mmam_msgs" / "msg"
-TOPICS_PY = REPO / "src" / "mmam_common" / "mmam_common" / "topics.py"
+TOPICS_PY = REPO / "src" / "mmam_common" / "mmam_common" / "ros" / "topics.py"
 
 FIELD = re.compile(r"^(?P<type>[A-Za-z0-9_/]+)(?P<array>\[\d*\])?\s+(?P<name>[A-Za-z][A-Za-z0-9_]*)\s*(?P<rest>.*)$")
 NUMERIC = re.compile(r"^(float(32|64)|u?int(8|16|32|64)|byte|char)$")
@@ -151,7 +151,7 @@ TOPIC_TYPES = topic_types()
 
 
 def test_topics_py_documents_every_graph_topic():
-    from mmam_common import topics
+    from mmam_common.ros import topics
 
     documented = {topic for _, topic, _ in TOPIC_TYPES}
     assert set(topics.ALL_GRAPH_TOPICS) <= documented

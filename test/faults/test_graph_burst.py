@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_common import qos
+from mmam_common.ros import qos
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 

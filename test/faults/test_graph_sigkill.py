@@ -14,8 +14,8 @@ import signal
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from mmam_common import qos, topics
-from mmam_common.in_process import InProcessGraph
+from mmam_common.ros import qos, topics
+from mmam_common.ros.in_process import InProcessGraph
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
 from mmam_experiments.runners.processes import ProcessGraph
 

@@ -1,4 +1,4 @@
-"""Topics and QoS: the declared table (mmam_common.qos_table) against the real graph (issue 13).
+"""Topics and QoS: the declared table (mmam_common.ros.qos_table) against the real graph (issue 13).
 
 Every node of the graph (plant, sensors, estimator, controller, recorder, PRBS source, player)
 is started in one process; for each graph topic the publishers and subscriptions the ROS graph
@@ -6,7 +6,7 @@ reports must be the declared ones, with the declared profiles, and every publish
 subscription pair must be compatible (``rclpy.qos.qos_check_compatible``). Discovery carries
 reliability, durability and deadline, not history and depth (local to an endpoint): those
 are the declaration's. The table in
-docs/interfaces.md is :func:`mmam_common.qos_table.markdown` (checked here and by reproduce).
+docs/interfaces.md is :func:`mmam_common.ros.qos_table.markdown` (checked here and by reproduce).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 
-from mmam_common import topics
-from mmam_common.qos_table import ENDPOINTS, PROFILES, Endpoint, describe, markdown
+from mmam_common.ros import topics
+from mmam_common.ros.qos_table import ENDPOINTS, PROFILES, Endpoint, describe, markdown
 
 ROOT = Path(__file__).resolve().parents[2]
 REPORTING = {"recorder", "controller", "estimator", "prbs", "accelerometer", "vision"}  # EndpointReporter

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from typing import cast
 
-from mmam_common import topics
+from mmam_common.ros import topics
 
 __all__ = ["GRAPH_TOPIC_TYPES", "message_class"]
 
@@ -26,7 +26,7 @@ GRAPH_TOPIC_TYPES: dict[str, str] = {
     topics.CONTROLLER_STATUS: "mmam_msgs/msg/ControllerStatus",
     topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
-"""``{topic name as in mmam_common.topics: msgtype}``."""
+"""``{topic name as in mmam_common.ros.topics: msgtype}``."""
 
 
 def message_class(msgtype: str) -> type:

@@ -32,11 +32,11 @@ from mmam_bag.playback import (
 )
 from mmam_bag.reader import BagError, read_bag
 from mmam_bag.typestore import get_typestore
-from mmam_common import qos, topics
-from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError, ParamSpec
-from mmam_common.ros_params import declare_and_read
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.params import ParameterError, ParamSpec
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 
 PARAMS = (
     ParamSpec("bag", "", description="bag directory to play"),

@@ -2,7 +2,7 @@
 
 Parameters (ROS): ``output`` (bag directory; empty: ``mmam_<UTC date-time>``), ``storage``
 (``mcap`` | ``sqlite3``), ``topics`` (comma-separated; empty: every topic of
-``mmam_common.topics.ALL_GRAPH_TOPICS``), ``include_clock``, ``flush_period`` [s],
+``mmam_common.ros.topics.ALL_GRAPH_TOPICS``), ``include_clock``, ``flush_period`` [s],
 ``overwrite``, ``compression`` (MCAP chunks: ``zstd`` | ``lz4`` | ``none``).
 
 Messages are stored as received (raw CDR), stamped with the node clock's receive time (system
@@ -22,12 +22,12 @@ from rclpy.node import Node
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
 from mmam_bag.playback import parse_topic_list
 from mmam_bag.writer import STORAGES, BagWriteError, BagWriter
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError, ParamSpec
-from mmam_common.ros_params import declare_and_read
+from mmam_common.rig.params import ParameterError, ParamSpec
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 
 PARAMS = (
     ParamSpec("output", "", description="bag directory to create (empty: mmam_<UTC date-time> in the working directory)"),

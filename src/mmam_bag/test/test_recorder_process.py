@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 
 from mmam_bag.reader import BagError, inspect_bag, read_messages
 from mmam_bag.typestore import get_typestore
-from mmam_common import qos
+from mmam_common.ros import qos
 from mmam_testing.graph_harness import GraphHarness, next_domain_id
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)

@@ -26,12 +26,12 @@ from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, Visio
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter
 from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
-from mmam_common import qos, services, topics
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.node_main import spin_node
-from mmam_common.plausibility import FRAMES
-from mmam_common.ros_params import declare_and_read
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, services, topics
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
 
 REPORT_PREFIX = "bridge: report "

@@ -22,11 +22,11 @@ from mmam_bridge.clock_map import ClockMapper
 from mmam_bridge.landmark import render_landmark
 from mmam_bridge.protocol import Drop, Kind, VisionFrame, decode
 from mmam_bridge.transport import Transport, UdpTransport
-from mmam_common import qos, topics
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.node_main import spin_node
-from mmam_common.ros_params import declare_and_read
-from mmam_common.stamps import set_stamp
+from mmam_common.rig.stamps import set_stamp
+from mmam_common.ros import qos, topics
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 
 
 class CameraEmulatorNode(Node):

@@ -18,12 +18,12 @@ from sensor_msgs.msg import Image
 from mmam_bridge.camera_params import CAMERA_VISION_PARAMS, vision_settings
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.landmark import find_landmark, image_to_array
-from mmam_common import qos, topics
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.plausibility import FRAMES
-from mmam_common.ros_params import declare_and_read
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.ros import qos, topics
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 from mmam_msgs.msg import VisionPosition
 
 

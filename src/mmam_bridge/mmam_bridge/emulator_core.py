@@ -35,7 +35,7 @@ from mmam_bridge.protocol import (
     VisionFrame,
 )
 from mmam_bridge.sequence import SequenceTracker
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.lockstep import PlantStepper
 from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, VisionCamera
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator

@@ -42,10 +42,10 @@ from mmam_bridge.emulator_core import TRUTH_FIELDS, DeviceConstants, EmulatorCon
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
-from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
-from mmam_common.params import ParameterError, load_rig_parameters
-from mmam_common.runtime import settle_garbage_collector
+from mmam_common.rig.params import ParameterError, load_rig_parameters
+from mmam_common.ros import shutdown
+from mmam_common.ros.runtime import settle_garbage_collector
 
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
 

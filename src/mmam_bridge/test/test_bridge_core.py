@@ -17,7 +17,7 @@ from mmam_bridge.protocol import (
     decode,
     encode,
 )
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 T = 2_000_000

@@ -12,8 +12,8 @@ from std_srvs.srv import Trigger
 from mmam_bridge.bridge_node import BridgeNode
 from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, encode
 from mmam_bridge.transport import QueueTransport
-from mmam_common import qos, services, topics
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, services, topics
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)

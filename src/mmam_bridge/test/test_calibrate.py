@@ -11,7 +11,7 @@ from mmam_bridge.emulator_core import DeviceConstants, EmulatorConfig, RigEmulat
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, FrameLogWriter
 from mmam_bridge.protocol import SensorFrame, encode
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 
 RIG = load_rig_parameters()
 DEVICE = DeviceConstants()

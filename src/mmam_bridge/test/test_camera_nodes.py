@@ -10,8 +10,8 @@ from mmam_bridge.camera_emulator_node import CameraEmulatorNode
 from mmam_bridge.camera_vision_node import CameraVisionNode
 from mmam_bridge.protocol import VisionFrame, encode
 from mmam_bridge.transport import QueueTransport
-from mmam_common import qos, topics
-from mmam_common.stamps import stamp_to_ns
+from mmam_common.rig.stamps import stamp_to_ns
+from mmam_common.ros import qos, topics
 from mmam_msgs.msg import VisionPosition
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)

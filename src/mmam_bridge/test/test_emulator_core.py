@@ -5,7 +5,7 @@ import pytest
 from mmam_bridge.emulator_core import DeviceConstants, EmulatorConfig, RigEmulatorCore
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.protocol import COMMAND_ARM, STATUS_ARMED, STATUS_WATCHDOG, CommandFrame
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 
 T = 2_000_000
 RIG = load_rig_parameters()

@@ -2,7 +2,7 @@
 
 import pytest
 
-from mmam_common.log_throttle import ThrottledLog
+from mmam_common.ros.log_throttle import ThrottledLog
 
 
 class _Logger:

@@ -2,10 +2,10 @@
 
 import pytest
 
-from mmam_common import qos
-from mmam_common.loop_params import INPUT_DEPTH_MAX, input_depth_spec, max_ahead_periods_spec
-from mmam_common.params import ParameterError, validate_values
-from mmam_common.time_rule import MAX_AHEAD_PERIODS, WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.rig.loop_params import INPUT_DEPTH_MAX, input_depth_spec, max_ahead_periods_spec
+from mmam_common.rig.params import ParameterError, validate_values
+from mmam_common.rig.time_rule import MAX_AHEAD_PERIODS, WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.ros import qos
 
 
 def test_the_depth_bound_is_the_sensor_queue_and_the_wall_clock_values_are_inside():

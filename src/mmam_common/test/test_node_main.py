@@ -4,8 +4,8 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError
+from mmam_common.rig.params import ParameterError
+from mmam_common.ros.node_main import spin_node
 
 
 @pytest.mark.graph
@@ -68,7 +68,7 @@ def test_rcl_error_after_shutdown_is_a_normal_exit_but_not_before():
 
 
 def test_the_cpu_report_line_parses_back():
-    from mmam_common.node_main import parse_cpu_report
+    from mmam_common.ros.node_main import parse_cpu_report
 
     assert parse_cpu_report("mmam-cpu: 1.500 s in 6.000 s (25.0 %)") == {"cpu_s": 1.5, "wall_s": 6.0, "share": 0.25}
     assert parse_cpu_report("[INFO] [controller]: controller: mode mmam") is None

@@ -5,8 +5,8 @@ If rig.yaml changes, these fail and name the figure of the doc to update.
 
 import pytest
 
-from mmam_common.params import load_rig_parameters
-from mmam_common.units import UNIT_TO_SI
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import UNIT_TO_SI
 
 INCH = UNIT_TO_SI["in"]
 TABLE2_C2 = 1.8571e-2  # in/rad, as printed in Table 2

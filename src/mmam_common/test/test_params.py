@@ -6,7 +6,7 @@ import math
 import pytest
 import yaml
 
-from mmam_common.params import (
+from mmam_common.rig.params import (
     ParameterError,
     ParamSpec,
     default_rig_file,

@@ -2,7 +2,7 @@
 
 import gc
 
-from mmam_common.runtime import settle_garbage_collector
+from mmam_common.ros.runtime import settle_garbage_collector
 
 
 def test_objects_alive_at_the_call_are_frozen_and_new_ones_are_not():

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from mmam_common import shutdown
-from mmam_common.domains import next_domain_id
+from mmam_common.ros import shutdown
+from mmam_common.ros.domains import next_domain_id
 
 ROS2RUN = Path(__file__).resolve().parents[3] / "scripts" / "ros2run"
 
@@ -120,7 +120,7 @@ def test_a_forced_exit_runs_its_hooks_so_a_launcher_leaves_no_orphans(tmp_path):
     script = tmp_path / "launcher.py"
     script.write_text(
         "import os, signal, subprocess, sys\n"
-        "from mmam_common import shutdown\n"
+        "from mmam_common.ros import shutdown\n"
         "child = subprocess.Popen(['sleep', '120'], start_new_session=True)\n"
         "shutdown.on_forced_exit(1, lambda: os.killpg(child.pid, signal.SIGKILL))\n"
         "print(child.pid, flush=True)\n"

@@ -1,6 +1,6 @@
 import pytest
 
-from mmam_common.stamps import ns_to_s, ns_to_sec_nsec, s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.rig.stamps import ns_to_s, ns_to_sec_nsec, s_to_ns, set_stamp, stamp_to_ns
 
 
 class _Stamp:

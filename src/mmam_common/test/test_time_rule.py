@@ -1,4 +1,4 @@
-"""The time rule (mmam_common.time_rule) and the plausibility limits (mmam_common.plausibility)."""
+"""The time rule (mmam_common.rig.time_rule) and the plausibility limits (mmam_common.rig.plausibility)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import pytest
 import yaml
 
-from mmam_common.params import ParameterError, default_rig_file, load_rig_parameters
-from mmam_common.plausibility import limits_from_document, load_input_limits
-from mmam_common.time_rule import (
+from mmam_common.rig.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_common.rig.plausibility import limits_from_document, load_input_limits
+from mmam_common.rig.time_rule import (
     MAX_AHEAD_PERIODS,
     RESYNC_SAMPLES,
     ClockVerdict,
@@ -17,7 +17,7 @@ from mmam_common.time_rule import (
     TimeVerdict,
     clock_verdict,
 )
-from mmam_common.units import INCH_M, STANDARD_GRAVITY_MPS2
+from mmam_common.rig.units import INCH_M, STANDARD_GRAVITY_MPS2
 
 T = 2_000_000
 

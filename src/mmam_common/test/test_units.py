@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from mmam_common import units
+from mmam_common.rig import units
 
 
 def test_base_factors_are_the_exact_definitions():

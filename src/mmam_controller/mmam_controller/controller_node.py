@@ -11,10 +11,10 @@ Thin wiring around the pure cores (:mod:`mmam_controller.controller`,
 * ``sync_mode = wall_clock``: a 2 ms steady-clock timer computes from the latest inputs;
   inputs silent for more than ``input_timeout_s`` zero the commands.
 
-Every input goes through the time rule (:mod:`mmam_common.time_rule`: a stamp too far ahead
+Every input goes through the time rule (:mod:`mmam_common.rig.time_rule`: a stamp too far ahead
 or behind is rejected and counted, a repeated stamp is the plant re-sending its step, which is
 answered with the last command again) and the plausibility limits of the rig
-(:mod:`mmam_common.plausibility`: a value beyond them, or a message of another frame, is
+(:mod:`mmam_common.rig.plausibility`: a value beyond them, or a message of another frame, is
 replaced by NaN, which the core ignores, and the status says STATE_INVALID_INPUT).
 
 The end-point setpoint comes on ``mmam/setpoint`` (:mod:`mmam_controller.reference`): each
@@ -35,16 +35,16 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError, load_rig_parameters
-from mmam_common.plausibility import FRAMES, load_input_limits
-from mmam_common.ros_params import declare_and_read, on_change
-from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
-from mmam_common.time_rule import StampRule, TimeVerdict
+from mmam_common.rig.params import ParameterError, load_rig_parameters
+from mmam_common.rig.plausibility import FRAMES, load_input_limits
+from mmam_common.rig.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.rig.time_rule import StampRule, TimeVerdict
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read, on_change
 from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)

@@ -24,8 +24,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from mmam_common.params import ParameterError, check_number
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import ParameterError, check_number
+from mmam_common.rig.units import INCH_M
 from mmam_plant_sim.model import zoh_matrices
 
 __all__ = [
@@ -191,7 +191,7 @@ def pareto_weights(path: str | None = None) -> LqrWeights:
 
     import yaml
 
-    from mmam_common.params import default_config_dir
+    from mmam_common.rig.params import default_config_dir
 
     file = Path(path) if path else default_config_dir() / "lqr_pareto.yaml"
     try:

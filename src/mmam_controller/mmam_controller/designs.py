@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, design_plant_for_mode
 from mmam_controller.design import (
     LQR_DESIGNS,

@@ -129,7 +129,7 @@ class LockstepInputs:
 
     def resync(self, kind: str, stamp_ns: int) -> None:
         """The time rule re-synchronised the ``kind`` stream to ``stamp_ns``
-        (:mod:`mmam_common.time_rule`): forget its inputs stamped after it, and start again
+        (:mod:`mmam_common.rig.time_rule`): forget its inputs stamped after it, and start again
         if it went back to or before the last decided step (a restarted plant)."""
         for stamp in [s for s in self._pending if s > stamp_ns]:
             self._pending[stamp].pop(kind, None)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import (
     DesignError,
     LqrWeights,
@@ -202,7 +202,7 @@ def test_weights_reject_bad_values():
     ],
 )
 def test_rig_design_model_of_eq_29_and_paper_gains(mode, n_states, inputs, outputs):
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_controller.controller import design_plant_for_mode
 
     plant = design_plant_for_mode(load_rig_parameters(), mode)

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.controller import Measurement
 from mmam_controller.design import DesignError
 from mmam_controller.designs import build_controller
@@ -203,7 +203,7 @@ def test_it_tracks_a_step_and_keeps_the_modelled_stroke_within_its_limit(rig, co
     After 6 s the tip is within 1 % of the step: the slowest pole (0.9986 per period, the
     integral's) leaves about e^-4.2 of a transient that is a fraction of the step (measured
     0.3 %); the bound is not a float-last-bits matter."""
-    from mmam_common.units import INCH_M
+    from mmam_common.rig.units import INCH_M
     from mmam_controller.reference import Reference
 
     reference = Reference(1.0 * INCH_M, 0.0)

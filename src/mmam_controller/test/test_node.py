@@ -9,8 +9,8 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common.params import ParameterError, validate_values
-from mmam_common.plausibility import FRAMES
+from mmam_common.rig.params import ParameterError, validate_values
+from mmam_common.rig.plausibility import FRAMES
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
 from mmam_msgs.msg import ControllerStatus
 
@@ -68,7 +68,7 @@ def test_runtime_change_redesigns_or_is_refused(graph):
 
 @pytest.mark.graph
 def test_wall_clock_mode_waits_runs_then_trips_on_silence(graph):
-    from mmam_common import qos, topics
+    from mmam_common.ros import qos, topics
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
 
     params = [Parameter("sync_mode", value="wall_clock"), Parameter("input_timeout_s", value=0.1)]
@@ -117,7 +117,7 @@ def test_non_finite_inputs_are_reported_and_commands_stay_finite(graph):
 
     from rclpy.node import Node
 
-    from mmam_common import qos, topics
+    from mmam_common.ros import qos, topics
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
 
     node = graph.add(ControllerNode(**graph.node_kwargs))  # lockstep
@@ -183,7 +183,7 @@ def test_lockstep_watchdog_zeroes_within_timeout_plus_two_periods(graph):
 @pytest.mark.graph
 @pytest.mark.parametrize("subscribed", [True, False])
 def test_status_every_step_while_subscribed_else_decimated(graph, subscribed):
-    from mmam_common import qos, topics
+    from mmam_common.ros import qos, topics
     from mmam_controller.controller_node import STATUS_IDLE_EVERY
     from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EndPointEstimate, LvdtStroke
 
@@ -282,8 +282,8 @@ def test_a_re_sent_step_is_answered_with_the_same_command_again(graph):
 
 @pytest.mark.graph
 def test_setpoints_are_applied_from_their_stamp_and_bad_ones_refused_and_counted(graph):
-    from mmam_common import qos, topics
-    from mmam_common.units import INCH_M
+    from mmam_common.rig.units import INCH_M
+    from mmam_common.ros import qos, topics
     from mmam_controller.reference import Reference
     from mmam_msgs.msg import BaseEncoder, EndPointEstimate, LvdtStroke, Setpoint
 

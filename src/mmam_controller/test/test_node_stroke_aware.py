@@ -8,9 +8,9 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common import qos, topics
-from mmam_common.params import load_rig_parameters
-from mmam_common.plausibility import FRAMES
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.ros import qos, topics
 from mmam_controller.controller import Measurement
 from mmam_controller.controller_node import ControllerNode
 from mmam_controller.designs import build_controller

@@ -18,8 +18,8 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import INCH_M
 from mmam_controller.controller import Measurement
 from mmam_controller.designs import DESIGN_NAMES, build_controller, default_weights
 from mmam_controller.reference import (

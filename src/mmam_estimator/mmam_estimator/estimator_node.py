@@ -6,7 +6,7 @@ stamped with its stamp, and ``/diagnostics`` once per second of sample time. All
 filtering is :class:`mmam_estimator.core.EstimatorCore` (the filter and the order it takes
 its inputs in, ``input_order``); this file only wires it.
 
-In front of the core (docs/reliability.md): the time rule (:mod:`mmam_common.time_rule`) per
+In front of the core (docs/reliability.md): the time rule (:mod:`mmam_common.rig.time_rule`) per
 stream (an accelerometer stamp too far ahead, a negative one, or a vision stamp not accepted is
 dropped and counted; a stream re-synchronised backwards, i.e. a restarted plant, restarts the
 filter) and the frame check (an accelerometer sample of another frame is taken as a bad value,
@@ -22,15 +22,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.plausibility import FRAMES
-from mmam_common.ros_params import apply_or_refuse, declare_and_read
-from mmam_common.stamps import NS_PER_S, s_to_ns, stamp_to_ns
-from mmam_common.time_rule import StampRule, TimeVerdict
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.rig.stamps import NS_PER_S, s_to_ns, stamp_to_ns
+from mmam_common.rig.time_rule import StampRule, TimeVerdict
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_estimator.core import (  # noqa: F401  (re-exported: the node's parameters)
     ESTIMATOR_PARAMS,
     INPUT_ORDERS,

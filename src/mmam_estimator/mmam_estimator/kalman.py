@@ -41,7 +41,7 @@ from typing import Any, NamedTuple, TypeAlias, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from mmam_common.stamps import NS_PER_S
+from mmam_common.rig.stamps import NS_PER_S
 from mmam_estimator.config import KalmanConfig, validate_kalman_config
 from mmam_estimator.equations import periodic_steady_state
 

@@ -30,10 +30,10 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mmam_common import topics
-from mmam_common.params import load_rig_parameters
 from mmam_common.plotting import pyplot
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import INCH_M
+from mmam_common.ros import topics
 from mmam_experiments.errors import ExperimentError
 
 __all__ = [

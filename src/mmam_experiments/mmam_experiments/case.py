@@ -23,9 +23,9 @@ from typing import Any
 import yaml
 
 from mmam_common.cli import number_in, range_text, spec_type
-from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
-from mmam_common.qos import WALL_CLOCK_INPUT_DEPTH
-from mmam_common.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.rig.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
+from mmam_common.rig.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.ros.qos import WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import WEIGHT_UNITS, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, FREE_PROOF_MASS_DESIGNS, default_weights
 from mmam_plant_sim.node_params import PLANT_PARAMS
@@ -161,7 +161,7 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         false everywhere; the controller still answers each stamped step as it comes
         (``sync_mode: lockstep`` means "per stamped step", the lowest latency), with its
         steady-clock watchdog; the loop's subscriptions are
-        :data:`~mmam_common.qos.WALL_CLOCK_INPUT_DEPTH` deep.
+        :data:`~mmam_common.ros.qos.WALL_CLOCK_INPUT_DEPTH` deep.
 
     Returns
     -------
@@ -217,10 +217,10 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
 def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
                       source: str | Path | None = None, amplifier: str | None = None) -> Path:
     """Write a rig file: ``source`` (default config/rig.yaml) with the slide friction scaled
-    and, if given, the ``amplifier`` kind (:data:`mmam_common.params.AMPLIFIERS`) set.
+    and, if given, the ``amplifier`` kind (:data:`mmam_common.rig.params.AMPLIFIERS`) set.
 
     The values stay in the file's (paper) units; the file loads back with
-    :func:`mmam_common.params.load_rig_parameters` (checked here).
+    :func:`mmam_common.rig.params.load_rig_parameters` (checked here).
 
     Returns
     -------

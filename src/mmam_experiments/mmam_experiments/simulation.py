@@ -14,7 +14,7 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement
 from mmam_controller.design import LqrWeights
 from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller

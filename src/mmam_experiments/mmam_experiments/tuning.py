@@ -25,7 +25,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
 from mmam_experiments.simulation import simulate_impulse
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_experiments.analysis import AnalysisError, compute_metrics
 from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main
@@ -146,7 +146,7 @@ def test_cli_bad_arguments_give_one_error_line(argv, match, capsys):
 
 
 def test_series_aligns_by_stamp_and_keeps_estimates_and_valid_vision(tmp_path):
-    from mmam_common.stamps import set_stamp
+    from mmam_common.rig.stamps import set_stamp
     from mmam_experiments.analysis import plot_run, series_from_messages
     from mmam_msgs.msg import ActuatorCommand, EndPointEstimate, PlantState, VisionPosition
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_experiments.studies import base_prbs_study
 from mmam_experiments.studies.identify_experiment import default_prbs_clock
 from mmam_ident.physical import base_time_constant

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import paper_case
 from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main, run_graph_experiment

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights, pareto_weights
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import (

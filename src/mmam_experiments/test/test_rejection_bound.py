@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.design import LqrWeights, paper_weights
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import (

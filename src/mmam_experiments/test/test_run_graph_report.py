@@ -7,7 +7,7 @@ import numpy as np
 
 from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter
-from mmam_common import topics
+from mmam_common.ros import topics
 from mmam_experiments.runners.run_graph import controller_report
 
 TIMING = "stroke_aware: per step p50 20 us, p99 90 us, max 120 us; 3 QP solves in 500 steps, p50 80, p99 95, max 99; 1 fallbacks"

@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import LqrWeights
 from mmam_controller.reference import Reference
 from mmam_experiments.analysis import SETTLE_FRACTION
@@ -31,7 +31,7 @@ FAST_BASE = LqrWeights(q1=1.0, q2=0.0, q3=0.1, q4=0.0, r1=1.0, r2=1e-4)
 
 @pytest.mark.graph
 def test_a_setpoint_published_to_the_controller_node_is_tracked_and_a_bad_one_refused():
-    from mmam_common import topics
+    from mmam_common.ros import topics
     from mmam_experiments.case import paper_case
     from mmam_experiments.closed_loop import run_case
     from mmam_experiments.runners.impulse_experiment import run_graph_experiment

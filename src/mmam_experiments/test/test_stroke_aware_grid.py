@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.design import LqrWeights
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies import stroke_aware_grid as grid

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
-from mmam_common.params import ParameterError, RigParameters
+from mmam_common.rig.params import ParameterError, RigParameters
 from mmam_ident.models import IdentificationError, check_record
 from mmam_ident.physical import ContinuousModel, PhysicalEstimate
 

@@ -45,8 +45,8 @@ import yaml
 from numpy.typing import NDArray
 from scipy import linalg, signal
 
-from mmam_common.params import RigParameters, load_rig_parameters
-from mmam_common.units import from_si
+from mmam_common.rig.params import RigParameters, load_rig_parameters
+from mmam_common.rig.units import from_si
 from mmam_ident.models import IdentificationError, PolynomialModel
 
 __all__ = [
@@ -400,7 +400,7 @@ def write_rig_yaml(
 
     Values keep the input file's unit for each entry; ``source`` says how they were found
     and their 1-sigma uncertainty. The written file is loaded back with
-    :func:`mmam_common.params.load_rig_parameters` (so an invalid value fails here).
+    :func:`mmam_common.rig.params.load_rig_parameters` (so an invalid value fails here).
 
     Parameters
     ----------

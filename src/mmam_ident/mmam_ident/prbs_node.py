@@ -21,13 +21,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.timer import Timer
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.node_main import spin_node
-from mmam_common.params import ParameterError, ParamSpec
-from mmam_common.ros_params import declare_and_read
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.params import ParameterError, ParamSpec
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import declare_and_read
 from mmam_ident.prbs import PrbsSignal
 
 # The ignore is for mypy run from src/, where src/mmam_msgs (no Python) shadows the built package.
@@ -67,7 +67,7 @@ PRBS_PARAMS = (
         "subscriptions to match every publisher",
     ),
 )
-"""ROS parameters of the node (validated with ``mmam_common.params.validate_values``)."""
+"""ROS parameters of the node (validated with ``mmam_common.rig.params.validate_values``)."""
 
 _EXIT_DELAY_S = 0.2
 """Steady time between the end and the shutdown, so reliable delivery can finish."""

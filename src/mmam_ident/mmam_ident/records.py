@@ -18,7 +18,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mmam_common import topics
+from mmam_common.ros import topics
 from mmam_ident.models import IdentificationError
 
 __all__ = [

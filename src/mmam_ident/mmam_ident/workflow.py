@@ -18,8 +18,8 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mmam_common.params import RigParameters
 from mmam_common.plotting import pyplot
+from mmam_common.rig.params import RigParameters
 from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.physical import actuator_transfer_function, base_transfer_function
 from mmam_ident.prbs import PrbsSignal
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 

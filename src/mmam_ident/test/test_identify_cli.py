@@ -8,7 +8,7 @@ import yaml
 
 from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.identify import main
 from mmam_ident.models import IdentificationError
 from mmam_ident.records import align_on_grid, parse_topic_spec
@@ -251,7 +251,7 @@ def test_the_eq20_bench_is_identified_right_with_the_default_options(tmp_path, c
     # truth) within 1 % (Kt1, K1) and 5 % (total damping c); the structure is chosen from the data.
     import yaml as yaml_module
 
-    from mmam_common.params import default_rig_file
+    from mmam_common.rig.params import default_rig_file
 
     truth = rig
     rig_file = default_rig_file()

@@ -7,8 +7,8 @@ import pytest
 import yaml
 from scipy import signal
 
-from mmam_common.params import load_rig_parameters
-from mmam_common.units import from_si
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import from_si
 from mmam_ident.greybox import refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import IdentificationError, PolynomialModel, fit_oe
 from mmam_ident.physical import (
@@ -90,7 +90,7 @@ def test_unphysical_model_is_refused(rig):
 
 
 def test_written_rig_file_loads_and_keeps_the_rest(rig, actuator_experiment, tmp_path, repo_root=None):
-    from mmam_common.params import default_rig_file
+    from mmam_common.rig.params import default_rig_file
 
     u, y0, _, _ = actuator_experiment
     estimate = actuator_parameters(fit_oe(u[:N_ESTIMATION], y0[:N_ESTIMATION] + 1e-9), rig)
@@ -108,7 +108,7 @@ def test_written_rig_file_loads_and_keeps_the_rest(rig, actuator_experiment, tmp
 
 
 def test_writing_from_a_bad_rig_file_fails(rig, actuator_experiment, tmp_path):
-    from mmam_common.params import ParameterError
+    from mmam_common.rig.params import ParameterError
 
     u, y0, _, _ = actuator_experiment
     estimate = actuator_parameters(fit_oe(u[:N_ESTIMATION], y0[:N_ESTIMATION] + 1e-9), rig)

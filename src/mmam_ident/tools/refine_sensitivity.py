@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.greybox import refine_on_rig_model
 from mmam_ident.models import IdentificationError, fit_oe
 from mmam_ident.physical import actuator_parameters

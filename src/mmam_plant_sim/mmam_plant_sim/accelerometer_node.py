@@ -7,7 +7,7 @@ Section 5) of the true absolute tip acceleration: the instantaneous value at the
 (``sampling: period_mean``, :class:`mmam_plant_sim.sensors.PeriodMeanAcceleration`), which
 keeps the impulsive velocity changes of strikes and end-stop impacts.
 
-Truth stamps go through the time rule (:mod:`mmam_common.time_rule`); ``noise_std`` and
+Truth stamps go through the time rule (:mod:`mmam_common.rig.time_rule`); ``noise_std`` and
 ``bias`` can be changed at run time, every other parameter is refused at run time.
 """
 
@@ -17,13 +17,13 @@ from typing import Any
 
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.ros_params import apply_or_refuse, declare_and_read
-from mmam_common.stamps import stamp_to_ns
+from mmam_common.rig.stamps import stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import PlantState, TipAcceleration
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)

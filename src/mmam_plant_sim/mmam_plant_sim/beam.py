@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.errors import PlantError
 
 __all__ = ["BeamModes", "solve_modes", "frequency_equation", "MAX_MODES"]

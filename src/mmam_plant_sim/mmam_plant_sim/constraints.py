@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import null_space
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.model import GeneralizedModel, zoh_matrices
 
 __all__ = ["EVENT_TOLERANCE_M", "REST_VELOCITY_MPS", "ConstraintSet", "ConstraintState"]

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, fail, number_in, print_json, run_tool
-from mmam_common.params import RigParameters, load_rig_parameters
 from mmam_common.plotting import pyplot
+from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.model import (

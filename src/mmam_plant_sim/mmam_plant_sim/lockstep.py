@@ -24,8 +24,8 @@ import enum
 import math
 from typing import Any, Protocol
 
-from mmam_common.params import ParameterError, check_number
-from mmam_common.time_rule import StampRule, TimeVerdict
+from mmam_common.rig.params import ParameterError, check_number
+from mmam_common.rig.time_rule import StampRule, TimeVerdict
 from mmam_plant_sim.errors import PlantError
 
 CLOCKS = ("lockstep", "free_run", "wall_clock")
@@ -370,7 +370,7 @@ class StampVerdict(enum.Enum):
 
 class StampFilter:
     """Per-stamp bookkeeping of a sensor node fed by ``mmam/truth``: the time rule
-    (:class:`mmam_common.time_rule.StampRule`) plus a finiteness check.
+    (:class:`mmam_common.rig.time_rule.StampRule`) plus a finiteness check.
 
     Sensor noise is drawn once per plant step, so that a re-published step (after a
     lockstep timeout) gives the same sample and the run stays deterministic.

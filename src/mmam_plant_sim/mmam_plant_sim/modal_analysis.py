@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.params import RigParameters, load_rig_parameters
+from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_plant_sim.beam import MAX_MODES, solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
 

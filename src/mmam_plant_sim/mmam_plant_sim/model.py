@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from mmam_common.params import RigParameters
+from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.beam import BeamModes, solve_modes
 from mmam_plant_sim.errors import PlantError
 

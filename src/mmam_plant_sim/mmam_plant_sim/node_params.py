@@ -1,13 +1,13 @@
 """The ROS parameters of the plant, accelerometer and vision nodes (pure: no rclpy).
 
-The nodes declare them (``mmam_common.ros_params``); offline code (the closed loop of
+The nodes declare them (``mmam_common.ros.ros_params``); offline code (the closed loop of
 ``mmam_experiments``, tests) validates the same tuples with
-``mmam_common.params.validate_values``, so both run with the same values.
+``mmam_common.rig.params.validate_values``, so both run with the same values.
 """
 
 from __future__ import annotations
 
-from mmam_common.params import ParamSpec
+from mmam_common.rig.params import ParamSpec
 from mmam_plant_sim.lockstep import CLOCKS
 from mmam_plant_sim.sensors import ACCEL_SAMPLINGS
 
@@ -64,7 +64,7 @@ PLANT_PARAMS = (
 """ROS parameters of the plant node (defaults also in config/nodes.yaml)."""
 
 ACCEL_PARAMS = (
-    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant period T (the bound of the time rule, mmam_common.time_rule)"),
+    ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant period T (the bound of the time rule, mmam_common.rig.time_rule)"),
     ParamSpec("noise_std", 0.05, 0.0, 100.0, "m/s^2", "white-noise standard deviation"),
     ParamSpec("bias", 0.0, -100.0, 100.0, "m/s^2", "constant bias"),
     ParamSpec("seed", 2, 0, 2**31 - 1, "", "seed of the noise"),

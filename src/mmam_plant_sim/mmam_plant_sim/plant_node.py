@@ -25,15 +25,15 @@ from rclpy.publisher import Publisher
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import ReadinessMonitor
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.params import load_rig_parameters
-from mmam_common.readiness import parse_node_list, unmatched_endpoints
-from mmam_common.ros_params import apply_or_refuse, declare_and_read
-from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import ReadinessMonitor
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.readiness import parse_node_list, unmatched_endpoints
+from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
 from mmam_plant_sim.lockstep import (
     MAX_EXTERNAL_FORCE_N,

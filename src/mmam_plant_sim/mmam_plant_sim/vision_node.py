@@ -5,7 +5,7 @@ with the truth stamp and the true absolute tip position, and publishes every sam
 due on ``mmam/vision``, stamped with its exposure time (the sample itself appears
 ``latency_s`` later). T_v = N T (Section 5, Fig. 17).
 
-Truth stamps go through the time rule (:mod:`mmam_common.time_rule`); ``noise_std`` and
+Truth stamps go through the time rule (:mod:`mmam_common.rig.time_rule`); ``noise_std`` and
 ``dropout_probability`` can be changed at run time, every other parameter is refused at run time.
 """
 
@@ -15,13 +15,13 @@ from typing import Any
 
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.clock_guard import guard_clock
-from mmam_common.endpoint_reporter import EndpointReporter
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.node_main import spin_node
-from mmam_common.ros_params import apply_or_refuse, declare_and_read
-from mmam_common.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.rig.stamps import s_to_ns, set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_common.ros.clock_guard import guard_clock
+from mmam_common.ros.endpoint_reporter import EndpointReporter
+from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import PlantState, VisionPosition
 from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
 from mmam_plant_sim.node_params import VISION_PARAMS  # noqa: F401 (re-exported)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.beam import solve_modes
 from mmam_plant_sim.model import (
     actuator_natural_frequency,

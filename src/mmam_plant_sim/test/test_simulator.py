@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.beam import solve_modes
 from mmam_plant_sim.model import discretize
 from mmam_plant_sim.simulator import BatchPlantSimulator, NonlinearOptions, PlantSimulator
@@ -276,7 +276,7 @@ def test_static_tip_deflection_under_a_constant_force_is_the_cantilever_value():
 
 
 def test_invalid_parameters_are_clear_errors():
-    from mmam_common.params import ParameterError
+    from mmam_common.rig.params import ParameterError
 
     with pytest.raises(ParameterError, match="K1"):
         RIG.replace(K1=-1.0)
@@ -294,7 +294,7 @@ def test_the_housing_held_bench_is_eq_20_exactly(nonlinear):
     # mass against a fixed housing. The bench must be that and nothing else: no beam, no slide.
     from scipy import signal
 
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
     rig = load_rig_parameters()

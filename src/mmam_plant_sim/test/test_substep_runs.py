@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 PERIOD_S = 2e-3

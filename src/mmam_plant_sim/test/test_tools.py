@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim import frequency_response as fr_tool
 from mmam_plant_sim import modal_analysis
 from mmam_plant_sim.model import build_linear_model, discretize, frequency_response

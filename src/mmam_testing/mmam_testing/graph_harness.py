@@ -1,7 +1,7 @@
-"""The graph tests' harness: an :class:`~mmam_common.in_process.InProcessGraph` on a test domain.
+"""The graph tests' harness: an :class:`~mmam_common.ros.in_process.InProcessGraph` on a test domain.
 
 A :class:`GraphHarness` claims one of the test domains 1-100 exclusively
-(:func:`mmam_common.domains.claim_domain_id`), so two pytest processes never share one, and
+(:func:`mmam_common.ros.domains.claim_domain_id`), so two pytest processes never share one, and
 adds the waits the tests use. Tests get one through the ``graph`` fixture
 (:mod:`mmam_testing.pytest_fixtures`, loaded by pytest.ini).
 """
@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from rclpy.publisher import Publisher
 
-from mmam_common.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id
-from mmam_common.in_process import InProcessGraph
+from mmam_common.ros.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id
+from mmam_common.ros.in_process import InProcessGraph
 
 __all__ = ["DOMAIN_LOCK_DIR", "GraphHarness", "claim_domain_id", "next_domain_id"]
 
 
 class GraphHarness(InProcessGraph):
-    """An isolated graph for one test (see :class:`~mmam_common.in_process.InProcessGraph`)."""
+    """An isolated graph for one test (see :class:`~mmam_common.ros.in_process.InProcessGraph`)."""
 
     def wait_for_discovery(self, publisher: Publisher, count: int = 1, wall_timeout_s: float = 20.0) -> bool:
         """Spin until ``publisher`` has at least ``count`` matched subscriptions."""

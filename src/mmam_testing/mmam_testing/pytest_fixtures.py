@@ -1,7 +1,7 @@
 """pytest fixtures shared by every package's tests (loaded by ``-p`` in pytest.ini).
 
 ``graph``: a fresh :class:`mmam_testing.graph_harness.GraphHarness` (isolated rclpy context on
-an exclusively claimed ROS domain, one executor: mmam_common.executors), closed after the test.
+an exclusively claimed ROS domain, one executor: mmam_common.ros.executors), closed after the test.
 """
 
 from __future__ import annotations

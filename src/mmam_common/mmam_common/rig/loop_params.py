@@ -1,16 +1,16 @@
 """The ROS parameters every node of the 2 ms loop shares, declared once. Pure (no rclpy).
 
 The estimator, the controller and the bridge each take their input queue depth
-(``input_depth``, the history of :func:`mmam_common.qos.loop_input_qos`), and the estimator and
+(``input_depth``, the history of :func:`mmam_common.ros.qos.loop_input_qos`), and the estimator and
 the controller the bound of their time rule (``max_ahead_periods``,
-:class:`mmam_common.time_rule.StampRule`). Lockstep keeps the defaults; the wall clock sets
+:class:`mmam_common.rig.time_rule.StampRule`). Lockstep keeps the defaults; the wall clock sets
 ``qos.WALL_CLOCK_INPUT_DEPTH`` and ``time_rule.WALL_CLOCK_MAX_AHEAD_PERIODS`` (each says why).
 """
 
 from __future__ import annotations
 
-from mmam_common.params import ParamSpec
-from mmam_common.time_rule import MAX_AHEAD_PERIODS
+from mmam_common.rig.params import ParamSpec
+from mmam_common.rig.time_rule import MAX_AHEAD_PERIODS
 
 __all__ = ["INPUT_DEPTH_MAX", "input_depth_spec", "max_ahead_periods_spec"]
 

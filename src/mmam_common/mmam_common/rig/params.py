@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mmam_common.units import to_si
+from mmam_common.rig.units import to_si
 
 __all__ = [
     "AMPLIFIERS",
@@ -482,7 +482,7 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
 class ParamSpec:
     """One ROS parameter of a node: default, closed range, unit and description.
 
-    Nodes declare their parameters from a tuple of these (``mmam_common.ros_params``), with
+    Nodes declare their parameters from a tuple of these (``mmam_common.ros.ros_params``), with
     a ``ParameterDescriptor`` range; tests call :func:`validate_values` on the same tuple.
 
     Attributes

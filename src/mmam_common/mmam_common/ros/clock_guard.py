@@ -2,7 +2,7 @@
 
 rclpy's ``TimeSource`` turns every ``/clock`` sample into a ``Time``, which raises
 "Seconds value must not be negative" for a negative clock, inside the executor: the node
-exits. :func:`guard_clock` puts :func:`mmam_common.time_rule.clock_verdict` in front of it:
+exits. :func:`guard_clock` puts :func:`mmam_common.rig.time_rule.clock_verdict` in front of it:
 a negative clock is ignored, a clock going backwards is passed on as a reset, both counted.
 
 The guard replaces the time source's callback on the node (an instance attribute, so a later
@@ -17,9 +17,9 @@ from typing import Any
 
 from rclpy.node import Node
 
-from mmam_common.log_throttle import ThrottledLog
-from mmam_common.stamps import stamp_to_ns
-from mmam_common.time_rule import ClockVerdict, clock_verdict
+from mmam_common.rig.stamps import stamp_to_ns
+from mmam_common.rig.time_rule import ClockVerdict, clock_verdict
+from mmam_common.ros.log_throttle import ThrottledLog
 
 __all__ = ["ClockGuard", "guard_clock"]
 
@@ -30,7 +30,7 @@ class ClockGuard:
     Attributes
     ----------
     counts : dict of str to int
-        Clock samples per :class:`~mmam_common.time_rule.ClockVerdict` value.
+        Clock samples per :class:`~mmam_common.rig.time_rule.ClockVerdict` value.
     last_ns : int or None
         The last clock passed on [ns].
     """

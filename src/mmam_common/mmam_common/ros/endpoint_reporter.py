@@ -1,4 +1,4 @@
-"""Node side of the start-up handshake (:mod:`mmam_common.readiness`).
+"""Node side of the start-up handshake (:mod:`mmam_common.ros.readiness`).
 
 :class:`EndpointReporter` looks at its node's publishers and subscriptions on a steady timer
 and publishes a ``mmam_msgs/NodeEndpoints`` report on ``mmam/graph/endpoints`` whenever a
@@ -11,8 +11,8 @@ from __future__ import annotations
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mmam_common import qos, topics
-from mmam_common.readiness import IGNORED_TOPICS, Endpoint, NodeReport
+from mmam_common.ros import qos, topics
+from mmam_common.ros.readiness import IGNORED_TOPICS, Endpoint, NodeReport
 from mmam_msgs.msg import NodeEndpoints
 
 __all__ = ["EndpointReporter", "ReadinessMonitor", "REPORT_PERIOD_S"]

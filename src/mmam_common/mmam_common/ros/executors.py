@@ -4,7 +4,7 @@
 pattern 4-7 times faster than ``SingleThreadedExecutor`` (docs/benchmarks.md); it is the
 default. Its ``spin()`` ignores SIGINT here, so nothing calls it: every loop is
 ``spin_once(timeout_sec=...)`` (``node_main.spin_node``, ``InProcessGraph.spin_until``), which
-also lets our own signal handling (:mod:`mmam_common.shutdown`) end it. ``MMAM_EXECUTOR=single``
+also lets our own signal handling (:mod:`mmam_common.ros.shutdown`) end it. ``MMAM_EXECUTOR=single``
 selects the single-threaded executor (for comparison, or where the events executor fails:
 say so in docs/benchmarks.md).
 """

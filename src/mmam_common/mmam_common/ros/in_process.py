@@ -20,12 +20,12 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 
-from mmam_common.domains import claim_domain_id
-from mmam_common.executors import make_executor
+from mmam_common.ros.domains import claim_domain_id
+from mmam_common.ros.executors import make_executor
 
 
 class InProcessGraph:
-    """An isolated rclpy context + one executor (:func:`~mmam_common.executors.make_executor`),
+    """An isolated rclpy context + one executor (:func:`~mmam_common.ros.executors.make_executor`),
     with a spin-until helper.
 
     Parameters

@@ -11,10 +11,10 @@ from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from mmam_common import shutdown
-from mmam_common.executors import make_executor
-from mmam_common.params import ParameterError
-from mmam_common.runtime import settle_garbage_collector
+from mmam_common.rig.params import ParameterError
+from mmam_common.ros import shutdown
+from mmam_common.ros.executors import make_executor
+from mmam_common.ros.runtime import settle_garbage_collector
 
 CPU_REPORT_PREFIX = "mmam-cpu:"
 """Start of the line every node prints at exit: process CPU time, wall time, share."""
@@ -56,7 +56,7 @@ def spin_nodes(
     message between them costs no process switch. The nodes are built in order and torn down
     in reverse order; the process ends when any node shuts the context down.
 
-    Shutdown is bounded (:mod:`mmam_common.shutdown`): rclpy's signal handlers are not
+    Shutdown is bounded (:mod:`mmam_common.ros.shutdown`): rclpy's signal handlers are not
     installed; ours record the signal, and the node spins in ``spin_once`` calls of at most
     ``shutdown.SPIN_POLL_S``, so it notices the signal within one poll period whatever the
     middleware's wait set is doing. Every executor passed in inherits this.
@@ -73,7 +73,7 @@ def spin_nodes(
         Command-line arguments (``--ros-args ...``); None = ``sys.argv``.
     executor_factory : callable, optional
         Executor class (called with ``context=``); default
-        :func:`mmam_common.executors.make_executor` (the events executor unless
+        :func:`mmam_common.ros.executors.make_executor` (the events executor unless
         ``MMAM_EXECUTOR=single``).
 
     Returns

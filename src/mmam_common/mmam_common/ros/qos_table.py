@@ -1,14 +1,14 @@
 """Every topic of the graph with its endpoints and their QoS, declared once (issue 13).
 
 :data:`ENDPOINTS` says, for each topic, which node publishes or subscribes with which named
-profile of :mod:`mmam_common.qos`. :func:`markdown` makes the table of docs/interfaces.md
+profile of :mod:`mmam_common.ros.qos`. :func:`markdown` makes the table of docs/interfaces.md
 ("Topics and QoS", between ``reproduce:topic_qos`` markers: ``scripts/reproduce.sh
 topic_qos`` writes it, the suite checks it). ``test/faults/test_qos_graph.py`` starts the nodes in
 one process and checks the declaration against the real graph (every endpoint there, with
 these profiles, and nothing undeclared) and that every publisher/subscriber pair is
 compatible (``rclpy.qos.qos_check_compatible``).
 
-Run ``python -m mmam_common.qos_table`` to print the table.
+Run ``python -m mmam_common.ros.qos_table`` to print the table.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import dataclasses
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from mmam_common import qos, topics
+from mmam_common.ros import qos, topics
 
 __all__ = ["ENDPOINTS", "PROFILES", "TOPIC_TYPES", "Endpoint", "markdown", "profile"]
 
@@ -36,7 +36,7 @@ PROFILES: dict[str, QoSProfile] = {
     "READINESS_READER_QOS": qos.READINESS_READER_QOS,
     "time source (rclpy)": TIME_SOURCE_QOS,
 }
-"""Profile name (as in :mod:`mmam_common.qos`) -> profile."""
+"""Profile name (as in :mod:`mmam_common.ros.qos`) -> profile."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,7 +136,7 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
         _pub("player", "STATUS_QOS", "when in the bag"), _sub("recorder", "RECORDER_QOS", "when in topics"),
     ),
 }
-"""``{topic: endpoints}``: the graph's topics (names as in :mod:`mmam_common.topics`)."""
+"""``{topic: endpoints}``: the graph's topics (names as in :mod:`mmam_common.ros.topics`)."""
 
 
 def profile(name: str) -> QoSProfile:

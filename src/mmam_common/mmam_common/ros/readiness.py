@@ -7,7 +7,7 @@ commands were missing although the plant had waited for *its own* subscribers. T
 covers every pair of the graph:
 
 * every node reports its data endpoints and their matched-peer counts on
-  ``mmam/graph/endpoints`` (:class:`NodeReport`, sent by ``mmam_common.endpoint_reporter``);
+  ``mmam/graph/endpoints`` (:class:`NodeReport`, sent by ``mmam_common.ros.endpoint_reporter``);
 * the plant starts stepping when every node of its ``wait_for_nodes`` list has reported and,
   for every topic, each publisher has matched every subscription the reports (and the plant's
   own endpoints) hold on that topic, and each subscription every publisher

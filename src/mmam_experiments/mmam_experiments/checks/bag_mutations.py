@@ -17,7 +17,7 @@ from scipy import signal as sps
 from mmam_bag.reader import read_bag
 from mmam_bag.typestore import get_typestore
 from mmam_bag.writer import BagWriter
-from mmam_common.params import load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_experiments.runners.impulse_experiment import main as impulse_experiment_main
 from mmam_ident.physical import actuator_transfer_function
 from mmam_ident.prbs import PrbsSignal

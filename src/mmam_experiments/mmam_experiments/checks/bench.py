@@ -234,7 +234,7 @@ def plant_step_us(steps: int) -> dict[str, float]:
     """CPU microseconds per 2 ms step: numpy ZOH baseline, linear and non-linear PlantSimulator."""
     import numpy as np
 
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_plant_sim.model import build_linear_model, discretize
     from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 

@@ -23,8 +23,8 @@ from typing import Any
 
 from mmam_bag.completeness import check_bag_completeness
 from mmam_bag.reader import inspect_bag
-from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import AnalysisError, analyze_bag
 from mmam_experiments.case import paper_case

@@ -38,8 +38,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common import shutdown
 from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
+from mmam_common.ros import shutdown
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
 from mmam_experiments.runners.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
 

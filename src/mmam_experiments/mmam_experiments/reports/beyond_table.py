@@ -29,7 +29,7 @@ import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, run_tool
 from mmam_common.plotting import pyplot
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_experiments.errors import ExperimentError

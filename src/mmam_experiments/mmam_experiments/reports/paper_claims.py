@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 
 __all__ = ["STATUSES", "Claim", "ClaimCheck", "CLAIMS", "evaluate", "markdown", "main"]
 
@@ -78,7 +78,7 @@ class ClaimCheck:
 
 
 def _rig() -> Any:
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
 
     return load_rig_parameters()
 

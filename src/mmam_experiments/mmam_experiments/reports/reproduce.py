@@ -35,9 +35,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common import shutdown
 from mmam_common.cli import MAX_JOBS, ArgumentParser, number_in, print_json
-from mmam_common.params import ParameterError
+from mmam_common.rig.params import ParameterError
+from mmam_common.ros import shutdown
 from mmam_experiments.reports import shared_runs
 from mmam_experiments.runners.processes import repo_root
 
@@ -76,13 +76,13 @@ class Table:
 
 # ----------------------------------------------------------------------------- the tables
 def _topic_qos(_jobs: int | None) -> str:
-    from mmam_common.qos_table import markdown
+    from mmam_common.ros.qos_table import markdown
 
     return markdown()
 
 
 def _model_modes(_jobs: int | None) -> str:
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_plant_sim.beam import solve_modes
     from mmam_plant_sim.model import actuator_natural_frequency
 
@@ -138,8 +138,8 @@ def _fits(result: dict[str, Any]) -> str:
 
 
 def _identification_actuator(_jobs: int | None) -> str:
-    from mmam_common.params import load_rig_parameters
-    from mmam_common.units import from_si
+    from mmam_common.rig.params import load_rig_parameters
+    from mmam_common.rig.units import from_si
 
     result = shared_runs.identification("actuator")
     rig = load_rig_parameters()
@@ -161,7 +161,7 @@ def _identification_actuator(_jobs: int | None) -> str:
 
 
 def _identification_structures(_jobs: int | None) -> str:
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
 
     rig = load_rig_parameters()
     truth = {"Kt1": rig.Kt1, "K1": rig.K1, "c": rig.Kt1 * rig.Ke1 / rig.R1 + rig.B1}
@@ -213,7 +213,7 @@ def _paper_claims(jobs: int | None) -> str:
 
 TABLES: dict[str, Table] = {t.name: t for t in (
     Table("topic_qos", "docs/interfaces.md", True, 1e-9,
-          "generated from the declarations in mmam_common.qos_table (checked against the graph): no numbers move",
+          "generated from the declarations in mmam_common.ros.qos_table (checked against the graph): no numbers move",
           _topic_qos),
     Table("model_modes", "docs/model.md", True, 1e-6,
           "closed-form beam modes (root finding to 1e-12): only the printed rounding can differ", _model_modes),

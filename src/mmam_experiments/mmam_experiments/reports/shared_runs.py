@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from mmam_common.params import ParameterError
+from mmam_common.rig.params import ParameterError
 from mmam_experiments.runners.processes import repo_root
 
 __all__ = ["ENSEMBLE_N", "IDENTIFICATION_RUNS", "identification", "tuned_weights", "paper_ensemble", "base_study"]
@@ -60,7 +60,7 @@ def identification(name: str) -> dict[str, Any]:
 def tuned_weights() -> dict[str, Any]:
     """Tune ``base_integral`` and ``mmam`` once per process (``impulse_experiment --tune``'s method)."""
     if not _TUNED:
-        from mmam_common.params import load_rig_parameters
+        from mmam_common.rig.params import load_rig_parameters
         from mmam_controller.design import paper_weights
         from mmam_experiments.tuning import tune_weights
 

@@ -27,9 +27,9 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mmam_common import qos, topics
 from mmam_common.cli import int_in_range
-from mmam_common.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.ros import qos, topics
 
 __all__ = ["BARE_NODES", "PERIOD_NS", "VISION_EVERY", "BareVariant", "make_bare_node", "run_in_process", "main"]
 
@@ -199,7 +199,7 @@ def run_in_process(steps: int, executor: str | None = None, record: bool = True,
     ``record``: a recorder node subscribed to every graph topic (as ``impulse_experiment``'s),
     keeping the messages in lists.
     """
-    from mmam_common.in_process import InProcessGraph
+    from mmam_common.ros.in_process import InProcessGraph
     from mmam_experiments.runners.impulse_experiment import RECORDED_TOPICS, _make_recorder
 
     graph = InProcessGraph(executor=executor)
@@ -244,7 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``--node NAME`` and ``--steps N`` may stand anywhere on the command line (also after
     ``--ros-args``, where a process launcher appends them); the rest goes to rclpy.
     """
-    from mmam_common.node_main import spin_node
+    from mmam_common.ros.node_main import spin_node
 
     args = list(sys.argv[1:] if argv is None else argv)
     name = _take_option(args, "--node")

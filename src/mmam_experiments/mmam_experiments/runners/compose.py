@@ -15,7 +15,7 @@ This is ROS 2's composition, by hand: rclpy has no component container, and ``la
 on PyPI. A real Jazzy install runs the nodes the same way (``ros2 run mmam_experiments compose
 estimator controller bridge --ros-args --params-file ...``).
 
-Exit codes as :func:`mmam_common.node_main.spin_nodes`; 2 for an unknown or repeated node name.
+Exit codes as :func:`mmam_common.ros.node_main.spin_nodes`; 2 for an unknown or repeated node name.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
 
-from mmam_common.node_main import spin_nodes
+from mmam_common.ros.node_main import spin_nodes
 
 __all__ = ["COMPOSABLE_NODES", "node_factories", "parse_arguments", "main"]
 

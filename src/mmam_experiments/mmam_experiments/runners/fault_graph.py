@@ -2,7 +2,7 @@
 
 :class:`FaultGraph` runs the five nodes of the impulse experiment (plant, accelerometer, vision,
 estimator, controller; :func:`mmam_experiments.case.node_parameters`) on an isolated, claimed
-ROS domain (:class:`mmam_common.in_process.InProcessGraph`), plus an ``injector`` node that
+ROS domain (:class:`mmam_common.ros.in_process.InProcessGraph`), plus an ``injector`` node that
 publishes on every topic and records commands, controller status and ``/diagnostics``. A
 fault test injects one message (:meth:`FaultGraph.inject`), drops one (:meth:`drop_next`),
 removes a node (:meth:`kill`) or adds a new one (:meth:`restart`), and spins the graph until
@@ -14,10 +14,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from mmam_common import qos, topics
-from mmam_common.in_process import InProcessGraph
-from mmam_common.plausibility import FRAMES
-from mmam_common.stamps import set_stamp
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.rig.stamps import set_stamp
+from mmam_common.ros import qos, topics
+from mmam_common.ros.in_process import InProcessGraph
 from mmam_experiments.case import paper_case
 
 __all__ = ["NODE_NAMES", "TOPIC_KINDS", "FaultGraph"]

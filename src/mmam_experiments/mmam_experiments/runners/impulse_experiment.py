@@ -2,7 +2,7 @@
 
 ``impulse_experiment --mode base|base_integral|mmam`` runs the whole graph (plant,
 accelerometer, vision, estimator, controller) in sim-time lockstep in one process on one
-executor (isolated context and ROS domain: ``mmam_common.in_process.InProcessGraph``), strikes the
+executor (isolated context and ROS domain: ``mmam_common.ros.in_process.InProcessGraph``), strikes the
 tip with the plant node's scheduled strike, and prints the metrics of
 :mod:`mmam_experiments.analysis` (``--json``: exactly one JSON object on stdout).
 
@@ -30,10 +30,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
-from mmam_common import topics
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, range_text, run_tool, spec_type
-from mmam_common.params import ParameterError
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import ParameterError
+from mmam_common.rig.units import INCH_M
+from mmam_common.ros import topics
 from mmam_controller.design import WEIGHT_UNITS, DesignError, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_controller.node_params import CONTROLLER_PARAMS
@@ -106,10 +106,10 @@ def run_graph_experiment(
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from mmam_common import qos
-    from mmam_common.in_process import InProcessGraph
-    from mmam_common.plausibility import FRAMES
-    from mmam_common.stamps import set_stamp
+    from mmam_common.rig.plausibility import FRAMES
+    from mmam_common.rig.stamps import set_stamp
+    from mmam_common.ros import qos
+    from mmam_common.ros.in_process import InProcessGraph
     from mmam_controller.controller_node import ControllerNode
     from mmam_estimator.estimator_node import EstimatorNode
     from mmam_msgs.msg import Setpoint
@@ -225,8 +225,8 @@ def _make_recorder(kwargs: dict[str, Any], received: dict[str, list[Any]], write
     from rclpy.node import Node
 
     from mmam_bag.graph_types import message_class
-    from mmam_common import qos
-    from mmam_common.stamps import stamp_to_ns
+    from mmam_common.rig.stamps import stamp_to_ns
+    from mmam_common.ros import qos
 
     profiles = {topics.CONTROLLER_STATUS: qos.STATUS_QOS, topics.COMMAND: qos.COMMAND_QOS}
     node = Node("impulse_recorder", **kwargs)
@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
             return _print_report(report, args.json)
         weights = _weights_from_args(args)
         extra: dict[str, Any] = {}
-        from mmam_common.params import load_rig_parameters
+        from mmam_common.rig.params import load_rig_parameters
 
         rig = load_rig_parameters()
         if args.tune:

@@ -24,9 +24,9 @@ from typing import IO, Any
 
 import yaml
 
-from mmam_common import shutdown
-from mmam_common.domains import claim_run_domain
-from mmam_common.params import ParameterError, default_config_dir
+from mmam_common.rig.params import ParameterError, default_config_dir
+from mmam_common.ros import shutdown
+from mmam_common.ros.domains import claim_run_domain
 from mmam_experiments.case import GRAPH_NODES, merged_parameters
 
 __all__ = ["COMPOSED_PROCESS", "EXECUTABLES", "NodeExit", "ProcessGraph", "STOP_BOUND_S", "composed_processes",
@@ -83,7 +83,7 @@ STOP_BOUND_S = 2.0
 """Issue 9's bound: every node exits within this time of SIGINT or SIGTERM [s]."""
 
 FORCED_EXIT_TEXT = "shutdown deadline exceeded"
-"""What ``mmam_common.shutdown`` prints when it had to force an exit."""
+"""What ``mmam_common.ros.shutdown`` prints when it had to force an exit."""
 
 
 def repo_root() -> Path:

@@ -42,7 +42,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common import shutdown
 from mmam_common.cli import (
     EXIT_FAILED,
     EXIT_OK,
@@ -54,8 +53,9 @@ from mmam_common.cli import (
     run_tool,
     split_passthrough,
 )
-from mmam_common.domains import MAX_DOMAIN_ID
-from mmam_common.params import ParameterError
+from mmam_common.rig.params import ParameterError
+from mmam_common.ros import shutdown
+from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_controller.designs import DESIGN_NAMES
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
 from mmam_experiments.runners.processes import (
@@ -168,8 +168,8 @@ def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None
 def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str, Any]:
     """The ``--wall-clock`` report of a finished run (module docstring)."""
     from mmam_bag.reader import read_bag
-    from mmam_common import topics
-    from mmam_common.node_main import parse_cpu_report
+    from mmam_common.ros import topics
+    from mmam_common.ros.node_main import parse_cpu_report
     from mmam_experiments.analysis import analyze_bag
 
     assert result.logs is not None
@@ -200,7 +200,7 @@ def controller_report(bag: str | Path) -> dict[str, Any]:
     solve-time line, the steps that fell back to the LQR; :func:`impulse_experiment.controller_notes`);
     ``{}`` for the other modes."""
     from mmam_bag.reader import read_messages
-    from mmam_common import topics
+    from mmam_common.ros import topics
     from mmam_experiments.runners.impulse_experiment import controller_notes
 
     return controller_notes([m.message for m in read_messages(bag, [topics.CONTROLLER_STATUS])])

@@ -42,9 +42,9 @@ import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
 from mmam_common.cli import MAX_SEED, ArgumentParser, name_list, number_in, positive_seconds, print_json, probability, spec_type
-from mmam_common.domains import MAX_DOMAIN_ID
-from mmam_common.params import ParameterError, default_config_dir
-from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
+from mmam_common.rig.params import ParameterError, default_config_dir
+from mmam_common.ros.domains import MAX_DOMAIN_ID
+from mmam_common.ros.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case

@@ -80,7 +80,7 @@ class StudyRun:
 
 def run_one(bit_steps: int, order: int, state: int, linear: bool = False) -> StudyRun:
     """Simulate and identify one base experiment (see the module docstring)."""
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_ident.prbs import PrbsSignal
     from mmam_ident.workflow import identify_record
     from mmam_plant_sim.sensors import Encoder

@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from mmam_common.params import RigParameters, load_rig_parameters
+from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.errors import ExperimentError
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from mmam_common.plotting import pyplot
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_experiments.analysis import save_figure
 from mmam_experiments.studies.bound import FloatArray, RejectionBound
 

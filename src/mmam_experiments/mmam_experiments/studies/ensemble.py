@@ -43,10 +43,10 @@ from typing import Any, cast
 
 import numpy as np
 
-from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.params import AMPLIFIERS, ParameterError
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import AMPLIFIERS, ParameterError
+from mmam_common.rig.units import INCH_M
+from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.case import ImpulseCase, write_rig_variant

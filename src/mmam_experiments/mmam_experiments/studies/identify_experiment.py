@@ -33,7 +33,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common import shutdown, topics
 from mmam_common.cli import (
     ArgumentParser,
     add_standard_options,
@@ -44,8 +43,9 @@ from mmam_common.cli import (
     spec_type,
     split_passthrough,
 )
-from mmam_common.domains import MAX_DOMAIN_ID
-from mmam_common.params import ParameterError
+from mmam_common.rig.params import ParameterError
+from mmam_common.ros import shutdown, topics
+from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.runners.processes import STOP_BOUND_S, ProcessGraph, repo_root
 from mmam_plant_sim.node_params import PLANT_PARAMS
@@ -75,7 +75,7 @@ def default_prbs_clock(experiment: str, duration_s: float) -> tuple[int, int]:
     bits = EXPERIMENTS[experiment][4]
     if bits is not None:
         return bits, 0
-    from mmam_common.params import load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
     from mmam_ident.physical import base_time_constant
     from mmam_ident.prbs import RISE_TIME_PER_TIME_CONSTANT, design_for_rise_time
 

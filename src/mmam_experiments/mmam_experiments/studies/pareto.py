@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 
 from mmam_common.cli import finite_or_null
-from mmam_common.params import RigParameters, load_rig_parameters
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import RigParameters, load_rig_parameters
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
 from mmam_experiments.errors import ExperimentError
 

@@ -10,9 +10,9 @@ from typing import Any
 
 import yaml
 
-from mmam_common.params import default_config_dir
 from mmam_common.plotting import pyplot
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import default_config_dir
+from mmam_common.rig.units import INCH_M
 from mmam_experiments.analysis import save_figure
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import STROKE_PICK_FRACTION, Candidate

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, add_standard_options, fail, json_text, number_in, print_json, run_tool
-from mmam_common.units import INCH_M
+from mmam_common.rig.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import CONFIRM_TOLERANCE, Candidate, run_pareto
 from mmam_experiments.studies.pareto_io import load_screening, plot_front, write_parameter_file

@@ -39,12 +39,12 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.plausibility import load_input_limits
 from mmam_common.plotting import pyplot
-from mmam_common.stamps import s_to_ns
-from mmam_common.units import INCH_M
+from mmam_common.rig.plausibility import load_input_limits
+from mmam_common.rig.stamps import s_to_ns
+from mmam_common.rig.units import INCH_M
+from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_controller.reference import check_setpoint

@@ -35,8 +35,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.params import load_rig_parameters
-from mmam_common.units import INCH_M
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS

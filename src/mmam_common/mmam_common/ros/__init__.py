@@ -1,0 +1,1 @@
+"""The ROS runtime of every node and tool: node_main, shutdown, qos, topics, executors, ... (rclpy)."""
