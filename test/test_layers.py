@@ -150,3 +150,25 @@ def test_importing_the_rig_domain_loads_no_rclpy():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+EXPERIMENT_LAYERS = {"": {""}, "runners": {"", "runners"}, "studies": {"", "runners", "studies"},
+                     "reports": {"", "runners", "studies", "reports"}, "checks": {"", "runners", "studies", "checks"}}
+"""What each part of mmam_experiments may import (docs/architecture.md, "The tree"): the root
+(case, analysis, closed_loop, simulation, tuning, errors), then runners, studies, reports;
+checks stand beside reports."""
+
+
+def test_the_experiments_parts_import_only_the_parts_below_them():
+    root = REPO / "src" / "mmam_experiments" / "mmam_experiments"
+    bad = []
+    for path in _modules("mmam_experiments"):
+        part = path.parent.name if path.parent != root else ""
+        for name in _imported_modules(path):
+            parts = name.split(".")
+            if parts[0] != "mmam_experiments" or len(parts) < 2:
+                continue
+            target = parts[1] if parts[1] in EXPERIMENT_LAYERS else ""
+            if target not in EXPERIMENT_LAYERS[part]:
+                bad.append(f"{path.relative_to(REPO)} ({part or 'root'}) imports {name}")
+    assert bad == []

@@ -38,6 +38,8 @@ from mmam_experiments.errors import ExperimentError
 
 __all__ = [
     "STEADY_STATE_WINDOW_S",
+    "band_cell",
+    "median_band",
     "SETTLE_FRACTION",
     "BAG_TOPICS",
     "AnalysisError",
@@ -368,3 +370,16 @@ def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int =
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
+
+
+def median_band(values: Sequence[float]) -> tuple[float, float, float]:
+    """(median, p10, p90) of ``values``: the band the docs' tables print."""
+    arr = np.asarray(values, dtype=float)
+    p10, med, p90 = np.quantile(arr, (0.1, 0.5, 0.9))
+    return float(med), float(p10), float(p90)
+
+
+def band_cell(values: Sequence[float], scale: float = 1.0, digits: int = 3) -> str:
+    """``median [p10, p90]`` of ``values`` times ``scale``, ``digits`` decimals: one table cell."""
+    med, lo, hi = median_band(values)
+    return f"{med * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"

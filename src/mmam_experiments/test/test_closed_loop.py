@@ -43,7 +43,7 @@ def test_closed_loop_equals_the_in_process_graph_bit_for_bit(mode):
 @pytest.mark.slow
 def test_closed_loop_equals_the_six_process_graph_bit_for_bit(tmp_path):
     from mmam_bag.reader import read_messages
-    from mmam_experiments.runners.run_graph import run_case as run_graph_case
+    from mmam_experiments.runners.run_graph import run_graph_case
 
     case = paper_case("mmam", strike_time_s=0.2, duration_s=0.6, lvdt_seed=11, accel_seed=12, vision_seed=13)
     result = run_graph_case(case, tmp_path / "run", log=lambda _line: None)

@@ -59,12 +59,12 @@ def test_a_composed_lockstep_graph_gives_the_separate_processes_numbers_bit_for_
     from mmam_bag.reader import read_messages
     from mmam_experiments.analysis import series_from_messages
     from mmam_experiments.case import paper_case
-    from mmam_experiments.runners.run_graph import run_case
+    from mmam_experiments.runners.run_graph import run_graph_case
 
     case = paper_case("mmam", strike_time_s=0.2, duration_s=0.6, lvdt_seed=11, accel_seed=12, vision_seed=13)
     series = []
     for label, nodes in (("separate", ()), ("composed", ("estimator", "controller"))):
-        result = run_case(case, tmp_path / label, log=lambda _line: None, compose=nodes)
+        result = run_graph_case(case, tmp_path / label, log=lambda _line: None, compose=nodes)
         assert result.ok, result.errors
         assert sorted(result.exits) == sorted(graph_processes(nodes)[0])
         grouped: dict[str, list] = {}

@@ -11,7 +11,7 @@ from mmam_common.rig.params import ParameterError
 from mmam_experiments.case import paper_case
 from mmam_experiments.checks import stress_shutdown
 from mmam_experiments.runners.processes import NodeExit
-from mmam_experiments.runners.run_graph import run_case
+from mmam_experiments.runners.run_graph import run_graph_case
 
 
 def test_classify_a_node_exit():
@@ -44,4 +44,4 @@ def test_shutdown_cycles_in_each_state(tmp_path):
 def test_a_used_output_directory_is_refused(tmp_path):
     (tmp_path / "bag").mkdir()
     with pytest.raises(ParameterError, match="exists; choose another --out"):
-        run_case(paper_case("mmam", duration_s=1.0), tmp_path)
+        run_graph_case(paper_case("mmam", duration_s=1.0), tmp_path)

@@ -143,9 +143,9 @@ def _log_seconds(text: str, first: str, last: str) -> float:
 def processes_real(duration_s: float, out: Path, wall_clock: bool = False) -> dict[str, Any]:
     """``run_graph`` (lockstep, or ``--wall-clock``) of ``mmam``: rtf from the plant's log, or the report."""
     from mmam_experiments.case import paper_case
-    from mmam_experiments.runners.run_graph import run_case, wall_clock_report
+    from mmam_experiments.runners.run_graph import run_graph_case, wall_clock_report
 
-    result = run_case(paper_case("mmam", duration_s=duration_s), out, log=lambda _l: None, wall_clock=wall_clock)
+    result = run_graph_case(paper_case("mmam", duration_s=duration_s), out, log=lambda _l: None, wall_clock=wall_clock)
     if not result.ok:
         raise RuntimeError("; ".join(result.errors))
     if wall_clock:

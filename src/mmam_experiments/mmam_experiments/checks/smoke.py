@@ -5,7 +5,7 @@
     smoke [--duration 1.5] [--out DIR] [--json]
 
 For each of ``base``, ``base_integral`` and ``mmam`` (the paper's weights, the tip struck at
-0.5 s) it runs the six-process graph (:func:`mmam_experiments.runners.run_graph.run_case`) for
+0.5 s) it runs the six-process graph (:func:`mmam_experiments.runners.run_graph.run_graph_case`) for
 ``--duration`` seconds of simulated time, then checks the bag with ``bag_check``'s checks
 (corruption and lockstep completeness: every per-step topic has every step) and the
 controller status for watchdog trips. It fails (exit 1, one ``smoke: ERROR:`` line each) on
@@ -29,7 +29,7 @@ from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import AnalysisError, analyze_bag
 from mmam_experiments.case import paper_case
 from mmam_experiments.runners.processes import STOP_BOUND_S, repo_root
-from mmam_experiments.runners.run_graph import run_case
+from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = ["smoke_mode", "main"]
 
@@ -40,7 +40,7 @@ def smoke_mode(mode: str, out: Path, duration_s: float) -> dict[str, Any]:
     if run_dir.exists():
         shutil.rmtree(run_dir)
     case = paper_case(mode, duration_s=duration_s)
-    result = run_case(case, run_dir, timeout_s=300.0, log=lambda line: print(line, file=sys.stderr))
+    result = run_graph_case(case, run_dir, timeout_s=300.0, log=lambda line: print(line, file=sys.stderr))
     errors = list(result.errors)
     report: dict[str, Any] = {"mode": mode, "wall_s": round(result.wall_s, 2),
                               "slowest_exit_s": round(max((e.seconds for e in result.exits.values()), default=0.0), 3)}

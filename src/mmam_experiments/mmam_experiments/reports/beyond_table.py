@@ -25,16 +25,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from mmam_common.cli import ArgumentParser, add_standard_options, run_tool
 from mmam_common.plotting import pyplot
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
+from mmam_experiments.analysis import band_cell
 from mmam_experiments.errors import ExperimentError
 
-__all__ = ["DESIGNS", "band", "band_cell", "table", "main"]
+__all__ = ["DESIGNS", "table", "main"]
 
 DESIGNS = ("base_integral", "mmam", "mmam_tuned", "lqr_pareto", "stroke_aware")
 """Rows of the table (labels), in order; the bound is the last row."""
@@ -49,17 +48,6 @@ def _variants() -> list[Any]:
             Variant("mmam_tuned", "mmam", TUNED_MMAM_WEIGHTS),
             Variant("lqr_pareto", "lqr_pareto", default_weights("lqr_pareto")),
             Variant("stroke_aware", "stroke_aware", default_weights("stroke_aware"))]
-
-
-def band(values: Sequence[float]) -> tuple[float, float, float]:
-    arr = np.asarray(values, dtype=float)
-    p10, med, p90 = np.quantile(arr, (0.1, 0.5, 0.9))
-    return float(med), float(p10), float(p90)
-
-
-def band_cell(values: Sequence[float], scale: float = 1.0, digits: int = 3) -> str:
-    med, lo, hi = band(values)
-    return f"{med * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
 
 
 def table(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, Any]]) -> str:

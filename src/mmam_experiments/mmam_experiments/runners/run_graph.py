@@ -67,7 +67,7 @@ from mmam_experiments.runners.processes import (
     composed_processes,
 )
 
-__all__ = ["COMPOSED_PROCESS", "GraphRunResult", "graph_processes", "run_case", "main"]
+__all__ = ["COMPOSED_PROCESS", "GraphRunResult", "graph_processes", "run_graph_case", "main"]
 
 _TAG = "run_graph"
 
@@ -112,7 +112,7 @@ def graph_processes(compose: Sequence[str] = ()) -> tuple[list[str], dict[str, t
     return composed_processes(GRAPH_NODES, compose, EXECUTABLES)
 
 
-def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
+def run_graph_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
              controller_args: Sequence[str] = (), log: Callable[[str], object] = print,
              wall_clock: bool = False, compose: Sequence[str] = ()) -> GraphRunResult:
     """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
@@ -264,7 +264,7 @@ def _run(args: argparse.Namespace, controller_args: list[str]) -> int:
     case = paper_case(args.mode, impulse_Ns=args.impulse, strike_time_s=args.strike_time,
                       duration_s=args.duration, rig_file=args.rig_file,
                       lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
-    result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
+    result = run_graph_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
                       controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose)
     for line in result.errors:
         print(f"{_TAG}: ERROR: {line}", file=sys.stderr)

@@ -311,7 +311,7 @@ def _run_graph_subset(result: EnsembleResult, graph_n: int, rig_dir: Path, durat
     import shutil
 
     from mmam_experiments.analysis import analyze_bag
-    from mmam_experiments.runners.run_graph import run_case as run_graph_case
+    from mmam_experiments.runners.run_graph import run_graph_case
 
     out = Path(graph_out) if graph_out else Path(tempfile.mkdtemp(prefix="mmam_ensemble_graph_"))
     report: dict[str, list[dict[str, Any]]] = {}

@@ -48,9 +48,8 @@ from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_controller.reference import check_setpoint
-from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S
+from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.reports.beyond_table import band, band_cell
 from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 
 __all__ = ["DEFAULT_STEP_IN", "DESIGNS", "step_metrics", "run_step_case", "table", "main"]
@@ -204,7 +203,7 @@ def bands(per_case: Mapping[str, list[dict[str, Any]]]) -> dict[str, dict[str, A
     for label, runs in per_case.items():
         entry: dict[str, Any] = {}
         for key in keys:
-            med, lo, hi = band([float(r[key]) for r in runs])
+            med, lo, hi = median_band([float(r[key]) for r in runs])
             entry[key] = {"median": med, "p10": lo, "p90": hi}
         entry["settled_fraction"] = float(np.mean([bool(r["settled"]) for r in runs]))
         out[label] = entry
