@@ -7,7 +7,7 @@
     pip install sippy-unipi sysidentpy && pip install -c constraints.txt numpy
     python scripts/bench_ident.py [--repeats 5] [--json]
 
-Data: the seed's actuator experiment (corrected Eq. 20 with Table 1 values, PRBS +/-1 V,
+Data: the paper's actuator experiment (corrected Eq. 20 with Table 1 values, PRBS +/-1 V,
 2 ms, 8 s), estimation on the first 2 s, validation on 2-8 s, with (a) 2 % white and
 (b) 10 % AR(1) (pole 0.9) output noise, seeded. For each toolbox and model: the fit time
 (median of ``--repeats`` runs, after one warm-up run) and, as a ratio, the time divided by

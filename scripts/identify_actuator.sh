@@ -38,5 +38,5 @@ set -eo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 mmam_help "$0" "${1:-}"
-mmam_prepare
+mmam_env
 mmam_tool mmam_experiments identify_experiment "$@"

@@ -2,6 +2,7 @@
 #
 #   source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 #   mmam_prepare                 # set-up (idempotent, quiet) and the ROS + workspace environment
+#   mmam_env                     # the environment only (a wrapper that must start fast: no build check)
 #   mmam_tool PKG EXE "$@"       # exec one console script through scripts/ros2run
 #   mmam_pytest ARGS...          # the project's one pytest command line (plugins, config, import mode)
 #
@@ -17,6 +18,10 @@ mmam_help() { # print the calling script's first comment block when asked (-h/--
 
 mmam_prepare() {
     bash "$ROOT/scripts/setup.sh" >/dev/null
+    mmam_env
+}
+
+mmam_env() {
     local had_u=0
     case "$-" in *u*) had_u=1; set +u ;; esac
     # shellcheck disable=SC1091

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Every quantitative claim of the seed paper with the project's number, status and command
+# Every quantitative claim of the paper paper with the project's number, status and command
 # (docs/paper_claims.md):
 #
 #   scripts/paper_claims.sh [--fast] [--json] [--jobs J]

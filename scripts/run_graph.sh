@@ -21,5 +21,5 @@
 set -eo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-mmam_prepare
+mmam_env
 mmam_tool mmam_experiments run_graph "$@"

@@ -7,7 +7,7 @@
 set -euo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-mmam_prepare
+mmam_env
 cd "$ROOT"
 # The per-test timeout of pytest.ini is for the CI suite; the soak sets its own safety net.
 mmam_pytest -m soak -s -q -o timeout=0 test/faults/test_graph_soak.py "$@"

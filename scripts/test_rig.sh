@@ -6,5 +6,5 @@
 set -eo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-mmam_prepare
+mmam_env
 MMAM_RIG_TESTS=1 mmam_pytest "$ROOT/src/mmam_bridge/test/test_rig_realtime.py" "$@"

@@ -1,1 +1,1 @@
-"""Hardware bridge of the MMAM graph: frame protocol, bridge node, rig emulator (issue 14)."""
+"""Hardware bridge of the MMAM graph: frame protocol, bridge node, rig emulator."""

@@ -33,7 +33,7 @@ def test_default_file_loads_and_is_si():
 
 def test_table1_transducer_constants_agree_in_si():
     # A voice coil's back-EMF constant [V/(m/s)] equals its force constant [N/A] in SI:
-    # the seed's Table 1 values, identified separately, agree to 0.01 %.
+    # the paper's Table 1 values, identified separately, agree to 0.01 %.
     rig = load_rig_parameters()
     assert rig.Ke1 == pytest.approx(rig.Kt1, rel=2e-4)
 

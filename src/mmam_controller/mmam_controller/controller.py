@@ -59,7 +59,7 @@ CONTROL_PERIOD_S = 0.002
 
 PERIOD_TOLERANCE = 0.5
 """How far a control period may be from the design period (relative) [-]. A wall-clock loop
-jitters (issue 12 measures it); a period half again as long is a missed step, not jitter, and
+jitters (docs/benchmarks.md measures it); a period half again as long is a missed step, not jitter, and
 the discrete design no longer describes it."""
 
 N_DESIGN_MODES = 2

@@ -3,7 +3,7 @@
 The design model (:class:`DesignPlant`) is the plant's exported linear model reduced to the
 first two beam modes and discretised at the control period (Eq. 29). The cost is the output
 cost of Eq. 33 plus the integral term of Eq. 34, turned into a state cost ``Q = C_w^T W C_w``
-(Eq. 30). The gain solves the *correct* discrete algebraic Riccati equation (the seed's
+(Eq. 30). The gain solves the *correct* discrete algebraic Riccati equation (the paper's
 Eq. 32 is misprinted; docs/controller.md)::
 
     S = A^T S A - A^T S B (R + B^T S B)^{-1} B^T S A + Q            (Eq. 32, corrected)

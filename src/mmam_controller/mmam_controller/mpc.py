@@ -1,6 +1,6 @@
 """``stroke_aware``: the LQR with a constrained MPC correction that keeps the stroke off the stops.
 
-Pure: numpy/scipy only (no rclpy). Issue 15, docs/beyond_paper.md "stroke_aware".
+Pure: numpy/scipy only (no rclpy). docs/beyond_paper.md, "stroke_aware".
 
 Prestabilised MPC. The prediction model is the design model with its integral state (the
 LQR's own augmented model, 9 states), closed by the LQR gain: ``u_j = -K x_j + v_j``. For

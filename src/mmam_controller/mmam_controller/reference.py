@@ -1,4 +1,4 @@
-"""The end-point setpoint of the controller and the state reference it makes (issue 15). Pure: numpy only.
+"""The end-point setpoint of the controller and the state reference it makes. Pure: numpy only.
 
 A setpoint is the tip position ``y_ref`` [m] and, optionally, its rate ``y_ref_dot`` [m/s]
 (``mmam/setpoint``). The design model (Eq. 29) gives the state and the input that hold the tip

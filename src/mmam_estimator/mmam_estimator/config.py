@@ -62,7 +62,7 @@ class KalmanConfig:
     initial_covariance : tuple of tuple of float
         2x2 symmetric positive definite ``P_0`` [m^2, m^2/s; m^2/s, m^2/s^2].
     initialise_at_rest : bool
-        Bumpless start (issue 9): the first vision sample fused sets ``y`` to its position and
+        Bumpless start: the first vision sample fused sets ``y`` to its position and
         ``y_dot`` to 0 (the rig is at rest until then), with covariance
         ``diag(R_v, P_post[1, 1])``: the position is as good as one vision sample, the velocity
         as good as the converged filter's (:func:`periodic_steady_state`). The default is a

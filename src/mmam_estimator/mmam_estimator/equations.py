@@ -63,7 +63,7 @@ def n_step_noise_coefficients(N: int, T: float) -> tuple[float, float, float]:
     """``(a1, a2, a3)`` of Eq. 25: the ``R_w`` coefficients of ``N`` steps of Eq. 24.
 
     ``sum_{j=0}^{N-1} F^j G G^T F^jT = [[a1, a2], [a2, a3]]`` with ``F^j G = [T^2 (j + 1/2), T]``:
-    ``a1 = T^4 sum (j + 1/2)^2 = T^4 (N^3/3 - N/12)`` (the same as the seed's
+    ``a1 = T^4 sum (j + 1/2)^2 = T^4 (N^3/3 - N/12)`` (the same as the paper's
     ``N^3 T^4/3 - N T^4/12``), ``a2 = T^3 sum (j + 1/2) = N^2 T^3 / 2``, ``a3 = N T^2``.
 
     Parameters
@@ -84,7 +84,7 @@ def n_step_noise_coefficients(N: int, T: float) -> tuple[float, float, float]:
 def n_step_covariance(P: FloatArray, N: int, T: float, R_w: float) -> FloatArray:
     """Covariance just before the next vision sample, ``N`` steps after ``P`` (Eq. 25).
 
-    (The seed writes ``F_{(k+1)N}`` for the covariance ``P^-_{(k+1)N}``.)
+    (The paper writes ``F_{(k+1)N}`` for the covariance ``P^-_{(k+1)N}``.)
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ Model (Eqs. 22-23), state ``x = [y, y_dot]`` (absolute tip position [m] and velo
     z_{jN} = H x_{jN} + v_{jN},\\quad H = [1, 0]
 
 where ``u_k`` is the accelerometer sample at ``t_k`` held over ``[t_k, t_{k+1})`` and ``z`` the
-vision position. (The seed's Eq. 23 writes ``u`` for the measurement error in its first line;
+vision position. (The paper's Eq. 23 writes ``u`` for the measurement error in its first line;
 it is ``v``, as its second line says.)
 
 Noise conventions

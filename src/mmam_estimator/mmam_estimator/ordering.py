@@ -6,7 +6,7 @@ publishers; DDS orders each publisher's samples but not the two streams against 
 late vision sample is fused retroactively), but the estimate it *publishes* at ``t_k`` differs
 depending on whether the vision sample exposed at ``t_k`` came in before or after the
 accelerometer sample of ``t_k``; the controller acts on that estimate, so a multi-process run
-was not repeatable (issue 9). :class:`StampOrder` removes the race by a rule on stamps:
+was not repeatable. :class:`StampOrder` removes the race by a rule on stamps:
 
     The estimate at ``t_k`` takes exactly the vision samples whose exposure ``t_e`` satisfies
     ``t_e + L <= t_k``, where ``L`` is the camera's nominal latency (``vision_latency_s``).

@@ -41,7 +41,7 @@ def test_eq25_coefficients_are_the_sum_over_the_interval():
         j = np.arange(N) + 0.5
         a1, a2, a3 = n_step_noise_coefficients(N, T)
         assert a1 == pytest.approx(T**4 * np.sum(j**2), rel=1e-13)
-        assert a1 == pytest.approx(N**3 * T**4 / 3 - N * T**4 / 12, rel=1e-13)  # the seed's form
+        assert a1 == pytest.approx(N**3 * T**4 / 3 - N * T**4 / 12, rel=1e-13)  # the paper's form
         assert a2 == pytest.approx(T**3 * np.sum(j), rel=1e-13)
         assert a3 == pytest.approx(N * T**2, rel=1e-13)
 

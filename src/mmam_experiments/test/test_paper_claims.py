@@ -27,7 +27,7 @@ def test_the_fast_claims_as_json_have_every_key_and_a_known_status(capsys):
     assert by_claim["Eq. 9 / Fig. 4"]["status"] == "reproduced"
 
 
-@pytest.mark.skipif(not SEED.is_file(), reason="the seed paper is not next to this checkout")
+@pytest.mark.skipif(not SEED.is_file(), reason="the paper is not next to this checkout")
 def test_each_seed_line_holds_what_the_claim_quotes():
     lines = SEED.read_text(encoding="utf-8").splitlines()
     quotes = {"third_mode_share": "0.14459", "ten_times": "10 times larger", "kalman_eq25": "N^3T^4/3",

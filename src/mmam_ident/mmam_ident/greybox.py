@@ -2,7 +2,7 @@
 
 Pure (numpy/scipy and the pure plant core ``mmam_plant_sim.model``, no rclpy).
 
-Why: the corrected Eq. 20 holds for a proof mass in a rigidly held housing. On the seed's
+Why: the corrected Eq. 20 holds for a proof mass in a rigidly held housing. On the paper's
 Fig. 8 rig as this project models it, only the slide is held (``hold_base``): the beam tip
 that carries the actuator still bends, and its first mode (about 1.5 Hz with the tip
 masses) lies close to the actuator resonance (about 3 Hz), so the stroke response is of

@@ -1,6 +1,6 @@
 """Discrete-time black-box models fitted to input/output records: ARX, ARMAX, OE (Ljung 1987).
 
-Pure module (numpy/scipy). Polynomials in the delay operator q^-1 (Eq. 21 of the seed is the
+Pure module (numpy/scipy). Polynomials in the delay operator q^-1 (Eq. 21 of the paper is the
 na = nb = 2, nk = 1 case)::
 
     ARX    A(q) y(t) = B(q) u(t) + e(t)

@@ -12,14 +12,14 @@ Pure module (numpy/scipy/yaml, no rclpy). Steps:
 3. Uncertainties: the covariance of the discrete coefficients (from the fit) is propagated
    through steps 1-2 with a central-difference Jacobian (first-order, delta method).
 
-Corrected Eq. 20 (proof mass on a held actuator housing, SI; the seed prints ``C_1 K_t1`` for
+Corrected Eq. 20 (proof mass on a held actuator housing, SI; the paper prints ``C_1 K_t1`` for
 the stiffness term, which must be ``K_1``)::
 
     Y(s) / V_m(s) = (K_t1 / (R_1 m_c)) / (s^2 + ((K_t1 K_e1 / R_1 + B_1) / m_c) s + K_1 / m_c)
 
 With R_1 and m_c known, one transfer function determines K_t1, K_1 and the total damping
 ``c = K_t1 K_e1 / R_1 + B_1`` only. The split of c uses ``K_e1 = K_t1`` in SI (V s/m = N/A,
-energy conservation of the moving-magnet transducer: the seed's Table 1 values satisfy it,
+energy conservation of the moving-magnet transducer: the paper's Table 1 values satisfy it,
 0.061441 V/(in/s) = 2.419 V s/m and 0.54376 lbf/A = 2.419 N/A), so ``B_1 = c - K_t1^2 / R_1``.
 
 Base (Eq. 10 with the motor circuit, X = (r / N) theta, the beam moving as a rigid load of
@@ -341,7 +341,7 @@ def actuator_parameters(model: PolynomialModel, rig: RigParameters) -> PhysicalE
         )
     values, std = _propagate(model, mapping)
     notes = [
-        "Eq. 20 corrected: the stiffness term is K1/m_c (the seed prints C1*Kt1/m_c).",
+        "Eq. 20 corrected: the stiffness term is K1/m_c (the paper prints C1*Kt1/m_c).",
         "Only Kt1, K1 and c = Kt1*Ke1/R1 + B1 are identifiable from Y/V_m; Ke1 = Kt1 (SI, "
         "transducer energy conservation) splits c, so B1 = c - Kt1^2/R1.",
         f"Continuous numerator s-term beta1 = {continuous.beta1:.4g} m/(V s) is not in Eq. 20 and is ignored.",
@@ -383,7 +383,7 @@ def base_parameters(model: PolynomialModel, rig: RigParameters) -> PhysicalEstim
     values, std = _propagate(model, mapping)
     notes = [
         "Eq. 11 read with Eq. 10 physics: X/V_b = (Kt2 r/(R2 N)) / (s (J_tot s + B2 + Kt2 Ke2/R2)) "
-        "(the seed's C2*B2 is B2 on the motor axis).",
+        "(the paper's C2*B2 is B2 on the motor axis).",
         f"J excludes the rigid beam load (m L + M + m_c)(r/N)^2 = {load:.4g} kg m^2.",
         f"Residual stiffness alpha0 = {continuous.alpha0:.4g} 1/s^2 (0 for a pure integrator).",
     ]

@@ -1,6 +1,6 @@
 """Pseudo-random binary sequences (maximum-length LFSR sequences) for identification.
 
-Pure module (numpy only). Section 4 of the seed excites the actuator and the base with a
+Pure module (numpy only). Section 4 of the paper excites the actuator and the base with a
 PRBS of +/-1 V on a 2 ms clock for 8 s. A maximum-length sequence (m-sequence) of order n
 has period ``P = 2**n - 1``; mapped to +/-A its circular autocorrelation is ``A**2`` at lag 0
 and ``-A**2 / P`` at every other lag, so its power spectrum over one period is flat
@@ -114,7 +114,7 @@ class PrbsSignal:
     amplitude : float
         Level [V], > 0.
     n_samples : int
-        Length of the excitation [samples] (8 s / 2 ms = 4000 in the seed).
+        Length of the excitation [samples] (8 s / 2 ms = 4000 in the paper).
     bit_steps : int
         Samples per bit, >= 1 (the PRBS clock is ``bit_steps * period``).
     order : int

@@ -46,11 +46,11 @@ CHANNELS = ("coil", "base")
 
 PRBS_PARAMS = (
     ParamSpec("channel", "coil", description="coil (V_m, MMAM actuator) | base (V_b, slide motor)", choices=CHANNELS),
-    ParamSpec("amplitude", 1.0, 1e-6, 10.0, "V", "PRBS level +/-amplitude (seed: 1 V)"),
+    ParamSpec("amplitude", 1.0, 1e-6, 10.0, "V", "PRBS level +/-amplitude (paper: 1 V)"),
     ParamSpec("bit_steps", 1, 1, 10000, "", "PRBS clock as a whole number of periods (1: 2 ms)"),
     ParamSpec("order", 0, 0, 20, "", "LFSR order 2..20; 0 = smallest whose period covers the experiment"),
     ParamSpec("lfsr_state", 1, 1, 2**20 - 1, "", "initial LFSR register (non-zero; selects the phase)"),
-    ParamSpec("duration_s", 8.0, 0.002, 3600.0, "s", "length of the excitation (seed: 8 s)"),
+    ParamSpec("duration_s", 8.0, 0.002, 3600.0, "s", "length of the excitation (paper: 8 s)"),
     ParamSpec("period_s", 0.002, 1e-4, 0.1, "s", "plant step T"),
     ParamSpec("trigger", "lvdt", description="per-step plant topic answered: lvdt | encoder | truth",
               choices=tuple(TRIGGERS)),

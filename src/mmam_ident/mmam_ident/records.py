@@ -101,7 +101,7 @@ def infer_experiment(input_spec: str | None, output_spec: str | None) -> str:
 
     ``base`` if the output is the encoder (``mmam/encoder``, the slide X) or either spec names
     a base field (``base_voltage``, ``base_position``, ``base_velocity``); ``actuator``
-    otherwise (the seed's first experiment, Eq. 20). So the issue's bare form
+    otherwise (the paper's first experiment, Eq. 20). So the issue's bare form
     ``--input mmam/command --output mmam/encoder`` identifies the base from V_b.
     """
     for spec in (input_spec, output_spec):

@@ -1,10 +1,10 @@
 """The Section 4 workflow on one record: fit models, evaluate, choose, match to physics, plot.
 
 Pure (numpy/scipy; matplotlib with the Agg backend only when plotting). The record is split
-as in the seed: estimation on the first ``estimation_s`` (2 s = 1000 samples), validation on
+as in the paper: estimation on the first ``estimation_s`` (2 s = 1000 samples), validation on
 the rest (2-8 s). Every model is simulated from the start of the record (the rig is at rest
 there, so zero initial conditions are right) and scored on the validation part, which
-avoids the initial-condition transient the seed's Figs. 9-14 show at 2 s.
+avoids the initial-condition transient the paper's Figs. 9-14 show at 2 s.
 """
 
 from __future__ import annotations
@@ -217,7 +217,7 @@ def identify_record(
     na, nb, nk : int
         Orders (Eq. 21: 2, 2, 1).
     estimation_s : float
-        Length of the estimation part [s] (2 s in the seed).
+        Length of the estimation part [s] (2 s in the paper).
     rig : RigParameters, optional
         Known parameters for the physical match; skipped when None.
     refine : bool or sequence of str

@@ -9,7 +9,7 @@ from mmam_ident.physical import actuator_transfer_function, base_transfer_functi
 from mmam_ident.prbs import PrbsSignal
 
 SAMPLE_TIME = 0.002
-N_SAMPLES = 4000  # 8 s, the seed's record
+N_SAMPLES = 4000  # 8 s, the paper's record
 N_ESTIMATION = 1000  # the first 2 s
 
 
@@ -30,7 +30,7 @@ def discretize(num, den, sample_time=SAMPLE_TIME):
 
 @pytest.fixture(scope="session")
 def actuator_experiment(rig):
-    """(u, y_noise_free, num_d, den_d): the corrected Eq. 20 driven by the seed's PRBS."""
+    """(u, y_noise_free, num_d, den_d): the corrected Eq. 20 driven by the paper's PRBS."""
     num_d, den_d = discretize(*actuator_transfer_function(rig))
     u = PrbsSignal(1.0, N_SAMPLES).samples()
     return u, signal.lfilter(num_d, den_d, u), num_d, den_d

@@ -14,7 +14,7 @@ from mmam_ident.models import (
     fit_percent,
 )
 
-N_ESTIMATION = 1000  # the seed's first 2 s at 2 ms
+N_ESTIMATION = 1000  # the paper's first 2 s at 2 ms
 
 
 def _white(rng, y, ratio):

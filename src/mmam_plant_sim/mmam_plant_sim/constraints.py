@@ -31,14 +31,14 @@ A unilateral constraint is released *at* its boundary (when its force changes si
 coordinate then sits on the boundary up to round-off (``X_m = X + b/2`` is a sum: its last bit
 depends on the CPU's floating-point path). An exact ``>`` test there decided, by that last bit,
 whether the chain re-engaged at once, and the stick-slip run that followed differed by 11 mm
-between OpenBLAS kernels (issue 9: ``OPENBLAS_CORETYPE=Sandybridge`` against the default on
+between OpenBLAS kernels (measured: ``OPENBLAS_CORETYPE=Sandybridge`` against the default on
 one machine). 1 pm is far above round-off at these sizes (1e-19 m) and far below what a
 coordinate moves in one 0.2 ms sub-step (1e-7 m or more when it moves at all), so a real
 impact is never missed or delayed by more than a sub-step."""
 
 REST_VELOCITY_MPS = 1e-12
 """A slide velocity at or below this is rest, up to round-off [m/s]: Coulomb friction then acts
-against the breakaway direction, not against the sign of the round-off. (Issue 9: a slide
+against the breakaway direction, not against the sign of the round-off. (Measured: a slide
 stuck at +2e-18 m/s on one CPU path and -5e-19 m/s on another took the friction in opposite
 directions; the runs then ended 11 mm apart.) The slide moves at 1e-5 m/s or more one
 sub-step after any breakaway, so no real motion is this slow."""

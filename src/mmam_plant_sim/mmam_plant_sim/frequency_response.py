@@ -51,7 +51,7 @@ DEFAULT_AMPLITUDE_V = {"coil": 1.0, "base": 10.0}
 
 
 PEAK_RTOL = 1e-7
-"""Relative tolerance of a refined resonance peak's frequency [-] (issue 11 asks 0.01 %)."""
+"""Relative tolerance of a refined resonance peak's frequency [-]: 0.01 %."""
 
 
 def find_peaks(freqs_hz: np.ndarray, magnitude: np.ndarray,

@@ -229,7 +229,7 @@ class PlantStepper:
     simulator : Simulator
         The physics (``PlantSimulator``); stepped with a zero-order hold over each period.
     period_ns : int
-        Control period T [ns] (2 ms in the seed, Section 4).
+        Control period T [ns] (2 ms in the paper, Section 4).
     stop_after_ns : int
         Simulated time at which stepping stops; 0 = never [ns].
     start_ns : int

@@ -16,7 +16,7 @@ with Gamma_i = m int phi_i + M phi_i(L) (Eq. 7's bracket). Stiffness diag(omega_
 damping diag(2 zeta omega_i, (B2 + Kt2 Ke2 / R2)(N/r)^2, B1 + Kt1 Ke1 / R1), generalized
 forces: coil Kt1 V_m / R1 on s (internal force between tip and proof mass, Eq. 20
 corrected), motor (N/r) Kt2 V_b / R2 on X (Eq. 10), external tip force F on X and
-phi_i(L) F on q_i. See docs/model.md for the derivation and the seed's typos.
+phi_i(L) F on q_i. See docs/model.md for the derivation and the paper's typos.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Sensor models: accelerometer, landmark-vision camera, motor encoder, LVDT.
 
 Pure module (numpy). Every random sensor owns a seeded ``numpy.random.Generator`` so runs
-are reproducible. Noise is white Gaussian, as the seed's estimator assumes (Section 5).
+are reproducible. Noise is white Gaussian, as the paper's estimator assumes (Section 5).
 """
 
 from __future__ import annotations

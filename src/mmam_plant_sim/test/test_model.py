@@ -42,7 +42,7 @@ def test_state_input_output_names():
 
 @pytest.mark.parametrize("zeta", [0.0, 0.02])
 def test_coil_to_tip_acceleration_is_eq9_corrected(zeta):
-    """Eq. 9 with Kt1 where the seed prints Ke1: -Kt1/R1 q s^2 / (p (s^2 + Z/m_c) + q Z)."""
+    """Eq. 9 with Kt1 where the paper prints Ke1: -Kt1/R1 q s^2 / (p (s^2 + Z/m_c) + q Z)."""
     rig = RIG.replace(modal_damping=zeta)
     h = beam_tip_accelerance(rig, 3)  # q/p
     z = (rig.Kt1 * rig.Ke1 / rig.R1 + rig.B1) * S + rig.K1
@@ -120,7 +120,7 @@ def test_transfer_function_matches_state_space():
 
 
 def test_actuator_on_a_rigid_fixed_tip_is_eq20_corrected():
-    """Eq. 20 with C1 K1 / m_c in the denominator (the seed prints C1 Kt1 / m_c)."""
+    """Eq. 20 with C1 K1 / m_c in the denominator (the paper prints C1 Kt1 / m_c)."""
     stiff = RIG.replace(E=RIG.E * 1e8)  # beam ~rigid: the tip stays put
     model = build_linear_model(stiff, 1, hold_base=True)
     omega_hand = math.sqrt(RIG.K1 / RIG.m_c)

@@ -2,7 +2,7 @@
 
 Pure module (no rclpy). Two things live here:
 
-* :class:`RigParameters` — the physical parameters of the seed's Tables 1 and 2 plus the
+* :class:`RigParameters` — the physical parameters of the paper's Tables 1 and 2 plus the
   documented choices (``docs/parameters.md``), all in SI, with :func:`load_rig_parameters`
   reading the YAML file of paper-unit entries and :func:`rig_from_paper_units` doing the
   conversion and validation.
@@ -136,7 +136,7 @@ class RigParameters:
         Moment of inertia on the motor axis, slide carriage and drive included, beam and
         actuator excluded [kg*m^2] (Table 2).
     B2 : float
-        Viscous friction on the motor axis [N*m/(rad/s)] (missing from the seed).
+        Viscous friction on the motor axis [N*m/(rad/s)] (missing from the paper).
     modal_damping : float
         Damping ratio of every beam mode [-] (choice).
     stroke_limit : float
@@ -249,7 +249,7 @@ class RigParameters:
 
     @property
     def meters_per_motor_rad(self) -> float:
-        """Slide travel per motor radian, r / N [m/rad] (the seed's C2, docs/parameters.md)."""
+        """Slide travel per motor radian, r / N [m/rad] (the paper's C2, docs/parameters.md)."""
         return self.r / self.N
 
     @property

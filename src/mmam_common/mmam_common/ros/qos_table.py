@@ -1,4 +1,4 @@
-"""Every topic of the graph with its endpoints and their QoS, declared once (issue 13).
+"""Every topic of the graph with its endpoints and their QoS, declared once.
 
 :data:`ENDPOINTS` says, for each topic, which node publishes or subscribes with which named
 profile of :mod:`mmam_common.ros.qos`. :func:`markdown` makes the table of docs/interfaces.md

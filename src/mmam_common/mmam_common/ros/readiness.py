@@ -2,7 +2,7 @@
 
 Pure module (no rclpy). In a multi-process graph, DDS discovery takes 0.1-2 s per pair of
 endpoints and finishes in no fixed order. A reliable, volatile publisher drops what it
-publishes before it has matched a subscription: issue 9 found a bag whose first 0.9 s of
+publishes before it has matched a subscription: a bag was found whose first 0.9 s of
 commands were missing although the plant had waited for *its own* subscribers. The rule here
 covers every pair of the graph:
 

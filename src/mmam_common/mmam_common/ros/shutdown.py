@@ -1,7 +1,7 @@
 """Bounded shutdown on SIGINT and SIGTERM, for every mmam node and tool.
 
 Why not rclpy's own signal handling: with it, a node spinning in ``rclpy.spin`` sometimes
-never woke from ``rcl_wait`` after SIGINT (issue 9: a ``py-spy`` dump showed the main thread
+never woke from ``rcl_wait`` after SIGINT (a ``py-spy`` dump showed the main thread
 idle in Fast DDS ``WaitSet::wait`` seconds after the signal; 1 run in 8 of the six-process
 graph here). Two things combine there: rclpy's handler wakes a wait set only through the
 executor's SIGINT guard condition, and a background job of a non-interactive shell (how
@@ -41,7 +41,7 @@ SPIN_POLL_S = 0.05
 between a signal and the node noticing it (plus the callback running at that moment)."""
 
 SHUTDOWN_DEADLINE_S = 1.6
-"""Steady time from the first SIGINT/SIGTERM to a forced exit [s]. Issue 9 asks every node and
+"""Steady time from the first SIGINT/SIGTERM to a forced exit [s]. Every node and
 tool to exit within 2 s; a graceful exit measured here takes 0.05-0.4 s (poll period, node
 teardown, recorder flush), so 1.6 s leaves the forced exit itself inside the 2 s bound."""
 

@@ -15,7 +15,7 @@ Cycle ``i`` stops the graph in one of three states, in turn, with SIGINT and SIG
     callbacks and inside ``rcl_wait``).
 ``after_plant``
     after the plant ended its run (``exit_on_stop``): the others idle in ``rcl_wait``, which is
-    where issue 9 found them hung.
+    where nodes were once found hung.
 
 A node passes a cycle when it exits by itself within 2 s with code 0 (``spin_node``'s clean
 end), without the shutdown deadline guard. A signal that arrives before the Python

@@ -1,4 +1,4 @@
-"""``beyond_table``: the designs of issue 15 against each other and against the bound, over the ensemble.
+"""``beyond_table``: the designs beyond the paper against each other and against the bound, over the ensemble.
 
 Pure module (no rclpy). Over the ensemble's family (``ensemble.sample_cases``, the non-linear
 closed loop of the node cores: the graph's numbers, bit for bit, ``test_closed_loop``): the

@@ -1,4 +1,4 @@
-"""``paper_claims``: every quantitative claim of the seed paper, with this project's number.
+"""``paper_claims``: every quantitative claim of the paper, with this project's number.
 
 ::
 
@@ -134,7 +134,7 @@ def _mode_frequencies(_jobs: int | None) -> Claim:
         "shown in Figs. 4, 6 and 7; no value printed",
         "beam with the tip mass M (Eqs. 1-6): " + ", ".join(f"{f:.4g}" for f in modes.freq_hz) + " Hz",
         "not_checkable",
-        "the seed prints no frequency; its Bode plots are not readable to better than a factor of about 1.2. "
+        "the paper prints no frequency; its Bode plots are not readable to better than a factor of about 1.2. "
         "docs/model.md lists the modes of every configuration.",
         "scripts/reproduce.sh model_modes (docs/model.md)",
     )
@@ -171,7 +171,7 @@ def _third_mode(_jobs: int | None) -> Claim:
         _status(abs(share / THIRD_MODE_SHARE_PERCENT - 1) <= SHARE_RTOL),
         f"metric: amplitude phi_3(L)^2/w_3 over phi_1(L)^2/w_1 of the tip displacement after a tip impulse "
         f"(beam with tip mass M). {abs(share / THIRD_MODE_SHARE_PERCENT - 1):.1%} from the paper; the two beam "
-        "lengths of the seed bracket its figure.",
+        "lengths of the paper bracket its figure.",
         "scripts/ros2run mmam_experiments paper_claims --fast",
     )
 
@@ -234,11 +234,11 @@ def _kalman_eq25(_jobs: int | None) -> Claim:
     worst = 0.0
     for n in (1, 5, 15, 40):
         t = 2e-3
-        seed = (n**3 * t**4 / 3 - n * t**4 / 12, n**2 * t**3 / 2, n * t**2)
+        printed = (n**3 * t**4 / 3 - n * t**4 / 12, n**2 * t**3 / 2, n * t**2)
         fj = [np.array([t**2 * (j + 0.5), t]) for j in range(n)]
         explicit = np.sum([np.outer(g, g) for g in fj], axis=0)
         ours = n_step_noise_coefficients(n, t)
-        for a, b, c in zip(seed, ours, (explicit[0, 0], explicit[0, 1], explicit[1, 1])):
+        for a, b, c in zip(printed, ours, (explicit[0, 0], explicit[0, 1], explicit[1, 1])):
             worst = max(worst, abs(a - b) / abs(c), abs(b - c) / abs(c))
     return Claim(
         "Eq. 25: the N-step covariance growth a1 = N^3 T^4/3 - N T^4/12, a2 = N^2 T^3/2, a3 = N T^2",
@@ -264,7 +264,7 @@ def _kalman_accuracy(_jobs: int | None) -> Claim:
         f"{vision * 1e3:g} mm every {n * 2} ms; std y' {d['std_ydot_post_mps'] * 1e3:.2f}-"
         f"{d['std_ydot_prior_mps'] * 1e3:.2f} mm/s",
         _status(ok),
-        "the seed gives no noise figures: 0.05 m/s^2 and 0.5 mm are this project's choices (config/nodes.yaml). "
+        "the paper gives no noise figures: 0.05 m/s^2 and 0.5 mm are this project's choices (config/nodes.yaml). "
         "The estimate is better than the camera alone between frames, at the accelerometer's rate "
         "(docs/estimator.md, measured fusion 5.9-7.4x better than the held camera).",
         "scripts/ros2run mmam_estimator kalman_design --period 0.002 --vision-every 15 --accel-std 0.05 "
@@ -294,7 +294,7 @@ def _table1(_jobs: int | None) -> Claim:
     return Claim(
         "Table 1 (K_t1, K_e1, K_1, B_1) from the OE model of Eq. 21 matched to Eq. 20 (Section 4.1)",
         SEED_LINES["table1"],
-        "Table 1's values", f"housing held: the seed's Eq. 20 match gives {fmt(bench_eq20)}; slide held only: "
+        "Table 1's values", f"housing held: the paper's Eq. 20 match gives {fmt(bench_eq20)}; slide held only: "
         f"{fmt(slide_eq20)}, and the rig-model fit {fmt(slide_rig)}",
         _status(worst_bench < 0.01),
         "the simulated rig's truth is Table 1, so this checks the procedure: it recovers Table 1 within 1 % when "
@@ -522,7 +522,7 @@ def _cell(text: str) -> str:
 
 def markdown(claims: Sequence[Claim]) -> str:
     """The claims as one markdown table."""
-    lines = ["| claim | seed line | paper | ours | status | why | command |", "|---|---|---|---|---|---|---|"]
+    lines = ["| claim | paper line | paper | ours | status | why | command |", "|---|---|---|---|---|---|---|"]
     for c in claims:
         lines.append("| " + " | ".join(_cell(str(getattr(c, k))) if k != "command" else f"`{_cell(c.command)}`"
                                        for k in KEYS) + " |")

@@ -20,7 +20,7 @@ tool.
 
 Tolerances come from measurement, not from hope: the ensemble's per-case metrics differ by at
 most 3.5e-4 (relative) between the default OpenBLAS kernel and ``OPENBLAS_CORETYPE=Sandybridge``
-with ``NPY_DISABLE_CPU_FEATURES`` (AVX-512 off) on one machine (issue 9), so a band edge over
+with ``NPY_DISABLE_CPU_FEATURES`` (AVX-512 off) on one machine, so a band edge over
 50 cases moves less than that; the check allows 1 % (30 times more) plus a floor of one unit
 in the last printed digit.
 """

@@ -26,7 +26,7 @@ from mmam_experiments.runners.processes import repo_root
 __all__ = ["ENSEMBLE_N", "IDENTIFICATION_RUNS", "identification", "tuned_weights", "paper_ensemble", "base_study"]
 
 ENSEMBLE_N = 50
-"""Cases of the documented ensembles (issue 9's default)."""
+"""Cases of the documented ensembles (the ensemble's default)."""
 
 IDENTIFICATION_RUNS = {
     "actuator": ["identify_actuator.sh"],

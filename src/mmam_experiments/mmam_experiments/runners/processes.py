@@ -80,7 +80,7 @@ def composed_processes(nodes: Sequence[str], compose: Sequence[str],
 
 
 STOP_BOUND_S = 2.0
-"""Issue 9's bound: every node exits within this time of SIGINT or SIGTERM [s]."""
+"""The shutdown bound: every node exits within this time of SIGINT or SIGTERM [s]."""
 
 FORCED_EXIT_TEXT = "shutdown deadline exceeded"
 """What ``mmam_common.ros.shutdown`` prints when it had to force an exit."""

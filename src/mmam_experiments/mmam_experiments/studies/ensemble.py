@@ -7,7 +7,7 @@
              [--amplifier voltage|current]
 
 One run of the saturated, stick-slip loop is not a result: its numbers move with the last bit
-of a float (another CPU, another BLAS kernel) and with 0.2 % of the impulse (issue 9). This
+of a float (another CPU, another BLAS kernel) and with 0.2 % of the impulse. This
 tool runs each *variant* (a control mode with its weights; default: the paper's three figures)
 over the same seeded family of N cases (:func:`sample_cases`):
 
@@ -115,7 +115,7 @@ class CaseSample:
 
 def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05,
                  amplifier: str | None = None) -> list[CaseSample]:
-    """The seeded family of issue 9 (module docstring); sample i depends only on (seed, i).
+    """The seeded family of cases (module docstring); sample i depends only on (seed, i).
     ``amplifier`` sets the rig's amplifier kind for the whole family (None: the rig file's)."""
     samples = []
     for i in range(n):

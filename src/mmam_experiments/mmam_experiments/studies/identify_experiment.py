@@ -67,7 +67,7 @@ SAMPLE_TIME_S = 2e-3
 def default_prbs_clock(experiment: str, duration_s: float) -> tuple[int, int]:
     """(bit steps, LFSR order; 0 = automatic) of an experiment's PRBS by default.
 
-    The actuator: the seed's one bit per 2 ms step. The base: Landau's rule
+    The actuator: the paper's one bit per 2 ms step. The base: Landau's rule
     (:func:`mmam_ident.prbs.design_for_rise_time`) on the slide's 10-90 % velocity rise time,
     ``ln 9 * J_tot / (B2 + K_t2 K_e2 / R2)`` from Table 2 (0.57 s: 48 steps of 2 ms, order 6,
     for 8 s). docs/identification.md "PRBS bit length of the base".
@@ -109,7 +109,7 @@ class IdentificationCase:
     prbs_order : int
         LFSR order (0: the smallest whose period covers the excitation).
     duration_s : float
-        Excitation length [s] (seed: 8 s).
+        Excitation length [s] (paper: 8 s).
     linear : bool
         Every plant non-linearity off.
     lvdt_noise_std : float or None

@@ -1,7 +1,7 @@
 """The Pareto search over the LQR weights, median rms against peak stroke: the computation of
 ``pareto_tune`` (its files: :mod:`.pareto_io`; its command line: :mod:`.pareto_tune`).
 
-Pure module (numpy/scipy, no rclpy). The seed says there is "no systematic way" to choose Q and
+Pure module (numpy/scipy, no rclpy). The paper says there is "no systematic way" to choose Q and
 R beyond many simulations; this tool makes the many simulations systematic. Weights (paper
 units: q1 on y [1/in^2], q2 on the stroke Y - y [1/in^2], q3 on y_dot [1/(in/s)^2], q4 on the
 integral of y [1/(in s)^2], r1 on V_m and r2 on V_b [1/V^2]) of the ``mmam`` design; q1 stays 1

@@ -1,4 +1,4 @@
-"""``step_experiment``: a step of the end-point setpoint, held, in every mode, over the ensemble (issue 15).
+"""``step_experiment``: a step of the end-point setpoint, held, in every design, over the ensemble.
 
 ::
 

@@ -1,4 +1,4 @@
-"""``stroke_aware_grid``: the weight grid behind ``stroke_aware``'s weights (issue 15).
+"""``stroke_aware_grid``: the weight grid behind ``stroke_aware``'s weights.
 
 Pure module (numpy/scipy, no rclpy). ``stroke_aware`` is the LQR with a constrained MPC
 correction (:mod:`mmam_controller.mpc`); once the MPC keeps the proof mass off the stops, the
