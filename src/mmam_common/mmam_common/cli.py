@@ -13,6 +13,35 @@ from typing import Any, NoReturn
 
 from mmam_common.rig.params import ParameterError
 
+__all__ = [
+    "MAX_SEED",
+    "MAX_JOBS",
+    "ArgumentParser",
+    "fail",
+    "int_in_range",
+    "number_in",
+    "name_list",
+    "range_text",
+    "spec_type",
+    "spec_help",
+    "JsonOutputError",
+    "json_text",
+    "print_json",
+    "positive_float",
+    "positive_seconds",
+    "probability",
+    "EXIT_OK",
+    "EXIT_FAILED",
+    "EXIT_CONFIG",
+    "EXIT_INTERRUPTED",
+    "StandardOption",
+    "STANDARD_OPTIONS",
+    "add_standard_options",
+    "split_passthrough",
+    "run_tool",
+    "finite_or_null",
+]
+
 MAX_SEED = 2**32 - 1
 """Largest ``--seed`` a tool takes: numpy's legacy seed range (every seed also fits a SeedSequence)."""
 MAX_JOBS = 64

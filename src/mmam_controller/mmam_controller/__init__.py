@@ -1,1 +1,130 @@
-"""LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6)."""
+"""LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6).
+Re-exported here: the pure cores and the registry of control designs (the node imports rclpy)."""
+
+from __future__ import annotations
+
+from mmam_controller.controller import (
+    CONTROL_PERIOD_S,
+    N_DESIGN_MODES,
+    ControlStep,
+    EngageGate,
+    LqrController,
+    Measurement,
+    design_plant_for_mode,
+)
+from mmam_controller.design import (
+    LQR_DESIGNS,
+    WEIGHT_UNITS,
+    ControllerGain,
+    DesignError,
+    DesignPlant,
+    LqrDesign,
+    LqrWeights,
+    augment_with_integral,
+    design_controller_gain,
+    design_plant_from_linear_model,
+    paper_weights,
+    pareto_weights,
+    solve_lqr,
+    validate_lqr_problem,
+    weight_matrices,
+)
+from mmam_controller.designs import (
+    DESIGN_NAMES,
+    DESIGNS,
+    FREE_PROOF_MASS_DESIGNS,
+    ControlDesign,
+    build_controller,
+    default_weights,
+    design_of,
+)
+from mmam_controller.inputs import (
+    INPUT_KINDS,
+    FreshnessWatchdog,
+    LockstepInputs,
+    StepDecision,
+)
+from mmam_controller.mpc import (
+    STROKE_AWARE_WEIGHTS,
+    MpcSettings,
+    MpcStats,
+    StrokeAwareController,
+    StrokeAwareMpc,
+)
+from mmam_controller.node_params import (
+    CONTROLLER_PARAMS,
+    DESIGN_PARAMS,
+    SYNC_CLOCKS,
+    design_from_values,
+)
+from mmam_controller.observer import (
+    DEFAULT_MEASUREMENT_STD,
+    ObserverGain,
+    ObserverNoise,
+    StateObserver,
+    design_observer,
+)
+from mmam_controller.reference import (
+    ZERO_REFERENCE,
+    Reference,
+    ReferenceModel,
+    SetpointError,
+    SetpointSchedule,
+    check_setpoint,
+)
+
+__all__ = [
+    "CONTROLLER_PARAMS",
+    "CONTROL_PERIOD_S",
+    "ControlDesign",
+    "ControlStep",
+    "ControllerGain",
+    "DEFAULT_MEASUREMENT_STD",
+    "DESIGNS",
+    "DESIGN_NAMES",
+    "DESIGN_PARAMS",
+    "DesignError",
+    "DesignPlant",
+    "EngageGate",
+    "FREE_PROOF_MASS_DESIGNS",
+    "FreshnessWatchdog",
+    "INPUT_KINDS",
+    "LQR_DESIGNS",
+    "LockstepInputs",
+    "LqrController",
+    "LqrDesign",
+    "LqrWeights",
+    "Measurement",
+    "MpcSettings",
+    "MpcStats",
+    "N_DESIGN_MODES",
+    "ObserverGain",
+    "ObserverNoise",
+    "Reference",
+    "ReferenceModel",
+    "STROKE_AWARE_WEIGHTS",
+    "SYNC_CLOCKS",
+    "SetpointError",
+    "SetpointSchedule",
+    "StateObserver",
+    "StepDecision",
+    "StrokeAwareController",
+    "StrokeAwareMpc",
+    "WEIGHT_UNITS",
+    "ZERO_REFERENCE",
+    "augment_with_integral",
+    "build_controller",
+    "check_setpoint",
+    "default_weights",
+    "design_controller_gain",
+    "design_from_values",
+    "design_observer",
+    "design_of",
+    "design_plant_for_mode",
+    "design_plant_from_linear_model",
+    "paper_weights",
+    "pareto_weights",
+    "solve_lqr",
+    "validate_lqr_problem",
+    "weight_matrices",
+]

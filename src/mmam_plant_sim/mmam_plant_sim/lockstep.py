@@ -28,6 +28,25 @@ from mmam_common.rig.params import ParameterError, check_number
 from mmam_common.rig.time_rule import StampRule, TimeVerdict
 from mmam_plant_sim.errors import PlantError
 
+__all__ = [
+    "CLOCKS",
+    "DIAGNOSTICS_PERIOD_NS",
+    "MAX_EXTERNAL_FORCE_N",
+    "MAX_FORCE_DURATION_S",
+    "MAX_PENDING_PULSES",
+    "MAX_COMMAND_V",
+    "Verdict",
+    "Simulator",
+    "StepperCounts",
+    "ForcePulse",
+    "ForceSchedule",
+    "make_pulse",
+    "check_period",
+    "PlantStepper",
+    "StampVerdict",
+    "StampFilter",
+]
+
 CLOCKS = ("lockstep", "free_run", "wall_clock")
 """How the plant keeps time: the values of its ``mode`` parameter (docs/interfaces.md, "The plant's clocks")."""
 

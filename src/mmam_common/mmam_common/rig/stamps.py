@@ -8,6 +8,17 @@ from __future__ import annotations
 
 from typing import Protocol, SupportsInt
 
+__all__ = [
+    "NS_PER_S",
+    "StampLike",
+    "MutableStamp",
+    "stamp_to_ns",
+    "ns_to_sec_nsec",
+    "set_stamp",
+    "ns_to_s",
+    "s_to_ns",
+]
+
 NS_PER_S = 1_000_000_000
 
 

@@ -12,6 +12,17 @@ factors; in SI they are 1 and disappear from the equations.
 
 from __future__ import annotations
 
+__all__ = [
+    "INCH_M",
+    "POUND_MASS_KG",
+    "STANDARD_GRAVITY_MPS2",
+    "POUND_FORCE_N",
+    "OUNCE_FORCE_N",
+    "UNIT_TO_SI",
+    "to_si",
+    "from_si",
+]
+
 INCH_M = 0.0254
 """One inch in metres (exact)."""
 
