@@ -172,3 +172,18 @@ def test_the_experiments_parts_import_only_the_parts_below_them():
             if target not in EXPERIMENT_LAYERS[part]:
                 bad.append(f"{path.relative_to(REPO)} ({part or 'root'}) imports {name}")
     assert bad == []
+
+
+@pytest.mark.parametrize("init", sorted((REPO / "src").glob("mmam_*/mmam_*/**/__init__.py")),
+                         ids=lambda p: str(p.parent.relative_to(REPO / "src")))
+def test_a_package_re_exports_its_api_and_no_name_hides_a_module(init):
+    """Each package says what its public API is (``__all__``, as rosbags does); a re-exported
+    name never hides a submodule (``from mmam_plant_sim import frequency_response`` is the tool)."""
+    tree = ast.parse(init.read_text(encoding="utf-8"))
+    names = [ast.literal_eval(n.value) for n in tree.body
+             if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in n.targets)]
+    if init.parent.name in ("ros", "runners", "studies", "reports", "checks", "mmam_testing"):
+        return  # the runtime and the tools: their modules are the API (importing them loads rclpy)
+    assert names, f"{init.relative_to(REPO)}: no __all__"
+    submodules = {p.stem for p in init.parent.glob("*.py")} | {p.name for p in init.parent.iterdir() if p.is_dir()}
+    assert set(names[0]) & submodules == set()

@@ -45,7 +45,6 @@ from mmam_plant_sim.model import (
     build_linear_model,
     build_reaction_ignored_model,
     discretize,
-    frequency_response,
     transfer_function,
 )
 from mmam_plant_sim.node_params import (
@@ -113,7 +112,6 @@ __all__ = [
     "check_period",
     "discretize",
     "frequency_equation",
-    "frequency_response",
     "make_pulse",
     "solve_modes",
     "transfer_function",
