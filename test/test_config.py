@@ -3,7 +3,8 @@
 import pytest
 import yaml
 
-from mmam_common.rig.params import default_config_dir, validate_values
+from mmam_common.rig.params import default_config_dir
+from mmam_common.rig.validation import validate_values
 from mmam_controller.controller_node import CONTROLLER_PARAMS
 from mmam_estimator.estimator_node import ESTIMATOR_PARAMS
 from mmam_plant_sim.accelerometer_node import ACCEL_PARAMS

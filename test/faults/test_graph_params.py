@@ -12,7 +12,7 @@ import math
 import pytest
 from rclpy.parameter import Parameter
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_controller.controller_node import ControllerNode
 from mmam_estimator.estimator_node import EstimatorNode
 from mmam_plant_sim.accelerometer_node import AccelerometerNode

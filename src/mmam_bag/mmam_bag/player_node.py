@@ -32,8 +32,8 @@ from mmam_bag.playback import (
 )
 from mmam_bag.reader import BagError, read_bag
 from mmam_bag.typestore import get_typestore
-from mmam_common.rig.params import ParameterError, ParamSpec
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
 from mmam_common.ros.node_main import spin_node
 from mmam_common.ros.ros_params import declare_and_read

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
 from mmam_bag.playback import parse_topic_list
 from mmam_bag.writer import STORAGES, BagWriteError, BagWriter
-from mmam_common.rig.params import ParameterError, ParamSpec
+from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter

@@ -8,8 +8,8 @@ from rclpy.parameter import Parameter
 
 from mmam_bag.player_node import PARAMS, PlayerNode, check_values
 from mmam_bag.writer import BagWriter
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.stamps import stamp_to_ns
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos, topics
 from mmam_testing.graph_harness import GraphHarness
 

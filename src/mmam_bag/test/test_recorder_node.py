@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 from mmam_bag.reader import read_messages
 from mmam_bag.recorder_node import PARAMS, RecorderNode, default_output_name
 from mmam_bag.typestore import TypestoreError, message_definition
-from mmam_common.rig.params import ParameterError, validate_values
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos
 
 

@@ -145,7 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``calibrate``."""
     from mmam_bridge.node_params import default_calibration_file
     from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
-    from mmam_common.rig.params import ParameterError, load_rig_parameters
+    from mmam_common.rig.params import load_rig_parameters
+    from mmam_common.rig.validation import ParameterError
 
     p = ArgumentParser(prog="calibrate", description="The bridge's calibration from the rig at rest.")
     p.add_argument("--out", required=True, help="calibration YAML to write")

@@ -7,7 +7,7 @@ from typing import Any
 from mmam_bridge.calibration import Calibration, load_calibration
 from mmam_bridge.landmark import CameraModel
 from mmam_bridge.node_params import default_calibration_file
-from mmam_common.rig.params import ParameterError, ParamSpec, validate_values
+from mmam_common.rig.validation import ParameterError, ParamSpec, validate_values
 
 __all__ = ["CAMERA_VISION_PARAMS", "CAMERA_EMULATOR_PARAMS", "vision_settings", "camera_model"]
 

@@ -10,7 +10,8 @@ from typing import Any
 from mmam_bridge.bridge_core import BridgeConfig
 from mmam_bridge.calibration import Calibration, load_calibration
 from mmam_common.rig.loop_params import input_depth_spec
-from mmam_common.rig.params import ParameterError, ParamSpec, default_config_dir, load_rig_parameters, validate_values
+from mmam_common.rig.params import default_config_dir, load_rig_parameters
+from mmam_common.rig.validation import ParameterError, ParamSpec, validate_values
 
 __all__ = ["BRIDGE_PARAMS", "BridgeSettings", "bridge_settings", "default_calibration_file"]
 

@@ -43,7 +43,8 @@ from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
-from mmam_common.rig.params import ParameterError, load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_common.ros.runtime import settle_garbage_collector
 

@@ -9,7 +9,7 @@ import pytest
 from mmam_bridge.node_params import bridge_settings
 from mmam_bridge.protocol import CommandFrame, SensorFrame, decode, encode
 from mmam_bridge.transport import SerialTransport
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 
 
 @pytest.fixture()

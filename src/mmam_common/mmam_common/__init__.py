@@ -38,17 +38,12 @@ from mmam_common.rig.loop_params import (
 )
 from mmam_common.rig.params import (
     AMPLIFIERS,
-    ParameterError,
-    ParamSpec,
     RigParameters,
-    check_finite,
-    check_number,
     default_config_dir,
     default_rig_file,
     load_rig_document,
     load_rig_parameters,
     rig_from_paper_units,
-    validate_values,
 )
 from mmam_common.rig.plausibility import (
     FRAMES,
@@ -85,6 +80,13 @@ from mmam_common.rig.units import (
     UNIT_TO_SI,
     from_si,
     to_si,
+)
+from mmam_common.rig.validation import (
+    ParameterError,
+    ParamSpec,
+    check_finite,
+    check_number,
+    validate_values,
 )
 
 __all__ = [

@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 
 __all__ = [
     "MAX_SEED",
@@ -145,7 +145,7 @@ def _number(value: float) -> str:
 
 
 def spec_type(spec: Any) -> Callable[[str], Any]:
-    """An argument type from a :class:`mmam_common.rig.params.ParamSpec` (its range and type, one place)."""
+    """An argument type from a :class:`mmam_common.rig.validation.ParamSpec` (its range and type, one place)."""
     integer = type(spec.default) is int
     return number_in(spec.low, spec.high, spec.unit, integer=integer)
 
@@ -226,7 +226,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 """The work ran and failed: an experiment step, a check that found a problem, a result that cannot be written."""
 EXIT_CONFIG = 2
-"""A configuration error: a usage error, a :class:`~mmam_common.rig.params.ParameterError`, a package's own error
+"""A configuration error: a usage error, a :class:`~mmam_common.rig.validation.ParameterError`, a package's own error
 on the given input (docs/architecture.md, "Errors")."""
 EXIT_INTERRUPTED = 130
 """SIGINT (128 + 2), as a shell reports it."""

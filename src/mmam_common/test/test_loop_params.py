@@ -3,8 +3,8 @@
 import pytest
 
 from mmam_common.rig.loop_params import INPUT_DEPTH_MAX, input_depth_spec, max_ahead_periods_spec
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.time_rule import MAX_AHEAD_PERIODS, WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos
 
 

@@ -4,7 +4,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros.node_main import spin_node
 
 

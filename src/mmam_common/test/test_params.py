@@ -6,14 +6,8 @@ import math
 import pytest
 import yaml
 
-from mmam_common.rig.params import (
-    ParameterError,
-    ParamSpec,
-    default_rig_file,
-    load_rig_parameters,
-    rig_from_paper_units,
-    validate_values,
-)
+from mmam_common.rig.params import default_rig_file, load_rig_parameters, rig_from_paper_units
+from mmam_common.rig.validation import ParameterError, ParamSpec, validate_values
 
 
 @pytest.fixture()

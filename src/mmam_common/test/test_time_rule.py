@@ -7,7 +7,7 @@ import math
 import pytest
 import yaml
 
-from mmam_common.rig.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import default_rig_file, load_rig_parameters
 from mmam_common.rig.plausibility import limits_from_document, load_input_limits
 from mmam_common.rig.time_rule import (
     MAX_AHEAD_PERIODS,
@@ -18,6 +18,7 @@ from mmam_common.rig.time_rule import (
     clock_verdict,
 )
 from mmam_common.rig.units import INCH_M, STANDARD_GRAVITY_MPS2
+from mmam_common.rig.validation import ParameterError
 
 T = 2_000_000
 

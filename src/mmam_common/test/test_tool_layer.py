@@ -22,7 +22,7 @@ from mmam_common.cli import (
     run_tool,
     split_passthrough,
 )
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 
 ROOT = Path(__file__).resolve().parents[3]
 

@@ -33,7 +33,8 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-from mmam_common.rig.params import RigParameters, check_number
+from mmam_common.rig.params import RigParameters
+from mmam_common.rig.validation import check_number
 from mmam_controller.design import (
     LQR_DESIGNS,
     ControllerGain,

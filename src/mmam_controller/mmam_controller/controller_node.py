@@ -35,10 +35,11 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mmam_common.rig.params import ParameterError, load_rig_parameters
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.plausibility import FRAMES, load_input_limits
 from mmam_common.rig.stamps import s_to_ns, set_stamp, stamp_to_ns
 from mmam_common.rig.time_rule import StampRule, TimeVerdict
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter

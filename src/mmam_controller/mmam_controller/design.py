@@ -24,8 +24,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from mmam_common.rig.params import ParameterError, check_number
 from mmam_common.rig.units import INCH_M
+from mmam_common.rig.validation import ParameterError, check_number
 from mmam_plant_sim.model import zoh_matrices
 
 __all__ = [

@@ -10,7 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 from mmam_common.rig.loop_params import input_depth_spec, max_ahead_periods_spec
-from mmam_common.rig.params import ParamSpec, RigParameters
+from mmam_common.rig.params import RigParameters
+from mmam_common.rig.validation import ParamSpec
 from mmam_controller.controller import LqrController
 from mmam_controller.design import WEIGHT_UNITS, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, build_controller

@@ -9,8 +9,8 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.plausibility import FRAMES
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_controller.controller_node import CONTROLLER_PARAMS, ControllerNode
 from mmam_msgs.msg import ControllerStatus
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.rig.params import ParameterError, check_number
+from mmam_common.rig.validation import ParameterError, check_number
 
 __all__ = ["KalmanConfig", "validate_kalman_config"]
 

@@ -10,9 +10,9 @@ import math
 from typing import Any
 
 from mmam_common.rig.loop_params import input_depth_spec, max_ahead_periods_spec
-from mmam_common.rig.params import ParamSpec
 from mmam_common.rig.plausibility import load_input_limits
 from mmam_common.rig.stamps import NS_PER_S
+from mmam_common.rig.validation import ParamSpec
 from mmam_estimator.config import KalmanConfig
 from mmam_estimator.kalman import Estimate, MultirateKalman
 from mmam_estimator.ordering import AccelInput, Input, StampOrder, VisionInput
@@ -50,7 +50,7 @@ ESTIMATOR_PARAMS = (
     ParamSpec("vision_wait_timeout_s", 0.2, 1e-3, 60.0, "s",
               "input_order stamp: longest steady time to wait for a due vision sample"),
 )
-"""The estimator's ROS parameters (validated by ``mmam_common.rig.params.validate_values``)."""
+"""The estimator's ROS parameters (validated by ``mmam_common.rig.validation.validate_values``)."""
 
 
 def config_from_values(values: dict[str, Any]) -> KalmanConfig:

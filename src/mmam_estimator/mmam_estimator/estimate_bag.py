@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, print_json, run_tool, spec_help, spec_type
-from mmam_common.rig.params import validate_values
 from mmam_common.rig.stamps import NS_PER_S
+from mmam_common.rig.validation import validate_values
 from mmam_common.ros import topics
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_estimator.kalman import Estimate

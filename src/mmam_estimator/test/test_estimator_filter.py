@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_estimator.config import KalmanConfig, validate_kalman_config
 from mmam_estimator.equations import measurement_update, periodic_steady_state, time_update
 from mmam_estimator.kalman import EVENT_NAMES, REJECT_REASONS, MultirateKalman

@@ -8,8 +8,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos, topics
 from mmam_estimator.estimator_node import ESTIMATOR_PARAMS, EstimatorNode, config_from_values
 from mmam_estimator.kalman import MultirateKalman

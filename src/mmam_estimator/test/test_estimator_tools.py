@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmam_common.rig.params import validate_values
+from mmam_common.rig.validation import validate_values
 from mmam_estimator import estimate_bag, kalman_design
 from mmam_estimator.core import ESTIMATOR_PARAMS, config_from_values
 from mmam_estimator.equations import periodic_steady_state

@@ -23,8 +23,9 @@ from typing import Any
 import yaml
 
 from mmam_common.cli import number_in, range_text, spec_type
-from mmam_common.rig.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import AMPLIFIERS, default_rig_file, load_rig_parameters
 from mmam_common.rig.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
+from mmam_common.rig.validation import ParameterError, check_number
 from mmam_common.ros.qos import WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import WEIGHT_UNITS, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, FREE_PROOF_MASS_DESIGNS, default_weights

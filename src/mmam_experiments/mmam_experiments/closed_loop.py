@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from mmam_common.rig.params import RigParameters, load_rig_parameters, validate_values
+from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
+from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_controller.reference import Reference, SetpointSchedule

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_experiments.case import GRAPH_NODES
 from mmam_experiments.runners import compose
 from mmam_experiments.runners.run_graph import COMPOSED_PROCESS, graph_processes

@@ -7,7 +7,7 @@ import signal
 
 import pytest
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_experiments.case import paper_case
 from mmam_experiments.checks import stress_shutdown
 from mmam_experiments.runners.processes import NodeExit

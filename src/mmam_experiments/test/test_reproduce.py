@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_experiments.reports import reproduce
 from mmam_experiments.runners.processes import repo_root
 

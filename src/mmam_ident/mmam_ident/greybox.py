@@ -22,7 +22,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
-from mmam_common.rig.params import ParameterError, RigParameters
+from mmam_common.rig.params import RigParameters
+from mmam_common.rig.validation import ParameterError
 from mmam_ident.models import IdentificationError, check_record
 from mmam_ident.physical import ContinuousModel, PhysicalEstimate
 

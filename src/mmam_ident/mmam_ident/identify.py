@@ -24,7 +24,8 @@ from typing import Any
 import yaml
 
 from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, int_in_range, number_in, print_json
-from mmam_common.rig.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import default_rig_file, load_rig_parameters
+from mmam_common.rig.validation import ParameterError
 from mmam_ident.models import MODEL_KINDS, IdentificationError
 from mmam_ident.physical import write_rig_yaml
 from mmam_ident.records import EXPERIMENT_DEFAULTS, TopicSpec, infer_experiment, load_record, parse_topic_spec

@@ -21,8 +21,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.timer import Timer
 
-from mmam_common.rig.params import ParameterError, ParamSpec
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
@@ -67,7 +67,7 @@ PRBS_PARAMS = (
         "subscriptions to match every publisher",
     ),
 )
-"""ROS parameters of the node (validated with ``mmam_common.rig.params.validate_values``)."""
+"""ROS parameters of the node (validated with ``mmam_common.rig.validation.validate_values``)."""
 
 _EXIT_DELAY_S = 0.2
 """Steady time between the end and the shutdown, so reliable delivery can finish."""

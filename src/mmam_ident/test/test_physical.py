@@ -108,7 +108,7 @@ def test_written_rig_file_loads_and_keeps_the_rest(rig, actuator_experiment, tmp
 
 
 def test_writing_from_a_bad_rig_file_fails(rig, actuator_experiment, tmp_path):
-    from mmam_common.rig.params import ParameterError
+    from mmam_common.rig.validation import ParameterError
 
     u, y0, _, _ = actuator_experiment
     estimate = actuator_parameters(fit_oe(u[:N_ESTIMATION], y0[:N_ESTIMATION] + 1e-9), rig)

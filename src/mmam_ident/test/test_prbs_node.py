@@ -4,8 +4,8 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos, topics
 from mmam_ident.prbs import PrbsSignal
 from mmam_ident.prbs_node import PRBS_PARAMS, PrbsNode, check_choices

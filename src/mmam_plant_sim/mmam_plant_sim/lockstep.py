@@ -24,8 +24,8 @@ import enum
 import math
 from typing import Any, Protocol
 
-from mmam_common.rig.params import ParameterError, check_number
 from mmam_common.rig.time_rule import StampRule, TimeVerdict
+from mmam_common.rig.validation import ParameterError, check_number
 from mmam_plant_sim.errors import PlantError
 
 __all__ = [

@@ -2,12 +2,12 @@
 
 The nodes declare them (``mmam_common.ros.ros_params``); offline code (the closed loop of
 ``mmam_experiments``, tests) validates the same tuples with
-``mmam_common.rig.params.validate_values``, so both run with the same values.
+``mmam_common.rig.validation.validate_values``, so both run with the same values.
 """
 
 from __future__ import annotations
 
-from mmam_common.rig.params import ParamSpec
+from mmam_common.rig.validation import ParamSpec
 from mmam_plant_sim.lockstep import CLOCKS
 from mmam_plant_sim.sensors import ACCEL_SAMPLINGS
 

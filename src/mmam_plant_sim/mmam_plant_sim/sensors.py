@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from mmam_common.rig.params import check_number
+from mmam_common.rig.validation import check_number
 from mmam_plant_sim.errors import PlantError
 
 __all__ = ["Accelerometer", "VisionCamera", "Encoder", "Lvdt"]

@@ -25,7 +25,8 @@ from typing import TypeAlias, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mmam_common.rig.params import RigParameters, check_number
+from mmam_common.rig.params import RigParameters
+from mmam_common.rig.validation import check_number
 from mmam_plant_sim.beam import BeamModes
 from mmam_plant_sim.constraints import (  # noqa: F401 (EVENT_TOLERANCE_M, REST_VELOCITY_MPS re-exported)
     EVENT_TOLERANCE_M,

@@ -5,7 +5,8 @@ import pytest
 import yaml
 from scipy import signal
 
-from mmam_common.rig.params import ParameterError, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import default_rig_file, load_rig_parameters
+from mmam_common.rig.validation import ParameterError
 from mmam_plant_sim.model import actuator_natural_frequency, build_linear_model, coil_current, frequency_response
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_plant_sim.lockstep import (
     ForcePulse,
     ForceSchedule,
@@ -167,7 +167,7 @@ def test_diagnostics_due_once_per_simulated_second():
 
 
 def test_check_mode_and_period():
-    from mmam_common.rig.params import validate_values
+    from mmam_common.rig.validation import validate_values
     from mmam_plant_sim.node_params import PLANT_PARAMS
 
     assert validate_values(PLANT_PARAMS, {"mode": "free_run"})["mode"] == "free_run"

@@ -14,8 +14,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mmam_common.rig.params import ParameterError, validate_values
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
+from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos, topics
 from mmam_msgs.msg import (
     ActuatorCommand,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_plant_sim.sensors import (
     Accelerometer,
     Encoder,
@@ -130,7 +130,7 @@ def test_period_mean_acceleration_rejects_bad_input():
         sampler.update(2_000_000, 0.1, 0.0)
     with pytest.raises(ValueError, match="velocity"):
         sampler.update(4_000_000, math.nan, 0.0)
-    from mmam_common.rig.params import validate_values
+    from mmam_common.rig.validation import validate_values
     from mmam_plant_sim.node_params import ACCEL_PARAMS
 
     assert validate_values(ACCEL_PARAMS, {"sampling": "period_mean"})["sampling"] == "period_mean"
@@ -139,7 +139,7 @@ def test_period_mean_acceleration_rejects_bad_input():
 
 
 def test_every_bad_value_is_a_plant_error_naming_it():
-    from mmam_common.rig.params import ParameterError
+    from mmam_common.rig.validation import ParameterError
     from mmam_plant_sim.errors import PlantError
     from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt
 

@@ -276,7 +276,7 @@ def test_static_tip_deflection_under_a_constant_force_is_the_cantilever_value():
 
 
 def test_invalid_parameters_are_clear_errors():
-    from mmam_common.rig.params import ParameterError
+    from mmam_common.rig.validation import ParameterError
 
     with pytest.raises(ParameterError, match="K1"):
         RIG.replace(K1=-1.0)

@@ -1,4 +1,4 @@
-"""The rig's domain, pure (numpy only, no rclpy): units, parameters, plausibility, stamps, the time rule."""
+"""The rig's domain, pure (numpy only, no rclpy): units, parameters, validation, plausibility, stamps, the time rule."""
 
 from __future__ import annotations
 
@@ -9,17 +9,12 @@ from mmam_common.rig.loop_params import (
 )
 from mmam_common.rig.params import (
     AMPLIFIERS,
-    ParameterError,
-    ParamSpec,
     RigParameters,
-    check_finite,
-    check_number,
     default_config_dir,
     default_rig_file,
     load_rig_document,
     load_rig_parameters,
     rig_from_paper_units,
-    validate_values,
 )
 from mmam_common.rig.plausibility import (
     FRAMES,
@@ -56,6 +51,13 @@ from mmam_common.rig.units import (
     UNIT_TO_SI,
     from_si,
     to_si,
+)
+from mmam_common.rig.validation import (
+    ParameterError,
+    ParamSpec,
+    check_finite,
+    check_number,
+    validate_values,
 )
 
 __all__ = [

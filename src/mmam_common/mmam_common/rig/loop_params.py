@@ -9,8 +9,8 @@ the controller the bound of their time rule (``max_ahead_periods``,
 
 from __future__ import annotations
 
-from mmam_common.rig.params import ParamSpec
 from mmam_common.rig.time_rule import MAX_AHEAD_PERIODS
+from mmam_common.rig.validation import ParamSpec
 
 __all__ = ["INPUT_DEPTH_MAX", "input_depth_spec", "max_ahead_periods_spec"]
 

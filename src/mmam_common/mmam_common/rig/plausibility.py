@@ -32,8 +32,9 @@ import os
 from collections.abc import Mapping
 from typing import Any
 
-from mmam_common.rig.params import ParameterError, _as_number, load_rig_document, rig_from_paper_units
+from mmam_common.rig.params import _as_number, load_rig_document, rig_from_paper_units
 from mmam_common.rig.units import to_si
+from mmam_common.rig.validation import ParameterError
 
 __all__ = ["FRAMES", "SENSOR_FIELDS", "InputLimits", "load_input_limits", "limits_from_document"]
 

@@ -11,7 +11,7 @@ from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_common.ros.executors import make_executor
 from mmam_common.ros.runtime import settle_garbage_collector

@@ -1,7 +1,7 @@
-"""Declare a node's ROS parameters from :class:`mmam_common.rig.params.ParamSpec` tuples.
+"""Declare a node's ROS parameters from :class:`mmam_common.rig.validation.ParamSpec` tuples.
 
 The same spec tuple drives the ``ParameterDescriptor`` (description and range) and the
-pure validation (:func:`mmam_common.rig.params.validate_values`) that the tests call.
+pure validation (:func:`mmam_common.rig.validation.validate_values`) that the tests call.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mmam_common.rig.params import ParameterError, ParamSpec, validate_values
+from mmam_common.rig.validation import ParameterError, ParamSpec, validate_values
 
 
 def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:

@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter
 from mmam_bag.bag_check import main as bag_check_main
 from mmam_bag.player_node import PlayerNode
 from mmam_bag.reader import BagError, read_bag
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros.in_process import InProcessGraph
 from mmam_estimator.estimate_bag import main as estimate_bag_main
 from mmam_experiments.runners.impulse_experiment import main as impulse_experiment_main

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, name_list, number_in, positive_seconds, print_json
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros.node_main import parse_cpu_report
 from mmam_common.ros.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import LQR_DESIGNS

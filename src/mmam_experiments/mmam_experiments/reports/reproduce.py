@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import MAX_JOBS, ArgumentParser, number_in, print_json
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_experiments.reports import shared_runs
 from mmam_experiments.runners.processes import repo_root

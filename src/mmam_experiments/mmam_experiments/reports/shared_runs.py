@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_experiments.runners.processes import repo_root
 
 __all__ = ["ENSEMBLE_N", "IDENTIFICATION_RUNS", "identification", "tuned_weights", "paper_ensemble", "base_study"]

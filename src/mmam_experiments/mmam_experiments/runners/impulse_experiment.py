@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, Any, cast
 
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, range_text, run_tool, spec_type
-from mmam_common.rig.params import ParameterError
 from mmam_common.rig.units import INCH_M
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import topics
 from mmam_controller.design import WEIGHT_UNITS, DesignError, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, default_weights

@@ -24,7 +24,8 @@ from typing import IO, Any
 
 import yaml
 
-from mmam_common.rig.params import ParameterError, default_config_dir
+from mmam_common.rig.params import default_config_dir
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_common.ros.domains import claim_run_domain
 from mmam_experiments.case import GRAPH_NODES, merged_parameters

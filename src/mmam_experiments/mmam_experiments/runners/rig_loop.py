@@ -28,8 +28,9 @@ from mmam_bridge.calibration import Calibration
 from mmam_bridge.emulator_core import DeviceConstants, EmulatorConfig, RigEmulatorCore
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, decode, encode
-from mmam_common.rig.params import load_rig_parameters, validate_values
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.stamps import s_to_ns
+from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.design import LqrWeights
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values

@@ -53,7 +53,7 @@ from mmam_common.cli import (
     run_tool,
     split_passthrough,
 )
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_controller.designs import DESIGN_NAMES

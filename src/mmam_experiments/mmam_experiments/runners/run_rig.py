@@ -42,7 +42,8 @@ import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
 from mmam_common.cli import MAX_SEED, ArgumentParser, name_list, number_in, positive_seconds, print_json, probability, spec_type
-from mmam_common.rig.params import ParameterError, default_config_dir
+from mmam_common.rig.params import default_config_dir
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_common.ros.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import LQR_DESIGNS

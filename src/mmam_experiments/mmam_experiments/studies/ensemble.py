@@ -44,8 +44,9 @@ from typing import Any, cast
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.rig.params import AMPLIFIERS, ParameterError
+from mmam_common.rig.params import AMPLIFIERS
 from mmam_common.rig.units import INCH_M
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_controller.designs import DESIGN_NAMES, default_weights

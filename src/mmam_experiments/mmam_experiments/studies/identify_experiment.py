@@ -43,7 +43,7 @@ from mmam_common.cli import (
     spec_type,
     split_passthrough,
 )
-from mmam_common.rig.params import ParameterError
+from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown, topics
 from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_experiments.errors import ExperimentError
