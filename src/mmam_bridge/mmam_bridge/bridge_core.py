@@ -41,6 +41,7 @@ from mmam_bridge.protocol import (
     CommandFrame,
     Drop,
     DropCounts,
+    FrameKey,
     Kind,
     SensorFrame,
     VisionFrame,
@@ -48,6 +49,10 @@ from mmam_bridge.protocol import (
     encode,
 )
 from mmam_bridge.sequence import SequenceTracker
+
+VISION_QUIET_NS = 100_000_000
+"""The camera stream is quiet after 100 ms without a frame: 3 camera periods (30 ms each at
+vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
 
 __all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent"]
 
@@ -141,17 +146,21 @@ def _quantiles_ms(values: deque[int]) -> dict[str, float]:
 class BridgeCore:
     """Frames <-> samples and commands, with the safety state machine (module docstring)."""
 
-    def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig()) -> None:
+    def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig(),
+                 key: FrameKey | None = None) -> None:
         self.calibration = calibration
         self.config = config
+        self.key = key
         self.clock = ClockMapper()
         self.sensor_seq = SequenceTracker()
-        self.vision_seq = SequenceTracker()
+        # The camera's stream is quiet after 3 of its periods (30 ms at vision_every 15).
+        self.vision_seq = SequenceTracker(quiet_ns=VISION_QUIET_NS)
         self.sensor_drops = DropCounts()
         self.vision_drops = DropCounts()
         self.state = SafetyState.DISARMED
         self.reason = "start-up: amplifiers disarmed until armed"
         self.events: list[StateEvent] = []
+        self.last_restart: StateEvent | None = None
         self.counts = {"commands_in": 0, "commands_non_finite": 0, "commands_saturated": 0,
                        "commands_unmatched": 0, "commands_sent": 0, "zero_commands_sent": 0,
                        "soft_limit_zeroed": 0, "command_timeouts": 0, "device_lost": 0, "arm_refused": 0}
@@ -219,7 +228,7 @@ class BridgeCore:
     # ------------------------------------------------------------------ sensors
     def on_sensor_datagram(self, data: bytes, arrival_ns: int) -> SensorSample | None:
         """One datagram from the device; the sample to publish, or None (module docstring)."""
-        result = decode(data, Kind.SENSOR)
+        result = decode(data, Kind.SENSOR, self.key)
         if isinstance(result, Drop):
             self.sensor_drops.add(result)
             return None
@@ -227,9 +236,19 @@ class BridgeCore:
         return self.on_sensor_frame(result, arrival_ns)
 
     def on_sensor_frame(self, frame: SensorFrame, arrival_ns: int) -> SensorSample | None:
-        arrival = self.sensor_seq.on_frame(frame.seq)
+        arrival = self.sensor_seq.on_frame(frame.seq, int(arrival_ns), frame.boot)
         if arrival.kind != "new":
             return None
+        if arrival.restart:
+            # A new stream (a device that restarted its count, or a new boot): its clock
+            # restarted too, and arming does not carry over to a device that restarted.
+            self.clock.restart()
+            self._stamp_to_seq.clear()
+            self._stamp_order.clear()
+            if self.state in (SafetyState.ARMED, SafetyState.DEVICE_LOST):
+                self._set_state(SafetyState.DISARMED, f"sequence moved over to {frame.seq} (device restarted, "
+                                "or back after a gap): disarmed until armed", arrival_ns)
+            self.last_restart = StateEvent(int(arrival_ns), self.state, f"sequence moved over to {frame.seq}")
         self.clock.observe(frame.device_time_ns, arrival_ns)
         stamp = self.clock.to_ros(frame.device_time_ns)
         cal = self.calibration
@@ -252,12 +271,12 @@ class BridgeCore:
 
     def on_vision_datagram(self, data: bytes, arrival_ns: int) -> VisionSample | None:
         """One smart-camera datagram; the vision sample (stamped at exposure), or None."""
-        result = decode(data, Kind.VISION)
+        result = decode(data, Kind.VISION, self.key)
         if isinstance(result, Drop):
             self.vision_drops.add(result)
             return None
         assert isinstance(result, VisionFrame)
-        if not self.vision_seq.on_frame(result.seq).fresh or not self.clock.ready:
+        if not self.vision_seq.on_frame(result.seq, int(arrival_ns), result.boot).fresh or not self.clock.ready:
             return None
         stamp = self.clock.map_only(result.exposure_ns)
         if not result.valid:
@@ -268,7 +287,11 @@ class BridgeCore:
     def _frame(self, answers: int, coil: float, base: float) -> bytes:
         self._command_seq = (self._command_seq + 1) % 2**32
         flags = COMMAND_ARM if self.armed else 0
-        return encode(CommandFrame(self._command_seq, answers, coil, base, flags))
+        if self.key is None or (self.key.accept_v1 and self.sensor_seq.highest is not None and self.sensor_seq.boot is None):
+            return encode(CommandFrame(self._command_seq, answers, coil, base, flags))
+        # Version 2 answers the device's boot (0 before any frame: a device drops it).
+        boot = self.sensor_seq.boot if self.sensor_seq.boot is not None else 0
+        return encode(CommandFrame(self._command_seq, answers, coil, base, flags, boot), self.key)
 
     def on_command(self, stamp_ns: int, coil_v: float, base_v: float, now_ns: int) -> bytes:
         """The command frame for a ``mmam/command`` message (module docstring)."""

@@ -90,6 +90,13 @@ class ClockMapper:
         self._last_stamp: int | None = None
         self._applied: tuple[int, float] | None = None  # (device time, offset used) of the last stamp
 
+    def restart(self) -> None:
+        """Forget the fit: the device's clock restarted (a new sequence stream). Stamps stay
+        strictly increasing across the restart."""
+        last = self._last_stamp
+        self.__init__(self.block, self._points.maxlen or 2)  # type: ignore[misc]
+        self._last_stamp = last
+
     def observe(self, device_ns: int, arrival_ns: int) -> None:
         """Record one frame's device time and arrival time (ROS) [ns]."""
         delta = int(arrival_ns) - int(device_ns)

@@ -6,7 +6,10 @@ integrate ``[t_{k-1}, t_k)`` with the command in effect, then sample the sensors
 and return sensor frame ``k``. What the device does with commands, as a rig must:
 
 * a command is used only if it is new (a higher command sequence number than any before:
-  a late or duplicated command is counted and ignored) and finite;
+  a late or duplicated command is counted and ignored; a far jump only after the host's
+  stream has moved over, :mod:`mmam_bridge.sequence`) and finite;
+* with a boot number (protocol version 2), the sensor frames carry it and a command is used
+  only if it answers this boot (a command recorded before a reboot is ignored, counted);
 * the amplifiers are enabled only while the newest command has ``COMMAND_ARM``;
 * the **watchdog**: when no valid command arrived for ``watchdog_timeout_ns`` the outputs are
   zero and the status says ``STATUS_WATCHDOG`` (it clears with the next valid command);
@@ -165,8 +168,13 @@ TRUTH_FIELDS = TruthRow._fields
 class RigEmulatorCore:
     """The device (module docstring)."""
 
-    def __init__(self, rig: RigParameters, config: EmulatorConfig = EmulatorConfig()) -> None:
+    def __init__(self, rig: RigParameters, config: EmulatorConfig = EmulatorConfig(),
+                 boot: int | None = None) -> None:
+        if boot is not None and (isinstance(boot, bool) or not isinstance(boot, int) or not 0 <= boot < 2**32):
+            raise BridgeError(f"boot: expected an integer in 0..2^32-1 or None, got {boot!r}")
         self.config = config
+        self.boot = boot
+        self.rejected_wrong_boot = 0
         options = NonlinearOptions.linear() if config.linear else NonlinearOptions()
         self.simulator = PlantSimulator(rig, config.n_modes, options, clamp_proof_mass=config.clamp_proof_mass)
         if config.initial_slide_m:
@@ -199,7 +207,10 @@ class RigEmulatorCore:
     # ------------------------------------------------------------------ commands
     def on_command(self, frame: CommandFrame, now_ns: int) -> bool:
         """Take a decoded command frame received at device time ``now_ns``; True if used."""
-        arrival = self.commands.on_frame(frame.seq)
+        if self.boot is not None and frame.boot != self.boot:
+            self.rejected_wrong_boot += 1
+            return False
+        arrival = self.commands.on_frame(frame.seq, int(now_ns))
         if arrival.kind != "new":
             return False
         if not (math.isfinite(frame.coil_v) and math.isfinite(frame.base_v)):
@@ -252,12 +263,12 @@ class RigEmulatorCore:
             status |= STATUS_AMP_FAULT
         if abs(out.base_position) >= d.slide_travel_m / 2:
             status |= STATUS_END_STOP
-        frame = SensorFrame(self.seq, t, accel_v, lvdt_v, counts + d.encoder_home_counts, status)
+        frame = SensorFrame(self.seq, t, accel_v, lvdt_v, counts + d.encoder_home_counts, status, self.boot)
         vision: list[VisionFrame] = []
         for exposure_ns, position, valid in self._camera.observe(t, out.tip_position):
             self.vision_seq = (self.vision_seq + 1) % 2**32
             u = d.camera_u0_px + d.camera_px_per_m * position if valid else math.nan
-            vision.append(VisionFrame(self.vision_seq, exposure_ns, u, 0.0, valid))
+            vision.append(VisionFrame(self.vision_seq, exposure_ns, u, 0.0, valid, self.boot))
         truth = TruthRow(self.seq, t * 1e-9, out.tip_position, out.tip_velocity, out.stroke, out.base_position,
                          coil, base, out.coil_voltage_applied, out.base_voltage_applied, bool(out.stroke_at_stop),
                          self._watchdog, self._armed and not self._watchdog)

@@ -17,6 +17,7 @@ from mmam_bridge.protocol import (
     decode,
     encode,
 )
+from mmam_bridge.sequence import RESYNC_FRAMES
 from mmam_common.params import load_rig_parameters
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
@@ -173,8 +174,23 @@ def test_command_timeout_sends_zero_and_device_loss_is_reported():
     zero = _command(core.on_tick(lost_at))
     assert core.state == SafetyState.DEVICE_LOST and zero.flags == 0 and zero.coil_v == 0.0
     assert core.counts["device_lost"] == 1
-    _sensor(core, 40, arrival=lost_at + T)
-    assert core.state == SafetyState.DISARMED
+    _sensor(core, 2, arrival=lost_at + T)
+    assert core.state == SafetyState.DISARMED and core.reason.startswith("device back")
+
+
+def test_a_device_back_with_a_far_jump_is_followed_after_the_resync_count():
+    core = _core(sensor_timeout_ns=200_000_000)
+    _sensor(core, 1)
+    lost_at = T + 300_000 + core.config.sensor_timeout_ns + 1
+    core.on_tick(lost_at)
+    assert core.state == SafetyState.DEVICE_LOST
+    # The device kept counting while it was away: 40 is far ahead, a candidate until
+    # RESYNC_FRAMES consistent frames have come.
+    taken = [_sensor(core, 40 + i, arrival=lost_at + (i + 1) * T) for i in range(RESYNC_FRAMES)]
+    assert taken[:-1] == [None] * (RESYNC_FRAMES - 1) and taken[-1] is not None
+    assert core.state == SafetyState.DISARMED and "moved over to 47" in core.reason
+    assert core.sensor_seq.counts.restarts == 1 and core.sensor_seq.counts.candidate == RESYNC_FRAMES - 1
+    assert core.report()["sensor_frames"]["restarts"] == 1
 
 
 def test_a_command_answers_the_sequence_of_its_stamp_and_latency_is_measured():

@@ -147,8 +147,10 @@ def test_random_multi_bit_errors_are_all_dropped_seeded():
 
 def test_wrong_version_and_expected_kind():
     data = bytearray(encode(_sensor()))
-    data[2] = 2
+    data[2] = 3
     assert decode(bytes(data)).reason is DropReason.WRONG_VERSION
+    data[2] = 2  # a version-2 header on a version-1 body: not a version-2 frame's length
+    assert decode(bytes(data)).reason is DropReason.WRONG_LENGTH
     assert decode(encode(_sensor()), Kind.COMMAND).reason is DropReason.WRONG_KIND
 
 

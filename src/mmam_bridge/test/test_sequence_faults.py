@@ -13,7 +13,8 @@ def test_in_order_stream_has_nothing_to_count():
     t = SequenceTracker()
     for s in range(100):
         assert t.on_frame(s).kind == "new"
-    assert t.counts.as_dict() == {"received": 100, "lost": 0, "late": 0, "duplicate": 0, "stale": 0}
+    assert t.counts.as_dict() == {"received": 100, "lost": 0, "late": 0, "duplicate": 0, "stale": 0,
+                                  "candidate": 0, "replayed": 0, "restarts": 0}
 
 
 def test_gap_is_lost_until_the_frame_comes_late():
