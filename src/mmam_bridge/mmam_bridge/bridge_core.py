@@ -41,6 +41,7 @@ from mmam_bridge.protocol import (
     CommandFrame,
     Drop,
     DropCounts,
+    DropReason,
     FrameKey,
     Kind,
     SensorFrame,
@@ -54,7 +55,18 @@ VISION_QUIET_NS = 100_000_000
 """The camera stream is quiet after 100 ms without a frame: 3 camera periods (30 ms each at
 vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
 
-__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent"]
+__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Peers:
+    """Who may send what (docs/hardware_protocol.md, "Peers"): device frames only from
+    ``device``, camera frames only from ``camera``, each an ``(IPv4 address, port)``; ``None``
+    takes any source (a serial line has one peer and gives no source). A datagram from anyone
+    else is dropped and counted as ``foreign_source``, before it is decoded."""
+
+    device: tuple[str, int] | None = None
+    camera: tuple[str, int] | None = None
 
 
 class SafetyState:
@@ -147,10 +159,12 @@ class BridgeCore:
     """Frames <-> samples and commands, with the safety state machine (module docstring)."""
 
     def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig(),
-                 key: FrameKey | None = None) -> None:
+                 key: FrameKey | None = None, peers: Peers = Peers()) -> None:
         self.calibration = calibration
         self.config = config
         self.key = key
+        self.peers = peers
+        self.last_foreign_source: tuple[str, int] | None = None
         self.clock = ClockMapper()
         self.sensor_seq = SequenceTracker()
         # The camera's stream is quiet after 3 of its periods (30 ms at vision_every 15).
@@ -226,8 +240,19 @@ class BridgeCore:
         self._estop_held = False
 
     # ------------------------------------------------------------------ sensors
-    def on_sensor_datagram(self, data: bytes, arrival_ns: int) -> SensorSample | None:
-        """One datagram from the device; the sample to publish, or None (module docstring)."""
+    def _foreign(self, drops: DropCounts, pinned: tuple[str, int] | None, source: tuple[str, int] | None,
+                 n: int) -> bool:
+        if pinned is None or source == pinned:
+            return False
+        drops.add(Drop(DropReason.FOREIGN_SOURCE, n))
+        self.last_foreign_source = source
+        return True
+
+    def on_sensor_datagram(self, data: bytes, arrival_ns: int,
+                           source: tuple[str, int] | None = None) -> SensorSample | None:
+        """One datagram from ``source``; the sample to publish, or None (module docstring)."""
+        if self._foreign(self.sensor_drops, self.peers.device, source, len(data)):
+            return None
         result = decode(data, Kind.SENSOR, self.key)
         if isinstance(result, Drop):
             self.sensor_drops.add(result)
@@ -269,8 +294,11 @@ class BridgeCore:
             self._set_state(SafetyState.FAULT, f"{what}: disarmed", arrival_ns)
         return sample
 
-    def on_vision_datagram(self, data: bytes, arrival_ns: int) -> VisionSample | None:
-        """One smart-camera datagram; the vision sample (stamped at exposure), or None."""
+    def on_vision_datagram(self, data: bytes, arrival_ns: int,
+                           source: tuple[str, int] | None = None) -> VisionSample | None:
+        """One smart-camera datagram from ``source``; the vision sample (stamped at exposure), or None."""
+        if self._foreign(self.vision_drops, self.peers.camera, source, len(data)):
+            return None
         result = decode(data, Kind.VISION, self.key)
         if isinstance(result, Drop):
             self.vision_drops.add(result)

@@ -28,6 +28,7 @@ from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
 from mmam_common import qos, services, topics
 from mmam_common.endpoint_reporter import EndpointReporter
+from mmam_common.log_throttle import ThrottledLog
 from mmam_common.node_main import spin_node
 from mmam_common.plausibility import FRAMES
 from mmam_common.ros_params import declare_and_read
@@ -55,7 +56,9 @@ class BridgeNode(Node):
         super().__init__("bridge", **kwargs)
         settings = bridge_settings(declare_and_read(self, BRIDGE_PARAMS))
         v = self.values = settings.values
-        self.core = BridgeCore(settings.calibration, settings.config)
+        self.core = BridgeCore(settings.calibration, settings.config, settings.key, settings.peers)
+        self._warn = ThrottledLog(self.get_logger())
+        self._foreign_seen = 0
         self._lock = threading.Lock()
         self._auto_arm = bool(v["auto_arm"])
         if transport is None:
@@ -63,7 +66,7 @@ class BridgeNode(Node):
                 transport = UdpTransport(v["listen_address"], v["listen_port"], v["camera_port"],
                                          v["device_address"], v["device_port"])
             else:
-                transport = SerialTransport(v["serial_port"], v["serial_baud"])
+                transport = SerialTransport(v["serial_port"], v["serial_baud"], key=settings.key)
         self.transport = transport
         self.log = FrameLogWriter(v["frame_log"]) if v["frame_log"] else None
         self._lvdt = self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
@@ -97,13 +100,13 @@ class BridgeNode(Node):
                 if not self._running:
                     return
                 continue
-            for channel, data in datagrams:
+            for channel, data, source in datagrams:
                 now = self._now()
                 with self._lock:
                     if self.log is not None:
-                        self.log.write(DEVICE_TO_HOST if channel == "device" else CAMERA_TO_HOST, now, data)
+                        self.log.write(DEVICE_TO_HOST if channel == "device" else CAMERA_TO_HOST, now, data, source)
                     if channel == "device":
-                        sample = self.core.on_sensor_datagram(data, now)
+                        sample = self.core.on_sensor_datagram(data, now, source)
                         if sample is not None:
                             self._publish_sample(sample)
                             if self._auto_arm and self.core.state == SafetyState.DISARMED:
@@ -111,10 +114,11 @@ class BridgeNode(Node):
                                 self._auto_arm = not ok
                         self._send(self.core.on_tick(now), now)
                     else:
-                        vision = self.core.on_vision_datagram(data, now)
+                        vision = self.core.on_vision_datagram(data, now, source)
                         if vision is not None:
                             self._publish_vision(vision)
                 self._after_events()
+                self._warn_foreign()
 
     def _publish_sample(self, s: SensorSample) -> None:
         lvdt, enc, acc = LvdtStroke(), BaseEncoder(), TipAcceleration()
@@ -181,6 +185,13 @@ class BridgeNode(Node):
         self._after_events()
 
     # ------------------------------------------------------------------ diagnostics
+    def _warn_foreign(self) -> None:
+        foreign = self.core.sensor_drops.by_reason["foreign_source"] + self.core.vision_drops.by_reason["foreign_source"]
+        if foreign != self._foreign_seen:
+            self._foreign_seen = foreign
+            self._warn("warning", f"{foreign} datagrams from foreign sources dropped (last from "
+                       f"{self.core.last_foreign_source}): only the pinned device and camera are taken", 5.0)
+
     def _after_events(self) -> None:
         new = []
         with self._lock:

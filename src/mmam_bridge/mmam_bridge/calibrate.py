@@ -61,7 +61,7 @@ class RestCapture:
     n_camera: int
 
 
-def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes]]) -> RestCapture:
+def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes] | tuple[str, bytes, object]]) -> RestCapture:
     """A :class:`RestCapture` from ``(channel, bytes)`` datagrams (junk dropped).
 
     Raises
@@ -71,7 +71,7 @@ def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes]]) -> RestCaptur
     """
     sensors: list[SensorFrame] = []
     camera: list[VisionFrame] = []
-    for channel, data in datagrams:
+    for channel, data, *_ in datagrams:
         frame = decode(data, Kind.SENSOR if channel == "device" else Kind.VISION)
         if isinstance(frame, SensorFrame):
             sensors.append(frame)
@@ -131,7 +131,7 @@ def _listen(listen_port: int, camera_port: int, seconds: float) -> RestCapture:
     from mmam_bridge.transport import UdpTransport
 
     transport = UdpTransport("127.0.0.1", listen_port, camera_port, "127.0.0.1", 1)
-    datagrams: list[tuple[str, bytes]] = []
+    datagrams: list[tuple[str, bytes] | tuple[str, bytes, object]] = []
     try:
         end = time.monotonic() + seconds
         while time.monotonic() < end:

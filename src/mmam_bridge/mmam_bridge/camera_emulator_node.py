@@ -53,7 +53,7 @@ class CameraEmulatorNode(Node):
                 if not self._running:
                     return
                 continue
-            for _channel, data in datagrams:
+            for _channel, data, *_ in datagrams:
                 frame = decode(data, Kind.VISION)
                 if isinstance(frame, Drop):
                     self.counts["junk"] += 1

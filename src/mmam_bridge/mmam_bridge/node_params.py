@@ -7,8 +7,9 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from mmam_bridge.bridge_core import BridgeConfig
+from mmam_bridge.bridge_core import BridgeConfig, Peers
 from mmam_bridge.calibration import Calibration, load_calibration
+from mmam_bridge.protocol import FrameKey, load_key, required_baud
 from mmam_common.loop_params import input_depth_spec
 from mmam_common.params import ParameterError, ParamSpec, default_config_dir, load_rig_parameters, validate_values
 
@@ -22,6 +23,12 @@ BRIDGE_PARAMS = (
     ParamSpec("camera_port", 47102, 0, 65535, "",
               "local port for smart-camera frames (udp; 0 = none: a camera node publishes mmam/vision)"),
     ParamSpec("listen_address", "127.0.0.1", description="local address to bind (udp)"),
+    ParamSpec("camera_address", "127.0.0.1", description="the smart camera's IPv4 address: camera frames from "
+              "anyone else are dropped (udp)"),
+    ParamSpec("camera_source_port", 47104, 1024, 65535, "", "the port the smart camera sends from (udp)"),
+    ParamSpec("key_file", "", description="frame key file (hex, mode 600): version-2 authenticated frames; "
+              "'' = version 1 (docs/hardware_protocol.md)"),
+    ParamSpec("accept_v1", False, description="with key_file: also take version-1 frames (a device being migrated)"),
     ParamSpec("serial_port", "", description="serial device, e.g. /dev/ttyUSB0 (serial)"),
     ParamSpec("serial_baud", 460800, 9600, 4_000_000, "Bd", "serial line rate (>= protocol.required_baud())"),
     ParamSpec("calibration_file", "", description="calibration YAML; '' = config/bridge_calibration.yaml"),
@@ -48,6 +55,8 @@ class BridgeSettings:
     values: dict[str, Any]
     calibration: Calibration
     config: BridgeConfig
+    peers: Peers = Peers()
+    key: FrameKey | None = None
 
 
 def bridge_settings(values: dict[str, Any]) -> BridgeSettings:
@@ -55,12 +64,17 @@ def bridge_settings(values: dict[str, Any]) -> BridgeSettings:
     v = validate_values(BRIDGE_PARAMS, values)
     if v["transport"] == "serial" and not v["serial_port"]:
         raise ParameterError("serial_port: required with transport serial")
+    key = FrameKey(load_key(v["key_file"]), bool(v["accept_v1"])) if v["key_file"] else None
     if v["transport"] == "serial":
-        from mmam_bridge.protocol import required_baud
-
-        if v["serial_baud"] < required_baud():
-            raise ParameterError(f"serial_baud: {v['serial_baud']} Bd is below the {required_baud():.0f} Bd the "
+        needed = required_baud(version=1 if key is None else 2)
+        if v["serial_baud"] < needed:
+            raise ParameterError(f"serial_baud: {v['serial_baud']} Bd is below the {needed:.0f} Bd the "
                                  "2 ms frames need (docs/hardware_protocol.md)")
+    # A serial line has one peer; on UDP the device sends from its command port and the
+    # camera from its own (docs/hardware_protocol.md, "Peers").
+    peers = Peers() if v["transport"] == "serial" else \
+        Peers((v["device_address"], int(v["device_port"])),
+              (v["camera_address"], int(v["camera_source_port"])) if v["camera_port"] else None)
     try:
         calibration = load_calibration(v["calibration_file"] or default_calibration_file())
     except ValueError as exc:
@@ -74,4 +88,4 @@ def bridge_settings(values: dict[str, Any]) -> BridgeSettings:
         slide_soft_limit_m=v["slide_soft_limit_m"],
         meters_per_motor_rad=rig.meters_per_motor_rad,
     )
-    return BridgeSettings(v, calibration, config)
+    return BridgeSettings(v, calibration, config, peers, key)

@@ -265,6 +265,7 @@ class DropReason(enum.Enum):
     BAD_MAC = "bad_mac"
     UNAUTHENTICATED = "unauthenticated"
     NO_KEY = "no_key"
+    FOREIGN_SOURCE = "foreign_source"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -418,6 +419,14 @@ class StreamDeframer:
 
     def feed(self, data: bytes) -> Iterator[Frame]:
         """Add ``data``; yield every complete valid frame found (in order)."""
+        for raw in self.feed_bytes(data):
+            frame = decode(raw, self.expect, self.key)
+            assert not isinstance(frame, Drop)
+            yield frame
+
+    def feed_bytes(self, data: bytes) -> Iterator[bytes]:
+        """Add ``data``; yield the bytes of every complete valid frame found (in order), as
+        they were on the line."""
         self._buffer += data
         buf = self._buffer
         while True:
@@ -441,14 +450,15 @@ class StreamDeframer:
             n = _LENGTHS[(version, Kind(kind_byte))]
             if len(buf) < n:
                 return
-            result = decode(bytes(buf[:n]), self.expect, self.key)
+            raw = bytes(buf[:n])
+            result = decode(raw, self.expect, self.key)
             if isinstance(result, Drop):
                 self.counts.add(result)
                 self.counts.skipped_bytes += 1
                 del buf[:1]
                 continue
             del buf[:n]
-            yield result
+            yield raw
 
 
 BITS_PER_BYTE = 10

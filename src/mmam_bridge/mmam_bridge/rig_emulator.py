@@ -30,6 +30,7 @@ import csv
 import heapq
 import json
 import os
+import secrets
 import socket
 import sys
 import time
@@ -41,7 +42,18 @@ from typing import IO, Any
 from mmam_bridge.emulator_core import TRUTH_FIELDS, DeviceConstants, EmulatorConfig, RigEmulatorCore
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.faults import FaultConfig, FaultInjector
-from mmam_bridge.protocol import CommandFrame, Drop, DropCounts, Kind, StreamDeframer, decode, encode
+from mmam_bridge.protocol import (
+    CommandFrame,
+    Drop,
+    DropCounts,
+    DropReason,
+    FrameKey,
+    Kind,
+    StreamDeframer,
+    decode,
+    encode,
+    load_key,
+)
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds, probability
 from mmam_common.params import ParameterError, load_rig_parameters
@@ -50,9 +62,11 @@ from mmam_common.runtime import settle_garbage_collector
 __all__ = ["main", "DEFAULT_PORTS", "LOOPBACK"]
 
 LOOPBACK = "127.0.0.1"
-DEFAULT_PORTS = {"device": 47100, "host": 47101, "camera": 47102, "control": 47103}
-"""UDP ports: the device listens on ``device``; sensor frames go to ``host``, camera frames to
-``camera``; ``control`` takes test requests (``strike IMPULSE_NS DURATION_S``)."""
+DEFAULT_PORTS = {"device": 47100, "host": 47101, "camera": 47102, "control": 47103, "camera-source": 47104}
+"""UDP ports: the device listens on ``device`` and sends its sensor frames from it to ``host``
+(the host sends commands from ``host``); camera frames go from ``camera-source`` to ``camera``;
+``control`` takes test requests (``strike IMPULSE_NS DURATION_S``). Every endpoint sends from
+a bound port, so each side can pin the other (docs/hardware_protocol.md, "Peers")."""
 
 STRIKE_LEAD_NS = 4_000_000
 """A strike requested on the control port starts this long after the current tick [ns] (two
@@ -101,6 +115,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-dropout", type=probability, default=0.0, metavar="P", help="camera: no detection")
     for name, port in DEFAULT_PORTS.items():
         p.add_argument(f"--{name}-port", type=int_in_range(1024, 65535), default=port, metavar="N")
+    p.add_argument("--host-address", default=LOOPBACK, metavar="A",
+                   help="the host's address: commands only from A:--host-port, strike requests only from A "
+                        f"({LOOPBACK})")
+    p.add_argument("--key-file", default="", metavar="F",
+                   help="frame key file (hex, mode 600): authenticated version-2 frames under a random boot number "
+                        "('' = version 1)")
     p.add_argument("--serial", action="store_true",
                    help="sensor and command frames over a pseudo-terminal pair instead of UDP (the slave's path is "
                         "printed: 'rig_emulator: serial on PATH'); camera frames stay on UDP")
@@ -115,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
 class _Emulator:
     """Sockets and the real-time loop around a :class:`RigEmulatorCore`."""
 
-    def __init__(self, args: argparse.Namespace, core: RigEmulatorCore) -> None:
+    def __init__(self, args: argparse.Namespace, core: RigEmulatorCore, key: FrameKey | None = None) -> None:
         self.args = args
         self.core = core
         self.period_ns = core.config.period_ns
@@ -126,11 +146,15 @@ class _Emulator:
         self.control.bind((LOOPBACK, args.control_port))
         self.control.setblocking(False)
         self.strikes: list[dict[str, float]] = []
+        self.control_foreign = 0
         if core.config.strike_time_ns >= 0:
             self.strikes.append({"t_s": core.config.strike_time_ns * 1e-9, "impulse_Ns": core.config.strike_impulse_Ns,
                                  "duration_s": core.config.strike_duration_s})
-        self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # Sensor frames leave from the command port, camera frames from their own: pinned peers.
         self.camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.camera.bind((LOOPBACK, args.camera_source_port))
+        self.host = (args.host_address, args.host_port)
+        self.key = key
         config = FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder, args.delay, args.jitter,
                              args.fault_seed)
         self.sensor_faults = FaultInjector(config)
@@ -154,7 +178,7 @@ class _Emulator:
         self.first_watchdog_s: float | None = None
         self.serial_fd: int | None = None
         self.serial_path = ""
-        self.serial_deframer = StreamDeframer(Kind.COMMAND)
+        self.serial_deframer = StreamDeframer(Kind.COMMAND, key)
         self.serial_overruns = 0
         self._serial_out = bytearray()
         if args.serial:
@@ -184,7 +208,7 @@ class _Emulator:
                 else:
                     self._serial_out += data
                 continue
-            sock, port = (self.tx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
+            sock, port = (self.rx, self.args.host_port) if target == 0 else (self.camera, self.args.camera_port)
             try:
                 sock.sendto(data, (LOOPBACK, port))
             except OSError:
@@ -208,26 +232,32 @@ class _Emulator:
                 chunk = os.read(self.serial_fd, 4096)
             except (BlockingIOError, OSError):
                 chunk = b""
-            for frame in self.serial_deframer.feed(chunk):
-                self._receive_datagram(encode(frame), now_ns, t_dev)
+            for raw in self.serial_deframer.feed_bytes(chunk):
+                self._receive_datagram(raw, now_ns, t_dev)
         while True:
             try:
-                data = self.rx.recv(256)
+                data, source = self.rx.recvfrom(256)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 break
+            if source != self.host:
+                self.command_drops.add(Drop(DropReason.FOREIGN_SOURCE, len(data)))
+                continue
             self._receive_datagram(data, now_ns, t_dev)
         while self._inbox and self._inbox[0][0] <= now_ns:
             self._take(heapq.heappop(self._inbox)[2], t_dev)
         while True:
             try:
-                request = self.control.recv(256).decode("ascii", "replace").split()
+                raw_request, source = self.control.recvfrom(256)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 break
-            self._control(request, t_dev)
+            if source[0] != self.host[0]:
+                self.control_foreign += 1
+                continue
+            self._control(raw_request.decode("ascii", "replace").split(), t_dev)
 
     def _receive_datagram(self, data: bytes, now_ns: int, t_dev: int) -> None:
         if self.command_faults is not None:
@@ -252,7 +282,7 @@ class _Emulator:
         print(f"{_TAG}: strike {impulse} N s at t={start * 1e-9:.3f} s", flush=True)
 
     def _take(self, data: bytes, t_dev: int) -> None:
-        result = decode(data, Kind.COMMAND)
+        result = decode(data, Kind.COMMAND, self.key)
         if isinstance(result, Drop):
             self.command_drops.add(result)
             return
@@ -285,11 +315,11 @@ class _Emulator:
                 self.late_ticks += 1
             frame, vision, truth = self.core.tick()
             frame = frame.__class__(frame.seq, self.device_ns(frame.device_time_ns), frame.accel_v, frame.lvdt_v,
-                                    frame.encoder_counts, frame.status)
-            self._queue(self.sensor_faults.push(encode(frame), due), 0)
+                                    frame.encoder_counts, frame.status, frame.boot)
+            self._queue(self.sensor_faults.push(encode(frame, self.key), due), 0)
             for v in vision:
-                v = v.__class__(v.seq, self.device_ns(v.exposure_ns), v.u_px, v.v_px, v.valid)
-                self._queue([(due, encode(v))], 1)
+                v = v.__class__(v.seq, self.device_ns(v.exposure_ns), v.u_px, v.v_px, v.valid, v.boot)
+                self._queue([(due, encode(v, self.key))], 1)
             if truth.watchdog and self.first_watchdog_s is None:
                 self.first_watchdog_s = truth.t_s
                 print(f"{_TAG}: watchdog tripped at t={truth.t_s:.3f} s: outputs zero", flush=True)
@@ -311,14 +341,15 @@ class _Emulator:
             "sensor_held_at_end": self.sensor_faults.held,
             "command_faults": dict(self.command_faults.injected) if self.command_faults else None,
             "commands": core.commands.counts.as_dict(), "command_drops": dict(self.command_drops.by_reason),
-            "commands_non_finite": core.rejected_non_finite, "strikes": self.strikes,
+            "commands_non_finite": core.rejected_non_finite, "commands_wrong_boot": core.rejected_wrong_boot,
+            "control_foreign": self.control_foreign, "boot": core.boot, "strikes": self.strikes,
             "serial": {"path": self.serial_path, "overruns": self.serial_overruns,
                        "skipped_bytes": self.serial_deframer.counts.skipped_bytes,
                        "drops": dict(self.serial_deframer.counts.by_reason)} if self.serial_fd is not None else None,
         }
 
     def close(self) -> None:
-        for sock in (self.rx, self.tx, self.camera, self.control):
+        for sock in (self.rx, self.camera, self.control):
             sock.close()
         if self.serial_fd is not None:
             os.close(self.serial_fd)
@@ -365,7 +396,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             strike_time_ns=int(round(args.strike_time * 1e9)) if args.strike_time >= 0 else -1,
             strike_impulse_Ns=args.impulse, strike_duration_s=args.strike_duration, seeds=_seeds(args.seeds),
             device=DeviceConstants(camera_dropout=args.camera_dropout), initial_slide_m=args.initial_slide)
-        emulator = _Emulator(args, RigEmulatorCore(rig, config))
+        key = FrameKey(load_key(args.key_file)) if args.key_file else None
+        # A device draws its boot number at each boot (docs/hardware_protocol.md, version 2).
+        boot = secrets.randbits(32) if key is not None else None
+        emulator = _Emulator(args, RigEmulatorCore(rig, config, boot), key)
     except (ParameterError, BridgeError) as exc:
         return fail(str(exc))
     except OSError as exc:

@@ -1,9 +1,17 @@
 """Byte transports between the bridge and the device: UDP datagrams (default) and a serial
 line (pyserial, frames found again by :class:`~mmam_bridge.protocol.StreamDeframer`).
 
-No rclpy. :meth:`Transport.receive` waits at most ``timeout_s`` and returns
-``[(channel, datagram)]`` with channel ``"device"`` or ``"camera"``; on the serial line each
-"datagram" is a frame the deframer found (junk is counted in ``deframer.counts``).
+No rclpy. :meth:`Transport.receive` waits at most ``timeout_s`` and returns a list of
+:class:`Datagram` ``(channel, data, source)`` with channel ``"device"`` or ``"camera"`` and the
+sender's ``(address, port)``; on the serial line each "datagram" is a frame the deframer found
+(junk is counted in ``deframer.counts``) and the source is ``None`` (a serial line has one peer:
+it needs no pinning). The transports do not judge the source: the bridge core does
+(:class:`~mmam_bridge.bridge_core.Peers`), so that the bridge node and the loop host, over any
+transport, follow one rule.
+
+Every UDP endpoint sends from the port it listens on (docs/hardware_protocol.md, "Peers"): the
+host's commands leave from ``listen_port``, so a device pins the host as
+``(host address, listen_port)``.
 """
 
 from __future__ import annotations
@@ -11,15 +19,31 @@ from __future__ import annotations
 import queue
 import select
 import socket
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
-from mmam_bridge.protocol import StreamDeframer, encode
+from mmam_bridge.protocol import FrameKey, StreamDeframer, decode
 
-__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport"]
+__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport", "Datagram", "Source"]
+
+Source = tuple[str, int]
+"""A UDP sender: (IPv4 address, port)."""
+
+DEFAULT_SOURCES: dict[str, Source | None] = {"device": ("127.0.0.1", 47100), "camera": ("127.0.0.1", 47104)}
+"""The bridge's default peers (its parameters ``device_address:device_port`` and
+``camera_address:camera_source_port``)."""
+
+
+class Datagram(NamedTuple):
+    """One received datagram: its channel (``device`` or ``camera``), bytes and sender
+    (``None`` on a serial line)."""
+
+    channel: str
+    data: bytes
+    source: Source | None = None
 
 
 class Transport(Protocol):
-    def receive(self, timeout_s: float) -> list[tuple[str, bytes]]: ...
+    def receive(self, timeout_s: float) -> list[Datagram]: ...
 
     def send(self, data: bytes) -> None: ...
 
@@ -28,7 +52,7 @@ class Transport(Protocol):
 
 class UdpTransport:
     """Sensor frames on ``listen_port``, camera frames on ``camera_port`` (0: none), commands
-    to ``device_address:device_port``."""
+    to ``device_address:device_port``, sent from ``listen_port``."""
 
     def __init__(self, listen_address: str, listen_port: int, camera_port: int, device_address: str,
                  device_port: int) -> None:
@@ -41,53 +65,52 @@ class UdpTransport:
             self._camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._camera.bind((listen_address, int(camera_port)))
             self._sockets[self._camera] = "camera"
-        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.send_errors = 0
 
-    def receive(self, timeout_s: float) -> list[tuple[str, bytes]]:
+    def receive(self, timeout_s: float) -> list[Datagram]:
         ready, _, _ = select.select(list(self._sockets), [], [], timeout_s)
         out = []
         for sock in ready:
             while True:
                 try:
-                    data = sock.recv(2048, socket.MSG_DONTWAIT)
+                    data, source = sock.recvfrom(2048, socket.MSG_DONTWAIT)
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:
                     break
-                out.append((self._sockets[sock], data))
+                out.append(Datagram(self._sockets[sock], data, (str(source[0]), int(source[1]))))
         return out
 
     def send(self, data: bytes) -> None:
         try:
-            self._tx.sendto(data, self.device)
+            self._sensor.sendto(data, self.device)
         except OSError:
             self.send_errors += 1  # nobody listening (the device is gone): counted, not fatal
 
     def close(self) -> None:
-        for sock in [*self._sockets, self._tx]:
+        for sock in self._sockets:
             sock.close()
 
 
 class SerialTransport:
     """One serial line (8N1) carrying sensor frames in and command frames out."""
 
-    def __init__(self, port: str, baud: int, serial_module: Any = None) -> None:
+    def __init__(self, port: str, baud: int, serial_module: Any = None, key: FrameKey | None = None) -> None:
         if serial_module is None:
             import serial  # pyserial
 
             serial_module = serial
         self._port = serial_module.Serial(port, baudrate=int(baud), timeout=0, write_timeout=0.01)
-        self.deframer = StreamDeframer()
+        self.deframer = StreamDeframer(key=key)
         self.send_errors = 0
 
-    def receive(self, timeout_s: float) -> list[tuple[str, bytes]]:
+    def receive(self, timeout_s: float) -> list[Datagram]:
         fd = self._port.fileno()
         ready, _, _ = select.select([fd], [], [], timeout_s)
         if not ready:
             return []
         data = self._port.read(4096)
-        return [("device", encode(frame)) for frame in self.deframer.feed(data)]
+        return [Datagram("device", raw) for raw in self.deframer.feed_bytes(data)]
 
     def send(self, data: bytes) -> None:
         try:
@@ -100,23 +123,37 @@ class SerialTransport:
 
 
 class QueueTransport:
-    """In memory: datagrams put into :attr:`inbox` as ``(channel, bytes)`` are received; sent
-    frames are appended to :attr:`sent` (decoded). For tests and for feeding recorded frames."""
+    """In memory: datagrams put into :attr:`inbox` (a :class:`Datagram`, or ``(channel,
+    bytes)`` from ``source``) are received; sent frames are appended to :attr:`sent` (decoded
+    with ``key``). For tests (a foreign source is just another tuple) and for feeding recorded
+    frames.
 
-    def __init__(self) -> None:
-        self.inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
+    Parameters
+    ----------
+    sources : dict, optional
+        The sender of datagrams put without one, by channel: by default the bridge's default
+        peers (device 127.0.0.1:47100, camera 127.0.0.1:47104), so that a pinned core takes them.
+    key : FrameKey, optional
+        Decode sent version-2 frames with it.
+    """
+
+    def __init__(self, sources: dict[str, Source | None] | None = None, key: FrameKey | None = None) -> None:
+        self.inbox: queue.Queue[Datagram | tuple[str, bytes]] = queue.Queue()
         self.sent: list[object] = []
+        self.sources = dict(DEFAULT_SOURCES if sources is None else sources)
+        self.key = key
 
-    def receive(self, timeout_s: float) -> list[tuple[str, bytes]]:
+    def receive(self, timeout_s: float) -> list[Datagram]:
         try:
-            return [self.inbox.get(timeout=timeout_s)]
+            item = self.inbox.get(timeout=timeout_s)
         except queue.Empty:
             return []
+        if isinstance(item, Datagram):
+            return [item]
+        return [Datagram(item[0], item[1], self.sources.get(item[0]))]
 
     def send(self, data: bytes) -> None:
-        from mmam_bridge.protocol import decode
-
-        self.sent.append(decode(data))
+        self.sent.append(decode(data, None, self.key))
 
     def close(self) -> None:
         pass

@@ -30,7 +30,7 @@ def test_frames_cross_a_pty_both_ways_and_junk_is_counted(pty_pair):
     os.write(master, stream)
     got = []
     for _ in range(200):
-        got += [decode(d) for _, d in transport.receive(0.05)]
+        got += [decode(d.data) for d in transport.receive(0.05)]
         if len(got) == len(frames):
             break
     assert got == frames

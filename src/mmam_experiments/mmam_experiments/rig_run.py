@@ -86,7 +86,7 @@ MAX_FRAME_DELAY_S = 0.1
 def ports_for(domain_id: int) -> dict[str, int]:
     """The run's UDP ports, from its (claimed, exclusive) ROS domain: runs in parallel never collide."""
     base = 40_000 + 10 * int(domain_id)
-    return {"device": base, "host": base + 1, "camera": base + 2, "control": base + 3}
+    return {"device": base, "host": base + 1, "camera": base + 2, "control": base + 3, "camera-source": base + 4}
 
 
 def read_truth(path: str | Path) -> dict[str, np.ndarray]:
@@ -153,6 +153,7 @@ class RigRun:
         params["bridge"] = {"use_sim_time": False, "auto_arm": True, "input_depth": int(input_depth),
                             "device_port": self.ports["device"],
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
+                            "camera_source_port": self.ports["camera-source"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
         if camera == "image":
             params["bridge"]["camera_port"] = 0
