@@ -38,6 +38,12 @@ if [ ! -f "$_mmam_ros_setup" ]; then
 fi
 # Keep separate runs on one machine apart unless the user chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" != "LOCALHOST" ]; then
+    # Opening the graph to the network is the user's explicit choice; say what it opens.
+    echo "env.sh: WARNING: ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE: hosts on the network can" \
+        "discover this graph and call mmam/bridge/arm, publish mmam/command and mmam/estop; these wheels have" \
+        "no DDS security (docs/hardware_protocol.md, \"Who can reach the ROS side\")" >&2
+fi
 export PATH="$_mmam_root/scripts:$PATH"
 unset _mmam_root _mmam_ros_setup
 [ -n "$_mmam_had_u" ] && set -u

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
+from collections.abc import Mapping
 from typing import NamedTuple
 
 from mmam_bridge.calibration import Calibration
@@ -55,7 +56,20 @@ VISION_QUIET_NS = 100_000_000
 """The camera stream is quiet after 100 ms without a frame: 3 camera periods (30 ms each at
 vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
 
-__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers"]
+__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers",
+           "network_exposure"]
+
+
+def network_exposure(environ: Mapping[str, str]) -> str:
+    """The warning a node that drives the rig gives when its ROS side is open to the network
+    (``ROS_AUTOMATIC_DISCOVERY_RANGE`` not ``LOCALHOST``; unset is the middleware's default,
+    the subnet), or ``""``."""
+    value = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")
+    if value == "LOCALHOST":
+        return ""
+    return (f"ROS_AUTOMATIC_DISCOVERY_RANGE={value or '(unset: SUBNET)'}: hosts on the network can discover "
+            "this graph, call mmam/bridge/arm and publish mmam/command and mmam/estop; these wheels have no DDS "
+            "security (docs/hardware_protocol.md, \"Who can reach the ROS side\")")
 
 
 @dataclasses.dataclass(frozen=True)

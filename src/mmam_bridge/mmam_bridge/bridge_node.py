@@ -14,6 +14,7 @@ core does is under one lock.
 from __future__ import annotations
 
 import json
+import os
 import threading
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample
+from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample, network_exposure
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter
 from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
@@ -86,6 +87,9 @@ class BridgeNode(Node):
         self._thread = threading.Thread(target=self._receive_loop, name="bridge-rx", daemon=True)
         self._thread.start()
         self.endpoint_reporter = EndpointReporter(self)
+        exposure = network_exposure(os.environ)
+        if exposure:
+            self.get_logger().warning(exposure)
 
     # ------------------------------------------------------------------ time
     def _now(self) -> int:

@@ -164,3 +164,11 @@ def test_the_emulator_takes_commands_and_strikes_only_from_the_host():
         emulator.close()
         host_sock.close()
         stranger.close()
+
+
+def test_an_open_discovery_range_is_named_in_a_warning():
+    from mmam_bridge.bridge_core import network_exposure
+
+    assert network_exposure({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}) == ""
+    assert "SUBNET" in network_exposure({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert "unset" in network_exposure({}) and "mmam/bridge/arm" in network_exposure({})
