@@ -49,6 +49,15 @@ vision:
     dropout_probability: 0.0
     seed: 3
 
+beam_view:
+  ros__parameters:
+    rate_hz: 30.0               # [Hz] drawings per second of stamp time, per source
+    stations: 25                # points along the beam, clamp to tip
+    lateral_scale: 10.0         # factor on every lateral coordinate drawn
+    estimate_offset_m: 0.15     # [m] z of the estimate's drawing (truth at z = 0)
+    n_modes: 3                  # beam modes of the view (>= the plant's n_modes)
+    rig_file: ""                # "" = config/rig.yaml
+
 estimator:
   ros__parameters:
     accel_noise_std: 0.05               # std of each accelerometer sample's error [m/s^2]

@@ -5,8 +5,9 @@
 #   scripts/demo.sh [--duration S] [--impulse NS] [--ensemble N] [--out DIR]
 #
 # For each mode (base: Fig. 18, base_integral: Fig. 19, mmam: Fig. 20, with the paper's
-# weights) it runs scripts/run_graph.sh: plant, accelerometer, vision, estimator, controller
-# and recorder as separate processes started with scripts/ros2run, the tip struck at 0.5 s;
+# weights) it runs scripts/run_graph.sh: plant, accelerometer, vision, estimator, controller,
+# beam_view and recorder as separate processes started with scripts/ros2run, the tip struck at
+# 0.5 s, mmam/beam recorded too (open a bag in Foxglove or PlotJuggler: docs/bags.md);
 # checks the recorded bag for completeness (bag_check) and analyses it
 # (impulse_experiment --from-bag) into metrics and figures. Then, beyond the paper, the
 # base_integral and mmam modes again with weights found by optimization
@@ -57,7 +58,8 @@ run_mode() { # run_mode RUN_NAME MODE WEIGHT_ARGS...
     local run="$out/$name"
     current="run $name"; current_logs="$run/logs"
     rm -rf "$run"
-    bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" -- "$@"
+    bash scripts/run_graph.sh --mode "$mode" --out "$run" --duration "$duration" --impulse "$impulse" --record-beam \
+        -- "$@"
     # Every per-step topic must hold every step from step 0 (a lost message fails the demo).
     scripts/ros2run mmam_bag bag_check "$run/bag" --json >"$run/bag_check.json"
     scripts/ros2run mmam_experiments impulse_experiment --from-bag "$run/bag" --plot "$run/plots" --json \

@@ -7,6 +7,7 @@ from mmam_common.params import default_config_dir, validate_values
 from mmam_controller.controller_node import CONTROLLER_PARAMS
 from mmam_estimator.estimator_node import ESTIMATOR_PARAMS
 from mmam_plant_sim.accelerometer_node import ACCEL_PARAMS
+from mmam_plant_sim.node_params import BEAM_VIEW_PARAMS
 from mmam_plant_sim.plant_node import PLANT_PARAMS
 from mmam_plant_sim.vision_node import VISION_PARAMS
 
@@ -14,6 +15,7 @@ SECTIONS = {
     "plant": PLANT_PARAMS,
     "accelerometer": ACCEL_PARAMS,
     "vision": VISION_PARAMS,
+    "beam_view": BEAM_VIEW_PARAMS,
     "estimator": ESTIMATOR_PARAMS,
     "controller": CONTROLLER_PARAMS,
 }

@@ -21,6 +21,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- clarabel (the rejection bound's QP solver): PyPI only (requirements.txt / requirements-system.txt) -->
+  <!-- mcap-ros2-support (Foxglove's ROS 2 MCAP decoder, test_beam_bag.py): PyPI only (requirements.txt / requirements-system.txt) -->
+  <test_depend>visualization_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>mmam_testing</test_depend>
 

@@ -23,6 +23,7 @@ setup(
             "plant = mmam_plant_sim.plant_node:main",
             "accelerometer = mmam_plant_sim.accelerometer_node:main",
             "vision = mmam_plant_sim.vision_node:main",
+            "beam_view = mmam_plant_sim.beam_view_node:main",
             "modal_analysis = mmam_plant_sim.modal_analysis:main",
             "frequency_response = mmam_plant_sim.frequency_response:main",
         ],

@@ -25,7 +25,10 @@ stopped plant ignores. So the rule is the same for every per-step topic:
   command answers);
 * ``/mmam/vision`` comes every N steps: its stamps must be on the step grid (a problem
   otherwise); its spacing N T, the samples missing from its own grid over the run and samples
-  off that grid are only reported as notes.
+  off that grid are only reported as notes;
+* ``/mmam/beam`` (:data:`OPTIONAL_TOPICS`: the ``beam_view`` node's markers, recorded only
+  when asked, ~30 Hz of stamp time) is not a per-step topic: a bag with or without it is
+  complete alike; its count is a note.
 
 Whether a bag is a lockstep bag is decided from the data (:func:`check_completeness`):
 ``/mmam/truth`` must be there with at least 2 stamps, at least
@@ -48,6 +51,7 @@ from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
 
 __all__ = [
     "PER_STEP_TOPICS",
+    "OPTIONAL_TOPICS",
     "VISION_TOPIC",
     "TRUTH_TOPIC",
     "COMMAND_TOPIC",
@@ -83,6 +87,10 @@ PER_STEP_TOPICS = (
     "/mmam/controller/status",
 )
 """Topics (as recorded, fully qualified) with one message stamped ``t_k`` per plant step."""
+
+OPTIONAL_TOPICS = ("/mmam/beam",)
+"""Topics (fully qualified) that a complete bag may or may not hold, and that are not per step:
+``/mmam/beam``, the drawing of the rig, decimated to ~30 Hz and recorded only when asked."""
 
 MIN_ON_GRID_FRACTION = 0.9
 """Share of the ``/mmam/truth`` stamps that must lie on one grid for a bag to count as lockstep."""
@@ -674,4 +682,11 @@ def check_bag_completeness(
     empty = [topic for topic in checked if not stamped[topic] and topic not in unreadable]
     if report.lockstep and empty:
         report.notes.append(f"no messages on {', '.join(empty)}: not checked")
+    counts = {topic: 0 for topic in OPTIONAL_TOPICS if topic in contents.topics}
+    for message in contents.messages:
+        if message.topic in counts:
+            counts[message.topic] += 1
+    if report.lockstep:
+        report.notes += [f"{topic}: {_plural(count, 'message')} (optional, not per step: not checked)"
+                         for topic, count in counts.items()]
     return report

@@ -25,6 +25,7 @@ GRAPH_TOPIC_TYPES: dict[str, str] = {
     topics.ESTIMATE: "mmam_msgs/msg/EndPointEstimate",
     topics.CONTROLLER_STATUS: "mmam_msgs/msg/ControllerStatus",
     topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    topics.BEAM: "visualization_msgs/msg/MarkerArray",
 }
 """``{topic name as in mmam_common.topics: msgtype}``."""
 

@@ -57,6 +57,10 @@ ALL_GRAPH_TOPICS = (
 )
 """The graph's own data topics (what the recorder takes by default), without /clock."""
 
+BEAM = "mmam/beam"
+"""visualization_msgs/MarkerArray: the rig drawn at ~30 Hz (beam shape, slide, proof mass, landmark;
+truth and estimate), by the ``beam_view`` node; not in ALL_GRAPH_TOPICS: recorded when asked."""
+
 ESTOP = "mmam/estop"
 """mmam_msgs/EStop: the rig's e-stop input (engaged: the bridge disarms at once and refuses to arm)."""
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from mmam_common import topics
 from mmam_common.cli import number_in, range_text, spec_type
 from mmam_common.params import AMPLIFIERS, ParameterError, check_number, default_rig_file, load_rig_parameters
 from mmam_common.qos import WALL_CLOCK_INPUT_DEPTH
@@ -43,10 +44,10 @@ __all__ = [
 MAX_DURATION_S = 600.0
 """Longest simulated run of a case [s]: 300,000 steps of 2 ms, the series held in memory."""
 
-GRAPH_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision", "plant")
+GRAPH_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision", "beam_view", "plant")
 """The nodes of the experiment graph, in start order (the plant, which owns time, last)."""
 
-WAITED_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision")
+WAITED_NODES = ("recorder", "estimator", "controller", "accelerometer", "vision", "beam_view")
 """Nodes the plant waits for (start-up handshake) in a multi-process run."""
 
 GRAPH_INPUT_TIMEOUT_S = 2.0
@@ -143,7 +144,7 @@ def add_case_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str | None = None,
-                    wall_clock: bool = False) -> dict[str, dict[str, Any]]:
+                    wall_clock: bool = False, record_beam: bool = False) -> dict[str, dict[str, Any]]:
     """The ROS parameters of each node for ``case`` (on top of the nodes' defaults).
 
     Parameters
@@ -161,6 +162,9 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         (``sync_mode: lockstep`` means "per stamped step", the lowest latency), with its
         steady-clock watchdog; the loop's subscriptions are
         :data:`~mmam_common.qos.WALL_CLOCK_INPUT_DEPTH` deep.
+    record_beam : bool
+        The recorder also records ``mmam/beam`` (the ``beam_view`` node's markers; separate
+        processes with ``bag_dir`` only).
 
     Returns
     -------
@@ -195,8 +199,11 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
     if separate_processes:
         plant["exit_on_stop"] = True
         plant["wait_for_nodes"] = ",".join(WAITED_NODES if bag_dir is not None else WAITED_NODES[1:])
+        params["beam_view"] = {}
         if bag_dir is not None:
             params["recorder"] = {"output": str(bag_dir)}
+            if record_beam:
+                params["recorder"]["topics"] = ",".join((*topics.ALL_GRAPH_TOPICS, topics.BEAM))
         for values in params.values():
             values["use_sim_time"] = not wall_clock
         if wall_clock:
@@ -210,6 +217,8 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
                 params[name]["max_ahead_periods"] = WALL_CLOCK_MAX_AHEAD_PERIODS
     elif wall_clock:
         raise ParameterError("wall_clock: only for separate processes")
+    if record_beam and "recorder" not in params:
+        raise ParameterError("record_beam: only for separate processes with a bag")
     return params
 
 

@@ -36,6 +36,7 @@ COMPOSABLE_NODES: dict[str, str] = {
     "plant": "mmam_plant_sim.plant_node:PlantNode",
     "accelerometer": "mmam_plant_sim.accelerometer_node:AccelerometerNode",
     "vision": "mmam_plant_sim.vision_node:VisionNode",
+    "beam_view": "mmam_plant_sim.beam_view_node:BeamViewNode",
     "estimator": "mmam_estimator.estimator_node:EstimatorNode",
     "controller": "mmam_controller.controller_node:ControllerNode",
     "recorder": "mmam_bag.recorder_node:RecorderNode",

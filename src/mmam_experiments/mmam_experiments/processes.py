@@ -38,6 +38,7 @@ EXECUTABLES = {
     "controller": ("mmam_controller", "controller"),
     "accelerometer": ("mmam_plant_sim", "accelerometer"),
     "vision": ("mmam_plant_sim", "vision"),
+    "beam_view": ("mmam_plant_sim", "beam_view"),
     "plant": ("mmam_plant_sim", "plant"),
     "prbs": ("mmam_ident", "prbs"),
 }

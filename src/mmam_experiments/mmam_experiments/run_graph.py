@@ -4,9 +4,10 @@
 
     run_graph --mode base|base_integral|mmam|stroke_aware|lqr_pareto --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
-              [--seeds LVDT,ACCEL,VISION] [--compose A,B,...] [--wall-clock] [-- CONTROLLER_ROS_ARGS...]
+              [--seeds LVDT,ACCEL,VISION] [--compose A,B,...] [--wall-clock] [--record-beam]
+              [-- CONTROLLER_ROS_ARGS...]
 
-Starts recorder, estimator, controller, accelerometer and vision, then the plant, which owns
+Starts recorder, estimator, controller, accelerometer, vision and beam_view, then the plant, which owns
 ``/clock``, waits for the start-up handshake (every endpoint matched), steps in lockstep,
 strikes the tip at ``--strike-time`` and exits at ``--duration``. Then the others are stopped
 with SIGINT; each must exit cleanly within 2 s. The bag is ``DIR/bag``, the logs
@@ -20,7 +21,10 @@ the LQR (:func:`controller_report`).
 ``--compose estimator,controller`` runs those nodes in one process (``logs/loop.log``,
 :mod:`mmam_experiments.compose`): the same nodes, topics and parameters, fewer process hops.
 
-``--wall-clock`` runs the same six processes as against a rig: ``use_sim_time`` false, the
+``--record-beam`` also records ``mmam/beam`` (the ``beam_view`` node's markers, ~30 Hz; the
+demo's bags have it: docs/bags.md "Viewing").
+
+``--wall-clock`` runs the same seven processes as against a rig: ``use_sim_time`` false, the
 plant in ``wall_clock`` mode (a 2 ms steady timer; it steps whether or not a command came),
 the controller answering each stamped step as it arrives. It then prints one JSON object
 with the impulse metrics (from the bag), the loop timing (:class:`mmam_plant_sim.timing.CommandTiming`:
@@ -104,8 +108,8 @@ def graph_processes(compose: Sequence[str] = ()) -> tuple[list[str], dict[str, t
 
 def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None, timeout_s: float = 600.0,
              controller_args: Sequence[str] = (), log: Callable[[str], object] = print,
-             wall_clock: bool = False, compose: Sequence[str] = ()) -> GraphRunResult:
-    """Run ``case`` through the six-process graph into ``out`` (see the module docstring).
+             wall_clock: bool = False, compose: Sequence[str] = (), record_beam: bool = False) -> GraphRunResult:
+    """Run ``case`` through the seven-process graph into ``out`` (see the module docstring).
 
     ``compose``: nodes run in one process (:func:`graph_processes`); the exits and errors are
     then those of the processes.
@@ -126,7 +130,8 @@ def run_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None = None
     plant = COMPOSED_PROCESS if "plant" in compose else "plant"
     started = time.monotonic()
     errors: list[str] = []
-    graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag), wall_clock=wall_clock),
+    graph = ProcessGraph(out, node_parameters(case, separate_processes=True, bag_dir=str(bag), wall_clock=wall_clock,
+                                              record_beam=record_beam),
                          domain_id=domain_id, extra_args={"controller": list(controller_args)},
                          executables=executables)
     exits: dict[str, NodeExit] = {}
@@ -235,6 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
                              f"of {','.join(GRAPH_NODES)} (default: one process each)")
     parser.add_argument("--wall-clock", action="store_true",
                         help="run on the wall clock as against a rig (2 ms plant timer), print the timing report")
+    parser.add_argument("--record-beam", action="store_true",
+                        help="also record mmam/beam (the beam_view node's markers, ~30 Hz)")
     return parser
 
 
@@ -255,7 +262,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                           duration_s=args.duration, rig_file=args.rig_file,
                           lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
         result = run_case(case, args.out, domain_id=args.domain, timeout_s=args.timeout,
-                          controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose)
+                          controller_args=controller_args, wall_clock=args.wall_clock, compose=args.compose,
+                          record_beam=args.record_beam)
     except (ParameterError, RuntimeError) as exc:
         print(f"{_TAG}: error: {exc}", file=sys.stderr)
         return 2

@@ -11,7 +11,7 @@ from mmam_common.params import ParamSpec
 from mmam_plant_sim.lockstep import MODES
 from mmam_plant_sim.sensors import ACCEL_SAMPLINGS
 
-__all__ = ["NONLINEARITIES", "PLANT_PARAMS", "ACCEL_PARAMS", "VISION_PARAMS"]
+__all__ = ["NONLINEARITIES", "PLANT_PARAMS", "ACCEL_PARAMS", "VISION_PARAMS", "BEAM_VIEW_PARAMS"]
 
 NONLINEARITIES = ("saturation", "dead_zone", "friction", "backlash", "end_stops")
 """The boolean parameters switching each non-linearity of ``NonlinearOptions``."""
@@ -84,3 +84,14 @@ VISION_PARAMS = (
     ParamSpec("seed", 3, 0, 2**31 - 1, "", "seed of the noise and dropouts"),
 )
 """ROS parameters of the vision node (defaults also in config/nodes.yaml)."""
+
+BEAM_VIEW_PARAMS = (
+    ParamSpec("rate_hz", 30.0, 1.0, 100.0, "Hz", "drawings per second of header-stamp time, per source"),
+    ParamSpec("stations", 25, 2, 500, "", "points along the beam, clamp to tip"),
+    ParamSpec("lateral_scale", 10.0, 0.1, 1000.0, "", "factor on every lateral coordinate drawn"),
+    ParamSpec("estimate_offset_m", 0.15, -10.0, 10.0, "m", "z of the estimate's drawing beside the truth (z = 0)"),
+    ParamSpec("n_modes", 3, 1, 10, "", "beam modes of the view (at least the plant's n_modes)"),
+    ParamSpec("rig_file", "", description="rig parameter YAML (paper units); '' = config/rig.yaml"),
+)
+"""ROS parameters of the beam_view node (:mod:`mmam_plant_sim.beam_view_node`; defaults also in
+config/nodes.yaml)."""
