@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The CI smoke of the main job (run by .ci/run after scripts/test.sh):
-#   1. the demo in miniature: base, base_integral and mmam as six separate processes each,
-#      1.5 s of simulated time, every bag checked for completeness, no watchdog trip;
-#   2. the shutdown stress: the six-process graph started and stopped 30 times, every node
+#   1. the demo in miniature: base, base_integral and mmam as seven separate processes each
+#      (beam_view included, mmam/beam recorded), 1.5 s of simulated time, every bag checked for
+#      completeness and mmam/beam drawings, no watchdog trip;
+#   2. the shutdown stress: the seven-process graph started and stopped 30 times, every node
 #      out within 2 s of SIGINT/SIGTERM;
 #   3. the slow documentation tables regenerated and compared with the committed ones
 #      (scripts/reproduce.sh --check --slow).

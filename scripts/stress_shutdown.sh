@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Start and stop the six-process graph many times; every node must exit within 2 s of SIGINT
+# Start and stop the seven-process graph many times; every node must exit within 2 s of SIGINT
 # or SIGTERM, whatever it was doing (starting up, stepping in lockstep, idle after the run).
 #
 #   scripts/stress_shutdown.sh [--cycles 30] [--out DIR] [--seed 0] [--json]

@@ -407,3 +407,21 @@ def test_bag_check_argument_errors_are_one_line(tmp_path, capsys):
     )
     assert main([str(bag), "--lockstep", "--period", "0.002"]) == 0
     assert "completeness: 1 step of 0.002 s" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("drawings", [31, 3])
+def test_mmam_beam_is_optional_and_not_per_step(tmp_path, capsys, drawings):
+    # 31: the beam_view node's 30 Hz over 1 s; 3: a few (a slow viewer): complete alike.
+    from mmam_bag.completeness import OPTIONAL_TOPICS
+
+    assert "/mmam/beam" in OPTIONAL_TOPICS and "/mmam/beam" not in PER_STEP_TOPICS
+    store = get_typestore()
+    marker_array = _build(store, "visualization_msgs/msg/MarkerArray", {})
+    extra = [(round(k * 1e9 / 30) + 200_000, "/mmam/beam", marker_array) for k in range(drawings)]
+    bag = write_bag(tmp_path / "bag", graph_stamps(), extra=extra)
+    assert main([str(bag), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    completeness = report["completeness"]
+    assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
+    assert "/mmam/beam" not in completeness["per_topic"]
+    assert f"/mmam/beam: {drawings} messages (optional, not per step: not checked)" in completeness["notes"]

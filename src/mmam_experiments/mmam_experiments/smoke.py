@@ -5,11 +5,12 @@
     smoke [--duration 1.5] [--out DIR] [--json]
 
 For each of ``base``, ``base_integral`` and ``mmam`` (the paper's weights, the tip struck at
-0.5 s) it runs the six-process graph (:func:`mmam_experiments.run_graph.run_case`) for
-``--duration`` seconds of simulated time, then checks the bag with ``bag_check``'s checks
-(corruption and lockstep completeness: every per-step topic has every step) and the
-controller status for watchdog trips. It fails (exit 1, one ``smoke: ERROR:`` line each) on
-a node that hangs or exits with an error, a lost message, or a watchdog trip.
+0.5 s) it runs the seven-process graph (:func:`mmam_experiments.run_graph.run_case`, ``mmam/beam``
+recorded as the demo records it) for ``--duration`` seconds of simulated time, then checks the
+bag with ``bag_check``'s checks (corruption and lockstep completeness: every per-step topic has
+every step), that it holds ``mmam/beam`` drawings, and the controller status for watchdog trips.
+It fails (exit 1, one ``smoke: ERROR:`` line each) on a node that hangs or exits with an error,
+a lost message, a missing drawing, or a watchdog trip.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 from mmam_bag.completeness import check_bag_completeness
 from mmam_bag.reader import inspect_bag
-from mmam_common import shutdown
+from mmam_common import shutdown, topics
 from mmam_common.cli import ArgumentParser, number_in, print_json
 from mmam_controller.design import MODES
 from mmam_experiments.analysis import AnalysisError, analyze_bag
@@ -40,7 +41,7 @@ def smoke_mode(mode: str, out: Path, duration_s: float) -> dict[str, Any]:
     if run_dir.exists():
         shutil.rmtree(run_dir)
     case = paper_case(mode, duration_s=duration_s)
-    result = run_case(case, run_dir, timeout_s=300.0, log=lambda line: print(line, file=sys.stderr))
+    result = run_case(case, run_dir, timeout_s=300.0, log=lambda line: print(line, file=sys.stderr), record_beam=True)
     errors = list(result.errors)
     report: dict[str, Any] = {"mode": mode, "wall_s": round(result.wall_s, 2),
                               "slowest_exit_s": round(max((e.seconds for e in result.exits.values()), default=0.0), 3)}
@@ -51,6 +52,9 @@ def smoke_mode(mode: str, out: Path, duration_s: float) -> dict[str, Any]:
         if not completeness.lockstep:
             errors.append(f"bag: not recognised as a lockstep bag ({completeness.reason})")
         report["messages"] = len(contents.messages)
+        report["beam_drawings"] = sum(1 for m in contents.messages if m.topic == "/" + topics.BEAM)
+        if not report["beam_drawings"]:
+            errors.append(f"bag: no /{topics.BEAM} drawings (the beam_view node published none)")
         report["steps"] = completeness.steps
         try:
             metrics = analyze_bag(result.bag)

@@ -1,5 +1,5 @@
-"""``stress_shutdown``: start and stop the six-process graph many times; every node must exit
-within 2 s of SIGINT or SIGTERM, whatever it was doing.
+"""``stress_shutdown``: start and stop the seven-process graph (``case.GRAPH_NODES``) many times;
+every node must exit within 2 s of SIGINT or SIGTERM, whatever it was doing.
 
 ::
 
@@ -137,7 +137,7 @@ def run_cycle(index: int, state: str, signum: int, out: Path, rng: random.Random
     return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main)
 
 MAX_CYCLES = 10_000
-"""Most start/stop cycles (each starts six processes; the CI runs 30)."""
+"""Most start/stop cycles (each starts seven processes; the CI runs 30)."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -42,7 +42,7 @@ def test_every_graph_node_is_composable_and_its_class_is_found():
 
 def test_the_composed_process_starts_where_its_first_node_would():
     processes, executables = graph_processes(("controller", "estimator"))
-    assert processes == ["recorder", COMPOSED_PROCESS, "accelerometer", "vision", "plant"]
+    assert processes == ["recorder", COMPOSED_PROCESS, "accelerometer", "vision", "beam_view", "plant"]
     assert executables[COMPOSED_PROCESS] == ("mmam_experiments", "compose", "estimator", "controller")
     assert graph_processes(())[0] == list(GRAPH_NODES)
     with pytest.raises(ParameterError, match="'kalman' is not one of"):
