@@ -3,6 +3,9 @@
 ``frequency_response --input coil|base --output tip_accel|base_pos [--plot FILE.png]
 [--params FILE] [--json]``
 
+``--plot`` writes a Bode plot: magnitude above, phase below (unwrapped along each curve,
+:func:`bode_phase`).
+
 * analytic: C (j w I - A)^-1 B + D of the linear model (``model.py``): for ``--input coil``
   with the slide held, as Eq. 9 assumes; for ``--input base`` the full coupled model
   (Eqs. 11-12 corrected) and, dashed, the same with the beam's reaction on the slide
@@ -245,30 +248,58 @@ def _curve(freqs: np.ndarray, response: np.ndarray) -> dict[str, Any]:
     }
 
 
+def bode_phase(curve: dict[str, Any], reference: dict[str, Any] | None = None) -> np.ndarray:
+    """The phase of a curve of :func:`_curve` for a Bode plot [deg], shape (n,).
+
+    Without ``reference``: unwrapped along the curve (``np.unwrap``: no jump of more than
+    180 deg between neighbouring grid points), so a response that falls through -180 deg keeps
+    falling instead of jumping to +180. With ``reference`` (the analytic curve, on a fine grid):
+    each point is moved by a whole number of turns to lie within 180 deg of the reference's
+    unwrapped phase at its frequency (log-frequency interpolation), so the sparse sine-dwell
+    marks sit on the branch of the analytic line.
+    """
+    phase = np.radians(np.asarray(curve["phase_deg"], dtype=float))
+    if reference is None:
+        return np.degrees(np.unwrap(phase))
+    ref = np.radians(bode_phase(reference))
+    at = np.interp(np.log(np.asarray(curve["freq_hz"], dtype=float)), np.log(np.asarray(reference["freq_hz"])), ref)
+    turns = np.round((at - phase) / (2 * math.pi))
+    return np.degrees(phase + 2 * math.pi * turns)
+
+
 def plot(result: dict[str, Any], path: str) -> None:
-    """Magnitude plot like Figs. 4, 6, 7: analytic line, dashed reaction-ignored, 'x' marks."""
+    """Bode plot like Figs. 4, 6, 7 with the phase below: analytic line, dashed
+    reaction-ignored, 'x' marks of the sine dwell."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, (ax, ax_phase) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True,
+                                       gridspec_kw={"height_ratios": (3, 2)})
     a = result["analytic"]
     ax.loglog(a["freq_hz"], a["magnitude"], "-", color="k", label="analytic")
+    ax_phase.semilogx(a["freq_hz"], bode_phase(a), "-", color="k")
     if "reaction_ignored" in result:
         r = result["reaction_ignored"]
         ax.loglog(r["freq_hz"], r["magnitude"], "--", color="k", label="beam reaction ignored")
+        ax_phase.semilogx(r["freq_hz"], bode_phase(r, a), "--", color="k")
     m = result["measured"]
     # A dwell that left the slide stuck measures ~1e-20: no response, not a point to plot.
     floor = 1e-9 * max(a["magnitude"])
-    shown = [(f, g) for f, g in zip(m["freq_hz"], m["magnitude"]) if g > floor]
+    phases = bode_phase(m, a)
+    shown = [(f, g, p) for f, g, p in zip(m["freq_hz"], m["magnitude"], phases) if g > floor]
     if shown:
-        ax.loglog(*zip(*shown), "x", color="r", markersize=8, label="simulated sine dwell")
-    ax.set_xlabel("frequency [Hz]")
+        freqs, gains, phases_shown = zip(*shown)
+        ax.loglog(freqs, gains, "x", color="r", markersize=8, label="simulated sine dwell")
+        ax_phase.semilogx(freqs, phases_shown, "x", color="r", markersize=8)
     ax.set_ylabel(f"|{result['output']} / {result['input']}| [{result['unit']}]")
     ax.set_title(f"{result['output']} for {result['input']} input")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    ax_phase.set_xlabel("frequency [Hz]")
+    ax_phase.set_ylabel("phase [deg]")
+    ax_phase.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -279,7 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = ArgumentParser(prog="frequency_response", description=__doc__.splitlines()[0])
     parser.add_argument("--input", required=True, choices=sorted(INPUTS))
     parser.add_argument("--output", required=True, choices=sorted(OUTPUTS))
-    parser.add_argument("--plot", metavar="FILE.png", help="write the Bode magnitude plot")
+    parser.add_argument("--plot", metavar="FILE.png", help="write the Bode plot (magnitude and phase)")
     parser.add_argument("--params", metavar="FILE", help="rig parameter YAML (default config/rig.yaml)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     # Ranges: the model's modes; the amplifiers' +-10 V (above it the dwell measures the

@@ -76,6 +76,26 @@ def test_frequency_response_base_json_and_plot(tmp_path, capsys):
     # the first beam mode shows in the coupled curve, not in the "reaction ignored" one
     assert any(abs(p - 1.53) < 0.1 for p in result["peaks_hz"])
     assert result["reaction_ignored"]["peaks_hz"] == []
+    # The Bode plot: magnitude over phase (6.5 in high at 110 dpi), the phase unwrapped.
+    import matplotlib.image
+
+    assert matplotlib.image.imread(plot).shape[0] == round(6.5 * 110)
+    analytic = fr_tool.bode_phase(result["analytic"])
+    # The sine-dwell marks sit on the analytic line's branch (linear plant: the same phase).
+    on_branch = np.interp(np.log(dwell), np.log(result["analytic"]["freq_hz"]), analytic)
+    np.testing.assert_allclose(fr_tool.bode_phase(result["measured"], result["analytic"]), on_branch, atol=0.5)
+
+
+def test_the_bode_phase_is_unwrapped_through_minus_180_degrees():
+    # y_ddot / V_b (coupled model): each beam mode turns the phase; np.angle wraps it at -180.
+    result = fr_tool.compute(RIG, "base", "tip_accel", dwell_hz=[1.0, 3.0], options=fr_tool.NonlinearOptions.linear())
+    freqs = result["analytic"]["freq_hz"]
+    wrapped = np.degrees(np.angle(frequency_response(build_linear_model(RIG, 3), "V_b", "y_ddot", freqs)))
+    assert np.max(np.abs(np.diff(wrapped))) > 300.0  # the wrap the plot must not show
+    phase = fr_tool.bode_phase(result["analytic"])
+    assert np.max(np.abs(np.diff(phase))) < 90.0  # continuous on the 400-point grid
+    assert phase[-1] < -360.0
+    np.testing.assert_allclose(np.mod(phase - wrapped + 180.0, 360.0) - 180.0, 0.0, atol=1e-9)  # whole turns only
 
 
 def test_frequency_response_coil_peaks_are_three_modes_and_the_actuator(capsys):
