@@ -55,6 +55,7 @@ from mmam_common.cli import MAX_JOBS, MAX_SEED, ArgumentParser, fail, json_text,
 from mmam_common.params import ParameterError, RigParameters, default_config_dir, load_rig_parameters
 from mmam_common.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
 
 __all__ = [
@@ -158,38 +159,6 @@ class Candidate:
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ExperimentError(f"pareto: a candidate of the screening file is malformed ({exc!r}): "
                                   f"{str(doc)[:120]}") from None
-
-
-def input_gain_margins(a: np.ndarray, b: np.ndarray, k: np.ndarray, *, max_factor: float = 100.0) -> list[float]:
-    """Gain margin [dB] at each input of ``u = -K x`` on ``x+ = A x + B u``, the loop broken there.
-
-    Input i's gain is multiplied by a factor g (the others unchanged); the margin is
-    ``20 log10(min(g_up, 1 / g_low))`` with ``[g_low, g_up]`` the interval around 1 where the
-    closed loop's spectral radius stays below 1 (bisection; capped at ``max_factor``).
-    """
-    out = []
-    for i in range(b.shape[1]):
-        others = a - np.delete(b, i, axis=1) @ np.delete(k, i, axis=0)
-        bi, ki = b[:, [i]], k[[i]]
-
-        def stable(g: float, others: np.ndarray = others, bi: np.ndarray = bi, ki: np.ndarray = ki) -> bool:
-            return bool(np.max(np.abs(np.linalg.eigvals(others - g * bi @ ki))) < 1.0)
-
-        if not stable(1.0):
-            out.append(-math.inf)
-            continue
-        edges = []
-        for far in (max_factor, 1.0 / max_factor):
-            near = 1.0
-            if stable(far):
-                edges.append(far)
-                continue
-            for _ in range(40):  # bisection in log g
-                mid = math.sqrt(near * far)
-                near, far = (mid, far) if stable(mid) else (near, mid)
-            edges.append(near)
-        out.append(20.0 * math.log10(min(edges[0], 1.0 / edges[1])))
-    return out
 
 
 def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[float], str]:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -129,6 +130,37 @@ def _controller_tuned_weights(_jobs: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _controller_margins(_jobs: int | None) -> str:
+    from mmam_common.params import load_rig_parameters
+    from mmam_controller.controller import build_controller
+    from mmam_controller.design import default_weights
+    from mmam_controller.margins import MAX_FACTOR, design_margins
+
+    rig = load_rig_parameters()
+    tuned = shared_runs.tuned_weights()
+    designs = [("`base` (Fig. 18)", "base", default_weights("base")),
+               ("`base_integral` (Fig. 19)", "base_integral", default_weights("base_integral")),
+               ("`mmam` (Fig. 20)", "mmam", default_weights("mmam")),
+               ("`base_integral` tuned", "base_integral", tuned["base_integral"].weights),
+               ("`mmam` tuned", "mmam", tuned["mmam"].weights),
+               ("`lqr_pareto`", "lqr_pareto", default_weights("lqr_pareto")),
+               ("`stroke_aware`: its LQR alone (no constraint active)", "mmam", default_weights("stroke_aware"))]
+    cap = 20.0 * math.log10(MAX_FACTOR)
+
+    def gain_text(db: float) -> str:
+        return f"≥ {cap:.0f}" if db >= cap else f"{db:.1f}"
+
+    lines = ["| design | loop broken at | gain margin down / up [dB] | phase margin [°] (crossover [Hz]) |",
+             "|---|---|---|---|"]
+    for label, mode, weights in designs:
+        for m in design_margins(build_controller(rig, mode, weights).gain):
+            phase = ("none: \\|L\\| < 1 at every frequency" if m.phase_margin_deg is None
+                     else f"{m.phase_margin_deg:.1f} ({m.crossover_hz:.2f})")
+            lines.append(f"| {label} | `{m.input_name}` | {gain_text(m.gain_down_db)} / {gain_text(m.gain_up_db)} | "
+                         f"{phase} |")
+    return "\n".join(lines) + "\n"
+
+
 def _fits(result: dict[str, Any]) -> str:
     parts = []
     for kind in ("arx", "armax", "oe"):
@@ -225,6 +257,9 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     Table("controller_tuned_weights", "docs/controller.md", False, 5e-2,
           "Nelder-Mead on the tuning model: its path can move with the last bits; 5 % of a log-weight search",
           _controller_tuned_weights),
+    Table("controller_margins", "docs/controller.md", False, 5e-2,
+          "eigenvalues and frequency responses of DARE designs (exact to printed digits) on the tuned weights, "
+          "which move as controller_tuned_weights does: its 5 %", _controller_margins),
     Table("identification_actuator", "docs/identification.md", False, 1e-2,
           "deterministic lockstep PRBS runs and least-squares / Gauss-Newton fits; 1 % covers the optimiser's stop",
           _identification_actuator),
