@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_bag</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Crash-safe rosbag2 recorder, deterministic lockstep player and checked reader for the MMAM graph.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>

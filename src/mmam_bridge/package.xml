@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_bridge</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Hardware bridge of the MMAM graph: the versioned binary frame protocol (docs/hardware_protocol.md), the bridge node that replaces plant, accelerometer and vision on a rig, the rig emulator (the plant core behind the protocol over UDP), the raw frame log and its replay tool.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>

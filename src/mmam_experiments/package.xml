@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_experiments</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>The experiments of the MMAM graph: impulse disturbance rejection (Section 6), ensembles, the multi-process graph launcher, shutdown stress, CI smoke and the reproduced documentation tables.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>

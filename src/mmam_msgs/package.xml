@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_msgs</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Typed topics of the MMAM flexible-manipulator graph (SI units).</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>

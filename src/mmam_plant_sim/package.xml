@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_plant_sim</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Simulator of the flexible beam, MMAM proof-mass actuator and slide base (Section 3), with accelerometer and landmark-vision sensor nodes.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_testing</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Test-only helpers of the mmam workspace: the graph harness and the shared pytest fixtures.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>
