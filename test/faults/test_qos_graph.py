@@ -21,7 +21,7 @@ from mmam_common import topics
 from mmam_common.qos_table import ENDPOINTS, PROFILES, Endpoint, describe, markdown
 
 ROOT = Path(__file__).resolve().parents[2]
-REPORTING = {"recorder", "controller", "estimator", "prbs", "accelerometer", "vision"}  # EndpointReporter
+REPORTING = {"recorder", "controller", "estimator", "prbs", "accelerometer", "vision", "beam_view"}  # EndpointReporter
 PLAYED = [topics.TRUTH, topics.SENSOR_LVDT, topics.SENSOR_ENCODER, topics.SENSOR_ACCEL, topics.SENSOR_VISION,
           topics.COMMAND, topics.EXTERNAL_FORCE, topics.CONTROLLER_STATUS, topics.DIAGNOSTICS]
 # the conditions of ENDPOINTS' `when` that hold in the graph below
@@ -77,6 +77,7 @@ def whole_graph(graph, tmp_path):
     from mmam_estimator.estimator_node import EstimatorNode
     from mmam_ident.prbs_node import PrbsNode
     from mmam_plant_sim.accelerometer_node import AccelerometerNode
+    from mmam_plant_sim.beam_view_node import BeamViewNode
     from mmam_plant_sim.plant_node import PlantNode
     from mmam_plant_sim.vision_node import VisionNode
 
@@ -86,6 +87,7 @@ def whole_graph(graph, tmp_path):
         PlantNode(**graph.node_kwargs, parameter_overrides=[*sim, Parameter("wait_for_nodes", value="controller")]),
         AccelerometerNode(**graph.node_kwargs, parameter_overrides=sim),
         VisionNode(**graph.node_kwargs, parameter_overrides=sim),
+        BeamViewNode(**graph.node_kwargs, parameter_overrides=sim),
         EstimatorNode(**graph.node_kwargs, parameter_overrides=sim),
         ControllerNode(**graph.node_kwargs, parameter_overrides=sim),
         RecorderNode(**graph.node_kwargs, parameter_overrides=[

@@ -86,6 +86,7 @@ TOPIC_TYPES: dict[str, str] = {
     topics.CONTROLLER_STATUS: "mmam_msgs/ControllerStatus",
     topics.GRAPH_ENDPOINTS: "mmam_msgs/NodeEndpoints",
     topics.DIAGNOSTICS: "diagnostic_msgs/DiagnosticArray",
+    topics.BEAM: "visualization_msgs/MarkerArray",
 }
 
 ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
@@ -98,7 +99,7 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
     topics.TRUTH: (
         _pub("plant", "SENSOR_QOS"), _PLAYED,
         _sub("accelerometer", "SENSOR_QOS"), _sub("vision", "SENSOR_QOS"),
-        _sub("prbs", "SENSOR_QOS", "trigger truth"), _RECORDED,
+        _sub("prbs", "SENSOR_QOS", "trigger truth"), _sub("beam_view", "SENSOR_QOS"), _RECORDED,
     ),
     topics.SENSOR_LVDT: (
         _pub("plant", "SENSOR_QOS"), _PLAYED,
@@ -109,7 +110,8 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
         _sub("controller", "SENSOR_QOS"), _sub("prbs", "SENSOR_QOS", "trigger encoder"), _RECORDED,
     ),
     topics.SENSOR_ACCEL: (_pub("accelerometer", "SENSOR_QOS"), _PLAYED, _sub("estimator", "SENSOR_QOS"), _RECORDED),
-    topics.SENSOR_VISION: (_pub("vision", "SENSOR_QOS"), _PLAYED, _sub("estimator", "SENSOR_QOS"), _RECORDED),
+    topics.SENSOR_VISION: (_pub("vision", "SENSOR_QOS"), _PLAYED, _sub("estimator", "SENSOR_QOS"),
+                           _sub("beam_view", "SENSOR_QOS"), _RECORDED),
     topics.COMMAND: (
         _pub("controller", "COMMAND_QOS"), _pub("prbs", "COMMAND_QOS"), _pub("player", "COMMAND_QOS", "when in the bag"),
         _sub("plant", "COMMAND_QOS"), _RECORDED,
@@ -126,7 +128,12 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
         _sub("controller", "SETPOINT_QOS"),
     ),
     topics.CONTROLLER_STATUS: (
-        _pub("controller", "STATUS_QOS"), _pub("player", "STATUS_QOS", "when in the bag"), _RECORDED,
+        _pub("controller", "STATUS_QOS"), _pub("player", "STATUS_QOS", "when in the bag"),
+        _sub("beam_view", "STATUS_QOS"), _RECORDED,
+    ),
+    topics.BEAM: (
+        _pub("beam_view", "STATUS_QOS"), _pub("player", "STATUS_QOS", "when in the bag"),
+        _sub("recorder", "RECORDER_QOS", "when in topics (run_graph --record-beam)"),
     ),
     topics.GRAPH_ENDPOINTS: (
         _pub("*", "READINESS_QOS", "every node but plant and player"), _sub("plant", "READINESS_READER_QOS", "wait_for_nodes"),
