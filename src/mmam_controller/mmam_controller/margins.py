@@ -123,7 +123,7 @@ def _phase_margin(others: FloatArray, bi: FloatArray, ki: FloatArray, dt: float)
         z = np.exp(2j * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float)) * dt)
         resolvent = z[:, None, None] * np.eye(n) - others
         rhs = np.broadcast_to(bi.astype(complex), (z.size, n, 1))
-        return (ki @ np.linalg.solve(resolvent, rhs))[:, 0, 0]
+        return np.asarray((ki @ np.linalg.solve(resolvent, rhs))[:, 0, 0], dtype=np.complex128)
 
     nyquist = 0.5 / dt
     # The open loop's own resonances are on the grid, so a narrow peak is never stepped over.
