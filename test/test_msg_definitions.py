@@ -165,5 +165,10 @@ def test_topic_type_exists_and_is_stamped(constant, topic, type_name):
     fields = message_class.get_fields_and_field_types()
     if type_name == "rosgraph_msgs/Clock":
         assert fields == {"clock": "builtin_interfaces/Time"}  # /clock is the time itself
+    elif type_name == "visualization_msgs/MarkerArray":  # mmam/beam: each marker carries its stamp
+        assert fields == {"markers": "sequence<visualization_msgs/Marker>"}
+        from visualization_msgs.msg import Marker
+
+        assert Marker.get_fields_and_field_types()["header"] == "std_msgs/Header"
     else:
         assert fields.get("header") == "std_msgs/Header", f"{constant}: {type_name} has no header"
