@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "StampDecimator",
     "TRUTH",
     "VISION",
+    "cdr_header_stamp_ns",
     "estimate_layout",
 ]
 
@@ -268,6 +270,26 @@ class BeamView:
         return [MarkerSpec(VISION, 0, "sphere", position=(self.length, self.lateral_scale * float(position),
                                                             self.z[VISION]),
                            scale=(LANDMARK_DIAMETER_M,) * 3, colour=COLOURS[VISION], stamp_ns=int(stamp_ns))]
+
+
+def cdr_header_stamp_ns(data: bytes) -> int:
+    """The ``header.stamp`` [ns] of a serialized message whose first field is a ``std_msgs/Header``.
+
+    The CDR bytes start with the 4-byte encapsulation header (byte 1: 0 big-, 1 little-endian),
+    then ``stamp.sec`` (int32) and ``stamp.nanosec`` (uint32). Reading them lets the node skip
+    deserializing the messages it does not draw (most of them: 500 Hz in, 30 Hz drawn).
+
+    Raises
+    ------
+    PlantError
+        Fewer than 12 bytes, an unknown encapsulation, or ``nanosec`` >= 1e9.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise PlantError(f"not a CDR message with a header ({len(data)} bytes)")
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    if nanosec >= 1_000_000_000:
+        raise PlantError(f"header.stamp.nanosec {nanosec} >= 1e9")
+    return sec * 1_000_000_000 + nanosec
 
 
 class StampDecimator:

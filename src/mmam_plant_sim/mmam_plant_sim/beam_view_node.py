@@ -8,8 +8,10 @@ source's markers (:class:`mmam_plant_sim.beam_view.BeamView`): namespace ``truth
 proof mass; namespace ``vision`` (blue): the landmark. Markers carry the source's stamp.
 
 It is not in the 2 ms loop: nothing waits for it (its subscriptions only add readers to topics
-whose writers never block on a slow reader: KEEP_LAST), and it draws at ~30 Hz. A message it
-cannot draw (non-finite, an unknown estimate layout) is ignored and counted (``ignored``).
+whose writers never block on a slow reader: KEEP_LAST), and it draws at ~30 Hz. Truth and status
+come in raw: the stamp is read from the CDR bytes and only a message that is drawn is
+deserialized. A message it cannot draw (non-finite, an unknown estimate layout, bytes that do
+not decode) is ignored and counted (``ignored``).
 Every parameter is refused at run time.
 """
 
@@ -20,6 +22,7 @@ from typing import Any
 
 from geometry_msgs.msg import Point
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mmam_common import qos, topics
@@ -31,7 +34,7 @@ from mmam_common.params import load_rig_parameters
 from mmam_common.ros_params import apply_or_refuse, declare_and_read
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ControllerStatus, PlantState, VisionPosition
-from mmam_plant_sim.beam_view import BeamView, MarkerSpec, StampDecimator
+from mmam_plant_sim.beam_view import BeamView, MarkerSpec, StampDecimator, cdr_header_stamp_ns
 from mmam_plant_sim.errors import PlantError
 from mmam_plant_sim.node_params import BEAM_VIEW_PARAMS
 
@@ -95,8 +98,8 @@ class BeamViewNode(Node):
         self.ignored = 0
         self.clock_guard = guard_clock(self)
         self._pub = self.create_publisher(MarkerArray, topics.BEAM, qos.STATUS_QOS)
-        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
-        self.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, self._on_status, qos.STATUS_QOS)
+        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS, raw=True)
+        self.create_subscription(ControllerStatus, topics.CONTROLLER_STATUS, self._on_status, qos.STATUS_QOS, raw=True)
         self.create_subscription(VisionPosition, topics.SENSOR_VISION, self._on_vision, qos.SENSOR_QOS)
         self.endpoint_reporter = EndpointReporter(self)
         apply_or_refuse(self, BEAM_VIEW_PARAMS, self.values, {})
@@ -109,10 +112,24 @@ class BeamViewNode(Node):
         self.ignored += 1
         self.log_throttled("warning", f"{what} not drawn: {exc}", 5.0)
 
-    def _on_truth(self, truth: PlantState) -> None:
-        t_ns = stamp_to_ns(truth.header.stamp)
-        if not self.decimators["truth"].due(t_ns):
+    def _due(self, source: str, data: bytes, message_type: type) -> tuple[int, Any] | None:
+        """(stamp, message) of a raw message to draw; None if not due or undecodable (counted)."""
+        try:
+            t_ns = cdr_header_stamp_ns(data)
+            if not self.decimators[source].due(t_ns):
+                return None
+            return t_ns, deserialize_message(data, message_type)
+        except PlantError as exc:
+            self._ignore(source, exc)
+        except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bytes that do not decode
+            self._ignore(source, PlantError(f"cannot deserialize: {exc}"))
+        return None
+
+    def _on_truth(self, data: bytes) -> None:
+        due = self._due("truth", data, PlantState)
+        if due is None:
             return
+        t_ns, truth = due
         try:
             pose = self.view.from_truth(t_ns, truth.modal_coordinates, truth.base_position, truth.stroke)
         except PlantError as exc:
@@ -120,12 +137,13 @@ class BeamViewNode(Node):
             return
         self._publish("truth", self.view.markers(pose))
 
-    def _on_status(self, status: ControllerStatus) -> None:
+    def _on_status(self, data: bytes) -> None:
+        due = self._due("estimate", data, ControllerStatus)
+        if due is None:
+            return
+        t_ns, status = due
         if len(status.state_estimate) == 0:
             return  # no estimate in this status
-        t_ns = stamp_to_ns(status.header.stamp)
-        if not self.decimators["estimate"].due(t_ns):
-            return
         try:
             pose = self.view.from_estimate(t_ns, status.state_estimate)
         except PlantError as exc:

@@ -20,7 +20,15 @@ from mmam_common.params import load_rig_parameters
 from mmam_common.stamps import set_stamp, stamp_to_ns
 from mmam_msgs.msg import ControllerStatus, PlantState, VisionPosition
 from mmam_plant_sim.beam import solve_modes
-from mmam_plant_sim.beam_view import ESTIMATE, TRUTH, VISION, BeamView, StampDecimator, estimate_layout
+from mmam_plant_sim.beam_view import (
+    ESTIMATE,
+    TRUTH,
+    VISION,
+    BeamView,
+    StampDecimator,
+    cdr_header_stamp_ns,
+    estimate_layout,
+)
 from mmam_plant_sim.errors import PlantError
 
 RIG = load_rig_parameters()
@@ -116,6 +124,23 @@ def test_the_decimator_passes_the_first_stamp_of_each_bin_and_never_a_stamp_goin
     assert decimator.due(2 * 10**9)
 
 
+def test_the_stamp_is_read_from_the_cdr_bytes_of_either_byte_order():
+    from rclpy.serialization import serialize_message
+
+    truth = PlantState(modal_coordinates=[1.0, 2.0, 3.0])
+    set_stamp(truth.header.stamp, 12_345_678_901)
+    assert cdr_header_stamp_ns(serialize_message(truth)) == 12_345_678_901
+    status = ControllerStatus(state_estimate=[0.0] * 8)
+    set_stamp(status.header.stamp, 7 * T_NS)
+    assert cdr_header_stamp_ns(serialize_message(status)) == 7 * T_NS
+    big_endian = b"\x00\x00\x00\x00" + (3).to_bytes(4, "big") + (5).to_bytes(4, "big")
+    assert cdr_header_stamp_ns(big_endian) == 3 * 10**9 + 5
+    for bad, match in ((b"\x00\x01\x00", "not a CDR message"), (b"\x07\x01" + bytes(10), "not a CDR message"),
+                       (b"\x00\x01\x00\x00" + bytes(4) + (2 * 10**9).to_bytes(4, "little"), "nanosec")):
+        with pytest.raises(PlantError, match=match):
+            cdr_header_stamp_ns(bad)
+
+
 # ---------------------------------------------------------------------------- the node (graph)
 class _Source(Node):
     def __init__(self, **kwargs):
@@ -146,10 +171,11 @@ def test_the_node_draws_each_source_decimated_and_counts_what_it_cannot_draw(gra
     bad = ControllerStatus(state_estimate=[0.0] * 5)
     set_stamp(bad.header.stamp, 200 * T_NS)
     source.status.publish(bad)
+    source.truth.publish(b"\x00\x01\x00\x00" + bytes(4) + (2 * 10**9).to_bytes(4, "little"))  # undecodable
     sample = VisionPosition(position=0.004, valid=True)
     set_stamp(sample.header.stamp, 30 * T_NS)
     source.vision.publish(sample)
-    assert graph.spin_until(lambda: len(source.arrays) == 7 and node.ignored == 1)
+    assert graph.spin_until(lambda: len(source.arrays) == 7 and node.ignored == 2)
     assert node.published == {"truth": 3, "estimate": 3, "vision": 1}
     by_ns: dict[str, list[int]] = {}
     for array in source.arrays:
