@@ -66,7 +66,7 @@ def summary_lines(metrics: dict[str, dict[str, Any]], ensemble: dict[str, Any] |
         cells = [_cell(m.get(key), scale) for key, _, scale in COLUMNS]
         cells += [str(m.get("settled", "n/a")), str(m.get("watchdog_steps", "n/a"))]
         lines.append(f"| {mode} | {fig} | " + " | ".join(cells) + " |")
-    lines.insert(0, "Graph runs (six processes each, one case: the default seeds, 0.05 N s at 0.5 s):")
+    lines.insert(0, "Graph runs (seven processes each, beam_view included; one case: the default seeds, 0.05 N s at 0.5 s):")
     lines.insert(1, "")
     lines += [
         "",
