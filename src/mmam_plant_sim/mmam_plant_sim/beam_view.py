@@ -289,7 +289,7 @@ def cdr_header_stamp_ns(data: bytes) -> int:
     sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
     if nanosec >= 1_000_000_000:
         raise PlantError(f"header.stamp.nanosec {nanosec} >= 1e9")
-    return sec * 1_000_000_000 + nanosec
+    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 class StampDecimator:
