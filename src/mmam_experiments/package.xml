@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_experiments</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>The experiments of the MMAM graph: impulse disturbance rejection (Section 6), ensembles, the multi-process graph launcher, shutdown stress, CI smoke and the reproduced documentation tables.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>
@@ -21,6 +21,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- clarabel (the rejection bound's QP solver): PyPI only (requirements.txt / requirements-system.txt) -->
+  <!-- mcap-ros2-support (Foxglove's ROS 2 MCAP decoder, test_beam_bag.py): PyPI only (requirements.txt / requirements-system.txt) -->
+  <test_depend>visualization_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>mmam_testing</test_depend>
 

@@ -4,7 +4,7 @@ package_name = "mmam_plant_sim"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.5.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -23,6 +23,7 @@ setup(
             "plant = mmam_plant_sim.plant_node:main",
             "accelerometer = mmam_plant_sim.accelerometer_node:main",
             "vision = mmam_plant_sim.vision_node:main",
+            "beam_view = mmam_plant_sim.beam_view_node:main",
             "modal_analysis = mmam_plant_sim.modal_analysis:main",
             "frequency_response = mmam_plant_sim.frequency_response:main",
         ],
