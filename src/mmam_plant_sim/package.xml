@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_plant_sim</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>Simulator of the flexible beam, MMAM proof-mass actuator and slide base (Section 3), with accelerometer and landmark-vision sensor nodes.</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>
@@ -11,6 +11,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>mmam_msgs</exec_depend>
   <exec_depend>mmam_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

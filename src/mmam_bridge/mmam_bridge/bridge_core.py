@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
+from collections.abc import Mapping
 from typing import NamedTuple
 
 from mmam_bridge.calibration import Calibration
@@ -41,6 +42,8 @@ from mmam_bridge.protocol import (
     CommandFrame,
     Drop,
     DropCounts,
+    DropReason,
+    FrameKey,
     Kind,
     SensorFrame,
     VisionFrame,
@@ -49,7 +52,35 @@ from mmam_bridge.protocol import (
 )
 from mmam_bridge.sequence import SequenceTracker
 
-__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent"]
+VISION_QUIET_NS = 100_000_000
+"""The camera stream is quiet after 100 ms without a frame: 3 camera periods (30 ms each at
+vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
+
+__all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers",
+           "network_exposure"]
+
+
+def network_exposure(environ: Mapping[str, str]) -> str:
+    """The warning a node that drives the rig gives when its ROS side is open to the network
+    (``ROS_AUTOMATIC_DISCOVERY_RANGE`` not ``LOCALHOST``; unset is the middleware's default,
+    the subnet), or ``""``."""
+    value = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")
+    if value == "LOCALHOST":
+        return ""
+    return (f"ROS_AUTOMATIC_DISCOVERY_RANGE={value or '(unset: SUBNET)'}: hosts on the network can discover "
+            "this graph, call mmam/bridge/arm and publish mmam/command and mmam/estop; these wheels have no DDS "
+            "security (docs/hardware_protocol.md, \"Who can reach the ROS side\")")
+
+
+@dataclasses.dataclass(frozen=True)
+class Peers:
+    """Who may send what (docs/hardware_protocol.md, "Peers"): device frames only from
+    ``device``, camera frames only from ``camera``, each an ``(IPv4 address, port)``; ``None``
+    takes any source (a serial line has one peer and gives no source). A datagram from anyone
+    else is dropped and counted as ``foreign_source``, before it is decoded."""
+
+    device: tuple[str, int] | None = None
+    camera: tuple[str, int] | None = None
 
 
 class SafetyState:
@@ -141,17 +172,23 @@ def _quantiles_ms(values: deque[int]) -> dict[str, float]:
 class BridgeCore:
     """Frames <-> samples and commands, with the safety state machine (module docstring)."""
 
-    def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig()) -> None:
+    def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig(),
+                 key: FrameKey | None = None, peers: Peers = Peers()) -> None:
         self.calibration = calibration
         self.config = config
+        self.key = key
+        self.peers = peers
+        self.last_foreign_source: tuple[str, int] | None = None
         self.clock = ClockMapper()
         self.sensor_seq = SequenceTracker()
-        self.vision_seq = SequenceTracker()
+        # The camera's stream is quiet after 3 of its periods (30 ms at vision_every 15).
+        self.vision_seq = SequenceTracker(quiet_ns=VISION_QUIET_NS)
         self.sensor_drops = DropCounts()
         self.vision_drops = DropCounts()
         self.state = SafetyState.DISARMED
         self.reason = "start-up: amplifiers disarmed until armed"
         self.events: list[StateEvent] = []
+        self.last_restart: StateEvent | None = None
         self.counts = {"commands_in": 0, "commands_non_finite": 0, "commands_saturated": 0,
                        "commands_unmatched": 0, "commands_sent": 0, "zero_commands_sent": 0,
                        "soft_limit_zeroed": 0, "command_timeouts": 0, "device_lost": 0, "arm_refused": 0}
@@ -217,9 +254,20 @@ class BridgeCore:
         self._estop_held = False
 
     # ------------------------------------------------------------------ sensors
-    def on_sensor_datagram(self, data: bytes, arrival_ns: int) -> SensorSample | None:
-        """One datagram from the device; the sample to publish, or None (module docstring)."""
-        result = decode(data, Kind.SENSOR)
+    def _foreign(self, drops: DropCounts, pinned: tuple[str, int] | None, source: tuple[str, int] | None,
+                 n: int) -> bool:
+        if pinned is None or source == pinned:
+            return False
+        drops.add(Drop(DropReason.FOREIGN_SOURCE, n))
+        self.last_foreign_source = source
+        return True
+
+    def on_sensor_datagram(self, data: bytes, arrival_ns: int,
+                           source: tuple[str, int] | None = None) -> SensorSample | None:
+        """One datagram from ``source``; the sample to publish, or None (module docstring)."""
+        if self._foreign(self.sensor_drops, self.peers.device, source, len(data)):
+            return None
+        result = decode(data, Kind.SENSOR, self.key)
         if isinstance(result, Drop):
             self.sensor_drops.add(result)
             return None
@@ -227,9 +275,19 @@ class BridgeCore:
         return self.on_sensor_frame(result, arrival_ns)
 
     def on_sensor_frame(self, frame: SensorFrame, arrival_ns: int) -> SensorSample | None:
-        arrival = self.sensor_seq.on_frame(frame.seq)
+        arrival = self.sensor_seq.on_frame(frame.seq, int(arrival_ns), frame.boot)
         if arrival.kind != "new":
             return None
+        if arrival.restart:
+            # A new stream (a device that restarted its count, or a new boot): its clock
+            # restarted too, and arming does not carry over to a device that restarted.
+            self.clock.restart()
+            self._stamp_to_seq.clear()
+            self._stamp_order.clear()
+            if self.state in (SafetyState.ARMED, SafetyState.DEVICE_LOST):
+                self._set_state(SafetyState.DISARMED, f"sequence moved over to {frame.seq} (device restarted, "
+                                "or back after a gap): disarmed until armed", arrival_ns)
+            self.last_restart = StateEvent(int(arrival_ns), self.state, f"sequence moved over to {frame.seq}")
         self.clock.observe(frame.device_time_ns, arrival_ns)
         stamp = self.clock.to_ros(frame.device_time_ns)
         cal = self.calibration
@@ -250,14 +308,17 @@ class BridgeCore:
             self._set_state(SafetyState.FAULT, f"{what}: disarmed", arrival_ns)
         return sample
 
-    def on_vision_datagram(self, data: bytes, arrival_ns: int) -> VisionSample | None:
-        """One smart-camera datagram; the vision sample (stamped at exposure), or None."""
-        result = decode(data, Kind.VISION)
+    def on_vision_datagram(self, data: bytes, arrival_ns: int,
+                           source: tuple[str, int] | None = None) -> VisionSample | None:
+        """One smart-camera datagram from ``source``; the vision sample (stamped at exposure), or None."""
+        if self._foreign(self.vision_drops, self.peers.camera, source, len(data)):
+            return None
+        result = decode(data, Kind.VISION, self.key)
         if isinstance(result, Drop):
             self.vision_drops.add(result)
             return None
         assert isinstance(result, VisionFrame)
-        if not self.vision_seq.on_frame(result.seq).fresh or not self.clock.ready:
+        if not self.vision_seq.on_frame(result.seq, int(arrival_ns), result.boot).fresh or not self.clock.ready:
             return None
         stamp = self.clock.map_only(result.exposure_ns)
         if not result.valid:
@@ -268,7 +329,11 @@ class BridgeCore:
     def _frame(self, answers: int, coil: float, base: float) -> bytes:
         self._command_seq = (self._command_seq + 1) % 2**32
         flags = COMMAND_ARM if self.armed else 0
-        return encode(CommandFrame(self._command_seq, answers, coil, base, flags))
+        if self.key is None or (self.key.accept_v1 and self.sensor_seq.highest is not None and self.sensor_seq.boot is None):
+            return encode(CommandFrame(self._command_seq, answers, coil, base, flags))
+        # Version 2 answers the device's boot (0 before any frame: a device drops it).
+        boot = self.sensor_seq.boot if self.sensor_seq.boot is not None else 0
+        return encode(CommandFrame(self._command_seq, answers, coil, base, flags, boot), self.key)
 
     def on_command(self, stamp_ns: int, coil_v: float, base_v: float, now_ns: int) -> bytes:
         """The command frame for a ``mmam/command`` message (module docstring)."""
