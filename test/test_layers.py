@@ -4,9 +4,11 @@ pure cores import no rclpy. Read from the sources with ``ast``, so a new module 
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 import tomllib
+import types
 from pathlib import Path
 
 import pytest
@@ -179,11 +181,14 @@ def test_the_experiments_parts_import_only_the_parts_below_them():
 def test_a_package_re_exports_its_api_and_no_name_hides_a_module(init):
     """Each package says what its public API is (``__all__``, as rosbags does); a re-exported
     name never hides a submodule (``from mmam_plant_sim import frequency_response`` is the tool)."""
-    tree = ast.parse(init.read_text(encoding="utf-8"))
-    names = [ast.literal_eval(n.value) for n in tree.body
-             if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in n.targets)]
     if init.parent.name in ("ros", "runners", "studies", "reports", "checks", "mmam_testing"):
         return  # the runtime and the tools: their modules are the API (importing them loads rclpy)
-    assert names, f"{init.relative_to(REPO)}: no __all__"
+    name = ".".join(init.parent.relative_to(REPO / "src" / init.parent.relative_to(REPO / "src").parts[0]).parts)
+    package = importlib.import_module(name)
+    assert package.__all__, f"{name}: no __all__"
+    assert all(hasattr(package, n) for n in package.__all__)
     submodules = {p.stem for p in init.parent.glob("*.py")} | {p.name for p in init.parent.iterdir() if p.is_dir()}
-    assert set(names[0]) & submodules == set()
+    assert set(package.__all__) & submodules == set()
+    hidden = [s for s in submodules - {"__init__", "__pycache__"}
+              if hasattr(package, s) and not isinstance(getattr(package, s), types.ModuleType)]
+    assert hidden == []

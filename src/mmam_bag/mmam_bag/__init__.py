@@ -1,162 +1,26 @@
 """Crash-safe rosbag2 recorder, deterministic lockstep player and checked reader for the MMAM graph.
-Re-exported here: the pure cores (the nodes import rclpy)."""
+Re-exported here: the pure cores (the nodes import rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_bag.completeness import (
-    COMMAND_TOPIC,
-    DIAGNOSTICS_TOPIC,
-    MAX_LISTED_RANGES,
-    MAX_REPORTED_RANGES,
-    MIN_ON_GRID_FRACTION,
-    PER_STEP_TOPICS,
-    TRUTH_TOPIC,
-    VISION_TOPIC,
-    CompletenessError,
-    CompletenessReport,
-    TopicCompleteness,
-    check_bag_completeness,
-    check_completeness,
-    graph_topic_types,
-    header_stamp_ns,
-    infer_period_ns,
-    period_ns_from_seconds,
-    plant_mode_from_diagnostics,
-    select_checked_topics,
-)
-from mmam_bag.errors import (
-    BagError,
-)
-from mmam_bag.graph_types import (
-    GRAPH_TOPIC_TYPES,
-    message_class,
-)
-from mmam_bag.mcap_scan import (
-    MAGIC,
-    McapScan,
-    ScannedChannel,
-    ScannedSchema,
-    scan_mcap,
-)
-from mmam_bag.metadata import (
-    METADATA_FILE,
-    METADATA_VERSION,
-    ROS_DISTRO,
-    TopicRecord,
-    build_metadata,
-    metadata_yaml_text,
-    qos_dicts,
-    qos_yaml,
-    write_metadata_file,
-)
-from mmam_bag.playback import (
-    LockstepPlayback,
-    PlaybackError,
-    PlaybackItem,
-    Step,
-    WallPlayback,
-    build_steps,
-    cdr_stamp_ns,
-    parse_remap,
-    parse_topic_list,
-    prepare_items,
-    wall_schedule_ns,
-)
-from mmam_bag.reader import (
-    BagContents,
-    BagMessage,
-    bag_topics,
-    inspect_bag,
-    read_arrays,
-    read_bag,
-    read_messages,
-    select_messages,
-    verify_messages,
-)
-from mmam_bag.repair import (
-    RepairResult,
-    repair_bag,
-)
-from mmam_bag.typestore import (
-    TypestoreError,
-    get_typestore,
-    message_definition,
-    mmam_msg_dir,
-    type_hash,
-)
-from mmam_bag.writer import (
-    STORAGES,
-    BagWriteError,
-    BagWriter,
-    storage_file_name,
-)
+from mmam_bag import completeness, errors, graph_types, mcap_scan, metadata, playback, reader, repair, typestore, writer
+from mmam_bag.completeness import *  # noqa: F403
+from mmam_bag.errors import *  # noqa: F403
+from mmam_bag.graph_types import *  # noqa: F403
+from mmam_bag.mcap_scan import *  # noqa: F403
+from mmam_bag.metadata import *  # noqa: F403
+from mmam_bag.playback import *  # noqa: F403
+from mmam_bag.reader import *  # noqa: F403
+from mmam_bag.repair import *  # noqa: F403
+from mmam_bag.typestore import *  # noqa: F403
+from mmam_bag.writer import *  # noqa: F403
 
-__all__ = [
-    "BagContents",
-    "BagError",
-    "BagMessage",
-    "BagWriteError",
-    "BagWriter",
-    "COMMAND_TOPIC",
-    "CompletenessError",
-    "CompletenessReport",
-    "DIAGNOSTICS_TOPIC",
-    "GRAPH_TOPIC_TYPES",
-    "LockstepPlayback",
-    "MAGIC",
-    "MAX_LISTED_RANGES",
-    "MAX_REPORTED_RANGES",
-    "METADATA_FILE",
-    "METADATA_VERSION",
-    "MIN_ON_GRID_FRACTION",
-    "McapScan",
-    "PER_STEP_TOPICS",
-    "PlaybackError",
-    "PlaybackItem",
-    "ROS_DISTRO",
-    "RepairResult",
-    "STORAGES",
-    "ScannedChannel",
-    "ScannedSchema",
-    "Step",
-    "TRUTH_TOPIC",
-    "TopicCompleteness",
-    "TopicRecord",
-    "TypestoreError",
-    "VISION_TOPIC",
-    "WallPlayback",
-    "bag_topics",
-    "build_metadata",
-    "build_steps",
-    "cdr_stamp_ns",
-    "check_bag_completeness",
-    "check_completeness",
-    "get_typestore",
-    "graph_topic_types",
-    "header_stamp_ns",
-    "infer_period_ns",
-    "inspect_bag",
-    "message_class",
-    "message_definition",
-    "metadata_yaml_text",
-    "mmam_msg_dir",
-    "parse_remap",
-    "parse_topic_list",
-    "period_ns_from_seconds",
-    "plant_mode_from_diagnostics",
-    "prepare_items",
-    "qos_dicts",
-    "qos_yaml",
-    "read_arrays",
-    "read_bag",
-    "read_messages",
-    "repair_bag",
-    "scan_mcap",
-    "select_checked_topics",
-    "select_messages",
-    "storage_file_name",
-    "type_hash",
-    "verify_messages",
-    "wall_schedule_ns",
-    "write_metadata_file",
-]
+_MODULES = (errors, typestore, reader, writer, completeness, repair, metadata, playback, mcap_scan,
+    graph_types)
+_SUBMODULES = {"bag_check", "completeness", "errors", "graph_types", "mcap_scan", "metadata", "playback",
+    "player_node", "reader", "recorder_node", "repair", "typestore", "writer"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

@@ -1,116 +1,24 @@
 """Hardware bridge of the MMAM graph: frame protocol, bridge node, rig emulator.
-Re-exported here: the pure cores (the nodes import rclpy)."""
+Re-exported here: the pure cores (the nodes import rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_bridge.bridge_core import (
-    BridgeConfig,
-    BridgeCore,
-    SafetyState,
-    SensorSample,
-    StateEvent,
-    VisionSample,
-)
-from mmam_bridge.calibration import (
-    Calibration,
-    calibration_from_document,
-    load_calibration,
-    save_calibration,
-)
-from mmam_bridge.clock_map import (
-    MAX_SLEW,
-    ClockEstimate,
-    ClockMapper,
-)
-from mmam_bridge.emulator_core import (
-    TRUTH_FIELDS,
-    DeviceConstants,
-    EmulatorConfig,
-    RigEmulatorCore,
-    TruthRow,
-)
-from mmam_bridge.errors import (
-    BridgeError,
-)
-from mmam_bridge.faults import (
-    FaultConfig,
-    FaultInjector,
-)
-from mmam_bridge.protocol import (
-    BAUD_MARGIN,
-    BITS_PER_BYTE,
-    COMMAND_ARM,
-    MAGIC,
-    SERIAL_BAUD,
-    STATUS_AMP_FAULT,
-    STATUS_ARMED,
-    STATUS_END_STOP,
-    STATUS_WATCHDOG,
-    VERSION,
-    CommandFrame,
-    Drop,
-    DropCounts,
-    DropReason,
-    Kind,
-    SensorFrame,
-    StreamDeframer,
-    VisionFrame,
-    decode,
-    encode,
-    frame_length,
-    required_baud,
-)
-from mmam_bridge.sequence import (
-    Arrival,
-    SequenceCounts,
-    SequenceTracker,
-)
+from mmam_bridge import bridge_core, calibration, clock_map, emulator_core, errors, faults, protocol, sequence
+from mmam_bridge.bridge_core import *  # noqa: F403
+from mmam_bridge.calibration import *  # noqa: F403
+from mmam_bridge.clock_map import *  # noqa: F403
+from mmam_bridge.emulator_core import *  # noqa: F403
+from mmam_bridge.errors import *  # noqa: F403
+from mmam_bridge.faults import *  # noqa: F403
+from mmam_bridge.protocol import *  # noqa: F403
+from mmam_bridge.sequence import *  # noqa: F403
 
-__all__ = [
-    "Arrival",
-    "BAUD_MARGIN",
-    "BITS_PER_BYTE",
-    "BridgeConfig",
-    "BridgeCore",
-    "BridgeError",
-    "COMMAND_ARM",
-    "Calibration",
-    "ClockEstimate",
-    "ClockMapper",
-    "CommandFrame",
-    "DeviceConstants",
-    "Drop",
-    "DropCounts",
-    "DropReason",
-    "EmulatorConfig",
-    "FaultConfig",
-    "FaultInjector",
-    "Kind",
-    "MAGIC",
-    "MAX_SLEW",
-    "RigEmulatorCore",
-    "SERIAL_BAUD",
-    "STATUS_AMP_FAULT",
-    "STATUS_ARMED",
-    "STATUS_END_STOP",
-    "STATUS_WATCHDOG",
-    "SafetyState",
-    "SensorFrame",
-    "SensorSample",
-    "SequenceCounts",
-    "SequenceTracker",
-    "StateEvent",
-    "StreamDeframer",
-    "TRUTH_FIELDS",
-    "TruthRow",
-    "VERSION",
-    "VisionFrame",
-    "VisionSample",
-    "calibration_from_document",
-    "decode",
-    "encode",
-    "frame_length",
-    "load_calibration",
-    "required_baud",
-    "save_calibration",
-]
+_MODULES = (errors, protocol, sequence, clock_map, faults, calibration, emulator_core, bridge_core)
+_SUBMODULES = {"bridge_core", "bridge_node", "calibrate", "calibration", "camera_emulator_node",
+    "camera_params", "camera_vision_node", "clock_map", "emulator_core", "errors", "faults", "frame_log",
+    "landmark", "node_params", "protocol", "rig_emulator", "sequence", "stray_sender", "transport"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

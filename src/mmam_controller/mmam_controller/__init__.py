@@ -1,130 +1,24 @@
 """LQR output-feedback controller with observer, integral action, anti-windup and watchdog (Section 6).
-Re-exported here: the pure cores and the registry of control designs (the node imports rclpy)."""
+Re-exported here: the pure cores and the registry of control designs (the node imports rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_controller.controller import (
-    CONTROL_PERIOD_S,
-    N_DESIGN_MODES,
-    ControlStep,
-    EngageGate,
-    LqrController,
-    Measurement,
-    design_plant_for_mode,
-)
-from mmam_controller.design import (
-    LQR_DESIGNS,
-    WEIGHT_UNITS,
-    ControllerGain,
-    DesignError,
-    DesignPlant,
-    LqrDesign,
-    LqrWeights,
-    augment_with_integral,
-    design_controller_gain,
-    design_plant_from_linear_model,
-    paper_weights,
-    pareto_weights,
-    solve_lqr,
-    validate_lqr_problem,
-    weight_matrices,
-)
-from mmam_controller.designs import (
-    DESIGN_NAMES,
-    DESIGNS,
-    FREE_PROOF_MASS_DESIGNS,
-    ControlDesign,
-    build_controller,
-    default_weights,
-    design_of,
-)
-from mmam_controller.inputs import (
-    INPUT_KINDS,
-    FreshnessWatchdog,
-    LockstepInputs,
-    StepDecision,
-)
-from mmam_controller.mpc import (
-    STROKE_AWARE_WEIGHTS,
-    MpcSettings,
-    MpcStats,
-    StrokeAwareController,
-    StrokeAwareMpc,
-)
-from mmam_controller.node_params import (
-    CONTROLLER_PARAMS,
-    DESIGN_PARAMS,
-    SYNC_CLOCKS,
-    design_from_values,
-)
-from mmam_controller.observer import (
-    DEFAULT_MEASUREMENT_STD,
-    ObserverGain,
-    ObserverNoise,
-    StateObserver,
-    design_observer,
-)
-from mmam_controller.reference import (
-    ZERO_REFERENCE,
-    Reference,
-    ReferenceModel,
-    SetpointError,
-    SetpointSchedule,
-    check_setpoint,
-)
+from mmam_controller import controller, design, designs, inputs, margins, mpc, node_params, observer, reference
+from mmam_controller.controller import *  # noqa: F403
+from mmam_controller.design import *  # noqa: F403
+from mmam_controller.designs import *  # noqa: F403
+from mmam_controller.inputs import *  # noqa: F403
+from mmam_controller.margins import *  # noqa: F403
+from mmam_controller.mpc import *  # noqa: F403
+from mmam_controller.node_params import *  # noqa: F403
+from mmam_controller.observer import *  # noqa: F403
+from mmam_controller.reference import *  # noqa: F403
 
-__all__ = [
-    "CONTROLLER_PARAMS",
-    "CONTROL_PERIOD_S",
-    "ControlDesign",
-    "ControlStep",
-    "ControllerGain",
-    "DEFAULT_MEASUREMENT_STD",
-    "DESIGNS",
-    "DESIGN_NAMES",
-    "DESIGN_PARAMS",
-    "DesignError",
-    "DesignPlant",
-    "EngageGate",
-    "FREE_PROOF_MASS_DESIGNS",
-    "FreshnessWatchdog",
-    "INPUT_KINDS",
-    "LQR_DESIGNS",
-    "LockstepInputs",
-    "LqrController",
-    "LqrDesign",
-    "LqrWeights",
-    "Measurement",
-    "MpcSettings",
-    "MpcStats",
-    "N_DESIGN_MODES",
-    "ObserverGain",
-    "ObserverNoise",
-    "Reference",
-    "ReferenceModel",
-    "STROKE_AWARE_WEIGHTS",
-    "SYNC_CLOCKS",
-    "SetpointError",
-    "SetpointSchedule",
-    "StateObserver",
-    "StepDecision",
-    "StrokeAwareController",
-    "StrokeAwareMpc",
-    "WEIGHT_UNITS",
-    "ZERO_REFERENCE",
-    "augment_with_integral",
-    "build_controller",
-    "check_setpoint",
-    "default_weights",
-    "design_controller_gain",
-    "design_from_values",
-    "design_observer",
-    "design_of",
-    "design_plant_for_mode",
-    "design_plant_from_linear_model",
-    "paper_weights",
-    "pareto_weights",
-    "solve_lqr",
-    "validate_lqr_problem",
-    "weight_matrices",
-]
+_MODULES = (design, observer, reference, controller, mpc, designs, inputs, node_params, margins)
+_SUBMODULES = {"controller", "controller_node", "design", "designs", "inputs", "margins", "mpc",
+    "node_params", "observer", "reference"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

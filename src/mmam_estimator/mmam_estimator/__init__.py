@@ -1,70 +1,20 @@
 """Multirate Kalman estimator of the end point from a 2 ms accelerometer and slow landmark vision (Section 5).
-Re-exported here: the pure cores (the node imports rclpy)."""
+Re-exported here: the pure cores (the node imports rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_estimator.config import (
-    KalmanConfig,
-    validate_kalman_config,
-)
-from mmam_estimator.core import (
-    ESTIMATOR_PARAMS,
-    INPUT_ORDERS,
-    EstimatorCore,
-    config_from_values,
-    stamp_order_from_values,
-)
-from mmam_estimator.equations import (
-    PeriodicSteadyState,
-    lifted_system,
-    measurement_update,
-    n_step_covariance,
-    n_step_noise_coefficients,
-    periodic_steady_state,
-    time_update,
-    transition,
-)
-from mmam_estimator.kalman import (
-    EVENT_NAMES,
-    REJECT_REASONS,
-    Estimate,
-    FilterStep,
-    GateStatistics,
-    MultirateKalman,
-    VisionResult,
-)
-from mmam_estimator.ordering import (
-    ORDER_COUNTERS,
-    AccelInput,
-    StampOrder,
-    VisionInput,
-)
+from mmam_estimator import config, core, equations, kalman, ordering
+from mmam_estimator.config import *  # noqa: F403
+from mmam_estimator.core import *  # noqa: F403
+from mmam_estimator.equations import *  # noqa: F403
+from mmam_estimator.kalman import *  # noqa: F403
+from mmam_estimator.ordering import *  # noqa: F403
 
-__all__ = [
-    "AccelInput",
-    "ESTIMATOR_PARAMS",
-    "EVENT_NAMES",
-    "Estimate",
-    "EstimatorCore",
-    "FilterStep",
-    "GateStatistics",
-    "INPUT_ORDERS",
-    "KalmanConfig",
-    "MultirateKalman",
-    "ORDER_COUNTERS",
-    "PeriodicSteadyState",
-    "REJECT_REASONS",
-    "StampOrder",
-    "VisionInput",
-    "VisionResult",
-    "config_from_values",
-    "lifted_system",
-    "measurement_update",
-    "n_step_covariance",
-    "n_step_noise_coefficients",
-    "periodic_steady_state",
-    "stamp_order_from_values",
-    "time_update",
-    "transition",
-    "validate_kalman_config",
-]
+_MODULES = (config, equations, kalman, ordering, core)
+_SUBMODULES = {"config", "core", "equations", "estimate_bag", "estimator_node", "kalman", "kalman_design",
+    "ordering", "synthetic"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

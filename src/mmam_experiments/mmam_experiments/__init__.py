@@ -1,79 +1,22 @@
 """The experiments of the MMAM graph (the top layer: it may import every other package).
 Re-exported here: the shared floor (a case, its analysis, the closed loop, the tuning model); the tools live in
-runners/, studies/, reports/, checks/ (docs/architecture.md, "The tree")."""
+runners/, studies/, reports/, checks/ (docs/architecture.md, "The tree").
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_experiments.analysis import (
-    BAG_TOPICS,
-    SETTLE_FRACTION,
-    STEADY_STATE_WINDOW_S,
-    AnalysisError,
-    analyze_bag,
-    band_cell,
-    compute_metrics,
-    median_band,
-    plot_run,
-    save_figure,
-    series_from_messages,
-)
-from mmam_experiments.case import (
-    GRAPH_NODES,
-    MAX_DURATION_S,
-    WAITED_NODES,
-    ImpulseCase,
-    add_case_arguments,
-    node_parameters,
-    paper_case,
-    write_rig_variant,
-)
-from mmam_experiments.closed_loop import (
-    CaseRun,
-    run_case,
-)
-from mmam_experiments.errors import (
-    ExperimentError,
-)
-from mmam_experiments.simulation import (
-    ImpulseRun,
-    plant_options,
-    simulate_impulse,
-)
-from mmam_experiments.tuning import (
-    FREE_WEIGHTS,
-    TuningResult,
-    tune_weights,
-    tuning_objective,
-)
+from mmam_experiments import analysis, case, closed_loop, errors, simulation, tuning
+from mmam_experiments.analysis import *  # noqa: F403
+from mmam_experiments.case import *  # noqa: F403
+from mmam_experiments.closed_loop import *  # noqa: F403
+from mmam_experiments.errors import *  # noqa: F403
+from mmam_experiments.simulation import *  # noqa: F403
+from mmam_experiments.tuning import *  # noqa: F403
 
-__all__ = [
-    "AnalysisError",
-    "BAG_TOPICS",
-    "CaseRun",
-    "ExperimentError",
-    "FREE_WEIGHTS",
-    "GRAPH_NODES",
-    "ImpulseCase",
-    "ImpulseRun",
-    "MAX_DURATION_S",
-    "SETTLE_FRACTION",
-    "STEADY_STATE_WINDOW_S",
-    "TuningResult",
-    "WAITED_NODES",
-    "add_case_arguments",
-    "analyze_bag",
-    "band_cell",
-    "compute_metrics",
-    "median_band",
-    "node_parameters",
-    "paper_case",
-    "plant_options",
-    "plot_run",
-    "run_case",
-    "save_figure",
-    "series_from_messages",
-    "simulate_impulse",
-    "tune_weights",
-    "tuning_objective",
-    "write_rig_variant",
-]
+_MODULES = (errors, case, analysis, closed_loop, simulation, tuning)
+_SUBMODULES = {"analysis", "case", "checks", "closed_loop", "errors", "reports", "runners", "simulation",
+    "studies", "tuning"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

@@ -19,6 +19,8 @@ from mmam_experiments.case import paper_case
 from mmam_experiments.runners.run_graph import run_graph_case
 from mmam_plant_sim.beam import solve_modes
 
+pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
+
 RATE_PERIOD_NS = round(1e9 / 30)  # beam_view's default rate_hz
 LATERAL_SCALE = 10.0  # beam_view's default lateral_scale
 

@@ -1,114 +1,20 @@
 """PRBS identification experiments and ARX/ARMAX/OE identification of the rig's unmeasured parameters (Section 4).
-Re-exported here: the pure cores (the PRBS node imports rclpy)."""
+Re-exported here: the pure cores (the PRBS node imports rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_ident.greybox import (
-    FREE_PARAMETERS,
-    STRUCTURES,
-    refine_on_rig_model,
-    simulate_rig_model,
-)
-from mmam_ident.models import (
-    MODEL_KINDS,
-    IdentificationError,
-    PolynomialModel,
-    check_record,
-    fit_armax,
-    fit_arx,
-    fit_iv,
-    fit_model,
-    fit_oe,
-    fit_percent,
-)
-from mmam_ident.physical import (
-    IDENTIFIED_ENTRIES,
-    ContinuousModel,
-    PhysicalEstimate,
-    actuator_parameters,
-    actuator_transfer_function,
-    base_parameters,
-    base_time_constant,
-    base_transfer_function,
-    discrete_to_continuous,
-    write_rig_yaml,
-)
-from mmam_ident.prbs import (
-    PRIMITIVE_TAPS,
-    PrbsDesign,
-    PrbsSignal,
-    design_for_rise_time,
-    mls,
-    order_for_length,
-)
-from mmam_ident.records import (
-    DEFAULT_FIELDS,
-    EXPERIMENT_DEFAULTS,
-    Record,
-    TopicSpec,
-    align_on_grid,
-    infer_experiment,
-    load_record,
-    parse_topic_spec,
-)
-from mmam_ident.workflow import (
-    EXPERIMENTS,
-    STRUCTURE_MARGIN_PERCENT,
-    TIE_MARGIN_PERCENT,
-    IdentificationResult,
-    ModelEvaluation,
-    StructureFit,
-    choose_model,
-    identify_record,
-    plot_evaluations,
-)
+from mmam_ident import greybox, models, physical, prbs, records, workflow
+from mmam_ident.greybox import *  # noqa: F403
+from mmam_ident.models import *  # noqa: F403
+from mmam_ident.physical import *  # noqa: F403
+from mmam_ident.prbs import *  # noqa: F403
+from mmam_ident.records import *  # noqa: F403
+from mmam_ident.workflow import *  # noqa: F403
 
-__all__ = [
-    "ContinuousModel",
-    "DEFAULT_FIELDS",
-    "EXPERIMENTS",
-    "EXPERIMENT_DEFAULTS",
-    "FREE_PARAMETERS",
-    "IDENTIFIED_ENTRIES",
-    "IdentificationError",
-    "IdentificationResult",
-    "MODEL_KINDS",
-    "ModelEvaluation",
-    "PRIMITIVE_TAPS",
-    "PhysicalEstimate",
-    "PolynomialModel",
-    "PrbsDesign",
-    "PrbsSignal",
-    "Record",
-    "STRUCTURES",
-    "STRUCTURE_MARGIN_PERCENT",
-    "StructureFit",
-    "TIE_MARGIN_PERCENT",
-    "TopicSpec",
-    "actuator_parameters",
-    "actuator_transfer_function",
-    "align_on_grid",
-    "base_parameters",
-    "base_time_constant",
-    "base_transfer_function",
-    "check_record",
-    "choose_model",
-    "design_for_rise_time",
-    "discrete_to_continuous",
-    "fit_armax",
-    "fit_arx",
-    "fit_iv",
-    "fit_model",
-    "fit_oe",
-    "fit_percent",
-    "identify_record",
-    "infer_experiment",
-    "load_record",
-    "mls",
-    "order_for_length",
-    "parse_topic_spec",
-    "plot_evaluations",
-    "refine_on_rig_model",
-    "simulate_rig_model",
-    "write_rig_yaml",
-]
+_MODULES = (prbs, models, physical, greybox, records, workflow)
+_SUBMODULES = {"greybox", "identify", "models", "physical", "prbs", "prbs_node", "records", "workflow"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

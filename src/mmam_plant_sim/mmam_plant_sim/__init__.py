@@ -1,118 +1,26 @@
 """Simulator of the flexible beam, MMAM proof-mass actuator and slide base (Section 3), with
-accelerometer and landmark-vision sensor nodes. Re-exported here: the pure cores (the nodes import rclpy)."""
+accelerometer and landmark-vision sensor nodes. Re-exported here: the pure cores (the nodes import rclpy).
+
+Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``__all__`` is their union.
+"""
 
 from __future__ import annotations
 
-from mmam_plant_sim.beam import (
-    MAX_MODES,
-    BeamModes,
-    frequency_equation,
-    solve_modes,
-)
-from mmam_plant_sim.constraints import (
-    REST_VELOCITY_MPS,
-    ConstraintSet,
-    ConstraintState,
-)
-from mmam_plant_sim.errors import (
-    PlantError,
-)
-from mmam_plant_sim.lockstep import (
-    CLOCKS,
-    DIAGNOSTICS_PERIOD_NS,
-    MAX_COMMAND_V,
-    MAX_EXTERNAL_FORCE_N,
-    MAX_FORCE_DURATION_S,
-    MAX_PENDING_PULSES,
-    ForcePulse,
-    ForceSchedule,
-    PlantStepper,
-    Simulator,
-    StampFilter,
-    StampVerdict,
-    StepperCounts,
-    Verdict,
-    check_period,
-    make_pulse,
-)
-from mmam_plant_sim.model import (
-    INPUT_NAMES,
-    OUTPUT_NAMES,
-    GeneralizedModel,
-    LinearModel,
-    actuator_natural_frequency,
-    build_generalized_model,
-    build_linear_model,
-    build_reaction_ignored_model,
-    discretize,
-    transfer_function,
-)
-from mmam_plant_sim.node_params import (
-    ACCEL_PARAMS,
-    NONLINEARITIES,
-    PLANT_PARAMS,
-    VISION_PARAMS,
-)
-from mmam_plant_sim.sensors import (
-    Accelerometer,
-    Encoder,
-    Lvdt,
-    VisionCamera,
-)
-from mmam_plant_sim.simulator import (
-    EVENT_TOLERANCE_M,
-    BatchPlantSimulator,
-    NonlinearOptions,
-    PlantOutputs,
-    PlantSimulator,
-)
+from mmam_plant_sim import beam, constraints, errors, lockstep, model, node_params, sensors, simulator
+from mmam_plant_sim.beam import *  # noqa: F403
+from mmam_plant_sim.constraints import *  # noqa: F403
+from mmam_plant_sim.errors import *  # noqa: F403
+from mmam_plant_sim.lockstep import *  # noqa: F403
+from mmam_plant_sim.model import *  # noqa: F403
+from mmam_plant_sim.node_params import *  # noqa: F403
+from mmam_plant_sim.sensors import *  # noqa: F403
+from mmam_plant_sim.simulator import *  # noqa: F403
 
-__all__ = [
-    "ACCEL_PARAMS",
-    "Accelerometer",
-    "BatchPlantSimulator",
-    "BeamModes",
-    "CLOCKS",
-    "ConstraintSet",
-    "ConstraintState",
-    "DIAGNOSTICS_PERIOD_NS",
-    "EVENT_TOLERANCE_M",
-    "Encoder",
-    "ForcePulse",
-    "ForceSchedule",
-    "GeneralizedModel",
-    "INPUT_NAMES",
-    "LinearModel",
-    "Lvdt",
-    "MAX_COMMAND_V",
-    "MAX_EXTERNAL_FORCE_N",
-    "MAX_FORCE_DURATION_S",
-    "MAX_MODES",
-    "MAX_PENDING_PULSES",
-    "NONLINEARITIES",
-    "NonlinearOptions",
-    "OUTPUT_NAMES",
-    "PLANT_PARAMS",
-    "PlantError",
-    "PlantOutputs",
-    "PlantSimulator",
-    "PlantStepper",
-    "REST_VELOCITY_MPS",
-    "Simulator",
-    "StampFilter",
-    "StampVerdict",
-    "StepperCounts",
-    "VISION_PARAMS",
-    "Verdict",
-    "VisionCamera",
-    "actuator_natural_frequency",
-    "build_generalized_model",
-    "build_linear_model",
-    "build_reaction_ignored_model",
-    "check_period",
-    "discretize",
-    "frequency_equation",
-    "make_pulse",
-    "solve_modes",
-    "transfer_function",
-]
+del frequency_response  # noqa: F821 - a submodule's name: mmam_plant_sim.frequency_response stays the module
+
+_MODULES = (errors, beam, model, simulator, constraints, sensors, lockstep, node_params)
+_SUBMODULES = {"accelerometer_node", "beam", "beam_view", "beam_view_node", "constraints", "errors",
+    "frequency_response", "lockstep", "modal_analysis", "model", "node_params", "plant_node", "sensors",
+    "simulator", "timing", "vision_node"}
+__all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
+"""Names of the modules above, except a name that is also a submodule here (it stays the module)."""

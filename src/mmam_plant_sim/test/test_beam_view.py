@@ -152,6 +152,7 @@ class _Source(Node):
         self.create_subscription(MarkerArray, topics.BEAM, self.arrays.append, qos.STATUS_QOS)
 
 
+@pytest.mark.graph
 def test_the_node_draws_each_source_decimated_and_counts_what_it_cannot_draw(graph):
     from mmam_plant_sim.beam_view_node import BeamViewNode
 

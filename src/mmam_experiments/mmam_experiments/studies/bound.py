@@ -221,6 +221,16 @@ def _check(impulse_Ns: float, horizon_s: float, period_s: float) -> int:
     return n_steps
 
 
+def voltage_rows(problem: BoundProblem, width: int, g_rows: list[FloatArray], h_blk: list[float]) -> None:
+    """Append the rows ``+-u_j <= limit_j`` of one block (``width`` variables, the inputs first)."""
+    for j in range(len(problem.voltage_limits_v)):
+        for sign in (1.0, -1.0):
+            row = np.zeros(width)
+            row[j] = sign
+            g_rows.append(row)
+            h_blk.append(problem.voltage_limits_v[j])
+
+
 def _sparse_qp(problem: BoundProblem, n_steps: int, impulse_Ns: float) -> tuple[Any, ...]:
     """Variables v = [u_0, z_1, u_1, z_2, ..., u_{N-1}, z_N] (z = x / 1 mm), block-banded."""
     n, m = problem.B.shape
@@ -243,12 +253,7 @@ def _sparse_qp(problem: BoundProblem, n_steps: int, impulse_Ns: float) -> tuple[
         for sign in (1.0, -1.0):
             g_rows.append(np.concatenate([np.zeros(m), sign * problem.c_stroke]))
             h_blk.append(problem.stroke_limit_m / _SCALE_M)
-    for j in range(m):
-        for sign in (1.0, -1.0):
-            row = np.zeros(blk)
-            row[j] = sign
-            g_rows.append(row)
-            h_blk.append(problem.voltage_limits_v[j])
+    voltage_rows(problem, blk, g_rows, h_blk)
     g = sp.kron(sp.identity(n_steps), sp.csc_matrix(np.vstack(g_rows)), format="csc")
     h = np.tile(np.asarray(h_blk), n_steps)
     return p, np.zeros(nv), eq, rhs_eq, g, h, blk

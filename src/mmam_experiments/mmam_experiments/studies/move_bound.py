@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.studies.bound import BoundProblem
+from mmam_experiments.studies.bound import BoundProblem, voltage_rows
 
 __all__ = ["MoveBound", "move_tolerance_m", "move_feasibility", "solve_move_bound", "CERTIFICATE_TOLERANCE",
            "INCH_M", "TOLERANCE_FRACTION", "TOLERANCE_FLOOR_M"]
@@ -115,13 +115,9 @@ def _problem_matrices(problem: BoundProblem, n_steps: int, arrive: int, distance
     rows: list[sp.spmatrix] = [eq]
     rhs: list[FloatArray] = [np.zeros(n_steps * n)]
     # Per block: +-inputs, +-stroke; from block `arrive` on (z_{k+1}, k + 1 >= arrive): the band.
-    g_rows, h_blk = [], []
-    for j in range(m):
-        for sign in (1.0, -1.0):
-            row = np.zeros(blk)
-            row[j] = sign
-            g_rows.append(row)
-            h_blk.append(problem.voltage_limits_v[j])
+    g_rows: list[NDArray[np.float64]] = []
+    h_blk: list[float] = []
+    voltage_rows(problem, blk, g_rows, h_blk)
     if np.any(problem.c_stroke):
         for sign in (1.0, -1.0):
             g_rows.append(np.concatenate([np.zeros(m), sign * problem.c_stroke]))
