@@ -74,7 +74,7 @@ def test_non_finite_numbers_are_null_only_through_finite_or_null():
 
 
 # The tools whose command line is still declared by hand (each is converted with its issue's merge).
-_NOT_YET = {"stress_shutdown", "smoke", "rig_bench", "run_rig", "reproduce"}
+_NOT_YET = {"rig_bench", "run_rig"}
 
 
 def test_no_tool_declares_a_standard_option_or_an_exit_code_by_hand():

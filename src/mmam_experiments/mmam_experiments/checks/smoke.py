@@ -24,7 +24,7 @@ from typing import Any
 
 from mmam_bag.completeness import check_bag_completeness
 from mmam_bag.reader import inspect_bag
-from mmam_common.cli import ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.ros import shutdown, topics
 from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import AnalysisError, analyze_bag
@@ -74,8 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="smoke", description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=number_in(0.5, 60.0, "s", low_open=True), default=1.5, metavar="S",
                         help="simulated time per mode; (0.5, 60] s: the strike is at 0.5 s (1.5)")
-    parser.add_argument("--out", help="output directory (default output/smoke)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "out", "json", out_holds="one run directory per design (default output/smoke)")
     return parser
 
 
@@ -85,21 +84,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     shutdown.install(raise_interrupt=True, deadline_s=STOP_BOUND_S + 3.0)
     out = Path(args.out) if args.out else repo_root() / "output" / "smoke"
     out.mkdir(parents=True, exist_ok=True)
-    try:
+
+    def work() -> int:
         reports = [smoke_mode(mode, out, args.duration) for mode in LQR_DESIGNS]
-    except KeyboardInterrupt:
-        print("smoke: interrupted", file=sys.stderr)
-        return 130
-    failed = [r for r in reports if r["errors"]]
-    if args.json and print_json({"ok": not failed, "modes": reports}, "smoke"):
-        return 1
-    for report in reports:
-        for line in report["errors"]:
-            print(f"smoke: ERROR: {report['mode']}: {line}", file=sys.stderr)
-        if not report["errors"]:
-            print(f"smoke: {report['mode']}: ok, {report.get('steps')} steps, {report.get('messages')} messages, "
-                  f"slowest exit {report['slowest_exit_s']:.2f} s, {report['wall_s']:.1f} s wall", file=sys.stderr)
-    return 1 if failed else 0
+        failed = [r for r in reports if r["errors"]]
+        if args.json and print_json({"ok": not failed, "modes": reports}, "smoke"):
+            return 1
+        for report in reports:
+            for line in report["errors"]:
+                print(f"smoke: ERROR: {report['mode']}: {line}", file=sys.stderr)
+            if not report["errors"]:
+                print(f"smoke: {report['mode']}: ok, {report.get('steps')} steps, {report.get('messages')} messages, "
+                      f"slowest exit {report['slowest_exit_s']:.2f} s, {report['wall_s']:.1f} s wall", file=sys.stderr)
+        return 1 if failed else 0
+    return run_tool("smoke", work)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import MAX_SEED, ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.ros import shutdown
 from mmam_experiments.case import GRAPH_NODES, node_parameters, paper_case
 from mmam_experiments.runners.processes import STOP_BOUND_S, NodeExit, ProcessGraph, repo_root
@@ -144,12 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="stress_shutdown", description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=number_in(1, MAX_CYCLES, integer=True), default=30,
                         help=f"start/stop cycles; [1, {MAX_CYCLES}] (30)")
-    parser.add_argument("--out", help="output directory (default output/stress; logs of each cycle)")
-    parser.add_argument("--seed", type=number_in(0, MAX_SEED, integer=True), default=0,
-                        help=f"seed of the stop times; [0, {MAX_SEED}] (0)")
+    add_standard_options(parser, "out", "seed", "json", out_holds="the logs of each cycle (default output/stress)")
     parser.add_argument("--states", default=",".join(STATES),
                         help=f"comma-separated states to cycle through (default {','.join(STATES)})")
-    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     return parser
 
 
@@ -167,7 +164,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rng = random.Random(args.seed)
     results: list[CycleResult] = []
     started = time.monotonic()
-    try:
+
+    def work() -> int:
         for index in range(args.cycles):
             state = states[index % len(states)]
             signum = (signal.SIGINT, signal.SIGTERM)[(index // len(states)) % 2]
@@ -178,31 +176,29 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"domain {result.domain_id} slowest exit {result.slowest_s:.2f} s"
                   + (f", before main: {', '.join(result.before_main)}" if result.before_main else "")
                   + f": {verdict}", file=sys.stderr, flush=True)
-    except KeyboardInterrupt:
-        print("stress_shutdown: interrupted", file=sys.stderr)
-        return 130
-    failed = [r for r in results if r.failures]
-    exit_times = [e.seconds for r in results for e in r.exits.values() if e.seconds > 0]
-    summary: dict[str, Any] = {
-        "cycles": len(results),
-        "failed_cycles": len(failed),
-        "failures": [f"cycle {r.index + 1} ({r.state}, {r.signal_name}): {f}" for r in failed for f in r.failures],
-        "node_stops": len(exit_times),
-        "max_exit_s": max(exit_times, default=0.0),
-        "median_exit_s": sorted(exit_times)[len(exit_times) // 2] if exit_times else 0.0,
-        "before_main": sum(len(r.before_main) for r in results),
-        "wall_s": time.monotonic() - started,
-        "out": str(out),
-    }
-    if args.json:
-        return print_json(summary, "stress_shutdown") or (1 if failed else 0)
-    else:
-        print(f"stress_shutdown: {summary['cycles']} cycles, {summary['failed_cycles']} failed; "
-              f"{summary['node_stops']} node stops, median {summary['median_exit_s']:.2f} s, "
-              f"max {summary['max_exit_s']:.2f} s; {summary['wall_s']:.0f} s wall")
-        for line in summary["failures"]:
-            print(f"stress_shutdown: ERROR: {line}", file=sys.stderr)
-    return 0 if not failed else 1
+        failed = [r for r in results if r.failures]
+        exit_times = [e.seconds for r in results for e in r.exits.values() if e.seconds > 0]
+        summary: dict[str, Any] = {
+            "cycles": len(results),
+            "failed_cycles": len(failed),
+            "failures": [f"cycle {r.index + 1} ({r.state}, {r.signal_name}): {f}" for r in failed for f in r.failures],
+            "node_stops": len(exit_times),
+            "max_exit_s": max(exit_times, default=0.0),
+            "median_exit_s": sorted(exit_times)[len(exit_times) // 2] if exit_times else 0.0,
+            "before_main": sum(len(r.before_main) for r in results),
+            "wall_s": time.monotonic() - started,
+            "out": str(out),
+        }
+        if args.json:
+            return print_json(summary, "stress_shutdown") or (1 if failed else 0)
+        else:
+            print(f"stress_shutdown: {summary['cycles']} cycles, {summary['failed_cycles']} failed; "
+                  f"{summary['node_stops']} node stops, median {summary['median_exit_s']:.2f} s, "
+                  f"max {summary['max_exit_s']:.2f} s; {summary['wall_s']:.0f} s wall")
+            for line in summary["failures"]:
+                print(f"stress_shutdown: ERROR: {line}", file=sys.stderr)
+        return 0 if not failed else 1
+    return run_tool("stress_shutdown", work)
 
 
 if __name__ == "__main__":

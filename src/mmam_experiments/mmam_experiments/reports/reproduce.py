@@ -36,7 +36,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import MAX_JOBS, ArgumentParser, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_experiments.reports import shared_runs
@@ -353,9 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     speed.add_argument("--fast", action="store_true", help="only the tables that regenerate in seconds")
     speed.add_argument("--slow", action="store_true", help="only the others")
     parser.add_argument("--docs", help="repository root holding docs/ (default: this checkout)")
-    parser.add_argument("--jobs", type=number_in(1, MAX_JOBS, integer=True),
-                        help=f"worker processes for the ensemble; [1, {MAX_JOBS}] (default: every core)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "jobs", "json")
     return parser
 
 
@@ -374,8 +372,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.slow:
         tables = [t for t in tables if not t.fast]
     report: dict[str, Any] = {}
-    failed = False
-    try:
+
+    def work() -> int:
+        failed = False
         for table in tables:
             path = root / table.doc
             text = path.read_text(encoding="utf-8")
@@ -397,15 +396,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 path.write_text(replace_block(text, table.name, fresh), encoding="utf-8")
                 report[table.name] = {"doc": table.doc, "written": True}
                 print(f"reproduce: {table.name}: written to {table.doc}", file=sys.stderr)
-    except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("reproduce: interrupted", file=sys.stderr)
-        return 130
-    if args.json and print_json(report, "reproduce"):
-        return 1
-    return 1 if failed else 0
+        if args.json and print_json(report, "reproduce"):
+            return 1
+        return 1 if failed else 0
+    return run_tool("reproduce", work)
 
 
 if __name__ == "__main__":
