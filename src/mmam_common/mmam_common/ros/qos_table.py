@@ -91,7 +91,7 @@ TOPIC_TYPES: dict[str, str] = {
 
 ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
     topics.CLOCK: (
-        _pub("plant", "CLOCK_QOS", "modes lockstep, free_run"),
+        _pub("plant", "CLOCK_QOS", "clocks lockstep, free_run"),
         _pub("player", "CLOCK_QOS", "publish_clock"),
         _sub("*", "time source (rclpy)", "use_sim_time"),
         _sub("recorder", "RECORDER_QOS", "include_clock"),
