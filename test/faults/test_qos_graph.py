@@ -25,7 +25,7 @@ REPORTING = {"recorder", "controller", "estimator", "prbs", "accelerometer", "vi
 PLAYED = [topics.TRUTH, topics.SENSOR_LVDT, topics.SENSOR_ENCODER, topics.SENSOR_ACCEL, topics.SENSOR_VISION,
           topics.COMMAND, topics.EXTERNAL_FORCE, topics.CONTROLLER_STATUS, topics.DIAGNOSTICS]
 # the conditions of ENDPOINTS' `when` that hold in the graph below
-HOLDS = {"modes lockstep, free_run", "publish_clock", "use_sim_time", "include_clock", "trigger lvdt",
+HOLDS = {"clocks lockstep, free_run", "publish_clock", "use_sim_time", "include_clock", "trigger lvdt",
          "when in the bag", "lockstep ack", "every node but plant and player", "when in topics", "wait_for_nodes"}
 
 

@@ -96,23 +96,21 @@ def expected_outputs(bag):
     return result
 
 
+def echo_and_player(graph, bag, **parameters) -> tuple[EchoEstimator, Collector, PlayerNode]:
+    """The echo estimator and the collector, discovered, then a player of ``bag`` with ``parameters``."""
+    echo = graph.add(EchoEstimator(**graph.node_kwargs))
+    collector = graph.add(Collector(**graph.node_kwargs))
+    assert graph.wait_for_discovery(echo.publisher, 1)
+    overrides = [Parameter("bag", value=str(bag)), *(Parameter(k, value=v) for k, v in parameters.items()),
+                 Parameter("exit_when_done", value=False)]
+    player = graph.add(PlayerNode(**graph.node_kwargs, parameter_overrides=overrides))
+    return echo, collector, player
+
+
 def replay_lockstep(bag) -> tuple[list, list, PlayerNode, list]:
     with GraphHarness() as graph:
-        echo = graph.add(EchoEstimator(**graph.node_kwargs))
-        collector = graph.add(Collector(**graph.node_kwargs))
-        assert graph.wait_for_discovery(echo.publisher, 1)
-        player = graph.add(
-            PlayerNode(
-                **graph.node_kwargs,
-                parameter_overrides=[
-                    Parameter("bag", value=str(bag)),
-                    Parameter("mode", value="lockstep"),
-                    Parameter("topics", value="mmam/accel"),
-                    Parameter("lockstep_topic", value=topics.ESTIMATE),
-                    Parameter("exit_when_done", value=False),
-                ],
-            )
-        )
+        echo, collector, player = echo_and_player(graph, bag, mode="lockstep", topics="mmam/accel",
+                                                  lockstep_topic=topics.ESTIMATE)
         published_when_received: list[int] = []
         echo.on_receive = lambda: published_when_received.append(player.published)
         assert graph.spin_until(lambda: player.done and len(collector.estimates) >= N_STEPS, wall_timeout_s=120)
@@ -136,21 +134,8 @@ def test_lockstep_replay_is_complete_and_repeatable(recorded_bag):
 
 def test_wall_mode_delivers_everything_in_order(recorded_bag):
     with GraphHarness() as graph:
-        echo = graph.add(EchoEstimator(**graph.node_kwargs))
-        collector = graph.add(Collector(**graph.node_kwargs))
-        assert graph.wait_for_discovery(echo.publisher, 1)
-        player = graph.add(
-            PlayerNode(
-                **graph.node_kwargs,
-                parameter_overrides=[
-                    Parameter("bag", value=str(recorded_bag)),
-                    Parameter("mode", value="wall"),
-                    Parameter("rate", value=4.0),
-                    Parameter("topic_remap", value="mmam/lvdt:=/replayed/lvdt"),
-                    Parameter("exit_when_done", value=False),
-                ],
-            )
-        )
+        _echo, collector, player = echo_and_player(graph, recorded_bag, mode="wall", rate=4.0,
+                                                   topic_remap="mmam/lvdt:=/replayed/lvdt")
         assert graph.spin_until(lambda: player.done and len(collector.estimates) >= N_STEPS, wall_timeout_s=120)
         assert [s for s, _p, _v in collector.estimates] == [k * 2_000_000 for k in range(N_STEPS)]
         assert player.published == 2 * N_STEPS
