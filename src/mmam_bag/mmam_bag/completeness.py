@@ -48,6 +48,7 @@ from typing import Any, cast
 
 from mmam_bag.errors import BagError
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
+from mmam_bag.typestore import get_typestore
 
 __all__ = [
     "PER_STEP_TOPICS",
@@ -110,7 +111,6 @@ StampedPayload = tuple[int, bytes]
 
 class CompletenessError(BagError):
     """Bad input to the completeness check (a period that is not a positive whole number of ns)."""
-
 
 def graph_topic_types() -> dict[str, str]:
     """``{fully qualified topic: msgtype}`` of the graph's topics (``/mmam/truth``, ...)."""
@@ -576,8 +576,6 @@ def check_completeness(
 # ---------------------------------------------------------------------------------- bag wiring
 @functools.cache
 def _header_is_first_field(msgtype: str) -> bool:
-    from mmam_bag.typestore import get_typestore
-
     fielddef = get_typestore().fielddefs.get(msgtype)
     return bool(fielddef and fielddef[1] and fielddef[1][0][0] == "header")
 

@@ -19,7 +19,7 @@ from rclpy.publisher import Publisher
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
-from mmam_bag.graph_types import message_class
+from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
 from mmam_bag.playback import (
     LockstepPlayback,
     PlaybackError,
@@ -83,7 +83,6 @@ def _first_field_types() -> dict[str, str | None]:
 
 class PlayerNode(Node):
     """Publishes a bag's messages (raw CDR) on a wall schedule or in lockstep."""
-
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("player", **kwargs)
         values = check_values(declare_and_read(self, PARAMS))
@@ -204,8 +203,6 @@ class PlayerNode(Node):
 
 
 def _ack_class(topic: str) -> type:
-    from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
-
     msgtype = GRAPH_TOPIC_TYPES.get(topic.lstrip("/")) or GRAPH_TOPIC_TYPES.get(topic)
     if msgtype is None:
         raise ParameterError(f"lockstep_topic: type of {topic!r} unknown (not a graph topic nor in the bag)")

@@ -17,7 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from mmam_bag.reader import read_messages
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json
+from mmam_testing.graph_harness import GraphHarness, next_domain_id
 
 HERE = Path(__file__).resolve().parent
 
@@ -30,9 +32,6 @@ def _helpers():
 
 
 def measure(storage: str, seconds: float) -> dict:
-    from mmam_bag.reader import read_messages
-    from mmam_testing.graph_harness import GraphHarness, next_domain_id
-
     helpers = _helpers()
     bag = Path(tempfile.mkdtemp(prefix="mmam_kill_")) / "bag"
     domain = next_domain_id()

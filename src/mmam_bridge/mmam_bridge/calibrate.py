@@ -1,7 +1,6 @@
 """``calibrate``: the bridge's calibration YAML from the rig at rest.
 
 ::
-
     calibrate --out FILE (--log FRAMELOG [--second-log FRAMELOG] | --listen [--seconds S] [--second])
               [--nominal FILE] [--listen-port N] [--camera-port N] [--rig-file F]
 
@@ -38,7 +37,12 @@ import numpy as np
 from mmam_bridge.calibration import Calibration, load_calibration, save_calibration
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, read_frame_log
+from mmam_bridge.node_params import default_calibration_file
 from mmam_bridge.protocol import Kind, SensorFrame, VisionFrame, decode
+from mmam_bridge.transport import UdpTransport
+from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.validation import ParameterError
 
 __all__ = ["RestCapture", "capture_from_datagrams", "calibrate", "main"]
 
@@ -49,7 +53,6 @@ MIN_SAMPLES = 100
 @dataclasses.dataclass(frozen=True)
 class RestCapture:
     """Means (and standard errors) of one rest capture."""
-
     accel_v: float
     accel_se_v: float
     lvdt_v: float
@@ -128,8 +131,6 @@ def _from_log(path: str) -> RestCapture:
 
 
 def _listen(listen_port: int, camera_port: int, seconds: float) -> RestCapture:
-    from mmam_bridge.transport import UdpTransport
-
     transport = UdpTransport("127.0.0.1", listen_port, camera_port, "127.0.0.1", 1)
     datagrams: list[tuple[str, bytes] | tuple[str, bytes, object]] = []
     try:
@@ -143,11 +144,6 @@ def _listen(listen_port: int, camera_port: int, seconds: float) -> RestCapture:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``calibrate``."""
-    from mmam_bridge.node_params import default_calibration_file
-    from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_common.rig.validation import ParameterError
-
     p = ArgumentParser(prog="calibrate", description="The bridge's calibration from the rig at rest.")
     p.add_argument("--out", required=True, help="calibration YAML to write")
     p.add_argument("--log", default=None, help="a bridge frame log taken at rest at home")

@@ -1,7 +1,6 @@
 """The LQR output-feedback controller, one period at a time (Section 6). Pure: numpy only.
 
 Per control period ``k`` (:meth:`LqrController.update`)::
-
     x(k|k)   = observer correction with z(k) = [y, y_dot, (Y - y), X]
     u(k)     = u_ff - K_x (x(k|k) - x_ref) - K_I x_I(k)         (Eq. 31, Eq. 34)
     u_sat(k) = clip(u(k), -limit, +limit)                        (+/-10 V amplifiers)
@@ -44,6 +43,7 @@ from mmam_controller.design import (
 )
 from mmam_controller.observer import ObserverGain, StateObserver
 from mmam_controller.reference import ZERO_REFERENCE, Reference, ReferenceModel, SetpointError
+from mmam_plant_sim.model import build_linear_model
 
 __all__ = [
     "CONTROL_PERIOD_S",
@@ -372,7 +372,6 @@ def design_plant_for_mode(
     """
     if mode not in LQR_DESIGNS:
         raise DesignError(f"mode: {mode!r} is not one of {', '.join(LQR_DESIGNS)}")
-    from mmam_plant_sim.model import build_linear_model
 
     clamped = mode != "mmam"
     model = build_linear_model(rig, n_modes=n_modes, clamp_proof_mass=clamped)

@@ -5,7 +5,6 @@ first two beam modes and discretised at the control period (Eq. 29). The cost is
 cost of Eq. 33 plus the integral term of Eq. 34, turned into a state cost ``Q = C_w^T W C_w``
 (Eq. 30). The gain solves the *correct* discrete algebraic Riccati equation (the paper's
 Eq. 32 is misprinted; docs/controller.md)::
-
     S = A^T S A - A^T S B (R + B^T S B)^{-1} B^T S A + Q            (Eq. 32, corrected)
     K = (R + B^T S B)^{-1} B^T S A                                  (Eq. 31)
 
@@ -18,12 +17,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, TypeAlias, cast
 
 import numpy as np
 import scipy.linalg
+import yaml
 from numpy.typing import NDArray
 
+from mmam_common.rig.params import default_config_dir
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError, check_number
 from mmam_plant_sim.model import zoh_matrices
@@ -187,11 +189,8 @@ def pareto_weights(path: str | None = None) -> LqrWeights:
     DesignError
         If the file cannot be read or holds no controller weights.
     """
-    from pathlib import Path
 
-    import yaml
 
-    from mmam_common.rig.params import default_config_dir
 
     file = Path(path) if path else default_config_dir() / "lqr_pareto.yaml"
     try:

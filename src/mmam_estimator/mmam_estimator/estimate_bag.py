@@ -5,7 +5,6 @@ order, runs the same core as the ``estimator`` node (:class:`mmam_estimator.core
 which takes the inputs in stamp order by default, as the live node does), and writes every
 estimate as ``mmam_msgs/msg/EndPointEstimate`` on ``/mmam/estimate`` into a new bag, with the
 record timestamp of the accelerometer message it answers and its header stamp::
-
     estimate_bag --bag IN_DIR --out OUT_DIR [--accel-topic mmam/accel] [--vision-topic mmam/vision]
                  [--accel-std 0.05] [--vision-std 0.0005] ... [--compare-topic /mmam/estimate] [--json]
 """
@@ -18,6 +17,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from mmam_bag.reader import BagError, read_bag, select_messages
+from mmam_bag.typestore import get_typestore
+from mmam_bag.writer import BagWriteError, BagWriter
 from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, print_json, run_tool, spec_help, spec_type
 from mmam_common.rig.stamps import NS_PER_S
 from mmam_common.rig.validation import validate_values
@@ -106,11 +110,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     ParameterError, mmam_bag.reader.BagError, mmam_bag.writer.BagWriteError
         With a message naming what is wrong.
     """
-    import numpy as np
 
-    from mmam_bag.reader import BagError, read_bag, select_messages
-    from mmam_bag.typestore import get_typestore
-    from mmam_bag.writer import BagWriter
     values = estimator_values(args)
     core = EstimatorCore(values)
     kalman = core.kalman
@@ -239,8 +239,6 @@ def compare_estimates(live: dict[int, tuple[float, float]], offline: dict[int, t
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``estimate_bag``; returns the exit code."""
     args = build_parser().parse_args(argv)
-    from mmam_bag.reader import BagError
-    from mmam_bag.writer import BagWriteError
 
     def work() -> int:
         summary = run(args)

@@ -30,6 +30,7 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mmam_bag.reader import read_messages
 from mmam_common.plotting import pyplot
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
@@ -81,7 +82,6 @@ Series: TypeAlias = dict[str, NDArray[Any]]
 
 class AnalysisError(ExperimentError):
     """The data cannot be analysed (too short, non-finite, missing topics)."""
-
 
 def _series(name: str, values: ArrayLike, n: int | None = None) -> FloatArray:
     arr = np.asarray(values, dtype=float).reshape(-1)
@@ -253,7 +253,6 @@ def analyze_bag(
     AnalysisError
         If the bag cannot be read, lacks topics, or holds no strike.
     """
-    from mmam_bag.reader import read_messages
 
     path = Path(bag_dir)
     if not path.exists():

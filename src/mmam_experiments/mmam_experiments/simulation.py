@@ -19,6 +19,7 @@ from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurem
 from mmam_controller.design import LqrWeights
 from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
 from mmam_experiments.analysis import compute_metrics
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["ImpulseRun", "simulate_impulse", "plant_options"]
 
@@ -39,8 +40,6 @@ class ImpulseRun:
 
 def plant_options(plant: str) -> Any:
     """``NonlinearOptions`` for ``"linear"`` (none) or ``"nonlinear"`` (all of them)."""
-    from mmam_plant_sim.simulator import NonlinearOptions
-
     if plant == "linear":
         return NonlinearOptions.linear()
     if plant == "nonlinear":
@@ -78,7 +77,6 @@ def simulate_impulse(
     controller : LqrController, optional
         Reuse a designed controller (it is reset).
     """
-    from mmam_plant_sim.simulator import PlantSimulator
 
     if not (duration_s > strike_time_s >= 0):
         raise ValueError(

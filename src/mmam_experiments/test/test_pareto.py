@@ -13,6 +13,7 @@ from rclpy.parameter import Parameter
 from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights, pareto_weights
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.studies import pareto
 from mmam_experiments.studies.pareto import (
     GAIN_MARGIN_DB,
     SPECTRAL_RADIUS_MAX,
@@ -139,20 +140,16 @@ class _FakeEnsemble:
 
 @pytest.fixture
 def fake_ensemble(monkeypatch):
-    import mmam_experiments.studies.ensemble as ensemble
-
     calls: list = []
-    monkeypatch.setattr(ensemble, "run_ensemble", lambda variants, n, **_: _FakeEnsemble(variants, n, calls))
+    monkeypatch.setattr(pareto, "run_ensemble", lambda variants, n, **_: _FakeEnsemble(variants, n, calls))
     return calls
 
 
 def _screened(labels=("a", "b", "c", "d", "f", "e")):
-    from mmam_experiments.studies.pareto import _simulate
-
     rig = load_rig_parameters()
     cands = [Candidate(x, LqrWeights(q1=1.0, q2=0.1 * (i + 1), q3=0.5, q4=0.5, r1=1.0, r2=0.01),
                        reason="gain margin < 6 dB" if x == "e" else "") for i, x in enumerate(labels)]
-    _simulate(rig, [c for c in cands if c.feasible], 1, seed=0, jobs=1, progress=False, duration_s=5.0)
+    pareto._simulate(rig, [c for c in cands if c.feasible], 1, seed=0, jobs=1, progress=False, duration_s=5.0)
     return cands
 
 

@@ -26,6 +26,7 @@ from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import ParameterError
 from mmam_ident.models import IdentificationError, check_record
 from mmam_ident.physical import ContinuousModel, PhysicalEstimate
+from mmam_plant_sim.model import build_linear_model, discretize
 
 __all__ = ["refine_on_rig_model", "simulate_rig_model", "FREE_PARAMETERS", "STRUCTURES"]
 
@@ -67,7 +68,6 @@ def simulate_rig_model(
     last, ``slide_held`` or ``rig``). ``y[k]`` is the output at ``k T``; ``u[k]`` acts on
     ``[k T, (k + 1) T)``.
     """
-    from mmam_plant_sim.model import build_linear_model, discretize
 
     structure = _check_structure(experiment, structure)
     linear = build_linear_model(rig, n_modes, hold_base=structure == "slide_held",

@@ -1,7 +1,6 @@
 """``identify``: ARX/ARMAX/OE identification of a PRBS experiment recorded in a bag (Section 4).
 
 Usage::
-
     scripts/ros2run mmam_ident identify --bag output/identify_actuator/bag \\
         --experiment actuator --model all --plot output/identify_actuator/plots \\
         --write-params output/identify_actuator/rig_identified.yaml --json
@@ -23,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from mmam_bag.reader import BagError, read_messages
 from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, int_in_range, number_in, print_json
 from mmam_common.rig.params import default_rig_file, load_rig_parameters
 from mmam_common.rig.validation import ParameterError
@@ -83,8 +83,6 @@ def _topic_spec(text: str, experiment: str, bag: str) -> TopicSpec:
     try:
         return parse_topic_spec(text, experiment)
     except IdentificationError:
-        from mmam_bag.reader import BagError, read_messages
-
         topic = text.strip().partition(":")[0].strip()
         if topic.strip("/"):
             try:
@@ -159,7 +157,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 class NoStructure(IdentificationError):
     """No physical structure explains the record: nothing is written (exit code 1)."""
-
     def __init__(self, message: str, report: dict[str, Any]) -> None:
         super().__init__(message)
         self.report = report

@@ -18,6 +18,7 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mmam_bag.reader import BagError, read_arrays
 from mmam_common.ros import topics
 from mmam_ident.models import IdentificationError
 
@@ -60,7 +61,6 @@ FloatArray: TypeAlias = NDArray[np.float64]
 @dataclasses.dataclass(frozen=True)
 class TopicSpec:
     """A topic and one numeric field of its messages."""
-
     topic: str
     field: str
 
@@ -245,7 +245,6 @@ def load_record(
         For a bag that cannot be read, a missing topic (naming the topics it has), a missing
         field, a message type without a header stamp, or alignment problems.
     """
-    from mmam_bag.reader import BagError, read_arrays
 
     arrays = {}
     for role, spec in (("input", input_spec), ("output", output_spec)):

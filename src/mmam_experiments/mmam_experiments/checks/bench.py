@@ -1,7 +1,6 @@
 """``bench``: the graph's speed, each figure against the limit measured in the same run.
 
 ::
-
     bench [--quick] [--json] [--write-docs] [--load N]
 
 Measures (docs/benchmarks.md, section "The graph"):
@@ -32,9 +31,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import cProfile
 import multiprocessing
 import os
 import platform
+import pstats
 import re
 import subprocess
 import sys
@@ -44,7 +45,17 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mmam_common.cli import MAX_JOBS, ArgumentParser, add_standard_options, int_in_range, print_json, run_tool
+from mmam_common.rig.params import load_rig_parameters
+from mmam_experiments.case import paper_case
+from mmam_experiments.runners.bare_graph import BARE_NODES, STEPPING_REPORT, BareVariant, run_in_process
+from mmam_experiments.runners.impulse_experiment import run_graph_experiment
+from mmam_experiments.runners.processes import ProcessGraph, repo_root
+from mmam_experiments.runners.run_graph import run_graph_case, wall_clock_report
+from mmam_plant_sim.model import build_linear_model, discretize
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["run_bench", "markdown", "main"]
 
@@ -70,10 +81,6 @@ def _machine() -> dict[str, Any]:
 # ----------------------------------------------------------------------------- 1. one process
 def one_process(duration_s: float, executor: str) -> dict[str, float]:
     """Real and bare graph in one process on ``executor``: simulated s per wall s."""
-    from mmam_experiments.case import paper_case
-    from mmam_experiments.runners.bare_graph import run_in_process
-    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
-
     with _environment({"MMAM_EXECUTOR": executor}):
         real = run_graph_experiment(paper_case("mmam", duration_s=duration_s))
         limit = run_in_process(int(round(duration_s / PERIOD_S)), executor)
@@ -102,11 +109,7 @@ def profile_one_process(duration_s: float) -> dict[str, float]:
     bounds. Shares of the stepping time (step 0 to the stop); "executor, timers, middleware"
     is that minus every subscription callback.
     """
-    import cProfile
-    import pstats
 
-    from mmam_experiments.case import paper_case
-    from mmam_experiments.runners.impulse_experiment import run_graph_experiment
 
     profiler = cProfile.Profile()
     profiler.enable()
@@ -142,9 +145,6 @@ def _log_seconds(text: str, first: str, last: str) -> float:
 
 def processes_real(duration_s: float, out: Path, wall_clock: bool = False) -> dict[str, Any]:
     """``run_graph`` (lockstep, or ``--wall-clock``) of ``mmam``: rtf from the plant's log, or the report."""
-    from mmam_experiments.case import paper_case
-    from mmam_experiments.runners.run_graph import run_graph_case, wall_clock_report
-
     result = run_graph_case(paper_case("mmam", duration_s=duration_s), out, log=lambda _l: None, wall_clock=wall_clock)
     if not result.ok:
         raise RuntimeError("; ".join(result.errors))
@@ -157,9 +157,6 @@ def processes_real(duration_s: float, out: Path, wall_clock: bool = False) -> di
 
 def processes_limit(steps: int, out: Path, env: dict[str, str] | None = None) -> float:
     """The bare graph as processes with the real recorder: simulated s per wall s."""
-    from mmam_experiments.runners.bare_graph import BARE_NODES, STEPPING_REPORT
-    from mmam_experiments.runners.processes import ProcessGraph
-
     executables = {name: ("mmam_experiments", "bare_graph") for name in BARE_NODES}
     executables["recorder"] = ("mmam_bag", "recorder")
     extra = {name: ["--node", name, "--steps", str(steps)] for name in BARE_NODES}
@@ -188,7 +185,6 @@ def choices(steps: int, rounds: int) -> dict[str, float]:
 
     Interleaved ``rounds`` times, best of each: simulated s per wall s.
     """
-    from mmam_experiments.runners.bare_graph import BareVariant, run_in_process
 
     best = {name: 0.0 for name in CHOICES}
     for _ in range(rounds):
@@ -232,11 +228,6 @@ def sched_fifo_permitted() -> str:
 # ----------------------------------------------------------------------------- 5. plant step
 def plant_step_us(steps: int) -> dict[str, float]:
     """CPU microseconds per 2 ms step: numpy ZOH baseline, linear and non-linear PlantSimulator."""
-    import numpy as np
-
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_plant_sim.model import build_linear_model, discretize
-    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
     rig = load_rig_parameters()
     rng = np.random.default_rng(0)
@@ -426,8 +417,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``bench``."""
-    from mmam_experiments.runners.processes import repo_root
-
     args = build_parser().parse_args(argv)
 
     def work() -> int:

@@ -8,7 +8,6 @@ and its window, :mod:`mmam_experiments.studies.bound`). One table (markdown) and
 (per-case rms over the case's bound, per design).
 
 ::
-
     beyond_table [--n 50] [--seed 0] [--jobs J] [--out DIR] [--from DIR]... [--markdown FILE]
 
 ``--from DIR`` reuses an ``ensemble --out DIR`` run (its ``results.json``; several may be given,
@@ -30,8 +29,11 @@ from mmam_common.plotting import pyplot
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
-from mmam_experiments.analysis import band_cell
+from mmam_experiments.analysis import band_cell, save_figure
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.studies.bound import ensemble_bounds
+from mmam_experiments.studies.ensemble import Variant, run_ensemble
+from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
 __all__ = ["DESIGNS", "table", "main"]
 
@@ -40,9 +42,6 @@ DESIGNS = ("base_integral", "mmam", "mmam_tuned", "lqr_pareto", "stroke_aware")
 
 
 def _variants() -> list[Any]:
-    from mmam_experiments.studies.ensemble import Variant
-    from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
-
     return [Variant("base_integral", "base_integral", paper_weights("base_integral")),
             Variant("mmam", "mmam", paper_weights("mmam")),
             Variant("mmam_tuned", "mmam", TUNED_MMAM_WEIGHTS),
@@ -96,7 +95,6 @@ def figure(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, 
     ax.set_yscale("log")
     ax.set_ylabel("rms y / rms y of the bound (per case)")
     ax.set_title(f"Rejection over the ensemble ({len(bounds)} cases): boxes 25-75 %, whiskers 10-90 %")
-    from mmam_experiments.analysis import save_figure
 
     save_figure(fig, path, legend_ax=ax)
 
@@ -114,9 +112,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``beyond_table``."""
-    from mmam_experiments.studies.bound import ensemble_bounds
-    from mmam_experiments.studies.ensemble import run_ensemble
-
     args = build_parser().parse_args(argv)
 
     def work() -> int:

@@ -1,7 +1,6 @@
 """``paper_claims``: every quantitative claim of the paper, with this project's number.
 
 ::
-
     paper_claims [--fast] [--json] [--jobs J]
 
 One row per claim: what the paper says (with its line in ``../shared/seeds/000_55924c3756268c1d.txt``),
@@ -35,7 +34,15 @@ from typing import Any
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
+from mmam_estimator.equations import n_step_noise_coefficients, periodic_steady_state
+from mmam_experiments.reports import shared_runs
+from mmam_ident.workflow import TIE_MARGIN_PERCENT
+from mmam_plant_sim.beam import solve_modes
+from mmam_plant_sim.frequency_response import compute
+from mmam_plant_sim.model import build_linear_model, frequency_response
+from mmam_plant_sim.simulator import NonlinearOptions
 
 __all__ = ["STATUSES", "Claim", "ClaimCheck", "CLAIMS", "evaluate", "markdown", "main"]
 
@@ -54,7 +61,6 @@ KEYS = ("claim", "seed_line", "paper", "ours", "status", "why", "command")
 @dataclasses.dataclass(frozen=True)
 class Claim:
     """One claim of the paper and the project's answer (the keys of ``--json``)."""
-
     claim: str
     seed_line: int
     paper: str
@@ -71,15 +77,12 @@ class Claim:
 @dataclasses.dataclass(frozen=True)
 class ClaimCheck:
     """How to compute one claim: ``fast`` ones take seconds; ``compute(jobs)`` returns the claim."""
-
     name: str
     fast: bool
     compute: Callable[[int | None], Claim]
 
 
 def _rig() -> Any:
-    from mmam_common.rig.params import load_rig_parameters
-
     return load_rig_parameters()
 
 
@@ -94,14 +97,10 @@ clamped for the comparison modes, moves the first mode by 6 %, the others by < 1
 
 
 def _eq9_peaks(_jobs: int | None) -> Claim:
-    from mmam_plant_sim.frequency_response import compute
-
     rig = _rig()
-    from mmam_plant_sim.simulator import NonlinearOptions
 
     result = compute(rig, "coil", "tip_accel", 3, dwell_hz=[3.0], options=NonlinearOptions.linear())
     peaks = result["peaks_hz"]
-    from mmam_plant_sim.model import build_linear_model
 
     clamped = build_linear_model(rig, 3, clamp_proof_mass=True, hold_base=True)
     beam = sorted({round(abs(e) / (2 * math.pi), 9) for e in np.linalg.eigvals(clamped.A) if abs(e) > 1e-6})
@@ -125,8 +124,6 @@ def _eq9_peaks(_jobs: int | None) -> Claim:
 
 
 def _mode_frequencies(_jobs: int | None) -> Claim:
-    from mmam_plant_sim.beam import solve_modes
-
     modes = solve_modes(_rig(), 3)
     return Claim(
         "The beam's modal frequencies (Figs. 4, 6, 7)",
@@ -153,7 +150,6 @@ def third_mode_share(rig: Any) -> float:
     has the amplitude ``phi_i(L)^2 I / w_i``. The beam with its tip mass M (Eqs. 1-6; the proof
     mass is not part of 'the flexible beam being designed').
     """
-    from mmam_plant_sim.beam import solve_modes
 
     modes = solve_modes(rig, 3)
     amplitude = modes.phi_L**2 / modes.omega
@@ -187,7 +183,6 @@ def ten_times_band(rig: Any) -> dict[str, Any]:
     below which the base gives more acceleration, and the ratio of the two responses' maxima
     (the largest acceleration each actuator can generate per volt).
     """
-    from mmam_plant_sim.model import build_linear_model, frequency_response
 
     f = np.geomspace(0.1, 100.0, 4000)
     model = build_linear_model(rig, 3)
@@ -229,8 +224,6 @@ def _ten_times(_jobs: int | None) -> Claim:
 
 
 def _kalman_eq25(_jobs: int | None) -> Claim:
-    from mmam_estimator.equations import n_step_noise_coefficients
-
     worst = 0.0
     for n in (1, 5, 15, 40):
         t = 2e-3
@@ -251,8 +244,6 @@ def _kalman_eq25(_jobs: int | None) -> Claim:
 
 
 def _kalman_accuracy(_jobs: int | None) -> Claim:
-    from mmam_estimator.equations import periodic_steady_state
-
     accel, vision, n = 0.05, 0.0005, 15
     d = periodic_steady_state(n, 2e-3, accel**2, vision**2).as_dict()
     ok = d["std_y_prior_m"] < vision
@@ -278,8 +269,6 @@ def _errors(values: dict[str, Any], truth: dict[str, float]) -> dict[str, float]
 
 
 def _table1(_jobs: int | None) -> Claim:
-    from mmam_experiments.reports import shared_runs
-
     rig = _rig()
     truth = {"Kt1": rig.Kt1, "K1": rig.K1, "B1": rig.B1}
     bench, slide = shared_runs.identification("bench"), shared_runs.identification("actuator")
@@ -306,8 +295,6 @@ def _table1(_jobs: int | None) -> Claim:
 
 
 def _table2(_jobs: int | None) -> Claim:
-    from mmam_experiments.reports import shared_runs
-
     rig = _rig()
     lin, nonlin = shared_runs.identification("base_linear"), shared_runs.identification("base")
     j_lin = lin["physical_rig_model"]["si"]["J"]["value"] / rig.J - 1
@@ -331,8 +318,6 @@ def _fit(result: dict[str, Any], kind: str) -> float:
 
 
 def _arx_worst(_jobs: int | None) -> Claim:
-    from mmam_experiments.reports import shared_runs
-
     rows = {name: {k: _fit(shared_runs.identification(name), k) for k in ("arx", "armax", "oe")}
             for name in ("actuator", "bench")}
     ok = all(r["arx"] < min(r["armax"], r["oe"]) for r in rows.values())
@@ -347,9 +332,6 @@ def _arx_worst(_jobs: int | None) -> Claim:
 
 
 def _oe_better(_jobs: int | None) -> Claim:
-    from mmam_experiments.reports import shared_runs
-    from mmam_ident.workflow import TIE_MARGIN_PERCENT
-
     diff = {name: _fit(shared_runs.identification(name), "oe") - _fit(shared_runs.identification(name), "armax")
             for name in ("actuator", "bench")}
     ok = 0 < diff["actuator"] < 5.0
@@ -370,8 +352,6 @@ ARX_MAJORITY = 7
 
 
 def _arx_best_base(jobs: int | None) -> Claim:
-    from mmam_experiments.reports import shared_runs
-
     runs = [r for r in shared_runs.base_study(False, jobs) if r.bit_steps != 5]
     wins = {k: sum(r.best == k for r in runs) for k in ("arx", "armax", "oe")}
     graph = shared_runs.identification("base")
@@ -402,8 +382,6 @@ def _ratio_band(result: Any, a: str, b: str, metric: str = "peak_y_m") -> tuple[
 
 
 def _ensembles(jobs: int | None) -> dict[str, Any]:
-    from mmam_experiments.reports import shared_runs
-
     return {amp: shared_runs.paper_ensemble(amp, jobs) for amp in ("voltage", "current")}
 
 

@@ -1,11 +1,9 @@
 """``reproduce``: write (or check) every results table of docs/ from a fresh run.
 
 ::
-
     reproduce [NAME ...] [--check] [--fast | --slow] [--docs DIR] [--jobs J] [--json]
 
 Each table lives in a doc between two markers that name it and the command that writes it::
-
     <!-- reproduce:NAME begin: scripts/reproduce.sh NAME -->
     ...generated markdown...
     <!-- reproduce:NAME end -->
@@ -37,10 +35,19 @@ from pathlib import Path
 from typing import Any
 
 from mmam_common.cli import ArgumentParser, add_standard_options, print_json, run_tool
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.units import from_si
 from mmam_common.rig.validation import ParameterError
-from mmam_common.ros import shutdown
-from mmam_experiments.reports import shared_runs
+from mmam_common.ros import qos_table, shutdown
+from mmam_controller.designs import build_controller, default_weights
+from mmam_controller.margins import MAX_FACTOR, design_margins
+from mmam_estimator.equations import periodic_steady_state
+from mmam_experiments.reports import paper_claims, shared_runs
 from mmam_experiments.runners.processes import repo_root
+from mmam_experiments.studies import base_prbs_study
+from mmam_experiments.studies.ensemble import markdown_tables
+from mmam_plant_sim.beam import solve_modes
+from mmam_plant_sim.model import actuator_natural_frequency
 
 __all__ = ["TABLES", "Table", "compare_blocks", "replace_block", "read_block", "main"]
 
@@ -77,16 +84,10 @@ class Table:
 
 # ----------------------------------------------------------------------------- the tables
 def _topic_qos(_jobs: int | None) -> str:
-    from mmam_common.ros.qos_table import markdown
-
-    return markdown()
+    return qos_table.markdown()
 
 
 def _model_modes(_jobs: int | None) -> str:
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_plant_sim.beam import solve_modes
-    from mmam_plant_sim.model import actuator_natural_frequency
-
     rig = load_rig_parameters()
     modes = solve_modes(rig, 3)
     lines = ["| mode | β_i L | frequency [Hz] | φ_i(L) [1/√kg] |", "|---|---|---|---|"]
@@ -98,8 +99,6 @@ def _model_modes(_jobs: int | None) -> str:
 
 
 def _estimator_design(_jobs: int | None) -> str:
-    from mmam_estimator.equations import periodic_steady_state
-
     lines = ["| accel std [m/s²] | vision std [mm] | N | std y before / after vision [mm] | "
              "std ẏ before / after [mm/s] | gain L_y, L_ẏ [–, 1/s] |", "|---|---|---|---|---|---|"]
     for accel_std, vision_std, n in ((0.05, 0.0005, 15), (0.05, 0.0005, 5), (0.2, 0.0005, 15), (0.05, 0.002, 15)):
@@ -114,8 +113,6 @@ def _estimator_design(_jobs: int | None) -> str:
 
 
 def _controller_ensemble(jobs: int | None) -> str:
-    from mmam_experiments.studies.ensemble import markdown_tables
-
     result = shared_runs.paper_ensemble("voltage", jobs)
     return markdown_tables(result, [("base_integral", "mmam"), ("base_integral_tuned", "mmam_tuned"),
                                     ("mmam_tuned", "mmam"), ("base_integral_tuned", "base_integral")])
@@ -131,10 +128,6 @@ def _controller_tuned_weights(_jobs: int | None) -> str:
 
 
 def _controller_margins(_jobs: int | None) -> str:
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_controller.designs import build_controller, default_weights
-    from mmam_controller.margins import MAX_FACTOR, design_margins
-
     rig = load_rig_parameters()
     tuned = shared_runs.tuned_weights()
     designs = [("`base` (Fig. 18)", "base", default_weights("base")),
@@ -169,9 +162,6 @@ def _fits(result: dict[str, Any]) -> str:
 
 
 def _identification_actuator(_jobs: int | None) -> str:
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_common.rig.units import from_si
-
     result = shared_runs.identification("actuator")
     rig = load_rig_parameters()
     eq20, refined = result["physical"]["paper_units"], result["physical_rig_model"]["paper_units"]
@@ -192,8 +182,6 @@ def _identification_actuator(_jobs: int | None) -> str:
 
 
 def _identification_structures(_jobs: int | None) -> str:
-    from mmam_common.rig.params import load_rig_parameters
-
     rig = load_rig_parameters()
     truth = {"Kt1": rig.Kt1, "K1": rig.K1, "c": rig.Kt1 * rig.Ke1 / rig.R1 + rig.B1}
     lines = ["| bag | best black-box fit [%] | fixed_mount fit [%] | slide_held fit [%] | written from "
@@ -228,18 +216,14 @@ def _identification_base(_jobs: int | None) -> str:
 
 
 def _identification_base_bits(jobs: int | None) -> str:
-    from mmam_experiments.studies.base_prbs_study import markdown
-
     return ("Plant non-linearities on (the default; `base_prbs_study`):\n\n"
-            + markdown(shared_runs.base_study(False, jobs))
+            + base_prbs_study.markdown(shared_runs.base_study(False, jobs))
             + "\nLinear plant (`base_prbs_study --linear`):\n\n"
-            + markdown(shared_runs.base_study(True, jobs)))
+            + base_prbs_study.markdown(shared_runs.base_study(True, jobs)))
 
 
 def _paper_claims(jobs: int | None) -> str:
-    from mmam_experiments.reports.paper_claims import evaluate, markdown
-
-    return markdown(evaluate(jobs=jobs))
+    return paper_claims.markdown(paper_claims.evaluate(jobs=jobs))
 
 
 TABLES: dict[str, Table] = {t.name: t for t in (

@@ -20,8 +20,13 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.validation import ParameterError
+from mmam_controller.design import paper_weights
 from mmam_experiments.runners.processes import repo_root
+from mmam_experiments.studies.base_prbs_study import default_clocks, study
+from mmam_experiments.studies.ensemble import Variant, run_ensemble
+from mmam_experiments.tuning import tune_weights
 
 __all__ = ["ENSEMBLE_N", "IDENTIFICATION_RUNS", "identification", "tuned_weights", "paper_ensemble", "base_study"]
 
@@ -60,10 +65,6 @@ def identification(name: str) -> dict[str, Any]:
 def tuned_weights() -> dict[str, Any]:
     """Tune ``base_integral`` and ``mmam`` once per process (``impulse_experiment --tune``'s method)."""
     if not _TUNED:
-        from mmam_common.rig.params import load_rig_parameters
-        from mmam_controller.design import paper_weights
-        from mmam_experiments.tuning import tune_weights
-
         rig = load_rig_parameters()
         for mode in ("base_integral", "mmam"):
             _TUNED[mode] = tune_weights(rig, mode, initial=paper_weights(mode), impulse_Ns=0.05)
@@ -77,9 +78,6 @@ def paper_ensemble(amplifier: str = "voltage", jobs: int | None = None) -> Any:
     ``base_integral_tuned``, ``mmam_tuned``; ``current``: the paper's three.
     """
     if amplifier not in _ENSEMBLES:
-        from mmam_controller.design import paper_weights
-        from mmam_experiments.studies.ensemble import Variant, run_ensemble
-
         variants = [Variant(m, m, paper_weights(m)) for m in ("base", "base_integral", "mmam")]
         if amplifier == "voltage":
             tuned = tuned_weights()
@@ -92,7 +90,5 @@ def paper_ensemble(amplifier: str = "voltage", jobs: int | None = None) -> Any:
 def base_study(linear: bool = False, jobs: int | None = None) -> Any:
     """``base_prbs_study [--linear]``'s runs (list of ``StudyRun``), once per process."""
     if linear not in _STUDIES:
-        from mmam_experiments.studies.base_prbs_study import default_clocks, study
-
         _STUDIES[linear] = study(default_clocks(), linear=linear, jobs=jobs)
     return _STUDIES[linear]

@@ -1,7 +1,6 @@
 """``bare_graph``: the graph's message pattern with no work in any callback (the speed limit).
 
 ::
-
     bare_graph --node plant|accelerometer|vision|estimator|controller [--steps N] [--ros-args ...]
 
 Each bare node publishes what its real counterpart publishes, with the same types, topics,
@@ -24,12 +23,28 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 
 from mmam_common.cli import int_in_range
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.ros import qos, topics
+from mmam_common.ros.in_process import InProcessGraph
+from mmam_common.ros.node_main import spin_node
+from mmam_experiments.runners.impulse_experiment import RECORDED_TOPICS, _make_recorder
+from mmam_msgs.msg import (
+    ActuatorCommand,
+    BaseEncoder,
+    ControllerStatus,
+    EndPointEstimate,
+    LvdtStroke,
+    PlantState,
+    TipAcceleration,
+    VisionPosition,
+)
 
 __all__ = ["BARE_NODES", "PERIOD_NS", "VISION_EVERY", "BareVariant", "make_bare_node", "run_in_process", "main"]
 
@@ -61,7 +76,6 @@ class BareVariant:
     def sensor_qos(self) -> Any:
         if self.sensor_depth is None:
             return qos.SENSOR_QOS
-        from rclpy.qos import QoSProfile
 
         return QoSProfile(history=qos.SENSOR_QOS.history, depth=self.sensor_depth,
                           reliability=qos.SENSOR_QOS.reliability, durability=qos.SENSOR_QOS.durability)
@@ -72,9 +86,6 @@ _GRAPH = BareVariant()
 
 class _BarePlant(Node):
     def __init__(self, steps: int, exit_when_done: bool, variant: BareVariant = _GRAPH, **kwargs: Any) -> None:
-        from rosgraph_msgs.msg import Clock
-
-        from mmam_msgs.msg import ActuatorCommand, BaseEncoder, LvdtStroke, PlantState
 
         super().__init__("plant", **kwargs)
         self.steps, self.exit_when_done = steps, exit_when_done
@@ -144,8 +155,6 @@ def _relay(name: str, in_type: Any, in_topic: str, out_type: Any, out_topic: str
 
 
 def _bare_controller(variant: BareVariant, **kwargs: Any) -> Node:
-    from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ControllerStatus, EndPointEstimate, LvdtStroke, PlantState
-
     node = Node("controller", **kwargs)
     command_pub = node.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
     status_pub = node.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
@@ -175,8 +184,6 @@ def _bare_controller(variant: BareVariant, **kwargs: Any) -> Node:
 def make_bare_node(name: str, steps: int = 0, exit_when_done: bool = False, variant: BareVariant = _GRAPH,
                    **kwargs: Any) -> Node:
     """One bare node of :data:`BARE_NODES` (``steps``: the plant's run length)."""
-    from mmam_msgs.msg import EndPointEstimate, PlantState, TipAcceleration, VisionPosition
-
     if name == "plant":
         return _BarePlant(steps, exit_when_done, variant, **kwargs)
     if name == "accelerometer":
@@ -199,8 +206,6 @@ def run_in_process(steps: int, executor: str | None = None, record: bool = True,
     ``record``: a recorder node subscribed to every graph topic (as ``impulse_experiment``'s),
     keeping the messages in lists.
     """
-    from mmam_common.ros.in_process import InProcessGraph
-    from mmam_experiments.runners.impulse_experiment import RECORDED_TOPICS, _make_recorder
 
     graph = InProcessGraph(executor=executor)
     kwargs = {**graph.node_kwargs, "start_parameter_services": False}
@@ -244,7 +249,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``--node NAME`` and ``--steps N`` may stand anywhere on the command line (also after
     ``--ros-args``, where a process launcher appends them); the rest goes to rclpy.
     """
-    from mmam_common.ros.node_main import spin_node
 
     args = list(sys.argv[1:] if argv is None else argv)
     name = _take_option(args, "--node")
@@ -275,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     timer.cancel()
 
             # A steady timer: with use_sim_time the node's clock waits for the /clock it publishes.
-            timer = plant.create_timer(0.2, start, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            timer = plant.create_timer(0.2, start, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         return node
 
     return spin_node(factory, ["bare_graph", *args])

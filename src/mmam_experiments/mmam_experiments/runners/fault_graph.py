@@ -14,11 +14,32 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
 from mmam_common.rig.plausibility import FRAMES
 from mmam_common.rig.stamps import set_stamp
 from mmam_common.ros import qos, topics
 from mmam_common.ros.in_process import InProcessGraph
-from mmam_experiments.case import paper_case
+from mmam_controller.controller_node import ControllerNode
+from mmam_estimator.estimator_node import EstimatorNode
+from mmam_experiments.case import node_parameters, paper_case
+from mmam_msgs.msg import (
+    ActuatorCommand,
+    BaseEncoder,
+    ControllerStatus,
+    EndPointEstimate,
+    ExternalForce,
+    LvdtStroke,
+    PlantState,
+    TipAcceleration,
+    VisionPosition,
+)
+from mmam_plant_sim.accelerometer_node import AccelerometerNode
+from mmam_plant_sim.plant_node import PlantNode
+from mmam_plant_sim.vision_node import VisionNode
 
 __all__ = ["NODE_NAMES", "TOPIC_KINDS", "FaultGraph"]
 
@@ -40,19 +61,6 @@ TOPIC_KINDS = {
 
 
 def _message_types() -> dict[str, Any]:
-    from rosgraph_msgs.msg import Clock
-
-    from mmam_msgs.msg import (
-        ActuatorCommand,
-        BaseEncoder,
-        EndPointEstimate,
-        ExternalForce,
-        LvdtStroke,
-        PlantState,
-        TipAcceleration,
-        VisionPosition,
-    )
-
     return {"truth": PlantState, "lvdt": LvdtStroke, "encoder": BaseEncoder, "accel": TipAcceleration,
             "vision": VisionPosition, "estimate": EndPointEstimate, "command": ActuatorCommand,
             "force": ExternalForce, "clock": Clock}
@@ -76,9 +84,6 @@ class FaultGraph:
 
     def __init__(self, duration_s: float = 0.0, overrides: dict[str, dict[str, Any]] | None = None,
                  strike_time_s: float = 0.05, keep_messages: bool = True) -> None:
-        from rclpy.parameter import Parameter
-
-        from mmam_experiments.case import node_parameters
 
         case = paper_case("mmam", strike_time_s=strike_time_s,
                           duration_s=duration_s if duration_s > strike_time_s else strike_time_s + 1.0)
@@ -110,22 +115,12 @@ class FaultGraph:
 
     # ------------------------------------------------------------------ set-up
     def _make(self, name: str) -> Any:
-        from mmam_controller.controller_node import ControllerNode
-        from mmam_estimator.estimator_node import EstimatorNode
-        from mmam_plant_sim.accelerometer_node import AccelerometerNode
-        from mmam_plant_sim.plant_node import PlantNode
-        from mmam_plant_sim.vision_node import VisionNode
-
         classes = {"plant": PlantNode, "accelerometer": AccelerometerNode, "vision": VisionNode,
                    "estimator": EstimatorNode, "controller": ControllerNode}
         overrides = [self._parameter(k, value=v) for k, v in self.params[name].items()]
         return classes[name](**self.graph.node_kwargs, parameter_overrides=overrides)
 
     def _build(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.node import Node
-
-        from mmam_msgs.msg import ActuatorCommand, ControllerStatus
 
         injector = Node("injector", **self.graph.node_kwargs)
         profiles = {"command": qos.COMMAND_QOS, "force": qos.COMMAND_QOS, "clock": qos.CLOCK_QOS}

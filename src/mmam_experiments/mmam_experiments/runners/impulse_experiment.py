@@ -29,18 +29,36 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
-from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+
+from mmam_bag.graph_types import GRAPH_TOPIC_TYPES, message_class
+from mmam_bag.writer import BagWriter
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, range_text, run_tool, spec_type
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.plausibility import FRAMES
+from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError
-from mmam_common.ros import topics
+from mmam_common.ros import qos, topics
+from mmam_common.ros.in_process import InProcessGraph
+from mmam_controller.controller_node import ControllerNode
 from mmam_controller.design import WEIGHT_UNITS, DesignError, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_controller.node_params import CONTROLLER_PARAMS
 from mmam_controller.reference import Reference
+from mmam_estimator.estimator_node import EstimatorNode
 from mmam_experiments.analysis import AnalysisError, analyze_bag, compute_metrics, plot_run, series_from_messages
 from mmam_experiments.case import ImpulseCase, add_case_arguments, node_parameters
+from mmam_experiments.closed_loop import run_case
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.tuning import tune_weights
+from mmam_msgs.msg import Setpoint
+from mmam_plant_sim.accelerometer_node import AccelerometerNode
+from mmam_plant_sim.plant_node import PlantNode
+from mmam_plant_sim.vision_node import VisionNode
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -102,20 +120,7 @@ def run_graph_experiment(
         ``{"series": analysis series, "metrics": ..., "messages": {topic: [msgs]},
         "watchdog_steps": int, "steps": int, "stepping_wall_s": wall time from step 0 to the stop [s]}``.
     """
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from rclpy.serialization import serialize_message
 
-    from mmam_common.rig.plausibility import FRAMES
-    from mmam_common.rig.stamps import set_stamp
-    from mmam_common.ros import qos
-    from mmam_common.ros.in_process import InProcessGraph
-    from mmam_controller.controller_node import ControllerNode
-    from mmam_estimator.estimator_node import EstimatorNode
-    from mmam_msgs.msg import Setpoint
-    from mmam_plant_sim.accelerometer_node import AccelerometerNode
-    from mmam_plant_sim.plant_node import PlantNode
-    from mmam_plant_sim.vision_node import VisionNode
 
     params = node_parameters(case, separate_processes=False)
     for node_name, values in (overrides or {}).items():
@@ -128,8 +133,6 @@ def run_graph_experiment(
 
     writer: BagWriter | None = None
     if bag_dir is not None:
-        from mmam_bag.writer import BagWriter
-
         writer = BagWriter(bag_dir, storage="mcap")
         for topic in RECORDED_TOPICS:
             writer.add_topic("/" + topic, GRAPH_TOPIC_TYPES[topic])
@@ -222,16 +225,10 @@ def controller_notes(statuses: list[Any]) -> dict[str, Any]:
 
 def _make_recorder(kwargs: dict[str, Any], received: dict[str, list[Any]], writer: BagWriter | None,
                    serialize_message: Callable[[Any], bytes]) -> Node:
-    from rclpy.node import Node
-
-    from mmam_bag.graph_types import message_class
-    from mmam_common.rig.stamps import stamp_to_ns
-    from mmam_common.ros import qos
 
     profiles = {topics.CONTROLLER_STATUS: qos.STATUS_QOS, topics.COMMAND: qos.COMMAND_QOS}
     node = Node("impulse_recorder", **kwargs)
     for topic in RECORDED_TOPICS:
-
         def callback(msg: Any, topic: str = topic) -> None:
             received[topic].append(msg)
             if writer is not None:
@@ -338,12 +335,9 @@ def main(argv: list[str] | None = None) -> int:
             return _print_report(report, args.json)
         weights = _weights_from_args(args)
         extra: dict[str, Any] = {}
-        from mmam_common.rig.params import load_rig_parameters
 
         rig = load_rig_parameters()
         if args.tune:
-            from mmam_experiments.tuning import tune_weights
-
             tuned = tune_weights(rig, args.mode, initial=weights, weight_units=args.weight_units,
                                  impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations)
             weights = tuned.weights
@@ -355,16 +349,12 @@ def main(argv: list[str] | None = None) -> int:
                            impulse_Ns=args.impulse, strike_time_s=args.strike_time, duration_s=args.duration,
                            linear_plant=args.plant == "linear")
         if args.ideal_sensors:
-            from mmam_experiments.simulation import simulate_impulse
-
             run = simulate_impulse(rig, args.mode, weights, weight_units=args.weight_units,
                                    impulse_Ns=args.impulse, strike_time_s=args.strike_time,
                                    duration_s=args.duration, plant=args.plant)
             series, metrics = run.series, run.metrics
             extra["source"] = "ideal_sensors"
         elif args.core:
-            from mmam_experiments.closed_loop import run_case
-
             closed = run_case(case, controller_rig=rig)
             series, metrics = closed.series, closed.metrics
             extra["source"] = "core"

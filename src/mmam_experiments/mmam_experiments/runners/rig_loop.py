@@ -18,6 +18,7 @@ the machine's scheduling) and the test of the counts under faults.
 
 from __future__ import annotations
 
+import sys
 from collections import deque
 from typing import Any
 
@@ -28,6 +29,7 @@ from mmam_bridge.calibration import Calibration
 from mmam_bridge.emulator_core import DeviceConstants, EmulatorConfig, RigEmulatorCore
 from mmam_bridge.faults import FaultConfig, FaultInjector
 from mmam_bridge.protocol import CommandFrame, decode, encode
+from mmam_common.cli import ArgumentParser
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.stamps import s_to_ns
 from mmam_common.rig.validation import validate_values
@@ -35,7 +37,9 @@ from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.design import LqrWeights
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
-from mmam_experiments.case import ImpulseCase, node_parameters
+from mmam_experiments.case import ImpulseCase, node_parameters, paper_case
+from mmam_experiments.closed_loop import run_case
+from mmam_experiments.runners.run_rig import rig_metrics
 
 __all__ = ["run_protocol_loop", "device_calibration", "SETTLING_MMAM_WEIGHTS"]
 
@@ -124,9 +128,6 @@ def latency_table(modes: tuple[str, ...] = ("base", "mmam"),
                   delays: tuple[int, ...] = (0, 1, 2, 5, 10, 25, 50, 100)) -> str:
     """The markdown table of docs/hardware_protocol.md "Commands late", and the protocol loop
     against the closed loop (the paper case of each mode)."""
-    from mmam_experiments.case import paper_case
-    from mmam_experiments.closed_loop import run_case
-    from mmam_experiments.runners.run_rig import rig_metrics
 
     lines = ["| d (periods) | " + " | ".join(str(d) for d in delays) + " |",
              "|---|" + "---|" * len(delays)]
@@ -148,9 +149,6 @@ def latency_table(modes: tuple[str, ...] = ("base", "mmam"),
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point ``rig_loop``: print :func:`latency_table`."""
-    import sys
-
-    from mmam_common.cli import ArgumentParser
 
     parser = ArgumentParser(prog="rig_loop", description="The loop through the protocol: commands late, "
                             "and against the closed loop (docs/hardware_protocol.md).")

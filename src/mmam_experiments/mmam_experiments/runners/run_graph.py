@@ -1,7 +1,6 @@
 """``run_graph``: the whole MMAM graph as separate processes, recorded, then stopped.
 
 ::
-
     run_graph --mode base|base_integral|mmam|stroke_aware|lqr_pareto --out DIR [--duration S] [--impulse NS]
               [--strike-time S] [--domain ID] [--timeout S] [--rig-file F]
               [--seeds LVDT,ACCEL,VISION] [--compose A,B,...] [--wall-clock] [--record-beam]
@@ -46,6 +45,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mmam_bag.reader import read_bag, read_messages
 from mmam_common.cli import (
     EXIT_FAILED,
     EXIT_OK,
@@ -58,10 +58,13 @@ from mmam_common.cli import (
     split_passthrough,
 )
 from mmam_common.rig.validation import ParameterError
-from mmam_common.ros import shutdown
+from mmam_common.ros import shutdown, topics
 from mmam_common.ros.domains import MAX_DOMAIN_ID
+from mmam_common.ros.node_main import parse_cpu_report
 from mmam_controller.designs import DESIGN_NAMES
+from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import GRAPH_NODES, ImpulseCase, add_case_arguments, node_parameters, paper_case
+from mmam_experiments.runners.impulse_experiment import controller_notes
 from mmam_experiments.runners.processes import (
     COMPOSED_PROCESS,
     EXECUTABLES,
@@ -172,11 +175,6 @@ def run_graph_case(case: ImpulseCase, out: str | Path, *, domain_id: int | None 
 
 def wall_clock_report(result: GraphRunResult, strike_time_s: float) -> dict[str, Any]:
     """The ``--wall-clock`` report of a finished run (module docstring)."""
-    from mmam_bag.reader import read_bag
-    from mmam_common.ros import topics
-    from mmam_common.ros.node_main import parse_cpu_report
-    from mmam_experiments.analysis import analyze_bag
-
     assert result.logs is not None
     timing: dict[str, Any] | None = None
     cpu: dict[str, dict[str, float]] = {}
@@ -204,9 +202,6 @@ def controller_report(bag: str | Path) -> dict[str, Any]:
     """What the controller's recorded status said beyond its state (``stroke_aware``: the last
     solve-time line, the steps that fell back to the LQR; :func:`impulse_experiment.controller_notes`);
     ``{}`` for the other modes."""
-    from mmam_bag.reader import read_messages
-    from mmam_common.ros import topics
-    from mmam_experiments.runners.impulse_experiment import controller_notes
 
     return controller_notes([m.message for m in read_messages(bag, [topics.CONTROLLER_STATUS])])
 

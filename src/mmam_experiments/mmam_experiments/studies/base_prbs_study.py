@@ -1,7 +1,6 @@
 """``base_prbs_study``: the base identification over PRBS bit lengths and sequences.
 
 ::
-
     base_prbs_study [--bit-steps N ...] [--states S ...] [--linear] [--jobs J] [--json]
 
 Section 4.2's experiment (PRBS +/-5 V on V_b, 8 s, slide free, X from the 2000-count encoder)
@@ -21,12 +20,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import multiprocessing
+import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, int_in_range, print_json, run_tool
+from mmam_common.rig.params import load_rig_parameters
+from mmam_experiments.studies.identify_experiment import default_prbs_clock
+from mmam_ident.prbs import PrbsSignal
+from mmam_ident.workflow import STRUCTURE_MARGIN_PERCENT, identify_record
+from mmam_plant_sim.sensors import Encoder
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["StudyRun", "run_one", "study", "markdown", "main"]
 
@@ -73,19 +80,12 @@ class StudyRun:
     def refused(self) -> bool:
         """``identify`` would write no parameters: the rig model's fit is more than
         :data:`~mmam_ident.workflow.STRUCTURE_MARGIN_PERCENT` below the best black-box fit."""
-        from mmam_ident.workflow import STRUCTURE_MARGIN_PERCENT
 
         return self.rig_fit is None or self.rig_fit < max(self.fits.values()) - STRUCTURE_MARGIN_PERCENT
 
 
 def run_one(bit_steps: int, order: int, state: int, linear: bool = False) -> StudyRun:
     """Simulate and identify one base experiment (see the module docstring)."""
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_ident.prbs import PrbsSignal
-    from mmam_ident.workflow import identify_record
-    from mmam_plant_sim.sensors import Encoder
-    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
-
     rig = load_rig_parameters()
     n = int(round(DURATION_S / SAMPLE_TIME_S))
     u = PrbsSignal(AMPLITUDE_V, n, bit_steps, order, state).samples()
@@ -115,9 +115,6 @@ def _run(args: tuple[int, int, int, bool]) -> StudyRun:
 def study(clocks: Sequence[tuple[int, int]], states: Sequence[int] = DEFAULT_STATES, linear: bool = False,
           jobs: int | None = None) -> list[StudyRun]:
     """:func:`run_one` for every (bit steps, order) of ``clocks`` and every state, on ``jobs`` processes."""
-    import multiprocessing
-    import os
-
     work = [(bits, order, state, linear) for bits, order in clocks for state in states]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     if jobs == 1:
@@ -156,8 +153,6 @@ def markdown(runs: Sequence[StudyRun]) -> str:
 
 def default_clocks() -> list[tuple[int, int]]:
     """The old default (5 steps, automatic order) and the designed clock."""
-    from mmam_experiments.studies.identify_experiment import default_prbs_clock
-
     return [(5, 0), default_prbs_clock("base", DURATION_S)]
 
 

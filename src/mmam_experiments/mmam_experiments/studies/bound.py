@@ -8,7 +8,6 @@ steps it (:func:`mmam_plant_sim.model.discretize` at the control period, the str
 one-period force pulse of ``impulse / T``), it solves the finite-horizon optimal-control
 problem over the experiment's own window (samples ``k = 0..N`` after the strike, ``N T`` =
 the window, 5 s by default)::
-
     minimise   sum_{k=0..N} y_k^2                        (the experiment's rms, squared, times N+1)
     subject to x_0 = 0,  x_{k+1} = A x_k + B u_k + b_F w_k,  w_0 = impulse / T, w_k = 0 otherwise
                |s_k| <= 0.18 in            (k = 1..N, the stroke at the samples)
@@ -33,13 +32,18 @@ import dataclasses
 import math
 from typing import Any, TypeAlias
 
+import clarabel
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters, load_rig_parameters
+from mmam_controller.controller import CONTROL_PERIOD_S
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.studies.ensemble import parallel_map, sample_cases
+from mmam_plant_sim.model import build_linear_model, discretize
 
 __all__ = [
     "BOUND_PLANTS",
@@ -118,7 +122,6 @@ def bound_problem(rig: RigParameters, plant: str = "mmam", *, period_s: float = 
     ExperimentError
         For an unknown ``plant``.
     """
-    from mmam_plant_sim.model import build_linear_model, discretize
 
     if plant not in BOUND_PLANTS:
         raise ExperimentError(f"plant: {plant!r} is not one of {', '.join(BOUND_PLANTS)}")
@@ -329,7 +332,6 @@ def solve_rejection_bound(
     ExperimentError
         Bad arguments, or the solver does not report an optimal solution.
     """
-    import clarabel
 
     problem = problem or bound_problem(rig, plant, period_s=period_s, n_modes=n_modes)
     n_steps = _check(impulse_Ns, horizon_s, problem.period_s)
@@ -385,8 +387,6 @@ def lqr_on_bound_plant(rig: RigParameters, mode: str, weights: Any, impulse_Ns: 
     """The LQR's post-strike samples (``t`` from the strike, ``y``, ``stroke``, ``V_m``, ``V_b``) on
     the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`),
     the same window as the bound's."""
-    from mmam_controller.controller import CONTROL_PERIOD_S
-    from mmam_experiments.simulation import simulate_impulse
 
     run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
                            strike_time_s=strike_time_s, duration_s=strike_time_s + horizon_s, plant="linear")
@@ -408,7 +408,6 @@ def ensemble_bounds(n: int, *, seed: int = 0, duration_s: float = 5.0, plant: st
                     jobs: int | None = None, progress: bool = True) -> list[dict[str, Any]]:
     """The bound of every case of the ensemble's family (``ensemble.sample_cases``): its impulse,
     and its window ``duration_s - strike_time_s`` (what the experiment's rms covers)."""
-    from mmam_experiments.studies.ensemble import parallel_map, sample_cases
 
     samples = sample_cases(n, seed)
     tasks = [(s.index, s.impulse_Ns, round(duration_s - s.strike_time_s, 9), plant) for s in samples]

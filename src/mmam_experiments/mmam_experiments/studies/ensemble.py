@@ -1,7 +1,6 @@
 """``ensemble``: the impulse experiment over a seeded family of runs, reported as bands.
 
 ::
-
     ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J]
              [--graph N] [--duration 5] [--out DIR] [--markdown FILE] [--json] [--quiet]
              [--amplifier voltage|current]
@@ -34,6 +33,8 @@ import json
 import math
 import multiprocessing
 import os
+import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -50,7 +51,10 @@ from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
+from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
+from mmam_experiments.closed_loop import run_case
+from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = [
     "BAND_METRICS",
@@ -82,7 +86,6 @@ BAND_QUANTILES = (0.1, 0.5, 0.9)
 @dataclasses.dataclass(frozen=True)
 class Variant:
     """A control design run over the family: a label, a mode, its weights."""
-
     label: str
     mode: str
     weights: LqrWeights
@@ -92,7 +95,6 @@ class Variant:
 @dataclasses.dataclass(frozen=True)
 class CaseSample:
     """The i-th member of the family (what varies; see :func:`sample_cases`)."""
-
     index: int
     strike_time_s: float
     impulse_Ns: float
@@ -201,16 +203,12 @@ class EnsembleResult:
 
 
 def _run_core(task: tuple[Variant, CaseSample, str, float]) -> tuple[str, int, dict[str, Any]]:
-    from mmam_experiments.closed_loop import run_case
-
     variant, sample, rig_dir, duration_s = task
     run = run_case(sample.case(variant, Path(rig_dir), duration_s))
     return variant.label, sample.index, run.metrics
 
 
 def _worker_init() -> None:
-    import signal
-
     # The parent handles Ctrl-C and terminates the pool; workers must not print tracebacks.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -218,7 +216,6 @@ def _worker_init() -> None:
 
 class Progress:
     """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
-
     def __init__(self, total: int, label: str, enabled: bool = True) -> None:
         self.total, self.label, self.enabled = total, label, enabled
         self.done = 0
@@ -309,10 +306,6 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
 def _run_graph_subset(result: EnsembleResult, graph_n: int, rig_dir: Path, duration_s: float,
                       graph_out: str | Path | None, progress: bool) -> dict[str, list[dict[str, Any]]]:
     """The first ``graph_n`` samples of each variant through the six-process graph."""
-    import shutil
-
-    from mmam_experiments.analysis import analyze_bag
-    from mmam_experiments.runners.run_graph import run_graph_case
 
     out = Path(graph_out) if graph_out else Path(tempfile.mkdtemp(prefix="mmam_ensemble_graph_"))
     report: dict[str, list[dict[str, Any]]] = {}

@@ -1,7 +1,6 @@
 """``identify_experiment``: the Section 4 identification experiment, end to end.
 
 ::
-
     identify_experiment [--experiment actuator|base] [--out DIR] [--amplitude V] [--bit-steps N]
                         [--duration S] [--linear] [--lvdt-noise M] [--real-rig] [--record-all]
                         [--domain ID] [-- IDENTIFY_ARGS...]
@@ -43,11 +42,14 @@ from mmam_common.cli import (
     spec_type,
     split_passthrough,
 )
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown, topics
 from mmam_common.ros.domains import MAX_DOMAIN_ID
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.runners.processes import STOP_BOUND_S, ProcessGraph, repo_root
+from mmam_ident.physical import base_time_constant
+from mmam_ident.prbs import RISE_TIME_PER_TIME_CONSTANT, design_for_rise_time
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["EXPERIMENTS", "IdentificationCase", "default_prbs_clock", "node_parameters", "run_identification", "main"]
@@ -75,9 +77,6 @@ def default_prbs_clock(experiment: str, duration_s: float) -> tuple[int, int]:
     bits = EXPERIMENTS[experiment][4]
     if bits is not None:
         return bits, 0
-    from mmam_common.rig.params import load_rig_parameters
-    from mmam_ident.physical import base_time_constant
-    from mmam_ident.prbs import RISE_TIME_PER_TIME_CONSTANT, design_for_rise_time
 
     rise = RISE_TIME_PER_TIME_CONSTANT * base_time_constant(load_rig_parameters())
     try:
@@ -180,7 +179,6 @@ def node_parameters(case: IdentificationCase, bag_dir: str) -> dict[str, dict[st
 class StepFailed(ExperimentError):
     """A process of the run failed (the message names it and its log)."""
 
-
 def _tail(path: Path, lines: int = 20) -> str:
     try:
         return "\n".join(path.read_text(encoding="utf-8", errors="replace").splitlines()[-lines:])
@@ -222,7 +220,6 @@ def run_identification(case: IdentificationCase, out: str | Path, *, domain_id: 
 
 class _RecorderBehind(StepFailed):
     """``identify`` found samples missing from the grid: the recorder fell behind."""
-
 
 def _run_identification_once(case: IdentificationCase, out: str | Path, *, domain_id: int | None,
                              identify_args: Sequence[str]) -> dict[str, Any]:

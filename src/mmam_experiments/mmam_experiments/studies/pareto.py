@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -50,9 +51,12 @@ import numpy as np
 from mmam_common.cli import finite_or_null
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.units import INCH_M
-from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_controller.design import DesignError, LqrWeights, augment_with_integral, paper_weights
+from mmam_controller.designs import build_controller
 from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.studies.ensemble import Progress, Variant, run_ensemble
 
 __all__ = [
     "GAIN_MARGIN_DB",
@@ -109,7 +113,6 @@ LOG_RANGES = {"q2": (-3.0, 1.0), "q3": (-3.0, 0.5), "q4": (-2.0, 1.0), "r1": (-3
 @dataclasses.dataclass
 class Candidate:
     """One weight set and what the tuner found for it."""
-
     label: str
     weights: LqrWeights
     spectral_radius: float = math.nan
@@ -160,9 +163,6 @@ class Candidate:
 
 def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[float], str]:
     """Spectral radius, gain margins [dB] per input, and "" or why the design fails the limits."""
-    from mmam_controller.design import augment_with_integral
-    from mmam_controller.designs import build_controller
-
     try:
         ctrl = build_controller(rig, "mmam", weights)
     except DesignError as exc:
@@ -179,8 +179,6 @@ def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[
 
 
 def _voltage_demand(rig: RigParameters, weights: LqrWeights) -> float:
-    from mmam_experiments.simulation import simulate_impulse
-
     run = simulate_impulse(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear")
     return max(run.metrics["peak_vm_demand_v"], run.metrics["peak_vb_demand_v"])
 
@@ -249,7 +247,6 @@ def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int,
               progress: bool, duration_s: float) -> None:
     """The ensemble over the first ``n_cases`` cases: median rms, peak stroke, end-stop steps, and
     the stroke constraint's verdict (in place; a reason already set is kept)."""
-    from mmam_experiments.studies.ensemble import Variant, run_ensemble
 
     if not candidates:
         return
@@ -289,8 +286,6 @@ def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *
                                            reason="", n_cases=0))
             fresh.append(out[-1])
     if progress:
-        import sys
-
         print(f"pareto confirm: {len(out)} candidates (front and near it, {tolerance * 100:g} %) over {n_cases} cases, "
               f"{len(out) - len(fresh)} of them from the screening file", file=sys.stderr, flush=True)
     _simulate(rig, fresh, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s)
@@ -300,8 +295,6 @@ def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *
 def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
               progress: bool, duration_s: float, label: str) -> None:
     """Design and voltage checks, then the ensemble of the candidates that pass (in place)."""
-    from mmam_experiments.studies.ensemble import Progress
-
     bar = Progress(len(candidates), f"pareto {label}: design checks", progress)
     for c in candidates:
         c.spectral_radius, margins, c.reason = design_checks(rig, c.weights)

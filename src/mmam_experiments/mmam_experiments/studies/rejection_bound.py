@@ -11,9 +11,18 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
+from mmam_common.cli import (
+    ArgumentParser,
+    add_standard_options,
+    number_in,
+    positive_float,
+    positive_seconds,
+    print_json,
+    run_tool,
+)
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
+from mmam_controller.design import paper_weights
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import (
     BOUND_PLANTS,
@@ -23,13 +32,13 @@ from mmam_experiments.studies.bound import (
     trajectory_cost,
 )
 from mmam_experiments.studies.bound_plot import plot_bound
+from mmam_experiments.studies.ensemble import Variant, parse_variant
+from mmam_experiments.tuning import tune_weights
 
 __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from mmam_common.cli import positive_float, positive_seconds
-
     parser = ArgumentParser(prog="rejection_bound", description=__doc__.split("\n\n")[0])
     parser.add_argument("--impulse", type=positive_float, default=0.05, help="strike impulse [N s] (one case)")
     parser.add_argument("--horizon", type=positive_seconds, default=5.0, help="window after the strike [s]")
@@ -48,12 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``rejection_bound``."""
-
     args = build_parser().parse_args(argv)
 
     def work() -> int:
-        from mmam_experiments.studies.ensemble import parse_variant
-
         compare = [parse_variant(text) for text in args.compare]
         if args.ensemble < 0:
             raise ExperimentError(f"--ensemble: must be >= 0, got {args.ensemble}")
@@ -80,14 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f"| {r['index']} | {r['impulse_Ns']:.4f} | {r['horizon_s']:.3f} | {r['rms_y_m'] * inch:.4f} | "
                           f"{r['peak_y_m'] * inch:.4f} | {r['settling_s']:.3f} |")
         if args.plot:
-            from mmam_controller.design import paper_weights
-            from mmam_experiments.studies.ensemble import Variant
-
             variants = compare or ([Variant("mmam (paper)", "mmam", paper_weights("mmam"))] if args.plant == "mmam"
                                    else [Variant("base_integral (paper)", "base_integral", paper_weights("base_integral"))])
             if args.tune:
-                from mmam_experiments.tuning import tune_weights
-
                 mode = "mmam" if args.plant == "mmam" else "base_integral"
                 variants.append(Variant(f"{mode} (--tune)", mode, tune_weights(rig, mode).weights))
             lqr = {}

@@ -1,7 +1,6 @@
 """``step_experiment``: a step of the end-point setpoint, held, in every design, over the ensemble.
 
 ::
-
     step_experiment [--step 0.5] [--n 50] [--seed 0] [--jobs J] [--duration 10] [--out DIR]
                     [--markdown FILE] [--json] [--quiet]
 
@@ -47,10 +46,12 @@ from mmam_common.rig.units import INCH_M
 from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
-from mmam_controller.reference import check_setpoint
-from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band
+from mmam_controller.reference import Reference, check_setpoint
+from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band, save_figure
+from mmam_experiments.closed_loop import run_case
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
+from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
 __all__ = ["DEFAULT_STEP_IN", "DESIGNS", "step_metrics", "run_step_case", "table", "main"]
 
@@ -66,8 +67,6 @@ TRACE_CASE = 0
 
 def variants() -> list[Variant]:
     """Every mode with its weights (:data:`DESIGNS`)."""
-    from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
-
     weights = {"mmam_tuned": TUNED_MMAM_WEIGHTS, "base": paper_weights("base"),
                "base_integral": paper_weights("base_integral"), "mmam": paper_weights("mmam")}
     modes = {"mmam_tuned": "mmam"}
@@ -125,8 +124,6 @@ def run_step_case(task: tuple[Variant, CaseSample, str, float], *, step_m: float
     """One task of the ensemble (``run_ensemble``'s ``runner``): the sample's case without its
     strike, the setpoint stepping to ``step_m`` at the strike time; its metrics (the first
     case's also carry ``trace``: t, y every 10 ms)."""
-    from mmam_controller.reference import Reference
-    from mmam_experiments.closed_loop import run_case
 
     variant, sample, rig_dir, duration_s = task
     case = sample.case(variant, Path(rig_dir), duration_s).replace(impulse_Ns=0.0)
@@ -172,7 +169,6 @@ def figure(per_case: Mapping[str, list[dict[str, Any]]], traces: Mapping[str, Ma
     """Left: the first case's tip response per design (in steps); right: rms error per case, boxes 10-90 %."""
     plt = pyplot()
 
-    from mmam_experiments.analysis import save_figure
 
     labels = [d for d in DESIGNS if d in per_case]
     fig, (ax, box) = plt.subplots(1, 2, figsize=(12, 4.5))

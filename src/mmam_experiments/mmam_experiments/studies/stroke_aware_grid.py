@@ -38,7 +38,11 @@ from mmam_common.cli import ArgumentParser, add_standard_options, number_in, pri
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights
+from mmam_controller.designs import build_controller
+from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.studies.ensemble import parallel_map
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
 __all__ = ["GRID_1", "GRID_2_FACTORS", "GRID_2_Q4", "STRIKE_TIME_S", "grid_sets", "evaluate_set", "run_grid", "main"]
@@ -78,8 +82,6 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
 def evaluate_set(task: tuple[int, LqrWeights, float, float, str]) -> dict[str, Any]:
     """One set: ``stroke_aware`` with these weights after a strike of ``impulse_Ns`` (task:
     index, weights, impulse [N s], window [s], plant). Module-level for the worker pool."""
-    from mmam_controller.designs import build_controller
-    from mmam_experiments.simulation import simulate_impulse
 
     index, weights, impulse_Ns, window_s, plant = task
     rig = load_rig_parameters()
@@ -112,8 +114,6 @@ def _best(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
 
 def _run_stage(sets: Sequence[LqrWeights], first_index: int, *, impulse_Ns: float, window_s: float, plant: str,
                jobs: int | None, progress: bool, label: str) -> list[dict[str, Any]]:
-    from mmam_experiments.studies.ensemble import parallel_map
-
     tasks = [(first_index + i, w, impulse_Ns, window_s, plant) for i, w in enumerate(sets)]
     rows = parallel_map(evaluate_set, tasks, jobs=jobs, label=label, progress=progress)
     return sorted(rows, key=lambda r: r["index"])
@@ -174,8 +174,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``stroke_aware_grid``."""
-    from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
-
     args = build_parser().parse_args(argv)
 
     def work() -> int:
