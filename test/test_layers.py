@@ -20,7 +20,9 @@ ALLOWED = {
     "mmam_ident": {"mmam_common", "mmam_msgs", "mmam_plant_sim", "mmam_bag"},
     "mmam_bridge": {"mmam_common", "mmam_msgs", "mmam_plant_sim"},  # the emulator's plant core
     "mmam_experiments": {"mmam_common", "mmam_msgs", "mmam_plant_sim", "mmam_estimator", "mmam_controller",
-                         "mmam_bag", "mmam_ident", "mmam_bridge"},
+                         "mmam_bag", "mmam_ident", "mmam_bridge", "mmam_loop_host"},
+    "mmam_loop_host": {"mmam_common", "mmam_msgs", "mmam_plant_sim", "mmam_bridge", "mmam_estimator",
+                       "mmam_controller"},  # the loop's three cores in one thread
     "mmam_testing": {"mmam_common"},
 }
 """Allowed mmam imports of each package's code (its tests are free). No one imports

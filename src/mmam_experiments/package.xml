@@ -16,6 +16,7 @@
   <exec_depend>mmam_bag</exec_depend>
   <exec_depend>mmam_ident</exec_depend>
   <exec_depend>mmam_bridge</exec_depend>
+  <exec_depend>mmam_loop_host</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -195,6 +195,11 @@ class RigEmulatorCore:
         self._watchdog = False
         self._outputs = self.simulator.outputs()
         self.amp_fault = False
+        self.deadline_ticks = 0
+        """Ticks since the first valid command (the host is up): the deadline's denominator."""
+        self.deadline_misses = 0
+        """Of those, ticks at which no command answering the previous sensor frame had arrived."""
+        self._answered: int | None = None
 
     # ------------------------------------------------------------------ commands
     def on_command(self, frame: CommandFrame, now_ns: int) -> bool:
@@ -206,6 +211,8 @@ class RigEmulatorCore:
             self.rejected_non_finite += 1
             return False
         self._command = (float(frame.coil_v), float(frame.base_v))
+        if self._answered is None or 0 < (frame.answers_seq - self._answered) % 2**32 < 2**31:
+            self._answered = frame.answers_seq
         self._armed = bool(frame.flags & COMMAND_ARM)
         self._last_command_ns = int(now_ns)
         return True
@@ -231,7 +238,15 @@ class RigEmulatorCore:
         return self.stepper.t_ns
 
     def tick(self) -> tuple[SensorFrame, list[VisionFrame], TruthRow]:
-        """Integrate one period and sample: sensor frame ``k``, camera results due, truth."""
+        """Integrate one period and sample: sensor frame ``k``, camera results due, truth.
+
+        The deadline: from the first valid command on, a tick at which no command answering the
+        previous sensor frame (``answers_seq`` = its ``seq``) has arrived is a miss
+        (:attr:`deadline_misses`)."""
+        if self._answered is not None:
+            self.deadline_ticks += 1
+            if self._answered != self.seq:
+                self.deadline_misses += 1
         now = self.stepper.t_ns
         coil, base = self._effective_command(now)
         self.stepper.coil_voltage, self.stepper.base_voltage = coil, base

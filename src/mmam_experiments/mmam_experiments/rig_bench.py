@@ -12,8 +12,9 @@ bridge measured, the fraction of emulator ticks without a fresh command (late ti
 final |y| over the peak, the rms of y, and the loop's processes' CPU. The load average at each
 run is printed with it: on a shared machine that is what the figures mean.
 
-Variants (:data:`VARIANTS`): ``composed`` (estimator, controller and bridge in one process,
-input queues ``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default), ``composed_deep``
+Variants (:data:`VARIANTS`): ``bare`` (the loop host's loop without ROS, ``bare_loop``: the
+limit), ``loop_host`` (the ``run_rig`` default), ``composed`` (estimator, controller and bridge in one process,
+input queues ``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default before the loop host), ``composed_deep``
 (the same, queues 200 deep), ``separate`` (one process per node, shallow queues),
 ``separate_deep`` (one process per node, deep queues: the rig loop before composition).
 
@@ -32,13 +33,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mmam_common import topics
 from mmam_common.cli import ArgumentParser, name_list, number_in, positive_seconds, print_json
 from mmam_common.node_main import parse_cpu_report
 from mmam_common.params import ParameterError
 from mmam_common.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import MODES
 from mmam_experiments.processes import COMPOSED_PROCESS
-from mmam_experiments.rig_run import LOOP_NODES, run_rig
+from mmam_experiments.rig_run import LOOP_HOST_PROCESS, LOOP_NODES, run_rig
 
 __all__ = ["VARIANTS", "Variant", "summarise", "markdown", "run_bench", "main"]
 
@@ -48,27 +50,31 @@ MAX_RUNS = 50
 
 @dataclasses.dataclass(frozen=True)
 class Variant:
-    """A process layout of the loop: the nodes composed in one process, the input queue depth."""
+    """A process layout of the loop: the nodes composed in one process, the input queue depth,
+    the ``run_rig`` layout."""
 
     compose: tuple[str, ...]
     input_depth: int
+    layout: str = "nodes"
 
 
 VARIANTS = {
+    "bare": Variant((), WALL_CLOCK_INPUT_DEPTH, "bare"),
+    "loop_host": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host"),
     "composed": Variant(LOOP_NODES, WALL_CLOCK_INPUT_DEPTH),
     "composed_deep": Variant(LOOP_NODES, LOOP_INPUT_DEPTH_MAX),
     "separate": Variant((), WALL_CLOCK_INPUT_DEPTH),
     "separate_deep": Variant((), LOOP_INPUT_DEPTH_MAX),
 }
 
-FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "late_tick_fraction", "final_over_peak",
-           "rms_y_mm", "loop_cpu_share")
+FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "deadline_miss_fraction", "late_tick_fraction",
+           "final_over_peak", "rms_y_mm", "loop_cpu_share", "recorder_drops")
 
 
 def _loop_cpu(logs: Path) -> float:
     """Sum of the CPU shares the loop's processes printed at exit (``mmam-cpu:`` lines), in cores."""
     total = 0.0
-    for name in (*LOOP_NODES, COMPOSED_PROCESS):
+    for name in (*LOOP_NODES, COMPOSED_PROCESS, LOOP_HOST_PROCESS):
         path = logs / f"{name}.log"
         if not path.exists():
             continue
@@ -79,12 +85,31 @@ def _loop_cpu(logs: Path) -> float:
     return total
 
 
+def _recorder_drops(results: dict[str, Any], run_dir: Path) -> int:
+    """Sensor samples published on ``mmam/accel`` and not in the bag: the bridge's new frames
+    (received, not late or duplicate), less the loop host's hand-off drops (counted apart, never
+    published), against the bag's count. 0 for the bare loop (it publishes nothing)."""
+    bridge = results["bridge"]
+    loop = bridge.get("loop_host") or {}
+    if "handoff" not in loop and loop:
+        return 0
+    from mmam_bag.reader import read_bag
+
+    frames = bridge["sensor_frames"]
+    published = frames["received"] - frames["late"] - frames["duplicate"] - int(loop.get("handoff", {}).get("dropped", 0))
+    counts = read_bag(run_dir / "bag").counts()
+    recorded = counts.get("/" + topics.SENSOR_ACCEL.lstrip("/"), counts.get(topics.SENSOR_ACCEL, 0))
+    return max(0, published - recorded)
+
+
 def figures(results: dict[str, Any], logs: Path) -> dict[str, float]:
     """The figures of one run (module docstring) from ``run_rig``'s results."""
-    latency, metrics, emulator = results["bridge"]["command_latency"], results["metrics"], results["emulator"]
+    latency, metrics, emulator = results["loop_latency_ms"], results["metrics"], results["emulator"]
     return {
-        "latency_p50_ms": float(latency["p50_ms"]), "latency_p99_ms": float(latency["p99_ms"]),
-        "latency_max_ms": float(latency["max_ms"]),
+        "latency_p50_ms": float(latency["p50"]), "latency_p99_ms": float(latency["p99"]),
+        "latency_max_ms": float(latency["max"]),
+        "deadline_miss_fraction": float(results.get("deadline_miss_fraction") or 0.0),
+        "recorder_drops": float(_recorder_drops(results, logs.parent)),
         "late_tick_fraction": float(emulator["late_ticks"]) / max(1, int(emulator["ticks"])),
         "final_over_peak": float(metrics["final_over_peak"]), "rms_y_mm": 1e3 * float(metrics["rms_y_m"]),
         "loop_cpu_share": _loop_cpu(logs),
@@ -99,10 +124,12 @@ def summarise(runs: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
 
 def markdown(summary: dict[str, dict[str, dict[str, float]]], loads: Sequence[float], runs: int) -> str:
     """The table: one row per variant, ``median [min, max]`` over the runs."""
-    head = ("| variant (runs: " + str(runs) + ") | latency p50 [ms] | p99 [ms] | max [ms] | late ticks | "
-            "final \\|y\\| / peak | rms y [mm] | loop CPU [cores] |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
-    formats = {"late_tick_fraction": "{:.1%}", "final_over_peak": "{:.3f}", "loop_cpu_share": "{:.2f}"}
+    head = ("| variant (runs: " + str(runs) + ") | latency p50 [ms] | p99 [ms] | max [ms] | deadline misses | "
+            "emulator late ticks | final \\|y\\| / peak | rms y [mm] | loop CPU [cores] | recorder drops |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
+    formats = {"late_tick_fraction": "{:.1%}", "deadline_miss_fraction": "{:.2%}", "final_over_peak": "{:.3f}",
+               "loop_cpu_share": "{:.2f}", "recorder_drops": "{:.0f}", "latency_p99_ms": "{:.2f}",
+               "latency_max_ms": "{:.2f}"}
     for name, stats in summary.items():
         cells = []
         for key in FIGURES:
@@ -127,14 +154,16 @@ def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mma
             run_dir = out / f"{name}_{index}"
             loads.append(os.getloadavg()[0])
             results, run_errors = run_rig(mode, run_dir, duration_s=duration_s, log=lambda _line: None,
-                                          compose=variant.compose, input_depth=variant.input_depth)
+                                          compose=variant.compose, input_depth=variant.input_depth,
+                                          layout=variant.layout)
             if run_errors or "metrics" not in results:
                 errors += [f"{name} run {index}: {e}" for e in run_errors or ["no metrics"]]
                 continue
             per_variant[name].append(figures(results, run_dir / "logs"))
             f = per_variant[name][-1]
             log(f"{_TAG}: {name} run {index + 1}/{runs}: latency p50 {f['latency_p50_ms']:.2f} ms, p99 "
-                f"{f['latency_p99_ms']:.1f} ms; late ticks {f['late_tick_fraction']:.1%}; load {loads[-1]:.1f}")
+                f"{f['latency_p99_ms']:.2f} ms; deadline misses {f['deadline_miss_fraction']:.2%}; rms y "
+                f"{f['rms_y_mm']:.2f} mm; load {loads[-1]:.1f}")
     summary = {name: summarise(r) for name, r in per_variant.items() if r}
     report = {"mode": mode, "duration_s": duration_s, "runs": runs, "loads": loads, "summary": summary,
               "runs_by_variant": per_variant}

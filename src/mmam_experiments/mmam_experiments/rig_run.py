@@ -2,16 +2,21 @@
 
 ::
 
-    run_rig --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS] [--settle S]
+    run_rig [--mode base|base_integral|mmam] [--out DIR] [--layout loop_host|nodes|bare] [--duration S]
+            [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
             [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
             [--input-depth N] [--device-priority N] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
-loopback UDP, the faults asked for), then recorder, estimator, controller (the case's
+loopback UDP, the faults asked for), then the recorder and the loop: by default (``--layout
+loop_host``) the ``loop_host`` node (``mmam_loop_host``: the bridge, estimator and controller
+cores in one real-time thread); ``--layout nodes`` the estimator, controller (the case's
 wall-clock parameters, :func:`mmam_experiments.case.node_parameters` with ``wall_clock=True``)
-and the ``bridge`` (``auto_arm``: it arms once the sensors are live and the rig is inside its
-limits). Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to
+and ``bridge`` nodes, composed in one process as ``--compose`` says; ``--layout bare`` the
+loop host's loop with no ROS at all (``bare_loop``, the benchmark's limit). The bridge part
+has ``auto_arm``: it arms once the sensors are live and the rig is inside its limits.
+Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run). Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to
 strike the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and
 the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
 log** (the reference sensor; the bridge publishes no truth), plus the bridge's counts and
@@ -49,6 +54,7 @@ from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
+from mmam_loop_host.node_params import loop_host_section
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -64,6 +70,11 @@ LOOP_NODES = ("estimator", "controller", "bridge")
 """The nodes of the 2 ms loop. ``--compose`` (default all three) runs the ones it names in one
 process, ``compose ...`` (:mod:`mmam_experiments.compose`), its log ``logs/loop.log``;
 ``--compose none``: one process per node, four process hops per sample."""
+LAYOUTS = ("loop_host", "nodes", "bare")
+"""How the loop runs: the loop host node (default), the separate (or composed) nodes, or the
+loop host's loop without ROS (``bare_loop``)."""
+LOOP_HOST_PROCESS = "loop_host"
+"""The process (and log) of the loop host, and its node's parameter section."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
@@ -126,14 +137,22 @@ class RigRun:
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
-                 input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY) -> None:
+                 input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
+                 layout: str = "loop_host") -> None:
         self.out = Path(out)
+        if layout not in LAYOUTS:
+            raise ParameterError(f"layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
+        self.layout = layout
         self.serial = serial
         if camera not in ("smart", "image"):
             raise ParameterError(f"camera: {camera!r} is not one of smart, image")
         composed_processes(LOOP_NODES, compose, {})  # refuses a name not in the loop, or one twice
         self.compose = tuple(n for n in LOOP_NODES if n in compose) if len(compose) > 1 else ()
         loop, loop_executables = composed_processes(LOOP_NODES, self.compose, RIG_EXECUTABLES)
+        if layout != "nodes":
+            self.compose = ()
+            loop = [LOOP_HOST_PROCESS]
+            loop_executables[LOOP_HOST_PROCESS] = ("mmam_loop_host", "loop_host" if layout == "loop_host" else "bare_loop")
         self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
@@ -169,7 +188,12 @@ class RigRun:
         self.emulator_report = self.out / "emulator.json"
 
     def _write_params(self) -> None:
-        document = merged_parameters(self.params, default_config_dir() / "nodes.yaml")
+        defaults_file = default_config_dir() / "nodes.yaml"
+        document = merged_parameters(self.params, defaults_file)
+        if self.layout != "nodes":
+            defaults = yaml.safe_load(defaults_file.read_text(encoding="utf-8")) or {}
+            parts = {name: self.params[name] for name in LOOP_NODES}
+            document[LOOP_HOST_PROCESS] = {"ros__parameters": loop_host_section(parts, defaults=defaults)}
         self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
 
     # ------------------------------------------------------------------ processes
@@ -210,6 +234,8 @@ class RigRun:
 
     def process_of(self, node: str) -> str:
         """The process (a key of the graph's processes) that runs ``node``."""
+        if self.layout != "nodes" and node in LOOP_NODES:
+            return LOOP_HOST_PROCESS
         return COMPOSED_PROCESS if node in self.compose else node
 
     def _serial_path(self, timeout_s: float = 30.0) -> str | None:
@@ -260,7 +286,28 @@ class RigRun:
             out["metrics"] = rig_metrics(truth, float(emulator["strikes"][-1]["t_s"]))
         if bridge is not None:
             out["counts_check"] = counts_check(bridge, emulator)
+            out["loop_latency_ms"] = loop_latency_ms(bridge)
+        out["deadline_miss_fraction"] = deadline_miss_fraction(emulator)
         return out
+
+
+def deadline_miss_fraction(emulator: dict[str, Any]) -> float | None:
+    """Of the device's ticks since the first command, the fraction at which the command answering
+    the previous sensor frame had not arrived (the emulator counts it; None from an older one)."""
+    ticks = emulator.get("deadline_ticks")
+    if not ticks:
+        return None
+    return float(emulator["deadline_misses"]) / float(ticks)
+
+
+def loop_latency_ms(bridge: dict[str, Any]) -> dict[str, float]:
+    """Sensor frame's arrival at the host to the command's send, p50 / p99 / max [ms]: the loop
+    host's own measurement (``loop_host.latency``, taken after the send); for the node layouts the
+    bridge's ``command_latency`` (arrival to the command's ``on_command``, right before its send)."""
+    loop = bridge.get("loop_host")
+    latency = loop["latency"] if loop else bridge["command_latency"]
+    return {"p50": latency.get("p50_ms", math.nan), "p99": latency.get("p99_ms", math.nan),
+            "max": latency.get("max_ms", math.nan), "n": latency.get("n", 0)}
 
 
 def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, Any]:
@@ -283,16 +330,17 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             serial: bool = False, camera: str = "smart",
             compose: Sequence[str] = LOOP_NODES,
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
-            device_priority: int = DEVICE_PRIORITY) -> tuple[dict[str, Any], list[str]]:
+            device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host") -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
-                 device_priority=device_priority)
+                 device_priority=device_priority, layout=layout)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
-        processes = f"{', '.join(run.compose)} in one process" if run.compose else "one process per node"
+        processes = (f"{', '.join(run.compose)} in one process" if run.compose else "one process per node") \
+            if layout == "nodes" else ("the loop host" if layout == "loop_host" else "the bare loop (no ROS)")
         log(f"{_TAG}: mode {mode}, {transport}, {processes}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
             f"ports {run.ports}, logs in {run.graph.logs}")
         errors += run.start()
@@ -315,8 +363,11 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The graph against the rig emulator over the frame protocol.")
-    p.add_argument("--mode", required=True, choices=MODES)
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--mode", default="mmam", choices=MODES, help="controller mode (mmam)")
+    p.add_argument("--out", default="", help="output directory (default: output/rig/<date-time>, a new one)")
+    p.add_argument("--layout", default=None, choices=LAYOUTS,
+                   help="loop_host: the loop host node (default); nodes: the bridge, estimator and controller "
+                        "nodes (--compose); bare: the loop host's loop without ROS")
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",
                    help="wait after the graph is up, before the strike [s] (2)")
@@ -337,9 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
                    help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
                         "frames (camera_emulator) and the camera_vision node")
-    p.add_argument("--compose", type=name_list(LOOP_NODES, none="none"), default=LOOP_NODES, metavar="A,B,...|none",
-                   help=f"loop nodes run in one process (`compose`); of {','.join(LOOP_NODES)}, or none for "
-                        f"one process each (default: all three)")
+    p.add_argument("--compose", type=name_list(LOOP_NODES, none="none"), default=None, metavar="A,B,...|none",
+                   help=f"with --layout nodes (implied): loop nodes run in one process (`compose`); of "
+                        f"{','.join(LOOP_NODES)}, or none for one process each (default: all three)")
     p.add_argument("--input-depth", type=number_in(1, LOOP_INPUT_DEPTH_MAX, integer=True), default=WALL_CLOCK_INPUT_DEPTH,
                    metavar="N", help=f"history depth of the loop's input subscriptions; [1, {LOOP_INPUT_DEPTH_MAX}] "
                                      f"({WALL_CLOCK_INPUT_DEPTH}: qos.WALL_CLOCK_INPUT_DEPTH)")
@@ -365,6 +416,17 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
         lines.append(f"bridge: sensor frames {b['sensor_frames']}, drops {b['sensor_drops']}")
         lines.append(f"bridge: commands {b['commands']}")
         lines.append(f"bridge: sample-to-command latency {b['command_latency']}, clock {b['clock']}")
+        if b.get("loop_host"):
+            h = b["loop_host"]
+            lines.append(f"loop host: {h['counts']}, {h['scheduling']}, hand-off drops {h.get('handoff', {}).get('dropped')}, "
+                         f"collector {h['collector']['passes_by_generation']}, loop thread CPU {h['cpu_share']:.2f}")
+    if "loop_latency_ms" in results:
+        lat = results["loop_latency_ms"]
+        lines.append(f"loop latency (arrival to send): p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, "
+                     f"max {lat['max']:.3f} ms")
+    if results.get("deadline_miss_fraction") is not None:
+        lines.append(f"deadline misses (device ticks without the previous frame's answer): "
+                     f"{100 * results['deadline_miss_fraction']:.2f} %")
     e = results.get("emulator")
     if e:
         lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
@@ -379,18 +441,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     faults = {k: getattr(args, k) for k in ("loss", "corrupt", "duplicate", "reorder", "jitter", "delay")
               if getattr(args, k)}
+    layout = args.layout or ("nodes" if args.compose is not None else "loop_host")
+    if args.compose is not None and layout != "nodes":
+        print(f"error: argument --compose: only with --layout nodes (not {layout})", file=sys.stderr)
+        return 2
+    compose = LOOP_NODES if args.compose is None else args.compose
+    out = args.out or str(repo_root() / "output" / "rig" / time.strftime("%Y%m%d-%H%M%S"))
     try:
-        results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
+        results, errors = run_rig(args.mode, out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
-                                  serial=args.serial, camera=args.camera, compose=args.compose,
-                                  input_depth=args.input_depth, device_priority=args.device_priority)
+                                  serial=args.serial, camera=args.camera, compose=compose,
+                                  input_depth=args.input_depth, device_priority=args.device_priority, layout=layout)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
-    Path(args.out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
+    Path(out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
         if print_json(results, "run_rig", sort_keys=True):
             return 1

@@ -1,0 +1,422 @@
+"""The rig loop's frame-by-frame logic: bridge, estimator and controller cores in-line. Pure (no rclpy).
+
+:class:`LoopCore` is what the three nodes ``bridge``, ``estimator`` and ``controller`` do on a
+rig (``config/rig_host.yaml``: estimator ``input_order: arrival``, controller ``sync_mode:
+lockstep`` answering each stamped sample), with the messages between them replaced by calls:
+
+1. :meth:`LoopCore.on_datagram` with a sensor frame: :class:`~mmam_bridge.bridge_core.BridgeCore`
+   decodes, counts, maps the clock, calibrates (the bridge node's receive path, ``auto_arm``
+   included);
+2. the sample's accelerometer reading goes through the estimator node's time rule into
+   :class:`~mmam_estimator.core.EstimatorCore` (the estimator node's ``_on_accel``);
+3. the estimate, the LVDT and the encoder reading go through the controller node's time rule
+   and plausibility limits into :class:`~mmam_controller.inputs.LockstepInputs`, and the step
+   is computed by the controller core (``design_from_values``) with the engage gate and the
+   setpoint schedule (the controller node's ``_input`` / ``_compute``);
+4. the command goes through ``BridgeCore.on_command`` (saturation, soft limits, arming) and
+   becomes the command frame, returned first in :attr:`LoopOutput.frames`.
+
+Camera frames take the bridge's and the estimator's vision path. :meth:`LoopCore.on_tick`
+is the bridge's 10 ms timer (command timeout, device lost) and the controller's lockstep
+watchdog. Every time is passed in: ``now_ns`` the host's ROS (system) time, the bridge
+nodes' clock; ``steady_ns`` the monotonic clock of the controller's watchdog.
+
+The same inputs give the separate nodes' commands: ``test_loop_equivalence.py`` replays one
+frame sequence through both. What the nodes do that cannot happen here (messages of another
+frame id, a plant re-sending a lockstep step, run-time re-design of the estimator) is left
+out; the ROS-facing part (messages, topics, parameters) is the node's
+(:mod:`mmam_loop_host.loop_host_node`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample
+from mmam_bridge.node_params import BRIDGE_PARAMS, BridgeSettings, bridge_settings
+from mmam_common.params import ParameterError, ParamSpec, RigParameters, load_rig_parameters, validate_values
+from mmam_common.plausibility import FRAMES, InputLimits, load_input_limits
+from mmam_common.stamps import s_to_ns
+from mmam_common.time_rule import StampRule, TimeVerdict
+from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
+from mmam_controller.inputs import INPUT_KINDS, LockstepInputs, StepDecision
+from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
+from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
+from mmam_estimator.kalman import Estimate
+
+__all__ = ["PARTS", "LoopSettings", "loop_settings", "ControllerOutput", "LoopOutput", "LoopCore",
+           "STATE_OK", "STATE_WAITING", "STATE_INVALID_INPUT", "STATE_WATCHDOG"]
+
+PARTS: dict[str, tuple[ParamSpec, ...]] = {"bridge": BRIDGE_PARAMS, "estimator": ESTIMATOR_PARAMS,
+                                           "controller": CONTROLLER_PARAMS}
+"""The nodes the loop host replaces and their parameters; the loop host declares each under its
+part's name (``estimator.period_s``), with the same ranges and refusals."""
+
+# mmam_msgs/ControllerStatus states (the message constants; a pure module cannot import them,
+# test_loop_core.py checks they agree).
+STATE_OK = 0
+STATE_WAITING = 1
+STATE_INVALID_INPUT = 2
+STATE_WATCHDOG = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopSettings:
+    """The validated parameters of the three parts and what they load."""
+
+    bridge: BridgeSettings
+    estimator: dict[str, Any]
+    controller: dict[str, Any]
+    rig: RigParameters
+    limits: InputLimits
+
+
+def loop_settings(values: dict[str, dict[str, Any]]) -> LoopSettings:
+    """Validate ``{"bridge": {...}, "estimator": {...}, "controller": {...}}`` (each part may be
+    partial: the node's defaults fill it). A bad value raises ParameterError naming
+    ``part.parameter``."""
+    unknown = sorted(set(values) - set(PARTS))
+    if unknown:
+        raise ParameterError(f"{unknown[0]}: not one of the loop host's parts {', '.join(PARTS)}")
+    checked: dict[str, dict[str, Any]] = {}
+    for part, specs in PARTS.items():
+        given = dict(values.get(part, {}))
+        names = {spec.name for spec in specs}
+        extra = sorted(set(given) - names)
+        if extra:
+            raise ParameterError(f"{part}.{extra[0]}: not a parameter of the {part}")
+        full = {spec.name: given.get(spec.name, spec.default) for spec in specs}
+        try:
+            checked[part] = validate_values(specs, full)
+        except ParameterError as exc:
+            raise ParameterError(f"{part}.{exc}") from None
+    if checked["estimator"]["input_order"] != "arrival":
+        raise ParameterError("estimator.input_order: the loop host takes inputs as they come (arrival); "
+                             "'stamp' waits for the camera, which a 2 ms loop must not")
+    if checked["controller"]["sync_mode"] != "lockstep":
+        raise ParameterError("controller.sync_mode: the loop host answers each stamped sample (lockstep); "
+                             "wall_clock runs the controller on a timer of its own")
+    try:
+        bridge = bridge_settings(checked["bridge"])
+    except ParameterError as exc:
+        raise ParameterError(f"bridge.{exc}") from None
+    rig_file = checked["controller"]["rig_file"] or None
+    return LoopSettings(bridge, checked["estimator"], checked["controller"], load_rig_parameters(rig_file),
+                        load_input_limits(rig_file))
+
+
+class ControllerOutput(NamedTuple):
+    """One controller step: what the controller node publishes on ``mmam/command`` and
+    ``mmam/controller/status``."""
+
+    stamp_ns: int
+    step: ControlStep
+    state: int
+    reason: str
+
+
+class LoopOutput:
+    """What one call of :class:`LoopCore` produced, in the order it must be acted on.
+
+    Attributes
+    ----------
+    frames : list of bytes
+        Command frames to send now (first: nothing else may delay them).
+    sample : SensorSample or None
+        The bridge's sample (``mmam/lvdt``, ``mmam/encoder``, ``mmam/accel``).
+    vision : VisionSample or None
+        A camera result (``mmam/vision``).
+    estimates : list of Estimate
+        ``mmam/estimate``.
+    commands : list of ControllerOutput
+        ``mmam/command`` and ``mmam/controller/status``.
+    """
+
+    __slots__ = ("frames", "sample", "vision", "estimates", "commands")
+
+    def __init__(self) -> None:
+        self.frames: list[bytes] = []
+        self.sample: SensorSample | None = None
+        self.vision: VisionSample | None = None
+        self.estimates: list[Estimate] = []
+        self.commands: list[ControllerOutput] = []
+
+
+class _EstimatorStage:
+    """The estimator node's input path (its time rule and restart) around :class:`EstimatorCore`."""
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.values = values
+        self.core = EstimatorCore(values)
+        period_ns = s_to_ns(values["period_s"])
+        self.rules = {"accel": StampRule(period_ns, int(values["max_ahead_periods"])),
+                      "vision": StampRule(period_ns * values["vision_every"])}
+        self.counts = {f"{stream}_{what}": 0 for stream in self.rules
+                       for what in ("ahead", "old", "negative", "repeat", "resync", "wrong_frame")}
+        self.restarts = 0
+
+    def _time_rule(self, stream: str, t_ns: int) -> int | None:
+        verdict = self.rules[stream].check(t_ns)
+        if verdict is not TimeVerdict.NEW:
+            self.counts[f"{stream}_{verdict.value}"] += 1
+        if verdict is TimeVerdict.RESYNC:
+            last = self.core.kalman.last_stamp_ns
+            if last is not None and t_ns <= last:
+                self.core = EstimatorCore(self.values)
+                self.restarts += 1
+        if verdict.accepted or (stream == "accel" and verdict in (TimeVerdict.REPEAT, TimeVerdict.OLD)):
+            return t_ns
+        return None
+
+    def accel(self, t_ns: int, acceleration: float, steady_ns: int) -> list[Estimate]:
+        stamp = self._time_rule("accel", t_ns)
+        return [] if stamp is None else self.core.accel(stamp, acceleration, steady_ns)
+
+    def vision(self, t_ns: int, position: float, valid: bool, steady_ns: int) -> list[Estimate]:
+        stamp = self._time_rule("vision", t_ns)
+        return [] if stamp is None else self.core.vision(stamp, position, valid, steady_ns)
+
+
+class _ControllerStage:
+    """The controller node's lockstep path (time rule, plausibility, lockstep assembly, engage
+    gate, setpoints, status) around the controller core."""
+
+    _QUANTITIES = {"estimate": ("position", "velocity"), "lvdt": ("stroke",), "encoder": ("slide",)}
+
+    def __init__(self, values: dict[str, Any], rig: RigParameters, limits: InputLimits) -> None:
+        self.values = values
+        self.rig = rig
+        self.limits = limits
+        self.core: LqrController = design_from_values(rig, values)
+        self.gate = EngageGate(values["engage_position_std"])
+        self.period_s: float = values["period_s"]
+        self.lockstep = LockstepInputs(int(round(values["input_timeout_s"] * 1e9)))
+        self.rules = {kind: StampRule(s_to_ns(values["period_s"]), int(values["max_ahead_periods"]))
+                      for kind in INPUT_KINDS}
+        self.implausible = dict.fromkeys(INPUT_KINDS, 0)
+        self.setpoints = SetpointSchedule()
+        self.rejected_setpoints = 0
+        self.rejected_inputs = 0
+        self.watchdog_steps = 0
+        self.steps = 0
+        self.redesigns = 0
+        self._invalid: dict[int, list[str]] = {}
+        self._setpoint_notices: list[str] = []
+
+    def redesign(self, proposed: dict[str, Any]) -> None:
+        """A run-time change of design parameters (the controller node's ``_apply_parameters``);
+        raises ParameterError (old gain kept) when the design fails."""
+        new_core = design_from_values(self.rig, proposed)
+        if new_core.mode == self.core.mode:
+            new_core.take_state_from(self.core)
+        self.core = new_core
+        self.values = dict(proposed)
+        self.redesigns += 1
+
+    @property
+    def rejected_inputs_total(self) -> int:
+        """As the controller node's ``rejected_inputs_total``."""
+        return (self.rejected_inputs + self.lockstep.late_inputs + self.rejected_setpoints
+                + sum(rule.rejected for rule in self.rules.values()))
+
+    def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_ok: bool, frame_id: str) -> str:
+        """A ``mmam/setpoint`` message; '' if taken, else the reason it was refused (counted)."""
+        try:
+            if not frame_ok:
+                raise SetpointError(f"setpoint refused: frame {frame_id!r} is not {FRAMES['truth']!r}")
+            reference = check_setpoint(position, velocity, travel_m=self.limits.slide_travel,
+                                       max_rate_mps=self.limits.velocity)
+            self.setpoints.add(stamp_ns, reference)
+        except SetpointError as exc:
+            self.rejected_setpoints += 1
+            if len(self._setpoint_notices) < 3:
+                self._setpoint_notices.append(str(exc))
+            return str(exc)
+        return ""
+
+    def _plausible(self, kind: str, value: tuple[float, ...]) -> tuple[tuple[float, ...], str]:
+        out = list(value)
+        reasons = []
+        for i, quantity in enumerate(self._QUANTITIES[kind]):
+            reason = self.limits.check(quantity, value[i])
+            if reason and math.isfinite(value[i]):
+                out[i] = math.nan
+                reasons.append(reason)
+        if kind == "estimate" and not (math.isfinite(value[2]) and value[2] >= 0):
+            out[2] = math.nan
+        if reasons:
+            self.implausible[kind] += 1
+        return tuple(out), (f"{kind}: {'; '.join(reasons)}" if reasons else "")
+
+    def input(self, kind: str, stamp_ns: int, value: tuple[float, ...], steady_ns: int,
+              out: list[ControllerOutput]) -> None:
+        verdict = self.rules[kind].check(stamp_ns)
+        if verdict is TimeVerdict.REPEAT or not verdict.accepted:
+            return
+        if verdict is TimeVerdict.RESYNC:
+            self.lockstep.resync(kind, stamp_ns)
+        value, invalid = self._plausible(kind, value)
+        if invalid:
+            self._invalid.setdefault(stamp_ns, []).append(invalid)
+        decision = self.lockstep.add(kind, stamp_ns, value, steady_ns)
+        if decision is not None:
+            out.append(self._decide(decision))
+
+    def poll(self, steady_ns: int, out: list[ControllerOutput]) -> None:
+        decision = self.lockstep.poll(steady_ns)
+        if decision is not None:
+            out.append(self._decide(decision))
+
+    def _decide(self, decision: StepDecision) -> ControllerOutput:
+        if decision.compute:
+            return self._compute(decision.stamp_ns, decision.values)
+        self.watchdog_steps += 1
+        return ControllerOutput(decision.stamp_ns, self.core.coast(self.period_s), STATE_WATCHDOG, decision.reason)
+
+    def _compute(self, stamp_ns: int, values: dict[str, Any]) -> ControllerOutput:
+        invalid = self._invalid.pop(stamp_ns, [])
+        for stamp in [s for s in self._invalid if s < stamp_ns]:
+            del self._invalid[stamp]
+        y, y_dot, p_yy = values["estimate"]
+        (stroke,), (slide,) = values["lvdt"], values["encoder"]
+        measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
+        engaged = self.gate.ready(float(p_yy))
+        if engaged:
+            step = self.core.update(measurement, self.period_s, self.setpoints.at(stamp_ns))
+        else:
+            step = self.core.observe(measurement, self.period_s)
+        self.steps += 1
+        self.rejected_inputs += step.rejected_inputs
+        notices, self._setpoint_notices = self._setpoint_notices, []
+        if notices:
+            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT, f"{'; '.join(notices)} (previous setpoint kept)")
+        if invalid:
+            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT, f"implausible input ignored: {'; '.join(invalid)}")
+        if step.rejected_inputs:
+            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, stroke, slide))
+                   if not math.isfinite(x)]
+            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT,
+                                    f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
+        if not engaged:
+            std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
+            return ControllerOutput(stamp_ns, step, STATE_WAITING,
+                                    f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
+                                    f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
+        return ControllerOutput(stamp_ns, step, STATE_OK, step.note)
+
+
+class LoopCore:
+    """Bridge, estimator and controller in one call per frame (module docstring).
+
+    Parameters
+    ----------
+    settings : LoopSettings
+        From :func:`loop_settings`.
+    command_clock : callable, optional
+        The host's time [ns] when a command is handed to the bridge core (its
+        ``command_latency``: arrival to command); default the ``now_ns`` of the frame (latency 0).
+
+    Attributes
+    ----------
+    bridge : BridgeCore
+    estimator : EstimatorCore
+        The current one (replaced when the accelerometer stream re-synchronises backwards).
+    controller : LqrController
+    """
+
+    def __init__(self, settings: LoopSettings, command_clock: Callable[[], int] | None = None) -> None:
+        self.settings = settings
+        self._command_clock = command_clock
+        self.bridge = BridgeCore(settings.bridge.calibration, settings.bridge.config)
+        self._estimator = _EstimatorStage(settings.estimator)
+        self._controller = _ControllerStage(settings.controller, settings.rig, settings.limits)
+        self._auto_arm = bool(settings.bridge.values["auto_arm"])
+
+    @property
+    def estimator(self) -> EstimatorCore:
+        return self._estimator.core
+
+    @property
+    def controller(self) -> LqrController:
+        return self._controller.core
+
+    @property
+    def controller_stage(self) -> _ControllerStage:
+        """The controller's counters and schedule (status, diagnostics, setpoints)."""
+        return self._controller
+
+    @property
+    def estimator_counts(self) -> dict[str, int]:
+        """The estimator node's ``input.*`` counts."""
+        return self._estimator.counts
+
+    # ------------------------------------------------------------------ frames
+    def on_datagram(self, channel: str, data: bytes, now_ns: int, steady_ns: int) -> LoopOutput:
+        """One datagram from the transport (``channel`` ``device`` or ``camera``)."""
+        out = LoopOutput()
+        stage = self._controller
+        if channel != "device":
+            vision = self.bridge.on_vision_datagram(data, now_ns)
+            if vision is not None:
+                out.vision = vision
+                out.estimates = self._estimator.vision(vision.stamp_ns, vision.position_m, vision.valid, steady_ns)
+                self._feed_estimates(out.estimates, steady_ns, out.commands)
+                self._command_frames(out, now_ns)
+            return out
+        sample = self.bridge.on_sensor_datagram(data, now_ns)
+        if sample is not None:
+            out.sample = sample
+            if self._auto_arm and self.bridge.state == SafetyState.DISARMED:
+                ok, _ = self.bridge.arm(now_ns)
+                self._auto_arm = not ok
+            out.estimates = self._estimator.accel(sample.stamp_ns, sample.acceleration_mps2, steady_ns)
+            stage.input("lvdt", sample.stamp_ns, (sample.stroke_m,), steady_ns, out.commands)
+            stage.input("encoder", sample.stamp_ns, (sample.base_position_m,), steady_ns, out.commands)
+            self._feed_estimates(out.estimates, steady_ns, out.commands)
+            self._command_frames(out, now_ns)
+        tick = self.bridge.on_tick(now_ns)
+        if tick is not None:
+            out.frames.append(tick)
+        return out
+
+    def _feed_estimates(self, estimates: list[Estimate], steady_ns: int, commands: list[ControllerOutput]) -> None:
+        for e in estimates:
+            self._controller.input("estimate", e.t_ns, (e.position, e.velocity, float(e.covariance[0, 0])),
+                                   steady_ns, commands)
+
+    def _command_frames(self, out: LoopOutput, now_ns: int) -> None:
+        if out.commands and self._command_clock is not None:
+            now_ns = self._command_clock()
+        for command in out.commands:
+            step = command.step
+            out.frames.append(self.bridge.on_command(command.stamp_ns, step.coil_voltage, step.base_voltage, now_ns))
+
+    def on_tick(self, now_ns: int, steady_ns: int) -> LoopOutput:
+        """The bridge's timer (command timeout, device lost) and the controller's watchdog."""
+        out = LoopOutput()
+        self._controller.poll(steady_ns, out.commands)
+        self._command_frames(out, now_ns)
+        tick = self.bridge.on_tick(now_ns)
+        if tick is not None:
+            out.frames.append(tick)
+        return out
+
+    # ------------------------------------------------------------------ requests
+    def arm(self, now_ns: int) -> tuple[bool, str]:
+        """``mmam/bridge/arm``."""
+        return self.bridge.arm(now_ns)
+
+    def estop(self, now_ns: int, held: bool, source: str) -> bytes:
+        """``mmam/bridge/estop`` (held False) or ``mmam/estop`` engaged (held True): the zero frame to send now."""
+        return self.bridge.estop(now_ns, held=held, source=source)
+
+    def release_estop(self) -> None:
+        self.bridge.release_estop()
+
+    def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_id: str) -> str:
+        """``mmam/setpoint``; '' if taken, else why refused."""
+        return self._controller.setpoint(stamp_ns, position, velocity, frame_id == FRAMES["truth"], frame_id)
