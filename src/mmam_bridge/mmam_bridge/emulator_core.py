@@ -195,10 +195,10 @@ class RigEmulatorCore:
         self._watchdog = False
         self._outputs = self.simulator.outputs()
         self.amp_fault = False
-        self.deadline_ticks = 0
-        """Ticks since the first valid command (the host is up): the deadline's denominator."""
-        self.deadline_misses = 0
-        """Of those, ticks at which no command answering the previous sensor frame had arrived."""
+        self._ticks_since_command = 0
+        self._misses_since_command = 0
+        self._misses_by_second: dict[int, int] = {}
+        self._deadline_at_last_command: tuple[int, int, dict[int, int]] = (0, 0, {})
         self._answered: int | None = None
 
     # ------------------------------------------------------------------ commands
@@ -213,6 +213,11 @@ class RigEmulatorCore:
         self._command = (float(frame.coil_v), float(frame.base_v))
         if self._answered is None or 0 < (frame.answers_seq - self._answered) % 2**32 < 2**31:
             self._answered = frame.answers_seq
+        misses = self._misses_since_command
+        by_second = self._deadline_at_last_command[2]
+        if misses != self._deadline_at_last_command[1]:
+            by_second = dict(self._misses_by_second)
+        self._deadline_at_last_command = (self._ticks_since_command, misses, by_second)
         self._armed = bool(frame.flags & COMMAND_ARM)
         self._last_command_ns = int(now_ns)
         return True
@@ -225,6 +230,24 @@ class RigEmulatorCore:
         if timed_out or not self._armed or self.amp_fault:
             return 0.0, 0.0
         return self._command
+
+    @property
+    def deadline_ticks(self) -> int:
+        """Ticks from the first valid command to the last one (the host was up): the deadline's
+        denominator. Ticks after the last command (the host stopped first, as at the end of
+        every run) are not the host's deadline; the watchdog counts them."""
+        return self._deadline_at_last_command[0]
+
+    @property
+    def deadline_misses(self) -> int:
+        """Of :attr:`deadline_ticks`, those at which no command answering the previous sensor
+        frame had arrived."""
+        return self._deadline_at_last_command[1]
+
+    @property
+    def deadline_misses_by_second(self) -> dict[int, int]:
+        """:attr:`deadline_misses` per second of device time (where in the run they were)."""
+        return dict(self._deadline_at_last_command[2])
 
     @property
     def last_command_s(self) -> float | None:
@@ -244,9 +267,11 @@ class RigEmulatorCore:
         previous sensor frame (``answers_seq`` = its ``seq``) has arrived is a miss
         (:attr:`deadline_misses`)."""
         if self._answered is not None:
-            self.deadline_ticks += 1
+            self._ticks_since_command += 1
             if self._answered != self.seq:
-                self.deadline_misses += 1
+                self._misses_since_command += 1
+                second = self.stepper.t_ns // 1_000_000_000
+                self._misses_by_second[second] = self._misses_by_second.get(second, 0) + 1
         now = self.stepper.t_ns
         coil, base = self._effective_command(now)
         self.stepper.coil_voltage, self.stepper.base_voltage = coil, base

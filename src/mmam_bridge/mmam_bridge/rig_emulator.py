@@ -306,6 +306,7 @@ class _Emulator:
         return {
             "ticks": core.seq, "late_ticks": self.late_ticks, "watchdog_trips": core.watchdog_trips,
             "deadline_ticks": core.deadline_ticks, "deadline_misses": core.deadline_misses,
+            "deadline_misses_by_second": {str(k): v for k, v in sorted(core.deadline_misses_by_second.items())},
             "scheduling": self.scheduling,
             "first_watchdog_s": self.first_watchdog_s, "last_command_s": core.last_command_s,
             "sensor_faults": dict(self.sensor_faults.injected),

@@ -138,6 +138,8 @@ class ProcessGraph:
         ``{node: (package, executable, *arguments)}`` instead of :data:`EXECUTABLES` (the bench's
         bare graph; a composed process: ``("mmam_experiments", "compose", "estimator", ...)``,
         whose name is then one process for several nodes).
+    environment : mapping, optional
+        ``{node: {variable: value}}`` added to that process's environment.
     """
 
     _domain_lock: IO[str] | None
@@ -145,8 +147,10 @@ class ProcessGraph:
 
     def __init__(self, run_dir: str | Path, parameters: Mapping[str, Mapping[str, Any]], *,
                  domain_id: int | None = None, extra_args: Mapping[str, Sequence[str]] | None = None,
-                 executables: Mapping[str, tuple[str, ...]] | None = None) -> None:
+                 executables: Mapping[str, tuple[str, ...]] | None = None,
+                 environment: Mapping[str, Mapping[str, str]] | None = None) -> None:
         self.run_dir = Path(run_dir)
+        self.environment = {k: dict(v) for k, v in (environment or {}).items()}
         self.logs = self.run_dir / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
         self.domain_id, self._domain_lock = claim_run_domain(domain_id)
@@ -175,7 +179,7 @@ class ProcessGraph:
     def start(self, name: str) -> None:
         """Start node ``name`` (a key of :data:`EXECUTABLES`)."""
         package, executable, *arguments = self._executables[name]
-        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id), **self.environment.get(name, {}))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         log = open(self.logs / f"{name}.log", "wb")
         self._log_files[name] = log

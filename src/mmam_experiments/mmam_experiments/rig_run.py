@@ -54,7 +54,7 @@ from mmam_controller.design import MODES
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
-from mmam_loop_host.node_params import loop_host_section
+from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -75,6 +75,11 @@ LAYOUTS = ("loop_host", "nodes", "bare")
 loop host's loop without ROS (``bare_loop``)."""
 LOOP_HOST_PROCESS = "loop_host"
 """The process (and log) of the loop host, and its node's parameter section."""
+LOOP_HOST_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
+"""The loop host's process environment: OpenBLAS without worker threads. Its idle workers (one
+for numpy's, one for scipy's copy) spin after each call and took 10-14 % of a core each in a
+loop host process; with them the bare loop's p99 was 5.5-6.1 ms, without them 1.1-1.3 ms
+(docs/benchmarks.md, "The loop host"). The loop's matrices are 10 x 10: nothing to share out."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
@@ -138,8 +143,9 @@ class RigRun:
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
                  input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
-                 layout: str = "loop_host") -> None:
+                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None) -> None:
         self.out = Path(out)
+        self.loop_host_params = dict(loop_host_params or {})
         if layout not in LAYOUTS:
             raise ParameterError(f"layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
         self.layout = layout
@@ -164,7 +170,9 @@ class RigRun:
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
-        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=loop_executables)
+        environment = {LOOP_HOST_PROCESS: dict(LOOP_HOST_ENVIRONMENT)} if layout != "nodes" else {}
+        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=loop_executables,
+                                  environment=environment)
         # The ports follow from the domain the graph claimed: add the bridge's section now.
         self.ports = ports_for(self.graph.domain_id)
         for name in ("estimator", "controller"):
@@ -193,7 +201,8 @@ class RigRun:
         if self.layout != "nodes":
             defaults = yaml.safe_load(defaults_file.read_text(encoding="utf-8")) or {}
             parts = {name: self.params[name] for name in LOOP_NODES}
-            document[LOOP_HOST_PROCESS] = {"ros__parameters": loop_host_section(parts, defaults=defaults)}
+            document[LOOP_HOST_PROCESS] = {"ros__parameters": loop_host_section(parts, self.loop_host_params,
+                                                                                 defaults=defaults)}
         self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
 
     # ------------------------------------------------------------------ processes
@@ -330,12 +339,13 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             serial: bool = False, camera: str = "smart",
             compose: Sequence[str] = LOOP_NODES,
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
-            device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host") -> tuple[dict[str, Any], list[str]]:
+            device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
+            loop_host_params: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
-                 device_priority=device_priority, layout=layout)
+                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
@@ -397,8 +407,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device-priority", type=number_in(0, 99, integer=True), default=DEVICE_PRIORITY, metavar="N",
                    help=f"the emulator's SCHED_FIFO priority, as a device's hardware timer; 0 = normal "
                         f"scheduling; [0, 99] ({DEVICE_PRIORITY})")
+    p.add_argument("--loop-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a loop host parameter (mmam_loop_host.node_params.LOOP_HOST_PARAMS), e.g. "
+                        "switch_interval_s=0.005; repeatable")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
+
+
+def loop_host_params(items: Sequence[str]) -> dict[str, Any]:
+    """``NAME=VALUE`` items as validated loop host parameters (ParameterError naming a bad one)."""
+    specs = {spec.name: spec for spec in LOOP_HOST_PARAMS}
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in specs:
+            raise ParameterError(f"--loop-param: expected NAME=VALUE with NAME one of {', '.join(specs)}, got {item!r}")
+        value = yaml.safe_load(text)
+        out[name] = specs[name].check(value)
+    return out
 
 
 def summary_lines(results: dict[str, Any]) -> list[str]:
@@ -446,13 +472,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: argument --compose: only with --layout nodes (not {layout})", file=sys.stderr)
         return 2
     compose = LOOP_NODES if args.compose is None else args.compose
+    try:
+        own = loop_host_params(args.loop_param)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = args.out or str(repo_root() / "output" / "rig" / time.strftime("%Y%m%d-%H%M%S"))
     try:
         results, errors = run_rig(args.mode, out, duration_s=args.duration, impulse_Ns=args.impulse,
                                   settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                                   domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
                                   serial=args.serial, camera=args.camera, compose=compose,
-                                  input_depth=args.input_depth, device_priority=args.device_priority, layout=layout)
+                                  input_depth=args.input_depth, device_priority=args.device_priority, layout=layout,
+                                  loop_host_params=own)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -36,7 +36,7 @@ from mmam_common.params import ParameterError, validate_values
 from mmam_common.runtime import settle_garbage_collector
 from mmam_loop_host.loop_core import PARTS, LoopCore, loop_settings
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS
-from mmam_loop_host.runner import LoopRunner
+from mmam_loop_host.runner import LoopRunner, set_thread_scheduling
 
 __all__ = ["main", "read_section"]
 
@@ -95,6 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     thread = threading.Thread(target=runner.run, name="bare-loop", daemon=True,
                               args=(lambda: not request.requested, int(own["fifo_priority"]), int(own["cpu"])))
     cpu0, wall0 = time.process_time(), time.monotonic()
+    side = set_thread_scheduling(int(own["side_priority"]), -1)
     thread.start()
     seen = 0
     while not request.requested:
@@ -108,6 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = core.bridge.report()
     report["send_errors"] = getattr(transport, "send_errors", 0)
     report["loop_host"] = runner.report()
+    report["loop_host"]["side_scheduling"] = side
     transport.close()
     line = json.dumps(report, sort_keys=True)
     print(REPORT_PREFIX + line, flush=True)

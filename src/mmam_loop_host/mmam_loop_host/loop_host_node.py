@@ -29,6 +29,7 @@ import json
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import SafetyState
+from mmam_bridge.bridge_core import SafetyState, _quantiles_ms
 from mmam_bridge.bridge_node import REPORT_PREFIX, _flatten
 from mmam_bridge.frame_log import FrameLogWriter
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
@@ -54,7 +55,7 @@ from mmam_controller.node_params import DESIGN_PARAMS
 from mmam_estimator.estimator_node import diagnostic_status, estimate_message
 from mmam_loop_host.loop_core import PARTS, ControllerOutput, LoopCore, LoopOutput, loop_settings
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS
-from mmam_loop_host.runner import HandOff, LoopRunner
+from mmam_loop_host.runner import LATENCY_WINDOW, HandOff, LoopRunner, set_thread_scheduling
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
@@ -105,7 +106,7 @@ class LoopHostNode(Node):
         self.outputs: HandOff[LoopOutput] = HandOff(int(self.own["handoff_depth"]))
         self.log_records: HandOff[tuple[int, int, bytes]] = HandOff(int(self.own["frame_log_depth"]))
         period_ns = int(round(settings.controller["period_s"] * 1e9))
-        self.runner = LoopRunner(self.core, transport, outputs=self.outputs,
+        self.runner = LoopRunner(self.core, transport, outputs=self.outputs if self.own["publish"] else None,
                                  frame_log=self.log_records if self.frame_log is not None else None,
                                  period_ns=period_ns)
         self._lvdt = self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
@@ -122,7 +123,10 @@ class LoopHostNode(Node):
         self.create_service(Trigger, services.BRIDGE_ESTOP, self._on_estop_service)
         self.create_timer(bv["diagnostics_period_s"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.publish_ns: deque[int] = deque(maxlen=LATENCY_WINDOW)
+        """Time to publish one frame's output (the publishing thread's GIL hold, mostly) [ns]."""
         self._events_seen = 0
+        self.side_scheduling = "not started"
         self._last_status_state: int | None = None
         self.status_published = 0
         self._running = True
@@ -146,6 +150,7 @@ class LoopHostNode(Node):
             return
         sys.setswitchinterval(self.switch_interval_s)
         settle_garbage_collector()
+        self.side_scheduling = set_thread_scheduling(int(self.own["side_priority"]), -1)  # this, the executor's thread
         self._publisher.start()
         self._loop.start()
         self._wait_for_scheduling()
@@ -154,7 +159,8 @@ class LoopHostNode(Node):
         deadline = time.monotonic() + 2.0
         while self.runner.scheduling == "not started" and time.monotonic() < deadline:
             time.sleep(0.001)
-        self.get_logger().info(f"loop thread: {self.runner.scheduling}; switch interval "
+        self.get_logger().info(f"loop thread: {self.runner.scheduling}; executor and publishing threads: "
+                               f"{self.side_scheduling}; switch interval "
                                f"{self.switch_interval_s * 1e6:.0f} us; hand-off depth {self.outputs.depth}")
 
     # ------------------------------------------------------------------ time
@@ -164,11 +170,14 @@ class LoopHostNode(Node):
 
     # ------------------------------------------------------------------ publishing thread
     def _publish_loop(self) -> None:
+        set_thread_scheduling(int(self.own["side_priority"]), -1)
         while self._running or len(self.outputs) or len(self.log_records):
             outputs = self.outputs.take(0.05)
             try:
                 for out in outputs:
+                    started = time.perf_counter_ns()
                     self._publish_output(out)
+                    self.publish_ns.append(time.perf_counter_ns() - started)
                 self._write_log()
                 self._after_events()
             except Exception as exc:  # noqa: BLE001 - a context shut down under us at exit
@@ -302,7 +311,8 @@ class LoopHostNode(Node):
             "handoff": {"depth": self.outputs.depth, "put": self.outputs.put_count, "dropped": self.outputs.dropped},
             "frame_log": {"depth": self.log_records.depth, "put": self.log_records.put_count,
                           "dropped": self.log_records.dropped},
-            "switch_interval_s": self.switch_interval_s,
+            "switch_interval_s": self.switch_interval_s, "side_scheduling": self.side_scheduling,
+            "publish_per_frame": _quantiles_ms(self.publish_ns),
             "controller": {"steps": stage.steps, "watchdog_steps": stage.watchdog_steps,
                            "rejected_inputs": stage.rejected_inputs_total, "rejected_setpoints": stage.rejected_setpoints,
                            "implausible": dict(stage.implausible), "redesigns": stage.redesigns,

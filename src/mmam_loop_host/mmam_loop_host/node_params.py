@@ -13,7 +13,7 @@ from typing import Any
 
 from mmam_common.params import ParamSpec
 
-__all__ = ["LOOP_HOST_PARAMS", "DEVICE_PRIORITY", "DEFAULT_LOOP_PRIORITY", "DEFAULT_SWITCH_INTERVAL_S",
+__all__ = ["LOOP_HOST_PARAMS", "DEVICE_PRIORITY", "DEFAULT_LOOP_PRIORITY", "DEFAULT_SIDE_PRIORITY", "DEFAULT_SWITCH_INTERVAL_S",
            "loop_host_section"]
 
 DEVICE_PRIORITY = 20
@@ -25,6 +25,10 @@ DEFAULT_LOOP_PRIORITY = 10
 machine ticks first; the loop answers it), above every normal process (the ROS side, the
 recorder, other jobs)."""
 
+DEFAULT_SIDE_PRIORITY = 1
+"""The SCHED_FIFO priority of the loop host's other threads (docs/benchmarks.md, "The loop host":
+the GIL's priority inversion)."""
+
 DEFAULT_SWITCH_INTERVAL_S = 0.0002
 """``sys.setswitchinterval`` of the loop host's process [s]: how long the loop thread, woken by
 a frame, waits for the GIL before it asks the publishing thread to drop it (CPython's default
@@ -34,10 +38,16 @@ LOOP_HOST_PARAMS = (
     ParamSpec("fifo_priority", DEFAULT_LOOP_PRIORITY, 0, 99, "",
               f"the loop thread's SCHED_FIFO priority (0: normal scheduling); below the device's "
               f"{DEVICE_PRIORITY} when both share a machine. Refused without CAP_SYS_NICE: said, and run normally"),
+    ParamSpec("side_priority", DEFAULT_SIDE_PRIORITY, 0, 99, "",
+              "SCHED_FIFO priority of the process's other threads (the publishing thread, the executor), below "
+              "fifo_priority (0: normal scheduling). They share the GIL with the loop thread: a normal thread "
+              "preempted by other jobs while it holds the GIL stalls the loop for milliseconds"),
     ParamSpec("cpu", -1, -1, 1023, "", "pin the loop thread to this CPU (-1: any)"),
     ParamSpec("switch_interval_s", DEFAULT_SWITCH_INTERVAL_S, 1e-6, 0.1, "s",
               "sys.setswitchinterval of the process: the longest GIL wait of the loop thread behind the "
               "publishing thread (CPython default 0.005)"),
+    ParamSpec("publish", True, description="publish the loop's topics (false: services, e-stop, setpoints and "
+              "diagnostics only; for measuring what publishing costs the loop)"),
     ParamSpec("handoff_depth", 64, 1, 100_000, "",
               "outputs waiting for the publishing thread before the oldest is dropped (counted)"),
     ParamSpec("frame_log_depth", 20_000, 1, 1_000_000, "",
