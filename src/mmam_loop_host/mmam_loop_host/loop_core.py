@@ -60,8 +60,8 @@ part's name (``estimator.period_s``), with the same ranges and refusals."""
 # test_loop_core.py checks they agree).
 STATE_OK = 0
 STATE_WAITING = 1
-STATE_INVALID_INPUT = 2
-STATE_WATCHDOG = 3
+STATE_INVALID_INPUT = 3
+STATE_WATCHDOG = 2
 
 
 @dataclasses.dataclass(frozen=True)

@@ -72,6 +72,6 @@ def record(path: Path, mode: str, frames: int = 400, strike_ns: int = 300_000_00
 
 def inputs(path: Path) -> list[tuple[str, int, bytes]]:
     """The host's inputs of a frame log: (channel, arrival time, datagram)."""
-    records, _summary = read_frame_log(path)
+    records = list(read_frame_log(path))
     return [("device" if r.direction == DEVICE_TO_HOST else "camera", r.t_ns, r.data)
             for r in records if r.direction != HOST_TO_DEVICE]
