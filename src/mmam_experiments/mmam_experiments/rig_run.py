@@ -16,9 +16,10 @@ wall-clock parameters, :func:`mmam_experiments.case.node_parameters` with ``wall
 and ``bridge`` nodes, composed in one process as ``--compose`` says; ``--layout bare`` the
 loop host's loop with no ROS at all (``bare_loop``, the benchmark's limit). The bridge part
 has ``auto_arm``: it arms once the sensors are live and the rig is inside its limits.
-Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run). Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to
-strike the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and
-the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
+Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run).
+
+Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to strike
+the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
 log** (the reference sensor; the bridge publishes no truth), plus the bridge's counts and
 latencies and what the emulator injected. The ROS nodes never see the truth.
 

@@ -108,8 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with runner.lock:
         report = core.bridge.report()
     report["send_errors"] = getattr(transport, "send_errors", 0)
-    report["loop_host"] = runner.report()
-    report["loop_host"]["side_scheduling"] = side
+    report["loop_host"] = {**runner.report(), "side_scheduling": side}
     transport.close()
     line = json.dumps(report, sort_keys=True)
     print(REPORT_PREFIX + line, flush=True)

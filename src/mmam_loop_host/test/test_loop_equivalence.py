@@ -81,8 +81,10 @@ def test_the_loop_host_gives_the_nodes_commands(graph, tmp_path, mode):
     for (channel, t_ns, data), (n_commands, n_accel, n_vision) in zip(records, marks):
         arrival["t"] = t_ns
         transport.inbox.put((channel, data))
-        assert graph.spin_until(lambda: len(sink.got) >= n_commands and taken("accel") >= n_accel  # noqa: B023
-                                and taken("vision") >= n_vision, wall_timeout_s=30), (channel, t_ns)
+        def done(c=n_commands, a=n_accel, v=n_vision):
+            return len(sink.got) >= c and taken("accel") >= a and taken("vision") >= v
+
+        assert graph.spin_until(done, wall_timeout_s=30), (channel, t_ns)
     got = [(stamp_to_ns(m.header.stamp), m.coil_voltage, m.base_voltage) for m in sink.got]
     assert len(got) == len(expected)
     assert got == expected  # bit for bit

@@ -1,0 +1,46 @@
+"""run_rig's layouts and its two new results (no run: the parser and the result functions)."""
+
+import math
+
+import pytest
+
+from mmam_experiments import rig_run
+from mmam_experiments.rig_bench import VARIANTS
+
+
+def test_run_rig_needs_no_arguments_and_runs_the_loop_host():
+    args = rig_run.build_parser().parse_args([])
+    assert args.mode == "mmam" and args.out == "" and args.layout is None and args.compose is None
+
+
+def test_compose_belongs_to_the_node_layout(capsys):
+    assert rig_run.main(["--layout", "loop_host", "--compose", "none"]) == 2
+    assert "only with --layout nodes" in capsys.readouterr().err
+    assert rig_run.main(["--loop-param", "fifo_priority=200"]) == 2
+    assert "fifo_priority" in capsys.readouterr().err
+    assert rig_run.main(["--loop-param", "nonsense"]) == 2
+
+
+def test_the_loop_host_parameters_are_checked():
+    assert rig_run.loop_host_params(["switch_interval_s=0.005", "publish=false"]) == {
+        "switch_interval_s": 0.005, "publish": False}
+    with pytest.raises(rig_run.ParameterError, match="--loop-param: expected NAME=VALUE"):
+        rig_run.loop_host_params(["cpu"])
+
+
+def test_deadline_miss_fraction_and_loop_latency():
+    assert rig_run.deadline_miss_fraction({"deadline_ticks": 400, "deadline_misses": 3}) == pytest.approx(0.0075)
+    assert rig_run.deadline_miss_fraction({"ticks": 10}) is None
+    host = {"loop_host": {"latency": {"n": 5, "p50_ms": 0.1, "p99_ms": 0.4, "max_ms": 0.9}},
+            "command_latency": {"n": 5, "p50_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0}}
+    assert rig_run.loop_latency_ms(host) == {"p50": 0.1, "p99": 0.4, "max": 0.9, "n": 5}
+    nodes = {"command_latency": {"n": 2, "p50_ms": 2.0, "p99_ms": 14.0, "max_ms": 20.0}}
+    assert rig_run.loop_latency_ms(nodes)["p99"] == 14.0
+    assert math.isnan(rig_run.loop_latency_ms({"command_latency": {"n": 0}})["p50"])
+
+
+def test_the_bench_has_the_limit_the_loop_host_and_the_nodes():
+    assert VARIANTS["bare"].layout == "bare" and VARIANTS["loop_host"].layout == "loop_host"
+    assert VARIANTS["composed"].layout == "nodes" and VARIANTS["composed"].compose
+    with pytest.raises(rig_run.ParameterError, match="layout"):
+        rig_run.RigRun("mmam", "/nonexistent/x", layout="threads")
