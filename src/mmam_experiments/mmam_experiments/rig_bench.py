@@ -13,7 +13,9 @@ final |y| over the peak, the rms of y, and the loop's processes' CPU. The load a
 run is printed with it: on a shared machine that is what the figures mean.
 
 Variants (:data:`VARIANTS`): ``bare`` (the loop host's loop without ROS, ``bare_loop``: the
-limit), ``loop_host`` (the ``run_rig`` default), ``composed`` (estimator, controller and bridge in one process,
+limit), ``loop_host`` (the ``run_rig`` default), ``loop_host_unpublished`` (the loop host
+publishing nothing: what the publishing thread costs the loop), ``loop_host_switch_5ms`` (CPython's
+default switch interval instead of the loop host's 0.2 ms: what the GIL's hand-over costs), ``composed`` (estimator, controller and bridge in one process,
 input queues ``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default before the loop host), ``composed_deep``
 (the same, queues 200 deep), ``separate`` (one process per node, shallow queues),
 ``separate_deep`` (one process per node, deep queues: the rig loop before composition).
@@ -56,11 +58,15 @@ class Variant:
     compose: tuple[str, ...]
     input_depth: int
     layout: str = "nodes"
+    loop_params: tuple[tuple[str, Any], ...] = ()
+    """Loop host parameters (``run_rig --loop-param``)."""
 
 
 VARIANTS = {
     "bare": Variant((), WALL_CLOCK_INPUT_DEPTH, "bare"),
     "loop_host": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host"),
+    "loop_host_unpublished": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("publish", False),)),
+    "loop_host_switch_5ms": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("switch_interval_s", 0.005),)),
     "composed": Variant(LOOP_NODES, WALL_CLOCK_INPUT_DEPTH),
     "composed_deep": Variant(LOOP_NODES, LOOP_INPUT_DEPTH_MAX),
     "separate": Variant((), WALL_CLOCK_INPUT_DEPTH),
@@ -155,7 +161,7 @@ def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mma
             loads.append(os.getloadavg()[0])
             results, run_errors = run_rig(mode, run_dir, duration_s=duration_s, log=lambda _line: None,
                                           compose=variant.compose, input_depth=variant.input_depth,
-                                          layout=variant.layout)
+                                          layout=variant.layout, loop_host_params=dict(variant.loop_params))
             if run_errors or "metrics" not in results:
                 errors += [f"{name} run {index}: {e}" for e in run_errors or ["no metrics"]]
                 continue

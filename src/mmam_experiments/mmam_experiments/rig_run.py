@@ -19,9 +19,11 @@ has ``auto_arm``: it arms once the sensors are live and the rig is inside its li
 Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run).
 
 Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to strike
-the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
-log** (the reference sensor; the bridge publishes no truth), plus the bridge's counts and
-latencies and what the emulator injected. The ROS nodes never see the truth.
+the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and the
+emulator, and prints the impulse metrics of the demo computed from the **emulator's truth log**
+(the reference sensor; the bridge publishes no truth), plus the bridge's counts and latencies,
+the loop's latency and deadline misses, and what the emulator injected. The ROS nodes never
+see the truth.
 
 Exit 0 when every process ended cleanly, 1 when one failed or the graph did not come up, 2 for
 bad arguments.
