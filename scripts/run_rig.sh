@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The graph against a rig over the frame protocol (docs/hardware_protocol.md): by default the
 # rig emulator (the plant core behind the protocol, 2 ms real time, loopback UDP), with the
-# estimator, controller (wall clock), recorder and the hardware bridge. Strikes the tip and
+# recorder and the loop host (bridge, estimator and controller cores in one thread; --layout nodes:
+# the three nodes). Strikes the tip and
 # prints the demo's metrics from the emulator's truth log, the bridge's counts and latencies.
 #
-#   scripts/run_rig.sh --mode mmam --out output/rig [--loss 0.05 --corrupt 0.01 --jitter 0.002] [--json]
+#   scripts/run_rig.sh            (mode mmam, the loop host, output under output/rig/<date-time>)
+#   scripts/run_rig.sh --mode mmam --out output/rig/x [--layout nodes] [--loss 0.05 --corrupt 0.01 --jitter 0.002] [--json]
 #
 # The work is done by `mmam_experiments run_rig` (--help for every option).
 set -eo pipefail

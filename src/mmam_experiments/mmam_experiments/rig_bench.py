@@ -14,11 +14,16 @@ run is printed with it: on a shared machine that is what the figures mean.
 
 Variants (:data:`VARIANTS`): ``bare`` (the loop host's loop without ROS, ``bare_loop``: the
 limit), ``loop_host`` (the ``run_rig`` default), ``loop_host_unpublished`` (the loop host
-publishing nothing: what the publishing thread costs the loop), ``loop_host_switch_5ms`` (CPython's
-default switch interval instead of the loop host's 0.2 ms: what the GIL's hand-over costs), ``composed`` (estimator, controller and bridge in one process,
-input queues ``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default before the loop host), ``composed_deep``
-(the same, queues 200 deep), ``separate`` (one process per node, shallow queues),
-``separate_deep`` (one process per node, deep queues: the rig loop before composition).
+publishing nothing: what the publishing thread costs the loop), ``loop_host_switch_5ms``
+(CPython's default switch interval instead of the loop host's 0.2 ms: what the GIL's hand-over
+costs), ``composed`` (estimator, controller and bridge in one process, input queues
+``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default before the loop host),
+``composed_deep`` (the same, queues 200 deep), ``separate`` (one process per node, shallow
+queues), ``separate_deep`` (one process per node, deep queues: the rig loop before composition).
+
+The latency is ``results.json``'s ``loop_latency_ms`` (the loop host's arrival-to-send; the
+bridge's ``command_latency`` for the node layouts), the deadline misses its
+``deadline_miss_fraction``, the recorder drops the samples published and not in the bag.
 
 Exit 0 when every run ended cleanly, 1 otherwise, 2 for bad arguments.
 """
@@ -92,20 +97,24 @@ def _loop_cpu(logs: Path) -> float:
 
 
 def _recorder_drops(results: dict[str, Any], run_dir: Path) -> int:
-    """Sensor samples published on ``mmam/accel`` and not in the bag: the bridge's new frames
-    (received, not late or duplicate), less the loop host's hand-off drops (counted apart, never
-    published), against the bag's count. 0 for the bare loop (it publishes nothing)."""
-    bridge = results["bridge"]
-    loop = bridge.get("loop_host") or {}
-    if "handoff" not in loop and loop:
-        return 0
+    """``mmam/accel`` samples missing from the bag between its first and last one: the 2 ms slots
+    in that span less the samples recorded, less the frames the bridge did not publish (lost on
+    the wire, late, duplicate) and the loop host's hand-off drops (counted apart). The span, since
+    the recorder starts and stops on its own (the loop's first and last samples are not its to
+    miss). 0 when nothing was recorded (the bare loop publishes nothing)."""
     from mmam_bag.reader import read_bag
 
+    bag = read_bag(run_dir / "bag", recover=True)
+    accel = "/" + topics.SENSOR_ACCEL.lstrip("/")
+    stamps = sorted({m.message.header.stamp.sec * 1_000_000_000 + m.message.header.stamp.nanosec
+                     for m in bag.messages if m.topic in (accel, topics.SENSOR_ACCEL)})
+    if len(stamps) < 2:
+        return 0
+    bridge = results["bridge"]
     frames = bridge["sensor_frames"]
-    published = frames["received"] - frames["late"] - frames["duplicate"] - int(loop.get("handoff", {}).get("dropped", 0))
-    counts = read_bag(run_dir / "bag").counts()
-    recorded = counts.get("/" + topics.SENSOR_ACCEL.lstrip("/"), counts.get(topics.SENSOR_ACCEL, 0))
-    return max(0, published - recorded)
+    handoff = int((bridge.get("loop_host") or {}).get("handoff", {}).get("dropped", 0))
+    slots = round((stamps[-1] - stamps[0]) / 2_000_000) + 1
+    return max(0, slots - len(stamps) - frames["lost"] - handoff)
 
 
 def figures(results: dict[str, Any], logs: Path) -> dict[str, float]:
