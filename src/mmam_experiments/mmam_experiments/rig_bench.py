@@ -13,11 +13,13 @@ final |y| over the peak, the rms of y, and the loop's processes' CPU. The load a
 run is printed with it: on a shared machine that is what the figures mean.
 
 Variants (:data:`VARIANTS`): ``bare`` (the loop host's loop without ROS, ``bare_loop``: the
-limit), ``loop_host`` (the ``run_rig`` default), ``loop_host_unpublished`` (the loop host
-publishing nothing: what the publishing thread costs the loop), ``loop_host_switch_5ms``
-(CPython's default switch interval instead of the loop host's 0.2 ms: what the GIL's hand-over
-costs), ``composed`` (estimator, controller and bridge in one process, input queues
-``qos.WALL_CLOCK_INPUT_DEPTH`` deep: the ``run_rig`` default before the loop host),
+limit), ``loop_host`` (the ``run_rig`` default: the loop in a process of its own),
+``loop_host_thread`` (the loop in a thread of the node's process, sharing its GIL with the
+publishing thread), ``loop_host_thread_unpublished`` (the same, publishing nothing: what the
+publishing thread costs the loop), ``loop_host_thread_switch_5ms`` (CPython's default switch
+interval instead of the loop host's 0.2 ms: what the GIL's hand-over costs), ``composed``
+(estimator, controller and bridge in one process, input queues ``qos.WALL_CLOCK_INPUT_DEPTH``
+deep: the ``run_rig`` default before the loop host),
 ``composed_deep`` (the same, queues 200 deep), ``separate`` (one process per node, shallow
 queues), ``separate_deep`` (one process per node, deep queues: the rig loop before composition).
 
@@ -70,8 +72,11 @@ class Variant:
 VARIANTS = {
     "bare": Variant((), WALL_CLOCK_INPUT_DEPTH, "bare"),
     "loop_host": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host"),
-    "loop_host_unpublished": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("publish", False),)),
-    "loop_host_switch_5ms": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("switch_interval_s", 0.005),)),
+    "loop_host_thread": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("loop_process", False),)),
+    "loop_host_thread_unpublished": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host",
+                                            (("loop_process", False), ("publish", False))),
+    "loop_host_thread_switch_5ms": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host",
+                                           (("loop_process", False), ("switch_interval_s", 0.005))),
     "composed": Variant(LOOP_NODES, WALL_CLOCK_INPUT_DEPTH),
     "composed_deep": Variant(LOOP_NODES, LOOP_INPUT_DEPTH_MAX),
     "separate": Variant((), WALL_CLOCK_INPUT_DEPTH),
@@ -112,7 +117,7 @@ def _recorder_drops(results: dict[str, Any], run_dir: Path) -> int:
         return 0
     bridge = results["bridge"]
     frames = bridge["sensor_frames"]
-    handoff = int((bridge.get("loop_host") or {}).get("handoff", {}).get("dropped", 0))
+    handoff = int((bridge.get("loop_host") or {}).get("channel", {}).get("dropped", 0))
     slots = round((stamps[-1] - stamps[0]) / 2_000_000) + 1
     return max(0, slots - len(stamps) - frames["lost"] - handoff)
 

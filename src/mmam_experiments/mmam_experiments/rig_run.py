@@ -447,8 +447,10 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
         lines.append(f"bridge: sample-to-command latency {b['command_latency']}, clock {b['clock']}")
         if b.get("loop_host"):
             h = b["loop_host"]
-            lines.append(f"loop host: {h['counts']}, {h['scheduling']}, hand-off drops {h.get('handoff', {}).get('dropped')}, "
-                         f"collector {h['collector']['passes_by_generation']}, loop thread CPU {h['cpu_share']:.2f}")
+            collector = h.get("collector", {}).get("passes_by_generation")
+            lines.append(f"loop host: {h.get('counts')}, {h.get('scheduling')}, hand-off drops "
+                         f"{h.get('channel', {}).get('dropped')}, collector {collector}, "
+                         f"loop CPU {h.get('cpu_share', 0.0):.2f}, loop in a {h.get('process', 'process')}")
     if "loop_latency_ms" in results:
         lat = results["loop_latency_ms"]
         lines.append(f"loop latency (arrival to send): p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, "

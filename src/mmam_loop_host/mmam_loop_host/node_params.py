@@ -46,6 +46,8 @@ LOOP_HOST_PARAMS = (
     ParamSpec("switch_interval_s", DEFAULT_SWITCH_INTERVAL_S, 1e-6, 0.1, "s",
               "sys.setswitchinterval of the process: the longest GIL wait of the loop thread behind the "
               "publishing thread (CPython default 0.005)"),
+    ParamSpec("loop_process", True, description="run the loop in a process of its own (no other Python thread "
+              "shares its GIL); false: in a thread of the node's process"),
     ParamSpec("publish", True, description="publish the loop's topics (false: services, e-stop, setpoints and "
               "diagnostics only; for measuring what publishing costs the loop)"),
     ParamSpec("handoff_depth", 64, 1, 100_000, "",

@@ -10,8 +10,9 @@ hands off; another thread publishes and drops when busy). Per datagram, in this 
 2. the core's update, under :attr:`LoopRunner.lock` (the ROS side's requests, arm / e-stop /
    setpoint, take the same lock between two frames: they never interleave with one);
 3. the command frame is sent: nothing of ROS, the logger, the disk or the collector is before it;
-4. the output and the frame-log records go into :class:`HandOff` queues: bounded, drop-oldest,
-   every drop counted, never blocking.
+4. the output and the frame-log records go to a :class:`Sink` (the loop process's
+   :class:`~mmam_loop_host.loop_process.ChannelOut`): bounded, drop-oldest, every drop counted,
+   never blocking.
 
 Counted (:meth:`LoopRunner.report`, on ``/diagnostics`` by the node): the latency from arrival to
 send (p50 / p99 / max), *late answers* (a sensor frame whose command went out after
@@ -28,16 +29,16 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from mmam_bridge.bridge_core import _quantiles_ms
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE
 from mmam_bridge.transport import Transport
 from mmam_loop_host.loop_core import LoopCore, LoopOutput
 
-__all__ = ["HandOff", "LoopRunner", "CollectorWatch", "set_thread_scheduling", "TICK_PERIOD_NS"]
+__all__ = ["Sink", "LoopRunner", "CollectorWatch", "set_thread_scheduling", "TICK_PERIOD_NS"]
 
-T = TypeVar("T")
+T_contra = TypeVar("T_contra", contravariant=True)
 
 TICK_PERIOD_NS = 10_000_000
 """The bridge node's timer period (command timeout, device lost) and the controller's lockstep
@@ -47,44 +48,11 @@ LATENCY_WINDOW = 20_000
 """Latencies kept for the quantiles (40 s of frames), as the bridge core keeps its own."""
 
 
-class HandOff(Generic[T]):
-    """A bounded single-producer, single-consumer queue that never blocks the producer.
+class Sink(Protocol[T_contra]):
+    """Where the loop hands its outputs: ``put`` must never block (a bounded, drop-oldest queue:
+    :class:`mmam_loop_host.loop_process.ChannelOut`)."""
 
-    :meth:`put` appends (``deque.append`` is atomic under the GIL); when ``depth`` items are
-    waiting the oldest is dropped and counted (:attr:`dropped`), as ``RealtimePublisher`` drops
-    when its thread is busy. :meth:`take` waits for items on the consumer's side.
-    """
-
-    def __init__(self, depth: int) -> None:
-        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
-            raise ValueError(f"depth: expected an integer >= 1, got {depth!r}")
-        self._items: deque[T] = deque(maxlen=depth)
-        self._ready = threading.Event()
-        self.depth = depth
-        self.put_count = 0
-        self.dropped = 0
-
-    def put(self, item: T) -> None:
-        if len(self._items) == self.depth:
-            self.dropped += 1
-        self._items.append(item)
-        self.put_count += 1
-        self._ready.set()
-
-    def take(self, timeout_s: float) -> list[T]:
-        """Everything waiting (oldest first), after waiting at most ``timeout_s`` for something."""
-        if not self._items:
-            self._ready.wait(timeout_s)
-        self._ready.clear()
-        out: list[T] = []
-        while True:
-            try:
-                out.append(self._items.popleft())
-            except IndexError:
-                return out
-
-    def __len__(self) -> int:
-        return len(self._items)
+    def put(self, item: T_contra) -> None: ...
 
 
 class CollectorWatch:
@@ -148,9 +116,9 @@ class LoopRunner:
     ----------
     core : LoopCore
     transport : Transport
-    outputs : HandOff of LoopOutput, optional
+    outputs : Sink of LoopOutput, optional
         Where each frame's output goes for publishing (None: nowhere, ``bare_loop``).
-    frame_log : HandOff of (direction, t_ns, bytes), optional
+    frame_log : Sink of (direction, t_ns, bytes), optional
         Where the frame-log records go (written by another thread).
     period_ns : int
         The sample period: the late-answer and overrun bound [ns].
@@ -158,8 +126,8 @@ class LoopRunner:
         The host's ROS (system) time and its monotonic clock [ns].
     """
 
-    def __init__(self, core: LoopCore, transport: Transport, *, outputs: HandOff[LoopOutput] | None = None,
-                 frame_log: HandOff[tuple[int, int, bytes]] | None = None, period_ns: int = 2_000_000,
+    def __init__(self, core: LoopCore, transport: Transport, *, outputs: Sink[LoopOutput] | None = None,
+                 frame_log: Sink[tuple[int, int, bytes]] | None = None, period_ns: int = 2_000_000,
                  now_ns: Callable[[], int] = time.time_ns, steady_ns: Callable[[], int] = time.monotonic_ns) -> None:
         self.core = core
         self.transport = transport
@@ -178,6 +146,9 @@ class LoopRunner:
         self.collector = CollectorWatch()
         self.running = False
         self._next_tick_ns = 0
+        self.after_receive: Callable[[], None] | None = None
+        """Called after every receive (with or without frames): the loop process takes the node's
+        requests there, between two frames."""
 
     def send(self, frames: list[bytes], now_ns: int) -> None:
         """Send ``frames`` (and log them): for frames made outside the loop (an e-stop)."""
@@ -239,6 +210,8 @@ class LoopRunner:
                     self.frame_log.put((HOST_TO_DEVICE, now, frame))
             if self._steady() - arrival > self.period_ns:
                 self.counts["overruns"] += 1
+        if self.after_receive is not None:
+            self.after_receive()
         steady = self._steady()
         if steady >= self._next_tick_ns:
             self._next_tick_ns = steady + TICK_PERIOD_NS

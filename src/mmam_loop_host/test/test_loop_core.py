@@ -19,8 +19,9 @@ from mmam_bridge.transport import QueueTransport  # noqa: E402
 from mmam_common.params import ParameterError, load_rig_parameters  # noqa: E402
 from mmam_loop_host import loop_core  # noqa: E402
 from mmam_loop_host.loop_core import LoopCore, loop_settings  # noqa: E402
+from mmam_loop_host.loop_process import ChannelOut  # noqa: E402
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section  # noqa: E402
-from mmam_loop_host.runner import CollectorWatch, HandOff, LoopRunner  # noqa: E402
+from mmam_loop_host.runner import CollectorWatch, LoopRunner  # noqa: E402
 from mmam_msgs.msg import ControllerStatus  # noqa: E402
 
 T = 2_000_000
@@ -167,15 +168,41 @@ def test_the_device_watchdog_trips_when_the_loop_stops():
     assert core.bridge.state == "fault" and "watchdog" in core.bridge.reason
 
 
-def test_the_hand_off_drops_the_oldest_and_counts():
-    hand = HandOff(3)
-    for i in range(5):
-        hand.put(i)
-    assert hand.dropped == 2 and hand.put_count == 5
-    assert hand.take(0.0) == [2, 3, 4]
-    assert hand.take(0.0) == []
-    with pytest.raises(ValueError, match="depth"):
-        HandOff(0)
+def test_the_hand_off_never_blocks_and_drops_the_oldest():
+    import pickle
+    import socket
+
+    loop_end, node_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    loop_end.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+    channel = ChannelOut(loop_end, depth=3)
+    for i in range(400):  # the node reads nothing: the socket fills, then the outbox
+        channel.put("out", i)
+    assert channel.put_count == 400 and channel.dropped > 0
+    received = []
+    node_end.setblocking(False)
+    while True:
+        try:
+            received.append(pickle.loads(node_end.recv(65536))[1])
+        except BlockingIOError:
+            channel.flush()
+            try:
+                received.append(pickle.loads(node_end.recv(65536))[1])
+            except BlockingIOError:
+                break
+    # What got through: the oldest ones the socket took, then the newest: the dropped are the
+    # oldest of the outbox, and every one is counted.
+    assert received[-1] == 399 and received == sorted(received)
+    assert len(received) + channel.dropped == 400
+    loop_end.close()
+    node_end.close()
+
+
+class _Collect:
+    def __init__(self):
+        self.items = []
+
+    def put(self, item):
+        self.items.append(item)
 
 
 def test_the_runner_answers_and_counts_late_answers():
@@ -188,13 +215,13 @@ def test_the_runner_answers_and_counts_late_answers():
         value = next(clock)
         return value + (5_000_000 if late["on"] else 0)
 
-    outputs = HandOff(1000)
+    outputs = _Collect()
     runner = LoopRunner(core, transport, outputs=outputs, steady_ns=steady, now_ns=lambda: START_NS)
     for k in range(1, 6):
         transport.inbox.put(("device", sensor(k)))
         runner._once(0.0)
     assert runner.counts["sensor_frames"] == 5 and runner.counts["late_answers"] == 0
-    assert len(transport.sent) >= 5 and len(outputs) == 5
+    assert len(transport.sent) >= 5 and len(outputs.items) == 5
     original = runner._steady
     readings = iter([10_000_000, 13_000_000, 13_100_000, 13_200_000, 13_300_000])
     runner._steady = lambda: next(readings)  # ...and this one 3 ms after

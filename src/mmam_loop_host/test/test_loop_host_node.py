@@ -76,8 +76,8 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     host = graph.add(LoopHostNode(transport=transport, **graph.node_kwargs, parameter_overrides=_overrides(tmp_path)))
     peer = graph.add(Peer(**graph.node_kwargs))
     assert graph.wait_for_discovery(host._command) and graph.wait_for_discovery(peer.estop)
-    assert graph.spin_until(lambda: host.runner.running, wall_timeout_s=30)
-    assert host.runner.scheduling == "normal"
+    assert graph.spin_until(lambda: host.loop.runner.running and host.counts, wall_timeout_s=30)
+    assert host.loop.runner.scheduling == "normal" and host.in_process
     for r in records:
         transport.inbox.put(("device" if r.direction == 0 else "camera", r.data))
     n_frames = sum(1 for r in records if r.direction == 0)
@@ -102,18 +102,18 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     assert (zero.coil_v, zero.base_v, zero.flags & COMMAND_ARM) == (0.0, 0.0, 0)
     # E-stop topic held: arming refused.
     peer.estop.publish(EStop(engaged=True))
-    assert graph.spin_until(lambda: host.core.bridge._estop_held, wall_timeout_s=30)
+    assert graph.spin_until(lambda: host.loop.core.bridge._estop_held, wall_timeout_s=30)
     refused = _call(graph, peer.arm, Trigger.Request())
     assert not refused.success and "e-stop" in refused.message
     # A setpoint of another frame is refused and counted.
     bad = Setpoint()
     bad.header.frame_id = "slide"
     peer.setpoint.publish(bad)
-    assert graph.spin_until(lambda: host.core.controller_stage.rejected_setpoints == 1, wall_timeout_s=30)
+    assert graph.spin_until(lambda: host.loop.core.controller_stage.rejected_setpoints == 1, wall_timeout_s=30)
     # Run-time parameters: the design re-designs, everything else is refused.
     request = SetParameters.Request(parameters=[Parameter("controller.q1", value=2.0).to_parameter_msg()])
     assert _call(graph, peer.parameters, request).results[0].successful
-    assert host.core.controller_stage.redesigns == 1
+    assert host.loop.core.controller_stage.redesigns == 1
     request = SetParameters.Request(parameters=[Parameter("estimator.gate_threshold", value=9.0).to_parameter_msg()])
     result = _call(graph, peer.parameters, request).results[0]
     assert not result.successful and "cannot be changed at run time" in result.reason
@@ -122,12 +122,12 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
                             wall_timeout_s=30)
     loop = next(s for d in peer.got["diagnostics"] for s in d.status if s.name.endswith(": loop"))
     keys = {v.key for v in loop.values}
-    assert {"counts.late_answers", "counts.overruns", "handoff.dropped", "collector.passes_by_generation",
-            "latency.p99_ms", "scheduling"} <= keys
+    assert {"loop.late_answers", "loop.overruns", "channel.dropped", "scheduling", "publish_per_frame.p99_ms"} <= keys
     graph.remove(host)
     report = json.loads((tmp_path / "bridge.json").read_text())
     assert report["commands"]["commands_sent"] >= n_frames and report["loop_host"]["counts"]["sensor_frames"] == n_frames
-    assert report["loop_host"]["handoff"]["dropped"] == 0
+    assert report["loop_host"]["channel"]["dropped"] == 0 and report["loop_host"]["process"] == "thread"
+    assert report["loop_host"]["collector"]["passes_by_generation"] is not None
     logged = list(read_frame_log(tmp_path / "host.log"))
     assert sum(1 for r in logged if r.direction == 0) == n_frames
     assert sum(1 for r in logged if r.direction == HOST_TO_DEVICE) == len(transport.sent)
