@@ -40,8 +40,9 @@ def _ensemble_range(mode, n=10):
     return {k: (min(r[k] for r in runs), max(r[k] for r in runs)) for k in ("peak_y_m", "rms_y_m")}
 
 
-def test_the_loop_closes_through_the_emulator_and_rejects_the_impulse(tmp_path):
-    results, errors = run_rig("base", tmp_path / "run", duration_s=4.5)
+@pytest.mark.parametrize("layout", ["loop_host", "nodes"])
+def test_the_loop_closes_through_the_emulator_and_rejects_the_impulse(tmp_path, layout):
+    results, errors = run_rig("base", tmp_path / "run", duration_s=4.5, layout=layout)
     assert errors == []
     latency = results["bridge"]["command_latency"]
     assert latency["p99_ms"] <= LATENCY_BUDGET_MS, (
