@@ -53,6 +53,7 @@ from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     design_from_values,
 )
 from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
+from mmam_controller.step_rules import plausible, step_status
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
@@ -202,26 +203,16 @@ class ControllerNode(Node):
         else:
             self._zero(decision.stamp_ns, decision.reason)
 
-    _QUANTITIES = {"estimate": ("position", "velocity"), "lvdt": ("stroke",), "encoder": ("slide",)}
-
     def _plausible(self, kind: str, frame_id: str, value: tuple[float, ...]) -> tuple[tuple[float, ...], str]:
         """``value`` with every implausible entry replaced by NaN, and the reason ('' if none)."""
         if frame_id != FRAMES[kind]:
             self.wrong_frame[kind] += 1
             self.implausible[kind] += 1
             return tuple(math.nan for _ in value), f"{kind}: frame {frame_id!r} is not {FRAMES[kind]!r}"
-        out = list(value)
-        reasons = []
-        for i, quantity in enumerate(self._QUANTITIES[kind]):
-            reason = self.limits.check(quantity, value[i])
-            if reason and math.isfinite(value[i]):  # non-finite values: the core's own count
-                out[i] = math.nan
-                reasons.append(reason)
-        if kind == "estimate" and not (math.isfinite(value[2]) and value[2] >= 0):
-            out[2] = math.nan
-        if reasons:
+        out, reason = plausible(self.limits, kind, value)
+        if reason:
             self.implausible[kind] += 1
-        return tuple(out), (f"{kind}: {'; '.join(reasons)}" if reasons else "")
+        return out, reason
 
     def _on_repeat(self, kind: str, stamp_ns: int) -> None:
         """A repeated stamp: the plant re-sent its step. Answered again (once per re-send,
@@ -279,24 +270,8 @@ class ControllerNode(Node):
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
         notices, self._setpoint_notices = self._setpoint_notices, []
-        if notices:
-            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
-                          f"{'; '.join(notices)} (previous setpoint kept)")
-        elif invalid:
-            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
-                          f"implausible input ignored: {'; '.join(invalid)}")
-        elif step.rejected_inputs:
-            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, stroke, slide))
-                   if not math.isfinite(x)]
-            self._publish(stamp_ns, step, ControllerStatus.STATE_INVALID_INPUT,
-                          f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
-        elif not engaged:
-            std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
-            self._publish(stamp_ns, step, ControllerStatus.STATE_WAITING,
-                          f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
-                          f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
-        else:
-            self._publish(stamp_ns, step, ControllerStatus.STATE_OK, step.note)
+        state, reason = step_status(step, (y, y_dot, stroke, slide), float(p_yy), engaged, self.gate, invalid, notices)
+        self._publish(stamp_ns, step, state, reason)
 
     def _zero(self, stamp_ns: int, reason: str, state: int = ControllerStatus.STATE_WATCHDOG) -> None:
         step = self.core.coast(self._period_s)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,7 +27,6 @@ from typing import Any
 
 import yaml
 
-from mmam_bridge.bridge_node import REPORT_PREFIX
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
 from mmam_common import shutdown
 from mmam_common.cli import ArgumentParser, fail
@@ -36,11 +34,15 @@ from mmam_common.params import ParameterError, validate_values
 from mmam_common.runtime import settle_garbage_collector
 from mmam_loop_host.loop_core import PARTS, LoopCore, loop_settings
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS
-from mmam_loop_host.runner import LoopRunner, set_thread_scheduling
+from mmam_loop_host.runner import LoopRunner
 
 __all__ = ["main", "read_section"]
 
 _TAG = "bare_loop"
+
+REPORT_PREFIX = "bridge: report "
+"""The bridge node's report line (``mmam_bridge.bridge_node.REPORT_PREFIX``; not imported from
+there: that module imports rclpy, whose threads would share this process's GIL)."""
 
 
 def read_section(path: str | Path, node: str = "loop_host") -> dict[str, Any]:
@@ -88,27 +90,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot open the transport: {exc.strerror or exc}")
-    core = LoopCore(settings)
+    core = LoopCore(settings, command_clock=time.time_ns)
     runner = LoopRunner(core, transport, period_ns=int(round(settings.controller["period_s"] * 1e9)))
     print(f"controller: mode {settings.controller['mode']}, sync lockstep (bare loop)", flush=True)
     settle_garbage_collector()
-    thread = threading.Thread(target=runner.run, name="bare-loop", daemon=True,
-                              args=(lambda: not request.requested, int(own["fifo_priority"]), int(own["cpu"])))
-    cpu0, wall0 = time.process_time(), time.monotonic()
-    side = set_thread_scheduling(int(own["side_priority"]), -1)
-    thread.start()
-    seen = 0
-    while not request.requested:
-        time.sleep(0.05)
+    seen = [0]
+
+    def state_changes() -> None:  # rare (arming), and the run tools wait for the line
         events = core.bridge.events
-        for event in events[seen:]:
-            print(f"state {event.state}: {event.reason}", flush=True)
-        seen = len(events)
-    thread.join(timeout=1.0)
+        if len(events) > seen[0]:
+            for event in events[seen[0]:]:
+                print(f"state {event.state}: {event.reason}", flush=True)
+            seen[0] = len(events)
+
+    runner.after_receive = state_changes
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    # The loop in this, the process's only thread (as the loop host's loop process).
+    runner.run(lambda: not request.requested, int(own["fifo_priority"]), int(own["cpu"]), receive_timeout_s=0.002)
     with runner.lock:
         report = core.bridge.report()
     report["send_errors"] = getattr(transport, "send_errors", 0)
-    report["loop_host"] = {**runner.report(), "side_scheduling": side}
+    report["loop_host"] = {**runner.report(), "process": "bare"}
     transport.close()
     line = json.dumps(report, sort_keys=True)
     print(REPORT_PREFIX + line, flush=True)

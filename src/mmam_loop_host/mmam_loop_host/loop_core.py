@@ -31,7 +31,6 @@ out; the ROS-facing part (messages, topics, parameters) is the node's
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -45,6 +44,7 @@ from mmam_controller.controller import ControlStep, EngageGate, LqrController, M
 from mmam_controller.inputs import INPUT_KINDS, LockstepInputs, StepDecision
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
+from mmam_controller.step_rules import STATE_INVALID_INPUT, STATE_OK, STATE_WAITING, STATE_WATCHDOG, plausible, step_status
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_estimator.kalman import Estimate
 
@@ -56,12 +56,6 @@ PARTS: dict[str, tuple[ParamSpec, ...]] = {"bridge": BRIDGE_PARAMS, "estimator":
 """The nodes the loop host replaces and their parameters; the loop host declares each under its
 part's name (``estimator.period_s``), with the same ranges and refusals."""
 
-# mmam_msgs/ControllerStatus states (the message constants; a pure module cannot import them,
-# test_loop_core.py checks they agree).
-STATE_OK = 0
-STATE_WAITING = 1
-STATE_INVALID_INPUT = 3
-STATE_WATCHDOG = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,8 +179,6 @@ class _ControllerStage:
     """The controller node's lockstep path (time rule, plausibility, lockstep assembly, engage
     gate, setpoints, status) around the controller core."""
 
-    _QUANTITIES = {"estimate": ("position", "velocity"), "lvdt": ("stroke",), "encoder": ("slide",)}
-
     def __init__(self, values: dict[str, Any], rig: RigParameters, limits: InputLimits) -> None:
         self.values = values
         self.rig = rig
@@ -239,18 +231,10 @@ class _ControllerStage:
         return ""
 
     def _plausible(self, kind: str, value: tuple[float, ...]) -> tuple[tuple[float, ...], str]:
-        out = list(value)
-        reasons = []
-        for i, quantity in enumerate(self._QUANTITIES[kind]):
-            reason = self.limits.check(quantity, value[i])
-            if reason and math.isfinite(value[i]):
-                out[i] = math.nan
-                reasons.append(reason)
-        if kind == "estimate" and not (math.isfinite(value[2]) and value[2] >= 0):
-            out[2] = math.nan
-        if reasons:
+        out, reason = plausible(self.limits, kind, value)
+        if reason:
             self.implausible[kind] += 1
-        return tuple(out), (f"{kind}: {'; '.join(reasons)}" if reasons else "")
+        return out, reason
 
     def input(self, kind: str, stamp_ns: int, value: tuple[float, ...], steady_ns: int,
               out: list[ControllerOutput]) -> None:
@@ -292,21 +276,8 @@ class _ControllerStage:
         self.steps += 1
         self.rejected_inputs += step.rejected_inputs
         notices, self._setpoint_notices = self._setpoint_notices, []
-        if notices:
-            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT, f"{'; '.join(notices)} (previous setpoint kept)")
-        if invalid:
-            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT, f"implausible input ignored: {'; '.join(invalid)}")
-        if step.rejected_inputs:
-            bad = [name for name, x in zip(("y", "y_dot", "stroke", "X"), (y, y_dot, stroke, slide))
-                   if not math.isfinite(x)]
-            return ControllerOutput(stamp_ns, step, STATE_INVALID_INPUT,
-                                    f"non-finite input ignored: {', '.join(bad) or 'state estimate'}")
-        if not engaged:
-            std_mm = 1e3 * math.sqrt(p_yy) if p_yy >= 0 else math.nan
-            return ControllerOutput(stamp_ns, step, STATE_WAITING,
-                                    f"waiting for the estimate to converge: position std {std_mm:.3f} mm > "
-                                    f"engage_position_std {1e3 * self.gate.threshold_m:.3f} mm")
-        return ControllerOutput(stamp_ns, step, STATE_OK, step.note)
+        state, reason = step_status(step, (y, y_dot, stroke, slide), float(p_yy), engaged, self.gate, invalid, notices)
+        return ControllerOutput(stamp_ns, step, state, reason)
 
 
 class LoopCore:

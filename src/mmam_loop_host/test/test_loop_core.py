@@ -17,7 +17,7 @@ from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore  # noqa: E
 from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, decode, encode  # noqa: E402
 from mmam_bridge.transport import QueueTransport  # noqa: E402
 from mmam_common.params import ParameterError, load_rig_parameters  # noqa: E402
-from mmam_loop_host import loop_core  # noqa: E402
+from mmam_controller import step_rules  # noqa: E402
 from mmam_loop_host.loop_core import LoopCore, loop_settings  # noqa: E402
 from mmam_loop_host.loop_process import ChannelOut  # noqa: E402
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section  # noqa: E402
@@ -39,7 +39,7 @@ def commands(frames):
 
 
 def test_the_status_states_are_the_messages():
-    assert (loop_core.STATE_OK, loop_core.STATE_WAITING, loop_core.STATE_INVALID_INPUT, loop_core.STATE_WATCHDOG) == (
+    assert (step_rules.STATE_OK, step_rules.STATE_WAITING, step_rules.STATE_INVALID_INPUT, step_rules.STATE_WATCHDOG) == (
         ControllerStatus.STATE_OK, ControllerStatus.STATE_WAITING, ControllerStatus.STATE_INVALID_INPUT,
         ControllerStatus.STATE_WATCHDOG)
 

@@ -44,3 +44,15 @@ def test_the_bench_has_the_limit_the_loop_host_and_the_nodes():
     assert VARIANTS["composed"].layout == "nodes" and VARIANTS["composed"].compose
     with pytest.raises(rig_run.ParameterError, match="layout"):
         rig_run.RigRun("mmam", "/nonexistent/x", layout="threads")
+
+
+def test_the_bare_loop_prints_the_bridges_report_line_without_importing_rclpy():
+    import subprocess
+    import sys
+
+    from mmam_bridge.bridge_node import REPORT_PREFIX
+    from mmam_loop_host import bare_loop
+
+    assert bare_loop.REPORT_PREFIX == REPORT_PREFIX
+    code = "import sys, mmam_loop_host.bare_loop, mmam_loop_host.loop_process; print('rclpy' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
