@@ -212,12 +212,12 @@ class LoopRunner:
                 self.counts["overruns"] += 1
         if self.after_receive is not None:
             self.after_receive()
-        steady = self._steady()
-        if steady >= self._next_tick_ns:
-            self._next_tick_ns = steady + TICK_PERIOD_NS
-            now = self._now()
+        if arrival >= self._next_tick_ns:
+            # The times of the receive, not of now: a loop that stalled after it (a preemption)
+            # must not take the frames waiting in the socket for a silent device.
+            self._next_tick_ns = arrival + TICK_PERIOD_NS
             with self.lock:
-                out = self.core.on_tick(now, steady)
+                out = self.core.on_tick(now, arrival)
             self.send(out.frames, now)
             if out.commands and self.outputs is not None:
                 self.outputs.put(out)
