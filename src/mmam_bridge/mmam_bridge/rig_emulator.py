@@ -28,13 +28,10 @@ from __future__ import annotations
 import argparse
 import csv
 import heapq
-import io
 import json
 import os
-import queue
 import socket
 import sys
-import threading
 import time
 import tty
 from collections.abc import Sequence
@@ -149,19 +146,11 @@ class _Emulator:
         self.drift = args.drift_ppm * 1e-6
         self.truth_file: IO[str] | None = None
         self.truth: Any = None
-        self._truth_rows = io.StringIO()
-        self._truth_out: queue.SimpleQueue[str | None] = queue.SimpleQueue()
-        self._truth_thread: threading.Thread | None = None
         if args.truth_log:
             Path(args.truth_log).parent.mkdir(parents=True, exist_ok=True)
             self.truth_file = open(args.truth_log, "w", newline="", encoding="utf-8")
-            self.truth = csv.writer(self._truth_rows)
+            self.truth = csv.writer(self.truth_file)
             self.truth.writerow(TRUTH_FIELDS)
-            # The disk is written by a thread of its own: a write can block for tens of ms while
-            # other processes flush (dirty-page throttling), and the tick must not (issue 20: a
-            # 55 ms gap of sensor frames made the host declare the device lost).
-            self._truth_thread = threading.Thread(target=self._write_truth, name="truth-log", daemon=True)
-            self._truth_thread.start()
         self.first_watchdog_s: float | None = None
         self.serial_fd: int | None = None
         self.serial_path = ""
@@ -306,8 +295,8 @@ class _Emulator:
                 print(f"{_TAG}: watchdog tripped at t={truth.t_s:.3f} s: outputs zero", flush=True)
             if self.truth is not None:
                 self.truth.writerow([int(v) if isinstance(v, bool) else v for v in truth])
-                if now >= next_flush:
-                    self._hand_truth()
+                if now >= next_flush and self.truth_file is not None:
+                    self.truth_file.flush()
                     next_flush = now + 500_000_000
             self._send_due(time.monotonic_ns())
             self._flush_serial()
@@ -337,28 +326,7 @@ class _Emulator:
             os.close(self.serial_fd)
             os.close(self._serial_slave)
         if self.truth_file is not None:
-            self._hand_truth()
-            self._truth_out.put(None)
-            if self._truth_thread is not None:
-                self._truth_thread.join(timeout=10.0)
             self.truth_file.close()
-
-    def _hand_truth(self) -> None:
-        """The rows formatted since the last call, to the writer thread (the tick does no I/O)."""
-        text = self._truth_rows.getvalue()
-        if text:
-            self._truth_rows.seek(0)
-            self._truth_rows.truncate()
-            self._truth_out.put(text)
-
-    def _write_truth(self) -> None:
-        assert self.truth_file is not None
-        while True:
-            text = self._truth_out.get()
-            if text is None:
-                return
-            self.truth_file.write(text)
-            self.truth_file.flush()
 
 
 def set_fifo_priority(priority: int) -> str:
