@@ -84,7 +84,7 @@ def test_rig_bench_summarises_runs_as_median_and_range():
     summary = summarise(runs)
     assert summary["latency_p99_ms"] == {"median": 2.0, "min": 1.0, "max": 3.0}
     table = markdown({"composed": summary}, [1.5, 2.5], runs=3)
-    assert "| composed | 2.00 [1.00, 3.00] | 2.0 [1.0, 3.0] |" in table
+    assert "| composed | 2.00 [1.00, 3.00] | 2.00 [1.00, 3.00] | 2.00 [1.00, 3.00] | 200.00% [100.00%, 300.00%] |" in table
     assert "Load average (1 min) at the runs: 1.5-2.5." in table
 
 
@@ -94,4 +94,4 @@ def test_rig_bench_refuses_an_unknown_variant(capsys):
     with pytest.raises(SystemExit) as exit_info:
         rig_bench.main(["--variants", "composed,fast"])
     assert exit_info.value.code == 2
-    assert "expected distinct names of composed" in capsys.readouterr().err
+    assert "expected distinct names of bare,loop_host," in capsys.readouterr().err

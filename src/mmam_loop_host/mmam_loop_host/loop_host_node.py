@@ -382,7 +382,8 @@ class LoopHostNode(Node):
         estimator = DiagnosticStatus(name=f"{name}: multirate kalman", hardware_id="", message="ok",
                                      level=DiagnosticStatus.OK)
         estimator.values = [KeyValue(key=k, value=v) for k, v in _flatten("", counts.get("estimator", {}))]
-        loop = self.loop_report({k: counts[k] for k in ("loop", "channel", "controller", "scheduling") if k in counts})
+        loop = self.loop_report({k: counts[k] for k in ("loop", "channel", "controller", "scheduling", "collector")
+                                 if k in counts})
         host = DiagnosticStatus(name=f"{name}: loop", hardware_id="mmam_loop_host")
         late, overruns = loop.get("loop", {}).get("late_answers", 0), loop.get("loop", {}).get("overruns", 0)
         dropped = loop.get("channel", {}).get("dropped", 0)

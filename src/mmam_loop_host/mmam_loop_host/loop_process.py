@@ -152,6 +152,7 @@ class LoopProcess:
         return {"state": bridge.state, "reason": bridge.reason, "commands": dict(bridge.counts),
                 "sensor_frames": bridge.sensor_seq.counts.as_dict(), "sensor_drops": dict(bridge.sensor_drops.by_reason),
                 "loop": dict(self.runner.counts), "scheduling": self.runner.scheduling,
+                "collector": self.runner.collector.report(),
                 "channel": {"put": self.channel.put_count, "dropped": self.channel.dropped},
                 "controller": {"steps": stage.steps, "watchdog_steps": stage.watchdog_steps,
                                "rejected_inputs": stage.rejected_inputs_total, "redesigns": stage.redesigns},

@@ -7,8 +7,9 @@ at SCHED_FIFO that never touches ROS) and ``realtime_tools::RealtimePublisher`` 
 hands off; another thread publishes and drops when busy). Per datagram, in this order:
 
 1. ``transport.receive`` returns (the host's arrival time is taken at once);
-2. the core's update, under :attr:`LoopRunner.lock` (the ROS side's requests, arm / e-stop /
-   setpoint, take the same lock between two frames: they never interleave with one);
+2. the core's update (under :attr:`LoopRunner.lock`, for a reader of the core from another
+   thread; the node's requests are taken in this thread, by :attr:`LoopRunner.after_receive`,
+   between two frames);
 3. the command frame is sent: nothing of ROS, the logger, the disk or the collector is before it;
 4. the output and the frame-log records go to a :class:`Sink` (the loop process's
    :class:`~mmam_loop_host.loop_process.ChannelOut`): bounded, drop-oldest, every drop counted,

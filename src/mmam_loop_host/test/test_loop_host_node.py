@@ -122,7 +122,8 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
                             wall_timeout_s=30)
     loop = next(s for d in peer.got["diagnostics"] for s in d.status if s.name.endswith(": loop"))
     keys = {v.key for v in loop.values}
-    assert {"loop.late_answers", "loop.overruns", "channel.dropped", "scheduling", "publish_per_frame.p99_ms"} <= keys
+    assert {"loop.late_answers", "loop.overruns", "channel.dropped", "scheduling", "publish_per_frame.p99_ms",
+            "collector.passes_by_generation"} <= keys
     graph.remove(host)
     report = json.loads((tmp_path / "bridge.json").read_text())
     assert report["commands"]["commands_sent"] >= n_frames and report["loop_host"]["counts"]["sensor_frames"] == n_frames
