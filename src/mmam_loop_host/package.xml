@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mmam_loop_host</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>The loop host (docs/architecture.md, "Two deployments of the same cores"): one node that takes the place of bridge, estimator and controller on a rig and runs their pure cores in-line on a dedicated real-time thread blocking on the rig transport; ROS is a side channel fed through a bounded drop-oldest hand-off. Also bare_loop, the same loop with no ROS at all (the benchmark's limit).</description>
   <maintainer email="mmam-dev@example.com">mmam developers</maintainer>
   <license>Apache-2.0</license>
