@@ -301,7 +301,20 @@ class RigRun:
             out["counts_check"] = counts_check(bridge, emulator)
             out["loop_latency_ms"] = loop_latency_ms(bridge)
         out["deadline_miss_fraction"] = deadline_miss_fraction(emulator)
+        out["failure"] = run_failure(bridge)
+        out["failed"] = out["failure"] is not None
         return out
+
+
+def run_failure(bridge: dict[str, Any] | None) -> str | None:
+    """Why a run is not a result, or None: the bridge armed once (``auto_arm``) and must end the
+    run armed; a disarm on the way (a lost device, a fault, a moved sequence) leaves the rest of
+    the run commanding zero (docs/hardware_protocol.md, "Device loss and re-arming")."""
+    if bridge is None:
+        return "no bridge report"
+    if bridge.get("state") != "armed":
+        return f"the bridge ended {bridge.get('state')}: {bridge.get('reason')}"
+    return None
 
 
 def deadline_miss_fraction(emulator: dict[str, Any]) -> float | None:
@@ -502,6 +515,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
     else:
         print("\n".join(summary_lines(results)))
+    if results.get("failed"):
+        errors = [*errors, f"a failed run, not a result: {results['failure']}"]
     for error in errors:
         print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
     return 1 if errors else 0

@@ -56,3 +56,12 @@ def test_the_bare_loop_prints_the_bridges_report_line_without_importing_rclpy():
     assert bare_loop.REPORT_PREFIX == REPORT_PREFIX
     code = "import sys, mmam_loop_host.bare_loop, mmam_loop_host.loop_process; print('rclpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_a_run_that_disarmed_is_a_failed_run_with_its_reason():
+    from mmam_experiments.rig_run import run_failure
+
+    assert run_failure({"state": "armed", "reason": "armed by request"}) is None
+    why = run_failure({"state": "device_lost", "reason": "no sensor frame for 51 ms: disarmed, commanding zero"})
+    assert why is not None and "device_lost" in why and "51 ms" in why
+    assert run_failure(None) == "no bridge report"
