@@ -203,6 +203,11 @@ class RigEmulatorCore:
         self._watchdog = False
         self._outputs = self.simulator.outputs()
         self.amp_fault = False
+        self._ticks_since_command = 0
+        self._misses_since_command = 0
+        self._misses_by_second: dict[int, int] = {}
+        self._deadline_at_last_command: tuple[int, int, dict[int, int]] = (0, 0, {})
+        self._answered: int | None = None
 
     # ------------------------------------------------------------------ commands
     def on_command(self, frame: CommandFrame, now_ns: int) -> bool:
@@ -217,6 +222,13 @@ class RigEmulatorCore:
             self.rejected_non_finite += 1
             return False
         self._command = (float(frame.coil_v), float(frame.base_v))
+        if self._answered is None or 0 < (frame.answers_seq - self._answered) % 2**32 < 2**31:
+            self._answered = frame.answers_seq
+        misses = self._misses_since_command
+        by_second = self._deadline_at_last_command[2]
+        if misses != self._deadline_at_last_command[1]:
+            by_second = dict(self._misses_by_second)
+        self._deadline_at_last_command = (self._ticks_since_command, misses, by_second)
         self._armed = bool(frame.flags & COMMAND_ARM)
         self._last_command_ns = int(now_ns)
         return True
@@ -231,6 +243,24 @@ class RigEmulatorCore:
         return self._command
 
     @property
+    def deadline_ticks(self) -> int:
+        """Ticks from the first valid command to the last one (the host was up): the deadline's
+        denominator. Ticks after the last command (the host stopped first, as at the end of
+        every run) are not the host's deadline; the watchdog counts them."""
+        return self._deadline_at_last_command[0]
+
+    @property
+    def deadline_misses(self) -> int:
+        """Of :attr:`deadline_ticks`, those at which no command answering the previous sensor
+        frame had arrived."""
+        return self._deadline_at_last_command[1]
+
+    @property
+    def deadline_misses_by_second(self) -> dict[int, int]:
+        """:attr:`deadline_misses` per second of device time (where in the run they were)."""
+        return dict(self._deadline_at_last_command[2])
+
+    @property
     def last_command_s(self) -> float | None:
         """Device time of the last valid command [s] (None before any)."""
         return None if self._last_command_ns is None else self._last_command_ns * 1e-9
@@ -242,7 +272,17 @@ class RigEmulatorCore:
         return self.stepper.t_ns
 
     def tick(self) -> tuple[SensorFrame, list[VisionFrame], TruthRow]:
-        """Integrate one period and sample: sensor frame ``k``, camera results due, truth."""
+        """Integrate one period and sample: sensor frame ``k``, camera results due, truth.
+
+        The deadline: from the first valid command on, a tick at which no command answering the
+        previous sensor frame (``answers_seq`` = its ``seq``) has arrived is a miss
+        (:attr:`deadline_misses`)."""
+        if self._answered is not None:
+            self._ticks_since_command += 1
+            if self._answered != self.seq:
+                self._misses_since_command += 1
+                second = self.stepper.t_ns // 1_000_000_000
+                self._misses_by_second[second] = self._misses_by_second.get(second, 0) + 1
         now = self.stepper.t_ns
         coil, base = self._effective_command(now)
         self.stepper.coil_voltage, self.stepper.base_voltage = coil, base

@@ -280,7 +280,7 @@ def add_standard_options(parser: argparse.ArgumentParser, *names: str, jobs: int
         text = option.help
         if name == "out" and out_holds:
             text += f": {out_holds}"
-        if name in ("seed", "out") and defaults[name] is not None:
+        if name in ("seed", "out") and defaults[name] not in (None, ""):
             text += f" ({defaults[name]})"
         settings = option.kwargs(defaults.get(name))
         if name == "out" and out_required:

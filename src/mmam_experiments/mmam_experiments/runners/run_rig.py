@@ -2,20 +2,28 @@
 
 ::
 
-    run_rig --mode base|base_integral|mmam --out DIR [--duration S] [--impulse NS] [--settle S]
+    run_rig [--mode base|base_integral|mmam] [--out DIR] [--layout loop_host|nodes|bare] [--duration S]
+            [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
             [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
             [--input-depth N] [--device-priority N] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
-loopback UDP, the faults asked for), then recorder, estimator, controller (the case's
+loopback UDP, the faults asked for), then the recorder and the loop: by default (``--layout
+loop_host``) the ``loop_host`` node (``mmam_loop_host``: the bridge, estimator and controller
+cores in one real-time thread); ``--layout nodes`` the estimator, controller (the case's
 wall-clock parameters, :func:`mmam_experiments.case.node_parameters` with ``wall_clock=True``)
-and the ``bridge`` (``auto_arm``: it arms once the sensors are live and the rig is inside its
-limits). Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to
-strike the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and
-the emulator, and prints the impulse metrics of the demo computed from the **emulator's truth
-log** (the reference sensor; the bridge publishes no truth), plus the bridge's counts and
-latencies and what the emulator injected. The ROS nodes never see the truth.
+and ``bridge`` nodes, composed in one process as ``--compose`` says; ``--layout bare`` the
+loop host's loop with no ROS at all (``bare_loop``, the benchmark's limit). The bridge part
+has ``auto_arm``: it arms once the sensors are live and the rig is inside its limits.
+Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run).
+
+Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to strike
+the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and the
+emulator, and prints the impulse metrics of the demo computed from the **emulator's truth log**
+(the reference sensor; the bridge publishes no truth), plus the bridge's counts and latencies,
+the loop's latency and deadline misses, and what the emulator injected. The ROS nodes never
+see the truth.
 
 Exit 0 when every process ended cleanly, 1 when one failed or the graph did not come up, 2 for
 bad arguments.
@@ -41,7 +49,18 @@ import numpy as np
 import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
-from mmam_common.cli import MAX_SEED, ArgumentParser, name_list, number_in, positive_seconds, print_json, probability, spec_type
+from mmam_common.cli import (
+    MAX_SEED,
+    ArgumentParser,
+    add_standard_options,
+    name_list,
+    number_in,
+    positive_seconds,
+    print_json,
+    probability,
+    run_tool,
+    spec_type,
+)
 from mmam_common.rig.params import default_config_dir
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros.domains import MAX_DOMAIN_ID
@@ -50,6 +69,7 @@ from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.runners.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
+from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = ["RIG_NODES", "RigRun", "read_truth", "rig_metrics", "run_rig", "main"]
@@ -65,6 +85,16 @@ LOOP_NODES = ("estimator", "controller", "bridge")
 """The nodes of the 2 ms loop. ``--compose`` (default all three) runs the ones it names in one
 process, ``compose ...`` (:mod:`mmam_experiments.runners.compose`), its log ``logs/loop.log``;
 ``--compose none``: one process per node, four process hops per sample."""
+LAYOUTS = ("loop_host", "nodes", "bare")
+"""How the loop runs: the loop host node (default), the separate (or composed) nodes, or the
+loop host's loop without ROS (``bare_loop``)."""
+LOOP_HOST_PROCESS = "loop_host"
+"""The process (and log) of the loop host, and its node's parameter section."""
+LOOP_HOST_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
+"""The loop host's process environment: OpenBLAS without worker threads. Its idle workers (one
+for numpy's, one for scipy's copy) spin after each call and took 10-14 % of a core each in a
+loop host process; with them the bare loop's p99 was 5.5-6.1 ms, without them 1.1-1.3 ms
+(docs/benchmarks.md, "The loop host"). The loop's matrices are 10 x 10: nothing to share out."""
 CAMERA_NODES = ("camera", "camera_vision")
 """With ``--camera image``: the emulated camera driver (images of the landmark) and the camera
 vision node, instead of the smart-camera frames into the bridge."""
@@ -127,14 +157,23 @@ class RigRun:
                  fault_seed: int = 0, watchdog_timeout_s: float = 0.1, domain_id: int | None = None,
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
-                 input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY) -> None:
+                 input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
+                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None) -> None:
         self.out = Path(out)
+        self.loop_host_params = dict(loop_host_params or {})
+        if layout not in LAYOUTS:
+            raise ParameterError(f"layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
+        self.layout = layout
         self.serial = serial
         if camera not in ("smart", "image"):
             raise ParameterError(f"camera: {camera!r} is not one of smart, image")
         composed_processes(LOOP_NODES, compose, {})  # refuses a name not in the loop, or one twice
         self.compose = tuple(n for n in LOOP_NODES if n in compose) if len(compose) > 1 else ()
         loop, loop_executables = composed_processes(LOOP_NODES, self.compose, RIG_EXECUTABLES)
+        if layout != "nodes":
+            self.compose = ()
+            loop = [LOOP_HOST_PROCESS]
+            loop_executables[LOOP_HOST_PROCESS] = ("mmam_loop_host", "loop_host" if layout == "loop_host" else "bare_loop")
         self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
@@ -146,7 +185,9 @@ class RigRun:
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
-        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=loop_executables)
+        environment = {LOOP_HOST_PROCESS: dict(LOOP_HOST_ENVIRONMENT)} if layout != "nodes" else {}
+        self.graph = ProcessGraph(self.out, params, domain_id=domain_id, executables=loop_executables,
+                                  environment=environment)
         # The ports follow from the domain the graph claimed: add the bridge's section now.
         self.ports = ports_for(self.graph.domain_id)
         for name in ("estimator", "controller"):
@@ -171,7 +212,13 @@ class RigRun:
         self.emulator_report = self.out / "emulator.json"
 
     def _write_params(self) -> None:
-        document = merged_parameters(self.params, default_config_dir() / "nodes.yaml")
+        defaults_file = default_config_dir() / "nodes.yaml"
+        document = merged_parameters(self.params, defaults_file)
+        if self.layout != "nodes":
+            defaults = yaml.safe_load(defaults_file.read_text(encoding="utf-8")) or {}
+            parts = {name: self.params[name] for name in LOOP_NODES}
+            document[LOOP_HOST_PROCESS] = {"ros__parameters": loop_host_section(parts, self.loop_host_params,
+                                                                                 defaults=defaults)}
         self.graph.params_file.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
 
     # ------------------------------------------------------------------ processes
@@ -212,6 +259,8 @@ class RigRun:
 
     def process_of(self, node: str) -> str:
         """The process (a key of the graph's processes) that runs ``node``."""
+        if self.layout != "nodes" and node in LOOP_NODES:
+            return LOOP_HOST_PROCESS
         return COMPOSED_PROCESS if node in self.compose else node
 
     def _serial_path(self, timeout_s: float = 30.0) -> str | None:
@@ -262,7 +311,41 @@ class RigRun:
             out["metrics"] = rig_metrics(truth, float(emulator["strikes"][-1]["t_s"]))
         if bridge is not None:
             out["counts_check"] = counts_check(bridge, emulator)
+            out["loop_latency_ms"] = loop_latency_ms(bridge)
+        out["deadline_miss_fraction"] = deadline_miss_fraction(emulator)
+        out["failure"] = run_failure(bridge)
+        out["failed"] = out["failure"] is not None
         return out
+
+
+def run_failure(bridge: dict[str, Any] | None) -> str | None:
+    """Why a run is not a result, or None: the bridge armed once (``auto_arm``) and must end the
+    run armed; a disarm on the way (a lost device, a fault, a moved sequence) leaves the rest of
+    the run commanding zero (docs/hardware_protocol.md, "Device loss and re-arming")."""
+    if bridge is None:
+        return "no bridge report"
+    if bridge.get("state") != "armed":
+        return f"the bridge ended {bridge.get('state')}: {bridge.get('reason')}"
+    return None
+
+
+def deadline_miss_fraction(emulator: dict[str, Any]) -> float | None:
+    """Of the device's ticks since the first command, the fraction at which the command answering
+    the previous sensor frame had not arrived (the emulator counts it; None from an older one)."""
+    ticks = emulator.get("deadline_ticks")
+    if not ticks:
+        return None
+    return float(emulator["deadline_misses"]) / float(ticks)
+
+
+def loop_latency_ms(bridge: dict[str, Any]) -> dict[str, float]:
+    """Sensor frame's arrival at the host to the command's send, p50 / p99 / max [ms]: the loop
+    host's own measurement (``loop_host.latency``, taken after the send); for the node layouts the
+    bridge's ``command_latency`` (arrival to the command's ``on_command``, right before its send)."""
+    loop = bridge.get("loop_host")
+    latency = loop["latency"] if loop else bridge["command_latency"]
+    return {"p50": latency.get("p50_ms", math.nan), "p99": latency.get("p99_ms", math.nan),
+            "max": latency.get("max_ms", math.nan), "n": latency.get("n", 0)}
 
 
 def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, Any]:
@@ -285,16 +368,18 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             serial: bool = False, camera: str = "smart",
             compose: Sequence[str] = LOOP_NODES,
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
-            device_priority: int = DEVICE_PRIORITY) -> tuple[dict[str, Any], list[str]]:
+            device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
+            loop_host_params: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
-                 device_priority=device_priority)
+                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params)
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
-        processes = f"{', '.join(run.compose)} in one process" if run.compose else "one process per node"
+        processes = (f"{', '.join(run.compose)} in one process" if run.compose else "one process per node") \
+            if layout == "nodes" else ("the loop host" if layout == "loop_host" else "the bare loop (no ROS)")
         log(f"{_TAG}: mode {mode}, {transport}, {processes}, faults {faults or {}}, ROS_DOMAIN_ID {run.graph.domain_id}, "
             f"ports {run.ports}, logs in {run.graph.logs}")
         errors += run.start()
@@ -317,8 +402,11 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog=_TAG, description="The graph against the rig emulator over the frame protocol.")
-    p.add_argument("--mode", required=True, choices=LQR_DESIGNS)
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--mode", default="mmam", choices=LQR_DESIGNS, help="controller mode (mmam)")
+    add_standard_options(p, "out", "json", out="", out_holds="the run (default: output/rig/<date-time>, a new one)")
+    p.add_argument("--layout", default=None, choices=LAYOUTS,
+                   help="loop_host: the loop host node (default); nodes: the bridge, estimator and controller "
+                        "nodes (--compose); bare: the loop host's loop without ROS")
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",
                    help="wait after the graph is up, before the strike [s] (2)")
@@ -339,17 +427,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="smart", choices=("smart", "image"),
                    help="smart: the emulator's camera frames into the bridge; image: rendered sensor_msgs/Image "
                         "frames (camera_emulator) and the camera_vision node")
-    p.add_argument("--compose", type=name_list(LOOP_NODES, none="none"), default=LOOP_NODES, metavar="A,B,...|none",
-                   help=f"loop nodes run in one process (`compose`); of {','.join(LOOP_NODES)}, or none for "
-                        f"one process each (default: all three)")
+    p.add_argument("--compose", type=name_list(LOOP_NODES, none="none"), default=None, metavar="A,B,...|none",
+                   help=f"with --layout nodes (implied): loop nodes run in one process (`compose`); of "
+                        f"{','.join(LOOP_NODES)}, or none for one process each (default: all three)")
     p.add_argument("--input-depth", type=number_in(1, LOOP_INPUT_DEPTH_MAX, integer=True), default=WALL_CLOCK_INPUT_DEPTH,
                    metavar="N", help=f"history depth of the loop's input subscriptions; [1, {LOOP_INPUT_DEPTH_MAX}] "
                                      f"({WALL_CLOCK_INPUT_DEPTH}: qos.WALL_CLOCK_INPUT_DEPTH)")
     p.add_argument("--device-priority", type=number_in(0, 99, integer=True), default=DEVICE_PRIORITY, metavar="N",
                    help=f"the emulator's SCHED_FIFO priority, as a device's hardware timer; 0 = normal "
                         f"scheduling; [0, 99] ({DEVICE_PRIORITY})")
-    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.add_argument("--loop-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a loop host parameter (mmam_loop_host.node_params.LOOP_HOST_PARAMS), e.g. "
+                        "switch_interval_s=0.005; repeatable")
     return p
+
+
+def loop_host_params(items: Sequence[str]) -> dict[str, Any]:
+    """``NAME=VALUE`` items as validated loop host parameters (ParameterError naming a bad one)."""
+    specs = {spec.name: spec for spec in LOOP_HOST_PARAMS}
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in specs:
+            raise ParameterError(f"--loop-param: expected NAME=VALUE with NAME one of {', '.join(specs)}, got {item!r}")
+        value = yaml.safe_load(text)
+        out[name] = specs[name].check(value)
+    return out
 
 
 def summary_lines(results: dict[str, Any]) -> list[str]:
@@ -367,6 +470,19 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
         lines.append(f"bridge: sensor frames {b['sensor_frames']}, drops {b['sensor_drops']}")
         lines.append(f"bridge: commands {b['commands']}")
         lines.append(f"bridge: sample-to-command latency {b['command_latency']}, clock {b['clock']}")
+        if b.get("loop_host"):
+            h = b["loop_host"]
+            collector = h.get("collector", {}).get("passes_by_generation")
+            lines.append(f"loop host: {h.get('counts')}, {h.get('scheduling')}, hand-off drops "
+                         f"{h.get('channel', {}).get('dropped')}, collector {collector}, "
+                         f"loop CPU {h.get('cpu_share', 0.0):.2f}, loop in a {h.get('process', 'process')}")
+    if "loop_latency_ms" in results:
+        lat = results["loop_latency_ms"]
+        lines.append(f"loop latency (arrival to send): p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, "
+                     f"max {lat['max']:.3f} ms")
+    if results.get("deadline_miss_fraction") is not None:
+        lines.append(f"deadline misses (device ticks without the previous frame's answer): "
+                     f"{100 * results['deadline_miss_fraction']:.2f} %")
     e = results.get("emulator")
     if e:
         lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
@@ -379,25 +495,32 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``run_rig``."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    return run_tool(_TAG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
     faults = {k: getattr(args, k) for k in ("loss", "corrupt", "duplicate", "reorder", "jitter", "delay")
               if getattr(args, k)}
-    try:
-        results, errors = run_rig(args.mode, args.out, duration_s=args.duration, impulse_Ns=args.impulse,
-                                  settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
-                                  domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
-                                  serial=args.serial, camera=args.camera, compose=args.compose,
-                                  input_depth=args.input_depth, device_priority=args.device_priority)
-    except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    Path(args.out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
+    layout = args.layout or ("nodes" if args.compose is not None else "loop_host")
+    if args.compose is not None and layout != "nodes":
+        raise ParameterError(f"argument --compose: only with --layout nodes (not {layout})")
+    compose = LOOP_NODES if args.compose is None else args.compose
+    own = loop_host_params(args.loop_param)
+    out = args.out or str(repo_root() / "output" / "rig" / time.strftime("%Y%m%d-%H%M%S"))
+    results, errors = run_rig(args.mode, out, duration_s=args.duration, impulse_Ns=args.impulse,
+                              settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
+                              domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
+                              serial=args.serial, camera=args.camera, compose=compose,
+                              input_depth=args.input_depth, device_priority=args.device_priority, layout=layout,
+                              loop_host_params=own)
+    Path(out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
         if print_json(results, "run_rig", sort_keys=True):
             return 1
     else:
         print("\n".join(summary_lines(results)))
+    if results.get("failed"):
+        errors = [*errors, f"a failed run, not a result: {results['failure']}"]
     for error in errors:
         print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
     return 1 if errors else 0
