@@ -118,12 +118,15 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     result = _call(graph, peer.parameters, request).results[0]
     assert not result.successful and "cannot be changed at run time" in result.reason
     # /diagnostics: the bridge, the estimator and the loop's counts.
-    assert graph.spin_until(lambda: any(s.name.endswith(": loop") for d in peer.got["diagnostics"] for s in d.status),
-                            wall_timeout_s=30)
-    loop = next(s for d in peer.got["diagnostics"] for s in d.status if s.name.endswith(": loop"))
-    keys = {v.key for v in loop.values}
-    assert {"loop.late_answers", "loop.overruns", "channel.dropped", "scheduling", "publish_per_frame.p99_ms",
-            "collector.passes_by_generation"} <= keys
+    # (the publishing time has quantiles once a frame was published: a status of the first
+    # second may come before, so the test waits for one that has them all)
+    wanted = {"loop.late_answers", "loop.overruns", "channel.dropped", "scheduling", "publish_per_frame.p99_ms",
+              "collector.passes_by_generation"}
+
+    def loop_keys():
+        return [{v.key for v in s.values} for d in peer.got["diagnostics"] for s in d.status if s.name.endswith(": loop")]
+
+    assert graph.spin_until(lambda: any(wanted <= keys for keys in loop_keys()), wall_timeout_s=30), loop_keys()
     graph.remove(host)
     report = json.loads((tmp_path / "bridge.json").read_text())
     assert report["commands"]["commands_sent"] >= n_frames and report["loop_host"]["counts"]["sensor_frames"] == n_frames
