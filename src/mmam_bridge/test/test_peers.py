@@ -23,6 +23,7 @@ from mmam_bridge.protocol import CommandFrame, Kind, SensorFrame, VisionFrame, d
 from mmam_bridge.rig_emulator import _Emulator, build_parser
 from mmam_bridge.transport import Datagram, QueueTransport, UdpTransport
 from mmam_common.rig.params import load_rig_parameters
+from mmam_testing.ports import free_udp_ports
 
 T = 2_000_000
 DEVICE = ("127.0.0.1", 47100)
@@ -63,18 +64,10 @@ def test_the_in_memory_transport_gives_each_datagram_a_source():
     assert got == [Datagram("device", b"a", DEVICE), Datagram("camera", b"b", CAMERA), Datagram("device", b"c", STRANGER)]
 
 
-def _free_ports(n):
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 def test_udp_gives_the_sender_and_the_host_sends_from_its_listen_port():
-    listen, device_port, stranger_port = _free_ports(3)
+    listen, device_port, stranger_port = free_udp_ports(3)
     device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     device.bind(("127.0.0.1", device_port))
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -138,7 +131,7 @@ def test_an_attacked_log_replays_to_the_same_samples_as_the_clean_one(tmp_path):
 
 
 def test_the_emulator_takes_commands_and_strikes_only_from_the_host():
-    device, host, camera, control, camera_source, stranger_port = _free_ports(6)
+    device, host, camera, control, camera_source, stranger_port = free_udp_ports(6)
     args = build_parser().parse_args(["--device-port", str(device), "--host-port", str(host), "--camera-port",
                                       str(camera), "--control-port", str(control), "--camera-source-port",
                                       str(camera_source)])

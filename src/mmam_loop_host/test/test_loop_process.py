@@ -21,6 +21,7 @@ from mmam_bridge.protocol import CommandFrame, decode  # noqa: E402
 from mmam_common.ros import qos, services, topics  # noqa: E402
 from mmam_loop_host.loop_host_node import LoopHostNode  # noqa: E402
 from mmam_msgs.msg import ActuatorCommand  # noqa: E402
+from mmam_testing.ports import free_udp_ports
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
@@ -34,14 +35,6 @@ class Peer(Node):
         self.stop = self.create_client(Trigger, services.BRIDGE_ESTOP)
 
 
-def _free_ports(n):
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 def _call(graph, client):
@@ -54,7 +47,7 @@ def _call(graph, client):
 def test_the_loop_process_answers_frames_and_requests(graph, tmp_path):
     frames = [r.data for r in read_frame_log(record(tmp_path / "frames.log", "base", frames=60))
               if r.direction == DEVICE_TO_HOST]
-    listen, camera = _free_ports(2)
+    listen, camera = free_udp_ports(2)
     device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     device.bind(("127.0.0.1", 0))
     device.settimeout(0.0)
