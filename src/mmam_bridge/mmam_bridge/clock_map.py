@@ -78,7 +78,12 @@ class ClockMapper:
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise BridgeError(f"{name}: expected an integer >= {low}, got {value!r}")
         self.block = block
-        self._points: deque[tuple[int, int]] = deque(maxlen=blocks)
+        self._blocks = blocks
+        self._last_stamp: int | None = None
+        self._forget_fit()
+
+    def _forget_fit(self) -> None:
+        self._points: deque[tuple[int, int]] = deque(maxlen=self._blocks)
         self._block_min: tuple[int, int] | None = None
         self._block_sum = 0.0
         self._block_n = 0
@@ -87,15 +92,12 @@ class ClockMapper:
         self._offset = 0.0
         self._rho = 0.0
         self._jitter = 0.0
-        self._last_stamp: int | None = None
         self._applied: tuple[int, float] | None = None  # (device time, offset used) of the last stamp
 
     def restart(self) -> None:
         """Forget the fit: the device's clock restarted (a new sequence stream). Stamps stay
-        strictly increasing across the restart."""
-        last = self._last_stamp
-        self.__init__(self.block, self._points.maxlen or 2)  # type: ignore[misc]
-        self._last_stamp = last
+        strictly increasing across the restart (the last stamp is kept)."""
+        self._forget_fit()
 
     def observe(self, device_ns: int, arrival_ns: int) -> None:
         """Record one frame's device time and arrival time (ROS) [ns]."""
