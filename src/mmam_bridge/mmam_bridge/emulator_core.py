@@ -243,6 +243,12 @@ class RigEmulatorCore:
         return self._command
 
     @property
+    def misses_counted(self) -> int:
+        """Deadline misses counted so far, the ticks after the last command included (a miss's
+        tick is known at once; :attr:`deadline_misses` only once the next command arrives)."""
+        return self._misses_since_command
+
+    @property
     def deadline_ticks(self) -> int:
         """Ticks from the first valid command to the last one (the host was up): the deadline's
         denominator. Ticks after the last command (the host stopped first, as at the end of

@@ -31,6 +31,7 @@ import heapq
 import json
 import os
 import secrets
+import select
 import socket
 import sys
 import time
@@ -74,6 +75,107 @@ STRIKE_LEAD_NS = 4_000_000
 periods: on the grid, never in the past)."""
 
 _TAG = "rig_emulator"
+
+DEVICE_LATE_NS = 1_000_000
+"""A sensor frame that leaves the emulator this long after its tick's due time [ns] (half a
+period) leaves the host less than half its budget: a miss after it is put down to the
+emulator (:class:`DeadlineTrace`), not the host. A hardware device sends at its timer's edge."""
+
+
+class LatencyHistogram:
+    """Durations in 10 µs bins up to 50 ms (beyond: the last bin), for quantiles in bounded
+    memory over runs of any length."""
+
+    BIN_NS = 10_000
+    BINS = 5_000
+
+    def __init__(self) -> None:
+        self.counts = [0] * self.BINS
+        self.total = 0
+        self.max_ns = 0
+
+    def add(self, duration_ns: int) -> None:
+        self.counts[min(self.BINS - 1, max(0, duration_ns) // self.BIN_NS)] += 1
+        self.total += 1
+        self.max_ns = max(self.max_ns, duration_ns)
+
+    def quantile_ms(self, q: float) -> float:
+        """The upper edge of the bin holding quantile ``q`` [ms]."""
+        rank, seen = q * self.total, 0
+        for index, count in enumerate(self.counts):
+            seen += count
+            if seen >= rank and count:
+                return (index + 1) * self.BIN_NS * 1e-6
+        return self.max_ns * 1e-6
+
+    def report(self) -> dict[str, float] | None:
+        if not self.total:
+            return None
+        return {"p50": self.quantile_ms(0.5), "p99": self.quantile_ms(0.99), "max": self.max_ns * 1e-6}
+
+
+class DeadlineTrace:
+    """Where the deadline misses come from: each sensor frame's send time against its tick's due
+    time, and each answer's arrival against the frame's send (monotonic clock [ns]).
+
+    A miss at tick ``k + 1`` (no answer to frame ``k`` yet) is put down to one cause:
+    ``device_late`` (frame ``k`` left :data:`DEVICE_LATE_NS` or more after its due time),
+    ``answered_late`` (the answer came, after the tick) or ``never_answered``. With injected
+    jitter or delay a frame leaves later than traced: read the causes on runs without faults."""
+
+    def __init__(self, keep: int = 64) -> None:
+        self.keep = keep
+        self.frames: dict[int, tuple[int, int]] = {}  # seq -> (due, sent), the last `keep`
+        self.send_late = LatencyHistogram()
+        self.answer = LatencyHistogram()
+        self.missed: dict[int, str] = {}  # seq of an unanswered frame -> cause (the last `keep`)
+        self.causes = {"device_late": 0, "answered_late": 0, "never_answered": 0}
+        self.worst = (0, 0)  # (send lateness [ns], seq) of the latest frame
+        self.last_answered: int | None = None
+        self.first_missed: list[int] = []  # the seqs of the first 100 unanswered frames
+
+    def sent(self, seq: int, due_ns: int, sent_ns: int) -> None:
+        self.frames[seq] = (due_ns, sent_ns)
+        self.send_late.add(sent_ns - due_ns)
+        if sent_ns - due_ns > self.worst[0]:
+            self.worst = (sent_ns - due_ns, seq)
+        old = (seq - self.keep) % 2**32
+        self.frames.pop(old, None)
+        cause = self.missed.pop(old, None)
+        if cause is not None and self._before_last_answer(old):
+            self.causes[cause] += 1
+
+    def _before_last_answer(self, seq: int) -> bool:
+        """Frame ``seq`` came before the last answered one: its tick fell while the host was up
+        (as :attr:`RigEmulatorCore.deadline_misses`, the ticks after the host stopped are not
+        its misses)."""
+        return self.last_answered is not None and 0 <= (self.last_answered - seq) % 2**32 < 2**31
+
+    def missed_tick(self, seq: int) -> None:
+        """The tick after frame ``seq`` found no answer to it."""
+        due, sent = self.frames.get(seq, (0, 0))
+        self.missed[seq] = "device_late" if sent - due >= DEVICE_LATE_NS else "never_answered"
+        if len(self.first_missed) < 100:
+            self.first_missed.append(seq)
+
+    def answered(self, seq: int, now_ns: int) -> None:
+        frame = self.frames.get(seq)
+        if frame is not None:
+            self.answer.add(now_ns - frame[1])
+        if self.missed.get(seq) == "never_answered":
+            self.missed[seq] = "answered_late"
+        if self.last_answered is None or 0 < (seq - self.last_answered) % 2**32 < 2**31:
+            self.last_answered = seq
+
+    def report(self) -> dict[str, Any]:
+        causes = dict(self.causes)
+        for seq, cause in self.missed.items():
+            if self._before_last_answer(seq):
+                causes[cause] += 1
+        return {"misses_by_cause": causes, "send_late_ms": self.send_late.report(),
+                "answer_ms": self.answer.report(),
+                "first_missed_seqs": [seq for seq in self.first_missed if self._before_last_answer(seq)],
+                "latest_frame": {"seq": self.worst[1], "send_late_ms": self.worst[0] * 1e-6}, "device_late_threshold_ms": DEVICE_LATE_NS * 1e-6}
 
 SERIAL_BUFFER_BYTES = 64 * 36
 """The emulated UART's transmit buffer: 64 sensor frames (128 ms); beyond it frames are dropped."""
@@ -167,6 +269,8 @@ class _Emulator:
         self._inbox: list[tuple[int, int, bytes]] = []
         self._order = 0
         self.late_ticks = 0
+        self.trace = DeadlineTrace()
+        self._receive_ns = 0
         self.scheduling = "normal"
         self.drift = args.drift_ppm * 1e-6
         self.truth_file: IO[str] | None = None
@@ -188,6 +292,7 @@ class _Emulator:
             os.set_blocking(master, False)
             self.serial_fd, self._serial_slave = master, slave
             self.serial_path = os.ttyname(slave)
+        self._readable: list[Any] = [self.rx, self.control] + ([self.serial_fd] if self.serial_fd is not None else [])
 
     def device_ns(self, t_ns: int) -> int:
         """The device clock reading at true time t (its rate error applied)."""
@@ -227,6 +332,7 @@ class _Emulator:
         del self._serial_out[:written]
 
     def _receive(self, now_ns: int, t_dev: int) -> None:
+        self._receive_ns = now_ns
         self._flush_serial()
         if self.serial_fd is not None:
             try:
@@ -288,7 +394,8 @@ class _Emulator:
             self.command_drops.add(result)
             return
         assert isinstance(result, CommandFrame)
-        self.core.on_command(result, t_dev)
+        if self.core.on_command(result, t_dev):
+            self.trace.answered(result.answers_seq, self._receive_ns)
 
     def run(self, request: shutdown.ShutdownRequest) -> None:
         start = time.monotonic_ns()
@@ -311,10 +418,17 @@ class _Emulator:
                 if now >= due or request.requested:
                     break
                 wake = min(due, self._outbox[0][0]) if self._outbox else due
-                time.sleep(max(0.0, min(wake - now, 1_000_000)) / 1e9)
+                if self._inbox:
+                    wake = min(wake, self._inbox[0][0])
+                # Woken by a command as it arrives (a device's receive interrupt), so that its
+                # arrival time is the trace's, not the next poll's.
+                select.select(self._readable, [], [], max(0.0, min(wake - now, 1_000_000)) / 1e9)
             if now - due > self.period_ns:
                 self.late_ticks += 1
+            answered_seq, misses = self.core.seq, self.core.misses_counted
             frame, vision, truth = self.core.tick()
+            if self.core.misses_counted != misses:
+                self.trace.missed_tick(answered_seq)
             frame = frame.__class__(frame.seq, self.device_ns(frame.device_time_ns), frame.accel_v, frame.lvdt_v,
                                     frame.encoder_counts, frame.status, frame.boot)
             self._queue(self.sensor_faults.push(encode(frame, self.key), due), 0)
@@ -330,6 +444,7 @@ class _Emulator:
                     self.truth_file.flush()
                     next_flush = now + 500_000_000
             self._send_due(time.monotonic_ns())
+            self.trace.sent(frame.seq, due, time.monotonic_ns())
             self._flush_serial()
 
     def report(self) -> dict[str, Any]:
@@ -346,6 +461,7 @@ class _Emulator:
             "commands": core.commands.counts.as_dict(), "command_drops": dict(self.command_drops.by_reason),
             "commands_non_finite": core.rejected_non_finite, "commands_wrong_boot": core.rejected_wrong_boot,
             "control_foreign": self.control_foreign, "boot": core.boot, "strikes": self.strikes,
+            "deadline_trace": self.trace.report(),
             "serial": {"path": self.serial_path, "overruns": self.serial_overruns,
                        "skipped_bytes": self.serial_deframer.counts.skipped_bytes,
                        "drops": dict(self.serial_deframer.counts.by_reason)} if self.serial_fd is not None else None,

@@ -234,8 +234,11 @@ class RigRun:
         if self.serial:
             argv.append("--serial")
         self._emulator_log = open(self.graph.logs / "emulator.log", "wb")
+        # The device's process too: a SCHED_FIFO tick that waits on OpenBLAS's workers (normal
+        # priority, behind any other load) stalled for up to 0.7 s (docs/benchmarks.md).
         self.emulator = subprocess.Popen(argv, stdout=self._emulator_log, stderr=subprocess.STDOUT,
-                                         stdin=subprocess.DEVNULL, start_new_session=True)
+                                         stdin=subprocess.DEVNULL, start_new_session=True,
+                                         env=dict(os.environ, **LOOP_HOST_ENVIRONMENT))
 
     def emulator_log(self) -> str:
         return (self.graph.logs / "emulator.log").read_text(encoding="utf-8", errors="replace")

@@ -1,0 +1,43 @@
+"""The emulator's deadline trace: each miss put down to one cause, in bounded memory."""
+
+from mmam_bridge.rig_emulator import DEVICE_LATE_NS, DeadlineTrace, LatencyHistogram
+
+PERIOD = 2_000_000
+
+
+def _run(trace: DeadlineTrace, frames: int, late: dict[int, int], unanswered: set[int],
+         answered_after: set[int]) -> None:
+    """Frame k is due at k T and leaves ``late.get(k, 0.3 ms)`` after it; the host answers it
+    0.5 ms later unless k is ``unanswered``, or after the next tick for ``answered_after``."""
+    for k in range(frames):
+        if k > 0 and (k - 1 in unanswered or k - 1 in answered_after or late.get(k - 1, 0) >= DEVICE_LATE_NS):
+            trace.missed_tick(k - 1)
+            if k - 1 in answered_after:
+                trace.answered(k - 1, k * PERIOD + 100_000)
+        sent = k * PERIOD + late.get(k, 300_000)
+        trace.sent(k, k * PERIOD, sent)
+        if k not in unanswered and k not in answered_after and late.get(k, 0) < DEVICE_LATE_NS:
+            trace.answered(k, sent + 500_000)
+
+
+def test_each_miss_has_one_cause_and_the_ticks_after_the_host_stopped_are_not_counted():
+    trace = DeadlineTrace(keep=8)
+    late = {5: DEVICE_LATE_NS + 200_000, 40: DEVICE_LATE_NS}
+    _run(trace, 100, late, unanswered={20, 21} | set(range(90, 100)), answered_after={30, 31, 32})
+    report = trace.report()
+    # frames 90..99: the host had stopped (nothing after 89 answered): not its misses
+    assert report["misses_by_cause"] == {"device_late": 2, "answered_late": 3, "never_answered": 2}
+    assert report["first_missed_seqs"] == [5, 20, 21, 30, 31, 32, 40]
+    assert report["latest_frame"] == {"seq": 5, "send_late_ms": (DEVICE_LATE_NS + 200_000) * 1e-6}
+    assert len(trace.frames) <= 8 and len(trace.missed) <= 8
+
+
+def test_histogram_quantiles_are_bin_edges_and_the_last_bin_holds_the_tail():
+    h = LatencyHistogram()
+    assert h.report() is None
+    for value in [5_000] * 98 + [250_000, 10**12]:
+        h.add(value)
+    assert h.quantile_ms(0.5) == 0.01
+    assert h.quantile_ms(0.99) == 0.26
+    assert h.report() == {"p50": 0.01, "p99": 0.26, "max": 1e6}
+    assert h.counts[-1] == 1
