@@ -195,6 +195,7 @@ class RigEmulatorCore:
         self.commands = SequenceTracker()
         self.rejected_non_finite = 0
         self.watchdog_trips = 0
+        self._trips_at_last_command = 0
         self.seq = 0
         self.vision_seq = 0
         self._last_command_ns: int | None = None
@@ -231,6 +232,7 @@ class RigEmulatorCore:
         self._deadline_at_last_command = (self._ticks_since_command, misses, by_second)
         self._armed = bool(frame.flags & COMMAND_ARM)
         self._last_command_ns = int(now_ns)
+        self._trips_at_last_command = self.watchdog_trips
         return True
 
     def _effective_command(self, now_ns: int) -> tuple[float, float]:
@@ -265,6 +267,13 @@ class RigEmulatorCore:
     def deadline_misses_by_second(self) -> dict[int, int]:
         """:attr:`deadline_misses` per second of device time (where in the run they were)."""
         return dict(self._deadline_at_last_command[2])
+
+    @property
+    def watchdog_trips_in_run(self) -> int:
+        """Watchdog trips up to the last valid command: while the host ran. The trip after the
+        host stopped (every run ends so: the device outlives the host by its watchdog timeout)
+        is not the run's; :attr:`watchdog_trips` counts it too."""
+        return self._trips_at_last_command
 
     @property
     def last_command_s(self) -> float | None:

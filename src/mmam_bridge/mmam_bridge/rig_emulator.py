@@ -451,6 +451,7 @@ class _Emulator:
         core = self.core
         return {
             "ticks": core.seq, "late_ticks": self.late_ticks, "watchdog_trips": core.watchdog_trips,
+            "watchdog_trips_in_run": core.watchdog_trips_in_run,
             "deadline_ticks": core.deadline_ticks, "deadline_misses": core.deadline_misses,
             "deadline_misses_by_second": {str(k): v for k, v in sorted(core.deadline_misses_by_second.items())},
             "scheduling": self.scheduling,

@@ -57,9 +57,11 @@ def test_the_watchdog_zeroes_the_outputs_after_its_timeout():
         assert tripped == (start - last_command_ns > timeout)
         assert coil == (0.0 if tripped else 3.0)
     assert core.watchdog_trips == 1
+    assert core.watchdog_trips_in_run == 0  # no command since: the host may have stopped
     core.on_command(CommandFrame(2, 2, 3.0, 0.0, COMMAND_ARM), core.t_ns)
     frame, _, truth = core.tick()
     assert truth.coil_command == 3.0 and not frame.status & STATUS_WATCHDOG
+    assert core.watchdog_trips_in_run == 1  # the host came back: the trip was in the run
 
 
 def test_the_strike_moves_the_tip_at_its_time():

@@ -96,3 +96,14 @@ def test_rig_bench_refuses_an_unknown_variant(capsys):
         rig_bench.main(["--variants", "composed,fast"])
     assert exit_info.value.code == 2
     assert "expected distinct names of bare,loop_host," in capsys.readouterr().err
+
+
+def test_rig_bench_core_reference_starts_at_the_paper_seeds_and_spreads_over_others():
+    from mmam_experiments.case import paper_case
+    from mmam_experiments.checks.rig_bench import core_reference
+    from mmam_experiments.closed_loop import run_case
+
+    ref = core_reference("base", 2)
+    assert ref["paper_seeds_rms_y_mm"] == 1e3 * run_case(paper_case("base")).metrics["rms_y_m"]
+    assert ref["rms_y_mm"][0] != ref["rms_y_mm"][1]  # another noise draw, another rms
+    assert ref["min"] <= ref["median"] <= ref["max"]

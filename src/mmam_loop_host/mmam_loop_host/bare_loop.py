@@ -32,11 +32,11 @@ from mmam_common.cli import ArgumentParser, fail
 from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import shutdown
 from mmam_common.ros.runtime import settle_garbage_collector
-from mmam_loop_host.loop_core import PARTS, LoopCore, loop_settings
+from mmam_loop_host.loop_core import PARTS, LoopCore, LoopSettings, loop_settings
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS
 from mmam_loop_host.runner import LoopRunner
 
-__all__ = ["main", "read_section"]
+__all__ = ["main", "read_section", "settings_from_section"]
 
 _TAG = "bare_loop"
 
@@ -57,6 +57,16 @@ def read_section(path: str | Path, node: str = "loop_host") -> dict[str, Any]:
     return section
 
 
+def settings_from_section(section: dict[str, Any]) -> LoopSettings:
+    """The loop settings of a loop host's ``ros__parameters`` (each part's own parameters; others
+    ignored, as the node ignores overrides it does not declare)."""
+    parts = {}
+    for part, specs in PARTS.items():
+        names = {spec.name for spec in specs}
+        parts[part] = {k: v for k, v in (section.get(part) or {}).items() if k in names}
+    return loop_settings(parts)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``bare_loop``."""
     p = ArgumentParser(prog=_TAG, description="The loop host's loop without ROS (the limit).")
@@ -74,11 +84,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ParameterError("--params: a params file is required (or --ros-args --params-file FILE)")
         section = read_section(params)
         own = validate_values(LOOP_HOST_PARAMS, {s.name: section.get(s.name, s.default) for s in LOOP_HOST_PARAMS})
-        parts = {}
-        for part, specs in PARTS.items():
-            names = {spec.name for spec in specs}
-            parts[part] = {k: v for k, v in (section.get(part) or {}).items() if k in names}
-        settings = loop_settings(parts)
+        settings = settings_from_section(section)
         bv = settings.bridge.values
         transport: Transport
         if bv["transport"] == "udp":

@@ -47,6 +47,8 @@ from mmam_common.ros import topics
 from mmam_common.ros.node_main import parse_cpu_report
 from mmam_common.ros.qos import LOOP_INPUT_DEPTH_MAX, WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import LQR_DESIGNS
+from mmam_experiments.case import paper_case
+from mmam_experiments.closed_loop import run_case
 from mmam_experiments.runners.processes import COMPOSED_PROCESS
 from mmam_experiments.runners.run_rig import LOOP_HOST_PROCESS, LOOP_NODES, run_rig
 
@@ -81,7 +83,8 @@ VARIANTS = {
     "separate_deep": Variant((), LOOP_INPUT_DEPTH_MAX),
 }
 
-FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "deadline_miss_fraction", "late_tick_fraction",
+FIGURES = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "deadline_miss_fraction", "device_late_fraction",
+           "late_tick_fraction",
            "final_over_peak", "rms_y_mm", "loop_cpu_share", "recorder_drops")
 
 
@@ -119,6 +122,14 @@ def _recorder_drops(results: dict[str, Any], run_dir: Path) -> int:
     return max(0, slots - len(stamps) - frames["lost"] - handoff)
 
 
+def _device_late_fraction(emulator: dict[str, Any]) -> float:
+    """The deadline misses put down to the emulator (its frame left half a period late or more:
+    ``rig_emulator.DeadlineTrace``) per deadline tick: the part of the misses that is the
+    emulator's, not the host's."""
+    causes = (emulator.get("deadline_trace") or {}).get("misses_by_cause") or {}
+    return float(causes.get("device_late", 0)) / max(1, int(emulator.get("deadline_ticks") or 0))
+
+
 def figures(results: dict[str, Any], logs: Path) -> dict[str, float]:
     """The figures of one run (module docstring) from ``run_rig``'s results."""
     latency, metrics, emulator = results["loop_latency_ms"], results["metrics"], results["emulator"]
@@ -126,6 +137,7 @@ def figures(results: dict[str, Any], logs: Path) -> dict[str, float]:
         "latency_p50_ms": float(latency["p50"]), "latency_p99_ms": float(latency["p99"]),
         "latency_max_ms": float(latency["max"]),
         "deadline_miss_fraction": float(results.get("deadline_miss_fraction") or 0.0),
+        "device_late_fraction": _device_late_fraction(emulator),
         "recorder_drops": float(_recorder_drops(results, logs.parent)),
         "late_tick_fraction": float(emulator["late_ticks"]) / max(1, int(emulator["ticks"])),
         "final_over_peak": float(metrics["final_over_peak"]), "rms_y_mm": 1e3 * float(metrics["rms_y_m"]),
@@ -142,9 +154,9 @@ def summarise(runs: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
 def markdown(summary: dict[str, dict[str, dict[str, float]]], loads: Sequence[float], runs: int) -> str:
     """The table: one row per variant, ``median [min, max]`` over the runs."""
     head = ("| variant (runs: " + str(runs) + ") | latency p50 [ms] | p99 [ms] | max [ms] | deadline misses | "
-            "emulator late ticks | final \\|y\\| / peak | rms y [mm] | loop CPU [cores] | recorder drops |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
-    formats = {"late_tick_fraction": "{:.1%}", "deadline_miss_fraction": "{:.2%}", "final_over_peak": "{:.3f}",
+            "of them the emulator's | emulator late ticks | final \\|y\\| / peak | rms y [mm] | loop CPU [cores] | recorder drops |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|"]
+    formats = {"late_tick_fraction": "{:.1%}", "deadline_miss_fraction": "{:.2%}", "device_late_fraction": "{:.2%}", "final_over_peak": "{:.3f}",
                "loop_cpu_share": "{:.2f}", "recorder_drops": "{:.0f}", "latency_p99_ms": "{:.2f}",
                "latency_max_ms": "{:.2f}"}
     for name, stats in summary.items():
@@ -157,6 +169,24 @@ def markdown(summary: dict[str, dict[str, dict[str, float]]], loads: Sequence[fl
     lines.append("")
     lines.append(f"Load average (1 min) at the runs: {min(loads):.1f}-{max(loads):.1f}.")
     return "\n".join(lines) + "\n"
+
+
+REFERENCE_SEEDS = 10
+"""Sensor-noise seeds of the core loop's reference rms (``--reference-seeds``)."""
+
+
+def core_reference(mode: str, seeds: int = REFERENCE_SEEDS) -> dict[str, Any]:
+    """The rms y [mm] of the same impulse case in the core loop (``closed_loop.run_case``, as
+    ``impulse_experiment --core``) over ``seeds`` sensor-noise seeds: the paper case's seeds
+    (1, 2, 3) and then (1 + 3k, 2 + 3k, 3 + 3k). One run of a rig is one more noise draw, so its
+    rms is compared with this spread, not with one seed's value."""
+    base = paper_case(mode)
+    rms = []
+    for k in range(seeds):
+        case = dataclasses.replace(base, lvdt_seed=1 + 3 * k, accel_seed=2 + 3 * k, vision_seed=3 + 3 * k)
+        rms.append(1e3 * float(run_case(case).metrics["rms_y_m"]))
+    return {"seeds": seeds, "rms_y_mm": rms, "paper_seeds_rms_y_mm": rms[0], "median": statistics.median(rms),
+            "min": min(rms), "max": max(rms)}
 
 
 def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mmam", duration_s: float = 4.5,
@@ -195,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
     p.add_argument("--variants", type=name_list(tuple(VARIANTS)), default=tuple(VARIANTS), metavar="A,B,...",
                    help=f"of {','.join(VARIANTS)} (all)")
+    p.add_argument("--reference-seeds", type=number_in(0, 200, integer=True), default=REFERENCE_SEEDS, metavar="N",
+                   help=f"the core loop's rms over N sensor-noise seeds beside the table; 0: none; [0, 200] "
+                        f"({REFERENCE_SEEDS})")
     add_standard_options(p, "out", "json", out="", out_holds="the runs (default: a temporary one, removed)")
     return p
 
@@ -210,11 +243,17 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path(scratch)
         report, errors = run_bench(args.variants, args.runs, out, mode=args.mode, duration_s=args.duration,
                                    log=lambda s: print(s, file=sys.stderr))
+    if args.reference_seeds:
+        report["core_reference"] = core_reference(args.mode, args.reference_seeds)
     if args.json:
         if print_json(report, _TAG, sort_keys=True):
             return 1
     elif report["summary"]:
         print(markdown(report["summary"], report["loads"], args.runs), end="")
+        if "core_reference" in report:
+            ref = report["core_reference"]
+            print(f"Core loop (closed_loop.run_case, {ref['seeds']} sensor-noise seeds): rms y {ref['median']:.2f} "
+                  f"[{ref['min']:.2f}, {ref['max']:.2f}] mm; the paper case's seeds {ref['paper_seeds_rms_y_mm']:.2f} mm.")
     for error in errors:
         print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
     return 1 if errors else 0

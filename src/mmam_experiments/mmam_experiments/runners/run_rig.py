@@ -6,7 +6,7 @@
             [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
             [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
-            [--input-depth N] [--device-priority N] [--json]
+            [--input-depth N] [--device-priority N] [--key-file F] [--attack] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
 loopback UDP, the faults asked for), then the recorder and the loop: by default (``--layout
@@ -25,6 +25,13 @@ emulator, and prints the impulse metrics of the demo computed from the **emulato
 the loop's latency and deadline misses, and what the emulator injected. The ROS nodes never
 see the truth.
 
+``--key-file F`` runs protocol version 2 (keyed frames, docs/hardware_protocol.md) with the key
+in ``F`` on both sides. ``--attack`` sends foreign datagrams from the strike on for
+:data:`ATTACK_DURATION_S` (:mod:`mmam_bridge.stray_sender`: forged next frames, far jumps and random
+bytes, from ports that are not the peers'): :data:`ATTACK_RATES_HZ` to the host's sensor port, the
+camera port and the device's command port. The bridge's ``foreign_source`` counts and the
+datagrams sent go into ``results.json`` (``attack``); docs/reliability.md shows the run.
+
 Exit 0 when every process ended cleanly, 1 when one failed or the graph did not come up, 2 for
 bad arguments.
 """
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -40,6 +48,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -49,6 +58,8 @@ import numpy as np
 import yaml
 
 from mmam_bridge.emulator_core import TRUTH_FIELDS
+from mmam_bridge.protocol import load_key
+from mmam_bridge.stray_sender import send_strays
 from mmam_common.cli import (
     MAX_SEED,
     ArgumentParser,
@@ -88,6 +99,11 @@ process, ``compose ...`` (:mod:`mmam_experiments.runners.compose`), its log ``lo
 LAYOUTS = ("loop_host", "nodes", "bare")
 """How the loop runs: the loop host node (default), the separate (or composed) nodes, or the
 loop host's loop without ROS (``bare_loop``)."""
+ATTACK_RATES_HZ = {"host": 5_000.0, "camera": 1_000.0, "device": 1_000.0}
+"""``--attack``: foreign datagrams per second to each port (the issue's 5 kHz at the sensor port,
+where the loop reads; 1 kHz at the camera's and the device's, which drop them alike)."""
+ATTACK_DURATION_S = 1.0
+"""``--attack``: how long the foreign datagrams come [s]."""
 LOOP_HOST_PROCESS = "loop_host"
 """The process (and log) of the loop host, and its node's parameter section."""
 LOOP_HOST_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
@@ -158,8 +174,10 @@ class RigRun:
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
                  input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
-                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None) -> None:
+                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None,
+                 key_file: str | None = None) -> None:
         self.out = Path(out)
+        self.key_file = key_file
         self.loop_host_params = dict(loop_host_params or {})
         if layout not in LAYOUTS:
             raise ParameterError(f"layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
@@ -197,6 +215,8 @@ class RigRun:
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
                             "camera_source_port": self.ports["camera-source"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
+        if key_file:
+            params["bridge"]["key_file"] = str(key_file)
         if camera == "image":
             params["bridge"]["camera_port"] = 0
             params["camera"] = {"use_sim_time": False, "camera_port": self.ports["camera"]}
@@ -233,12 +253,15 @@ class RigRun:
             argv += [f"--{name}", repr(float(value))]
         if self.serial:
             argv.append("--serial")
+        if self.key_file:
+            argv += ["--key-file", str(self.key_file)]
         self._emulator_log = open(self.graph.logs / "emulator.log", "wb")
         # The device's process too: a SCHED_FIFO tick that waits on OpenBLAS's workers (normal
         # priority, behind any other load) stalled for up to 0.7 s (docs/benchmarks.md).
         self.emulator = subprocess.Popen(argv, stdout=self._emulator_log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL, start_new_session=True,
                                          env=dict(os.environ, **LOOP_HOST_ENVIRONMENT))
+        self.emulator_started_ns = time.monotonic_ns()
 
     def emulator_log(self) -> str:
         return (self.graph.logs / "emulator.log").read_text(encoding="utf-8", errors="replace")
@@ -303,6 +326,29 @@ class RigRun:
         if self.emulator is not None:
             self._emulator_log.close()
 
+    def attack(self) -> Callable[[], dict[str, Any]]:
+        """Start ``--attack``'s senders (module docstring), one thread per port; a function that
+        waits for them and gives what each sent."""
+        # The forged frames claim the device's next numbers: about one per period since its start.
+        first_seq = (time.monotonic_ns() - self.emulator_started_ns) // 2_000_000
+        sent: dict[str, Any] = {}
+
+        def one(port_name: str, seed: int) -> None:
+            summary = send_strays(("127.0.0.1", self.ports[port_name]), ATTACK_RATES_HZ[port_name], ATTACK_DURATION_S,
+                                  seed=seed, first_seq=int(first_seq))
+            sent[port_name] = {**dataclasses.asdict(summary), "total": summary.total}
+
+        threads = [threading.Thread(target=one, args=(name, seed), daemon=True)
+                   for seed, name in enumerate(ATTACK_RATES_HZ)]
+        for thread in threads:
+            thread.start()
+
+        def wait() -> dict[str, Any]:
+            for thread in threads:
+                thread.join()
+            return {"rates_hz": dict(ATTACK_RATES_HZ), "duration_s": ATTACK_DURATION_S, "sent": sent}
+        return wait
+
     # ------------------------------------------------------------------ results
     def results(self) -> dict[str, Any]:
         emulator = json.loads(self.emulator_report.read_text(encoding="utf-8"))
@@ -330,6 +376,16 @@ def run_failure(bridge: dict[str, Any] | None) -> str | None:
     if bridge.get("state") != "armed":
         return f"the bridge ended {bridge.get('state')}: {bridge.get('reason')}"
     return None
+
+
+def attack_drops(results: dict[str, Any]) -> dict[str, int]:
+    """The foreign datagrams dropped by source, per receiver: the bridge's sensor and camera
+    sockets, the emulator's command socket (a datagram lost in a full socket buffer is counted
+    by nobody: the sum may fall short of what was sent)."""
+    bridge, emulator = results.get("bridge") or {}, results.get("emulator") or {}
+    return {"host": int((bridge.get("sensor_drops") or {}).get("foreign_source", 0)),
+            "camera": int((bridge.get("vision_drops") or {}).get("foreign_source", 0)),
+            "device": int((emulator.get("command_drops") or {}).get("foreign_source", 0))}
 
 
 def deadline_miss_fraction(emulator: dict[str, Any]) -> float | None:
@@ -372,13 +428,16 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             compose: Sequence[str] = LOOP_NODES,
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
             device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
-            loop_host_params: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[str]]:
+            loop_host_params: dict[str, Any] | None = None, key_file: str | None = None,
+            attack: bool = False) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
-                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params)
+                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params,
+                 key_file=key_file)
     errors: list[str] = []
+    attacked: dict[str, Any] | None = None
     try:
         transport = "serial (pty)" if serial else "UDP"
         processes = (f"{', '.join(run.compose)} in one process" if run.compose else "one process per node") \
@@ -389,7 +448,12 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
         if not errors:
             time.sleep(settle_s)
             run.strike(impulse_Ns)
-            time.sleep(duration_s)
+            if attack:
+                started = time.monotonic()
+                attacked = run.attack()()
+                time.sleep(max(0.0, duration_s - (time.monotonic() - started)))
+            else:
+                time.sleep(duration_s)
         exits = run.graph.stop(list(run.nodes))
         for name, node_exit in exits.items():
             if not node_exit.clean:
@@ -398,6 +462,8 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
         if rc != 0:
             errors.append(f"rig_emulator exited with {rc} (see {run.graph.logs / 'emulator.log'})")
         results = run.results() if run.emulator_report.exists() else {}
+        if attacked is not None:
+            results["attack"] = {**attacked, "foreign_source_dropped": attack_drops(results)}
     finally:
         run.close()
     return results, errors
@@ -439,6 +505,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device-priority", type=number_in(0, 99, integer=True), default=DEVICE_PRIORITY, metavar="N",
                    help=f"the emulator's SCHED_FIFO priority, as a device's hardware timer; 0 = normal "
                         f"scheduling; [0, 99] ({DEVICE_PRIORITY})")
+    p.add_argument("--key-file", default=None, metavar="F",
+                   help="protocol version 2 with the key in F (mode 0600) on the emulator and the bridge")
+    p.add_argument("--attack", action="store_true",
+                   help=f"foreign datagrams for {ATTACK_DURATION_S:g} s from the strike on ("
+                        + ", ".join(f"{r:g} Hz to the {n} port" for n, r in ATTACK_RATES_HZ.items()) + ")")
     p.add_argument("--loop-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a loop host parameter (mmam_loop_host.node_params.LOOP_HOST_PARAMS), e.g. "
                         "switch_interval_s=0.005; repeatable")
@@ -484,14 +555,20 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
         lines.append(f"loop latency (arrival to send): p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, "
                      f"max {lat['max']:.3f} ms")
     if results.get("deadline_miss_fraction") is not None:
+        causes = ((results.get("emulator") or {}).get("deadline_trace") or {}).get("misses_by_cause")
         lines.append(f"deadline misses (device ticks without the previous frame's answer): "
-                     f"{100 * results['deadline_miss_fraction']:.2f} %")
+                     f"{100 * results['deadline_miss_fraction']:.2f} %" + (f", by cause {causes}" if causes else ""))
     e = results.get("emulator")
     if e:
         lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
-                     f"{e['watchdog_trips']}, late ticks {e['late_ticks']} of {e['ticks']} ({e.get('scheduling', 'normal')})")
+                     f"{e.get('watchdog_trips_in_run', e['watchdog_trips'])} while the host ran "
+                     f"({e['watchdog_trips']} in all), late ticks {e['late_ticks']} of {e['ticks']} ({e.get('scheduling', 'normal')})")
     if "counts_check" in results:
         lines.append(f"counts (bridge, injected): {results['counts_check']}")
+    if results.get("attack"):
+        a = results["attack"]
+        sent = {name: one["total"] for name, one in a["sent"].items()}
+        lines.append(f"attack: foreign datagrams sent {sent}, dropped as foreign {a['foreign_source_dropped']}")
     return lines
 
 
@@ -509,13 +586,15 @@ def _run(args: argparse.Namespace) -> int:
         raise ParameterError(f"argument --compose: only with --layout nodes (not {layout})")
     compose = LOOP_NODES if args.compose is None else args.compose
     own = loop_host_params(args.loop_param)
+    if args.key_file:
+        load_key(args.key_file)  # refused here, with the reason, before anything starts
     out = args.out or str(repo_root() / "output" / "rig" / time.strftime("%Y%m%d-%H%M%S"))
     results, errors = run_rig(args.mode, out, duration_s=args.duration, impulse_Ns=args.impulse,
                               settle_s=args.settle, faults=faults, fault_seed=args.fault_seed,
                               domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
                               serial=args.serial, camera=args.camera, compose=compose,
                               input_depth=args.input_depth, device_priority=args.device_priority, layout=layout,
-                              loop_host_params=own)
+                              loop_host_params=own, key_file=args.key_file, attack=args.attack)
     Path(out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
         if print_json(results, "run_rig", sort_keys=True):
