@@ -175,7 +175,8 @@ class DeadlineTrace:
         return {"misses_by_cause": causes, "send_late_ms": self.send_late.report(),
                 "answer_ms": self.answer.report(),
                 "first_missed_seqs": [seq for seq in self.first_missed if self._before_last_answer(seq)],
-                "latest_frame": {"seq": self.worst[1], "send_late_ms": self.worst[0] * 1e-6}, "device_late_threshold_ms": DEVICE_LATE_NS * 1e-6}
+                "latest_frame": {"seq": self.worst[1], "send_late_ms": self.worst[0] * 1e-6},
+                "device_late_threshold_ms": DEVICE_LATE_NS * 1e-6}
 
 SERIAL_BUFFER_BYTES = 64 * 36
 """The emulated UART's transmit buffer: 64 sensor frames (128 ms); beyond it frames are dropped."""

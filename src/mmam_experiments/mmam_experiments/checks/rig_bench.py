@@ -154,9 +154,11 @@ def summarise(runs: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
 def markdown(summary: dict[str, dict[str, dict[str, float]]], loads: Sequence[float], runs: int) -> str:
     """The table: one row per variant, ``median [min, max]`` over the runs."""
     head = ("| variant (runs: " + str(runs) + ") | latency p50 [ms] | p99 [ms] | max [ms] | deadline misses | "
-            "of them the emulator's | emulator late ticks | final \\|y\\| / peak | rms y [mm] | loop CPU [cores] | recorder drops |")
+            "of them the emulator's | emulator late ticks | final \\|y\\| / peak | rms y [mm] | loop CPU [cores] | "
+            "recorder drops |")
     lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|"]
-    formats = {"late_tick_fraction": "{:.1%}", "deadline_miss_fraction": "{:.2%}", "device_late_fraction": "{:.2%}", "final_over_peak": "{:.3f}",
+    formats = {"late_tick_fraction": "{:.1%}", "deadline_miss_fraction": "{:.2%}", "device_late_fraction": "{:.2%}",
+               "final_over_peak": "{:.3f}",
                "loop_cpu_share": "{:.2f}", "recorder_drops": "{:.0f}", "latency_p99_ms": "{:.2f}",
                "latency_max_ms": "{:.2f}"}
     for name, stats in summary.items():

@@ -408,14 +408,15 @@ def loop_latency_ms(bridge: dict[str, Any]) -> dict[str, float]:
 
 
 def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, Any]:
-    """The bridge's sensor counts against what the emulator injected. Frames still in flight
+    """The bridge's sensor counts against what the emulator injected (the foreign datagrams of
+    ``--attack`` are not the device's: ``attack`` counts them). Frames still in flight
     when the bridge stopped (sent after its last one received) cannot be known lost: the
     difference ``unseen`` is reported, not hidden."""
     frames, drops, injected = bridge["sensor_frames"], bridge["sensor_drops"], emulator["sensor_faults"]
     return {
         "duplicate": [frames["duplicate"], injected["duplicated"]],
         "late": [frames["late"], injected["reordered"]],
-        "corrupt_dropped": [sum(drops.values()), injected["corrupted"]],
+        "corrupt_dropped": [sum(n for reason, n in drops.items() if reason != "foreign_source"), injected["corrupted"]],
         "lost": [frames["lost"], injected["lost"] + injected["corrupted"]],
         "unseen": injected["frames"] - frames["received"] - frames["lost"],
     }
@@ -562,7 +563,8 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
     if e:
         lines.append(f"emulator: injected {e['sensor_faults']}, commands {e['commands']}, watchdog trips "
                      f"{e.get('watchdog_trips_in_run', e['watchdog_trips'])} while the host ran "
-                     f"({e['watchdog_trips']} in all), late ticks {e['late_ticks']} of {e['ticks']} ({e.get('scheduling', 'normal')})")
+                     f"({e['watchdog_trips']} in all), late ticks {e['late_ticks']} of {e['ticks']} "
+                     f"({e.get('scheduling', 'normal')})")
     if "counts_check" in results:
         lines.append(f"counts (bridge, injected): {results['counts_check']}")
     if results.get("attack"):
