@@ -39,6 +39,7 @@ from mmam_bridge.errors import BridgeError
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, read_frame_log
 from mmam_bridge.node_params import default_calibration_file
 from mmam_bridge.protocol import Kind, SensorFrame, VisionFrame, decode
+from mmam_bridge.bridge_core import Peers
 from mmam_bridge.transport import UdpTransport
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
 from mmam_common.rig.params import load_rig_parameters
@@ -64,8 +65,11 @@ class RestCapture:
     n_camera: int
 
 
-def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes] | tuple[str, bytes, object]]) -> RestCapture:
-    """A :class:`RestCapture` from ``(channel, bytes)`` datagrams (junk dropped).
+def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes] | tuple[str, bytes, object]],
+                           peers: Peers | None = None) -> RestCapture:
+    """A :class:`RestCapture` from ``(channel, bytes[, source])`` datagrams (junk dropped; with
+    ``peers``, a datagram from anyone but its channel's pinned peer too: a stranger's frames must
+    not set the calibration's offsets).
 
     Raises
     ------
@@ -74,7 +78,13 @@ def capture_from_datagrams(datagrams: Iterable[tuple[str, bytes] | tuple[str, by
     """
     sensors: list[SensorFrame] = []
     camera: list[VisionFrame] = []
-    for channel, data, *_ in datagrams:
+    for channel, data, *rest in datagrams:
+        if peers is not None:
+            pinned = peers.device if channel == "device" else peers.camera
+            source = rest[0] if rest else None
+            # No sender known (a serial line's log, a version-1 log): nothing to check.
+            if pinned is not None and source is not None and source != pinned:
+                continue
         frame = decode(data, Kind.SENSOR if channel == "device" else Kind.VISION)
         if isinstance(frame, SensorFrame):
             sensors.append(frame)
@@ -125,12 +135,13 @@ def calibrate(home: RestCapture, nominal: Calibration, meters_per_motor_rad: flo
     return cal, notes
 
 
-def _from_log(path: str) -> RestCapture:
-    return capture_from_datagrams(("device" if r.direction == DEVICE_TO_HOST else "camera", r.data)
-                                  for r in read_frame_log(path) if r.direction in (DEVICE_TO_HOST, CAMERA_TO_HOST))
+def _from_log(path: str, peers: Peers) -> RestCapture:
+    return capture_from_datagrams((("device" if r.direction == DEVICE_TO_HOST else "camera", r.data, r.source)
+                                   for r in read_frame_log(path) if r.direction in (DEVICE_TO_HOST, CAMERA_TO_HOST)),
+                                  peers)
 
 
-def _listen(listen_port: int, camera_port: int, seconds: float) -> RestCapture:
+def _listen(listen_port: int, camera_port: int, seconds: float, peers: Peers) -> RestCapture:
     transport = UdpTransport("127.0.0.1", listen_port, camera_port, "127.0.0.1", 1)
     datagrams: list[tuple[str, bytes] | tuple[str, bytes, object]] = []
     try:
@@ -139,7 +150,7 @@ def _listen(listen_port: int, camera_port: int, seconds: float) -> RestCapture:
             datagrams += transport.receive(0.05)
     finally:
         transport.close()
-    return capture_from_datagrams(datagrams)
+    return capture_from_datagrams(datagrams, peers)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -153,6 +164,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seconds", type=positive_seconds, default=2.0, help="live capture length [s] (2)")
     p.add_argument("--listen-port", type=int_in_range(1024, 65535), default=47101)
     p.add_argument("--camera-port", type=int_in_range(1024, 65535), default=47102)
+    p.add_argument("--device-source-port", type=int_in_range(1024, 65535), default=47100,
+                   help="the device's port (127.0.0.1), as the bridge's device_port: frames from anyone else "
+                        "are ignored (47100)")
+    p.add_argument("--camera-source-port", type=int_in_range(1024, 65535), default=47104,
+                   help="the camera's source port (127.0.0.1), as the bridge's camera_source_port: frames from "
+                        "anyone else are ignored (47104)")
     p.add_argument("--nominal", default=None, help="sensitivities from this calibration (default config's)")
     p.add_argument("--rig-file", default="", help="rig YAML for r / N (default config/rig.yaml)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
@@ -161,16 +178,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         nominal = load_calibration(args.nominal or default_calibration_file())
         rig = load_rig_parameters(args.rig_file or None)
+        peers = Peers(("127.0.0.1", args.device_source_port), ("127.0.0.1", args.camera_source_port))
         if args.log:
-            home = _from_log(args.log)
-            second = _from_log(args.second_log) if args.second_log else None
+            home = _from_log(args.log, peers)
+            second = _from_log(args.second_log, peers) if args.second_log else None
         else:
-            home = _listen(args.listen_port, args.camera_port, args.seconds)
+            home = _listen(args.listen_port, args.camera_port, args.seconds, peers)
             second = None
             if args.second:
                 print("calibrate: move the slide at least 10 mm to another rest position, then press Enter", flush=True)
                 sys.stdin.readline()
-                second = _listen(args.listen_port, args.camera_port, args.seconds)
+                second = _listen(args.listen_port, args.camera_port, args.seconds, peers)
         cal, notes = calibrate(home, nominal, rig.meters_per_motor_rad, second)
         save_calibration(args.out, cal, "Written by `calibrate` (mmam_bridge) with the rig at rest.\n" + "\n".join(notes))
     except (BridgeError, ParameterError) as exc:

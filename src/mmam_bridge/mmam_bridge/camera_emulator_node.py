@@ -5,7 +5,9 @@ the device clock; UDP on ``camera_port``, loopback), maps the exposure to ROS ti
 (:class:`~mmam_bridge.clock_map.ClockMapper` on those frames), renders a mono8
 ``sensor_msgs/Image`` of the landmark there (:func:`~mmam_bridge.landmark.render_landmark`: blur,
 noise, and a dropout when the emulator's camera lost it or with ``dropout_probability``) and
-publishes it on ``mmam/camera/image`` stamped at the exposure, at the camera's rate.
+publishes it on ``mmam/camera/image`` stamped at the exposure, at the camera's rate. Frames
+from any sender but the pinned camera (``127.0.0.1:camera_source_port``) are dropped and
+counted (``foreign_source``), as the bridge does.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ class CameraEmulatorNode(Node):
         self.values, self.camera = camera_model(declare_and_read(self, CAMERA_EMULATOR_PARAMS))
         self._rng = np.random.default_rng(self.values["seed"])
         self.clock = ClockMapper(block=50, blocks=20)
-        self.counts = {"frames": 0, "dropped": 0, "published": 0, "junk": 0}
+        self.counts = {"frames": 0, "dropped": 0, "published": 0, "junk": 0, "foreign_source": 0}
+        self.peer = ("127.0.0.1", int(self.values["camera_source_port"]))
         self.transport = transport or UdpTransport("127.0.0.1", self.values["camera_port"], 0, "127.0.0.1", 1)
         self._pub = self.create_publisher(Image, topics.CAMERA_IMAGE, qos.SENSOR_QOS)
         self._running = True
@@ -53,7 +56,10 @@ class CameraEmulatorNode(Node):
                 if not self._running:
                     return
                 continue
-            for _channel, data, *_ in datagrams:
+            for _channel, data, source in datagrams:
+                if source != self.peer:  # only the pinned camera (docs/hardware_protocol.md, "Peers")
+                    self.counts["foreign_source"] += 1
+                    continue
                 frame = decode(data, Kind.VISION)
                 if isinstance(frame, Drop):
                     self.counts["junk"] += 1

@@ -22,6 +22,8 @@ CAMERA_VISION_PARAMS = (
 
 CAMERA_EMULATOR_PARAMS = (
     ParamSpec("camera_port", 47102, 1024, 65535, "", "UDP port of the rig emulator's camera frames (loopback)"),
+    ParamSpec("camera_source_port", 47104, 1024, 65535, "",
+              "the camera's source port: frames from any other sender are dropped (foreign_source), as the bridge does"),
     ParamSpec("width", 640, 16, 8192, "px", "image width"),
     ParamSpec("height", 480, 16, 8192, "px", "image height"),
     ParamSpec("radius_px", 8.0, 1.0, 200.0, "px", "landmark disc radius"),

@@ -74,3 +74,27 @@ def test_the_tool_writes_the_yaml_from_frame_logs(tmp_path, capsys):
         main(["--out", str(out)])
     assert exit_info.value.code == 2
     assert "give exactly one of --log or --listen" in capsys.readouterr().err
+
+
+def test_a_strangers_frames_do_not_set_the_offsets(tmp_path):
+    """Pinned peers: frames from another port (another encoder count and offsets) are ignored,
+    in a live capture as in a frame log; without a sender (a serial line's log) nothing is checked."""
+    from mmam_bridge.bridge_core import Peers
+
+    device, camera, stranger = ("127.0.0.1", 47100), ("127.0.0.1", 47104), ("127.0.0.1", 40001)
+    forged = [("device", encode(SensorFrame(k, k * 2_000_000, 4.0, 1.0, 777, 0)), stranger) for k in range(1, 200)]
+    honest = [(channel, data, device if channel == "device" else camera) for channel, data in _rest(1.0)]
+    mixed = [d for pair in zip(honest, forged) for d in pair] + honest[len(forged):]
+    peers = Peers(device, camera)
+    assert capture_from_datagrams(mixed, peers) == capture_from_datagrams(honest, peers)
+    with pytest.raises(BridgeError, match="the encoder moved"):
+        capture_from_datagrams(mixed)  # unpinned, the stranger's counts get in
+    writer = FrameLogWriter(tmp_path / "mixed.log")
+    for channel, data, source in mixed:
+        writer.write(DEVICE_TO_HOST if channel == "device" else CAMERA_TO_HOST, 0, data, source)
+    writer.close()
+    out = tmp_path / "cal.yaml"
+    assert main(["--out", str(out), "--log", str(writer.path)]) == 0
+    assert load_calibration(out).encoder_home_counts == DEVICE.encoder_home_counts
+    assert main(["--out", str(out), "--log", str(writer.path), "--device-source-port", "40001"]) == 0
+    assert load_calibration(out).encoder_home_counts == 777  # the pinned port decides whose frames count

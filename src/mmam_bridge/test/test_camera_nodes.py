@@ -9,7 +9,7 @@ from rclpy.node import Node
 from mmam_bridge.camera_emulator_node import CameraEmulatorNode
 from mmam_bridge.camera_vision_node import CameraVisionNode
 from mmam_bridge.protocol import VisionFrame, encode
-from mmam_bridge.transport import QueueTransport
+from mmam_bridge.transport import Datagram, QueueTransport
 from mmam_common.rig.stamps import stamp_to_ns
 from mmam_common.ros import qos, topics
 from mmam_msgs.msg import VisionPosition
@@ -30,7 +30,9 @@ def test_emulated_camera_images_become_vision_samples(graph):
         fake.inbox.put(("camera", encode(VisionFrame(j, j * 30_000_000, 320.0 + 2000.0 * y, 0.0, True))))
     fake.inbox.put(("camera", encode(VisionFrame(4, 4 * 30_000_000, 0.0, 0.0, False))))  # a dropout
     fake.inbox.put(("camera", b"junk"))
-    assert graph.spin_until(lambda: len(got) == 4, wall_timeout_s=60)
+    # A stranger's frame, well formed, claiming another position: dropped before it is decoded.
+    fake.inbox.put(Datagram("camera", encode(VisionFrame(5, 5 * 30_000_000, 900.0, 0.0, True)), ("127.0.0.1", 40001)))
+    assert graph.spin_until(lambda: len(got) == 4 and camera.counts["foreign_source"] == 1, wall_timeout_s=60)
     for msg, y in zip(got, positions):
         assert msg.valid and abs(msg.position - y) < 0.1e-3
     assert not got[3].valid and math.isnan(got[3].position)

@@ -219,7 +219,8 @@ class RigRun:
             params["bridge"]["key_file"] = str(key_file)
         if camera == "image":
             params["bridge"]["camera_port"] = 0
-            params["camera"] = {"use_sim_time": False, "camera_port": self.ports["camera"]}
+            params["camera"] = {"use_sim_time": False, "camera_port": self.ports["camera"],
+                                "camera_source_port": self.ports["camera-source"]}
             params["camera_vision"] = {"use_sim_time": False}
         self.params = params
         self._write_params()
