@@ -34,12 +34,12 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from mmam_bridge.bridge_core import Peers
 from mmam_bridge.calibration import Calibration, load_calibration, save_calibration
 from mmam_bridge.errors import BridgeError
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, read_frame_log
 from mmam_bridge.node_params import default_calibration_file
 from mmam_bridge.protocol import Kind, SensorFrame, VisionFrame, decode
-from mmam_bridge.bridge_core import Peers
 from mmam_bridge.transport import UdpTransport
 from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_seconds
 from mmam_common.rig.params import load_rig_parameters
