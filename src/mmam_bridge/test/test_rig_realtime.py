@@ -140,3 +140,22 @@ def test_the_serial_path_over_a_pty_closes_the_loop(tmp_path):
     # Frames the emulated UART dropped (host too slow to read) are lost, not corrupt:
     assert b["sensor_frames"]["lost"] <= e["serial"]["overruns"]
     assert results["metrics"]["peak_y_m"] > 0
+
+
+def test_an_attack_of_foreign_datagrams_changes_no_command_and_disarms_nothing(tmp_path):
+    """Issue 21: foreign frames and random datagrams for a second from the strike on; the attacked
+    run's frame log, replayed through the cores as received and without the foreign datagrams,
+    gives the same commands, and they are the live loop's."""
+    from mmam_loop_host.replay_loop import compare, settings_from_params
+
+    results, errors = run_rig("mmam", tmp_path / "run", duration_s=4.5, attack=True)
+    assert errors == [] and not results["failed"]
+    attack = results["attack"]
+    assert attack["sent"]["host"]["total"] == 5000 and attack["sent"]["host"]["send_errors"] == 0
+    # Every foreign datagram that reached a socket is dropped by source (a full socket buffer
+    # could lose some before anyone reads them: at most what was sent).
+    for port, dropped in attack["foreign_source_dropped"].items():
+        assert 0 < dropped <= attack["sent"][port]["total"]
+    report = compare(tmp_path / "run" / "frames.log", settings_from_params(tmp_path / "run" / "params.yaml"))
+    assert report["as_received"]["foreign"] > 0
+    assert report["same_commands"] and report["same_as_logged"]

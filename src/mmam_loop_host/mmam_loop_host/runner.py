@@ -11,14 +11,16 @@ hands off; another thread publishes and drops when busy). Per datagram, in this 
    thread; the node's requests are taken in this thread, by :attr:`LoopRunner.after_receive`,
    between two frames);
 3. the command frame is sent: nothing of ROS, the logger, the disk or the collector is before it;
-4. the output and the frame-log records go to a :class:`Sink` (the loop process's
-   :class:`~mmam_loop_host.loop_process.ChannelOut`): bounded, drop-oldest, every drop counted,
-   never blocking.
+4. the output (when there is one) and the frame-log records go to a :class:`Sink` (the loop
+   process's :class:`~mmam_loop_host.loop_process.ChannelOut`): bounded, drop-oldest, every drop
+   counted, never blocking. A datagram from a sender that is not the pinned peer produces
+   nothing to publish (the core drops it): only its frame-log record is handed off.
 
 Counted (:meth:`LoopRunner.report`, on ``/diagnostics`` by the node): the latency from arrival to
 send (p50 / p99 / max), *late answers* (a sensor frame whose command went out after
 ``period_ns``, or after the next sensor frame had already arrived), *overruns* (a frame whose
-work, hand-off included, took longer than ``period_ns``), the hand-off drops, the collector's
+work, hand-off included, took longer than ``period_ns``), *foreign datagrams* (from a sender
+that is not the pinned peer; not sensor frames, not a backlog), the hand-off drops, the collector's
 passes after start-up and their longest pause, the thread's scheduling and CPU time.
 """
 
@@ -144,7 +146,7 @@ class LoopRunner:
         self.lock = threading.Lock()
         self.latencies_ns: deque[int] = deque(maxlen=LATENCY_WINDOW)
         self.counts = {"sensor_frames": 0, "camera_frames": 0, "commands_sent": 0, "late_answers": 0,
-                       "overruns": 0, "backlog_frames": 0, "receive_errors": 0}
+                       "overruns": 0, "backlog_frames": 0, "receive_errors": 0, "foreign_datagrams": 0}
         self.scheduling = "not started"
         self.cpu_s = 0.0
         self.wall_s = 0.0
@@ -186,7 +188,10 @@ class LoopRunner:
             return
         arrival = self._steady()
         now = self._now()
-        sensors = sum(1 for datagram in datagrams if datagram.channel == "device")
+        # The pinned device's frames only: a stranger's datagrams (dropped by the core) are
+        # neither sensor frames nor a backlog (docs/hardware_protocol.md, "Peers").
+        device, camera = self.core.bridge.peers.device, self.core.bridge.peers.camera
+        sensors = sum(1 for d in datagrams if d.channel == "device" and (device is None or d.source == device))
         if sensors > 1:
             self.counts["backlog_frames"] += sensors - 1
         seen = 0
@@ -196,7 +201,10 @@ class LoopRunner:
             for frame in out.frames:
                 self.transport.send(frame)
             sent = self._steady()
-            if channel == "device":
+            pinned = device if channel == "device" else camera
+            if pinned is not None and source != pinned:
+                self.counts["foreign_datagrams"] += 1
+            elif channel == "device":
                 seen += 1
                 self.counts["sensor_frames"] += 1
                 if out.commands:
@@ -207,7 +215,8 @@ class LoopRunner:
                         self.counts["late_answers"] += 1
             else:
                 self.counts["camera_frames"] += 1
-            if self.outputs is not None:
+            if self.outputs is not None and (out.sample is not None or out.vision is not None or out.commands
+                                             or out.estimates):
                 self.outputs.put(out)
             if self.frame_log is not None:
                 self.frame_log.put((DEVICE_TO_HOST if channel == "device" else CAMERA_TO_HOST, now, data, source))
