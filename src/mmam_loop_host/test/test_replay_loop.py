@@ -10,6 +10,7 @@ from replay import record, settings
 from mmam_bridge.bridge_core import Peers
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, FrameLogWriter, read_frame_log
 from mmam_bridge.protocol import Kind, SensorFrame, VisionFrame, decode, encode
+from mmam_loop_host.loop_core import LoopCore
 from mmam_loop_host.replay_loop import compare, logged_commands, main, replay_commands, settings_from_params
 
 STRANGER = ("127.0.0.1", 40001)
@@ -69,3 +70,33 @@ def test_the_tool_refuses_what_it_cannot_read(tmp_path, capsys):
     assert "no 'loop_host: ros__parameters:' section" in capsys.readouterr().err
     with pytest.raises(Exception, match="no 'loop_host"):
         settings_from_params(params)
+
+
+def test_a_strangers_datagrams_in_a_device_silence_do_not_decide_when_it_is_lost(tmp_path):
+    """80 ms without device frames (past the bridge's 50 ms sensor timeout): the stranger's
+    datagrams every millisecond of it must not run the bridge's timer, so the loss, its zero
+    commands and the disarm come at the same datagram with or without them."""
+    clean = record(tmp_path / "clean.log", "mmam", frames=300)
+    records = list(read_frame_log(clean))
+    device_times = [r.t_ns for r in records if r.direction == DEVICE_TO_HOST]
+    silence = (device_times[150], device_times[190])
+    log = FrameLogWriter(tmp_path / "silent_attacked.log")
+    injected = 0
+    for r in records:
+        if r.direction == DEVICE_TO_HOST and silence[0] <= r.t_ns < silence[1]:
+            continue
+        if r.direction == DEVICE_TO_HOST and r.t_ns == silence[1]:
+            for t in range(silence[0], silence[1], 1_000_000):
+                log.write(DEVICE_TO_HOST, t, encode(SensorFrame(1, 0, 0.0, 0.0, 0, 0)), STRANGER)
+                injected += 1
+        log.write(r.direction, r.t_ns, r.data, r.source)
+    log.close()
+    s = settings("mmam", auto_arm=True, sensor_timeout_s=0.05)  # the rig's timeout (the recording's is 1 s)
+    report = compare(tmp_path / "silent_attacked.log", s)
+    assert report["as_received"]["foreign"] == injected == 80
+    assert report["same_commands"]
+    lost = LoopCore(s)
+    for r in read_frame_log(tmp_path / "silent_attacked.log"):
+        if r.direction == DEVICE_TO_HOST and r.source != STRANGER:
+            lost.on_datagram("device", r.data, r.t_ns, r.t_ns, r.source)
+    assert lost.bridge.counts["device_lost"] == 1  # the silence did pass the timeout
