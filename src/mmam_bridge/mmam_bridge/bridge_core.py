@@ -254,6 +254,14 @@ class BridgeCore:
         self._estop_held = False
 
     # ------------------------------------------------------------------ sensors
+    def from_peer(self, channel: str, source: tuple[str, int] | None) -> bool:
+        """Whether a datagram on ``channel`` (``device`` or ``camera``) from ``source`` comes from
+        its pinned peer (or the channel has none). A caller runs :meth:`on_tick` after a device
+        datagram only if it does: a stranger's datagrams must not decide when a silent device
+        is declared lost."""
+        pinned = self.peers.device if channel == "device" else self.peers.camera
+        return pinned is None or source == pinned
+
     def _foreign(self, drops: DropCounts, pinned: tuple[str, int] | None, source: tuple[str, int] | None,
                  n: int) -> bool:
         if pinned is None or source == pinned:

@@ -116,7 +116,8 @@ class BridgeNode(Node):
                             if self._auto_arm and self.core.state == SafetyState.DISARMED:
                                 ok, _ = self.core.arm(now)
                                 self._auto_arm = not ok
-                        self._send(self.core.on_tick(now), now)
+                        if self.core.from_peer("device", source):
+                            self._send(self.core.on_tick(now), now)
                     else:
                         vision = self.core.on_vision_datagram(data, now, source)
                         if vision is not None:

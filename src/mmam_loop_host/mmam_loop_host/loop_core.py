@@ -343,12 +343,9 @@ class LoopCore:
                 self._command_frames(out, now_ns)
             return out
         sample = self.bridge.on_sensor_datagram(data, now_ns, source)
-        pinned = self.bridge.peers.device
-        if sample is None and pinned is not None and source != pinned:
-            # Dropped by source (and counted) by the bridge core. Nor does it run the bridge's
-            # timer: a stranger's datagrams must not decide when a silent device is declared
-            # lost (the device's own frames and the loop's tick do).
-            return out
+        if not self.bridge.from_peer("device", source):
+            return out  # dropped (counted) by the bridge core, and no run of its timer
+
         if sample is not None:
             out.sample = sample
             if self._auto_arm and self.bridge.state == SafetyState.DISARMED:

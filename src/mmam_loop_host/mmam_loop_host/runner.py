@@ -190,8 +190,8 @@ class LoopRunner:
         now = self._now()
         # The pinned device's frames only: a stranger's datagrams (dropped by the core) are
         # neither sensor frames nor a backlog (docs/hardware_protocol.md, "Peers").
-        device, camera = self.core.bridge.peers.device, self.core.bridge.peers.camera
-        sensors = sum(1 for d in datagrams if d.channel == "device" and (device is None or d.source == device))
+        bridge = self.core.bridge
+        sensors = sum(1 for d in datagrams if d.channel == "device" and bridge.from_peer("device", d.source))
         if sensors > 1:
             self.counts["backlog_frames"] += sensors - 1
         seen = 0
@@ -201,8 +201,7 @@ class LoopRunner:
             for frame in out.frames:
                 self.transport.send(frame)
             sent = self._steady()
-            pinned = device if channel == "device" else camera
-            if pinned is not None and source != pinned:
+            if not bridge.from_peer(channel, source):
                 self.counts["foreign_datagrams"] += 1
             elif channel == "device":
                 seen += 1
