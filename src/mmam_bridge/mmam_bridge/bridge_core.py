@@ -29,7 +29,7 @@ import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from mmam_bridge.calibration import Calibration
 from mmam_bridge.clock_map import ClockMapper
@@ -57,7 +57,7 @@ VISION_QUIET_NS = 100_000_000
 vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
 
 __all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers",
-           "network_exposure"]
+           "network_exposure", "foreign_drops", "foreign_warning"]
 
 
 def network_exposure(environ: Mapping[str, str]) -> str:
@@ -167,6 +167,18 @@ def _quantiles_ms(values: deque[int]) -> dict[str, float]:
         return ordered[min(n - 1, int(p * n))] / 1e6
 
     return {"n": n, "p50_ms": q(0.5), "p99_ms": q(0.99), "max_ms": ordered[-1] / 1e6}
+
+
+def foreign_drops(report: dict[str, Any]) -> int:
+    """Datagrams dropped as ``foreign_source`` in a :meth:`BridgeCore.report` (sensor and camera)."""
+    return sum(int(report.get(key, {}).get("foreign_source", 0)) for key in ("sensor_drops", "vision_drops"))
+
+
+def foreign_warning(count: int, last_source: tuple[str, int] | None = None) -> str:
+    """The warning of the bridge and the loop host when foreign datagrams were dropped."""
+    last = f" (last from {last_source})" if last_source is not None else ""
+    return (f"{count} datagrams from foreign sources dropped{last}: only the pinned device and camera are taken "
+            "(docs/hardware_protocol.md, \"Peers\")")
 
 
 class BridgeCore:

@@ -23,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample, network_exposure
+from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample, foreign_warning, network_exposure
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter
 from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
@@ -38,6 +38,11 @@ from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAc
 
 REPORT_PREFIX = "bridge: report "
 """Start of the JSON line the node prints at exit (its counts)."""
+
+DIAGNOSTIC_LEVELS = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
+                     SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
+                     SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}
+"""The ``/diagnostics`` level of each bridge state (the bridge node's and the loop host's)."""
 
 
 def _flatten(prefix: str, value: Any) -> list[tuple[str, str]]:
@@ -193,8 +198,7 @@ class BridgeNode(Node):
         foreign = self.core.sensor_drops.by_reason["foreign_source"] + self.core.vision_drops.by_reason["foreign_source"]
         if foreign != self._foreign_seen:
             self._foreign_seen = foreign
-            self._warn("warning", f"{foreign} datagrams from foreign sources dropped (last from "
-                       f"{self.core.last_foreign_source}): only the pinned device and camera are taken", 5.0)
+            self._warn("warning", foreign_warning(foreign, self.core.last_foreign_source), 5.0)
 
     def _after_events(self) -> None:
         new = []
@@ -214,10 +218,7 @@ class BridgeNode(Node):
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: hardware bridge"
         status.hardware_id = "mmam_bridge"
-        level = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
-                 SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
-                 SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}[state]
-        status.level = level
+        status.level = DIAGNOSTIC_LEVELS[state]
         status.message = f"{state}: {report['reason']}"
         status.values = [KeyValue(key=k, value=val) for k, val in _flatten("", report)]
         array = DiagnosticArray()

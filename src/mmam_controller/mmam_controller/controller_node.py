@@ -46,15 +46,15 @@ from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
 from mmam_common.ros.node_main import spin_node
 from mmam_common.ros.ros_params import declare_and_read, on_change
-from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
+from mmam_controller.controller import ControlStep, EngageGate, LqrController
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
     DESIGN_PARAMS,
     design_from_values,
 )
-from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
-from mmam_controller.step_rules import plausible, step_status
+from mmam_controller.reference import SetpointSchedule
+from mmam_controller.step_rules import ControllerSteps, plausible
 from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
@@ -97,16 +97,14 @@ class ControllerNode(Node):
         self.rig = load_rig_parameters(v["rig_file"] or None)
         self.limits = load_input_limits(v["rig_file"] or None)
         self.clock_guard = guard_clock(self)
-        self.core: LqrController = design_from_values(self.rig, v)
-        self.gate = EngageGate(v["engage_position_std"])
-        self._period_s: float = v["period_s"]
+        self.stage = ControllerSteps(v, self.rig, self.limits)
+        """The step, design, engage gate and setpoints (shared with the loop host's core)."""
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         timeout_ns = int(round(v["input_timeout_s"] * 1e9))
         self.lockstep = LockstepInputs(timeout_ns)
         self.freshness = FreshnessWatchdog(timeout_ns, self._steady_ns())
         self._latest: dict[str, Any] = {}
         self._latest_invalid: dict[str, str] = {}
-        self._invalid: dict[int, list[str]] = {}
         self.stamp_rules = {kind: StampRule(s_to_ns(v["period_s"]), int(v["max_ahead_periods"])) for kind in INPUT_KINDS}
         self.implausible = dict.fromkeys(INPUT_KINDS, 0)
         """Inputs rejected by the plausibility limits or for their frame, per kind."""
@@ -117,16 +115,9 @@ class ControllerNode(Node):
         self._last_command_sent_ns = 0
         self.resends_skipped = 0
         """Repeats not answered: within RESEND_MIN_INTERVAL_NS of the last send (a burst)."""
-        self.rejected_inputs = 0
         self.watchdog_steps = 0
-        self.steps = 0
-        self.redesigns = 0
         self._last_status_state: int | None = None
         self.status_published = 0
-        self.setpoints = SetpointSchedule()
-        self.rejected_setpoints = 0
-        """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
-        self._setpoint_notices: list[str] = []
 
         self._command_pub = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, qos.STATUS_QOS)
@@ -149,6 +140,38 @@ class ControllerNode(Node):
             f"{self.core.gain.lqr.spectral_radius:.6f}, observer {self.core.observer.gain.error_spectral_radius:.6f}"
         )
 
+    # ------------------------------------------------------------------ the stage's state
+    @property
+    def core(self) -> LqrController:
+        """The current design."""
+        return self.stage.core
+
+    @property
+    def gate(self) -> EngageGate:
+        return self.stage.gate
+
+    @property
+    def setpoints(self) -> SetpointSchedule:
+        return self.stage.setpoints
+
+    @property
+    def steps(self) -> int:
+        return self.stage.steps
+
+    @property
+    def redesigns(self) -> int:
+        return self.stage.redesigns
+
+    @property
+    def rejected_inputs(self) -> int:
+        """Input entries the core ignored (non-finite, or implausible and so replaced by NaN)."""
+        return self.stage.rejected_inputs
+
+    @property
+    def rejected_setpoints(self) -> int:
+        """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
+        return self.stage.rejected_setpoints
+
     # ------------------------------------------------------------------ parameters
     def _apply_parameters(self, proposed: dict[str, Any]) -> None:
         changed = {k for k in proposed if proposed[k] != self.values[k]}
@@ -157,12 +180,8 @@ class ControllerNode(Node):
             raise ParameterError(f"{fixed[0]}: cannot be changed at run time (restart the node)")
         if not changed:
             return
-        new_core = design_from_values(self.rig, proposed)  # raises: refused, old gain kept
-        if new_core.mode == self.core.mode:
-            new_core.take_state_from(self.core)
-        self.core = new_core
-        self.values = dict(proposed)
-        self.redesigns += 1
+        new_core = self.stage.redesign(proposed)  # raises: refused, old gain kept
+        self.values = self.stage.values
         self.get_logger().info(
             f"controller: re-designed ({', '.join(sorted(changed))}); spectral radius "
             f"{new_core.gain.lqr.spectral_radius:.6f}"
@@ -195,7 +214,7 @@ class ControllerNode(Node):
         if self.values["sync_mode"] != "lockstep":
             return
         if invalid:
-            self._invalid.setdefault(stamp_ns, []).append(invalid)
+            self.stage.note_invalid(stamp_ns, invalid)
         decision = self.lockstep.add(kind, stamp_ns, value, now)
         if decision is None:
             return
@@ -235,17 +254,9 @@ class ControllerNode(Node):
         self._input("estimate", msg, (msg.position, msg.velocity, covariance))
 
     def _on_setpoint(self, msg: Setpoint) -> None:
-        try:
-            if msg.header.frame_id != FRAMES["truth"]:
-                raise SetpointError(f"setpoint refused: frame {msg.header.frame_id!r} is not {FRAMES['truth']!r}")
-            reference = check_setpoint(msg.position, msg.velocity, travel_m=self.limits.slide_travel,
-                                       max_rate_mps=self.limits.velocity)
-            self.setpoints.add(stamp_to_ns(msg.header.stamp), reference)
-        except SetpointError as exc:
-            self.rejected_setpoints += 1
-            if len(self._setpoint_notices) < 3:  # the first few in the status; all counted
-                self._setpoint_notices.append(str(exc))
-            self.get_logger().warning(f"{exc} (previous setpoint kept)", throttle_duration_sec=1.0)
+        refused = self.stage.setpoint(stamp_to_ns(msg.header.stamp), msg.position, msg.velocity, msg.header.frame_id)
+        if refused:
+            self.get_logger().warning(f"{refused} (previous setpoint kept)", throttle_duration_sec=1.0)
 
     def _on_lvdt(self, msg: LvdtStroke) -> None:
         self._input("lvdt", msg, (msg.stroke,))
@@ -255,27 +266,10 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ stepping
     def _compute(self, stamp_ns: int, values: dict[str, Any], invalid: list[str] | None = None) -> None:
-        if invalid is None:
-            invalid = self._invalid.pop(stamp_ns, [])
-        for stamp in [s for s in self._invalid if s < stamp_ns]:
-            del self._invalid[stamp]
-        y, y_dot, p_yy = values["estimate"]
-        (stroke,), (slide,) = values["lvdt"], values["encoder"]
-        measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
-        engaged = self.gate.ready(float(p_yy))
-        reference = self.setpoints.at(stamp_ns)
-        if engaged:
-            step = self.core.update(measurement, self._period_s, reference)
-        else:
-            step = self.core.observe(measurement, self._period_s)
-        self.steps += 1
-        self.rejected_inputs += step.rejected_inputs
-        notices, self._setpoint_notices = self._setpoint_notices, []
-        state, reason = step_status(step, (y, y_dot, stroke, slide), float(p_yy), engaged, self.gate, invalid, notices)
-        self._publish(stamp_ns, step, state, reason)
+        self._publish(*self.stage.compute(stamp_ns, values, invalid))
 
     def _zero(self, stamp_ns: int, reason: str, state: int = ControllerStatus.STATE_WATCHDOG) -> None:
-        step = self.core.coast(self._period_s)
+        step = self.core.coast(self.stage.period_s)
         if state == ControllerStatus.STATE_WATCHDOG:
             self.watchdog_steps += 1
             self.log_throttled("warning", f"watchdog: {reason}", 1.0)

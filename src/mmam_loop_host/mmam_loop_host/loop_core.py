@@ -32,20 +32,27 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample
 from mmam_bridge.node_params import BRIDGE_PARAMS, BridgeSettings, bridge_settings
 from mmam_common.rig.params import RigParameters, load_rig_parameters
-from mmam_common.rig.plausibility import FRAMES, InputLimits, load_input_limits
+from mmam_common.rig.plausibility import InputLimits, load_input_limits
 from mmam_common.rig.stamps import s_to_ns
 from mmam_common.rig.time_rule import StampRule, TimeVerdict
 from mmam_common.rig.validation import ParameterError, ParamSpec, validate_values
-from mmam_controller.controller import ControlStep, EngageGate, LqrController, Measurement
+from mmam_controller.controller import LqrController
 from mmam_controller.inputs import INPUT_KINDS, LockstepInputs, StepDecision
-from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
-from mmam_controller.reference import SetpointError, SetpointSchedule, check_setpoint
-from mmam_controller.step_rules import STATE_INVALID_INPUT, STATE_OK, STATE_WAITING, STATE_WATCHDOG, plausible, step_status
+from mmam_controller.node_params import CONTROLLER_PARAMS
+from mmam_controller.step_rules import (
+    STATE_INVALID_INPUT,
+    STATE_OK,
+    STATE_WAITING,
+    STATE_WATCHDOG,
+    ControllerOutput,
+    ControllerSteps,
+    plausible,
+)
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_estimator.kalman import Estimate
 
@@ -102,16 +109,6 @@ def loop_settings(values: dict[str, dict[str, Any]]) -> LoopSettings:
     rig_file = checked["controller"]["rig_file"] or None
     return LoopSettings(bridge, checked["estimator"], checked["controller"], load_rig_parameters(rig_file),
                         load_input_limits(rig_file))
-
-
-class ControllerOutput(NamedTuple):
-    """One controller step: what the controller node publishes on ``mmam/command`` and
-    ``mmam/controller/status``."""
-
-    stamp_ns: int
-    step: ControlStep
-    state: int
-    reason: str
 
 
 class LoopOutput:
@@ -176,60 +173,24 @@ class _EstimatorStage:
         return [] if stamp is None else self.core.vision(stamp, position, valid, steady_ns)
 
 
-class _ControllerStage:
-    """The controller node's lockstep path (time rule, plausibility, lockstep assembly, engage
-    gate, setpoints, status) around the controller core."""
+class _ControllerStage(ControllerSteps):
+    """The controller node's lockstep path (time rule, plausibility, lockstep assembly and
+    watchdog) around the step it shares with the node (:class:`ControllerSteps`: design, engage
+    gate, setpoints, status)."""
 
     def __init__(self, values: dict[str, Any], rig: RigParameters, limits: InputLimits) -> None:
-        self.values = values
-        self.rig = rig
-        self.limits = limits
-        self.core: LqrController = design_from_values(rig, values)
-        self.gate = EngageGate(values["engage_position_std"])
-        self.period_s: float = values["period_s"]
+        super().__init__(values, rig, limits)
         self.lockstep = LockstepInputs(int(round(values["input_timeout_s"] * 1e9)))
         self.rules = {kind: StampRule(s_to_ns(values["period_s"]), int(values["max_ahead_periods"]))
                       for kind in INPUT_KINDS}
         self.implausible = dict.fromkeys(INPUT_KINDS, 0)
-        self.setpoints = SetpointSchedule()
-        self.rejected_setpoints = 0
-        self.rejected_inputs = 0
         self.watchdog_steps = 0
-        self.steps = 0
-        self.redesigns = 0
-        self._invalid: dict[int, list[str]] = {}
-        self._setpoint_notices: list[str] = []
-
-    def redesign(self, proposed: dict[str, Any]) -> None:
-        """A run-time change of design parameters (the controller node's ``_apply_parameters``);
-        raises ParameterError (old gain kept) when the design fails."""
-        new_core = design_from_values(self.rig, proposed)
-        if new_core.mode == self.core.mode:
-            new_core.take_state_from(self.core)
-        self.core = new_core
-        self.values = dict(proposed)
-        self.redesigns += 1
 
     @property
     def rejected_inputs_total(self) -> int:
         """As the controller node's ``rejected_inputs_total``."""
         return (self.rejected_inputs + self.lockstep.late_inputs + self.rejected_setpoints
                 + sum(rule.rejected for rule in self.rules.values()))
-
-    def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_ok: bool, frame_id: str) -> str:
-        """A ``mmam/setpoint`` message; '' if taken, else the reason it was refused (counted)."""
-        try:
-            if not frame_ok:
-                raise SetpointError(f"setpoint refused: frame {frame_id!r} is not {FRAMES['truth']!r}")
-            reference = check_setpoint(position, velocity, travel_m=self.limits.slide_travel,
-                                       max_rate_mps=self.limits.velocity)
-            self.setpoints.add(stamp_ns, reference)
-        except SetpointError as exc:
-            self.rejected_setpoints += 1
-            if len(self._setpoint_notices) < 3:
-                self._setpoint_notices.append(str(exc))
-            return str(exc)
-        return ""
 
     def _plausible(self, kind: str, value: tuple[float, ...]) -> tuple[tuple[float, ...], str]:
         out, reason = plausible(self.limits, kind, value)
@@ -246,7 +207,7 @@ class _ControllerStage:
             self.lockstep.resync(kind, stamp_ns)
         value, invalid = self._plausible(kind, value)
         if invalid:
-            self._invalid.setdefault(stamp_ns, []).append(invalid)
+            self.note_invalid(stamp_ns, invalid)
         decision = self.lockstep.add(kind, stamp_ns, value, steady_ns)
         if decision is not None:
             out.append(self._decide(decision))
@@ -258,27 +219,9 @@ class _ControllerStage:
 
     def _decide(self, decision: StepDecision) -> ControllerOutput:
         if decision.compute:
-            return self._compute(decision.stamp_ns, decision.values)
+            return self.compute(decision.stamp_ns, decision.values)
         self.watchdog_steps += 1
         return ControllerOutput(decision.stamp_ns, self.core.coast(self.period_s), STATE_WATCHDOG, decision.reason)
-
-    def _compute(self, stamp_ns: int, values: dict[str, Any]) -> ControllerOutput:
-        invalid = self._invalid.pop(stamp_ns, [])
-        for stamp in [s for s in self._invalid if s < stamp_ns]:
-            del self._invalid[stamp]
-        y, y_dot, p_yy = values["estimate"]
-        (stroke,), (slide,) = values["lvdt"], values["encoder"]
-        measurement = Measurement(float(y), float(y_dot), float(stroke), float(slide))
-        engaged = self.gate.ready(float(p_yy))
-        if engaged:
-            step = self.core.update(measurement, self.period_s, self.setpoints.at(stamp_ns))
-        else:
-            step = self.core.observe(measurement, self.period_s)
-        self.steps += 1
-        self.rejected_inputs += step.rejected_inputs
-        notices, self._setpoint_notices = self._setpoint_notices, []
-        state, reason = step_status(step, (y, y_dot, stroke, slide), float(p_yy), engaged, self.gate, invalid, notices)
-        return ControllerOutput(stamp_ns, step, state, reason)
 
 
 class LoopCore:
@@ -394,4 +337,4 @@ class LoopCore:
 
     def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_id: str) -> str:
         """``mmam/setpoint``; '' if taken, else why refused."""
-        return self._controller.setpoint(stamp_ns, position, velocity, frame_id == FRAMES["truth"], frame_id)
+        return self._controller.setpoint(stamp_ns, position, velocity, frame_id)

@@ -46,8 +46,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import SafetyState, _quantiles_ms, network_exposure
-from mmam_bridge.bridge_node import REPORT_PREFIX, _flatten
+from mmam_bridge.bridge_core import _quantiles_ms, foreign_drops, foreign_warning, network_exposure
+from mmam_bridge.bridge_node import DIAGNOSTIC_LEVELS, REPORT_PREFIX, _flatten
 from mmam_bridge.frame_log import FrameLogWriter
 from mmam_bridge.transport import Transport
 from mmam_common.rig.plausibility import FRAMES
@@ -377,15 +377,12 @@ class LoopHostNode(Node):
         state = counts["state"]
         name = self.get_fully_qualified_name()
         bridge = DiagnosticStatus(name=f"{name}: hardware bridge", hardware_id="mmam_bridge")
-        bridge.level = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
-                        SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
-                        SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}[state]
+        bridge.level = DIAGNOSTIC_LEVELS[state]
         bridge.message = f"{state}: {counts['reason']}"
-        foreign = sum(int(counts.get(key, {}).get("foreign_source", 0)) for key in ("sensor_drops", "vision_drops"))
+        foreign = foreign_drops(counts)
         if foreign > self._foreign_seen:
             self._foreign_seen = foreign
-            self.get_logger().warning(f"{foreign} datagrams from foreign sources dropped: only the pinned device "
-                                      "and camera are taken (docs/hardware_protocol.md, \"Peers\")")
+            self.get_logger().warning(foreign_warning(foreign))
         bridge.values = [KeyValue(key=k, value=v) for k, v in _flatten("", {key: counts[key] for key in (
             "state", "reason", "commands", "sensor_frames", "sensor_drops", "vision_frames", "vision_drops")
             if key in counts})]

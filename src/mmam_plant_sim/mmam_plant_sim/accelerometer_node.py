@@ -15,22 +15,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.node import Node
-
-from mmam_common.rig.stamps import stamp_to_ns
-from mmam_common.ros import qos, topics
-from mmam_common.ros.clock_guard import guard_clock
-from mmam_common.ros.endpoint_reporter import EndpointReporter
-from mmam_common.ros.log_throttle import ThrottledLog
+from mmam_common.ros import topics
 from mmam_common.ros.node_main import spin_node
-from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import PlantState, TipAcceleration
-from mmam_plant_sim.lockstep import StampFilter, StampVerdict, check_period
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration
+from mmam_plant_sim.truth_sensor_node import TruthSensorNode
 
 
-class AccelerometerNode(Node):
+class AccelerometerNode(TruthSensorNode):
     """Tip accelerometer on the truth stream; see the module docstring.
 
     Parameters
@@ -47,41 +40,26 @@ class AccelerometerNode(Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("accelerometer", **kwargs)
-        self.log_throttled = ThrottledLog(self.get_logger())
-        self.values = declare_and_read(self, ACCEL_PARAMS)
+        super().__init__("accelerometer", ACCEL_PARAMS, TipAcceleration, topics.SENSOR_ACCEL, "tip_acceleration",
+                         **kwargs)
         v = self.values
         self.sensor = Accelerometer(noise_std=v["noise_std"], bias=v["bias"], seed=v["seed"])
         self.decimation = v["decimation"]
         self.sampling: str = v["sampling"]
         self._period_mean = PeriodMeanAcceleration()
-        self.filter = StampFilter(check_period(v["period_s"]))
-        self.clock_guard = guard_clock(self)
-        self.published = 0
-        self.ignored = 0
         self._last: TipAcceleration | None = None
         self._last_ns: int | None = None
-        self._pub = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
-        self.create_subscription(PlantState, topics.TRUTH, self._on_truth, qos.SENSOR_QOS)
-        self.endpoint_reporter = EndpointReporter(self)
-        apply_or_refuse(self, ACCEL_PARAMS, self.values, {
+        self._changeable({
             "noise_std": lambda x: setattr(self.sensor, "noise_std", float(x)),
             "bias": lambda x: setattr(self.sensor, "bias", float(x)),
         })
 
-    def _on_truth(self, truth: PlantState) -> None:
-        t_ns = stamp_to_ns(truth.header.stamp)
-        verdict = self.filter.check(t_ns, truth.tip_acceleration)
-        if verdict is StampVerdict.DUPLICATE:
-            # The plant re-sent a step after a lockstep timeout: re-send the same sample.
-            if self._last is not None and self._last_ns == t_ns:
-                self._pub.publish(self._last)
-                self.published += 1
-            return
-        if verdict is not StampVerdict.NEW:
-            self.ignored += 1
-            self.log_throttled("warning", f"truth stamped {t_ns} ns ignored ({verdict.value})", 1.0)
-            return
+    def _on_duplicate(self, t_ns: int) -> None:
+        # The plant re-sent a step after a lockstep timeout: re-send the same sample.
+        if self._last is not None and self._last_ns == t_ns:
+            self._publish(self._last)
+
+    def _sample(self, truth: PlantState, t_ns: int) -> None:
         if (self.filter.accepted - 1) % self.decimation:
             return
         msg = TipAcceleration()
@@ -92,8 +70,7 @@ class AccelerometerNode(Node):
             true_acceleration = self._period_mean.update(t_ns, truth.tip_velocity, true_acceleration)
         msg.acceleration = float(self.sensor.sample(true_acceleration))
         self._last, self._last_ns = msg, t_ns
-        self._pub.publish(msg)
-        self.published += 1
+        self._publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:
