@@ -59,6 +59,18 @@ def publish(publisher, cls, k: int) -> None:
     publisher.publish(message)
 
 
+def kill(process: subprocess.Popen, timeout_s: float | None = 30) -> None:
+    """SIGKILL the process group of ``process`` and wait for it."""
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=timeout_s)
+
+
+def reap(process: subprocess.Popen) -> None:
+    """Kill ``process`` if it still runs (a test's ``finally``)."""
+    if process.poll() is None:
+        kill(process, None)
+
+
 def wait_for_subscriber(harness, publisher, process) -> None:
     ok = harness.spin_until(lambda: publisher.get_subscription_count() >= 1 or process.poll() is not None,
                             wall_timeout_s=60)
@@ -83,12 +95,9 @@ def test_sigkill_loses_at_most_the_last_half_second(tmp_path, storage):
                 k += 1
                 time.sleep(0.002)  # pacing of the 2 ms stream, not a correctness wait
             kill_ns = time.time_ns()
-            os.killpg(recorder.pid, signal.SIGKILL)
-            recorder.wait(timeout=30)
+            kill(recorder)
     finally:
-        if recorder.poll() is None:
-            os.killpg(recorder.pid, signal.SIGKILL)
-            recorder.wait()
+        reap(recorder)
     assert not (bag / "metadata.yaml").exists()
     with pytest.raises(BagError, match="not closed cleanly"):
         list(read_messages(bag))
@@ -130,9 +139,7 @@ def test_sigint_and_sigterm_close_the_bag_cleanly(tmp_path, signum):
         os.killpg(recorder.pid, signum)
         out, err = recorder.communicate(timeout=60)
     finally:
-        if recorder.poll() is None:
-            os.killpg(recorder.pid, signal.SIGKILL)
-            recorder.wait()
+        reap(recorder)
     assert recorder.returncode == 0, err
     assert "Traceback" not in err
     contents = inspect_bag(bag)
@@ -181,12 +188,9 @@ def test_estimate_bag_recover_reads_a_killed_recorders_bag_as_bag_check_repair_d
                 time.sleep(0.002)  # pacing of the 2 ms stream, not a correctness wait
             # Condition, not a sleep: the first 300 samples are on disk (flushed), then kill.
             assert harness.spin_until(lambda: len(inspect_bag(bag).messages) >= 300, wall_timeout_s=60)
-            os.killpg(recorder.pid, signal.SIGKILL)
-            recorder.wait(timeout=30)
+            kill(recorder)
     finally:
-        if recorder.poll() is None:
-            os.killpg(recorder.pid, signal.SIGKILL)
-            recorder.wait()
+        reap(recorder)
     assert not (bag / "metadata.yaml").exists()
     repaired = tmp_path / "repaired"
     shutil.copytree(bag, repaired)

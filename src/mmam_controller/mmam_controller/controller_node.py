@@ -46,14 +46,13 @@ from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
 from mmam_common.ros.node_main import spin_node
 from mmam_common.ros.ros_params import declare_and_read, on_change
-from mmam_controller.controller import ControlStep, EngageGate, LqrController
+from mmam_controller.controller import ControlStep
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
 from mmam_controller.node_params import (  # noqa: F401 (re-exported)
     CONTROLLER_PARAMS,
     DESIGN_PARAMS,
     design_from_values,
 )
-from mmam_controller.reference import SetpointSchedule
 from mmam_controller.step_rules import ControllerSteps, plausible
 from mmam_msgs.msg import (
     ActuatorCommand,
@@ -73,6 +72,16 @@ most one command per 10 ms (docs/reliability.md)."""
 
 STATUS_IDLE_EVERY = 50
 """Steps between status messages when ``mmam/controller/status`` has no subscriber (10 Hz at 2 ms)."""
+
+
+class _FromStage:
+    """A read-only attribute of the node that is its :class:`ControllerSteps` stage's."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, node: Any, owner: type | None = None) -> Any:
+        return getattr(node.stage, self.name)
 
 
 class ControllerNode(Node):
@@ -140,37 +149,14 @@ class ControllerNode(Node):
             f"{self.core.gain.lqr.spectral_radius:.6f}, observer {self.core.observer.gain.error_spectral_radius:.6f}"
         )
 
-    # ------------------------------------------------------------------ the stage's state
-    @property
-    def core(self) -> LqrController:
-        """The current design."""
-        return self.stage.core
-
-    @property
-    def gate(self) -> EngageGate:
-        return self.stage.gate
-
-    @property
-    def setpoints(self) -> SetpointSchedule:
-        return self.stage.setpoints
-
-    @property
-    def steps(self) -> int:
-        return self.stage.steps
-
-    @property
-    def redesigns(self) -> int:
-        return self.stage.redesigns
-
-    @property
-    def rejected_inputs(self) -> int:
-        """Input entries the core ignored (non-finite, or implausible and so replaced by NaN)."""
-        return self.stage.rejected_inputs
-
-    @property
-    def rejected_setpoints(self) -> int:
-        """Setpoints refused (non-finite, outside the travel, wrong frame, too many pending)."""
-        return self.stage.rejected_setpoints
+    # The stage's state, read as the node's own (tests, the impulse experiment).
+    core = _FromStage()  # the current design (LqrController)
+    gate = _FromStage()
+    setpoints = _FromStage()
+    steps = _FromStage()
+    redesigns = _FromStage()
+    rejected_inputs = _FromStage()  # input entries the core ignored (non-finite, or implausible: NaN)
+    rejected_setpoints = _FromStage()  # refused: non-finite, outside the travel, wrong frame, too many pending
 
     # ------------------------------------------------------------------ parameters
     def _apply_parameters(self, proposed: dict[str, Any]) -> None:

@@ -7,6 +7,7 @@ from scipy import signal
 from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.physical import actuator_transfer_function, base_transfer_function
 from mmam_ident.prbs import PrbsSignal
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 SAMPLE_TIME = 0.002
 N_SAMPLES = 4000  # 8 s, the paper's record
@@ -16,6 +17,24 @@ N_ESTIMATION = 1000  # the first 2 s
 @pytest.fixture(scope="session")
 def rig():
     return load_rig_parameters()
+
+
+@pytest.fixture(scope="session")
+def plant_stroke_run():
+    """A function ``run(rig, **hold) -> (u, stroke)``: the paper's +/-1 V PRBS (2 ms, 8 s) on the
+    coil of the linear plant simulator of ``rig`` held as ``hold`` says (``hold_base=True`` or
+    ``hold_housing=True``), and the noise-free LVDT stroke [V, m]."""
+
+    def run(rig, **hold):
+        u = PrbsSignal(1.0, N_SAMPLES).samples()
+        plant = PlantSimulator(rig, options=NonlinearOptions.linear(), **hold)
+        y = np.empty(u.size)
+        y[0] = plant.outputs().stroke
+        for k in range(u.size - 1):
+            y[k + 1] = plant.step(SAMPLE_TIME, u[k], 0.0).stroke
+        return u, y
+
+    return run
 
 
 def discretize(num, den, sample_time=SAMPLE_TIME):

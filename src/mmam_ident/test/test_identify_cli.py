@@ -85,16 +85,8 @@ def test_single_model_and_orders_text_output(eq20_bag, capsys):
     assert "not matched" in out and "second-order" in out  # na = 3 has no Eq. 20 match
 
 
-def test_rig_model_refinement_on_the_held_slide_plant(tmp_path, capsys, rig):
-    from mmam_ident.prbs import PrbsSignal
-    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
-
-    u = PrbsSignal(1.0, 4000).samples()
-    plant = PlantSimulator(rig, options=NonlinearOptions.linear(), hold_base=True)
-    y = np.empty(u.size)
-    y[0] = plant.outputs().stroke
-    for k in range(u.size - 1):
-        y[k + 1] = plant.step(0.002, u[k], 0.0).stroke
+def test_rig_model_refinement_on_the_held_slide_plant(tmp_path, capsys, rig, plant_stroke_run):
+    u, y = plant_stroke_run(rig, hold_base=True)
     y += np.random.default_rng(2).normal(0.0, 2e-6, u.size)
     bag = tmp_path / "plant"
     write_experiment_bag(bag, u, y)
@@ -229,24 +221,16 @@ def test_topic_spec_syntax():
     assert str(parse_topic_spec("mmam/truth:tip_position", "base")) == "mmam/truth:tip_position"
 
 
-def _bench_bag(path, rig, seed=5, noise=0.02):
+def _bench_bag(path, rig, plant_stroke_run, seed=5, noise=0.02):
     """The Eq. 20 bench through the plant (housing on a fixed mount): +/-1 V PRBS, 2 ms, 8 s."""
-    from mmam_ident.prbs import PrbsSignal
-    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
-
-    u = PrbsSignal(1.0, 4000).samples()
-    plant = PlantSimulator(rig, options=NonlinearOptions.linear(), hold_housing=True)
-    y = np.empty(u.size)
-    y[0] = plant.outputs().stroke
-    for k in range(u.size - 1):
-        y[k + 1] = plant.step(0.002, u[k], 0.0).stroke
+    u, y = plant_stroke_run(rig, hold_housing=True)
     y += np.random.default_rng(seed).normal(0.0, noise * y.std(), u.size)
     write_experiment_bag(path, u, y)
     return path
 
 
 @pytest.mark.parametrize("variant", ["table1", "other"])
-def test_the_eq20_bench_is_identified_right_with_the_default_options(tmp_path, capsys, rig, variant):
+def test_the_eq20_bench_is_identified_right_with_the_default_options(tmp_path, capsys, rig, plant_stroke_run, variant):
     # Issue 11: the bench's bag, identified as a user would, gives Table 1 (or the other rig's
     # truth) within 1 % (Kt1, K1) and 5 % (total damping c); the structure is chosen from the data.
     import yaml as yaml_module
@@ -264,7 +248,7 @@ def test_the_eq20_bench_is_identified_right_with_the_default_options(tmp_path, c
         rig_file = tmp_path / "other.yaml"
         rig_file.write_text(yaml_module.safe_dump(document))
         truth = load_rig_parameters(rig_file)
-    bag = _bench_bag(tmp_path / "bench", truth)
+    bag = _bench_bag(tmp_path / "bench", truth, plant_stroke_run)
     params = tmp_path / "written.yaml"
     # identify knows only R1 and m_c of the truth: it is given the nominal rig file
     code, out, err = _run(capsys, ["--bag", bag, "--write-params", params, "--json"])

@@ -118,17 +118,9 @@ def test_writing_from_a_bad_rig_file_fails(rig, actuator_experiment, tmp_path):
         write_rig_yaml(bad, tmp_path / "out.yaml", estimate, "x")
 
 
-def test_plant_with_flexible_beam_biases_eq20_and_the_rig_model_fit_removes_it(rig):
+def test_plant_with_flexible_beam_biases_eq20_and_the_rig_model_fit_removes_it(rig, plant_stroke_run):
     """On the held-slide rig the beam bends: the 2nd-order match is off, the plant-model fit is not."""
-    from mmam_ident.prbs import PrbsSignal
-    from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
-
-    u = PrbsSignal(1.0, 4000).samples()
-    plant = PlantSimulator(rig, options=NonlinearOptions.linear(), hold_base=True)
-    y = np.empty(u.size)
-    y[0] = plant.outputs().stroke
-    for k in range(u.size - 1):
-        y[k + 1] = plant.step(0.002, u[k], 0.0).stroke
+    u, y = plant_stroke_run(rig, hold_base=True)
     np.testing.assert_allclose(simulate_rig_model(rig, "actuator", u, 0.002), y, atol=1e-3 * np.abs(y).max())
     y = y + np.random.default_rng(3).normal(0.0, 2e-6, y.size)
     eq20 = actuator_parameters(fit_oe(u[:N_ESTIMATION], y[:N_ESTIMATION]), rig)

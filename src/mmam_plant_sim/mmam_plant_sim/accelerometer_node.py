@@ -24,20 +24,9 @@ from mmam_plant_sim.truth_sensor_node import TruthSensorNode
 
 
 class AccelerometerNode(TruthSensorNode):
-    """Tip accelerometer on the truth stream; see the module docstring.
-
-    Parameters
-    ----------
-    **kwargs
-        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
-
-    Attributes
-    ----------
-    published : int
-        Samples published (re-sends of a duplicate truth stamp included).
-    ignored : int
-        Truth messages ignored (stamp older than the last one, or non-finite value).
-    """
+    """Tip accelerometer on the truth stream; see the module docstring. Keyword arguments and
+    counters as :class:`TruthSensorNode` (``published`` counts the re-sends of a duplicate truth
+    stamp too)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("accelerometer", ACCEL_PARAMS, TipAcceleration, topics.SENSOR_ACCEL, "tip_acceleration",

@@ -23,20 +23,8 @@ from mmam_plant_sim.truth_sensor_node import TruthSensorNode
 
 
 class VisionNode(TruthSensorNode):
-    """Landmark vision on the truth stream; see the module docstring.
-
-    Parameters
-    ----------
-    **kwargs
-        Passed to ``rclpy.node.Node`` (tests pass ``context=``).
-
-    Attributes
-    ----------
-    published : int
-        Vision samples published.
-    ignored : int
-        Truth messages ignored (older stamp, or non-finite position).
-    """
+    """Landmark vision on the truth stream; see the module docstring. Keyword arguments and
+    counters as :class:`TruthSensorNode`."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("vision", VISION_PARAMS, VisionPosition, topics.SENSOR_VISION, "tip_position", **kwargs)

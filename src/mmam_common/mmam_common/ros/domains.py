@@ -62,14 +62,22 @@ def claim_domain_id(start: int | None = None) -> tuple[int, IO[str] | None]:
     first = next_domain_id() if start is None else start
     for offset in range(100):
         domain = 1 + (first - 1 + offset) % 100
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
+        handle = _lock(domain)
+        if handle is not None:
+            return domain, handle
     return first, None
+
+
+def _lock(domain: int) -> IO[str] | None:
+    """The open lock file of ``domain`` with an exclusive, non-blocking ``flock`` taken, or None
+    when another process holds it."""
+    handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    return handle
 
 
 
@@ -90,13 +98,9 @@ def claim_run_domain(requested: int | None = None, candidates: Sequence[int] = R
     DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
     order = [requested] if requested is not None else random.sample(list(candidates), len(candidates))
     for domain in order:
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
+        handle = _lock(domain)
+        if handle is not None:
+            return domain, handle
     if requested is not None:
         raise RuntimeError(f"ROS domain {requested} is in use by another mmam run (lock {DOMAIN_LOCK_DIR}/{requested}.lock)")
     raise RuntimeError(f"every ROS domain {candidates[0]}-{candidates[-1]} is in use by other mmam runs")
