@@ -35,13 +35,6 @@ class Collector(Node):
         self.arm = self.create_client(Trigger, services.BRIDGE_ARM)
 
 
-def _call(graph, client):
-    assert graph.spin_until(client.service_is_ready, wall_timeout_s=30)
-    future = client.call_async(Trigger.Request())
-    assert graph.spin_until(future.done, wall_timeout_s=30)
-    return future.result()
-
-
 def test_bridge_node_publishes_commands_and_guards(graph):
     fake = QueueTransport()
     bridge = graph.add(BridgeNode(transport=fake, **graph.node_kwargs, parameter_overrides=[
@@ -76,7 +69,7 @@ def test_bridge_node_publishes_commands_and_guards(graph):
 
     first = command(3.0, 1.0)
     assert (first.coil_v, first.base_v, first.flags) == (0.0, 0.0, 0) and first.answers_seq == 3
-    response = _call(graph, c.arm)
+    response = graph.call(c.arm)
     assert response.success, response.message
     armed = command(25.0, -1.0)
     assert (armed.coil_v, armed.base_v, armed.flags & COMMAND_ARM) == (10.0, -1.0, COMMAND_ARM)
@@ -90,7 +83,7 @@ def test_bridge_node_publishes_commands_and_guards(graph):
     assert (zero.coil_v, zero.base_v, zero.flags) == (0.0, 0.0, 0)
     assert graph.spin_until(lambda: any("estop" in s.message for d in c.got["diagnostics"] for s in d.status),
                             wall_timeout_s=30)
-    refused = _call(graph, c.arm)
+    refused = graph.call(c.arm)
     assert not refused.success and "e-stop" in refused.message
     report = bridge.report()
     assert report["sensor_drops"]["bad_magic"] == 1 and report["commands"]["commands_non_finite"] == 1

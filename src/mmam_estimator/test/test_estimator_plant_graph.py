@@ -47,11 +47,13 @@ class _SineCommander(Node):
         if t_ns // T_NS <= self.answered:
             return
         self.answered = t_ns // T_NS
-        t = t_ns * 1e-9
-        msg = ActuatorCommand(coil_voltage=0.5 * math.sin(2 * math.pi * 7.0 * t),
-                              base_voltage=1.5 * math.sin(2 * math.pi * 1.0 * t))
+        msg = self._command(t_ns * 1e-9)
         set_stamp(msg.header.stamp, t_ns)
         self.command_pub.publish(msg)
+
+    def _command(self, t):
+        return ActuatorCommand(coil_voltage=0.5 * math.sin(2 * math.pi * 7.0 * t),
+                               base_voltage=1.5 * math.sin(2 * math.pi * 1.0 * t))
 
 
 def _run_lockstep_graph(graph, commander, stop_s, accel=(), vision=(), estimator=()):
@@ -136,15 +138,8 @@ class _HardCommander(_SineCommander):
 
     coil_amplitude_v = 2.0
 
-    def _on_truth(self, truth):
-        t_ns = stamp_to_ns(truth.header.stamp)
-        self.truth[t_ns] = truth
-        if t_ns // T_NS <= self.answered:
-            return
-        self.answered = t_ns // T_NS
-        msg = ActuatorCommand(coil_voltage=self.coil_amplitude_v * math.sin(2 * math.pi * 7.0 * t_ns * 1e-9))
-        set_stamp(msg.header.stamp, t_ns)
-        self.command_pub.publish(msg)
+    def _command(self, t):
+        return ActuatorCommand(coil_voltage=self.coil_amplitude_v * math.sin(2 * math.pi * 7.0 * t))
 
 
 def _end_stop_run(graph, sampling):

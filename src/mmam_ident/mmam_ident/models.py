@@ -420,23 +420,12 @@ def fit_oe(
 
     # Two consistent starts, each a few milliseconds: IV fails when the poles sit near
     # z = 1 (an integrating base), Steiglitz-McBride when the noise is strongly coloured.
-    results = [_run_least_squares(residual_and_jacobian, theta0, max_iterations) for theta0 in starts]
-    result = min(results, key=lambda r: r.cost)
-    b, f = parts(result.x)
-    residuals, jacobian = residual_and_jacobian(np.concatenate([b, f[1:]]))
-    variance = _scale(y.size, residuals, result.x.size)
-    return PolynomialModel(
-        kind="oe",
-        a=np.ones(1),
-        b=b.copy(),
-        c=np.ones(1),
-        f=f,
-        nk=nk,
-        sample_time=float(sample_time),
-        covariance=_covariance(jacobian, variance),
-        noise_variance=variance,
-        n_iterations=sum(int(r.nfev) for r in results),
-    )
+    def settled(theta: FloatArray) -> tuple[FloatArray, dict[str, FloatArray]]:
+        b, f = parts(theta)
+        return np.concatenate([b, f[1:]]), {"b": b.copy(), "f": f}
+
+    return _prediction_error_model("oe", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
+                                   sample_time)
 
 
 def fit_armax(
@@ -484,17 +473,38 @@ def fit_armax(
         columns += [-_lagged(e_c, i) for i in range(1, nc + 1)]
         return e, np.column_stack(columns)
 
+    def settled(theta: FloatArray) -> tuple[FloatArray, dict[str, FloatArray]]:
+        a, b, c = parts(theta)
+        return np.concatenate([a[1:], b, c[1:]]), {"a": a, "b": b.copy(), "c": c}
+
+    return _prediction_error_model("armax", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
+                                   sample_time)
+
+
+def _prediction_error_model(
+    kind: str,
+    residual_and_jacobian: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+    starts: list[FloatArray],
+    settled: Callable[[FloatArray], tuple[FloatArray, dict[str, FloatArray]]],
+    max_iterations: int,
+    n_samples: int,
+    nk: int,
+    sample_time: float,
+) -> PolynomialModel:
+    """The model of the lowest-cost least-squares run from ``starts``. ``settled(theta)`` gives the
+    parameters with the stabilised polynomials and those polynomials by name (the others are 1);
+    the covariance is the Gauss-Newton one at the settled parameters."""
     results = [_run_least_squares(residual_and_jacobian, theta0, max_iterations) for theta0 in starts]
     result = min(results, key=lambda r: r.cost)
-    a, b, c = parts(result.x)
-    residuals, jacobian = residual_and_jacobian(np.concatenate([a[1:], b, c[1:]]))
-    variance = _scale(y.size, residuals, result.x.size)
+    theta, polynomials = settled(result.x)
+    residuals, jacobian = residual_and_jacobian(theta)
+    variance = _scale(n_samples, residuals, result.x.size)
     return PolynomialModel(
-        kind="armax",
-        a=a,
-        b=b.copy(),
-        c=c,
-        f=np.ones(1),
+        kind=kind,
+        a=polynomials.get("a", np.ones(1)),
+        b=polynomials["b"],
+        c=polynomials.get("c", np.ones(1)),
+        f=polynomials.get("f", np.ones(1)),
         nk=nk,
         sample_time=float(sample_time),
         covariance=_covariance(jacobian, variance),

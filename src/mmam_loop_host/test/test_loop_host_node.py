@@ -57,13 +57,6 @@ class Peer(Node):
         self.parameters = self.create_client(SetParameters, "/loop_host/set_parameters")
 
 
-def _call(graph, client, request):
-    assert graph.spin_until(client.service_is_ready, wall_timeout_s=30)
-    future = client.call_async(request)
-    assert graph.spin_until(future.done, wall_timeout_s=30)
-    return future.result()
-
-
 def _overrides(tmp_path):
     values = {"fifo_priority": 0, "side_priority": 0}  # never real-time scheduling inside the test process
     for part, section in PARTS.items():
@@ -95,18 +88,18 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     assert sent and all(f.flags == 0 and f.coil_v == 0.0 and f.base_v == 0.0 for f in sent)
     # The arm service works like the bridge's (the sensors are live only while frames arrive:
     # here the arrival times are the host's own clock, so frames just received count).
-    response = _call(graph, peer.arm, Trigger.Request())
+    response = graph.call(peer.arm, Trigger.Request())
     assert response.success, response.message
     # E-stop service: a zero, disarmed frame at once.
     before = len(transport.sent)
-    assert _call(graph, peer.stop, Trigger.Request()).success
+    assert graph.call(peer.stop, Trigger.Request()).success
     assert graph.spin_until(lambda: len(transport.sent) > before, wall_timeout_s=30)
     zero = transport.sent[-1]
     assert (zero.coil_v, zero.base_v, zero.flags & COMMAND_ARM) == (0.0, 0.0, 0)
     # E-stop topic held: arming refused.
     peer.estop.publish(EStop(engaged=True))
     assert graph.spin_until(lambda: host.loop.core.bridge._estop_held, wall_timeout_s=30)
-    refused = _call(graph, peer.arm, Trigger.Request())
+    refused = graph.call(peer.arm, Trigger.Request())
     assert not refused.success and "e-stop" in refused.message
     # A setpoint of another frame is refused and counted.
     bad = Setpoint()
@@ -115,10 +108,10 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     assert graph.spin_until(lambda: host.loop.core.controller_stage.rejected_setpoints == 1, wall_timeout_s=30)
     # Run-time parameters: the design re-designs, everything else is refused.
     request = SetParameters.Request(parameters=[Parameter("controller.q1", value=2.0).to_parameter_msg()])
-    assert _call(graph, peer.parameters, request).results[0].successful
+    assert graph.call(peer.parameters, request).results[0].successful
     assert host.loop.core.controller_stage.redesigns == 1
     request = SetParameters.Request(parameters=[Parameter("estimator.gate_threshold", value=9.0).to_parameter_msg()])
-    result = _call(graph, peer.parameters, request).results[0]
+    result = graph.call(peer.parameters, request).results[0]
     assert not result.successful and "cannot be changed at run time" in result.reason
     # /diagnostics: the bridge, the estimator and the loop's counts.
     # (the publishing time has quantiles once a frame was published: a status of the first

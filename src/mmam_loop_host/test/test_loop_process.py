@@ -37,13 +37,6 @@ class Peer(Node):
 
 
 
-def _call(graph, client):
-    assert graph.spin_until(client.service_is_ready, wall_timeout_s=30)
-    future = client.call_async(Trigger.Request())
-    assert graph.spin_until(future.done, wall_timeout_s=30)
-    return future.result()
-
-
 def test_the_loop_process_answers_frames_and_requests(graph, tmp_path):
     frames = [r.data for r in read_frame_log(record(tmp_path / "frames.log", "base", frames=60))
               if r.direction == DEVICE_TO_HOST]
@@ -80,9 +73,9 @@ def test_the_loop_process_answers_frames_and_requests(graph, tmp_path):
     assert graph.spin_until(lambda: answered() >= set(range(1, len(frames) + 1)), wall_timeout_s=60)
     assert graph.spin_until(lambda: len(peer.commands) >= len(frames), wall_timeout_s=60)
     assert all(c.flags == 0 for c in got)  # disarmed start
-    response = _call(graph, peer.arm)
+    response = graph.call(peer.arm)
     assert response.success, response.message
-    assert _call(graph, peer.stop).success
+    assert graph.call(peer.stop).success
     assert graph.spin_until(lambda: drain() or host.counts.get("state") == "estop", wall_timeout_s=30)
     child = host.child
     graph.remove(host)

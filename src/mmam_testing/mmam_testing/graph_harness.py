@@ -8,6 +8,9 @@ adds the waits the tests use. Tests get one through the ``graph`` fixture
 
 from __future__ import annotations
 
+from typing import Any
+
+from rclpy.client import Client
 from rclpy.publisher import Publisher
 
 from mmam_common.ros.domains import DOMAIN_LOCK_DIR, claim_domain_id, next_domain_id
@@ -24,3 +27,12 @@ class GraphHarness(InProcessGraph):
         return self.spin_until(
             lambda: publisher.get_subscription_count() >= count, wall_timeout_s=wall_timeout_s
         )
+
+    def call(self, client: Client, request: Any = None, wall_timeout_s: float = 30.0) -> Any:
+        """Call the service of ``client`` (``request``, default an empty request of its type) and
+        spin until the response is in; return it. Asserts that the service appears and answers."""
+        assert self.spin_until(client.service_is_ready, wall_timeout_s=wall_timeout_s), f"{client.srv_name}: no service"
+        srv_type: Any = client.srv_type  # a generated service class (rclpy types it as a protocol)
+        future = client.call_async(srv_type.Request() if request is None else request)
+        assert self.spin_until(future.done, wall_timeout_s=wall_timeout_s), f"{client.srv_name}: no response"
+        return future.result()
