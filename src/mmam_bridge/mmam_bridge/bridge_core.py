@@ -266,25 +266,24 @@ class BridgeCore:
         self._estop_held = False
 
     # ------------------------------------------------------------------ sensors
-    def _foreign(self, drops: DropCounts, pinned: tuple[str, int] | None, source: tuple[str, int] | None,
-                 n: int) -> bool:
-        if pinned is None or source == pinned:
-            return False
-        drops.add(Drop(DropReason.FOREIGN_SOURCE, n))
-        self.last_foreign_source = source
-        return True
+    def _decoded(self, data: bytes, kind: Kind, drops: DropCounts, pinned: tuple[str, int] | None,
+                 source: tuple[str, int] | None) -> Any:
+        """The frame of a datagram from the pinned peer, or None (a foreign source, or a drop: counted)."""
+        if pinned is not None and source != pinned:
+            drops.add(Drop(DropReason.FOREIGN_SOURCE, len(data)))
+            self.last_foreign_source = source
+            return None
+        result = decode(data, kind, self.key)
+        if isinstance(result, Drop):
+            drops.add(result)
+            return None
+        return result
 
     def on_sensor_datagram(self, data: bytes, arrival_ns: int,
                            source: tuple[str, int] | None = None) -> SensorSample | None:
         """One datagram from ``source``; the sample to publish, or None (module docstring)."""
-        if self._foreign(self.sensor_drops, self.peers.device, source, len(data)):
-            return None
-        result = decode(data, Kind.SENSOR, self.key)
-        if isinstance(result, Drop):
-            self.sensor_drops.add(result)
-            return None
-        assert isinstance(result, SensorFrame)
-        return self.on_sensor_frame(result, arrival_ns)
+        frame = self._decoded(data, Kind.SENSOR, self.sensor_drops, self.peers.device, source)
+        return None if frame is None else self.on_sensor_frame(frame, arrival_ns)
 
     def on_sensor_frame(self, frame: SensorFrame, arrival_ns: int) -> SensorSample | None:
         arrival = self.sensor_seq.on_frame(frame.seq, int(arrival_ns), frame.boot)
@@ -323,13 +322,9 @@ class BridgeCore:
     def on_vision_datagram(self, data: bytes, arrival_ns: int,
                            source: tuple[str, int] | None = None) -> VisionSample | None:
         """One smart-camera datagram from ``source``; the vision sample (stamped at exposure), or None."""
-        if self._foreign(self.vision_drops, self.peers.camera, source, len(data)):
+        result: VisionFrame | None = self._decoded(data, Kind.VISION, self.vision_drops, self.peers.camera, source)
+        if result is None:
             return None
-        result = decode(data, Kind.VISION, self.key)
-        if isinstance(result, Drop):
-            self.vision_drops.add(result)
-            return None
-        assert isinstance(result, VisionFrame)
         if not self.vision_seq.on_frame(result.seq, int(arrival_ns), result.boot).fresh or not self.clock.ready:
             return None
         stamp = self.clock.map_only(result.exposure_ns)

@@ -35,7 +35,7 @@ import socket
 import sys
 import time
 import tty
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -131,6 +131,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truth-log", default=None, metavar="F", help="CSV of the true state of every tick")
     p.add_argument("--report", default=None, metavar="F", help="JSON report at exit")
     return p
+
+
+def _waiting(sock: socket.socket) -> Iterator[tuple[bytes, Any]]:
+    """The datagrams waiting on a non-blocking ``sock`` (and their sources), until none is left
+    or the socket reports an error."""
+    while True:
+        try:
+            yield sock.recvfrom(256)
+        except OSError:  # BlockingIOError (none left) and InterruptedError included
+            return
 
 
 class _Emulator:
@@ -235,26 +245,14 @@ class _Emulator:
                 chunk = b""
             for raw in self.serial_deframer.feed_bytes(chunk):
                 self._receive_datagram(raw, now_ns, t_dev)
-        while True:
-            try:
-                data, source = self.rx.recvfrom(256)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
+        for data, source in _waiting(self.rx):
             if source != self.host:
                 self.command_drops.add(Drop(DropReason.FOREIGN_SOURCE, len(data)))
                 continue
             self._receive_datagram(data, now_ns, t_dev)
         while self._inbox and self._inbox[0][0] <= now_ns:
             self._take(heapq.heappop(self._inbox)[2], t_dev)
-        while True:
-            try:
-                raw_request, source = self.control.recvfrom(256)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
+        for raw_request, source in _waiting(self.control):
             if source[0] != self.host[0]:
                 self.control_foreign += 1
                 continue

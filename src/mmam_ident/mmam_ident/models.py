@@ -278,19 +278,7 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, s
     theta, *_ = np.linalg.lstsq(phi, y, rcond=None)
     if np.linalg.matrix_rank(phi) < phi.shape[1]:
         raise IdentificationError("data: the regression is rank deficient (input not exciting enough for these orders)")
-    residuals = y - phi @ theta
-    variance = _scale(y.size, residuals, theta.size)
-    return PolynomialModel(
-        kind="arx",
-        a=np.concatenate([[1.0], theta[:na]]),
-        b=cast(FloatArray, theta[na:].copy()),
-        c=np.ones(1),
-        f=np.ones(1),
-        nk=nk,
-        sample_time=float(sample_time),
-        covariance=_covariance(phi, variance),
-        noise_variance=variance,
-    )
+    return _equation_error_model("arx", np.concatenate([[1.0], theta[:na]]), theta, phi, y, na, nk, sample_time)
 
 
 def fit_iv(
@@ -323,11 +311,19 @@ def fit_iv(
         if not np.all(np.isfinite(theta_new)):
             break
         theta = theta_new
+    return _equation_error_model("iv", _stabilise(np.concatenate([[1.0], theta[:na]])), theta, phi, y, na, nk,
+                                 sample_time)
+
+
+def _equation_error_model(kind: str, a: FloatArray, theta: NDArray[np.floating[Any]], phi: FloatArray, y: FloatArray, na: int,
+                          nk: int, sample_time: float) -> PolynomialModel:
+    """The model ``A y = B u`` with parameters ``theta`` (``a_1..a_na, b_0..``) fitted on the
+    regressors ``phi``: A as given, the residual variance and the covariance ``sigma^2 (Phi^T Phi)^-1``."""
     residuals = y - phi @ theta
     variance = _scale(y.size, residuals, theta.size)
     return PolynomialModel(
-        kind="iv",
-        a=_stabilise(np.concatenate([[1.0], theta[:na]])),
+        kind=kind,
+        a=a,
         b=cast(FloatArray, theta[na:].copy()),
         c=np.ones(1),
         f=np.ones(1),
