@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from mmam_common.cli import add_standard_options
+
 
 def make_stream(steps: int):
     import numpy as np
@@ -95,7 +97,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="mmam_bag vs rosbags: write and read time ratios")
     parser.add_argument("--steps", type=int, default=20000, help="2 ms steps (2 messages each)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     args = parser.parse_args(argv)
     if args.steps < 10 or args.repeats < 1:
         print("error: --steps must be >= 10 and --repeats >= 1", file=sys.stderr)

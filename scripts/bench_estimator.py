@@ -18,12 +18,12 @@ import numpy as np
 
 
 def _parse(argv):
-    from mmam_common.cli import ArgumentParser  # usage errors as one "error: ..." line, exit 2
+    from mmam_common.cli import ArgumentParser, add_standard_options  # usage errors as one "error: ..." line, exit 2
 
     parser = ArgumentParser(prog="bench_estimator", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="accelerometer samples per timed pass")
     parser.add_argument("--repeats", type=int, default=40, help="interleaved timed passes of each filter")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     args = parser.parse_args(argv)
     if args.steps < 100 or args.repeats < 1:
         parser.error("--steps must be >= 100 and --repeats >= 1")

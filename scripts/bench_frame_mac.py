@@ -15,14 +15,14 @@ import sys
 import time
 
 from mmam_bridge.protocol import CommandFrame, FrameKey, Kind, SensorFrame, decode, encode
-from mmam_common.cli import ArgumentParser, number_in
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in
 
 
 def _parse(argv):
     parser = ArgumentParser(prog="bench_frame_mac", description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=number_in(100, 10**7, integer=True), default=20_000, help="frames per pass")
     parser.add_argument("--repeats", type=number_in(1, 100, integer=True), default=5, help="interleaved passes")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     return parser.parse_args(argv)
 
 

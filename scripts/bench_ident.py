@@ -30,6 +30,7 @@ import warnings
 import numpy as np
 from scipy import signal
 
+from mmam_common.cli import add_standard_options
 from mmam_common.rig.params import load_rig_parameters
 from mmam_ident.models import fit_model, fit_percent
 from mmam_ident.physical import actuator_transfer_function
@@ -198,7 +199,7 @@ def markdown(results: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="timed fits per model (default 5)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         print("error: --repeats must be >= 1", file=sys.stderr)

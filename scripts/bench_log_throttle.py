@@ -17,12 +17,12 @@ import time
 
 
 def _parse(argv):
-    from mmam_common.cli import ArgumentParser, number_in
+    from mmam_common.cli import ArgumentParser, add_standard_options, number_in
 
     parser = ArgumentParser(prog="bench_log_throttle", description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=number_in(100, 10**6, integer=True), default=2000, help="calls per pass")
     parser.add_argument("--repeats", type=number_in(1, 100, integer=True), default=5, help="interleaved passes")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     return parser.parse_args(argv)
 
 

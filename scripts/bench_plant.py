@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from mmam_common.cli import add_standard_options
 from mmam_common.rig.params import load_rig_parameters
 from mmam_plant_sim.model import build_linear_model, discretize
 from mmam_plant_sim.simulator import BatchPlantSimulator, NonlinearOptions, PlantSimulator
@@ -41,7 +42,7 @@ def best_of(repeats: int, fn, steps: int) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true")
+    add_standard_options(parser, "json")
     parser.add_argument("--plants", type=int, default=2000)
     parser.add_argument("--steps", type=int, default=2000)
     args = parser.parse_args()

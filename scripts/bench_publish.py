@@ -18,11 +18,11 @@ import time
 
 
 def _parse(argv):
-    from mmam_common.cli import ArgumentParser, number_in
+    from mmam_common.cli import ArgumentParser, add_standard_options, number_in
 
     parser = ArgumentParser(prog="bench_publish", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=number_in(0.5, 60.0, "s"), default=3.0, help="timed run per case [s] (3)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_standard_options(parser, "json")
     return parser.parse_args(argv)
 
 
