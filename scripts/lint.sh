@@ -9,12 +9,9 @@
 #    the pure cores (the per-module overrides list them).
 # Assumes the set-up has run (scripts/test.sh does it first).
 set -uo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_env
 cd "$ROOT"
-set +u
-# shellcheck disable=SC1091
-source scripts/env.sh
-set -u
 status=0
 echo "lint: ruff"
 python -m ruff check src test scripts || status=1

@@ -10,7 +10,6 @@
 #
 # The work is done by `mmam_experiments run_rig` (--help for every option).
 set -eo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-# shellcheck disable=SC1091
-source "$ROOT/scripts/env.sh"
-exec "$ROOT/scripts/ros2run" mmam_experiments run_rig "$@"
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+mmam_env
+mmam_tool mmam_experiments run_rig "$@"

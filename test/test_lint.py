@@ -38,10 +38,3 @@ def test_mypy_finds_a_type_error_and_strict_finds_a_missing_annotation(tmp_path)
     assert _run("mypy", "--no-incremental", "untyped.py", cwd=tmp_path).returncode == 0
     strict = _run("mypy", "--no-incremental", "--strict", "untyped.py", cwd=tmp_path)
     assert strict.returncode == 1 and "no-untyped-def" in strict.stdout
-
-
-def test_test_sh_runs_the_lint():
-    text = (REPO / "scripts" / "test.sh").read_text()
-    assert "bash scripts/lint.sh" in text
-    lint = (REPO / "scripts" / "lint.sh").read_text()
-    assert "ruff check src test scripts" in lint and "mypy" in lint

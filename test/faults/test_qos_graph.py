@@ -6,7 +6,7 @@ reports must be the declared ones, with the declared profiles, and every publish
 subscription pair must be compatible (``rclpy.qos.qos_check_compatible``). Discovery carries
 reliability, durability and deadline, not history and depth (local to an endpoint): those
 are the declaration's. The table in
-docs/interfaces.md is :func:`mmam_common.ros.qos_table.markdown` (checked here and by reproduce).
+docs/interfaces.md is :func:`mmam_common.ros.qos_table.markdown` (checked by test/test_docs_and_scripts.py and by reproduce).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 
 from mmam_common.ros import topics
-from mmam_common.ros.qos_table import ENDPOINTS, PROFILES, Endpoint, describe, markdown
+from mmam_common.ros.qos_table import ENDPOINTS, PROFILES, Endpoint, describe
 
 ROOT = Path(__file__).resolve().parents[2]
 REPORTING = {"recorder", "controller", "estimator", "prbs", "accelerometer", "vision", "beam_view"}  # EndpointReporter
@@ -31,14 +31,6 @@ HOLDS = {"clocks lockstep, free_run", "publish_clock", "use_sim_time", "include_
 
 def _absolute(topic: str) -> str:
     return topic if topic.startswith("/") else "/" + topic
-
-
-def test_the_table_in_docs_is_the_generated_one():
-    from mmam_experiments.reports.reproduce import read_block
-
-    block = read_block((ROOT / "docs" / "interfaces.md").read_text(encoding="utf-8"), "topic_qos")
-    assert block is not None, "docs/interfaces.md has no reproduce:topic_qos block"
-    assert block.strip() == markdown().strip()
 
 
 def test_every_declared_publisher_subscriber_pair_is_compatible():

@@ -72,9 +72,3 @@ def test_a_claim_refuses_an_unknown_status_and_the_table_escapes_pipes():
     text = paper_claims.markdown([paper_claims.Claim("a|b", 1, "p", "|H|", "reproduced", "w", "x --a|b")])
     row = text.splitlines()[2]
     assert row.count(" | ") == 6 and "a\\|b" in row and "`x --a\\|b`" in row
-
-
-def test_docs_link_the_claims_table():
-    root = Path(__file__).resolve().parents[3]
-    assert "<!-- reproduce:paper_claims begin" in (root / "docs" / "paper_claims.md").read_text(encoding="utf-8")
-    assert "docs/paper_claims.md" in (root / "README.md").read_text(encoding="utf-8")

@@ -40,20 +40,6 @@ def test_compare_blocks_uses_the_tolerance_and_the_last_printed_digit():
         "the text (numbers aside) differs: regenerate the block"]
 
 
-def test_every_table_has_its_block_in_its_doc():
-    for table in reproduce.TABLES.values():
-        text = (repo_root() / table.doc).read_text(encoding="utf-8")
-        block = reproduce.read_block(text, table.name)
-        assert block is not None and block.strip(), f"{table.doc}: reproduce:{table.name} is missing or empty"
-        assert table.why and 0 < table.rel_tol <= 0.05
-
-
-def test_the_fast_tables_in_the_docs_reproduce(capsys):
-    # The slow tables (the ensemble, the tuning) are checked by the CI smoke (.ci/run).
-    assert reproduce.main(["--fast", "--check"]) == 0
-    assert "agrees within" in capsys.readouterr().err
-
-
 def test_a_stale_table_fails_the_check(tmp_path, capsys):
     table = reproduce.TABLES["model_modes"]
     doc = tmp_path / table.doc
