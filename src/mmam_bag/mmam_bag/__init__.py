@@ -6,7 +6,20 @@ Each module's ``__all__`` is re-exported (the modules are listed bottom up); ``_
 
 from __future__ import annotations
 
-from mmam_bag import completeness, errors, graph_types, mcap_scan, metadata, playback, reader, repair, typestore, writer
+from mmam_bag import (
+    cdr_stamps,
+    completeness,
+    errors,
+    graph_types,
+    mcap_scan,
+    metadata,
+    playback,
+    reader,
+    repair,
+    typestore,
+    writer,
+)
+from mmam_bag.cdr_stamps import *  # noqa: F403
 from mmam_bag.completeness import *  # noqa: F403
 from mmam_bag.errors import *  # noqa: F403
 from mmam_bag.graph_types import *  # noqa: F403
@@ -18,9 +31,12 @@ from mmam_bag.repair import *  # noqa: F403
 from mmam_bag.typestore import *  # noqa: F403
 from mmam_bag.writer import *  # noqa: F403
 
-_MODULES = (errors, typestore, reader, writer, completeness, repair, metadata, playback, mcap_scan,
+_MODULES = (errors, typestore, reader, writer, cdr_stamps, completeness, repair, metadata, playback, mcap_scan,
     graph_types)
-_SUBMODULES = {"bag_check", "completeness", "errors", "graph_types", "mcap_scan", "metadata", "playback",
-    "player_node", "reader", "recorder_node", "repair", "typestore", "writer"}
+"""The storage readers (mcap_storage, sqlite3_storage) and the wording of completeness
+(completeness_text) are the reader's and the completeness check's parts, not API of their own."""
+_SUBMODULES = {"bag_check", "cdr_stamps", "completeness", "completeness_text", "errors", "graph_types", "mcap_scan",
+    "mcap_storage", "metadata", "playback", "player_node", "reader", "recorder_node", "repair", "sqlite3_storage",
+    "typestore", "writer"}
 __all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
 """Names of the modules above, except a name that is also a submodule here (it stays the module)."""

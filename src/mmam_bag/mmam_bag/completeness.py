@@ -30,6 +30,9 @@ stopped plant ignores. So the rule is the same for every per-step topic:
   when asked, ~30 Hz of stamp time) is not a per-step topic: a bag with or without it is
   complete alike; its count is a note.
 
+The rule is here; the header stamps are read from the CDR bytes by :mod:`mmam_bag.cdr_stamps`
+and the problem lines are worded by :mod:`mmam_bag.completeness_text`.
+
 Whether a bag is a lockstep bag is decided from the data (:func:`check_completeness`):
 ``/mmam/truth`` must be there with at least 2 stamps, at least
 :data:`MIN_ON_GRID_FRACTION` of them on one grid, and the plant's ``/diagnostics`` (when
@@ -39,16 +42,21 @@ recorded) must not name another mode. Topics with no message are not checked.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import statistics
-import struct
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, cast
+from typing import Any
 
+from mmam_bag.cdr_stamps import header_stamp_ns
+from mmam_bag.completeness_text import (
+    MAX_LISTED_RANGES,
+    format_ranges,
+    format_stamps,
+    plural,
+    seconds_decimals,
+)
 from mmam_bag.errors import BagError
 from mmam_bag.graph_types import GRAPH_TOPIC_TYPES
-from mmam_bag.typestore import get_typestore
 
 __all__ = [
     "PER_STEP_TOPICS",
@@ -95,9 +103,6 @@ OPTIONAL_TOPICS = ("/mmam/beam",)
 
 MIN_ON_GRID_FRACTION = 0.9
 """Share of the ``/mmam/truth`` stamps that must lie on one grid for a bag to count as lockstep."""
-
-MAX_LISTED_RANGES = 3
-"""Missing ranges (or stamps) named in one problem line; the rest are counted."""
 
 MAX_REPORTED_RANGES = 100
 """Missing ranges listed per topic in :meth:`TopicCompleteness.to_dict` (all are counted)."""
@@ -314,39 +319,6 @@ class CompletenessReport:
         }
 
 
-def _decimals(*values_ns: int) -> int:
-    """Decimals of seconds that print every multiple of ``values_ns`` exactly (3, 6 or 9)."""
-    for decimals in (3, 6):
-        unit = 10 ** (9 - decimals)
-        if all(value % unit == 0 for value in values_ns):
-            return decimals
-    return 9
-
-
-def _plural(count: int, word: str) -> str:
-    """``1 step``, ``2 steps``."""
-    return f"{count} {word}{'' if count == 1 else 's'}"
-
-
-def _format_ranges(ranges_ns: Sequence[tuple[int, int]], decimals: int) -> str:
-    """``[a, b], [c, d] and [e, f] s (+ n more ranges)`` of the first :data:`MAX_LISTED_RANGES`."""
-    shown = [f"[{a * 1e-9:.{decimals}f}, {b * 1e-9:.{decimals}f}]" for a, b in ranges_ns[:MAX_LISTED_RANGES]]
-    text = shown[0] if len(shown) == 1 else ", ".join(shown[:-1]) + " and " + shown[-1]
-    text += " s"
-    if len(ranges_ns) > MAX_LISTED_RANGES:
-        more = len(ranges_ns) - MAX_LISTED_RANGES
-        text += f" (+ {more} more range{'s' if more > 1 else ''})"
-    return text
-
-
-def _format_stamps(stamps_ns: Sequence[int], decimals: int) -> str:
-    """``0.500, 0.502 s (+ n more)`` of the first :data:`MAX_LISTED_RANGES` stamps."""
-    text = ", ".join(f"{s * 1e-9:.{decimals}f}" for s in stamps_ns[:MAX_LISTED_RANGES]) + " s"
-    if len(stamps_ns) > MAX_LISTED_RANGES:
-        text += f" (+ {len(stamps_ns) - MAX_LISTED_RANGES} more)"
-    return text
-
-
 def _runs(sorted_stamps_ns: Sequence[int], period_ns: int) -> list[tuple[int, int]]:
     """Maximal runs of stamps ``period_ns`` apart, as ``(first, last)`` pairs."""
     runs: list[tuple[int, int]] = []
@@ -413,13 +385,13 @@ def _topic_basics(
     off_grid = sorted(s for s in by_stamp if s % period_ns != phase_ns)
     if conflicts:
         problems.append(
-            f"{topic}: {_plural(len(conflicts), 'stamp')} with different messages (same stamp, different content): "
-            + _format_stamps(conflicts, 9)
+            f"{topic}: {plural(len(conflicts), 'stamp')} with different messages (same stamp, different content): "
+            + format_stamps(conflicts, 9)
         )
     if off_grid:
         problems.append(
-            f"{topic}: {_plural(len(off_grid), 'stamp')} off the {period_ns * 1e-9:g} s step grid "
-            f"(t mod T = {phase_ns * 1e-9:.{decimals}f} s): " + _format_stamps(off_grid, 9)
+            f"{topic}: {plural(len(off_grid), 'stamp')} off the {period_ns * 1e-9:g} s step grid "
+            f"(t mod T = {phase_ns * 1e-9:.{decimals}f} s): " + format_stamps(off_grid, 9)
         )
     entry = TopicCompleteness(
         messages=messages, unique_stamps=len(by_stamp), duplicates=duplicates,
@@ -439,7 +411,7 @@ def _check_vision(
     )
     report.per_topic[VISION_TOPIC] = entry
     if len(on_grid) < 2:
-        report.notes.append(f"{VISION_TOPIC}: {_plural(len(on_grid), 'on-grid sample')}: spacing not checked")
+        report.notes.append(f"{VISION_TOPIC}: {plural(len(on_grid), 'on-grid sample')}: spacing not checked")
         return
     spacing_ns = infer_period_ns(on_grid)
     if spacing_ns % period_ns:
@@ -457,13 +429,13 @@ def _check_vision(
         entry.missing_steps, entry.missing_ranges_ns = _missing_on_grid(on_own_grid, start, last_ns, spacing_ns)
     if entry.missing_steps:
         report.notes.append(
-            f"{VISION_TOPIC}: missing {_plural(entry.missing_steps, 'sample')} of its "
-            f"every-{entry.every_steps}-steps grid in " + _format_ranges(entry.missing_ranges_ns, decimals)
+            f"{VISION_TOPIC}: missing {plural(entry.missing_steps, 'sample')} of its "
+            f"every-{entry.every_steps}-steps grid in " + format_ranges(entry.missing_ranges_ns, decimals)
             + " (information, not a problem)"
         )
     if entry.off_own_grid_stamps:
         report.notes.append(
-            f"{VISION_TOPIC}: {_plural(entry.off_own_grid_stamps, 'sample')} off its "
+            f"{VISION_TOPIC}: {plural(entry.off_own_grid_stamps, 'sample')} off its "
             f"every-{entry.every_steps}-steps grid"
         )
 
@@ -546,7 +518,7 @@ def check_completeness(
     first_ns, last_ns = min(on_grid_all), max(on_grid_all)
     report.first_stamp_ns, report.last_stamp_ns = first_ns, last_ns
     report.steps = (last_ns - first_ns) // period_ns + 1
-    decimals = _decimals(period_ns, first_ns)
+    decimals = seconds_decimals(period_ns, first_ns)
     for topic in present:
         by_stamp, duplicates = grouped[topic]
         entry, on_grid = _topic_basics(
@@ -555,8 +527,8 @@ def check_completeness(
         entry.missing_steps, entry.missing_ranges_ns = _missing_on_grid(on_grid, first_ns, last_ns, period_ns)
         if entry.missing_steps:
             report.problems.append(
-                f"{topic}: missing {_plural(entry.missing_steps, 'step')} in "
-                + _format_ranges(entry.missing_ranges_ns, decimals)
+                f"{topic}: missing {plural(entry.missing_steps, 'step')} in "
+                + format_ranges(entry.missing_ranges_ns, decimals)
             )
         report.per_topic[topic] = entry
     if COMMAND_TOPIC in present and TRUTH_TOPIC in present:
@@ -565,8 +537,8 @@ def check_completeness(
         report.commands_without_truth = len(orphans)
         if orphans:
             report.problems.append(
-                f"{COMMAND_TOPIC}: {_plural(len(orphans), 'command stamp')} with no {TRUTH_TOPIC} message "
-                "(the plant state a command answers) in " + _format_ranges(_runs(orphans, period_ns), decimals)
+                f"{COMMAND_TOPIC}: {plural(len(orphans), 'command stamp')} with no {TRUTH_TOPIC} message "
+                "(the plant state a command answers) in " + format_ranges(_runs(orphans, period_ns), decimals)
             )
     if stamped_topics.get(VISION_TOPIC):
         _check_vision(stamped_topics[VISION_TOPIC], period_ns, phase_ns, first_ns, last_ns, decimals, report)
@@ -574,49 +546,6 @@ def check_completeness(
 
 
 # ---------------------------------------------------------------------------------- bag wiring
-@functools.cache
-def _header_is_first_field(msgtype: str) -> bool:
-    fielddef = get_typestore().fielddefs.get(msgtype)
-    return bool(fielddef and fielddef[1] and fielddef[1][0][0] == "header")
-
-
-_CDR_BYTE_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}
-
-
-def header_stamp_ns(msgtype: str, rawdata: bytes, message: Any = None) -> int:
-    """The ``header.stamp`` [ns] of a CDR message whose first field is ``std_msgs/Header``.
-
-    Read straight from the bytes (plain CDR: the stamp's ``int32 sec, uint32 nanosec`` follow
-    the 4-byte encapsulation header); otherwise from the deserialized message.
-
-    Parameters
-    ----------
-    msgtype : str
-        ``package/msg/Name``.
-    rawdata : bytes
-        The CDR bytes.
-    message : object, optional
-        The deserialized message (or a zero-argument callable returning it), used when the
-        bytes cannot be read directly.
-
-    Raises
-    ------
-    ValueError
-        If the stamp cannot be read (too short, no header, nanosec out of range).
-    """
-    order = _CDR_BYTE_ORDER.get(bytes(rawdata[:2]))
-    if order is not None and len(rawdata) >= 12 and _header_is_first_field(msgtype):
-        sec, nanosec = struct.unpack_from(order + "iI", rawdata, 4)
-    else:
-        decoded = message() if callable(message) else message
-        if decoded is None or not hasattr(decoded, "header"):
-            raise ValueError(f"cannot read the header stamp of a {msgtype} message")
-        sec, nanosec = decoded.header.stamp.sec, decoded.header.stamp.nanosec
-    if not 0 <= nanosec < 1_000_000_000:
-        raise ValueError(f"header stamp nanosec {nanosec} is out of range [0, 1e9)")
-    return cast(int, sec * 1_000_000_000 + nanosec)
-
-
 def plant_mode_from_diagnostics(messages: Iterable[Any]) -> str | None:
     """The plant simulator's ``mode`` from deserialized ``diagnostic_msgs/DiagnosticArray`` messages.
 
@@ -673,7 +602,7 @@ def check_bag_completeness(
     )
     if report.lockstep:
         report.problems[:0] = [
-            f"{topic}: {_plural(count, 'message')} whose header stamp cannot be read (left out)"
+            f"{topic}: {plural(count, 'message')} whose header stamp cannot be read (left out)"
             for topic, count in unreadable.items()
         ]
     report.notes[:0] = type_notes
@@ -685,6 +614,6 @@ def check_bag_completeness(
         if message.topic in counts:
             counts[message.topic] += 1
     if report.lockstep:
-        report.notes += [f"{topic}: {_plural(count, 'message')} (optional, not per step: not checked)"
+        report.notes += [f"{topic}: {plural(count, 'message')} (optional, not per step: not checked)"
                          for topic, count in counts.items()]
     return report

@@ -1,4 +1,6 @@
 """Checked reading of rosbag2 bags (MCAP or sqlite3), with recovery of crashed recordings.
+Each storage is read by its own module (:mod:`mmam_bag.mcap_storage`, :mod:`mmam_bag.sqlite3_storage`);
+the checks common to both (record order, canonical CDR, the counts of ``metadata.yaml``) are here.
 
 Pure module (no rclpy). :func:`read_messages` refuses a damaged bag with a :class:`BagError`
 that names the file and what is wrong, unless ``recover=True``: then it returns every
@@ -12,9 +14,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-import shutil
-import sqlite3
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias, cast
@@ -24,8 +23,9 @@ import yaml
 from numpy.typing import NDArray
 
 from mmam_bag.errors import BagError
-from mmam_bag.mcap_scan import McapScan, scan_mcap
+from mmam_bag.mcap_storage import read_mcap_storage
 from mmam_bag.metadata import METADATA_FILE
+from mmam_bag.sqlite3_storage import read_sqlite3_storage
 from mmam_bag.typestore import get_typestore
 
 __all__ = [
@@ -164,98 +164,6 @@ def _storage_files(bag: Path, info: dict[str, Any] | None) -> tuple[str, list[Pa
     return storage, files
 
 
-def _read_mcap(file: Path, topics: dict[str, str], out: list[_Row], problems: list[str]) -> bool:
-    try:
-        scan: McapScan = scan_mcap(file)
-    except OSError as exc:
-        raise BagError(f"{file}: cannot read: {exc.strerror}") from None
-    problems.extend(f"{file}: {text}" for text in scan.problems)
-    if scan.profile and scan.profile != "ros2":
-        problems.append(f"{file}: MCAP profile is {scan.profile!r}, not ros2")
-    names = {}
-    for channel in scan.channels.values():
-        schema = scan.schemas.get(channel.schema_id)
-        if schema is None or channel.message_encoding != "cdr":
-            problems.append(f"{file}: channel {channel.topic} has no ros2 schema or is not CDR; skipped")
-            continue
-        topics.setdefault(channel.topic, schema.name)
-        names[channel.id] = (channel.topic, schema.name)
-    for channel_id, log_time, payload in scan.messages:
-        if channel_id in names:
-            topic, msgtype = names[channel_id]
-            out.append((log_time, len(out), topic, msgtype, payload))
-    return scan.has_footer
-
-
-def _sqlite_truncation(file: Path) -> str | None:
-    """A description of the truncation of a sqlite3 file, from its header, or None."""
-    size = file.stat().st_size
-    with open(file, "rb") as stream:
-        header = stream.read(100)
-    if len(header) < 100 or not header.startswith(b"SQLite format 3\x00"):
-        return "not a sqlite3 database (bad or truncated header)"
-    page_size = int.from_bytes(header[16:18], "big")
-    page_size = 65536 if page_size == 1 else page_size
-    pages = int.from_bytes(header[28:32], "big")
-    # The header page count is valid when the change counter matches version-valid-for.
-    if header[24:28] == header[92:96] and pages and size < pages * page_size:
-        return f"truncated: {size} bytes, the header says {pages} pages of {page_size} bytes"
-    if size % page_size:
-        return f"truncated: {size} bytes is not a whole number of {page_size}-byte pages"
-    return None
-
-
-def _read_sqlite(file: Path, topics: dict[str, str], out: list[_Row], problems: list[str], recover: bool) -> bool:
-    wal = Path(f"{file}-wal")
-    closed_cleanly = not (wal.exists() and wal.stat().st_size > 0)
-    if not closed_cleanly:
-        problems.append(f"{file}: has an uncheckpointed WAL journal (not closed cleanly: recorder killed?)")
-    truncation = _sqlite_truncation(file)
-    if truncation:
-        problems.append(f"{file}: {truncation}")
-    with tempfile.TemporaryDirectory(prefix="mmam_bag_") as scratch:
-        # Work on a copy: opening a crashed WAL database replays its journal, which writes.
-        copy = Path(scratch) / file.name
-        shutil.copyfile(file, copy)
-        if wal.exists():
-            shutil.copyfile(wal, Path(f"{copy}-wal"))
-        try:
-            connection = sqlite3.connect(str(copy))
-            try:
-                # integrity_check (not quick_check): also that the timestamp index matches the rows.
-                status = connection.execute("PRAGMA integrity_check").fetchall()
-                if status != [("ok",)]:
-                    problems.append(f"{file}: sqlite integrity check failed: {status[0][0]}")
-                    if not recover:
-                        return closed_cleanly
-                ids = {}
-                for topic_id, name, msgtype, fmt in connection.execute(
-                    "SELECT id, name, type, serialization_format FROM topics ORDER BY id"
-                ):
-                    if fmt != "cdr":
-                        problems.append(f"{file}: topic {name} has serialization {fmt!r}, not cdr; skipped")
-                        continue
-                    topics.setdefault(str(name), str(msgtype))
-                    ids[topic_id] = (str(name), str(msgtype))
-                unknown = 0
-                for topic_id, timestamp, data in connection.execute(
-                    "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
-                ):
-                    if topic_id not in ids or not isinstance(timestamp, int) or not isinstance(data, bytes):
-                        unknown += 1
-                        continue
-                    topic, msgtype = ids[topic_id]
-                    out.append((timestamp, len(out), topic, msgtype, data))
-                if unknown:
-                    problems.append(f"{file}: {unknown} message rows with an unknown topic or bad fields (corrupt)")
-            finally:
-                connection.close()
-        except sqlite3.DatabaseError as exc:
-            problems.append(f"{file}: not a readable sqlite3 database ({exc})")
-            return False
-    return closed_cleanly
-
-
 def read_bag(bag_dir: str | os.PathLike[str], recover: bool = False) -> BagContents:
     """Read a whole bag, checked.
 
@@ -295,9 +203,11 @@ def _read(bag_dir: str | os.PathLike[str], recover: bool) -> BagContents:
     for file in files:
         first = len(rows)
         if storage == "mcap":
-            closed &= _read_mcap(file, topics, rows, problems)
+            stored, closed_file = read_mcap_storage(file, topics, problems)
         else:
-            closed &= _read_sqlite(file, topics, rows, problems, recover)
+            stored, closed_file = read_sqlite3_storage(file, topics, problems, recover)
+        closed &= closed_file
+        rows += [(timestamp, first + i, topic, msgtype, data) for i, (timestamp, topic, msgtype, data) in enumerate(stored)]
         _check_record_order(file, rows[first:], problems)
     rows.sort(key=lambda row: (row[0], row[1]))
     messages = [BagMessage(topic, timestamp, msgtype, data) for timestamp, _i, topic, msgtype, data in rows]
