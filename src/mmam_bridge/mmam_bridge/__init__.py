@@ -19,6 +19,6 @@ from mmam_bridge.sequence import *  # noqa: F403
 _MODULES = (errors, protocol, sequence, clock_map, faults, calibration, emulator_core, bridge_core)
 _SUBMODULES = {"bridge_core", "bridge_node", "calibrate", "calibration", "camera_emulator_node",
     "camera_params", "camera_vision_node", "clock_map", "emulator_core", "errors", "faults", "frame_log",
-    "landmark", "node_params", "protocol", "rig_emulator", "sequence", "stray_sender", "transport"}
+    "landmark", "node_params", "protocol", "replay_frames", "rig_emulator", "sequence", "stray_sender", "transport"}
 __all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
 """Names of the modules above, except a name that is also a submodule here (it stays the module)."""

@@ -1,4 +1,5 @@
-"""The bridge's raw frame log (both directions) and ``replay_frames``, which plays it back.
+"""The bridge's raw frame log (both directions), and playing it back (the library of
+``replay_frames``, :mod:`mmam_bridge.replay_frames`).
 
 File format (docs/hardware_protocol.md "Frame log"): the 8 bytes ``b"MMAMFLG2"``, then one
 record per datagram: ``direction`` u8 (0 device -> host, 1 host -> device, 2 camera -> host),
@@ -8,38 +9,25 @@ wire (junk and foreign datagrams included: a replay meets the same drops). Littl
 of the first format, ``b"MMAMFLG1"`` (no sender), are still read; their records have no source. A record cut short by a crash
 ends the log; the reader counts it (``truncated``) and stops there, so the log is usable up
 to the crash.
-
-::
-
-    replay_frames LOG [--calibration F] [--send PORT [--camera-port PORT] [--speed X]]
-
-Without ``--send``: every device and camera datagram goes through a
-:class:`~mmam_bridge.bridge_core.BridgeCore` (arrival times as logged) and the bridge's
-counts are printed as JSON: the same counts the live bridge reported. With ``--send PORT``
-the datagrams are sent to ``127.0.0.1:PORT`` (camera ones to ``--camera-port``) at their
-logged pace (``--speed`` times faster), into a running bridge node.
 """
 
 from __future__ import annotations
 
 import ipaddress
-import json
 import os
 import socket
 import struct
-import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, NamedTuple
 
 from mmam_bridge.bridge_core import BridgeCore, Peers
 from mmam_bridge.calibration import Calibration, load_calibration
 from mmam_bridge.errors import BridgeError
-from mmam_common.cli import ArgumentParser, fail, int_in_range, positive_float, run_tool
 
-__all__ = ["FrameLogWriter", "FrameRecord", "read_frame_log", "DEVICE_TO_HOST", "HOST_TO_DEVICE", "CAMERA_TO_HOST",
-           "main"]
+__all__ = ["FrameLogWriter", "FrameRecord", "LogSummary", "read_frame_log", "replay_into_core", "send_frames",
+           "DEVICE_TO_HOST", "HOST_TO_DEVICE", "CAMERA_TO_HOST"]
 
 LOG_MAGIC = b"MMAMFLG2"
 LOG_MAGIC_V1 = b"MMAMFLG1"
@@ -164,59 +152,38 @@ def replay_into_core(path: str | os.PathLike[str], calibration_file: str | None 
     return report
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point ``replay_frames``."""
-
-    parser = ArgumentParser(prog="replay_frames", description="Replay a bridge frame log.")
-    parser.add_argument("log", help="the frame log")
-    parser.add_argument("--calibration", default=None, metavar="F", help="calibration YAML (default: nominal)")
-    parser.add_argument("--send", type=int_in_range(1024, 65535), default=None, metavar="PORT",
-                        help="send the device datagrams to 127.0.0.1:PORT at their pace, from the device's port")
-    parser.add_argument("--camera-port", type=int_in_range(1024, 65535), default=None, metavar="PORT")
-    parser.add_argument("--device-port", type=int_in_range(1024, 65535), default=47100, metavar="PORT",
-                        help="with --send: the device's port, which device datagrams are sent from (47100)")
-    parser.add_argument("--camera-source-port", type=int_in_range(1024, 65535), default=47104, metavar="PORT",
-                        help="with --send: the camera's port, which camera datagrams are sent from (47104)")
-    parser.add_argument("--pin", action="store_true",
-                        help="without --send: take device datagrams only from 127.0.0.1:--device-port and camera "
-                             "datagrams only from 127.0.0.1:--camera-source-port, as the bridge does")
-    parser.add_argument("--speed", type=positive_float, default=1.0, metavar="X", help="pace factor (1)")
-    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-
-    def work() -> int:
-        if args.send is None:
-            peers = Peers(("127.0.0.1", args.device_port), ("127.0.0.1", args.camera_source_port)) if args.pin \
-                else Peers()
-            print(json.dumps(replay_into_core(args.log, args.calibration, peers), sort_keys=True))
-            return 0
-        # Sent as the device and the camera would: from their pinned ports.
+def send_frames(path: str | os.PathLike[str], device_port: int, camera_port: int | None = None,
+                speed: float = 1.0, device_source_port: int = 47100, camera_source_port: int = 47104) -> int:
+    """Send a log's device datagrams to ``127.0.0.1:device_port`` (camera ones to ``camera_port``;
+    None: not sent) at their logged pace, ``speed`` times faster, from the device's and the
+    camera's ports as they would; the number sent. Raises BridgeError when those ports cannot
+    be bound (the device or the emulator is running)."""
+    # Sent as the device and the camera would: from their pinned ports.
+    try:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", device_source_port))
+        camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        camera.bind(("127.0.0.1", camera_source_port))
+    except OSError as exc:
+        raise BridgeError(f"cannot send as the device from 127.0.0.1:{device_source_port} / camera "
+                          f":{camera_source_port}: {exc.strerror or exc} (is the device or emulator running?)") from None
+    sent = 0
+    start_wall = time.monotonic_ns()
+    first: int | None = None
+    for record in read_frame_log(path):
+        port = device_port if record.direction == DEVICE_TO_HOST else \
+            camera_port if record.direction == CAMERA_TO_HOST else None
+        if port is None:
+            continue
+        first = record.t_ns if first is None else first
+        wait = (record.t_ns - first) / speed - (time.monotonic_ns() - start_wall)
+        if wait > 0:
+            time.sleep(wait / 1e9)
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.bind(("127.0.0.1", args.device_port))
-            camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            camera.bind(("127.0.0.1", args.camera_source_port))
-        except OSError as exc:
-            return fail(f"cannot send as the device from 127.0.0.1:{args.device_port} / camera "
-                        f":{args.camera_source_port}: {exc.strerror or exc} (is the device or emulator running?)")
-        sent = 0
-        start_wall = time.monotonic_ns()
-        first: int | None = None
-        for record in read_frame_log(args.log):
-            port = args.send if record.direction == DEVICE_TO_HOST else \
-                args.camera_port if record.direction == CAMERA_TO_HOST else None
-            if port is None:
-                continue
-            first = record.t_ns if first is None else first
-            wait = (record.t_ns - first) / args.speed - (time.monotonic_ns() - start_wall)
-            if wait > 0:
-                time.sleep(wait / 1e9)
-            try:
-                (sock if record.direction == DEVICE_TO_HOST else camera).sendto(record.data, ("127.0.0.1", port))
-                sent += 1
-            except OSError:
-                pass
-        sock.close()
-        camera.close()
-        print(json.dumps({"sent": sent}))
-        return 0
-    return run_tool("replay_frames", work, config_errors=(BridgeError,))
+            (sock if record.direction == DEVICE_TO_HOST else camera).sendto(record.data, ("127.0.0.1", port))
+            sent += 1
+        except OSError:
+            pass
+    sock.close()
+    camera.close()
+    return sent

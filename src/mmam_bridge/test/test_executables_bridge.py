@@ -8,8 +8,8 @@ import time
 import pytest
 
 from mmam_bridge.frame_log import DEVICE_TO_HOST, FrameLogWriter
-from mmam_bridge.frame_log import main as replay_main
 from mmam_bridge.protocol import Drop, SensorFrame, decode, encode
+from mmam_bridge.replay_frames import main as replay_main
 from mmam_experiments.runners.processes import repo_root
 
 ROS2RUN = str(repo_root() / "scripts" / "ros2run")

@@ -14,7 +14,7 @@ from mmam_estimator.kalman import *  # noqa: F403
 from mmam_estimator.ordering import *  # noqa: F403
 
 _MODULES = (config, equations, kalman, ordering, core)
-_SUBMODULES = {"config", "core", "equations", "estimate_bag", "estimator_node", "kalman", "kalman_design",
+_SUBMODULES = {"bag_estimation", "config", "core", "equations", "estimate_bag", "estimator_node", "kalman", "kalman_design",
     "ordering", "synthetic"}
 __all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
 """Names of the modules above, except a name that is also a submodule here (it stays the module)."""

@@ -19,8 +19,8 @@ from mmam_plant_sim.simulator import *  # noqa: F403
 del frequency_response  # noqa: F821 - a submodule's name: mmam_plant_sim.frequency_response stays the module
 
 _MODULES = (errors, beam, model, simulator, constraints, sensors, lockstep, node_params)
-_SUBMODULES = {"accelerometer_node", "beam", "beam_view", "beam_view_node", "constraints", "errors",
+_SUBMODULES = {"accelerometer_node", "beam", "beam_view", "beam_view_node", "constraints", "dwell_response", "errors",
     "frequency_response", "lockstep", "modal_analysis", "model", "node_params", "plant_node", "sensors",
-    "simulator", "timing", "vision_node"}
+    "simulator", "timing", "truth_sensor_node", "vision_node"}
 __all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
 """Names of the modules above, except a name that is also a submodule here (it stays the module)."""

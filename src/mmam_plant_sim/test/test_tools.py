@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from mmam_common.rig.params import load_rig_parameters
+from mmam_plant_sim import dwell_response, modal_analysis
 from mmam_plant_sim import frequency_response as fr_tool
-from mmam_plant_sim import modal_analysis
 from mmam_plant_sim.model import build_linear_model, discretize, frequency_response
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
@@ -80,19 +80,19 @@ def test_frequency_response_base_json_and_plot(tmp_path, capsys):
     import matplotlib.image
 
     assert matplotlib.image.imread(plot).shape[0] == round(6.5 * 110)
-    analytic = fr_tool.bode_phase(result["analytic"])
+    analytic = dwell_response.bode_phase(result["analytic"])
     # The sine-dwell marks sit on the analytic line's branch (linear plant: the same phase).
     on_branch = np.interp(np.log(dwell), np.log(result["analytic"]["freq_hz"]), analytic)
-    np.testing.assert_allclose(fr_tool.bode_phase(result["measured"], result["analytic"]), on_branch, atol=0.5)
+    np.testing.assert_allclose(dwell_response.bode_phase(result["measured"], result["analytic"]), on_branch, atol=0.5)
 
 
 def test_the_bode_phase_is_unwrapped_through_minus_180_degrees():
     # y_ddot / V_b (coupled model): each beam mode turns the phase; np.angle wraps it at -180.
-    result = fr_tool.compute(RIG, "base", "tip_accel", dwell_hz=[1.0, 3.0], options=fr_tool.NonlinearOptions.linear())
+    result = dwell_response.compute(RIG, "base", "tip_accel", dwell_hz=[1.0, 3.0], options=NonlinearOptions.linear())
     freqs = result["analytic"]["freq_hz"]
     wrapped = np.degrees(np.angle(frequency_response(build_linear_model(RIG, 3), "V_b", "y_ddot", freqs)))
     assert np.max(np.abs(np.diff(wrapped))) > 300.0  # the wrap the plot must not show
-    phase = fr_tool.bode_phase(result["analytic"])
+    phase = dwell_response.bode_phase(result["analytic"])
     assert np.max(np.abs(np.diff(phase))) < 90.0  # continuous on the 400-point grid
     assert phase[-1] < -360.0
     np.testing.assert_allclose(np.mod(phase - wrapped + 180.0, 360.0) - 180.0, 0.0, atol=1e-9)  # whole turns only
@@ -116,7 +116,7 @@ def test_grid_peaks_without_the_exact_response_are_the_log_log_parabola():
     # |H| = exp(-(ln f - ln 3)^2) is a parabola in log-log: the grid estimate is exact.
     freqs = np.geomspace(1.0, 10.0, 41)
     magnitude = np.exp(-(np.log(freqs) - np.log(3.0)) ** 2)
-    assert fr_tool.find_peaks(freqs, magnitude) == [pytest.approx(3.0, rel=1e-12)]
+    assert dwell_response.find_peaks(freqs, magnitude) == [pytest.approx(3.0, rel=1e-12)]
 
 
 def test_sine_dwell_equals_the_exact_discrete_response():
@@ -132,7 +132,7 @@ def test_sine_dwell_equals_the_exact_discrete_response():
         sinc = np.sin(w * period / 2) / (w * period / 2)
         x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, 0] * np.exp(0.5j * w * period))
         expected = d.C[i_v] @ x_hat * (z - 1) / period * np.exp(-0.5j * w * period) / sinc**2
-        assert fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) == pytest.approx(expected, rel=1e-7)
+        assert dwell_response.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) == pytest.approx(expected, rel=1e-7)
     base = PlantSimulator(RIG, 2, NonlinearOptions.linear())
     d = discretize(base.linear_model, period)
     i_x = base.linear_model.output_names.index("X")
@@ -141,7 +141,7 @@ def test_sine_dwell_equals_the_exact_discrete_response():
     z = np.exp(1j * w * period)
     sinc = np.sin(w * period / 2) / (w * period / 2)
     x_hat = np.linalg.solve(z * np.eye(d.A.shape[0]) - d.A, d.B[:, j_b] * np.exp(0.5j * w * period))
-    assert fr_tool.sine_dwell(base, "V_b", "X", 3.0, 1.0) == pytest.approx(d.C[i_x] @ x_hat / sinc, rel=1e-7)
+    assert dwell_response.sine_dwell(base, "V_b", "X", 3.0, 1.0) == pytest.approx(d.C[i_x] @ x_hat / sinc, rel=1e-7)
 
 
 def test_sine_dwell_matches_the_continuous_response_below_the_resonances():
@@ -150,7 +150,7 @@ def test_sine_dwell_matches_the_continuous_response_below_the_resonances():
     # read at the period end) put the 0.5 Hz point 3x above the curve.
     sim = PlantSimulator(RIG, 3, NonlinearOptions.linear(), hold_base=True)
     freqs = [0.5, 1.0, 3.0, 8.0]
-    measured = np.array([fr_tool.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) for f in freqs])
+    measured = np.array([dwell_response.sine_dwell(sim, "V_m", "y_ddot", f, 1.0) for f in freqs])
     expected = frequency_response(sim.linear_model, "V_m", "y_ddot", freqs)
     np.testing.assert_allclose(np.abs(measured / expected - 1), 0.0, atol=5e-3)
 
@@ -159,7 +159,7 @@ def test_nonlinear_base_dwell_shows_the_dead_response_at_high_frequency():
     # Section 3.2: no slide response above 20 Hz at 10 V (backlash and friction eat the
     # motor's small swing), while the linear model still responds there.
     def dwell(options, freq_hz):
-        return abs(fr_tool.sine_dwell(PlantSimulator(RIG, 2, options), "V_b", "X", freq_hz, 10.0))
+        return abs(dwell_response.sine_dwell(PlantSimulator(RIG, 2, options), "V_b", "X", freq_hz, 10.0))
 
     for freq_hz in (20.0, 30.0):
         assert dwell(NonlinearOptions(), freq_hz) < 0.01 * dwell(NonlinearOptions.linear(), freq_hz)

@@ -7,13 +7,17 @@ of a node's ROS parameters (default, range, unit) that both the node (to declare
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
-__all__ = ["ParameterError", "ParamSpec", "check_finite", "check_number", "validate_values"]
+__all__ = ["ParameterError", "ParamSpec", "check_finite", "check_number", "validate_values", "renamed_keywords"]
+
+_Function = TypeVar("_Function", bound=Callable[..., Any])
 
 
 class ParameterError(ValueError):
@@ -157,3 +161,28 @@ def check_finite(name: str, array: Any) -> None:
     a = np.asarray(array, dtype=float)
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name}: has non-finite entries")
+
+
+def renamed_keywords(**renames: str) -> Callable[[_Function], _Function]:
+    """Decorator: the function still takes the old keyword names of its renamed parameters
+    (``old="new"``), with a DeprecationWarning; giving both names is a TypeError.
+
+    For a public Python name renamed to follow docs/architecture.md ("Words"), listed with its
+    old name in docs/interfaces.md. Not for a function on the 2 ms path (one more call).
+    """
+
+    def wrap(function: _Function) -> _Function:
+        @functools.wraps(function)
+        def call(*args: Any, **kwargs: Any) -> Any:
+            for old, new in renames.items():
+                if old in kwargs:
+                    if new in kwargs:
+                        raise TypeError(f"{function.__name__}: {old} and {new} given; {old} is the old name of {new}")
+                    warnings.warn(f"{function.__name__}: the keyword {old} is deprecated, use {new}",
+                                  DeprecationWarning, stacklevel=2)
+                    kwargs[new] = kwargs.pop(old)
+            return function(*args, **kwargs)
+
+        return cast(_Function, call)
+
+    return wrap

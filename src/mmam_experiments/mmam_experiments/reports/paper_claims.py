@@ -40,7 +40,7 @@ from mmam_estimator.equations import n_step_noise_coefficients, periodic_steady_
 from mmam_experiments.reports import shared_runs
 from mmam_ident.workflow import TIE_MARGIN_PERCENT
 from mmam_plant_sim.beam import solve_modes
-from mmam_plant_sim.frequency_response import compute
+from mmam_plant_sim.dwell_response import compute
 from mmam_plant_sim.model import build_linear_model, frequency_response
 from mmam_plant_sim.simulator import NonlinearOptions
 
