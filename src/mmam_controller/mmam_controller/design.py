@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeAlias, cast
@@ -34,7 +35,9 @@ __all__ = [
     "DesignError",
     "LQR_DESIGNS",
     "pareto_weights",
+    "WEIGHT_NAMES",
     "WEIGHT_UNITS",
+    "with_units",
     "DesignPlant",
     "LqrWeights",
     "LqrDesign",
@@ -51,6 +54,9 @@ __all__ = [
 LQR_DESIGNS = ("base", "base_integral", "mmam")
 """The paper's LQR designs: base motor only, base motor + integral, both actuators + integral.
 Every control design (:mod:`mmam_controller.designs`) is built on one of them."""
+
+WEIGHT_NAMES = ("q1", "q2", "q3", "q4", "r1", "r2")
+"""The six scalar weights of :class:`LqrWeights` (Eqs. 33 and 34), in order."""
 
 WEIGHT_UNITS = ("paper", "si")
 """Units the weights apply to: ``paper`` = outputs in inches and in/s (integral in in*s),
@@ -145,7 +151,9 @@ class LqrWeights:
 
     ``q1`` on ``y``, ``q2`` on ``Y - y`` (stroke), ``q3`` on ``y_dot``, ``q4`` on the
     integral of ``y`` (Eq. 34); ``r1`` on ``V_m``, ``r2`` on ``V_b``. In the base modes the
-    paper's single ``R`` is ``r2`` (V_m is not used). Units: see :data:`WEIGHT_UNITS`.
+    paper's single ``R`` is ``r2`` (V_m is not used). The weights carry their units
+    (``units``, one of :data:`WEIGHT_UNITS`): the output weights apply to inches (``paper``,
+    the default) or metres (``si``), the input weights to volts.
     """
 
     q1: float = 1.0
@@ -154,21 +162,36 @@ class LqrWeights:
     q4: float = 0.1
     r1: float = 30.0
     r2: float = 0.01
+    units: str = "paper"
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            check_number(field.name, value, error=DesignError)
-            if field.name.startswith("q") and value < 0:
-                raise DesignError(f"{field.name}: state weight {value!r} must be >= 0 (Q >= 0)")
-            if field.name.startswith("r") and not value > 0:
-                raise DesignError(f"{field.name}: input weight {value!r} must be > 0 (R > 0)")
+        if self.units not in WEIGHT_UNITS:
+            raise DesignError(f"weight_units: {self.units!r} is not one of {', '.join(WEIGHT_UNITS)}")
+        for name in WEIGHT_NAMES:
+            value = getattr(self, name)
+            check_number(name, value, error=DesignError)
+            if name.startswith("q") and value < 0:
+                raise DesignError(f"{name}: state weight {value!r} must be >= 0 (Q >= 0)")
+            if name.startswith("r") and not value > 0:
+                raise DesignError(f"{name}: input weight {value!r} must be > 0 (R > 0)")
 
-    def replace(self, **changes: float) -> LqrWeights:
+    def replace(self, **changes: Any) -> LqrWeights:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
+        """The six weights by name (their units are :attr:`units`)."""
+        return {name: getattr(self, name) for name in WEIGHT_NAMES}
+
+
+def with_units(weights: LqrWeights, weight_units: str | None, where: str) -> LqrWeights:
+    """``weights``, or, when a caller still passes the deprecated ``weight_units`` argument of
+    ``where``, the same numbers in ``weight_units`` (with a DeprecationWarning: the weights carry
+    their units, ``LqrWeights(..., units=...)``)."""
+    if weight_units is None:
+        return weights
+    warnings.warn(f"{where}: the weight_units argument is deprecated; the weights carry their units "
+                  f"(LqrWeights(..., units={weight_units!r}))", DeprecationWarning, stacklevel=3)
+    return weights.replace(units=weight_units)
 
 
 def paper_weights(mode: str) -> LqrWeights:
@@ -189,13 +212,10 @@ def pareto_weights(path: str | None = None) -> LqrWeights:
     DesignError
         If the file cannot be read or holds no controller weights.
     """
-
-
-
     file = Path(path) if path else default_config_dir() / "lqr_pareto.yaml"
     try:
         values = yaml.safe_load(file.read_text(encoding="utf-8"))["controller"]["ros__parameters"]
-        return LqrWeights(**{k: float(values[k]) for k in ("q1", "q2", "q3", "q4", "r1", "r2")})
+        return LqrWeights(**{k: float(values[k]) for k in WEIGHT_NAMES}, units=str(values.get("weight_units", "paper")))
     except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
         raise DesignError(f"lqr_pareto parameter file {file}: cannot be read: {exc}") from None
 
@@ -300,7 +320,7 @@ def weight_matrices(
     weights: LqrWeights,
     *,
     integral: bool,
-    weight_units: str = "paper",
+    weight_units: str | None = None,
     tip_position: FloatArray,
     tip_velocity: FloatArray,
     stroke: FloatArray | None,
@@ -314,9 +334,10 @@ def weight_matrices(
     weights : LqrWeights
     integral : bool
         Whether the last state is the integral of ``y`` (weighted by ``q4``).
-    weight_units : {"paper", "si"}
-        ``paper``: the output weights apply to inches, in/s, in*s (each ``q`` is divided
-        by ``0.0254**2`` to act on metres); ``si``: to metres.
+    weight_units : {"paper", "si"}, optional
+        Deprecated: the weights carry their units (``weights.units``). ``paper``: the output
+        weights apply to inches, in/s, in*s (each ``q`` is divided by ``0.0254**2`` to act on
+        metres); ``si``: to metres.
     tip_position, tip_velocity, stroke : ndarray, shape (n_plant,)
         Rows mapping the plant states to ``y`` [m], ``y_dot`` [m/s], ``Y - y`` [m]
         (``stroke`` None when the proof mass is clamped).
@@ -326,9 +347,8 @@ def weight_matrices(
     Q : ndarray, shape (n, n)
     R : ndarray, shape (m, m)
     """
-    if weight_units not in WEIGHT_UNITS:
-        raise DesignError(f"weight_units: {weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
-    scale = 1.0 / INCH_M**2 if weight_units == "paper" else 1.0
+    weights = with_units(weights, weight_units, "weight_matrices")
+    scale = 1.0 / INCH_M**2 if weights.units == "paper" else 1.0
     n = plant.n_states
     n_plant = n - 1 if integral else n
     rows, w = [], []
@@ -509,7 +529,7 @@ class ControllerGain:
     lqr : LqrDesign
         The full solution (on the augmented model when integral).
     weights : LqrWeights
-    weight_units : str
+        With their units.
     """
 
     mode: str
@@ -518,7 +538,11 @@ class ControllerGain:
     K_integral: FloatArray | None
     lqr: LqrDesign
     weights: LqrWeights
-    weight_units: str
+
+    @property
+    def weight_units(self) -> str:
+        """The units of :attr:`weights` (``weights.units``)."""
+        return self.weights.units
 
     @property
     def integral(self) -> bool:
@@ -530,14 +554,16 @@ def design_controller_gain(
     mode: str,
     weights: LqrWeights,
     *,
-    weight_units: str = "paper",
+    weight_units: str | None = None,
 ) -> ControllerGain:
     """Design the LQR gain of a mode on ``plant`` (outputs must include ``y``, ``y_dot`` and,
     for ``mmam``, ``s``).
 
     ``base`` has no integral state; ``base_integral`` and ``mmam`` append the integral of
-    ``y`` (Eq. 34), weighted by ``q4``.
+    ``y`` (Eq. 34), weighted by ``q4``. ``weight_units`` is deprecated (the weights carry
+    their units).
     """
+    weights = with_units(weights, weight_units, "design_controller_gain")
     _check_mode(mode)
     integral = mode != "base"
     tip = plant.output_row("y")
@@ -548,7 +574,6 @@ def design_controller_gain(
         design_model,
         weights,
         integral=integral,
-        weight_units=weight_units,
         tip_position=tip,
         tip_velocity=vel,
         stroke=stroke,
@@ -562,5 +587,4 @@ def design_controller_gain(
         K_integral=lqr.K[:, n] if integral else None,
         lqr=lqr,
         weights=weights,
-        weight_units=weight_units,
     )

@@ -24,6 +24,7 @@ from mmam_controller.design import (
     design_controller_gain,
     paper_weights,
     pareto_weights,
+    with_units,
 )
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS, StrokeAwareController
 from mmam_controller.observer import ObserverGain, ObserverNoise, design_observer
@@ -122,14 +123,16 @@ def build_controller(
     mode: str,
     weights: LqrWeights,
     *,
-    weight_units: str = "paper",
+    weight_units: str | None = None,
     noise: ObserverNoise | None = None,
     dt: float = CONTROL_PERIOD_S,
     anti_windup: bool = True,
     plant: DesignPlant | None = None,
 ) -> LqrController:
-    """Design model + LQR gain + observer for the design ``mode``, limits from the rig."""
+    """Design model + LQR gain + observer for the design ``mode``, limits from the rig.
+    ``weight_units`` is deprecated (the weights carry their units)."""
+    weights = with_units(weights, weight_units, "build_controller")
     design = design_of(mode)
     plant = plant if plant is not None else design_plant_for_mode(rig, design.lqr_design, dt=dt)
-    gain = design_controller_gain(plant, design.lqr_design, weights, weight_units=weight_units)
+    gain = design_controller_gain(plant, design.lqr_design, weights)
     return design.build(gain, design_observer(plant, noise), rig, anti_windup, mode)

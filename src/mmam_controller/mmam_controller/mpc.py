@@ -156,7 +156,7 @@ class StrokeAwareMpc:
         aug = augment_with_integral(plant, "y")
         a, b = aug.A, aug.B
         k = gain.lqr.K
-        _, r = weight_matrices(aug, gain.weights, integral=True, weight_units=gain.weight_units,
+        _, r = weight_matrices(aug, gain.weights, integral=True,
                                tip_position=plant.output_row("y"), tip_velocity=plant.output_row("y_dot"),
                                stroke=plant.output_row("s"))
         n, m = b.shape

@@ -13,7 +13,7 @@ from mmam_common.rig.loop_params import input_depth_spec, max_ahead_periods_spec
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import ParamSpec
 from mmam_controller.controller import LqrController
-from mmam_controller.design import WEIGHT_UNITS, LqrWeights
+from mmam_controller.design import WEIGHT_NAMES, WEIGHT_UNITS, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, build_controller
 from mmam_controller.observer import DEFAULT_MEASUREMENT_STD, ObserverNoise
 
@@ -73,7 +73,7 @@ DESIGN_PARAMS = frozenset(
 
 def design_from_values(rig: RigParameters, values: dict[str, Any]) -> LqrController:
     """Build the controller core from validated parameter values (raises ParameterError)."""
-    weights = LqrWeights(**{k: values[k] for k in ("q1", "q2", "q3", "q4", "r1", "r2")})
+    weights = LqrWeights(**{k: values[k] for k in WEIGHT_NAMES}, units=values["weight_units"])
     noise = ObserverNoise(
         force_std_N=values["force_noise_std"],
         measurement_std={
@@ -84,6 +84,6 @@ def design_from_values(rig: RigParameters, values: dict[str, Any]) -> LqrControl
         },
     )
     return build_controller(
-        rig, values["mode"], weights, weight_units=values["weight_units"], noise=noise,
+        rig, values["mode"], weights, noise=noise,
         dt=values["period_s"], anti_windup=values["anti_windup"],
     )

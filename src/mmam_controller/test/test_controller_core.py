@@ -61,7 +61,7 @@ def test_observer_rejects_unknown_noise_and_bad_values(chain_plant):
 
 
 def test_closed_loop_regulates_chain(chain_plant):
-    gain = design_controller_gain(chain_plant, "base_integral", LqrWeights(q4=1.0, r2=1e-2), weight_units="si")
+    gain = design_controller_gain(chain_plant, "base_integral", LqrWeights(q4=1.0, r2=1e-2, units="si"))
     controller = LqrController(gain, design_observer(chain_plant))
     x = np.array([0.005, 0.0, 0.0, 0.0])
     for _ in range(3000):
@@ -75,8 +75,8 @@ def test_closed_loop_regulates_chain(chain_plant):
 def run_saturated_push(plant, anti_windup):
     """Push the tip with 1.5 N for 0.5 s while the base amplifier is limited to 0.5 V
     (at most 1 N on the cart): the loop stays saturated, then must recover."""
-    weights = LqrWeights(q1=1.0, q2=0.0, q3=0.1, q4=1.0, r1=1.0, r2=1e-2)
-    gain = design_controller_gain(plant, "base_integral", weights, weight_units="si")
+    weights = LqrWeights(q1=1.0, q2=0.0, q3=0.1, q4=1.0, r1=1.0, r2=1e-2, units="si")
+    gain = design_controller_gain(plant, "base_integral", weights)
     controller = LqrController(gain, design_observer(plant), coil_limit_v=10.0, base_limit_v=0.5,
                                anti_windup=anti_windup)
     x = np.zeros(4)

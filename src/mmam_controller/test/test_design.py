@@ -67,8 +67,8 @@ def test_solution_satisfies_corrected_riccati_equation(rng):
 
 
 def test_chain_gain_matches_control_dlqr(chain_plant):
-    weights = LqrWeights(q1=1.0, q2=0.0, q3=1.0, q4=0.0, r1=1.0, r2=1e-3)
-    gain = design_controller_gain(chain_plant, "base", weights, weight_units="si")
+    weights = LqrWeights(q1=1.0, q2=0.0, q3=1.0, q4=0.0, r1=1.0, r2=1e-3, units="si")
+    gain = design_controller_gain(chain_plant, "base", weights)
     cw = chain_plant.C[:2]
     q = cw.T @ cw
     k_ctrl, _, _ = control.dlqr(chain_plant.A, chain_plant.B, q, np.array([[1e-3]]))
@@ -91,13 +91,28 @@ def test_integral_mode_augments_with_forward_euler_integral(chain_plant):
 
 def test_paper_units_equal_si_weights_scaled_by_inch(chain_plant):
     weights = paper_weights("base_integral")
-    paper = design_controller_gain(chain_plant, "base_integral", weights, weight_units="paper")
+    assert weights.units == "paper"
+    paper = design_controller_gain(chain_plant, "base_integral", weights)
     scale = 1.0 / INCH_M**2
-    si_weights = weights.replace(q1=weights.q1 * scale, q3=weights.q3 * scale, q4=weights.q4 * scale)
-    si = design_controller_gain(chain_plant, "base_integral", si_weights, weight_units="si")
+    si_weights = weights.replace(q1=weights.q1 * scale, q3=weights.q3 * scale, q4=weights.q4 * scale, units="si")
+    si = design_controller_gain(chain_plant, "base_integral", si_weights)
     np.testing.assert_allclose(paper.lqr.K, si.lqr.K, rtol=1e-9)
-    other = design_controller_gain(chain_plant, "base_integral", weights, weight_units="si")
+    assert (paper.weight_units, si.weight_units) == ("paper", "si")
+    other = design_controller_gain(chain_plant, "base_integral", weights.replace(units="si"))
     assert not np.allclose(paper.lqr.K, other.lqr.K, rtol=1e-3)
+    assert weights.as_dict() == {"q1": weights.q1, "q2": weights.q2, "q3": weights.q3, "q4": weights.q4,
+                                 "r1": weights.r1, "r2": weights.r2}  # the numbers only (output keys)
+    with pytest.raises(DesignError, match="weight_units: 'mm' is not one of paper, si"):
+        weights.replace(units="mm")
+
+
+def test_the_old_weight_units_argument_still_works_with_a_warning(chain_plant):
+    weights = paper_weights("base_integral")
+    with pytest.warns(DeprecationWarning, match="design_controller_gain: the weight_units argument is deprecated"):
+        old = design_controller_gain(chain_plant, "base_integral", weights, weight_units="si")
+    new = design_controller_gain(chain_plant, "base_integral", weights.replace(units="si"))
+    np.testing.assert_array_equal(old.lqr.K, new.lqr.K)
+    assert old.weights == new.weights
 
 
 def _double_integrator():

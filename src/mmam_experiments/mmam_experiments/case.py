@@ -28,7 +28,7 @@ from mmam_common.rig.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
 from mmam_common.rig.validation import ParameterError, check_number
 from mmam_common.ros import topics
 from mmam_common.ros.qos import WALL_CLOCK_INPUT_DEPTH
-from mmam_controller.design import WEIGHT_UNITS, LqrWeights
+from mmam_controller.design import WEIGHT_UNITS, LqrWeights, with_units
 from mmam_controller.designs import DESIGN_NAMES, FREE_PROOF_MASS_DESIGNS, default_weights
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
@@ -70,8 +70,8 @@ class ImpulseCase:
     mode : {"base", "base_integral", "mmam"}
         Control mode (the base modes clamp the proof mass).
     weights : LqrWeights
-        Eq. 33/34 weights in ``weight_units``.
-    weight_units : {"paper", "si"}
+        Eq. 33/34 weights, with their units (``weights.units``). The keyword ``weight_units``
+        is still accepted (deprecated: it sets ``weights.units``, with a DeprecationWarning).
     impulse_Ns : float
         Strike impulse [N s] (one 2 ms force pulse).
     strike_time_s : float
@@ -89,7 +89,7 @@ class ImpulseCase:
 
     mode: str
     weights: LqrWeights
-    weight_units: str = "paper"
+    weight_units: dataclasses.InitVar[str | None] = None
     impulse_Ns: float = 0.05
     strike_time_s: float = 0.5
     duration_s: float = 5.0
@@ -99,11 +99,13 @@ class ImpulseCase:
     vision_seed: int = 3
     linear_plant: bool = False
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, weight_units: str | None) -> None:
         if self.mode not in DESIGN_NAMES:
             raise ParameterError(f"mode: {self.mode!r} is not one of {', '.join(DESIGN_NAMES)}")
-        if self.weight_units not in WEIGHT_UNITS:
-            raise ParameterError(f"weight_units: {self.weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
+        if weight_units is not None:
+            if weight_units not in WEIGHT_UNITS:
+                raise ParameterError(f"weight_units: {weight_units!r} is not one of {', '.join(WEIGHT_UNITS)}")
+            object.__setattr__(self, "weights", with_units(self.weights, weight_units, "ImpulseCase"))
         # The plant's own ranges (its strike_impulse_Ns parameter; at most 600 s of a run).
         check_number("impulse_Ns", self.impulse_Ns, minimum=-10.0, maximum=10.0, unit="N s")
         check_number("strike_time_s", self.strike_time_s, minimum=0.0, unit="s")
@@ -121,6 +123,7 @@ class ImpulseCase:
         """JSON-ready description (weights as a dict)."""
         out = dataclasses.asdict(self)
         out["weights"] = self.weights.as_dict()
+        out["weight_units"] = self.weights.units
         return out
 
 
@@ -189,7 +192,7 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
         "estimator": {"vision_wait_timeout_s": GRAPH_VISION_WAIT_S},
         "controller": {
             "mode": case.mode,
-            "weight_units": case.weight_units,
+            "weight_units": case.weights.units,
             "sync_mode": "lockstep",
             "input_timeout_s": GRAPH_INPUT_TIMEOUT_S,
             **{k: float(v) for k, v in case.weights.as_dict().items()},

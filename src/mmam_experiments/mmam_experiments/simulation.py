@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement
-from mmam_controller.design import LqrWeights
+from mmam_controller.design import LqrWeights, with_units
 from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
 from mmam_experiments.analysis import compute_metrics
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
@@ -52,7 +52,7 @@ def simulate_impulse(
     mode: str,
     weights: LqrWeights,
     *,
-    weight_units: str = "paper",
+    weight_units: str | None = None,
     impulse_Ns: float = 0.05,
     strike_time_s: float = 0.5,
     duration_s: float = 5.0,
@@ -69,6 +69,7 @@ def simulate_impulse(
     mode : {"base", "base_integral", "mmam"}
         Base modes clamp the proof mass in the plant too.
     weights : LqrWeights
+        With their units (``weight_units`` is deprecated).
     plant : {"linear", "nonlinear"}
         Plant non-linearities off / all on (saturation, dead zone, friction, backlash,
         end stops).
@@ -83,7 +84,8 @@ def simulate_impulse(
             f"duration_s: must exceed strike_time_s >= 0, got {duration_s} and {strike_time_s}"
         )
     period = CONTROL_PERIOD_S
-    ctrl = controller or build_controller(rig, mode, weights, weight_units=weight_units)
+    weights = with_units(weights, weight_units, "simulate_impulse")
+    ctrl = controller or build_controller(rig, mode, weights)
     ctrl.reset()
     sim = PlantSimulator(rig, n_modes=plant_modes, options=plant_options(plant),
                          clamp_proof_mass=mode not in FREE_PROOF_MASS_DESIGNS)

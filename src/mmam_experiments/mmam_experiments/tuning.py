@@ -26,7 +26,7 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters
-from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_controller.design import DesignError, LqrWeights, paper_weights, with_units
 from mmam_experiments.simulation import simulate_impulse
 
 __all__ = ["FREE_WEIGHTS", "TuningResult", "tuning_objective", "tune_weights"]
@@ -89,7 +89,7 @@ def tune_weights(
     mode: str,
     *,
     initial: LqrWeights | None = None,
-    weight_units: str = "paper",
+    weight_units: str | None = None,
     impulse_Ns: float = 0.05,
     strike_time_s: float = 0.5,
     duration_s: float = 3.0,
@@ -104,7 +104,8 @@ def tune_weights(
     rig : RigParameters
     mode : {"base", "base_integral", "mmam"}
     initial : LqrWeights, optional
-        Starting point; the paper's weights of the mode by default.
+        Starting point, with its units (``weight_units`` is deprecated); the paper's weights
+        of the mode by default.
     plant : {"linear", "nonlinear"}
         Plant core used (linear: no end stops/friction, the controller's own +/-10 V clip
         still acts).
@@ -124,7 +125,7 @@ def tune_weights(
         raise DesignError(f"max_evaluations: must be an integer >= 1, got {max_evaluations!r}")
     if not (isinstance(stroke_margin, (int, float)) and 0 < stroke_margin <= 1):
         raise DesignError(f"stroke_margin: must be in (0, 1], got {stroke_margin!r}")
-    start = initial or paper_weights(mode)
+    start = with_units(initial or paper_weights(mode), weight_units, "tune_weights")
     free = FREE_WEIGHTS[mode]
     stroke_limit = stroke_margin * rig.stroke_limit
     voltage_limit = min(rig.coil_command_limit, rig.base_command_limit)
@@ -140,7 +141,7 @@ def tune_weights(
         evaluations += 1
         weights = weights_of(z)
         try:
-            run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+            run = simulate_impulse(rig, mode, weights, impulse_Ns=impulse_Ns,
                                    strike_time_s=strike_time_s, duration_s=duration_s, plant=plant)
         except DesignError:
             return math.inf  # e.g. a weight so small the problem is undetectable

@@ -128,3 +128,15 @@ def test_a_case_is_validated():
         ImpulseCase(mode="fast", weights=paper_weights("mmam"))
     with pytest.raises(ValueError, match="impulse_Ns: .* is not finite"):
         paper_case("mmam", impulse_Ns=float("nan"))
+
+
+def test_the_weights_carry_their_units_and_the_old_keyword_still_works():
+    weights = paper_weights("mmam")
+    case = ImpulseCase(mode="mmam", weights=weights.replace(units="si"))
+    assert case.as_dict()["weight_units"] == "si" and set(case.as_dict()["weights"]) == {"q1", "q2", "q3", "q4", "r1", "r2"}
+    assert case.replace(duration_s=2.0).weights.units == "si"
+    with pytest.warns(DeprecationWarning, match="ImpulseCase: the weight_units argument is deprecated"):
+        old = ImpulseCase(mode="mmam", weights=weights, weight_units="si")
+    assert old == case
+    with pytest.warns(DeprecationWarning, match="Variant: the weight_units argument is deprecated"):
+        assert Variant("m", "mmam", weights, "si").weights == weights.replace(units="si")

@@ -44,7 +44,7 @@ from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import qos, topics
 from mmam_common.ros.in_process import InProcessGraph
 from mmam_controller.controller_node import ControllerNode
-from mmam_controller.design import WEIGHT_UNITS, DesignError, LqrWeights
+from mmam_controller.design import WEIGHT_NAMES, WEIGHT_UNITS, DesignError, LqrWeights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_controller.node_params import CONTROLLER_PARAMS
 from mmam_controller.reference import Reference
@@ -272,8 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _weights_from_args(args: argparse.Namespace) -> LqrWeights:
     base = default_weights(args.mode)
-    changes = {k: getattr(args, k) for k in ("q1", "q2", "q3", "q4", "r1", "r2") if getattr(args, k) is not None}
-    return base.replace(**changes)
+    changes = {k: getattr(args, k) for k in WEIGHT_NAMES if getattr(args, k) is not None}
+    return base.replace(**changes, units=args.weight_units)
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -338,18 +338,18 @@ def main(argv: list[str] | None = None) -> int:
 
         rig = load_rig_parameters()
         if args.tune:
-            tuned = tune_weights(rig, args.mode, initial=weights, weight_units=args.weight_units,
+            tuned = tune_weights(rig, args.mode, initial=weights,
                                  impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations)
             weights = tuned.weights
             extra["tuning"] = {"evaluations": tuned.evaluations, "feasible": tuned.feasible,
                                "objective_rms_y_m": tuned.objective}
         extra["weights"] = weights.as_dict()
-        extra["weight_units"] = args.weight_units
-        case = ImpulseCase(mode=args.mode, weights=weights, weight_units=args.weight_units,
+        extra["weight_units"] = weights.units
+        case = ImpulseCase(mode=args.mode, weights=weights,
                            impulse_Ns=args.impulse, strike_time_s=args.strike_time, duration_s=args.duration,
                            linear_plant=args.plant == "linear")
         if args.ideal_sensors:
-            run = simulate_impulse(rig, args.mode, weights, weight_units=args.weight_units,
+            run = simulate_impulse(rig, args.mode, weights,
                                    impulse_Ns=args.impulse, strike_time_s=args.strike_time,
                                    duration_s=args.duration, plant=args.plant)
             series, metrics = run.series, run.metrics

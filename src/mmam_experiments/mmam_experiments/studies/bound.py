@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_controller.controller import CONTROL_PERIOD_S
+from mmam_controller.design import with_units
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.simulation import simulate_impulse
@@ -383,12 +384,12 @@ def solve_rejection_bound(
 
 
 def lqr_on_bound_plant(rig: RigParameters, mode: str, weights: Any, impulse_Ns: float, horizon_s: float,
-                       strike_time_s: float = 0.5, weight_units: str = "paper") -> dict[str, FloatArray]:
+                       strike_time_s: float = 0.5, weight_units: str | None = None) -> dict[str, FloatArray]:
     """The LQR's post-strike samples (``t`` from the strike, ``y``, ``stroke``, ``V_m``, ``V_b``) on
     the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`),
-    the same window as the bound's."""
-
-    run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+    the same window as the bound's. The weights carry their units (``weight_units`` is deprecated)."""
+    weights = with_units(weights, weight_units, "lqr_on_bound_plant")
+    run = simulate_impulse(rig, mode, weights, impulse_Ns=impulse_Ns,
                            strike_time_s=strike_time_s, duration_s=strike_time_s + horizon_s, plant="linear")
     s = run.series
     k0 = int(round(strike_time_s / CONTROL_PERIOD_S))

@@ -49,7 +49,7 @@ from mmam_common.rig.params import AMPLIFIERS
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
-from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
+from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights, with_units
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
@@ -85,11 +85,15 @@ BAND_QUANTILES = (0.1, 0.5, 0.9)
 
 @dataclasses.dataclass(frozen=True)
 class Variant:
-    """A control design run over the family: a label, a mode, its weights."""
+    """A control design run over the family: a label, a mode, its weights (with their units;
+    the keyword ``weight_units`` is deprecated: it sets ``weights.units``)."""
     label: str
     mode: str
     weights: LqrWeights
-    weight_units: str = "paper"
+    weight_units: dataclasses.InitVar[str | None] = None
+
+    def __post_init__(self, weight_units: str | None) -> None:
+        object.__setattr__(self, "weights", with_units(self.weights, weight_units, "Variant"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +115,7 @@ class CaseSample:
             write_rig_variant(rig_file, stiction_factor=self.stiction_factor, coulomb_factor=self.coulomb_factor,
                               amplifier=self.amplifier)
         lvdt, accel, vision = self.seeds
-        return ImpulseCase(mode=variant.mode, weights=variant.weights, weight_units=variant.weight_units,
+        return ImpulseCase(mode=variant.mode, weights=variant.weights,
                            impulse_Ns=self.impulse_Ns, strike_time_s=self.strike_time_s, duration_s=duration_s,
                            rig_file=str(rig_file), lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
 
@@ -192,7 +196,7 @@ class EnsembleResult:
         return {
             "n": len(self.samples),
             "variants": [{"label": v.label, "mode": v.mode, "weights": v.weights.as_dict(),
-                          "weight_units": v.weight_units} for v in self.variants],
+                          "weight_units": v.weights.units} for v in self.variants],
             "family": {"strike_time_s": [0.4, 1.0], "impulse_Ns": [0.04, 0.06], "stiction_factor": [0.8, 1.2],
                        "coulomb_factor": [0.8, 1.2], "quantiles": list(BAND_QUANTILES),
                        "amplifier": self.samples[0].amplifier if self.samples else None},
@@ -422,8 +426,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     shutdown.install(raise_interrupt=True, deadline_s=5.0)
 
     def work() -> int:
-        variants = args.variant or [Variant(m, m, paper_weights(m), args.weight_units) for m in LQR_DESIGNS]
-        variants = [dataclasses.replace(v, weight_units=args.weight_units) for v in variants]
+        variants = args.variant or [Variant(m, m, paper_weights(m)) for m in LQR_DESIGNS]
+        variants = [dataclasses.replace(v, weights=v.weights.replace(units=args.weight_units)) for v in variants]
         labels = [v.label for v in variants]
         if len(set(labels)) != len(labels):
             raise ParameterError(f"--variant: labels must differ, got {', '.join(labels)}")

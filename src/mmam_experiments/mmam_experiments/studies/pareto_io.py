@@ -50,7 +50,7 @@ def default_parameter_file() -> Path:
 
 def write_parameter_file(path: str | Path, chosen: Candidate, note: str) -> None:
     """The controller's parameter file of the pick (ROS 2 params-file format)."""
-    doc = {"controller": {"ros__parameters": {"mode": "lqr_pareto", "weight_units": "paper",
+    doc = {"controller": {"ros__parameters": {"mode": "lqr_pareto", "weight_units": chosen.weights.units,
                                               **chosen.weights.as_dict()}}}
     header = "".join(f"# {line}\n" for line in note.splitlines())
     Path(path).parent.mkdir(parents=True, exist_ok=True)
