@@ -136,13 +136,14 @@ class ControllerSteps:
         self.redesigns += 1
         return new_core
 
-    def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_id: str) -> str:
-        """A ``mmam/setpoint`` message; '' if taken, else the reason it was refused (counted; the
-        first few go into the next step's status)."""
+    def setpoint(self, stamp_ns: int, position_m: float, velocity_mps: float, frame_id: str) -> str:
+        """A ``mmam/setpoint`` message (end-point position [m] and velocity [m/s] in ``frame_id``);
+        '' if taken, else the reason it was refused (counted; the first few go into the next step's
+        status)."""
         try:
             if frame_id != FRAMES["truth"]:
                 raise SetpointError(f"setpoint refused: frame {frame_id!r} is not {FRAMES['truth']!r}")
-            reference = check_setpoint(position, velocity, travel_m=self.limits.slide_travel,
+            reference = check_setpoint(position_m, velocity_mps, travel_m=self.limits.slide_travel,
                                        max_rate_mps=self.limits.velocity)
             self.setpoints.add(stamp_ns, reference)
         except SetpointError as exc:

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
 from mmam_common.rig.params import RigParameters
-from mmam_common.rig.validation import ParameterError
+from mmam_common.rig.validation import ParameterError, renamed_keywords
 from mmam_ident.models import IdentificationError, check_record
 from mmam_ident.physical import ContinuousModel, PhysicalEstimate
 from mmam_plant_sim.model import build_linear_model, discretize
@@ -57,8 +57,9 @@ def _rig_with(rig: RigParameters, experiment: str, values: dict[str, float]) -> 
     return rig.replace(**changes)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def simulate_rig_model(
-    rig: RigParameters, experiment: str, u: FloatArray, sample_time: float, n_modes: int = 3,
+    rig: RigParameters, experiment: str, u: FloatArray, sample_time_s: float, n_modes: int = 3,
     structure: str | None = None,
 ) -> FloatArray:
     """Output of the plant's linear model from rest: stroke s [m] (actuator) or slide
@@ -72,7 +73,7 @@ def simulate_rig_model(
     structure = _check_structure(experiment, structure)
     linear = build_linear_model(rig, n_modes, hold_base=structure == "slide_held",
                                 hold_housing=structure == "fixed_mount")
-    model = discretize(linear, sample_time)
+    model = discretize(linear, sample_time_s)
     input_name, output_name = _CHANNELS[experiment]
     b = model.B[:, model.input_names.index(input_name)]
     c = model.C[model.output_names.index(output_name)]
@@ -97,12 +98,13 @@ def _check_structure(experiment: str, structure: str | None) -> str:
     return structure
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def refine_on_rig_model(
     u: ArrayLike,
     y: ArrayLike,
     rig: RigParameters,
     experiment: str,
-    sample_time: float,
+    sample_time_s: float,
     start: dict[str, float],
     n_modes: int = 3,
     structure: str | None = None,
@@ -116,7 +118,7 @@ def refine_on_rig_model(
     rig : RigParameters
         Known parameters (beam, motor, masses).
     experiment : {"actuator", "base"}
-    sample_time : float
+    sample_time_s : float
         T [s].
     start : dict
         Starting values [SI] of :data:`FREE_PARAMETERS` (the black-box match).
@@ -148,7 +150,7 @@ def refine_on_rig_model(
             trial = _rig_with(rig, experiment, {n: float(v * s) for n, v, s in zip(names, x, scale)})
         except ParameterError:
             return np.full(y.size, 1e3 * (np.abs(y).max() + 1.0))
-        return simulate_rig_model(trial, experiment, u, sample_time, n_modes, structure) - y
+        return simulate_rig_model(trial, experiment, u, sample_time_s, n_modes, structure) - y
 
     lower = np.full(len(names), 1e-6)
     result = optimize.least_squares(residuals, x0, bounds=(lower, np.inf), x_scale=1.0, xtol=1e-10, ftol=1e-12)

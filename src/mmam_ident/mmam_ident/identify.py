@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise IdentificationError(f"--physical {args.physical}: only for the actuator experiment")
     refine: bool | list[str] = forced if forced else args.physical in ("auto", "rig-model")
     result = identify_record(
-        record.u, record.y, record.sample_time, args.experiment, kinds, args.na, args.nb, args.nk, args.estimation, rig,
+        record.u, record.y, record.sample_time_s, args.experiment, kinds, args.na, args.nb, args.nk, args.estimation, rig,
         refine=refine,
     )
     if forced and result.chosen_structure is None and result.structures[forced[0]].estimate is not None:
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "input": str(input_spec),
         "output": str(output_spec),
         "t0_ns": record.t0_ns,
-        "late_output_s": record.late_output_samples * record.sample_time,
+        "late_output_s": record.late_output_samples * record.sample_time_s,
         "rig_file": str(rig_file),
     }
     report.update(result.to_dict(rig_document))

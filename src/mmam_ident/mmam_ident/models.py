@@ -23,7 +23,7 @@ fails near z = 1, the slide base; SM alone under strongly coloured noise). ARMAX
 from ARX (C = 1) and from Steiglitz-McBride with C = F (output-error noise), the lower cost
 winning.
 
-All records are 1-D float arrays on a uniform grid of period ``sample_time`` [s]; the
+All records are 1-D float arrays on a uniform grid of period ``sample_time_s`` [s]; the
 models start from rest (zero initial conditions), as the rig does at the start of an
 experiment.
 """
@@ -31,12 +31,15 @@ experiment.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeAlias, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
+
+from mmam_common.rig.validation import renamed_keywords
 
 __all__ = [
     "IdentificationError",
@@ -77,7 +80,7 @@ class PolynomialModel:
         multiplying ``u(t - nk)``. Unused polynomials are ``[1.0]``.
     nk : int
         Input delay [samples].
-    sample_time : float
+    sample_time_s : float
         Sampling period [s].
     covariance : ndarray, shape (p, p)
         Covariance of the free parameters in :attr:`parameter_names` order (from the
@@ -92,10 +95,17 @@ class PolynomialModel:
     c: FloatArray
     f: FloatArray
     nk: int
-    sample_time: float
+    sample_time_s: float
     covariance: FloatArray
     noise_variance: float
     n_iterations: int = 0
+
+
+    @property
+    def sample_time(self) -> float:
+        """Deprecated: :attr:`sample_time_s`."""
+        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
+        return self.sample_time_s
 
     @property
     def parameter_names(self) -> list[str]:
@@ -158,7 +168,7 @@ class PolynomialModel:
             "C": self.c.tolist(),
             "F": self.f.tolist(),
             "nk": self.nk,
-            "sample_time_s": self.sample_time,
+            "sample_time_s": self.sample_time_s,
             "parameters": dict(zip(self.parameter_names, self.parameters.tolist())),
             "standard_errors": dict(zip(self.parameter_names, self.standard_errors.tolist())),
             "noise_variance": self.noise_variance,
@@ -255,7 +265,8 @@ def _covariance(jacobian: FloatArray, variance: float) -> FloatArray:
     return cast(FloatArray, variance * np.linalg.pinv(jacobian.T @ jacobian))
 
 
-def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
+@renamed_keywords(sample_time="sample_time_s")
+def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002) -> PolynomialModel:
     """Least-squares ARX fit (Ljung 1987).
 
     Parameters
@@ -264,7 +275,7 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, s
         Input [V] and output (any unit) on a uniform grid, from rest.
     na, nb, nk : int
         Orders: poles, numerator coefficients, input delay [samples].
-    sample_time : float
+    sample_time_s : float
         Sampling period [s].
 
     Returns
@@ -278,11 +289,12 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, s
     theta, *_ = np.linalg.lstsq(phi, y, rcond=None)
     if np.linalg.matrix_rank(phi) < phi.shape[1]:
         raise IdentificationError("data: the regression is rank deficient (input not exciting enough for these orders)")
-    return _equation_error_model("arx", np.concatenate([[1.0], theta[:na]]), theta, phi, y, na, nk, sample_time)
+    return _equation_error_model("arx", np.concatenate([[1.0], theta[:na]]), theta, phi, y, na, nk, sample_time_s)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_iv(
-    u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002, iterations: int = 3
+    u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002, iterations: int = 3
 ) -> PolynomialModel:
     """Instrumental-variable fit of ``A y = B u`` (Ljung 1987, IV with model instruments).
 
@@ -299,7 +311,7 @@ def fit_iv(
     try:
         theta = np.linalg.solve(zeta.T @ phi, zeta.T @ y)
     except np.linalg.LinAlgError:
-        theta = fit_arx(u, y, na, nb, nk, sample_time).parameters
+        theta = fit_arx(u, y, na, nb, nk, sample_time_s).parameters
     for _ in range(max(int(iterations), 1)):
         a = _stabilise(np.concatenate([[1.0], theta[:na]]))
         x = signal.lfilter(np.concatenate([np.zeros(nk), theta[na:]]), a, u)
@@ -312,11 +324,11 @@ def fit_iv(
             break
         theta = theta_new
     return _equation_error_model("iv", _stabilise(np.concatenate([[1.0], theta[:na]])), theta, phi, y, na, nk,
-                                 sample_time)
+                                 sample_time_s)
 
 
 def _equation_error_model(kind: str, a: FloatArray, theta: NDArray[np.floating[Any]], phi: FloatArray, y: FloatArray, na: int,
-                          nk: int, sample_time: float) -> PolynomialModel:
+                          nk: int, sample_time_s: float) -> PolynomialModel:
     """The model ``A y = B u`` with parameters ``theta`` (``a_1..a_na, b_0..``) fitted on the
     regressors ``phi``: A as given, the residual variance and the covariance ``sigma^2 (Phi^T Phi)^-1``."""
     residuals = y - phi @ theta
@@ -328,7 +340,7 @@ def _equation_error_model(kind: str, a: FloatArray, theta: NDArray[np.floating[A
         c=np.ones(1),
         f=np.ones(1),
         nk=nk,
-        sample_time=float(sample_time),
+        sample_time_s=float(sample_time_s),
         covariance=_covariance(phi, variance),
         noise_variance=variance,
     )
@@ -377,8 +389,9 @@ def _run_least_squares(residual_and_jacobian: _ResidualAndJacobian, theta0: Floa
     return result
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_oe(
-    u: ArrayLike, y: ArrayLike, nb: int = 2, nf: int = 2, nk: int = 1, sample_time: float = 0.002, max_iterations: int = 100
+    u: ArrayLike, y: ArrayLike, nb: int = 2, nf: int = 2, nk: int = 1, sample_time_s: float = 0.002, max_iterations: int = 100
 ) -> PolynomialModel:
     """Output-error fit ``y = B/F u + e`` by prediction-error minimisation.
 
@@ -395,7 +408,7 @@ def fit_oe(
     """
     _check_orders(nf, nb, nk)
     u, y = check_record(u, y, nf + nb)
-    iv = fit_iv(u, y, nf, nb, nk, sample_time)
+    iv = fit_iv(u, y, nf, nb, nk, sample_time_s)
     sm = _steiglitz_mcbride(u, y, nf, nb, nk)
     starts = [np.concatenate([iv.b, iv.a[1:]]), np.concatenate([sm.b, sm.a[1:]])]
     delays = np.concatenate([np.zeros(nk), [1.0]])
@@ -421,9 +434,10 @@ def fit_oe(
         return np.concatenate([b, f[1:]]), {"b": b.copy(), "f": f}
 
     return _prediction_error_model("oe", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
-                                   sample_time)
+                                   sample_time_s)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_armax(
     u: ArrayLike,
     y: ArrayLike,
@@ -431,7 +445,7 @@ def fit_armax(
     nb: int = 2,
     nc: int = 2,
     nk: int = 1,
-    sample_time: float = 0.002,
+    sample_time_s: float = 0.002,
     max_iterations: int = 100,
 ) -> PolynomialModel:
     """ARMAX fit ``A y = B u + C e`` by prediction-error minimisation.
@@ -445,7 +459,7 @@ def fit_armax(
     u, y = check_record(u, y, na + nb + nc)
     # Two starts: ARX with C = 1 (equation-error noise) and Steiglitz-McBride with C = A (output-error
     # noise, which ARMAX contains when nc = na); the lower cost wins.
-    arx = fit_arx(u, y, na, nb, nk, sample_time)
+    arx = fit_arx(u, y, na, nb, nk, sample_time_s)
     sm = _steiglitz_mcbride(u, y, na, nb, nk)
     c_sm = np.zeros(nc)
     c_sm[: min(nc, na)] = sm.a[1 : 1 + min(nc, na)]
@@ -474,7 +488,7 @@ def fit_armax(
         return np.concatenate([a[1:], b, c[1:]]), {"a": a, "b": b.copy(), "c": c}
 
     return _prediction_error_model("armax", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
-                                   sample_time)
+                                   sample_time_s)
 
 
 def _prediction_error_model(
@@ -485,7 +499,7 @@ def _prediction_error_model(
     max_iterations: int,
     n_samples: int,
     nk: int,
-    sample_time: float,
+    sample_time_s: float,
 ) -> PolynomialModel:
     """The model of the lowest-cost least-squares run from ``starts``. ``settled(theta)`` gives the
     parameters with the stabilised polynomials and those polynomials by name (the others are 1);
@@ -502,22 +516,23 @@ def _prediction_error_model(
         c=polynomials.get("c", np.ones(1)),
         f=polynomials.get("f", np.ones(1)),
         nk=nk,
-        sample_time=float(sample_time),
+        sample_time_s=float(sample_time_s),
         covariance=_covariance(jacobian, variance),
         noise_variance=variance,
         n_iterations=sum(int(r.nfev) for r in results),
     )
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_model(
-    kind: str, u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002
+    kind: str, u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002
 ) -> PolynomialModel:
     """Fit one model by name (``"arx"``, ``"armax"``, ``"oe"``); ``na`` is the order of A
     (ARX, ARMAX), of C (ARMAX: ``nc = na``) and of F (OE)."""
     if kind == "arx":
-        return fit_arx(u, y, na, nb, nk, sample_time)
+        return fit_arx(u, y, na, nb, nk, sample_time_s)
     if kind == "armax":
-        return fit_armax(u, y, na, nb, na, nk, sample_time)
+        return fit_armax(u, y, na, nb, na, nk, sample_time_s)
     if kind == "oe":
-        return fit_oe(u, y, nb, na, nk, sample_time)
+        return fit_oe(u, y, nb, na, nk, sample_time_s)
     raise IdentificationError(f"model: unknown kind {kind!r}; use one of {', '.join(MODEL_KINDS)}")

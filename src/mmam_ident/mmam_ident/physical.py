@@ -170,7 +170,7 @@ def _paper_units(rig_document: Mapping[str, Any] | None) -> dict[str, str]:
     return units
 
 
-def _continuous_from_tf(num: FloatArray, den: FloatArray, sample_time: float) -> ContinuousModel:
+def _continuous_from_tf(num: FloatArray, den: FloatArray, sample_time_s: float) -> ContinuousModel:
     """d2c of ``num/den`` (equal-length arrays in z^-1) for a second-order, nk = 1 model."""
     if len(den) != 3 or abs(num[0]) > 0.0:
         raise IdentificationError(
@@ -195,7 +195,7 @@ def _continuous_from_tf(num: FloatArray, den: FloatArray, sample_time: float) ->
     log = linalg.logm(augmented)
     if np.max(np.abs(np.imag(log))) > 1e-8 * max(1.0, np.max(np.abs(log))):
         raise IdentificationError("physical: the zero-order-hold inverse is not real for this model")
-    log = np.real(log) / sample_time
+    log = np.real(log) / sample_time_s
     ac, bc = log[:n, :n], log[:n, n:]
     with warnings.catch_warnings():  # ss2tf pads the numerator with a leading zero
         warnings.simplefilter("ignore", signal.BadCoefficients)
@@ -220,7 +220,7 @@ def discrete_to_continuous(model: PolynomialModel) -> ContinuousModel:
             f"(got {n_poles} poles, nk = {model.nk}, nb = {len(model.b)}); use --na 2 --nb 2 --nk 1"
         )
     num, den = model.transfer_function()
-    return _continuous_from_tf(num, den, model.sample_time)
+    return _continuous_from_tf(num, den, model.sample_time_s)
 
 
 def _deterministic_parameters(
@@ -257,7 +257,7 @@ def _propagate(
 
     def evaluate(g_vec: FloatArray) -> dict[str, float]:
         num, den = rebuild(g_vec)
-        return mapping(_continuous_from_tf(num, den, model.sample_time))
+        return mapping(_continuous_from_tf(num, den, model.sample_time_s))
 
     values = evaluate(g)
     names = list(values)

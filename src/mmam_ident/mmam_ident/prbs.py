@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
+from mmam_common.rig.validation import renamed_keywords
+
 __all__ = ["PRIMITIVE_TAPS", "PrbsDesign", "PrbsSignal", "design_for_rise_time", "mls", "order_for_length"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
@@ -184,16 +186,19 @@ class PrbsDesign:
     bit_steps: int
     rise_time_s: float
 
-    def bit_s(self, sample_time: float) -> float:
+    @renamed_keywords(sample_time="sample_time_s")
+    def bit_s(self, sample_time_s: float) -> float:
         """Bit length p T [s]."""
-        return self.bit_steps * sample_time
+        return self.bit_steps * sample_time_s
 
-    def flat_band_hz(self, sample_time: float) -> float:
+    @renamed_keywords(sample_time="sample_time_s")
+    def flat_band_hz(self, sample_time_s: float) -> float:
         """Frequency where the PRBS power spectrum ``sinc^2(pi f p T)`` is 3 dB down [Hz]."""
-        return 0.4429 / self.bit_s(sample_time)
+        return 0.4429 / self.bit_s(sample_time_s)
 
 
-def design_for_rise_time(rise_time_s: float, record_samples: int, sample_time: float) -> PrbsDesign:
+@renamed_keywords(sample_time="sample_time_s")
+def design_for_rise_time(rise_time_s: float, record_samples: int, sample_time_s: float) -> PrbsDesign:
     """Landau's rule for a PRBS: the longest pulse covers the rise time, a period fits the record.
 
     An m-sequence of order n has ``n`` equal bits as its longest run; with ``p`` samples per bit
@@ -209,7 +214,7 @@ def design_for_rise_time(rise_time_s: float, record_samples: int, sample_time: f
         10-90 % rise time of the plant (or of its slowest non-integrating part) [s], > 0.
     record_samples : int
         Length of the excitation [samples].
-    sample_time : float
+    sample_time_s : float
         T [s], > 0.
 
     Raises
@@ -218,20 +223,20 @@ def design_for_rise_time(rise_time_s: float, record_samples: int, sample_time: f
         For bad numbers, or when no order of :data:`PRIMITIVE_TAPS` fits (record too short
         for the rise time).
     """
-    for name, value in (("rise_time_s", rise_time_s), ("sample_time", sample_time)):
+    for name, value in (("rise_time_s", rise_time_s), ("sample_time_s", sample_time_s)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
     if isinstance(record_samples, bool) or not isinstance(record_samples, int) or record_samples < 1:
         raise ValueError(f"record_samples: must be an integer >= 1, got {record_samples!r}")
     candidates = []
     for order in sorted(PRIMITIVE_TAPS):
-        p_min = max(1, math.ceil(rise_time_s / (order * sample_time) - 1e-9))
+        p_min = max(1, math.ceil(rise_time_s / (order * sample_time_s) - 1e-9))
         if (2**order - 1) * p_min <= record_samples:
             candidates.append((p_min, order))
     if not candidates:
         raise ValueError(
             f"rise_time_s: a {rise_time_s:g} s rise time needs a longer record than {record_samples} samples of "
-            f"{sample_time:g} s (Landau's rule: n p T >= rise time and (2^n - 1) p <= samples)"
+            f"{sample_time_s:g} s (Landau's rule: n p T >= rise time and (2^n - 1) p <= samples)"
         )
     p, order = min(candidates)
     return PrbsDesign(order, p, float(rise_time_s))

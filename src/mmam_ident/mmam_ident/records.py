@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_bag.reader import BagError, read_arrays
+from mmam_common.rig.validation import renamed_keywords
 from mmam_common.ros import topics
 from mmam_ident.models import IdentificationError
 
@@ -79,7 +81,7 @@ class Record:
         ``[t0 + k T, t0 + (k + 1) T)`` (so y responds to u with one sample of delay).
     t0_ns : int
         Stamp of the first sample [ns].
-    sample_time : float
+    sample_time_s : float
         Grid period T [s].
     late_output_samples : int
         Input samples before the first output sample, dropped (0 when the record starts
@@ -89,8 +91,14 @@ class Record:
     u: FloatArray
     y: FloatArray
     t0_ns: int
-    sample_time: float
+    sample_time_s: float
     late_output_samples: int = 0
+
+    @property
+    def sample_time(self) -> float:
+        """Deprecated: :attr:`sample_time_s`."""
+        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
+        return self.sample_time_s
 
 
 _BASE_FIELDS = ("base_voltage", "base_position", "base_velocity")
@@ -139,12 +147,13 @@ def parse_topic_spec(spec: str, experiment: str) -> TopicSpec:
     return TopicSpec(topic, field.strip())
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def align_on_grid(
     input_stamps_ns: ArrayLike,
     u: ArrayLike,
     output_stamps_ns: ArrayLike,
     y: ArrayLike,
-    sample_time: float,
+    sample_time_s: float,
     duration_s: float | None = None,
 ) -> Record:
     """Put input and output samples on the common grid ``t0 + k T`` by header stamp.
@@ -161,7 +170,7 @@ def align_on_grid(
         Header stamps [ns].
     u, y : array_like of float
         Values, same lengths as their stamps.
-    sample_time : float
+    sample_time_s : float
         Grid period T [s] (0.002 on the rig).
     duration_s : float, optional
         Keep at most this much from t0 [s].
@@ -171,9 +180,9 @@ def align_on_grid(
     IdentificationError
         For empty streams, off-grid stamps, gaps, or no overlap.
     """
-    if not (sample_time > 0):
-        raise IdentificationError(f"sample time: must be > 0, got {sample_time!r}")
-    period_ns = int(round(sample_time * 1e9))
+    if not (sample_time_s > 0):
+        raise IdentificationError(f"sample time: must be > 0, got {sample_time_s!r}")
+    period_ns = int(round(sample_time_s * 1e9))
     ts_u = np.asarray(input_stamps_ns, dtype=np.int64)
     ts_y = np.asarray(output_stamps_ns, dtype=np.int64)
     u = np.asarray(u, dtype=float)
@@ -194,7 +203,7 @@ def align_on_grid(
         off_grid = np.abs(offset - k * period_ns) > period_ns // 4
         if np.any(off_grid):
             raise IdentificationError(
-                f"data: {np.count_nonzero(off_grid)} {name} stamps are not on the {sample_time * 1e3:g} ms grid "
+                f"data: {np.count_nonzero(off_grid)} {name} stamps are not on the {sample_time_s * 1e3:g} ms grid "
                 f"(first off by {int(np.abs(offset - k * period_ns)[off_grid][0])} ns); check the sample time"
             )
         grids.append(k)
@@ -206,7 +215,7 @@ def align_on_grid(
     k_y = k_y - first
     last = min(int(k_u.max()), int(k_y.max()))
     if duration_s is not None:
-        last = min(last, int(round(duration_s / sample_time)) - 1 - first)
+        last = min(last, int(round(duration_s / sample_time_s)) - 1 - first)
     if last < 0:
         raise IdentificationError("data: the input and output records do not overlap in time")
     n = last + 1
@@ -224,17 +233,18 @@ def align_on_grid(
             first = int(np.flatnonzero(~have)[0])
             raise IdentificationError(
                 f"data: the {name} misses {missing} of {n} samples on the grid "
-                f"(first at t0 + {first * sample_time:.3f} s); the record must be gap-free"
+                f"(first at t0 + {first * sample_time_s:.3f} s); the record must be gap-free"
             )
         out[name] = series
-    return Record(out["input"], out["output"], t0 + first * period_ns, float(sample_time), first)
+    return Record(out["input"], out["output"], t0 + first * period_ns, float(sample_time_s), first)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def load_record(
     bag_dir: str | os.PathLike[str],
     input_spec: TopicSpec,
     output_spec: TopicSpec,
-    sample_time: float = 0.002,
+    sample_time_s: float = 0.002,
     duration_s: float | None = None,
 ) -> Record:
     """Read the input and output fields from a bag and align them (:func:`align_on_grid`).
@@ -258,4 +268,4 @@ def load_record(
     (ts_u, u), (ts_y, y) = arrays["input"], arrays["output"]
     if u.ndim != 1 or y.ndim != 1:
         raise IdentificationError("data: input and output fields must be scalars, not arrays")
-    return align_on_grid(ts_u, u, ts_y, y, sample_time, duration_s)
+    return align_on_grid(ts_u, u, ts_y, y, sample_time_s, duration_s)

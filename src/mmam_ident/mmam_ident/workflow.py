@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -20,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.plotting import pyplot
 from mmam_common.rig.params import RigParameters
+from mmam_common.rig.validation import renamed_keywords
 from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters
@@ -141,7 +143,7 @@ class IdentificationResult:
     experiment: str
     u: FloatArray
     y: FloatArray
-    sample_time: float
+    sample_time_s: float
     evaluations: dict[str, ModelEvaluation]
     chosen: str
     physical: PhysicalEstimate | None
@@ -151,6 +153,13 @@ class IdentificationResult:
     structures: dict[str, StructureFit] = dataclasses.field(default_factory=dict)
     chosen_structure: str | None = None
     structure_error: str | None = None
+
+
+    @property
+    def sample_time(self) -> float:
+        """Deprecated: :attr:`sample_time_s`."""
+        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
+        return self.sample_time_s
 
     @property
     def rig_model(self) -> PhysicalEstimate | None:
@@ -168,7 +177,7 @@ class IdentificationResult:
     def to_dict(self, rig_document: Mapping[str, Any] | None = None) -> dict[str, Any]:
         return {
             "experiment": self.experiment,
-            "sample_time_s": self.sample_time,
+            "sample_time_s": self.sample_time_s,
             "n_samples": int(self.u.size),
             "estimation_samples": self.n_estimation,
             "validation_samples": self.n_validation,
@@ -189,10 +198,11 @@ class IdentificationResult:
         }
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def identify_record(
     u: ArrayLike,
     y: ArrayLike,
-    sample_time: float,
+    sample_time_s: float,
     experiment: str = "actuator",
     kinds: Sequence[str] = MODEL_KINDS,
     na: int = 2,
@@ -208,7 +218,7 @@ def identify_record(
     ----------
     u, y : array_like, shape (N,)
         Aligned input [V] and output [m] from rest (see ``records.Record``).
-    sample_time : float
+    sample_time_s : float
         T [s].
     experiment : {"actuator", "base"}
         Selects the physical match (corrected Eq. 20, or Eqs. 10-11).
@@ -246,11 +256,11 @@ def identify_record(
         raise IdentificationError(f"data: input and output must be 1-D of equal length, got {u.shape} and {y.shape}")
     if not (estimation_s > 0):
         raise IdentificationError(f"estimation: length must be > 0 s, got {estimation_s!r}")
-    n_est = int(round(estimation_s / sample_time))
+    n_est = int(round(estimation_s / sample_time_s))
     n_val = u.size - n_est
     if n_val < 10:
         raise IdentificationError(
-            f"data: {u.size} samples ({u.size * sample_time:.3f} s) leave no validation data after "
+            f"data: {u.size} samples ({u.size * sample_time_s:.3f} s) leave no validation data after "
             f"the {estimation_s:g} s estimation part"
         )
     for name, arr in (("input", u), ("output", y)):
@@ -258,7 +268,7 @@ def identify_record(
             raise IdentificationError(f"data: the {name} has {np.count_nonzero(~np.isfinite(arr))} non-finite (NaN/inf) samples")
     evaluations = {}
     for kind in kinds:
-        model = fit_model(kind, u[:n_est], y[:n_est], na, nb, nk, sample_time)
+        model = fit_model(kind, u[:n_est], y[:n_est], na, nb, nk, sample_time_s)
         simulated = model.simulate(u)
         predicted = model.predict(u, y)
         evaluations[kind] = ModelEvaluation(
@@ -284,10 +294,10 @@ def identify_record(
         assert rig is not None
         for structure in wanted:
             try:
-                estimate = refine_on_rig_model(u[:n_est], y[:n_est], rig, experiment, sample_time, start,
+                estimate = refine_on_rig_model(u[:n_est], y[:n_est], rig, experiment, sample_time_s, start,
                                                structure=structure)
                 trial = rig.replace(**{k: v for k, v in estimate.values.items() if k != "c"})
-                simulated_fit = fit_percent(y[n_est:], simulate_rig_model(trial, experiment, u, sample_time,
+                simulated_fit = fit_percent(y[n_est:], simulate_rig_model(trial, experiment, u, sample_time_s,
                                                                           structure=structure)[n_est:])
                 structures[structure] = StructureFit(structure, estimate, simulated_fit)
             except IdentificationError as exc:
@@ -305,7 +315,7 @@ def identify_record(
                                f"fit {best_black_box:.1f} % (a structure must come within {STRUCTURE_MARGIN_PERCENT:g} "
                                "points)")
     return IdentificationResult(
-        experiment, u, y, float(sample_time), evaluations, chosen, physical, error, n_est, n_val,
+        experiment, u, y, float(sample_time_s), evaluations, chosen, physical, error, n_est, n_val,
         structures, chosen_structure, structure_error,
     )
 
@@ -333,7 +343,7 @@ def plot_evaluations(result: IdentificationResult, directory: str | Path) -> lis
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    t = np.arange(result.u.size) * result.sample_time
+    t = np.arange(result.u.size) * result.sample_time_s
     val = slice(result.n_estimation, None)
     files = []
     for kind, ev in result.evaluations.items():

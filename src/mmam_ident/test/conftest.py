@@ -37,13 +37,13 @@ def plant_stroke_run():
     return run
 
 
-def discretize(num, den, sample_time=SAMPLE_TIME):
+def discretize(num, den, sample_time_s=SAMPLE_TIME):
     """ZOH discretisation of a continuous SISO transfer function -> (num, den) in z^-1."""
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", signal.BadCoefficients)
-        nd, dd, _ = signal.cont2discrete((num, den), sample_time, "zoh")
+        nd, dd, _ = signal.cont2discrete((num, den), sample_time_s, "zoh")
     return np.ravel(nd), np.asarray(dd, dtype=float)
 
 

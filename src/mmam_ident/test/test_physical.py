@@ -22,9 +22,9 @@ from mmam_ident.physical import (
 N_ESTIMATION = 1000
 
 
-def _model_from_tf(num, den, sample_time=0.002):
+def _model_from_tf(num, den, sample_time_s=0.002):
     return PolynomialModel("oe", np.ones(1), np.asarray(num[1:], float), np.ones(1), np.asarray(den, float),
-                           1, sample_time, np.zeros((4, 4)), 0.0)
+                           1, sample_time_s, np.zeros((4, 4)), 0.0)
 
 
 def test_d2c_inverts_the_zero_order_hold(rig):

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.rig.params import RigParameters
-from mmam_common.rig.validation import check_number
+from mmam_common.rig.validation import check_number, renamed_keywords
 from mmam_plant_sim.beam import BeamModes
 from mmam_plant_sim.constraints import (  # noqa: F401 (EVENT_TOLERANCE_M, REST_VELOCITY_MPS re-exported)
     EVENT_TOLERANCE_M,
@@ -322,18 +322,19 @@ class PlantSimulator:
                 done += self._substeps(h, n_sub - done)
         return self.outputs()
 
-    def apply_tip_impulse(self, impulse: float) -> PlantOutputs:
+    @renamed_keywords(impulse="impulse_Ns")
+    def apply_tip_impulse(self, impulse_Ns: float) -> PlantOutputs:
         """An instantaneous external force impulse at the tip (the steel-ball strike).
 
         Parameters
         ----------
-        impulse : float
+        impulse_Ns : float
             int F_ext dt over the (vanishing) contact time [N s].
 
         Changes the velocities by M^-1 B_F * impulse (respecting the active constraints);
         positions are unchanged.
         """
-        j = _check_input("impulse", impulse)
+        j = _check_input("impulse", impulse_Ns)
         if self._linear:
             self._x = self._x + self.linear_model.B[:, 2] * j
         else:
