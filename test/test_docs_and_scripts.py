@@ -85,7 +85,7 @@ def test_the_tree_in_architecture_md_has_one_line_per_folder():
 
 def test_architecture_md_states_the_words():
     words = _text(REPO / "docs" / "architecture.md").split("## Words", 1)[1].split("\n## ", 1)[0]
-    for word in ("modes", "clock", "design", "seed"):
+    for word in ("modes", "clock", "design", "seed", "unit suffix", "Weights carry their units"):
         assert word in words, f"docs/architecture.md, 'Words': {word!r} is not defined"
 
 
