@@ -31,7 +31,6 @@ experiment.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from collections.abc import Callable
 from typing import Any, TypeAlias, cast
 
@@ -39,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
-from mmam_common.rig.validation import renamed_keywords
+from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 
 __all__ = [
     "IdentificationError",
@@ -101,11 +100,8 @@ class PolynomialModel:
     n_iterations: int = 0
 
 
-    @property
-    def sample_time(self) -> float:
-        """Deprecated: :attr:`sample_time_s`."""
-        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
-        return self.sample_time_s
+    sample_time = RenamedAttribute("sample_time_s")
+    """Deprecated: :attr:`sample_time_s`."""
 
     @property
     def parameter_names(self) -> list[str]:
@@ -368,19 +364,19 @@ def _run_least_squares(residual_and_jacobian: _ResidualAndJacobian, theta0: Floa
     """``scipy.optimize.least_squares`` (Levenberg-Marquardt); its ``OptimizeResult``."""
     cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
-    def fun(theta: FloatArray) -> FloatArray:
+    def evaluated(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        # The residual and the Jacobian come from one pass; least_squares asks for them apart.
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
             cache[key] = residual_and_jacobian(theta)
-        return cache[key][0]
+        return cache[key]
+
+    def fun(theta: FloatArray) -> FloatArray:
+        return evaluated(theta)[0]
 
     def jac(theta: FloatArray) -> FloatArray:
-        key = theta.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = residual_and_jacobian(theta)
-        return cache[key][1]
+        return evaluated(theta)[1]
 
     result = optimize.least_squares(
         fun, theta0, jac=jac, method="lm", x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10,

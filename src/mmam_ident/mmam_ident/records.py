@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import warnings
 from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_bag.reader import BagError, read_arrays
-from mmam_common.rig.validation import renamed_keywords
+from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 from mmam_common.ros import topics
 from mmam_ident.models import IdentificationError
 
@@ -94,11 +93,8 @@ class Record:
     sample_time_s: float
     late_output_samples: int = 0
 
-    @property
-    def sample_time(self) -> float:
-        """Deprecated: :attr:`sample_time_s`."""
-        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
-        return self.sample_time_s
+    sample_time = RenamedAttribute("sample_time_s")
+    """Deprecated: :attr:`sample_time_s`."""
 
 
 _BASE_FIELDS = ("base_voltage", "base_position", "base_velocity")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -21,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mmam_common.plotting import pyplot
 from mmam_common.rig.params import RigParameters
-from mmam_common.rig.validation import renamed_keywords
+from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
 from mmam_ident.models import MODEL_KINDS, IdentificationError, PolynomialModel, fit_model, fit_percent
 from mmam_ident.physical import PhysicalEstimate, actuator_parameters, base_parameters
@@ -155,11 +154,8 @@ class IdentificationResult:
     structure_error: str | None = None
 
 
-    @property
-    def sample_time(self) -> float:
-        """Deprecated: :attr:`sample_time_s`."""
-        warnings.warn("sample_time is deprecated, use sample_time_s", DeprecationWarning, stacklevel=2)
-        return self.sample_time_s
+    sample_time = RenamedAttribute("sample_time_s")
+    """Deprecated: :attr:`sample_time_s`."""
 
     @property
     def rig_model(self) -> PhysicalEstimate | None:

@@ -15,7 +15,8 @@ from typing import Any, TypeVar, cast
 
 import numpy as np
 
-__all__ = ["ParameterError", "ParamSpec", "check_finite", "check_number", "validate_values", "renamed_keywords"]
+__all__ = ["ParameterError", "ParamSpec", "check_finite", "check_number", "validate_values", "renamed_keywords",
+           "RenamedAttribute"]
 
 _Function = TypeVar("_Function", bound=Callable[..., Any])
 
@@ -186,3 +187,22 @@ def renamed_keywords(**renames: str) -> Callable[[_Function], _Function]:
         return cast(_Function, call)
 
     return wrap
+
+
+class RenamedAttribute:
+    """A class attribute that reads the renamed attribute ``new``, with a DeprecationWarning
+    (``sample_time = RenamedAttribute("sample_time_s")`` in a class body). Read-only."""
+
+    def __init__(self, new: str) -> None:
+        self.new = new
+        self.old = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.old = name
+
+    def __get__(self, instance: Any, owner: type | None = None) -> Any:
+        if instance is None:
+            return self
+        warnings.warn(f"{type(instance).__name__}.{self.old} is deprecated, use {self.new}", DeprecationWarning,
+                      stacklevel=2)
+        return getattr(instance, self.new)

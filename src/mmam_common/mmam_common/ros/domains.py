@@ -18,9 +18,10 @@ import random
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Self
 
-__all__ = ["MAX_DOMAIN_ID", "DOMAIN_LOCK_DIR", "RUN_DOMAINS", "claim_domain_id", "claim_run_domain", "next_domain_id"]
+__all__ = ["MAX_DOMAIN_ID", "DOMAIN_LOCK_DIR", "RUN_DOMAINS", "DomainLease", "claim_domain_id", "claim_run_domain",
+           "next_domain_id"]
 
 _counter = itertools.count()
 
@@ -104,3 +105,25 @@ def claim_run_domain(requested: int | None = None, candidates: Sequence[int] = R
     if requested is not None:
         raise RuntimeError(f"ROS domain {requested} is in use by another mmam run (lock {DOMAIN_LOCK_DIR}/{requested}.lock)")
     raise RuntimeError(f"every ROS domain {candidates[0]}-{candidates[-1]} is in use by other mmam runs")
+
+
+class DomainLease:
+    """The part of a graph that holds its domain's lock file: released by :meth:`release_domain`
+    (the graph's ``close``); a graph is a context manager that closes itself."""
+
+    _domain_lock: IO[str] | None = None
+
+    def release_domain(self) -> None:
+        """Close the lock file: another run may take the domain."""
+        if self._domain_lock is not None:
+            self._domain_lock.close()
+            self._domain_lock = None
+
+    def close(self) -> None:
+        self.release_domain()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -20,11 +20,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 
-from mmam_common.ros.domains import claim_domain_id
+from mmam_common.ros.domains import DomainLease, claim_domain_id
 from mmam_common.ros.executors import make_executor
 
 
-class InProcessGraph:
+class InProcessGraph(DomainLease):
     """An isolated rclpy context + one executor (:func:`~mmam_common.ros.executors.make_executor`),
     with a spin-until helper.
 
@@ -108,12 +108,4 @@ class InProcessGraph:
         self.nodes.clear()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
-        if self._domain_lock is not None:
-            self._domain_lock.close()
-            self._domain_lock = None
-
-    def __enter__(self) -> InProcessGraph:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+        self.release_domain()

@@ -27,7 +27,7 @@ import yaml
 from mmam_common.rig.params import default_config_dir
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
-from mmam_common.ros.domains import claim_run_domain
+from mmam_common.ros.domains import DomainLease, claim_run_domain
 from mmam_experiments.case import GRAPH_NODES, merged_parameters
 
 __all__ = ["COMPOSED_PROCESS", "EXECUTABLES", "NodeExit", "ProcessGraph", "STOP_BOUND_S", "composed_processes",
@@ -123,7 +123,7 @@ class NodeExit:
         return self.returncode == 0 and not self.killed and not self.forced and self.seconds <= STOP_BOUND_S
 
 
-class ProcessGraph:
+class ProcessGraph(DomainLease):
     """Start and stop the experiment graph's nodes as processes (module docstring).
 
     Parameters
@@ -278,12 +278,4 @@ class ProcessGraph:
             process.wait()
         for log in self._log_files.values():
             log.close()
-        if self._domain_lock is not None:
-            self._domain_lock.close()
-            self._domain_lock = None
-
-    def __enter__(self) -> ProcessGraph:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+        self.release_domain()
