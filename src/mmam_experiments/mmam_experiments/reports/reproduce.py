@@ -42,7 +42,7 @@ from mmam_common.ros import qos_table, shutdown
 from mmam_controller.designs import build_controller, default_weights
 from mmam_controller.margins import MAX_FACTOR, design_margins
 from mmam_estimator.equations import periodic_steady_state
-from mmam_experiments.reports import paper_claims, shared_runs
+from mmam_experiments.reports import claims, shared_runs
 from mmam_experiments.runners.processes import repo_root
 from mmam_experiments.studies import base_prbs_study
 from mmam_experiments.studies.ensemble import markdown_tables
@@ -223,7 +223,7 @@ def _identification_base_bits(jobs: int | None) -> str:
 
 
 def _paper_claims(jobs: int | None) -> str:
-    return paper_claims.markdown(paper_claims.evaluate(jobs=jobs))
+    return claims.markdown(claims.evaluate(jobs=jobs))
 
 
 TABLES: dict[str, Table] = {t.name: t for t in (
