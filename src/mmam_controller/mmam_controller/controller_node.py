@@ -81,7 +81,7 @@ class _FromStage:
         self.name = name
 
     def __get__(self, node: Any, owner: type | None = None) -> Any:
-        return getattr(node.stage, self.name)
+        return self if node is None else getattr(node.stage, self.name)
 
 
 class ControllerNode(Node):
