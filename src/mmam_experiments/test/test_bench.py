@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mmam_experiments.checks import bench
+from mmam_experiments.checks import bench, graph_speed
 from mmam_experiments.runners.bare_graph import BareVariant, run_in_process
 
 
@@ -26,7 +26,7 @@ def _result() -> dict:
 
 
 def test_markdown_has_every_row_and_the_ratios():
-    text = bench.markdown(_result())
+    text = graph_speed.markdown(_result())
     assert "| 1. lockstep, one process, events executor [× real time] | 2.00 | 4.00 | 0.50 |" in text
     assert "| 2. lockstep, separate processes, recorder on [× real time] | 1.10 | 2.20 | 0.50 | ≥ 1 |" in text
     assert "| quiet | 0.80 / 2.50 / 9.0 | 1.0% | 2.10 | 0 | plant 30% |" in text
@@ -37,12 +37,12 @@ def test_markdown_has_every_row_and_the_ratios():
 
 def test_write_docs_replaces_only_the_marked_block(tmp_path):
     doc = tmp_path / "benchmarks.md"
-    doc.write_text(f"head\n{bench._BEGIN}\nold\n{bench._END}\ntail\n", encoding="utf-8")
-    bench.write_docs("new\n", doc)
-    assert doc.read_text(encoding="utf-8") == f"head\n{bench._BEGIN}\nnew\n{bench._END}\ntail\n"
+    doc.write_text(f"head\n{graph_speed._BEGIN}\nold\n{graph_speed._END}\ntail\n", encoding="utf-8")
+    graph_speed.write_docs("new\n", doc)
+    assert doc.read_text(encoding="utf-8") == f"head\n{graph_speed._BEGIN}\nnew\n{graph_speed._END}\ntail\n"
     (tmp_path / "plain.md").write_text("no markers\n", encoding="utf-8")
     with pytest.raises(RuntimeError, match="no bench markers"):
-        bench.write_docs("new\n", tmp_path / "plain.md")
+        graph_speed.write_docs("new\n", tmp_path / "plain.md")
 
 
 @pytest.mark.graph
