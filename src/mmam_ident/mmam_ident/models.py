@@ -23,7 +23,7 @@ fails near z = 1, the slide base; SM alone under strongly coloured noise). ARMAX
 from ARX (C = 1) and from Steiglitz-McBride with C = F (output-error noise), the lower cost
 winning.
 
-All records are 1-D float arrays on a uniform grid of period ``sample_time`` [s]; the
+All records are 1-D float arrays on a uniform grid of period ``sample_time_s`` [s]; the
 models start from rest (zero initial conditions), as the rig does at the start of an
 experiment.
 """
@@ -37,6 +37,8 @@ from typing import Any, TypeAlias, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
+
+from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 
 __all__ = [
     "IdentificationError",
@@ -77,7 +79,7 @@ class PolynomialModel:
         multiplying ``u(t - nk)``. Unused polynomials are ``[1.0]``.
     nk : int
         Input delay [samples].
-    sample_time : float
+    sample_time_s : float
         Sampling period [s].
     covariance : ndarray, shape (p, p)
         Covariance of the free parameters in :attr:`parameter_names` order (from the
@@ -92,10 +94,14 @@ class PolynomialModel:
     c: FloatArray
     f: FloatArray
     nk: int
-    sample_time: float
+    sample_time_s: float
     covariance: FloatArray
     noise_variance: float
     n_iterations: int = 0
+
+
+    sample_time = RenamedAttribute("sample_time_s")
+    """Deprecated: :attr:`sample_time_s`."""
 
     @property
     def parameter_names(self) -> list[str]:
@@ -158,7 +164,7 @@ class PolynomialModel:
             "C": self.c.tolist(),
             "F": self.f.tolist(),
             "nk": self.nk,
-            "sample_time_s": self.sample_time,
+            "sample_time_s": self.sample_time_s,
             "parameters": dict(zip(self.parameter_names, self.parameters.tolist())),
             "standard_errors": dict(zip(self.parameter_names, self.standard_errors.tolist())),
             "noise_variance": self.noise_variance,
@@ -255,7 +261,8 @@ def _covariance(jacobian: FloatArray, variance: float) -> FloatArray:
     return cast(FloatArray, variance * np.linalg.pinv(jacobian.T @ jacobian))
 
 
-def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002) -> PolynomialModel:
+@renamed_keywords(sample_time="sample_time_s")
+def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002) -> PolynomialModel:
     """Least-squares ARX fit (Ljung 1987).
 
     Parameters
@@ -264,7 +271,7 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, s
         Input [V] and output (any unit) on a uniform grid, from rest.
     na, nb, nk : int
         Orders: poles, numerator coefficients, input delay [samples].
-    sample_time : float
+    sample_time_s : float
         Sampling period [s].
 
     Returns
@@ -278,23 +285,12 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, s
     theta, *_ = np.linalg.lstsq(phi, y, rcond=None)
     if np.linalg.matrix_rank(phi) < phi.shape[1]:
         raise IdentificationError("data: the regression is rank deficient (input not exciting enough for these orders)")
-    residuals = y - phi @ theta
-    variance = _scale(y.size, residuals, theta.size)
-    return PolynomialModel(
-        kind="arx",
-        a=np.concatenate([[1.0], theta[:na]]),
-        b=cast(FloatArray, theta[na:].copy()),
-        c=np.ones(1),
-        f=np.ones(1),
-        nk=nk,
-        sample_time=float(sample_time),
-        covariance=_covariance(phi, variance),
-        noise_variance=variance,
-    )
+    return _equation_error_model("arx", np.concatenate([[1.0], theta[:na]]), theta, phi, y, na, nk, sample_time_s)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_iv(
-    u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002, iterations: int = 3
+    u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002, iterations: int = 3
 ) -> PolynomialModel:
     """Instrumental-variable fit of ``A y = B u`` (Ljung 1987, IV with model instruments).
 
@@ -311,7 +307,7 @@ def fit_iv(
     try:
         theta = np.linalg.solve(zeta.T @ phi, zeta.T @ y)
     except np.linalg.LinAlgError:
-        theta = fit_arx(u, y, na, nb, nk, sample_time).parameters
+        theta = fit_arx(u, y, na, nb, nk, sample_time_s).parameters
     for _ in range(max(int(iterations), 1)):
         a = _stabilise(np.concatenate([[1.0], theta[:na]]))
         x = signal.lfilter(np.concatenate([np.zeros(nk), theta[na:]]), a, u)
@@ -323,16 +319,24 @@ def fit_iv(
         if not np.all(np.isfinite(theta_new)):
             break
         theta = theta_new
+    return _equation_error_model("iv", _stabilise(np.concatenate([[1.0], theta[:na]])), theta, phi, y, na, nk,
+                                 sample_time_s)
+
+
+def _equation_error_model(kind: str, a: FloatArray, theta: NDArray[np.floating[Any]], phi: FloatArray, y: FloatArray, na: int,
+                          nk: int, sample_time_s: float) -> PolynomialModel:
+    """The model ``A y = B u`` with parameters ``theta`` (``a_1..a_na, b_0..``) fitted on the
+    regressors ``phi``: A as given, the residual variance and the covariance ``sigma^2 (Phi^T Phi)^-1``."""
     residuals = y - phi @ theta
     variance = _scale(y.size, residuals, theta.size)
     return PolynomialModel(
-        kind="iv",
-        a=_stabilise(np.concatenate([[1.0], theta[:na]])),
+        kind=kind,
+        a=a,
         b=cast(FloatArray, theta[na:].copy()),
         c=np.ones(1),
         f=np.ones(1),
         nk=nk,
-        sample_time=float(sample_time),
+        sample_time_s=float(sample_time_s),
         covariance=_covariance(phi, variance),
         noise_variance=variance,
     )
@@ -360,19 +364,19 @@ def _run_least_squares(residual_and_jacobian: _ResidualAndJacobian, theta0: Floa
     """``scipy.optimize.least_squares`` (Levenberg-Marquardt); its ``OptimizeResult``."""
     cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
-    def fun(theta: FloatArray) -> FloatArray:
+    def evaluated(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        # The residual and the Jacobian come from one pass; least_squares asks for them apart.
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
             cache[key] = residual_and_jacobian(theta)
-        return cache[key][0]
+        return cache[key]
+
+    def fun(theta: FloatArray) -> FloatArray:
+        return evaluated(theta)[0]
 
     def jac(theta: FloatArray) -> FloatArray:
-        key = theta.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = residual_and_jacobian(theta)
-        return cache[key][1]
+        return evaluated(theta)[1]
 
     result = optimize.least_squares(
         fun, theta0, jac=jac, method="lm", x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10,
@@ -381,8 +385,9 @@ def _run_least_squares(residual_and_jacobian: _ResidualAndJacobian, theta0: Floa
     return result
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_oe(
-    u: ArrayLike, y: ArrayLike, nb: int = 2, nf: int = 2, nk: int = 1, sample_time: float = 0.002, max_iterations: int = 100
+    u: ArrayLike, y: ArrayLike, nb: int = 2, nf: int = 2, nk: int = 1, sample_time_s: float = 0.002, max_iterations: int = 100
 ) -> PolynomialModel:
     """Output-error fit ``y = B/F u + e`` by prediction-error minimisation.
 
@@ -399,7 +404,7 @@ def fit_oe(
     """
     _check_orders(nf, nb, nk)
     u, y = check_record(u, y, nf + nb)
-    iv = fit_iv(u, y, nf, nb, nk, sample_time)
+    iv = fit_iv(u, y, nf, nb, nk, sample_time_s)
     sm = _steiglitz_mcbride(u, y, nf, nb, nk)
     starts = [np.concatenate([iv.b, iv.a[1:]]), np.concatenate([sm.b, sm.a[1:]])]
     delays = np.concatenate([np.zeros(nk), [1.0]])
@@ -420,25 +425,15 @@ def fit_oe(
 
     # Two consistent starts, each a few milliseconds: IV fails when the poles sit near
     # z = 1 (an integrating base), Steiglitz-McBride when the noise is strongly coloured.
-    results = [_run_least_squares(residual_and_jacobian, theta0, max_iterations) for theta0 in starts]
-    result = min(results, key=lambda r: r.cost)
-    b, f = parts(result.x)
-    residuals, jacobian = residual_and_jacobian(np.concatenate([b, f[1:]]))
-    variance = _scale(y.size, residuals, result.x.size)
-    return PolynomialModel(
-        kind="oe",
-        a=np.ones(1),
-        b=b.copy(),
-        c=np.ones(1),
-        f=f,
-        nk=nk,
-        sample_time=float(sample_time),
-        covariance=_covariance(jacobian, variance),
-        noise_variance=variance,
-        n_iterations=sum(int(r.nfev) for r in results),
-    )
+    def settled(theta: FloatArray) -> tuple[FloatArray, dict[str, FloatArray]]:
+        b, f = parts(theta)
+        return np.concatenate([b, f[1:]]), {"b": b.copy(), "f": f}
+
+    return _prediction_error_model("oe", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
+                                   sample_time_s)
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_armax(
     u: ArrayLike,
     y: ArrayLike,
@@ -446,7 +441,7 @@ def fit_armax(
     nb: int = 2,
     nc: int = 2,
     nk: int = 1,
-    sample_time: float = 0.002,
+    sample_time_s: float = 0.002,
     max_iterations: int = 100,
 ) -> PolynomialModel:
     """ARMAX fit ``A y = B u + C e`` by prediction-error minimisation.
@@ -460,7 +455,7 @@ def fit_armax(
     u, y = check_record(u, y, na + nb + nc)
     # Two starts: ARX with C = 1 (equation-error noise) and Steiglitz-McBride with C = A (output-error
     # noise, which ARMAX contains when nc = na); the lower cost wins.
-    arx = fit_arx(u, y, na, nb, nk, sample_time)
+    arx = fit_arx(u, y, na, nb, nk, sample_time_s)
     sm = _steiglitz_mcbride(u, y, na, nb, nk)
     c_sm = np.zeros(nc)
     c_sm[: min(nc, na)] = sm.a[1 : 1 + min(nc, na)]
@@ -484,34 +479,56 @@ def fit_armax(
         columns += [-_lagged(e_c, i) for i in range(1, nc + 1)]
         return e, np.column_stack(columns)
 
+    def settled(theta: FloatArray) -> tuple[FloatArray, dict[str, FloatArray]]:
+        a, b, c = parts(theta)
+        return np.concatenate([a[1:], b, c[1:]]), {"a": a, "b": b.copy(), "c": c}
+
+    return _prediction_error_model("armax", residual_and_jacobian, starts, settled, max_iterations, y.size, nk,
+                                   sample_time_s)
+
+
+def _prediction_error_model(
+    kind: str,
+    residual_and_jacobian: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+    starts: list[FloatArray],
+    settled: Callable[[FloatArray], tuple[FloatArray, dict[str, FloatArray]]],
+    max_iterations: int,
+    n_samples: int,
+    nk: int,
+    sample_time_s: float,
+) -> PolynomialModel:
+    """The model of the lowest-cost least-squares run from ``starts``. ``settled(theta)`` gives the
+    parameters with the stabilised polynomials and those polynomials by name (the others are 1);
+    the covariance is the Gauss-Newton one at the settled parameters."""
     results = [_run_least_squares(residual_and_jacobian, theta0, max_iterations) for theta0 in starts]
     result = min(results, key=lambda r: r.cost)
-    a, b, c = parts(result.x)
-    residuals, jacobian = residual_and_jacobian(np.concatenate([a[1:], b, c[1:]]))
-    variance = _scale(y.size, residuals, result.x.size)
+    theta, polynomials = settled(result.x)
+    residuals, jacobian = residual_and_jacobian(theta)
+    variance = _scale(n_samples, residuals, result.x.size)
     return PolynomialModel(
-        kind="armax",
-        a=a,
-        b=b.copy(),
-        c=c,
-        f=np.ones(1),
+        kind=kind,
+        a=polynomials.get("a", np.ones(1)),
+        b=polynomials["b"],
+        c=polynomials.get("c", np.ones(1)),
+        f=polynomials.get("f", np.ones(1)),
         nk=nk,
-        sample_time=float(sample_time),
+        sample_time_s=float(sample_time_s),
         covariance=_covariance(jacobian, variance),
         noise_variance=variance,
         n_iterations=sum(int(r.nfev) for r in results),
     )
 
 
+@renamed_keywords(sample_time="sample_time_s")
 def fit_model(
-    kind: str, u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time: float = 0.002
+    kind: str, u: ArrayLike, y: ArrayLike, na: int = 2, nb: int = 2, nk: int = 1, sample_time_s: float = 0.002
 ) -> PolynomialModel:
     """Fit one model by name (``"arx"``, ``"armax"``, ``"oe"``); ``na`` is the order of A
     (ARX, ARMAX), of C (ARMAX: ``nc = na``) and of F (OE)."""
     if kind == "arx":
-        return fit_arx(u, y, na, nb, nk, sample_time)
+        return fit_arx(u, y, na, nb, nk, sample_time_s)
     if kind == "armax":
-        return fit_armax(u, y, na, nb, na, nk, sample_time)
+        return fit_armax(u, y, na, nb, na, nk, sample_time_s)
     if kind == "oe":
-        return fit_oe(u, y, nb, na, nk, sample_time)
+        return fit_oe(u, y, nb, na, nk, sample_time_s)
     raise IdentificationError(f"model: unknown kind {kind!r}; use one of {', '.join(MODEL_KINDS)}")

@@ -18,9 +18,10 @@ import random
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Self
 
-__all__ = ["MAX_DOMAIN_ID", "DOMAIN_LOCK_DIR", "RUN_DOMAINS", "claim_domain_id", "claim_run_domain", "next_domain_id"]
+__all__ = ["MAX_DOMAIN_ID", "DOMAIN_LOCK_DIR", "RUN_DOMAINS", "DomainLease", "claim_domain_id", "claim_run_domain",
+           "next_domain_id"]
 
 _counter = itertools.count()
 
@@ -62,14 +63,22 @@ def claim_domain_id(start: int | None = None) -> tuple[int, IO[str] | None]:
     first = next_domain_id() if start is None else start
     for offset in range(100):
         domain = 1 + (first - 1 + offset) % 100
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
+        handle = _lock(domain)
+        if handle is not None:
+            return domain, handle
     return first, None
+
+
+def _lock(domain: int) -> IO[str] | None:
+    """The open lock file of ``domain`` with an exclusive, non-blocking ``flock`` taken, or None
+    when another process holds it."""
+    handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    return handle
 
 
 
@@ -90,13 +99,31 @@ def claim_run_domain(requested: int | None = None, candidates: Sequence[int] = R
     DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
     order = [requested] if requested is not None else random.sample(list(candidates), len(candidates))
     for domain in order:
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
+        handle = _lock(domain)
+        if handle is not None:
+            return domain, handle
     if requested is not None:
         raise RuntimeError(f"ROS domain {requested} is in use by another mmam run (lock {DOMAIN_LOCK_DIR}/{requested}.lock)")
     raise RuntimeError(f"every ROS domain {candidates[0]}-{candidates[-1]} is in use by other mmam runs")
+
+
+class DomainLease:
+    """The part of a graph that holds its domain's lock file: released by :meth:`release_domain`
+    (the graph's ``close``); a graph is a context manager that closes itself."""
+
+    _domain_lock: IO[str] | None = None
+
+    def release_domain(self) -> None:
+        """Close the lock file: another run may take the domain."""
+        if self._domain_lock is not None:
+            self._domain_lock.close()
+            self._domain_lock = None
+
+    def close(self) -> None:
+        self.release_domain()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
