@@ -343,7 +343,8 @@ def load_weights(path: str | Path) -> LqrWeights:
     if not isinstance(weights, dict):
         raise ParameterError(f"weights file {path}: expected a JSON object with the weights")
     try:
-        return LqrWeights(**{k: float(v) for k, v in weights.items()})
+        values: dict[str, Any] = {k: float(v) for k, v in weights.items()}
+        return LqrWeights(**values)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"weights file {path}: {exc}") from None
 

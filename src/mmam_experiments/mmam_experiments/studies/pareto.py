@@ -150,7 +150,8 @@ class Candidate:
             return missing if value is None else float(value)
 
         try:
-            return cls(label=str(doc["label"]), weights=LqrWeights(**{k: float(v) for k, v in doc["weights"].items()}),
+            values: dict[str, Any] = {k: float(v) for k, v in doc["weights"].items()}
+            return cls(label=str(doc["label"]), weights=LqrWeights(**values),
                        spectral_radius=num(doc["spectral_radius"]),
                        gain_margins_db=tuple(num(m, -math.inf) for m in doc["gain_margins_db"]),
                        peak_demand_v=num(doc["peak_demand_v"]), median_rms_m=num(doc["median_rms_m"]),
@@ -189,6 +190,7 @@ def sample_candidates(n: int, seed: int = 0) -> list[Candidate]:
     rng = np.random.default_rng([seed, 15])
     out = [Candidate("paper", paper_weights("mmam")), Candidate("tune", TUNED_MMAM_WEIGHTS)]
     for i in range(n):
+        values: dict[str, Any]
         if i % 2 == 0:
             values = {name: float(10.0 ** rng.uniform(*LOG_RANGES[name])) for name in FREE}
         else:
@@ -203,7 +205,7 @@ def refine_candidates(front: Sequence[Candidate], n: int, seed: int, generation:
     out = []
     for i in range(n if front else 0):
         parent = front[i % len(front)].weights
-        values = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, 0.25)) for name in FREE}
+        values: dict[str, Any] = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, 0.25)) for name in FREE}
         out.append(Candidate(f"g{generation}c{i:03d}", LqrWeights(q1=1.0, **values)))
     return out
 

@@ -32,7 +32,7 @@ import dataclasses
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
 from mmam_common.rig.params import load_rig_parameters
@@ -75,7 +75,7 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
         if name not in ("q2", "q3", "q4", "r1", "r2") or not grid[name]:
             raise ExperimentError(f"stroke_aware_grid: a grid axis must be one of q2, q3, q4, r1, r2 with values, "
                                   f"got {name!r}: {grid[name]!r}")
-    return [dataclasses.replace(base, **dict(zip(names, values)))
+    return [dataclasses.replace(base, **cast(dict[str, Any], dict(zip(names, values))))
             for values in itertools.product(*(grid[name] for name in names))]
 
 
