@@ -48,6 +48,8 @@ TOOLS = {
     "rejection_bound": "mmam_experiments.studies.rejection_bound",
     "run_rig": "mmam_experiments.runners.run_rig",
     "rig_bench": "mmam_experiments.checks.rig_bench",
+    "rig_soak": "mmam_experiments.checks.rig_soak",
+    "replay_loop": "mmam_loop_host.replay_loop",
     "step_experiment": "mmam_experiments.studies.step_experiment",
 }
 
