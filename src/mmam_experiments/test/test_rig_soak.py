@@ -6,7 +6,14 @@ from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore
 from mmam_bridge.frame_log import DEVICE_TO_HOST, FrameLogWriter
 from mmam_bridge.protocol import encode
 from mmam_common.rig.params import load_rig_parameters
-from mmam_experiments.checks.rig_soak import OFFSET_RANGE_BOUND_MS, RSS_GROWTH_BOUND_MB, clock_track, descendants, soak_checks
+from mmam_experiments.checks.rig_soak import (
+    OFFSET_RANGE_BOUND_MS,
+    RSS_GROWTH_BOUND_MB,
+    WARM_UP_S,
+    clock_track,
+    descendants,
+    soak_checks,
+)
 
 START_NS = 1_700_000_000_000_000_000
 
@@ -22,16 +29,16 @@ def _clock(offsets):
 
 
 def test_the_checks_pass_within_their_bounds_and_name_each_failure():
-    samples = {7: ("loop_host", [(10.0, 100.0), (60.0, 110.0), (1800.0, 110.0 + RSS_GROWTH_BOUND_MB - 1)])}
-    flat = _clock([(30.0, 5.0), (60.0, 0.2), (1800.0, 0.2 + OFFSET_RANGE_BOUND_MS / 2)])
+    samples = {7: ("loop_host", [(10.0, 100.0), (WARM_UP_S, 110.0), (1800.0, 110.0 + RSS_GROWTH_BOUND_MB - 1)])}
+    flat = _clock([(30.0, 5.0), (WARM_UP_S, 0.2), (1800.0, 0.2 + OFFSET_RANGE_BOUND_MS / 2)])
     figures, failures = soak_checks(_results(), samples, flat)
     assert failures == [] and figures["memory"]["loop_host[7]"]["growth_mb"] == RSS_GROWTH_BOUND_MB - 1
     samples[7][1].append((1810.0, 110.0 + RSS_GROWTH_BOUND_MB))
-    drift = _clock([(60.0, 0.0), (1800.0, OFFSET_RANGE_BOUND_MS)])
+    drift = _clock([(WARM_UP_S, 0.0), (1800.0, OFFSET_RANGE_BOUND_MS)])
     bad = _results(lost=[10, 13], late=[6, 5])
     bad["failed"], bad["failure"] = True, "the bridge ended device_lost"
     _, failures = soak_checks(bad, samples, drift)
-    assert any(f.startswith("memory: loop_host (pid 7) grew 20.0 MB") for f in failures)
+    assert any(f.startswith("memory: loop_host (pid 7) grew 20.0 MB after the warm-up") for f in failures)
     assert any(f.startswith("clock: the offset moved 1.000 ms") for f in failures)
     assert any(f.startswith("disarmed: the bridge ended device_lost (longest gap") for f in failures)
     assert any("counted 10 lost against 13 injected" in f for f in failures)

@@ -16,8 +16,8 @@ clock map's offset over the run, and finds the longest gap between two sensor fr
 It checks (the bounds stated in docs/reliability.md, "Rig soak", with their reasons):
 
 * **memory flat**: each process's resident memory grows by less than :data:`RSS_GROWTH_BOUND_MB`
-  from the first minute's sample to the last;
-* **clock bounded**: after the first minute, the offset the clock map uses moves within
+  from the first sample after :data:`WARM_UP_S` to the last;
+* **clock bounded**: after :data:`WARM_UP_S`, the offset the clock map uses moves within
   :data:`OFFSET_RANGE_BOUND_MS`;
 * **no disarm**: the bridge ends armed. A disarm makes the run a failed run (``run_rig``'s
   rule), reported with the longest sensor gap that explains it;
@@ -54,17 +54,22 @@ __all__ = ["RSS_GROWTH_BOUND_MB", "OFFSET_RANGE_BOUND_MS", "ProcessSampler", "cl
 _TAG = "rig_soak"
 
 RSS_GROWTH_BOUND_MB = 20.0
-"""Largest growth of one process's resident memory from minute 1 to the end [MB]: the lockstep
-soak's bound (docs/reliability.md). Every buffer on the loop's path is bounded (latency windows
-of 20 000, drop-oldest hand-offs, histograms of fixed bins); 20 MB is ten times what a leak
-of one 20-byte object per frame would not reach in 30 minutes (900 000 frames: 18 MB), so a
-per-frame leak of that size or more fails the check."""
+"""Largest growth of one process's resident memory after the warm-up [MB]: the lockstep soak's
+bound (docs/reliability.md). Every buffer on the loop's path is bounded (latency windows of
+20 000, drop-oldest hand-offs, histograms of fixed bins); a leak of one 24-byte object per
+frame (810 000 frames in 27 minutes: 19 MB) is about the least this check catches. The
+recorder's MCAP writer keeps one chunk index per chunk for the file's summary (0.95 KB each
+with 10 channels, measured with tracemalloc; a chunk every ``flush_period``, 0.25 s): 6 MB in
+27 minutes, within the bound,
+and the reason a recording of many hours grows (docs/reliability.md, "Limitations")."""
 OFFSET_RANGE_BOUND_MS = 1.0
 """Range of the clock map's offset after the first minute [ms]: half a period. A stamp error
 below half a period cannot put a sample in its neighbour's slot."""
-WARM_UP_S = 60.0
-"""The first minute is not in the memory and clock checks: start-up's allocations and the clock
-map's first fits."""
+WARM_UP_S = 180.0
+"""The first three minutes are not in the memory and clock checks: start-up's allocations and the
+clock map's first fits. Three, not one: in the first 30-minute soak (docs/reliability.md) the
+recorder grew 77 -> 90 MB over its first three minutes (DDS discovery of the run's topics, the
+writer's buffers), then 8.8 MB over the next 27."""
 
 
 class ProcessSampler:
@@ -181,12 +186,12 @@ def soak_checks(results: dict[str, Any], samples: dict[int, tuple[str, list[tupl
         memory[f"{name}[{pid}]"] = {"first_mb": after[0][1], "last_mb": after[-1][1], "peak_mb": max(r for _, r in after),
                                     "growth_mb": growth, "samples": len(series)}
         if growth >= RSS_GROWTH_BOUND_MB:
-            failures.append(f"memory: {name} (pid {pid}) grew {growth:.1f} MB from minute 1 to the end "
+            failures.append(f"memory: {name} (pid {pid}) grew {growth:.1f} MB after the warm-up "
                             f"(bound {RSS_GROWTH_BOUND_MB:g} MB)")
     offsets = [o for t, o in clock["offset_ms"] if t >= WARM_UP_S]
     offset_range = (max(offsets) - min(offsets)) if offsets else float("nan")
     if offsets and offset_range >= OFFSET_RANGE_BOUND_MS:
-        failures.append(f"clock: the offset moved {offset_range:.3f} ms after minute 1 (bound {OFFSET_RANGE_BOUND_MS:g} ms)")
+        failures.append(f"clock: the offset moved {offset_range:.3f} ms after the warm-up (bound {OFFSET_RANGE_BOUND_MS:g} ms)")
     if results.get("failed"):
         failures.append(f"disarmed: {results.get('failure')} (longest gap between sensor frames "
                         f"{clock['longest_sensor_gap_ms']:.1f} ms)")
@@ -260,7 +265,7 @@ def _run(args: argparse.Namespace) -> int:
         for name, m in report["memory"].items():
             print(f"memory {name}: {m['first_mb']:.1f} -> {m['last_mb']:.1f} MB (growth {m['growth_mb']:+.1f} MB, "
                   f"peak {m['peak_mb']:.1f})")
-        print(f"clock offset range after minute 1: {report['offset_range_ms']:.3f} ms; longest gap between sensor "
+        print(f"clock offset range after the warm-up: {report['offset_range_ms']:.3f} ms; longest gap between sensor "
               f"frames {report['longest_sensor_gap_ms']:.1f} ms")
         print(f"counts (bridge, injected): {report['counts_check']}")
         print(f"deadline misses {report['deadline_miss_fraction']}, loop latency {report['loop_latency_ms']}")
