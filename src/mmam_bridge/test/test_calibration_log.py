@@ -14,12 +14,12 @@ from mmam_bridge.frame_log import (
     HOST_TO_DEVICE,
     FrameLogWriter,
     LogSummary,
-    main,
     read_frame_log,
     replay_into_core,
 )
 from mmam_bridge.node_params import default_calibration_file
 from mmam_bridge.protocol import SensorFrame, VisionFrame, encode
+from mmam_bridge.replay_frames import main
 
 
 def test_calibration_round_trip_and_the_shipped_file(tmp_path):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias, cast
 
@@ -174,6 +174,14 @@ class LqrWeights:
                 raise DesignError(f"{name}: state weight {value!r} must be >= 0 (Q >= 0)")
             if name.startswith("r") and not value > 0:
                 raise DesignError(f"{name}: input weight {value!r} must be > 0 (R > 0)")
+
+    @classmethod
+    def of(cls, values: Mapping[str, float], units: str = "paper") -> LqrWeights:
+        """The weights named in ``values`` (the others at their defaults), in ``units``."""
+        unknown = sorted(set(values) - set(WEIGHT_NAMES))
+        if unknown:
+            raise DesignError(f"{unknown[0]}: not one of the weights {', '.join(WEIGHT_NAMES)}")
+        return cls(**values, units=units)
 
     def replace(self, **changes: Any) -> LqrWeights:
         return dataclasses.replace(self, **changes)

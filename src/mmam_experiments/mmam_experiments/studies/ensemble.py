@@ -343,7 +343,7 @@ def load_weights(path: str | Path) -> LqrWeights:
     if not isinstance(weights, dict):
         raise ParameterError(f"weights file {path}: expected a JSON object with the weights")
     try:
-        return LqrWeights(**{k: float(v) for k, v in weights.items()})
+        return LqrWeights.of({k: float(v) for k, v in weights.items()})
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"weights file {path}: {exc}") from None
 

@@ -150,7 +150,7 @@ class Candidate:
             return missing if value is None else float(value)
 
         try:
-            return cls(label=str(doc["label"]), weights=LqrWeights(**{k: float(v) for k, v in doc["weights"].items()}),
+            return cls(label=str(doc["label"]), weights=LqrWeights.of({k: float(v) for k, v in doc["weights"].items()}),
                        spectral_radius=num(doc["spectral_radius"]),
                        gain_margins_db=tuple(num(m, -math.inf) for m in doc["gain_margins_db"]),
                        peak_demand_v=num(doc["peak_demand_v"]), median_rms_m=num(doc["median_rms_m"]),
@@ -193,7 +193,7 @@ def sample_candidates(n: int, seed: int = 0) -> list[Candidate]:
             values = {name: float(10.0 ** rng.uniform(*LOG_RANGES[name])) for name in FREE}
         else:
             values = {name: float(getattr(TUNED_MMAM_WEIGHTS, name) * 10.0 ** rng.normal(0.0, 0.5)) for name in FREE}
-        out.append(Candidate(f"c{i:03d}", LqrWeights(q1=1.0, **values)))
+        out.append(Candidate(f"c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
     return out
 
 
@@ -204,7 +204,7 @@ def refine_candidates(front: Sequence[Candidate], n: int, seed: int, generation:
     for i in range(n if front else 0):
         parent = front[i % len(front)].weights
         values = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, 0.25)) for name in FREE}
-        out.append(Candidate(f"g{generation}c{i:03d}", LqrWeights(q1=1.0, **values)))
+        out.append(Candidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
     return out
 
 

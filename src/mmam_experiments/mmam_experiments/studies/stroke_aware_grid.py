@@ -75,7 +75,7 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
         if name not in ("q2", "q3", "q4", "r1", "r2") or not grid[name]:
             raise ExperimentError(f"stroke_aware_grid: a grid axis must be one of q2, q3, q4, r1, r2 with values, "
                                   f"got {name!r}: {grid[name]!r}")
-    return [dataclasses.replace(base, **dict(zip(names, values)))
+    return [LqrWeights.of({**base.as_dict(), **dict(zip(names, values))}, base.units)
             for values in itertools.product(*(grid[name] for name in names))]
 
 
