@@ -4,16 +4,8 @@ claims: :mod:`mmam_experiments.reports.claims`; this module is the command line)
 ::
     paper_claims [--fast] [--json] [--jobs J]
 
-One row per claim: what the paper says (with its line in ``../shared/seeds/000_55924c3756268c1d.txt``),
-the project's figure, a status and why, and the command that produced the figure. Status:
-
-``reproduced``
-    Our figure agrees with the paper's within the tolerance stated in ``why``, or the paper's
-    qualitative claim holds on the stated metric.
-``not_reproduced``
-    It does not; ``why`` says by how much and, where known, the reason.
-``not_checkable``
-    The paper gives no number to compare with (or only a figure read by eye).
+One row per claim: what the paper says, the project's figure, a status and why, and the
+command that produced the figure (the statuses: :mod:`mmam_experiments.reports.claims`).
 
 ``--fast`` computes only the claims that take seconds (model, frequency responses, Kalman
 figures; the test suite runs them); the others run the identification experiments, the base
