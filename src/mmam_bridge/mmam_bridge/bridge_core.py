@@ -16,7 +16,9 @@ The command frame answers the sensor sequence number of the command's stamp.
 Safety (:class:`SafetyState`): the bridge starts ``disarmed``. :meth:`arm` enables the
 amplifiers only when the sensors are live (a sensor frame within ``sensor_timeout_ns``),
 the device reports no amplifier fault, end-stop or watchdog, ``|stroke| <= stroke_arm_limit_m``
-and ``|X| <= slide_soft_limit_m``. :meth:`estop` disarms at once (state ``estop`` until the
+and ``|X| <= slide_soft_limit_m``, and only while :attr:`BridgeCore.active` (the lifecycle
+node's ``active`` state, :meth:`set_active`; a core without a lifecycle node is active from the
+start). :meth:`estop` disarms at once (state ``estop`` until the
 next successful :meth:`arm`). An amplifier fault or end-stop switch disarms (``fault``); no
 sensor frame for ``sensor_timeout_ns`` disarms (``device_lost``). No command for
 ``command_timeout_ns`` while sensors arrive: a zero command answers every sample. Every
@@ -173,8 +175,13 @@ class BridgeCore:
     """Frames <-> samples and commands, with the safety state machine (module docstring)."""
 
     def __init__(self, calibration: Calibration, config: BridgeConfig = BridgeConfig(),
-                 key: FrameKey | None = None, peers: Peers = Peers()) -> None:
+                 key: FrameKey | None = None, peers: Peers = Peers(), active: bool = True) -> None:
         self.calibration = calibration
+        self.active = active
+        """Arming allowed: the lifecycle node is ``active`` (:meth:`set_active`)."""
+        self.deactivated_from: StateEvent | None = None
+        """The safety state when the node last left ``active`` (a run's result is the state it ended its
+        active part in)."""
         self.config = config
         self.key = key
         self.peers = peers
@@ -213,6 +220,11 @@ class BridgeCore:
     def armed(self) -> bool:
         return self.state == SafetyState.ARMED
 
+    @property
+    def device_answered(self) -> bool:
+        """A sensor frame from the device was taken (the lifecycle's configure waits for one)."""
+        return self._last_sample is not None
+
     def sensors_live(self, now_ns: int) -> bool:
         return self._last_sensor_ns is not None and now_ns - self._last_sensor_ns <= self.config.sensor_timeout_ns
 
@@ -225,7 +237,24 @@ class BridgeCore:
         self._set_state(SafetyState.ARMED, "armed by request", now_ns)
         return True, "armed"
 
+    def set_active(self, active: bool, now_ns: int, reason: str) -> bytes | None:
+        """The lifecycle node's state: ``active`` allows arming; leaving it disarms (an armed
+        bridge becomes ``disarmed`` with ``reason``; e-stop, fault and device-lost stay as they
+        are) and returns the zero, disarmed command frame to send now (None on activating)."""
+        if active:
+            self.active = True
+            return None
+        if self.active:
+            self.deactivated_from = StateEvent(int(now_ns), self.state, self.reason)
+        self.active = False
+        if self.state == SafetyState.ARMED:
+            self._set_state(SafetyState.DISARMED, f"{reason}: disarmed", now_ns)
+        self.counts["zero_commands_sent"] += 1
+        return self._frame(self._last_sample.seq if self._last_sample is not None else 0, 0.0, 0.0)
+
     def _arm_problem(self, now_ns: int) -> str:
+        if not self.active:
+            return "the node is not active (lifecycle): arming is allowed only when active"
         if self._estop_held:
             return "the e-stop is held"
         if not self.sensors_live(now_ns) or self._last_sample is None:
@@ -400,4 +429,7 @@ class BridgeCore:
             "clock": {"offset_ms": est.offset_ns / 1e6, "drift_ppm": est.drift_ppm, "fit_points": est.points,
                       "jitter_ms": est.jitter_ns / 1e6},
             "command_latency": _quantiles_ms(self.latencies_ns),
+            "active": self.active,
+            "deactivated_from": None if self.deactivated_from is None else
+            {"state": self.deactivated_from.state, "reason": self.deactivated_from.reason},
         }

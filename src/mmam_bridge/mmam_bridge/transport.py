@@ -19,11 +19,13 @@ from __future__ import annotations
 import queue
 import select
 import socket
+from collections.abc import Mapping
 from typing import Any, NamedTuple, Protocol
 
 from mmam_bridge.protocol import FrameKey, StreamDeframer, decode
 
-__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport", "Datagram", "Source"]
+__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport", "Datagram", "Source", "TransportError",
+           "open_transport", "describe_transport"]
 
 Source = tuple[str, int]
 """A UDP sender: (IPv4 address, port)."""
@@ -48,6 +50,33 @@ class Transport(Protocol):
     def send(self, data: bytes) -> None: ...
 
     def close(self) -> None: ...
+
+
+class TransportError(OSError):
+    """The transport did not open (the message names it and says why)."""
+
+
+def describe_transport(values: Mapping[str, Any]) -> str:
+    """Where the bridge parameters ``values`` listen and send, in words."""
+    if values["transport"] == "udp":
+        camera = f", camera on {values['camera_port']}" if values["camera_port"] else ""
+        return (f"udp: sensor frames on {values['listen_address']}:{values['listen_port']}{camera}, commands to "
+                f"{values['device_address']}:{values['device_port']}")
+    return f"serial: {values['serial_port']} at {values['serial_baud']} Bd"
+
+
+def open_transport(values: Mapping[str, Any], key: FrameKey | None = None, serial_module: Any = None) -> Transport:
+    """The transport the bridge parameters ``values`` name (``mmam_bridge.node_params.BRIDGE_PARAMS``,
+    validated); :class:`TransportError` naming it when it does not open (a port in use, no such
+    serial device)."""
+    try:
+        if values["transport"] == "udp":
+            return UdpTransport(values["listen_address"], values["listen_port"], values["camera_port"],
+                                values["device_address"], values["device_port"])
+        return SerialTransport(values["serial_port"], values["serial_baud"], serial_module, key=key)
+    except OSError as exc:  # pyserial's SerialException is an OSError
+        raise TransportError(f"the transport did not open ({describe_transport(values)}): "
+                             f"{exc.strerror or exc}") from None
 
 
 class UdpTransport:

@@ -27,7 +27,7 @@ from typing import Any
 
 import yaml
 
-from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
+from mmam_bridge.transport import open_transport
 from mmam_common.cli import ArgumentParser, fail
 from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import shutdown
@@ -79,17 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             names = {spec.name for spec in specs}
             parts[part] = {k: v for k, v in (section.get(part) or {}).items() if k in names}
         settings = loop_settings(parts)
-        bv = settings.bridge.values
-        transport: Transport
-        if bv["transport"] == "udp":
-            transport = UdpTransport(bv["listen_address"], bv["listen_port"], bv["camera_port"], bv["device_address"],
-                                     bv["device_port"])
-        else:
-            transport = SerialTransport(bv["serial_port"], bv["serial_baud"], key=settings.bridge.key)
-    except ParameterError as exc:
+        transport = open_transport(settings.bridge.values, settings.bridge.key)
+    except (ParameterError, OSError) as exc:
         return fail(str(exc))
-    except OSError as exc:
-        return fail(f"cannot open the transport: {exc.strerror or exc}")
     core = LoopCore(settings, command_clock=time.time_ns)
     runner = LoopRunner(core, transport, period_ns=int(round(settings.controller["period_s"] * 1e9)))
     print(f"controller: mode {settings.controller['mode']}, sync lockstep (bare loop)", flush=True)
@@ -114,12 +106,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     transport.close()
     line = json.dumps(report, sort_keys=True)
     print(REPORT_PREFIX + line, flush=True)
-    report_file = args.report or bv["report_file"]
+    report_file = args.report or settings.bridge.values["report_file"]
     if report_file:
         Path(report_file).write_text(line + "\n", encoding="utf-8")
     wall = time.monotonic() - wall0
     cpu = time.process_time() - cpu0
     print(f"mmam-cpu: {cpu:.3f} s in {wall:.3f} s ({100 * cpu / max(wall, 1e-9):.1f} %)", file=sys.stderr, flush=True)
+    if runner.failure:
+        return fail(runner.failure)
     return 0
 
 

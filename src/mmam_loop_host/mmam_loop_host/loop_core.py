@@ -291,6 +291,9 @@ class LoopCore:
     command_clock : callable, optional
         The host's time [ns] when a command is handed to the bridge core (its
         ``command_latency``: arrival to command); default the ``now_ns`` of the frame (latency 0).
+    active : bool
+        Arming allowed from the start (no lifecycle node: ``bare_loop``, the replays); the
+        ``loop_host`` node starts inactive and moves it with :meth:`set_active`.
 
     Attributes
     ----------
@@ -300,11 +303,12 @@ class LoopCore:
     controller : LqrController
     """
 
-    def __init__(self, settings: LoopSettings, command_clock: Callable[[], int] | None = None) -> None:
+    def __init__(self, settings: LoopSettings, command_clock: Callable[[], int] | None = None,
+                 active: bool = True) -> None:
         self.settings = settings
         self._command_clock = command_clock
         self.bridge = BridgeCore(settings.bridge.calibration, settings.bridge.config, settings.bridge.key,
-                                 settings.bridge.peers)
+                                 settings.bridge.peers, active=active)
         self._estimator = _EstimatorStage(settings.estimator)
         self._controller = _ControllerStage(settings.controller, settings.rig, settings.limits)
         self._auto_arm = bool(settings.bridge.values["auto_arm"])
@@ -345,7 +349,7 @@ class LoopCore:
         sample = self.bridge.on_sensor_datagram(data, now_ns, source)
         if sample is not None:
             out.sample = sample
-            if self._auto_arm and self.bridge.state == SafetyState.DISARMED:
+            if self._auto_arm and self.bridge.active and self.bridge.state == SafetyState.DISARMED:
                 ok, _ = self.bridge.arm(now_ns)
                 self._auto_arm = not ok
             out.estimates = self._estimator.accel(sample.stamp_ns, sample.acceleration_mps2, steady_ns)
@@ -391,6 +395,10 @@ class LoopCore:
 
     def release_estop(self) -> None:
         self.bridge.release_estop()
+
+    def set_active(self, active: bool, now_ns: int, reason: str) -> bytes | None:
+        """The node's lifecycle state (:meth:`BridgeCore.set_active`): the zero frame to send now on leaving active."""
+        return self.bridge.set_active(active, now_ns, reason)
 
     def setpoint(self, stamp_ns: int, position: float, velocity: float, frame_id: str) -> str:
         """``mmam/setpoint``; '' if taken, else why refused."""

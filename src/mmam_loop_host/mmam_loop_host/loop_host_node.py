@@ -46,10 +46,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import SafetyState, _quantiles_ms, network_exposure
+from mmam_bridge.bridge_core import _quantiles_ms, network_exposure
 from mmam_bridge.bridge_node import REPORT_PREFIX, _flatten
 from mmam_bridge.frame_log import FrameLogWriter
-from mmam_bridge.transport import Transport
+from mmam_bridge.managed_node import SAFETY_LEVELS, ManagedRigNode, RigSetupError
+from mmam_bridge.transport import Transport, describe_transport
 from mmam_common.rig.plausibility import FRAMES
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.rig.validation import ParameterError, validate_values
@@ -59,7 +60,7 @@ from mmam_common.ros.node_main import spin_node
 from mmam_common.ros.ros_params import declare_and_read
 from mmam_common.ros.runtime import settle_garbage_collector
 from mmam_controller.node_params import DESIGN_PARAMS
-from mmam_loop_host.loop_core import PARTS, LoopCore, loop_settings
+from mmam_loop_host.loop_core import PARTS, LoopCore, LoopSettings, loop_settings
 from mmam_loop_host.loop_process import LoopProcess
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS
 from mmam_loop_host.runner import LATENCY_WINDOW, set_thread_scheduling
@@ -97,7 +98,7 @@ def _declare_part(node: Node, part: str) -> dict[str, Any]:
     return {name.split(".", 1)[1]: value for name, value in values.items()}
 
 
-class LoopHostNode(Node):
+class LoopHostNode(ManagedRigNode):
     """The loop host (module docstring). ``transport``: run the loop in this process on it
     (tests; ``loop_process`` is then ignored)."""
 
@@ -109,23 +110,22 @@ class LoopHostNode(Node):
             self.get_logger().warning(exposure)
         self.own = declare_and_read(self, LOOP_HOST_PARAMS)
         self.part_values = {part: _declare_part(self, part) for part in PARTS}
-        settings = loop_settings(self.part_values)
-        self.settings = settings
-        bv = settings.bridge.values
-        self.frame_log = FrameLogWriter(bv["frame_log"]) if bv["frame_log"] else None
+        # With autostart a bad parameter or calibration ends the process at once (exit 2), as ever;
+        # a managed node finds it in configure.
+        self.settings: LoopSettings | None = loop_settings(self.part_values) if self.own["autostart"] else None
+        frame_log = self.part_values["bridge"]["frame_log"]
+        self.frame_log = FrameLogWriter(frame_log) if frame_log else None
+        self._given_transport = transport
         self.in_process = transport is not None or not self.own["loop_process"]
-        self._sock, peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        for end in (self._sock, peer):
-            end.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
-        self._peer = peer
+        self._sock: socket.socket | None = None
         self.loop: LoopProcess | None = None
         self.child: subprocess.Popen[bytes] | None = None
-        if self.in_process:
-            self.loop = LoopProcess(peer, self.part_values, self.own, transport)
         self.counts: dict[str, Any] = {}
         self.final: dict[str, Any] | None = None
         self._replies: queue.Queue[tuple[bool, str]] = queue.Queue()
         self._request_lock = threading.Lock()
+        self._device = threading.Event()
+        self._estop_engaged = False
         self._lvdt = self.create_publisher(LvdtStroke, topics.SENSOR_LVDT, qos.SENSOR_QOS)
         self._encoder = self.create_publisher(BaseEncoder, topics.SENSOR_ENCODER, qos.SENSOR_QOS)
         self._accel = self.create_publisher(TipAcceleration, topics.SENSOR_ACCEL, qos.SENSOR_QOS)
@@ -138,22 +138,20 @@ class LoopHostNode(Node):
         self.create_subscription(Setpoint, topics.SETPOINT, self._on_setpoint, qos.SETPOINT_QOS)
         self.create_service(Trigger, services.BRIDGE_ARM, self._on_arm)
         self.create_service(Trigger, services.BRIDGE_ESTOP, self._on_estop_service)
-        self.create_timer(bv["diagnostics_period_s"], self._publish_diagnostics)
+        self.create_timer(self.part_values["bridge"]["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.publish_ns: deque[int] = deque(maxlen=LATENCY_WINDOW)
         """Time to publish one frame's output (the publishing thread's work per frame) [ns]."""
         self.side_scheduling = "not started"
         self._last_status_state: int | None = None
         self.status_published = 0
-        self.controller_values = dict(settings.controller)
+        self.controller_values = dict(self.part_values["controller"])
+        self.mode = str(self.controller_values["mode"])
         self._running = True
-        controller = LoopCore(settings).controller if self.loop is None else self.loop.core.controller
-        self.mode = controller.mode
-        self.get_logger().info(
-            f"controller: mode {self.mode}, sync lockstep (loop host), spectral radius "
-            f"{controller.gain.lqr.spectral_radius:.6f}, observer {controller.observer.gain.error_spectral_radius:.6f}")
+        self._session = False
+        """A loop is running (configured): cleared to stop it."""
         self.switch_interval_s = float(self.own["switch_interval_s"])
-        self._publisher = threading.Thread(target=self._publish_loop, name="loop-host-publish", daemon=True)
+        self._publisher: threading.Thread | None = None
         self._loop_thread: threading.Thread | None = None
         # Everything starts from the executor's first callback: after spin_node's collection and
         # gc.freeze of start-up's objects, which hold the GIL for tens of ms (in a first version
@@ -164,55 +162,132 @@ class LoopHostNode(Node):
     # ------------------------------------------------------------------ start
     def _start(self) -> None:
         self._start_timer.cancel()
-        if self._publisher.is_alive() or not self._running:
+        if self.side_scheduling != "not started" or not self._running:
             return
         sys.setswitchinterval(self.switch_interval_s)
         settle_garbage_collector()
         self.side_scheduling = set_thread_scheduling(int(self.own["side_priority"]), -1)  # the executor's thread
-        if self.loop is not None:
-            loop = self.loop
-            loop.runner.after_receive = loop.between_frames
+        if self.own["autostart"]:
+            self.autostart()
+
+    # ------------------------------------------------------------------ lifecycle
+    def configure_rig(self, wait_for_device: bool) -> str:
+        settings = self.settings or loop_settings(self.part_values)
+        self.settings = None  # the next configure loads the files again
+        self._sock, peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        for end in (self._sock, peer):
+            end.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+        self._device.clear()
+        self.counts, self.final = {}, None
+        self._session = True
+        if self.in_process:
+            try:
+                loop = self.loop = LoopProcess(peer, self.part_values, self.own, self._given_transport)
+            except BaseException:
+                peer.close()
+                raise
             self._loop_thread = threading.Thread(
-                target=loop.runner.run, name="loop-host-loop", daemon=True,
-                args=(lambda: self._running and not loop.stopping, int(self.own["fifo_priority"]), int(self.own["cpu"])))
+                target=loop.run, name="loop-host-loop", daemon=True,
+                args=(lambda: self._session, 0.01))
             self._loop_thread.start()
             where = "a thread of the node's process"
         else:
-            self._spawn()
+            self._spawn(peer)
             where = f"process {self.child.pid if self.child else '?'}"
+        self._publisher = threading.Thread(target=self._publish_loop, name="loop-host-publish", daemon=True)
         self._publisher.start()
         deadline = time.monotonic() + START_TIMEOUT_S
-        while not self.counts and time.monotonic() < deadline and self._running:
+        while not self.counts and time.monotonic() < deadline:
             time.sleep(0.005)
+        if self._estop_engaged:
+            self._request("estop", (True, "e-stop topic (held)"))
+        controller = self.loop.core.controller if self.loop is not None else LoopCore(settings).controller
+        self.mode = controller.mode
+        self.get_logger().info(
+            f"controller: mode {self.mode}, sync lockstep (loop host), spectral radius "
+            f"{controller.gain.lqr.spectral_radius:.6f}, observer {controller.observer.gain.error_spectral_radius:.6f}")
         self.get_logger().info(f"loop: {self.counts.get('scheduling', 'not started')} in {where}; executor and "
                                f"publishing threads: {self.side_scheduling}; switch interval "
                                f"{self.switch_interval_s * 1e6:.0f} us; hand-off depth {self.own['handoff_depth']}")
+        transport = describe_transport(settings.bridge.values) if self._given_transport is None else "a given transport"
+        if not wait_for_device:
+            return f"{transport}; not waiting for the device (autostart: it counts as lost until it answers)"
+        timeout = float(self.own["device_timeout_s"])
+        if not self._device.wait(timeout):
+            peer_address = settings.bridge.peers.device
+            raise RigSetupError(f"the device did not answer within {timeout:g} s ({transport}; no sensor frame"
+                                + (f" from {peer_address[0]}:{peer_address[1]}" if peer_address else "") + ")")
+        return f"{transport}; the device answered"
 
-    def _spawn(self) -> None:
+    def _spawn(self, peer: socket.socket) -> None:
+        assert self._sock is not None
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1")  # no spinning BLAS workers beside the loop
-        self.child = subprocess.Popen([sys.executable, "-m", "mmam_loop_host.loop_process", str(self._peer.fileno())],
-                                      pass_fds=(self._peer.fileno(),), env=env, stdin=subprocess.DEVNULL)
-        self._peer.close()
+        self.child = subprocess.Popen([sys.executable, "-m", "mmam_loop_host.loop_process", str(peer.fileno())],
+                                      pass_fds=(peer.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        peer.close()
         self._sock.send(pickle.dumps(("settings", (self.part_values, dict(self.own)))))
         self._sock.settimeout(START_TIMEOUT_S)
         try:
             kind, payload = pickle.loads(self._sock.recv(1 << 20))
         except (OSError, EOFError) as exc:
-            raise ParameterError(f"loop process did not start: {exc}") from None
+            raise RigSetupError(f"the loop process did not start: {exc}") from None
         finally:
             self._sock.settimeout(None)
         if kind != "ready":
-            raise ParameterError(f"loop process: {payload}")
+            raise RigSetupError(f"loop process: {payload}")
+
+    def activate_rig(self) -> str:
+        ok, message = self._request("lifecycle", (True, "activated"))
+        if not ok:
+            raise RigSetupError(message)
+        return "arming allowed"
+
+    def deactivate_rig(self, reason: str) -> str:
+        if self._session:
+            ok, message = self._request("lifecycle", (False, reason))
+            if not ok:
+                return f"{message}: the device's watchdog zeroes the outputs"
+        return "disarmed, zero commands"
+
+    def close_rig(self, reason: str) -> str:
+        """Stop the loop (it closes the transport) and the publishing thread; keep the final report."""
+        if self._sock is None:
+            return "no transport was open"
+        self._session = False
+        try:
+            self._sock.send(pickle.dumps(("stop", None)))
+        except OSError:
+            pass
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout=1.0)
+            self._loop_thread = None
+            if self.loop is not None:
+                self.loop.channel.put("final", self.loop.final_report())
+                self.loop.transport.close()
+        if self._publisher is not None and self._publisher.is_alive():
+            self._publisher.join(timeout=2.0)
+        self._publisher = None
+        if self.child is not None:
+            try:
+                self.child.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                self.child.kill()
+                self.child.wait()
+        self._sock.close()
+        self._sock = None
+        return "loop stopped, transport closed"
 
     # ------------------------------------------------------------------ publishing thread
     def _publish_loop(self) -> None:
+        sock = self._sock
+        assert sock is not None
         set_thread_scheduling(int(self.own["side_priority"]), -1)
-        self._sock.settimeout(0.05)
+        sock.settimeout(0.05)
         while True:
             try:
-                data = self._sock.recv(1 << 20)
+                data = sock.recv(1 << 20)
             except TimeoutError:
-                if not self._running and self.final is not None:
+                if not self._session and self.final is not None:
                     return
                 continue
             except OSError:
@@ -241,13 +316,17 @@ class LoopHostNode(Node):
             _t_ns, state, reason = payload
             self.get_logger().info(f"state {state}: {reason}")
             self.counts = {**self.counts, "state": state, "reason": reason}
-            self._publish_diagnostics()
+            self.publish_diagnostics()
         elif kind == "counts":
             self.counts = payload
         elif kind == "reply":
             self._replies.put(payload)
         elif kind == "notice":
             self.get_logger().warning(f"{payload} (previous setpoint kept)", throttle_duration_sec=1.0)
+        elif kind == "device":
+            self._device.set()
+        elif kind == "failure":
+            self.fail_transport(str(payload))
         elif kind == "final":
             self.final = payload
 
@@ -310,6 +389,8 @@ class LoopHostNode(Node):
         with self._request_lock:
             while not self._replies.empty():
                 self._replies.get_nowait()
+            if self._sock is None or not self._session:
+                return False, f"no loop: the node is {self.lifecycle.state}"
             try:
                 self._sock.send(pickle.dumps((kind, payload)))
             except OSError as exc:
@@ -322,14 +403,22 @@ class LoopHostNode(Node):
                 return False, f"the loop did not answer within {REPLY_TIMEOUT_S:g} s"
 
     def _on_arm(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._request("arm")
+        refusal = self.lifecycle.arm_refusal()
+        response.success, response.message = (False, refusal) if refusal else self._request("arm")
         return response
 
     def _on_estop_service(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self._request("estop", (False, "e-stop service"))
+        if self._session:
+            response.success, response.message = self._request("estop", (False, "e-stop service"))
+        else:
+            response.success = True
+            response.message = f"disarmed (the node is {self.lifecycle.state}: no loop, no command goes out)"
         return response
 
     def _on_estop_topic(self, msg: EStop) -> None:
+        self._estop_engaged = bool(msg.engaged)
+        if not self._session:
+            return
         if msg.engaged:
             self._request("estop", (True, "e-stop topic"))
         else:
@@ -370,16 +459,20 @@ class LoopHostNode(Node):
                        "process": "thread" if self.in_process else "process"})
         return report
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         counts = self.counts
-        if not counts:
-            return
+        array = DiagnosticArray()
+        set_stamp(array.header.stamp, time.time_ns())
+        array.status = [self.lifecycle_status()]
+        if counts and self._session:
+            array.status += self._loop_statuses(counts)
+        self._diag.publish(array)
+
+    def _loop_statuses(self, counts: dict[str, Any]) -> list[DiagnosticStatus]:
         state = counts["state"]
         name = self.get_fully_qualified_name()
         bridge = DiagnosticStatus(name=f"{name}: hardware bridge", hardware_id="mmam_bridge")
-        bridge.level = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
-                        SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
-                        SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}[state]
+        bridge.level = SAFETY_LEVELS[state]
         bridge.message = f"{state}: {counts['reason']}"
         foreign = sum(int(counts.get(key, {}).get("foreign_source", 0)) for key in ("sensor_drops", "vision_drops"))
         if foreign > self._foreign_seen:
@@ -400,43 +493,24 @@ class LoopHostNode(Node):
         host.level = DiagnosticStatus.WARN if late or overruns or dropped else DiagnosticStatus.OK
         host.message = f"{late} late answers, {overruns} overruns, {dropped} hand-off drops; {loop.get('scheduling')}"
         host.values = [KeyValue(key=k, value=v) for k, v in _flatten("", loop)]
-        array = DiagnosticArray()
-        set_stamp(array.header.stamp, time.time_ns())
-        array.status = [bridge, estimator, host]
-        self._diag.publish(array)
+        return [bridge, estimator, host]
 
     # ------------------------------------------------------------------ stop
     def destroy_node(self) -> None:
         self._running = False
-        try:
-            self._sock.send(pickle.dumps(("stop", None)))
-        except OSError:
-            pass
-        if self._loop_thread is not None:
-            self._loop_thread.join(timeout=1.0)
-            if self.loop is not None:
-                self.loop.channel.put("final", self.loop.final_report())
-        if self._publisher.is_alive():
-            self._publisher.join(timeout=2.0)
-        if self.child is not None:
-            try:
-                self.child.wait(timeout=2.0)
-            except subprocess.TimeoutExpired:
-                self.child.kill()
-                self.child.wait()
-        report = self.final or {"state": self.counts.get("state", "unknown"), "error": "no final report from the loop"}
+        self.finalize()
+        report = self.final or {"state": self.counts.get("state", self.lifecycle.state),
+                                "error": "no final report from the loop"}
         report["loop_host"] = self.loop_report(report.get("loop_host"))
+        report["lifecycle"] = self.lifecycle.report()
         print(REPORT_PREFIX + json.dumps(report, sort_keys=True), flush=True)
         print(LOOP_REPORT_PREFIX + json.dumps(report["loop_host"], sort_keys=True), flush=True)
-        report_file = self.settings.bridge.values.get("report_file")
+        report_file = self.part_values["bridge"].get("report_file")
         if report_file:
             with open(report_file, "w", encoding="utf-8") as handle:
                 handle.write(json.dumps(report, sort_keys=True) + "\n")
-        if self.loop is not None:
-            self.loop.transport.close()
         if self.frame_log is not None:
             self.frame_log.close()
-        self._sock.close()
         super().destroy_node()
 
 

@@ -10,7 +10,15 @@ the settings (the first message), and from then on:
   through :class:`ChannelOut` (non-blocking; bounded, drop-oldest, every drop counted), and so do
   the frame-log records, the bridge's state changes and, once a second, the counts;
 * between frames it takes the node's requests (arm, e-stop, release, setpoint, re-design,
-  stop) from the socket without waiting, and answers the ones that need an answer.
+  the lifecycle state, stop) from the socket without waiting, and answers the ones that need an
+  answer;
+* it tells the node once when the device first answered (``device``: the lifecycle's configure
+  waits for it) and, if the transport fails, why (``failure``: the loop then sends a zero frame
+  if it still can, and ends).
+
+The loop starts inactive (every command frame zero, arming refused) until the node, on its
+lifecycle's ``activate``, sends ``("lifecycle", (True, reason))``; ``deactivate`` sends
+``(False, reason)``: disarmed, a zero frame at once (docs/hardware_protocol.md, "Lifecycle").
 
 Messages are pickled tuples ``(kind, payload)``. The process ends on ``stop``, on SIGINT/SIGTERM
 or when the node's end of the socket closes (the node died): then the device's watchdog
@@ -25,9 +33,10 @@ import socket
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
-from mmam_bridge.transport import SerialTransport, Transport, UdpTransport
+from mmam_bridge.transport import Transport, open_transport
 from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import shutdown
 from mmam_common.ros.runtime import settle_garbage_collector
@@ -102,24 +111,34 @@ class LoopProcess:
         self.sock = sock
         self.own = validate_values(LOOP_HOST_PARAMS, own)
         self.settings = loop_settings(parts)
-        self.core = LoopCore(self.settings, command_clock=time.time_ns)
+        self.core = LoopCore(self.settings, command_clock=time.time_ns, active=False)
         bv = self.settings.bridge.values
-        if transport is None:
-            if bv["transport"] == "udp":
-                transport = UdpTransport(bv["listen_address"], bv["listen_port"], bv["camera_port"],
-                                         bv["device_address"], bv["device_port"])
-            else:
-                transport = SerialTransport(bv["serial_port"], bv["serial_baud"], key=self.settings.bridge.key)
-        self.transport = transport
+        self.transport: Transport = transport if transport is not None else open_transport(bv, self.settings.bridge.key)
         self.channel = ChannelOut(sock, int(self.own["handoff_depth"]))
         stage = self.core.controller_stage
         outputs = _Tagged(self.channel, "out", lambda out: output_message(out, stage.steps, stage.rejected_inputs_total))
         frame_log = _Tagged(self.channel, "log") if bv["frame_log"] else None
-        self.runner = LoopRunner(self.core, transport, outputs=outputs if self.own["publish"] else None,
+        self.runner = LoopRunner(self.core, self.transport, outputs=outputs if self.own["publish"] else None,
                                  frame_log=frame_log, period_ns=int(round(self.settings.controller["period_s"] * 1e9)))
         self._events_seen = 0
         self._next_report_ns = 0
+        self._device_told = False
         self.stopping = False
+
+    def run(self, keep_running: Callable[[], bool], receive_timeout_s: float = 0.002) -> None:
+        """:meth:`LoopRunner.run` with :meth:`between_frames` after each receive, until
+        ``keep_running()`` is false, a ``stop`` or the node's end closing, or the transport failing
+        (then disarmed, a zero frame sent if the transport still takes one, and ``failure`` told)."""
+        runner = self.runner
+        runner.after_receive = self.between_frames
+        runner.run(lambda: keep_running() and not self.stopping, int(self.own["fifo_priority"]),
+                   int(self.own["cpu"]), receive_timeout_s=receive_timeout_s)
+        if runner.failure:
+            now = time.time_ns()
+            frame = self.core.set_active(False, now, runner.failure)
+            if frame is not None:
+                runner.send([frame], now)  # a failed send is counted by the transport
+            self.channel.put("failure", runner.failure)
 
     def between_frames(self) -> None:
         """Flush, take the node's requests, pass on state changes and (once a second) the counts."""
@@ -135,6 +154,9 @@ class LoopProcess:
                 self.stopping = True  # the node closed its end
                 return
             self._request(*pickle.loads(data))
+        if not self._device_told and self.core.bridge.device_answered:
+            self._device_told = True
+            self.channel.put("device", self.core.bridge.sensor_seq.counts.as_dict())
         events = self.core.bridge.events
         if len(events) > self._events_seen:
             for event in events[self._events_seen:]:
@@ -172,6 +194,12 @@ class LoopProcess:
             self.channel.put("reply", (True, "disarmed"))
         elif kind == "release":
             core.release_estop()
+        elif kind == "lifecycle":
+            active, reason = payload
+            frame = core.set_active(active, now, reason)
+            if frame is not None:
+                self.runner.send([frame], now)
+            self.channel.put("reply", (True, "active" if active else "inactive"))
         elif kind == "setpoint":
             refused = core.setpoint(*payload)
             if refused:
@@ -213,10 +241,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     settle_garbage_collector()
     sock.send(pickle.dumps(("ready", {"pid": os.getpid()})))
-    runner = process.runner
     cpu0, wall0 = time.process_time(), time.monotonic()
     # The loop is this process's only thread: nothing else holds the GIL.
-    runner_thread_run(process, request)
+    process.run(lambda: not request.requested)
     wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
     print(f"mmam-cpu: {cpu:.3f} s in {wall:.3f} s ({100 * cpu / max(wall, 1e-9):.1f} %)", file=sys.stderr, flush=True)
     report = process.final_report()
@@ -227,16 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError:
         pass
     process.transport.close()
-    return 0 if runner is not None else 1
-
-
-def runner_thread_run(process: LoopProcess, request: shutdown.ShutdownRequest) -> None:
-    """:meth:`LoopRunner.run` in this thread, with :meth:`LoopProcess.between_frames` after each
-    receive (the requests), until stop, a signal or the node's end closing."""
-    runner = process.runner
-    runner.after_receive = process.between_frames
-    runner.run(lambda: not (request.requested or process.stopping), int(process.own["fifo_priority"]),
-               int(process.own["cpu"]), receive_timeout_s=0.002)
+    return 0
 
 
 if __name__ == "__main__":

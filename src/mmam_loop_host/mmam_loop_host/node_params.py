@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from mmam_bridge.lifecycle import LIFECYCLE_PARAMS
 from mmam_common.rig.validation import ParamSpec
 
 __all__ = ["LOOP_HOST_PARAMS", "DEVICE_PRIORITY", "DEFAULT_LOOP_PRIORITY", "DEFAULT_SIDE_PRIORITY", "DEFAULT_SWITCH_INTERVAL_S",
@@ -54,8 +55,10 @@ LOOP_HOST_PARAMS = (
               "outputs waiting for the publishing thread before the oldest is dropped (counted)"),
     ParamSpec("frame_log_depth", 20_000, 1, 1_000_000, "",
               "frame-log records waiting for the writer before the oldest is dropped (counted)"),
+    *LIFECYCLE_PARAMS,
 )
-"""The loop host's own parameters (top level, not under a part)."""
+"""The loop host's own parameters (top level, not under a part), its lifecycle's
+(``autostart``, ``device_timeout_s``: :data:`mmam_bridge.lifecycle.LIFECYCLE_PARAMS`) included."""
 
 
 def loop_host_section(parts: Mapping[str, Mapping[str, Any]], own: Mapping[str, Any] | None = None,

@@ -15,6 +15,10 @@ hands off; another thread publishes and drops when busy). Per datagram, in this 
    :class:`~mmam_loop_host.loop_process.ChannelOut`): bounded, drop-oldest, every drop counted,
    never blocking.
 
+A transport that fails (``receive`` raises: the socket or the serial port is gone) ends the loop
+with :attr:`LoopRunner.failure` saying why: the lifecycle's error (docs/hardware_protocol.md,
+"Lifecycle"). A device that goes quiet is not one (the bridge core's device-lost rule).
+
 Counted (:meth:`LoopRunner.report`, on ``/diagnostics`` by the node): the latency from arrival to
 send (p50 / p99 / max), *late answers* (a sensor frame whose command went out after
 ``period_ns``, or after the next sensor frame had already arrived), *overruns* (a frame whose
@@ -146,6 +150,8 @@ class LoopRunner:
         self.wall_s = 0.0
         self.collector = CollectorWatch()
         self.running = False
+        self.failure = ""
+        """Why the transport failed ('' while it works): the loop ended on it."""
         self._next_tick_ns = 0
         self.after_receive: Callable[[], None] | None = None
         """Called after every receive (with or without frames): the loop process takes the node's
@@ -160,14 +166,14 @@ class LoopRunner:
 
     def run(self, keep_running: Callable[[], bool], priority: int = 0, cpu: int = -1,
             receive_timeout_s: float = 0.01) -> None:
-        """The loop (module docstring) until ``keep_running()`` is false; scheduling as
-        :func:`set_thread_scheduling` for this thread."""
+        """The loop (module docstring) until ``keep_running()`` is false or the transport fails;
+        scheduling as :func:`set_thread_scheduling` for this thread."""
         self.scheduling = set_thread_scheduling(priority, cpu)
         self.collector.start()
         self.running = True
         cpu0, wall0 = time.thread_time(), time.monotonic()
         try:
-            while keep_running():
+            while keep_running() and not self.failure:
                 self._once(receive_timeout_s)
         finally:
             self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
@@ -177,8 +183,9 @@ class LoopRunner:
     def _once(self, timeout_s: float) -> None:
         try:
             datagrams = self.transport.receive(timeout_s)
-        except (OSError, ValueError):
+        except (OSError, ValueError) as exc:
             self.counts["receive_errors"] += 1
+            self.failure = f"transport failed: {type(exc).__name__}: {exc}"
             return
         arrival = self._steady()
         now = self._now()
@@ -226,6 +233,6 @@ class LoopRunner:
     def report(self) -> dict[str, Any]:
         """The loop's counts (module docstring)."""
         return {"counts": dict(self.counts), "latency": _quantiles_ms(self.latencies_ns),
-                "scheduling": self.scheduling, "collector": self.collector.report(),
+                "scheduling": self.scheduling, "collector": self.collector.report(), "failure": self.failure,
                 "cpu_s": self.cpu_s, "wall_s": self.wall_s,
                 "cpu_share": self.cpu_s / self.wall_s if self.wall_s > 0 else 0.0}

@@ -79,7 +79,7 @@ def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_
     host = graph.add(LoopHostNode(transport=transport, **graph.node_kwargs, parameter_overrides=_overrides(tmp_path)))
     peer = graph.add(Peer(**graph.node_kwargs))
     assert graph.wait_for_discovery(host._command) and graph.wait_for_discovery(peer.estop)
-    assert graph.spin_until(lambda: host.loop.runner.running and host.counts, wall_timeout_s=30)
+    assert graph.spin_until(lambda: host.loop is not None and host.loop.runner.running and host.counts, wall_timeout_s=30)
     assert host.loop.runner.scheduling == "normal" and host.in_process
     for r in records:
         transport.inbox.put(("device" if r.direction == 0 else "camera", r.data))
