@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>mmam_msgs</exec_depend>
   <exec_depend>mmam_common</exec_depend>
   <exec_depend>mmam_bridge</exec_depend>

@@ -134,8 +134,12 @@ class ManagedRigNode(LifecycleNode):
                 self.get_logger().error(f"lifecycle: {reason}\n{traceback.format_exc()}")
         start = self.lifecycle.state
         goal = self.lifecycle.finish(name, outcome, reason, time.time_ns())
-        log = self.get_logger().info if outcome == SUCCESS else self.get_logger().error
-        log(f"lifecycle: {name} {start} -> {goal} ({outcome}): {reason}")
+        line = f"lifecycle: {name} {start} -> {goal} ({outcome}): {reason}"
+        # (rclpy refuses two severities from one call site)
+        if outcome == SUCCESS:
+            self.get_logger().info(line)
+        else:
+            self.get_logger().error(line)
         if outcome != ERROR:
             self.publish_diagnostics()
         return _RETURN[outcome]

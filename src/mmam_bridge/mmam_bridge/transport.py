@@ -167,16 +167,24 @@ class QueueTransport:
     """
 
     def __init__(self, sources: dict[str, Source | None] | None = None, key: FrameKey | None = None) -> None:
-        self.inbox: queue.Queue[Datagram | tuple[str, bytes]] = queue.Queue()
+        self.inbox: queue.Queue[Datagram | tuple[str, bytes] | OSError] = queue.Queue()
         self.sent: list[object] = []
         self.sources = dict(DEFAULT_SOURCES if sources is None else sources)
         self.key = key
+        self.closes = 0
+
+    def fail(self, error: OSError) -> None:
+        """After the datagrams already put, ``receive`` raises ``error`` (a socket or serial port
+        that failed): the transport-failure path."""
+        self.inbox.put(error)
 
     def receive(self, timeout_s: float) -> list[Datagram]:
         try:
             item = self.inbox.get(timeout=timeout_s)
         except queue.Empty:
             return []
+        if isinstance(item, OSError):
+            raise item
         if isinstance(item, Datagram):
             return [item]
         return [Datagram(item[0], item[1], self.sources.get(item[0]))]
@@ -185,4 +193,5 @@ class QueueTransport:
         self.sent.append(decode(data, None, self.key))
 
     def close(self) -> None:
-        pass
+        """Counted in :attr:`closes` (the lifecycle tests: cleanup closes the transport)."""
+        self.closes += 1
