@@ -6,7 +6,7 @@
             [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
             [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
-            [--input-depth N] [--device-priority N] [--json]
+            [--input-depth N] [--device-priority N] [--record-beam] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
 loopback UDP, the faults asked for), then the recorder and the loop: by default (``--layout
@@ -14,9 +14,15 @@ loop_host``) the ``loop_host`` node (``mmam_loop_host``: the bridge, estimator a
 cores in one real-time thread); ``--layout nodes`` the estimator, controller (the case's
 wall-clock parameters, :func:`mmam_experiments.case.node_parameters` with ``wall_clock=True``)
 and ``bridge`` nodes, composed in one process as ``--compose`` says; ``--layout bare`` the
-loop host's loop with no ROS at all (``bare_loop``, the benchmark's limit). The bridge part
-has ``auto_arm``: it arms once the sensors are live and the rig is inside its limits.
-Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run).
+loop host's loop with no ROS at all (``bare_loop``, the benchmark's limit). The ``beam_view``
+node draws ``mmam/beam`` from the controller's estimate (recorded with ``--record-beam``).
+
+The rig's node (the loop host, or the bridge of ``--layout nodes``) is a lifecycle node started
+with ``autostart: false``: run_rig is its manager (:mod:`~mmam_experiments.runners.rig_lifecycle`)
+and drives ``configure`` -> ``activate`` -> arm (``mmam/bridge/arm``) -> strike, run ->
+``deactivate`` -> ``shutdown`` through lifecycle_msgs' ``change_state`` / ``get_state``, each step
+in its log and in ``results.json`` (``lifecycle``). ``--layout bare`` has no ROS: its loop arms
+itself (``auto_arm``). Defaults: mode ``mmam``, output under ``output/rig/`` (a new directory per run).
 
 Once the controller is up and ``--settle`` seconds have passed, it asks the emulator to strike
 the tip (``--impulse``), runs ``--duration`` seconds more, stops the nodes (SIGINT) and the
@@ -69,6 +75,7 @@ from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase, merged_parameters, node_parameters, paper_case
 from mmam_experiments.runners.processes import COMPOSED_PROCESS, EXECUTABLES, ProcessGraph, composed_processes, repo_root
+from mmam_experiments.runners.rig_lifecycle import RigManager
 from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
@@ -132,10 +139,14 @@ def read_truth(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def rig_metrics(truth: dict[str, np.ndarray], strike_time_s: float, before_s: float = 0.5) -> dict[str, Any]:
-    """The demo's impulse metrics (:func:`compute_metrics`) over ``[strike - before_s, end]``,
-    plus the rig's own: end-stop contact after the start, the final |y| against the peak."""
+def rig_metrics(truth: dict[str, np.ndarray], strike_time_s: float, before_s: float = 0.5,
+                end_s: float | None = None) -> dict[str, Any]:
+    """The demo's impulse metrics (:func:`compute_metrics`) over ``[strike - before_s, end_s]``
+    (``end_s`` None: to the log's end), plus the rig's own: end-stop contact after the start, the
+    final |y| against the peak."""
     window = truth["t_s"] >= strike_time_s - before_s
+    if end_s is not None:
+        window &= truth["t_s"] <= end_s
     t = truth["t_s"][window]
     metrics = compute_metrics(t, truth["tip_position"][window], truth["stroke"][window],
                               truth["coil_command"][window], truth["base_command"][window], strike_time_s)
@@ -158,9 +169,11 @@ class RigRun:
                  log: Callable[[str], object] = print, case: ImpulseCase | None = None,
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
                  input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
-                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None) -> None:
+                 layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None,
+                 record_beam: bool = False) -> None:
         self.out = Path(out)
-        self.loop_host_params = dict(loop_host_params or {})
+        # The rig's node waits for its manager (this run) in unconfigured (rig_lifecycle).
+        self.loop_host_params = {**dict(loop_host_params or {}), "autostart": False}
         if layout not in LAYOUTS:
             raise ParameterError(f"layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
         self.layout = layout
@@ -174,7 +187,11 @@ class RigRun:
             self.compose = ()
             loop = [LOOP_HOST_PROCESS]
             loop_executables[LOOP_HOST_PROCESS] = ("mmam_loop_host", "loop_host" if layout == "loop_host" else "bare_loop")
-        self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ())
+        self.nodes = ("recorder", *loop) + (CAMERA_NODES if camera == "image" else ()) \
+            + (("beam_view",) if layout != "bare" else ())
+        self.manager: RigManager | None = None
+        self.duration_s: float | None = None
+        """The run after the strike [s]: the metrics' window ends there (the deactivate follows)."""
         if (self.out / "bag").exists():
             raise ParameterError(f"--out: {self.out / 'bag'} exists; choose another --out")
         self.mode = mode
@@ -182,7 +199,8 @@ class RigRun:
         case = case or paper_case(mode)
         if case.mode != mode:
             raise ParameterError(f"case: mode {case.mode!r} is not the run's {mode!r}")
-        params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True)
+        params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True,
+                                 record_beam=record_beam)
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
         environment = {LOOP_HOST_PROCESS: dict(LOOP_HOST_ENVIRONMENT)} if layout != "nodes" else {}
@@ -192,11 +210,13 @@ class RigRun:
         self.ports = ports_for(self.graph.domain_id)
         for name in ("estimator", "controller"):
             params[name]["input_depth"] = int(input_depth)
-        params["bridge"] = {"use_sim_time": False, "auto_arm": True, "input_depth": int(input_depth),
+        params["bridge"] = {"use_sim_time": False, "auto_arm": layout == "bare", "input_depth": int(input_depth),
                             "device_port": self.ports["device"],
                             "listen_port": self.ports["host"], "camera_port": self.ports["camera"],
                             "camera_source_port": self.ports["camera-source"],
                             "frame_log": str(self.out / "frames.log"), "report_file": str(self.out / "bridge.json")}
+        if layout == "nodes":
+            params["bridge"]["autostart"] = False
         if camera == "image":
             params["bridge"]["camera_port"] = 0
             params["camera"] = {"use_sim_time": False, "camera_port": self.ports["camera"]}
@@ -241,7 +261,8 @@ class RigRun:
         return (self.graph.logs / "emulator.log").read_text(encoding="utf-8", errors="replace")
 
     def start(self) -> list[str]:
-        """Emulator, then the nodes; wait until the bridge is armed and the controller is up."""
+        """Emulator, then the nodes; bring the rig's node up (configure, activate, arm: not with
+        ``--layout bare``, which arms itself); wait until the bridge is armed and the controller is up."""
         self.start_emulator()
         errors = []
         if self.serial:
@@ -251,6 +272,12 @@ class RigRun:
             self.params["bridge"].update({"transport": "serial", "serial_port": path})
             self._write_params()
         self.graph.start_all(self.nodes)
+        if self.layout != "bare":
+            target = LOOP_HOST_PROCESS if self.layout == "loop_host" else "bridge"  # the managed node's name
+            self.manager = RigManager(self.graph.domain_id, target, self.log)
+            errors += self.manager.bring_up(UP_TIMEOUT_S)
+            if errors:
+                return errors
         for name, text in (("controller", "controller: mode"), ("bridge", "state armed")):
             name = self.process_of(name)
             if not self.graph.wait_for_log(name, text, UP_TIMEOUT_S):
@@ -293,7 +320,13 @@ class RigRun:
             self.emulator.wait()
             return None
 
+    def bring_down(self) -> list[str]:
+        """deactivate -> shutdown of the rig's node (its manager's errors); nothing for ``bare``."""
+        return self.manager.bring_down(UP_TIMEOUT_S) if self.manager is not None else []
+
     def close(self) -> None:
+        if self.manager is not None:
+            self.manager.close()
         self.graph.close()
         if self.emulator is not None and self.emulator.poll() is None:
             self.stop_emulator(signal.SIGKILL)
@@ -307,8 +340,11 @@ class RigRun:
         bridge = json.loads(bridge_file.read_text(encoding="utf-8")) if bridge_file.exists() else None
         truth = read_truth(self.truth_log)
         out: dict[str, Any] = {"mode": self.mode, "faults": self.faults, "emulator": emulator, "bridge": bridge}
+        if self.manager is not None:
+            out["lifecycle"] = self.manager.record()
         if emulator.get("strikes"):
-            out["metrics"] = rig_metrics(truth, float(emulator["strikes"][-1]["t_s"]))
+            strike = float(emulator["strikes"][-1]["t_s"])
+            out["metrics"] = rig_metrics(truth, strike, end_s=None if self.duration_s is None else strike + self.duration_s)
         if bridge is not None:
             out["counts_check"] = counts_check(bridge, emulator)
             out["loop_latency_ms"] = loop_latency_ms(bridge)
@@ -319,13 +355,15 @@ class RigRun:
 
 
 def run_failure(bridge: dict[str, Any] | None) -> str | None:
-    """Why a run is not a result, or None: the bridge armed once (``auto_arm``) and must end the
-    run armed; a disarm on the way (a lost device, a fault, a moved sequence) leaves the rest of
-    the run commanding zero (docs/hardware_protocol.md, "Device loss and re-arming")."""
+    """Why a run is not a result, or None: the bridge armed once and must end the run armed (the
+    run ends at the lifecycle's deactivate: the state it left active in, ``deactivated_from``); a
+    disarm on the way (a lost device, a fault, a moved sequence) leaves the rest of the run
+    commanding zero (docs/hardware_protocol.md, "Device loss and re-arming")."""
     if bridge is None:
         return "no bridge report"
-    if bridge.get("state") != "armed":
-        return f"the bridge ended {bridge.get('state')}: {bridge.get('reason')}"
+    ended = bridge.get("deactivated_from") or bridge
+    if ended.get("state") != "armed":
+        return f"the bridge ended {ended.get('state')}: {ended.get('reason')}"
     return None
 
 
@@ -369,12 +407,15 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             compose: Sequence[str] = LOOP_NODES,
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
             device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
-            loop_host_params: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[str]]:
+            loop_host_params: dict[str, Any] | None = None,
+            record_beam: bool = False) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
-                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params)
+                 device_priority=device_priority, layout=layout, loop_host_params=loop_host_params,
+                 record_beam=record_beam)
+    run.duration_s = duration_s
     errors: list[str] = []
     try:
         transport = "serial (pty)" if serial else "UDP"
@@ -387,6 +428,7 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             time.sleep(settle_s)
             run.strike(impulse_Ns)
             time.sleep(duration_s)
+        errors += run.bring_down()
         exits = run.graph.stop(list(run.nodes))
         for name, node_exit in exits.items():
             if not node_exit.clean:
@@ -436,6 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device-priority", type=number_in(0, 99, integer=True), default=DEVICE_PRIORITY, metavar="N",
                    help=f"the emulator's SCHED_FIFO priority, as a device's hardware timer; 0 = normal "
                         f"scheduling; [0, 99] ({DEVICE_PRIORITY})")
+    p.add_argument("--record-beam", action="store_true",
+                   help="also record mmam/beam (the beam_view node's markers, ~30 Hz)")
     p.add_argument("--loop-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a loop host parameter (mmam_loop_host.node_params.LOOP_HOST_PARAMS), e.g. "
                         "switch_interval_s=0.005; repeatable")
@@ -489,6 +533,10 @@ def summary_lines(results: dict[str, Any]) -> list[str]:
                      f"{e['watchdog_trips']}, late ticks {e['late_ticks']} of {e['ticks']} ({e.get('scheduling', 'normal')})")
     if "counts_check" in results:
         lines.append(f"counts (bridge, injected): {results['counts_check']}")
+    lc = results.get("lifecycle")
+    if lc:
+        steps = ", ".join(f"{t['transition']} {'ok' if t['success'] else 'FAILED'} -> {t['state']}" for t in lc["transitions"])
+        lines.append(f"lifecycle of {lc['node']}: {steps}")
     return lines
 
 
@@ -512,7 +560,7 @@ def _run(args: argparse.Namespace) -> int:
                               domain_id=args.domain, log=(lambda s: print(s, file=sys.stderr)),
                               serial=args.serial, camera=args.camera, compose=compose,
                               input_depth=args.input_depth, device_priority=args.device_priority, layout=layout,
-                              loop_host_params=own)
+                              loop_host_params=own, record_beam=args.record_beam)
     Path(out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
         if print_json(results, "run_rig", sort_keys=True):
