@@ -216,3 +216,23 @@ def test_autostart_configures_and_activates_without_waiting_for_the_device(graph
     assert "not waiting for the device" in bridge.lifecycle.history[0].reason
     refused = _arm(graph, c)  # active, but no device yet: the bridge's own rule refuses
     assert not refused.success and "no live sensor frames" in refused.message
+
+
+@pytest.mark.graph
+def test_a_lost_device_is_no_lifecycle_error_the_node_stays_active_and_disarmed(graph):
+    fake = QueueTransport()
+    bridge = graph.add(BridgeNode(transport=fake, **graph.node_kwargs, parameter_overrides=[
+        Parameter("sensor_timeout_s", value=0.5), Parameter("command_timeout_s", value=0.5)]))
+    c = graph.add(Client(**graph.node_kwargs))
+    _frames(fake, 1)
+    assert graph.spin_until(lambda: bridge.core.device_answered, wall_timeout_s=30)
+    assert _arm(graph, c).success
+    # No frame for sensor_timeout_s: device_lost (disarmed, zero commands), still active.
+    assert graph.spin_until(lambda: bridge.core.state == SafetyState.DEVICE_LOST, wall_timeout_s=30)
+    assert c.lifecycle.state(graph.spin_until) == "active" and bridge.lifecycle.transport_failure == ""
+    zero = fake.sent[-1]
+    assert (zero.coil_v, zero.base_v, zero.flags) == (0.0, 0.0, 0)
+    # The device comes back: disarmed until armed again, by request.
+    _frames(fake, 4)
+    assert graph.spin_until(lambda: bridge.core.state == SafetyState.DISARMED, wall_timeout_s=30)
+    assert "device back" in bridge.core.reason and c.lifecycle.state(graph.spin_until) == "active"

@@ -18,11 +18,20 @@ publishes ``/diagnostics`` on each. The **executor** (``spin_node``'s thread) se
 ``mmam/bridge/arm``, ``mmam/bridge/estop``, ``mmam/estop``, ``mmam/setpoint``, the
 ``/diagnostics`` timer and parameter changes; a request is taken by the loop between two frames.
 
+A lifecycle node (:class:`~mmam_bridge.managed_node.ManagedRigNode`; docs/hardware_protocol.md,
+"Lifecycle"): the loop (process or thread) exists from ``configure`` (settings loaded, the loop
+started on its transport, the device's first frame awaited) to ``cleanup`` / ``shutdown`` /
+error processing (the loop stopped, the transport closed, its final report kept). The loop
+starts inactive; ``activate`` and ``deactivate`` reach it as requests between two frames. A
+transport failure is told by the loop (``failure``) and becomes error processing.
+``autostart`` (default) configures and activates at the first executor callback.
+
 Parameters: those of the three nodes under ``bridge.``, ``estimator.`` and ``controller.``
 (same ranges and refusals; the controller's design parameters may change at run time and
 re-design it, every other change is refused) and :data:`~mmam_loop_host.node_params.LOOP_HOST_PARAMS`.
 At exit the bridge's ``report_file`` (``bridge.json``) gets the bridge's report plus
-``loop_host`` (the loop's counts and latency, hand-off drops, the collector's passes).
+``loop_host`` (the loop's counts and latency, hand-off drops, the collector's passes) and
+``lifecycle`` (every transition).
 """
 
 from __future__ import annotations

@@ -66,3 +66,37 @@ def test_a_run_that_disarmed_is_a_failed_run_with_its_reason():
     why = run_failure({"state": "device_lost", "reason": "no sensor frame for 51 ms: disarmed, commanding zero"})
     assert why is not None and "device_lost" in why and "51 ms" in why
     assert run_failure(None) == "no bridge report"
+    # A managed run ends at the lifecycle's deactivate: the state it left active in counts.
+    deactivated = {"state": "disarmed", "reason": "deactivated: disarmed",
+                   "deactivated_from": {"state": "armed", "reason": "armed by request"}}
+    assert run_failure(deactivated) is None
+    lost = {**deactivated, "deactivated_from": {"state": "device_lost", "reason": "no sensor frame for 60 ms"}}
+    assert "device_lost" in run_failure(lost)
+
+
+@pytest.mark.parametrize("layout", ["loop_host", "nodes", "bare"])
+def test_the_rig_node_waits_for_run_rig_to_manage_it_and_beam_view_draws(tmp_path, layout):
+    import yaml
+
+    run = rig_run.RigRun("mmam", tmp_path / "run", layout=layout)
+    try:
+        document = yaml.safe_load(run.graph.params_file.read_text())
+    finally:
+        run.close()
+    if layout == "loop_host":
+        section = document["loop_host"]["ros__parameters"]
+        assert section["autostart"] is False and section["bridge"]["auto_arm"] is False
+    elif layout == "nodes":
+        section = document["bridge"]["ros__parameters"]
+        assert section["autostart"] is False and section["auto_arm"] is False
+    else:  # no ROS: the bare loop arms itself
+        assert document["loop_host"]["ros__parameters"]["bridge"]["auto_arm"] is True
+    assert ("beam_view" in run.nodes) == (layout != "bare")
+
+
+def test_the_lifecycle_goes_into_the_summary():
+    results = {"lifecycle": {"node": "loop_host", "arm": [], "transitions": [
+        {"transition": "configure", "success": True, "state": "inactive", "t_ns": 1, "took_s": 1.0},
+        {"transition": "activate", "success": False, "state": "inactive", "t_ns": 2, "took_s": 0.1}]}}
+    assert rig_run.summary_lines(results) == [
+        "lifecycle of loop_host: configure ok -> inactive, activate FAILED -> inactive"]
