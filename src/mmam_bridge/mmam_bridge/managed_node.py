@@ -163,8 +163,10 @@ class ManagedRigNode(LifecycleNode):
         wanted = request.transition
         if not any((wanted.label and label == wanted.label) or (not wanted.label and tid == wanted.id)
                    for tid, label in available):
+            label = wanted.label or {t[0]: t[1] for t in self._state_machine.transition_graph}.get(
+                wanted.id, f"transition {wanted.id}")
             try:
-                next_state(self.lifecycle.state, wanted.label or f"transition {wanted.id}", SUCCESS)
+                next_state(self.lifecycle.state, label, SUCCESS)
                 why = f"not available from {self.lifecycle.state}"
             except LifecycleError as exc:
                 why = str(exc)
