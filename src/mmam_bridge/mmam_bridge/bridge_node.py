@@ -109,7 +109,8 @@ class BridgeNode(ManagedRigNode):
     def configure_rig(self, wait_for_device: bool) -> str:
         settings = bridge_settings(self._bridge_values)
         core = BridgeCore(settings.calibration, settings.config, settings.key, settings.peers, active=False)
-        transport = self._given_transport or open_transport(self._bridge_values, settings.key)
+        given = self._given_transport
+        transport = given if given is not None else open_transport(self._bridge_values, settings.key)
         self._answered.clear()
         with self._lock:
             self.core, self.transport, self._last_transport, self._events_seen = core, transport, transport, 0
@@ -118,7 +119,7 @@ class BridgeNode(ManagedRigNode):
         self._running = True
         self._thread = threading.Thread(target=self._receive_loop, name="bridge-rx", daemon=True)
         self._thread.start()
-        where = describe_transport(self._bridge_values)
+        where = describe_transport(self._bridge_values) if given is None else "a given transport"
         if not wait_for_device:
             return f"{where}; not waiting for the device (autostart: it counts as lost until it answers)"
         timeout = float(self.values["device_timeout_s"])
