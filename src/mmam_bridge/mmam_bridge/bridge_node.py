@@ -171,7 +171,10 @@ class BridgeNode(ManagedRigNode):
                 datagrams = transport.receive(0.02)
             except (OSError, ValueError) as exc:
                 if self._running:
-                    self._transport_failed(f"transport failed: {type(exc).__name__}: {exc}")
+                    # Disarmed, zero sent if the transport still takes it; the lifecycle's error follows.
+                    reason = f"transport failed: {type(exc).__name__}: {exc}"
+                    self.deactivate_rig(reason)
+                    self.fail_transport(reason)
                 return
             for channel, data, source in datagrams:
                 now = self._now()
@@ -194,15 +197,6 @@ class BridgeNode(ManagedRigNode):
                             self._publish_vision(vision)
                 self._after_events()
                 self._warn_foreign()
-
-    def _transport_failed(self, reason: str) -> None:
-        """Disarm and send zero if the transport still takes it; the lifecycle's error follows."""
-        with self._lock:
-            if self.core is not None:
-                now = self._now()
-                self._send(self.core.set_active(False, now, reason), now)
-        self._after_events()
-        self.fail_transport(reason)
 
     def _publish_sample(self, s: SensorSample) -> None:
         lvdt, enc, acc = LvdtStroke(), BaseEncoder(), TipAcceleration()

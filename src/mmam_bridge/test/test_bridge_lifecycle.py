@@ -4,11 +4,8 @@ client, the bad ones included (activate before configure, a device that never an
 transport that fails)."""
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from lifecycle_msgs.msg import Transition, TransitionEvent
-from rclpy.node import Node
+from lifecycle_msgs.msg import Transition
 from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
 
 from mmam_bridge.bridge_core import BridgeCore, SafetyState
 from mmam_bridge.bridge_node import BridgeNode
@@ -30,9 +27,9 @@ from mmam_bridge.node_params import default_calibration_file
 from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, decode, encode
 from mmam_bridge.transport import QueueTransport
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
-from mmam_common.ros import qos, services, topics
-from mmam_common.ros.lifecycle_client import LifecycleClient
+from mmam_common.ros import qos, topics
 from mmam_msgs.msg import ActuatorCommand, LvdtStroke
+from mmam_testing.lifecycle import LifecycleTestClient
 
 T = 2_000_000
 
@@ -96,26 +93,16 @@ def test_the_core_arms_only_while_active_and_deactivating_disarms_with_a_zero_fr
 # ---------------------------------------------------------------------- the node
 
 
-class Client(Node):
+class Client(LifecycleTestClient):
     def __init__(self, **kwargs):
-        super().__init__("lifecycle_test_client", **kwargs)
-        self.lvdt, self.diagnostics, self.events = [], [], []
+        super().__init__("bridge", **kwargs)
+        self.lvdt = []
         self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self.lvdt.append, qos.SENSOR_QOS)
-        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, qos.STATUS_QOS)
-        self.create_subscription(TransitionEvent, "/bridge/transition_event", self.events.append, 50)
         self.command = self.create_publisher(ActuatorCommand, topics.COMMAND, qos.COMMAND_QOS)
-        self.arm = self.create_client(Trigger, services.BRIDGE_ARM)
-        self.lifecycle = LifecycleClient(self, "bridge")
-
-    def lifecycle_messages(self):
-        return [s.message for d in self.diagnostics for s in d.status if s.name.endswith(": lifecycle")]
 
 
 def _arm(graph, client):
-    assert graph.spin_until(client.arm.service_is_ready, wall_timeout_s=30)
-    future = client.arm.call_async(Trigger.Request())
-    assert graph.spin_until(future.done, wall_timeout_s=30)
-    return future.result()
+    return client.arm(graph)
 
 
 def _frames(fake, first, n=3):
@@ -193,8 +180,7 @@ def test_every_transition_through_the_lifecycle_services(graph):
     zero = fake.sent[-1]  # the last frame: sent on the failure, before the transport closed
     assert (zero.coil_v, zero.base_v, zero.flags) == (0.0, 0.0, 0)
     assert spin(lambda: any("the cable is out" in m for m in c.lifecycle_messages()), wall_timeout_s=30)
-    assert spin(lambda: any(e.start_state.label == "errorprocessing" and e.goal_state.label == "unconfigured"
-                            for e in c.events), wall_timeout_s=30)
+    assert spin(c.went_through_error_processing, wall_timeout_s=30)
     assert bridge.transport is None
     # Shutdown from unconfigured: finalized.
     assert lc.change("shutdown", spin) and lc.state(spin) == "finalized"

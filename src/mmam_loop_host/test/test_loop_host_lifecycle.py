@@ -7,11 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from lifecycle_msgs.msg import TransitionEvent
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -20,33 +16,20 @@ from replay import PARTS, record  # noqa: E402
 from mmam_bridge.frame_log import DEVICE_TO_HOST, read_frame_log  # noqa: E402
 from mmam_bridge.protocol import COMMAND_ARM, CommandFrame  # noqa: E402
 from mmam_bridge.transport import QueueTransport  # noqa: E402
-from mmam_common.ros import qos, services, topics  # noqa: E402
-from mmam_common.ros.lifecycle_client import LifecycleClient  # noqa: E402
+from mmam_common.ros import qos, topics  # noqa: E402
 from mmam_loop_host.loop_host_node import LoopHostNode  # noqa: E402
 from mmam_msgs.msg import LvdtStroke  # noqa: E402
+from mmam_testing.lifecycle import LifecycleTestClient  # noqa: E402
 from mmam_testing.ports import free_udp_ports  # noqa: E402
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
 
-class Client(Node):
+class Client(LifecycleTestClient):
     def __init__(self, **kwargs):
-        super().__init__("lifecycle_test_client", **kwargs)
-        self.lvdt, self.diagnostics, self.events = [], [], []
+        super().__init__("loop_host", **kwargs)
+        self.lvdt = []
         self.create_subscription(LvdtStroke, topics.SENSOR_LVDT, self.lvdt.append, qos.SENSOR_QOS)
-        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append, qos.STATUS_QOS)
-        self.create_subscription(TransitionEvent, "/loop_host/transition_event", self.events.append, 50)
-        self.arm_client = self.create_client(Trigger, services.BRIDGE_ARM)
-        self.lifecycle = LifecycleClient(self, "loop_host")
-
-    def arm(self, graph):
-        assert graph.spin_until(self.arm_client.service_is_ready, wall_timeout_s=30)
-        future = self.arm_client.call_async(Trigger.Request())
-        assert graph.spin_until(future.done, wall_timeout_s=30)
-        return future.result()
-
-    def lifecycle_messages(self):
-        return [s.message for d in self.diagnostics for s in d.status if s.name.endswith(": lifecycle")]
 
 
 def _overrides(extra):
@@ -111,8 +94,7 @@ def test_the_loop_host_goes_through_every_transition_and_a_transport_failure(gra
     assert spin(lambda: host.lifecycle.state == "unconfigured", wall_timeout_s=30)
     assert lc.state(spin) == "unconfigured" and not host.loop.runner.running
     assert spin(lambda: any("the cable is out" in m for m in c.lifecycle_messages()), wall_timeout_s=30)
-    assert spin(lambda: any(e.start_state.label == "errorprocessing" and e.goal_state.label == "unconfigured"
-                            for e in c.events), wall_timeout_s=30)
+    assert spin(c.went_through_error_processing, wall_timeout_s=30)
     # Configure again, then shut down from active: finalized, the loop stopped.
     for data in frames[30:]:
         fake.inbox.put(("device", data))
