@@ -31,10 +31,10 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_srvs.srv import Trigger
 
-from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample, network_exposure
+from mmam_bridge.bridge_core import BridgeCore, SafetyState, SensorSample, VisionSample, foreign_warning, network_exposure
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter
 from mmam_bridge.lifecycle import LIFECYCLE_PARAMS
-from mmam_bridge.managed_node import SAFETY_LEVELS, ManagedRigNode, RigSetupError
+from mmam_bridge.managed_node import ManagedRigNode, RigSetupError
 from mmam_bridge.node_params import BRIDGE_PARAMS, bridge_settings
 from mmam_bridge.transport import Transport, describe_transport, open_transport
 from mmam_common.rig.plausibility import FRAMES
@@ -50,6 +50,10 @@ REPORT_PREFIX = "bridge: report "
 """Start of the JSON line the node prints at exit (its counts)."""
 
 _BRIDGE_NAMES = frozenset(spec.name for spec in BRIDGE_PARAMS)
+DIAGNOSTIC_LEVELS = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
+                     SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
+                     SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}
+"""The ``/diagnostics`` level of each bridge state (the bridge node's and the loop host's)."""
 
 
 def _flatten(prefix: str, value: Any) -> list[tuple[str, str]]:
@@ -190,7 +194,8 @@ class BridgeNode(ManagedRigNode):
                             if self._auto_arm and core.active and core.state == SafetyState.DISARMED:
                                 ok, _ = core.arm(now)
                                 self._auto_arm = not ok
-                        self._send(core.on_tick(now), now)
+                        if core.from_peer("device", source):
+                            self._send(core.on_tick(now), now)
                     else:
                         vision = core.on_vision_datagram(data, now, source)
                         if vision is not None:
@@ -284,8 +289,7 @@ class BridgeNode(ManagedRigNode):
         foreign = self.core.sensor_drops.by_reason["foreign_source"] + self.core.vision_drops.by_reason["foreign_source"]
         if foreign != self._foreign_seen:
             self._foreign_seen = foreign
-            self._warn("warning", f"{foreign} datagrams from foreign sources dropped (last from "
-                       f"{self.core.last_foreign_source}): only the pinned device and camera are taken", 5.0)
+            self._warn("warning", foreign_warning(foreign, self.core.last_foreign_source), 5.0)
 
     def _after_events(self) -> None:
         new = []
@@ -314,7 +318,7 @@ class BridgeNode(ManagedRigNode):
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: hardware bridge"
         status.hardware_id = "mmam_bridge"
-        status.level = SAFETY_LEVELS[state]
+        status.level = DIAGNOSTIC_LEVELS[state]
         status.message = f"{state}: {report['reason']}"
         status.values = [KeyValue(key=k, value=val) for k, val in _flatten("", report)]
         return status

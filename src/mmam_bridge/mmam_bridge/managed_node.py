@@ -30,11 +30,10 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from lifecycle_msgs.srv import ChangeState
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from mmam_bridge.bridge_core import SafetyState
 from mmam_bridge.lifecycle import ERROR, FAILURE, SUCCESS, LifecycleError, RigLifecycle, next_state
 from mmam_common.rig.validation import ParameterError
 
-__all__ = ["ManagedRigNode", "RigSetupError", "SAFETY_LEVELS"]
+__all__ = ["ManagedRigNode", "RigSetupError"]
 
 FAILURE_POLL_S = 0.02
 """Period of the executor's check for a transport failure found by another thread [s]: the loop
@@ -43,11 +42,6 @@ has already disarmed and sent zero; this only moves the lifecycle."""
 _RETURN = {SUCCESS: TransitionCallbackReturn.SUCCESS, FAILURE: TransitionCallbackReturn.FAILURE,
            ERROR: TransitionCallbackReturn.ERROR}
 _LEVEL = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
-
-SAFETY_LEVELS = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: DiagnosticStatus.OK,
-                 SafetyState.ESTOP: DiagnosticStatus.WARN, SafetyState.FAULT: DiagnosticStatus.ERROR,
-                 SafetyState.DEVICE_LOST: DiagnosticStatus.ERROR}
-"""The ``/diagnostics`` level of each safety state (docs/hardware_protocol.md, "The bridge")."""
 
 
 class RigSetupError(ValueError):
