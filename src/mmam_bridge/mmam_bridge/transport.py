@@ -19,11 +19,13 @@ from __future__ import annotations
 import queue
 import select
 import socket
+from collections.abc import Mapping
 from typing import Any, NamedTuple, Protocol
 
 from mmam_bridge.protocol import FrameKey, StreamDeframer, decode
 
-__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport", "Datagram", "Source"]
+__all__ = ["Transport", "UdpTransport", "SerialTransport", "QueueTransport", "Datagram", "Source", "TransportError",
+           "open_transport", "describe_transport"]
 
 Source = tuple[str, int]
 """A UDP sender: (IPv4 address, port)."""
@@ -48,6 +50,33 @@ class Transport(Protocol):
     def send(self, data: bytes) -> None: ...
 
     def close(self) -> None: ...
+
+
+class TransportError(OSError):
+    """The transport did not open (the message names it and says why)."""
+
+
+def describe_transport(values: Mapping[str, Any]) -> str:
+    """Where the bridge parameters ``values`` listen and send, in words."""
+    if values["transport"] == "udp":
+        camera = f", camera on {values['camera_port']}" if values["camera_port"] else ""
+        return (f"udp: sensor frames on {values['listen_address']}:{values['listen_port']}{camera}, commands to "
+                f"{values['device_address']}:{values['device_port']}")
+    return f"serial: {values['serial_port']} at {values['serial_baud']} Bd"
+
+
+def open_transport(values: Mapping[str, Any], key: FrameKey | None = None, serial_module: Any = None) -> Transport:
+    """The transport the bridge parameters ``values`` name (``mmam_bridge.node_params.BRIDGE_PARAMS``,
+    validated); :class:`TransportError` naming it when it does not open (a port in use, no such
+    serial device)."""
+    try:
+        if values["transport"] == "udp":
+            return UdpTransport(values["listen_address"], values["listen_port"], values["camera_port"],
+                                values["device_address"], values["device_port"])
+        return SerialTransport(values["serial_port"], values["serial_baud"], serial_module, key=key)
+    except OSError as exc:  # pyserial's SerialException is an OSError
+        raise TransportError(f"the transport did not open ({describe_transport(values)}): "
+                             f"{exc.strerror or exc}") from None
 
 
 class UdpTransport:
@@ -138,16 +167,24 @@ class QueueTransport:
     """
 
     def __init__(self, sources: dict[str, Source | None] | None = None, key: FrameKey | None = None) -> None:
-        self.inbox: queue.Queue[Datagram | tuple[str, bytes]] = queue.Queue()
+        self.inbox: queue.Queue[Datagram | tuple[str, bytes] | OSError] = queue.Queue()
         self.sent: list[object] = []
         self.sources = dict(DEFAULT_SOURCES if sources is None else sources)
         self.key = key
+        self.closes = 0
+
+    def fail(self, error: OSError) -> None:
+        """After the datagrams already put, ``receive`` raises ``error`` (a socket or serial port
+        that failed): the transport-failure path."""
+        self.inbox.put(error)
 
     def receive(self, timeout_s: float) -> list[Datagram]:
         try:
             item = self.inbox.get(timeout=timeout_s)
         except queue.Empty:
             return []
+        if isinstance(item, OSError):
+            raise item
         if isinstance(item, Datagram):
             return [item]
         return [Datagram(item[0], item[1], self.sources.get(item[0]))]
@@ -156,4 +193,5 @@ class QueueTransport:
         self.sent.append(decode(data, None, self.key))
 
     def close(self) -> None:
-        pass
+        """Counted in :attr:`closes` (the lifecycle tests: cleanup closes the transport)."""
+        self.closes += 1
