@@ -116,7 +116,7 @@ def compare(log: str | Path, settings: LoopSettings) -> dict[str, Any]:
     """Both ways (as received; without the foreign datagrams): whether their commands are the
     same, and whether they are the live loop's (its logged commands; the cores are deterministic
     in the frames and their logged times, so a replay of a run without requests in between,
-    such as an e-stop, gives them byte for byte)."""
+    such as an e-stop or ``run_rig``'s arming of a managed node, gives them byte for byte)."""
     received = replay_commands(log, settings)
     cleaned = replay_commands(log, settings, without_foreign=True)
     return {"as_received": received.as_dict(), "without_foreign": cleaned.as_dict(),
