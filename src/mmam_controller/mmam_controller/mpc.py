@@ -84,6 +84,11 @@ class MpcSettings:
         Solve time above which the answer is discarded and the LQR command used [s].
     max_iterations : int
         NNLS iteration cap (a failure beyond it).
+    budget_iterations : int or None
+        The budget in NNLS iterations instead of ``budget_s`` (the sweeps, issue 23): the
+        iteration cap is this, and the solve time is not checked, so that the results do not
+        move with the machine's load. None (default): ``budget_s`` and ``max_iterations``, as on
+        the rig.
     """
 
     blocks: tuple[int, ...] = (1, 1, 2, 4, 8, 16, 32, 36)
@@ -91,6 +96,7 @@ class MpcSettings:
     stroke_margin: float = 0.9
     budget_s: float = 0.5e-3
     max_iterations: int = 200
+    budget_iterations: int | None = None
 
     def __post_init__(self) -> None:
         if not self.blocks or any(isinstance(b, bool) or not isinstance(b, int) or b < 1 for b in self.blocks):
@@ -101,6 +107,9 @@ class MpcSettings:
             raise DesignError(f"stroke_margin: must be in (0, 1], got {self.stroke_margin!r}")
         if not (isinstance(self.budget_s, (int, float)) and math.isfinite(self.budget_s) and self.budget_s > 0):
             raise DesignError(f"budget_s: must be a finite time > 0 s, got {self.budget_s!r}")
+        if self.budget_iterations is not None and (isinstance(self.budget_iterations, bool) or not isinstance(
+                self.budget_iterations, int) or self.budget_iterations < 1):
+            raise DesignError(f"budget_iterations: must be None or an integer >= 1, got {self.budget_iterations!r}")
 
     @property
     def horizon(self) -> int:
@@ -245,12 +254,13 @@ class StrokeAwareMpc:
             return zero, ""  # the LQR's prediction meets every constraint: v = 0 is optimal
         started = self.clock()
         try:
-            w, residual = self.solver(self._e_t, -slack * self._row_scale, self.settings.max_iterations)
+            w, residual = self.solver(self._e_t, -slack * self._row_scale,
+                                      self.settings.budget_iterations or self.settings.max_iterations)
         except Exception as exc:  # noqa: BLE001 - any solver failure falls back to the LQR
             self._record(started)
             return self._fallback(f"solver failed: {type(exc).__name__}: {exc}")
         elapsed = self._record(started)
-        if elapsed > self.settings.budget_s:
+        if self.settings.budget_iterations is None and elapsed > self.settings.budget_s:
             return self._fallback(f"solve took {elapsed * 1e6:.0f} us > budget {self.settings.budget_s * 1e6:.0f} us")
         if not math.isfinite(residual) or residual <= 1e-12 or not np.all(np.isfinite(w)):
             return self._fallback("infeasible: the stroke cannot be kept within the margin")

@@ -31,6 +31,7 @@ from mmam_common.rig.stamps import NS_PER_S, s_to_ns
 from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import EngageGate, Measurement
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_controller.mpc import StrokeAwareController
 from mmam_controller.reference import Reference, SetpointSchedule
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_experiments.analysis import Series, compute_metrics
@@ -69,7 +70,7 @@ def _stamp_s(t_ns: int) -> float:
 
 
 def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
-             setpoints: Sequence[tuple[int, Reference]] = ()) -> CaseRun:
+             setpoints: Sequence[tuple[int, Reference]] = (), mpc_budget_iterations: int | None = None) -> CaseRun:
     """Run ``case`` in closed loop, as the lockstep graph would (module docstring).
 
     Parameters
@@ -82,6 +83,10 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
         End-point setpoints by stamp [ns], as ``mmam/setpoint`` messages the controller node
         received before the run (each applies from the step stamped at or after it; checked
         by the caller, :func:`mmam_controller.reference.check_setpoint`). None: 0.
+    mpc_budget_iterations : int, optional
+        ``stroke_aware``: the QP's budget in NNLS iterations instead of the wall-clock budget
+        (``MpcSettings.budget_iterations``; the sweeps pass
+        :data:`mmam_experiments.fast_loop.SWEEP_MPC_ITERATIONS`, in both loops).
     """
     params = node_parameters(case, separate_processes=False)
     pv = validate_values(PLANT_PARAMS, params["plant"])
@@ -110,6 +115,8 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
                           seed=vv["seed"])
     estimator = EstimatorCore(ev)
     controller = design_from_values(controller_rig or load_rig_parameters(cv["rig_file"] or None), cv)
+    if mpc_budget_iterations is not None and isinstance(controller, StrokeAwareController):
+        controller.mpc.settings = dataclasses.replace(controller.mpc.settings, budget_iterations=mpc_budget_iterations)
     gate = EngageGate(cv["engage_position_std"])
     schedule = SetpointSchedule()
     for stamp_ns, reference in setpoints:

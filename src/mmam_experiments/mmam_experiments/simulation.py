@@ -18,6 +18,7 @@ from mmam_common.rig.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement
 from mmam_controller.design import LqrWeights
 from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
+from mmam_controller.mpc import StrokeAwareController
 from mmam_experiments.analysis import compute_metrics
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
@@ -59,6 +60,7 @@ def simulate_impulse(
     plant: str = "nonlinear",
     plant_modes: int = 3,
     controller: LqrController | None = None,
+    mpc_budget_iterations: int | None = None,
 ) -> ImpulseRun:
     """Strike the tip with ``impulse_Ns`` (one-period force pulse) at ``strike_time_s``
     and run the closed loop for ``duration_s`` at 2 ms.
@@ -76,6 +78,9 @@ def simulate_impulse(
         Beam modes simulated (the design keeps 2).
     controller : LqrController, optional
         Reuse a designed controller (it is reset).
+    mpc_budget_iterations : int, optional
+        ``stroke_aware``: the QP's budget in NNLS iterations instead of the wall-clock budget
+        (``MpcSettings.budget_iterations``).
     """
 
     if not (duration_s > strike_time_s >= 0):
@@ -85,6 +90,8 @@ def simulate_impulse(
     period = CONTROL_PERIOD_S
     ctrl = controller or build_controller(rig, mode, weights, weight_units=weight_units)
     ctrl.reset()
+    if mpc_budget_iterations is not None and isinstance(ctrl, StrokeAwareController):
+        ctrl.mpc.settings = dataclasses.replace(ctrl.mpc.settings, budget_iterations=mpc_budget_iterations)
     sim = PlantSimulator(rig, n_modes=plant_modes, options=plant_options(plant),
                          clamp_proof_mass=mode not in FREE_PROOF_MASS_DESIGNS)
     n_steps = int(round(duration_s / period)) + 1

@@ -1,0 +1,612 @@
+"""The fast closed loop of the sweeps: :func:`mmam_experiments.closed_loop.run_case` compiled.
+
+Pure module (numpy, numba; no rclpy). :func:`run_case_fast` takes what ``run_case`` takes and
+returns the same :class:`~mmam_experiments.closed_loop.CaseRun` (series and metrics), 100 times
+faster or more (docs/benchmarks.md, "Fast loop"). It is built from the reference's own objects,
+so that there is one definition of the physics:
+
+* the plant: a ``PlantSimulator`` of the case gives its constraint sets
+  (``ConstraintSet``: multiplier, impulse and acceleration operators) and their sub-step
+  transitions ``Phi^i``, ``sum Phi^j Gamma`` (``ConstraintSet.zoh_run``); the compiled
+  :func:`mmam_experiments.fast_kernel.run_steps` only steps them, with every non-linearity
+  (saturation, dead zone, stiction and Coulomb friction, backlash, end stops) and the event
+  rules of ``PlantSimulator`` (release, first change, impacts, sticks, snap);
+* the sensors: each case's noise is drawn with the sensors' own numpy generators, seeded and in
+  the order the reference draws (LVDT and accelerometer once per step; the camera a uniform for
+  the dropout then a normal, per exposure), and passed in as arrays;
+* the estimator: the stamp-order multirate Kalman filter (the common path of
+  ``MultirateKalman``: one exposure per camera period on the step grid, gating, forced fusion,
+  the start at rest), with the constants of the case's ``EstimatorCore``;
+* the controller: the gains of ``design_from_values`` (observer, LQR, integral, anti-windup,
+  engage gate, setpoints). ``stroke_aware``: the kernel checks the MPC's constraints on the LQR's
+  prediction at every step, as ``StrokeAwareMpc`` does; when one is broken it stops, the QP is
+  solved by the reference's own ``StrokeAwareMpc.correction`` in Python, and the kernel resumes.
+
+What it does not compile it does not fake: a case outside the common path (a camera latency,
+off-grid exposures, a hold_base plant, a numerical restart of the filter, a non-finite controller
+state) is run by the reference loop instead, counted in :data:`FALLBACKS` by reason.
+
+Design and plant matrices are cached per process (the ensemble's 50 cases of one design share
+one controller design; the rig variants differ only in friction, which is not in a matrix).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmam_common.rig.params import RigParameters, load_rig_parameters
+from mmam_common.rig.stamps import NS_PER_S, s_to_ns
+from mmam_common.rig.validation import validate_values
+from mmam_controller.controller import CONTROL_PERIOD_S, LqrController
+from mmam_controller.design import LqrWeights
+from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
+from mmam_controller.mpc import StrokeAwareController
+from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_controller.reference import Reference, SetpointSchedule
+from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
+from mmam_experiments.analysis import compute_metrics
+from mmam_experiments.case import ImpulseCase, node_parameters
+from mmam_experiments.closed_loop import CaseRun, run_case
+from mmam_experiments.errors import ExperimentError
+from mmam_experiments.simulation import ImpulseRun, plant_options
+from mmam_plant_sim.lockstep import ForceSchedule, check_period, make_pulse
+from mmam_plant_sim.node_params import ACCEL_PARAMS, NONLINEARITIES, PLANT_PARAMS, VISION_PARAMS
+from mmam_plant_sim.sensors import Encoder
+from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
+
+__all__ = ["FALLBACKS", "FastLoopUnsupported", "SWEEP_MPC_ITERATIONS", "available", "run_case_fast",
+           "run_sweep_case", "simulate_impulse_fast", "warm_up"]
+
+SWEEP_MPC_ITERATIONS = 200
+"""The ``stroke_aware`` QP's budget in sweeps [NNLS iterations], in both loops: the solver's own
+cap (``MpcSettings.max_iterations``). A wall-clock budget moves the results with the machine's
+load; an iteration budget does not (``MpcSettings.budget_iterations``)."""
+
+FALLBACKS: collections.Counter[str] = collections.Counter()
+"""Cases of this process that the fast loop handed to the reference loop, by reason."""
+
+
+class FastLoopUnsupported(ExperimentError):
+    """The case is outside what the compiled loop implements (the message says what)."""
+
+
+def available() -> str | None:
+    """None if the fast loop can run here, else why not (numba missing)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError as exc:
+        return (f"the fast loop needs numba ({exc}); install the project's requirements "
+                "(scripts/setup.sh) or pass --reference-loop")
+    return None
+
+
+def _kernel() -> Any:
+    reason = available()
+    if reason is not None:
+        raise ExperimentError(reason)
+    from mmam_experiments import fast_kernel
+    return fast_kernel
+
+
+# --------------------------------------------------------------------------- cached pieces
+@functools.lru_cache(maxsize=256)
+def _rig_cached(path: str, stamp: tuple[int, int]) -> RigParameters:
+    del stamp  # part of the key only: a rewritten file is read again
+    return load_rig_parameters(path or None)
+
+
+def _rig(path: str) -> RigParameters:
+    if not path:
+        return _rig_cached("", (0, 0))
+    st = os.stat(path)
+    return _rig_cached(str(Path(path).resolve()), (st.st_mtime_ns, st.st_size))
+
+
+@functools.lru_cache(maxsize=1)
+def _metrics_stroke_limit() -> float:
+    return load_rig_parameters().stroke_limit  # analysis.rig_stroke_limit_m, read once
+
+
+@dataclasses.dataclass(frozen=True)
+class _PlantBundle:
+    """The constraint sets of one plant, as arrays (index: contact * 4 + stuck * 2 + stop)."""
+    n_g: int
+    n_modes: int
+    index: np.ndarray
+    b_in: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    kinds: np.ndarray
+    n_c: np.ndarray
+    a_mat: np.ndarray
+    lam_op: np.ndarray
+    lam_state: np.ndarray
+    impulse_op: np.ndarray
+    acc_op: np.ndarray
+    powers_t: np.ndarray
+    drives_t: np.ndarray
+    fixed_coord: np.ndarray
+    fixed_row: np.ndarray
+    n_fixed: np.ndarray
+    tied_row: np.ndarray
+    phi_l: np.ndarray
+    n_sub: int
+    lin_a: np.ndarray
+    lin_b: np.ndarray
+    lin_c: np.ndarray
+    lin_d: np.ndarray
+    lin_index: np.ndarray
+    n_x: int
+
+
+_KIND = {"stop": 1, "contact": 2, "stuck": 3}
+
+
+def _plant_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, clamp: bool,
+                  period_ns: int) -> _PlantBundle:
+    # Friction is not in any matrix: one bundle serves every friction variant of a rig.
+    key = repr((dataclasses.replace(rig, stiction=0.0, coulomb_friction=0.0), n_modes, options, clamp, period_ns))
+    hit = _BUNDLES.get(key)
+    if hit is None:
+        if len(_BUNDLES) > 32:
+            _BUNDLES.clear()
+        hit = _BUNDLES[key] = _build_bundle(rig, n_modes, options, clamp, period_ns)
+    return hit
+
+
+_BUNDLES: dict[str, _PlantBundle] = {}
+
+
+def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, clamp: bool,
+                  period_ns: int) -> _PlantBundle:
+    sim = PlantSimulator(rig, n_modes=n_modes, options=options, clamp_proof_mass=clamp)
+    gen = sim._gen  # the simulator's own model and constraint sets: one definition of the physics
+    n_g = len(gen.coordinate_names)
+    period = period_ns * 1e-9  # as PlantStepper.advance passes it
+    n_sub = max(1, math.ceil(period / sim.max_substep_s - 1e-9))
+    h = period / n_sub
+    sets = []
+    for ci in range(8):
+        sim._c.contact = 1 if ci & 4 else 0
+        sim._c.stuck = bool(ci & 2)
+        sim._c.stop = 1 if ci & 1 else 0
+        sets.append(sim._active()[0])
+    sim.reset()
+    max_c = max(1, max(len(c.names) for c in sets))
+    n2 = 2 * n_g
+    kinds = np.zeros((8, max_c), np.int64)
+    n_c = np.zeros(8, np.int64)
+    a_mat = np.zeros((8, max_c, n_g))
+    lam_op = np.zeros((8, max_c, n_g))
+    lam_state = np.zeros((8, max_c, n2))
+    impulse_op = np.zeros((8, n_g, max_c))
+    acc_op = np.zeros((8, n_g, n_g))
+    powers_t = np.zeros((8, n2, n_sub * n2))
+    drives_t = np.zeros((8, n_g, n_sub * n2))
+    fixed_coord = np.zeros((8, max_c), np.int64)
+    fixed_row = np.zeros((8, max_c), np.int64)
+    n_fixed = np.zeros(8, np.int64)
+    tied_row = np.full(8, -1, np.int64)
+    for ci, cset in enumerate(sets):
+        nc = len(cset.names)
+        n_c[ci] = nc
+        kinds[ci, :nc] = [_KIND.get(name, 0) for name in cset.names]
+        if nc:
+            a_mat[ci, :nc] = cset.a
+            lam_op[ci, :nc] = cset.lam_op
+            lam_state[ci, :nc] = cset.lam_state
+            impulse_op[ci, :, :nc] = cset.impulse_op
+        acc_op[ci] = cset.acceleration_op
+        powers, drives = cset.zoh_run(h, n_sub, gen.stiffness)
+        powers_t[ci] = powers.T
+        drives_t[ci] = drives.T
+        for f, (coord, row) in enumerate(cset.fixed):
+            fixed_coord[ci, f], fixed_row[ci, f] = coord, row
+        n_fixed[ci] = len(cset.fixed)
+        tied_row[ci] = -1 if cset.tied is None else cset.tied
+    lm = sim.linear_model
+    if not options.any:
+        lin_a, lin_b = sim._linear_zoh(period)
+    else:
+        lin_a, lin_b = np.zeros((len(lm.state_names),) * 2), np.zeros((len(lm.state_names), 3))
+    idx = {name: i for i, name in enumerate(lm.state_names)}
+    return _PlantBundle(
+        n_g=n_g, n_modes=sim.modes.n_modes, index=np.array([sim._i_m, sim._i_x, sim._i_s], np.int64),
+        b_in=np.ascontiguousarray(gen.input_matrix, float), damping=np.ascontiguousarray(gen.damping, float),
+        stiffness=np.ascontiguousarray(gen.stiffness, float), kinds=kinds, n_c=n_c, a_mat=a_mat, lam_op=lam_op,
+        lam_state=lam_state, impulse_op=impulse_op, acc_op=acc_op, powers_t=powers_t, drives_t=drives_t,
+        fixed_coord=fixed_coord, fixed_row=fixed_row, n_fixed=n_fixed, tied_row=tied_row,
+        phi_l=np.ascontiguousarray(sim._phi_l, float), n_sub=n_sub,
+        lin_a=np.ascontiguousarray(lin_a, float), lin_b=np.ascontiguousarray(lin_b, float),
+        lin_c=np.ascontiguousarray(lm.C, float), lin_d=np.ascontiguousarray(lm.D, float),
+        lin_index=np.array([idx.get("s", -1), idx.get("X", -1)], np.int64), n_x=len(lm.state_names),
+    )
+
+
+_CONTROLLERS: dict[str, LqrController] = {}
+
+
+def _controller(rig: RigParameters, values: dict[str, Any]) -> LqrController:
+    key = repr((rig, sorted(values.items())))
+    hit = _CONTROLLERS.get(key)
+    if hit is None:
+        if len(_CONTROLLERS) > 64:
+            _CONTROLLERS.clear()
+        hit = _CONTROLLERS[key] = design_from_values(rig, values)
+    return hit
+
+
+@functools.lru_cache(maxsize=16)
+def _stamps(period_ns: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t as run_case's rows round it, t as the estimate rows) [s] for steps 0..n-1."""
+    exact = [int(sec) + int(nanosec) * 1e-9 for sec, nanosec in (divmod(k * period_ns, NS_PER_S) for k in range(n))]
+    return np.array([round(t, 9) for t in exact]), np.array(exact)
+
+
+# --------------------------------------------------------------------------- the kernel's arrays
+@dataclasses.dataclass
+class _Case:
+    """Everything one kernel run takes (prepared in Python)."""
+    n: int
+    linear: bool
+    ideal: bool
+    bundle: _PlantBundle
+    options: np.ndarray
+    rig_f: np.ndarray
+    friction: bool
+    meters_per_rad: float
+    rad_per_count: float
+    bias: float
+    lvdt_noise: np.ndarray
+    accel_noise: np.ndarray
+    vis_flag: np.ndarray
+    vis_noise: np.ndarray
+    force: np.ndarray
+    est_f: np.ndarray
+    controller: LqrController
+    ctl_f: np.ndarray
+    ref_on: np.ndarray
+    ref_pos: np.ndarray
+    x_ref: np.ndarray
+    u_ff: np.ndarray
+    exposure_ns: list[int]
+
+
+def _controller_arrays(controller: LqrController) -> dict[str, Any]:
+    plant = controller.plant
+    meas = {"y": 0, "y_dot": 1, "s": 2, "X": 3}
+    k_int = controller.gain.K_integral
+    n_u = len(plant.input_names)
+    return dict(
+        ctl_a=np.ascontiguousarray(plant.A, float), ctl_b=np.ascontiguousarray(plant.B, float),
+        ctl_c=np.ascontiguousarray(plant.C, float), ctl_l=np.ascontiguousarray(controller.observer.gain.L, float),
+        k_state=np.ascontiguousarray(controller.gain.K_state, float),
+        k_int=np.zeros(n_u) if k_int is None else np.ascontiguousarray(k_int, float).reshape(n_u),
+        limits=np.ascontiguousarray(controller._limits, float),
+        tip_row=np.ascontiguousarray(controller._tip_row, float).reshape(-1),
+        meas_map=np.array([meas[name] for name in plant.output_names], np.int64),
+        inputs_map=np.array([0 if name == "V_m" else 1 for name in plant.input_names], np.int64),
+        mode_flags=np.array([k_int is not None, controller.anti_windup, isinstance(controller, StrokeAwareController)],
+                            np.bool_),
+    )
+
+
+def _references(controller: LqrController, schedule: SetpointSchedule | None, t_ns: Sequence[int]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    n = len(t_ns)
+    n_x = controller.plant.n_states
+    n_u = len(controller.plant.input_names)
+    ref_on = np.zeros(n, np.bool_)
+    ref_pos = np.zeros(n)
+    x_ref = np.zeros((n, n_x))
+    u_ff = np.zeros((n, n_u))
+    if schedule is None:
+        return ref_on, ref_pos, x_ref, u_ff
+    for k, t in enumerate(t_ns):
+        reference = schedule.at(t)
+        if not reference.is_zero:
+            model = controller.reference_model
+            ref_on[k] = True
+            ref_pos[k] = reference.position_m
+            x_ref[k] = model.state(reference)
+            u_ff[k] = model.feed_forward(reference)
+    return ref_on, ref_pos, x_ref, u_ff
+
+
+def _estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray:
+    kalman = EstimatorCore(ev).kalman
+    config = kalman.config
+    if period_ns > kalman._max_gap_ns:
+        raise FastLoopUnsupported("estimator: the plant period exceeds max_accel_gap (a restart every step)")
+    dt = period_ns / NS_PER_S  # as MultirateKalman._advance: (t - t_prev) / NS_PER_S
+    r_w = kalman._R_w
+    p_rest = kalman._p_rest or (0.0, 0.0, 0.0)
+    return np.array([
+        kalman._R_v, float(config.gate_threshold), *kalman._p0, *p_rest, 1.0 if kalman._p_rest else 0.0,
+        float(config.max_consecutive_gated), float(config.accel_limit), float(config.position_limit),
+        *kalman._x0, dt, 0.25 * dt**4 * r_w, 0.5 * dt**3 * r_w, dt * dt * r_w,
+    ])
+
+
+def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
+             setpoints: Sequence[tuple[int, Reference]], mpc_budget_iterations: int | None) -> _Case:
+    params = node_parameters(case, separate_processes=False)
+    pv = validate_values(PLANT_PARAMS, params["plant"])
+    av = validate_values(ACCEL_PARAMS, params["accelerometer"])
+    vv = validate_values(VISION_PARAMS, params["vision"])
+    ev = validate_values(ESTIMATOR_PARAMS, params["estimator"])
+    cv = validate_values(CONTROLLER_PARAMS, params["controller"])
+    if av["decimation"] != 1:
+        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
+    if pv["hold_base"] or pv["hold_housing"]:
+        raise FastLoopUnsupported("plant: hold_base / hold_housing")
+    if av["sampling"] != "instantaneous":
+        raise FastLoopUnsupported("accelerometer: period_mean sampling")
+    rig = _rig(pv["rig_file"])
+    period_ns = check_period(pv["period_s"])
+    camera_period_ns = vv["period_steps"] * check_period(vv["period_s"])
+    order_period_ns = int(round(ev["period_s"] * NS_PER_S)) * ev["vision_every"]
+    if s_to_ns(vv["latency_s"]) != 0 or int(round(ev["vision_latency_s"] * NS_PER_S)) != 0:
+        raise FastLoopUnsupported("vision: a camera latency")
+    if camera_period_ns % period_ns or camera_period_ns != order_period_ns:
+        raise FastLoopUnsupported("vision: exposures off the step grid or not the estimator's period")
+    options = NonlinearOptions(**{name: pv[name] for name in NONLINEARITIES})
+    clamp = bool(pv["clamp_proof_mass"])
+    bundle = _plant_bundle(rig, pv["n_modes"], options, clamp, period_ns)
+    stop_ns = s_to_ns(pv["stop_after_s"])
+    if stop_ns <= 0:
+        raise FastLoopUnsupported("plant: stop_after_s 0 (a run without end)")
+    n = -(-stop_ns // period_ns) + 1  # rows t_0 .. the first t_k >= stop_after
+    schedule = ForceSchedule()
+    if pv["strike_time_s"] >= 0:
+        try:
+            pulse = make_pulse(s_to_ns(pv["strike_time_s"]), pv["strike_duration_s"],
+                               pv["strike_impulse_Ns"] / pv["strike_duration_s"], period_ns)
+        except ValueError:
+            pulse = None  # PlantStepper.add_force rejects (and counts) it: no strike
+        if pulse is not None and pulse.end_ns > 0:
+            schedule.add(pulse)
+    force = np.array([schedule.mean_force(k * period_ns, (k + 1) * period_ns) for k in range(n)])
+    # Sensor noise: the sensors' generators, seeded and drawn in the reference's order.
+    lvdt_noise = pv["lvdt_noise_std"] * np.random.default_rng(int(pv["seed"])).standard_normal(n)
+    accel_noise = av["noise_std"] * np.random.default_rng(int(av["seed"])).standard_normal(n)
+    camera_rng = np.random.default_rng(int(vv["seed"]))
+    vis_flag = np.zeros(n, np.int64)
+    vis_noise = np.zeros(n)
+    steps_per_exposure = camera_period_ns // period_ns
+    exposure_ns = []
+    for k in range(0, n, steps_per_exposure):
+        if camera_rng.random() < vv["dropout_probability"]:
+            vis_flag[k] = 2
+        else:
+            vis_flag[k] = 1
+            vis_noise[k] = vv["noise_std"] * float(camera_rng.standard_normal())
+            exposure_ns.append(k * period_ns)
+    controller = _controller(controller_rig or _rig(cv["rig_file"]), cv)
+    if isinstance(controller, StrokeAwareController):
+        controller.mpc.settings = dataclasses.replace(controller.mpc.settings, budget_iterations=mpc_budget_iterations)
+    setpoint_schedule = None
+    if setpoints:
+        setpoint_schedule = SetpointSchedule()
+        for stamp_ns, reference in setpoints:
+            setpoint_schedule.add(stamp_ns, reference)
+    ref_on, ref_pos, x_ref, u_ff = _references(controller, setpoint_schedule, [k * period_ns for k in range(n)])
+    encoder = Encoder(counts_per_rev=pv["encoder_counts_per_rev"])
+    return _Case(
+        n=n, linear=not options.any, ideal=False, bundle=bundle, options=_options_array(options, rig, clamp),
+        rig_f=_rig_array(rig), friction=_friction(options, rig), meters_per_rad=rig.meters_per_motor_rad,
+        rad_per_count=encoder.rad_per_count, bias=float(av["bias"]), lvdt_noise=lvdt_noise, accel_noise=accel_noise,
+        vis_flag=vis_flag, vis_noise=vis_noise, force=force, est_f=_estimator_constants(ev, period_ns),
+        controller=controller, ctl_f=np.array([float(cv["period_s"]), float(cv["engage_position_std"])]),
+        ref_on=ref_on, ref_pos=ref_pos, x_ref=x_ref, u_ff=u_ff, exposure_ns=exposure_ns,
+    )
+
+
+def _friction(options: NonlinearOptions, rig: RigParameters) -> bool:
+    # PlantSimulator._friction (hold_base is refused above)
+    return bool(options.friction and (rig.stiction > 0 or rig.coulomb_friction > 0))
+
+
+def _options_array(options: NonlinearOptions, rig: RigParameters, clamp: bool) -> np.ndarray:
+    # The simulator's effective switches (PlantSimulator.__init__).
+    return np.array([options.saturation, options.dead_zone, _friction(options, rig),
+                     options.backlash and rig.backlash > 0, options.end_stops and not clamp], np.bool_)
+
+
+def _rig_array(rig: RigParameters) -> np.ndarray:
+    return np.array([rig.coil_command_limit, rig.base_command_limit, rig.dead_zone, rig.coulomb_friction,
+                     max(rig.stiction, rig.coulomb_friction), rig.stroke_limit, rig.backlash])
+
+
+# --------------------------------------------------------------------------- running
+def _execute(c: _Case) -> tuple[int, np.ndarray]:
+    """Run the kernel over the case; (status, rec). status DONE or UNSUPPORTED (then rec is partial)."""
+    kernel = _kernel()
+    b = c.bundle
+    ctl = _controller_arrays(c.controller)
+    n_x = ctl["ctl_a"].shape[0]
+    n_u = ctl["limits"].shape[0]
+    width = max(2 * b.n_g, n_x + 1, b.n_x, 8, int(b.n_c.max()), ctl["ctl_c"].shape[0], n_u)
+    work = np.zeros((12, width))
+    rec = np.zeros((c.n, len(kernel.REC_COLUMNS)))
+    g = np.zeros(b.n_g)
+    gd = np.zeros(b.n_g)
+    pi = np.array([0, 0, 1 if c.friction else 0], np.int64)
+    pf = np.zeros(5)
+    lin_x = np.zeros(b.n_x)
+    ef = np.zeros(6)
+    ei = np.zeros(3, np.int64)
+    prior = np.zeros(n_x)
+    post = np.zeros(n_x)
+    cf = np.zeros(1)
+    ci_state = np.array([1 if c.ctl_f[1] == 0.0 or c.ideal else 0], np.int64)
+    mpc = c.controller.mpc if isinstance(c.controller, StrokeAwareController) else None
+    if mpc is not None:
+        mpc_f = np.ascontiguousarray(mpc._f, float)
+        mpc_h0 = np.ascontiguousarray(mpc._h0, float)
+        n_stroke = int(mpc._stroke_rows)
+    else:
+        mpc_f, mpc_h0, n_stroke = np.zeros((1, n_x + 1)), np.zeros(1), 0
+    mpc_x = np.zeros(n_x + 1)
+    res_u = np.zeros(n_u)
+    v_in = np.zeros(n_u)
+    k0, resume = 0, False
+    while True:
+        status, k = kernel.run_steps(
+            k0, resume, v_in, c.n, c.linear, c.ideal, ctl["mode_flags"],
+            g, gd, pi, pf, c.options, c.rig_f, b.b_in, b.damping, b.stiffness, b.kinds, b.n_c, b.a_mat, b.lam_op,
+            b.lam_state, b.impulse_op, b.acc_op, b.powers_t, b.drives_t, b.fixed_coord, b.fixed_row, b.n_fixed,
+            b.tied_row, b.index, b.n_sub, b.n_modes, b.phi_l,
+            lin_x, b.lin_a, b.lin_b, b.lin_c, b.lin_d, b.lin_index,
+            c.meters_per_rad, c.rad_per_count, np.array([0.0, c.bias]), c.lvdt_noise, c.accel_noise, c.vis_flag,
+            c.vis_noise, c.force,
+            ef, ei, c.est_f,
+            prior, post, cf, ci_state, ctl["ctl_a"], ctl["ctl_b"], ctl["ctl_c"], ctl["ctl_l"], ctl["k_state"],
+            ctl["k_int"], ctl["limits"], ctl["tip_row"], ctl["meas_map"], ctl["inputs_map"], c.ctl_f, c.ref_on,
+            c.ref_pos, c.x_ref, c.u_ff,
+            n_stroke, mpc_f, mpc_h0, mpc_x, res_u,
+            rec, work)
+        if status != kernel.NEED_SOLVE:
+            return int(status), rec
+        assert mpc is not None
+        u_offset = c.u_ff[k].copy() if c.ref_on[k] else None
+        v, _reason = mpc.correction(mpc_x.copy(), u_offset)
+        v_in = np.ascontiguousarray(v[:n_u], float)
+        k0, resume = int(k), True
+
+
+def run_case_fast(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
+                  setpoints: Sequence[tuple[int, Reference]] = (),
+                  mpc_budget_iterations: int | None = SWEEP_MPC_ITERATIONS) -> CaseRun:
+    """:func:`mmam_experiments.closed_loop.run_case` on the compiled loop (module docstring).
+
+    Parameters
+    ----------
+    case, controller_rig, setpoints
+        As for ``run_case``.
+    mpc_budget_iterations : int or None
+        ``stroke_aware``: the QP's budget in NNLS iterations (None: the controller's wall-clock
+        budget, as on the rig). Pass the same to ``run_case`` to compare.
+
+    A case outside the compiled path runs on the reference loop (counted in :data:`FALLBACKS`).
+    """
+    try:
+        prepared = _prepare(case, controller_rig, setpoints, mpc_budget_iterations)
+    except FastLoopUnsupported as exc:
+        FALLBACKS[str(exc)] += 1
+        return run_case(case, controller_rig=controller_rig, setpoints=setpoints,
+                        mpc_budget_iterations=mpc_budget_iterations)
+    status, rec = _execute(prepared)
+    if status != 0:
+        FALLBACKS["a branch the kernel does not implement (filter restart, non-finite state)"] += 1
+        return run_case(case, controller_rig=controller_rig, setpoints=setpoints,
+                        mpc_budget_iterations=mpc_budget_iterations)
+    return _case_run(case, prepared, rec)
+
+
+def _case_run(case: ImpulseCase, c: _Case, rec: np.ndarray) -> CaseRun:
+    t_rows, t_exact = _stamps(int(round(c.est_f[14] * NS_PER_S)), c.n)
+    series: dict[str, Any] = {
+        "t": t_rows.copy(), "y": rec[:, 0].copy(), "y_dot": rec[:, 1].copy(), "stroke": rec[:, 2].copy(),
+        "base_position": rec[:, 3].copy(), "coil_voltage": rec[:, 4].copy(), "base_voltage": rec[:, 5].copy(),
+        "stroke_at_stop": rec[:, 6].astype(bool), "base_stuck": rec[:, 7].astype(bool),
+    }
+    valid = c.vis_flag == 1
+    vision_t = np.array([int(sec) + int(nanosec) * 1e-9 for sec, nanosec in
+                         (divmod(t, NS_PER_S) for t in c.exposure_ns)]).reshape(-1)
+    series.update(vision_t=vision_t, vision_y=rec[valid, 12].copy(), estimate_t=t_exact.copy(),
+                  estimate_y=rec[:, 8].copy(), estimate_y_dot=rec[:, 9].copy(), watchdog_steps=np.array(0))
+    metrics: dict[str, Any] = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
+                                              series["base_voltage"], case.strike_time_s,
+                                              stroke_limit_m=_metrics_stroke_limit())
+    metrics["end_stop_steps"] = int(np.count_nonzero(series["stroke_at_stop"]))
+    metrics["waiting_steps"] = int(np.count_nonzero(rec[:, 13]))
+    return CaseRun(series=series, metrics=metrics)
+
+
+def run_sweep_case(case: ImpulseCase, *, reference_loop: bool = False, controller_rig: RigParameters | None = None,
+                   setpoints: Sequence[tuple[int, Reference]] = ()) -> CaseRun:
+    """One case of a sweep: the fast loop, or ``run_case`` with ``reference_loop`` (``--reference-loop``);
+    both with the sweeps' iteration budget of ``stroke_aware`` (:data:`SWEEP_MPC_ITERATIONS`)."""
+    if reference_loop:
+        return run_case(case, controller_rig=controller_rig, setpoints=setpoints,
+                        mpc_budget_iterations=SWEEP_MPC_ITERATIONS)
+    return run_case_fast(case, controller_rig=controller_rig, setpoints=setpoints)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel once, e.g. before forking workers."""
+    if available() is None:
+        run_case_fast(ImpulseCase(mode="mmam", weights=LqrWeights(), duration_s=0.02, strike_time_s=0.01))
+
+
+# --------------------------------------------------------------------------- ideal sensing (tuning)
+def simulate_impulse_fast(
+    rig: RigParameters,
+    mode: str,
+    weights: LqrWeights,
+    *,
+    weight_units: str = "paper",
+    impulse_Ns: float = 0.05,
+    strike_time_s: float = 0.5,
+    duration_s: float = 5.0,
+    plant: str = "nonlinear",
+    plant_modes: int = 3,
+    controller: LqrController | None = None,
+    mpc_budget_iterations: int | None = SWEEP_MPC_ITERATIONS,
+) -> ImpulseRun:
+    """:func:`mmam_experiments.simulation.simulate_impulse` on the compiled loop (same arguments,
+    same :class:`~mmam_experiments.simulation.ImpulseRun`); ideal sensors, no estimator.
+
+    ``mpc_budget_iterations`` as for :func:`run_case_fast` (pass the same to
+    ``simulate_impulse`` to compare)."""
+    if not (duration_s > strike_time_s >= 0):
+        raise ValueError(f"duration_s: must exceed strike_time_s >= 0, got {duration_s} and {strike_time_s}")
+    period = CONTROL_PERIOD_S
+    ctrl = controller or build_controller(rig, mode, weights, weight_units=weight_units)
+    ctrl.reset()
+    if isinstance(ctrl, StrokeAwareController):
+        ctrl.mpc.settings = dataclasses.replace(ctrl.mpc.settings, budget_iterations=mpc_budget_iterations)
+    options = plant_options(plant)
+    clamp = mode not in FREE_PROOF_MASS_DESIGNS
+    period_ns = check_period(period)
+    bundle = _plant_bundle(rig, plant_modes, options, clamp, period_ns)
+    n = int(round(duration_s / period)) + 1
+    strike_step = int(round(strike_time_s / period))
+    force = np.zeros(n)
+    if strike_step < n:
+        force[strike_step] = impulse_Ns / period
+    zeros = np.zeros(n)
+    ref_on, ref_pos, x_ref, u_ff = _references(ctrl, None, [0] * n)
+    prepared = _Case(
+        n=n, linear=not options.any, ideal=True, bundle=bundle, options=_options_array(options, rig, clamp),
+        rig_f=_rig_array(rig), friction=_friction(options, rig), meters_per_rad=rig.meters_per_motor_rad,
+        rad_per_count=1.0, bias=0.0, lvdt_noise=zeros, accel_noise=zeros, vis_flag=np.zeros(n, np.int64),
+        vis_noise=zeros, force=force, est_f=np.zeros(18), controller=ctrl,
+        ctl_f=np.array([period, 0.0]), ref_on=ref_on, ref_pos=ref_pos, x_ref=x_ref, u_ff=u_ff, exposure_ns=[],
+    )
+    status, rec = _execute(prepared)
+    if status != 0:
+        from mmam_experiments.simulation import simulate_impulse
+        FALLBACKS["simulate_impulse: a branch the kernel does not implement"] += 1
+        return simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+                                strike_time_s=strike_time_s, duration_s=duration_s, plant=plant,
+                                plant_modes=plant_modes, controller=ctrl, mpc_budget_iterations=mpc_budget_iterations)
+    t = np.arange(n) * period
+    series = {"t": t, "y": rec[:, 0].copy(), "y_dot": rec[:, 1].copy(), "stroke": rec[:, 2].copy(),
+              "base_position": rec[:, 3].copy(), "coil_voltage": rec[:, 4].copy(), "base_voltage": rec[:, 5].copy(),
+              "coil_demand": rec[:, 10].copy(), "base_demand": rec[:, 11].copy()}
+    metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
+                              series["base_voltage"], strike_step * period, stroke_limit_m=_metrics_stroke_limit())
+    metrics["peak_vm_demand_v"] = float(np.max(np.abs(series["coil_demand"])))
+    metrics["peak_vb_demand_v"] = float(np.max(np.abs(series["base_demand"])))
+    return ImpulseRun(series=series, metrics=metrics)
