@@ -254,8 +254,11 @@ STANDARD_OPTIONS: dict[str, StandardOption] = {
     "out": StandardOption("--out", "output directory",
                           lambda default: {"default": default, "metavar": "DIR"}),
     "quiet": StandardOption("--quiet", "no progress output on stderr", lambda _default: {"action": "store_true"}),
-    # Later standard options go here, declared once for every tool: the fast-sweep issue's
-    # --reference-loop and the scale-out issue's --cluster.
+    "reference_loop": StandardOption(
+        "--reference-loop", "run every case on the reference closed loop (closed_loop.run_case, Python, about "
+        "100 times slower) instead of the compiled fast loop: for checking (docs/benchmarks.md, \"Fast loop\")",
+        lambda _default: {"action": "store_true"}),
+    # Later standard options go here, declared once for every tool: the scale-out issue's --cluster.
 }
 """The options every tool spells the same way (one flag, one help text, one type)."""
 

@@ -21,7 +21,7 @@ in-process graph, which is what lets the ensemble run the non-linear plant many 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -70,7 +70,8 @@ def _stamp_s(t_ns: int) -> float:
 
 
 def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
-             setpoints: Sequence[tuple[int, Reference]] = (), mpc_budget_iterations: int | None = None) -> CaseRun:
+             setpoints: Sequence[tuple[int, Reference]] = (), mpc_budget_iterations: int | None = None,
+             plant_class: Callable[..., PlantSimulator] = PlantSimulator) -> CaseRun:
     """Run ``case`` in closed loop, as the lockstep graph would (module docstring).
 
     Parameters
@@ -87,6 +88,9 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
         ``stroke_aware``: the QP's budget in NNLS iterations instead of the wall-clock budget
         (``MpcSettings.budget_iterations``; the sweeps pass
         :data:`mmam_experiments.fast_loop.SWEEP_MPC_ITERATIONS`, in both loops).
+    plant_class : callable
+        Makes the plant (``PlantSimulator``'s arguments); the fast loop's agreement checks pass
+        one that logs the constraint events (:mod:`mmam_experiments.loop_events`).
     """
     params = node_parameters(case, separate_processes=False)
     pv = validate_values(PLANT_PARAMS, params["plant"])
@@ -98,7 +102,7 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
     rig = load_rig_parameters(pv["rig_file"] or None)
     period_ns = check_period(pv["period_s"])
     options = NonlinearOptions(**{name: pv[name] for name in NONLINEARITIES})
-    simulator = PlantSimulator(rig, n_modes=pv["n_modes"], options=options,
+    simulator = plant_class(rig, n_modes=pv["n_modes"], options=options,
                                clamp_proof_mass=pv["clamp_proof_mass"], hold_base=pv["hold_base"])
     stepper = PlantStepper(simulator, period_ns, stop_after_ns=s_to_ns(pv["stop_after_s"]))
     if pv["strike_time_s"] >= 0:

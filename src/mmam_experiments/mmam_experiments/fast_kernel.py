@@ -44,6 +44,9 @@ when the controller only observed)."""
 EVENT_TOLERANCE_M = 1e-12  # mmam_plant_sim.constraints.EVENT_TOLERANCE_M (checked by the test)
 REST_VELOCITY_MPS = 1e-12  # mmam_plant_sim.constraints.REST_VELOCITY_MPS
 COUNTS_LIMIT = 9223372036854775807.0  # mmam_plant_sim.sensors.COUNTS_LIMIT as a float
+SLACK_MARGIN = 1e-9
+"""``stroke_aware``: a constraint's slack within this fraction of its limit is left to the
+reference's check in Python (the kernel's sum and numpy's differ in the last bits)."""
 
 # Constraint row kinds (ConstraintSet names): fixed at 0, stop, contact, stuck.
 KIND_ZERO, KIND_STOP, KIND_CONTACT, KIND_STUCK = 0, 1, 2, 3
@@ -52,6 +55,20 @@ KIND_ZERO, KIND_STOP, KIND_CONTACT, KIND_STUCK = 0, 1, 2, 3
 # last input (vm, vb, force).
 # Estimator state ef: y, v, p00, p01, p11, held; ei: started, has_last_vision, consecutive_gated.
 # Controller: prior, post (n_x), cf: integral; ci: engaged.
+
+
+@njit(cache=True)
+def _event_code(pi):
+    """The constraint state as one number: (stop + 1) * 6 + (contact + 1) * 2 + stuck."""
+    return (pi[0] + 1) * 6 + (pi[1] + 1) * 2 + (1 if pi[2] != 0 else 0)
+
+
+@njit(cache=True)
+def _log_event(events, n_events, k, substep, code):
+    i = n_events[0]
+    if i < events.shape[0]:
+        events[i, 0], events[i, 1], events[i, 2] = k, substep, code
+    n_events[0] = i + 1
 
 
 @njit(cache=True)
@@ -179,8 +196,12 @@ def _project(ci, vec, targets, use_targets, a_mat, impulse_op, n_c, work):
 @njit(cache=True)
 def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds, n_c, a_mat,
                 lam_op, lam_state, impulse_op, powers_t, drives_t, fixed_coord, fixed_row, n_fixed, tied_row,
-                index, n_sub, work):
-    """PlantSimulator.step on the non-linear path (saturation, dead zone, sub-steps with events)."""
+                index, n_sub, work, k, events, n_events):
+    """PlantSimulator.step on the non-linear path (saturation, dead zone, sub-steps with events).
+
+    Every change of the constraint state is logged in ``events`` as (step ``k``, sub-steps done
+    in the step when it happened, :func:`_event_code` after it): a release at the start of a run
+    of sub-steps, an impact or a stick at its end."""
     saturation, dead_zone, friction, backlash_on, end_stops = options[0], options[1], options[2], options[3], options[4]
     coil_limit, base_limit, dz, coulomb, breakaway, stroke_limit, backlash = (
         rig_f[0], rig_f[1], rig_f[2], rig_f[3], rig_f[4], rig_f[5], rig_f[6])
@@ -203,8 +224,12 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
     done = 0
     while done < n_sub:
         m = n_sub - done
+        code_before = _event_code(pi)
         _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
                  total)
+        code_released = _event_code(pi)
+        if code_released != code_before:
+            _log_event(events, n_events, k, done, code_released)
         ci = _set_index(pi)
         _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
         _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, forces)
@@ -295,6 +320,9 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
                 pf[0] = g[i_x]
                 _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
             _snap(ci, g, gd, targets, fixed_coord, fixed_row, n_fixed, tied_row, i_m, i_x)
+        code_after = _event_code(pi)
+        if code_after != code_released:
+            _log_event(events, n_events, k, done + taken, code_after)
         done += taken
 
 
@@ -451,7 +479,7 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
               # stroke_aware
               mpc_n_stroke, mpc_f, mpc_h0, mpc_x, res_u,
               # output
-              rec, work):
+              rec, work, events, n_events):
     """Run steps ``k0 .. n_steps - 1`` of one case (module docstring); returns (status, step).
 
     ``resume``: step ``k0`` was interrupted by :data:`NEED_SOLVE`; ``v_in`` is the MPC's
@@ -588,7 +616,9 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                                 slack = slack - u_ff[k, q % n_u]
                             else:
                                 slack = slack + u_ff[k, (q - half) % n_u]
-                        if not slack >= 0.0:
+                        # Within round-off of a constraint, the reference's own numpy check decides
+                        # (NEED_SOLVE: StrokeAwareMpc.correction computes it again and may return v = 0).
+                        if not slack > SLACK_MARGIN * abs(mpc_h0[r]):
                             feasible = False
                             break
                     if not feasible:
@@ -667,7 +697,7 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
             else:
                 _plant_step(coil, base, force[k], g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds,
                             n_c, a_mat, lam_op, lam_state, impulse_op, powers_t, drives_t, fixed_coord, fixed_row,
-                            n_fixed, tied_row, index, n_sub, work)
+                            n_fixed, tied_row, index, n_sub, work, k, events, n_events)
     return DONE, n_steps
 
 

@@ -71,6 +71,9 @@ SWEEP_MPC_ITERATIONS = 200
 cap (``MpcSettings.max_iterations``). A wall-clock budget moves the results with the machine's
 load; an iteration budget does not (``MpcSettings.budget_iterations``)."""
 
+EVENT_CAPACITY = 100_000
+"""Constraint-state changes logged per run at most (``fast_kernel`` events: (step, sub-step, code))."""
+
 FALLBACKS: collections.Counter[str] = collections.Counter()
 """Cases of this process that the fast loop handed to the reference loop, by reason."""
 
@@ -152,14 +155,16 @@ _KIND = {"stop": 1, "contact": 2, "stuck": 3}
 
 
 def _plant_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, clamp: bool,
-                  period_ns: int) -> _PlantBundle:
+                  period_s: float) -> _PlantBundle:
+    """The bundle of a plant stepped by ``period_s`` (the float the reference passes to ``step``)."""
     # Friction is not in any matrix: one bundle serves every friction variant of a rig.
-    key = repr((dataclasses.replace(rig, stiction=0.0, coulomb_friction=0.0), n_modes, options, clamp, period_ns))
+    key = repr((dataclasses.replace(rig, stiction=0.0, coulomb_friction=0.0), n_modes, options, clamp,
+                float(period_s).hex()))
     hit = _BUNDLES.get(key)
     if hit is None:
         if len(_BUNDLES) > 32:
             _BUNDLES.clear()
-        hit = _BUNDLES[key] = _build_bundle(rig, n_modes, options, clamp, period_ns)
+        hit = _BUNDLES[key] = _build_bundle(rig, n_modes, options, clamp, period_s)
     return hit
 
 
@@ -167,11 +172,10 @@ _BUNDLES: dict[str, _PlantBundle] = {}
 
 
 def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, clamp: bool,
-                  period_ns: int) -> _PlantBundle:
+                  period: float) -> _PlantBundle:
     sim = PlantSimulator(rig, n_modes=n_modes, options=options, clamp_proof_mass=clamp)
     gen = sim._gen  # the simulator's own model and constraint sets: one definition of the physics
     n_g = len(gen.coordinate_names)
-    period = period_ns * 1e-9  # as PlantStepper.advance passes it
     n_sub = max(1, math.ceil(period / sim.max_substep_s - 1e-9))
     h = period / n_sub
     sets = []
@@ -279,6 +283,7 @@ class _Case:
     x_ref: np.ndarray
     u_ff: np.ndarray
     exposure_ns: list[int]
+    events: np.ndarray | None = None
 
 
 def _controller_arrays(controller: LqrController) -> dict[str, Any]:
@@ -322,7 +327,26 @@ def _references(controller: LqrController, schedule: SetpointSchedule | None, t_
     return ref_on, ref_pos, x_ref, u_ff
 
 
+def _one_pulse(pulse: Any) -> ForceSchedule:
+    schedule = ForceSchedule()
+    schedule.add(pulse)
+    return schedule
+
+
+_ESTIMATORS: dict[str, np.ndarray] = {}
+
+
 def _estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray:
+    key = repr((sorted(ev.items()), period_ns))
+    hit = _ESTIMATORS.get(key)
+    if hit is None:
+        if len(_ESTIMATORS) > 64:
+            _ESTIMATORS.clear()
+        hit = _ESTIMATORS[key] = _build_estimator_constants(ev, period_ns)
+    return hit
+
+
+def _build_estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray:
     kalman = EstimatorCore(ev).kalman
     config = kalman.config
     if period_ns > kalman._max_gap_ns:
@@ -361,7 +385,7 @@ def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
         raise FastLoopUnsupported("vision: exposures off the step grid or not the estimator's period")
     options = NonlinearOptions(**{name: pv[name] for name in NONLINEARITIES})
     clamp = bool(pv["clamp_proof_mass"])
-    bundle = _plant_bundle(rig, pv["n_modes"], options, clamp, period_ns)
+    bundle = _plant_bundle(rig, pv["n_modes"], options, clamp, period_ns * 1e-9)  # as PlantStepper.advance
     stop_ns = s_to_ns(pv["stop_after_s"])
     if stop_ns <= 0:
         raise FastLoopUnsupported("plant: stop_after_s 0 (a run without end)")
@@ -375,7 +399,10 @@ def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
             pulse = None  # PlantStepper.add_force rejects (and counts) it: no strike
         if pulse is not None and pulse.end_ns > 0:
             schedule.add(pulse)
-    force = np.array([schedule.mean_force(k * period_ns, (k + 1) * period_ns) for k in range(n)])
+    force = np.zeros(n)  # ForceSchedule.mean_force of each step: 0.0 outside the pulse
+    for pulse in schedule.pending:
+        for k in range(max(0, pulse.start_ns // period_ns), min(n, -(-pulse.end_ns // period_ns))):
+            force[k] = _one_pulse(pulse).mean_force(k * period_ns, (k + 1) * period_ns)
     # Sensor noise: the sensors' generators, seeded and drawn in the reference's order.
     lvdt_noise = pv["lvdt_noise_std"] * np.random.default_rng(int(pv["seed"])).standard_normal(n)
     accel_noise = av["noise_std"] * np.random.default_rng(int(av["seed"])).standard_normal(n)
@@ -459,6 +486,8 @@ def _execute(c: _Case) -> tuple[int, np.ndarray]:
     mpc_x = np.zeros(n_x + 1)
     res_u = np.zeros(n_u)
     v_in = np.zeros(n_u)
+    events = np.zeros((EVENT_CAPACITY, 3), np.int64)
+    n_events = np.zeros(1, np.int64)
     k0, resume = 0, False
     while True:
         status, k = kernel.run_steps(
@@ -474,8 +503,9 @@ def _execute(c: _Case) -> tuple[int, np.ndarray]:
             ctl["k_int"], ctl["limits"], ctl["tip_row"], ctl["meas_map"], ctl["inputs_map"], c.ctl_f, c.ref_on,
             c.ref_pos, c.x_ref, c.u_ff,
             n_stroke, mpc_f, mpc_h0, mpc_x, res_u,
-            rec, work)
+            rec, work, events, n_events)
         if status != kernel.NEED_SOLVE:
+            c.events = events[:min(int(n_events[0]), EVENT_CAPACITY)].copy()
             return int(status), rec
         assert mpc is not None
         u_offset = c.u_ff[k].copy() if c.ref_on[k] else None
@@ -543,10 +573,18 @@ def run_sweep_case(case: ImpulseCase, *, reference_loop: bool = False, controlle
     return run_case_fast(case, controller_rig=controller_rig, setpoints=setpoints)
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernel once, e.g. before forking workers."""
-    if available() is None:
-        run_case_fast(ImpulseCase(mode="mmam", weights=LqrWeights(), duration_s=0.02, strike_time_s=0.01))
+def warm_up(cases: Sequence[ImpulseCase] = ()) -> None:
+    """Compile (or load from numba's cache) the kernel, and design the controllers and plant
+    matrices of ``cases``, once in this process (e.g. before forking workers, which inherit
+    both). Nothing if numba is missing (the first case then says so)."""
+    if available() is not None:
+        return
+    run_case_fast(ImpulseCase(mode="mmam", weights=LqrWeights(), duration_s=0.02, strike_time_s=0.01))
+    for case in cases:
+        try:
+            _prepare(case, None, (), SWEEP_MPC_ITERATIONS)
+        except FastLoopUnsupported:
+            pass
 
 
 # --------------------------------------------------------------------------- ideal sensing (tuning)
@@ -578,8 +616,7 @@ def simulate_impulse_fast(
         ctrl.mpc.settings = dataclasses.replace(ctrl.mpc.settings, budget_iterations=mpc_budget_iterations)
     options = plant_options(plant)
     clamp = mode not in FREE_PROOF_MASS_DESIGNS
-    period_ns = check_period(period)
-    bundle = _plant_bundle(rig, plant_modes, options, clamp, period_ns)
+    bundle = _plant_bundle(rig, plant_modes, options, clamp, period)
     n = int(round(duration_s / period)) + 1
     strike_step = int(round(strike_time_s / period))
     force = np.zeros(n)

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights
+from mmam_experiments.fast_loop import simulate_impulse_fast
 from mmam_experiments.simulation import simulate_impulse
 
 __all__ = ["FREE_WEIGHTS", "TuningResult", "tuning_objective", "tune_weights"]
@@ -96,6 +97,7 @@ def tune_weights(
     plant: str = "linear",
     max_evaluations: int = 60,
     stroke_margin: float = 0.9,
+    reference_loop: bool = False,
 ) -> TuningResult:
     """Optimise the free weights of ``mode`` (module docstring).
 
@@ -112,6 +114,9 @@ def tune_weights(
         Budget of simulations (>= 1).
     stroke_margin : float
         Fraction of the stroke limit allowed, in (0, 1].
+    reference_loop : bool
+        Simulate with the reference loop (``simulate_impulse``, Python) instead of the compiled
+        one (:func:`mmam_experiments.fast_loop.simulate_impulse_fast`, the default).
 
     Raises
     ------
@@ -130,6 +135,7 @@ def tune_weights(
     voltage_limit = min(rig.coil_command_limit, rig.base_command_limit)
     evaluations = 0
     best: dict[str, Any] = {}
+    simulate = simulate_impulse if reference_loop else simulate_impulse_fast
 
     def weights_of(z: FloatArray) -> LqrWeights:
         z = np.clip(z, *_LOG_BOUNDS)
@@ -140,8 +146,8 @@ def tune_weights(
         evaluations += 1
         weights = weights_of(z)
         try:
-            run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
-                                   strike_time_s=strike_time_s, duration_s=duration_s, plant=plant)
+            run = simulate(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+                           strike_time_s=strike_time_s, duration_s=duration_s, plant=plant)
         except DesignError:
             return math.inf  # e.g. a weight so small the problem is undetectable
         value, feasible = tuning_objective(run.metrics, stroke_limit, voltage_limit)

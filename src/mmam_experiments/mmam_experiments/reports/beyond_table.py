@@ -102,7 +102,7 @@ def figure(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="beyond_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, default=50, help="cases of the family")
-    add_standard_options(parser, "seed", "jobs", "out", "quiet",
+    add_standard_options(parser, "seed", "jobs", "out", "quiet", "reference_loop",
                          out="output/beyond", out_holds="results.json, bounds.json, beyond.png")
     parser.add_argument("--from", dest="sources", action="append", default=[], metavar="DIR",
                         help="reuse an ensemble --out DIR (results.json) and its bounds.json")
@@ -132,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 bounds = json.loads(bfile.read_text(encoding="utf-8"))
         missing = [v for v in _variants() if v.label not in per_case]
         if missing:
-            result = run_ensemble(missing, args.n, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
+            result = run_ensemble(missing, args.n, seed=args.seed, jobs=args.jobs, progress=not args.quiet,
+                                  reference_loop=args.reference_loop)
             per_case.update(result.metrics)
             (out / "results.json").write_text(json.dumps({"n": args.n, "per_case": result.metrics}), encoding="utf-8")
         if bounds is None:

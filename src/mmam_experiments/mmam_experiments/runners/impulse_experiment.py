@@ -266,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="optimise the weights on the plant core first (stroke <= 0.18 in, |V| <= 10 V)")
     parser.add_argument("--tune-evaluations", type=number_in(1, MAX_TUNE_EVALUATIONS, integer=True), default=60,
                         metavar="N", help=f"simulations for --tune; [1, {MAX_TUNE_EVALUATIONS}] (60)")
-    add_standard_options(parser, "json")
+    add_standard_options(parser, "json", "reference_loop")
     return parser
 
 
@@ -339,7 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         rig = load_rig_parameters()
         if args.tune:
             tuned = tune_weights(rig, args.mode, initial=weights, weight_units=args.weight_units,
-                                 impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations)
+                                 impulse_Ns=args.impulse, max_evaluations=args.tune_evaluations,
+                                 reference_loop=args.reference_loop)
             weights = tuned.weights
             extra["tuning"] = {"evaluations": tuned.evaluations, "feasible": tuned.feasible,
                                "objective_rms_y_m": tuned.objective}

@@ -41,6 +41,7 @@ from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_controller.controller import CONTROL_PERIOD_S
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import simulate_impulse_fast
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import parallel_map, sample_cases
 from mmam_plant_sim.model import build_linear_model, discretize
@@ -383,12 +384,15 @@ def solve_rejection_bound(
 
 
 def lqr_on_bound_plant(rig: RigParameters, mode: str, weights: Any, impulse_Ns: float, horizon_s: float,
-                       strike_time_s: float = 0.5, weight_units: str = "paper") -> dict[str, FloatArray]:
+                       strike_time_s: float = 0.5, weight_units: str = "paper",
+                       reference_loop: bool = False) -> dict[str, FloatArray]:
     """The LQR's post-strike samples (``t`` from the strike, ``y``, ``stroke``, ``V_m``, ``V_b``) on
-    the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`),
+    the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`;
+    compiled, :func:`mmam_experiments.fast_loop.simulate_impulse_fast`, unless ``reference_loop``),
     the same window as the bound's."""
 
-    run = simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
+    simulate = simulate_impulse if reference_loop else simulate_impulse_fast
+    run = simulate(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
                            strike_time_s=strike_time_s, duration_s=strike_time_s + horizon_s, plant="linear")
     s = run.series
     k0 = int(round(strike_time_s / CONTROL_PERIOD_S))

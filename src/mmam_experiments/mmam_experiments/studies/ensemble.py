@@ -3,7 +3,7 @@
 ::
     ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J]
              [--graph N] [--duration 5] [--out DIR] [--markdown FILE] [--json] [--quiet]
-             [--amplifier voltage|current]
+             [--amplifier voltage|current] [--reference-loop]
 
 One run of the saturated, stick-slip loop is not a result: its numbers move with the last bit
 of a float (another CPU, another BLAS kernel) and with 0.2 % of the impulse. This
@@ -15,11 +15,13 @@ over the same seeded family of N cases (:func:`sample_cases`):
 * fresh seeds of the LVDT, accelerometer and vision noise,
 
 on the non-linear closed loop of the node cores (:mod:`mmam_experiments.closed_loop`, the
-graph's numbers), on every core (``multiprocessing``), with a progress bar. It reports, for
+graph's numbers; compiled, :mod:`mmam_experiments.fast_loop`, unless ``--reference-loop``), on every core (``multiprocessing``), with a progress bar. It reports, for
 every metric, the median and the 10-90 % band over the family, and the same for the ratios
 between variants, sample by sample (the paper's "2.5 times better" is ``base_integral`` over
 ``mmam``). ``--graph N`` also runs the first N cases of each variant through the six-process
-graph and reports how far its metrics are from the core's (they are equal on one machine).
+graph and reports how far its metrics are from the core's (equal on one machine with
+``--reference-loop``; to round-off, amplified by stick-slip, on the fast loop: docs/benchmarks.md,
+"Fast loop").
 
 A variant's weights file is JSON with a ``weights`` object (what ``impulse_experiment --tune
 --json`` prints), or the weights object itself.
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import multiprocessing
@@ -53,7 +56,7 @@ from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
-from mmam_experiments.closed_loop import run_case
+from mmam_experiments import fast_loop
 from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = [
@@ -202,9 +205,10 @@ class EnsembleResult:
         }
 
 
-def _run_core(task: tuple[Variant, CaseSample, str, float]) -> tuple[str, int, dict[str, Any]]:
+def _run_core(task: tuple[Variant, CaseSample, str, float], *, reference_loop: bool = False
+              ) -> tuple[str, int, dict[str, Any]]:
     variant, sample, rig_dir, duration_s = task
-    run = run_case(sample.case(variant, Path(rig_dir), duration_s))
+    run = fast_loop.run_sweep_case(sample.case(variant, Path(rig_dir), duration_s), reference_loop=reference_loop)
     return variant.label, sample.index, run.metrics
 
 
@@ -272,11 +276,14 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
                  graph_n: int = 0, graph_out: str | Path | None = None,
                  amplifier: str | None = None,
                  runner: Callable[[tuple[Variant, CaseSample, str, float]], tuple[str, int, dict[str, Any]]] | None = None,
+                 reference_loop: bool = False,
                  ) -> EnsembleResult:
     """Run every variant over the first ``n`` samples of the family (module docstring);
     ``amplifier``: the rig's amplifier kind for every case (None: config/rig.yaml's);
     ``runner``: what one task runs (default the impulse case on the closed loop; the step
-    experiment passes its own, a picklable module-level callable)."""
+    experiment passes its own, a picklable module-level callable); ``reference_loop``: the
+    default runner on ``closed_loop.run_case`` instead of the compiled fast loop (a ``runner``
+    chooses for itself)."""
     if n < 1:
         raise ParameterError(f"--n: must be >= 1, got {n}")
     samples = sample_cases(n, seed, amplifier=amplifier)
@@ -291,7 +298,10 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
         for s in samples:  # write the rig files once, before the workers read them
             s.case(variants[0], rig_dir, duration_s)
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
-        run_one = runner or _run_core
+        run_one = runner or functools.partial(_run_core, reference_loop=reference_loop)
+        if not reference_loop:
+            # Compile (or load) the kernel and design each variant once here, before the workers fork.
+            fast_loop.warm_up([samples[0].case(v, rig_dir, duration_s) for v in variants])
         for label, index, metrics in parallel_map(run_one, tasks, jobs=jobs, label="ensemble", progress=progress):
             results[label][index] = metrics
         result = EnsembleResult(list(variants), samples, {k: list(v) for k, v in results.items()})  # type: ignore[arg-type]
@@ -400,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="ensemble", description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases in the family; [1, {MAX_CASES}] (50)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out_holds="rig variants, graph runs and results.json")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop",
+                         out_holds="rig variants, graph runs and results.json")
     parser.add_argument("--variant", type=parse_variant, action="append", metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="a design to run (repeat); default: base, base_integral, mmam with the paper's weights")
     parser.add_argument("--weight-units", choices=WEIGHT_UNITS, default="paper", help="units of the weights (paper)")
@@ -439,7 +450,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = run_ensemble(variants, args.n, seed=args.seed, jobs=args.jobs, duration_s=args.duration,
                               rig_dir=(out / "rigs") if out else None, progress=not args.quiet,
                               graph_n=args.graph, graph_out=(out / "graph") if out else None,
-                              amplifier=args.amplifier)
+                              amplifier=args.amplifier, reference_loop=args.reference_loop)
         document = result.to_dict()
         document["ratio_rows"] = [f"{a}/{b}" for a, b in pairs]
         table = markdown_tables(result, pairs)

@@ -55,6 +55,7 @@ from mmam_controller.design import DesignError, LqrWeights, augment_with_integra
 from mmam_controller.designs import build_controller
 from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import simulate_impulse_fast
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import Progress, Variant, run_ensemble
 
@@ -178,8 +179,9 @@ def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[
     return rho, margins, ""
 
 
-def _voltage_demand(rig: RigParameters, weights: LqrWeights) -> float:
-    run = simulate_impulse(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear")
+def _voltage_demand(rig: RigParameters, weights: LqrWeights, reference_loop: bool = False) -> float:
+    simulate = simulate_impulse if reference_loop else simulate_impulse_fast
+    run = simulate(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear")
     return max(run.metrics["peak_vm_demand_v"], run.metrics["peak_vb_demand_v"])
 
 
@@ -244,14 +246,15 @@ def near_front(candidates: Sequence[Candidate], tolerance: float = CONFIRM_TOLER
 
 
 def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
-              progress: bool, duration_s: float) -> None:
+              progress: bool, duration_s: float, reference_loop: bool = False) -> None:
     """The ensemble over the first ``n_cases`` cases: median rms, peak stroke, end-stop steps, and
     the stroke constraint's verdict (in place; a reason already set is kept)."""
 
     if not candidates:
         return
     variants = [Variant(c.label, "mmam", c.weights) for c in candidates]
-    result = run_ensemble(variants, n_cases, seed=seed, jobs=jobs, duration_s=duration_s, progress=progress)
+    result = run_ensemble(variants, n_cases, seed=seed, jobs=jobs, duration_s=duration_s, progress=progress,
+                          reference_loop=reference_loop)
     for c in candidates:
         runs = result.metrics[c.label]
         c.median_rms_m = float(np.median([r["rms_y_m"] for r in runs]))
@@ -265,7 +268,7 @@ def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int,
 
 def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *,
             tolerance: float = CONFIRM_TOLERANCE, seed: int = 0, jobs: int | None = None, progress: bool = True,
-            duration_s: float = 5.0, reuse: Sequence[Candidate] = ()) -> list[Candidate]:
+            duration_s: float = 5.0, reuse: Sequence[Candidate] = (), reference_loop: bool = False) -> list[Candidate]:
     """Re-simulate :func:`near_front` of the screened ``candidates`` over ``n_cases`` cases.
 
     Returns new :class:`Candidate` objects (same labels, weights and design-check results; the
@@ -288,37 +291,41 @@ def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *
     if progress:
         print(f"pareto confirm: {len(out)} candidates (front and near it, {tolerance * 100:g} %) over {n_cases} cases, "
               f"{len(out) - len(fresh)} of them from the screening file", file=sys.stderr, flush=True)
-    _simulate(rig, fresh, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s)
+    _simulate(rig, fresh, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s,
+              reference_loop=reference_loop)
     return out
 
 
 def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
-              progress: bool, duration_s: float, label: str) -> None:
+              progress: bool, duration_s: float, label: str, reference_loop: bool = False) -> None:
     """Design and voltage checks, then the ensemble of the candidates that pass (in place)."""
     bar = Progress(len(candidates), f"pareto {label}: design checks", progress)
     for c in candidates:
         c.spectral_radius, margins, c.reason = design_checks(rig, c.weights)
         c.gain_margins_db = tuple(margins)
         if not c.reason:
-            c.peak_demand_v = _voltage_demand(rig, c.weights)
+            c.peak_demand_v = _voltage_demand(rig, c.weights, reference_loop)
             if c.peak_demand_v > min(rig.coil_command_limit, rig.base_command_limit):
                 c.reason = f"command before the clip {c.peak_demand_v:.1f} V > 10 V at {VOLTAGE_CHECK_IMPULSE_NS} N s"
         bar.step()
     # The reference points are simulated whatever the checks say (they are marked on the plot).
     simulate = [c for c in candidates if c.feasible or c.label in ("paper", "tune")]
-    _simulate(rig, simulate, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s)
+    _simulate(rig, simulate, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s,
+              reference_loop=reference_loop)
 
 
 def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs: int | None = None,
                progress: bool = True, duration_s: float = 5.0, generations: int = 1, confirm_cases: int = 0,
                confirm_tolerance: float = CONFIRM_TOLERANCE,
-               screening: Sequence[Candidate] | None = None, reuse: Sequence[Candidate] = ()) -> dict[str, Any]:
+               screening: Sequence[Candidate] | None = None, reuse: Sequence[Candidate] = (),
+               reference_loop: bool = False) -> dict[str, Any]:
     """Evaluate the candidates (module docstring), then ``generations - 1`` rounds of
     ``n_candidates / 2`` perturbations of the front; with ``confirm_cases`` > ``n_cases``, the
     confirmation stage (:func:`confirm`) decides the front and the pick.
 
     ``screening``: candidates already screened over ``n_cases`` cases (``--screening``; the
-    search is skipped); ``reuse``: confirmed candidates of an earlier run (:func:`confirm`).
+    search is skipped); ``reuse``: confirmed candidates of an earlier run (:func:`confirm`);
+    ``reference_loop``: every simulation on the reference loops instead of the compiled ones.
     Returns ``{"candidates", "screening_front", "screening_pick", "confirmed",
     "front", "pick", "pick_error", ...}``: ``front`` and ``pick`` are the confirmed ones when
     there is a confirmation, the screening's otherwise. When no confirmed front point keeps the
@@ -338,7 +345,8 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
         raise ExperimentError(f"pareto: the confirmation needs more cases than the screening, got "
                               f"{confirm_cases} <= {n_cases}")
     rig = load_rig_parameters()
-    kwargs: dict[str, Any] = {"seed": seed, "jobs": jobs, "progress": progress, "duration_s": duration_s}
+    kwargs: dict[str, Any] = {"seed": seed, "jobs": jobs, "progress": progress, "duration_s": duration_s,
+                              "reference_loop": reference_loop}
     if screening is not None:
         candidates = list(screening)
     else:

@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
                         help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
                              "instead of searching, and the candidates it confirmed; with --confirm-cases")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet",
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop",
                          out="output/pareto", out_holds="lqr_pareto.yaml, pareto.png, pareto.json")
     return parser
 
@@ -51,6 +51,8 @@ def _command_line(args: argparse.Namespace) -> str:
                 f"--seed {args.seed}")
     if args.confirm_cases:
         text += f" --confirm-cases {args.confirm_cases} --confirm-tolerance {args.confirm_tolerance:g}"
+    if args.reference_loop:
+        text += " --reference-loop"
     return text
 
 
@@ -71,7 +73,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             kwargs = {"n_candidates": loaded["n_candidates"], "n_cases": loaded["n_cases"], "seed": loaded["seed"],
                       "generations": loaded["generations"]}
         result = run_pareto(jobs=args.jobs, progress=not args.quiet, confirm_cases=args.confirm_cases,
-                            confirm_tolerance=args.confirm_tolerance, screening=screening, reuse=reuse, **kwargs)
+                            confirm_tolerance=args.confirm_tolerance, screening=screening, reuse=reuse,
+                            reference_loop=args.reference_loop, **kwargs)
         out = Path(args.out)
         chosen = result["pick"]
         out.mkdir(parents=True, exist_ok=True)

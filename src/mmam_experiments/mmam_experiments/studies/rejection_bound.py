@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plant", choices=BOUND_PLANTS, default="mmam")
     parser.add_argument("--ensemble", type=number_in(0, 10_000, integer=True), default=0, metavar="N",
                         help="the bound of each of the first N cases of the ensemble's family; [0, 10000] (0)")
-    add_standard_options(parser, "seed", "jobs", "json", "quiet")
+    add_standard_options(parser, "seed", "jobs", "json", "quiet", "reference_loop")
     parser.add_argument("--duration", type=positive_seconds, default=5.0,
                         help="run length of the family's cases [s] (window = duration - strike time)")
     parser.add_argument("--plot", default=None, help="PNG: the optimal trajectory beside the LQR's")
@@ -90,12 +90,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    else [Variant("base_integral (paper)", "base_integral", paper_weights("base_integral"))])
             if args.tune:
                 mode = "mmam" if args.plant == "mmam" else "base_integral"
-                variants.append(Variant(f"{mode} (--tune)", mode, tune_weights(rig, mode).weights))
+                variants.append(Variant(f"{mode} (--tune)", mode,
+                                        tune_weights(rig, mode, reference_loop=args.reference_loop).weights))
             lqr = {}
             for v in variants:
                 if (v.mode == "mmam") != (args.plant == "mmam"):
                     raise ExperimentError(f"--compare {v.label}: mode {v.mode} runs another plant than --plant {args.plant}")
-                lqr[v.label] = lqr_on_bound_plant(rig, v.mode, v.weights, args.impulse, result.horizon_s)
+                lqr[v.label] = lqr_on_bound_plant(rig, v.mode, v.weights, args.impulse, result.horizon_s,
+                                                  reference_loop=args.reference_loop)
             plot_bound(result, lqr, args.plot)
             doc["lqr"] = {label: {"cost_m2": trajectory_cost(s["y"]),
                                   "rms_y_m": math.sqrt(trajectory_cost(s["y"]) / s["y"].size),

@@ -2,11 +2,12 @@
 
 ::
     step_experiment [--step 0.5] [--n 50] [--seed 0] [--jobs J] [--duration 10] [--out DIR]
-                    [--markdown FILE] [--json] [--quiet]
+                    [--markdown FILE] [--json] [--quiet] [--reference-loop]
 
 Beside the impulse experiment: the same seeded family (:func:`mmam_experiments.studies.ensemble.sample_cases`:
 slide stiction and Coulomb friction +/-20 %, fresh sensor seeds), the same non-linear closed
-loop of the node cores (:mod:`mmam_experiments.closed_loop`, the graph's numbers bit for bit),
+loop of the node cores (:mod:`mmam_experiments.closed_loop`, the graph's numbers bit for bit; compiled,
+:mod:`mmam_experiments.fast_loop`, unless ``--reference-loop``),
 but no strike: at the case's strike time (0.4-1.0 s) the setpoint ``y_ref`` steps from 0 to
 ``--step`` and is held (a ``mmam/setpoint`` message stamped then). Every mode runs: the paper's
 ``base``, ``base_integral`` and ``mmam`` weights, ``--tune``'s ``mmam`` (``mmam_tuned``), the
@@ -48,7 +49,7 @@ from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_controller.reference import Reference, check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band, save_figure
-from mmam_experiments.closed_loop import run_case
+from mmam_experiments.fast_loop import run_sweep_case
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
@@ -120,14 +121,16 @@ def step_metrics(t: np.ndarray, y: np.ndarray, stroke: np.ndarray, coil_voltage:
     }
 
 
-def run_step_case(task: tuple[Variant, CaseSample, str, float], *, step_m: float) -> tuple[str, int, dict[str, Any]]:
+def run_step_case(task: tuple[Variant, CaseSample, str, float], *, step_m: float,
+                  reference_loop: bool = False) -> tuple[str, int, dict[str, Any]]:
     """One task of the ensemble (``run_ensemble``'s ``runner``): the sample's case without its
     strike, the setpoint stepping to ``step_m`` at the strike time; its metrics (the first
-    case's also carry ``trace``: t, y every 10 ms)."""
+    case's also carry ``trace``: t, y every 10 ms). The fast loop unless ``reference_loop``."""
 
     variant, sample, rig_dir, duration_s = task
     case = sample.case(variant, Path(rig_dir), duration_s).replace(impulse_Ns=0.0)
-    run = run_case(case, setpoints=[(s_to_ns(case.strike_time_s), Reference(step_m, 0.0))])
+    run = run_sweep_case(case, setpoints=[(s_to_ns(case.strike_time_s), Reference(step_m, 0.0))],
+                         reference_loop=reference_loop)
     series = run.series
     metrics = step_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
                            series["base_voltage"], case.strike_time_s, step_m)
@@ -212,7 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"the setpoint's step; [0.01, 12] in, inside the slide's travel ({DEFAULT_STEP_IN})")
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases of the family; [1, {MAX_CASES}] (50)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out="output/step", out_holds="results.json, step.png")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop", out="output/step",
+                         out_holds="results.json, step.png")
     parser.add_argument("--duration", type=number_in(2.0, 60.0, "s"), default=10.0, metavar="S",
                         help="simulated time per run; [2, 60] s: steps come at up to 1 s (10)")
     parser.add_argument("--markdown", metavar="FILE", help="also write the table here")
@@ -231,7 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         result = run_ensemble(variants(), args.n, seed=args.seed, jobs=args.jobs, duration_s=args.duration,
-                              progress=not args.quiet, runner=functools.partial(run_step_case, step_m=step_m))
+                              progress=not args.quiet, reference_loop=args.reference_loop,
+                              runner=functools.partial(run_step_case, step_m=step_m, reference_loop=args.reference_loop))
         per_case = result.metrics
         traces = {label: runs[TRACE_CASE].pop("trace") for label, runs in per_case.items()}
         (out / "results.json").write_text(json.dumps({"n": args.n, "seed": args.seed, "step_m": step_m,

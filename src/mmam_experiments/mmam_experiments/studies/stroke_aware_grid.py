@@ -18,8 +18,10 @@ did (``--tune``'s weights with the stroke weight, the rate weight and the input 
 wide enough to be a search rather than a replay.
 
 A set is *feasible* when its design exists, the peak stroke stays within 0.18 in and the MPC
-never fell back to the LQR (its time budget is off here: a
-grid's outcome must not depend on how loaded the machine is; the graph measures the time).
+never fell back to the LQR (its budget is in iterations here, ``fast_loop.SWEEP_MPC_ITERATIONS``,
+not in time: a grid's outcome must not depend on how loaded the machine is; the graph measures
+the time). The runs are on the compiled loop (:func:`mmam_experiments.fast_loop.simulate_impulse_fast`)
+unless ``--reference-loop``.
 The best set is the feasible one of lowest rms y. Weights in paper units (q1 on y [1/in^2],
 q2 on the stroke [1/in^2], q3 on y_dot [1/(in/s)^2], q4 on the integral of y [1/(in s)^2],
 r1 on V_m and r2 on V_b [1/V^2]); q1 = 1.
@@ -41,6 +43,7 @@ from mmam_controller.design import DesignError, LqrWeights
 from mmam_controller.designs import build_controller
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import SWEEP_MPC_ITERATIONS, simulate_impulse_fast, warm_up
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import parallel_map
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
@@ -79,11 +82,11 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
             for values in itertools.product(*(grid[name] for name in names))]
 
 
-def evaluate_set(task: tuple[int, LqrWeights, float, float, str]) -> dict[str, Any]:
+def evaluate_set(task: tuple[int, LqrWeights, float, float, str, bool]) -> dict[str, Any]:
     """One set: ``stroke_aware`` with these weights after a strike of ``impulse_Ns`` (task:
-    index, weights, impulse [N s], window [s], plant). Module-level for the worker pool."""
+    index, weights, impulse [N s], window [s], plant, reference loop). Module-level for the worker pool."""
 
-    index, weights, impulse_Ns, window_s, plant = task
+    index, weights, impulse_Ns, window_s, plant, reference_loop = task
     rig = load_rig_parameters()
     row: dict[str, Any] = {"index": index, "weights": weights.as_dict()}
     try:
@@ -91,9 +94,10 @@ def evaluate_set(task: tuple[int, LqrWeights, float, float, str]) -> dict[str, A
     except DesignError as exc:
         return {**row, "feasible": False, "reason": f"design: {exc}"}
     mpc = ctrl.mpc  # type: ignore[attr-defined]
-    mpc.settings = dataclasses.replace(mpc.settings, budget_s=3600.0)  # the budget off (module docstring)
-    run = simulate_impulse(rig, "stroke_aware", weights, impulse_Ns=impulse_Ns, strike_time_s=STRIKE_TIME_S,
-                           duration_s=STRIKE_TIME_S + window_s, plant=plant, controller=ctrl)
+    simulate = simulate_impulse if reference_loop else simulate_impulse_fast
+    run = simulate(rig, "stroke_aware", weights, impulse_Ns=impulse_Ns, strike_time_s=STRIKE_TIME_S,
+                   duration_s=STRIKE_TIME_S + window_s, plant=plant, controller=ctrl,
+                   mpc_budget_iterations=SWEEP_MPC_ITERATIONS)  # the budget in iterations (module docstring)
     m = run.metrics
     stats = mpc.stats
     row.update({key: float(m[key]) for key in ("rms_y_m", "peak_y_m", "peak_stroke_m", "peak_vm_v", "peak_vb_v",
@@ -113,8 +117,10 @@ def _best(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def _run_stage(sets: Sequence[LqrWeights], first_index: int, *, impulse_Ns: float, window_s: float, plant: str,
-               jobs: int | None, progress: bool, label: str) -> list[dict[str, Any]]:
-    tasks = [(first_index + i, w, impulse_Ns, window_s, plant) for i, w in enumerate(sets)]
+               jobs: int | None, progress: bool, label: str, reference_loop: bool = False) -> list[dict[str, Any]]:
+    tasks = [(first_index + i, w, impulse_Ns, window_s, plant, reference_loop) for i, w in enumerate(sets)]
+    if not reference_loop:
+        warm_up()  # compile (or load) the kernel once, before the workers fork
     rows = parallel_map(evaluate_set, tasks, jobs=jobs, label=label, progress=progress)
     return sorted(rows, key=lambda r: r["index"])
 
@@ -122,7 +128,7 @@ def _run_stage(sets: Sequence[LqrWeights], first_index: int, *, impulse_Ns: floa
 def run_grid(*, impulse_Ns: float = 0.05, window_s: float = 5.0, plant: str = "linear", jobs: int | None = None,
              progress: bool = True, grid_1: Mapping[str, Sequence[float]] = GRID_1,
              factors: Mapping[str, Sequence[float]] = GRID_2_FACTORS, q4_values: Sequence[float] = GRID_2_Q4,
-             base: LqrWeights = TUNED_MMAM_WEIGHTS) -> dict[str, Any]:
+             base: LqrWeights = TUNED_MMAM_WEIGHTS, reference_loop: bool = False) -> dict[str, Any]:
     """Both grids (module docstring); ``{"grid_1", "grid_2", "best_1", "best", ...}``, rows with
     the weights, rms / peak y, peak stroke [m], peak voltages [V] (after and before the clip),
     QP solves, fallbacks and the verdict. The second grid is ``factors`` on the first grid's
@@ -134,7 +140,7 @@ def run_grid(*, impulse_Ns: float = 0.05, window_s: float = 5.0, plant: str = "l
         No feasible set in the first grid (the second has no centre then).
     """
     kwargs: dict[str, Any] = {"impulse_Ns": impulse_Ns, "window_s": window_s, "plant": plant, "jobs": jobs,
-                              "progress": progress}
+                              "progress": progress, "reference_loop": reference_loop}
     rows_1 = _run_stage(grid_sets(base, grid_1), 0, label="stroke_aware_grid 1", **kwargs)
     best_1 = _best(rows_1)
     if best_1 is None:
@@ -168,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="window after the strike (at 0.5 s) the rms covers [s]; [0.5, 20] s (5)")
     parser.add_argument("--plant", choices=("linear", "nonlinear"), default="linear",
                         help="plant core: linear (the tuning model, default) or every non-linearity on")
-    add_standard_options(parser, "jobs", "json", "quiet")
+    add_standard_options(parser, "jobs", "json", "quiet", "reference_loop")
     return parser
 
 
@@ -178,7 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def work() -> int:
         result = run_grid(impulse_Ns=args.impulse, window_s=args.window, plant=args.plant, jobs=args.jobs,
-                          progress=not args.quiet)
+                          progress=not args.quiet, reference_loop=args.reference_loop)
         rows = result["grid_1"] + result["grid_2"]
         rank = _rank_of(rows, STROKE_AWARE_WEIGHTS)
         result["committed"] = {"weights": STROKE_AWARE_WEIGHTS.as_dict(), "rank": rank,

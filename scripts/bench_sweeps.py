@@ -1,0 +1,234 @@
+#!/usr/bin/env python3
+"""Benchmark of the sweeps (not a test): the reference closed loop, the fast loop, the bound.
+
+Measures, in one run and single-threaded (``--jobs 1`` everywhere), so the ratios hold on any
+machine (docs/benchmarks.md, "Fast loop"):
+
+* the demo's ensemble: its five designs (base, base_integral, mmam with the paper's weights,
+  base_integral and mmam with ``--tune``'s) over the family's 50 cases of 5 s, 250 runs, on the
+  fast loop; the reference loop (``--reference-loop``) on the first ``--reference-cases`` cases
+  of each design, scaled to 50 (``--full``: all 50);
+* one Pareto screening (``pareto_tune --candidates 40 --cases 8``: 42 candidates, design and
+  voltage checks, 8 cases each) on the fast loop, and the reference on the first
+  ``--reference-candidates`` candidates' share, scaled; then the confirmation of that screening
+  over 50 cases (``--confirm-cases 50``, the committed run's) on the fast loop;
+* per 2 ms step: the fast loop's kernel on one non-linear case against the bare arithmetic
+  bound (``fast_kernel.bare_bound``: the same 10 sub-steps of the same 12-state transition, a
+  two-state Kalman update and a gain row, no events);
+* ``--sensitivity N``: the one-ulp sensitivity of the reference (the strike impulse moved by
+  one ulp) against the fast loop's difference from the reference, metric by metric, over N
+  cases of each of the five designs, and how often the constraint events are the same.
+
+Usage: ``python scripts/bench_sweeps.py [--json] [--reference-cases 5] [--reference-candidates 4]
+[--full] [--sensitivity N]`` (after ``source scripts/env.sh``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmam_common.rig.params import load_rig_parameters
+from mmam_controller.design import paper_weights
+from mmam_controller.designs import default_weights
+from mmam_experiments import closed_loop, fast_kernel, fast_loop
+from mmam_experiments.case import paper_case
+from mmam_experiments.loop_events import fast_events, reference_events
+from mmam_experiments.studies import pareto
+from mmam_experiments.studies.ensemble import Variant, run_ensemble, sample_cases
+from mmam_experiments.tuning import tune_weights
+
+
+def demo_variants() -> list[Variant]:
+    """The demo's five designs (scripts/demo.sh): the paper's three and --tune's two."""
+    rig = load_rig_parameters()
+    out = [Variant(m, m, paper_weights(m)) for m in ("base", "base_integral", "mmam")]
+    for mode in ("base_integral", "mmam"):
+        out.append(Variant(f"{mode}_tuned", mode, tune_weights(rig, mode, initial=paper_weights(mode)).weights))
+    return out
+
+
+def timed(fn: Any) -> tuple[float, Any]:
+    start = time.perf_counter()
+    value = fn()
+    return time.perf_counter() - start, value
+
+
+def bench_ensemble(variants: list[Variant], n: int, reference_cases: int) -> dict[str, Any]:
+    fast_s, _ = timed(lambda: run_ensemble(variants, n, jobs=1, progress=False))
+    ref_s, _ = timed(lambda: run_ensemble(variants, reference_cases, jobs=1, progress=False, reference_loop=True))
+    ref_scaled = ref_s * n / reference_cases
+    return {"runs": n * len(variants), "fast_s": fast_s, "reference_s": ref_scaled,
+            "reference_measured_runs": reference_cases * len(variants), "reference_measured_s": ref_s,
+            "speedup": ref_scaled / fast_s}
+
+
+def bench_pareto(reference_candidates: int, confirm_cases: int) -> dict[str, Any]:
+    rig = load_rig_parameters()
+    kwargs: dict[str, Any] = {"seed": 0, "jobs": 1, "progress": False, "duration_s": 5.0}
+    candidates = pareto.sample_candidates(40, 0)
+    fast_s, _ = timed(lambda: pareto._evaluate(rig, candidates, 8, label="1", **kwargs))
+    subset = pareto.sample_candidates(max(0, reference_candidates - 2), 0)
+    ref_s, _ = timed(lambda: pareto._evaluate(rig, subset, 8, label="1", reference_loop=True, **kwargs))
+    ref_scaled = ref_s * len(candidates) / len(subset)
+    confirm_s, confirmed = timed(lambda: pareto.confirm(rig, candidates, confirm_cases, **kwargs))
+    return {"candidates": len(candidates), "cases": 8, "fast_s": fast_s, "reference_s": ref_scaled,
+            "reference_measured_candidates": len(subset), "reference_measured_s": ref_s,
+            "speedup": ref_scaled / fast_s, "confirm_cases": confirm_cases, "confirmed": len(confirmed),
+            "confirm_fast_s": confirm_s}
+
+
+def bench_step() -> dict[str, Any]:
+    case = paper_case("mmam")
+    prepared = fast_loop._prepare(case, None, (), fast_loop.SWEEP_MPC_ITERATIONS)
+    fast_loop._execute(prepared)
+    kernel_s = min(timed(lambda: fast_loop._execute(prepared))[0] for _ in range(5))
+    steps = prepared.n
+    b = prepared.bundle
+    n2 = 2 * b.n_g
+    phi_t = np.ascontiguousarray(b.powers_t[2][:, :n2])  # one sub-step of the stuck-slide set
+    gamma_t = np.ascontiguousarray(b.drives_t[2][:, :n2])
+    args = (steps, b.n_sub, phi_t, gamma_t, np.zeros(b.n_g), np.array([0.002, 1e-12, 1e-8, 2.5e-7]),
+            np.full(2 + n2, 1e-3), np.full(n2, 1e-4))
+    fast_kernel.bare_bound(*args)
+    bound_s = min(timed(lambda: fast_kernel.bare_bound(*args))[0] for _ in range(5))
+    total_s = min(timed(lambda: fast_loop.run_case_fast(case))[0] for _ in range(5))
+    ref_s = timed(lambda: closed_loop.run_case(case, mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS))[0]
+    return {"steps": steps, "sub_steps": b.n_sub, "kernel_us_per_step": kernel_s / steps * 1e6,
+            "bound_us_per_step": bound_s / steps * 1e6, "kernel_over_bound": kernel_s / bound_s,
+            "case_fast_ms": total_s * 1e3, "case_reference_ms": ref_s * 1e3}
+
+
+def bench_numpy_batch(cases: int = 250, steps: int = 500) -> dict[str, Any]:
+    """The numpy alternative's floor: ``cases`` plants stepped together, each 2 ms step the same
+    10 stacked sub-step products as the kernel (one (cases, 18) @ (18, 12) product per sub-step)
+    and nothing else: no events, no sensors, no estimator, no controller."""
+    from mmam_experiments.case import paper_case as case_of
+    prepared = fast_loop._prepare(case_of("mmam"), None, (), None)
+    b = prepared.bundle
+    n2 = 2 * b.n_g
+    blocks = [np.vstack([b.powers_t[2][:, i * n2:(i + 1) * n2], b.drives_t[2][:, i * n2:(i + 1) * n2]])
+              for i in range(b.n_sub)]
+    z0 = np.zeros((cases, n2))
+    w = np.zeros((cases, n2 + b.n_g))
+
+    def run() -> None:
+        z = z0
+        for _ in range(steps):
+            w[:, :n2] = z
+            for m in blocks:
+                z = w @ m
+    run()
+    best = min(timed(run)[0] for _ in range(3))
+    return {"cases": cases, "steps": steps, "us_per_case_step": best / (cases * steps) * 1e6}
+
+
+def sensitivity(n: int) -> dict[str, Any]:
+    """One-ulp sensitivity of the reference and the fast loop's differences (module docstring)."""
+    metrics = ("peak_y_m", "rms_y_m", "peak_stroke_m", "peak_vm_v", "peak_vb_v", "settling_s", "end_stop_steps")
+    rows: dict[str, dict[str, list[float]]] = {"ulp": {m: [] for m in metrics}, "fast": {m: [] for m in metrics}}
+    same_events = 0
+    ulp_same_events = 0
+    total = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in ("base", "base_integral", "mmam", "stroke_aware", "lqr_pareto"):
+            variant = Variant(mode, mode, default_weights(mode))
+            for sample in sample_cases(n, seed=0):
+                case = sample.case(variant, Path(tmp), 5.0)
+                budget = {"mpc_budget_iterations": fast_loop.SWEEP_MPC_ITERATIONS}
+                ref, ref_events = reference_events(case, **budget)
+                nudged = case.replace(impulse_Ns=float(np.nextafter(case.impulse_Ns, math.inf)))
+                ulp, ulp_events = reference_events(nudged, **budget)
+                fast, fast_run_events = fast_events(case)
+                for m in metrics:
+                    scale = 1.0 if m in ("settling_s", "end_stop_steps") else max(abs(ref.metrics[m]), 1e-300)
+                    rows["ulp"][m].append(abs(ulp.metrics[m] - ref.metrics[m]) / scale)
+                    rows["fast"][m].append(abs(fast.metrics[m] - ref.metrics[m]) / scale)
+                same_events += fast_run_events == ref_events
+                ulp_same_events += ulp_events == ref_events
+                total += 1
+    summary = {kind: {m: {"max": float(np.max(v)), "p90": float(np.quantile(v, 0.9)),
+                          "nonzero": int(np.count_nonzero(v))} for m, v in table.items()} for kind, table in rows.items()}
+    return {"cases": total, "metrics": summary, "events_same_fast": same_events, "events_same_ulp": ulp_same_events}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--reference-cases", type=int, default=5)
+    parser.add_argument("--reference-candidates", type=int, default=4)
+    parser.add_argument("--confirm-cases", type=int, default=50)
+    parser.add_argument("--full", action="store_true", help="time the reference on every run (about an hour)")
+    parser.add_argument("--sensitivity", type=int, default=0, metavar="N")
+    parser.add_argument("--only", choices=("ensemble", "pareto", "step", "batch"), action="append")
+    args = parser.parse_args()
+    if args.full:
+        args.reference_cases, args.reference_candidates = 50, 42
+    if fast_loop.available() is not None:
+        print(f"bench_sweeps: {fast_loop.available()}", file=sys.stderr)
+        return 2
+    compile_s, _ = timed(fast_loop.warm_up)
+    result: dict[str, Any] = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+                              "python": platform.python_version(), "compile_or_cache_load_s": compile_s}
+    only = set(args.only or ("ensemble", "pareto", "step", "batch"))
+    if args.sensitivity:
+        result["sensitivity"] = sensitivity(args.sensitivity)
+        only = set(args.only or ())
+    if "step" in only:
+        result["step"] = bench_step()
+    if "batch" in only:
+        result["numpy_batch"] = bench_numpy_batch()
+    if "ensemble" in only:
+        result["ensemble"] = bench_ensemble(demo_variants(), 50, args.reference_cases)
+    if "pareto" in only:
+        result["pareto"] = bench_pareto(args.reference_candidates, args.confirm_cases)
+    result["fallbacks"] = dict(fast_loop.FALLBACKS)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(f"bench_sweeps ({result['machine']}, Python {result['python']}, single-threaded); "
+          f"kernel compile or cache load {compile_s:.1f} s")
+    if "step" in result:
+        s = result["step"]
+        print(f"per 2 ms step ({s['sub_steps']} sub-steps): fast loop kernel {s['kernel_us_per_step']:.2f} us, "
+              f"bare arithmetic bound {s['bound_us_per_step']:.2f} us: {s['kernel_over_bound']:.1f}x the bound; "
+              f"one 5 s case {s['case_fast_ms']:.1f} ms fast, {s['case_reference_ms']:.0f} ms reference")
+    if "numpy_batch" in result:
+        nb = result["numpy_batch"]
+        print(f"numpy batch of {nb['cases']} plants, the stacked sub-step products only (no events, sensors, "
+              f"estimator or controller): {nb['us_per_case_step']:.2f} us per case and step")
+    if "ensemble" in result:
+        e = result["ensemble"]
+        print(f"demo ensemble ({e['runs']} runs): fast {e['fast_s']:.2f} s, reference {e['reference_s']:.0f} s "
+              f"(measured on {e['reference_measured_runs']} runs: {e['reference_measured_s']:.1f} s): "
+              f"{e['speedup']:.0f}x")
+    if "pareto" in result:
+        p = result["pareto"]
+        print(f"Pareto screening ({p['candidates']} candidates x {p['cases']} cases): fast {p['fast_s']:.1f} s, "
+              f"reference {p['reference_s']:.0f} s (measured on {p['reference_measured_candidates']} candidates: "
+              f"{p['reference_measured_s']:.1f} s): {p['speedup']:.0f}x; confirmation of {p['confirmed']} candidates "
+              f"over {p['confirm_cases']} cases: fast {p['confirm_fast_s']:.1f} s")
+    if "sensitivity" in result:
+        s = result["sensitivity"]
+        print(f"sensitivity over {s['cases']} cases (relative; settling [s] and end-stop steps absolute): "
+              f"events the reference's: fast {s['events_same_fast']}, one ulp {s['events_same_ulp']}")
+        for m in s["metrics"]["ulp"]:
+            u, f = s["metrics"]["ulp"][m], s["metrics"]["fast"][m]
+            print(f"  {m}: one ulp max {u['max']:.3g} (p90 {u['p90']:.3g}, {u['nonzero']} moved); "
+                  f"fast max {f['max']:.3g} (p90 {f['p90']:.3g}, {f['nonzero']} differ)")
+    if result["fallbacks"]:
+        print(f"fallbacks to the reference loop: {result['fallbacks']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

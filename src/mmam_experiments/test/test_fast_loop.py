@@ -1,0 +1,232 @@
+"""The fast closed loop (mmam_experiments.fast_loop) against its reference, closed_loop.run_case.
+
+Tolerances are stated in docs/benchmarks.md, "Fast loop: agreement", with their measurements:
+
+* every non-linearity off: each series equal to ``RELATIVE`` (1e-12) relative, with an absolute
+  floor of ``RELATIVE`` times the series' own largest magnitude (a trajectory near zero has no
+  relative digits to compare; its scale has);
+* non-linearities on: each metric within the one-ulp sensitivity of the reference
+  (:data:`ULP_TOLERANCE`), constraint events at the same sub-steps in >= 90 % of the cases, and
+  the ensemble bands inside the reference's bootstrap interval (slow).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mmam_controller.reference import Reference
+from mmam_experiments import closed_loop, fast_kernel, fast_loop
+from mmam_experiments.case import ImpulseCase, paper_case
+from mmam_experiments.loop_events import fast_events, reference_events
+from mmam_experiments.simulation import simulate_impulse
+from mmam_experiments.studies.ensemble import BAND_METRICS, Variant, run_ensemble, sample_cases
+from mmam_common.rig.params import load_rig_parameters
+from mmam_common.rig.stamps import s_to_ns
+from mmam_controller.designs import default_weights
+from mmam_plant_sim import constraints, sensors
+
+MODES = ("base", "base_integral", "mmam", "stroke_aware", "lqr_pareto")
+RELATIVE = 1e-12
+SERIES = ("y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage", "estimate_y", "estimate_y_dot",
+          "vision_y")
+
+ULP_TOLERANCE = {"peak_y_m": 0.05, "rms_y_m": 0.05, "peak_stroke_m": 0.05, "peak_vm_v": 0.05, "peak_vb_v": 0.05}
+"""Relative tolerance of each metric with the non-linearities on: docs/benchmarks.md, "Fast loop:
+agreement" (the reference perturbed by one ulp moves these metrics by up to the measured amounts
+written there; this is that, with the margin the page states)."""
+
+SETTLING_TOLERANCE_S = 0.5
+"""Absolute tolerance of the settling time [s] (docs/benchmarks.md: a band crossing that one ulp
+moves by a whole oscillation)."""
+
+EVENT_AGREEMENT = 0.9
+"""Fraction of the cases whose constraint events are the reference's, step and sub-step (the issue's 90 %)."""
+
+
+def _assert_series_equal(fast, ref, names=SERIES):
+    for name in names:
+        a, b = np.asarray(fast.series[name], float), np.asarray(ref.series[name], float)
+        assert a.shape == b.shape, name
+        floor = RELATIVE * float(np.max(np.abs(b))) if b.size else 0.0
+        bad = np.abs(a - b) > RELATIVE * np.abs(b) + floor
+        assert not bad.any(), f"{name}: first step off {np.flatnonzero(bad)[:1]}, |diff| {np.max(np.abs(a - b)):.3g}"
+    np.testing.assert_array_equal(fast.series["t"], ref.series["t"])
+    np.testing.assert_array_equal(fast.series["vision_t"], ref.series["vision_t"])
+    np.testing.assert_array_equal(fast.series["estimate_t"], ref.series["estimate_t"])
+
+
+def test_the_kernels_constants_are_the_plants():
+    assert fast_kernel.EVENT_TOLERANCE_M == constraints.EVENT_TOLERANCE_M
+    assert fast_kernel.REST_VELOCITY_MPS == constraints.REST_VELOCITY_MPS
+    assert fast_kernel.COUNTS_LIMIT == float(sensors.COUNTS_LIMIT)
+
+
+def test_the_noise_is_the_sensors_own_draws():
+    """The arrays passed in are what the sensors draw, one by one, in the reference's order."""
+    case = paper_case("mmam", duration_s=1.0, lvdt_seed=11, accel_seed=12, vision_seed=13)
+    prepared = fast_loop._prepare(case, None, (), None)
+    lvdt = sensors.Lvdt(noise_std=2e-6, seed=11)
+    accel = sensors.Accelerometer(noise_std=0.05, bias=0.0, seed=12)
+    np.testing.assert_array_equal(prepared.lvdt_noise, [lvdt.read(0.0) for _ in range(prepared.n)])
+    np.testing.assert_array_equal(prepared.accel_noise, [accel.sample(0.0) for _ in range(prepared.n)])
+    camera = sensors.VisionCamera(period_ns=30_000_000, noise_std=0.0005, latency_ns=0, dropout_probability=0.0,
+                                  seed=13)
+    drawn = [p for k in range(prepared.n) for _t, p, _v in camera.observe(k * 2_000_000, 0.0)]
+    np.testing.assert_array_equal(prepared.vis_noise[prepared.vis_flag == 1], drawn)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_linear_plant_trajectories_equal_the_reference(mode):
+    case = paper_case(mode, linear_plant=True, duration_s=3.0)
+    fast = fast_loop.run_case_fast(case)
+    ref = closed_loop.run_case(case, mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS)
+    assert not fast_loop.FALLBACKS, dict(fast_loop.FALLBACKS)
+    _assert_series_equal(fast, ref)
+    assert fast.metrics["waiting_steps"] == ref.metrics["waiting_steps"] > 0
+
+
+def test_a_setpoint_step_on_the_linear_plant_equals_the_reference():
+    case = paper_case("mmam", linear_plant=True, duration_s=2.0, impulse_Ns=0.0)
+    setpoints = [(s_to_ns(0.5), Reference(0.0127, 0.0)), (s_to_ns(1.2), Reference(0.005, 0.01))]
+    fast = fast_loop.run_case_fast(case, setpoints=setpoints)
+    ref = closed_loop.run_case(case, setpoints=setpoints)
+    _assert_series_equal(fast, ref)
+
+
+@pytest.mark.parametrize("mode", ("mmam", "stroke_aware", "base_integral"))
+def test_ideal_sensing_on_the_linear_plant_equals_simulate_impulse(mode):
+    rig = load_rig_parameters()
+    weights = default_weights(mode)
+    fast = fast_loop.simulate_impulse_fast(rig, mode, weights, duration_s=2.0, plant="linear")
+    ref = simulate_impulse(rig, mode, weights, duration_s=2.0, plant="linear",
+                           mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS)
+    for name in ("y", "stroke", "base_position", "coil_voltage", "base_voltage", "coil_demand", "base_demand"):
+        a, b = fast.series[name], ref.series[name]
+        assert np.all(np.abs(a - b) <= RELATIVE * np.abs(b) + RELATIVE * np.max(np.abs(b))), name
+    assert fast.metrics["peak_vm_demand_v"] == pytest.approx(ref.metrics["peak_vm_demand_v"], rel=RELATIVE)
+
+
+def _within(metric, fast, ref):
+    if metric == "settling_s":
+        return abs(fast - ref) <= SETTLING_TOLERANCE_S
+    if metric == "end_stop_steps":
+        return abs(fast - ref) <= max(2, 0.05 * ref)
+    return abs(fast - ref) <= ULP_TOLERANCE[metric] * abs(ref)
+
+
+def test_non_linear_metrics_and_events_agree_with_the_reference(tmp_path):
+    """Ten cases of the ensemble's family over the five designs (friction and strike varied)."""
+    samples = sample_cases(2, seed=3)
+    agreeing_events = 0
+    total = 0
+    for mode in MODES:
+        variant = Variant(mode, mode, default_weights(mode))
+        for sample in samples:
+            case = sample.case(variant, tmp_path, 3.0)
+            fast, fast_run_events = fast_events(case)
+            ref, ref_events = reference_events(case, mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS)
+            assert ref_events, "the reference logged no constraint event (the strike must break the slide free)"
+            for metric in (*ULP_TOLERANCE, "settling_s", "end_stop_steps"):
+                assert _within(metric, fast.metrics[metric], ref.metrics[metric]), (
+                    f"{mode} case {sample.index}: {metric} fast {fast.metrics[metric]!r} ref {ref.metrics[metric]!r}")
+            agreeing_events += fast_run_events == ref_events
+            total += 1
+    assert agreeing_events >= EVENT_AGREEMENT * total, f"events agree in {agreeing_events} of {total} cases"
+
+
+@pytest.mark.slow
+def test_ensemble_bands_agree_within_the_bootstrap_interval():
+    """The bands of the five designs over 20 cases: the fast loop's p10, median and p90 of every
+    band metric inside the reference's 95 % bootstrap interval (2000 resamples)."""
+    variants = [Variant(m, m, default_weights(m)) for m in MODES]
+    fast = run_ensemble(variants, 20, seed=0, jobs=1, progress=False)
+    ref = run_ensemble(variants, 20, seed=0, jobs=1, progress=False, reference_loop=True)
+    rng = np.random.default_rng(0)
+    outside = []
+    for v in variants:
+        for metric in BAND_METRICS:
+            r = np.array([m[metric] for m in ref.metrics[v.label]], float)
+            f = np.array([m[metric] for m in fast.metrics[v.label]], float)
+            boot = np.quantile(r[rng.integers(0, r.size, (2000, r.size))], (0.1, 0.5, 0.9), axis=1)
+            lo, hi = np.quantile(boot, 0.025, axis=1), np.quantile(boot, 0.975, axis=1)
+            value = np.quantile(f, (0.1, 0.5, 0.9))
+            for q, x, a, b in zip(("p10", "median", "p90"), value, lo, hi):
+                if not (a - 1e-12 * abs(a) <= x <= b + 1e-12 * abs(b)):
+                    outside.append(f"{v.label} {metric} {q}: {x:.6g} not in [{a:.6g}, {b:.6g}]")
+    assert outside == []
+
+
+def test_unsupported_cases_run_on_the_reference_and_are_counted(monkeypatch):
+    case = paper_case("mmam", duration_s=1.0)
+    monkeypatch.setattr(fast_loop, "_prepare", _raise_unsupported)
+    fast_loop.FALLBACKS.clear()
+    run = fast_loop.run_case_fast(case)
+    assert fast_loop.FALLBACKS == {"plant: hold_base / hold_housing": 1}
+    fast_loop.FALLBACKS.clear()
+    np.testing.assert_array_equal(run.series["y"], closed_loop.run_case(case).series["y"])
+
+
+def _raise_unsupported(*_args, **_kwargs):
+    raise fast_loop.FastLoopUnsupported("plant: hold_base / hold_housing")
+
+
+def test_without_numba_the_fast_loop_says_what_to_do(monkeypatch):
+    monkeypatch.setitem(sys.modules, "numba", None)
+    reason = fast_loop.available()
+    assert reason is not None and "--reference-loop" in reason
+    with pytest.raises(fast_loop.ExperimentError, match="needs numba"):
+        fast_loop.run_case_fast(paper_case("mmam", duration_s=1.0))
+
+
+def test_mpc_iteration_budget_is_validated():
+    from mmam_controller.design import DesignError
+    from mmam_controller.mpc import MpcSettings
+    assert MpcSettings(budget_iterations=50).budget_iterations == 50
+    with pytest.raises(DesignError, match="budget_iterations"):
+        MpcSettings(budget_iterations=0)
+
+
+def test_the_kernel_does_not_contract_to_fma():
+    """No fastmath, and LLVM keeps a * b + c as two roundings (no vfmadd in the machine code)."""
+    fast_loop.warm_up()
+    compiled = [f for f in vars(fast_kernel).values() if hasattr(f, "inspect_asm") and f.signatures]
+    assert fast_kernel.run_steps in compiled
+    for function in compiled:
+        assert not function.targetoptions.get("fastmath"), function.__name__
+        asm = "\n".join(function.inspect_asm().values())
+        assert asm and not re.search(r"\bvfn?m(add|sub)\d*[ps][sd]\b", asm), f"{function.__name__} contracts to FMA"
+
+
+def test_the_compile_cache_is_used_by_a_second_process(tmp_path):
+    """A second interpreter loads the kernel from numba's cache instead of compiling it again."""
+    code = ("import time; from mmam_experiments import fast_loop, fast_kernel; t = time.perf_counter(); "
+            "fast_loop.warm_up(); print(len(fast_kernel.run_steps.stats.cache_hits), time.perf_counter() - t)")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=240)
+    done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=240)
+    hits, _seconds = done.stdout.split()
+    assert int(hits) >= 1, done.stdout
+
+
+def test_sweep_tools_take_the_standard_reference_loop_option():
+    from mmam_common.cli import STANDARD_OPTIONS
+    from mmam_experiments.studies import ensemble, pareto_tune, step_experiment, stroke_aware_grid
+    text = STANDARD_OPTIONS["reference_loop"].help
+    for module in (ensemble, pareto_tune, step_experiment, stroke_aware_grid):
+        parser = module.build_parser()
+        action = next(a for a in parser._actions if "--reference-loop" in a.option_strings)
+        assert action.help == text
+        assert parser.parse_args(["--reference-loop"]).reference_loop is True
+
+
+def test_a_mode_case_finishes_in_fewer_steps_than_it_has(tmp_path):
+    # Guard of the kernel's step count: rows t_0 .. the first t_k >= the duration, as run_case.
+    case = ImpulseCase(mode="mmam", weights=default_weights("mmam"), duration_s=0.0031, strike_time_s=0.001)
+    fast = fast_loop.run_case_fast(case)
+    ref = closed_loop.run_case(case)
+    assert fast.series["t"].size == ref.series["t"].size == math.ceil(0.0031 / 0.002) + 1
