@@ -30,8 +30,8 @@ from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
 from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import EngageGate, Measurement
-from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_controller.mpc import StrokeAwareController
+from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_controller.reference import Reference, SetpointSchedule
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
 from mmam_experiments.analysis import Series, compute_metrics

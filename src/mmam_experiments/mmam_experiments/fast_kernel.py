@@ -219,8 +219,8 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
     total = work[1]
     targets = work[2]
     scratch = work[3]
-    z0 = work[4]
-    z = work[5]
+    z0 = np.empty(n2)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
+    z = np.empty(n2)
     done = 0
     while done < n_sub:
         m = n_sub - done

@@ -15,7 +15,8 @@ over the same seeded family of N cases (:func:`sample_cases`):
 * fresh seeds of the LVDT, accelerometer and vision noise,
 
 on the non-linear closed loop of the node cores (:mod:`mmam_experiments.closed_loop`, the
-graph's numbers; compiled, :mod:`mmam_experiments.fast_loop`, unless ``--reference-loop``), on every core (``multiprocessing``), with a progress bar. It reports, for
+graph's numbers; compiled, :mod:`mmam_experiments.fast_loop`, unless ``--reference-loop``), on every
+core (``multiprocessing``), with a progress bar. It reports, for
 every metric, the median and the 10-90 % band over the family, and the same for the ratios
 between variants, sample by sample (the paper's "2.5 times better" is ``base_integral`` over
 ``mmam``). ``--graph N`` also runs the first N cases of each variant through the six-process
@@ -54,9 +55,9 @@ from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
+from mmam_experiments import fast_loop
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
-from mmam_experiments import fast_loop
 from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = [

@@ -49,8 +49,8 @@ from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_controller.reference import Reference, check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band, save_figure
-from mmam_experiments.fast_loop import run_sweep_case
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import run_sweep_case
 from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
 
