@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from mmam_common.cli import number_in, range_text, spec_type
-from mmam_common.rig.params import AMPLIFIERS, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import AMPLIFIERS, FAST_SAFE_LOADER, default_rig_file, load_rig_parameters
 from mmam_common.rig.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
 from mmam_common.rig.validation import ParameterError, check_number
 from mmam_common.ros import topics
@@ -238,7 +238,7 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
         ``path``.
     """
     source = Path(source) if source is not None else default_rig_file()
-    document = yaml.safe_load(source.read_text(encoding="utf-8"))
+    document = yaml.load(source.read_text(encoding="utf-8"), Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
     for key, factor in (("stiction", stiction_factor), ("coulomb_friction", coulomb_factor)):
         if not (math.isfinite(factor) and factor >= 0):
             raise ParameterError(f"{key} factor: {factor!r} must be finite and >= 0")
@@ -254,7 +254,8 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("# Rig variant written by mmam_experiments (slide friction scaled, amplifier set).\n"
-                    + yaml.safe_dump(document, sort_keys=False, width=200), encoding="utf-8")
+                    + yaml.dump(document, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False,
+                                width=200), encoding="utf-8")
     load_rig_parameters(path)
     return path
 

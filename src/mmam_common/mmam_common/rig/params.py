@@ -358,6 +358,11 @@ def default_rig_file() -> Path:
     return default_config_dir() / "rig.yaml"
 
 
+FAST_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader where PyYAML has it (the same documents, several times faster: the ensemble
+reads a rig variant per case), else the pure-Python one."""
+
+
 def load_rig_document(path: str | os.PathLike[str] | None = None) -> tuple[Any, Path]:
     """Read a rig parameter YAML file; returns ``(parsed document, file)``.
 
@@ -372,7 +377,10 @@ def load_rig_document(path: str | os.PathLike[str] | None = None) -> tuple[Any, 
     except OSError as exc:
         raise ParameterError(f"rig parameters: cannot read {file}: {exc.strerror}") from None
     try:
-        return yaml.safe_load(text), file
+        try:
+            return yaml.load(text, Loader=FAST_SAFE_LOADER), file  # noqa: S506 - a safe loader
+        except yaml.YAMLError:
+            return yaml.safe_load(text), file  # the pure-Python parser's own message, below
     except yaml.YAMLError as exc:
         # One line: the parser's own message spans several (context, snippet, caret).
         mark = getattr(exc, "problem_mark", None)
