@@ -41,7 +41,7 @@ from mmam_plant_sim.node_params import ACCEL_PARAMS, NONLINEARITIES, PLANT_PARAM
 from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, PeriodMeanAcceleration, VisionCamera
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
-__all__ = ["CaseRun", "run_case"]
+__all__ = ["CaseRun", "case_values", "run_case"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +69,19 @@ def _stamp_s(t_ns: int) -> float:
     return int(sec) + int(nanosec) * 1e-9  # as analysis._stamp_s reads a message stamp
 
 
+def case_values(case: ImpulseCase) -> tuple[dict[str, Any], ...]:
+    """The validated parameter values of the plant, accelerometer, vision, estimator and controller
+    nodes for ``case`` (as each node validates its own); ValueError on an accelerometer decimation
+    other than 1, which the closed loop does not run."""
+    params = node_parameters(case, separate_processes=False)
+    values = (validate_values(PLANT_PARAMS, params["plant"]), validate_values(ACCEL_PARAMS, params["accelerometer"]),
+              validate_values(VISION_PARAMS, params["vision"]), validate_values(ESTIMATOR_PARAMS, params["estimator"]),
+              validate_values(CONTROLLER_PARAMS, params["controller"]))
+    if values[1]["decimation"] != 1:
+        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
+    return values
+
+
 def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
              setpoints: Sequence[tuple[int, Reference]] = (), mpc_budget_iterations: int | None = None,
              plant_class: Callable[..., PlantSimulator] = PlantSimulator) -> CaseRun:
@@ -92,13 +105,7 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
         Makes the plant (``PlantSimulator``'s arguments); the fast loop's agreement checks pass
         one that logs the constraint events (:mod:`mmam_experiments.loop_events`).
     """
-    params = node_parameters(case, separate_processes=False)
-    pv = validate_values(PLANT_PARAMS, params["plant"])
-    av = validate_values(ACCEL_PARAMS, params["accelerometer"])
-    vv = validate_values(VISION_PARAMS, params["vision"])
-    ev = validate_values(ESTIMATOR_PARAMS, params["estimator"])
-    cv = validate_values(CONTROLLER_PARAMS, params["controller"])
-
+    pv, av, vv, ev, cv = case_values(case)
     rig = load_rig_parameters(pv["rig_file"] or None)
     period_ns = check_period(pv["period_s"])
     options = NonlinearOptions(**{name: pv[name] for name in NONLINEARITIES})
@@ -112,8 +119,6 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
     encoder = Encoder(counts_per_rev=pv["encoder_counts_per_rev"])
     accelerometer = Accelerometer(noise_std=av["noise_std"], bias=av["bias"], seed=av["seed"])
     period_mean = PeriodMeanAcceleration() if av["sampling"] == "period_mean" else None
-    if av["decimation"] != 1:
-        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
     camera = VisionCamera(period_ns=vv["period_steps"] * check_period(vv["period_s"]), noise_std=vv["noise_std"],
                           latency_ns=s_to_ns(vv["latency_s"]), dropout_probability=vv["dropout_probability"],
                           seed=vv["seed"])

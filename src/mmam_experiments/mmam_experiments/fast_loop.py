@@ -37,7 +37,7 @@ import dataclasses
 import functools
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,21 +45,20 @@ import numpy as np
 
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
-from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController
 from mmam_controller.design import LqrWeights
 from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
 from mmam_controller.mpc import StrokeAwareController
-from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
+from mmam_controller.node_params import design_from_values
 from mmam_controller.reference import Reference, SetpointSchedule
-from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
+from mmam_estimator.core import EstimatorCore
 from mmam_experiments.analysis import compute_metrics
-from mmam_experiments.case import ImpulseCase, node_parameters
-from mmam_experiments.closed_loop import CaseRun, run_case
+from mmam_experiments.case import ImpulseCase
+from mmam_experiments.closed_loop import CaseRun, case_values, run_case
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.simulation import ImpulseRun, plant_options
 from mmam_plant_sim.lockstep import ForceSchedule, check_period, make_pulse
-from mmam_plant_sim.node_params import ACCEL_PARAMS, NONLINEARITIES, PLANT_PARAMS, VISION_PARAMS
+from mmam_plant_sim.node_params import NONLINEARITIES
 from mmam_plant_sim.sensors import Encoder
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
@@ -160,12 +159,7 @@ def _plant_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, c
     # Friction is not in any matrix: one bundle serves every friction variant of a rig.
     key = repr((dataclasses.replace(rig, stiction=0.0, coulomb_friction=0.0), n_modes, options, clamp,
                 float(period_s).hex()))
-    hit = _BUNDLES.get(key)
-    if hit is None:
-        if len(_BUNDLES) > 32:
-            _BUNDLES.clear()
-        hit = _BUNDLES[key] = _build_bundle(rig, n_modes, options, clamp, period_s)
-    return hit
+    return _cached(_BUNDLES, key, lambda: _build_bundle(rig, n_modes, options, clamp, period_s), size=32)
 
 
 _BUNDLES: dict[str, _PlantBundle] = {}
@@ -239,14 +233,18 @@ def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, c
 _CONTROLLERS: dict[str, LqrController] = {}
 
 
-def _controller(rig: RigParameters, values: dict[str, Any]) -> LqrController:
-    key = repr((rig, sorted(values.items())))
-    hit = _CONTROLLERS.get(key)
+def _cached(store: dict[str, Any], key: str, build: Callable[[], Any], size: int = 64) -> Any:
+    """``store[key]``, built once per process (the store is emptied when it holds ``size``)."""
+    hit = store.get(key)
     if hit is None:
-        if len(_CONTROLLERS) > 64:
-            _CONTROLLERS.clear()
-        hit = _CONTROLLERS[key] = design_from_values(rig, values)
+        if len(store) >= size:
+            store.clear()
+        hit = store[key] = build()
     return hit
+
+
+def _controller(rig: RigParameters, values: dict[str, Any]) -> LqrController:
+    return _cached(_CONTROLLERS, repr((rig, sorted(values.items()))), lambda: design_from_values(rig, values))
 
 
 @functools.lru_cache(maxsize=16)
@@ -337,13 +335,7 @@ _ESTIMATORS: dict[str, np.ndarray] = {}
 
 
 def _estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray:
-    key = repr((sorted(ev.items()), period_ns))
-    hit = _ESTIMATORS.get(key)
-    if hit is None:
-        if len(_ESTIMATORS) > 64:
-            _ESTIMATORS.clear()
-        hit = _ESTIMATORS[key] = _build_estimator_constants(ev, period_ns)
-    return hit
+    return _cached(_ESTIMATORS, repr((sorted(ev.items()), period_ns)), lambda: _build_estimator_constants(ev, period_ns))
 
 
 def _build_estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray:
@@ -363,14 +355,7 @@ def _build_estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray
 
 def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
              setpoints: Sequence[tuple[int, Reference]], mpc_budget_iterations: int | None) -> _Case:
-    params = node_parameters(case, separate_processes=False)
-    pv = validate_values(PLANT_PARAMS, params["plant"])
-    av = validate_values(ACCEL_PARAMS, params["accelerometer"])
-    vv = validate_values(VISION_PARAMS, params["vision"])
-    ev = validate_values(ESTIMATOR_PARAMS, params["estimator"])
-    cv = validate_values(CONTROLLER_PARAMS, params["controller"])
-    if av["decimation"] != 1:
-        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
+    pv, av, vv, ev, cv = case_values(case)
     if pv["hold_base"] or pv["hold_housing"]:
         raise FastLoopUnsupported("plant: hold_base / hold_housing")
     if av["sampling"] != "instantaneous":
