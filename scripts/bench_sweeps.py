@@ -2,7 +2,7 @@
 """Benchmark of the sweeps (not a test): the reference closed loop, the fast loop, the bound.
 
 Measures, in one run and single-threaded (``--jobs 1`` everywhere), so the ratios hold on any
-machine (docs/benchmarks.md, "Fast loop"):
+machine (docs/benchmarks.md, "The sweeps"):
 
 * the demo's ensemble: its five designs (base, base_integral, mmam with the paper's weights,
   base_integral and mmam with ``--tune``'s) over the family's 50 cases of 5 s, 250 runs, on the

@@ -255,8 +255,8 @@ STANDARD_OPTIONS: dict[str, StandardOption] = {
                           lambda default: {"default": default, "metavar": "DIR"}),
     "quiet": StandardOption("--quiet", "no progress output on stderr", lambda _default: {"action": "store_true"}),
     "reference_loop": StandardOption(
-        "--reference-loop", "run every case on the reference closed loop (closed_loop.run_case, Python, about "
-        "100 times slower) instead of the compiled fast loop: for checking (docs/benchmarks.md, \"Fast loop\")",
+        "--reference-loop", "run every case on the reference closed loop (closed_loop.run_case, Python, tens of "
+        "times slower) instead of the compiled fast loop: for checking (docs/benchmarks.md, \"The sweeps\")",
         lambda _default: {"action": "store_true"}),
     # Later standard options go here, declared once for every tool: the scale-out issue's --cluster.
 }

@@ -17,7 +17,7 @@ the run with :data:`UNSUPPORTED` so that the caller runs the reference loop inst
 
 Round-off: the kernel sums dot products in index order without FMA (no fastmath; checked by
 ``test_fast_loop``); numpy's BLAS sums in its own order (and with FMA on some CPUs), so the two
-loops differ in the last bits, and only there (docs/benchmarks.md, "Fast loop").
+loops differ in the last bits, and only there (docs/benchmarks.md, "The sweeps").
 """
 
 from __future__ import annotations
@@ -704,7 +704,7 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
 @njit(cache=True)
 def bare_bound(n_steps, n_sub, phi_t, gamma_t, forces, kalman, gain, z0):
     """The bare arithmetic bound: a closed loop with ``n_sub`` exact ZOH sub-steps per step, a
-    two-state Kalman update and a gain row, and no events (docs/benchmarks.md, "Fast loop").
+    two-state Kalman update and a gain row, and no events (docs/benchmarks.md, "The sweeps").
 
     phi_t, gamma_t : (2 n_g, 2 n_g), (n_g, 2 n_g): one sub-step's transition, transposed.
     Returns a checksum (so the work cannot be optimized away).

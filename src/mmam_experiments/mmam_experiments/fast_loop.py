@@ -1,8 +1,8 @@
 """The fast closed loop of the sweeps: :func:`mmam_experiments.closed_loop.run_case` compiled.
 
 Pure module (numpy, numba; no rclpy). :func:`run_case_fast` takes what ``run_case`` takes and
-returns the same :class:`~mmam_experiments.closed_loop.CaseRun` (series and metrics), 100 times
-faster or more (docs/benchmarks.md, "Fast loop"). It is built from the reference's own objects,
+returns the same :class:`~mmam_experiments.closed_loop.CaseRun` (series and metrics), tens of times
+faster (docs/benchmarks.md, "The sweeps"). It is built from the reference's own objects,
 so that there is one definition of the physics:
 
 * the plant: a ``PlantSimulator`` of the case gives its constraint sets
