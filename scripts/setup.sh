@@ -164,4 +164,9 @@ else
         --cmake-args "-DPython3_EXECUTABLE=$PY" -DBUILD_TESTING=OFF
     echo "$h" >install/.mmam-build-hash
 fi
+# The sweeps' compiled loop (mmam_experiments.fast_loop, numba): compile it into its cache once here,
+# so that no test, demo or sweep pays the compile (16 s quiet, minutes on a loaded machine). A no-op
+# when the cache is current (it loads in about a second).
+run_step fast_loop "compiling the sweeps' fast loop (numba cache)" \
+    bash -c 'set +u; source install/setup.bash; exec "$0" -c "from mmam_experiments import fast_loop; fast_loop.warm_up()"' "$PY"
 say "done ($MODE). Source scripts/env.sh to use the workspace."

@@ -193,6 +193,7 @@ def test_non_linear_metrics_and_events_agree_with_the_reference(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # 50 reference runs
 def test_ensemble_bands_agree_within_the_bootstrap_interval():
     """The bands of the five designs over 10 cases: the fast loop's p10, median and p90 of every
     band metric inside the reference's 95 % bootstrap interval (2000 resamples)."""
@@ -258,6 +259,7 @@ print(json.dumps({"compiled": [f.__name__ for f in compiled], "fma": fma, "fastm
 
 @pytest.mark.graph
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # a compile in a fresh cache: 16 s quiet, minutes on a loaded machine
 def test_the_kernel_does_not_contract_to_fma(tmp_path):
     """No fastmath, and LLVM keeps a * b + c as two roundings: no vfmadd in the machine code.
     (A fresh cache directory: numba cannot show the machine code of a function loaded from its cache.)"""
@@ -271,6 +273,7 @@ def test_the_kernel_does_not_contract_to_fma(tmp_path):
 
 @pytest.mark.graph
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_the_compile_cache_is_used_by_a_second_process(tmp_path):
     """A second interpreter loads the kernel from numba's cache instead of compiling it again."""
     code = ("from mmam_experiments import fast_loop, fast_kernel; fast_loop.warm_up(); "
