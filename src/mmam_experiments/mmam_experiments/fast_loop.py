@@ -95,7 +95,7 @@ def _kernel() -> Any:
     reason = available()
     if reason is not None:
         raise ExperimentError(reason)
-    from mmam_experiments import fast_kernel
+    import mmam_experiments.fast_kernel as fast_kernel  # deferred: numba loads only when a case runs
     return fast_kernel
 
 

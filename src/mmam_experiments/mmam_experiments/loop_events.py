@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from mmam_experiments import fast_kernel, fast_loop
+import mmam_experiments.fast_kernel as fast_kernel
+import mmam_experiments.fast_loop as fast_loop
 from mmam_experiments.case import ImpulseCase
 from mmam_experiments.closed_loop import CaseRun, run_case
 from mmam_plant_sim.simulator import PlantSimulator

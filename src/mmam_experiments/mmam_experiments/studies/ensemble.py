@@ -55,9 +55,9 @@ from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights
 from mmam_controller.designs import DESIGN_NAMES, default_weights
-from mmam_experiments import fast_loop
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
+from mmam_experiments.fast_loop import run_sweep_case, warm_up
 from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = [
@@ -209,7 +209,7 @@ class EnsembleResult:
 def _run_core(task: tuple[Variant, CaseSample, str, float], *, reference_loop: bool = False
               ) -> tuple[str, int, dict[str, Any]]:
     variant, sample, rig_dir, duration_s = task
-    run = fast_loop.run_sweep_case(sample.case(variant, Path(rig_dir), duration_s), reference_loop=reference_loop)
+    run = run_sweep_case(sample.case(variant, Path(rig_dir), duration_s), reference_loop=reference_loop)
     return variant.label, sample.index, run.metrics
 
 
@@ -302,7 +302,7 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
         run_one = runner or functools.partial(_run_core, reference_loop=reference_loop)
         if not reference_loop:
             # Compile (or load) the kernel and design each variant once here, before the workers fork.
-            fast_loop.warm_up([samples[0].case(v, rig_dir, duration_s) for v in variants])
+            warm_up([samples[0].case(v, rig_dir, duration_s) for v in variants])
         for label, index, metrics in parallel_map(run_one, tasks, jobs=jobs, label="ensemble", progress=progress):
             results[label][index] = metrics
         result = EnsembleResult(list(variants), samples, {k: list(v) for k, v in results.items()})  # type: ignore[arg-type]
