@@ -195,8 +195,11 @@ def test_non_linear_metrics_and_events_agree_with_the_reference(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # 50 reference runs
 def test_ensemble_bands_agree_within_the_bootstrap_interval():
-    """The bands of the five designs over 10 cases: the fast loop's p10, median and p90 of every
-    band metric inside the reference's 95 % bootstrap interval (2000 resamples)."""
+    """The bands of the five designs over 10 cases: for the 10 %, median and 90 % of every band
+    metric, the 95 % paired-bootstrap interval (2000 resamples of the cases) of fast minus reference
+    contains 0: the loops' bands differ by no more than their sampling error. (A paired bootstrap:
+    the two loops run the same cases; an interval of the reference's own quantile alone cannot reach
+    past its sample's extremes, which a tail quantile of 10 cases sits on.)"""
     variants = [Variant(m, m, default_weights(m)) for m in MODES]
     fast = run_ensemble(variants, 10, seed=0, jobs=1, progress=False)
     ref = run_ensemble(variants, 10, seed=0, jobs=1, progress=False, reference_loop=True)
@@ -206,12 +209,13 @@ def test_ensemble_bands_agree_within_the_bootstrap_interval():
         for metric in BAND_METRICS:
             r = np.array([m[metric] for m in ref.metrics[v.label]], float)
             f = np.array([m[metric] for m in fast.metrics[v.label]], float)
-            boot = np.quantile(r[rng.integers(0, r.size, (2000, r.size))], (0.1, 0.5, 0.9), axis=1)
-            lo, hi = np.quantile(boot, 0.025, axis=1), np.quantile(boot, 0.975, axis=1)
-            value = np.quantile(f, (0.1, 0.5, 0.9))
-            for q, x, a, b in zip(("p10", "median", "p90"), value, lo, hi):
-                if not (a - 1e-12 * abs(a) <= x <= b + 1e-12 * abs(b)):
-                    outside.append(f"{v.label} {metric} {q}: {x:.6g} not in [{a:.6g}, {b:.6g}]")
+            idx = rng.integers(0, r.size, (2000, r.size))
+            diff = np.quantile(f[idx], (0.1, 0.5, 0.9), axis=1) - np.quantile(r[idx], (0.1, 0.5, 0.9), axis=1)
+            lo, hi = np.quantile(diff, 0.025, axis=1), np.quantile(diff, 0.975, axis=1)
+            slack = 1e-9 * np.max(np.abs(r)) + 1e-15
+            for q, a, b in zip(("p10", "median", "p90"), lo, hi):
+                if not (a - slack <= 0.0 <= b + slack):
+                    outside.append(f"{v.label} {metric} {q}: fast - reference in [{a:.3g}, {b:.3g}]")
     assert outside == []
 
 
