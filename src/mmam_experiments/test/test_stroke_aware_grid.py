@@ -38,7 +38,7 @@ def test_a_design_that_does_not_exist_is_an_infeasible_row():
 def test_a_tiny_grid_on_the_linear_plant():
     """Two sets, then two around the better one (1 s window). Where the MPC never had to solve,
     stroke_aware is the LQR bit for bit (test_mpc), so that row's rms is the mmam LQR's on the
-    same strike and window: the grid's runs are the stated ones."""
+    same strike and window: the grid's runs are the stated ones (on the fast loop, to 1e-12)."""
     from mmam_experiments.simulation import simulate_impulse
 
     result = grid.run_grid(window_s=1.0, jobs=1, progress=False, grid_1={"r2": (W.r2, 3e-3)},
@@ -56,7 +56,9 @@ def test_a_tiny_grid_on_the_linear_plant():
     for r in unconstrained:
         lqr = simulate_impulse(rig, "mmam", LqrWeights(**r["weights"]), strike_time_s=0.5, duration_s=1.5,
                                plant="linear")
-        assert r["rms_y_m"] == lqr.metrics["rms_y_m"] and r["peak_stroke_m"] == lqr.metrics["peak_stroke_m"]
+        # The grid runs on the fast loop: the reference's numbers to its stated 1e-12 (test_fast_loop).
+        assert r["rms_y_m"] == pytest.approx(lqr.metrics["rms_y_m"], rel=1e-12)
+        assert r["peak_stroke_m"] == pytest.approx(lqr.metrics["peak_stroke_m"], rel=1e-12)
     for r in rows_1 + rows_2:
         assert r["feasible"] == (r["peak_stroke_m"] <= rig.stroke_limit and r["fallbacks"] == 0)
 

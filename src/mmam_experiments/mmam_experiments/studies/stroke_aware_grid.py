@@ -82,11 +82,13 @@ def grid_sets(base: LqrWeights, grid: Mapping[str, Sequence[float]]) -> list[Lqr
             for values in itertools.product(*(grid[name] for name in names))]
 
 
-def evaluate_set(task: tuple[int, LqrWeights, float, float, str, bool]) -> dict[str, Any]:
+def evaluate_set(task: tuple[Any, ...]) -> dict[str, Any]:
     """One set: ``stroke_aware`` with these weights after a strike of ``impulse_Ns`` (task:
-    index, weights, impulse [N s], window [s], plant, reference loop). Module-level for the worker pool."""
+    index, weights, impulse [N s], window [s], plant[, reference loop: default False, the fast
+    loop]). Module-level for the worker pool."""
 
-    index, weights, impulse_Ns, window_s, plant, reference_loop = task
+    index, weights, impulse_Ns, window_s, plant, *rest = task
+    reference_loop = bool(rest[0]) if rest else False
     rig = load_rig_parameters()
     row: dict[str, Any] = {"index": index, "weights": weights.as_dict()}
     try:
