@@ -21,7 +21,7 @@ in-process graph, which is what lets the ensemble run the non-linear plant many 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,6 +30,7 @@ from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
 from mmam_common.rig.validation import validate_values
 from mmam_controller.controller import EngageGate, Measurement
+from mmam_controller.mpc import StrokeAwareController
 from mmam_controller.node_params import CONTROLLER_PARAMS, design_from_values
 from mmam_controller.reference import Reference, SetpointSchedule
 from mmam_estimator.core import ESTIMATOR_PARAMS, EstimatorCore
@@ -40,7 +41,7 @@ from mmam_plant_sim.node_params import ACCEL_PARAMS, NONLINEARITIES, PLANT_PARAM
 from mmam_plant_sim.sensors import Accelerometer, Encoder, Lvdt, PeriodMeanAcceleration, VisionCamera
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
-__all__ = ["CaseRun", "run_case"]
+__all__ = ["CaseRun", "case_values", "run_case"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,8 +69,22 @@ def _stamp_s(t_ns: int) -> float:
     return int(sec) + int(nanosec) * 1e-9  # as analysis._stamp_s reads a message stamp
 
 
+def case_values(case: ImpulseCase) -> tuple[dict[str, Any], ...]:
+    """The validated parameter values of the plant, accelerometer, vision, estimator and controller
+    nodes for ``case`` (as each node validates its own); ValueError on an accelerometer decimation
+    other than 1, which the closed loop does not run."""
+    params = node_parameters(case, separate_processes=False)
+    values = (validate_values(PLANT_PARAMS, params["plant"]), validate_values(ACCEL_PARAMS, params["accelerometer"]),
+              validate_values(VISION_PARAMS, params["vision"]), validate_values(ESTIMATOR_PARAMS, params["estimator"]),
+              validate_values(CONTROLLER_PARAMS, params["controller"]))
+    if values[1]["decimation"] != 1:
+        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
+    return values
+
+
 def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
-             setpoints: Sequence[tuple[int, Reference]] = ()) -> CaseRun:
+             setpoints: Sequence[tuple[int, Reference]] = (), mpc_budget_iterations: int | None = None,
+             plant_class: Callable[..., PlantSimulator] = PlantSimulator) -> CaseRun:
     """Run ``case`` in closed loop, as the lockstep graph would (module docstring).
 
     Parameters
@@ -82,18 +97,19 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
         End-point setpoints by stamp [ns], as ``mmam/setpoint`` messages the controller node
         received before the run (each applies from the step stamped at or after it; checked
         by the caller, :func:`mmam_controller.reference.check_setpoint`). None: 0.
+    mpc_budget_iterations : int, optional
+        ``stroke_aware``: the QP's budget in NNLS iterations instead of the wall-clock budget
+        (``MpcSettings.budget_iterations``; the sweeps pass
+        :data:`mmam_experiments.fast_loop.SWEEP_MPC_ITERATIONS`, in both loops).
+    plant_class : callable
+        Makes the plant (``PlantSimulator``'s arguments); the fast loop's agreement checks pass
+        one that logs the constraint events (:mod:`mmam_experiments.loop_events`).
     """
-    params = node_parameters(case, separate_processes=False)
-    pv = validate_values(PLANT_PARAMS, params["plant"])
-    av = validate_values(ACCEL_PARAMS, params["accelerometer"])
-    vv = validate_values(VISION_PARAMS, params["vision"])
-    ev = validate_values(ESTIMATOR_PARAMS, params["estimator"])
-    cv = validate_values(CONTROLLER_PARAMS, params["controller"])
-
+    pv, av, vv, ev, cv = case_values(case)
     rig = load_rig_parameters(pv["rig_file"] or None)
     period_ns = check_period(pv["period_s"])
     options = NonlinearOptions(**{name: pv[name] for name in NONLINEARITIES})
-    simulator = PlantSimulator(rig, n_modes=pv["n_modes"], options=options,
+    simulator = plant_class(rig, n_modes=pv["n_modes"], options=options,
                                clamp_proof_mass=pv["clamp_proof_mass"], hold_base=pv["hold_base"])
     stepper = PlantStepper(simulator, period_ns, stop_after_ns=s_to_ns(pv["stop_after_s"]))
     if pv["strike_time_s"] >= 0:
@@ -103,13 +119,13 @@ def run_case(case: ImpulseCase, *, controller_rig: RigParameters | None = None,
     encoder = Encoder(counts_per_rev=pv["encoder_counts_per_rev"])
     accelerometer = Accelerometer(noise_std=av["noise_std"], bias=av["bias"], seed=av["seed"])
     period_mean = PeriodMeanAcceleration() if av["sampling"] == "period_mean" else None
-    if av["decimation"] != 1:
-        raise ValueError("accelerometer decimation: the closed loop runs 1 (every step) only")
     camera = VisionCamera(period_ns=vv["period_steps"] * check_period(vv["period_s"]), noise_std=vv["noise_std"],
                           latency_ns=s_to_ns(vv["latency_s"]), dropout_probability=vv["dropout_probability"],
                           seed=vv["seed"])
     estimator = EstimatorCore(ev)
     controller = design_from_values(controller_rig or load_rig_parameters(cv["rig_file"] or None), cv)
+    if mpc_budget_iterations is not None and isinstance(controller, StrokeAwareController):
+        controller.mpc.settings = dataclasses.replace(controller.mpc.settings, budget_iterations=mpc_budget_iterations)
     gate = EngageGate(cv["engage_position_std"])
     schedule = SetpointSchedule()
     for stamp_ns, reference in setpoints:

@@ -42,6 +42,7 @@ from mmam_controller.controller import CONTROL_PERIOD_S
 from mmam_controller.design import with_units
 from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import simulate_impulse_fast
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import parallel_map, sample_cases
 from mmam_plant_sim.model import build_linear_model, discretize
@@ -384,12 +385,15 @@ def solve_rejection_bound(
 
 
 def lqr_on_bound_plant(rig: RigParameters, mode: str, weights: Any, impulse_Ns: float, horizon_s: float,
-                       strike_time_s: float = 0.5, weight_units: str | None = None) -> dict[str, FloatArray]:
+                       strike_time_s: float = 0.5, weight_units: str | None = None,
+                       reference_loop: bool = False) -> dict[str, FloatArray]:
     """The LQR's post-strike samples (``t`` from the strike, ``y``, ``stroke``, ``V_m``, ``V_b``) on
-    the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`),
+    the linear plant core with ideal sensors (:func:`mmam_experiments.simulation.simulate_impulse`;
+    compiled, :func:`mmam_experiments.fast_loop.simulate_impulse_fast`, unless ``reference_loop``),
     the same window as the bound's. The weights carry their units (``weight_units`` is deprecated)."""
     weights = with_units(weights, weight_units, "lqr_on_bound_plant")
-    run = simulate_impulse(rig, mode, weights, impulse_Ns=impulse_Ns,
+    simulate = simulate_impulse if reference_loop else simulate_impulse_fast
+    run = simulate(rig, mode, weights, impulse_Ns=impulse_Ns,
                            strike_time_s=strike_time_s, duration_s=strike_time_s + horizon_s, plant="linear")
     s = run.series
     k0 = int(round(strike_time_s / CONTROL_PERIOD_S))
