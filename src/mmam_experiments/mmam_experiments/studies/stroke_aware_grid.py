@@ -30,7 +30,6 @@ r1 on V_m and r2 on V_b [1/V^2]); q1 = 1.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 import math
 from collections.abc import Mapping, Sequence
