@@ -27,8 +27,9 @@ stopped plant ignores. So the rule is the same for every per-step topic:
   otherwise); its spacing N T, the samples missing from its own grid over the run and samples
   off that grid are only reported as notes;
 * ``/mmam/beam`` (:data:`OPTIONAL_TOPICS`: the ``beam_view`` node's markers, recorded only
-  when asked, ~30 Hz of stamp time) is not a per-step topic: a bag with or without it is
-  complete alike; its count is a note.
+  when asked, ~30 Hz of stamp time) and ``/mmam/setpoint`` (recorded by default, sent only for
+  a move) are not per-step topics: a bag with or without them is complete alike; their counts
+  are notes.
 
 Whether a bag is a lockstep bag is decided from the data (:func:`check_completeness`):
 ``/mmam/truth`` must be there with at least 2 stamps, at least
@@ -89,9 +90,11 @@ PER_STEP_TOPICS = (
 )
 """Topics (as recorded, fully qualified) with one message stamped ``t_k`` per plant step."""
 
-OPTIONAL_TOPICS = ("/mmam/beam",)
+OPTIONAL_TOPICS = ("/mmam/beam", "/mmam/setpoint")
 """Topics (fully qualified) that a complete bag may or may not hold, and that are not per step:
-``/mmam/beam``, the drawing of the rig, decimated to ~30 Hz and recorded only when asked."""
+``/mmam/beam``, the drawing of the rig, decimated to ~30 Hz and recorded only when asked;
+``/mmam/setpoint``, recorded by default but sent only when someone asks for a move (none, one
+step, or a trajectory streamed every step ahead of time)."""
 
 MIN_ON_GRID_FRACTION = 0.9
 """Share of the ``/mmam/truth`` stamps that must lie on one grid for a bag to count as lockstep."""

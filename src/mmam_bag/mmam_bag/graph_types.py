@@ -23,6 +23,7 @@ GRAPH_TOPIC_TYPES: dict[str, str] = {
     topics.SENSOR_ACCEL: "mmam_msgs/msg/TipAcceleration",
     topics.SENSOR_VISION: "mmam_msgs/msg/VisionPosition",
     topics.ESTIMATE: "mmam_msgs/msg/EndPointEstimate",
+    topics.SETPOINT: "mmam_msgs/msg/Setpoint",
     topics.CONTROLLER_STATUS: "mmam_msgs/msg/ControllerStatus",
     topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     topics.BEAM: "visualization_msgs/msg/MarkerArray",

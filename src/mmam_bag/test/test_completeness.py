@@ -425,3 +425,23 @@ def test_mmam_beam_is_optional_and_not_per_step(tmp_path, capsys, drawings):
     assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
     assert "/mmam/beam" not in completeness["per_topic"]
     assert f"/mmam/beam: {drawings} messages (optional, not per step: not checked)" in completeness["notes"]
+
+
+@pytest.mark.parametrize("setpoints", [1, STEPS // 2])
+def test_mmam_setpoint_is_recorded_by_default_and_optional(tmp_path, capsys, setpoints):
+    # 1: a step; STEPS // 2: a trajectory streamed every step for half the run. Complete alike.
+    from mmam_bag.completeness import OPTIONAL_TOPICS
+    from mmam_common.ros import topics
+
+    assert topics.SETPOINT in topics.ALL_GRAPH_TOPICS  # the recorder's default list
+    assert "/mmam/setpoint" in OPTIONAL_TOPICS and "/mmam/setpoint" not in PER_STEP_TOPICS
+    extra = [(k * T + 100_000, "/mmam/setpoint", make_message("mmam_msgs/msg/Setpoint", k * T, position=0.01 * k))
+             for k in range(setpoints)]
+    bag = write_bag(tmp_path / "bag", graph_stamps(), extra=extra)
+    assert main([str(bag), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    completeness = report["completeness"]
+    assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
+    assert "/mmam/setpoint" not in completeness["per_topic"]
+    noun = "message" if setpoints == 1 else "messages"
+    assert f"/mmam/setpoint: {setpoints} {noun} (optional, not per step: not checked)" in completeness["notes"]

@@ -31,6 +31,7 @@ from mmam_controller.observer import ObserverGain, ObserverNoise, design_observe
 __all__ = [
     "ControlDesign",
     "DESIGNS",
+    "MOVE_WEIGHTS",
     "DESIGN_NAMES",
     "FREE_PROOF_MASS_DESIGNS",
     "build_controller",
@@ -53,6 +54,11 @@ def _stroke_aware(gain: ControllerGain, observer_gain: ObserverGain, rig: RigPar
     return StrokeAwareController(gain, observer_gain, stroke_limit_m=rig.stroke_limit,
                                  coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
                                  anti_windup=anti_windup)
+
+
+MOVE_WEIGHTS = LqrWeights(q1=1.0, q2=0.0708, q3=0.131, q4=0.243, r1=7.70, r2=1.38e-5)
+"""``lqr_move``'s weights (paper units): the mmam design tuned for rest-to-rest moves on the planned
+reference (``move_experiment --tune``, docs/beyond_paper.md "Moving the end point")."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,12 +92,15 @@ DESIGNS: dict[str, ControlDesign] = {
                       lambda: STROKE_AWARE_WEIGHTS, _stroke_aware),
         ControlDesign("lqr_pareto", "mmam", "the mmam design with the Pareto tuner's weights "
                       "(config/lqr_pareto.yaml, docs/beyond_paper.md)", pareto_weights, _lqr),
+        ControlDesign("lqr_move", "mmam", "the mmam design with weights tuned for rest-to-rest moves on a "
+                      "planned reference (MOVE_WEIGHTS, docs/beyond_paper.md \"Moving the end point\")",
+                      lambda: MOVE_WEIGHTS, _lqr),
     )
 }
 """Every control design, by name."""
 
 DESIGN_NAMES = tuple(DESIGNS)
-"""The values of the ``mode`` parameter: the paper's three LQR designs, then ``stroke_aware`` and ``lqr_pareto``."""
+"""The values of the ``mode`` parameter: the paper's three LQR designs, then ``stroke_aware``, ``lqr_pareto``, ``lqr_move``."""
 
 FREE_PROOF_MASS_DESIGNS = tuple(name for name, d in DESIGNS.items() if d.free_proof_mass)
 """Designs that use the proof mass (the others clamp it, in the plant too)."""
@@ -113,7 +122,7 @@ def design_of(name: str) -> ControlDesign:
 
 def default_weights(name: str) -> LqrWeights:
     """The default weights of a design: the paper's for its three LQR designs, ``stroke_aware``'s
-    own (``mpc.STROKE_AWARE_WEIGHTS``), ``lqr_pareto``'s committed pick."""
+    own (``mpc.STROKE_AWARE_WEIGHTS``), ``lqr_pareto``'s committed pick, ``lqr_move``'s :data:`MOVE_WEIGHTS`."""
     return design_of(name).default_weights()
 
 

@@ -50,6 +50,7 @@ __all__ = [
     "transfer_function",
     "frequency_response",
     "actuator_natural_frequency",
+    "rigid_slide",
 ]
 
 INPUT_NAMES = ("V_m", "V_b", "F_ext")
@@ -101,6 +102,17 @@ def _force_constants(rig: RigParameters) -> dict[str, float]:
         "motor_force_per_volt": n_over_r * rig.Kt2 * rig.base_gain,  # [N/V] at the slide, Eq. 10
         "slide_damping": (rig.B2 + (rig.Kt2 * rig.Ke2 / rig.R2 if electrical else 0.0)) * n_over_r**2,  # [N s/m]
     }
+
+
+def rigid_slide(rig: RigParameters) -> tuple[float, float]:
+    """The slide carrying the beam and actuator as a rigid load (m_s + m L + M + m_c):
+    ``X'' = accel_per_volt V_b - X' / time_constant``; returns (accel_per_volt [m/s^2/V],
+    time_constant [s]) (Eq. 10 without the beam's reaction, as :func:`build_reaction_ignored_model`)."""
+    k = _force_constants(rig)
+    total_mass = rig.slide_equivalent_mass + rig.m * rig.L + rig.M + rig.m_c
+    if not k["slide_damping"] > 0:
+        return k["motor_force_per_volt"] / total_mass, math.inf
+    return k["motor_force_per_volt"] / total_mass, total_mass / k["slide_damping"]
 
 
 def coil_current(rig: RigParameters, command_v: float, stroke_velocity: float) -> float:

@@ -53,9 +53,11 @@ ALL_GRAPH_TOPICS = (
     SENSOR_ACCEL,
     SENSOR_VISION,
     ESTIMATE,
+    SETPOINT,
     CONTROLLER_STATUS,
 )
-"""The graph's own data topics (what the recorder takes by default), without /clock."""
+"""The graph's own data topics (what the recorder takes by default), without /clock. ``mmam/setpoint``
+is among them so that a move's bag shows what was asked (a bag without setpoints: none was sent)."""
 
 BEAM = "mmam/beam"
 """visualization_msgs/MarkerArray: the rig drawn at ~30 Hz (beam shape, slide, proof mass, landmark;

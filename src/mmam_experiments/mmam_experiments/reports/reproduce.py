@@ -44,7 +44,7 @@ from mmam_controller.margins import MAX_FACTOR, design_margins
 from mmam_estimator.equations import periodic_steady_state
 from mmam_experiments.reports import paper_claims, shared_runs
 from mmam_experiments.runners.processes import repo_root
-from mmam_experiments.studies import base_prbs_study
+from mmam_experiments.studies import base_prbs_study, moves
 from mmam_experiments.studies.ensemble import markdown_tables
 from mmam_plant_sim.beam import solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
@@ -222,6 +222,10 @@ def _identification_base_bits(jobs: int | None) -> str:
             + base_prbs_study.markdown(shared_runs.base_study(True, jobs)))
 
 
+def _move_experiment(jobs: int | None) -> str:
+    return moves.reproduce_block(jobs)
+
+
 def _paper_claims(jobs: int | None) -> str:
     return paper_claims.markdown(paper_claims.evaluate(jobs=jobs))
 
@@ -254,6 +258,10 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     Table("identification_base_bits", "docs/identification.md", False, 2e-2,
           "eight deterministic in-process runs per clock; medians and ranges of poorly conditioned fits, so 2 %",
           _identification_base_bits),
+    Table("move_experiment", "docs/beyond_paper.md", False, 5e-2,
+          "medians of threshold-crossing times (a band edge grazed moves a case's time by a period or more) "
+          "over 10 cases, and stroke_aware's wall-clock solve budget, whose late solves fall back to the LQR "
+          "on a loaded machine: 5 %", _move_experiment),
     Table("paper_claims", "docs/paper_claims.md", False, 2e-2,
           "the numbers of the tables above (identification, base study, ensembles): their largest tolerance",
           _paper_claims),
