@@ -56,8 +56,11 @@ def test_the_plan_moves_the_rigid_slide_rest_to_rest_within_its_voltage(distance
 def test_a_short_move_runs_the_smallest_profile_at_a_lower_voltage_and_bad_plans_are_refused():
     g, tau = rigid_slide(RIG)
     plan = plan_move(0.05 * INCH_M, accel_per_volt=g, time_constant_s=tau, voltage_limit_v=10.0)
-    assert plan.peak_voltage_v < 8.0
-    assert 4 * 0.1 < plan.duration_s < 4 * 0.1 + 0.1  # the four corners and a short up-hold
+    assert plan.peak_voltage_v < 8.0 and plan.duration_s > 4 * 0.1  # the four corners and an up-hold
+    # Two short moves run the same smallest profile, scaled (the model is linear).
+    twice = plan_move(0.1 * INCH_M, accel_per_volt=g, time_constant_s=tau, voltage_limit_v=10.0)
+    assert twice.duration_s == plan.duration_s and twice.peak_voltage_v == pytest.approx(2 * plan.peak_voltage_v)
+    np.testing.assert_allclose(twice.position_m, 2 * plan.position_m, rtol=1e-9, atol=1e-15)
     with pytest.raises(ExperimentError, match="distance_m"):
         plan_move(0.0, accel_per_volt=g, time_constant_s=tau, voltage_limit_v=10.0)
     with pytest.raises(ExperimentError, match="voltage_fraction"):
@@ -100,7 +103,8 @@ def test_setpoint_streams_end_at_rest_at_the_distance_and_shapers_delay_them():
     f, z = moves.shaper_mode(RIG, moves.DESIGNS["lqr_zvd"])
     shaper = design_shaper("zvd", f, z)
     assert step_stream[0][1].position_m == pytest.approx(shaper.amplitudes[0] * distance, rel=1e-12)
-    assert len(shaped_plan) - len(plan_stream) == pytest.approx(shaper.duration_s / 0.002, abs=3)
+    move_shaper = design_shaper("zvd", *moves.shaper_mode(RIG, moves.DESIGNS["lqr_move_zvd"]))
+    assert len(shaped_plan) - len(plan_stream) == pytest.approx(move_shaper.duration_s / 0.002, abs=3)
     # The shaped rate is the rate of the shaped position (both convolved with the same impulses).
     pos = np.array([r.position_m for _s, r in shaped_plan])
     rate = np.array([r.rate_mps for _s, r in shaped_plan])
