@@ -56,9 +56,11 @@ def _stroke_aware(gain: ControllerGain, observer_gain: ObserverGain, rig: RigPar
                                  anti_windup=anti_windup)
 
 
-MOVE_WEIGHTS = LqrWeights(q1=1.0, q2=0.0708, q3=0.131, q4=0.243, r1=7.70, r2=1.38e-5)
+MOVE_WEIGHTS = LqrWeights(q1=1.0, q2=0.0412, q3=0.105, q4=0.343, r1=7.74, r2=6.05e-6)
 """``lqr_move``'s weights (paper units): the mmam design tuned for rest-to-rest moves on the planned
-reference (``move_experiment --tune``, docs/beyond_paper.md "Moving the end point")."""
+reference, the pick g1c006 of ``move_experiment --tune --candidates 24 --cases 3 --generations 1``
+(median move time 1.33 s, residual 0.87 mm over 3 cases of the 2 in move; docs/beyond_paper.md
+"Moving the end point")."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -260,7 +260,7 @@ TABLES: dict[str, Table] = {t.name: t for t in (
           _identification_base_bits),
     Table("move_experiment", "docs/beyond_paper.md", False, 5e-2,
           "medians of threshold-crossing times (a band edge grazed moves a case's time by a period or more) "
-          "over 10 cases, and stroke_aware's wall-clock solve budget, whose late solves fall back to the LQR "
+          "over 6 cases, and stroke_aware's wall-clock solve budget, whose late solves fall back to the LQR "
           "on a loaded machine: 5 %", _move_experiment),
     Table("paper_claims", "docs/paper_claims.md", False, 2e-2,
           "the numbers of the tables above (identification, base study, ensembles): their largest tolerance",

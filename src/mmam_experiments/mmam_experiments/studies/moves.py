@@ -466,7 +466,7 @@ def goals_text(summary: Mapping[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------- bound, report, tuning
-DEFAULT_N = 10
+DEFAULT_N = 6
 """Cases per design and distance by default (and in scripts/reproduce.sh): docs/beyond_paper.md
 gives the run time it makes."""
 
