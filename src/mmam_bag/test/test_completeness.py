@@ -409,39 +409,37 @@ def test_bag_check_argument_errors_are_one_line(tmp_path, capsys):
     assert "completeness: 1 step of 0.002 s" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("drawings", [31, 3])
-def test_mmam_beam_is_optional_and_not_per_step(tmp_path, capsys, drawings):
-    # 31: the beam_view node's 30 Hz over 1 s; 3: a few (a slow viewer): complete alike.
+def _optional_topic_notes(tmp_path, capsys, topic, extra):
+    """bag_check of a complete lockstep bag plus the optional ``extra`` records: its completeness notes."""
     from mmam_bag.completeness import OPTIONAL_TOPICS
 
-    assert "/mmam/beam" in OPTIONAL_TOPICS and "/mmam/beam" not in PER_STEP_TOPICS
-    store = get_typestore()
-    marker_array = _build(store, "visualization_msgs/msg/MarkerArray", {})
-    extra = [(round(k * 1e9 / 30) + 200_000, "/mmam/beam", marker_array) for k in range(drawings)]
+    assert topic in OPTIONAL_TOPICS and topic not in PER_STEP_TOPICS
     bag = write_bag(tmp_path / "bag", graph_stamps(), extra=extra)
     assert main([str(bag), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     completeness = report["completeness"]
     assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
-    assert "/mmam/beam" not in completeness["per_topic"]
-    assert f"/mmam/beam: {drawings} messages (optional, not per step: not checked)" in completeness["notes"]
+    assert topic not in completeness["per_topic"]
+    return completeness["notes"]
+
+
+@pytest.mark.parametrize("drawings", [31, 3])
+def test_mmam_beam_is_optional_and_not_per_step(tmp_path, capsys, drawings):
+    # 31: the beam_view node's 30 Hz over 1 s; 3: a few (a slow viewer): complete alike.
+    marker_array = _build(get_typestore(), "visualization_msgs/msg/MarkerArray", {})
+    extra = [(round(k * 1e9 / 30) + 200_000, "/mmam/beam", marker_array) for k in range(drawings)]
+    notes = _optional_topic_notes(tmp_path, capsys, "/mmam/beam", extra)
+    assert f"/mmam/beam: {drawings} messages (optional, not per step: not checked)" in notes
 
 
 @pytest.mark.parametrize("setpoints", [1, STEPS // 2])
 def test_mmam_setpoint_is_recorded_by_default_and_optional(tmp_path, capsys, setpoints):
     # 1: a step; STEPS // 2: a trajectory streamed every step for half the run. Complete alike.
-    from mmam_bag.completeness import OPTIONAL_TOPICS
     from mmam_common.ros import topics
 
     assert topics.SETPOINT in topics.ALL_GRAPH_TOPICS  # the recorder's default list
-    assert "/mmam/setpoint" in OPTIONAL_TOPICS and "/mmam/setpoint" not in PER_STEP_TOPICS
     extra = [(k * T + 100_000, "/mmam/setpoint", make_message("mmam_msgs/msg/Setpoint", k * T, position=0.01 * k))
              for k in range(setpoints)]
-    bag = write_bag(tmp_path / "bag", graph_stamps(), extra=extra)
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
-    completeness = report["completeness"]
-    assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
-    assert "/mmam/setpoint" not in completeness["per_topic"]
+    notes = _optional_topic_notes(tmp_path, capsys, "/mmam/setpoint", extra)
     noun = "message" if setpoints == 1 else "messages"
-    assert f"/mmam/setpoint: {setpoints} {noun} (optional, not per step: not checked)" in completeness["notes"]
+    assert f"/mmam/setpoint: {setpoints} {noun} (optional, not per step: not checked)" in notes

@@ -131,12 +131,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         summary: dict[str, Any] = moves.summarize(runs, bound_s)
         summary["bound_clamped_move_time_s"] = bounds["clamped"]
         figure(runs, bound_s, out / "move.png")
-        for per in runs.ensemble.values():
-            for metrics in per.values():
-                metrics[0].pop("trace", None)
-        for per in runs.linear.values():
-            for metrics in per.values():
-                metrics.pop("trace", None)
+        for per_distance in runs.ensemble.values():
+            for cases in per_distance.values():
+                cases[0].pop("trace", None)
+        for linear in runs.linear.values():
+            for one in linear.values():
+                one.pop("trace", None)
         (out / "results.json").write_text(json.dumps({**summary, "seed": args.seed, "per_case": runs.ensemble,
                                                       "linear_runs": runs.linear, "robustness_runs": runs.robustness}),
                                           encoding="utf-8")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,13 +70,13 @@ class MovePlan:
     voltage_v: FloatArray
 
 
-def _corner(t: FloatArray, start: float, length: float, v0: float, v1: float) -> FloatArray:
+def _corner(t: NDArray[Any], start: float, length: float, v0: float, v1: float) -> FloatArray:
     """A raised cosine from ``v0`` to ``v1`` over ``[start, start + length]``, 0 outside (a piece)."""
     u = np.clip((t - start) / length, 0.0, 1.0)
     return v0 + (v1 - v0) * 0.5 * (1.0 - np.cos(math.pi * u))
 
 
-def _voltage(t: FloatArray, hold_up: float, hold_down: float, corner: float) -> FloatArray:
+def _voltage(t: NDArray[Any], hold_up: float, hold_down: float, corner: float) -> FloatArray:
     """The unit-amplitude voltage profile (module docstring) at times ``t``."""
     t1 = corner + hold_up
     t2 = t1 + 2.0 * corner + hold_down
