@@ -49,6 +49,7 @@ TOOLS = {
     "run_rig": "mmam_experiments.runners.run_rig",
     "rig_bench": "mmam_experiments.checks.rig_bench",
     "step_experiment": "mmam_experiments.studies.step_experiment",
+    "move_experiment": "mmam_experiments.studies.move_experiment",
 }
 
 
@@ -158,6 +159,8 @@ CASES = [
     ("pareto_tune", ["--confirm-tolerance", "2", "--json"], "argument --confirm-tolerance: must be in [0, 1], got 2"),
     ("step_experiment", ["--step", "13", "--json"], "argument --step: must be in [0.01, 12] in, got 13"),
     ("step_experiment", ["--duration", "nan", "--json"], "argument --duration: must be finite, in [2, 60] s"),
+    ("move_experiment", ["--n", "0", "--json"], "argument --n: must be in [1, 100000], got 0"),
+    ("move_experiment", ["--tune", "--candidates", "0", "--json"], "argument --candidates: must be in [1, 10000], got 0"),
 ]
 
 
