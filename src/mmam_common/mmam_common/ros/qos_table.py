@@ -125,7 +125,7 @@ ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
     ),
     topics.SETPOINT: (
         _pub("setpoint source", "SETPOINT_QOS", "an application, step_experiment --graph, tests"),
-        _sub("controller", "SETPOINT_QOS"),
+        _sub("controller", "SETPOINT_QOS"), _RECORDED,
     ),
     topics.CONTROLLER_STATUS: (
         _pub("controller", "STATUS_QOS"), _pub("player", "STATUS_QOS", "when in the bag"),
