@@ -29,7 +29,7 @@ import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from mmam_bridge.calibration import Calibration
 from mmam_bridge.clock_map import ClockMapper
@@ -57,7 +57,7 @@ VISION_QUIET_NS = 100_000_000
 vision_every 15) and a margin (docs/hardware_protocol.md, "Sequence rule")."""
 
 __all__ = ["BridgeConfig", "BridgeCore", "SensorSample", "VisionSample", "SafetyState", "StateEvent", "Peers",
-           "network_exposure"]
+           "network_exposure", "foreign_drops", "foreign_warning"]
 
 
 def network_exposure(environ: Mapping[str, str]) -> str:
@@ -169,6 +169,18 @@ def _quantiles_ms(values: deque[int]) -> dict[str, float]:
     return {"n": n, "p50_ms": q(0.5), "p99_ms": q(0.99), "max_ms": ordered[-1] / 1e6}
 
 
+def foreign_drops(report: dict[str, Any]) -> int:
+    """Datagrams dropped as ``foreign_source`` in a :meth:`BridgeCore.report` (sensor and camera)."""
+    return sum(int(report.get(key, {}).get("foreign_source", 0)) for key in ("sensor_drops", "vision_drops"))
+
+
+def foreign_warning(count: int, last_source: tuple[str, int] | None = None) -> str:
+    """The warning of the bridge and the loop host when foreign datagrams were dropped."""
+    last = f" (last from {last_source})" if last_source is not None else ""
+    return (f"{count} datagrams from foreign sources dropped{last}: only the pinned device and camera are taken "
+            "(docs/hardware_protocol.md, \"Peers\")")
+
+
 class BridgeCore:
     """Frames <-> samples and commands, with the safety state machine (module docstring)."""
 
@@ -254,25 +266,32 @@ class BridgeCore:
         self._estop_held = False
 
     # ------------------------------------------------------------------ sensors
-    def _foreign(self, drops: DropCounts, pinned: tuple[str, int] | None, source: tuple[str, int] | None,
-                 n: int) -> bool:
-        if pinned is None or source == pinned:
-            return False
-        drops.add(Drop(DropReason.FOREIGN_SOURCE, n))
-        self.last_foreign_source = source
-        return True
+    def from_peer(self, channel: str, source: tuple[str, int] | None) -> bool:
+        """Whether a datagram on ``channel`` (``device`` or ``camera``) from ``source`` comes from
+        its pinned peer (or the channel has none). A caller runs :meth:`on_tick` after a device
+        datagram only if it does: a stranger's datagrams must not decide when a silent device
+        is declared lost."""
+        pinned = self.peers.device if channel == "device" else self.peers.camera
+        return pinned is None or source == pinned
+
+    def _decoded(self, data: bytes, kind: Kind, drops: DropCounts, pinned: tuple[str, int] | None,
+                 source: tuple[str, int] | None) -> Any:
+        """The frame of a datagram from the pinned peer, or None (a foreign source, or a drop: counted)."""
+        if pinned is not None and source != pinned:
+            drops.add(Drop(DropReason.FOREIGN_SOURCE, len(data)))
+            self.last_foreign_source = source
+            return None
+        result = decode(data, kind, self.key)
+        if isinstance(result, Drop):
+            drops.add(result)
+            return None
+        return result
 
     def on_sensor_datagram(self, data: bytes, arrival_ns: int,
                            source: tuple[str, int] | None = None) -> SensorSample | None:
         """One datagram from ``source``; the sample to publish, or None (module docstring)."""
-        if self._foreign(self.sensor_drops, self.peers.device, source, len(data)):
-            return None
-        result = decode(data, Kind.SENSOR, self.key)
-        if isinstance(result, Drop):
-            self.sensor_drops.add(result)
-            return None
-        assert isinstance(result, SensorFrame)
-        return self.on_sensor_frame(result, arrival_ns)
+        frame = self._decoded(data, Kind.SENSOR, self.sensor_drops, self.peers.device, source)
+        return None if frame is None else self.on_sensor_frame(frame, arrival_ns)
 
     def on_sensor_frame(self, frame: SensorFrame, arrival_ns: int) -> SensorSample | None:
         arrival = self.sensor_seq.on_frame(frame.seq, int(arrival_ns), frame.boot)
@@ -311,13 +330,9 @@ class BridgeCore:
     def on_vision_datagram(self, data: bytes, arrival_ns: int,
                            source: tuple[str, int] | None = None) -> VisionSample | None:
         """One smart-camera datagram from ``source``; the vision sample (stamped at exposure), or None."""
-        if self._foreign(self.vision_drops, self.peers.camera, source, len(data)):
+        result: VisionFrame | None = self._decoded(data, Kind.VISION, self.vision_drops, self.peers.camera, source)
+        if result is None:
             return None
-        result = decode(data, Kind.VISION, self.key)
-        if isinstance(result, Drop):
-            self.vision_drops.add(result)
-            return None
-        assert isinstance(result, VisionFrame)
         if not self.vision_seq.on_frame(result.seq, int(arrival_ns), result.boot).fresh or not self.clock.ready:
             return None
         stamp = self.clock.map_only(result.exposure_ns)
