@@ -553,7 +553,7 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
             values = {k: float(10.0 ** rng.uniform(*ranges[k])) for k in FREE}
         else:
             values = {k: float(getattr(MOVE_WEIGHTS, k) * 10.0 ** rng.normal(0.0, 0.3)) for k in FREE}
-        pool.append(MoveCandidate(f"c{i:03d}", LqrWeights(q1=1.0, **values)))
+        pool.append(MoveCandidate(f"c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
     samples = sample_cases(n_cases, seed)
     distance_m = float(TUNE_DISTANCE_IN) * INCH_M
     evaluated: list[MoveCandidate] = []
@@ -563,8 +563,8 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
         for generation in range(generations + 1):
             if generation:
                 front = move_front(evaluated)
-                pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights(q1=1.0, **{
-                    k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}))
+                pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **{
+                    k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}}))
                         for i in range(n_candidates if front else 0)]
             runnable = []
             for c in pool:
