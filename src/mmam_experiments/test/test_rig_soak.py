@@ -65,11 +65,13 @@ def test_descendants_finds_a_child_with_its_memory():
     import subprocess
     import sys
 
-    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    child = subprocess.Popen([sys.executable, "-c", "import time; print('up', flush=True); time.sleep(30)"],
+                             stdout=subprocess.PIPE, text=True)
     try:
         import os
+        assert child.stdout is not None and child.stdout.readline() == "up\n"  # the interpreter is loaded
         found = {pid: (name, rss) for pid, name, rss in descendants(os.getpid())}
-        assert child.pid in found and found[child.pid][1] > 1.0
+        assert child.pid in found and found[child.pid][1] > 1.0  # a Python interpreter: several MB
     finally:
         child.kill()
         child.wait()
