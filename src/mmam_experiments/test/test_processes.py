@@ -26,6 +26,16 @@ def test_classify_a_node_exit():
     early = NodeExit("vision", -signal.SIGTERM, 0.1, False, False)
     assert stress_shutdown._classify(early, "", "startup") == (None, True)  # before main(): Python's own end
     assert stress_shutdown._classify(early, "", "stepping")[0] == f"vision: exit code {-signal.SIGTERM}"
+    # SIGINT inside rclpy's C extension import (CI smoke, cycle 7): exit 1, the KeyboardInterrupt
+    # as the cause of an ImportError, and spin_node's name in an import line only: before main.
+    during_import = ("KeyboardInterrupt\n\nThe above exception was the direct cause of the following exception:\n"
+                     '  File ".../accelerometer_node.py", line 19, in <module>\n'
+                     "    from mmam_common.ros.node_main import spin_node\n"
+                     "ImportError: initialization failed\n")
+    one = NodeExit("accelerometer", 1, 0.3, False, False)
+    assert stress_shutdown._classify(one, during_import, "startup") == (None, True)
+    in_spin = 'Traceback:\n  File ".../node_main.py", line 80, in spin_node\nKeyboardInterrupt\n'
+    assert stress_shutdown._classify(one, in_spin, "startup")[0] == "accelerometer: exit code 1"
 
 
 @pytest.mark.graph

@@ -90,8 +90,11 @@ def _classify(node_exit: NodeExit, log: str, state: str) -> tuple[str | None, bo
         return f"{node_exit.name}: took {node_exit.seconds:.2f} s (bound {STOP_BOUND_S:g} s)", False
     if node_exit.returncode == 0:
         return None, False
+    # Before main: no traceback frame inside spin_node (its name alone is in an import line of a
+    # traceback through the imports; a KeyboardInterrupt inside a C extension's initialisation
+    # reaches the program as "ImportError: initialization failed", caused by it).
     early = state == "startup" and (node_exit.returncode in (-signal.SIGINT, -signal.SIGTERM)
-                                    or ("KeyboardInterrupt" in log and "spin_node" not in log))
+                                    or ("KeyboardInterrupt" in log and ", in spin_node" not in log))
     if early:
         return None, True
     return f"{node_exit.name}: exit code {node_exit.returncode}", False
