@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import random
 import signal
+import subprocess
+import sys
 
 import pytest
 
 from mmam_common.rig.validation import ParameterError
 from mmam_experiments.case import paper_case
 from mmam_experiments.checks import stress_shutdown
-from mmam_experiments.runners.processes import NodeExit
+from mmam_experiments.runners.processes import RESEND_S, NodeExit, ProcessGraph
 from mmam_experiments.runners.run_graph import run_graph_case
 
 
@@ -36,6 +38,37 @@ def test_classify_a_node_exit():
     assert stress_shutdown._classify(one, during_import, "startup") == (None, True)
     in_spin = 'Traceback:\n  File ".../node_main.py", line 80, in spin_node\nKeyboardInterrupt\n'
     assert stress_shutdown._classify(one, in_spin, "startup")[0] == "accelerometer: exit code 1"
+    again = NodeExit("vision", 0, 0.6, False, False, resent=1)
+    assert stress_shutdown._classify(again, "", "startup") == (None, False)  # lost in its imports: listed
+    assert stress_shutdown._classify(again, "", "stepping")[0] == (
+        "vision: exited only after the signal was sent again (1x)")
+
+
+_LOSES_THE_FIRST_SIGINT = """
+import signal, sys, time
+seen = []
+signal.signal(signal.SIGINT, lambda *_: seen.append(1))  # as a swallowed KeyboardInterrupt: lost
+print("ready", flush=True)
+while len(seen) < 2:
+    time.sleep(0.01)
+"""
+
+
+@pytest.mark.graph
+def test_stop_sends_the_signal_again_to_a_node_that_lost_it(tmp_path):
+    graph = ProcessGraph(tmp_path, {})
+    try:
+        child = subprocess.Popen([sys.executable, "-c", _LOSES_THE_FIRST_SIGINT], stdout=subprocess.PIPE,
+                                 text=True, start_new_session=True)
+        graph.processes["vision"] = child
+        (graph.logs / "vision.log").write_text("")
+        assert child.stdout.readline().strip() == "ready"
+        exits = graph.stop(signum=signal.SIGINT)
+    finally:
+        graph.close()
+    assert exits["vision"].returncode == 0 and not exits["vision"].killed
+    assert exits["vision"].resent == 1
+    assert RESEND_S <= exits["vision"].seconds
 
 
 @pytest.mark.graph

@@ -21,8 +21,11 @@ A node passes a cycle when it exits by itself within 2 s with code 0 (``spin_nod
 end), without the shutdown deadline guard. A signal that arrives before the Python
 interpreter has run the node's ``main`` (only in ``startup``) ends it the way Python ends any
 program then (SIGTERM: killed by the signal; SIGINT: ``KeyboardInterrupt``); that is counted
-as ``before_main``, and it too must take less than 2 s. Exit code 0 when every node passed
-every cycle, 1 otherwise (each failure on one line).
+as ``before_main``, and it too must take less than 2 s. A signal can be lost in a node's imports
+(``processes.RESEND_S``): the launcher sends it again every 0.5 s, as a user presses Ctrl-C
+again; the nodes that needed it are listed (``signal sent again``) and must still exit within
+2 s of the first; in the other two states a node that needed it fails. Exit code 0 when every
+node passed every cycle, 1 otherwise (each failure on one line).
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ class CycleResult:
     failures : list of str
     before_main : list of str
         Nodes the signal reached before their ``main`` ran (startup only).
+    resent : list of str
+        Nodes that exited only after the signal was sent again (it was lost in their imports:
+        ``processes.RESEND_S``).
     """
 
     index: int
@@ -74,6 +80,7 @@ class CycleResult:
     exits: dict[str, NodeExit]
     failures: list[str]
     before_main: list[str]
+    resent: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def slowest_s(self) -> float:
@@ -88,6 +95,10 @@ def _classify(node_exit: NodeExit, log: str, state: str) -> tuple[str | None, bo
         return f"{node_exit.name}: the shutdown deadline guard had to force the exit", False
     if node_exit.seconds > STOP_BOUND_S:
         return f"{node_exit.name}: took {node_exit.seconds:.2f} s (bound {STOP_BOUND_S:g} s)", False
+    if node_exit.resent and state != "startup":
+        # Only a process still in its imports can lose a signal (processes.RESEND_S); once its
+        # handlers are in, the first signal must do.
+        return f"{node_exit.name}: exited only after the signal was sent again ({node_exit.resent}x)", False
     if node_exit.returncode == 0:
         return None, False
     # Before main: no traceback frame inside spin_node (its name alone is in an import line of a
@@ -137,7 +148,9 @@ def run_cycle(index: int, state: str, signum: int, out: Path, rng: random.Random
             failures.append(failure)
         if early:
             before_main.append(name)
-    return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main)
+    resent = [name for name, node_exit in exits.items() if node_exit.resent]
+    return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main,
+                       resent)
 
 MAX_CYCLES = 10_000
 """Most start/stop cycles (each starts seven processes; the CI runs 30)."""
@@ -178,6 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"stress_shutdown: cycle {index + 1}/{args.cycles} {state:11s} {result.signal_name:7s} "
                   f"domain {result.domain_id} slowest exit {result.slowest_s:.2f} s"
                   + (f", before main: {', '.join(result.before_main)}" if result.before_main else "")
+                  + (f", signal sent again: {', '.join(result.resent)}" if result.resent else "")
                   + f": {verdict}", file=sys.stderr, flush=True)
         failed = [r for r in results if r.failures]
         exit_times = [e.seconds for r in results for e in r.exits.values() if e.seconds > 0]
@@ -189,6 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "max_exit_s": max(exit_times, default=0.0),
             "median_exit_s": sorted(exit_times)[len(exit_times) // 2] if exit_times else 0.0,
             "before_main": sum(len(r.before_main) for r in results),
+            "signal_resent": sum(len(r.resent) for r in results),
             "wall_s": time.monotonic() - started,
             "out": str(out),
         }
@@ -197,7 +212,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print(f"stress_shutdown: {summary['cycles']} cycles, {summary['failed_cycles']} failed; "
                   f"{summary['node_stops']} node stops, median {summary['median_exit_s']:.2f} s, "
-                  f"max {summary['max_exit_s']:.2f} s; {summary['wall_s']:.0f} s wall")
+                  f"max {summary['max_exit_s']:.2f} s; signal sent again to {summary['signal_resent']}; "
+                  f"{summary['wall_s']:.0f} s wall")
             for line in summary["failures"]:
                 print(f"stress_shutdown: ERROR: {line}", file=sys.stderr)
         return 0 if not failed else 1

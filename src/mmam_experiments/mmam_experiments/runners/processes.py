@@ -84,6 +84,19 @@ def composed_processes(nodes: Sequence[str], compose: Sequence[str],
 STOP_BOUND_S = 2.0
 """The shutdown bound: every node exits within this time of SIGINT or SIGTERM [s]."""
 
+RESEND_S = 0.5
+"""While a signalled node is still running, the stop signal is sent again this often [s].
+
+Before a node has installed its handlers (``mmam_common.ros.shutdown.install``), Python's default
+SIGINT handler raises ``KeyboardInterrupt`` wherever the interpreter is; inside a C extension's
+initialisation that becomes an ``ImportError``, which a library's optional-import guard
+(``try: import _fast except ImportError: ...``) swallows, and the node spins on with the signal
+lost. Measured here: in 3 of 138 starts of the seven-process graph, SIGINT 0.3-2.5 s after the
+start, one node still spun 2.5 s later (gdb: its main thread in the normal spin loop, the request
+never recorded); CI's ``stress_shutdown`` failed once so. As a user
+presses Ctrl-C again, the launcher sends the signal again; a node that already has it ignores
+the repeat (only the first signal counts). :attr:`NodeExit.resent` says how often it was needed."""
+
 FORCED_EXIT_TEXT = "shutdown deadline exceeded"
 """What ``mmam_common.ros.shutdown`` prints when it had to force an exit."""
 
@@ -109,6 +122,8 @@ class NodeExit:
         It had to be killed (SIGKILL) after the stop bound.
     forced : bool
         Its log says the shutdown deadline guard forced the exit.
+    resent : int
+        How often the stop signal was sent again before it exited (:data:`RESEND_S`).
     """
 
     name: str
@@ -116,6 +131,7 @@ class NodeExit:
     seconds: float
     killed: bool
     forced: bool
+    resent: int = 0
 
     @property
     def clean(self) -> bool:
@@ -249,11 +265,20 @@ class ProcessGraph(DomainLease):
         pending = dict(sent)
         deadline = time.monotonic() + bound_s + 1.0
         exited_at: dict[str, float] = {}
+        resent = dict.fromkeys(sent, 0)
         while pending and time.monotonic() < deadline:
+            now = time.monotonic()
             for name in list(pending):
-                if self.processes[name].poll() is not None:
-                    exited_at[name] = time.monotonic()
+                process = self.processes[name]
+                if process.poll() is not None:
+                    exited_at[name] = now
                     del pending[name]
+                elif now - sent[name] >= RESEND_S * (resent[name] + 1):
+                    try:
+                        os.killpg(process.pid, signum)
+                    except ProcessLookupError:
+                        pass
+                    resent[name] += 1
             time.sleep(0.01)
         for name in names:
             process = self.processes[name]
@@ -267,7 +292,7 @@ class ProcessGraph(DomainLease):
                 process.wait()
             seconds = (exited_at[name] - sent[name]) if name in exited_at else (bound_s + 1.0 if killed else 0.0)
             exits[name] = NodeExit(name, None if killed else process.returncode, seconds, killed,
-                                   FORCED_EXIT_TEXT in self.log_text(name))
+                                   FORCED_EXIT_TEXT in self.log_text(name), resent.get(name, 0))
         return exits
 
     def close(self) -> None:
