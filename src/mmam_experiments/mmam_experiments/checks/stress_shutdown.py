@@ -22,7 +22,7 @@ end), without the shutdown deadline guard. A signal that arrives before the Pyth
 interpreter has run the node's ``main`` (only in ``startup``) ends it the way Python ends any
 program then (SIGTERM: killed by the signal; SIGINT: ``KeyboardInterrupt``); that is counted
 as ``before_main``, and it too must take less than 2 s. A signal can be lost in a node's imports
-(``processes.RESEND_S``): the launcher sends it again every 0.5 s, as a user presses Ctrl-C
+(``processes.RESEND_S``): the launcher sends it again every 0.8 s, as a user presses Ctrl-C
 again; the nodes that needed it are listed (``signal sent again``) and must still exit within
 2 s of the first; in the other two states a node that needed it fails. Exit code 0 when every
 node passed every cycle, 1 otherwise (each failure on one line).
@@ -148,7 +148,8 @@ def run_cycle(index: int, state: str, signum: int, out: Path, rng: random.Random
             failures.append(failure)
         if early:
             before_main.append(name)
-    resent = [name for name, node_exit in exits.items() if node_exit.resent]
+    # A node that died of the first signal in its imports may be signalled again while it ends.
+    resent = [name for name, node_exit in exits.items() if node_exit.resent and name not in before_main]
     return CycleResult(index, state, signal.Signals(signum).name, graph.domain_id, exits, failures, before_main,
                        resent)
 

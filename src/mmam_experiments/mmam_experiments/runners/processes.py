@@ -84,8 +84,12 @@ def composed_processes(nodes: Sequence[str], compose: Sequence[str],
 STOP_BOUND_S = 2.0
 """The shutdown bound: every node exits within this time of SIGINT or SIGTERM [s]."""
 
-RESEND_S = 0.5
+RESEND_S = 0.8
 """While a signalled node is still running, the stop signal is sent again this often [s].
+
+Longer than a node takes to die of a signal in its imports (a ``KeyboardInterrupt`` traceback:
+slowest 0.6 s measured at start-up), so that a node already ending is rarely signalled again;
+short enough to leave a node that lost the first one 1.2 s of the 2 s bound.
 
 Before a node has installed its handlers (``mmam_common.ros.shutdown.install``), Python's default
 SIGINT handler raises ``KeyboardInterrupt`` wherever the interpreter is; inside a C extension's
