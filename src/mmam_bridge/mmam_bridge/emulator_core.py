@@ -245,6 +245,12 @@ class RigEmulatorCore:
         return self._command
 
     @property
+    def latest_answered(self) -> bool:
+        """A command answering the latest sensor frame (``answers_seq`` = :attr:`seq`) has arrived:
+        the next :meth:`tick` will count no miss and integrates with that command."""
+        return self._answered is not None and self._answered == self.seq
+
+    @property
     def misses_counted(self) -> int:
         """Deadline misses counted so far, the ticks after the last command included (a miss's
         tick is known at once; :attr:`deadline_misses` only once the next command arrives)."""

@@ -6,11 +6,17 @@
                  [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--delay S] [--jitter S]
                  [--fault-seed N] [--command-faults] [--watchdog-timeout S] [--drift-ppm PPM]
                  [--device-port N] [--host-port N] [--camera-port N] [--truth-log F] [--report F]
+                 [--integrate-on-tick]
 
 A device, not a ROS node (no rclpy): every 2 ms (steady clock) it integrates one period with
 the command in effect (:class:`~mmam_bridge.emulator_core.RigEmulatorCore`: arming, its own
 command watchdog), and sends sensor frame ``k`` to ``127.0.0.1:host-port`` through the seeded
-fault injector (:mod:`mmam_bridge.faults`). It listens for command frames on
+fault injector (:mod:`mmam_bridge.faults`). The command in effect over period ``k`` is the one
+answering frame ``k``; once it is in, the period is integrated at once and frame ``k + 1`` waits
+in the outbox for its due time, so it leaves on time as a device's sample does (with
+``--integrate-on-tick``, or when no answer came, the integration runs at the tick and the frame
+leaves after it). Either way the same command drives the same period: the runs differ in timing
+only. It listens for command frames on
 ``127.0.0.1:device-port`` (with ``--command-faults`` the same faults, another seed, act on
 them). A smart camera on its own socket sends vision frames (landmark column in pixels,
 exposure on the device clock) to ``127.0.0.1:camera-port``. The strike is physical: scheduled
@@ -232,6 +238,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run under SCHED_FIFO at priority N, as a device's own timer would (0: normal "
                         "scheduling; refused without CAP_SYS_NICE, then said and run normally) (0)")
     p.add_argument("--truth-log", default=None, metavar="F", help="CSV of the true state of every tick")
+    p.add_argument("--integrate-on-tick", action="store_true",
+                   help="integrate each period at its tick, so the frame leaves after the integration "
+                        "(before issue 20's fix; default: as soon as the command for the period is in, "
+                        "the frame leaving at its due time)")
     p.add_argument("--report", default=None, metavar="F", help="JSON report at exit")
     return p
 
@@ -276,7 +286,8 @@ class _Emulator:
                                                         args.delay, args.jitter, args.fault_seed + 1)) \
             if args.command_faults else None
         self.command_drops = DropCounts()
-        self._outbox: list[tuple[int, int, bytes, int]] = []  # (send_ns, order, data, socket index)
+        # (send_ns, order, data, socket index, (seq, due_ns) of a sensor frame to trace or None)
+        self._outbox: list[tuple[int, int, bytes, int, tuple[int, int] | None]] = []
         self._inbox: list[tuple[int, int, bytes]] = []
         self._order = 0
         self.late_ticks = 0
@@ -309,14 +320,19 @@ class _Emulator:
         """The device clock reading at true time t (its rate error applied)."""
         return int(round(t_ns * (1.0 + self.drift)))
 
-    def _queue(self, items: list[tuple[int, bytes]], target: int) -> None:
+    def _queue(self, items: list[tuple[int, bytes]], target: int, trace: tuple[int, int] | None = None) -> None:
+        """Put datagrams in the outbox at their send times; ``trace`` = (seq, due) of a sensor frame
+        whose first copy's send goes into the deadline trace."""
         for send_ns, data in items:
             self._order += 1
-            heapq.heappush(self._outbox, (send_ns, self._order, data, target))
+            heapq.heappush(self._outbox, (send_ns, self._order, data, target, trace))
+            trace = None
 
     def _send_due(self, now_ns: int) -> None:
         while self._outbox and self._outbox[0][0] <= now_ns:
-            _, _, data, target = heapq.heappop(self._outbox)
+            _, _, data, target, trace = heapq.heappop(self._outbox)
+            if trace is not None:
+                self.trace.sent(trace[0], trace[1], time.monotonic_ns())
             if target == 0 and self.serial_fd is not None:
                 # Whole frames only: a frame that does not fit the UART's buffer is dropped
                 # (counted), never cut (a partial write would corrupt the next frame too).
@@ -405,6 +421,7 @@ class _Emulator:
             print(f"{_TAG}: ready, sensor frames to {LOOPBACK}:{self.args.host_port}, commands on "
                   f"{LOOPBACK}:{self.args.device_port}", flush=True)
         next_flush = start + 500_000_000
+        early = not self.args.integrate_on_tick
         while not request.requested:
             t_next = self.core.t_ns + self.period_ns  # true time of the next tick since start
             if stop_ns is not None and t_next > stop_ns:
@@ -415,6 +432,11 @@ class _Emulator:
                 self._receive(now, self.core.t_ns)
                 self._send_due(now)
                 if now >= due or request.requested:
+                    break
+                if early and self.core.latest_answered and not any(item[3] == 0 for item in self._outbox):
+                    # The command the next period runs with is in: integrate now, and the frame
+                    # leaves at its due time, as a device's sample does, instead of after the
+                    # integration (0.3-0.7 ms here, several ms at a stick-slip event).
                     break
                 wake = min(due, self._outbox[0][0]) if self._outbox else due
                 if self._inbox:
@@ -430,7 +452,7 @@ class _Emulator:
                 self.trace.missed_tick(answered_seq)
             frame = frame.__class__(frame.seq, self.device_ns(frame.device_time_ns), frame.accel_v, frame.lvdt_v,
                                     frame.encoder_counts, frame.status, frame.boot)
-            self._queue(self.sensor_faults.push(encode(frame, self.key), due), 0)
+            self._queue(self.sensor_faults.push(encode(frame, self.key), due), 0, (frame.seq, due))
             for v in vision:
                 v = v.__class__(v.seq, self.device_ns(v.exposure_ns), v.u_px, v.v_px, v.valid, v.boot)
                 self._queue([(due, encode(v, self.key))], 1)
@@ -443,8 +465,21 @@ class _Emulator:
                     self.truth_file.flush()
                     next_flush = now + 500_000_000
             self._send_due(time.monotonic_ns())
-            self.trace.sent(frame.seq, due, time.monotonic_ns())
             self._flush_serial()
+        self._send_held(request)
+
+    def _send_held(self, request: shutdown.ShutdownRequest, bound_ns: int = 50_000_000) -> None:
+        """At the end of a run, the datagrams still in the outbox at their send times (the last
+        frame integrated ahead of its due time; at most ``bound_ns`` of injected delay)."""
+        end = time.monotonic_ns() + bound_ns
+        while self._outbox and not request.requested:
+            now = time.monotonic_ns()
+            if self._outbox[0][0] > end:
+                break
+            self._send_due(now)
+            if self._outbox:
+                time.sleep(max(0.0, min(self._outbox[0][0] - now, 1_000_000)) / 1e9)
+        self._flush_serial()
 
     def report(self) -> dict[str, Any]:
         core = self.core
@@ -454,6 +489,7 @@ class _Emulator:
             "deadline_ticks": core.deadline_ticks, "deadline_misses": core.deadline_misses,
             "deadline_misses_by_second": {str(k): v for k, v in sorted(core.deadline_misses_by_second.items())},
             "scheduling": self.scheduling,
+            "integration": "on_tick" if self.args.integrate_on_tick else "on_answer",
             "first_watchdog_s": self.first_watchdog_s, "last_command_s": core.last_command_s,
             "sensor_faults": dict(self.sensor_faults.injected),
             "sensor_held_at_end": self.sensor_faults.held,

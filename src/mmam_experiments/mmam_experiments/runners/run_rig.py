@@ -6,7 +6,8 @@
             [--impulse NS] [--settle S]
             [--loss P] [--corrupt P] [--duplicate P] [--reorder P] [--jitter S] [--delay S]
             [--fault-seed N] [--watchdog-timeout S] [--domain ID] [--compose A,B,...|none]
-            [--input-depth N] [--device-priority N] [--key-file F] [--attack] [--record-beam] [--json]
+            [--input-depth N] [--device-priority N] [--key-file F] [--attack] [--record-beam]
+            [--integrate-on-tick] [--json]
 
 Starts ``rig_emulator`` (the device: the plant core behind the protocol, 2 ms real time,
 loopback UDP, the faults asked for), then the recorder and the loop: by default (``--layout
@@ -186,8 +187,9 @@ class RigRun:
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
                  input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
                  layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None,
-                 key_file: str | None = None, record_beam: bool = False) -> None:
+                 key_file: str | None = None, record_beam: bool = False, integrate_on_tick: bool = False) -> None:
         self.out = Path(out)
+        self.integrate_on_tick = integrate_on_tick
         self.key_file = key_file
         # The rig's node waits for its manager (this run) in unconfigured (rig_lifecycle).
         self.loop_host_params = {**dict(loop_host_params or {}), "autostart": False}
@@ -273,6 +275,8 @@ class RigRun:
             argv += [f"--{name}", repr(float(value))]
         if self.serial:
             argv.append("--serial")
+        if self.integrate_on_tick:
+            argv.append("--integrate-on-tick")
         if self.key_file:
             argv += ["--key-file", str(self.key_file)]
         self._emulator_log = open(self.graph.logs / "emulator.log", "wb")
@@ -468,13 +472,14 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
             device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
             loop_host_params: dict[str, Any] | None = None, key_file: str | None = None,
-            attack: bool = False, record_beam: bool = False) -> tuple[dict[str, Any], list[str]]:
+            attack: bool = False, record_beam: bool = False,
+            integrate_on_tick: bool = False) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
     (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
                  device_priority=device_priority, layout=layout, loop_host_params=loop_host_params,
-                 key_file=key_file, record_beam=record_beam)
+                 key_file=key_file, record_beam=record_beam, integrate_on_tick=integrate_on_tick)
     run.duration_s = duration_s
     errors: list[str] = []
     attacked: dict[str, Any] | None = None
@@ -553,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
                         + ", ".join(f"{r:g} Hz to the {n} port" for n, r in ATTACK_RATES_HZ.items()) + ")")
     p.add_argument("--record-beam", action="store_true",
                    help="also record mmam/beam (the beam_view node's markers, ~30 Hz)")
+    p.add_argument("--integrate-on-tick", action="store_true",
+                   help="the emulator integrates each period at its tick, the frame leaving after it "
+                        "(rig_emulator --integrate-on-tick; the comparison of docs/benchmarks.md)")
     p.add_argument("--loop-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a loop host parameter (mmam_loop_host.node_params.LOOP_HOST_PARAMS), e.g. "
                         "switch_interval_s=0.005; repeatable")
@@ -643,7 +651,7 @@ def _run(args: argparse.Namespace) -> int:
                               serial=args.serial, camera=args.camera, compose=compose,
                               input_depth=args.input_depth, device_priority=args.device_priority, layout=layout,
                               loop_host_params=own, key_file=args.key_file, attack=args.attack,
-                              record_beam=args.record_beam)
+                              record_beam=args.record_beam, integrate_on_tick=args.integrate_on_tick)
     Path(out, "results.json").write_text(json.dumps(results, indent=1, sort_keys=True), encoding="utf-8")
     if args.json:
         if print_json(results, "run_rig", sort_keys=True):
