@@ -13,6 +13,8 @@ run is printed with it: on a shared machine that is what the figures mean.
 
 Variants (:data:`VARIANTS`): ``bare`` (the loop host's loop without ROS, ``bare_loop``: the
 limit), ``loop_host`` (the ``run_rig`` default: the loop in a process of its own),
+``loop_host_integrate_on_tick`` (the same with the emulator integrating each period at its tick,
+the frame leaving after the integration: the emulator's order before issue 20's fix),
 ``loop_host_thread`` (the loop in a thread of the node's process, sharing its GIL with the
 publishing thread), ``loop_host_thread_unpublished`` (the same, publishing nothing: what the
 publishing thread costs the loop), ``loop_host_thread_switch_5ms`` (CPython's default switch
@@ -68,10 +70,13 @@ class Variant:
     layout: str = "nodes"
     loop_params: tuple[tuple[str, Any], ...] = ()
     """Loop host parameters (``run_rig --loop-param``)."""
+    integrate_on_tick: bool = False
+    """The emulator integrates each period at its tick (``run_rig --integrate-on-tick``)."""
 
 VARIANTS = {
     "bare": Variant((), WALL_CLOCK_INPUT_DEPTH, "bare"),
     "loop_host": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host"),
+    "loop_host_integrate_on_tick": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", integrate_on_tick=True),
     "loop_host_thread": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host", (("loop_process", False),)),
     "loop_host_thread_unpublished": Variant((), WALL_CLOCK_INPUT_DEPTH, "loop_host",
                                             (("loop_process", False), ("publish", False))),
@@ -204,7 +209,8 @@ def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mma
             loads.append(os.getloadavg()[0])
             results, run_errors = run_rig(mode, run_dir, duration_s=duration_s, log=lambda _line: None,
                                           compose=variant.compose, input_depth=variant.input_depth,
-                                          layout=variant.layout, loop_host_params=dict(variant.loop_params))
+                                          layout=variant.layout, loop_host_params=dict(variant.loop_params),
+                                          integrate_on_tick=variant.integrate_on_tick)
             if run_errors or "metrics" not in results:
                 errors += [f"{name} run {index}: {e}" for e in run_errors or ["no metrics"]]
                 continue
