@@ -20,6 +20,7 @@ __all__ = [
     "METADATA_VERSION",
     "ROS_DISTRO",
     "TopicRecord",
+    "FileRecord",
     "qos_dicts",
     "qos_yaml",
     "build_metadata",
@@ -60,6 +61,40 @@ class TopicRecord:
     offered_qos: list[dict[str, Any]]
     message_count: int = 0
     serialization_format: str = "cdr"
+
+
+@dataclasses.dataclass
+class FileRecord:
+    """One storage file of a bag (an entry of ``metadata.yaml``'s ``files``).
+
+    Attributes
+    ----------
+    path : str
+        The file's name, relative to the bag directory (``<bag>_<i>.mcap``).
+    start_ns, end_ns : int
+        Earliest and latest record time [ns] of its messages (0 when it has none).
+    message_count : int
+    """
+
+    path: str
+    start_ns: int = 0
+    end_ns: int = 0
+    message_count: int = 0
+
+    def add(self, timestamp_ns: int) -> None:
+        """Count one message recorded at ``timestamp_ns``."""
+        self.start_ns = timestamp_ns if not self.message_count else min(self.start_ns, timestamp_ns)
+        self.end_ns = timestamp_ns if not self.message_count else max(self.end_ns, timestamp_ns)
+        self.message_count += 1
+
+    def entry(self) -> dict[str, Any]:
+        """The ``files`` entry of ``metadata.yaml``."""
+        return {
+            "path": self.path,
+            "starting_time": {"nanoseconds_since_epoch": self.start_ns if self.message_count else 0},
+            "duration": {"nanoseconds": max(0, self.end_ns - self.start_ns) if self.message_count else 0},
+            "message_count": self.message_count,
+        }
 
 
 def _duration_dict(duration: Any) -> dict[str, int]:
@@ -122,24 +157,28 @@ def qos_yaml(profiles: list[dict[str, Any]]) -> str:
 def build_metadata(
     *,
     storage_identifier: str,
-    file_name: str,
+    file_name: str | None = None,
     topics: Sequence[TopicRecord],
     start_ns: int,
     end_ns: int,
     custom_data: Mapping[str, str] | None = None,
+    files: Sequence[FileRecord] | None = None,
 ) -> dict[str, Any]:
-    """The ``metadata.yaml`` document of a single-file bag.
+    """The ``metadata.yaml`` document of a bag (one storage file, or several of a split bag).
 
     Parameters
     ----------
     storage_identifier : {"mcap", "sqlite3"}
-    file_name : str
-        The storage file's name, relative to the bag directory.
+    file_name : str, optional
+        A single-file bag's storage file name, relative to the bag directory (its entry holds
+        every message); give either this or ``files``.
     topics : sequence of TopicRecord
         With their message counts.
     start_ns, end_ns : int
         Earliest and latest message timestamp [ns]; ignored when there is no message.
     custom_data : mapping of str to str, optional
+    files : sequence of FileRecord, optional
+        The storage files in order, with their own counts and times (a split bag).
 
     Returns
     -------
@@ -149,6 +188,10 @@ def build_metadata(
     count = sum(t.message_count for t in topics)
     start = int(start_ns) if count else 0
     duration = max(0, int(end_ns) - int(start_ns)) if count else 0
+    if (file_name is None) == (files is None):
+        raise ValueError("build_metadata: give either file_name or files")
+    if files is None:
+        files = [FileRecord(str(file_name), start, start + duration, count)]
     info = {
         "version": METADATA_VERSION,
         "storage_identifier": storage_identifier,
@@ -170,15 +213,8 @@ def build_metadata(
         ],
         "compression_format": "",
         "compression_mode": "",
-        "relative_file_paths": [file_name],
-        "files": [
-            {
-                "path": file_name,
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "duration": {"nanoseconds": duration},
-                "message_count": count,
-            }
-        ],
+        "relative_file_paths": [f.path for f in files],
+        "files": [f.entry() for f in files],
         "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ROS_DISTRO,
     }

@@ -38,6 +38,7 @@ __all__ = [
     "read_messages",
     "read_arrays",
     "select_messages",
+    "split_order",
     "verify_messages",
 ]
 
@@ -147,12 +148,19 @@ def _load_metadata(bag: Path, problems: list[str]) -> dict[str, Any] | None:
         return None
 
 
+def split_order(file: Path) -> tuple[int, str]:
+    """Sort key of a split bag's storage files without ``metadata.yaml``: by the number after the
+    last ``_`` (``x_2.mcap`` before ``x_10.mcap``), then by name."""
+    number = file.stem.rpartition("_")[2]
+    return (int(number) if number.isdigit() else -1, file.name)
+
+
 def _storage_files(bag: Path, info: dict[str, Any] | None) -> tuple[str, list[Path]]:
     if info is not None:
         files = [bag / str(name) for name in info["relative_file_paths"]]
         storage = str(info["storage_identifier"])
     else:
-        files = sorted(bag.glob("*.mcap")) or sorted(bag.glob("*.db3"))
+        files = sorted(bag.glob("*.mcap"), key=split_order) or sorted(bag.glob("*.db3"), key=split_order)
         storage = "mcap" if files and files[0].suffix == ".mcap" else "sqlite3"
     if not files:
         raise BagError(f"{bag}: no storage file (*.mcap or *.db3) in the bag directory")
@@ -170,7 +178,8 @@ def read_bag(bag_dir: str | os.PathLike[str], recover: bool = False) -> BagConte
     Parameters
     ----------
     bag_dir : path-like
-        The bag directory (holding ``metadata.yaml`` and the storage file).
+        The bag directory (holding ``metadata.yaml`` and the storage file, or the files of a
+        split bag: read as one bag, in time order).
     recover : bool
         ``False``: any problem raises. ``True``: return every intact message and list the
         problems in :attr:`BagContents.problems`.

@@ -26,6 +26,7 @@ import yaml
 from mmam_bag.mcap_scan import scan_mcap
 from mmam_bag.metadata import (
     METADATA_FILE,
+    FileRecord,
     TopicRecord,
     build_metadata,
     metadata_yaml_text,
@@ -185,24 +186,30 @@ def repair_bag(bag_dir: str | os.PathLike[str]) -> RepairResult:
     before = inspect_bag(bag_dir)
     bag = before.path
     actions: list[str] = []
-    topics: list[TopicRecord] = []
-    start, end = None, 0
-    if len(before.files) != 1:
-        raise BagError(f"{bag}: repair handles single-file bags; this one has {len(before.files)} files")
-    file = before.files[0]
-    if before.storage == "mcap":
-        topics, start, end, _changed = _repair_mcap(file, actions)
-    else:
-        topics, start, end, _changed = _repair_sqlite(file, actions)
+    merged: dict[str, TopicRecord] = {}
+    files: list[FileRecord] = []
+    for file in before.files:  # a split bag: each file alone, then the bag's totals
+        if before.storage == "mcap":
+            found, first, last, _changed = _repair_mcap(file, actions)
+        else:
+            found, first, last, _changed = _repair_sqlite(file, actions)
+        files.append(FileRecord(file.name, first, last, sum(t.message_count for t in found)))
+        for record in found:
+            total = merged.setdefault(record.topic, dataclasses.replace(record, message_count=0))
+            total.message_count += record.message_count
+    topics = list(merged.values())
+    counted = [f for f in files if f.message_count]
+    start = min((f.start_ns for f in counted), default=0)
+    end = max((f.end_ns for f in counted), default=0)
     count = sum(t.message_count for t in topics)
     needs_metadata = not before.has_metadata or bool(actions) or any(METADATA_FILE in p for p in before.problems)
     if needs_metadata:
         custom = (before.metadata or {}).get("custom_data") if before.metadata else None
         document = build_metadata(
             storage_identifier=before.storage,
-            file_name=file.name,
+            files=files,
             topics=topics,
-            start_ns=start or 0,
+            start_ns=start,
             end_ns=end,
             custom_data=custom if isinstance(custom, dict) else None,
         )

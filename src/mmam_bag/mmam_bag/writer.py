@@ -15,6 +15,15 @@ bag (docs/bags.md gives the measurement). This writer bounds the loss by time in
 
 ``close()`` writes the footer/summary (MCAP: schemas, channels, statistics, chunk indexes
 and rosbag2's ``serialized_metadata`` record) and ``metadata.yaml`` (version 9).
+
+Splitting, as rosbag2's ``max_bagfile_duration`` / ``max_bagfile_size``: with a limit set, the
+bag is a sequence of storage files ``<bag>_0.mcap``, ``<bag>_1.mcap``, ...; when the open file
+spans ``max_duration_s`` of record time, or has reached ``max_size_bytes`` on disk, it is closed
+(footer, summary) and the next one opened, between two messages, so none is lost, and
+``metadata.yaml`` lists every file. Why it matters: the MCAP writer keeps one chunk index
+(about 1 KB) per chunk in memory until its file is closed, a chunk every ``flush_period_s``;
+a closed file's index is freed, so the writer's memory is bounded by one file's chunks
+(docs/bags.md, "Split bags").
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ from typing import Any
 from mmam_bag.errors import BagError
 from mmam_bag.metadata import (
     METADATA_VERSION,
+    FileRecord,
     ROS_DISTRO,
     TopicRecord,
     build_metadata,
@@ -67,9 +77,9 @@ class BagWriteError(BagError):
     """Bad use of :class:`BagWriter` (unknown topic/type/storage, existing path, closed bag)."""
 
 
-def storage_file_name(bag_dir: str | os.PathLike[str], storage: str) -> str:
-    """rosbag2's name of a bag's first storage file: ``<dir name>_0.mcap`` / ``_0.db3``."""
-    return f"{Path(bag_dir).name}_0{_SUFFIX[storage]}"
+def storage_file_name(bag_dir: str | os.PathLike[str], storage: str, index: int = 0) -> str:
+    """rosbag2's name of a bag's storage file number ``index``: ``<dir name>_<index>.mcap`` / ``.db3``."""
+    return f"{Path(bag_dir).name}_{index}{_SUFFIX[storage]}"
 
 
 class _McapStorage:
@@ -122,6 +132,10 @@ class _McapStorage:
         if sync:
             os.fsync(self.stream.fileno())
 
+    def size(self) -> int:
+        """Bytes written to the file so far (the open chunk not included)."""
+        return int(self.stream.tell())
+
     def close(self, serialized_metadata: str) -> None:
         self.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
         self.writer.finish()
@@ -132,6 +146,7 @@ class _McapStorage:
 
 class _Sqlite3Storage:
     def __init__(self, file: Path) -> None:
+        self.file = file
         self.connection = sqlite3.connect(str(file))
         self.connection.execute("PRAGMA journal_mode=WAL")
         self.connection.execute("PRAGMA synchronous=NORMAL")
@@ -174,6 +189,10 @@ class _Sqlite3Storage:
     def flush(self, sync: bool) -> None:
         self.connection.commit()
 
+    def size(self) -> int:
+        """Bytes of the database and its WAL journal on disk."""
+        return sum(os.path.getsize(f) for f in (self.file, Path(f"{self.file}-wal")) if f.exists())
+
     def close(self, serialized_metadata: str) -> None:
         self.connection.execute(
             "INSERT INTO metadata(metadata_version, metadata) VALUES (?, ?)", (METADATA_VERSION, serialized_metadata)
@@ -207,12 +226,19 @@ class BagWriter:
         (tests inject their own).
     custom_data : dict of str to str, optional
         rosbag2 ``custom_data`` of ``metadata.yaml``.
+    max_duration_s : float
+        Split (module docstring) when the open file's messages span this much record time [s];
+        0: no split by time (rosbag2's ``max_bagfile_duration``).
+    max_size_bytes : int
+        Split when the open file holds this many bytes on disk; 0: no split by size (rosbag2's
+        ``max_bagfile_size``). Checked at each flush, so a file may pass it by one flush
+        period's messages.
 
     Raises
     ------
     BagWriteError
-        For an unknown storage/compression, a non-positive flush period, or an existing
-        path without ``overwrite``.
+        For an unknown storage/compression, a non-positive flush period, a negative split
+        limit, or an existing path without ``overwrite``.
     """
 
     def __init__(
@@ -226,6 +252,8 @@ class BagWriter:
         fsync: bool = True,
         clock: Callable[[], float] = time.monotonic,
         custom_data: dict[str, str] | None = None,
+        max_duration_s: float = 0.0,
+        max_size_bytes: int = 0,
     ) -> None:
         if storage not in STORAGES:
             raise BagWriteError(f"storage: unknown storage {storage!r}; expected one of {', '.join(STORAGES)}")
@@ -233,6 +261,11 @@ class BagWriter:
             raise BagWriteError(f"compression: unknown {compression!r}; expected zstd, lz4 or none")
         if not (isinstance(flush_period_s, (int, float)) and flush_period_s > 0):
             raise BagWriteError(f"flush_period_s: must be > 0 s, got {flush_period_s!r}")
+        if isinstance(max_duration_s, bool) or not isinstance(max_duration_s, (int, float)) or not (
+                0 <= max_duration_s < float("inf")):
+            raise BagWriteError(f"max_duration_s: must be a finite number >= 0 s (0: no split), got {max_duration_s!r}")
+        if isinstance(max_size_bytes, bool) or not isinstance(max_size_bytes, int) or max_size_bytes < 0:
+            raise BagWriteError(f"max_size_bytes: must be an int >= 0 (0: no split), got {max_size_bytes!r}")
         self.path = Path(path)
         if self.path.exists():
             if not overwrite:
@@ -249,15 +282,45 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self._fsync = fsync
         self._clock = clock
+        self.max_duration_ns = round(float(max_duration_s) * 1e9)
+        self.max_size_bytes = max_size_bytes
+        self._compression = compression
         self.path.mkdir(parents=True)
-        self.file_name = storage_file_name(self.path, storage)
-        file = self.path / self.file_name
-        self._storage: Any = _McapStorage(file, compression) if storage == "mcap" else _Sqlite3Storage(file)
+        self.files: list[FileRecord] = []
+        """The storage files so far, the open one last."""
         self._topics: dict[str, tuple[int, TopicRecord]] = {}
+        self._storage: Any = None
+        self._open_file()
         self._start_ns: int | None = None
         self._end_ns = 0
+        self._size_reached = False
         self._last_flush = clock()
         self._closed = False
+
+    @property
+    def file_name(self) -> str:
+        """The open (after close: the last) storage file's name."""
+        return self.files[-1].path
+
+    def _open_file(self) -> None:
+        record = FileRecord(storage_file_name(self.path, self.storage, len(self.files)))
+        file = self.path / record.path
+        self._storage = _McapStorage(file, self._compression) if self.storage == "mcap" else _Sqlite3Storage(file)
+        self.files.append(record)
+        # Every topic is declared in every file, so that each file reads alone.
+        self._topics = {topic: (self._storage.add_topic(topic_record), topic_record)
+                        for topic, (_id, topic_record) in self._topics.items()}
+
+    def _close_file(self) -> None:
+        self._storage.close(metadata_yaml_text(self.metadata_document()["rosbag2_bagfile_information"]))
+
+    def split(self) -> None:
+        """Close the open storage file and go on in the next one (as the limits do; module docstring)."""
+        self._check_open()
+        self._close_file()
+        self._open_file()
+        self._size_reached = False
+        self._last_flush = self._clock()
 
     # -- topics -----------------------------------------------------------------------
     @property
@@ -321,9 +384,16 @@ class BagWriter:
             raise BagWriteError(f"{topic}: topic not added to the bag (added: {known})")
         if isinstance(timestamp_ns, bool) or not isinstance(timestamp_ns, int) or timestamp_ns < 0:
             raise BagWriteError(f"{topic}: timestamp_ns must be an int >= 0, got {timestamp_ns!r}")
+        current = self.files[-1]
+        if current.message_count and (self._size_reached or (
+                self.max_duration_ns and timestamp_ns - current.start_ns >= self.max_duration_ns)):
+            self.split()
+            current = self.files[-1]
+            entry = self._topics[topic]
         topic_id, record = entry
         self._storage.write(topic_id, timestamp_ns, bytes(rawdata))
         record.message_count += 1
+        current.add(timestamp_ns)
         self._start_ns = timestamp_ns if self._start_ns is None else min(self._start_ns, timestamp_ns)
         self._end_ns = max(self._end_ns, timestamp_ns)
         self.flush_if_due()
@@ -358,12 +428,14 @@ class BagWriter:
         self._check_open()
         self._storage.flush(self._fsync)
         self._last_flush = self._clock()
+        if self.max_size_bytes and self._storage.size() >= self.max_size_bytes:
+            self._size_reached = True  # split before the next message: an empty file is never opened
 
     def metadata_document(self) -> dict[str, Any]:
         """The ``metadata.yaml`` document for the messages written so far."""
         return build_metadata(
             storage_identifier=self.storage,
-            file_name=self.file_name,
+            files=self.files,
             topics=[record for _id, record in self._topics.values()],
             start_ns=self._start_ns or 0,
             end_ns=self._end_ns,
@@ -374,11 +446,9 @@ class BagWriter:
         """Write the footer/summary and ``metadata.yaml``; further calls do nothing."""
         if self._closed:
             return
-        document = self.metadata_document()
-        serialized = metadata_yaml_text(document["rosbag2_bagfile_information"])
         self._closed = True
-        self._storage.close(serialized)
-        write_metadata_file(self.path, document)
+        self._close_file()
+        write_metadata_file(self.path, self.metadata_document())
 
     @property
     def closed(self) -> bool:
