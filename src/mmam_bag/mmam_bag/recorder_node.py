@@ -3,7 +3,14 @@
 Parameters (ROS): ``output`` (bag directory; empty: ``mmam_<UTC date-time>``), ``storage``
 (``mcap`` | ``sqlite3``), ``topics`` (comma-separated; empty: every topic of
 ``mmam_common.ros.topics.ALL_GRAPH_TOPICS``), ``include_clock``, ``flush_period`` [s],
-``overwrite``, ``compression`` (MCAP chunks: ``zstd`` | ``lz4`` | ``none``).
+``overwrite``, ``compression`` (MCAP chunks: ``zstd`` | ``lz4`` | ``none``), ``max_bag_duration`` [s]
+and ``max_bag_size`` [bytes] (rosbag2's ``--max-bag-duration`` / ``--max-bag-size``: split the bag
+into ``<bag>_0.mcap``, ``<bag>_1.mcap``, ...; 0: no split).
+
+``max_bag_duration`` is 600 s by default, where rosbag2's is 0 (never split): an MCAP file's
+chunk index stays in memory until the file is closed (about 1 KB per chunk, a chunk every
+``flush_period``: 14 MB an hour), so without a split the recorder's memory grows with the run;
+with a file per 600 s it is bounded by 2.3 MB of index (docs/bags.md, "Split bags").
 
 Messages are stored as received (raw CDR), stamped with the node clock's receive time (system
 time, or ``/clock`` with ``use_sim_time``). SIGINT/SIGTERM close the bag cleanly; after a
@@ -39,6 +46,9 @@ PARAMS = (
     ParamSpec("compression", "zstd", description="MCAP chunk compression: zstd, lz4 or none",
               choices=("zstd", "lz4", "none")),
     ParamSpec("discovery_period", 0.2, 0.01, 10.0, "s", "how often to look up types of topics not yet typed"),
+    ParamSpec("max_bag_duration", 600.0, 0.0, 86400.0, "s",
+              "start the next storage file after this much record time (0: never; bounds the writer's memory)"),
+    ParamSpec("max_bag_size", 0, 0, 2**62, "bytes", "start the next storage file at this size (0: never)"),
 )
 
 _TICK_S = 0.05
@@ -67,6 +77,8 @@ class RecorderNode(Node):
                 flush_period_s=values["flush_period"],
                 overwrite=values["overwrite"],
                 compression=values["compression"],
+                max_duration_s=values["max_bag_duration"],
+                max_size_bytes=values["max_bag_size"],
             )
         except (BagWriteError, OSError) as exc:
             raise ParameterError(f"output: {exc}") from None

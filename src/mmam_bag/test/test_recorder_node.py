@@ -101,3 +101,35 @@ def _record_backlog(graph, tmp_path, n_messages):
 def test_a_recorder_that_falls_behind_loses_nothing(graph, tmp_path):
     # 3x the graph QoS depth (200) queued while the executor is busy elsewhere.
     assert _record_backlog(graph, tmp_path, 600) == list(range(600))
+
+
+def test_split_parameters_are_checked():
+    assert validate_values(PARAMS, {})["max_bag_duration"] == 600.0
+    with pytest.raises(ParameterError, match="max_bag_duration: value -1.0 is below the minimum 0"):
+        validate_values(PARAMS, {"max_bag_duration": -1.0})
+    with pytest.raises(ParameterError, match="max_bag_size: value -5 is below the minimum 0"):
+        validate_values(PARAMS, {"max_bag_size": -5})
+
+
+@pytest.mark.graph
+def test_a_split_recording_keeps_every_message(graph, tmp_path):
+    """max_bag_duration of 1 ms: each batch, sent after the last one arrived, opens a new file."""
+    from mmam_msgs.msg import LvdtStroke
+
+    bag = tmp_path / "split"
+    recorder = graph.add(RecorderNode(**graph.node_kwargs, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("topics", value="mmam/lvdt"),
+        Parameter("max_bag_duration", value=0.001)]))
+    source = graph.add(rclpy.create_node("split_source", **graph.node_kwargs))
+    lvdt = source.create_publisher(LvdtStroke, "mmam/lvdt", qos.SENSOR_QOS)
+    assert graph.spin_until(lambda: lvdt.get_subscription_count() >= 1, wall_timeout_s=30)
+    for batch in range(5):
+        for k in range(20 * batch, 20 * batch + 20):
+            message = LvdtStroke()
+            message.header.stamp.nanosec = k * 2_000_000
+            message.stroke = float(k)
+            lvdt.publish(message)
+        assert graph.spin_until(lambda b=batch: recorder.message_count == 20 * b + 20, wall_timeout_s=30)
+    recorder.close()
+    assert len(recorder.writer.files) >= 3  # 5 unless two batches arrive within 1 ms
+    assert [int(m.message.stroke) for m in read_messages(bag)] == list(range(100))

@@ -81,15 +81,24 @@ CLOCK_QOS = QoSProfile(
 """/clock publisher (rclpy's time source subscribes best-effort, depth 1: compatible)."""
 
 RECORDER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5000,
     reliability=SENSOR_QOS.reliability,
     durability=SENSOR_QOS.durability,
 )
 """The recorder's subscriptions: ``SENSOR_QOS`` (reliable, volatile: it matches every graph
-publisher) but KEEP_ALL. The recorder is not in the lockstep loop; with KEEP_LAST 200 its
-reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind a busy
+publisher) but a deep reader queue. The recorder is not in the lockstep loop; with KEEP_LAST 200
+its reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind a busy
 machine (measured: 191 of 4000 commands of an 8 s PRBS run at load 8 on 2 cores). The DDS
-receive threads fill a KEEP_ALL queue independently of the executor, which then catches up.
+receive threads fill the queue independently of the executor, which then catches up.
+
+5000, not KEEP_ALL: Fast DDS bounds a KEEP_ALL reader at 5000 samples anyway (its default
+``max_samples``: a backlog of 20 000 kept 5000, the rest lost without a lost-sample event,
+measured), another RMW need not. Stated, the bound holds on any RMW: 10 s of a 500 Hz topic, and
+at most 5000 samples of about 0.4 kB each (2.0 MB for a backlog of 4900 ``LvdtStroke``, measured
+by RSS) per topic: 12 MB for the six per-step topics. That queue, filled once under load and kept by the
+allocator, was the recorder's step of 12.6 MB in the 30-minute soak (docs/reliability.md). What
+a longer stall loses is named by ``bag_check``'s completeness check (the missing steps per topic).
 The bag's ``offered_qos_profiles`` stays the publishers' ``SENSOR_QOS``."""
 
 READINESS_QOS = QoSProfile(

@@ -3,7 +3,7 @@
 ::
 
     rig_soak [--minutes M] [--loss P] [--corrupt P] [--reorder P] [--jitter S] [--sample-period S]
-             [--mode M] [--out DIR] [--json]
+             [--max-bag-duration S] [--mode M] [--out DIR] [--json]
 
 Runs :func:`mmam_experiments.runners.run_rig.run_rig` (the loop host against the emulator, the
 strike at the start) for ``--minutes`` with the faults given (default 5 % loss, 1 % corruption,
@@ -214,12 +214,15 @@ def soak_checks(results: dict[str, Any], samples: dict[int, tuple[str, list[tupl
 
 
 def run_soak(out: Path, minutes: float, faults: dict[str, float], *, mode: str = "mmam", sample_period_s: float = 10.0,
-             log: Any = print) -> tuple[dict[str, Any], list[str]]:
-    """One soak (module docstring): (report, failures)."""
+             log: Any = print, max_bag_duration_s: float | None = None) -> tuple[dict[str, Any], list[str]]:
+    """One soak (module docstring): (report, failures). ``max_bag_duration_s``: the recorder's
+    split period [s] (None: the recorder's default)."""
     sampler = ProcessSampler(sample_period_s)
     sampler.start()
+    recorder = {} if max_bag_duration_s is None else {"max_bag_duration": float(max_bag_duration_s)}
     try:
-        results, errors = run_rig(mode, out, duration_s=60.0 * minutes, faults=faults, log=log)
+        results, errors = run_rig(mode, out, duration_s=60.0 * minutes, faults=faults, log=log,
+                                  recorder_params=recorder)
     finally:
         sampler.stop()
     clock = clock_track(out / "frames.log")
@@ -240,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"sensor-frame jitter 0..S; [0, {MAX_FRAME_DELAY_S:g}] s (0.0005)")
     p.add_argument("--sample-period", type=number_in(1.0, 600.0, "s"), default=10.0, metavar="S",
                    help="memory sampled every S seconds; [1, 600] (10)")
+    p.add_argument("--max-bag-duration", type=number_in(0.0, 86400.0, "s"), default=None, metavar="S",
+                   help="the recorder's bag split period; [0, 86400] s, 0: one file (the recorder's default, 600)")
     p.add_argument("--mode", default="mmam", choices=LQR_DESIGNS, help="controller mode (mmam)")
     add_standard_options(p, "out", "json", out="", out_holds="the run (default: a temporary one, removed)")
     return p
@@ -257,7 +262,7 @@ def _run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="rig_soak_") as scratch:
         out = Path(args.out) if args.out else Path(scratch) / "run"
         report, failures = run_soak(out, args.minutes, faults, mode=args.mode, sample_period_s=args.sample_period,
-                                    log=lambda s: print(s, file=sys.stderr))
+                                    log=lambda s: print(s, file=sys.stderr), max_bag_duration_s=args.max_bag_duration)
     if args.json:
         if print_json(report, _TAG, sort_keys=True):
             return 1

@@ -186,7 +186,8 @@ class RigRun:
                  serial: bool = False, camera: str = "smart", compose: Sequence[str] = LOOP_NODES,
                  input_depth: int = WALL_CLOCK_INPUT_DEPTH, device_priority: int = DEVICE_PRIORITY,
                  layout: str = "loop_host", loop_host_params: dict[str, Any] | None = None,
-                 key_file: str | None = None, record_beam: bool = False) -> None:
+                 key_file: str | None = None, record_beam: bool = False,
+                 recorder_params: dict[str, Any] | None = None) -> None:
         self.out = Path(out)
         self.key_file = key_file
         # The rig's node waits for its manager (this run) in unconfigured (rig_lifecycle).
@@ -218,6 +219,7 @@ class RigRun:
             raise ParameterError(f"case: mode {case.mode!r} is not the run's {mode!r}")
         params = node_parameters(case, separate_processes=True, bag_dir=str(self.out / "bag"), wall_clock=True,
                                  record_beam=record_beam)
+        params["recorder"].update(recorder_params or {})
         for name in ("plant", "accelerometer", "vision"):
             params.pop(name)
         environment = {LOOP_HOST_PROCESS: dict(LOOP_HOST_ENVIRONMENT)} if layout != "nodes" else {}
@@ -468,13 +470,15 @@ def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: 
             input_depth: int = WALL_CLOCK_INPUT_DEPTH,
             device_priority: int = DEVICE_PRIORITY, layout: str = "loop_host",
             loop_host_params: dict[str, Any] | None = None, key_file: str | None = None,
-            attack: bool = False, record_beam: bool = False) -> tuple[dict[str, Any], list[str]]:
+            attack: bool = False, record_beam: bool = False,
+            recorder_params: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[str]]:
     """One rig run (module docstring); (results, errors). ``case``: the controller's weights
-    (default the paper's for ``mode``); its strike and duration are not used (the run's are)."""
+    (default the paper's for ``mode``); its strike and duration are not used (the run's are).
+    ``recorder_params``: the recorder's parameters beside the run's (``max_bag_duration``, ...)."""
     run = RigRun(mode, out, faults=faults, fault_seed=fault_seed, domain_id=domain_id, log=log, case=case,
                  serial=serial, camera=camera, compose=compose, input_depth=input_depth,
                  device_priority=device_priority, layout=layout, loop_host_params=loop_host_params,
-                 key_file=key_file, record_beam=record_beam)
+                 key_file=key_file, record_beam=record_beam, recorder_params=recorder_params)
     run.duration_s = duration_s
     errors: list[str] = []
     attacked: dict[str, Any] | None = None
