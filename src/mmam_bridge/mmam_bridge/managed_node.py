@@ -8,7 +8,7 @@ publishes ``<node>/transition_event``). What each transition decides is kept by 
 :meth:`~ManagedRigNode.deactivate_rig` and :meth:`~ManagedRigNode.close_rig`, each raising
 :class:`RigSetupError` (or ``ParameterError``, ``OSError``) with the reason to fail.
 
-Three things rclpy does not do on its own:
+Four things rclpy does not do on its own:
 
 * a ``change_state`` request for a transition the current state does not have (``activate``
   before ``configure``, by id) raises out of rclpy's service callback and would end the node's
@@ -16,7 +16,8 @@ Three things rclpy does not do on its own:
 * a transport failure found by another thread (:meth:`~ManagedRigNode.fail_transport`) is taken
   by a timer on the executor (the events executor has no guard conditions), which runs the
   node's own ``deactivate`` or ``cleanup`` with an ERROR answer: error processing;
-* the node's ``/diagnostics`` carry a ``lifecycle`` status: the state and why.
+* the node's ``/diagnostics`` carry a ``lifecycle`` status: the state and why;
+* ``destroy_node`` destroys the lifecycle state machine too (:meth:`~ManagedRigNode.destroy_node`).
 """
 
 from __future__ import annotations
@@ -198,6 +199,22 @@ class ManagedRigNode(LifecycleNode):
             values["last_transition"] = f"{last.transition} {last.start} -> {last.goal} ({last.outcome})"
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         return status
+
+    def destroy_node(self) -> None:
+        """Destroy the node and, now, its lifecycle state machine.
+
+        rclpy's ``LifecycleNode`` leaves its state machine to the garbage collector, and the state
+        machine holds the rcl node (its services and ``transition_event`` publisher are the rcl
+        node's): after ``destroy_node`` the node stayed in the graph (measured: its name still
+        listed). ``spin_node`` freezes start-up's objects (``gc.freeze``) and the node sits in
+        reference cycles, so the state machine, and with it the rcl node, the DDS participant and
+        its threads, were finalised at interpreter exit, after ``rclpy.try_shutdown``, in whatever
+        order the interpreter's teardown took: the loop host's rare ``malloc_consolidate()`` abort at
+        exit (docs/hardware_protocol.md). Destroyed here, it all goes while the context is up.
+        """
+        machine = self._state_machine
+        super().destroy_node()
+        machine.destroy_when_not_in_use()
 
     def finalize(self) -> None:
         """At exit (``destroy_node``): a node still configured is shut down (transport closed)."""

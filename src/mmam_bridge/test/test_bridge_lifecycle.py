@@ -222,3 +222,16 @@ def test_a_lost_device_is_no_lifecycle_error_the_node_stays_active_and_disarmed(
     _frames(fake, 4)
     assert graph.spin_until(lambda: bridge.core.state == SafetyState.DISARMED, wall_timeout_s=30)
     assert "device back" in bridge.core.reason and c.lifecycle.state(graph.spin_until) == "active"
+
+
+@pytest.mark.graph
+def test_destroying_a_managed_node_takes_it_out_of_the_graph_at_once(graph):
+    """rclpy's LifecycleNode left its state machine, which holds the rcl node, to the garbage
+    collector: the destroyed node stayed in the graph until interpreter exit (ManagedRigNode.destroy_node)."""
+    bridge = graph.add(BridgeNode(transport=QueueTransport(), **graph.node_kwargs))
+    c = graph.add(Client(**graph.node_kwargs))
+    assert c.lifecycle.state(graph.spin_until) == "active"
+    assert "bridge" in c.get_node_names() and c.count_services("/bridge/change_state") == 1
+    graph.remove(bridge)  # the test still holds the Python object: nothing is left to the collector
+    assert graph.spin_until(lambda: "bridge" not in c.get_node_names() and c.count_services("/bridge/change_state") == 0,
+                            wall_timeout_s=10)
