@@ -234,4 +234,4 @@ def test_destroying_a_managed_node_takes_it_out_of_the_graph_at_once(graph):
     assert "bridge" in c.get_node_names() and c.count_services("/bridge/change_state") == 1
     graph.remove(bridge)  # the test still holds the Python object: nothing is left to the collector
     assert graph.spin_until(lambda: "bridge" not in c.get_node_names() and c.count_services("/bridge/change_state") == 0,
-                            wall_timeout_s=10)
+                            wall_timeout_s=30)  # the graph cache follows by discovery: seconds at load 15
