@@ -39,8 +39,8 @@ from typing import Any
 from mmam_bag.errors import BagError
 from mmam_bag.metadata import (
     METADATA_VERSION,
-    FileRecord,
     ROS_DISTRO,
+    FileRecord,
     TopicRecord,
     build_metadata,
     metadata_yaml_text,
