@@ -20,6 +20,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- optuna (the Pareto search's NSGA-II and TPE samplers, studies/pareto_search.py): Debian's python3-optuna;
+       the tested version is requirements.txt's pin (5.0.0; Debian 12 ships 3.1, older than the API used here) -->
+  <exec_depend>python3-optuna</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- clarabel (the rejection bound's QP solver): PyPI only (requirements.txt / requirements-system.txt) -->

@@ -43,7 +43,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,8 @@ __all__ = [
     "near_front",
     "confirm",
     "run_pareto",
+    "random_search",
+    "search_budget",
 ]
 
 
@@ -245,6 +247,36 @@ def near_front(candidates: Sequence[Candidate], tolerance: float = CONFIRM_TOLER
     return sorted(near, key=lambda c: c.peak_stroke_m)
 
 
+Evaluate = Callable[[Sequence[Candidate], str], None]
+"""``evaluate(batch, label)``: the checks and the screening ensemble of a batch of candidates, in
+place (:func:`_evaluate` over the screening cases); ``label`` names the batch in the progress."""
+
+
+Search = Callable[[Evaluate], list[Candidate]]
+"""A search: given ``evaluate``, it proposes candidates in batches, evaluates them and returns all
+of them, the references first (:func:`random_search`, ``pareto_search.optuna_search``)."""
+
+
+def search_budget(n_candidates: int, generations: int) -> int:
+    """Candidates a search evaluates: the 2 references, ``n_candidates``, and ``n_candidates / 2``
+    (at least 1) per further generation; every sampler gets the same (``pareto_search``)."""
+    return 2 + n_candidates + (generations - 1) * max(1, n_candidates // 2)
+
+
+def random_search(n_candidates: int, generations: int, seed: int) -> Search:
+    """The seeded random search with log-normal refinement: :func:`sample_candidates`, then
+    ``generations - 1`` rounds of :func:`refine_candidates` of the front (``--sampler random``)."""
+    def search(evaluate: Evaluate) -> list[Candidate]:
+        candidates = sample_candidates(n_candidates, seed)
+        evaluate(candidates, "1")
+        for gen in range(2, generations + 1):
+            more = refine_candidates(pareto_front(candidates), max(1, n_candidates // 2), seed, gen)
+            evaluate(more, str(gen))
+            candidates += more
+        return candidates
+    return search
+
+
 def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
               progress: bool, duration_s: float, reference_loop: bool = False) -> None:
     """The ensemble over the first ``n_cases`` cases: median rms, peak stroke, end-stop steps, and
@@ -318,10 +350,12 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
                progress: bool = True, duration_s: float = 5.0, generations: int = 1, confirm_cases: int = 0,
                confirm_tolerance: float = CONFIRM_TOLERANCE,
                screening: Sequence[Candidate] | None = None, reuse: Sequence[Candidate] = (),
-               reference_loop: bool = False) -> dict[str, Any]:
-    """Evaluate the candidates (module docstring), then ``generations - 1`` rounds of
-    ``n_candidates / 2`` perturbations of the front; with ``confirm_cases`` > ``n_cases``, the
-    confirmation stage (:func:`confirm`) decides the front and the pick.
+               reference_loop: bool = False, search: Search | None = None) -> dict[str, Any]:
+    """Search over the screening cases (``search``; default :func:`random_search` with
+    ``seed``: the candidates of the module docstring, then ``generations - 1`` rounds of
+    ``n_candidates / 2`` perturbations of the front); with ``confirm_cases`` > ``n_cases``, the
+    confirmation stage (:func:`confirm`) decides the front and the pick. ``seed`` is the family
+    of cases (``ensemble.sample_cases``) in every case, and the random search's seed.
 
     ``screening``: candidates already screened over ``n_cases`` cases (``--screening``; the
     search is skipped); ``reuse``: confirmed candidates of an earlier run (:func:`confirm`);
@@ -350,12 +384,10 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
     if screening is not None:
         candidates = list(screening)
     else:
-        candidates = sample_candidates(n_candidates, seed)
-        _evaluate(rig, candidates, n_cases, label="1", **kwargs)
-        for gen in range(2, generations + 1):
-            more = refine_candidates(pareto_front(candidates), max(1, n_candidates // 2), seed, gen)
-            _evaluate(rig, more, n_cases, label=str(gen), **kwargs)
-            candidates += more
+        def evaluate(batch: Sequence[Candidate], label: str) -> None:
+            _evaluate(rig, batch, n_cases, label=label, **kwargs)
+
+        candidates = (search or random_search(n_candidates, generations, seed))(evaluate)
     front = pareto_front(candidates)
     screening_pick = pick(front, rig.stroke_limit)
     confirmed: list[Candidate] = []

@@ -2,7 +2,7 @@
 
 The command line of :mod:`mmam_experiments.studies.pareto` (the search, its rules and its
 confirmation) and :mod:`.pareto_io` (what it writes into ``--out``: ``pareto.json``,
-``lqr_pareto.yaml``, ``pareto.png``)."""
+``lqr_pareto.yaml``, ``pareto.png``) and :mod:`.pareto_search` (``--sampler``, ``--study``)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,22 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmam_common.cli import ArgumentParser, add_standard_options, fail, json_text, number_in, print_json, run_tool
+from mmam_common.cli import (
+    MAX_SEED,
+    ArgumentParser,
+    add_standard_options,
+    fail,
+    json_text,
+    number_in,
+    print_json,
+    run_tool,
+)
+from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import CONFIRM_TOLERANCE, Candidate, run_pareto
 from mmam_experiments.studies.pareto_io import load_screening, plot_front, write_parameter_file
+from mmam_experiments.studies.pareto_search import DEFAULT_SAMPLER, SAMPLERS, make_search
 
 __all__ = ["build_parser", "main"]
 
@@ -38,6 +49,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
                         help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
                              "instead of searching, and the candidates it confirmed; with --confirm-cases")
+    parser.add_argument("--sampler", choices=SAMPLERS, default=DEFAULT_SAMPLER,
+                        help="how the search proposes weights: random (seeded samples, then log-normal refinements "
+                             "of the front), nsga2 or tpe (Optuna's multi-objective samplers, the limits as "
+                             f"constraints); the same budget of candidates ({DEFAULT_SAMPLER})")
+    parser.add_argument("--sampler-seed", type=number_in(0, MAX_SEED, integer=True), default=None,
+                        help=f"the sampler's seed; [0, {MAX_SEED}] (default: --seed, which also draws the cases)")
+    parser.add_argument("--study", metavar="JOURNAL", default=None,
+                        help="nsga2 / tpe: the Optuna journal file of the search, resumed when it holds a study of "
+                             "the same settings (default: OUT/pareto_study.journal)")
     add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop",
                          out="output/pareto", out_holds="lqr_pareto.yaml, pareto.png, pareto.json")
     return parser
@@ -48,7 +68,9 @@ def _command_line(args: argparse.Namespace) -> str:
         text = f"pareto_tune --screening {args.screening}"
     else:
         text = (f"pareto_tune --candidates {args.candidates} --cases {args.cases} --generations {args.generations} "
-                f"--seed {args.seed}")
+                f"--seed {args.seed} --sampler {args.sampler}")
+        if args.sampler_seed is not None:
+            text += f" --sampler-seed {args.sampler_seed}"
     if args.confirm_cases:
         text += f" --confirm-cases {args.confirm_cases} --confirm-tolerance {args.confirm_tolerance:g}"
     if args.reference_loop:
@@ -72,10 +94,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             screening, reuse = loaded["candidates"], loaded["confirmed"]
             kwargs = {"n_candidates": loaded["n_candidates"], "n_cases": loaded["n_cases"], "seed": loaded["seed"],
                       "generations": loaded["generations"]}
+        out = Path(args.out)
+        sampler_seed = kwargs["seed"] if args.sampler_seed is None else args.sampler_seed
+        study = args.study or str(out / "pareto_study.journal")
+        search = None
+        if screening is None:
+            search = make_search(args.sampler, args.candidates, args.generations, sampler_seed, load_rig_parameters(),
+                                 n_cases=args.cases, case_seed=args.seed, reference_loop=args.reference_loop,
+                                 study_path=study)
         result = run_pareto(jobs=args.jobs, progress=not args.quiet, confirm_cases=args.confirm_cases,
                             confirm_tolerance=args.confirm_tolerance, screening=screening, reuse=reuse,
-                            reference_loop=args.reference_loop, **kwargs)
-        out = Path(args.out)
+                            reference_loop=args.reference_loop, search=search, **kwargs)
         chosen = result["pick"]
         out.mkdir(parents=True, exist_ok=True)
         plot_front(result, out / "pareto.png")
@@ -90,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                "n_candidates": kwargs["n_candidates"], "confirm_cases": args.confirm_cases,
                "confirm_tolerance": args.confirm_tolerance, "seed": kwargs["seed"],
                "generations": kwargs["generations"], "command": _command_line(args),
+               "sampler": args.sampler if screening is None else None,
+               "sampler_seed": sampler_seed if screening is None else None,
+               "study": study if screening is None and args.sampler != "random" else None,
                "elapsed_s": time.monotonic() - started}
         (out / "pareto.json").write_text(json_text(doc, indent=2), encoding="utf-8")
         if chosen is None:
