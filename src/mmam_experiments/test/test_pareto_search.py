@@ -220,3 +220,12 @@ def test_the_comparison_table_from_run_summaries(tmp_path):
     (tmp_path / "random_seed0.json").write_text("{", encoding="utf-8")
     with pytest.raises(ExperimentError, match=r"random_seed0\.json: not a run summary"):
         pareto_compare.compare_samplers(["random"], [0], out=tmp_path)
+
+
+@pytest.mark.parametrize("sampler", ["nsga2", "tpe"])
+def test_a_budget_in_screening_simulations(sampler):
+    """Trials go on until the screening has run the budget's cases: the synthetic loop runs one
+    case per feasible candidate, so exactly 9; a trial that fails a check runs none."""
+    found = make_search(sampler, 4, 1, 2, RIG, n_cases=1, case_seed=0, screening_runs=9)(_synthetic([]))
+    assert sum(c.n_cases for c in found) == 9
+    assert len(found) >= 9 and found[0].label == "paper" and found[0].n_cases == 1  # the reference counts

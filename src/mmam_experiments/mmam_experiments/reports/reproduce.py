@@ -30,6 +30,7 @@ import dataclasses
 import math
 import re
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ from mmam_controller.margins import MAX_FACTOR, design_margins
 from mmam_estimator.equations import periodic_steady_state
 from mmam_experiments.reports import claims, shared_runs
 from mmam_experiments.runners.processes import repo_root
-from mmam_experiments.studies import base_prbs_study, moves
+from mmam_experiments.studies import base_prbs_study, moves, pareto_compare
 from mmam_experiments.studies.ensemble import markdown_tables
 from mmam_plant_sim.beam import solve_modes
 from mmam_plant_sim.model import actuator_natural_frequency
@@ -230,6 +231,11 @@ def _move_experiment(jobs: int | None) -> str:
     return moves.reproduce_block(jobs)
 
 
+def _pareto_samplers(jobs: int | None) -> str:
+    with tempfile.TemporaryDirectory(prefix="mmam_pareto_compare_") as out:  # every run fresh
+        return pareto_compare.markdown(pareto_compare.compare_samplers(jobs=jobs, out=out, progress=False))
+
+
 def _paper_claims(jobs: int | None) -> str:
     return claims.markdown(claims.evaluate(jobs=jobs))
 
@@ -269,6 +275,12 @@ TABLES: dict[str, Table] = {t.name: t for t in (
           unchecked="it does not reproduce yet: a fresh clone's CI run (2026-12-18 13:13) found 5 numbers "
                     "beyond 5 % (stroke_aware's wall-clock solve budget and threshold crossings over 6 cases; "
                     "issue 26 is open)"),
+    Table("pareto_samplers", "docs/beyond_paper.md", False, 5e-2,
+          "Pareto searches: a sampler's path hangs on the last bits of the objectives (one comparison in a "
+          "front's sort or TPE's split flips a proposal), so another CPU can find another front", _pareto_samplers,
+          unchecked="nine searches with their confirmations (about 12 min on 2 loaded cores: too long for the "
+                    "CI smoke), and a sampler's path may differ on another CPU (its why); written by "
+                    "scripts/reproduce.sh pareto_samplers or pareto_compare"),
     Table("paper_claims", "docs/paper_claims.md", False, 2e-2,
           "the numbers of the tables above (identification, base study, ensembles): their largest tolerance",
           _paper_claims),

@@ -54,8 +54,10 @@ def _summary(result: dict[str, Any], settings: dict[str, Any], elapsed_s: float)
 def compare_samplers(samplers: Sequence[str] = SAMPLERS, seeds: Sequence[int] = (0, 1, 2), *,
                      n_candidates: int = 40, n_cases: int = 8, generations: int = 2, confirm_cases: int = 50,
                      jobs: int | None = None, out: str | Path = "output/pareto_compare", progress: bool = True,
-                     duration_s: float = 5.0) -> list[dict[str, Any]]:
+                     duration_s: float = 5.0, screening_runs: int | None = None) -> list[dict[str, Any]]:
     """Run (or read back from ``out``) every sampler and seed; the run summaries, in order.
+    ``screening_runs``: the Optuna samplers' budget in screening simulations instead of
+    candidates (``optuna_search``); the random search keeps its budget of candidates.
 
     Raises
     ------
@@ -75,6 +77,9 @@ def compare_samplers(samplers: Sequence[str] = SAMPLERS, seeds: Sequence[int] = 
             settings = {"sampler": sampler, "sampler_seed": seed, "candidates": n_candidates, "cases": n_cases,
                         "generations": generations, "confirm_cases": confirm_cases, "case_seed": 0,
                         "duration_s": duration_s, "budget": search_budget(n_candidates, generations)}
+            optuna_runs = screening_runs if sampler != "random" else None
+            if optuna_runs is not None:
+                settings["screening_runs"] = optuna_runs
             path = out / f"{sampler}_seed{seed}.json"
             if path.exists():
                 try:
@@ -87,7 +92,8 @@ def compare_samplers(samplers: Sequence[str] = SAMPLERS, seeds: Sequence[int] = 
                     continue
             started = time.monotonic()
             search = make_search(sampler, n_candidates, generations, seed, rig, n_cases=n_cases, case_seed=0,
-                                 duration_s=duration_s, study_path=None)
+                                 duration_s=duration_s, study_path=None,
+                                 **({"screening_runs": optuna_runs} if optuna_runs is not None else {}))
             result = run_pareto(n_candidates, n_cases, seed=0, jobs=jobs, progress=progress, duration_s=duration_s,
                                 generations=generations, confirm_cases=confirm_cases, search=search)
             row = _summary(result, settings, time.monotonic() - started)
@@ -102,7 +108,10 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         raise ExperimentError("pareto_compare: no runs to tabulate")
     s0 = rows[0]["settings"]
     rx, ry = (v / INCH_M for v in REFERENCE_POINT)
-    lines = [f"Budget {s0['budget']} candidates per run (2 references, {s0['candidates']} samples, "
+    runs = sorted({r["settings"]["screening_runs"] for r in rows if "screening_runs" in r["settings"]})
+    budget = (f"Budget of the Optuna samplers: {', '.join(map(str, runs))} screening simulations (cases run) per run; "
+              "of the random search: " if runs else "Budget: ")
+    lines = [f"{budget}{s0['budget']} candidates per run (2 references, {s0['candidates']} samples, "
              f"{s0['generations'] - 1} more generation(s) of {max(1, s0['candidates'] // 2)}), screened over "
              f"{s0['cases']} cases, confirmed over {s0['confirm_cases']} (the family of case seed 0); hypervolume of "
              f"the confirmed front in 10⁻³ in² to the reference point ({rx:.2f} in median rms, {ry:.2f} in peak stroke).",
@@ -159,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="as pareto_tune's; [1, 100] (2)")
     parser.add_argument("--confirm-cases", type=number_in(2, 10_000, integer=True), default=50,
                         help="confirmation cases, more than --cases; [2, 10000] (50)")
+    parser.add_argument("--screening-runs", type=number_in(1, 10_000_000, integer=True), default=None,
+                        help="the Optuna samplers' budget in screening simulations instead of candidates (the random "
+                             "search keeps --candidates); [1, 10000000] (off)")
     add_standard_options(parser, "jobs", "out", "json", "quiet", out="output/pareto_compare",
                          out_holds="SAMPLER_seedK.json per run")
     return parser
@@ -171,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def work() -> int:
         rows = compare_samplers(args.samplers, args.seeds, n_candidates=args.candidates, n_cases=args.cases,
                                 generations=args.generations, confirm_cases=args.confirm_cases, jobs=args.jobs,
-                                out=args.out, progress=not args.quiet)
+                                out=args.out, progress=not args.quiet, screening_runs=args.screening_runs)
         if args.json:
             return print_json({"runs": rows}, "pareto_compare")
         print(markdown(rows), end="")

@@ -199,7 +199,7 @@ def _sampler(kind: str, seed: int, batch: int) -> optuna.samplers.BaseSampler:
 
 def optuna_search(kind: str, n_candidates: int, generations: int, seed: int, rig: RigParameters, *,
                   n_cases: int, case_seed: int, duration_s: float = 5.0, reference_loop: bool = False,
-                  study_path: str | Path | None = None) -> Search:
+                  study_path: str | Path | None = None, screening_runs: int | None = None) -> Search:
     """The Optuna search of ``kind`` (``nsga2`` or ``tpe``; module docstring) on the budget of
     :func:`.pareto.search_budget`; ``n_cases``, ``case_seed``, ``duration_s`` and
     ``reference_loop`` only name the study's settings (the caller's ``evaluate`` runs the cases).
@@ -217,10 +217,25 @@ def optuna_search(kind: str, n_candidates: int, generations: int, seed: int, rig
     study_path : str or Path or None
         The journal file of the study (resumed when it holds one of the same settings); None:
         in memory.
+    screening_runs : int or None
+        A budget in simulations instead: trials go on until the screening ensembles have run this
+        many cases (a trial that fails a check runs none; the last batch is cut so the budget is
+        passed by less than ``n_cases``); None: the budget in candidates.
     """
     budget = search_budget(n_candidates, generations)
     batch = max(2, n_candidates // 2)
     settings = _settings(kind, n_candidates, generations, seed, n_cases, case_seed, duration_s, reference_loop)
+    if screening_runs is not None:
+        settings["screening_runs"] = screening_runs
+
+    def wanted(candidates: list[Candidate], paper: Candidate) -> int:
+        """Trials to ask next (0: the budget is spent; the paper's reference runs count)."""
+        if screening_runs is None:
+            return min(batch, budget - 1 - len(candidates))
+        runs = paper.n_cases + sum(c.n_cases for c in candidates)
+        if runs >= screening_runs or len(candidates) >= 10 * budget:  # the cap: a box without feasible points
+            return 0
+        return min(batch, -(-(screening_runs - runs) // n_cases))
 
     def search(evaluate: Evaluate) -> list[Candidate]:
         study = open_study(study_path, settings, _sampler(kind, seed, batch))
@@ -236,8 +251,8 @@ def optuna_search(kind: str, n_candidates: int, generations: int, seed: int, rig
         if not done:
             study.enqueue_trial({name: getattr(TUNED_MMAM_WEIGHTS, name) for name in FREE}, user_attrs={"label": "tune"})
         n_batch = 1 + len(done) // batch
-        while len(candidates) < budget - 1:
-            trials = [study.ask() for _ in range(min(batch, budget - 1 - len(candidates)))]
+        while (n_ask := wanted(candidates, paper)) > 0:
+            trials = [study.ask() for _ in range(n_ask)]
             fresh = []
             for trial in trials:
                 values = {name: trial.suggest_float(name, 10.0 ** lo, 10.0 ** hi, log=True)
