@@ -229,3 +229,28 @@ def test_a_budget_in_screening_simulations(sampler):
     found = make_search(sampler, 4, 1, 2, RIG, n_cases=1, case_seed=0, screening_runs=9)(_synthetic([]))
     assert sum(c.n_cases for c in found) == 9
     assert len(found) >= 9 and found[0].label == "paper" and found[0].n_cases == 1  # the reference counts
+
+
+def test_pareto_tune_stores_its_study_and_resumes_it(tmp_path, capsys):
+    """The default sampler on the closed loop (4 candidates, one case): the study is written in
+    --out; the same command again searches nothing more (the trials come from the study) and
+    finds the same pick; other settings in the same --out are refused with one line."""
+    import json
+
+    out = tmp_path / "out"
+    argv = ["--candidates", "2", "--cases", "1", "--generations", "1", "--out", str(out), "--json", "--quiet",
+            "--jobs", "1", "--sampler-seed", "1"]
+    assert pareto_tune.main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["sampler"] == pareto_tune.DEFAULT_SAMPLER == "tpe" and doc["study"] == str(out / "pareto_study.journal")
+    assert len(doc["candidates"]) == search_budget(2, 1)
+    journal = out / "pareto_study.journal"
+    assert pareto_tune.main(argv) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["pick"] == doc["pick"] and again["candidates"] == doc["candidates"]
+    study = optuna.load_study(study_name="pareto", storage=optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(journal))))
+    assert len(study.trials) == search_budget(2, 1) - 1  # no trial asked again
+    assert pareto_tune.main(argv[:1] + ["3"] + argv[2:]) == 2
+    err = capsys.readouterr().err
+    assert "a study of other settings: candidates 2 (now 3)" in err and err.count("\n") == 1

@@ -19,9 +19,11 @@ integral of y [1/(in s)^2], r1 on V_m and r2 on V_b [1/V^2]) of the ``mmam`` des
    its progress bar): median rms y, and the peak stroke and end-stop contacts over the cases.
    Stroke constraint: peak stroke <= 0.18 in in every case, no end-stop contact.
 
-Candidates: the paper's and ``--tune``'s weights, then seeded samples (half log-uniform over
-:data:`LOG_RANGES`, half log-normal around ``--tune``'s point), then (``--generations``) rounds
-of perturbations of the front's points.
+Candidates (:data:`Search`, :mod:`.pareto_search`: ``--sampler``): the paper's and ``--tune``'s
+weights, then a sampler's proposals on one budget (:func:`search_budget`): the random search's
+seeded samples (half log-uniform over :data:`LOG_RANGES`, half log-normal around ``--tune``'s
+point), then (``--generations``) rounds of perturbations of the front's points; or Optuna's
+NSGA-II or TPE (the default of ``pareto_tune``) with the limits as constraints.
 
 The front is the feasible candidates not dominated in (median rms, peak stroke). The pick is
 the front's point of lowest median rms whose peak stroke stays within 90 % of the limit.

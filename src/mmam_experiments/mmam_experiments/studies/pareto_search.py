@@ -67,9 +67,10 @@ SAMPLERS = ("random", "nsga2", "tpe")
 """The values of ``pareto_tune --sampler``."""
 
 
-DEFAULT_SAMPLER = "random"
-"""``pareto_tune``'s default sampler: the one of the higher confirmed hypervolume over three
-seeds (``pareto_compare``, docs/beyond_paper.md)."""
+DEFAULT_SAMPLER = "tpe"
+"""``pareto_tune``'s default sampler: the one of the highest confirmed hypervolume over three
+seeds on the same budget (``pareto_compare``, docs/beyond_paper.md: TPE 1.889 [1.644, 2.935],
+random 1.601 [1.483, 1.801], NSGA-II 1.332 [1.156, 1.384] 10⁻³ in², median [min, max])."""
 
 
 REFERENCE_POINT = (0.10 * INCH_M, 0.18 * INCH_M)
