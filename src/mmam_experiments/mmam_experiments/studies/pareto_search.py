@@ -39,8 +39,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import optuna
+from optuna.storages.journal import JournalFileBackend
 
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.units import INCH_M
@@ -59,8 +59,8 @@ from mmam_experiments.studies.pareto import (
     search_budget,
 )
 
-__all__ = ["SAMPLERS", "DEFAULT_SAMPLER", "REFERENCE_POINT", "CONSTRAINTS", "hypervolume_2d", "constraint_violations", "front_hypervolume",
-           "optuna_search", "make_search", "open_study"]
+__all__ = ["SAMPLERS", "DEFAULT_SAMPLER", "REFERENCE_POINT", "CONSTRAINTS", "hypervolume_2d", "constraint_violations",
+           "front_hypervolume", "optuna_search", "make_search", "open_study"]
 
 
 SAMPLERS = ("random", "nsga2", "tpe")
@@ -166,7 +166,7 @@ def open_study(path: str | Path | None, settings: dict[str, Any], sampler: optun
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(path)))
+                storage = optuna.storages.JournalStorage(JournalFileBackend(str(path)))
         except Exception as exc:  # noqa: BLE001 - optuna raises several kinds for a corrupt journal
             raise ExperimentError(f"pareto: --study {path}: not an Optuna journal file ({exc!r}); "
                                   "remove it or choose another --study") from None
@@ -293,7 +293,3 @@ def front_hypervolume(front: Sequence[Candidate], reference: tuple[float, float]
     """:func:`hypervolume_2d` of a front's (median rms, peak stroke) [m^2]."""
     return hypervolume_2d([(c.median_rms_m, c.peak_stroke_m) for c in front if c.feasible], reference)
 
-
-def as_inches2(area_m2: float) -> float:
-    """An area of two lengths, m^2 -> in^2."""
-    return float(np.float64(area_m2) / INCH_M**2)
