@@ -1,4 +1,4 @@
-# pareto_tune --candidates 40 --cases 8 --generations 2 --confirm-cases 50 (--confirm-tolerance 0.15, the default): the pick
+# pareto_tune --sampler random --candidates 40 --cases 8 --generations 2 --confirm-cases 50 (--confirm-tolerance 0.15, the default): the pick
 # g2c001 (median rms 0.0684 in, peak stroke 0.1408 in over the 50 cases). Run in two steps (docs/beyond_paper.md): the same
 # search confirmed at 5 % (--out output/pareto_run/confirm5), then --screening output/pareto_run/confirm5/pareto.json
 # --confirm-cases 50 --confirm-tolerance 0.15 (its 15 confirmed candidates reused, 9 more simulated).

@@ -93,7 +93,7 @@ STROKE_PICK_FRACTION = 0.9
 
 CONFIRM_TOLERANCE = 0.15
 """Relative margin of :func:`near_front` (15 %), from a measurement: confirming the 8-case
-screening of ``pareto_tune --candidates 40 --cases 8 --generations 2`` over 50 cases moved the
+screening of ``pareto_tune --sampler random --candidates 40 --cases 8 --generations 2`` over 50 cases moved the
 candidates' median rms by -6 % to +5 % and their peak stroke by +1 % to +14.5 %
 (docs/beyond_paper.md); 15 % covers the larger shift, so a candidate the extra cases could move
 onto the front is re-simulated."""
