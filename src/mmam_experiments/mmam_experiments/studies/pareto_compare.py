@@ -29,6 +29,7 @@ from mmam_common.rig.units import INCH_M
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.pareto import Candidate, run_pareto, search_budget
 from mmam_experiments.studies.pareto_search import REFERENCE_POINT, SAMPLERS, front_hypervolume, make_search
+from mmam_experiments.studies.pareto_tune import add_budget_options
 
 __all__ = ["compare_samplers", "markdown", "build_parser", "main"]
 
@@ -160,12 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--samplers", type=_names, default=list(SAMPLERS),
                         help=f"comma-separated, of {', '.join(SAMPLERS)} (all)")
     parser.add_argument("--seeds", type=_seeds, default=[0, 1, 2], help="the samplers' seeds, comma-separated (0,1,2)")
-    parser.add_argument("--candidates", type=number_in(1, 10_000, integer=True), default=40,
-                        help="as pareto_tune's; [1, 10000] (40)")
-    parser.add_argument("--cases", type=number_in(1, 10_000, integer=True), default=8,
-                        help="screening cases; [1, 10000] (8)")
-    parser.add_argument("--generations", type=number_in(1, 100, integer=True), default=2,
-                        help="as pareto_tune's; [1, 100] (2)")
+    add_budget_options(parser, cases=8, generations=2)
     parser.add_argument("--confirm-cases", type=number_in(2, 10_000, integer=True), default=50,
                         help="confirmation cases, more than --cases; [2, 10000] (50)")
     parser.add_argument("--screening-runs", type=number_in(1, 10_000_000, integer=True), default=None,

@@ -29,17 +29,23 @@ from mmam_experiments.studies.pareto import CONFIRM_TOLERANCE, Candidate, run_pa
 from mmam_experiments.studies.pareto_io import load_screening, plot_front, write_parameter_file
 from mmam_experiments.studies.pareto_search import DEFAULT_SAMPLER, SAMPLERS, make_search
 
-__all__ = ["build_parser", "main"]
+__all__ = ["add_budget_options", "build_parser", "main"]
+
+
+def add_budget_options(parser: argparse.ArgumentParser, *, cases: int, generations: int) -> None:
+    """``--candidates`` (40), ``--cases`` and ``--generations`` (defaults given): the search's budget
+    (:func:`.pareto.search_budget`), shared with ``pareto_compare``."""
+    parser.add_argument("--candidates", type=number_in(1, 10_000, integer=True), default=40,
+                        help="sampled weight sets (plus paper and --tune); [1, 10000] (40)")
+    parser.add_argument("--cases", type=number_in(1, 10_000, integer=True), default=cases,
+                        help=f"screening: ensemble cases per candidate; [1, 10000] ({cases})")
+    parser.add_argument("--generations", type=number_in(1, 100, integer=True), default=generations,
+                        help=f"rounds: the first samples, then refinements of the front; [1, 100] ({generations})")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="pareto_tune", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--candidates", type=number_in(1, 10_000, integer=True), default=40,
-                        help="sampled weight sets (plus paper and --tune); [1, 10000] (40)")
-    parser.add_argument("--cases", type=number_in(1, 10_000, integer=True), default=12,
-                        help="screening: ensemble cases per candidate; [1, 10000] (12)")
-    parser.add_argument("--generations", type=number_in(1, 100, integer=True), default=1,
-                        help="rounds: the first samples, then refinements of the front; [1, 100] (1)")
+    add_budget_options(parser, cases=12, generations=1)
     parser.add_argument("--confirm-cases", type=number_in(0, 10_000, integer=True), default=0,
                         help="re-simulate the front and the candidates near it over this many cases (more than "
                              "--cases) and pick on those; 0: no confirmation; [0, 10000] (0)")
