@@ -254,3 +254,5 @@ def test_pareto_tune_stores_its_study_and_resumes_it(tmp_path, capsys):
     assert pareto_tune.main(argv[:1] + ["3"] + argv[2:]) == 2
     err = capsys.readouterr().err
     assert "a study of other settings: candidates 2 (now 3)" in err and err.count("\n") == 1
+    assert pareto_tune.main(["--sampler", "random", "--study", str(journal), "--out", str(out)]) == 2
+    assert "--study is the journal of an Optuna search" in capsys.readouterr().err

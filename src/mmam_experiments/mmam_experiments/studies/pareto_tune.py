@@ -93,6 +93,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         kwargs: dict[str, Any] = {"n_candidates": args.candidates, "n_cases": args.cases, "seed": args.seed,
                                   "generations": args.generations}
         screening, reuse = None, []
+        if args.study and (args.sampler == "random" or args.screening):
+            return fail("pareto: --study is the journal of an Optuna search (--sampler nsga2 or tpe, no --screening)")
         if args.screening:
             if not args.confirm_cases:
                 return fail("pareto: --screening only makes sense with --confirm-cases")
