@@ -203,7 +203,8 @@ def optuna_search(kind: str, n_candidates: int, generations: int, seed: int, rig
                   study_path: str | Path | None = None, screening_runs: int | None = None) -> Search:
     """The Optuna search of ``kind`` (``nsga2`` or ``tpe``; module docstring) on the budget of
     :func:`.pareto.search_budget`; ``n_cases``, ``case_seed``, ``duration_s`` and
-    ``reference_loop`` only name the study's settings (the caller's ``evaluate`` runs the cases).
+    ``reference_loop`` name the study's settings (the caller's ``evaluate`` runs the cases;
+    ``n_cases`` is also a trial's cost for ``screening_runs``).
 
     Parameters
     ----------
@@ -246,6 +247,9 @@ def optuna_search(kind: str, n_candidates: int, generations: int, seed: int, rig
         for t in study.trials:
             if t.state == optuna.trial.TrialState.RUNNING:  # left by an interrupted run
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+        if any("candidate" not in t.user_attrs for t in done):
+            raise ExperimentError(f"pareto: --study {study_path}: a finished trial holds no candidate: "
+                                  "not a pareto_tune study; remove it or choose another --study")
         candidates = [Candidate.from_dict(t.user_attrs["candidate"]) for t in done]
         paper_doc = study.user_attrs.get("paper")
         paper = Candidate.from_dict(paper_doc) if paper_doc else Candidate("paper", paper_weights("mmam"))
