@@ -19,9 +19,11 @@ integral of y [1/(in s)^2], r1 on V_m and r2 on V_b [1/V^2]) of the ``mmam`` des
    its progress bar): median rms y, and the peak stroke and end-stop contacts over the cases.
    Stroke constraint: peak stroke <= 0.18 in in every case, no end-stop contact.
 
-Candidates: the paper's and ``--tune``'s weights, then seeded samples (half log-uniform over
-:data:`LOG_RANGES`, half log-normal around ``--tune``'s point), then (``--generations``) rounds
-of perturbations of the front's points.
+Candidates (:data:`Search`, :mod:`.pareto_search`: ``--sampler``): the paper's and ``--tune``'s
+weights, then a sampler's proposals on one budget (:func:`search_budget`): the random search's
+seeded samples (half log-uniform over :data:`LOG_RANGES`, half log-normal around ``--tune``'s
+point), then (``--generations``) rounds of perturbations of the front's points; or Optuna's
+NSGA-II or TPE (the default of ``pareto_tune``) with the limits as constraints.
 
 The front is the feasible candidates not dominated in (median rms, peak stroke). The pick is
 the front's point of lowest median rms whose peak stroke stays within 90 % of the limit.
@@ -43,7 +45,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -72,6 +74,8 @@ __all__ = [
     "near_front",
     "confirm",
     "run_pareto",
+    "random_search",
+    "search_budget",
 ]
 
 
@@ -89,7 +93,7 @@ STROKE_PICK_FRACTION = 0.9
 
 CONFIRM_TOLERANCE = 0.15
 """Relative margin of :func:`near_front` (15 %), from a measurement: confirming the 8-case
-screening of ``pareto_tune --candidates 40 --cases 8 --generations 2`` over 50 cases moved the
+screening of ``pareto_tune --sampler random --candidates 40 --cases 8 --generations 2`` over 50 cases moved the
 candidates' median rms by -6 % to +5 % and their peak stroke by +1 % to +14.5 %
 (docs/beyond_paper.md); 15 % covers the larger shift, so a candidate the extra cases could move
 onto the front is re-simulated."""
@@ -245,6 +249,36 @@ def near_front(candidates: Sequence[Candidate], tolerance: float = CONFIRM_TOLER
     return sorted(near, key=lambda c: c.peak_stroke_m)
 
 
+Evaluate = Callable[[Sequence[Candidate], str], None]
+"""``evaluate(batch, label)``: the checks and the screening ensemble of a batch of candidates, in
+place (:func:`_evaluate` over the screening cases); ``label`` names the batch in the progress."""
+
+
+Search = Callable[[Evaluate], list[Candidate]]
+"""A search: given ``evaluate``, it proposes candidates in batches, evaluates them and returns all
+of them, the references first (:func:`random_search`, ``pareto_search.optuna_search``)."""
+
+
+def search_budget(n_candidates: int, generations: int) -> int:
+    """Candidates a search evaluates: the 2 references, ``n_candidates``, and ``n_candidates / 2``
+    (at least 1) per further generation; every sampler gets the same (``pareto_search``)."""
+    return 2 + n_candidates + (generations - 1) * max(1, n_candidates // 2)
+
+
+def random_search(n_candidates: int, generations: int, seed: int) -> Search:
+    """The seeded random search with log-normal refinement: :func:`sample_candidates`, then
+    ``generations - 1`` rounds of :func:`refine_candidates` of the front (``--sampler random``)."""
+    def search(evaluate: Evaluate) -> list[Candidate]:
+        candidates = sample_candidates(n_candidates, seed)
+        evaluate(candidates, "1")
+        for gen in range(2, generations + 1):
+            more = refine_candidates(pareto_front(candidates), max(1, n_candidates // 2), seed, gen)
+            evaluate(more, str(gen))
+            candidates += more
+        return candidates
+    return search
+
+
 def _simulate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
               progress: bool, duration_s: float, reference_loop: bool = False) -> None:
     """The ensemble over the first ``n_cases`` cases: median rms, peak stroke, end-stop steps, and
@@ -318,10 +352,12 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
                progress: bool = True, duration_s: float = 5.0, generations: int = 1, confirm_cases: int = 0,
                confirm_tolerance: float = CONFIRM_TOLERANCE,
                screening: Sequence[Candidate] | None = None, reuse: Sequence[Candidate] = (),
-               reference_loop: bool = False) -> dict[str, Any]:
-    """Evaluate the candidates (module docstring), then ``generations - 1`` rounds of
-    ``n_candidates / 2`` perturbations of the front; with ``confirm_cases`` > ``n_cases``, the
-    confirmation stage (:func:`confirm`) decides the front and the pick.
+               reference_loop: bool = False, search: Search | None = None) -> dict[str, Any]:
+    """Search over the screening cases (``search``; default :func:`random_search` with
+    ``seed``: the candidates of the module docstring, then ``generations - 1`` rounds of
+    ``n_candidates / 2`` perturbations of the front); with ``confirm_cases`` > ``n_cases``, the
+    confirmation stage (:func:`confirm`) decides the front and the pick. ``seed`` is the family
+    of cases (``ensemble.sample_cases``) in every case, and the random search's seed.
 
     ``screening``: candidates already screened over ``n_cases`` cases (``--screening``; the
     search is skipped); ``reuse``: confirmed candidates of an earlier run (:func:`confirm`);
@@ -350,12 +386,10 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
     if screening is not None:
         candidates = list(screening)
     else:
-        candidates = sample_candidates(n_candidates, seed)
-        _evaluate(rig, candidates, n_cases, label="1", **kwargs)
-        for gen in range(2, generations + 1):
-            more = refine_candidates(pareto_front(candidates), max(1, n_candidates // 2), seed, gen)
-            _evaluate(rig, more, n_cases, label=str(gen), **kwargs)
-            candidates += more
+        def evaluate(batch: Sequence[Candidate], label: str) -> None:
+            _evaluate(rig, batch, n_cases, label=label, **kwargs)
+
+        candidates = (search or random_search(n_candidates, generations, seed))(evaluate)
     front = pareto_front(candidates)
     screening_pick = pick(front, rig.stroke_limit)
     confirmed: list[Candidate] = []
