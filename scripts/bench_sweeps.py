@@ -19,8 +19,16 @@ machine (docs/benchmarks.md, "The sweeps"):
   one ulp) against the fast loop's difference from the reference, metric by metric, over N
   cases of each of the five designs, and how often the constraint events are the same.
 
+* the full Pareto run (``--only pareto_full``): the committed ``pareto_tune --candidates 40
+  --cases 8 --generations 2 --confirm-cases 50`` end to end, single-threaded, wall and CPU.
+
+Every process here, as in every sweep, runs BLAS on one thread (``fast_loop.single_threaded_blas``);
+wall and CPU times are both reported (``--repeats N``: the ensemble's pair N times, median and
+range, with the load average), because the machine is shared: its load moves wall times by 2-10x.
+
 Usage: ``python scripts/bench_sweeps.py [--json] [--reference-cases 5] [--reference-candidates 4]
-[--full] [--sensitivity N]`` (after ``source scripts/env.sh``).
+[--full] [--sensitivity N] [--repeats N] [--only step|batch|ensemble|pareto|pareto_full]`` (after
+``source scripts/env.sh``).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import sys
 import tempfile
@@ -63,13 +72,51 @@ def timed(fn: Any) -> tuple[float, Any]:
     return time.perf_counter() - start, value
 
 
-def bench_ensemble(variants: list[Variant], n: int, reference_cases: int) -> dict[str, Any]:
-    fast_s, _ = timed(lambda: run_ensemble(variants, n, jobs=1, progress=False))
-    ref_s, _ = timed(lambda: run_ensemble(variants, reference_cases, jobs=1, progress=False, reference_loop=True))
-    ref_scaled = ref_s * n / reference_cases
-    return {"runs": n * len(variants), "fast_s": fast_s, "reference_s": ref_scaled,
-            "reference_measured_runs": reference_cases * len(variants), "reference_measured_s": ref_s,
-            "speedup": ref_scaled / fast_s}
+def timed_cpu(fn: Any) -> tuple[float, float, Any]:
+    """(wall [s], this process's CPU [s], value): single-threaded, the CPU time is the work
+    without the waits of a shared machine (BLAS is limited to one thread, ``main``)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    value = fn()
+    return time.perf_counter() - wall, time.process_time() - cpu, value
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    return {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values))}
+
+
+def bench_ensemble(variants: list[Variant], n: int, reference_cases: int, repeats: int = 1) -> dict[str, Any]:
+    """``repeats`` times, alternating: the fast ensemble of ``n`` cases per variant, then the
+    reference on ``reference_cases`` per variant, scaled to ``n``; ratios of each repeat (wall
+    and CPU), their median and range, and the load average before each repeat."""
+    rows = []
+    for _ in range(repeats):
+        load = os.getloadavg()[0]
+        fast_s, fast_cpu, _ = timed_cpu(lambda: run_ensemble(variants, n, jobs=1, progress=False))
+        ref_s, ref_cpu, _ = timed_cpu(lambda: run_ensemble(variants, reference_cases, jobs=1, progress=False,
+                                                           reference_loop=True))
+        scale = n / reference_cases
+        rows.append({"load_1min": load, "fast_s": fast_s, "fast_cpu_s": fast_cpu, "reference_s": ref_s * scale,
+                     "reference_cpu_s": ref_cpu * scale, "speedup": ref_s * scale / fast_s,
+                     "speedup_cpu": ref_cpu * scale / fast_cpu})
+    return {"runs": n * len(variants), "reference_measured_runs": reference_cases * len(variants),
+            "repeats": rows, **{key: spread([r[key] for r in rows]) for key in
+                                ("fast_s", "fast_cpu_s", "reference_s", "reference_cpu_s", "speedup", "speedup_cpu",
+                                 "load_1min")}}
+
+
+def bench_pareto_full(candidates: int = 40, cases: int = 8, generations: int = 2, confirm_cases: int = 50
+                      ) -> dict[str, Any]:
+    """The committed Pareto run end to end (docs/beyond_paper.md, "Measured"), single-threaded:
+    ``pareto_tune --candidates 40 --cases 8 --generations 2 --confirm-cases 50 --jobs 1``'s
+    computation (screening with its design and voltage checks, then the confirmation), without
+    its plot and files."""
+    load = os.getloadavg()[0]
+    wall, cpu, result = timed_cpu(lambda: pareto.run_pareto(candidates, cases, seed=0, jobs=1, progress=False,
+                                                            generations=generations, confirm_cases=confirm_cases))
+    return {"command": f"pareto_tune --candidates {candidates} --cases {cases} --generations {generations} "
+                       f"--confirm-cases {confirm_cases} --jobs 1", "load_1min": load, "wall_s": wall, "cpu_s": cpu,
+            "screened": len(result["candidates"]), "confirmed": len(result["confirmed"]),
+            "pick": result["pick"].label if result["pick"] else None}
 
 
 def bench_pareto(reference_candidates: int, confirm_cases: int) -> dict[str, Any]:
@@ -169,17 +216,19 @@ def main() -> int:
     parser.add_argument("--confirm-cases", type=int, default=50)
     parser.add_argument("--full", action="store_true", help="time the reference on every run (about an hour)")
     parser.add_argument("--sensitivity", type=int, default=0, metavar="N")
-    parser.add_argument("--only", choices=("ensemble", "pareto", "step", "batch"), action="append")
+    parser.add_argument("--only", choices=("ensemble", "pareto", "pareto_full", "step", "batch"), action="append")
+    parser.add_argument("--repeats", type=int, default=1, help="repeats of the ensemble's fast/reference pair")
     args = parser.parse_args()
     if args.full:
         args.reference_cases, args.reference_candidates = 50, 42
     if fast_loop.available() is not None:
         print(f"bench_sweeps: {fast_loop.available()}", file=sys.stderr)
         return 2
+    fast_loop.single_threaded_blas()  # as every sweep does (both loops): one BLAS thread per process
     compile_s, _ = timed(fast_loop.warm_up)
     result: dict[str, Any] = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
                               "python": platform.python_version(), "compile_or_cache_load_s": compile_s}
-    only = set(args.only or ("ensemble", "pareto", "step", "batch"))
+    only = set(args.only or ("ensemble", "pareto", "pareto_full", "step", "batch"))
     if args.sensitivity:
         result["sensitivity"] = sensitivity(args.sensitivity)
         only = set(args.only or ())
@@ -188,9 +237,11 @@ def main() -> int:
     if "batch" in only:
         result["numpy_batch"] = bench_numpy_batch()
     if "ensemble" in only:
-        result["ensemble"] = bench_ensemble(demo_variants(), 50, args.reference_cases)
+        result["ensemble"] = bench_ensemble(demo_variants(), 50, args.reference_cases, args.repeats)
     if "pareto" in only:
         result["pareto"] = bench_pareto(args.reference_candidates, args.confirm_cases)
+    if "pareto_full" in only:
+        result["pareto_full"] = bench_pareto_full()
     result["fallbacks"] = dict(fast_loop.FALLBACKS)
     if args.json:
         print(json.dumps(result, indent=1))
@@ -208,15 +259,24 @@ def main() -> int:
               f"estimator or controller): {nb['us_per_case_step']:.2f} us per case and step")
     if "ensemble" in result:
         e = result["ensemble"]
-        print(f"demo ensemble ({e['runs']} runs): fast {e['fast_s']:.2f} s, reference {e['reference_s']:.0f} s "
-              f"(measured on {e['reference_measured_runs']} runs: {e['reference_measured_s']:.1f} s): "
-              f"{e['speedup']:.0f}x")
+        for i, r in enumerate(e["repeats"]):
+            print(f"demo ensemble ({e['runs']} runs), repeat {i + 1} at load {r['load_1min']:.1f}: "
+                  f"fast {r['fast_s']:.2f} s ({r['fast_cpu_s']:.2f} s CPU), reference {r['reference_s']:.0f} s "
+                  f"({r['reference_cpu_s']:.0f} s CPU; scaled from {e['reference_measured_runs']} runs): "
+                  f"{r['speedup']:.0f}x wall, {r['speedup_cpu']:.0f}x CPU")
+        w, c = e["speedup"], e["speedup_cpu"]
+        print(f"demo ensemble over {len(e['repeats'])} repeats: {w['median']:.0f}x wall [{w['min']:.0f}, {w['max']:.0f}], "
+              f"{c['median']:.0f}x CPU [{c['min']:.0f}, {c['max']:.0f}] (median [range])")
     if "pareto" in result:
         p = result["pareto"]
         print(f"Pareto screening ({p['candidates']} candidates x {p['cases']} cases): fast {p['fast_s']:.1f} s, "
               f"reference {p['reference_s']:.0f} s (measured on {p['reference_measured_candidates']} candidates: "
               f"{p['reference_measured_s']:.1f} s): {p['speedup']:.0f}x; confirmation of {p['confirmed']} candidates "
               f"over {p['confirm_cases']} cases: fast {p['confirm_fast_s']:.1f} s")
+    if "pareto_full" in result:
+        f = result["pareto_full"]
+        print(f"full Pareto run ({f['command']}): {f['screened']} screened, {f['confirmed']} confirmed over 50 cases, "
+              f"pick {f['pick']}: {f['wall_s']:.1f} s wall, {f['cpu_s']:.1f} s CPU (load {f['load_1min']:.1f})")
     if "sensitivity" in result:
         s = result["sensitivity"]
         print(f"sensitivity over {s['cases']} cases (relative; settling [s] and end-stop steps absolute): "

@@ -137,3 +137,24 @@ def test_validate_values_fills_defaults_and_converts():
 def test_validate_values_rejects(values, message):
     with pytest.raises(ParameterError, match=message):
         validate_values(SPECS, values)
+
+
+def test_cached_rig_parameters_reads_a_file_once_and_again_when_it_changes(tmp_path, document):
+    from mmam_common.rig.params import cached_rig_parameters
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(document))
+    first = cached_rig_parameters(path)
+    assert first == load_rig_parameters(path)
+    assert cached_rig_parameters(str(path)) is first  # the same file: not parsed again
+    changed = copy.deepcopy(document)
+    changed["choices"]["stiction"]["value"] = 2.0 * float(document["choices"]["stiction"]["value"])
+    path.write_text(yaml.safe_dump(changed) + "# a longer file\n")  # another size: a new key whatever the clock
+    again = cached_rig_parameters(path)
+    assert again.stiction == pytest.approx(2.0 * first.stiction)
+    assert cached_rig_parameters() == load_rig_parameters()
+
+
+def test_cached_rig_parameters_names_a_missing_file(tmp_path):
+    from mmam_common.rig.params import cached_rig_parameters
+    with pytest.raises(ParameterError, match="cannot read .*absent.yaml"):
+        cached_rig_parameters(tmp_path / "absent.yaml")

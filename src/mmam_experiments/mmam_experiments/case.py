@@ -14,7 +14,9 @@ run the same experiment:
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -23,7 +25,7 @@ from typing import Any
 import yaml
 
 from mmam_common.cli import number_in, range_text, spec_type
-from mmam_common.rig.params import AMPLIFIERS, FAST_SAFE_LOADER, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import AMPLIFIERS, FAST_SAFE_LOADER, cached_rig_parameters, default_rig_file
 from mmam_common.rig.time_rule import WALL_CLOCK_MAX_AHEAD_PERIODS
 from mmam_common.rig.validation import ParameterError, check_number
 from mmam_common.ros import topics
@@ -241,7 +243,7 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
         ``path``.
     """
     source = Path(source) if source is not None else default_rig_file()
-    document = yaml.load(source.read_text(encoding="utf-8"), Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
+    document = _source_document(source)
     for key, factor in (("stiction", stiction_factor), ("coulomb_friction", coulomb_factor)):
         if not (math.isfinite(factor) and factor >= 0):
             raise ParameterError(f"{key} factor: {factor!r} must be finite and >= 0")
@@ -259,8 +261,20 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
     path.write_text("# Rig variant written by mmam_experiments (slide friction scaled, amplifier set).\n"
                     + yaml.dump(document, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False,
                                 width=200), encoding="utf-8")
-    load_rig_parameters(path)
+    cached_rig_parameters(path)  # the check; a sweep's fast loop then reads the variant from this cache
     return path
+
+
+def _source_document(source: Path) -> Any:
+    """The parsed ``source`` rig file, a fresh copy per call (parsed once while the file stays the same)."""
+    st = source.stat()
+    return copy.deepcopy(_parsed_rig_file(str(source.resolve()), st.st_mtime_ns, st.st_size))
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed_rig_file(path: str, mtime_ns: int, size: int) -> Any:
+    del mtime_ns, size  # part of the key only
+    return yaml.load(Path(path).read_text(encoding="utf-8"), Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
 
 
 def merged_parameters(overrides: Mapping[str, Mapping[str, Any]], defaults_file: str | Path) -> dict[str, Any]:

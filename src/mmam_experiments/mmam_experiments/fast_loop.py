@@ -36,14 +36,12 @@ import collections
 import dataclasses
 import functools
 import math
-import os
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mmam_common.rig.params import RigParameters, load_rig_parameters
+from mmam_common.rig.params import RigParameters, cached_rig_parameters, load_rig_parameters
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController
 from mmam_controller.design import LqrWeights
@@ -63,7 +61,7 @@ from mmam_plant_sim.sensors import Encoder
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["FALLBACKS", "FastLoopUnsupported", "SWEEP_MPC_ITERATIONS", "available", "run_case_fast",
-           "run_sweep_case", "simulate_impulse_fast", "warm_up"]
+           "run_sweep_case", "simulate_impulse_fast", "single_threaded_blas", "warm_up"]
 
 SWEEP_MPC_ITERATIONS = 200
 """The ``stroke_aware`` QP's budget in sweeps [NNLS iterations], in both loops: the solver's own
@@ -100,17 +98,8 @@ def _kernel() -> Any:
 
 
 # --------------------------------------------------------------------------- cached pieces
-@functools.lru_cache(maxsize=256)
-def _rig_cached(path: str, stamp: tuple[int, int]) -> RigParameters:
-    del stamp  # part of the key only: a rewritten file is read again
-    return load_rig_parameters(path or None)
-
-
 def _rig(path: str) -> RigParameters:
-    if not path:
-        return _rig_cached("", (0, 0))
-    st = os.stat(path)
-    return _rig_cached(str(Path(path).resolve()), (st.st_mtime_ns, st.st_size))
+    return cached_rig_parameters(path or None)
 
 
 @functools.lru_cache(maxsize=1)
@@ -411,7 +400,7 @@ def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
         setpoint_schedule = SetpointSchedule()
         for stamp_ns, reference in setpoints:
             setpoint_schedule.add(stamp_ns, reference)
-    ref_on, ref_pos, x_ref, u_ff = _references(controller, setpoint_schedule, [k * period_ns for k in range(n)])
+    ref_on, ref_pos, x_ref, u_ff = _references(controller, setpoint_schedule, range(0, n * period_ns, period_ns))
     encoder = Encoder(counts_per_rev=pv["encoder_counts_per_rev"])
     return _Case(
         n=n, linear=not options.any, ideal=False, bundle=bundle, options=_options_array(options, rig, clamp),
@@ -471,7 +460,7 @@ def _execute(c: _Case) -> tuple[int, np.ndarray]:
     mpc_x = np.zeros(n_x + 1)
     res_u = np.zeros(n_u)
     v_in = np.zeros(n_u)
-    events = np.zeros((EVENT_CAPACITY, 3), np.int64)
+    events = np.empty((EVENT_CAPACITY, 3), np.int64)  # the kernel writes rows 0..n_events-1 before any read
     n_events = np.zeros(1, np.int64)
     k0, resume = 0, False
     while True:
@@ -536,8 +525,8 @@ def _case_run(case: ImpulseCase, c: _Case, rec: np.ndarray) -> CaseRun:
         "stroke_at_stop": rec[:, 6].astype(bool), "base_stuck": rec[:, 7].astype(bool),
     }
     valid = c.vis_flag == 1
-    vision_t = np.array([int(sec) + int(nanosec) * 1e-9 for sec, nanosec in
-                         (divmod(t, NS_PER_S) for t in c.exposure_ns)]).reshape(-1)
+    sec, nanosec = np.divmod(np.array(c.exposure_ns, np.int64), NS_PER_S)
+    vision_t = sec.astype(float) + nanosec.astype(float) * 1e-9  # as int(sec) + int(nanosec) * 1e-9, element-wise
     series.update(vision_t=vision_t, vision_y=rec[valid, 12].copy(), estimate_t=t_exact.copy(),
                   estimate_y=rec[:, 8].copy(), estimate_y_dot=rec[:, 9].copy(), watchdog_steps=np.array(0))
     metrics: dict[str, Any] = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
@@ -556,6 +545,31 @@ def run_sweep_case(case: ImpulseCase, *, reference_loop: bool = False, controlle
         return run_case(case, controller_rig=controller_rig, setpoints=setpoints,
                         mpc_budget_iterations=SWEEP_MPC_ITERATIONS)
     return run_case_fast(case, controller_rig=controller_rig, setpoints=setpoints)
+
+
+_BLAS_LIMITED: list[bool] = []
+
+
+def single_threaded_blas() -> bool:
+    """Limit this process's BLAS thread pools (numpy's and scipy's OpenBLAS) to one thread, for
+    good; True if done, False without ``threadpoolctl`` (then nothing changes but the speed).
+
+    A sweep's parallelism is its processes (one per core, ``parallel_map``), and its linear
+    algebra is of matrices of a few dozen rows at most, which a pool of BLAS threads only slows:
+    on this 2-core machine, shared, a Pareto candidate's design and voltage checks took 133 ms of
+    wall time (65 ms of CPU) with the default pool and 16 ms (7 ms) with one thread, with
+    bit-identical results (docs/benchmarks.md, "The sweeps"). Forked workers inherit the limit.
+    """
+    if _BLAS_LIMITED:
+        return _BLAS_LIMITED[0]
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        _BLAS_LIMITED.append(False)
+        return False
+    threadpool_limits(limits=1, user_api="blas")
+    _BLAS_LIMITED.append(True)
+    return True
 
 
 def warm_up(cases: Sequence[ImpulseCase] = ()) -> None:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from mmam_common.rig.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights, with_units
-from mmam_experiments.fast_loop import simulate_impulse_fast
+from mmam_experiments.fast_loop import simulate_impulse_fast, single_threaded_blas
 from mmam_experiments.simulation import simulate_impulse
 
 __all__ = ["FREE_WEIGHTS", "TuningResult", "tuning_objective", "tune_weights"]
@@ -137,6 +137,7 @@ def tune_weights(
     evaluations = 0
     best: dict[str, Any] = {}
     simulate = simulate_impulse if reference_loop else simulate_impulse_fast
+    single_threaded_blas()  # a design per evaluation, of small matrices (fast_loop.single_threaded_blas)
 
     def weights_of(z: FloatArray) -> LqrWeights:
         z = np.clip(z, *_LOG_BOUNDS)

@@ -77,3 +77,23 @@ def test_command_line(tmp_path, capsys):
         assert ensemble.main(argv) == 2
         err = capsys.readouterr().err
         assert match in err and err.startswith("error: "), err
+
+
+def test_rig_variants_scale_the_source_file_as_it_is_now(tmp_path):
+    # write_rig_variant parses its source once per process: each variant must still scale the
+    # source's own values (not an earlier variant's), and a rewritten source must be read again.
+    import yaml
+
+    from mmam_common.rig.params import default_rig_file, load_rig_parameters
+    from mmam_experiments.case import write_rig_variant
+    source = tmp_path / "source.yaml"
+    document = yaml.safe_load(default_rig_file().read_text(encoding="utf-8"))
+    source.write_text(yaml.safe_dump(document), encoding="utf-8")
+    base = load_rig_parameters(source)
+    first = load_rig_parameters(write_rig_variant(tmp_path / "a.yaml", stiction_factor=2.0, source=source))
+    second = load_rig_parameters(write_rig_variant(tmp_path / "b.yaml", stiction_factor=2.0, source=source))
+    assert first.stiction == second.stiction == pytest.approx(2.0 * base.stiction, rel=1e-15)
+    document["choices"]["stiction"]["value"] = 3.0 * float(document["choices"]["stiction"]["value"])
+    source.write_text(yaml.safe_dump(document) + "# rewritten\n", encoding="utf-8")
+    third = load_rig_parameters(write_rig_variant(tmp_path / "c.yaml", stiction_factor=2.0, source=source))
+    assert third.stiction == pytest.approx(6.0 * base.stiction, rel=1e-15)

@@ -308,3 +308,37 @@ def test_a_mode_case_finishes_in_fewer_steps_than_it_has(tmp_path):
     fast = fast_loop.run_case_fast(case)
     ref = closed_loop.run_case(case)
     assert fast.series["t"].size == ref.series["t"].size == math.ceil(0.0031 / 0.002) + 1
+
+
+_BLAS_SCRIPT = """
+import json, threadpoolctl
+from mmam_common.rig.params import load_rig_parameters
+from mmam_experiments.fast_loop import single_threaded_blas
+from mmam_experiments.studies import pareto
+rig = load_rig_parameters()
+def checks():
+    out = []
+    for c in pareto.sample_candidates(4, 0):
+        rho, margins, reason = pareto.design_checks(rig, c.weights)
+        out.append([rho.hex(), [m.hex() for m in margins], reason, pareto._voltage_demand(rig, c.weights).hex()])
+    pareto._design.cache_clear()
+    return out
+before = checks()
+pools_before = [p["num_threads"] for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas"]
+done = single_threaded_blas()
+print(json.dumps({"done": done, "pools_before": pools_before, "same": checks() == before,
+                  "pools": [p["num_threads"] for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas"]}))
+"""
+
+
+def test_one_blas_thread_gives_the_same_design_checks_bit_for_bit():
+    # The sweeps run BLAS single-threaded (fast_loop.single_threaded_blas: speed only); a fresh
+    # process, because the limit is for good.
+    pytest.importorskip("threadpoolctl")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", _BLAS_SCRIPT], capture_output=True, text=True, env=env,
+                         timeout=300, check=True)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["done"] is True
+    assert result["pools"] and set(result["pools"]) == {1}
+    assert result["same"] is True

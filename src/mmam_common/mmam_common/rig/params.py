@@ -10,6 +10,7 @@ value (``ParameterError``, ``check_number``, ``ParamSpec``) are :mod:`mmam_commo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -25,6 +26,7 @@ __all__ = [
     "RigParameters",
     "default_config_dir",
     "default_rig_file",
+    "cached_rig_parameters",
     "load_rig_document",
     "load_rig_parameters",
     "rig_from_paper_units",
@@ -408,3 +410,26 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
         return rig_from_paper_units(document)
     except ParameterError as exc:
         raise ParameterError(f"{exc} (in {file})") from None
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_rig(path: str, stamp: tuple[int, int]) -> RigParameters:
+    del stamp  # part of the key only: a rewritten file is read again
+    return load_rig_parameters(path or None)
+
+
+def cached_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParameters:
+    """:func:`load_rig_parameters`, read once per process while the file stays the same.
+
+    The key is the file's resolved path, modification time [ns] and size: a sweep reads the
+    same rig variants for every design (and its forked workers inherit what the parent read),
+    and a rig file takes milliseconds to parse. The result is a frozen dataclass, shared by the
+    callers. Raises what :func:`load_rig_parameters` raises (a missing file: ``ParameterError``).
+    """
+    if path is None or str(path) == "":
+        return _cached_rig("", (0, 0))
+    try:
+        st = os.stat(path)
+    except OSError:
+        return load_rig_parameters(path)  # its own error, naming the file
+    return _cached_rig(str(Path(path).resolve()), (st.st_mtime_ns, st.st_size))

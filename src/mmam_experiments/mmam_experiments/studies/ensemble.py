@@ -57,7 +57,7 @@ from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, write_rig_variant
-from mmam_experiments.fast_loop import run_sweep_case, warm_up
+from mmam_experiments.fast_loop import run_sweep_case, single_threaded_blas, warm_up
 from mmam_experiments.runners.run_graph import run_graph_case
 
 __all__ = [
@@ -304,6 +304,7 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
             s.case(variants[0], rig_dir, duration_s)
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
         run_one = runner or functools.partial(_run_core, reference_loop=reference_loop)
+        single_threaded_blas()  # a sweep's parallelism is its processes (fast_loop.single_threaded_blas)
         if not reference_loop:
             # Compile (or load) the kernel and design each variant once here, before the workers fork.
             warm_up([samples[0].case(v, rig_dir, duration_s) for v in variants])

@@ -41,6 +41,7 @@ front, the pick, the paper's weights and ``--tune``'s marked.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from collections.abc import Sequence
@@ -52,10 +53,11 @@ from mmam_common.cli import finite_or_null
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, LqrWeights, augment_with_integral, paper_weights
+from mmam_controller.controller import LqrController
 from mmam_controller.designs import build_controller
 from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.fast_loop import simulate_impulse_fast
+from mmam_experiments.fast_loop import simulate_impulse_fast, single_threaded_blas
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import Progress, Variant, run_ensemble
 
@@ -165,7 +167,7 @@ class Candidate:
 def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[float], str]:
     """Spectral radius, gain margins [dB] per input, and "" or why the design fails the limits."""
     try:
-        ctrl = build_controller(rig, "mmam", weights)
+        ctrl = _design(rig, weights)
     except DesignError as exc:
         return math.nan, [], f"design: {exc}"
     aug = augment_with_integral(ctrl.plant, "y")
@@ -179,9 +181,17 @@ def design_checks(rig: RigParameters, weights: LqrWeights) -> tuple[float, list[
     return rho, margins, ""
 
 
+@functools.lru_cache(maxsize=4)
+def _design(rig: RigParameters, weights: LqrWeights) -> LqrController:
+    """``build_controller(rig, "mmam", weights)``, designed once for a candidate's design and
+    voltage checks (both loops reset the controller before they run it)."""
+    return build_controller(rig, "mmam", weights)
+
+
 def _voltage_demand(rig: RigParameters, weights: LqrWeights, reference_loop: bool = False) -> float:
     simulate = simulate_impulse if reference_loop else simulate_impulse_fast
-    run = simulate(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear")
+    run = simulate(rig, "mmam", weights, impulse_Ns=VOLTAGE_CHECK_IMPULSE_NS, duration_s=3.0, plant="linear",
+                   controller=_design(rig, weights))
     return max(run.metrics["peak_vm_demand_v"], run.metrics["peak_vb_demand_v"])
 
 
@@ -345,6 +355,7 @@ def run_pareto(n_candidates: int = 40, n_cases: int = 12, *, seed: int = 0, jobs
         raise ExperimentError(f"pareto: the confirmation needs more cases than the screening, got "
                               f"{confirm_cases} <= {n_cases}")
     rig = load_rig_parameters()
+    single_threaded_blas()  # the design checks run here, serially (fast_loop.single_threaded_blas)
     kwargs: dict[str, Any] = {"seed": seed, "jobs": jobs, "progress": progress, "duration_s": duration_s,
                               "reference_loop": reference_loop}
     if screening is not None:
