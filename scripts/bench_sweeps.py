@@ -110,11 +110,30 @@ def bench_pareto_full(candidates: int = 40, cases: int = 8, generations: int = 2
     ``pareto_tune --candidates 40 --cases 8 --generations 2 --confirm-cases 50 --jobs 1``'s
     computation (screening with its design and voltage checks, then the confirmation), without
     its plot and files."""
-    load = os.getloadavg()[0]
-    wall, cpu, result = timed_cpu(lambda: pareto.run_pareto(candidates, cases, seed=0, jobs=1, progress=False,
-                                                            generations=generations, confirm_cases=confirm_cases))
+    stages: dict[str, list[float]] = {}
+
+    def clocked(name: str, fn: Any) -> Any:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            wall, cpu, value = timed_cpu(lambda: fn(*args, **kwargs))
+            stages.setdefault(name, []).extend((wall, cpu))
+            return value
+        return run
+
+    originals = {name: getattr(pareto, name) for name in ("design_checks", "_voltage_demand", "run_ensemble")}
+    for name, fn in originals.items():  # where the time goes, stage by stage (the functions unchanged)
+        setattr(pareto, name, clocked(name, fn))
+    try:
+        load = os.getloadavg()[0]
+        wall, cpu, result = timed_cpu(lambda: pareto.run_pareto(candidates, cases, seed=0, jobs=1, progress=False,
+                                                                generations=generations, confirm_cases=confirm_cases))
+    finally:
+        for name, fn in originals.items():
+            setattr(pareto, name, fn)
     return {"command": f"pareto_tune --candidates {candidates} --cases {cases} --generations {generations} "
                        f"--confirm-cases {confirm_cases} --jobs 1", "load_1min": load, "wall_s": wall, "cpu_s": cpu,
+            "stages": {name: {"calls": len(v) // 2, "wall_s": sum(v[0::2]), "cpu_s": sum(v[1::2])}
+                       for name, v in stages.items()},
+            "ensembles_s": stages["run_ensemble"][0::2],
             "screened": len(result["candidates"]), "confirmed": len(result["confirmed"]),
             "pick": result["pick"].label if result["pick"] else None}
 
@@ -276,7 +295,10 @@ def main() -> int:
     if "pareto_full" in result:
         f = result["pareto_full"]
         print(f"full Pareto run ({f['command']}): {f['screened']} screened, {f['confirmed']} confirmed over 50 cases, "
-              f"pick {f['pick']}: {f['wall_s']:.1f} s wall, {f['cpu_s']:.1f} s CPU (load {f['load_1min']:.1f})")
+              f"pick {f['pick']}: {f['wall_s']:.1f} s wall, {f['cpu_s']:.1f} s CPU (load {f['load_1min']:.1f}); "
+              + ", ".join(f"{k} {v['calls']} calls {v['wall_s']:.1f} s ({v['cpu_s']:.1f} s CPU)"
+                          for k, v in f["stages"].items())
+              + f"; the ensembles {', '.join(f'{t:.1f}' for t in f['ensembles_s'])} s (the last: the confirmation)")
     if "sensitivity" in result:
         s = result["sensitivity"]
         print(f"sensitivity over {s['cases']} cases (relative; settling [s] and end-stop steps absolute): "

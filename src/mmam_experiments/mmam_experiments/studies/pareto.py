@@ -52,8 +52,8 @@ import numpy as np
 from mmam_common.cli import finite_or_null
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.units import INCH_M
-from mmam_controller.design import DesignError, LqrWeights, augment_with_integral, paper_weights
 from mmam_controller.controller import LqrController
+from mmam_controller.design import DesignError, LqrWeights, augment_with_integral, paper_weights
 from mmam_controller.designs import build_controller
 from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
