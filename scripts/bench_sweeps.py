@@ -168,10 +168,30 @@ def bench_step() -> dict[str, Any]:
     fast_kernel.bare_bound(*args)
     bound_s = min(timed(lambda: fast_kernel.bare_bound(*args))[0] for _ in range(5))
     total_s = min(timed(lambda: fast_loop.run_case_fast(case))[0] for _ in range(5))
-    ref_s = timed(lambda: closed_loop.run_case(case, mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS))[0]
+    fast_cpu = min(timed_cpu(lambda: fast_loop.run_case_fast(case))[1] for _ in range(5))
+    ref = [timed_cpu(lambda: closed_loop.run_case(case, mpc_budget_iterations=fast_loop.SWEEP_MPC_ITERATIONS))
+           for _ in range(2)]
     return {"steps": steps, "sub_steps": b.n_sub, "kernel_us_per_step": kernel_s / steps * 1e6,
             "bound_us_per_step": bound_s / steps * 1e6, "kernel_over_bound": kernel_s / bound_s,
-            "case_fast_ms": total_s * 1e3, "case_reference_ms": ref_s * 1e3}
+            "case_fast_ms": total_s * 1e3, "case_reference_ms": min(r[0] for r in ref) * 1e3,
+            "case_fast_cpu_ms": fast_cpu * 1e3, "case_reference_cpu_ms": min(r[1] for r in ref) * 1e3}
+
+
+def bench_split(variants: list[Variant], n: int = 50) -> dict[str, Any]:
+    """Where a fast run's CPU time goes, per design: ``_prepare`` (the case's arrays, its noise
+    draws), the kernel (``_execute``), and the results (series and metrics, ``_case_run``)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return {v.label: _split_one([sample.case(v, Path(tmp), 5.0) for sample in sample_cases(n)]) for v in variants}
+
+
+def _split_one(cases: list[Any]) -> dict[str, float]:
+    budget = fast_loop.SWEEP_MPC_ITERATIONS
+    fast_loop._prepare(cases[0], None, (), budget)
+    _, prep_cpu, preps = timed_cpu(lambda: [fast_loop._prepare(c, None, (), budget) for c in cases])
+    _, exec_cpu, runs = timed_cpu(lambda: [fast_loop._execute(p) for p in preps])
+    _, res_cpu, _ = timed_cpu(lambda: [fast_loop._case_run(c, p, r[1]) for c, p, r in zip(cases, preps, runs)])
+    n = len(cases)
+    return {"prepare_ms": prep_cpu / n * 1e3, "kernel_ms": exec_cpu / n * 1e3, "results_ms": res_cpu / n * 1e3}
 
 
 def bench_numpy_batch(cases: int = 250, steps: int = 500) -> dict[str, Any]:
@@ -235,7 +255,11 @@ def main() -> int:
     parser.add_argument("--confirm-cases", type=int, default=50)
     parser.add_argument("--full", action="store_true", help="time the reference on every run (about an hour)")
     parser.add_argument("--sensitivity", type=int, default=0, metavar="N")
-    parser.add_argument("--only", choices=("ensemble", "pareto", "pareto_full", "step", "batch"), action="append")
+    parser.add_argument("--only", choices=("ensemble", "pareto", "pareto_full", "step", "batch", "split"),
+                        action="append")
+    parser.add_argument("--default-blas", action="store_true",
+                        help="leave BLAS's thread pool as numpy starts it (the loops as before issue 23's limit; "
+                             "the ensemble and Pareto figures limit it themselves)")
     parser.add_argument("--repeats", type=int, default=1, help="repeats of the ensemble's fast/reference pair")
     args = parser.parse_args()
     if args.full:
@@ -243,11 +267,13 @@ def main() -> int:
     if fast_loop.available() is not None:
         print(f"bench_sweeps: {fast_loop.available()}", file=sys.stderr)
         return 2
-    fast_loop.single_threaded_blas()  # as every sweep does (both loops): one BLAS thread per process
+    if not args.default_blas:
+        fast_loop.single_threaded_blas()  # as every sweep does (both loops): one BLAS thread per process
     compile_s, _ = timed(fast_loop.warm_up)
     result: dict[str, Any] = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-                              "python": platform.python_version(), "compile_or_cache_load_s": compile_s}
-    only = set(args.only or ("ensemble", "pareto", "pareto_full", "step", "batch"))
+                              "python": platform.python_version(), "compile_or_cache_load_s": compile_s,
+                              "blas": "default pool" if args.default_blas else "one thread"}
+    only = set(args.only or ("ensemble", "pareto", "pareto_full", "step", "batch", "split"))
     if args.sensitivity:
         result["sensitivity"] = sensitivity(args.sensitivity)
         only = set(args.only or ())
@@ -255,6 +281,8 @@ def main() -> int:
         result["step"] = bench_step()
     if "batch" in only:
         result["numpy_batch"] = bench_numpy_batch()
+    if "split" in only:
+        result["split"] = bench_split(demo_variants())
     if "ensemble" in only:
         result["ensemble"] = bench_ensemble(demo_variants(), 50, args.reference_cases, args.repeats)
     if "pareto" in only:
@@ -271,11 +299,17 @@ def main() -> int:
         s = result["step"]
         print(f"per 2 ms step ({s['sub_steps']} sub-steps): fast loop kernel {s['kernel_us_per_step']:.2f} us, "
               f"bare arithmetic bound {s['bound_us_per_step']:.2f} us: {s['kernel_over_bound']:.1f}x the bound; "
-              f"one 5 s case {s['case_fast_ms']:.1f} ms fast, {s['case_reference_ms']:.0f} ms reference")
+              f"one 5 s case {s['case_fast_ms']:.1f} ms fast ({s['case_fast_cpu_ms']:.1f} ms CPU), "
+              f"{s['case_reference_ms']:.0f} ms reference ({s['case_reference_cpu_ms']:.0f} ms CPU): "
+              f"{s['case_reference_cpu_ms'] / s['case_fast_cpu_ms']:.0f}x CPU")
     if "numpy_batch" in result:
         nb = result["numpy_batch"]
         print(f"numpy batch of {nb['cases']} plants, the stacked sub-step products only (no events, sensors, "
               f"estimator or controller): {nb['us_per_case_step']:.2f} us per case and step")
+    if "split" in result:
+        for label, row in result["split"].items():
+            print(f"fast run of {label}, CPU per run: prepare {row['prepare_ms']:.2f} ms, kernel {row['kernel_ms']:.2f} ms, "
+                  f"results {row['results_ms']:.2f} ms")
     if "ensemble" in result:
         e = result["ensemble"]
         for i, r in enumerate(e["repeats"]):
