@@ -148,7 +148,7 @@ def test_cached_rig_parameters_reads_a_file_once_and_again_when_it_changes(tmp_p
     assert cached_rig_parameters(str(path)) is first  # the same file: not parsed again
     changed = copy.deepcopy(document)
     changed["choices"]["stiction"]["value"] = 2.0 * float(document["choices"]["stiction"]["value"])
-    path.write_text(yaml.safe_dump(changed) + "# a longer file\n")  # another size: a new key whatever the clock
+    path.write_text(yaml.safe_dump(changed))  # at once, maybe within the clock's tick: the text is the key
     again = cached_rig_parameters(path)
     assert again.stiction == pytest.approx(2.0 * first.stiction)
     assert cached_rig_parameters() == load_rig_parameters()

@@ -266,15 +266,13 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
 
 
 def _source_document(source: Path) -> Any:
-    """The parsed ``source`` rig file, a fresh copy per call (parsed once while the file stays the same)."""
-    st = source.stat()
-    return copy.deepcopy(_parsed_rig_file(str(source.resolve()), st.st_mtime_ns, st.st_size))
+    """The parsed ``source`` rig file, a fresh copy per call (parsed once per text)."""
+    return copy.deepcopy(_parsed_rig_text(source.read_text(encoding="utf-8")))
 
 
 @functools.lru_cache(maxsize=8)
-def _parsed_rig_file(path: str, mtime_ns: int, size: int) -> Any:
-    del mtime_ns, size  # part of the key only
-    return yaml.load(Path(path).read_text(encoding="utf-8"), Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
+def _parsed_rig_text(text: str) -> Any:
+    return yaml.load(text, Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
 
 
 def merged_parameters(overrides: Mapping[str, Mapping[str, Any]], defaults_file: str | Path) -> dict[str, Any]:

@@ -94,6 +94,6 @@ def test_rig_variants_scale_the_source_file_as_it_is_now(tmp_path):
     second = load_rig_parameters(write_rig_variant(tmp_path / "b.yaml", stiction_factor=2.0, source=source))
     assert first.stiction == second.stiction == pytest.approx(2.0 * base.stiction, rel=1e-15)
     document["choices"]["stiction"]["value"] = 3.0 * float(document["choices"]["stiction"]["value"])
-    source.write_text(yaml.safe_dump(document) + "# rewritten\n", encoding="utf-8")
+    source.write_text(yaml.safe_dump(document), encoding="utf-8")  # at once: the text is the key
     third = load_rig_parameters(write_rig_variant(tmp_path / "c.yaml", stiction_factor=2.0, source=source))
     assert third.stiction == pytest.approx(6.0 * base.stiction, rel=1e-15)

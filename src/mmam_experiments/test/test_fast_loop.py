@@ -331,6 +331,7 @@ print(json.dumps({"done": done, "pools_before": pools_before, "same": checks() =
 """
 
 
+@pytest.mark.graph
 def test_one_blas_thread_gives_the_same_design_checks_bit_for_bit():
     # The sweeps run BLAS single-threaded (fast_loop.single_threaded_blas: speed only); a fresh
     # process, because the limit is for good.

@@ -374,15 +374,22 @@ def load_rig_document(path: str | os.PathLike[str] | None = None) -> tuple[Any, 
         If the file cannot be read or parsed, naming the file.
     """
     file = Path(path) if path is not None else default_rig_file()
+    return _parse_rig_text(_read_rig_text(file), file), file
+
+
+def _read_rig_text(file: Path) -> str:
     try:
-        text = file.read_text(encoding="utf-8")
+        return file.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParameterError(f"rig parameters: cannot read {file}: {exc.strerror}") from None
+
+
+def _parse_rig_text(text: str, file: Path) -> Any:
     try:
         try:
-            return yaml.load(text, Loader=FAST_SAFE_LOADER), file  # noqa: S506 - a safe loader
+            return yaml.load(text, Loader=FAST_SAFE_LOADER)  # noqa: S506 - a safe loader
         except yaml.YAMLError:
-            return yaml.safe_load(text), file  # the pure-Python parser's own message, below
+            return yaml.safe_load(text)  # the pure-Python parser's own message, below
     except yaml.YAMLError as exc:
         # One line: the parser's own message spans several (context, snippet, caret).
         mark = getattr(exc, "problem_mark", None)
@@ -406,6 +413,10 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
         naming the parameter.
     """
     document, file = load_rig_document(path)
+    return _rig_of(document, file)
+
+
+def _rig_of(document: Any, file: Path) -> RigParameters:
     try:
         return rig_from_paper_units(document)
     except ParameterError as exc:
@@ -413,23 +424,18 @@ def load_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParame
 
 
 @functools.lru_cache(maxsize=256)
-def _cached_rig(path: str, stamp: tuple[int, int]) -> RigParameters:
-    del stamp  # part of the key only: a rewritten file is read again
-    return load_rig_parameters(path or None)
+def _cached_rig(file: str, text: str) -> RigParameters:
+    return _rig_of(_parse_rig_text(text, Path(file)), Path(file))
 
 
 def cached_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParameters:
-    """:func:`load_rig_parameters`, read once per process while the file stays the same.
+    """:func:`load_rig_parameters`, parsed once per process for the same file text.
 
-    The key is the file's resolved path, modification time [ns] and size: a sweep reads the
-    same rig variants for every design (and its forked workers inherit what the parent read),
-    and a rig file takes milliseconds to parse. The result is a frozen dataclass, shared by the
-    callers. Raises what :func:`load_rig_parameters` raises (a missing file: ``ParameterError``).
+    The file is read every call (microseconds) and the key is its text, so a rewritten file is
+    parsed again however fast it was rewritten; parsing is what costs (milliseconds): a sweep
+    reads the same rig variants for every design, and its forked workers inherit what the
+    parent parsed. The result is a frozen dataclass, shared by the callers. Raises what
+    :func:`load_rig_parameters` raises.
     """
-    if path is None or str(path) == "":
-        return _cached_rig("", (0, 0))
-    try:
-        st = os.stat(path)
-    except OSError:
-        return load_rig_parameters(path)  # its own error, naming the file
-    return _cached_rig(str(Path(path).resolve()), (st.st_mtime_ns, st.st_size))
+    file = Path(path) if path is not None and str(path) != "" else default_rig_file()
+    return _cached_rig(str(file), _read_rig_text(file))
