@@ -20,14 +20,17 @@ machine (docs/benchmarks.md, "The sweeps"):
   cases of each of the five designs, and how often the constraint events are the same.
 
 * the full Pareto run (``--only pareto_full``): the committed ``pareto_tune --candidates 40
-  --cases 8 --generations 2 --confirm-cases 50`` end to end, single-threaded, wall and CPU.
+  --cases 8 --generations 2 --confirm-cases 50`` end to end, single-threaded, wall and CPU,
+  with the time of its design checks, voltage checks and ensembles;
+* where a fast run's CPU time goes (``--only split``): the case's arrays, the kernel, the results.
 
-Every process here, as in every sweep, runs BLAS on one thread (``fast_loop.single_threaded_blas``);
+Every process here, as in every sweep, runs BLAS on one thread (``fast_loop.single_threaded_blas``;
+``--default-blas``: not in this process, for the ``step`` figures);
 wall and CPU times are both reported (``--repeats N``: the ensemble's pair N times, median and
 range, with the load average), because the machine is shared: its load moves wall times by 2-10x.
 
 Usage: ``python scripts/bench_sweeps.py [--json] [--reference-cases 5] [--reference-candidates 4]
-[--full] [--sensitivity N] [--repeats N] [--only step|batch|ensemble|pareto|pareto_full]`` (after
+[--full] [--sensitivity N] [--repeats N] [--default-blas] [--only step|batch|split|ensemble|pareto|pareto_full]`` (after
 ``source scripts/env.sh``).
 """
 
