@@ -10,6 +10,7 @@ from __future__ import annotations
 import multiprocessing.process
 import os
 import subprocess
+import tempfile
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -30,6 +31,8 @@ def _recording(what: str, original: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    # The sweeps' journals (mmam_experiments.execution) of the tests go to a folder of their own.
+    os.environ.setdefault("MMAM_SWEEP_JOURNAL", tempfile.mkdtemp(prefix="mmam_test_sweeps_"))
     subprocess.Popen.__init__ = _recording("a process (subprocess)", subprocess.Popen.__init__)  # type: ignore[method-assign]
     multiprocessing.process.BaseProcess.start = _recording(  # type: ignore[method-assign]
         "a process (multiprocessing)", multiprocessing.process.BaseProcess.start)

@@ -258,7 +258,13 @@ STANDARD_OPTIONS: dict[str, StandardOption] = {
         "--reference-loop", "run every case on the reference closed loop (closed_loop.run_case, Python, tens of "
         "times slower) instead of the compiled fast loop: for checking (docs/benchmarks.md, \"The sweeps\")",
         lambda _default: {"action": "store_true"}),
-    # Later standard options go here, declared once for every tool: the scale-out issue's --cluster.
+    "cluster": StandardOption(
+        "--cluster", "run the sweep's cases on the Dask scheduler at ADDRESS (HOST:PORT or tcp://HOST:PORT; "
+        "default: $MMAM_CLUSTER, else the local pool of --jobs): docs/scaling.md",
+        lambda _default: {"default": None, "metavar": "ADDRESS"}),
+    "resume": StandardOption(
+        "--resume", "take the cases an interrupted run of the same sweep finished (kept in ~/.cache/mmam/sweeps "
+        "or $MMAM_SWEEP_JOURNAL) instead of running them again", lambda _default: {"action": "store_true"}),
 }
 """The options every tool spells the same way (one flag, one help text, one type)."""
 

@@ -30,6 +30,7 @@ from mmam_common.ros import topics
 from mmam_common.ros.qos import WALL_CLOCK_INPUT_DEPTH
 from mmam_controller.design import WEIGHT_UNITS, LqrWeights, with_units
 from mmam_controller.designs import DESIGN_NAMES, FREE_PROOF_MASS_DESIGNS, default_weights
+from mmam_experiments.execution import write_atomic
 from mmam_plant_sim.node_params import PLANT_PARAMS
 
 __all__ = [
@@ -40,7 +41,9 @@ __all__ = [
     "ImpulseCase",
     "node_parameters",
     "paper_case",
+    "rig_variant_text",
     "write_rig_variant",
+    "write_text_atomic",
 ]
 
 MAX_DURATION_S = 600.0
@@ -227,19 +230,11 @@ def node_parameters(case: ImpulseCase, *, separate_processes: bool, bag_dir: str
     return params
 
 
-def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
-                      source: str | Path | None = None, amplifier: str | None = None) -> Path:
-    """Write a rig file: ``source`` (default config/rig.yaml) with the slide friction scaled
-    and, if given, the ``amplifier`` kind (:data:`mmam_common.rig.params.AMPLIFIERS`) set.
-
-    The values stay in the file's (paper) units; the file loads back with
-    :func:`mmam_common.rig.params.load_rig_parameters` (checked here).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
+def rig_variant_text(*, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
+                     source: str | Path | None = None, amplifier: str | None = None) -> str:
+    """The YAML text of a rig variant: ``source`` (default config/rig.yaml) with the slide
+    friction scaled and, if given, the ``amplifier`` kind
+    (:data:`mmam_common.rig.params.AMPLIFIERS`) set. The values stay in the file's (paper) units."""
     source = Path(source) if source is not None else default_rig_file()
     document = yaml.load(source.read_text(encoding="utf-8"), Loader=FAST_SAFE_LOADER)  # noqa: S506 - safe
     for key, factor in (("stiction", stiction_factor), ("coulomb_friction", coulomb_factor)):
@@ -254,11 +249,31 @@ def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb
         entry = document["choices"].setdefault("amplifier", {"unit": "1", "source": ""})
         entry["value"] = amplifier
         entry["source"] = f"{entry.get('source', '')}; set to {amplifier} (ensemble variant)"
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("# Rig variant written by mmam_experiments (slide friction scaled, amplifier set).\n"
-                    + yaml.dump(document, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False,
-                                width=200), encoding="utf-8")
+    text: str = yaml.dump(document, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False, width=200)
+    return "# Rig variant written by mmam_experiments (slide friction scaled, amplifier set).\n" + text
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename
+    (:func:`mmam_experiments.execution.write_atomic`): a reader (another worker process of the
+    sweep) sees no file or the whole file, never a part."""
+    write_atomic(Path(path), text.encode("utf-8"))
+    return Path(path)
+
+
+def write_rig_variant(path: str | Path, *, stiction_factor: float = 1.0, coulomb_factor: float = 1.0,
+                      source: str | Path | None = None, amplifier: str | None = None) -> Path:
+    """Write :func:`rig_variant_text` to ``path`` (atomically, :func:`write_text_atomic`); the
+    file loads back with :func:`mmam_common.rig.params.load_rig_parameters` (checked here).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    text = rig_variant_text(stiction_factor=stiction_factor, coulomb_factor=coulomb_factor, source=source,
+                            amplifier=amplifier)
+    path = write_text_atomic(path, text)
     load_rig_parameters(path)
     return path
 

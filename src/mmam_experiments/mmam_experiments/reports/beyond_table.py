@@ -31,6 +31,7 @@ from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_experiments.analysis import band_cell, save_figure
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.studies.bound import ensemble_bounds
 from mmam_experiments.studies.ensemble import Variant, run_ensemble
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
@@ -102,7 +103,7 @@ def figure(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="beyond_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, default=50, help="cases of the family")
-    add_standard_options(parser, "seed", "jobs", "out", "quiet", "reference_loop",
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "out", "quiet", "reference_loop",
                          out="output/beyond", out_holds="results.json, bounds.json, beyond.png")
     parser.add_argument("--from", dest="sources", action="append", default=[], metavar="DIR",
                         help="reuse an ensemble --out DIR (results.json) and its bounds.json")
@@ -146,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(text)
         print(f"figure: {out / 'beyond.png'}")
         return 0
-    return run_tool("beyond_table", work, config_errors=(ExperimentError, DesignError, KeyError))
+    return run_tool("beyond_table", in_engine(args, work), config_errors=(ExperimentError, DesignError, KeyError))
 
 
 if __name__ == "__main__":

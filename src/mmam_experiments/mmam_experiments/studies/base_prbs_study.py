@@ -1,7 +1,8 @@
 """``base_prbs_study``: the base identification over PRBS bit lengths and sequences.
 
 ::
-    base_prbs_study [--bit-steps N ...] [--states S ...] [--linear] [--jobs J] [--json]
+    base_prbs_study [--bit-steps N ...] [--states S ...] [--linear] [--jobs J] [--cluster ADDRESS] [--resume]
+                    [--json] [--quiet]
 
 Section 4.2's experiment (PRBS +/-5 V on V_b, 8 s, slide free, X from the 2000-count encoder)
 simulated in process with the plant core (:class:`~mmam_plant_sim.simulator.PlantSimulator`,
@@ -20,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import multiprocessing
-import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -29,6 +28,7 @@ import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, int_in_range, print_json, run_tool
 from mmam_common.rig.params import load_rig_parameters
+from mmam_experiments.execution import in_engine, run_tasks
 from mmam_experiments.studies.identify_experiment import default_prbs_clock
 from mmam_ident.prbs import PrbsSignal
 from mmam_ident.workflow import STRUCTURE_MARGIN_PERCENT, identify_record
@@ -113,14 +113,12 @@ def _run(args: tuple[int, int, int, bool]) -> StudyRun:
 
 
 def study(clocks: Sequence[tuple[int, int]], states: Sequence[int] = DEFAULT_STATES, linear: bool = False,
-          jobs: int | None = None) -> list[StudyRun]:
-    """:func:`run_one` for every (bit steps, order) of ``clocks`` and every state, on ``jobs`` processes."""
+          jobs: int | None = None, progress: bool = False) -> list[StudyRun]:
+    """:func:`run_one` for every (bit steps, order) of ``clocks`` and every state, on ``jobs``
+    processes or the tool's cluster (:func:`mmam_experiments.execution.run_tasks`), in that order."""
     work = [(bits, order, state, linear) for bits, order in clocks for state in states]
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
-    if jobs == 1:
-        return [_run(w) for w in work]
-    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-        return pool.map(_run, work)
+    # The execution layer (local pool or --cluster); spawned workers, as this study always had.
+    return run_tasks(_run, work, jobs=jobs, label="base_prbs_study", progress=progress, start_method="spawn")
 
 
 def _band(values: Sequence[float | None], fmt: str) -> str:
@@ -163,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--states", type=int_in_range(1, 4095), nargs="+", default=list(DEFAULT_STATES),
                         help="LFSR start states (default: 8 of them)")
     parser.add_argument("--linear", action="store_true", help="the plant's non-linearities off")
-    add_standard_options(parser, "jobs", "json")
+    add_standard_options(parser, "jobs", "cluster", "resume", "json", "quiet")
     return parser
 
 
@@ -173,14 +171,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     clocks = [(b, 0) for b in args.bit_steps] if args.bit_steps else default_clocks()
 
     def work() -> int:
-        runs = study(clocks, args.states, args.linear, args.jobs)
+        runs = study(clocks, args.states, args.linear, args.jobs, progress=not args.quiet)
         if args.json:
             payload: list[dict[str, Any]] = [dataclasses.asdict(r) for r in runs]
             return print_json(payload, "base_prbs_study")
         else:
             print(markdown(runs), end="")
         return 0
-    return run_tool("base_prbs_study", work, config_errors=(ValueError,))
+    return run_tool("base_prbs_study", in_engine(args, work), config_errors=(ValueError,))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """``ensemble``: the impulse experiment over a seeded family of runs, reported as bands.
 
 ::
-    ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J]
+    ensemble [--n 50] [--seed 0] [--variant LABEL:MODE[:WEIGHTS_JSON]]... [--jobs J] [--cluster ADDRESS] [--resume]
              [--graph N] [--duration 5] [--out DIR] [--markdown FILE] [--json] [--quiet]
              [--amplifier voltage|current] [--reference-loop]
 
@@ -16,8 +16,8 @@ over the same seeded family of N cases (:func:`sample_cases`):
 
 on the non-linear closed loop of the node cores (:mod:`mmam_experiments.closed_loop`, the
 graph's numbers; compiled, :mod:`mmam_experiments.fast_loop`, unless ``--reference-loop``), on every
-core (``multiprocessing``), with a progress bar. It reports, for
-every metric, the median and the 10-90 % band over the family, and the same for the ratios
+core (``multiprocessing``) or on a cluster (``--cluster``, :mod:`mmam_experiments.execution`),
+with a progress bar. It reports, for every metric, the median and the 10-90 % band over the family, and the same for the ratios
 between variants, sample by sample (the paper's "2.5 times better" is ``base_integral`` over
 ``mmam``). ``--graph N`` also runs the first N cases of each variant through the six-process
 graph and reports how far its metrics are from the core's (equal on one machine with
@@ -33,15 +33,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import hashlib
 import json
 import math
-import multiprocessing
-import os
 import shutil
-import signal
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -49,14 +46,15 @@ from typing import Any, cast
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.rig.params import AMPLIFIERS
+from mmam_common.rig.params import AMPLIFIERS, default_rig_file, load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
 from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_weights, with_units
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.analysis import analyze_bag
-from mmam_experiments.case import ImpulseCase, write_rig_variant
+from mmam_experiments.case import ImpulseCase, rig_variant_text, write_text_atomic
+from mmam_experiments.execution import in_engine, run_tasks
 from mmam_experiments.fast_loop import run_sweep_case, warm_up
 from mmam_experiments.runners.run_graph import run_graph_case
 
@@ -111,17 +109,38 @@ class CaseSample:
     seeds: tuple[int, int, int]
     amplifier: str | None = None
 
-    def case(self, variant: Variant, rig_dir: Path, duration_s: float) -> ImpulseCase:
-        """The :class:`ImpulseCase` of this sample for ``variant`` (writes its rig file once)."""
-        suffix = f"_{self.amplifier}" if self.amplifier else ""
-        rig_file = rig_dir / f"rig_{self.index:04d}{suffix}.yaml"
+    def rig_text(self) -> str:
+        """The YAML of this sample's rig variant (:func:`~mmam_experiments.case.rig_variant_text`
+        of this process's config/rig.yaml)."""
+        source = default_rig_file()
+        return _rig_text(self.stiction_factor, self.coulomb_factor, self.amplifier, str(source), source.stat().st_mtime_ns)
+
+    def case(self, variant: Variant, rig_dir: str | Path | None, duration_s: float) -> ImpulseCase:
+        """The :class:`ImpulseCase` of this sample for ``variant``. Its rig file is written, once
+        and atomically, into ``rig_dir`` (None: this host's :func:`rig_cache_dir`), named by the
+        hash of its content: two samples, two sweeps or two worker processes never write
+        different rigs under one name, and a worker needs no file of the parent."""
+        text = self.rig_text()
+        folder = Path(rig_dir) if rig_dir is not None else rig_cache_dir()
+        rig_file = folder / f"rig_{hashlib.sha256(text.encode()).hexdigest()[:16]}.yaml"
         if not rig_file.exists():
-            write_rig_variant(rig_file, stiction_factor=self.stiction_factor, coulomb_factor=self.coulomb_factor,
-                              amplifier=self.amplifier)
+            write_text_atomic(rig_file, text)
+            load_rig_parameters(rig_file)
         lvdt, accel, vision = self.seeds
         return ImpulseCase(mode=variant.mode, weights=variant.weights,
                            impulse_Ns=self.impulse_Ns, strike_time_s=self.strike_time_s, duration_s=duration_s,
                            rig_file=str(rig_file), lvdt_seed=lvdt, accel_seed=accel, vision_seed=vision)
+
+
+@functools.lru_cache(maxsize=4096)
+def _rig_text(stiction_factor: float, coulomb_factor: float, amplifier: str | None, source: str, _stamp: int) -> str:
+    return rig_variant_text(stiction_factor=stiction_factor, coulomb_factor=coulomb_factor, amplifier=amplifier,
+                            source=source)
+
+
+def rig_cache_dir() -> Path:
+    """This host's folder of rig variants written by sweep tasks: ``TMP/mmam_rig_variants``."""
+    return Path(tempfile.gettempdir()) / "mmam_rig_variants"
 
 
 def sample_cases(n: int, seed: int = 0, *, nominal_impulse_Ns: float = 0.05,
@@ -210,77 +229,44 @@ class EnsembleResult:
         }
 
 
-def _run_core(task: tuple[Variant, CaseSample, str, float], *, reference_loop: bool = False
+def _run_core(task: tuple[Variant, CaseSample, str | None, float], *, reference_loop: bool = False
               ) -> tuple[str, int, dict[str, Any]]:
     variant, sample, rig_dir, duration_s = task
-    run = run_sweep_case(sample.case(variant, Path(rig_dir), duration_s), reference_loop=reference_loop)
+    run = run_sweep_case(sample.case(variant, rig_dir, duration_s), reference_loop=reference_loop)
     return variant.label, sample.index, run.metrics
 
 
-def _worker_init() -> None:
-    # The parent handles Ctrl-C and terminates the pool; workers must not print tracebacks.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 class Progress:
-    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+    """A progress bar on stderr for work done in this process (tqdm: redrawn on a terminal, a
+    line every 30 s in a log); :func:`mmam_experiments.execution.run_tasks` has its own."""
+
     def __init__(self, total: int, label: str, enabled: bool = True) -> None:
-        self.total, self.label, self.enabled = total, label, enabled
-        self.done = 0
-        self.started = time.monotonic()
-        self._tty = sys.stderr.isatty()
-        self._last_decile = -1
+        from tqdm import tqdm
+
+        tty = sys.stderr.isatty()
+        self._bar = tqdm(total=total, desc=label, unit="case", disable=not enabled, file=sys.stderr,
+                         mininterval=0.5 if tty else 30.0, ascii=not tty)
 
     def step(self) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        elapsed = time.monotonic() - self.started
-        eta = elapsed / self.done * (self.total - self.done)
-        width = 30
-        filled = int(width * self.done / self.total)
-        text = (f"{self.label}: [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-                f"{elapsed:.0f} s, ETA {eta:.0f} s")
-        if self._tty:
-            sys.stderr.write("\r" + text + ("\n" if self.done == self.total else ""))
-            sys.stderr.flush()
-        else:
-            decile = 10 * self.done // self.total
-            if decile != self._last_decile:
-                self._last_decile = decile
-                print(text, file=sys.stderr, flush=True)
+        self._bar.update(1)
+        if self._bar.n >= (self._bar.total or 0):
+            self._bar.close()
 
 
 def parallel_map(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | None = None, label: str,
                  progress: bool = True, start_method: str = "fork") -> list[Any]:
-    """``fn`` over ``tasks`` on ``jobs`` worker processes (all cores by default; 1: in this
-    process), with a :class:`Progress` bar; the results in the order they finish. ``fn`` must
-    be picklable (a module-level function); Ctrl-C terminates the pool."""
-    bar = Progress(len(tasks), label, progress)
-    jobs = jobs or os.cpu_count() or 1
-    out = []
-    if jobs == 1:
-        for task in tasks:
-            out.append(fn(task))
-            bar.step()
-        return out
-    with multiprocessing.get_context(start_method).Pool(jobs, initializer=_worker_init) as pool:
-        try:
-            for row in pool.imap_unordered(fn, tasks):
-                out.append(row)
-                bar.step()
-        except KeyboardInterrupt:
-            pool.terminate()
-            raise
-    return out
+    """``fn`` over ``tasks`` through the execution layer (:func:`mmam_experiments.execution.run_tasks`:
+    the local pool of ``jobs`` processes, or the cluster of the tool's ``--cluster``), with its
+    progress bar; the results in the order of the tasks. ``fn`` must be picklable (a
+    module-level function); Ctrl-C terminates the pool."""
+    return run_tasks(fn, tasks, jobs=jobs, label=label, progress=progress, start_method=start_method)
 
 
 def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: int | None = None,
                  duration_s: float = 5.0, rig_dir: str | Path | None = None, progress: bool = True,
                  graph_n: int = 0, graph_out: str | Path | None = None,
                  amplifier: str | None = None,
-                 runner: Callable[[tuple[Variant, CaseSample, str, float]], tuple[str, int, dict[str, Any]]] | None = None,
+                 runner: Callable[[tuple[Variant, CaseSample, str | None, float]], tuple[str, int, dict[str, Any]]] | None = None,
                  reference_loop: bool = False,
                  ) -> EnsembleResult:
     """Run every variant over the first ``n`` samples of the family (module docstring);
@@ -299,8 +285,10 @@ def run_ensemble(variants: Sequence[Variant], n: int, *, seed: int = 0, jobs: in
     rig_dir = Path(rig_dir)
     rig_dir.mkdir(parents=True, exist_ok=True)
     try:
-        tasks = [(v, s, str(rig_dir), duration_s) for v in variants for s in samples]
-        for s in samples:  # write the rig files once, before the workers read them
+        # Each task builds its own rig file on the worker (CaseSample.case, rig_dir None: that
+        # host's cache): no task needs a file of this process.
+        tasks = [(v, s, None, duration_s) for v in variants for s in samples]
+        for s in samples:  # the rig files of the record (--out DIR/rigs) and of --graph
             s.case(variants[0], rig_dir, duration_s)
         results: dict[str, list[dict[str, Any] | None]] = {v.label: [None] * n for v in variants}
         run_one = runner or functools.partial(_run_core, reference_loop=reference_loop)
@@ -415,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="ensemble", description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases in the family; [1, {MAX_CASES}] (50)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop",
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "out", "json", "quiet", "reference_loop",
                          out_holds="rig variants, graph runs and results.json")
     parser.add_argument("--variant", type=parse_variant, action="append", metavar="LABEL:MODE[:WEIGHTS_JSON]",
                         help="a design to run (repeat); default: base, base_integral, mmam with the paper's weights")
@@ -473,7 +461,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for line in graph_errors:
             print(f"ensemble: ERROR: graph run {line}", file=sys.stderr)
         return 1 if graph_errors else 0
-    return run_tool("ensemble", work)
+    return run_tool("ensemble", in_engine(args, work))
 
 
 if __name__ == "__main__":

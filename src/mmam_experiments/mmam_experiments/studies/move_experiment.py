@@ -43,6 +43,7 @@ from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError
 from mmam_experiments.analysis import save_figure
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.studies import moves
 from mmam_experiments.studies.ensemble import MAX_CASES
 from mmam_experiments.studies.move_bound import move_tolerance_m
@@ -92,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"cases of the family per design and distance; [1, {MAX_CASES}] ({moves.DEFAULT_N})")
     parser.add_argument("--distance", action="append", choices=moves.DISTANCES_IN, metavar="IN",
                         help=f"a move [in] (repeat); one of {', '.join(moves.DISTANCES_IN)} (default all)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out="output/move", out_holds="results.json, move.png")
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "out", "json", "quiet", out="output/move",
+                         out_holds="results.json, move.png")
     parser.add_argument("--markdown", metavar="FILE", help="also write the tables here")
     parser.add_argument("--no-robustness", action="store_true", help="skip the shapers' +/-10 %% frequency-error runs")
     parser.add_argument("--tune", action="store_true", help="tune lqr_move's weights for moving instead")
@@ -148,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(text)
         print(f"figure: {out / 'move.png'}")
         return 0
-    return run_tool("move_experiment", work, config_errors=(ExperimentError, DesignError))
+    return run_tool("move_experiment", in_engine(args, work), config_errors=(ExperimentError, DesignError))
 
 
 if __name__ == "__main__":

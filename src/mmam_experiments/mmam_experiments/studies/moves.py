@@ -32,9 +32,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import tempfile
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -239,7 +237,8 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
 
 
 # ----------------------------------------------------------------------------- the sweep
-Task = tuple[MoveDesign, str, CaseSample | None, str]
+Task = tuple[MoveDesign, str, CaseSample | None, str | None]
+"""(design, distance [in], case (None: the linear plant), rig folder (None: the worker's own, CaseSample.case))."""
 
 
 def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
@@ -253,7 +252,7 @@ def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
         index = -1
     else:
         variant = Variant(design.label, design.mode, design.weights)
-        case = sample.case(variant, Path(rig_dir), sample.strike_time_s + RUN_S).replace(impulse_Ns=0.0)
+        case = sample.case(variant, rig_dir, sample.strike_time_s + RUN_S).replace(impulse_Ns=0.0)
         index = sample.index
     run = run_case(case, controller_rig=rig, setpoints=setpoints_for(rig, design, distance_m, case.strike_time_s))
     series = run.series
@@ -287,12 +286,10 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
     designs = list(designs or DESIGNS.values())
     samples = sample_cases(n, seed)
     extra = robustness_designs() if robustness and ROBUSTNESS_DISTANCE_IN in distances else []
-    with tempfile.TemporaryDirectory(prefix="mmam_move_rigs_") as rig_dir:
-        for s in samples:  # the rig files once, before the workers read them
-            s.case(Variant("x", "mmam", paper_weights("mmam")), Path(rig_dir), s.strike_time_s + RUN_S)
-        tasks: list[Task] = [(d, dist, s, rig_dir) for d in designs for dist in distances for s in [*samples, None]]
-        tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, rig_dir) for d in extra for s in samples]
-        rows = parallel_map(run_move_task, tasks, jobs=jobs, label="move_experiment", progress=progress)
+    # Each task writes its rig variant on its worker (CaseSample.case): no file of this process.
+    tasks: list[Task] = [(d, dist, s, None) for d in designs for dist in distances for s in [*samples, None]]
+    tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, None) for d in extra for s in samples]
+    rows = parallel_map(run_move_task, tasks, jobs=jobs, label="move_experiment", progress=progress)
     extra_labels = {d.label for d in extra}
     ensemble: dict[str, dict[str, list[Any]]] = {d.label: {dist: [None] * n for dist in distances} for d in designs}
     linear: dict[str, dict[str, dict[str, Any]]] = {d.label: {} for d in designs}
@@ -557,35 +554,32 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
     samples = sample_cases(n_cases, seed)
     distance_m = float(TUNE_DISTANCE_IN) * INCH_M
     evaluated: list[MoveCandidate] = []
-    with tempfile.TemporaryDirectory(prefix="mmam_move_tune_") as rig_dir:
-        for s in samples:
-            s.case(Variant("x", "mmam", paper_weights("mmam")), Path(rig_dir), s.strike_time_s + RUN_S)
-        for generation in range(generations + 1):
-            if generation:
-                front = move_front(evaluated)
-                pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **{
-                    k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}}))
-                        for i in range(n_candidates if front else 0)]
-            runnable = []
-            for c in pool:
-                c.reason = design_checks(rig, c.weights)[2]
-                if not c.reason:
-                    runnable.append(c)
-            tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, rig_dir)
-                                 for c in runnable for s in samples]
-            rows = parallel_map(run_move_task, tasks, jobs=jobs, label=f"move tuning {generation}", progress=progress)
-            by_label: dict[str, list[dict[str, Any]]] = {}
-            for label, _dist, _index, metrics in rows:
-                by_label.setdefault(label, []).append(metrics)
-            for c in runnable:
-                metrics = by_label[c.label]
-                c.move_time_s = float(np.median([m["move_time_s"] for m in metrics]))
-                c.residual_m = float(np.median([m["residual_m"] for m in metrics]))
-                if not all(m["arrived"] for m in metrics):
-                    c.reason = "a case did not arrive"
-                elif any(m["end_stop_steps"] for m in metrics):
-                    c.reason = "end-stop contact"
-            evaluated += pool
+    for generation in range(generations + 1):
+        if generation:
+            front = move_front(evaluated)
+            pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **{
+                k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}}))
+                    for i in range(n_candidates if front else 0)]
+        runnable = []
+        for c in pool:
+            c.reason = design_checks(rig, c.weights)[2]
+            if not c.reason:
+                runnable.append(c)
+        tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, None)
+                             for c in runnable for s in samples]
+        rows = parallel_map(run_move_task, tasks, jobs=jobs, label=f"move tuning {generation}", progress=progress)
+        by_label: dict[str, list[dict[str, Any]]] = {}
+        for label, _dist, _index, metrics in rows:
+            by_label.setdefault(label, []).append(metrics)
+        for c in runnable:
+            metrics = by_label[c.label]
+            c.move_time_s = float(np.median([m["move_time_s"] for m in metrics]))
+            c.residual_m = float(np.median([m["residual_m"] for m in metrics]))
+            if not all(m["arrived"] for m in metrics):
+                c.reason = "a case did not arrive"
+            elif any(m["end_stop_steps"] for m in metrics):
+                c.reason = "end-stop contact"
+        evaluated += pool
     front = move_front(evaluated)
     limit = move_tolerance_m(distance_m)
     within = [c for c in front if c.residual_m <= limit]

@@ -57,7 +57,7 @@ from mmam_controller.margins import input_gain_margins
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.fast_loop import simulate_impulse_fast
 from mmam_experiments.simulation import simulate_impulse
-from mmam_experiments.studies.ensemble import Progress, Variant, run_ensemble
+from mmam_experiments.studies.ensemble import Variant, parallel_map, run_ensemble
 
 __all__ = [
     "GAIN_MARGIN_DB",
@@ -185,6 +185,21 @@ def _voltage_demand(rig: RigParameters, weights: LqrWeights, reference_loop: boo
     return max(run.metrics["peak_vm_demand_v"], run.metrics["peak_vb_demand_v"])
 
 
+def check_candidate(task: tuple[RigParameters, LqrWeights, bool]) -> tuple[float, tuple[float, ...], str, float]:
+    """The design checks and, if they pass, the voltage check of one weight set (task: the rig,
+    the weights, the reference loop or not): spectral radius, gain margins [dB], "" or the
+    reason it fails, the peak command before the clip [V] (NaN: not simulated). Module-level
+    for the execution layer's workers."""
+    rig, weights, reference_loop = task
+    rho, margins, reason = design_checks(rig, weights)
+    demand = math.nan
+    if not reason:
+        demand = _voltage_demand(rig, weights, reference_loop)
+        if demand > min(rig.coil_command_limit, rig.base_command_limit):
+            reason = f"command before the clip {demand:.1f} V > 10 V at {VOLTAGE_CHECK_IMPULSE_NS} N s"
+    return rho, tuple(margins), reason, demand
+
+
 def sample_candidates(n: int, seed: int = 0) -> list[Candidate]:
     """The paper's and --tune's weights, then ``n`` seeded samples: half log-uniform over
     :data:`LOG_RANGES`, half log-normal around --tune's point (0.5 decades)."""
@@ -298,16 +313,12 @@ def confirm(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *
 
 def _evaluate(rig: RigParameters, candidates: Sequence[Candidate], n_cases: int, *, seed: int, jobs: int | None,
               progress: bool, duration_s: float, label: str, reference_loop: bool = False) -> None:
-    """Design and voltage checks, then the ensemble of the candidates that pass (in place)."""
-    bar = Progress(len(candidates), f"pareto {label}: design checks", progress)
-    for c in candidates:
-        c.spectral_radius, margins, c.reason = design_checks(rig, c.weights)
-        c.gain_margins_db = tuple(margins)
-        if not c.reason:
-            c.peak_demand_v = _voltage_demand(rig, c.weights, reference_loop)
-            if c.peak_demand_v > min(rig.coil_command_limit, rig.base_command_limit):
-                c.reason = f"command before the clip {c.peak_demand_v:.1f} V > 10 V at {VOLTAGE_CHECK_IMPULSE_NS} N s"
-        bar.step()
+    """Design and voltage checks (:func:`check_candidate`, through the execution layer), then the
+    ensemble of the candidates that pass (in place)."""
+    checks = parallel_map(check_candidate, [(rig, c.weights, reference_loop) for c in candidates], jobs=jobs,
+                          label=f"pareto {label}: design checks", progress=progress)
+    for c, (rho, margins, reason, demand) in zip(candidates, checks):
+        c.spectral_radius, c.gain_margins_db, c.reason, c.peak_demand_v = rho, margins, reason, demand
     # The reference points are simulated whatever the checks say (they are marked on the plot).
     simulate = [c for c in candidates if c.feasible or c.label in ("paper", "tune")]
     _simulate(rig, simulate, n_cases, seed=seed, jobs=jobs, progress=progress, duration_s=duration_s,

@@ -15,6 +15,7 @@ from typing import Any
 from mmam_common.cli import ArgumentParser, add_standard_options, fail, json_text, number_in, print_json, run_tool
 from mmam_common.rig.units import INCH_M
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.studies.pareto import CONFIRM_TOLERANCE, Candidate, run_pareto
 from mmam_experiments.studies.pareto_io import load_screening, plot_front, write_parameter_file
 
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--screening", metavar="PARETO_JSON", default=None,
                         help="reuse the candidates of an earlier run's pareto.json (its cases, seed and generations) "
                              "instead of searching, and the candidates it confirmed; with --confirm-cases")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop",
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "out", "json", "quiet", "reference_loop",
                          out="output/pareto", out_holds="lqr_pareto.yaml, pareto.png, pareto.json")
     return parser
 
@@ -121,7 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f"peak stroke {c.peak_stroke_m * inch:.4f} in ({s0.peak_stroke_m * inch:.4f}) {mark}")
             print(f"pick {chosen.label}: {chosen.weights.as_dict()} -> {out / 'lqr_pareto.yaml'}, plot {out / 'pareto.png'}")
         return 0
-    return run_tool("pareto_tune", work, config_errors=(ExperimentError, OSError))
+    return run_tool("pareto_tune", in_engine(args, work), config_errors=(ExperimentError, OSError))
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import paper_weights
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.studies.bound import (
     BOUND_PLANTS,
     ensemble_bounds,
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plant", choices=BOUND_PLANTS, default="mmam")
     parser.add_argument("--ensemble", type=number_in(0, 10_000, integer=True), default=0, metavar="N",
                         help="the bound of each of the first N cases of the ensemble's family; [0, 10000] (0)")
-    add_standard_options(parser, "seed", "jobs", "json", "quiet", "reference_loop")
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "json", "quiet", "reference_loop")
     parser.add_argument("--duration", type=positive_seconds, default=5.0,
                         help="run length of the family's cases [s] (window = duration - strike time)")
     parser.add_argument("--plot", default=None, help="PNG: the optimal trajectory beside the LQR's")
@@ -111,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.json:
             return print_json(doc, "rejection_bound")
         return 0
-    return run_tool("rejection_bound", work, config_errors=(ExperimentError, argparse.ArgumentTypeError))
+    return run_tool("rejection_bound", in_engine(args, work), config_errors=(ExperimentError, argparse.ArgumentTypeError))
 
 
 if __name__ == "__main__":

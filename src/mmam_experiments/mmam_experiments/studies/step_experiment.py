@@ -50,6 +50,7 @@ from mmam_controller.designs import default_weights
 from mmam_controller.reference import Reference, check_setpoint
 from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band, save_figure
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.fast_loop import run_sweep_case
 from mmam_experiments.studies.ensemble import MAX_CASES, CaseSample, Variant, run_ensemble
 from mmam_experiments.studies.pareto import TUNED_MMAM_WEIGHTS
@@ -121,14 +122,14 @@ def step_metrics(t: np.ndarray, y: np.ndarray, stroke: np.ndarray, coil_voltage:
     }
 
 
-def run_step_case(task: tuple[Variant, CaseSample, str, float], *, step_m: float,
+def run_step_case(task: tuple[Variant, CaseSample, str | None, float], *, step_m: float,
                   reference_loop: bool = False) -> tuple[str, int, dict[str, Any]]:
     """One task of the ensemble (``run_ensemble``'s ``runner``): the sample's case without its
     strike, the setpoint stepping to ``step_m`` at the strike time; its metrics (the first
     case's also carry ``trace``: t, y every 10 ms). The fast loop unless ``reference_loop``."""
 
     variant, sample, rig_dir, duration_s = task
-    case = sample.case(variant, Path(rig_dir), duration_s).replace(impulse_Ns=0.0)
+    case = sample.case(variant, rig_dir, duration_s).replace(impulse_Ns=0.0)
     run = run_sweep_case(case, setpoints=[(s_to_ns(case.strike_time_s), Reference(step_m, 0.0))],
                          reference_loop=reference_loop)
     series = run.series
@@ -215,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"the setpoint's step; [0.01, 12] in, inside the slide's travel ({DEFAULT_STEP_IN})")
     parser.add_argument("--n", type=number_in(1, MAX_CASES, integer=True), default=50,
                         help=f"cases of the family; [1, {MAX_CASES}] (50)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop", out="output/step",
+    add_standard_options(parser, "seed", "jobs", "cluster", "resume", "out", "json", "quiet", "reference_loop", out="output/step",
                          out_holds="results.json, step.png")
     parser.add_argument("--duration", type=number_in(2.0, 60.0, "s"), default=10.0, metavar="S",
                         help="simulated time per run; [2, 60] s: steps come at up to 1 s (10)")
@@ -252,7 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(text)
         print(f"figure: {out / 'step.png'}")
         return 0
-    return run_tool("step_experiment", work, config_errors=(ExperimentError, DesignError))
+    return run_tool("step_experiment", in_engine(args, work), config_errors=(ExperimentError, DesignError))
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from mmam_controller.design import DesignError, LqrWeights
 from mmam_controller.designs import build_controller
 from mmam_controller.mpc import STROKE_AWARE_WEIGHTS
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.execution import in_engine
 from mmam_experiments.fast_loop import SWEEP_MPC_ITERATIONS, simulate_impulse_fast, warm_up
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.studies.ensemble import parallel_map
@@ -175,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="window after the strike (at 0.5 s) the rms covers [s]; [0.5, 20] s (5)")
     parser.add_argument("--plant", choices=("linear", "nonlinear"), default="linear",
                         help="plant core: linear (the tuning model, default) or every non-linearity on")
-    add_standard_options(parser, "jobs", "json", "quiet", "reference_loop")
+    add_standard_options(parser, "jobs", "cluster", "resume", "json", "quiet", "reference_loop")
     return parser
 
 
@@ -213,4 +214,4 @@ def main(argv: Sequence[str] | None = None) -> int:
                  else "not in the grid (or infeasible)")
         print(f"committed STROKE_AWARE_WEIGHTS {STROKE_AWARE_WEIGHTS.as_dict()}: {where}")
         return 0
-    return run_tool("stroke_aware_grid", work, config_errors=(ExperimentError, DesignError, OSError))
+    return run_tool("stroke_aware_grid", in_engine(args, work), config_errors=(ExperimentError, DesignError, OSError))
