@@ -22,6 +22,9 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the sweeps' execution layer (mmam_experiments.execution): Dask distributed and tqdm -->
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- clarabel (the rejection bound's QP solver): PyPI only (requirements.txt / requirements-system.txt) -->
   <!-- mcap-ros2-support (Foxglove's ROS 2 MCAP decoder, test_beam_bag.py): PyPI only (requirements.txt / requirements-system.txt) -->
   <test_depend>visualization_msgs</test_depend>

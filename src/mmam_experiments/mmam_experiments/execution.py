@@ -72,6 +72,7 @@ __all__ = [
     "ClusterError",
     "Engine",
     "Journal",
+    "bits",
     "chunk_size",
     "config_snapshot",
     "current_engine",
@@ -185,7 +186,7 @@ def connect(address: str) -> Any:
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     target = address if "://" in address else f"tcp://{address}"
     try:
-        client = Client(target, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+        client = Client(target, timeout=CONNECT_TIMEOUT_S, set_as_default=False)  # type: ignore[no-untyped-call]
     except Exception as exc:  # an unknown scheme, no route, refused, timed out: all the address's fault
         raise ClusterError(f"cluster {address}: no Dask scheduler answered within {CONNECT_TIMEOUT_S:g} s "
                            f"({type(exc).__name__}: {exc}); start one with 'dask scheduler' "
@@ -194,7 +195,7 @@ def connect(address: str) -> Any:
         client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
     except Exception:
         with contextlib.suppress(Exception):
-            client.close(timeout=2)
+            client.close(timeout=2)  # type: ignore[no-untyped-call]
         raise ClusterError(f"cluster {address}: the scheduler has no worker after {CONNECT_TIMEOUT_S:g} s; "
                            f"start some with 'dask worker {target} --nthreads 1' (docs/scaling.md)") from None
     return client
@@ -216,6 +217,19 @@ def engine_from_args(args: argparse.Namespace) -> Engine:
     (``MMAM_CLUSTER`` when ``--cluster`` is not given)."""
     cluster = getattr(args, "cluster", None) or os.environ.get(CLUSTER_ENV) or None
     return Engine(cluster=cluster, resume=bool(getattr(args, "resume", False)))
+
+
+def bits(result: Any) -> str:
+    """A text of ``result`` that two results share exactly when they are equal bit for bit:
+    every float (numpy's too) as ``float.hex``, dicts by sorted key, lists and tuples in order.
+    (Pickled bytes are no such text: they also hold which equal objects are the same object.)"""
+    if isinstance(result, float):
+        return result.hex()
+    if isinstance(result, dict):
+        return "{" + ",".join(f"{k!r}:{bits(v)}" for k, v in sorted(result.items(), key=lambda kv: repr(kv[0]))) + "}"
+    if isinstance(result, (list, tuple)):
+        return "[" + ",".join(bits(v) for v in result) + "]"
+    return repr(result)
 
 
 def chunk_size(n_tasks: int, workers: int) -> int:
@@ -470,7 +484,7 @@ def _run_on_cluster(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]]
                 future = client.submit(_run_chunk, fn, chunk, snapshot, name, key=name, pure=False)
                 futures.append(future)
                 sizes[future.key] = len(chunk)
-            for future in as_completed(futures, loop=client.loop):
+            for future in as_completed(futures, loop=client.loop):  # type: ignore[no-untyped-call]
                 if future.status == "error":  # the task itself raised: the sweep's own error, as on the pool
                     bar.failed += sizes.get(future.key, 0)
                     future.result()
@@ -529,7 +543,7 @@ class LocalCluster:
         """The pids of the worker processes (the nannies' children) that the scheduler knows."""
         from distributed import Client
 
-        with Client(self.address, timeout=CONNECT_TIMEOUT_S, set_as_default=False) as client:
+        with Client(self.address, timeout=CONNECT_TIMEOUT_S, set_as_default=False) as client:  # type: ignore[no-untyped-call]
             return sorted(int(pid) for pid in client.run(os.getpid).values())
 
 
@@ -571,7 +585,7 @@ def start_local_cluster(workers: int, folder: str | Path, *, timeout_s: float = 
         if workers:
             from distributed import Client
 
-            with Client(cluster.address, timeout=CONNECT_TIMEOUT_S, set_as_default=False) as client:
+            with Client(cluster.address, timeout=CONNECT_TIMEOUT_S, set_as_default=False) as client:  # type: ignore[no-untyped-call]
                 client.wait_for_workers(workers, timeout=max(1.0, deadline - time.monotonic()))
     except BaseException as exc:
         cluster.stop()

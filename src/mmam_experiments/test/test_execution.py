@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import functools
 import json
-import pickle
 import socket
 from pathlib import Path
 
@@ -105,8 +104,15 @@ VARIANTS = [Variant("base", "base", paper_weights("base")), Variant("mmam", "mma
 
 
 def _same(a: ensemble.EnsembleResult, b: ensemble.EnsembleResult) -> bool:
-    # bit for bit: the pickled floats (NaN included) of every case's metrics
-    return pickle.dumps(a.metrics) == pickle.dumps(b.metrics) and json.dumps(a.to_dict()) == json.dumps(b.to_dict())
+    # bit for bit: every float of every case's metrics (float.hex), and the bands
+    return execution.bits(a.metrics) == execution.bits(b.metrics) and json.dumps(a.to_dict()) == json.dumps(b.to_dict())
+
+
+def test_bits_tells_equal_results_bit_for_bit():
+    assert execution.bits({"b": [1.0, (2, "x")], "a": float("nan")}) == execution.bits({"a": float("nan"),
+                                                                                        "b": [1.0, (2, "x")]})
+    assert execution.bits([0.1 + 0.2]) != execution.bits([0.3])
+    assert execution.bits([0.0]) != execution.bits([-0.0])
 
 
 @pytest.mark.graph
