@@ -69,6 +69,7 @@ __all__ = [
     "CONNECT_TIMEOUT_S",
     "CHUNKS_PER_WORKER",
     "MAX_CHUNK",
+    "ProgressBar",
     "ClusterError",
     "Engine",
     "Journal",
@@ -350,11 +351,11 @@ def _chunk_on_pool(job: tuple[Callable[[Any], Any], Sequence[tuple[int, Any]]]) 
     return _run_chunk(fn, items)
 
 
-class _Bar:
+class ProgressBar:
     """tqdm on stderr: cases done, failed, run again, ETA (a terminal: redrawn; a log: a line
-    every 30 s at most)."""
+    every 30 s at most). ``step()`` for one case done here, ``update(n)`` for a chunk."""
 
-    def __init__(self, total: int, label: str, enabled: bool) -> None:
+    def __init__(self, total: int, label: str, enabled: bool = True) -> None:
         from tqdm import tqdm
 
         tty = sys.stderr.isatty()
@@ -365,6 +366,11 @@ class _Bar:
     def update(self, done: int) -> None:
         self._bar.set_postfix_str(f"failed {self.failed}, re-run {self.rerun}", refresh=False)
         self._bar.update(done)
+
+    def step(self) -> None:
+        self.update(1)
+        if self._bar.n >= (self._bar.total or 0):
+            self.close()
 
     def close(self) -> None:
         self._bar.set_postfix_str(f"failed {self.failed}, re-run {self.rerun}", refresh=False)
@@ -404,7 +410,7 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | Non
     journal = Journal(engine.journal or journal_root(), key, resume=engine.resume) if key else None
     results: dict[int, Any] = journal.load() if journal is not None and engine.resume else {}
     pending = [(i, t) for i, t in enumerate(tasks) if i not in results]
-    bar = _Bar(len(tasks), label, progress)
+    bar = ProgressBar(len(tasks), label, progress)
     bar.update(len(results))
     finished = getattr(_STATE, "finished", None)
 
@@ -457,7 +463,7 @@ def _run_on_pool(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]], j
 
 
 def _run_on_cluster(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]], address: str, label: str,
-                    key: str, bar: _Bar, done: Callable[[dict[int, Any]], None]) -> None:
+                    key: str, bar: ProgressBar, done: Callable[[dict[int, Any]], None]) -> None:
     from distributed import as_completed
 
     own = getattr(_STATE, "client", None) is None or getattr(_STATE, "engine", Engine()).cluster != address

@@ -54,7 +54,7 @@ from mmam_controller.design import LQR_DESIGNS, WEIGHT_UNITS, LqrWeights, paper_
 from mmam_controller.designs import DESIGN_NAMES, default_weights
 from mmam_experiments.analysis import analyze_bag
 from mmam_experiments.case import ImpulseCase, rig_variant_text, write_text_atomic
-from mmam_experiments.execution import in_engine, run_tasks
+from mmam_experiments.execution import ProgressBar, in_engine, run_tasks
 from mmam_experiments.fast_loop import run_sweep_case, warm_up
 from mmam_experiments.runners.run_graph import run_graph_case
 
@@ -236,21 +236,8 @@ def _run_core(task: tuple[Variant, CaseSample, str | None, float], *, reference_
     return variant.label, sample.index, run.metrics
 
 
-class Progress:
-    """A progress bar on stderr for work done in this process (tqdm: redrawn on a terminal, a
-    line every 30 s in a log); :func:`mmam_experiments.execution.run_tasks` has its own."""
-
-    def __init__(self, total: int, label: str, enabled: bool = True) -> None:
-        from tqdm import tqdm
-
-        tty = sys.stderr.isatty()
-        self._bar = tqdm(total=total, desc=label, unit="case", disable=not enabled, file=sys.stderr,
-                         mininterval=0.5 if tty else 30.0, ascii=not tty)
-
-    def step(self) -> None:
-        self._bar.update(1)
-        if self._bar.n >= (self._bar.total or 0):
-            self._bar.close()
+Progress = ProgressBar
+"""The progress bar of work done in this process (``--graph``): the execution layer's."""
 
 
 def parallel_map(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | None = None, label: str,
