@@ -7,9 +7,10 @@ On the compiled fast loop (:mod:`mmam_experiments.fast_loop`), with the ensemble
 variants over ``--n`` cases of its family (``3 n`` tasks), on a local cluster started here with
 the commands of docs/scaling.md (:func:`mmam_experiments.execution.start_local_cluster`):
 
-1. the cluster with **1 worker**, then with **2 workers** (fresh clusters, so both pay the
-   workers' start: import, numba's cache); each task's time inside the worker is measured
-   (``time.perf_counter`` around the case): *busy*;
+1. the cluster with **1 worker**, then with **2 workers** (fresh clusters; each worker's
+   start-up, its imports and numba's cached kernel, is timed once before the sweep and
+   reported apart: a cluster outlives a sweep); each task's time inside the worker is
+   measured (``time.perf_counter`` around the case): *busy*;
 2. the local pool of 2 processes (``--jobs 2``), the default;
 3. ``ensemble --n N --cluster ADDRESS --out DIR`` on the 2-worker cluster: the command line to
    the end, its bands written into ``DIR/results.json``.
@@ -60,6 +61,21 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def _warm_worker() -> None:
+    warm_up()
+
+
+def _warm(address: str) -> float:
+    """Each worker's start-up, once: the imports and numba's cached kernel [s of wall]. A
+    cluster lives longer than one sweep; this is not the engine's overhead per sweep."""
+    from distributed import Client
+
+    started = time.perf_counter()
+    with Client(address, timeout=execution.CONNECT_TIMEOUT_S, set_as_default=False) as client:
+        client.run(_warm_worker)
+    return time.perf_counter() - started
+
+
 def _sweep(n: int, duration_s: float, jobs: int | None, label: str) -> tuple[float, float, dict[str, Any]]:
     """(wall [s], busy [s], metrics) of one ensemble through the execution layer."""
     variants = [ensemble.Variant(m, m, paper_weights(m)) for m in LQR_DESIGNS]
@@ -87,6 +103,7 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
     for workers in (1, 2):
         cluster = execution.start_local_cluster(workers, folder / f"cluster_{workers}")
         try:
+            report[f"warm_up_{workers}_s"] = _warm(cluster.address)
             with execution.use_engine(execution.Engine(cluster=cluster.address)):
                 walls[workers], busy[workers], cluster_metrics = _sweep(n, duration_s, None, f"{workers} workers")
             if workers == 2:
@@ -133,6 +150,8 @@ def markdown(report: dict[str, Any]) -> str:
         ("engine overhead, 1 worker (1 - busy / wall)", f"{100 * r['overhead_fraction_1_worker']:.1f} %"),
         ("overhead per task / a task's time", f"{r['overhead_per_task_ms']:.2f} ms / {r['task_ms']:.1f} ms "
                                               f"(chunks of {r['chunk']})"),
+        ("workers' start-up, once (imports, numba cache): 1 / 2 workers",
+         f"{r['warm_up_1_s']:.1f} s / {r['warm_up_2_s']:.1f} s"),
         ("cluster's metrics equal the pool's, bit for bit", "yes" if r["cluster_equals_pool"] else "NO"),
         ("`ensemble --cluster` to the end, bands written",
          f"exit {r['cli_exit']}, {r['cli_wall_s']:.1f} s, bands {'written' if r['cli_bands_written'] else 'MISSING'}"),
