@@ -49,6 +49,7 @@ TOOLS = {
     "run_rig": "mmam_experiments.runners.run_rig",
     "rig_bench": "mmam_experiments.checks.rig_bench",
     "rig_soak": "mmam_experiments.checks.rig_soak",
+    "sweep_bench": "mmam_experiments.checks.sweep_bench",
     "replay_loop": "mmam_loop_host.replay_loop",
     "step_experiment": "mmam_experiments.studies.step_experiment",
     "move_experiment": "mmam_experiments.studies.move_experiment",
@@ -163,6 +164,7 @@ CASES = [
     ("step_experiment", ["--duration", "nan", "--json"], "argument --duration: must be finite, in [2, 60] s"),
     ("move_experiment", ["--n", "0", "--json"], "argument --n: must be in [1, 100000], got 0"),
     ("move_experiment", ["--tune", "--candidates", "0", "--json"], "argument --candidates: must be in [1, 10000], got 0"),
+    ("sweep_bench", ["--n", "0", "--json"], "argument --n: must be in [1, 100000], got 0"),
 ]
 
 
