@@ -260,7 +260,7 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 class Journal:
     """The finished tasks of one sweep on disk: ``ROOT/KEY/chunk_*.pkl``, each ``{task index:
-    result}``, written atomically when its chunk is done. ``KEY`` is the hash of the sweep's
+    result}`` of one chunk, written atomically when the chunk is done. ``KEY`` is the hash of the sweep's
     label, function and tasks: the same sweep asked again finds its journal; any change of a
     task, a seed or the code's function name gives another."""
 
@@ -268,7 +268,6 @@ class Journal:
         self.path = root / key
         if not resume and self.path.exists():
             shutil.rmtree(self.path, ignore_errors=True)
-        self._count = 0
 
     @staticmethod
     def key(label: str, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> str | None:
@@ -289,13 +288,13 @@ class Journal:
                 done.update(pickle.loads(file.read_bytes()))
             except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
                 continue
-        self._count = len(list(self.path.glob("chunk_*.pkl")))
         return done
 
     def save(self, results: dict[int, Any]) -> None:
-        """Write one finished chunk's results."""
-        self._count += 1
-        write_atomic(self.path / f"chunk_{os.getpid()}_{self._count:06d}.pkl", pickle.dumps(results, protocol=4))
+        """Write one finished chunk's results, as ``chunk_<first task>_<tasks>.pkl`` (a chunk of
+        a resumed run holds only tasks no file holds: it never replaces one)."""
+        name = f"chunk_{min(results, default=0):08d}_{len(results)}.pkl"
+        write_atomic(self.path / name, pickle.dumps(results, protocol=4))
 
 
 def config_snapshot() -> tuple[str, dict[str, bytes]]:
