@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import json
 import os
 import sys
 import tempfile
@@ -42,7 +43,7 @@ from mmam_experiments import execution
 from mmam_experiments.fast_loop import warm_up
 from mmam_experiments.studies import ensemble
 
-__all__ = ["Timed", "run_bench", "markdown", "main"]
+__all__ = ["Timed", "run_bench", "markdown", "estimates", "estimate_s", "main"]
 
 
 class Timed:
@@ -116,8 +117,6 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
         finally:
             cluster.stop()
     wall_pool, busy_pool, pool_metrics = _sweep(n, duration_s, 2, "local pool")
-    import json
-
     results = folder / "ensemble" / "results.json"
     report["cli_bands_written"] = results.exists() and bool(json.loads(results.read_text(encoding="utf-8"))["bands"])
     report.update({
@@ -133,7 +132,34 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
         "chunk": execution.chunk_size(3 * n, 2),
         "load_after": _load(),
     })
+    (folder / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
     return report
+
+
+PARETO_CONFIRMATION_TASKS = 62 * 8 + 24 * 50
+"""The full Pareto confirmation of docs/beyond_paper.md in tasks of one 5 s case: the screening
+(62 candidates x 8 cases) and the confirmation (24 candidates x 50 cases)."""
+
+
+def estimate_s(report: dict[str, Any], tasks: int, machines: int, cores: int = 2) -> float:
+    """Wall time [s] of ``tasks`` 5 s cases on ``machines`` of ``cores`` workers, from the run's
+    figures: a task's busy time with 1 worker, divided over the workers at the efficiency
+    measured with 2, plus the engine's overhead per task; the workers' start-up not included
+    (once per cluster, :func:`_warm`)."""
+    workers = machines * cores
+    per_task_s = report["busy_1_worker_s"] / report["tasks"]
+    overhead_s = max(0.0, report["wall_1_worker_s"] - report["busy_1_worker_s"]) / report["tasks"]
+    return tasks * per_task_s / (workers * report["efficiency_2_workers"]) + tasks * overhead_s / workers
+
+
+def estimates(report: dict[str, Any]) -> str:
+    """The estimates of docs/scaling.md as a markdown table (machines of 2 cores)."""
+    lines = ["| machines (2 workers each) | 1,000-case ensemble (3,000 tasks) | full Pareto confirmation "
+             f"({PARETO_CONFIRMATION_TASKS:,} tasks) |", "|---|---|---|"]
+    for machines in (1, 2, 4, 8, 16):
+        lines.append(f"| {machines} | {estimate_s(report, 3000, machines) / 60:.1f} min | "
+                     f"{estimate_s(report, PARETO_CONFIRMATION_TASKS, machines) / 60:.1f} min |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(report: dict[str, Any]) -> str:
@@ -156,7 +182,8 @@ def markdown(report: dict[str, Any]) -> str:
         ("`ensemble --cluster` to the end, bands written",
          f"exit {r['cli_exit']}, {r['cli_wall_s']:.1f} s, bands {'written' if r['cli_bands_written'] else 'MISSING'}"),
     ]
-    return "| figure | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows)
+    return ("| figure | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows) + "\n"
+            + estimates(report))
 
 
 def build_parser() -> argparse.ArgumentParser:
