@@ -94,8 +94,9 @@ JOURNAL_ENV = "MMAM_SWEEP_JOURNAL"
 CONNECT_TIMEOUT_S = 10.0
 """How long a sweep waits for the scheduler to answer (and for a first worker) [s]. A scheduler
 on the same network answers in milliseconds; here, on a loaded 2-core machine, a scheduler and
-two workers were ready 3 s after their start (docs/scaling.md). Ten seconds covers a scheduler
-still starting on a loaded machine and still reports a wrong address before a user wonders."""
+two workers were ready 3-9 s after their start (docs/scaling.md). Ten seconds covers a scheduler
+still starting on a loaded machine and still reports a wrong address well before Dask's own
+30 s. A scheduler lost mid-run is reported after the client's reconnection tries (9-19 s here)."""
 
 CHUNKS_PER_WORKER = 8
 """Chunks per worker (:func:`chunk_size`): the last chunk's idle tail is at most about 1/16 of a
