@@ -133,7 +133,7 @@ def half_inch_bound():
 @pytest.mark.parametrize("label", list(moves.DESIGNS))
 def test_every_design_moves_half_an_inch_on_the_linear_plant_no_faster_than_the_bound(label, half_inch_bound):
     design = moves.DESIGNS[label]
-    _label, _dist, index, m = moves.run_move_task((design, "0.5", None, ""))
+    _label, _dist, index, m = moves.run_move_task((design, "0.5", None, "", False))
     assert index == -1
     assert m["arrived"], f"{label}: not inside +/-0.5 mm at 10 s"
     assert m["peak_vm_v"] <= 10.0 and m["peak_vb_v"] <= 10.0

@@ -3,8 +3,8 @@ the linear plant, against the time-optimal bound.
 
 ::
     move_experiment [--n 10] [--seed 0] [--distance IN]... [--jobs J] [--out DIR]
-                    [--markdown FILE] [--json] [--quiet] [--no-robustness]
-    move_experiment --tune [--candidates 24] [--cases 3] [--generations 1] [--jobs J] [--json]
+                    [--markdown FILE] [--json] [--quiet] [--no-robustness] [--reference-loop]
+    move_experiment --tune [--candidates 24] [--cases 3] [--generations 1] [--jobs J] [--json] [--reference-loop]
 
 Moves of 0.5, 2 and 4 in (``--distance``, default all three) in every design of
 :data:`mmam_experiments.studies.moves.DESIGNS`, over the first ``--n`` cases of the ensemble's family
@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"cases of the family per design and distance; [1, {MAX_CASES}] ({moves.DEFAULT_N})")
     parser.add_argument("--distance", action="append", choices=moves.DISTANCES_IN, metavar="IN",
                         help=f"a move [in] (repeat); one of {', '.join(moves.DISTANCES_IN)} (default all)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", out="output/move", out_holds="results.json, move.png")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop", out="output/move", out_holds="results.json, move.png")
     parser.add_argument("--markdown", metavar="FILE", help="also write the tables here")
     parser.add_argument("--no-robustness", action="store_true", help="skip the shapers' +/-10 %% frequency-error runs")
     parser.add_argument("--tune", action="store_true", help="tune lqr_move's weights for moving instead")
@@ -113,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def work() -> int:
         if args.tune:
             result = moves.tune_move(args.candidates, args.cases, generations=args.generations, seed=args.seed,
-                                     jobs=args.jobs, progress=not args.quiet)
+                                     jobs=args.jobs, progress=not args.quiet, reference_loop=args.reference_loop)
             if args.json:
                 return 1 if print_json(result, "move_experiment") else 0
             pick = result["pick"]
@@ -127,7 +127,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         bounds = moves.move_bounds(distances, jobs=args.jobs, progress=not args.quiet)
         bound_s = bounds["mmam"]
         runs = moves.run_moves(args.n, seed=args.seed, jobs=args.jobs, distances=distances,
-                               robustness=not args.no_robustness, progress=not args.quiet)
+                               robustness=not args.no_robustness, progress=not args.quiet,
+                               reference_loop=args.reference_loop)
         summary: dict[str, Any] = moves.summarize(runs, bound_s)
         summary["bound_clamped_move_time_s"] = bounds["clamped"]
         figure(runs, bound_s, out / "move.png")

@@ -5,7 +5,9 @@ strike time, 0.4-1.0 s, with no strike) and is measured over the next :data:`RUN
 
 * **move time**: from the start until the tip enters ``+/-max(2 % D, 0.5 mm)``
   (:func:`mmam_experiments.studies.move_bound.move_tolerance_m`, the bound's band) and stays there
-  to the end of the 10 s. A run that is outside the band at its end reports 10 s and counts as
+  to the end of the 10 s; the entry is interpolated linearly between the last sample outside and
+  the first inside, so that it moves continuously with the run (a sample time would jump by a
+  period when a sample crosses the edge). A run that is outside the band at its end reports 10 s and counts as
   not arrived;
 * **residual**: the tip's peak-to-peak over the :data:`RESIDUAL_S` (2 s) after the arrival (a
   run that did not arrive: over its last 2 s; an arrival later than 8 s: to the run's end);
@@ -23,8 +25,10 @@ rate's feed-forward; then the last one held):
   designed for the first beam mode of the design's model (:func:`shaper_mode`), optionally with a
   frequency error (the robustness table).
 
-Every run goes through :func:`mmam_experiments.closed_loop.run_case` (the graph's numbers, bit
-for bit) and :func:`mmam_experiments.studies.ensemble.parallel_map`, the common sweep entry points.
+Every run goes through :func:`mmam_experiments.fast_loop.run_sweep_case` (the compiled fast loop,
+the reference :func:`mmam_experiments.closed_loop.run_case`'s numbers to 1e-12, test_fast_loop; with
+``reference_loop`` the reference itself, ``--reference-loop``) and
+:func:`mmam_experiments.studies.ensemble.parallel_map`, the common sweep entry points.
 """
 
 from __future__ import annotations
@@ -48,8 +52,8 @@ from mmam_controller.designs import MOVE_WEIGHTS, build_controller, default_weig
 from mmam_controller.reference import Reference, check_setpoint
 from mmam_experiments.analysis import band_cell, median_band
 from mmam_experiments.case import ImpulseCase
-from mmam_experiments.closed_loop import run_case
 from mmam_experiments.errors import ExperimentError
+from mmam_experiments.fast_loop import run_sweep_case, warm_up
 from mmam_experiments.studies.bound import bound_problem
 from mmam_experiments.studies.ensemble import CaseSample, Variant, parallel_map, sample_cases
 from mmam_experiments.studies.input_shaping import Shaper, design_shaper, residual_vibration, shape
@@ -115,9 +119,10 @@ def _designs() -> dict[str, MoveDesign]:
     rows = [
         MoveDesign("base_integral_plan", "base_integral", base),
         MoveDesign("mmam_plan", "mmam", paper_weights("mmam")),
-        MoveDesign("lqr_zv", "base_integral", base, "step", "zv"),
-        MoveDesign("lqr_zvd", "base_integral", base, "step", "zvd"),
-        MoveDesign("lqr_ei", "base_integral", base, "step", "ei"),
+        MoveDesign("lqr_zv", "base_integral", base, "plan", "zv"),
+        MoveDesign("lqr_zvd", "base_integral", base, "plan", "zvd"),
+        MoveDesign("lqr_ei", "base_integral", base, "plan", "ei"),
+        MoveDesign("lqr_zvd_step", "base_integral", base, "step", "zvd"),
         MoveDesign("lqr_move", "lqr_move", default_weights("lqr_move")),
         MoveDesign("lqr_move_zvd", "lqr_move", default_weights("lqr_move"), "plan", "zvd"),
         MoveDesign("stroke_aware", "stroke_aware", default_weights("stroke_aware")),
@@ -164,13 +169,22 @@ def move_metrics(t: np.ndarray, y: np.ndarray, start_s: float, distance_m: float
         raise ExperimentError(f"the run must cover {start_s} to {end_s} s")
     tw, yw = t[window], y[window]
     tol = move_tolerance_m(distance_m)
-    outside = np.nonzero(np.abs(yw - distance_m) > tol)[0]
+    margin = np.abs(yw - distance_m) - tol  # > 0: outside the band
+    outside = np.nonzero(margin > 0.0)[0]
     arrived = outside.size == 0 or outside[-1] < tw.size - 1
     if not arrived:
         move_time = RUN_S
         residual_from = end_s - RESIDUAL_S
+    elif outside.size == 0:
+        move_time = 0.0
+        residual_from = start_s
     else:
-        move_time = 0.0 if outside.size == 0 else float(tw[outside[-1] + 1] - start_s)
+        # The last entry, interpolated between the last sample outside and the first inside: the
+        # time moves continuously with the run (a sample just inside or outside the edge moves it
+        # by a fraction of a period, not by one).
+        i = outside[-1]
+        frac = margin[i] / (margin[i] - margin[i + 1])
+        move_time = float(tw[i] + frac * (tw[i + 1] - tw[i]) - start_s)
         residual_from = start_s + move_time
     after = (t >= residual_from - 1e-9) & (t <= residual_from + RESIDUAL_S + 1e-9)
     return {"move_time_s": move_time, "arrived": bool(arrived), "residual_m": float(np.ptp(y[after])),
@@ -239,12 +253,18 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
 
 
 # ----------------------------------------------------------------------------- the sweep
-Task = tuple[MoveDesign, str, CaseSample | None, str]
+Task = tuple[MoveDesign, str, CaseSample | None, str, bool]
+"""One move: (design, distance [in], the case (None: the linear plant), the rig files' directory,
+on the reference loop)."""
 
 
 def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
-    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear), metrics)."""
-    design, distance_in, sample, rig_dir = task
+    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear), metrics).
+
+    The run is :func:`mmam_experiments.fast_loop.run_sweep_case`: the compiled fast loop, or with
+    the task's ``reference_loop`` flag ``closed_loop.run_case``; both with ``stroke_aware``'s QP on
+    the sweeps' iteration budget (never a wall-clock one: a loaded machine must not move the table)."""
+    design, distance_in, sample, rig_dir, reference_loop = task
     rig = load_rig_parameters()
     distance_m = float(distance_in) * INCH_M
     if sample is None:
@@ -255,7 +275,8 @@ def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
         variant = Variant(design.label, design.mode, design.weights)
         case = sample.case(variant, Path(rig_dir), sample.strike_time_s + RUN_S).replace(impulse_Ns=0.0)
         index = sample.index
-    run = run_case(case, controller_rig=rig, setpoints=setpoints_for(rig, design, distance_m, case.strike_time_s))
+    run = run_sweep_case(case, reference_loop=reference_loop, controller_rig=rig,
+                         setpoints=setpoints_for(rig, design, distance_m, case.strike_time_s))
     series = run.series
     metrics = move_metrics(series["t"], series["y"], case.strike_time_s, distance_m)
     metrics.update(peak_stroke_m=float(np.max(np.abs(series["stroke"]))),
@@ -279,9 +300,11 @@ class MoveRuns:
 
 
 def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequence[MoveDesign] | None = None,
-              distances: Sequence[str] = DISTANCES_IN, robustness: bool = True, progress: bool = True) -> MoveRuns:
+              distances: Sequence[str] = DISTANCES_IN, robustness: bool = True, progress: bool = True,
+              reference_loop: bool = False) -> MoveRuns:
     """Every design over ``n`` cases of the ensemble's family and on the linear plant, at every
-    distance; the shaped designs with their frequency errors at :data:`ROBUSTNESS_DISTANCE_IN`."""
+    distance; the shaped designs with their frequency errors at :data:`ROBUSTNESS_DISTANCE_IN`;
+    on the fast loop, or on the reference loop with ``reference_loop`` (:func:`run_move_task`)."""
     if n < 1:
         raise ExperimentError(f"--n: must be >= 1, got {n}")
     designs = list(designs or DESIGNS.values())
@@ -290,8 +313,11 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
     with tempfile.TemporaryDirectory(prefix="mmam_move_rigs_") as rig_dir:
         for s in samples:  # the rig files once, before the workers read them
             s.case(Variant("x", "mmam", paper_weights("mmam")), Path(rig_dir), s.strike_time_s + RUN_S)
-        tasks: list[Task] = [(d, dist, s, rig_dir) for d in designs for dist in distances for s in [*samples, None]]
-        tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, rig_dir) for d in extra for s in samples]
+        tasks: list[Task] = [(d, dist, s, rig_dir, reference_loop) for d in designs for dist in distances
+                             for s in [*samples, None]]
+        tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, rig_dir, reference_loop) for d in extra for s in samples]
+        if not reference_loop:
+            warm_up()  # compile (or load) the kernel once, before the workers fork
         rows = parallel_map(run_move_task, tasks, jobs=jobs, label="move_experiment", progress=progress)
     extra_labels = {d.label for d in extra}
     ensemble: dict[str, dict[str, list[Any]]] = {d.label: {dist: [None] * n for dist in distances} for d in designs}
@@ -508,7 +534,7 @@ def report_markdown(runs: MoveRuns, bounds: Mapping[str, Mapping[str, float]]) -
 
 
 def reproduce_block(jobs: int | None) -> str:
-    """``scripts/reproduce.sh move_experiment``: :data:`DEFAULT_N` cases, seed 0."""
+    """``scripts/reproduce.sh move_experiment``: :data:`DEFAULT_N` cases, seed 0, on the fast loop."""
     return report_markdown(run_moves(DEFAULT_N, jobs=jobs, progress=False), move_bounds(jobs=jobs, progress=False))
 
 
@@ -536,7 +562,7 @@ def move_front(candidates: Sequence[MoveCandidate]) -> list[MoveCandidate]:
 
 
 def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: int = 0, jobs: int | None = None,
-              progress: bool = True) -> dict[str, Any]:
+              progress: bool = True, reference_loop: bool = False) -> dict[str, Any]:
     """Tune ``lqr_move``'s weights for moving: the Pareto tuner's search (``pareto.sample_candidates``'
     kind: log-uniform and log-normal samples, then perturbations of the front), with the move's
     objectives: the median move time and the median residual of the 2 in move over ``n_cases``
@@ -571,8 +597,10 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
                 c.reason = design_checks(rig, c.weights)[2]
                 if not c.reason:
                     runnable.append(c)
-            tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, rig_dir)
-                                 for c in runnable for s in samples]
+            tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, rig_dir,
+                                  reference_loop) for c in runnable for s in samples]
+            if not reference_loop:
+                warm_up()
             rows = parallel_map(run_move_task, tasks, jobs=jobs, label=f"move tuning {generation}", progress=progress)
             by_label: dict[str, list[dict[str, Any]]] = {}
             for label, _dist, _index, metrics in rows:
