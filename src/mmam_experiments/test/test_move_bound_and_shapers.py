@@ -9,7 +9,7 @@ from mmam_common.rig.params import load_rig_parameters
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import BoundProblem, bound_problem
 from mmam_experiments.studies.input_shaping import design_shaper, residual_vibration, shape
-from mmam_experiments.studies.move_bound import INCH_M, move_tolerance_m, solve_move_bound
+from mmam_experiments.studies.move_bound import INCH_M, _certificate, move_feasibility, move_tolerance_m, solve_move_bound
 
 
 @pytest.mark.parametrize("damping", [0.0, 0.02, 0.1])
@@ -80,6 +80,29 @@ def test_the_rig_bound_is_certified_and_its_inputs_meet_every_limit():
     assert bound.certificate_gap < 0 and bound.certificate_residual < 1e-9
     # A move cannot arrive before the slide alone could carry the tip there at full voltage.
     assert 0.1 < bound.move_time_s < 1.0
+
+
+def test_the_certificate_check_refuses_a_vector_that_proves_nothing():
+    problem = bound_problem(load_rig_parameters())
+    distance, horizon = 0.5 * INCH_M, 1.2
+    bound = solve_move_bound(problem, distance, horizon_s=horizon)
+    n_steps = int(round(horizon / problem.period_s))
+    feasible, solution, (a, b, n_eq) = move_feasibility(problem, distance, bound.arrive_index - 1, n_steps)
+    assert not feasible
+    z = np.asarray(solution.z)
+    residual, gap = _certificate(a, b, n_eq, z)
+    assert residual < 1e-9 and gap < 0
+    with pytest.raises(ExperimentError, match="dual cone"):
+        _certificate(a, b, n_eq, -z)
+    # Without the band's rows (the arrival) the same vector proves nothing: G'z != 0 or h'z >= 0.
+    rows = a.shape[0]
+    band = 2 * (n_steps - bound.arrive_index + 2)
+    cut = z.copy()
+    cut[rows - band:] = 0.0
+    residual, gap = _certificate(a, b, n_eq, cut)
+    assert residual > 1e-6 or gap >= 0
+    # And the feasible problem one sample later has a point: no vector can certify it.
+    assert move_feasibility(problem, distance, bound.arrive_index, n_steps)[0]
 
 
 def test_bad_moves_are_refused():

@@ -75,11 +75,17 @@ def test_move_metrics_in_closed_form():
     y = np.where(t < start, 0.0, distance * (1 - np.exp(-(t - start) / 0.2)))
     m = moves.move_metrics(t, y, start, distance)
     assert m["arrived"] and m["tolerance_m"] == tol
-    assert m["move_time_s"] == pytest.approx(0.2 * math.log(1 / 0.02), abs=0.0021)
+    # The entry is interpolated between samples: within the chord's error of the exponential
+    # (h^2 / 8 of its curvature over the band: 3e-6 s here), not within a period.
+    assert m["move_time_s"] == pytest.approx(0.2 * math.log(1 / 0.02), abs=1e-5)
+    # ... and it moves continuously with the run: a 1e-9 shift of the trace moves it by about 1e-9 s.
+    shifted = moves.move_metrics(t, np.where(t < start, 0.0, distance * (1 - np.exp(-(t - start - 1e-9) / 0.2))),
+                                 start, distance)
+    assert 0.0 < shifted["move_time_s"] - m["move_time_s"] < 1e-8
     assert m["residual_m"] == pytest.approx(tol, rel=2e-2)  # from the band's edge to D over 2 s (one step: 1 %)
     # Leaving the band at 9 s: arrives again at 9.1 s.
     late = y + np.where((t > start + 9.0) & (t < start + 9.1), 2 * tol, 0.0)
-    assert moves.move_metrics(t, late, start, distance)["move_time_s"] == pytest.approx(9.1, abs=0.0021)
+    assert moves.move_metrics(t, late, start, distance)["move_time_s"] == pytest.approx(9.1, abs=0.0021)  # a jump
     # Outside at the end: 10 s, not arrived, the residual over the run's last 2 s.
     never = 0.5 * y
     m = moves.move_metrics(t, never, start, distance)
@@ -94,13 +100,13 @@ def test_move_metrics_in_closed_form():
 def test_setpoint_streams_end_at_rest_at_the_distance_and_shapers_delay_them():
     distance = 2 * INCH_M
     plan_stream = moves.setpoints_for(RIG, moves.DESIGNS["lqr_move"], distance, 0.5)
-    step_stream = moves.setpoints_for(RIG, moves.DESIGNS["lqr_zvd"], distance, 0.5)
+    step_stream = moves.setpoints_for(RIG, moves.DESIGNS["lqr_zvd_step"], distance, 0.5)
     shaped_plan = moves.setpoints_for(RIG, moves.DESIGNS["lqr_move_zvd"], distance, 0.5)
     for stream in (plan_stream, step_stream, shaped_plan):
         assert stream[0][0] == 500_000_000 and all(b[0] - a[0] == 2_000_000 for a, b in zip(stream, stream[1:]))
         assert stream[-1][1].position_m == pytest.approx(distance, rel=1e-12) and stream[-1][1].rate_mps == 0.0
     # The ZVD step: 1/4, 1/2, 1/4 (nearly: the mode's damping) at 0, Td/2, Td of the design model's first mode.
-    f, z = moves.shaper_mode(RIG, moves.DESIGNS["lqr_zvd"])
+    f, z = moves.shaper_mode(RIG, moves.DESIGNS["lqr_zvd_step"])
     shaper = design_shaper("zvd", f, z)
     assert step_stream[0][1].position_m == pytest.approx(shaper.amplitudes[0] * distance, rel=1e-12)
     move_shaper = design_shaper("zvd", *moves.shaper_mode(RIG, moves.DESIGNS["lqr_move_zvd"]))
@@ -111,7 +117,7 @@ def test_setpoint_streams_end_at_rest_at_the_distance_and_shapers_delay_them():
     assert np.max(np.abs(np.gradient(pos, 0.002) - rate)) < 0.02 * np.max(rate)
     # The robustness rows: every shaped design at -10 % and +10 %.
     labels = [d.label for d in moves.robustness_designs()]
-    assert labels[:2] == ["lqr_zv (-10 %)", "lqr_zv (+10 %)"] and len(labels) == 8
+    assert labels[:2] == ["lqr_zv (-10 %)", "lqr_zv (+10 %)"] and len(labels) == 10
 
 
 def test_lqr_move_is_a_registered_controller_design():
@@ -189,3 +195,38 @@ def test_the_cli_refuses_a_distance_it_does_not_run(capsys):
         main(["--distance", "6"])
     assert exc.value.code == 2
     assert "invalid choice: '6'" in capsys.readouterr().err
+
+
+def test_the_zvd_shaped_plan_arrives_where_the_zvd_shaped_step_saturates_the_base_lqr_into_a_limit_cycle():
+    # lqr_zvd_step's first impulse asks 0.27 of 2 in at once: the base LQR's position gain
+    # (~15 kV/m) saturates the 10 V amplifier and the saturated loop pumps the first mode
+    # (docs/beyond_paper.md, "Moving the end point"). The planned reference stays near 8 V.
+    shaped_plan = moves.run_move_task((moves.DESIGNS["lqr_zvd"], "2", None, "", False))[3]
+    shaped_step = moves.run_move_task((moves.DESIGNS["lqr_zvd_step"], "2", None, "", False))[3]
+    assert shaped_plan["arrived"] and shaped_plan["move_time_s"] < 4.0
+    assert not shaped_step["arrived"] and shaped_step["residual_m"] > 25 * INCH_M / 10  # > 2.5 in p-p
+
+
+AGREEMENT_LQR = 1e-4
+"""Relative agreement of the move metrics between the fast loop and the reference for the LQR
+designs. The loops agree to 1e-12 per step (test_fast_loop), but over a 10 s move the reference
+itself is that sensitive to a one-ulp change (the camera's gate, the slow integral), and the
+metrics (interpolated entry, peak-to-peak) follow the series: measured (2026-12-18) 2e-6 on
+lqr_zvd's residual (its tip 1.3e-7 m apart at 8.4 s), 1e-10 on its move time. 1e-4: 50 times that."""
+
+AGREEMENT_STROKE_AWARE = 1e-2
+"""The same for ``stroke_aware`` with a setpoint stream, as measured (2026-12-18): its tip
+departs from the reference's by up to 1.1e-5 m (2e-4 of the 2 in move) from the MPC's first
+engagement on, the move time by 1.5e-4 s and the residual by 0.3 %. The cause is not found
+(not the iteration budget: the same at 5000 iterations); the impulse cases agree to 1e-12."""
+
+
+@pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware"])
+def test_the_fast_loop_moves_as_the_reference_loop(label):
+    design = moves.DESIGNS[label]
+    fast = moves.run_move_task((design, "2", None, "", False))[3]
+    ref = moves.run_move_task((design, "2", None, "", True))[3]
+    tol = AGREEMENT_STROKE_AWARE if label == "stroke_aware" else AGREEMENT_LQR
+    assert fast["arrived"] == ref["arrived"] and fast["end_stop_steps"] == ref["end_stop_steps"]
+    for key in ("move_time_s", "residual_m", "peak_stroke_m", "peak_vm_v", "peak_vb_v"):
+        assert fast[key] == pytest.approx(ref[key], rel=tol, abs=1e-12), key

@@ -263,12 +263,10 @@ TABLES: dict[str, Table] = {t.name: t for t in (
           "eight deterministic in-process runs per clock; medians and ranges of poorly conditioned fits, so 2 %",
           _identification_base_bits),
     Table("move_experiment", "docs/beyond_paper.md", False, 5e-2,
-          "medians of threshold-crossing times (a band edge grazed moves a case's time by a period or more) "
-          "over 6 cases, and stroke_aware's wall-clock solve budget, whose late solves fall back to the LQR "
-          "on a loaded machine: 5 %", _move_experiment,
-          unchecked="it does not reproduce yet: a fresh clone's CI run (2026-12-18 13:13) found 5 numbers "
-                    "beyond 5 % (stroke_aware's wall-clock solve budget and threshold crossings over 6 cases; "
-                    "issue 26 is open)"),
+          "medians and bands of 6 cases on the fast loop, stroke_aware's QP on an iteration budget, arrivals "
+          "interpolated between samples: measured 1.5 % at most with AVX-512 off and OpenBLAS's Sandybridge "
+          "kernel (stroke_aware's residuals); a case grazing the band's edge can still move a band edge: 5 %",
+          _move_experiment),
     Table("paper_claims", "docs/paper_claims.md", False, 2e-2,
           "the numbers of the tables above (identification, base study, ensembles): their largest tolerance",
           _paper_claims),

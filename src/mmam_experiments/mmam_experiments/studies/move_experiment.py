@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"cases of the family per design and distance; [1, {MAX_CASES}] ({moves.DEFAULT_N})")
     parser.add_argument("--distance", action="append", choices=moves.DISTANCES_IN, metavar="IN",
                         help=f"a move [in] (repeat); one of {', '.join(moves.DISTANCES_IN)} (default all)")
-    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop", out="output/move", out_holds="results.json, move.png")
+    add_standard_options(parser, "seed", "jobs", "out", "json", "quiet", "reference_loop", out="output/move",
+                         out_holds="results.json, move.png")
     parser.add_argument("--markdown", metavar="FILE", help="also write the tables here")
     parser.add_argument("--no-robustness", action="store_true", help="skip the shapers' +/-10 %% frequency-error runs")
     parser.add_argument("--tune", action="store_true", help="tune lqr_move's weights for moving instead")
