@@ -230,3 +230,27 @@ def test_the_fast_loop_moves_as_the_reference_loop(label):
     assert fast["arrived"] == ref["arrived"] and fast["end_stop_steps"] == ref["end_stop_steps"]
     for key in ("move_time_s", "residual_m", "peak_stroke_m", "peak_vm_v", "peak_vb_v"):
         assert fast[key] == pytest.approx(ref[key], rel=tol, abs=1e-12), key
+
+
+def test_the_cli_passes_reference_loop_to_the_sweep(monkeypatch, tmp_path):
+    from mmam_common.cli import STANDARD_OPTIONS
+    from mmam_experiments.studies import move_experiment
+
+    parser = move_experiment.build_parser()
+    action = next(a for a in parser._actions if "--reference-loop" in a.option_strings)
+    assert action.help == STANDARD_OPTIONS["reference_loop"].help
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_run_moves(n, **kwargs):
+        seen.update(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(moves, "move_bounds", lambda distances, **_: {"mmam": {}, "clamped": {}})
+    monkeypatch.setattr(moves, "run_moves", fake_run_moves)
+    for flag, expected in (([], False), (["--reference-loop"], True)):
+        with pytest.raises(Stop):
+            move_experiment.main(["--n", "1", "--quiet", "--out", str(tmp_path), *flag])
+        assert seen["reference_loop"] is expected
