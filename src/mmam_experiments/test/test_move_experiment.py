@@ -215,10 +215,11 @@ metrics (interpolated entry, peak-to-peak) follow the series: measured (2026-12-
 lqr_zvd's residual (its tip 1.3e-7 m apart at 8.4 s), 1e-10 on its move time. 1e-4: 50 times that."""
 
 AGREEMENT_STROKE_AWARE = 1e-2
-"""The same for ``stroke_aware`` with a setpoint stream, as measured (2026-12-18): its tip
-departs from the reference's by up to 1.1e-5 m (2e-4 of the 2 in move) from the MPC's first
-engagement on, the move time by 1.5e-4 s and the residual by 0.3 %. The cause is not found
-(not the iteration budget: the same at 5000 iterations); the impulse cases agree to 1e-12."""
+"""The same for ``stroke_aware``, as measured (2026-12-18): its tip departs from the reference's
+by up to 1.1e-5 m (2e-4 of the 2 in move) from the MPC's first engagement on, the move time by
+1.5e-4 s and the residual by 0.3 %. That is its last-bit sensitivity (docs/benchmarks.md: the QP
+puts the base command on the 10 V limit, where the anti-windup decides on the last bit; one ulp
+of the strike moves the reference by 1.5e-5 m), the same at 5000 QP iterations as at 200."""
 
 
 @pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware"])
