@@ -41,6 +41,7 @@ TOOLS = {
     "paper_claims": "mmam_experiments.reports.paper_claims",
     "base_prbs_study": "mmam_experiments.studies.base_prbs_study",
     "measure_kill_loss": "src/mmam_bag/tools/measure_kill_loss.py",
+    "measure_recorder_queue": "src/mmam_bag/tools/measure_recorder_queue.py",
     "run_graph": "mmam_experiments.runners.run_graph",
     "bag_fuzz": "mmam_experiments.checks.bag_fuzz",
     "pareto_tune": "mmam_experiments.studies.pareto_tune",
@@ -59,7 +60,7 @@ TOOLS = {
 
 def _module(name: str):
     if name.endswith(".py"):
-        spec = importlib.util.spec_from_file_location("measure_kill_loss", ROOT / name)
+        spec = importlib.util.spec_from_file_location(Path(name).stem, ROOT / name)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         return module
@@ -158,6 +159,7 @@ CASES = [
     ("paper_claims", ["--jobs", "0", "--json"], "argument --jobs: must be in [1, 64], got 0"),
     ("base_prbs_study", ["--bit-steps", "1001", "--json"], "argument --bit-steps: must be in [1, 1000], got 1001"),
     ("measure_kill_loss", ["--seconds=-inf", "--json"], "argument --seconds: must be finite, in (0, 600] s"),
+    ("measure_recorder_queue", ["--messages=0", "--json"], "argument --messages: must be in [1, 1000000], got 0"),
     ("stroke_aware_grid", ["--impulse", "1", "--json"], "argument --impulse: must be in [0.001, 0.2] N*s, got 1"),
     ("stroke_aware_grid", ["--window", "0.1", "--json"], "argument --window: must be in [0.5, 20] s, got 0.1"),
     ("pareto_tune", ["--confirm-tolerance", "2", "--json"], "argument --confirm-tolerance: must be in [0, 1], got 2"),
