@@ -145,11 +145,19 @@ class DeadlineTrace:
         self.send_late.add(sent_ns - due_ns)
         if sent_ns - due_ns > self.worst[0]:
             self.worst = (sent_ns - due_ns, seq)
-        old = (seq - self.keep) % 2**32
-        self.frames.pop(old, None)
-        cause = self.missed.pop(old, None)
-        if cause is not None and self._before_last_answer(old):
-            self.causes[cause] += 1
+        # By age, not by the one number ``keep`` back: a frame lost on the way is never traced,
+        # and an entry waiting for it would stay for the run (a 30-minute soak: +12.9 MB).
+        while self.frames and self._stale(next(iter(self.frames)), seq):
+            del self.frames[next(iter(self.frames))]
+        while self.missed and self._stale(next(iter(self.missed)), seq):
+            old, cause = next(iter(self.missed.items()))
+            del self.missed[old]
+            if self._before_last_answer(old):
+                self.causes[cause] += 1
+
+    def _stale(self, old: int, seq: int) -> bool:
+        """Frame ``old`` is ``keep`` or more numbers behind frame ``seq`` (modulo 2^32)."""
+        return self.keep <= (seq - old) % 2**32 < 2**31
 
     def _before_last_answer(self, seq: int) -> bool:
         """Frame ``seq`` came before the last answered one: its tick fell while the host was up

@@ -41,3 +41,14 @@ def test_histogram_quantiles_are_bin_edges_and_the_last_bin_holds_the_tail():
     assert h.quantile_ms(0.99) == 0.26
     assert h.report() == {"p50": 0.01, "p99": 0.26, "max": 1e6}
     assert h.counts[-1] == 1
+
+
+def test_frames_lost_on_the_way_leave_no_entry_behind():
+    # Every 7th frame is never sent (lost in the injector): nothing waits for it to be traced.
+    trace = DeadlineTrace(keep=8)
+    for k in range(2000):
+        if k % 7:
+            trace.sent(k, k * PERIOD, k * PERIOD + 300_000)
+        if k % 5 == 0:
+            trace.missed_tick(k)
+    assert len(trace.frames) <= 8 and len(trace.missed) <= 8
