@@ -5,8 +5,8 @@ Pure module (no rclpy). Every sweep of the experiments (``ensemble`` and the too
 ``move_experiment``, ``base_prbs_study``) hands its tasks to :func:`run_tasks`, which runs a
 picklable module-level ``fn`` over them and returns the results **in the order of the tasks**:
 
-* by default on a local ``multiprocessing`` pool (``--jobs`` processes, forked, as before;
-  ``--jobs 1``: in this process);
+* by default on a local pool (``concurrent.futures.ProcessPoolExecutor``, ``--jobs`` processes,
+  forked, as before; ``--jobs 1``: in this process);
 * with ``--cluster ADDRESS`` (or the environment variable ``MMAM_CLUSTER``) on a Dask
   ``distributed`` cluster: a ``dask scheduler`` on one machine, ``dask worker ADDRESS`` on each
   machine with the workspace installed (docs/scaling.md has the commands and the figures that
@@ -27,7 +27,9 @@ by the worker itself, atomically, under names that are the hash of their content
 
 **Faults.** A worker that dies mid-run loses its running chunks; the scheduler runs them again on
 another worker, and as every task is a pure function of its inputs (seeded), the results are the
-same. A scheduler that does not answer within :data:`CONNECT_TIMEOUT_S`, or is lost mid-run, ends
+same. On the local pool, a dead worker process breaks the pool (``BrokenProcessPool``: it never
+hangs, as ``multiprocessing.Pool`` did, waiting for the lost chunk); the chunks not finished run
+again on a fresh pool, at most :data:`POOL_RESTARTS` times, then :class:`PoolError`. A scheduler that does not answer within :data:`CONNECT_TIMEOUT_S`, or is lost mid-run, ends
 the sweep with :class:`ClusterError` (one ``error:`` line naming the address). Every finished
 chunk is kept on disk (:class:`Journal`, under :func:`journal_root`) until the tool succeeds;
 ``--resume`` takes those results instead of running their tasks again.
@@ -69,6 +71,8 @@ __all__ = [
     "CONNECT_TIMEOUT_S",
     "CHUNKS_PER_WORKER",
     "MAX_CHUNK",
+    "POOL_RESTARTS",
+    "PoolError",
     "ProgressBar",
     "ClusterError",
     "Engine",
@@ -106,11 +110,23 @@ MAX_CHUNK = 64
 """Most tasks in a chunk: 64 fast-loop cases are about 1-2 s of work, against a few ms of the
 engine per chunk (docs/scaling.md); a killed worker loses at most that."""
 
+POOL_RESTARTS = 2
+"""Fresh local pools a sweep starts after one of its worker processes died (killed, out of
+memory, a crash in native code). A death from outside is rare and the rerun gives the same
+results; a chunk that kills its worker every time would kill every fresh pool too: after
+this many the sweep stops with :class:`PoolError` rather than loop."""
+
 
 class ClusterError(ParameterError):
     """The cluster cannot run the sweep: no scheduler at the address, no worker, the scheduler
     lost mid-run. A setting to fix (the address, the cluster): every tool reports it as one
     ``error:`` line (``mmam_common.cli.run_tool``), the finished chunks kept for ``--resume``."""
+
+
+class PoolError(ParameterError):
+    """The local pool lost a worker process more than :data:`POOL_RESTARTS` times: one
+    ``error:`` line naming how the workers ended (a ``ParameterError``, as :class:`ClusterError`,
+    so that every tool reports it through ``run_tool``), the finished chunks kept for ``--resume``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -346,11 +362,6 @@ def _worker_init() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def _chunk_on_pool(job: tuple[Callable[[Any], Any], Sequence[tuple[int, Any]]]) -> dict[int, Any]:
-    fn, items = job
-    return _run_chunk(fn, items)
-
-
 class ProgressBar:
     """tqdm on stderr: cases done, failed, run again, ETA (a terminal: redrawn; a log: a line
     every 30 s at most). ``step()`` for one case done here, ``update(n)`` for a chunk."""
@@ -403,6 +414,9 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | Non
     ClusterError
         No scheduler at the address within :data:`CONNECT_TIMEOUT_S`, no worker, or the
         scheduler lost mid-run (the finished chunks stay in the journal).
+    PoolError
+        A local worker process died more than :data:`POOL_RESTARTS` times (the finished chunks
+        stay in the journal).
     """
     engine = engine or current_engine()
     tasks = list(tasks)
@@ -425,7 +439,7 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int | Non
             if engine.cluster:
                 _run_on_cluster(fn, pending, engine.cluster, label, key or "", bar, done)
             else:
-                _run_on_pool(fn, pending, jobs, start_method, done)
+                _run_on_pool(fn, pending, jobs, start_method, done, bar)
     except BaseException:
         bar.close()
         raise
@@ -444,22 +458,72 @@ def _chunks(pending: Sequence[tuple[int, Any]], workers: int) -> list[list[tuple
 
 
 def _run_on_pool(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]], jobs: int | None, start_method: str,
-                 done: Callable[[dict[int, Any]], None]) -> None:
+                 done: Callable[[dict[int, Any]], None], bar: ProgressBar) -> None:
     jobs = jobs or os.cpu_count() or 1
     if jobs == 1:
         for chunk in _chunks(pending, 1):
             done(_run_chunk(fn, chunk))
         return
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     jobs = min(jobs, len(pending))
-    with multiprocessing.get_context(start_method).Pool(jobs, initializer=_worker_init) as pool:
+    chunks = _chunks(pending, jobs)
+    remaining = dict(enumerate(chunks))
+    deaths: list[str] = []
+    for attempt in range(POOL_RESTARTS + 1):
+        if attempt:
+            bar.rerun += len(remaining)  # the chunks a dead worker took down run again on a fresh pool
+        executor = ProcessPoolExecutor(min(jobs, len(remaining)), mp_context=multiprocessing.get_context(start_method),
+                                       initializer=_worker_init)
+        processes: list[Any] = []
+        broken = False
         try:
-            for finished in pool.imap_unordered(_chunk_on_pool, [(fn, c) for c in _chunks(pending, jobs)]):
-                done(finished)
-        except KeyboardInterrupt:
-            pool.terminate()
+            futures = {executor.submit(_run_chunk, fn, chunk): number for number, chunk in remaining.items()}
+            # The pool's processes, for their exit codes (the executor keeps no other record of them).
+            processes = list((getattr(executor, "_processes", None) or {}).values())
+            for future in as_completed(futures):
+                try:
+                    result = future.result()
+                except BrokenProcessPool:  # every chunk not finished when a worker died: run again
+                    broken = True
+                    continue
+                done(result)
+                del remaining[futures[future]]
+        except BaseException:  # a task's own error or Ctrl-C: stop the other workers at once, as Pool did
+            for process in processes:
+                with contextlib.suppress(Exception):
+                    process.terminate()
+            executor.shutdown(wait=True, cancel_futures=True)
             raise
+        executor.shutdown(wait=True)
+        if not broken:
+            return
+        deaths.append(_death(processes))
+    raise PoolError(f"local pool: a worker process died {len(deaths)} times ({'; '.join(deaths)}); "
+                    f"the {len(chunks) - len(remaining)} of {len(chunks)} chunks finished are kept: "
+                    f"run again with --resume (a worker killed by SIGKILL: often the kernel's out-of-memory killer)")
+
+
+def _death(processes: Sequence[Any]) -> str:
+    """How the dead worker of a broken pool ended: its exit code or signal. The pool terminates
+    its other workers (SIGTERM) once one has died; those are not the cause."""
+    codes = [p.exitcode for p in processes if p.exitcode not in (None, -signal.SIGTERM)]
+    if not codes:
+        codes = [p.exitcode for p in processes if p.exitcode is not None][:1]
+    if not codes:
+        return "exit unknown"
+    return ", ".join(_ended(c) for c in codes)
+
+
+def _ended(code: int) -> str:
+    if code >= 0:
+        return f"exit code {code}"
+    try:
+        return f"killed by {signal.Signals(-code).name}"
+    except ValueError:
+        return f"killed by signal {-code}"
 
 
 def _run_on_cluster(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]], address: str, label: str,

@@ -14,10 +14,12 @@ import pytest
 
 from mmam_controller.design import paper_weights
 from mmam_experiments import execution
-from mmam_experiments.execution import CONNECT_TIMEOUT_S, MAX_CHUNK, ClusterError, Engine, chunk_size, run_tasks
+from mmam_common.cli import EXIT_CONFIG, run_tool
+from mmam_experiments.execution import (CONNECT_TIMEOUT_S, MAX_CHUNK, POOL_RESTARTS, ClusterError, Engine, PoolError,
+                                        chunk_size, run_tasks)
 from mmam_experiments.studies import ensemble
 from mmam_experiments.studies.ensemble import Variant, run_ensemble, sample_cases
-from mmam_testing.faults import FailAt, KillOnce, Recorded
+from mmam_testing.faults import FailAt, KillAt, KillOnce, Recorded
 
 
 def square(x: int) -> int:
@@ -56,6 +58,52 @@ def test_an_interrupted_sweep_keeps_what_it_finished_and_resume_skips_it(tmp_pat
     log.unlink()
     run_tasks(fn, tasks, jobs=1, label="t", progress=False, engine=Engine(journal=tmp_path / "j"))
     assert log.read_text().split() == [str(x) for x in range(40)]
+
+
+@pytest.mark.graph
+def test_a_local_worker_that_dies_mid_chunk_has_its_chunk_run_again(tmp_path):
+    # The worker that reaches task 17 ends itself (os._exit) in the middle of its chunk: the pool
+    # breaks instead of waiting for the lost chunk, and the unfinished chunks run on a fresh pool.
+    log, marker = tmp_path / "ran.log", tmp_path / "killed"
+    tasks = list(range(40))
+    out = run_tasks(Recorded(KillAt(square, 17, marker), log), tasks, jobs=2, label="t", progress=False,
+                    engine=Engine(journal=tmp_path / "j"))
+    assert marker.exists()  # a worker did die
+    assert out == [x * x for x in tasks]  # complete, in task order
+    ran = [int(x) for x in log.read_text().split()]
+    assert ran.count(17) == 2 and sorted(set(ran)) == tasks  # task 17 started twice, every task ran
+    assert list((tmp_path / "j").iterdir()) == []  # a finished sweep leaves no journal
+
+
+@pytest.mark.graph
+def test_a_local_worker_that_always_dies_stops_the_sweep_with_one_error_line(tmp_path, capsys):
+    # A chunk that kills every worker it runs on: POOL_RESTARTS fresh pools, then one error line
+    # naming how the workers ended; the chunks finished are kept and --resume runs only the rest.
+    log, marker = tmp_path / "ran.log", tmp_path / "fixed"
+    tasks = list(range(40))
+    fn = Recorded(KillAt(square, 17, marker, once=False), log)
+
+    def sweep(resume: bool) -> int:
+        out = run_tasks(fn, tasks, jobs=2, label="t", progress=False,
+                        engine=Engine(journal=tmp_path / "j", resume=resume))
+        assert out == [x * x for x in tasks]
+        return 0
+
+    assert run_tool("t", lambda: sweep(False)) == EXIT_CONFIG
+    err = capsys.readouterr().err
+    deaths = "; ".join(["exit code 70"] * (POOL_RESTARTS + 1))
+    assert err.startswith(f"error: local pool: a worker process died {POOL_RESTARTS + 1} times ({deaths}); the ")
+    assert "run again with --resume" in err and len(err.strip().splitlines()) == 1
+    assert log.read_text().split().count("17") == POOL_RESTARTS + 1
+    with pytest.raises(PoolError, match="died 3 times"):
+        sweep(False)
+    # The chunk of task 17 is the sixth of chunks of 3 (FIFO): when a worker takes it, the first
+    # five have been taken and at most one (the other worker's) is unfinished.
+    size = chunk_size(40, 2)
+    marker.touch()
+    log.unlink()
+    assert run_tool("t", lambda: sweep(True)) == 0
+    assert len(log.read_text().split()) <= len(tasks) - 4 * size
 
 
 def test_a_rig_variant_is_written_by_its_content_and_loads(tmp_path):

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["KillOnce", "FailAt", "Recorded"]
+__all__ = ["KillOnce", "KillAt", "FailAt", "Recorded"]
 
 
 class KillOnce:
@@ -36,6 +36,23 @@ class KillOnce:
                 pass
             else:
                 os._exit(70)
+        return self.fn(task)
+
+
+class KillAt:
+    """``fn``, but a process that reaches the task ``at`` while ``marker`` does not exist ends
+    itself at once (``os._exit(70)``: a worker killed mid-chunk, whichever worker runs it). With
+    ``once``, the dying process first creates ``marker``: every later attempt runs ``fn``;
+    without, every attempt dies until the test creates ``marker``."""
+
+    def __init__(self, fn: Callable[[Any], Any], at: Any, marker: str | Path, *, once: bool = True) -> None:
+        self.fn, self.at, self.marker, self.once = fn, at, str(marker), once
+
+    def __call__(self, task: Any) -> Any:
+        if task == self.at and not os.path.exists(self.marker):
+            if self.once:
+                Path(self.marker).touch()
+            os._exit(70)
         return self.fn(task)
 
 
