@@ -501,9 +501,10 @@ def _run_on_pool(fn: Callable[[Any], Any], pending: Sequence[tuple[int, Any]], j
         if not broken:
             return
         deaths.append(_death(processes))
-    raise PoolError(f"local pool: a worker process died {len(deaths)} times ({'; '.join(deaths)}); "
+    hint = " (SIGKILL: often the kernel's out-of-memory killer)" if any("SIGKILL" in d for d in deaths) else ""
+    raise PoolError(f"local pool: a worker process died {len(deaths)} times ({'; '.join(deaths)}){hint}; "
                     f"the {len(chunks) - len(remaining)} of {len(chunks)} chunks finished are kept: "
-                    f"run again with --resume (a worker killed by SIGKILL: often the kernel's out-of-memory killer)")
+                    f"run again with --resume")
 
 
 def _death(processes: Sequence[Any]) -> str:
