@@ -25,14 +25,15 @@ into a folder named by its hash and points ``MMAM_CONFIG_DIR`` there, so a worke
 rig and node defaults as the parent whatever its own environment. Rig variant files are written
 by the worker itself, atomically, under names that are the hash of their content.
 
-**Faults.** A worker that dies mid-run loses its running chunks; the scheduler runs them again on
-another worker, and as every task is a pure function of its inputs (seeded), the results are the
-same. On the local pool, a dead worker process breaks the pool (``BrokenProcessPool``: it never
-hangs, as ``multiprocessing.Pool`` did, waiting for the lost chunk); the chunks not finished run
-again on a fresh pool, at most :data:`POOL_RESTARTS` times, then :class:`PoolError`. A scheduler that does not answer within :data:`CONNECT_TIMEOUT_S`, or is lost mid-run, ends
-the sweep with :class:`ClusterError` (one ``error:`` line naming the address). Every finished
-chunk is kept on disk (:class:`Journal`, under :func:`journal_root`) until the tool succeeds;
-``--resume`` takes those results instead of running their tasks again.
+**Faults.** A worker that dies mid-run loses its running chunks; the scheduler runs them again
+on another worker, and as every task is a pure function of its inputs (seeded), the results are
+the same. On the local pool, a dead worker process breaks the pool (``BrokenProcessPool``: it
+never hangs, as ``multiprocessing.Pool`` did, waiting for the lost chunk); the chunks not
+finished run again on a fresh pool, at most :data:`POOL_RESTARTS` times, then
+:class:`PoolError`. A scheduler that does not answer within :data:`CONNECT_TIMEOUT_S`, or is
+lost mid-run, ends the sweep with :class:`ClusterError` (one ``error:`` line naming the
+address). Every finished chunk is kept on disk (:class:`Journal`, under :func:`journal_root`)
+until the tool succeeds; ``--resume`` takes those results instead of running their tasks again.
 
 **Same answers.** The tasks, their seeds and their order are the same on both engines, and the
 results come back in task order: a sweep on a cluster gives, case by case, the same metrics as

@@ -12,11 +12,19 @@ from pathlib import Path
 
 import pytest
 
+from mmam_common.cli import EXIT_CONFIG, run_tool
 from mmam_controller.design import paper_weights
 from mmam_experiments import execution
-from mmam_common.cli import EXIT_CONFIG, run_tool
-from mmam_experiments.execution import (CONNECT_TIMEOUT_S, MAX_CHUNK, POOL_RESTARTS, ClusterError, Engine, PoolError,
-                                        chunk_size, run_tasks)
+from mmam_experiments.execution import (
+    CONNECT_TIMEOUT_S,
+    MAX_CHUNK,
+    POOL_RESTARTS,
+    ClusterError,
+    Engine,
+    PoolError,
+    chunk_size,
+    run_tasks,
+)
 from mmam_experiments.studies import ensemble
 from mmam_experiments.studies.ensemble import Variant, run_ensemble, sample_cases
 from mmam_testing.faults import FailAt, KillAt, KillOnce, Recorded

@@ -1,7 +1,7 @@
 """``sweep_bench``: the execution layer's figures (docs/scaling.md), each a ratio within one run.
 
 ::
-    sweep_bench [--n 1000] [--duration 5] [--out DIR] [--json]
+    sweep_bench [--n 1000] [--duration 5] [--rounds R] [--speedup-only] [--out DIR] [--json]
 
 On the compiled fast loop (:mod:`mmam_experiments.fast_loop`), with the ensemble's three
 variants over ``--n`` cases of its family (``3 n`` tasks), on a local cluster started here with
@@ -20,7 +20,12 @@ of this hour): wall times; the speed-up (wall with 1 worker / wall with 2); the 
 efficiency of 2 workers (busy / (wall x 2)); the engine's overhead (1 - busy / wall with
 1 worker: scheduling, serialization, the workers' warm-up; with 1 worker there is no
 imbalance in it); the overhead per task (that, per task); and whether the cluster's per-case
-metrics equal the local pool's bit for bit. Nothing here is a test.
+metrics equal the local pool's bit for bit.
+
+``--rounds R`` runs step 1 R times, interleaved (1 then 2 workers, then 2 then 1, ...), each
+sweep on a fresh cluster: the speed-up is then the median of the rounds' ratios, with their
+range and the load average at the start of each sweep. ``--speedup-only`` runs step 1 alone
+(for a short quiet window). Nothing here is a test.
 """
 
 from __future__ import annotations
@@ -91,45 +96,73 @@ def _sweep(n: int, duration_s: float, jobs: int | None, label: str) -> tuple[flo
     return wall, sum(busy for _row, busy in rows), metrics
 
 
-def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = None) -> dict[str, Any]:
-    """The figures of the module docstring."""
+def _median(values: Sequence[float]) -> float:
+    ordered = sorted(values)
+    middle = len(ordered) // 2
+    return ordered[middle] if len(ordered) % 2 else 0.5 * (ordered[middle - 1] + ordered[middle])
+
+
+def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = None, *, rounds: int = 1,
+              speedup_only: bool = False) -> dict[str, Any]:
+    """The figures of the module docstring. ``rounds``: the 1- and 2-worker sweeps that many
+    times, interleaved (1, 2, then 2, 1, ...: a load that drifts during the run weighs on both),
+    each on a fresh cluster; the speed-up is the median of the rounds' ratios, the efficiency and
+    the overhead are of the rounds' sums. ``speedup_only``: those rounds alone (no local pool, no
+    ``ensemble --cluster`` run): what fits into a short quiet window."""
     folder = Path(out) if out else Path(tempfile.mkdtemp(prefix="mmam_sweep_bench_"))
     folder.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {"n": n, "tasks": 3 * n, "duration_s": duration_s, "loop": "fast (numba)",
-                              "load_before": _load(), "cpus": os.cpu_count()}
+                              "load_before": _load(), "cpus": os.cpu_count(), "rounds": rounds,
+                              "speedup_only": speedup_only}
     warm_up()
-    walls: dict[int, float] = {}
-    busy: dict[int, float] = {}
-    cluster_metrics = None
-    for workers in (1, 2):
-        cluster = execution.start_local_cluster(workers, folder / f"cluster_{workers}")
-        try:
-            report[f"warm_up_{workers}_s"] = _warm(cluster.address)
-            with execution.use_engine(execution.Engine(cluster=cluster.address)):
-                walls[workers], busy[workers], cluster_metrics = _sweep(n, duration_s, None, f"{workers} workers")
-            if workers == 2:
-                started = time.perf_counter()
-                with contextlib.redirect_stdout(io.StringIO()):  # its table: in --out
-                    code = ensemble.main(["--n", str(n), "--duration", str(duration_s), "--quiet",
-                                          "--cluster", cluster.address, "--out", str(folder / "ensemble")])
-                report["cli_wall_s"] = time.perf_counter() - started
-                report["cli_exit"] = code
-        finally:
-            cluster.stop()
-    wall_pool, busy_pool, pool_metrics = _sweep(n, duration_s, 2, "local pool")
-    results = folder / "ensemble" / "results.json"
-    report["cli_bands_written"] = results.exists() and bool(json.loads(results.read_text(encoding="utf-8"))["bands"])
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, list[float]] = {1: [], 2: []}
+    warms: dict[int, list[float]] = {1: [], 2: []}
+    metrics: list[str] = []
+    per_round: list[dict[str, Any]] = []
+    for number in range(rounds):
+        loads: list[str] = []
+        for workers in ((1, 2) if number % 2 == 0 else (2, 1)):
+            cluster = execution.start_local_cluster(workers, folder / f"cluster_{workers}_{number}")
+            try:
+                warms[workers].append(_warm(cluster.address))
+                loads.append(_load())
+                with execution.use_engine(execution.Engine(cluster=cluster.address)):
+                    wall, used, found = _sweep(n, duration_s, None, f"{workers} workers")
+                walls[workers].append(wall)
+                busy[workers].append(used)
+                metrics.append(execution.bits(found))
+                if workers == 2 and number == 0 and not speedup_only:
+                    started = time.perf_counter()
+                    with contextlib.redirect_stdout(io.StringIO()):  # its table: in --out
+                        code = ensemble.main(["--n", str(n), "--duration", str(duration_s), "--quiet",
+                                              "--cluster", cluster.address, "--out", str(folder / "ensemble")])
+                    report["cli_wall_s"] = time.perf_counter() - started
+                    report["cli_exit"] = code
+            finally:
+                cluster.stop()
+        per_round.append({"wall_1_worker_s": walls[1][-1], "wall_2_workers_s": walls[2][-1],
+                          "speedup_2_over_1": walls[1][-1] / walls[2][-1], "load_at_starts": loads})
+    report["per_round"] = per_round
+    if not speedup_only:
+        wall_pool, busy_pool, pool_metrics = _sweep(n, duration_s, 2, "local pool")
+        results = folder / "ensemble" / "results.json"
+        report["cli_bands_written"] = results.exists() and bool(json.loads(results.read_text(encoding="utf-8"))["bands"])
+        report.update({"wall_local_pool_s": wall_pool, "busy_local_pool_s": busy_pool,
+                       "efficiency_local_pool": busy_pool / (wall_pool * 2),
+                       "cluster_equals_pool": execution.bits(pool_metrics) == metrics[0]})
     report.update({
-        "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "wall_local_pool_s": wall_pool,
-        "busy_1_worker_s": busy[1], "busy_2_workers_s": busy[2], "busy_local_pool_s": busy_pool,
-        "speedup_2_over_1": walls[1] / walls[2],
-        "efficiency_2_workers": busy[2] / (walls[2] * 2),
-        "efficiency_local_pool": busy_pool / (wall_pool * 2),
-        "overhead_fraction_1_worker": 1.0 - busy[1] / walls[1],
-        "overhead_per_task_ms": 1e3 * (walls[1] - busy[1]) / (3 * n),
-        "task_ms": 1e3 * busy[1] / (3 * n),
-        "cluster_equals_pool": execution.bits(cluster_metrics) == execution.bits(pool_metrics),
+        "wall_1_worker_s": _median(walls[1]), "wall_2_workers_s": _median(walls[2]),
+        "busy_1_worker_s": sum(busy[1]) / rounds, "busy_2_workers_s": sum(busy[2]) / rounds,
+        "speedup_2_over_1": _median([r["speedup_2_over_1"] for r in per_round]),
+        "speedup_range": [min(r["speedup_2_over_1"] for r in per_round), max(r["speedup_2_over_1"] for r in per_round)],
+        "efficiency_2_workers": sum(busy[2]) / (sum(walls[2]) * 2),
+        "overhead_fraction_1_worker": 1.0 - sum(busy[1]) / sum(walls[1]),
+        "overhead_per_task_ms": 1e3 * (sum(walls[1]) - sum(busy[1])) / (3 * n * rounds),
+        "task_ms": 1e3 * sum(busy[1]) / (3 * n * rounds),
+        "clusters_agree": len(set(metrics)) == 1,
         "chunk": execution.chunk_size(3 * n, 2),
+        "warm_up_1_s": _median(warms[1]), "warm_up_2_s": _median(warms[2]),
         "load_after": _load(),
     })
     (folder / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
@@ -147,8 +180,8 @@ def estimate_s(report: dict[str, Any], tasks: int, machines: int, cores: int = 2
     measured with 2, plus the engine's overhead per task; the workers' start-up not included
     (once per cluster, :func:`_warm`)."""
     workers = machines * cores
-    per_task_s = report["busy_1_worker_s"] / report["tasks"]
-    overhead_s = max(0.0, report["wall_1_worker_s"] - report["busy_1_worker_s"]) / report["tasks"]
+    per_task_s = report["task_ms"] / 1e3
+    overhead_s = max(0.0, report["overhead_per_task_ms"]) / 1e3
     return tasks * per_task_s / (workers * report["efficiency_2_workers"]) + tasks * overhead_s / workers
 
 
@@ -163,25 +196,42 @@ def estimates(report: dict[str, Any]) -> str:
 
 
 def markdown(report: dict[str, Any]) -> str:
-    """The figures as a markdown table."""
+    """The figures as a markdown table (the rows of what was run)."""
     r = report
+    rounds = r.get("rounds", 1)
+    pool = "wall_local_pool_s" in r
+    walls = f"{r['wall_1_worker_s']:.1f} s / {r['wall_2_workers_s']:.1f} s"
     rows = [
         ("ensemble", f"{r['n']} cases x 3 variants = {r['tasks']} tasks, {r['duration_s']:g} s each, {r['loop']} loop"),
         ("load average (1, 5, 15 min) before / after", f"{r['load_before']} / {r['load_after']} ({r['cpus']} cores)"),
-        ("wall: 1 worker / 2 workers / local pool (2)",
-         f"{r['wall_1_worker_s']:.1f} s / {r['wall_2_workers_s']:.1f} s / {r['wall_local_pool_s']:.1f} s"),
-        ("speed-up, 2 workers over 1", f"{r['speedup_2_over_1']:.2f}x"),
+        ("wall: 1 worker / 2 workers" + (" / local pool (2)" if pool else "") + (f", median of {rounds}" if rounds > 1 else ""),
+         walls + (f" / {r['wall_local_pool_s']:.1f} s" if pool else "")),
+        ("speed-up, 2 workers over 1" + (f": median [min, max] of {rounds} rounds" if rounds > 1 else ""),
+         f"{r['speedup_2_over_1']:.2f}x" + (f" [{r['speedup_range'][0]:.2f}, {r['speedup_range'][1]:.2f}]"
+                                           if rounds > 1 else "")),
         ("CPU-time efficiency, 2 workers (busy / (wall x 2))", f"{100 * r['efficiency_2_workers']:.1f} %"),
-        ("the same, local pool of 2", f"{100 * r['efficiency_local_pool']:.1f} %"),
+    ]
+    if pool:
+        rows.append(("the same, local pool of 2", f"{100 * r['efficiency_local_pool']:.1f} %"))
+    rows += [
         ("engine overhead, 1 worker (1 - busy / wall)", f"{100 * r['overhead_fraction_1_worker']:.1f} %"),
         ("overhead per task / a task's time", f"{r['overhead_per_task_ms']:.2f} ms / {r['task_ms']:.1f} ms "
                                               f"(chunks of {r['chunk']})"),
         ("workers' start-up, once (imports, numba cache): 1 / 2 workers",
          f"{r['warm_up_1_s']:.1f} s / {r['warm_up_2_s']:.1f} s"),
-        ("cluster's metrics equal the pool's, bit for bit", "yes" if r["cluster_equals_pool"] else "NO"),
-        ("`ensemble --cluster` to the end, bands written",
-         f"exit {r['cli_exit']}, {r['cli_wall_s']:.1f} s, bands {'written' if r['cli_bands_written'] else 'MISSING'}"),
     ]
+    if rounds > 1:
+        rows.append(("rounds (1 worker, 2 workers: wall, speed-up, load at each start)", "; ".join(
+            f"{x['wall_1_worker_s']:.1f} s, {x['wall_2_workers_s']:.1f} s: {x['speedup_2_over_1']:.2f}x "
+            f"({' / '.join(x['load_at_starts'])})" for x in r["per_round"])))
+    if "clusters_agree" in r:
+        rows.append(("every cluster sweep's metrics equal, bit for bit", "yes" if r["clusters_agree"] else "NO"))
+    if pool:
+        rows += [
+            ("cluster's metrics equal the pool's, bit for bit", "yes" if r["cluster_equals_pool"] else "NO"),
+            ("`ensemble --cluster` to the end, bands written",
+             f"exit {r['cli_exit']}, {r['cli_wall_s']:.1f} s, bands {'written' if r['cli_bands_written'] else 'MISSING'}"),
+        ]
     return ("| figure | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows) + "\n"
             + estimates(report))
 
@@ -192,6 +242,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="cases of the ensemble's family (3 variants each); [1, 100000] (1000)")
     parser.add_argument("--duration", type=number_in(1.0, 60.0, "s", low_open=True), default=5.0, metavar="S",
                         help="simulated time per case; (1, 60] s (5)")
+    parser.add_argument("--rounds", type=number_in(1, 20, integer=True), default=1,
+                        help="the 1- and 2-worker sweeps this many times, interleaved; [1, 20] (1)")
+    parser.add_argument("--speedup-only", action="store_true",
+                        help="only those rounds: no local pool, no ensemble --cluster run")
     add_standard_options(parser, "out", "json", out_holds="the clusters' logs, the ensemble's results.json")
     return parser
 
@@ -201,7 +255,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def work() -> int:
-        report = run_bench(args.n, args.duration, args.out)
+        report = run_bench(args.n, args.duration, args.out, rounds=args.rounds, speedup_only=args.speedup_only)
         if args.json:
             return print_json(report, "sweep_bench")
         sys.stdout.write(markdown(report))
