@@ -290,6 +290,7 @@ class _Emulator:
         config = FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder, args.delay, args.jitter,
                              args.fault_seed)
         self.sensor_faults = FaultInjector(config)
+        self._held_trace: tuple[int, int] | None = None  # (seq, due) of the frame the injector holds
         self.command_faults = FaultInjector(FaultConfig(args.loss, args.corrupt, args.duplicate, args.reorder,
                                                         args.delay, args.jitter, args.fault_seed + 1)) \
             if args.command_faults else None
@@ -328,13 +329,28 @@ class _Emulator:
         """The device clock reading at true time t (its rate error applied)."""
         return int(round(t_ns * (1.0 + self.drift)))
 
-    def _queue(self, items: list[tuple[int, bytes]], target: int, trace: tuple[int, int] | None = None) -> None:
-        """Put datagrams in the outbox at their send times; ``trace`` = (seq, due) of a sensor frame
-        whose first copy's send goes into the deadline trace."""
-        for send_ns, data in items:
+    def _queue(self, items: list[tuple[int, bytes]], target: int,
+               traces: list[tuple[int, int] | None] | None = None) -> None:
+        """Put datagrams in the outbox at their send times; ``traces[i]`` = (seq, due) of the sensor
+        frame that item ``i`` is the first copy of (its send goes into the deadline trace), or None."""
+        for index, (send_ns, data) in enumerate(items):
             self._order += 1
+            trace = traces[index] if traces is not None and index < len(traces) else None
             heapq.heappush(self._outbox, (send_ns, self._order, data, target, trace))
-            trace = None
+
+    def _queue_sensor(self, data: bytes, seq: int, due: int) -> None:
+        """Sensor frame ``seq`` through the fault injector into the outbox, each frame's first copy
+        traced: the frame itself leads the injector's items, and a frame the injector held back
+        (reordering) follows as the second item of the push that releases it."""
+        held = self.sensor_faults.held
+        items = self.sensor_faults.push(data, due)
+        if not held and self.sensor_faults.held:
+            self._held_trace = (seq, due)
+            return
+        traces: list[tuple[int, int] | None] = [(seq, due)]
+        if held and not self.sensor_faults.held:
+            traces += [self._held_trace]
+        self._queue(items, 0, traces)
 
     def _send_due(self, now_ns: int) -> None:
         while self._outbox and self._outbox[0][0] <= now_ns:
@@ -460,7 +476,7 @@ class _Emulator:
                 self.trace.missed_tick(answered_seq)
             frame = frame.__class__(frame.seq, self.device_ns(frame.device_time_ns), frame.accel_v, frame.lvdt_v,
                                     frame.encoder_counts, frame.status, frame.boot)
-            self._queue(self.sensor_faults.push(encode(frame, self.key), due), 0, (frame.seq, due))
+            self._queue_sensor(encode(frame, self.key), frame.seq, due)
             for v in vision:
                 v = v.__class__(v.seq, self.device_ns(v.exposure_ns), v.u_px, v.v_px, v.valid, v.boot)
                 self._queue([(due, encode(v, self.key))], 1)

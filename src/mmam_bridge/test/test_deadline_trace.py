@@ -1,6 +1,12 @@
 """The emulator's deadline trace: each miss put down to one cause, in bounded memory."""
 
-from mmam_bridge.rig_emulator import DEVICE_LATE_NS, DeadlineTrace, LatencyHistogram
+import hashlib
+import heapq
+
+from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore
+from mmam_bridge.rig_emulator import DEVICE_LATE_NS, DeadlineTrace, LatencyHistogram, _Emulator, build_parser
+from mmam_common.rig.params import load_rig_parameters
+from mmam_testing.ports import free_udp_ports
 
 PERIOD = 2_000_000
 
@@ -52,3 +58,35 @@ def test_frames_lost_on_the_way_leave_no_entry_behind():
         if k % 5 == 0:
             trace.missed_tick(k)
     assert len(trace.frames) <= 8 and len(trace.missed) <= 8
+
+
+def test_each_frame_the_injector_sends_is_traced_once_on_its_own_first_copy():
+    # Reordering holds a frame back and sends it after the next intact one: its trace must follow
+    # it there, not stay with the frame it leaves behind, nor be lost.
+    device, host, camera, control, camera_source = free_udp_ports(5)
+    args = build_parser().parse_args(["--device-port", str(device), "--host-port", str(host), "--camera-port",
+                                      str(camera), "--control-port", str(control), "--camera-source-port",
+                                      str(camera_source), "--loss", "0.05", "--corrupt", "0.05", "--duplicate",
+                                      "0.1", "--reorder", "0.3", "--fault-seed", "7"])
+    emulator = _Emulator(args, RigEmulatorCore(load_rig_parameters(), EmulatorConfig()))
+    try:
+        # Datagrams far apart in bits, so that a corrupted copy (one bit flipped) names its frame.
+        frames = {seq: hashlib.sha256(b"%d" % seq).digest() for seq in range(400)}
+        for seq, data in frames.items():
+            emulator._queue_sensor(data, seq, seq * PERIOD)
+        items = [heapq.heappop(emulator._outbox) for _ in range(len(emulator._outbox))]
+    finally:
+        emulator.close()
+    traced = [(trace[0], data) for _, _, data, _, trace in items if trace is not None]
+    injected = emulator.sensor_faults.injected
+    assert injected["reordered"] > 20 and injected["duplicated"] > 10 and injected["corrupted"] > 5
+    for seq, data in traced:
+        flipped = sum(bin(a ^ b).count("1") for a, b in zip(data, frames[seq]))
+        assert flipped <= 1, f"frame {seq}'s trace went with another frame's datagram"
+    seqs = [seq for seq, _ in traced]
+    assert len(seqs) == len(set(seqs))
+    # Every frame that left at least once is traced; a lost one, and the one still held, are not.
+    sent = {seq for seq, data in frames.items() if any(
+        sum(bin(a ^ b).count("1") for a, b in zip(d, data)) <= 1 for _, _, d, _, _ in items)}
+    assert set(seqs) == sent
+    assert len(sent) == 400 - injected["lost"] - emulator.sensor_faults.held
