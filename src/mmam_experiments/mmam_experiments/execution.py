@@ -87,6 +87,7 @@ __all__ = [
     "journal_root",
     "run_tasks",
     "use_engine",
+    "warm_scheduler",
     "write_atomic",
 ]
 
@@ -217,7 +218,26 @@ def connect(address: str) -> Any:
             client.close(timeout=2)  # type: ignore[no-untyped-call]
         raise ClusterError(f"cluster {address}: the scheduler has no worker after {CONNECT_TIMEOUT_S:g} s; "
                            f"start some with 'dask worker {target} --nthreads 1' (docs/scaling.md)") from None
+    with contextlib.suppress(Exception):  # speed only: without it, the sweep's first chunk waits for the import
+        warm_scheduler(client, wait=False)
     return client
+
+
+def _ready() -> bool:
+    """A task that does nothing but name a function of this package."""
+    return True
+
+
+def warm_scheduler(client: Any, *, wait: bool) -> None:
+    """Make the scheduler import this package now: Dask's scheduler unpickles every task it is
+    given, so the first chunk sent to a fresh scheduler makes it import ``mmam_experiments``
+    (1.1-1.9 s here, once per scheduler process), and the sweep waits. :func:`connect` asks
+    without waiting (``wait=False``: a task nobody waits for), so that the import overlaps the
+    tool's own preparation; ``wait=True`` returns once it is done (``sweep_bench``'s start-up)."""
+    if wait:
+        client.run_on_scheduler(_ready)
+    else:
+        client.submit(_ready, pure=False)
 
 
 def in_engine(args: argparse.Namespace, body: Callable[[], int]) -> Callable[[], int]:

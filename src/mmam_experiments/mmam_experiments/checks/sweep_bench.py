@@ -7,9 +7,10 @@ On the compiled fast loop (:mod:`mmam_experiments.fast_loop`), with the ensemble
 variants over ``--n`` cases of its family (``3 n`` tasks), on a local cluster started here with
 the commands of docs/scaling.md (:func:`mmam_experiments.execution.start_local_cluster`):
 
-1. the cluster with **1 worker**, then with **2 workers** (fresh clusters; each worker's
-   start-up, its imports and numba's cached kernel, is timed once before the sweep and
-   reported apart: a cluster outlives a sweep); each task's time inside the worker is
+1. the cluster with **1 worker**, then with **2 workers** (fresh clusters; the cluster's
+   start-up, each worker's imports and numba's cached kernel and the scheduler's import of this
+   package, is timed once before the sweep and reported apart: a cluster outlives a sweep);
+   each task's time inside the worker is
    measured (``time.perf_counter`` around the case): *busy*;
 2. the local pool of 2 processes (``--jobs 2``), the default;
 3. ``ensemble --n N --cluster ADDRESS --out DIR`` on the 2-worker cluster: the command line to
@@ -72,13 +73,15 @@ def _warm_worker() -> None:
 
 
 def _warm(address: str) -> float:
-    """Each worker's start-up, once: the imports and numba's cached kernel [s of wall]. A
+    """The cluster's start-up, once [s of wall]: each worker's imports and numba's cached
+    kernel, and the scheduler's import of this package (:func:`execution.warm_scheduler`). A
     cluster lives longer than one sweep; this is not the engine's overhead per sweep."""
     from distributed import Client
 
     started = time.perf_counter()
     with Client(address, timeout=execution.CONNECT_TIMEOUT_S, set_as_default=False) as client:
         client.run(_warm_worker)
+        execution.warm_scheduler(client, wait=True)
     return time.perf_counter() - started
 
 
@@ -217,7 +220,7 @@ def markdown(report: dict[str, Any]) -> str:
         ("engine overhead, 1 worker (1 - busy / wall)", f"{100 * r['overhead_fraction_1_worker']:.1f} %"),
         ("overhead per task / a task's time", f"{r['overhead_per_task_ms']:.2f} ms / {r['task_ms']:.1f} ms "
                                               f"(chunks of {r['chunk']})"),
-        ("workers' start-up, once (imports, numba cache): 1 / 2 workers",
+        ("cluster's start-up, once (imports, numba cache): 1 / 2 workers",
          f"{r['warm_up_1_s']:.1f} s / {r['warm_up_2_s']:.1f} s"),
     ]
     if rounds > 1:
