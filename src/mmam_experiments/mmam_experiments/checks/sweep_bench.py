@@ -124,12 +124,12 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
     metrics: list[str] = []
     per_round: list[dict[str, Any]] = []
     for number in range(rounds):
-        loads: list[str] = []
+        loads: dict[int, str] = {}
         for workers in ((1, 2) if number % 2 == 0 else (2, 1)):
             cluster = execution.start_local_cluster(workers, folder / f"cluster_{workers}_{number}")
             try:
                 warms[workers].append(_warm(cluster.address))
-                loads.append(_load())
+                loads[workers] = _load()
                 with execution.use_engine(execution.Engine(cluster=cluster.address)):
                     wall, used, found = _sweep(n, duration_s, None, f"{workers} workers")
                 walls[workers].append(wall)
@@ -145,7 +145,8 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
             finally:
                 cluster.stop()
         per_round.append({"wall_1_worker_s": walls[1][-1], "wall_2_workers_s": walls[2][-1],
-                          "speedup_2_over_1": walls[1][-1] / walls[2][-1], "load_at_starts": loads})
+                          "speedup_2_over_1": walls[1][-1] / walls[2][-1], "load_at_1_worker_start": loads[1],
+                          "load_at_2_workers_start": loads[2], "order": "1, 2" if number % 2 == 0 else "2, 1"})
     report["per_round"] = per_round
     if not speedup_only:
         wall_pool, busy_pool, pool_metrics = _sweep(n, duration_s, 2, "local pool")
@@ -224,9 +225,10 @@ def markdown(report: dict[str, Any]) -> str:
          f"{r['warm_up_1_s']:.1f} s / {r['warm_up_2_s']:.1f} s"),
     ]
     if rounds > 1:
-        rows.append(("rounds (1 worker, 2 workers: wall, speed-up, load at each start)", "; ".join(
-            f"{x['wall_1_worker_s']:.1f} s, {x['wall_2_workers_s']:.1f} s: {x['speedup_2_over_1']:.2f}x "
-            f"({' / '.join(x['load_at_starts'])})" for x in r["per_round"])))
+        rows.append(("rounds (run order; wall 1 worker, 2 workers: speed-up; load at the 1- / 2-worker start)",
+                     "; ".join(f"{x['order']}: {x['wall_1_worker_s']:.1f} s, {x['wall_2_workers_s']:.1f} s: "
+                               f"{x['speedup_2_over_1']:.2f}x ({x['load_at_1_worker_start']} / "
+                               f"{x['load_at_2_workers_start']})" for x in r["per_round"])))
     if "clusters_agree" in r:
         rows.append(("every cluster sweep's metrics equal, bit for bit", "yes" if r["clusters_agree"] else "NO"))
     if pool:
