@@ -72,17 +72,18 @@ def _warm_worker() -> None:
     warm_up()
 
 
-def _warm(address: str) -> float:
-    """The cluster's start-up, once [s of wall]: each worker's imports and numba's cached
-    kernel, and the scheduler's import of this package (:func:`execution.warm_scheduler`). A
+def _warm(address: str) -> tuple[float, float]:
+    """The cluster's start-up, once: (each worker's imports and numba's cached kernel, the
+    scheduler's import of this package (:func:`execution.warm_scheduler`)) [s of wall]. A
     cluster lives longer than one sweep; this is not the engine's overhead per sweep."""
     from distributed import Client
 
-    started = time.perf_counter()
     with Client(address, timeout=execution.CONNECT_TIMEOUT_S, set_as_default=False) as client:
+        started = time.perf_counter()
         client.run(_warm_worker)
+        workers = time.perf_counter() - started
         execution.warm_scheduler(client, wait=True)
-    return time.perf_counter() - started
+        return workers, time.perf_counter() - started - workers
 
 
 def _sweep(n: int, duration_s: float, jobs: int | None, label: str) -> tuple[float, float, dict[str, Any]]:
@@ -121,6 +122,7 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
     walls: dict[int, list[float]] = {1: [], 2: []}
     busy: dict[int, list[float]] = {1: [], 2: []}
     warms: dict[int, list[float]] = {1: [], 2: []}
+    imports: dict[int, list[float]] = {1: [], 2: []}
     metrics: list[str] = []
     per_round: list[dict[str, Any]] = []
     for number in range(rounds):
@@ -128,7 +130,9 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
         for workers in ((1, 2) if number % 2 == 0 else (2, 1)):
             cluster = execution.start_local_cluster(workers, folder / f"cluster_{workers}_{number}")
             try:
-                warms[workers].append(_warm(cluster.address))
+                warm_s, import_s = _warm(cluster.address)
+                warms[workers].append(warm_s)
+                imports[workers].append(import_s)
                 loads[workers] = _load()
                 with execution.use_engine(execution.Engine(cluster=cluster.address)):
                     wall, used, found = _sweep(n, duration_s, None, f"{workers} workers")
@@ -167,6 +171,7 @@ def run_bench(n: int = 1000, duration_s: float = 5.0, out: str | Path | None = N
         "clusters_agree": len(set(metrics)) == 1,
         "chunk": execution.chunk_size(3 * n, 2),
         "warm_up_1_s": _median(warms[1]), "warm_up_2_s": _median(warms[2]),
+        "scheduler_import_s": _median(imports[1] + imports[2]),
         "load_after": _load(),
     })
     (folder / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
@@ -221,8 +226,10 @@ def markdown(report: dict[str, Any]) -> str:
         ("engine overhead, 1 worker (1 - busy / wall)", f"{100 * r['overhead_fraction_1_worker']:.1f} %"),
         ("overhead per task / a task's time", f"{r['overhead_per_task_ms']:.2f} ms / {r['task_ms']:.1f} ms "
                                               f"(chunks of {r['chunk']})"),
-        ("cluster's start-up, once (imports, numba cache): 1 / 2 workers",
+        ("cluster's start-up, once: workers' imports and numba cache, 1 / 2 workers",
          f"{r['warm_up_1_s']:.1f} s / {r['warm_up_2_s']:.1f} s"),
+        ("the same: the scheduler's import of mmam_experiments (median of the clusters)",
+         f"{r['scheduler_import_s']:.2f} s"),
     ]
     if rounds > 1:
         rows.append(("rounds (run order; wall 1 worker, 2 workers: speed-up; load at the 1- / 2-worker start)",
