@@ -98,12 +98,21 @@ def test_rig_bench_refuses_an_unknown_variant(capsys):
     assert "expected distinct names of bare,loop_host," in capsys.readouterr().err
 
 
-def test_rig_bench_core_reference_starts_at_the_paper_seeds_and_spreads_over_others():
+def test_rig_bench_core_reference_is_the_rig_case_from_the_paper_seeds_and_spreads_over_others():
+    import numpy as np
+
     from mmam_experiments.case import paper_case
     from mmam_experiments.checks.rig_bench import core_reference
     from mmam_experiments.closed_loop import run_case
 
-    ref = core_reference("base", 2)
-    assert ref["paper_seeds_rms_y_mm"] == 1e3 * run_case(paper_case("base")).metrics["rms_y_m"]
+    ref = core_reference("base", 2, settle_s=1.0, duration_s=2.0)
+    # The rig's case: the strike 1 s in, the rms after it of y less its last value before it.
+    s = run_case(paper_case("base", strike_time_s=1.0, duration_s=3.0)).series
+    window = s["t"] >= 0.5
+    t, y = s["t"][window], s["y"][window]
+    after = t >= 1.0 - 1e-12
+    y0 = y[~after][-1]
+    assert ref["paper_seeds_rms_y_mm"] == pytest.approx(1e3 * np.sqrt(np.mean((y[after] - y0) ** 2)), rel=1e-9)
+    assert ref["settle_s"] == 1.0
     assert ref["rms_y_mm"][0] != ref["rms_y_mm"][1]  # another noise draw, another rms
     assert ref["min"] <= ref["median"] <= ref["max"]

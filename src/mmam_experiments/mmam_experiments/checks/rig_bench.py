@@ -43,6 +43,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mmam_bag.reader import read_bag
 from mmam_common.cli import ArgumentParser, add_standard_options, name_list, number_in, positive_seconds, print_json, run_tool
 from mmam_common.ros import topics
@@ -52,7 +54,7 @@ from mmam_controller.design import LQR_DESIGNS
 from mmam_experiments.case import paper_case
 from mmam_experiments.closed_loop import run_case
 from mmam_experiments.runners.processes import COMPOSED_PROCESS
-from mmam_experiments.runners.run_rig import LOOP_HOST_PROCESS, LOOP_NODES, run_rig
+from mmam_experiments.runners.run_rig import LOOP_HOST_PROCESS, LOOP_NODES, SETTLE_S, rig_metrics, run_rig
 
 __all__ = ["VARIANTS", "Variant", "summarise", "markdown", "run_bench", "main"]
 
@@ -182,18 +184,27 @@ REFERENCE_SEEDS = 10
 """Sensor-noise seeds of the core loop's reference rms (``--reference-seeds``)."""
 
 
-def core_reference(mode: str, seeds: int = REFERENCE_SEEDS) -> dict[str, Any]:
-    """The rms y [mm] of the same impulse case in the core loop (``closed_loop.run_case``, as
-    ``impulse_experiment --core``) over ``seeds`` sensor-noise seeds: the paper case's seeds
-    (1, 2, 3) and then (1 + 3k, 2 + 3k, 3 + 3k). One run of a rig is one more noise draw, so its
-    rms is compared with this spread, not with one seed's value."""
-    base = paper_case(mode)
+def core_reference(mode: str, seeds: int = REFERENCE_SEEDS, *, settle_s: float = SETTLE_S,
+                   duration_s: float = 4.5) -> dict[str, Any]:
+    """The rms y [mm] of the rig's impulse case in the core loop (``closed_loop.run_case``) over
+    ``seeds`` sensor-noise seeds: the paper case's seeds (1, 2, 3) and then (1 + 3k, 2 + 3k, 3 + 3k).
+
+    The case is the rig run's, not the paper figure's: the strike ``settle_s`` after the
+    control starts, the metrics of :func:`~mmam_experiments.runners.run_rig.rig_metrics` over
+    ``[strike - 0.5 s, strike + duration_s]``, as ``run_rig`` reports them. The rms is set by
+    where stiction holds the slide after the strike, so a rig run is one more draw of it and is
+    compared with this spread, not with one seed's value."""
+    base = paper_case(mode, strike_time_s=settle_s, duration_s=settle_s + duration_s)
     rms = []
     for k in range(seeds):
         case = dataclasses.replace(base, lvdt_seed=1 + 3 * k, accel_seed=2 + 3 * k, vision_seed=3 + 3 * k)
-        rms.append(1e3 * float(run_case(case).metrics["rms_y_m"]))
-    return {"seeds": seeds, "rms_y_mm": rms, "paper_seeds_rms_y_mm": rms[0], "median": statistics.median(rms),
-            "min": min(rms), "max": max(rms)}
+        s = run_case(case).series
+        truth = {"t_s": s["t"], "tip_position": s["y"], "stroke": s["stroke"], "base_position": s["base_position"],
+                 "coil_command": s["coil_voltage"], "base_command": s["base_voltage"],
+                 "stroke_at_stop": s["stroke_at_stop"], "watchdog": np.zeros(len(s["t"]))}
+        rms.append(1e3 * float(rig_metrics(truth, settle_s)["rms_y_m"]))
+    return {"seeds": seeds, "settle_s": settle_s, "rms_y_mm": rms, "paper_seeds_rms_y_mm": rms[0],
+            "median": statistics.median(rms), "min": min(rms), "max": max(rms)}
 
 
 def run_bench(variants: Sequence[str], runs: int, out: Path, *, mode: str = "mmam", duration_s: float = 4.5,
@@ -252,7 +263,7 @@ def _run(args: argparse.Namespace) -> int:
         report, errors = run_bench(args.variants, args.runs, out, mode=args.mode, duration_s=args.duration,
                                    log=lambda s: print(s, file=sys.stderr))
     if args.reference_seeds:
-        report["core_reference"] = core_reference(args.mode, args.reference_seeds)
+        report["core_reference"] = core_reference(args.mode, args.reference_seeds, duration_s=args.duration)
     if args.json:
         if print_json(report, _TAG, sort_keys=True):
             return 1
@@ -260,8 +271,9 @@ def _run(args: argparse.Namespace) -> int:
         print(markdown(report["summary"], report["loads"], args.runs), end="")
         if "core_reference" in report:
             ref = report["core_reference"]
-            print(f"Core loop (closed_loop.run_case, {ref['seeds']} sensor-noise seeds): rms y {ref['median']:.2f} "
-                  f"[{ref['min']:.2f}, {ref['max']:.2f}] mm; the paper case's seeds {ref['paper_seeds_rms_y_mm']:.2f} mm.")
+            print(f"Core loop (closed_loop.run_case, the rig's case: strike {ref['settle_s']:g} s after the start, "
+                  f"{ref['seeds']} sensor-noise seeds): rms y {ref['median']:.2f} [{ref['min']:.2f}, {ref['max']:.2f}] mm; "
+                  f"the paper case's seeds {ref['paper_seeds_rms_y_mm']:.2f} mm.")
     for error in errors:
         print(f"{_TAG}: ERROR: {error}", file=sys.stderr)
     return 1 if errors else 0

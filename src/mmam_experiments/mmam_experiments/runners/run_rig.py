@@ -134,6 +134,10 @@ UP_TIMEOUT_S = 90.0
 
 
 _IMPULSE = next(spec for spec in PLANT_PARAMS if spec.name == "strike_impulse_Ns")
+
+SETTLE_S = 2.0
+"""The wait between the graph being up (armed) and the strike [s] (``--settle``): the
+estimator has converged and the controller engaged, long before it."""
 MAX_FRAME_DELAY_S = 0.1
 """Longest injected delay or jitter [s]: 50 periods, where the loop is long past useful."""
 
@@ -466,7 +470,7 @@ def counts_check(bridge: dict[str, Any], emulator: dict[str, Any]) -> dict[str, 
     }
 
 
-def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = 2.0,
+def run_rig(mode: str, out: str | Path, *, duration_s: float = 4.5, impulse_Ns: float = 0.05, settle_s: float = SETTLE_S,
             faults: dict[str, float] | None = None, fault_seed: int = 0, domain_id: int | None = None,
             log: Callable[[str], object] = print, case: ImpulseCase | None = None,
             serial: bool = False, camera: str = "smart",
@@ -528,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loop_host: the loop host node (default); nodes: the bridge, estimator and controller "
                         "nodes (--compose); bare: the loop host's loop without ROS")
     p.add_argument("--duration", type=positive_seconds, default=4.5, metavar="S", help="run after the strike [s] (4.5)")
-    p.add_argument("--settle", type=positive_seconds, default=2.0, metavar="S",
+    p.add_argument("--settle", type=positive_seconds, default=SETTLE_S, metavar="S",
                    help="wait after the graph is up, before the strike [s] (2)")
     p.add_argument("--impulse", type=spec_type(_IMPULSE), default=0.05, metavar="NS",
                    help="strike impulse; [-10, 10] N s, the plant's strike_impulse_Ns range (0.05)")
