@@ -199,35 +199,41 @@ class RigParameters:
         """The amplifiers are current-controlled (no back-EMF damping)."""
         return self.amplifier == "current"
 
+    def _amplifier_gain(self, transconductance: float | None, resistance: float) -> float:
+        """One amplifier's current per command volt [A/V]: its transconductance (a current
+        amplifier that states it), else 1 / ``resistance`` (at stall)."""
+        if self.current_amplifier and transconductance is not None:
+            return transconductance
+        return 1.0 / resistance
+
+    def _command_limit(self, voltage_limit: float, current_limit: float | None, resistance: float,
+                       gain: float) -> float:
+        """One amplifier's largest command [V]: ``voltage_limit``, or (a current amplifier) its
+        current limit (default ``voltage_limit / resistance``) over ``gain``."""
+        if not self.current_amplifier:
+            return voltage_limit
+        limit = current_limit if current_limit is not None else voltage_limit / resistance
+        return limit / gain
+
     @property
     def coil_gain(self) -> float:
         """Coil current per command volt, G1 [A/V] (1/R1 at stall for a voltage amplifier)."""
-        if self.current_amplifier and self.coil_transconductance is not None:
-            return self.coil_transconductance
-        return 1.0 / self.R1
+        return self._amplifier_gain(self.coil_transconductance, self.R1)
 
     @property
     def base_gain(self) -> float:
         """Base motor current per command volt at stall, G2 [A/V]."""
-        if self.current_amplifier and self.base_transconductance is not None:
-            return self.base_transconductance
-        return 1.0 / self.R2
+        return self._amplifier_gain(self.base_transconductance, self.R2)
 
     @property
     def coil_command_limit(self) -> float:
         """Largest coil command [V]: ``amp_limit_coil``, or the current limit over G1."""
-        if not self.current_amplifier:
-            return self.amp_limit_coil
-        limit = self.coil_current_limit if self.coil_current_limit is not None else self.amp_limit_coil / self.R1
-        return limit / self.coil_gain
+        return self._command_limit(self.amp_limit_coil, self.coil_current_limit, self.R1, self.coil_gain)
 
     @property
     def base_command_limit(self) -> float:
         """Largest base command [V]: ``amp_limit_base``, or the current limit over G2."""
-        if not self.current_amplifier:
-            return self.amp_limit_base
-        limit = self.base_current_limit if self.base_current_limit is not None else self.amp_limit_base / self.R2
-        return limit / self.base_gain
+        return self._command_limit(self.amp_limit_base, self.base_current_limit, self.R2, self.base_gain)
 
     @property
     def EI(self) -> float:

@@ -8,40 +8,27 @@ nothing.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+
+def _keep_last(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE,
+               reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE) -> QoSProfile:
+    """KEEP_LAST ``depth``; reliable and volatile unless said (the module docstring)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability, durability=durability)
+
+
+SENSOR_QOS = _keep_last(200)
 """Sensor samples, truth and estimates (2 ms traffic)."""
 
-COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+COMMAND_QOS = _keep_last(200)
 """Actuator commands and external-force requests (as deep as SENSOR_QOS: a recorder lagging
 behind a free-running PRBS source lost commands at depth 50)."""
 
-SETPOINT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+SETPOINT_QOS = _keep_last(200)
 """End-point setpoints (``mmam/setpoint``): reliable (a lost step would leave the tip at the old
 setpoint) and as deep as COMMAND_QOS, so a trajectory streamed every 2 ms loses nothing while
 the controller is briefly busy. Volatile: a setpoint is a command for now, not a state to replay
 to a controller started later."""
 
-STATUS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=50,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STATUS_QOS = _keep_last(50)
 """Controller status and diagnostics."""
 
 LOOP_INPUT_DEPTH_MAX = SENSOR_QOS.depth
@@ -69,23 +56,12 @@ def loop_input_qos(profile: QoSProfile, depth: int) -> QoSProfile:
     """
     if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= LOOP_INPUT_DEPTH_MAX:
         raise ValueError(f"input_depth: expected an integer in [1, {LOOP_INPUT_DEPTH_MAX}], got {depth!r}")
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=profile.reliability,
-                      durability=profile.durability)
+    return _keep_last(depth, profile.durability, profile.reliability)
 
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+CLOCK_QOS = _keep_last(1)
 """/clock publisher (rclpy's time source subscribes best-effort, depth 1: compatible)."""
 
-RECORDER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=SENSOR_QOS.reliability,
-    durability=SENSOR_QOS.durability,
-)
+RECORDER_QOS = _keep_last(5000, SENSOR_QOS.durability, SENSOR_QOS.reliability)
 """The recorder's subscriptions: ``SENSOR_QOS`` (reliable, volatile: it matches every graph
 publisher) but a deep reader queue. The recorder is not in the lockstep loop; with KEEP_LAST 200
 its reader queue dropped samples whenever the Python executor fell 0.4-0.9 s behind a busy
@@ -101,21 +77,11 @@ allocator, was the recorder's step of 12.6 MB in the 30-minute soak (docs/reliab
 a longer stall loses is named by ``bag_check``'s completeness check (the missing steps per topic).
 The bag's ``offered_qos_profiles`` stays the publishers' ``SENSOR_QOS``."""
 
-READINESS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+READINESS_QOS = _keep_last(1, DurabilityPolicy.TRANSIENT_LOCAL)
 """``mmam/graph/endpoints`` publishers (start-up handshake): latched, so that a plant started
 after the other nodes still receives each node's last report."""
 
-READINESS_READER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+READINESS_READER_QOS = _keep_last(100, DurabilityPolicy.TRANSIENT_LOCAL)
 """The plant's ``mmam/graph/endpoints`` subscription. Not depth 1: the topic has no key, so a
 KEEP_LAST reader keeps ``depth`` samples over *all* writers, and the latched reports of five
 nodes arriving together left only the last one (measured: the plant waited for ever for nodes

@@ -57,7 +57,7 @@ from mmam_experiments.studies.ensemble import CaseSample, Variant, parallel_map,
 from mmam_experiments.studies.input_shaping import Shaper, design_shaper, residual_vibration, shape
 from mmam_experiments.studies.move_bound import move_tolerance_m, solve_move_bound
 from mmam_experiments.studies.move_plan import MovePlan, plan_move
-from mmam_experiments.studies.pareto import FREE, design_checks
+from mmam_experiments.studies.pareto import design_checks, perturbed_weights, sampled_weights
 from mmam_plant_sim.model import rigid_slide
 
 __all__ = ["DISTANCES_IN", "RUN_S", "RESIDUAL_S", "MoveDesign", "DESIGNS", "ROBUSTNESS_ERRORS", "move_metrics",
@@ -568,22 +568,17 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
     rig = load_rig_parameters()
     rng = np.random.default_rng([seed, 26])
     ranges = {"q2": (-3.0, 1.0), "q3": (-4.0, 0.0), "q4": (-2.0, 1.0), "r1": (-3.0, 1.5), "r2": (-6.0, -3.0)}
-    pool = [MoveCandidate("current", MOVE_WEIGHTS)]
-    for i in range(n_candidates):
-        if i % 2 == 0:
-            values = {k: float(10.0 ** rng.uniform(*ranges[k])) for k in FREE}
-        else:
-            values = {k: float(getattr(MOVE_WEIGHTS, k) * 10.0 ** rng.normal(0.0, 0.3)) for k in FREE}
-        pool.append(MoveCandidate(f"c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
+    pool = [MoveCandidate("current", MOVE_WEIGHTS),
+            *(MoveCandidate(f"c{i:03d}", w) for i, w in enumerate(sampled_weights(rng, n_candidates, ranges,
+                                                                                 MOVE_WEIGHTS, 0.3)))]
     samples = sample_cases(n_cases, seed)
     distance_m = float(TUNE_DISTANCE_IN) * INCH_M
     evaluated: list[MoveCandidate] = []
     for generation in range(generations + 1):
         if generation:
             front = move_front(evaluated)
-            pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **{
-                k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}}))
-                    for i in range(n_candidates if front else 0)]
+            children = perturbed_weights(rng, [c.weights for c in front], n_candidates, 0.2)
+            pool = [MoveCandidate(f"g{generation}c{i:03d}", w) for i, w in enumerate(children)]
         runnable = []
         for c in pool:
             c.reason = design_checks(rig, c.weights)[2]

@@ -70,6 +70,8 @@ __all__ = [
     "CONFIRM_TOLERANCE",
     "TUNED_MMAM_WEIGHTS",
     "Candidate",
+    "sampled_weights",
+    "perturbed_weights",
     "input_gain_margins",
     "design_checks",
     "pareto_front",
@@ -214,29 +216,47 @@ def check_candidate(task: tuple[RigParameters, LqrWeights, bool]) -> tuple[float
     return rho, tuple(margins), reason, demand
 
 
+def sampled_weights(rng: np.random.Generator, n: int, log_ranges: dict[str, tuple[float, float]],
+                    centre: LqrWeights, decades: float) -> list[LqrWeights]:
+    """``n`` weight sets (q1 = 1) of :data:`FREE`, in turn log-uniform over ``log_ranges``
+    (log10, paper units) and log-normal around ``centre`` (``decades``: the standard deviation
+    of log10)."""
+    out = []
+    for i in range(n):
+        if i % 2 == 0:
+            values = {name: float(10.0 ** rng.uniform(*log_ranges[name])) for name in FREE}
+        else:
+            values = {name: float(getattr(centre, name) * 10.0 ** rng.normal(0.0, decades)) for name in FREE}
+        out.append(LqrWeights.of({"q1": 1.0, **values}))
+    return out
+
+
+def perturbed_weights(rng: np.random.Generator, parents: Sequence[LqrWeights], n: int,
+                      decades: float) -> list[LqrWeights]:
+    """``n`` log-normal perturbations (``decades``: the standard deviation of log10) of the
+    :data:`FREE` weights of ``parents``, in turn (q1 = 1); none without parents."""
+    out = []
+    for i in range(n if parents else 0):
+        parent = parents[i % len(parents)]
+        values = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, decades)) for name in FREE}
+        out.append(LqrWeights.of({"q1": 1.0, **values}))
+    return out
+
+
 def sample_candidates(n: int, seed: int = 0) -> list[Candidate]:
     """The paper's and --tune's weights, then ``n`` seeded samples: half log-uniform over
     :data:`LOG_RANGES`, half log-normal around --tune's point (0.5 decades)."""
     rng = np.random.default_rng([seed, 15])
-    out = [Candidate("paper", paper_weights("mmam")), Candidate("tune", TUNED_MMAM_WEIGHTS)]
-    for i in range(n):
-        if i % 2 == 0:
-            values = {name: float(10.0 ** rng.uniform(*LOG_RANGES[name])) for name in FREE}
-        else:
-            values = {name: float(getattr(TUNED_MMAM_WEIGHTS, name) * 10.0 ** rng.normal(0.0, 0.5)) for name in FREE}
-        out.append(Candidate(f"c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
-    return out
+    samples = sampled_weights(rng, n, LOG_RANGES, TUNED_MMAM_WEIGHTS, 0.5)
+    return [Candidate("paper", paper_weights("mmam")), Candidate("tune", TUNED_MMAM_WEIGHTS),
+            *(Candidate(f"c{i:03d}", weights) for i, weights in enumerate(samples))]
 
 
 def refine_candidates(front: Sequence[Candidate], n: int, seed: int, generation: int) -> list[Candidate]:
     """``n`` seeded log-normal perturbations (0.25 decades) of the front's points, in turn."""
     rng = np.random.default_rng([seed, 15, generation])
-    out = []
-    for i in range(n if front else 0):
-        parent = front[i % len(front)].weights
-        values = {name: float(getattr(parent, name) * 10.0 ** rng.normal(0.0, 0.25)) for name in FREE}
-        out.append(Candidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
-    return out
+    children = perturbed_weights(rng, [c.weights for c in front], n, 0.25)
+    return [Candidate(f"g{generation}c{i:03d}", weights) for i, weights in enumerate(children)]
 
 
 def pareto_front(candidates: Sequence[Candidate]) -> list[Candidate]:
