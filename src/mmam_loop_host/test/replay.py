@@ -6,6 +6,8 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from rclpy.parameter import Parameter
+
 from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore
 from mmam_bridge.frame_log import CAMERA_TO_HOST, DEVICE_TO_HOST, HOST_TO_DEVICE, FrameLogWriter, read_frame_log
 from mmam_bridge.protocol import CommandFrame, decode, encode
@@ -76,3 +78,18 @@ def inputs(path: Path) -> list[tuple[str, int, bytes]]:
     records = list(read_frame_log(path))
     return [("device" if r.direction == DEVICE_TO_HOST else "camera", r.t_ns, r.data)
             for r in records if r.direction != HOST_TO_DEVICE]
+
+
+def device_frames(path: Path, mode: str, frames: int) -> list[bytes]:
+    """The device's datagrams, in order, of a closed loop recorded at ``path`` (:func:`record`)."""
+    return [r.data for r in read_frame_log(record(path, mode, frames=frames)) if r.direction == DEVICE_TO_HOST]
+
+
+def host_parameters(values: dict[str, object]) -> list[Parameter]:
+    """The loop host node's parameter overrides: no real-time scheduling (inside the test
+    process), the replay's :data:`PARTS` (as ``part.name``), then ``values``."""
+    merged: dict[str, object] = {"fifo_priority": 0, "side_priority": 0}
+    for part, section in PARTS.items():
+        merged.update({f"{part}.{k}": v for k, v in section.items()})
+    merged.update(values)
+    return [Parameter(k, value=v) for k, v in merged.items()]

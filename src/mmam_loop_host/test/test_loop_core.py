@@ -4,29 +4,24 @@ hand-off, the runner's counts."""
 
 import gc
 import math
-import sys
-from pathlib import Path
 
 import pytest
+from replay import DELAY_NS, START_NS, settings
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay import DELAY_NS, START_NS, settings  # noqa: E402
-
-from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore  # noqa: E402
-from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, decode, encode  # noqa: E402
+from mmam_bridge.emulator_core import EmulatorConfig, RigEmulatorCore
+from mmam_bridge.protocol import COMMAND_ARM, CommandFrame, SensorFrame, VisionFrame, decode, encode
 from mmam_bridge.transport import (
     DEFAULT_SOURCES,
-    QueueTransport,  # noqa: E402
+    QueueTransport,
 )
 from mmam_common.rig.params import load_rig_parameters
-from mmam_common.rig.validation import ParameterError  # noqa: E402
-from mmam_controller import step_rules  # noqa: E402
-from mmam_loop_host.loop_core import LoopCore, loop_settings  # noqa: E402
-from mmam_loop_host.loop_process import ChannelOut  # noqa: E402
-from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section  # noqa: E402
-from mmam_loop_host.runner import CollectorWatch, LoopRunner  # noqa: E402
-from mmam_msgs.msg import ControllerStatus  # noqa: E402
+from mmam_common.rig.validation import ParameterError
+from mmam_controller import step_rules
+from mmam_loop_host.loop_core import LoopCore, loop_settings
+from mmam_loop_host.loop_process import ChannelOut
+from mmam_loop_host.node_params import LOOP_HOST_PARAMS, loop_host_section
+from mmam_loop_host.runner import CollectorWatch, LoopRunner
+from mmam_msgs.msg import ControllerStatus
 
 T = 2_000_000
 BIAS, SENS = 0.0031, 0.0102  # the shipped calibration's accelerometer (the emulator's device)

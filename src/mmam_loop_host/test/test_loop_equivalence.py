@@ -9,28 +9,23 @@ so any difference is a difference of wiring, not of round-off. ``stroke_aware`` 
 wall-clock solve budget: both controllers get the same injected clock (1 us per reading), so
 the budget decides the same way."""
 
-import sys
-from pathlib import Path
 
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from replay import PARTS, fake_clock, inject_clock, inputs, record, settings
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay import PARTS, fake_clock, inject_clock, inputs, record, settings  # noqa: E402
-
-from mmam_bridge.bridge_node import BridgeNode  # noqa: E402
+from mmam_bridge.bridge_node import BridgeNode
 from mmam_bridge.transport import (
     DEFAULT_SOURCES,
-    QueueTransport,  # noqa: E402
+    QueueTransport,
 )
-from mmam_common.rig.stamps import stamp_to_ns  # noqa: E402
-from mmam_common.ros import qos, topics  # noqa: E402
-from mmam_controller.controller_node import ControllerNode  # noqa: E402
-from mmam_estimator.estimator_node import EstimatorNode  # noqa: E402
-from mmam_loop_host.loop_core import LoopCore  # noqa: E402
-from mmam_msgs.msg import ActuatorCommand  # noqa: E402
+from mmam_common.rig.stamps import stamp_to_ns
+from mmam_common.ros import qos, topics
+from mmam_controller.controller_node import ControllerNode
+from mmam_estimator.estimator_node import EstimatorNode
+from mmam_loop_host.loop_core import LoopCore
+from mmam_msgs.msg import ActuatorCommand
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 

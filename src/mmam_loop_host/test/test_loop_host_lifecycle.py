@@ -2,25 +2,16 @@
 in a thread on an in-memory transport (every transition, a transport failure), and in its loop
 process on UDP (a device that never answers: configure fails, the loop process ends)."""
 
-import socket
-import sys
-from pathlib import Path
-
 import pytest
-from rclpy.parameter import Parameter
+from replay import device_frames, host_parameters
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay import PARTS, record  # noqa: E402
-
-from mmam_bridge.frame_log import DEVICE_TO_HOST, read_frame_log  # noqa: E402
-from mmam_bridge.protocol import COMMAND_ARM, CommandFrame  # noqa: E402
-from mmam_bridge.transport import QueueTransport  # noqa: E402
-from mmam_common.ros import qos, topics  # noqa: E402
-from mmam_loop_host.loop_host_node import LoopHostNode  # noqa: E402
-from mmam_msgs.msg import LvdtStroke  # noqa: E402
-from mmam_testing.lifecycle import LifecycleTestClient  # noqa: E402
-from mmam_testing.ports import free_udp_ports  # noqa: E402
+from mmam_bridge.protocol import COMMAND_ARM, CommandFrame
+from mmam_bridge.transport import QueueTransport
+from mmam_common.ros import qos, topics
+from mmam_loop_host.loop_host_node import LoopHostNode
+from mmam_msgs.msg import LvdtStroke
+from mmam_testing.lifecycle import LifecycleTestClient
+from mmam_testing.ports import free_udp_ports
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
 
@@ -33,20 +24,11 @@ class Client(LifecycleTestClient):
 
 
 def _overrides(extra):
-    values = {"fifo_priority": 0, "side_priority": 0, "autostart": False, "device_timeout_s": 0.5}
-    for part, section in PARTS.items():
-        values.update({f"{part}.{k}": v for k, v in section.items()})
-    values.update(extra)
-    return [Parameter(k, value=v) for k, v in values.items()]
-
-
-def _device_frames(tmp_path, n):
-    return [r.data for r in read_frame_log(record(tmp_path / "frames.log", "base", frames=n))
-            if r.direction == DEVICE_TO_HOST]
+    return host_parameters({"autostart": False, "device_timeout_s": 0.5, **extra})
 
 
 def test_the_loop_host_goes_through_every_transition_and_a_transport_failure(graph, tmp_path):
-    frames = _device_frames(tmp_path, 40)
+    frames = device_frames(tmp_path / "frames.log", "base", 40)
     fake = QueueTransport()
     host = graph.add(LoopHostNode(transport=fake, **graph.node_kwargs, parameter_overrides=_overrides({
         "controller.mode": "base", "bridge.report_file": str(tmp_path / "bridge.json")})))
@@ -107,16 +89,13 @@ def test_the_loop_host_goes_through_every_transition_and_a_transport_failure(gra
                      ("configure", "inactive"), ("activate", "active"), ("shutdown", "finalized")]
 
 
-def test_in_its_loop_process_a_device_that_never_answers_fails_configure(graph):
+def test_in_its_loop_process_a_device_that_never_answers_fails_configure(graph, device):
     listen, camera = free_udp_ports(2)
-    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the pinned device's port: never sends
-    silent.bind(("127.0.0.1", 0))
     host = graph.add(LoopHostNode(**graph.node_kwargs, parameter_overrides=_overrides({
         "loop_process": True, "bridge.listen_port": listen, "bridge.camera_port": camera,
-        "bridge.device_port": silent.getsockname()[1], "controller.mode": "base"})))
+        "bridge.device_port": device.getsockname()[1], "controller.mode": "base"})))  # the pinned device: never sends
     c = graph.add(Client(**graph.node_kwargs))
     assert not c.lifecycle.change("configure", graph.spin_until, timeout_s=90)
     assert c.lifecycle.state(graph.spin_until) == "unconfigured"
-    assert f"no sensor frame from 127.0.0.1:{silent.getsockname()[1]}" in host.lifecycle.reason
+    assert f"no sensor frame from 127.0.0.1:{device.getsockname()[1]}" in host.lifecycle.reason
     assert host.child is not None and host.child.poll() is not None  # the loop process ended
-    silent.close()

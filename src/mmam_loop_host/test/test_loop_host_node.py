@@ -4,26 +4,21 @@ the loop's counts, run-time parameters (design re-designed, the rest refused), t
 frame log."""
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from replay import host_parameters, record
 from std_srvs.srv import Trigger
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay import PARTS, record  # noqa: E402
-
-from mmam_bridge.frame_log import HOST_TO_DEVICE, read_frame_log  # noqa: E402
-from mmam_bridge.protocol import COMMAND_ARM, CommandFrame  # noqa: E402
-from mmam_bridge.transport import QueueTransport  # noqa: E402
-from mmam_common.ros import qos, services, topics  # noqa: E402
-from mmam_loop_host.loop_host_node import LoopHostNode  # noqa: E402
-from mmam_msgs.msg import (  # noqa: E402
+from mmam_bridge.frame_log import HOST_TO_DEVICE, read_frame_log
+from mmam_bridge.protocol import COMMAND_ARM, CommandFrame
+from mmam_bridge.transport import QueueTransport
+from mmam_common.ros import qos, services, topics
+from mmam_loop_host.loop_host_node import LoopHostNode
+from mmam_msgs.msg import (
     ActuatorCommand,
     BaseEncoder,
     ControllerStatus,
@@ -58,12 +53,8 @@ class Peer(Node):
 
 
 def _overrides(tmp_path):
-    values = {"fifo_priority": 0, "side_priority": 0}  # never real-time scheduling inside the test process
-    for part, section in PARTS.items():
-        values.update({f"{part}.{k}": v for k, v in section.items()})
-    values.update({"bridge.frame_log": str(tmp_path / "host.log"), "bridge.report_file": str(tmp_path / "bridge.json"),
-                   "controller.mode": "mmam"})
-    return [Parameter(k, value=v) for k, v in values.items()]
+    return host_parameters({"bridge.frame_log": str(tmp_path / "host.log"),
+                            "bridge.report_file": str(tmp_path / "bridge.json"), "controller.mode": "mmam"})
 
 
 def test_the_loop_host_node_replaces_bridge_estimator_and_controller(graph, tmp_path):

@@ -3,24 +3,16 @@ commands answer the frames, arm and e-stop reach the loop process, the report co
 process ends with the node. Correctness only (every wait is for a condition)."""
 
 import json
-import socket
-import sys
-from pathlib import Path
 
 import pytest
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from replay import device_frames, host_parameters
 from std_srvs.srv import Trigger
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay import PARTS, record  # noqa: E402
-
-from mmam_bridge.frame_log import DEVICE_TO_HOST, read_frame_log  # noqa: E402
-from mmam_bridge.protocol import CommandFrame, decode  # noqa: E402
-from mmam_common.ros import qos, services, topics  # noqa: E402
-from mmam_loop_host.loop_host_node import LoopHostNode  # noqa: E402
-from mmam_msgs.msg import ActuatorCommand  # noqa: E402
+from mmam_bridge.protocol import CommandFrame, decode
+from mmam_common.ros import qos, services, topics
+from mmam_loop_host.loop_host_node import LoopHostNode
+from mmam_msgs.msg import ActuatorCommand
 from mmam_testing.ports import free_udp_ports
 
 pytestmark = pytest.mark.graph  # every test here starts a graph or a process (conftest.py)
@@ -37,21 +29,13 @@ class Peer(Node):
 
 
 
-def test_the_loop_process_answers_frames_and_requests(graph, tmp_path):
-    frames = [r.data for r in read_frame_log(record(tmp_path / "frames.log", "base", frames=60))
-              if r.direction == DEVICE_TO_HOST]
+def test_the_loop_process_answers_frames_and_requests(graph, tmp_path, device):
+    frames = device_frames(tmp_path / "frames.log", "base", 60)
     listen, camera = free_udp_ports(2)
-    device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    device.bind(("127.0.0.1", 0))
-    device.settimeout(0.0)
-    values = {"fifo_priority": 0, "side_priority": 0, "loop_process": True,
-              "bridge.listen_port": listen, "bridge.camera_port": camera,
-              "bridge.device_port": device.getsockname()[1], "bridge.report_file": str(tmp_path / "bridge.json"),
-              "bridge.sensor_timeout_s": 1.0, "bridge.command_timeout_s": 1.0, "controller.mode": "base"}
-    for part, section in PARTS.items():
-        values.update({f"{part}.{k}": v for k, v in section.items() if f"{part}.{k}" not in values})
-    host = graph.add(LoopHostNode(**graph.node_kwargs,
-                                  parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    host = graph.add(LoopHostNode(**graph.node_kwargs, parameter_overrides=host_parameters({
+        "loop_process": True, "bridge.listen_port": listen, "bridge.camera_port": camera,
+        "bridge.device_port": device.getsockname()[1], "bridge.report_file": str(tmp_path / "bridge.json"),
+        "bridge.sensor_timeout_s": 1.0, "bridge.command_timeout_s": 1.0, "controller.mode": "base"})))
     peer = graph.add(Peer(**graph.node_kwargs))
     assert graph.spin_until(lambda: host.child is not None and host.counts, wall_timeout_s=60)
     assert not host.in_process and host.child.poll() is None
@@ -84,4 +68,3 @@ def test_the_loop_process_answers_frames_and_requests(graph, tmp_path):
     assert report["state"] == "estop" and report["loop_host"]["process"] == "process"
     assert report["loop_host"]["counts"]["sensor_frames"] == len(frames)
     assert report["commands"]["commands_sent"] >= len(frames)
-    device.close()
