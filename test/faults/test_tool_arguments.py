@@ -177,14 +177,8 @@ CASES = [
 
 
 @pytest.mark.parametrize(("tool", "argv", "message"), CASES, ids=[f"{c[0]}{c[1][-2:]}" for c in CASES])
-def test_out_of_range_options_are_refused_naming_option_and_range(tool, argv, message, capsys):
-    module = _module(TOOLS[tool])
-    with pytest.raises(SystemExit) as exit_info:
-        module.main(argv)
-    assert exit_info.value.code == 2
-    out, err = capsys.readouterr()
-    assert out == ""
-    assert err.startswith(f"error: {message}") and err.count("\n") == 1, err
+def test_out_of_range_options_are_refused_naming_option_and_range(tool, argv, message, usage_error):
+    assert usage_error(_module(TOOLS[tool]).main, argv).startswith(f"error: {message}")
 
 
 def test_json_text_refuses_non_finite_numbers_naming_where():

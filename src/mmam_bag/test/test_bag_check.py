@@ -48,12 +48,8 @@ def test_clean_bag_report_text_and_json(tmp_path, capsys, accel_message):
     assert report["topics"] == {ACCEL: {"type": "mmam_msgs/msg/TipAcceleration", "count": 11}}
 
 
-def test_bad_arguments_give_one_error_line_and_exit_2(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["--bogus"])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1
+def test_bad_arguments_give_one_error_line_and_exit_2(tmp_path, capsys, usage_error):
+    assert usage_error(main, ["--bogus"]) == "error: the following arguments are required: bag\n"
     assert main([str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err
     assert err == f"error: {tmp_path / 'missing'}: no such bag directory\n"

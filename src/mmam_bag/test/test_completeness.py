@@ -388,7 +388,7 @@ def test_bag_check_leaves_non_lockstep_bags_alone(tmp_path, capsys):
     assert report["completeness"]["reason"] == "the plant's /diagnostics say mode free_run: not a lockstep bag"
 
 
-def test_bag_check_argument_errors_are_one_line(tmp_path, capsys):
+def test_bag_check_argument_errors_are_one_line(tmp_path, capsys, usage_error):
     bag = write_bag(tmp_path / "one", {COMMAND: [0]})
     for argv, message in (
         ([str(bag), "--period", "-1"], "error: argument --period: must be in (0, 1] s, got -1"),
@@ -396,11 +396,7 @@ def test_bag_check_argument_errors_are_one_line(tmp_path, capsys):
         ([str(bag), "--period", "1e-10"], "error: argument --period: the step period 1e-10 s is not a whole number"),
         ([str(bag), "--lockstep", "--no-completeness"], "not allowed with argument --lockstep"),
     ):
-        with pytest.raises(SystemExit) as exc:
-            main(argv)
-        assert exc.value.code == 2
-        err = capsys.readouterr().err
-        assert err.startswith("error: ") and message in err and err.count("\n") == 1, err
+        assert message in usage_error(main, argv)
     assert main([str(bag), "--lockstep"]) == 2
     assert capsys.readouterr().err == (
         f"error: {bag}: /mmam/command: cannot infer a step period from 1 distinct stamp(s)\n"

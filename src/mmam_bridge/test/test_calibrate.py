@@ -56,7 +56,7 @@ def test_a_moving_rig_or_no_device_is_refused():
         calibrate(home, NOMINAL, RIG.meters_per_motor_rad, home)
 
 
-def test_the_tool_writes_the_yaml_from_frame_logs(tmp_path, capsys):
+def test_the_tool_writes_the_yaml_from_frame_logs(tmp_path, capsys, usage_error):
     paths = []
     for name, slide in (("home", 0.0), ("second", 0.03)):
         writer = FrameLogWriter(tmp_path / f"{name}.log")
@@ -70,10 +70,7 @@ def test_the_tool_writes_the_yaml_from_frame_logs(tmp_path, capsys):
     assert cal.encoder_home_counts == DEVICE.encoder_home_counts
     assert cal.camera_px_per_m == pytest.approx(DEVICE.camera_px_per_m, rel=0.01)
     assert out.read_text().startswith("# Written by `calibrate`")
-    with pytest.raises(SystemExit) as exit_info:
-        main(["--out", str(out)])
-    assert exit_info.value.code == 2
-    assert "give exactly one of --log or --listen" in capsys.readouterr().err
+    assert "give exactly one of --log or --listen" in usage_error(main, ["--out", str(out)])
 
 
 def test_a_strangers_frames_do_not_set_the_offsets(tmp_path):

@@ -27,7 +27,7 @@ from mmam_common.rig.validation import ParameterError
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def test_standard_options_have_one_help_and_one_range():
+def test_standard_options_have_one_help_and_one_range(usage_error):
     parser = ArgumentParser(prog="t")
     add_standard_options(parser, "json", "jobs", "seed", "out", "quiet", seed=13, out="output/t", out_holds="x.json")
     helps = {a.option_strings[0]: a.help for a in parser._actions if a.option_strings}
@@ -37,9 +37,7 @@ def test_standard_options_have_one_help_and_one_range():
     assert helps["--out"] == "output directory: x.json (output/t)"
     args = parser.parse_args([])
     assert (args.json, args.jobs, args.seed, args.out, args.quiet) == (False, None, 13, "output/t", False)
-    with pytest.raises(SystemExit) as exit_info:
-        parser.parse_args(["--jobs", "0"])
-    assert exit_info.value.code == EXIT_CONFIG
+    assert "argument --jobs: must be in [1, 64], got 0" in usage_error(parser.parse_args, ["--jobs", "0"])
 
 
 def test_the_pass_through_splits_at_the_first_double_dash():

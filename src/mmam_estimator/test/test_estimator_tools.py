@@ -44,12 +44,8 @@ def test_kalman_design_json_is_the_lifted_riccati_solution(capsys):
         (["--bogus"], "unrecognized arguments: --bogus"),
     ],
 )
-def test_kalman_design_bad_arguments_exit_2_with_one_line(argv, match, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        kalman_design.main(argv)
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and match in err and err.count("\n") == 1
+def test_kalman_design_bad_arguments_exit_2_with_one_line(argv, match, usage_error):
+    assert match in usage_error(kalman_design.main, argv)
 
 
 @pytest.mark.graph
@@ -117,7 +113,7 @@ def test_estimate_bag_writes_the_core_estimates(tmp_path, capsys, storage):
         assert msg.vision_updated == ref.vision_updated and msg.header.frame_id == "acc"
 
 
-def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
+def test_estimate_bag_errors_are_one_line(tmp_path, capsys, usage_error):
     run = simulate(np.random.default_rng(1), 30, accel_std=0.05, vision_std=0.0005)
     _write_input_bag(tmp_path / "in", run)
     cases = [
@@ -134,19 +130,13 @@ def test_estimate_bag_errors_are_one_line(tmp_path, capsys):
         assert estimate_bag.main(argv) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and match in err and err.count("\n") == 1, err
-    with pytest.raises(SystemExit) as exit_info:
-        estimate_bag.main(["--out", "x"])
-    assert exit_info.value.code == 2
-    assert "the following arguments are required: --bag" in capsys.readouterr().err
+    assert "the following arguments are required: --bag" in usage_error(estimate_bag.main, ["--out", "x"])
     # out of the node's range: refused by argparse, naming the option and the range
     for option, value, match in [("--accel-std", "-1", "must be in [1e-09, 10000] m/s^2, got -1"),
                                  ("--vision-every", "1e300", "expected an integer in [1, 100000], got '1e300'"),
                                  ("--gate-threshold", "nan", "must be finite, in [0.001, 1e+09], got 'nan'")]:
-        with pytest.raises(SystemExit) as exit_info:
-            estimate_bag.main(["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o4"), option, value])
-        assert exit_info.value.code == 2
-        err = capsys.readouterr().err
-        assert err == f"error: argument {option}: {match}\n"
+        argv = ["--bag", str(tmp_path / "in"), "--out", str(tmp_path / "o4"), option, value]
+        assert usage_error(estimate_bag.main, argv) == f"error: argument {option}: {match}\n"
 
 
 def test_estimate_bag_output_passes_bag_check_and_is_compared_with_the_live_topic(tmp_path, capsys):

@@ -50,8 +50,5 @@ def test_the_table_gives_median_and_range_per_clock_and_counts_refusals():
     assert "| 55.0 [30.0, 70.0] | 1 |" in row
 
 
-def test_bad_command_lines_are_one_line_errors(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        base_prbs_study.main(["--bit-steps", "0"])
-    assert exit_info.value.code == 2
-    assert "error:" in capsys.readouterr().err
+def test_bad_command_lines_are_one_line_errors(usage_error):
+    assert "argument --bit-steps: must be in [1, 1000], got 0" in usage_error(base_prbs_study.main, ["--bit-steps", "0"])

@@ -51,7 +51,5 @@ def test_bare_graph_completes_its_steps(variant):
     assert run_in_process(20, "events", variant=variant) > 0.0
 
 
-def test_cli_refuses_a_bad_load(capsys):
-    with pytest.raises(SystemExit):
-        bench.main(["--load", "-1"])
-    assert "--load" in capsys.readouterr().err
+def test_cli_refuses_a_bad_load(usage_error):
+    assert "argument --load: must be in [0, 64], got -1" in usage_error(bench.main, ["--load", "-1"])

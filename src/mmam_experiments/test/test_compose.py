@@ -89,13 +89,10 @@ def test_rig_bench_summarises_runs_as_median_and_range():
     assert "Load average (1 min) at the runs: 1.5-2.5." in table
 
 
-def test_rig_bench_refuses_an_unknown_variant(capsys):
+def test_rig_bench_refuses_an_unknown_variant(usage_error):
     from mmam_experiments.checks import rig_bench
 
-    with pytest.raises(SystemExit) as exit_info:
-        rig_bench.main(["--variants", "composed,fast"])
-    assert exit_info.value.code == 2
-    assert "expected distinct names of bare,loop_host," in capsys.readouterr().err
+    assert "expected distinct names of bare,loop_host," in usage_error(rig_bench.main, ["--variants", "composed,fast"])
 
 
 def test_rig_bench_core_reference_starts_at_the_paper_seeds_and_spreads_over_others():

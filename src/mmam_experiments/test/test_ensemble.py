@@ -51,7 +51,7 @@ def test_a_small_ensemble_runs_pairs_and_reports(tmp_path):
     assert "| base | " in text and "| base/mmam |" in text
 
 
-def test_command_line(tmp_path, capsys):
+def test_command_line(tmp_path, capsys, usage_error):
     weights = tmp_path / "w.json"
     weights.write_text(json.dumps({"weights": paper_weights("mmam").as_dict()}))
     code = ensemble.main(["--n", "1", "--duration", "1.5", "--quiet", "--json", "--jobs", "1",
@@ -66,11 +66,7 @@ def test_command_line(tmp_path, capsys):
         (["--duration", "0.5"], "argument --duration: must be in (1, 60] s, got 0.5"),
         (["--n", "0", "--quiet"], "argument --n: must be in [1, 100000], got 0"),
     ):
-        with pytest.raises(SystemExit) as exit_info:
-            ensemble.main(argv)
-        assert exit_info.value.code == 2
-        err = capsys.readouterr().err
-        assert match in err and err.startswith("error: ") and err.count("\n") == 1, err
+        assert match in usage_error(ensemble.main, argv)
     for argv, match in (  # checked values: one line, exit 2
         (["--ratio", "base/zzz", "--quiet"], "--ratio: 'base/zzz' names a variant not run"),
     ):

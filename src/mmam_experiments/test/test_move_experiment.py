@@ -188,13 +188,10 @@ def test_the_move_front_keeps_the_undominated_candidates():
     assert [x.label for x in moves.move_front(c)] == ["e", "a", "b", "d"]
 
 
-def test_the_cli_refuses_a_distance_it_does_not_run(capsys):
+def test_the_cli_refuses_a_distance_it_does_not_run(usage_error):
     from mmam_experiments.studies.move_experiment import main
 
-    with pytest.raises(SystemExit) as exc:
-        main(["--distance", "6"])
-    assert exc.value.code == 2
-    assert "invalid choice: '6'" in capsys.readouterr().err
+    assert "invalid choice: '6'" in usage_error(main, ["--distance", "6"])
 
 
 def test_the_zvd_shaped_plan_arrives_where_the_zvd_shaped_step_saturates_the_base_lqr_into_a_limit_cycle():

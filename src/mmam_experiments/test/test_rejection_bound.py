@@ -172,13 +172,11 @@ def test_bad_arguments_are_refused(rig, kwargs, match):
         solve_rejection_bound(rig, **{"impulse_Ns": 0.05, "horizon_s": 0.1, **kwargs})
 
 
-def test_command_line(capsys):
+def test_command_line(capsys, usage_error):
     assert main(["--horizon", "0.3", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["bound"]["status"] == "Solved" and doc["bound"]["horizon_s"] == pytest.approx(0.3)
     assert doc["bound"]["lower_bound_m2"] <= doc["bound"]["cost_m2"]
     assert main(["--horizon", "0.3", "--compare", "x:mmam", "--plant", "clamped", "--plot", "/dev/null/x.png"]) == 2
     assert "runs another plant" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        main(["--impulse", "-1"])
-    assert exc.value.code == 2
+    assert "argument --impulse: must be in" in usage_error(main, ["--impulse", "-1"])

@@ -90,8 +90,5 @@ def test_the_tool_prints_one_json_object_of_every_mode(tmp_path, capsys):
     assert text.count("\n| ") == 1 + len(DESIGNS) and "| base_integral |" in text
 
 
-def test_the_tool_refuses_a_step_beyond_the_travel(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["--step", "12.5", "--json"])
-    assert exit_info.value.code == 2
-    assert "argument --step: must be in [0.01, 12] in, got 12.5" in capsys.readouterr().err
+def test_the_tool_refuses_a_step_beyond_the_travel(usage_error):
+    assert "argument --step: must be in [0.01, 12] in, got 12.5" in usage_error(main, ["--step", "12.5", "--json"])
