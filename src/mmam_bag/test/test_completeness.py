@@ -294,15 +294,25 @@ def test_header_stamps_are_read_from_the_cdr_bytes_of_every_checked_type():
         header_stamp_ns(types[TRUTH], b"\x00\x01")
 
 
+def _report(capsys, bag, *flags, code=0):
+    """``bag_check BAG FLAGS --json``'s report (its exit code: ``code``)."""
+    assert main([str(bag), *flags, "--json"]) == code
+    return json.loads(capsys.readouterr().out)
+
+
+def _text(capsys, bag, *flags, code=0):
+    """``bag_check BAG FLAGS``'s text (its exit code: ``code``)."""
+    assert main([str(bag), *flags]) == code
+    return capsys.readouterr().out
+
+
 def test_bag_check_passes_a_complete_lockstep_bag(tmp_path, capsys):
     force = (500_000_000, "/mmam/external_force", make_message("mmam_msgs/msg/ExternalForce", 500_000_000))
     bag = write_bag(tmp_path / "bag", graph_stamps(), extra=[force])
-    assert main([str(bag)]) == 0
-    text = capsys.readouterr().out
+    text = _text(capsys, bag)
     assert "completeness: 501 steps of 0.002 s in [0.000, 1.000] s (lockstep: /mmam/truth stamps" in text
     assert "problems:  none" in text
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag)
     assert report["ok"] and report["problems"] == []
     completeness = report["completeness"]
     assert completeness["lockstep"] and completeness["steps"] == STEPS
@@ -320,12 +330,10 @@ def test_bag_check_fails_a_bag_missing_the_first_0_9_s_of_commands(tmp_path, cap
     for topic in (COMMAND, STATUS):
         stamps[topic] = [s for s in stamps[topic] if s >= 900_000_000]
     bag = write_bag(tmp_path / "bag", stamps)
-    assert main([str(bag)]) == 1
-    text = capsys.readouterr().out
+    text = _text(capsys, bag, code=1)
     assert "  - /mmam/command: missing 450 steps in [0.000, 0.898] s\n" in text
     assert "  - /mmam/controller/status: missing 450 steps in [0.000, 0.898] s" in text
-    assert main([str(bag), "--json"]) == 1
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag, code=1)
     assert not report["ok"] and report["problems"] == [
         "/mmam/command: missing 450 steps in [0.000, 0.898] s",
         "/mmam/controller/status: missing 450 steps in [0.000, 0.898] s",
@@ -334,8 +342,7 @@ def test_bag_check_fails_a_bag_missing_the_first_0_9_s_of_commands(tmp_path, cap
     assert entry["messages"] == 51 and entry["missing_steps"] == 450
     assert entry["missing_ranges_s"] == [[0.0, pytest.approx(0.898)]]
     # Skipping the check, the bag is clean again.
-    assert main([str(bag), "--no-completeness", "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag, "--no-completeness")
     assert report["ok"] and report["completeness"]["lockstep"] is False
 
 
@@ -344,17 +351,14 @@ def test_bag_check_counts_re_sends_and_names_conflicts(tmp_path, capsys):
     stamps = graph_stamps(steps=51)
     resend = [(50_000 + 10**9 * i, TRUTH, make_message(types[TRUTH], 0)) for i in (1, 2)]  # step 0 again
     bag = write_bag(tmp_path / "resent", stamps, extra=resend)
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag)
     assert report["ok"] and report["completeness"]["duplicates"][TRUTH] == 2
     assert report["completeness"]["per_topic"][TRUTH]["unique_stamps"] == 51
-    assert main([str(bag)]) == 0
-    assert "identical re-sends (not problems): /mmam/truth 2" in capsys.readouterr().out
+    assert "identical re-sends (not problems): /mmam/truth 2" in _text(capsys, bag)
 
     conflict = [(60_000_000, COMMAND, make_message(types[COMMAND], 40_000_000, coil_voltage=1.0))]
     bag = write_bag(tmp_path / "conflict", stamps, extra=conflict)
-    assert main([str(bag), "--json"]) == 1
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag, code=1)
     assert report["problems"] == [
         "/mmam/command: 1 stamp with different messages (same stamp, different content): 0.040000000 s"
     ]
@@ -364,15 +368,12 @@ def test_bag_check_leaves_non_lockstep_bags_alone(tmp_path, capsys):
     # An identification bag: only PRBS commands (here with a gap) and the LVDT, no truth.
     stamps = {COMMAND: [k * T for k in range(200) if k != 50], "/mmam/lvdt": [k * T for k in range(200)]}
     bag = write_bag(tmp_path / "ident", stamps)
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag)
     assert report["ok"] and report["completeness"]["lockstep"] is False
     assert report["completeness"]["reason"] == "no /mmam/truth messages: not a lockstep bag"
-    assert main([str(bag)]) == 0
-    assert "completeness: not checked (no /mmam/truth messages: not a lockstep bag)" in capsys.readouterr().out
+    assert "completeness: not checked (no /mmam/truth messages: not a lockstep bag)" in _text(capsys, bag)
     # Forced, the gap is found.
-    assert main([str(bag), "--lockstep", "--json"]) == 1
-    assert json.loads(capsys.readouterr().out)["problems"] == ["/mmam/command: missing 1 step in [0.100, 0.100] s"]
+    assert _report(capsys, bag, "--lockstep", code=1)["problems"] == ["/mmam/command: missing 1 step in [0.100, 0.100] s"]
 
     # A free-running plant (its /diagnostics say so) whose controller answered every 5th step.
     stamps = {TRUTH: [k * T for k in range(200)], COMMAND: [k * T for k in range(0, 200, 5)]}
@@ -383,8 +384,7 @@ def test_bag_check_leaves_non_lockstep_bags_alone(tmp_path, capsys):
     )
     diagnostics = make_message("diagnostic_msgs/msg/DiagnosticArray", 0, status=[status])
     bag = write_bag(tmp_path / "free_run", stamps, extra=[(1, "/diagnostics", diagnostics)])
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag)
     assert report["completeness"]["reason"] == "the plant's /diagnostics say mode free_run: not a lockstep bag"
 
 
@@ -401,8 +401,7 @@ def test_bag_check_argument_errors_are_one_line(tmp_path, capsys, usage_error):
     assert capsys.readouterr().err == (
         f"error: {bag}: /mmam/command: cannot infer a step period from 1 distinct stamp(s)\n"
     )
-    assert main([str(bag), "--lockstep", "--period", "0.002"]) == 0
-    assert "completeness: 1 step of 0.002 s" in capsys.readouterr().out
+    assert "completeness: 1 step of 0.002 s" in _text(capsys, bag, "--lockstep", "--period", "0.002")
 
 
 def _optional_topic_notes(tmp_path, capsys, topic, extra):
@@ -411,8 +410,7 @@ def _optional_topic_notes(tmp_path, capsys, topic, extra):
 
     assert topic in OPTIONAL_TOPICS and topic not in PER_STEP_TOPICS
     bag = write_bag(tmp_path / "bag", graph_stamps(), extra=extra)
-    assert main([str(bag), "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = _report(capsys, bag)
     completeness = report["completeness"]
     assert report["ok"] and completeness["lockstep"] and completeness["steps"] == STEPS
     assert topic not in completeness["per_topic"]
