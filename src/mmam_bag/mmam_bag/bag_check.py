@@ -25,7 +25,7 @@ from mmam_bag.completeness import (
 )
 from mmam_bag.reader import BagContents, BagError, inspect_bag
 from mmam_bag.repair import repair_bag
-from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, fail, number_in, print_json
 
 __all__ = ["main", "report_dict", "format_report"]
 
@@ -149,14 +149,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         completeness = check_bag_completeness(contents, period_ns=args.period, lockstep=args.lockstep)
         report = report_dict(contents, completeness)
     except CompletenessError as exc:  # (a BagError that does not name the bag itself)
-        print(f"error: {args.bag}: {exc}", file=sys.stderr)
-        return 2
+        return fail(f"{args.bag}: {exc}")
     except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return fail(str(exc))
     except OSError as exc:
-        print(f"error: {args.bag}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return fail(f"{args.bag}: {exc.strerror or exc}")
     if args.repair:
         report["repair_actions"] = repair_actions
     if args.json:

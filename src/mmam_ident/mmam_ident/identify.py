@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from mmam_bag.reader import BagError, read_messages
-from mmam_common.cli import ArgumentParser, add_standard_options, finite_or_null, int_in_range, number_in, print_json
+from mmam_common.cli import ArgumentParser, add_standard_options, fail, finite_or_null, int_in_range, number_in, print_json
 from mmam_common.rig.params import default_rig_file, load_rig_parameters
 from mmam_common.rig.validation import ParameterError
 from mmam_ident.models import MODEL_KINDS, IdentificationError
@@ -223,12 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except (IdentificationError, ParameterError) as exc:
         # Name the bag: a data error (a gap, a stamp off the grid) may come from a damaged bag.
-        text = str(exc) if str(args.bag) in str(exc) else f"{args.bag}: {exc}"
-        print(f"error: {text}", file=sys.stderr)
-        return 2
+        return fail(str(exc) if str(args.bag) in str(exc) else f"{args.bag}: {exc}")
     except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return fail(f"{exc.filename or ''}: {exc.strerror or exc}")
     if args.json:
         return print_json(finite_or_null(report), "identify")
     else:
