@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -31,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_bag.reader import read_messages
+from mmam_common.cli import print_json
 from mmam_common.plotting import pyplot
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
@@ -49,6 +51,7 @@ __all__ = [
     "analyze_bag",
     "plot_run",
     "save_figure",
+    "print_table_report",
 ]
 
 STEADY_STATE_WINDOW_S = 0.5
@@ -369,6 +372,21 @@ def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int =
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
+
+
+def print_table_report(text: str, figure: Path, *, markdown: str | None = None,
+                       document: Mapping[str, Any] | None = None, prog: str = "") -> int:
+    """A table tool's output: the Markdown ``text`` also into the file ``markdown`` (if named), then
+    on stdout either ``document`` and the ``figure``'s path as one strict JSON object (``document``
+    given: a ``--json`` run) or ``text`` and a ``figure: PATH`` line. The exit code: 1 when the
+    JSON cannot hold the document (:func:`mmam_common.cli.print_json`), else 0."""
+    if markdown:
+        Path(markdown).write_text(text, encoding="utf-8")
+    if document is not None:
+        return print_json({**document, "figure": str(figure)}, prog)
+    sys.stdout.write(text)
+    print(f"figure: {figure}")
+    return 0
 
 
 def median_band(values: Sequence[float]) -> tuple[float, float, float]:

@@ -11,7 +11,7 @@ import pytest
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
-from mmam_experiments.analysis import AnalysisError, compute_metrics
+from mmam_experiments.analysis import AnalysisError, compute_metrics, print_table_report
 from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.tuning import tune_weights, tuning_objective
@@ -168,3 +168,15 @@ def test_series_aligns_by_stamp_and_keeps_estimates_and_valid_vision(tmp_path):
     np.testing.assert_allclose(series["vision_y"], [0.01])  # the dropout is not plotted
     [figure] = plot_run(series, tmp_path)
     assert (tmp_path / "impulse_response.png").stat().st_size > 0 and figure.endswith(".png")
+
+
+def test_a_table_tools_output_is_the_text_and_figure_or_one_json_object(tmp_path, capsys):
+    figure, markdown = tmp_path / "t.png", tmp_path / "t.md"
+    assert print_table_report("| a |\n", figure, markdown=str(markdown)) == 0
+    assert capsys.readouterr().out == f"| a |\nfigure: {figure}\n" and markdown.read_text() == "| a |\n"
+    assert print_table_report("| a |\n", figure, document={"n": 2}, prog="t") == 0
+    assert json.loads(capsys.readouterr().out) == {"n": 2, "figure": str(figure)}
+    assert print_table_report("| a |\n", figure, document={"rms": math.nan}, prog="t") == 1
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("error: t: ")
+

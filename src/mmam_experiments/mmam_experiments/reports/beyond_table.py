@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from mmam_common.plotting import pyplot
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
-from mmam_experiments.analysis import band_cell, save_figure
+from mmam_experiments.analysis import band_cell, print_table_report, save_figure
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.execution import in_engine
 from mmam_experiments.studies.bound import ensemble_bounds
@@ -142,11 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             (out / "bounds.json").write_text(json.dumps(bounds), encoding="utf-8")
         text = table(per_case, bounds)
         figure(per_case, bounds, out / "beyond.png")
-        if args.markdown:
-            Path(args.markdown).write_text(text, encoding="utf-8")
-        sys.stdout.write(text)
-        print(f"figure: {out / 'beyond.png'}")
-        return 0
+        return print_table_report(text, out / "beyond.png", markdown=args.markdown)
     return run_tool("beyond_table", in_engine(args, work), config_errors=(ExperimentError, DesignError, KeyError))
 
 

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,7 @@ from mmam_common.plotting import pyplot
 from mmam_common.rig.units import INCH_M
 from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError
-from mmam_experiments.analysis import save_figure
+from mmam_experiments.analysis import print_table_report, save_figure
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.execution import in_engine
 from mmam_experiments.studies import moves
@@ -145,13 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                       "linear_runs": runs.linear, "robustness_runs": runs.robustness}),
                                           encoding="utf-8")
         text = moves.report_markdown(runs, bounds)
-        if args.markdown:
-            Path(args.markdown).write_text(text, encoding="utf-8")
-        if args.json:
-            return 1 if print_json({**summary, "figure": str(out / "move.png")}, "move_experiment") else 0
-        sys.stdout.write(text)
-        print(f"figure: {out / 'move.png'}")
-        return 0
+        return print_table_report(text, out / "move.png", markdown=args.markdown,
+                                  document=summary if args.json else None, prog="move_experiment")
     return run_tool("move_experiment", in_engine(args, work), config_errors=(ExperimentError, DesignError))
 
 

@@ -32,14 +32,13 @@ import argparse
 import functools
 import json
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
+from mmam_common.cli import ArgumentParser, add_standard_options, number_in, run_tool
 from mmam_common.plotting import pyplot
 from mmam_common.rig.plausibility import load_input_limits
 from mmam_common.rig.stamps import s_to_ns
@@ -48,7 +47,14 @@ from mmam_common.ros import shutdown
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
 from mmam_controller.reference import Reference, check_setpoint
-from mmam_experiments.analysis import SETTLE_FRACTION, STEADY_STATE_WINDOW_S, band_cell, median_band, save_figure
+from mmam_experiments.analysis import (
+    SETTLE_FRACTION,
+    STEADY_STATE_WINDOW_S,
+    band_cell,
+    median_band,
+    print_table_report,
+    save_figure,
+)
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.execution import in_engine
 from mmam_experiments.fast_loop import run_sweep_case
@@ -245,14 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           encoding="utf-8")
         text = table(per_case, step_m)
         figure(per_case, traces, step_m, out / "step.png")
-        if args.markdown:
-            Path(args.markdown).write_text(text, encoding="utf-8")
-        if args.json:
-            return 1 if print_json({"n": args.n, "step_m": step_m, "bands": bands(per_case),
-                                    "figure": str(out / "step.png")}, "step_experiment") else 0
-        sys.stdout.write(text)
-        print(f"figure: {out / 'step.png'}")
-        return 0
+        document = {"n": args.n, "step_m": step_m, "bands": bands(per_case)} if args.json else None
+        return print_table_report(text, out / "step.png", markdown=args.markdown, document=document,
+                                  prog="step_experiment")
     return run_tool("step_experiment", in_engine(args, work), config_errors=(ExperimentError, DesignError))
 
 
