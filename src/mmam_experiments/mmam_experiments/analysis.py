@@ -52,6 +52,7 @@ __all__ = [
     "plot_run",
     "save_figure",
     "print_table_report",
+    "effort_cells",
 ]
 
 STEADY_STATE_WINDOW_S = 0.5
@@ -372,6 +373,16 @@ def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int =
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
+
+
+def effort_cells(runs: Sequence[Mapping[str, Any]]) -> str:
+    """Four cells of a row of the ensembles' tables, in their order: peak stroke [in], peak V_m and
+    peak V_b [V] (each median [p10, p90] over ``runs``' metrics), and the end-stop contacts (cases
+    with any, steps in all)."""
+    contacts = [int(r["end_stop_steps"]) for r in runs]
+    return (f"{band_cell([r['peak_stroke_m'] for r in runs], 1.0 / INCH_M)} | "
+            f"{band_cell([r['peak_vm_v'] for r in runs], digits=2)} | "
+            f"{band_cell([r['peak_vb_v'] for r in runs], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)}")
 
 
 def print_table_report(text: str, figure: Path, *, markdown: str | None = None,

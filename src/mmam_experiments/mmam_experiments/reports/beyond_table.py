@@ -28,7 +28,7 @@ from mmam_common.plotting import pyplot
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
 from mmam_controller.designs import default_weights
-from mmam_experiments.analysis import band_cell, print_table_report, save_figure
+from mmam_experiments.analysis import band_cell, effort_cells, print_table_report, save_figure
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.execution import in_engine
 from mmam_experiments.studies.bound import ensemble_bounds
@@ -64,13 +64,10 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], bounds: list[dict[str, A
         if len(runs) != n:
             raise ExperimentError(f"{label}: {len(runs)} cases, but {n} bounds")
         rms = [r["rms_y_m"] for r in runs]
-        contacts = [int(r["end_stop_steps"]) for r in runs]
         vs_base = band_cell([b["rms_y_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
         lines.append(
             f"| {label} | {band_cell([r['peak_y_m'] for r in runs], inch)} | {band_cell(rms, inch, 4)} | "
-            f"{band_cell([r['settling_s'] for r in runs], digits=2)} | {band_cell([r['peak_stroke_m'] for r in runs], inch)} | "
-            f"{band_cell([r['peak_vm_v'] for r in runs], digits=2)} | {band_cell([r['peak_vb_v'] for r in runs], digits=2)} | "
-            f"{sum(c > 0 for c in contacts)}, {sum(contacts)} | {vs_base} | "
+            f"{band_cell([r['settling_s'] for r in runs], digits=2)} | {effort_cells(runs)} | {vs_base} | "
             f"{band_cell([r / b for r, b in zip(rms, bound_rms)], digits=2)} |")
     vs_base = band_cell([b["rms_y_m"] / r for b, r in zip(base, bound_rms)], digits=2) if base else "–"
     lines.append(

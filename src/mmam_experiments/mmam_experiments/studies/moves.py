@@ -48,7 +48,7 @@ from mmam_common.rig.units import INCH_M
 from mmam_controller.design import LqrWeights, paper_weights
 from mmam_controller.designs import MOVE_WEIGHTS, build_controller, default_weights
 from mmam_controller.reference import Reference, check_setpoint
-from mmam_experiments.analysis import band_cell, median_band
+from mmam_experiments.analysis import band_cell, effort_cells, median_band
 from mmam_experiments.case import ImpulseCase
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.fast_loop import run_sweep_case, warm_up
@@ -399,14 +399,10 @@ def move_table(runs: MoveRuns, bound_s: Mapping[str, float]) -> str:
         for dist, metrics in per.items():
             times = [m["move_time_s"] for m in metrics]
             ratio = f"{np.median(times) / bound_s[dist]:.2f}" if dist in bound_s else "–"
-            contacts = [int(m["end_stop_steps"]) for m in metrics]
             lines.append(
                 f"| {label} | {dist} | {band_cell(times, digits=2)} | "
                 f"{sum(bool(m['arrived']) for m in metrics)}/{len(metrics)} | "
-                f"{ratio} | {band_cell([m['residual_m'] for m in metrics], inch, 4)} | "
-                f"{band_cell([m['peak_stroke_m'] for m in metrics], inch)} | "
-                f"{band_cell([m['peak_vm_v'] for m in metrics], digits=2)} | "
-                f"{band_cell([m['peak_vb_v'] for m in metrics], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)} |")
+                f"{ratio} | {band_cell([m['residual_m'] for m in metrics], inch, 4)} | {effort_cells(metrics)} |")
     return "\n".join(lines) + "\n"
 
 

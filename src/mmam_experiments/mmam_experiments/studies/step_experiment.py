@@ -51,6 +51,7 @@ from mmam_experiments.analysis import (
     SETTLE_FRACTION,
     STEADY_STATE_WINDOW_S,
     band_cell,
+    effort_cells,
     median_band,
     print_table_report,
     save_figure,
@@ -161,16 +162,12 @@ def table(per_case: Mapping[str, list[dict[str, Any]]], step_m: float) -> str:
     for label in labels:
         runs = per_case[label]
         rms = [r["rms_error_m"] for r in runs]
-        contacts = [int(r["end_stop_steps"]) for r in runs]
         vs_base = band_cell([b["rms_error_m"] / r for b, r in zip(base, rms)], digits=2) if base else "–"
         lines.append(
             f"| {label} | {band_cell([r['peak_y_m'] for r in runs], inch)} | "
             f"{band_cell([r['overshoot'] for r in runs], 100.0, 1)} | {band_cell(rms, inch, 4)} | "
             f"{band_cell([r['settling_s'] for r in runs], digits=2)} | {sum(bool(r['settled']) for r in runs)}/{len(runs)} | "
-            f"{band_cell([r['steady_state_error_m'] for r in runs], inch, 4)} | "
-            f"{band_cell([r['peak_stroke_m'] for r in runs], inch)} | {band_cell([r['peak_vm_v'] for r in runs], digits=2)} | "
-            f"{band_cell([r['peak_vb_v'] for r in runs], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)} | "
-            f"{vs_base} |")
+            f"{band_cell([r['steady_state_error_m'] for r in runs], inch, 4)} | {effort_cells(runs)} | {vs_base} |")
     return "\n".join(lines) + "\n"
 
 
