@@ -45,7 +45,7 @@ from mmam_common.rig.params import RigParameters, cached_rig_parameters, load_ri
 from mmam_common.rig.stamps import NS_PER_S, s_to_ns
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController
 from mmam_controller.design import LqrWeights
-from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS, build_controller
+from mmam_controller.designs import FREE_PROOF_MASS_DESIGNS
 from mmam_controller.mpc import StrokeAwareController
 from mmam_controller.node_params import design_from_values
 from mmam_controller.reference import Reference, SetpointSchedule
@@ -54,14 +54,14 @@ from mmam_experiments.analysis import compute_metrics
 from mmam_experiments.case import ImpulseCase
 from mmam_experiments.closed_loop import CaseRun, case_values, run_case
 from mmam_experiments.errors import ExperimentError
-from mmam_experiments.simulation import ImpulseRun, plant_options
+from mmam_experiments.simulation import ImpulseRun, plant_options, simulate_impulse
 from mmam_plant_sim.lockstep import ForceSchedule, check_period, make_pulse
 from mmam_plant_sim.node_params import NONLINEARITIES
 from mmam_plant_sim.sensors import Encoder
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["FALLBACKS", "FastLoopUnsupported", "SWEEP_MPC_ITERATIONS", "available", "run_case_fast",
-           "run_sweep_case", "simulate_impulse_fast", "single_threaded_blas", "warm_up"]
+           "run_sweep_case", "compiled_ideal_loop", "simulate_impulse_fast", "single_threaded_blas", "warm_up"]
 
 SWEEP_MPC_ITERATIONS = 200
 """The ``stroke_aware`` QP's budget in sweeps [NNLS iterations], in both loops: the solver's own
@@ -587,62 +587,43 @@ def warm_up(cases: Sequence[ImpulseCase] = ()) -> None:
 
 
 # --------------------------------------------------------------------------- ideal sensing (tuning)
-def simulate_impulse_fast(
-    rig: RigParameters,
-    mode: str,
-    weights: LqrWeights,
-    *,
-    weight_units: str | None = None,
-    impulse_Ns: float = 0.05,
-    strike_time_s: float = 0.5,
-    duration_s: float = 5.0,
-    plant: str = "nonlinear",
-    plant_modes: int = 3,
-    controller: LqrController | None = None,
-    mpc_budget_iterations: int | None = SWEEP_MPC_ITERATIONS,
-) -> ImpulseRun:
-    """:func:`mmam_experiments.simulation.simulate_impulse` on the compiled loop (same arguments,
-    same :class:`~mmam_experiments.simulation.ImpulseRun`); ideal sensors, no estimator.
-
-    ``mpc_budget_iterations`` as for :func:`run_case_fast` (pass the same to
-    ``simulate_impulse`` to compare)."""
-    if not (duration_s > strike_time_s >= 0):
-        raise ValueError(f"duration_s: must exceed strike_time_s >= 0, got {duration_s} and {strike_time_s}")
+def compiled_ideal_loop(rig: RigParameters, controller: LqrController, mode: str, plant: str, plant_modes: int,
+                        n_steps: int, strike_step: int, impulse_Ns: float) -> dict[str, np.ndarray] | None:
+    """The :data:`~mmam_experiments.simulation.IdealLoop` on the compiled kernel: ideal sensors, no
+    estimator; None (counted in :data:`FALLBACKS`) where the case takes a branch the kernel does
+    not implement."""
     period = CONTROL_PERIOD_S
-    ctrl = controller or build_controller(rig, mode, weights, weight_units=weight_units)
-    ctrl.reset()
-    if isinstance(ctrl, StrokeAwareController):
-        ctrl.mpc.settings = dataclasses.replace(ctrl.mpc.settings, budget_iterations=mpc_budget_iterations)
     options = plant_options(plant)
     clamp = mode not in FREE_PROOF_MASS_DESIGNS
     bundle = _plant_bundle(rig, plant_modes, options, clamp, period)
-    n = int(round(duration_s / period)) + 1
-    strike_step = int(round(strike_time_s / period))
-    force = np.zeros(n)
-    if strike_step < n:
+    force = np.zeros(n_steps)
+    if strike_step < n_steps:
         force[strike_step] = impulse_Ns / period
-    zeros = np.zeros(n)
-    ref_on, ref_pos, x_ref, u_ff = _references(ctrl, None, [0] * n)
+    zeros = np.zeros(n_steps)
+    ref_on, ref_pos, x_ref, u_ff = _references(controller, None, [0] * n_steps)
     prepared = _Case(
-        n=n, linear=not options.any, ideal=True, bundle=bundle, options=_options_array(options, rig, clamp),
+        n=n_steps, linear=not options.any, ideal=True, bundle=bundle, options=_options_array(options, rig, clamp),
         rig_f=_rig_array(rig), friction=_friction(options, rig), meters_per_rad=rig.meters_per_motor_rad,
-        rad_per_count=1.0, bias=0.0, lvdt_noise=zeros, accel_noise=zeros, vis_flag=np.zeros(n, np.int64),
-        vis_noise=zeros, force=force, est_f=np.zeros(18), controller=ctrl,
+        rad_per_count=1.0, bias=0.0, lvdt_noise=zeros, accel_noise=zeros, vis_flag=np.zeros(n_steps, np.int64),
+        vis_noise=zeros, force=force, est_f=np.zeros(18), controller=controller,
         ctl_f=np.array([period, 0.0]), ref_on=ref_on, ref_pos=ref_pos, x_ref=x_ref, u_ff=u_ff, exposure_ns=[],
     )
     status, rec = _execute(prepared)
     if status != 0:
-        from mmam_experiments.simulation import simulate_impulse
         FALLBACKS["simulate_impulse: a branch the kernel does not implement"] += 1
-        return simulate_impulse(rig, mode, weights, weight_units=weight_units, impulse_Ns=impulse_Ns,
-                                strike_time_s=strike_time_s, duration_s=duration_s, plant=plant,
-                                plant_modes=plant_modes, controller=ctrl, mpc_budget_iterations=mpc_budget_iterations)
-    t = np.arange(n) * period
-    series = {"t": t, "y": rec[:, 0].copy(), "y_dot": rec[:, 1].copy(), "stroke": rec[:, 2].copy(),
-              "base_position": rec[:, 3].copy(), "coil_voltage": rec[:, 4].copy(), "base_voltage": rec[:, 5].copy(),
-              "coil_demand": rec[:, 10].copy(), "base_demand": rec[:, 11].copy()}
-    metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
-                              series["base_voltage"], strike_step * period, stroke_limit_m=_metrics_stroke_limit())
-    metrics["peak_vm_demand_v"] = float(np.max(np.abs(series["coil_demand"])))
-    metrics["peak_vb_demand_v"] = float(np.max(np.abs(series["base_demand"])))
-    return ImpulseRun(series=series, metrics=metrics)
+        return None
+    columns = {"y": 0, "y_dot": 1, "stroke": 2, "base_position": 3, "coil_voltage": 4, "base_voltage": 5,
+               "coil_demand": 10, "base_demand": 11}
+    return {"t": np.arange(n_steps) * period, **{key: rec[:, column].copy() for key, column in columns.items()}}
+
+
+def simulate_impulse_fast(rig: RigParameters, mode: str, weights: LqrWeights, *,
+                          mpc_budget_iterations: int | None = SWEEP_MPC_ITERATIONS, **options: Any) -> ImpulseRun:
+    """:func:`mmam_experiments.simulation.simulate_impulse` (the same arguments, ``options``, and
+    the same :class:`~mmam_experiments.simulation.ImpulseRun`) on the compiled loop
+    (:func:`compiled_ideal_loop`); ideal sensors, no estimator.
+
+    ``mpc_budget_iterations`` as for :func:`run_case_fast` (pass the same to
+    ``simulate_impulse`` to compare)."""
+    return simulate_impulse(rig, mode, weights, mpc_budget_iterations=mpc_budget_iterations,
+                            loop=compiled_ideal_loop, **options)

@@ -9,6 +9,7 @@ the graph experiment (``impulse_experiment``) runs the real sensor chain.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, TypeAlias
 
 import numpy as np
@@ -22,7 +23,7 @@ from mmam_controller.mpc import StrokeAwareController
 from mmam_experiments.analysis import compute_metrics
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
-__all__ = ["ImpulseRun", "simulate_impulse", "plant_options"]
+__all__ = ["ImpulseRun", "IdealLoop", "simulate_impulse", "plant_options"]
 
 FloatArray: TypeAlias = NDArray[np.float64]
 
@@ -37,6 +38,18 @@ class ImpulseRun:
 
     series: dict[str, FloatArray]
     metrics: dict[str, Any]
+
+
+SERIES_KEYS = ("t", "y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage", "coil_demand",
+               "base_demand")
+"""The keys of :attr:`ImpulseRun.series`, in order."""
+
+IdealLoop: TypeAlias = Callable[[RigParameters, LqrController, str, str, int, int, int, float],
+                                "dict[str, FloatArray] | None"]
+"""A closed loop with ideal sensors at the control period: ``(rig, controller, mode, plant,
+plant_modes, steps, strike_step, impulse_Ns)`` -> the series (:data:`SERIES_KEYS`), or None where
+it cannot run the case (:func:`simulate_impulse` then runs the reference loop). The reference
+is :func:`reference_loop`; the compiled one is ``fast_loop.compiled_ideal_loop``."""
 
 
 def plant_options(plant: str) -> Any:
@@ -61,6 +74,7 @@ def simulate_impulse(
     plant_modes: int = 3,
     controller: LqrController | None = None,
     mpc_budget_iterations: int | None = None,
+    loop: IdealLoop | None = None,
 ) -> ImpulseRun:
     """Strike the tip with ``impulse_Ns`` (one-period force pulse) at ``strike_time_s``
     and run the closed loop for ``duration_s`` at 2 ms.
@@ -82,6 +96,9 @@ def simulate_impulse(
     mpc_budget_iterations : int, optional
         ``stroke_aware``: the QP's budget in NNLS iterations instead of the wall-clock budget
         (``MpcSettings.budget_iterations``).
+    loop : IdealLoop, optional
+        The loop that runs the case (default :func:`reference_loop`, Python); where it returns
+        None, the reference loop runs it.
     """
 
     if not (duration_s > strike_time_s >= 0):
@@ -94,23 +111,34 @@ def simulate_impulse(
     ctrl.reset()
     if mpc_budget_iterations is not None and isinstance(ctrl, StrokeAwareController):
         ctrl.mpc.settings = dataclasses.replace(ctrl.mpc.settings, budget_iterations=mpc_budget_iterations)
-    sim = PlantSimulator(rig, n_modes=plant_modes, options=plant_options(plant),
-                         clamp_proof_mass=mode not in FREE_PROOF_MASS_DESIGNS)
     n_steps = int(round(duration_s / period)) + 1
     strike_step = int(round(strike_time_s / period))
-    pulse = impulse_Ns / period
-    names = ("t", "y", "y_dot", "stroke", "base_position", "coil_voltage", "base_voltage",
-             "coil_demand", "base_demand")
-    data = np.zeros((len(names), n_steps))
-    out = sim.outputs()
-    for k in range(n_steps):
-        step = ctrl.update(Measurement(out.tip_position, out.tip_velocity, out.stroke, out.base_position), period)
-        data[:, k] = (k * period, out.tip_position, out.tip_velocity, out.stroke, out.base_position,
-                      step.coil_voltage, step.base_voltage, step.coil_demand, step.base_demand)
-        out = sim.step(period, step.coil_voltage, step.base_voltage, pulse if k == strike_step else 0.0)
-    series = dict(zip(names, data))
+    series = loop(rig, ctrl, mode, plant, plant_modes, n_steps, strike_step, impulse_Ns) if loop else None
+    if series is None:
+        if loop is not None:
+            ctrl.reset()  # the loop that gave up may have stepped it
+        series = reference_loop(rig, ctrl, mode, plant, plant_modes, n_steps, strike_step, impulse_Ns)
     metrics = compute_metrics(series["t"], series["y"], series["stroke"], series["coil_voltage"],
                               series["base_voltage"], strike_step * period)
     metrics["peak_vm_demand_v"] = float(np.max(np.abs(series["coil_demand"])))
     metrics["peak_vb_demand_v"] = float(np.max(np.abs(series["base_demand"])))
     return ImpulseRun(series=series, metrics=metrics)
+
+
+def reference_loop(rig: RigParameters, controller: LqrController, mode: str, plant: str, plant_modes: int,
+                   n_steps: int, strike_step: int, impulse_Ns: float) -> dict[str, FloatArray]:
+    """The reference :data:`IdealLoop`: ``controller`` around ``PlantSimulator`` at the control
+    period, the strike a one-period force pulse at ``strike_step`` (base designs clamp the proof
+    mass in the plant too)."""
+    period = CONTROL_PERIOD_S
+    sim = PlantSimulator(rig, n_modes=plant_modes, options=plant_options(plant),
+                         clamp_proof_mass=mode not in FREE_PROOF_MASS_DESIGNS)
+    pulse = impulse_Ns / period
+    data = np.zeros((len(SERIES_KEYS), n_steps))
+    out = sim.outputs()
+    for k in range(n_steps):
+        step = controller.update(Measurement(out.tip_position, out.tip_velocity, out.stroke, out.base_position), period)
+        data[:, k] = (k * period, out.tip_position, out.tip_velocity, out.stroke, out.base_position,
+                      step.coil_voltage, step.base_voltage, step.coil_demand, step.base_demand)
+        out = sim.step(period, step.coil_voltage, step.base_voltage, pulse if k == strike_step else 0.0)
+    return dict(zip(SERIES_KEYS, data))

@@ -88,6 +88,27 @@ def test_core_simulation_linear_plant_scales_with_the_impulse(rig):
     assert small.metrics["peak_y_m"] > 0
 
 
+def test_a_loop_that_gives_up_leaves_the_case_to_the_reference_loop(rig):
+    # The compiled loop returns None on a branch it lacks, after it may have stepped the
+    # controller: the reference loop then runs the case from a reset controller.
+    from mmam_experiments.simulation import reference_loop
+
+    calls = []
+
+    def giving_up(rig_, controller, *rest):
+        calls.append(rest)
+        reference_loop(rig_, controller, *rest)  # steps the controller through a whole run
+        return None
+
+    weights = paper_weights("base_integral")
+    ref = simulate_impulse(rig, "base_integral", weights, duration_s=1.0, plant="linear")
+    fell_back = simulate_impulse(rig, "base_integral", weights, duration_s=1.0, plant="linear", loop=giving_up)
+    assert calls == [("base_integral", "linear", 3, 501, 250, 0.05)]
+    assert ref.metrics == fell_back.metrics
+    for key, values in ref.series.items():
+        np.testing.assert_array_equal(fell_back.series[key], values)
+
+
 def test_tuning_objective_penalises_violations(rig):
     ok = {"rms_y_m": 0.001, "peak_stroke_m": 0.5 * rig.stroke_limit, "peak_vm_demand_v": 5.0, "peak_vb_demand_v": 9.0}
     value, feasible = tuning_objective(ok, rig.stroke_limit, 10.0)
