@@ -27,11 +27,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import check_number
 from mmam_controller.design import (
@@ -65,8 +65,6 @@ the discrete design no longer describes it."""
 
 N_DESIGN_MODES = 2
 """Beam modes kept in the design model (Section 6: the third contributes 0.14 %)."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)

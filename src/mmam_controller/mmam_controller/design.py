@@ -19,13 +19,14 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeAlias, cast
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg
 import yaml
 from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import default_config_dir
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError, check_number
@@ -61,8 +62,6 @@ WEIGHT_NAMES = ("q1", "q2", "q3", "q4", "r1", "r2")
 WEIGHT_UNITS = ("paper", "si")
 """Units the weights apply to: ``paper`` = outputs in inches and in/s (integral in in*s),
 voltages in V (the paper's model was in inches); ``si`` = metres, m/s, m*s, V."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 # Eigenvalues with modulus at or above this are "unstable or marginal" for the PBH tests.
 _MARGINAL_MODULUS = 1.0 - 1e-9

@@ -32,11 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_controller.design import ControllerGain, augment_with_integral
 
 __all__ = ["InputMargins", "design_margins", "input_gain_margins", "loop_margins"]
-
-FloatArray = NDArray[np.float64]
 
 MAX_FACTOR = 100.0
 """Largest gain factor searched (40 dB): a margin there means "at least 40 dB"."""

@@ -35,13 +35,12 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from typing import TypeAlias
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_controller.controller import LqrController
 from mmam_controller.design import ControllerGain, DesignError, LqrWeights, augment_with_integral, weight_matrices
 from mmam_controller.observer import ObserverGain
@@ -53,8 +52,6 @@ __all__ = [
     "StrokeAwareMpc",
     "StrokeAwareController",
 ]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 TIMING_EVERY = 500
 """Steps between two solve-time lines in the controller's status (1 s at 2 ms)."""

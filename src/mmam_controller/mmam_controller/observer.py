@@ -17,14 +17,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import TypeAlias, cast
+from typing import cast
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_controller.design import DesignError, DesignPlant, solve_lqr
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 __all__ = [
     "DEFAULT_MEASUREMENT_STD",

@@ -23,16 +23,13 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import math
-from typing import TypeAlias
 
 import numpy as np
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_controller.design import DesignError, DesignPlant
 
 __all__ = ["Reference", "ZERO_REFERENCE", "ReferenceModel", "SetpointError", "SetpointSchedule", "check_setpoint"]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 MODEL_TOLERANCE = 1e-9
 """Largest residual of the steady-state equations on the design model, relative to the

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import NDArray
+
+from mmam_common.rig.arrays import FloatArray
 
 __all__ = [
     "PeriodicSteadyState",
@@ -26,8 +27,6 @@ __all__ = [
     "time_update",
     "transition",
 ]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 def transition(dt: float) -> tuple[FloatArray, FloatArray]:
     """``F`` (2x2) and ``G`` (2,) of Eq. 22 for a step of ``dt`` [s]."""

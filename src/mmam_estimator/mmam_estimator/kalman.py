@@ -36,11 +36,11 @@ import bisect
 import dataclasses
 import math
 from collections import deque
-from typing import Any, NamedTuple, TypeAlias, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.stamps import NS_PER_S
 from mmam_estimator.config import KalmanConfig, validate_kalman_config
 from mmam_estimator.equations import periodic_steady_state
@@ -54,8 +54,6 @@ __all__ = [
     "MultirateKalman",
     "VisionResult",
 ]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 REJECT_REASONS = (

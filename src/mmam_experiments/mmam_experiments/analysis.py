@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from mmam_bag.reader import read_messages
 from mmam_common.cli import print_json
 from mmam_common.plotting import pyplot
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_common.ros import topics
@@ -77,8 +78,6 @@ BAG_TOPICS = {
     "accel": topics.SENSOR_ACCEL,
 }
 """The topics the analysis reads from a bag, by role."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 Series: TypeAlias = dict[str, NDArray[Any]]
 """Named sample arrays of one run: float series, plus counters (``watchdog_steps``) and flags."""

@@ -13,8 +13,8 @@ from collections.abc import Callable
 from typing import Any, TypeAlias
 
 import numpy as np
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_controller.controller import CONTROL_PERIOD_S, LqrController, Measurement
 from mmam_controller.design import LqrWeights, with_units
@@ -24,8 +24,6 @@ from mmam_experiments.analysis import compute_metrics
 from mmam_plant_sim.simulator import NonlinearOptions, PlantSimulator
 
 __all__ = ["ImpulseRun", "IdealLoop", "simulate_impulse", "plant_options"]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)

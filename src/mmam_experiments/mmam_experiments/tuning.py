@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
 import scipy.optimize
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_controller.design import DesignError, LqrWeights, paper_weights, with_units
 from mmam_experiments.fast_loop import simulate_impulse_fast, single_threaded_blas
@@ -38,8 +38,6 @@ FREE_WEIGHTS = {
     "mmam": ("q2", "q3", "q4", "r1", "r2"),
 }
 """Weights the optimiser moves, per mode (the others keep their initial values)."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 _PENALTY = 10.0
 _LOG_BOUNDS = (-8.0, 8.0)

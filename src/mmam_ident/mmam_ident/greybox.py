@@ -16,12 +16,11 @@ Uncertainties come from the Jacobian of the residuals (the same delta method as 
 
 from __future__ import annotations
 
-from typing import TypeAlias
-
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy import optimize
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import ParameterError, renamed_keywords
 from mmam_ident.models import IdentificationError, check_record
@@ -46,8 +45,6 @@ STRUCTURES = {"actuator": ("fixed_mount", "slide_held"), "base": ("rig",)}
 A bag carries no hint of the mount; ``identify`` fits each and keeps the one the data support."""
 
 _CHANNELS = {"actuator": ("V_m", "s"), "base": ("V_b", "X")}
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 def _rig_with(rig: RigParameters, experiment: str, values: dict[str, float]) -> RigParameters:

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 
 __all__ = [
@@ -54,8 +55,6 @@ __all__ = [
 ]
 
 MODEL_KINDS = ("arx", "armax", "oe")
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 _ResidualAndJacobian: TypeAlias = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 """theta -> (residuals, Jacobian of the residuals) of a prediction-error problem."""

@@ -38,13 +38,13 @@ import math
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
 import yaml
-from numpy.typing import NDArray
 from scipy import linalg, signal
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_common.rig.units import from_si
 from mmam_ident.models import IdentificationError, PolynomialModel
@@ -71,8 +71,6 @@ IDENTIFIED_ENTRIES: dict[str, tuple[str, str]] = {
     "B2": ("choices", "B2"),
 }
 """Rig-file section and key of every parameter this module can identify."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)

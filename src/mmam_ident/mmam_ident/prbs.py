@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.validation import renamed_keywords
 
 __all__ = ["PRIMITIVE_TAPS", "PrbsDesign", "PrbsSignal", "design_for_rise_time", "mls", "order_for_length"]
 
-FloatArray: TypeAlias = NDArray[np.float64]
 BitArray: TypeAlias = NDArray[np.uint8]
 
 PRIMITIVE_TAPS: dict[int, tuple[int, ...]] = {

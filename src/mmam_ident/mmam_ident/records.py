@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import TypeAlias
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from mmam_bag.reader import BagError, read_arrays
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 from mmam_common.ros import topics
 from mmam_ident.models import IdentificationError
@@ -55,8 +55,6 @@ DEFAULT_FIELDS: dict[str, dict[str, str]] = {
     },
 }
 """Field taken from a topic when its spec names none, per experiment."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)

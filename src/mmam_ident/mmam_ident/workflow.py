@@ -13,12 +13,13 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from mmam_common.plotting import pyplot
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import RenamedAttribute, renamed_keywords
 from mmam_ident.greybox import FREE_PARAMETERS, STRUCTURES, refine_on_rig_model, simulate_rig_model
@@ -54,8 +55,6 @@ below it (the bench bag through the slide-held model: 49 % against 98 %)."""
 
 _TITLES = {"actuator": "MMAM actuator", "base": "slide base mechanism"}
 _OUTPUT_LABELS = {"actuator": "proof-mass stroke [mm]", "base": "slide position X [mm]"}
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TypeAlias, cast
+from typing import cast
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.errors import PlantError
 
@@ -27,8 +28,6 @@ MAX_MODES = 20
 """Largest number of modes :func:`solve_modes` accepts (beta*L ~ 60: cosh stays finite)."""
 
 _QUADRATURE_POINTS_PER_MODE = 48
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 def frequency_equation(beta_l: ArrayLike, mass_ratio: float) -> FloatArray:

@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import TypeAlias, cast
+from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.linalg import null_space
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.model import GeneralizedModel, zoh_matrices
 
 __all__ = ["EVENT_TOLERANCE_M", "REST_VELOCITY_MPS", "ConstraintSet", "ConstraintState"]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 EVENT_TOLERANCE_M = 1e-12
 """How far past an end stop or the end of the chain play a coordinate must be for an impact [m].

@@ -23,20 +23,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, TypeAlias
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_plant_sim.beam import BeamModes, solve_modes
 from mmam_plant_sim.errors import PlantError
 
 if TYPE_CHECKING:
     import control
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 __all__ = [
     "GeneralizedModel",

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TypeAlias, cast
+from typing import cast
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters
 from mmam_common.rig.validation import check_number, renamed_keywords
 from mmam_plant_sim.beam import BeamModes
@@ -43,8 +44,6 @@ from mmam_plant_sim.model import (
 )
 
 __all__ = ["EVENT_TOLERANCE_M", "NonlinearOptions", "PlantOutputs", "PlantSimulator", "BatchPlantSimulator"]
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 @dataclasses.dataclass(frozen=True)
 class NonlinearOptions:

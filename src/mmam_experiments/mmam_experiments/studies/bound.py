@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, TypeAlias
+from typing import Any
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import RigParameters, load_rig_parameters
 from mmam_controller.controller import CONTROL_PERIOD_S
 from mmam_controller.design import with_units
@@ -60,9 +60,6 @@ __all__ = [
     "lqr_on_bound_plant",
     "ensemble_bounds",
 ]
-
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 
 BOUND_PLANTS = ("mmam", "clamped")

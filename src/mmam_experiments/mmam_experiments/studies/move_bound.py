@@ -30,13 +30,12 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import BoundProblem, voltage_rows
 
 __all__ = ["MoveBound", "move_tolerance_m", "move_feasibility", "solve_move_bound", "CERTIFICATE_TOLERANCE",
            "INCH_M", "TOLERANCE_FRACTION", "TOLERANCE_FLOOR_M"]
-
-FloatArray = NDArray[np.float64]
 
 INCH_M = 0.0254
 TOLERANCE_FRACTION = 0.02

@@ -34,11 +34,10 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 from scipy.signal import lfilter
 
+from mmam_common.rig.arrays import FloatArray
 from mmam_experiments.errors import ExperimentError
 
 __all__ = ["MovePlan", "plan_move", "DEFAULT_VOLTAGE_FRACTION", "DEFAULT_CORNER_S"]
-
-FloatArray = NDArray[np.float64]
 
 DEFAULT_VOLTAGE_FRACTION = 0.8
 """The plan's share of the base amplifier's limit (module docstring)."""
