@@ -35,7 +35,7 @@ from mmam_bag.typestore import get_typestore
 from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 
 PARAMS = (
@@ -209,9 +209,7 @@ def _ack_class(topic: str) -> type:
     return message_class(msgtype)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
-    return spin_node(lambda: PlayerNode(), args)
+main = node_script(PlayerNode, "player")
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 
 PARAMS = (
@@ -146,9 +146,7 @@ class RecorderNode(Node):
             print(f"recorder: closed {self.writer.path}: {self.writer.message_count()} messages", file=sys.stderr)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the node (``spin_node`` also treats a SIGINT that races the wait set as a clean exit)."""
-    return spin_node(lambda: RecorderNode(), args)
+main = node_script(RecorderNode, "recorder")
 
 
 if __name__ == "__main__":

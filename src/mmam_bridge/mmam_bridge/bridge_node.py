@@ -42,7 +42,7 @@ from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.ros import qos, services, topics
 from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, EStop, LvdtStroke, TipAcceleration, VisionPosition
 
@@ -346,9 +346,7 @@ class BridgeNode(ManagedRigNode):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``bridge``."""
-    return spin_node(lambda: BridgeNode(), args)
+main = node_script(BridgeNode, "bridge")
 
 
 if __name__ == "__main__":

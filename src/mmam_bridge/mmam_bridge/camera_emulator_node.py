@@ -27,7 +27,7 @@ from mmam_bridge.transport import Transport, UdpTransport
 from mmam_common.rig.stamps import set_stamp
 from mmam_common.ros import qos, topics
 from mmam_common.ros.endpoint_reporter import EndpointReporter
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 
 
@@ -91,9 +91,7 @@ class CameraEmulatorNode(Node):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``camera_emulator``."""
-    return spin_node(lambda: CameraEmulatorNode(), args)
+main = node_script(CameraEmulatorNode, "camera_emulator")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from mmam_common.rig.plausibility import FRAMES
 from mmam_common.ros import qos, topics
 from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 from mmam_msgs.msg import VisionPosition
 
@@ -63,9 +63,7 @@ class CameraVisionNode(Node):
         self._pub.publish(msg)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``camera_vision``."""
-    return spin_node(lambda: CameraVisionNode(), args)
+main = node_script(CameraVisionNode, "camera_vision")
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read, on_change
 from mmam_controller.controller import ControlStep
 from mmam_controller.inputs import INPUT_KINDS, FreshnessWatchdog, LockstepInputs
@@ -324,9 +324,7 @@ class ControllerNode(Node):
         return self._status_pub.get_subscription_count() > 0
 
 
-def main(args: list[str] | None = None) -> int:
-    """Entry point ``controller``."""
-    return spin_node(lambda: ControllerNode(), args)
+main = node_script(ControllerNode, "controller")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_estimator.core import (  # noqa: F401  (re-exported: the node's parameters)
     ESTIMATOR_PARAMS,
@@ -194,9 +194,7 @@ class EstimatorNode(Node):
         self.diagnostics_pub.publish(array)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``estimator``."""
-    return spin_node(lambda: EstimatorNode(), args)
+main = node_script(EstimatorNode, "estimator")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from mmam_common.rig.validation import ParameterError, ParamSpec
 from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 from mmam_ident.prbs import PrbsSignal
 
@@ -196,9 +196,7 @@ class PrbsNode(Node):
         self.context.try_shutdown()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``prbs``."""
-    return spin_node(lambda: PrbsNode(), args)
+main = node_script(PrbsNode, "prbs")
 
 
 if __name__ == "__main__":

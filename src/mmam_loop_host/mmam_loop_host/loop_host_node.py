@@ -65,7 +65,7 @@ from mmam_common.rig.stamps import set_stamp, stamp_to_ns
 from mmam_common.rig.validation import ParameterError, validate_values
 from mmam_common.ros import qos, services, topics
 from mmam_common.ros.endpoint_reporter import EndpointReporter
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import declare_and_read
 from mmam_common.ros.runtime import settle_garbage_collector
 from mmam_controller.node_params import DESIGN_PARAMS
@@ -522,9 +522,7 @@ class LoopHostNode(ManagedRigNode):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``loop_host``."""
-    return spin_node(lambda: LoopHostNode(), args)
+main = node_script(LoopHostNode, "loop_host")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from mmam_common.ros import topics
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_msgs.msg import PlantState, TipAcceleration
 from mmam_plant_sim.node_params import ACCEL_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import Accelerometer, PeriodMeanAcceleration
@@ -62,9 +62,7 @@ class AccelerometerNode(TruthSensorNode):
         self._publish(msg)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``accelerometer``."""
-    return spin_node(lambda: AccelerometerNode(), args)
+main = node_script(AccelerometerNode, "accelerometer")
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import EndpointReporter
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import ControllerStatus, PlantState, VisionPosition
 from mmam_plant_sim.beam_view import BeamView, MarkerSpec, StampDecimator, cdr_header_stamp_ns
@@ -157,9 +157,7 @@ class BeamViewNode(Node):
             self._publish("vision", self.view.vision_markers(t_ns, sample.position, sample.valid))
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``beam_view``."""
-    return spin_node(lambda: BeamViewNode(), args)
+main = node_script(BeamViewNode, "beam_view")
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from mmam_common.ros import qos, topics
 from mmam_common.ros.clock_guard import guard_clock
 from mmam_common.ros.endpoint_reporter import ReadinessMonitor
 from mmam_common.ros.log_throttle import ThrottledLog
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_common.ros.readiness import parse_node_list, unmatched_endpoints
 from mmam_common.ros.ros_params import apply_or_refuse, declare_and_read
 from mmam_msgs.msg import ActuatorCommand, BaseEncoder, ExternalForce, LvdtStroke, PlantState
@@ -398,9 +398,7 @@ class PlantNode(Node):
         self.context.try_shutdown()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``plant``."""
-    return spin_node(lambda: PlantNode(), args)
+main = node_script(PlantNode, "plant")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from typing import Any
 
 from mmam_common.rig.stamps import s_to_ns, set_stamp
 from mmam_common.ros import topics
-from mmam_common.ros.node_main import spin_node
+from mmam_common.ros.node_main import node_script
 from mmam_msgs.msg import PlantState, VisionPosition
 from mmam_plant_sim.node_params import VISION_PARAMS  # noqa: F401 (re-exported)
 from mmam_plant_sim.sensors import VisionCamera
@@ -53,9 +53,7 @@ class VisionNode(TruthSensorNode):
             self._publish(msg)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``vision``."""
-    return spin_node(lambda: VisionNode(), args)
+main = node_script(VisionNode, "vision")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
@@ -40,6 +41,23 @@ def spin_node(
     One node: :func:`spin_nodes` with one factory (see there).
     """
     return spin_nodes([factory], args, executor_factory=executor_factory)
+
+
+class NodeScript(Protocol):
+    """A node module's ``main``: ``main(args=None)`` -> the exit code."""
+
+    def __call__(self, args: list[str] | None = None) -> int: ...
+
+
+def node_script(factory: Callable[[], Node], name: str) -> NodeScript:
+    """The ``main`` of a node module: the console script ``name``, which spins the node that
+    ``factory`` (its class) builds (:func:`spin_node`) and returns the exit code."""
+
+    def main(args: list[str] | None = None) -> int:
+        return spin_node(factory, args)
+
+    main.__doc__ = f"Console script ``{name}``: :func:`mmam_common.ros.node_main.spin_node` of one node."
+    return main
 
 
 def spin_nodes(
