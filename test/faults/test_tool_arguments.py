@@ -94,7 +94,9 @@ def test_every_json_tool_is_listed():
     with_json = set()
     for path in sources:
         text = path.read_text(encoding="utf-8")
-        if re.search(r"add_argument\(\s*\"--json\"", text) or ("print_json(" in text and path.name != "cli.py"):
+        declared = re.search(r"add_argument\(\s*\"--json\"", text) or re.search(r'add_standard_options\([^)]*"json"', text)
+        # cli.py and analysis.py print the tools' JSON (print_json, print_table_report): not tools
+        if declared or ("print_json(" in text and path.name not in ("cli.py", "analysis.py")):
             with_json.add(path)
     listed = {ROOT / m if m.endswith(".py") else None for m in TOOLS.values()} - {None}
     for name in TOOLS.values():
@@ -104,7 +106,8 @@ def test_every_json_tool_is_listed():
     for path in with_json:
         text = path.read_text(encoding="utf-8")
         assert "print(json.dumps" not in text, f"{path}: prints JSON without mmam_common.cli.print_json"
-        assert "print_json(" in text, f"{path}: --json output not through mmam_common.cli.print_json"
+        assert "print_json(" in text or "print_table_report(" in text, (
+            f"{path}: --json output not through mmam_common.cli.print_json (or analysis.print_table_report)")
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
