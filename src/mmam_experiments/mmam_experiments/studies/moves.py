@@ -48,7 +48,7 @@ from mmam_common.rig.units import INCH_M
 from mmam_controller.design import LqrWeights, paper_weights
 from mmam_controller.designs import MOVE_WEIGHTS, build_controller, default_weights
 from mmam_controller.reference import Reference, check_setpoint
-from mmam_experiments.analysis import band_cell, median_band
+from mmam_experiments.analysis import band_cell, effort_cells, median_band
 from mmam_experiments.case import ImpulseCase
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.fast_loop import run_sweep_case, warm_up
@@ -57,7 +57,7 @@ from mmam_experiments.studies.ensemble import CaseSample, Variant, parallel_map,
 from mmam_experiments.studies.input_shaping import Shaper, design_shaper, residual_vibration, shape
 from mmam_experiments.studies.move_bound import move_tolerance_m, solve_move_bound
 from mmam_experiments.studies.move_plan import MovePlan, plan_move
-from mmam_experiments.studies.pareto import FREE, design_checks
+from mmam_experiments.studies.pareto import design_checks, perturbed_weights, sampled_weights
 from mmam_plant_sim.model import rigid_slide
 
 __all__ = ["DISTANCES_IN", "RUN_S", "RESIDUAL_S", "MoveDesign", "DESIGNS", "ROBUSTNESS_ERRORS", "move_metrics",
@@ -399,14 +399,10 @@ def move_table(runs: MoveRuns, bound_s: Mapping[str, float]) -> str:
         for dist, metrics in per.items():
             times = [m["move_time_s"] for m in metrics]
             ratio = f"{np.median(times) / bound_s[dist]:.2f}" if dist in bound_s else "–"
-            contacts = [int(m["end_stop_steps"]) for m in metrics]
             lines.append(
                 f"| {label} | {dist} | {band_cell(times, digits=2)} | "
                 f"{sum(bool(m['arrived']) for m in metrics)}/{len(metrics)} | "
-                f"{ratio} | {band_cell([m['residual_m'] for m in metrics], inch, 4)} | "
-                f"{band_cell([m['peak_stroke_m'] for m in metrics], inch)} | "
-                f"{band_cell([m['peak_vm_v'] for m in metrics], digits=2)} | "
-                f"{band_cell([m['peak_vb_v'] for m in metrics], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)} |")
+                f"{ratio} | {band_cell([m['residual_m'] for m in metrics], inch, 4)} | {effort_cells(metrics)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -568,22 +564,17 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
     rig = load_rig_parameters()
     rng = np.random.default_rng([seed, 26])
     ranges = {"q2": (-3.0, 1.0), "q3": (-4.0, 0.0), "q4": (-2.0, 1.0), "r1": (-3.0, 1.5), "r2": (-6.0, -3.0)}
-    pool = [MoveCandidate("current", MOVE_WEIGHTS)]
-    for i in range(n_candidates):
-        if i % 2 == 0:
-            values = {k: float(10.0 ** rng.uniform(*ranges[k])) for k in FREE}
-        else:
-            values = {k: float(getattr(MOVE_WEIGHTS, k) * 10.0 ** rng.normal(0.0, 0.3)) for k in FREE}
-        pool.append(MoveCandidate(f"c{i:03d}", LqrWeights.of({"q1": 1.0, **values})))
+    pool = [MoveCandidate("current", MOVE_WEIGHTS),
+            *(MoveCandidate(f"c{i:03d}", w) for i, w in enumerate(sampled_weights(rng, n_candidates, ranges,
+                                                                                 MOVE_WEIGHTS, 0.3)))]
     samples = sample_cases(n_cases, seed)
     distance_m = float(TUNE_DISTANCE_IN) * INCH_M
     evaluated: list[MoveCandidate] = []
     for generation in range(generations + 1):
         if generation:
             front = move_front(evaluated)
-            pool = [MoveCandidate(f"g{generation}c{i:03d}", LqrWeights.of({"q1": 1.0, **{
-                k: float(getattr(front[i % len(front)].weights, k) * 10.0 ** rng.normal(0.0, 0.2)) for k in FREE}}))
-                    for i in range(n_candidates if front else 0)]
+            children = perturbed_weights(rng, [c.weights for c in front], n_candidates, 0.2)
+            pool = [MoveCandidate(f"g{generation}c{i:03d}", w) for i, w in enumerate(children)]
         runnable = []
         for c in pool:
             c.reason = design_checks(rig, c.weights)[2]
