@@ -11,7 +11,7 @@ import pytest
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_controller.design import DesignError, paper_weights
-from mmam_experiments.analysis import AnalysisError, compute_metrics
+from mmam_experiments.analysis import AnalysisError, compute_metrics, print_table_report
 from mmam_experiments.runners.impulse_experiment import REPORT_KEYS, main
 from mmam_experiments.simulation import simulate_impulse
 from mmam_experiments.tuning import tune_weights, tuning_objective
@@ -86,6 +86,27 @@ def test_core_simulation_linear_plant_scales_with_the_impulse(rig):
     np.testing.assert_allclose(double.series["y"], 2 * small.series["y"], rtol=1e-9, atol=1e-15)
     assert double.metrics["rms_y_m"] == pytest.approx(2 * small.metrics["rms_y_m"], rel=1e-9)
     assert small.metrics["peak_y_m"] > 0
+
+
+def test_a_loop_that_gives_up_leaves_the_case_to_the_reference_loop(rig):
+    # The compiled loop returns None on a branch it lacks, after it may have stepped the
+    # controller: the reference loop then runs the case from a reset controller.
+    from mmam_experiments.simulation import reference_loop
+
+    calls = []
+
+    def giving_up(rig_, controller, *rest):
+        calls.append(rest)
+        reference_loop(rig_, controller, *rest)  # steps the controller through a whole run
+        return None
+
+    weights = paper_weights("base_integral")
+    ref = simulate_impulse(rig, "base_integral", weights, duration_s=1.0, plant="linear")
+    fell_back = simulate_impulse(rig, "base_integral", weights, duration_s=1.0, plant="linear", loop=giving_up)
+    assert calls == [("base_integral", "linear", 3, 501, 250, 0.05)]
+    assert ref.metrics == fell_back.metrics
+    for key, values in ref.series.items():
+        np.testing.assert_array_equal(fell_back.series[key], values)
 
 
 def test_tuning_objective_penalises_violations(rig):
@@ -168,3 +189,15 @@ def test_series_aligns_by_stamp_and_keeps_estimates_and_valid_vision(tmp_path):
     np.testing.assert_allclose(series["vision_y"], [0.01])  # the dropout is not plotted
     [figure] = plot_run(series, tmp_path)
     assert (tmp_path / "impulse_response.png").stat().st_size > 0 and figure.endswith(".png")
+
+
+def test_a_table_tools_output_is_the_text_and_figure_or_one_json_object(tmp_path, capsys):
+    figure, markdown = tmp_path / "t.png", tmp_path / "t.md"
+    assert print_table_report("| a |\n", figure, markdown=str(markdown)) == 0
+    assert capsys.readouterr().out == f"| a |\nfigure: {figure}\n" and markdown.read_text() == "| a |\n"
+    assert print_table_report("| a |\n", figure, document={"n": 2}, prog="t") == 0
+    assert json.loads(capsys.readouterr().out) == {"n": 2, "figure": str(figure)}
+    assert print_table_report("| a |\n", figure, document={"rms": math.nan}, prog="t") == 1
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("error: t: ")
+
