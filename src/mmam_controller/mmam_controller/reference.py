@@ -10,7 +10,12 @@ there (docs/controller.md, "Reference input"):
 * moving at ``y_ref_dot``: the same shape translating, ``x_ref += y_ref_dot e_Xdot``; the
   slide's viscous damping (back-EMF included) needs the base voltage ``u_ff`` that solves
   ``B u_ff = T y_ref_dot e_X - (A - I) y_ref_dot e_Xdot`` (exact for the zero-order hold: a
-  constant voltage and a uniform translation solve the continuous model exactly).
+  constant voltage and a uniform translation solve the continuous model exactly);
+* a *planned* step of a trajectory (two-degree-of-freedom tracking): the whole design state
+  ``x*(k)`` and the inputs ``u*(k)`` of a trajectory planned on the design model itself
+  (``x*(k+1) = A x*(k) + B u*(k)``; the move experiment's time-optimal feed-forward,
+  ``mmam_experiments.studies.move_trajectory``), carried by the :class:`Reference` of the step:
+  ``x_ref = x*(k)``, ``u_ff = u*(k)``, and ``y_ref = C_y x*(k)`` for the integral.
 
 :class:`ReferenceModel` derives ``N_x`` (state per metre), ``M_x`` (state per m/s) and ``N_u``
 (volts per m/s) from a :class:`~mmam_controller.design.DesignPlant` and checks each of the
@@ -23,6 +28,7 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import TypeAlias
 
 import numpy as np
@@ -54,22 +60,30 @@ class Reference:
         ``y_ref`` [m], absolute tip position.
     rate_mps : float
         ``y_ref_dot`` [m/s] (0: a setpoint to hold).
+    state : tuple of float, optional
+        A planned step's design state ``x*(k)`` (design model's state order and units); None:
+        ``x_ref`` from the position and rate (module docstring).
+    feed_forward_v : tuple of float, optional
+        A planned step's inputs ``u*(k)`` [V] (design model's input order); None: ``N_u y_ref_dot``.
     """
 
     position_m: float = 0.0
     rate_mps: float = 0.0
+    state: tuple[float, ...] | None = None
+    feed_forward_v: tuple[float, ...] | None = None
 
     @property
     def is_zero(self) -> bool:
-        """Both 0: the regulator of the paper, computed exactly as without a reference."""
-        return self.position_m == 0.0 and self.rate_mps == 0.0
+        """All 0 and nothing planned: the regulator of the paper, computed exactly as without a reference."""
+        return self.position_m == 0.0 and self.rate_mps == 0.0 and self.state is None and self.feed_forward_v is None
 
 
 ZERO_REFERENCE = Reference()
 """No setpoint received: the tip regulated to 0 (the paper's experiment)."""
 
 
-def check_setpoint(position_m: float, rate_mps: float, *, travel_m: float, max_rate_mps: float = math.inf) -> Reference:
+def check_setpoint(position_m: float, rate_mps: float, *, travel_m: float, max_rate_mps: float = math.inf,
+                   state: Sequence[float] | None = None, feed_forward_v: Sequence[float] | None = None) -> Reference:
     """The :class:`Reference` of a received setpoint, or :class:`SetpointError` saying why not.
 
     Parameters
@@ -83,8 +97,20 @@ def check_setpoint(position_m: float, rate_mps: float, *, travel_m: float, max_r
         The slide's half-travel [m] (rig file ``sensors.slide_travel``).
     max_rate_mps : float
         Largest rate accepted [m/s] (the node: the plausible tip velocity of the rig).
+    state, feed_forward_v : sequence of float, optional
+        A planned step's ``x*(k)`` and ``u*(k)`` (:class:`Reference`); each entry finite (their
+        lengths are checked against the design model when the controller uses them).
     """
-    for name, value in (("position", position_m), ("velocity", rate_mps)):
+    values = [("position", position_m), ("velocity", rate_mps)]
+    planned: dict[str, tuple[float, ...] | None] = {"state": None, "feed_forward_v": None}
+    for key, seq in (("state", state), ("feed_forward_v", feed_forward_v)):
+        if seq is not None:
+            entries = tuple(seq)
+            if not entries:
+                raise SetpointError(f"setpoint refused: {key} is empty")
+            values += [(f"{key}[{i}]", v) for i, v in enumerate(entries)]
+            planned[key] = tuple(float(v) for v in entries if not isinstance(v, bool) and isinstance(v, (int, float)))
+    for name, value in values:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise SetpointError(f"setpoint refused: {name} {value!r} is not a finite number")
     if abs(position_m) > travel_m:
@@ -92,7 +118,7 @@ def check_setpoint(position_m: float, rate_mps: float, *, travel_m: float, max_r
                             f"+/-{travel_m:.6g} m")
     if abs(rate_mps) > max_rate_mps:
         raise SetpointError(f"setpoint refused: velocity {rate_mps:.6g} m/s is beyond +/-{max_rate_mps:.6g} m/s")
-    return Reference(float(position_m), float(rate_mps))
+    return Reference(float(position_m), float(rate_mps), planned["state"], planned["feed_forward_v"])
 
 
 class ReferenceModel:
@@ -135,12 +161,34 @@ class ReferenceModel:
         self.N_u: FloatArray = np.asarray(n_u, dtype=float)
 
     def state(self, reference: Reference) -> FloatArray:
-        """``x_ref`` [design state units] of ``reference``."""
+        """``x_ref`` [design state units] of ``reference`` (a planned step: its ``state``).
+
+        Raises
+        ------
+        SetpointError
+            If a planned state has not the model's number of states.
+        """
+        if reference.state is not None:
+            return self._planned("state", reference.state, self.N_x.size)
         return np.asarray(self.N_x * reference.position_m + self.M_x * reference.rate_mps, dtype=float)
 
     def feed_forward(self, reference: Reference) -> FloatArray:
-        """``u_ff`` [V] in the model's input order."""
+        """``u_ff`` [V] in the model's input order (a planned step: its ``feed_forward_v``).
+
+        Raises
+        ------
+        SetpointError
+            If a planned feed-forward has not the model's number of inputs.
+        """
+        if reference.feed_forward_v is not None:
+            return self._planned("feed_forward_v", reference.feed_forward_v, self.N_u.size)
         return np.asarray(self.N_u * reference.rate_mps, dtype=float)
+
+    @staticmethod
+    def _planned(name: str, values: tuple[float, ...], size: int) -> FloatArray:
+        if len(values) != size:
+            raise SetpointError(f"setpoint refused: {name} has {len(values)} entries, the design model {size}")
+        return np.asarray(values, dtype=float)
 
 
 MAX_PENDING_SETPOINTS = 100_000

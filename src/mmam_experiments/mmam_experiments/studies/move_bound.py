@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import BoundProblem, voltage_rows
 
-__all__ = ["MoveBound", "move_tolerance_m", "move_feasibility", "solve_move_bound", "CERTIFICATE_TOLERANCE",
+__all__ = ["MoveBound", "move_tolerance_m", "move_feasibility", "earliest_arrival", "solve_move_bound", "CERTIFICATE_TOLERANCE",
            "INCH_M", "TOLERANCE_FRACTION", "TOLERANCE_FLOOR_M"]
 
 FloatArray = NDArray[np.float64]
@@ -102,8 +102,11 @@ class MoveBound:
 
 
 def _problem_matrices(problem: BoundProblem, n_steps: int, arrive: int, distance_m: float,
-                      tolerance_m: float) -> tuple[sp.csc_matrix, FloatArray, list[Any], int]:
-    """Clarabel's ``A x + s = b`` of the feasibility LP: v = [u_0, z_1, ..., u_{N-1}, z_N]."""
+                      tolerance_m: float, terminal: FloatArray | None = None, slew_v: FloatArray | None = None
+                      ) -> tuple[sp.csc_matrix, FloatArray, list[Any], int]:
+    """Clarabel's ``A x + s = b`` of the feasibility LP: v = [u_0, z_1, ..., u_{N-1}, z_N];
+    ``terminal`` [state units]: also ``x_N = terminal`` (equality rows); ``slew_v`` [V per
+    step, per input]: also ``|u_k - u_{k-1}| <= slew_v`` from ``u_{-1} = 0`` to ``u_N = 0``."""
     import clarabel
 
     n, m = problem.B.shape
@@ -114,6 +117,11 @@ def _problem_matrices(problem: BoundProblem, n_steps: int, arrive: int, distance
           + sp.kron(sp.eye(n_steps, k=-1), sp.csc_matrix(sub))).tocsc()
     rows: list[sp.spmatrix] = [eq]
     rhs: list[FloatArray] = [np.zeros(n_steps * n)]
+    n_eq = n_steps * n
+    if terminal is not None:
+        rows.append(sp.hstack([sp.csc_matrix((n, n_steps * blk - n)), sp.identity(n)], format="csc"))
+        rhs.append(np.asarray(terminal, dtype=float) / _SCALE_M)
+        n_eq += n
     # Per block: +-inputs, +-stroke; from block `arrive` on (z_{k+1}, k + 1 >= arrive): the band.
     g_rows: list[NDArray[np.float64]] = []
     h_blk: list[float] = []
@@ -132,22 +140,32 @@ def _problem_matrices(problem: BoundProblem, n_steps: int, arrive: int, distance
     rows.append(sp.kron(selector, sp.csc_matrix(band), format="csc"))
     rhs.append(np.tile([(distance_m + tolerance_m) / _SCALE_M, -(distance_m - tolerance_m) / _SCALE_M],
                        band_blocks))
+    if slew_v is not None:
+        pick = sp.kron(sp.identity(n_steps), sp.csc_matrix(np.hstack([np.eye(m), np.zeros((m, n))])))
+        steps = sp.vstack([sp.identity(n_steps) - sp.eye(n_steps, k=-1),  # u_k - u_{k-1}, u_{-1} = 0
+                           sp.csc_matrix(([-1.0], ([0], [n_steps - 1])), shape=(1, n_steps))])  # 0 - u_{N-1}
+        change = (sp.kron(steps, sp.identity(m)) @ pick).tocsc()
+        limit = np.tile(np.asarray(slew_v, dtype=float), n_steps + 1)
+        rows += [change, -change]
+        rhs += [limit, limit]
     a = sp.vstack(rows, format="csc")
     b = np.concatenate(rhs)
-    cones = [clarabel.ZeroConeT(n_steps * n), clarabel.NonnegativeConeT(a.shape[0] - n_steps * n)]
-    return a, b, cones, n_steps * n
+    cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(a.shape[0] - n_eq)]
+    return a, b, cones, n_eq
 
 
 def move_feasibility(problem: BoundProblem, distance_m: float, arrive: int, n_steps: int,
-                     tolerance_m: float | None = None) -> tuple[bool, Any, tuple[sp.csc_matrix, FloatArray, int]]:
-    """Solve the feasibility LP for arrival at sample ``arrive`` of ``n_steps``; (feasible, the
-    Clarabel solution, the problem's (A, b, equality rows))."""
+                     tolerance_m: float | None = None, terminal: FloatArray | None = None,
+                     slew_v: FloatArray | None = None) -> tuple[bool, Any, tuple[sp.csc_matrix, FloatArray, int]]:
+    """Solve the feasibility LP for arrival at sample ``arrive`` of ``n_steps`` (``terminal``:
+    the state required at sample ``n_steps``; ``slew_v``: the inputs' largest change per step
+    [V]); (feasible, the Clarabel solution, the problem's (A, b, equality rows))."""
     import clarabel
 
     tol = move_tolerance_m(distance_m) if tolerance_m is None else tolerance_m
     if arrive == 0 and abs(distance_m) > tol:
         return False, None, (sp.csc_matrix((0, 0)), np.zeros(0), 0)
-    a, b, cones, n_eq = _problem_matrices(problem, n_steps, arrive, distance_m, tol)
+    a, b, cones, n_eq = _problem_matrices(problem, n_steps, arrive, distance_m, tol, terminal, slew_v)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-9
@@ -185,6 +203,40 @@ def _certificate(a: sp.csc_matrix, b: FloatArray, n_eq: int, z: FloatArray) -> t
     return float(np.max(np.abs(a.T @ z))), float(b @ z)
 
 
+def earliest_arrival(problem: BoundProblem, distance_m: float, n_steps: int, tolerance_m: float,
+                     terminal: FloatArray | None = None, slew_v: FloatArray | None = None
+                     ) -> tuple[int, FloatArray, tuple[Any, Any] | None, int]:
+    """The bisection of :func:`solve_move_bound` (module docstring) over ``n_steps`` (``terminal``,
+    ``slew_v`` as for :func:`move_feasibility`):
+    (``K*``, a feasible input sequence of shape (n_steps, m) arriving there [V], the Clarabel
+    solution and matrices at ``K* - 1`` (None if ``K*`` is the first sample), the LPs solved).
+
+    Raises
+    ------
+    ExperimentError
+        If the move cannot arrive within ``n_steps`` (or the solver fails).
+    """
+    feasible, solution, _ = move_feasibility(problem, distance_m, n_steps, n_steps, tolerance_m, terminal, slew_v)
+    solves = 1
+    if not feasible:
+        raise ExperimentError(f"move bound: a move of {distance_m} m cannot arrive within "
+                              f"{n_steps * problem.period_s:g} s")
+    lo, hi, best = 0, n_steps, solution  # infeasible at lo, feasible at hi
+    infeasible_at_lo = None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        feasible, solution, matrices = move_feasibility(problem, distance_m, mid, n_steps, tolerance_m, terminal,
+                                                        slew_v)
+        solves += 1
+        if feasible:
+            hi, best = mid, solution
+        else:
+            lo, infeasible_at_lo = mid, (solution, matrices)
+    m = problem.B.shape[1]
+    v = np.asarray(best.x, dtype=float).reshape(n_steps, m + problem.A.shape[0])
+    return hi, v[:, :m].copy(), infeasible_at_lo, solves
+
+
 def solve_move_bound(problem: BoundProblem, distance_m: float, horizon_s: float = 10.0,
                      tolerance_m: float | None = None) -> MoveBound:
     """The time-optimal bound of a move of ``distance_m`` over a run of ``horizon_s`` (module docstring).
@@ -202,24 +254,7 @@ def solve_move_bound(problem: BoundProblem, distance_m: float, horizon_s: float 
     if n_steps < 2:
         raise ExperimentError(f"horizon_s: must hold at least 2 periods of {problem.period_s} s, got {horizon_s!r}")
     tol = move_tolerance_m(distance_m) if tolerance_m is None else float(tolerance_m)
-    solves = 0
-    feasible, solution, _ = move_feasibility(problem, distance_m, n_steps, n_steps, tol)
-    solves += 1
-    if not feasible:
-        raise ExperimentError(f"move bound: a move of {distance_m} m cannot arrive within {horizon_s} s")
-    lo, hi, best = 0, n_steps, solution  # infeasible at lo, feasible at hi
-    infeasible_at_lo = None
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        feasible, solution, matrices = move_feasibility(problem, distance_m, mid, n_steps, tol)
-        solves += 1
-        if feasible:
-            hi, best = mid, solution
-        else:
-            lo, infeasible_at_lo = mid, (solution, matrices)
-    m = problem.B.shape[1]
-    v = np.asarray(best.x, dtype=float).reshape(n_steps, m + problem.A.shape[0])
-    inputs = v[:, :m].copy()
+    hi, inputs, infeasible_at_lo, solves = earliest_arrival(problem, distance_m, n_steps, tol)
     y, s = _simulate(problem, inputs)
     slack = CERTIFICATE_TOLERANCE
     limits = np.asarray(problem.voltage_limits_v)
@@ -232,7 +267,7 @@ def solve_move_bound(problem: BoundProblem, distance_m: float, horizon_s: float 
         sol, (a, b, n_eq) = infeasible_at_lo
         residual, gap = _certificate(a, b, n_eq, np.asarray(sol.z))
         if not (residual < slack and gap < -slack):
-            raise ExperimentError(f"move bound: the infeasibility certificate at sample {lo} does not check "
+            raise ExperimentError(f"move bound: the infeasibility certificate at sample {hi - 1} does not check "
                                   f"(|G'z| {residual:.2e}, h'z {gap:.2e})")
     return MoveBound(float(distance_m), tol, float(horizon_s), hi * problem.period_s, hi, inputs, y, s,
                      residual, gap, solves)

@@ -21,7 +21,12 @@ rate's feed-forward; then the last one held):
 
 * ``plan``: the planned reference (:func:`mmam_experiments.studies.move_plan.plan_move`);
 * ``step``: a plain step to ``D`` (rate 0);
-* either convolved with a ZV, ZVD or EI shaper (:mod:`mmam_experiments.studies.input_shaping`)
+* ``optimal``: the two-degree-of-freedom tracker's trajectory, the near-time-optimal move of the
+  design model within margins (:func:`mmam_experiments.studies.move_trajectory.plan_optimal_move`):
+  each step's setpoint carries the planned design state ``x*(k)`` and inputs ``u*(k)`` (a planned
+  :class:`~mmam_controller.reference.Reference`), so the controller applies
+  ``u*(k) - K (x(k|k) - x*(k)) - K_I x_I``; then the distance held;
+* ``plan`` or ``step`` convolved with a ZV, ZVD or EI shaper (:mod:`mmam_experiments.studies.input_shaping`)
   designed for the first beam mode of the design's model (:func:`shaper_mode`), optionally with a
   frequency error (the robustness table).
 
@@ -57,6 +62,7 @@ from mmam_experiments.studies.ensemble import CaseSample, Variant, parallel_map,
 from mmam_experiments.studies.input_shaping import Shaper, design_shaper, residual_vibration, shape
 from mmam_experiments.studies.move_bound import move_tolerance_m, solve_move_bound
 from mmam_experiments.studies.move_plan import MovePlan, plan_move
+from mmam_experiments.studies.move_trajectory import OptimalMove, plan_optimal_move
 from mmam_experiments.studies.pareto import FREE, design_checks
 from mmam_plant_sim.model import rigid_slide
 
@@ -84,6 +90,10 @@ ROBUSTNESS_DISTANCE_IN = "2"
 """The move of the robustness table."""
 
 
+REFERENCES = ("plan", "step", "optimal")
+"""What a design asks on ``mmam/setpoint`` (module docstring)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class MoveDesign:
     """One row of the move tables.
@@ -94,7 +104,7 @@ class MoveDesign:
     mode : str
         The controller's design (:data:`mmam_controller.designs.DESIGN_NAMES`).
     weights : LqrWeights
-    reference : {"plan", "step"}
+    reference : {"plan", "step", "optimal"}
     shaper : {None, "zv", "zvd", "ei"}
     frequency_error : float
         Relative error of the shaper's design frequency (0: designed on the mode).
@@ -108,8 +118,10 @@ class MoveDesign:
     frequency_error: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.reference not in ("plan", "step"):
-            raise ExperimentError(f"reference: {self.reference!r} is not plan or step")
+        if self.reference not in REFERENCES:
+            raise ExperimentError(f"reference: {self.reference!r} is not one of {', '.join(REFERENCES)}")
+        if self.reference == "optimal" and self.shaper is not None:
+            raise ExperimentError("reference: the optimal trajectory is not shaped (it is planned on the modes)")
 
 
 def _designs() -> dict[str, MoveDesign]:
@@ -124,6 +136,7 @@ def _designs() -> dict[str, MoveDesign]:
         MoveDesign("lqr_move", "lqr_move", default_weights("lqr_move")),
         MoveDesign("lqr_move_zvd", "lqr_move", default_weights("lqr_move"), "plan", "zvd"),
         MoveDesign("stroke_aware", "stroke_aware", default_weights("stroke_aware")),
+        MoveDesign("lqr_move_optimal", "lqr_move", default_weights("lqr_move"), "optimal"),
     ]
     return {d.label: d for d in rows}
 
@@ -220,6 +233,25 @@ def _plan(distance_m: float, accel_per_volt: float, time_constant_s: float, volt
                      voltage_limit_v=voltage_limit_v)
 
 
+_TRAJECTORIES: dict[str, OptimalMove] = {}
+
+
+def design_trajectory(rig: RigParameters, design: MoveDesign, distance_m: float, *,
+                      travel_m: float | None = None) -> OptimalMove:
+    """The ``optimal`` reference's trajectory of a move: planned on the design's own model with
+    the rig's limits and :data:`move_trajectory.DEFAULT_MARGINS` (a few LPs: once per process,
+    design model and distance; :func:`run_moves` plans them before its workers fork)."""
+    travel = load_input_limits(None).slide_travel if travel_m is None else travel_m
+    plant = build_controller(rig, design.mode, design.weights).plant
+    key = repr((rig, plant.state_names, plant.input_names, float(distance_m), travel))
+    hit = _TRAJECTORIES.get(key)
+    if hit is None:
+        hit = _TRAJECTORIES[key] = plan_optimal_move(
+            plant, float(distance_m), coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
+            stroke_limit_m=rig.stroke_limit, travel_m=travel)
+    return hit
+
+
 def design_shaper_for(rig: RigParameters, design: MoveDesign) -> Shaper | None:
     """The design's shaper (None without one), at its frequency error."""
     if design.shaper is None:
@@ -234,6 +266,16 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
     reference is at rest at the distance, each checked as the node checks it (``travel_m``: the
     slide's half-travel [m], default config/rig.yaml's)."""
     travel = load_input_limits(None).slide_travel if travel_m is None else travel_m
+    start_ns = s_to_ns(start_s)
+    period_ns = s_to_ns(period_s)
+    if design.reference == "optimal":
+        move = design_trajectory(rig, design, distance_m, travel_m=travel)
+        if abs(move.period_s - period_s) > 1e-12:
+            raise ExperimentError(f"{design.label}: its trajectory is planned at {move.period_s} s, not {period_s} s")
+        out = [(start_ns + k * period_ns, check_setpoint(float(move.y_m[k]), float(move.y_dot_mps[k]), travel_m=travel,
+                                                         state=move.states[k], feed_forward_v=move.inputs[k]))
+               for k in range(move.inputs.shape[0])]
+        return out + [(start_ns + move.inputs.shape[0] * period_ns, check_setpoint(float(distance_m), 0.0, travel_m=travel))]
     shaper = design_shaper_for(rig, design)
     if design.reference == "plan":
         plan = design_plan(rig, distance_m)
@@ -244,8 +286,6 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
         n = position.size + int(math.ceil(shaper.duration_s / period_s)) + 2
         position = shape(np.concatenate([position, np.full(n - position.size, position[-1])]), period_s, shaper)
         rate = shape(np.concatenate([rate, np.zeros(n - rate.size)]), period_s, shaper)
-    start_ns = s_to_ns(start_s)
-    period_ns = s_to_ns(period_s)
     return [(start_ns + k * period_ns, check_setpoint(float(p), float(v), travel_m=travel))
             for k, (p, v) in enumerate(zip(position, rate))]
 
@@ -311,6 +351,11 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
     # Each task writes its rig variant on its worker (CaseSample.case): no file of this process.
     tasks: list[Task] = [(d, dist, s, None, reference_loop) for d in designs for dist in distances for s in [*samples, None]]
     tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, None, reference_loop) for d in extra for s in samples]
+    rig = load_rig_parameters()
+    for d in designs:  # the LPs of the optimal trajectories once, before the workers fork
+        if d.reference == "optimal":
+            for dist in distances:
+                design_trajectory(rig, d, float(dist) * INCH_M)
     if not reference_loop:
         warm_up()  # compile (or load) the kernel once, before the workers fork
     rows = parallel_map(run_move_task, tasks, jobs=jobs, label="move_experiment", progress=progress)
