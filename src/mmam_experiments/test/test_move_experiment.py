@@ -222,7 +222,7 @@ puts the base command on the 10 V limit, where the anti-windup decides on the la
 of the strike moves the reference by 1.5e-5 m), the same at 5000 QP iterations as at 200."""
 
 
-@pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware"])
+@pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware", "lqr_move_optimal"])
 def test_the_fast_loop_moves_as_the_reference_loop(label):
     design = moves.DESIGNS[label]
     fast = moves.run_move_task((design, "2", None, "", False))[3]

@@ -4,7 +4,8 @@ the linear plant, against the time-optimal bound.
 ::
     move_experiment [--n 10] [--seed 0] [--distance IN]... [--jobs J] [--out DIR]
                     [--markdown FILE] [--json] [--quiet] [--no-robustness] [--reference-loop]
-    move_experiment --tune [--candidates 24] [--cases 3] [--generations 1] [--jobs J] [--json] [--reference-loop]
+    move_experiment --tune [--candidates 24] [--cases 3] [--generations 1] [--tune-reference plan|optimal]
+                    [--jobs J] [--json] [--reference-loop]
 
 Moves of 0.5, 2 and 4 in (``--distance``, default all three) in every design of
 :data:`mmam_experiments.studies.moves.DESIGNS`, over the first ``--n`` cases of the ensemble's family
@@ -22,7 +23,8 @@ linear plant (one case), with the certified bound of each move
 (``bound_clamped_move_time_s``: the bound with the proof mass clamped, the slide alone.)
 
 ``--tune`` runs the move tuning of ``lqr_move``'s weights instead (:func:`moves.tune_move`) and
-prints its pick and front.
+prints its pick and front; ``--tune-reference optimal`` tunes them on the two-degree-of-freedom
+tracker's trajectory instead of the plan.
 """
 
 from __future__ import annotations
@@ -105,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"--tune: cases per candidate; [1, {MAX_CASES}] (3)")
     parser.add_argument("--generations", type=number_in(0, 100, integer=True), default=1,
                         help="--tune: refinement generations after the first; [0, 100] (1)")
+    parser.add_argument("--tune-reference", choices=("plan", "optimal"), default="plan",
+                        help="--tune: the reference the candidates follow (plan)")
     return parser
 
 
@@ -116,7 +120,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     def work() -> int:
         if args.tune:
             result = moves.tune_move(args.candidates, args.cases, generations=args.generations, seed=args.seed,
-                                     jobs=args.jobs, progress=not args.quiet, reference_loop=args.reference_loop)
+                                     jobs=args.jobs, progress=not args.quiet, reference_loop=args.reference_loop,
+                                     reference=args.tune_reference)
             if args.json:
                 return 1 if print_json(result, "move_experiment") else 0
             pick = result["pick"]

@@ -602,15 +602,18 @@ def move_front(candidates: Sequence[MoveCandidate]) -> list[MoveCandidate]:
 
 
 def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: int = 0, jobs: int | None = None,
-              progress: bool = True, reference_loop: bool = False) -> dict[str, Any]:
+              progress: bool = True, reference_loop: bool = False, reference: str = "plan") -> dict[str, Any]:
     """Tune ``lqr_move``'s weights for moving: the Pareto tuner's search (``pareto.sample_candidates``'
     kind: log-uniform and log-normal samples, then perturbations of the front), with the move's
     objectives: the median move time and the median residual of the 2 in move over ``n_cases``
-    cases of the family on the planned reference. Feasible: the design checks of the Pareto tuner
+    cases of the family on the planned reference (``reference``: or on another of :data:`REFERENCES`,
+    ``"optimal"`` for the two-degree-of-freedom tracker). Feasible: the design checks of the Pareto tuner
     (``pareto.design_checks``: spectral radius and gain margins), every case arrived, no end-stop
     contact. The pick: the fastest front point whose median residual is at most the move's band
     half-width (it rings inside the band)."""
     rig = load_rig_parameters()
+    if reference not in REFERENCES:
+        raise ExperimentError(f"reference: {reference!r} is not one of {', '.join(REFERENCES)}")
     rng = np.random.default_rng([seed, 26])
     ranges = {"q2": (-3.0, 1.0), "q3": (-4.0, 0.0), "q4": (-2.0, 1.0), "r1": (-3.0, 1.5), "r2": (-6.0, -3.0)}
     pool = [MoveCandidate("current", MOVE_WEIGHTS)]
@@ -634,8 +637,10 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
             c.reason = design_checks(rig, c.weights)[2]
             if not c.reason:
                 runnable.append(c)
-        tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, None, reference_loop)
-                             for c in runnable for s in samples]
+        tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights, reference), TUNE_DISTANCE_IN, s, None,
+                              reference_loop) for c in runnable for s in samples]
+        if reference == "optimal" and tasks:  # one design model for every candidate: planned once, before the fork
+            design_trajectory(rig, tasks[0][0], distance_m)
         if not reference_loop:
             warm_up()
         rows = parallel_map(run_move_task, tasks, jobs=jobs, label=f"move tuning {generation}", progress=progress)
@@ -662,4 +667,5 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
         return {"label": c.label, "weights": c.weights.as_dict(), "move_time_s": c.move_time_s,
                 "residual_m": c.residual_m, "reason": c.reason}
     return {"n_candidates": n_candidates, "n_cases": n_cases, "generations": generations, "seed": seed,
+            "reference": reference,
             "pick": row(picked), "front": [row(c) for c in front], "evaluated": len(evaluated)}
