@@ -147,7 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             for one in linear.values():
                 one.pop("trace", None)
         (out / "results.json").write_text(json.dumps({**summary, "seed": args.seed, "per_case": runs.ensemble,
-                                                      "linear_runs": runs.linear, "robustness_runs": runs.robustness}),
+                                                      "linear_runs": runs.linear, "robustness_runs": runs.robustness,
+                                                      "linear_seed_runs": runs.linear_seeds}),
                                           encoding="utf-8")
         text = moves.report_markdown(runs, bounds)
         if args.markdown:

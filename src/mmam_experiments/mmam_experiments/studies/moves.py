@@ -291,18 +291,21 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
 
 
 # ----------------------------------------------------------------------------- the sweep
-Task = tuple[MoveDesign, str, CaseSample | None, str | None, bool]
+Task = tuple[MoveDesign, str, CaseSample | None, str | None, bool] | tuple[MoveDesign, str, CaseSample | None,
+                                                                           str | None, bool, bool]
 """One move: (design, distance [in], the case (None: the linear plant), rig folder (None: the
-worker's own, CaseSample.case), on the reference loop)."""
+worker's own, CaseSample.case), on the reference loop[, the case's sensor seeds on the linear plant])."""
 
 
 def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
-    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear), metrics).
+    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear; -2 - i: case
+    i's sensor seeds on the linear plant), metrics).
 
     The run is :func:`mmam_experiments.fast_loop.run_sweep_case`: the compiled fast loop, or with
     the task's ``reference_loop`` flag ``closed_loop.run_case``; both with ``stroke_aware``'s QP on
     the sweeps' iteration budget (never a wall-clock one: a loaded machine must not move the table)."""
-    design, distance_in, sample, rig_dir, reference_loop = task
+    design, distance_in, sample, rig_dir, reference_loop = task[:5]
+    seeds_only = len(task) > 5 and bool(task[5])
     rig = load_rig_parameters()
     distance_m = float(distance_in) * INCH_M
     if sample is None:
@@ -313,6 +316,8 @@ def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
         variant = Variant(design.label, design.mode, design.weights)
         case = sample.case(variant, rig_dir, sample.strike_time_s + RUN_S).replace(impulse_Ns=0.0)
         index = sample.index
+        if seeds_only:  # the friction variant is not stepped: the linear plant has no friction
+            case, index = case.replace(linear_plant=True), -2 - sample.index
     run = run_sweep_case(case, reference_loop=reference_loop, controller_rig=rig,
                          setpoints=setpoints_for(rig, design, distance_m, case.strike_time_s))
     series = run.series
@@ -335,6 +340,9 @@ class MoveRuns:
     ensemble: dict[str, dict[str, list[dict[str, Any]]]]
     linear: dict[str, dict[str, dict[str, Any]]]
     robustness: dict[str, list[dict[str, Any]]]
+    linear_seeds: dict[str, list[dict[str, Any]]] = dataclasses.field(default_factory=dict)
+    """The fastest linear 2 in design's move over the ``n`` cases' sensor seeds on the linear plant
+    (the goal's spread; :func:`run_moves`)."""
 
 
 def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequence[MoveDesign] | None = None,
@@ -371,7 +379,16 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
         else:
             ensemble[label][dist][index] = metrics
     robust = {d.label: robust[d.label] for d in extra}
-    return MoveRuns(n, ensemble, linear, robust)
+    seeds: dict[str, list[Any]] = {}
+    arrived_2 = {label: per["2"]["move_time_s"] for label, per in linear.items() if "2" in per and per["2"]["arrived"]}
+    if arrived_2:  # the goal's design, over the cases' sensor seeds: its spread is what the goal measures
+        best = {d.label: d for d in designs}[min(arrived_2, key=lambda label: arrived_2[label])]
+        seed_rows = parallel_map(run_move_task, [(best, "2", s, None, reference_loop, True) for s in samples],
+                                 jobs=jobs, label="move_experiment linear seeds", progress=progress)
+        seeds[best.label] = [None] * n
+        for _label, _dist, index, metrics in seed_rows:
+            seeds[best.label][-2 - index] = metrics
+    return MoveRuns(n, ensemble, linear, robust, seeds)
 
 
 # ----------------------------------------------------------------------------- reports
@@ -410,6 +427,12 @@ def goals(runs: MoveRuns, bound_s: Mapping[str, float]) -> dict[str, Any]:
         ratio = linear_2[best]["move_time_s"] / bound_s["2"]
         out["linear_2in"] = {"best": best, "move_time_s": linear_2[best]["move_time_s"], "bound_s": bound_s["2"],
                              "ratio": ratio, "met": bool(ratio <= 1.3)}
+        seeded = runs.linear_seeds.get(best)
+        if seeded:
+            ratios = [m["move_time_s"] / bound_s["2"] for m in seeded]
+            med, lo, hi = median_band(ratios)
+            out["linear_2in"]["seeds"] = {"n": len(ratios), "ratio": {"median": med, "p10": lo, "p90": hi},
+                                          "ratio_max": float(max(ratios)), "met_cases": sum(r <= 1.3 for r in ratios)}
     if "lqr_zvd" in runs.ensemble:
         ref = runs.ensemble["lqr_zvd"]
         rows: dict[str, Any] = {}
@@ -514,6 +537,11 @@ def goals_text(summary: Mapping[str, Any]) -> str:
         lines.append(f"* Linear plant, 2 in: the fastest design is `{lin['best']}`, {lin['move_time_s']:.3f} s, "
                      f"{lin['ratio']:.2f} × the bound's {lin['bound_s']:.3f} s (goal ≤ 1.3 ×: "
                      f"{'met' if lin['met'] else 'not met'}).")
+        if "seeds" in lin:
+            sd = lin["seeds"]
+            lines.append(f"  * Over the {sd['n']} cases' sensor seeds on the linear plant: "
+                         f"{sd['ratio']['median']:.2f} × [{sd['ratio']['p10']:.2f}, {sd['ratio']['p90']:.2f}], "
+                         f"at most {sd['ratio_max']:.2f} ×; within 1.3 × in {sd['met_cases']} of {sd['n']}.")
     rows = g.get("ensemble_vs_lqr_zvd", {})
     met = [f"`{label}` ({', '.join(d for d, e in per.items() if e['met'])} in)"
            for label, per in rows.items() if any(e["met"] for e in per.values())]
