@@ -159,7 +159,8 @@ def _fake_runs():
                 "stroke_aware": {"2": [metrics(1.0, 0.001), metrics(1.1, 0.004, stops=3)]}}
     linear = {"lqr_zvd": {"2": metrics(9.5, 0.001)}, "lqr_move": {"2": metrics(0.9, 0.001)},
               "stroke_aware": {"2": metrics(0.8, 0.001)}}
-    return moves.MoveRuns(2, ensemble, linear, {})
+    seeds = {"stroke_aware": [metrics(0.8, 0.001), metrics(0.95, 0.001)]}
+    return moves.MoveRuns(2, ensemble, linear, {}, seeds)
 
 
 def test_the_json_document_has_the_issues_layout_and_the_goals_are_measured():
@@ -174,6 +175,8 @@ def test_the_json_document_has_the_issues_layout_and_the_goals_are_measured():
     goals = summary["goals"]
     assert goals["linear_2in"]["best"] == "stroke_aware" and goals["linear_2in"]["ratio"] == pytest.approx(0.8 / 0.7)
     assert goals["linear_2in"]["met"]
+    seeds = goals["linear_2in"]["seeds"]  # the spread over the sensor seeds: one of two within 1.3 x
+    assert seeds["n"] == 2 and seeds["met_cases"] == 1 and seeds["ratio_max"] == pytest.approx(0.95 / 0.7)
     vs = goals["ensemble_vs_lqr_zvd"]
     assert vs["lqr_move"]["2"]["speedup"] == pytest.approx(9.5 / 1.3) and vs["lqr_move"]["2"]["met"]
     assert not vs["stroke_aware"]["2"]["met"] and vs["stroke_aware"]["2"]["end_stop_cases"] == 1

@@ -597,6 +597,15 @@ def report_markdown(runs: MoveRuns, bounds: Mapping[str, Mapping[str, float]]) -
                         if d in bound_s)
     slide = (f"\nThe bound with the proof mass clamped (the slide alone, `bound_problem(rig, \"clamped\")`): "
              f"{clamped}.\n" if clamped else "")
+    rig = load_rig_parameters()
+    for label in runs.linear:
+        design = DESIGNS.get(label)
+        if design is not None and design.reference == "optimal":
+            times = {d: design_trajectory(rig, design, float(d) * INCH_M).move_time_s
+                     for d in runs.linear[label] if d in bound_s}
+            planned = ", ".join(f"{d} in {t:.3f} s ({t / bound_s[d]:.2f} ×)" for d, t in times.items())
+            slide += (f"\n`{label}`'s planned arrival (its margined trajectory on the design model, "
+                      f"`move_trajectory.plan_optimal_move`): {planned}.\n")
     return (move_table(runs, bound_s) + slide + "\n" + linear_table(runs, bound_s) + "\n" + robustness_table(runs)
             + "\n" + goals_text(summary))
 
