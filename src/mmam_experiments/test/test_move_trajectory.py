@@ -87,12 +87,16 @@ def test_the_feed_forward_alone_moves_the_three_mode_plant_into_the_band(half_in
 
 
 def test_bad_margins_distances_and_designs_are_refused():
-    with pytest.raises(ExperimentError, match="voltage_fraction: must be in"):
+    with pytest.raises(ExperimentError, match="voltage_fraction: value 1.5 is above the maximum 1.0"):
         TrajectoryMargins(voltage_fraction=1.5)
-    with pytest.raises(ExperimentError, match="slew_s: must be a finite number"):
+    with pytest.raises(ExperimentError, match="slew_s: value -0.1 is below the minimum 0.0 s"):
         TrajectoryMargins(slew_s=-0.1)
-    with pytest.raises(ExperimentError, match="distance_m: must be finite and non-zero"):
+    with pytest.raises(ExperimentError, match="horizon_s: expected a number"):
+        TrajectoryMargins(horizon_s=True)
+    with pytest.raises(ExperimentError, match="distance_m: must be non-zero"):
         _plan(0.0)
+    with pytest.raises(ExperimentError, match="distance_m: value nan is not finite"):
+        _plan(float("nan"))
     with pytest.raises(ExperimentError, match="cannot arrive within"):
         _plan(4 * INCH_M, dataclasses.replace(SHORT, horizon_s=0.2))
     with pytest.raises(ExperimentError, match="not shaped"):

@@ -32,11 +32,11 @@ the planned slide is checked after the solve to stay within ``travel_fraction`` 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mmam_common.rig.validation import check_number
 from mmam_controller.design import DesignPlant
 from mmam_experiments.errors import ExperimentError
 from mmam_experiments.studies.bound import BoundProblem
@@ -81,20 +81,15 @@ class TrajectoryMargins:
 
     def __post_init__(self) -> None:
         for name in ("voltage_fraction", "stroke_fraction", "band_fraction", "travel_fraction"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
-                raise ExperimentError(f"{name}: must be in (0, 1], got {value!r}")
-        for name in ("slew_s", "horizon_s"):
-            h = getattr(self, name)
-            if isinstance(h, bool) or not isinstance(h, (int, float)) or not (math.isfinite(h) and h >= 0) or \
-                    (name == "horizon_s" and h == 0):
-                raise ExperimentError(f"{name}: must be a finite number >= 0 (horizon: > 0), got {h!r}")
+            check_number(name, getattr(self, name), above=0.0, maximum=1.0, error=ExperimentError)
+        check_number("slew_s", self.slew_s, minimum=0.0, unit="s", error=ExperimentError)
+        check_number("horizon_s", self.horizon_s, above=0.0, unit="s", error=ExperimentError)
 
 
 DEFAULT_MARGINS = TrajectoryMargins()
 """The move experiment's margins: 85 % of the voltages (1.5 V of feedback on each amplifier), 85 %
-of the stroke, arrival inside half the band, 90 % of the travel, a 3 s horizon (twice the slowest
-planned arrival, 4 in)."""
+of the stroke, arrival inside half the band, 90 % of the travel, a full swing of an input in no less
+than 0.1 s (docs/beyond_paper.md: why), a 3 s horizon (twice the slowest planned arrival, 4 in)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,9 +174,8 @@ def plan_optimal_move(plant: DesignPlant, distance_m: float, *, coil_limit_v: fl
         For a distance out of range, a move that cannot arrive within the horizon, or a
         re-simulated trajectory that breaks a margin.
     """
-    if isinstance(distance_m, bool) or not isinstance(distance_m, (int, float)) or \
-            not (math.isfinite(distance_m) and distance_m != 0.0):
-        raise ExperimentError(f"distance_m: must be finite and non-zero, got {distance_m!r}")
+    if check_number("distance_m", distance_m, unit="m", error=ExperimentError) == 0.0:
+        raise ExperimentError("distance_m: must be non-zero, got 0.0")
     for name in ("X", "X_dot"):
         if name not in plant.state_names:
             raise ExperimentError(f"trajectory: the design model has no state {name!r} (the slide is held)")
