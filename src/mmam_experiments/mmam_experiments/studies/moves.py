@@ -21,7 +21,12 @@ rate's feed-forward; then the last one held):
 
 * ``plan``: the planned reference (:func:`mmam_experiments.studies.move_plan.plan_move`);
 * ``step``: a plain step to ``D`` (rate 0);
-* either convolved with a ZV, ZVD or EI shaper (:mod:`mmam_experiments.studies.input_shaping`)
+* ``optimal``: the two-degree-of-freedom tracker's trajectory, the near-time-optimal move of the
+  design model within margins (:func:`mmam_experiments.studies.move_trajectory.plan_optimal_move`):
+  each step's setpoint carries the planned design state ``x*(k)`` and inputs ``u*(k)`` (a planned
+  :class:`~mmam_controller.reference.Reference`), so the controller applies
+  ``u*(k) - K (x(k|k) - x*(k)) - K_I x_I``; then the distance held;
+* ``plan`` or ``step`` convolved with a ZV, ZVD or EI shaper (:mod:`mmam_experiments.studies.input_shaping`)
   designed for the first beam mode of the design's model (:func:`shaper_mode`), optionally with a
   frequency error (the robustness table).
 
@@ -57,6 +62,7 @@ from mmam_experiments.studies.ensemble import CaseSample, Variant, parallel_map,
 from mmam_experiments.studies.input_shaping import Shaper, design_shaper, residual_vibration, shape
 from mmam_experiments.studies.move_bound import move_tolerance_m, solve_move_bound
 from mmam_experiments.studies.move_plan import MovePlan, plan_move
+from mmam_experiments.studies.move_trajectory import OptimalMove, plan_optimal_move
 from mmam_experiments.studies.pareto import design_checks, perturbed_weights, sampled_weights
 from mmam_plant_sim.model import rigid_slide
 
@@ -84,6 +90,10 @@ ROBUSTNESS_DISTANCE_IN = "2"
 """The move of the robustness table."""
 
 
+REFERENCES = ("plan", "step", "optimal")
+"""What a design asks on ``mmam/setpoint`` (module docstring)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class MoveDesign:
     """One row of the move tables.
@@ -94,7 +104,7 @@ class MoveDesign:
     mode : str
         The controller's design (:data:`mmam_controller.designs.DESIGN_NAMES`).
     weights : LqrWeights
-    reference : {"plan", "step"}
+    reference : {"plan", "step", "optimal"}
     shaper : {None, "zv", "zvd", "ei"}
     frequency_error : float
         Relative error of the shaper's design frequency (0: designed on the mode).
@@ -108,8 +118,10 @@ class MoveDesign:
     frequency_error: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.reference not in ("plan", "step"):
-            raise ExperimentError(f"reference: {self.reference!r} is not plan or step")
+        if self.reference not in REFERENCES:
+            raise ExperimentError(f"reference: {self.reference!r} is not one of {', '.join(REFERENCES)}")
+        if self.reference == "optimal" and self.shaper is not None:
+            raise ExperimentError("reference: the optimal trajectory is not shaped (it is planned on the modes)")
 
 
 def _designs() -> dict[str, MoveDesign]:
@@ -124,6 +136,7 @@ def _designs() -> dict[str, MoveDesign]:
         MoveDesign("lqr_move", "lqr_move", default_weights("lqr_move")),
         MoveDesign("lqr_move_zvd", "lqr_move", default_weights("lqr_move"), "plan", "zvd"),
         MoveDesign("stroke_aware", "stroke_aware", default_weights("stroke_aware")),
+        MoveDesign("lqr_move_optimal", "lqr_move", default_weights("lqr_move"), "optimal"),
     ]
     return {d.label: d for d in rows}
 
@@ -220,6 +233,25 @@ def _plan(distance_m: float, accel_per_volt: float, time_constant_s: float, volt
                      voltage_limit_v=voltage_limit_v)
 
 
+_TRAJECTORIES: dict[str, OptimalMove] = {}
+
+
+def design_trajectory(rig: RigParameters, design: MoveDesign, distance_m: float, *,
+                      travel_m: float | None = None) -> OptimalMove:
+    """The ``optimal`` reference's trajectory of a move: planned on the design's own model with
+    the rig's limits and :data:`move_trajectory.DEFAULT_MARGINS` (a few LPs: once per process,
+    design model and distance; :func:`run_moves` plans them before its workers fork)."""
+    travel = load_input_limits(None).slide_travel if travel_m is None else travel_m
+    plant = build_controller(rig, design.mode, design.weights).plant
+    key = repr((rig, plant.state_names, plant.input_names, float(distance_m), travel))
+    hit = _TRAJECTORIES.get(key)
+    if hit is None:
+        hit = _TRAJECTORIES[key] = plan_optimal_move(
+            plant, float(distance_m), coil_limit_v=rig.coil_command_limit, base_limit_v=rig.base_command_limit,
+            stroke_limit_m=rig.stroke_limit, travel_m=travel)
+    return hit
+
+
 def design_shaper_for(rig: RigParameters, design: MoveDesign) -> Shaper | None:
     """The design's shaper (None without one), at its frequency error."""
     if design.shaper is None:
@@ -234,6 +266,16 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
     reference is at rest at the distance, each checked as the node checks it (``travel_m``: the
     slide's half-travel [m], default config/rig.yaml's)."""
     travel = load_input_limits(None).slide_travel if travel_m is None else travel_m
+    start_ns = s_to_ns(start_s)
+    period_ns = s_to_ns(period_s)
+    if design.reference == "optimal":
+        move = design_trajectory(rig, design, distance_m, travel_m=travel)
+        if abs(move.period_s - period_s) > 1e-12:
+            raise ExperimentError(f"{design.label}: its trajectory is planned at {move.period_s} s, not {period_s} s")
+        out = [(start_ns + k * period_ns, check_setpoint(float(move.y_m[k]), float(move.y_dot_mps[k]), travel_m=travel,
+                                                         state=move.states[k], feed_forward_v=move.inputs[k]))
+               for k in range(move.inputs.shape[0])]
+        return out + [(start_ns + move.inputs.shape[0] * period_ns, check_setpoint(float(distance_m), 0.0, travel_m=travel))]
     shaper = design_shaper_for(rig, design)
     if design.reference == "plan":
         plan = design_plan(rig, distance_m)
@@ -244,25 +286,26 @@ def setpoints_for(rig: RigParameters, design: MoveDesign, distance_m: float, sta
         n = position.size + int(math.ceil(shaper.duration_s / period_s)) + 2
         position = shape(np.concatenate([position, np.full(n - position.size, position[-1])]), period_s, shaper)
         rate = shape(np.concatenate([rate, np.zeros(n - rate.size)]), period_s, shaper)
-    start_ns = s_to_ns(start_s)
-    period_ns = s_to_ns(period_s)
     return [(start_ns + k * period_ns, check_setpoint(float(p), float(v), travel_m=travel))
             for k, (p, v) in enumerate(zip(position, rate))]
 
 
 # ----------------------------------------------------------------------------- the sweep
-Task = tuple[MoveDesign, str, CaseSample | None, str | None, bool]
+Task = tuple[MoveDesign, str, CaseSample | None, str | None, bool] | tuple[MoveDesign, str, CaseSample | None,
+                                                                           str | None, bool, bool]
 """One move: (design, distance [in], the case (None: the linear plant), rig folder (None: the
-worker's own, CaseSample.case), on the reference loop)."""
+worker's own, CaseSample.case), on the reference loop[, the case's sensor seeds on the linear plant])."""
 
 
 def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
-    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear), metrics).
+    """One move (``parallel_map``'s function): (label, distance, case index (-1: linear; -2 - i: case
+    i's sensor seeds on the linear plant), metrics).
 
     The run is :func:`mmam_experiments.fast_loop.run_sweep_case`: the compiled fast loop, or with
     the task's ``reference_loop`` flag ``closed_loop.run_case``; both with ``stroke_aware``'s QP on
     the sweeps' iteration budget (never a wall-clock one: a loaded machine must not move the table)."""
-    design, distance_in, sample, rig_dir, reference_loop = task
+    design, distance_in, sample, rig_dir, reference_loop = task[:5]
+    seeds_only = len(task) > 5 and bool(task[5])
     rig = load_rig_parameters()
     distance_m = float(distance_in) * INCH_M
     if sample is None:
@@ -273,6 +316,8 @@ def run_move_task(task: Task) -> tuple[str, str, int, dict[str, Any]]:
         variant = Variant(design.label, design.mode, design.weights)
         case = sample.case(variant, rig_dir, sample.strike_time_s + RUN_S).replace(impulse_Ns=0.0)
         index = sample.index
+        if seeds_only:  # the friction variant is not stepped: the linear plant has no friction
+            case, index = case.replace(linear_plant=True), -2 - sample.index
     run = run_sweep_case(case, reference_loop=reference_loop, controller_rig=rig,
                          setpoints=setpoints_for(rig, design, distance_m, case.strike_time_s))
     series = run.series
@@ -295,6 +340,9 @@ class MoveRuns:
     ensemble: dict[str, dict[str, list[dict[str, Any]]]]
     linear: dict[str, dict[str, dict[str, Any]]]
     robustness: dict[str, list[dict[str, Any]]]
+    linear_seeds: dict[str, list[dict[str, Any]]] = dataclasses.field(default_factory=dict)
+    """The fastest linear 2 in design's move over the ``n`` cases' sensor seeds on the linear plant
+    (the goal's spread; :func:`run_moves`)."""
 
 
 def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequence[MoveDesign] | None = None,
@@ -311,6 +359,11 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
     # Each task writes its rig variant on its worker (CaseSample.case): no file of this process.
     tasks: list[Task] = [(d, dist, s, None, reference_loop) for d in designs for dist in distances for s in [*samples, None]]
     tasks += [(d, ROBUSTNESS_DISTANCE_IN, s, None, reference_loop) for d in extra for s in samples]
+    rig = load_rig_parameters()
+    for d in designs:  # the LPs of the optimal trajectories once, before the workers fork
+        if d.reference == "optimal":
+            for dist in distances:
+                design_trajectory(rig, d, float(dist) * INCH_M)
     if not reference_loop:
         warm_up()  # compile (or load) the kernel once, before the workers fork
     rows = parallel_map(run_move_task, tasks, jobs=jobs, label="move_experiment", progress=progress)
@@ -326,7 +379,16 @@ def run_moves(n: int, *, seed: int = 0, jobs: int | None = None, designs: Sequen
         else:
             ensemble[label][dist][index] = metrics
     robust = {d.label: robust[d.label] for d in extra}
-    return MoveRuns(n, ensemble, linear, robust)
+    seeds: dict[str, list[Any]] = {}
+    arrived_2 = {label: per["2"]["move_time_s"] for label, per in linear.items() if "2" in per and per["2"]["arrived"]}
+    if arrived_2:  # the goal's design, over the cases' sensor seeds: its spread is what the goal measures
+        best = {d.label: d for d in designs}[min(arrived_2, key=lambda label: arrived_2[label])]
+        seed_rows = parallel_map(run_move_task, [(best, "2", s, None, reference_loop, True) for s in samples],
+                                 jobs=jobs, label="move_experiment linear seeds", progress=progress)
+        seeds[best.label] = [None] * n
+        for _label, _dist, index, metrics in seed_rows:
+            seeds[best.label][-2 - index] = metrics
+    return MoveRuns(n, ensemble, linear, robust, seeds)
 
 
 # ----------------------------------------------------------------------------- reports
@@ -365,6 +427,12 @@ def goals(runs: MoveRuns, bound_s: Mapping[str, float]) -> dict[str, Any]:
         ratio = linear_2[best]["move_time_s"] / bound_s["2"]
         out["linear_2in"] = {"best": best, "move_time_s": linear_2[best]["move_time_s"], "bound_s": bound_s["2"],
                              "ratio": ratio, "met": bool(ratio <= 1.3)}
+        seeded = runs.linear_seeds.get(best)
+        if seeded:
+            ratios = [m["move_time_s"] / bound_s["2"] for m in seeded]
+            med, lo, hi = median_band(ratios)
+            out["linear_2in"]["seeds"] = {"n": len(ratios), "ratio": {"median": med, "p10": lo, "p90": hi},
+                                          "ratio_max": float(max(ratios)), "met_cases": sum(r <= 1.3 for r in ratios)}
     if "lqr_zvd" in runs.ensemble:
         ref = runs.ensemble["lqr_zvd"]
         rows: dict[str, Any] = {}
@@ -465,6 +533,11 @@ def goals_text(summary: Mapping[str, Any]) -> str:
         lines.append(f"* Linear plant, 2 in: the fastest design is `{lin['best']}`, {lin['move_time_s']:.3f} s, "
                      f"{lin['ratio']:.2f} × the bound's {lin['bound_s']:.3f} s (goal ≤ 1.3 ×: "
                      f"{'met' if lin['met'] else 'not met'}).")
+        if "seeds" in lin:
+            sd = lin["seeds"]
+            lines.append(f"  * Over the {sd['n']} cases' sensor seeds on the linear plant: "
+                         f"{sd['ratio']['median']:.2f} × [{sd['ratio']['p10']:.2f}, {sd['ratio']['p90']:.2f}], "
+                         f"at most {sd['ratio_max']:.2f} ×; within 1.3 × in {sd['met_cases']} of {sd['n']}.")
     rows = g.get("ensemble_vs_lqr_zvd", {})
     met = [f"`{label}` ({', '.join(d for d, e in per.items() if e['met'])} in)"
            for label, per in rows.items() if any(e["met"] for e in per.values())]
@@ -520,6 +593,15 @@ def report_markdown(runs: MoveRuns, bounds: Mapping[str, Mapping[str, float]]) -
                         if d in bound_s)
     slide = (f"\nThe bound with the proof mass clamped (the slide alone, `bound_problem(rig, \"clamped\")`): "
              f"{clamped}.\n" if clamped else "")
+    rig = load_rig_parameters()
+    for label in runs.linear:
+        design = DESIGNS.get(label)
+        if design is not None and design.reference == "optimal":
+            times = {d: design_trajectory(rig, design, float(d) * INCH_M).move_time_s
+                     for d in runs.linear[label] if d in bound_s}
+            planned = ", ".join(f"{d} in {t:.3f} s ({t / bound_s[d]:.2f} ×)" for d, t in times.items())
+            slide += (f"\n`{label}`'s planned arrival (its margined trajectory on the design model, "
+                      f"`move_trajectory.plan_optimal_move`): {planned}.\n")
     return (move_table(runs, bound_s) + slide + "\n" + linear_table(runs, bound_s) + "\n" + robustness_table(runs)
             + "\n" + goals_text(summary))
 
@@ -553,15 +635,18 @@ def move_front(candidates: Sequence[MoveCandidate]) -> list[MoveCandidate]:
 
 
 def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: int = 0, jobs: int | None = None,
-              progress: bool = True, reference_loop: bool = False) -> dict[str, Any]:
+              progress: bool = True, reference_loop: bool = False, reference: str = "plan") -> dict[str, Any]:
     """Tune ``lqr_move``'s weights for moving: the Pareto tuner's search (``pareto.sample_candidates``'
     kind: log-uniform and log-normal samples, then perturbations of the front), with the move's
     objectives: the median move time and the median residual of the 2 in move over ``n_cases``
-    cases of the family on the planned reference. Feasible: the design checks of the Pareto tuner
+    cases of the family on the planned reference (``reference``: or on another of :data:`REFERENCES`,
+    ``"optimal"`` for the two-degree-of-freedom tracker). Feasible: the design checks of the Pareto tuner
     (``pareto.design_checks``: spectral radius and gain margins), every case arrived, no end-stop
     contact. The pick: the fastest front point whose median residual is at most the move's band
     half-width (it rings inside the band)."""
     rig = load_rig_parameters()
+    if reference not in REFERENCES:
+        raise ExperimentError(f"reference: {reference!r} is not one of {', '.join(REFERENCES)}")
     rng = np.random.default_rng([seed, 26])
     ranges = {"q2": (-3.0, 1.0), "q3": (-4.0, 0.0), "q4": (-2.0, 1.0), "r1": (-3.0, 1.5), "r2": (-6.0, -3.0)}
     pool = [MoveCandidate("current", MOVE_WEIGHTS),
@@ -580,8 +665,10 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
             c.reason = design_checks(rig, c.weights)[2]
             if not c.reason:
                 runnable.append(c)
-        tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights), TUNE_DISTANCE_IN, s, None, reference_loop)
-                             for c in runnable for s in samples]
+        tasks: list[Task] = [(MoveDesign(c.label, "mmam", c.weights, reference), TUNE_DISTANCE_IN, s, None,
+                              reference_loop) for c in runnable for s in samples]
+        if reference == "optimal" and tasks:  # one design model for every candidate: planned once, before the fork
+            design_trajectory(rig, tasks[0][0], distance_m)
         if not reference_loop:
             warm_up()
         rows = parallel_map(run_move_task, tasks, jobs=jobs, label=f"move tuning {generation}", progress=progress)
@@ -608,4 +695,5 @@ def tune_move(n_candidates: int, n_cases: int, *, generations: int = 1, seed: in
         return {"label": c.label, "weights": c.weights.as_dict(), "move_time_s": c.move_time_s,
                 "residual_m": c.residual_m, "reason": c.reason}
     return {"n_candidates": n_candidates, "n_cases": n_cases, "generations": generations, "seed": seed,
+            "reference": reference,
             "pick": row(picked), "front": [row(c) for c in front], "evaluated": len(evaluated)}
