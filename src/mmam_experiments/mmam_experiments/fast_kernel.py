@@ -48,6 +48,22 @@ SLACK_MARGIN = 1e-9
 """``stroke_aware``: a constraint's slack within this fraction of its limit is left to the
 reference's check in Python (the kernel's sum and numpy's differ in the last bits)."""
 
+
+# Rows of the sub-step screen (fast_loop builds check_coef / check_kind from these): the stroke,
+# the motor-side and slide coordinates, the slide velocity, and ROW_FORCE + r: constraint r's force.
+ROW_STROKE, ROW_MOTOR, ROW_SLIDE, ROW_VELOCITY, ROW_FORCE = 0, 1, 2, 3, 4
+SCREEN_MARGIN = 1e-12
+"""The screened constraint force's margin, relative to sum |lam_state| |M| |x| (``_screen``).
+
+The kernel's exact force sums 18 products into each state row, then 12 + 6 products; the screen
+sums 18 products of a precomputed row (itself 12 products, numpy's sum). Each recursive sum of n
+terms errs by at most gamma_n = n u / (1 - n u) times the sum of the terms' magnitudes (u = 2^-53;
+any order, FMA or not), so the two differ by at most about (2 gamma_18 + 2 gamma_13) B = 62 u B
+= 6.9e-15 B, B = sum |lam_state| |M| |x| + |lam_op| |f|. 1e-12 is 145 times that: inside it the
+whole state decides, so the screen never decides other than the exact sum."""
+SCREEN_FLOOR = 1e-300
+"""An absolute floor of the margin [N] (subnormal products, B = 0)."""
+
 # Constraint row kinds (ConstraintSet names): fixed at 0, stop, contact, stuck.
 KIND_ZERO, KIND_STOP, KIND_CONTACT, KIND_STUCK = 0, 1, 2, 3
 
@@ -57,13 +73,13 @@ KIND_ZERO, KIND_STOP, KIND_CONTACT, KIND_STUCK = 0, 1, 2, 3
 # Controller: prior, post (n_x), cf: integral; ci: engaged.
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _event_code(pi):
     """The constraint state as one number: (stop + 1) * 6 + (contact + 1) * 2 + stuck."""
     return (pi[0] + 1) * 6 + (pi[1] + 1) * 2 + (1 if pi[2] != 0 else 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _log_event(events, n_events, k, substep, code):
     i = n_events[0]
     if i < events.shape[0]:
@@ -71,12 +87,12 @@ def _log_event(events, n_events, k, substep, code):
     n_events[0] = i + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _set_index(pi):
     return (1 if pi[1] != 0 else 0) * 4 + (1 if pi[2] != 0 else 0) * 2 + (1 if pi[0] != 0 else 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, out):
     for r in range(n_c[ci]):
         kind = kinds[ci, r]
@@ -90,7 +106,7 @@ def _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, out):
             out[r] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sliding_direction(gd, i_x, pf):
     v = gd[i_x]
     if abs(v) > REST_VELOCITY_MPS:
@@ -98,7 +114,7 @@ def _sliding_direction(gd, i_x, pf):
     return pf[1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, out):
     n_g = b_in.shape[0]
     for i in range(n_g):
@@ -107,7 +123,7 @@ def _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, out):
         out[i_x] -= coulomb * _sliding_direction(gd, i_x, pf)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, friction, coulomb, out):
     """f - D g' - K g (as PlantSimulator: (f - D g') - K g)."""
     _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, out)
@@ -122,7 +138,7 @@ def _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, friction, coulomb
         out[i] = (out[i] - dg) - kg
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
              total):
     if not (pi[0] != 0 or pi[1] != 0 or pi[2] != 0):
@@ -163,18 +179,19 @@ def _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, f
             return
 
 
-@njit(cache=True)
-def _snap(ci, g, gd, targets, fixed_coord, fixed_row, n_fixed, tied_row, i_m, i_x):
-    for f in range(n_fixed[ci]):
-        g[fixed_coord[ci, f]] = targets[fixed_row[ci, f]]
-        gd[fixed_coord[ci, f]] = 0.0
-    t = tied_row[ci]
+@njit(cache=True, inline="always")
+def _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x):
+    # fixed[ci, f] = (coordinate, constraint row); snap_info[ci] = (number fixed, tied row or -1)
+    for f in range(snap_info[ci, 0]):
+        g[fixed[ci, f, 0]] = targets[fixed[ci, f, 1]]
+        gd[fixed[ci, f, 0]] = 0.0
+    t = snap_info[ci, 1]
     if t >= 0:
         g[i_m] = g[i_x] + targets[t]
         gd[i_m] = gd[i_x]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _project(ci, vec, targets, use_targets, a_mat, impulse_op, n_c, work):
     """vec - impulse_op (a vec - targets) in place (ConstraintSet.project_position / _velocity)."""
     nc = n_c[ci]
@@ -193,11 +210,143 @@ def _project(ci, vec, targets, use_targets, a_mat, impulse_op, n_c, work):
         vec[i] = vec[i] - s
 
 
-@njit(cache=True)
+
+@njit(cache=True, inline="always")
+def _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z):
+    """z = Phi^(blk+1) z0[:2 n_g] + (sum Phi^j) Gamma z0[2 n_g:] (the forces): column by column
+    (vectorizes; no FMA; every element summed in index order, as :func:`_screen`'s exact rows)."""
+    n2 = 2 * n_g
+    base_row = blk * n2
+    for i in range(n2):
+        z[i] = 0.0
+    for j in range(n2):
+        zj = z0[j]
+        for i in range(n2):
+            z[i] += powers_t[ci, j, base_row + i] * zj
+    for j in range(n_g):
+        fj = z0[n2 + j]
+        for i in range(n2):
+            z[i] += drives_t[ci, j, base_row + i] * fj
+
+
+@njit(cache=True, inline="always")
+def _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway):
+    """The constraint-force rules of ``_first_change`` on the sub-step state ``z`` (exact)."""
+    if not (pi[0] != 0 or pi[1] != 0 or pi[2] != 0):
+        return False
+    n_g = forces.shape[0]
+    n2 = 2 * n_g
+    change = False
+    for r in range(n_c[ci]):
+        lam = 0.0
+        for j in range(n2):
+            lam += lam_state[ci, r, j] * z[j]
+        lf = 0.0
+        for j in range(n_g):
+            lf += lam_op[ci, r, j] * forces[j]
+        lam = lam + lf
+        kind = kinds[ci, r]
+        if kind == KIND_STOP and lam * pi[0] > 0:
+            change = True
+        elif kind == KIND_CONTACT and lam * pi[1] > 0:
+            change = True
+        elif kind == KIND_STUCK and abs(lam) > breakaway:
+            change = True
+    return change
+
+
+@njit(cache=True, inline="always")
+def _screen_margins(ci, x, check_coef, check_kind, n_sub, margins):
+    """The bound on |exact - screened| constraint force of each row of :func:`_screen` [N]:
+    SCREEN_MARGIN times sum |lam_state| |M| |x| over the run's sub-steps (``check_coef[ci, n_sub]``
+    holds those absolute values), plus SCREEN_FLOOR."""
+    n_z = x.shape[0]
+    q = 0
+    while check_kind[ci, q] >= 0:
+        if check_kind[ci, q] >= ROW_FORCE:
+            b = 0.0
+            for j in range(n_z):
+                b += check_coef[ci, n_sub, j, q] * abs(x[j])
+            margins[q] = SCREEN_MARGIN * b + SCREEN_FLOOR
+        q += 1
+
+
+@njit(cache=True, inline="always")
+def _screen(ci, blk, x, check_coef, check_kind, margins, values, kinds, pi, pf, end_stops, backlash_on, has_sd, sd,
+            stroke_limit, backlash, breakaway):
+    """``_first_change``'s rules at the end of sub-step ``blk + 1`` without the whole state:
+    (change, certain). The rows of the state the rules read (stroke, motor, slide, slide
+    velocity) are summed exactly as :func:`_zoh_block` sums them, so those rules decide as on the
+    whole state; a constraint force is screened by the precomputed row lam_state [Phi^i, sum
+    Phi^j Gamma] + [0, lam_op] applied to x = (g, g', f), which differs from the exact sum by
+    less than ``margins`` (:data:`SCREEN_MARGIN`). Within that margin of its threshold the
+    screen is not certain, and the caller decides on the whole state."""
+    n_z = x.shape[0]
+    n_rows = 0
+    while check_kind[ci, n_rows] >= 0:
+        n_rows += 1
+    for q0 in range(0, n_rows, 4):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(n_z):  # four independent sums at a time (each in index order)
+            xj = x[j]
+            a0 += check_coef[ci, blk, j, q0] * xj
+            a1 += check_coef[ci, blk, j, q0 + 1] * xj
+            a2 += check_coef[ci, blk, j, q0 + 2] * xj
+            a3 += check_coef[ci, blk, j, q0 + 3] * xj
+        values[q0], values[q0 + 1], values[q0 + 2], values[q0 + 3] = a0, a1, a2, a3
+    change = False
+    certain = True
+    motor = 0.0
+    slide = 0.0
+    has_gap = False
+    for q in range(n_rows):
+        row = check_kind[ci, q]
+        v = values[q]
+        if row == ROW_STROKE:
+            if end_stops and abs(v) > stroke_limit + EVENT_TOLERANCE_M:
+                change = True
+        elif row == ROW_MOTOR:
+            motor = v
+            has_gap = True
+        elif row == ROW_SLIDE:
+            slide = v
+        elif row == ROW_VELOCITY:
+            if has_sd:
+                if v * sd <= 0.0:
+                    change = True
+                if abs(v) <= REST_VELOCITY_MPS and pf[1] != sd:
+                    change = True
+        else:
+            kind = kinds[ci, row - ROW_FORCE]
+            margin = margins[q]
+            if kind == KIND_STOP or kind == KIND_CONTACT:
+                signed = v * (pi[0] if kind == KIND_STOP else pi[1])
+                if signed > margin:
+                    change = True
+                elif not signed < -margin:
+                    certain = False
+            elif kind == KIND_STUCK:
+                if abs(v) > breakaway + margin:
+                    change = True
+                elif not abs(v) < breakaway - margin:
+                    certain = False
+    if has_gap and backlash_on and abs(motor - slide) > 0.5 * backlash + EVENT_TOLERANCE_M:
+        change = True
+    return change, change or certain
+
+
+@njit(cache=True, inline="always")
 def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds, n_c, a_mat,
-                lam_op, lam_state, impulse_op, powers_t, drives_t, fixed_coord, fixed_row, n_fixed, tied_row,
+                lam_op, lam_state, impulse_op, powers_t, drives_t, fixed, snap_info, check_coef, check_kind,
                 index, n_sub, work, k, events, n_events):
     """PlantSimulator.step on the non-linear path (saturation, dead zone, sub-steps with events).
+
+    The sub-step ends inside a run are screened with :func:`_screen` (the rows of the state that
+    the event rules read, exact; the constraint forces to within a stated bound); the whole state
+    is computed only at the end of the run, and where the screen cannot decide.
 
     Every change of the constraint state is logged in ``events`` as (step ``k``, sub-steps done
     in the step when it happened, :func:`_event_code` after it): a release at the start of a run
@@ -219,8 +368,10 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
     total = work[1]
     targets = work[2]
     scratch = work[3]
-    z0 = np.empty(n2)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
+    z0 = np.empty(n2 + n_g)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
     z = np.empty(n2)
+    margins = work[4]
+    values = work[5]
     done = 0
     while done < n_sub:
         m = n_sub - done
@@ -238,57 +389,28 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
         for j in range(n_g):
             z0[j] = g[j]
             z0[n_g + j] = gd[j]
+            z0[n2 + j] = forces[j]
         taken = m
-        for blk in range(m):
-            base_row = blk * n2
-            for i in range(n2):
-                z[i] = 0.0
-            # z = Phi^(blk+1) z0 + (sum Phi^j) Gamma f: column by column (vectorizes; no FMA).
-            for j in range(n2):
-                zj = z0[j]
-                for i in range(n2):
-                    z[i] += powers_t[ci, j, base_row + i] * zj
-            for j in range(n_g):
-                fj = forces[j]
-                for i in range(n2):
-                    z[i] += drives_t[ci, j, base_row + i] * fj
-            if blk == m - 1:
-                break
+        z_blk = -1  # the sub-step whose state z holds
+        if m > 1:
+            _screen_margins(ci, z0, check_coef, check_kind, n_sub, margins)
+        for blk in range(m - 1):
             # _first_change at this sub-step end
-            change = False
-            if end_stops and pi[0] == 0 and abs(z[i_s]) > stroke_limit + EVENT_TOLERANCE_M:
-                change = True
-            if backlash_on and pi[1] == 0 and abs(z[i_m] - z[i_x]) > 0.5 * backlash + EVENT_TOLERANCE_M:
-                change = True
-            if has_sd:
-                v = z[n_g + i_x]
-                if v * sd <= 0.0:
-                    change = True
-                if abs(v) <= REST_VELOCITY_MPS and pf[1] != sd:
-                    change = True
-            if pi[0] != 0 or pi[1] != 0 or pi[2] != 0:
-                for r in range(n_c[ci]):
-                    lam = 0.0
-                    for j in range(n2):
-                        lam += lam_state[ci, r, j] * z[j]
-                    lf = 0.0
-                    for j in range(n_g):
-                        lf += lam_op[ci, r, j] * forces[j]
-                    lam = lam + lf
-                    kind = kinds[ci, r]
-                    if kind == KIND_STOP and lam * pi[0] > 0:
-                        change = True
-                    elif kind == KIND_CONTACT and lam * pi[1] > 0:
-                        change = True
-                    elif kind == KIND_STUCK and abs(lam) > breakaway:
-                        change = True
+            change, certain = _screen(ci, blk, z0, check_coef, check_kind, margins, values, kinds, pi, pf, end_stops,
+                                      backlash_on, has_sd, sd, stroke_limit, backlash, breakaway)
+            if not certain:
+                _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z)
+                z_blk = blk
+                change = _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway)
             if change:
                 taken = blk + 1
                 break
+        if z_blk != taken - 1:
+            _zoh_block(ci, taken - 1, z0, powers_t, drives_t, n_g, z)
         for j in range(n_g):
             g[j] = z[j]
             gd[j] = z[n_g + j]
-        _snap(ci, g, gd, targets, fixed_coord, fixed_row, n_fixed, tied_row, i_m, i_x)
+        _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
         # _handle_events
         impact = False
         if end_stops and pi[0] == 0:
@@ -319,14 +441,14 @@ def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damp
             if pi[2] != 0:
                 pf[0] = g[i_x]
                 _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
-            _snap(ci, g, gd, targets, fixed_coord, fixed_row, n_fixed, tied_row, i_m, i_x)
+            _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
         code_after = _event_code(pi)
         if code_after != code_released:
             _log_event(events, n_events, k, done + taken, code_after)
         done += taken
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plant_outputs(g, gd, pi, pf, n_modes, phi_l, b_in, damping, stiffness, acc_op, index, friction, coulomb,
                    meters_per_rad, work, out):
     """PlantSimulator.outputs (non-linear path): y, y_dot, y_ddot, s, X, motor angle, at stop, stuck."""
@@ -360,7 +482,7 @@ def _plant_outputs(g, gd, pi, pf, n_modes, phi_l, b_in, damping, stiffness, acc_
     out[7] = 1.0 if pi[2] != 0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _output_row(lin_c, lin_d, row, x, pf):
     s = 0.0
     for j in range(x.shape[0]):
@@ -368,7 +490,7 @@ def _output_row(lin_c, lin_d, row, x, pf):
     return s + (lin_d[row, 0] * pf[2] + lin_d[row, 1] * pf[3] + lin_d[row, 2] * pf[4])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _linear_outputs(x, pf, lin_c, lin_d, lin_index, meters_per_rad, out):
     """PlantSimulator.outputs (linear path): C x + D u, the stroke and the slide from the state."""
     out[0] = _output_row(lin_c, lin_d, 0, x, pf)
@@ -382,7 +504,7 @@ def _linear_outputs(x, pf, lin_c, lin_d, lin_index, meters_per_rad, out):
     out[7] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _linear_step(vm, vb, force, x, pf, lin_a, lin_b, scratch):
     pf[2], pf[3], pf[4] = vm, vb, force
     n_x = x.shape[0]
@@ -396,7 +518,7 @@ def _linear_step(vm, vb, force, x, pf, lin_a, lin_b, scratch):
         x[i] = scratch[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fuse(ef, ei, z, est_f, t_is_start):
     """MultirateKalman._gate_and_fuse on the 2-state posterior ``ef`` (a vision sample ``z`` at
     this stamp); returns whether it fused. est_f: R_v, gate, p0 (3), p_rest (3), has_p_rest, limit."""
@@ -465,7 +587,7 @@ def _fuse(ef, ei, z, est_f, t_is_start):
 def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
               # plant (non-linear)
               g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds, n_c, a_mat, lam_op, lam_state,
-              impulse_op, acc_op, powers_t, drives_t, fixed_coord, fixed_row, n_fixed, tied_row, index, n_sub,
+              impulse_op, acc_op, powers_t, drives_t, fixed, snap_info, check_coef, check_kind, index, n_sub,
               n_modes, phi_l,
               # plant (linear)
               lin_x, lin_a, lin_b, lin_c, lin_d, lin_index,
@@ -696,8 +818,8 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 _linear_step(coil, base, force[k], lin_x, pf, lin_a, lin_b, work[11])
             else:
                 _plant_step(coil, base, force[k], g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds,
-                            n_c, a_mat, lam_op, lam_state, impulse_op, powers_t, drives_t, fixed_coord, fixed_row,
-                            n_fixed, tied_row, index, n_sub, work, k, events, n_events)
+                            n_c, a_mat, lam_op, lam_state, impulse_op, powers_t, drives_t, fixed, snap_info,
+                            check_coef, check_kind, index, n_sub, work, k, events, n_events)
     return DONE, n_steps
 
 

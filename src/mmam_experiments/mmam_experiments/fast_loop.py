@@ -125,10 +125,10 @@ class _PlantBundle:
     acc_op: np.ndarray
     powers_t: np.ndarray
     drives_t: np.ndarray
-    fixed_coord: np.ndarray
-    fixed_row: np.ndarray
-    n_fixed: np.ndarray
-    tied_row: np.ndarray
+    fixed: np.ndarray
+    snap_info: np.ndarray
+    check_coef: np.ndarray
+    check_kind: np.ndarray
     phi_l: np.ndarray
     n_sub: int
     lin_a: np.ndarray
@@ -179,10 +179,9 @@ def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, c
     acc_op = np.zeros((8, n_g, n_g))
     powers_t = np.zeros((8, n2, n_sub * n2))
     drives_t = np.zeros((8, n_g, n_sub * n2))
-    fixed_coord = np.zeros((8, max_c), np.int64)
-    fixed_row = np.zeros((8, max_c), np.int64)
-    n_fixed = np.zeros(8, np.int64)
-    tied_row = np.full(8, -1, np.int64)
+    fixed = np.zeros((8, max_c, 2), np.int64)
+    snap_info = np.zeros((8, 2), np.int64)
+    screens = []
     for ci, cset in enumerate(sets):
         nc = len(cset.names)
         n_c[ci] = nc
@@ -197,9 +196,10 @@ def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, c
         powers_t[ci] = powers.T
         drives_t[ci] = drives.T
         for f, (coord, row) in enumerate(cset.fixed):
-            fixed_coord[ci, f], fixed_row[ci, f] = coord, row
-        n_fixed[ci] = len(cset.fixed)
-        tied_row[ci] = -1 if cset.tied is None else cset.tied
+            fixed[ci, f] = coord, row
+        snap_info[ci] = len(cset.fixed), -1 if cset.tied is None else cset.tied
+        screens.append(_screen_rows(ci, cset, powers, drives, n_sub, n_g, (sim._i_m, sim._i_x, sim._i_s)))
+    check_coef, check_kind = _pack_screens(screens, n_sub, 3 * n_g)
     lm = sim.linear_model
     if not options.any:
         lin_a, lin_b = sim._linear_zoh(period)
@@ -211,12 +211,64 @@ def _build_bundle(rig: RigParameters, n_modes: int, options: NonlinearOptions, c
         b_in=np.ascontiguousarray(gen.input_matrix, float), damping=np.ascontiguousarray(gen.damping, float),
         stiffness=np.ascontiguousarray(gen.stiffness, float), kinds=kinds, n_c=n_c, a_mat=a_mat, lam_op=lam_op,
         lam_state=lam_state, impulse_op=impulse_op, acc_op=acc_op, powers_t=powers_t, drives_t=drives_t,
-        fixed_coord=fixed_coord, fixed_row=fixed_row, n_fixed=n_fixed, tied_row=tied_row,
+        fixed=fixed, snap_info=snap_info, check_coef=check_coef, check_kind=check_kind,
         phi_l=np.ascontiguousarray(sim._phi_l, float), n_sub=n_sub,
         lin_a=np.ascontiguousarray(lin_a, float), lin_b=np.ascontiguousarray(lin_b, float),
         lin_c=np.ascontiguousarray(lm.C, float), lin_d=np.ascontiguousarray(lm.D, float),
         lin_index=np.array([idx.get("s", -1), idx.get("X", -1)], np.int64), n_x=len(lm.state_names),
     )
+
+
+def _screen_rows(ci: int, cset: Any, powers: np.ndarray, drives: np.ndarray, n_sub: int, n_g: int,
+                 index: tuple[int, int, int]) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The rows of ``fast_kernel._screen`` for constraint set ``ci`` (contact * 4 + stuck * 2 + stop):
+    (row kinds, coefficients (n_sub, rows, 3 n_g) on x = (g, g', f), the absolute bound (rows, 3 n_g)).
+
+    The state rows that ``_first_change`` reads under this set (the stroke without a stop, the
+    motor-side and slide coordinates without chain contact, the slide velocity while sliding)
+    are copies of the sub-step transitions' own rows; constraint r's force is lam_state [Phi^i,
+    sum Phi^j Gamma] + [0, lam_op], screened within ``fast_kernel.SCREEN_MARGIN`` of the bound
+    max_i |lam_state| [|Phi^i|, |sum Phi^j Gamma|] + [0, |lam_op|]."""
+    rows = _kernel()  # the kernel's row kinds
+    i_m, i_x, i_s = index
+    n2 = 2 * n_g
+    state = []
+    if not ci & 1:
+        state.append((rows.ROW_STROKE, i_s))
+    if not ci & 4:
+        state += [(rows.ROW_MOTOR, i_m), (rows.ROW_SLIDE, i_x)]
+    if not ci & 2:
+        state.append((rows.ROW_VELOCITY, n_g + i_x))
+    n_forces = len(cset.names) if ci else 0
+    kinds = [kind for kind, _ in state] + [rows.ROW_FORCE + r for r in range(n_forces)]
+    coef = np.zeros((n_sub, len(kinds), 3 * n_g))
+    bound = np.zeros((len(kinds), 3 * n_g))
+    for blk in range(n_sub):
+        phi, gamma = powers[blk * n2:(blk + 1) * n2], drives[blk * n2:(blk + 1) * n2]
+        for q, (_, row) in enumerate(state):
+            coef[blk, q, :n2], coef[blk, q, n2:] = phi[row], gamma[row]
+        for r in range(n_forces):
+            q = len(state) + r
+            ls, lop = cset.lam_state[r], cset.lam_op[r]
+            coef[blk, q, :n2], coef[blk, q, n2:] = ls @ phi, ls @ gamma + lop
+            bound[q, :n2] = np.maximum(bound[q, :n2], np.abs(ls) @ np.abs(phi))
+            bound[q, n2:] = np.maximum(bound[q, n2:], np.abs(ls) @ np.abs(gamma) + np.abs(lop))
+    return kinds, coef, bound
+
+
+def _pack_screens(screens: list[tuple[list[int], np.ndarray, np.ndarray]], n_sub: int, n_z: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``check_coef`` (8, n_sub + 1, n_z, rows): the coefficients of sub-step 1..n_sub, then the
+    bound; rows padded with zeros to a multiple of 4 (the kernel sums four at a time).
+    ``check_kind`` (8, rows + 1): the row kinds, ended by -1."""
+    width = 4 * max(1, -(-max(len(kinds) for kinds, _, _ in screens) // 4))
+    check_coef = np.zeros((8, n_sub + 1, n_z, width))
+    check_kind = np.full((8, width + 1), -1, np.int64)
+    for ci, (kinds, coef, bound) in enumerate(screens):
+        check_kind[ci, :len(kinds)] = kinds
+        check_coef[ci, :n_sub, :, :len(kinds)] = coef.transpose(0, 2, 1)
+        check_coef[ci, n_sub, :, :len(kinds)] = bound.T
+    return check_coef, check_kind
 
 
 _CONTROLLERS: dict[str, LqrController] = {}
@@ -467,8 +519,8 @@ def _execute(c: _Case) -> tuple[int, np.ndarray]:
         status, k = kernel.run_steps(
             k0, resume, v_in, c.n, c.linear, c.ideal, ctl["mode_flags"],
             g, gd, pi, pf, c.options, c.rig_f, b.b_in, b.damping, b.stiffness, b.kinds, b.n_c, b.a_mat, b.lam_op,
-            b.lam_state, b.impulse_op, b.acc_op, b.powers_t, b.drives_t, b.fixed_coord, b.fixed_row, b.n_fixed,
-            b.tied_row, b.index, b.n_sub, b.n_modes, b.phi_l,
+            b.lam_state, b.impulse_op, b.acc_op, b.powers_t, b.drives_t, b.fixed, b.snap_info, b.check_coef,
+            b.check_kind, b.index, b.n_sub, b.n_modes, b.phi_l,
             lin_x, b.lin_a, b.lin_b, b.lin_c, b.lin_d, b.lin_index,
             c.meters_per_rad, c.rad_per_count, np.array([0.0, c.bias]), c.lvdt_noise, c.accel_noise, c.vis_flag,
             c.vis_noise, c.force,
