@@ -321,7 +321,7 @@ class _Case:
     ref_pos: np.ndarray
     x_ref: np.ndarray
     u_ff: np.ndarray
-    exposure_ns: list[int]
+    exposure_ns: np.ndarray
     events: np.ndarray | None = None
 
 
@@ -394,6 +394,31 @@ def _build_estimator_constants(ev: dict[str, Any], period_ns: int) -> np.ndarray
     ])
 
 
+@functools.lru_cache(maxsize=256)
+def _sensor_noise(n: int, lvdt_seed: int, lvdt_std: float, accel_seed: int, accel_std: float, vision_seed: int,
+                  vision_std: float, dropout: float, steps_per_exposure: int, period_ns: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A case's sensor noise over ``n`` steps: the sensors' generators, seeded and drawn in the
+    reference's order (LVDT [m] and accelerometer [m/s^2] once per step; the camera a uniform for
+    the dropout, then a normal [m], per exposure); (lvdt, accel, vision flag (1 sample, 2 dropped),
+    vision noise, exposure stamps [ns]). Cached per process: a sweep's designs share each
+    sample's seeds (callers copy the arrays)."""
+    lvdt_noise = lvdt_std * np.random.default_rng(lvdt_seed).standard_normal(n)
+    accel_noise = accel_std * np.random.default_rng(accel_seed).standard_normal(n)
+    camera_rng = np.random.default_rng(vision_seed)
+    vis_flag = np.zeros(n, np.int64)
+    vis_noise = np.zeros(n)
+    exposure_ns = []
+    for k in range(0, n, steps_per_exposure):
+        if camera_rng.random() < dropout:
+            vis_flag[k] = 2
+        else:
+            vis_flag[k] = 1
+            vis_noise[k] = vision_std * float(camera_rng.standard_normal())
+            exposure_ns.append(k * period_ns)
+    return lvdt_noise, accel_noise, vis_flag, vis_noise, np.array(exposure_ns, np.int64)
+
+
 def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
              setpoints: Sequence[tuple[int, Reference]], mpc_budget_iterations: int | None) -> _Case:
     pv, av, vv, ev, cv = case_values(case)
@@ -429,21 +454,10 @@ def _prepare(case: ImpulseCase, controller_rig: RigParameters | None,
     for pulse in schedule.pending:
         for k in range(max(0, pulse.start_ns // period_ns), min(n, -(-pulse.end_ns // period_ns))):
             force[k] = _one_pulse(pulse).mean_force(k * period_ns, (k + 1) * period_ns)
-    # Sensor noise: the sensors' generators, seeded and drawn in the reference's order.
-    lvdt_noise = pv["lvdt_noise_std"] * np.random.default_rng(int(pv["seed"])).standard_normal(n)
-    accel_noise = av["noise_std"] * np.random.default_rng(int(av["seed"])).standard_normal(n)
-    camera_rng = np.random.default_rng(int(vv["seed"]))
-    vis_flag = np.zeros(n, np.int64)
-    vis_noise = np.zeros(n)
-    steps_per_exposure = camera_period_ns // period_ns
-    exposure_ns = []
-    for k in range(0, n, steps_per_exposure):
-        if camera_rng.random() < vv["dropout_probability"]:
-            vis_flag[k] = 2
-        else:
-            vis_flag[k] = 1
-            vis_noise[k] = vv["noise_std"] * float(camera_rng.standard_normal())
-            exposure_ns.append(k * period_ns)
+    lvdt_noise, accel_noise, vis_flag, vis_noise, exposure_ns = (
+        x.copy() for x in _sensor_noise(n, int(pv["seed"]), float(pv["lvdt_noise_std"]), int(av["seed"]),
+                                        float(av["noise_std"]), int(vv["seed"]), float(vv["noise_std"]),
+                                        float(vv["dropout_probability"]), camera_period_ns // period_ns, period_ns))
     controller = _controller(controller_rig or _rig(cv["rig_file"]), cv)
     if isinstance(controller, StrokeAwareController):
         controller.mpc.settings = dataclasses.replace(controller.mpc.settings, budget_iterations=mpc_budget_iterations)
@@ -577,7 +591,7 @@ def _case_run(case: ImpulseCase, c: _Case, rec: np.ndarray) -> CaseRun:
         "stroke_at_stop": rec[:, 6].astype(bool), "base_stuck": rec[:, 7].astype(bool),
     }
     valid = c.vis_flag == 1
-    sec, nanosec = np.divmod(np.array(c.exposure_ns, np.int64), NS_PER_S)
+    sec, nanosec = np.divmod(c.exposure_ns, NS_PER_S)
     vision_t = sec.astype(float) + nanosec.astype(float) * 1e-9  # as int(sec) + int(nanosec) * 1e-9, element-wise
     series.update(vision_t=vision_t, vision_y=rec[valid, 12].copy(), estimate_t=t_exact.copy(),
                   estimate_y=rec[:, 8].copy(), estimate_y_dot=rec[:, 9].copy(), watchdog_steps=np.array(0))
@@ -680,7 +694,7 @@ def simulate_impulse_fast(
         rig_f=_rig_array(rig), friction=_friction(options, rig), meters_per_rad=rig.meters_per_motor_rad,
         rad_per_count=1.0, bias=0.0, lvdt_noise=zeros, accel_noise=zeros, vis_flag=np.zeros(n, np.int64),
         vis_noise=zeros, force=force, est_f=np.zeros(18), controller=ctrl,
-        ctl_f=np.array([period, 0.0]), ref_on=ref_on, ref_pos=ref_pos, x_ref=x_ref, u_ff=u_ff, exposure_ns=[],
+        ctl_f=np.array([period, 0.0]), ref_on=ref_on, ref_pos=ref_pos, x_ref=x_ref, u_ff=u_ff, exposure_ns=np.zeros(0, np.int64),
     )
     status, rec = _execute(prepared)
     if status != 0:

@@ -424,8 +424,11 @@ def _rig_of(document: Any, file: Path) -> RigParameters:
 
 
 @functools.lru_cache(maxsize=256)
-def _cached_rig(file: str, text: str) -> RigParameters:
-    return _rig_of(_parse_rig_text(text, Path(file)), Path(file))
+def _cached_rig(text: str) -> RigParameters:
+    # Keyed by the text alone: a sweep writes the same rig variant into more than one folder
+    # (its record's and this host's cache), and the file's name only enters an error message,
+    # which cached_rig_parameters makes again naming the file (errors are not cached).
+    return _rig_of(_parse_rig_text(text, Path("<text>")), Path("<text>"))
 
 
 def cached_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigParameters:
@@ -438,4 +441,8 @@ def cached_rig_parameters(path: str | os.PathLike[str] | None = None) -> RigPara
     :func:`load_rig_parameters` raises.
     """
     file = Path(path) if path is not None and str(path) != "" else default_rig_file()
-    return _cached_rig(str(file), _read_rig_text(file))
+    text = _read_rig_text(file)
+    try:
+        return _cached_rig(text)
+    except ParameterError:
+        return _rig_of(_parse_rig_text(text, file), file)  # raises, naming the file
