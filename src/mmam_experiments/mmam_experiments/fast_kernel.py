@@ -339,116 +339,6 @@ def _screen(ci, blk, x, check_coef, check_kind, margins, values, kinds, pi, pf, 
 
 
 @njit(cache=True, inline="always")
-def _plant_step(vm_cmd, vb_cmd, force, g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds, n_c, a_mat,
-                lam_op, lam_state, impulse_op, powers_t, drives_t, fixed, snap_info, check_coef, check_kind,
-                index, n_sub, work, k, events, n_events):
-    """PlantSimulator.step on the non-linear path (saturation, dead zone, sub-steps with events).
-
-    The sub-step ends inside a run are screened with :func:`_screen` (the rows of the state that
-    the event rules read, exact; the constraint forces to within a stated bound); the whole state
-    is computed only at the end of the run, and where the screen cannot decide.
-
-    Every change of the constraint state is logged in ``events`` as (step ``k``, sub-steps done
-    in the step when it happened, :func:`_event_code` after it): a release at the start of a run
-    of sub-steps, an impact or a stick at its end."""
-    saturation, dead_zone, friction, backlash_on, end_stops = options[0], options[1], options[2], options[3], options[4]
-    coil_limit, base_limit, dz, coulomb, breakaway, stroke_limit, backlash = (
-        rig_f[0], rig_f[1], rig_f[2], rig_f[3], rig_f[4], rig_f[5], rig_f[6])
-    i_m, i_x, i_s = index[0], index[1], index[2]
-    vm, vb = vm_cmd, vb_cmd
-    if saturation:
-        vm = min(max(vm, -coil_limit), coil_limit)
-        vb = min(max(vb, -base_limit), base_limit)
-    if dead_zone:
-        vb = 0.0 if abs(vb) <= dz else vb - math.copysign(dz, vb)
-    pf[2], pf[3], pf[4] = vm, vb, force
-    n_g = g.shape[0]
-    n2 = 2 * n_g
-    forces = work[0]
-    total = work[1]
-    targets = work[2]
-    scratch = work[3]
-    z0 = np.empty(n2 + n_g)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
-    z = np.empty(n2)
-    margins = work[4]
-    values = work[5]
-    done = 0
-    while done < n_sub:
-        m = n_sub - done
-        code_before = _event_code(pi)
-        _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
-                 total)
-        code_released = _event_code(pi)
-        if code_released != code_before:
-            _log_event(events, n_events, k, done, code_released)
-        ci = _set_index(pi)
-        _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
-        _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, forces)
-        has_sd = friction and pi[2] == 0
-        sd = _sliding_direction(gd, i_x, pf) if has_sd else 0.0
-        for j in range(n_g):
-            z0[j] = g[j]
-            z0[n_g + j] = gd[j]
-            z0[n2 + j] = forces[j]
-        taken = m
-        z_blk = -1  # the sub-step whose state z holds
-        if m > 1:
-            _screen_margins(ci, z0, check_coef, check_kind, n_sub, margins)
-        for blk in range(m - 1):
-            # _first_change at this sub-step end
-            change, certain = _screen(ci, blk, z0, check_coef, check_kind, margins, values, kinds, pi, pf, end_stops,
-                                      backlash_on, has_sd, sd, stroke_limit, backlash, breakaway)
-            if not certain:
-                _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z)
-                z_blk = blk
-                change = _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway)
-            if change:
-                taken = blk + 1
-                break
-        if z_blk != taken - 1:
-            _zoh_block(ci, taken - 1, z0, powers_t, drives_t, n_g, z)
-        for j in range(n_g):
-            g[j] = z[j]
-            gd[j] = z[n_g + j]
-        _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
-        # _handle_events
-        impact = False
-        if end_stops and pi[0] == 0:
-            s = g[i_s]
-            if abs(s) > stroke_limit + EVENT_TOLERANCE_M:
-                pi[0] = 1 if s > 0 else -1
-                impact = True
-        if backlash_on and pi[1] == 0:
-            gap = g[i_m] - g[i_x]
-            if abs(gap) > 0.5 * backlash + EVENT_TOLERANCE_M:
-                pi[1] = 1 if gap > 0 else -1
-                impact = True
-                pi[2] = 0
-        stick = False
-        if has_sd and pi[2] == 0:
-            if gd[i_x] * sd <= 0.0:
-                stick = True
-        if stick:
-            pi[2] = 1
-            pf[0] = g[i_x]
-        if impact or stick:
-            if pi[2] != 0:
-                pf[0] = g[i_x]
-            ci = _set_index(pi)
-            _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
-            _project(ci, g, targets, True, a_mat, impulse_op, n_c, scratch)
-            _project(ci, gd, targets, False, a_mat, impulse_op, n_c, scratch)
-            if pi[2] != 0:
-                pf[0] = g[i_x]
-                _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
-            _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
-        code_after = _event_code(pi)
-        if code_after != code_released:
-            _log_event(events, n_events, k, done + taken, code_after)
-        done += taken
-
-
-@njit(cache=True, inline="always")
 def _plant_outputs(g, gd, pi, pf, n_modes, phi_l, b_in, damping, stiffness, acc_op, index, friction, coulomb,
                    meters_per_rad, work, out):
     """PlantSimulator.outputs (non-linear path): y, y_dot, y_ddot, s, X, motor angle, at stop, stuck."""
@@ -817,9 +707,111 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
             if linear:
                 _linear_step(coil, base, force[k], lin_x, pf, lin_a, lin_b, work[11])
             else:
-                _plant_step(coil, base, force[k], g, gd, pi, pf, options, rig_f, b_in, damping, stiffness, kinds,
-                            n_c, a_mat, lam_op, lam_state, impulse_op, powers_t, drives_t, fixed, snap_info,
-                            check_coef, check_kind, index, n_sub, work, k, events, n_events)
+                # PlantSimulator.step on the non-linear path (saturation, dead zone, sub-steps with
+                # events), written out here rather than called: each array argument of a call, inlined
+                # or not, costs numba an atomic reference-count pair per step (15 % of the kernel).
+                # The sub-step ends inside a run are screened with _screen (the rows of the state
+                # that the event rules read, exact; the constraint forces to within a stated bound);
+                # the whole state is computed only at the end of the run, and where the screen cannot
+                # decide. Every change of the constraint state is logged in ``events`` as (step k,
+                # sub-steps done in the step when it happened, _event_code after it): a release at
+                # the start of a run of sub-steps, an impact or a stick at its end.
+                force_k = force[k]
+                saturation, dead_zone, friction, backlash_on, end_stops = options[0], options[1], options[2], options[3], options[4]
+                coil_limit, base_limit, dz, coulomb, breakaway, stroke_limit, backlash = (
+                    rig_f[0], rig_f[1], rig_f[2], rig_f[3], rig_f[4], rig_f[5], rig_f[6])
+                i_m, i_x, i_s = index[0], index[1], index[2]
+                vm, vb = coil, base
+                if saturation:
+                    vm = min(max(vm, -coil_limit), coil_limit)
+                    vb = min(max(vb, -base_limit), base_limit)
+                if dead_zone:
+                    vb = 0.0 if abs(vb) <= dz else vb - math.copysign(dz, vb)
+                pf[2], pf[3], pf[4] = vm, vb, force_k
+                n_g = g.shape[0]
+                n2 = 2 * n_g
+                forces = work[0]
+                total = work[1]
+                targets = work[2]
+                p_scratch = work[3]
+                z0 = np.empty(n2 + n_g)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
+                z = np.empty(n2)
+                margins = work[4]
+                values = work[5]
+                done = 0
+                while done < n_sub:
+                    m = n_sub - done
+                    code_before = _event_code(pi)
+                    _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
+                             total)
+                    code_released = _event_code(pi)
+                    if code_released != code_before:
+                        _log_event(events, n_events, k, done, code_released)
+                    ci = _set_index(pi)
+                    _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
+                    _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, forces)
+                    has_sd = friction and pi[2] == 0
+                    sd = _sliding_direction(gd, i_x, pf) if has_sd else 0.0
+                    for j in range(n_g):
+                        z0[j] = g[j]
+                        z0[n_g + j] = gd[j]
+                        z0[n2 + j] = forces[j]
+                    taken = m
+                    z_blk = -1  # the sub-step whose state z holds
+                    if m > 1:
+                        _screen_margins(ci, z0, check_coef, check_kind, n_sub, margins)
+                    for blk in range(m - 1):
+                        # _first_change at this sub-step end
+                        change, certain = _screen(ci, blk, z0, check_coef, check_kind, margins, values, kinds, pi, pf, end_stops,
+                                                  backlash_on, has_sd, sd, stroke_limit, backlash, breakaway)
+                        if not certain:
+                            _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z)
+                            z_blk = blk
+                            change = _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway)
+                        if change:
+                            taken = blk + 1
+                            break
+                    if z_blk != taken - 1:
+                        _zoh_block(ci, taken - 1, z0, powers_t, drives_t, n_g, z)
+                    for j in range(n_g):
+                        g[j] = z[j]
+                        gd[j] = z[n_g + j]
+                    _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
+                    # _handle_events
+                    impact = False
+                    if end_stops and pi[0] == 0:
+                        s = g[i_s]
+                        if abs(s) > stroke_limit + EVENT_TOLERANCE_M:
+                            pi[0] = 1 if s > 0 else -1
+                            impact = True
+                    if backlash_on and pi[1] == 0:
+                        gap = g[i_m] - g[i_x]
+                        if abs(gap) > 0.5 * backlash + EVENT_TOLERANCE_M:
+                            pi[1] = 1 if gap > 0 else -1
+                            impact = True
+                            pi[2] = 0
+                    stick = False
+                    if has_sd and pi[2] == 0:
+                        if gd[i_x] * sd <= 0.0:
+                            stick = True
+                    if stick:
+                        pi[2] = 1
+                        pf[0] = g[i_x]
+                    if impact or stick:
+                        if pi[2] != 0:
+                            pf[0] = g[i_x]
+                        ci = _set_index(pi)
+                        _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
+                        _project(ci, g, targets, True, a_mat, impulse_op, n_c, p_scratch)
+                        _project(ci, gd, targets, False, a_mat, impulse_op, n_c, p_scratch)
+                        if pi[2] != 0:
+                            pf[0] = g[i_x]
+                            _targets(ci, pi, pf, kinds, n_c, stroke_limit, backlash, targets)
+                        _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x)
+                    code_after = _event_code(pi)
+                    if code_after != code_released:
+                        _log_event(events, n_events, k, done + taken, code_after)
+                    done += taken
     return DONE, n_steps
 
 

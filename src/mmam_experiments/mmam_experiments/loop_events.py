@@ -6,7 +6,7 @@ away), logged as ``(step, sub-step, code)``: the plant step ``k`` (from 0), the 
 done when it happened, and the state after it as one number ``(stop + 1) * 6 + (contact + 1) * 2
 + stuck``. :func:`reference_events` runs :func:`mmam_experiments.closed_loop.run_case` with an
 :class:`EventLog` plant, :func:`fast_events` the compiled loop, which logs the same
-(``fast_kernel._plant_step``); equal lists mean the same events at the same sub-steps.
+(``fast_kernel.run_steps``, its plant step); equal lists mean the same events at the same sub-steps.
 """
 
 from __future__ import annotations

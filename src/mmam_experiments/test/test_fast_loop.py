@@ -271,7 +271,7 @@ def test_the_kernel_does_not_contract_to_fma(tmp_path):
     done = subprocess.run([sys.executable, "-c", _ASM_CHECK], check=True, capture_output=True, text=True,
                           timeout=1200, env=env)
     found = json.loads(done.stdout.strip().splitlines()[-1])
-    assert "run_steps" in found["compiled"] and "_plant_step" in found["compiled"]
+    assert "run_steps" in found["compiled"]  # every helper is inlined into it (its machine code holds them)
     assert found["fma"] == [] and found["fastmath"] == []
 
 
