@@ -339,40 +339,6 @@ def _screen(ci, blk, x, check_coef, check_kind, margins, values, kinds, pi, pf, 
 
 
 @njit(cache=True, inline="always")
-def _plant_outputs(g, gd, pi, pf, n_modes, phi_l, b_in, damping, stiffness, acc_op, index, friction, coulomb,
-                   meters_per_rad, work, out):
-    """PlantSimulator.outputs (non-linear path): y, y_dot, y_ddot, s, X, motor angle, at stop, stuck."""
-    i_m, i_x, i_s = index[0], index[1], index[2]
-    total = work[1]
-    gdd = work[3]
-    ci = _set_index(pi)
-    _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, friction, coulomb, total)
-    n_g = g.shape[0]
-    for i in range(n_g):
-        s = 0.0
-        for j in range(n_g):
-            s += acc_op[ci, i, j] * total[j]
-        gdd[i] = s
-    deflection = 0.0
-    velocity = 0.0
-    acceleration = 0.0
-    for i in range(n_modes):
-        deflection += phi_l[i] * g[i]
-    for i in range(n_modes):
-        velocity += phi_l[i] * gd[i]
-    for i in range(n_modes):
-        acceleration += phi_l[i] * gdd[i]
-    out[0] = g[i_x] + deflection
-    out[1] = gd[i_x] + velocity
-    out[2] = gdd[i_x] + acceleration
-    out[3] = g[i_s]
-    out[4] = g[i_x]
-    out[5] = g[i_m] / meters_per_rad
-    out[6] = 1.0 if pi[0] != 0 else 0.0
-    out[7] = 1.0 if pi[2] != 0 else 0.0
-
-
-@njit(cache=True, inline="always")
 def _output_row(lin_c, lin_d, row, x, pf):
     s = 0.0
     for j in range(x.shape[0]):
@@ -518,8 +484,36 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
             if linear:
                 _linear_outputs(lin_x, pf, lin_c, lin_d, lin_index, meters_per_rad, out)
             else:
-                _plant_outputs(g, gd, pi, pf, n_modes, phi_l, b_in, damping, stiffness, acc_op, index,
-                               options[2], rig_f[3], meters_per_rad, work, out)
+                # PlantSimulator.outputs (non-linear path): y, y_dot, y_ddot, s, X, motor angle, at stop,
+                # stuck (written out, as the plant step below).
+                i_m, i_x, i_s = index[0], index[1], index[2]
+                total = work[1]
+                gdd = work[3]
+                ci = _set_index(pi)
+                _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, options[2], rig_f[3], total)
+                n_g = g.shape[0]
+                for i in range(n_g):
+                    s = 0.0
+                    for j in range(n_g):
+                        s += acc_op[ci, i, j] * total[j]
+                    gdd[i] = s
+                deflection = 0.0
+                velocity = 0.0
+                acceleration = 0.0
+                for i in range(n_modes):
+                    deflection += phi_l[i] * g[i]
+                for i in range(n_modes):
+                    velocity += phi_l[i] * gd[i]
+                for i in range(n_modes):
+                    acceleration += phi_l[i] * gdd[i]
+                out[0] = g[i_x] + deflection
+                out[1] = gd[i_x] + velocity
+                out[2] = gdd[i_x] + acceleration
+                out[3] = g[i_s]
+                out[4] = g[i_x]
+                out[5] = g[i_m] / meters_per_rad
+                out[6] = 1.0 if pi[0] != 0 else 0.0
+                out[7] = 1.0 if pi[2] != 0 else 0.0
             tip_y, tip_v, tip_a, stroke, xb, motor = out[0], out[1], out[2], out[3], out[4], out[5]
             rec[k, 0], rec[k, 1], rec[k, 2], rec[k, 3] = tip_y, tip_v, stroke, xb
             rec[k, 6], rec[k, 7] = out[6], out[7]
