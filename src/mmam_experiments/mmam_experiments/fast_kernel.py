@@ -124,62 +124,6 @@ def _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, out):
 
 
 @njit(cache=True, inline="always")
-def _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, friction, coulomb, out):
-    """f - D g' - K g (as PlantSimulator: (f - D g') - K g)."""
-    _applied_forces(b_in, pf, pi, gd, i_x, friction, coulomb, out)
-    n_g = b_in.shape[0]
-    for i in range(n_g):
-        dg = 0.0
-        kg = 0.0
-        for j in range(n_g):
-            dg += damping[i, j] * gd[j]
-        for j in range(n_g):
-            kg += stiffness[i, j] * g[j]
-        out[i] = (out[i] - dg) - kg
-
-
-@njit(cache=True, inline="always")
-def _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
-             total):
-    if not (pi[0] != 0 or pi[1] != 0 or pi[2] != 0):
-        return
-    n_g = g.shape[0]
-    for _ in range(4):
-        ci = _set_index(pi)
-        _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, friction, coulomb, total)
-        changed = False
-        stop_lam = 0.0
-        contact_lam = 0.0
-        stuck_lam = 0.0
-        has_stop = False
-        has_contact = False
-        has_stuck = False
-        for r in range(n_c[ci]):
-            lam = 0.0
-            for j in range(n_g):
-                lam += lam_op[ci, r, j] * total[j]
-            kind = kinds[ci, r]
-            if kind == KIND_STOP:
-                stop_lam, has_stop = lam, True
-            elif kind == KIND_CONTACT:
-                contact_lam, has_contact = lam, True
-            elif kind == KIND_STUCK:
-                stuck_lam, has_stuck = lam, True
-        if has_stop and stop_lam * pi[0] > 0:
-            pi[0] = 0
-            changed = True
-        if has_contact and contact_lam * pi[1] > 0:
-            pi[1] = 0
-            changed = True
-        if has_stuck and abs(stuck_lam) > breakaway:
-            pi[2] = 0
-            pf[1] = -math.copysign(1.0, stuck_lam)
-            changed = True
-        if not changed:
-            return
-
-
-@njit(cache=True, inline="always")
 def _snap(ci, g, gd, targets, fixed, snap_info, i_m, i_x):
     # fixed[ci, f] = (coordinate, constraint row); snap_info[ci] = (number fixed, tied row or -1)
     for f in range(snap_info[ci, 0]):
@@ -490,8 +434,20 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 total = work[1]
                 gdd = work[3]
                 ci = _set_index(pi)
-                _total_force(b_in, damping, stiffness, pf, pi, g, gd, i_x, options[2], rig_f[3], total)
                 n_g = g.shape[0]
+                # the total force f - D g' - K g, as PlantSimulator: (f - D g') - K g
+                for i in range(n_g):
+                    total[i] = b_in[i, 0] * pf[2] + b_in[i, 1] * pf[3] + b_in[i, 2] * pf[4]
+                if options[2] and pi[2] == 0:
+                    total[i_x] -= rig_f[3] * _sliding_direction(gd, i_x, pf)
+                for i in range(n_g):
+                    dg = 0.0
+                    kg = 0.0
+                    for j in range(n_g):
+                        dg += damping[i, j] * gd[j]
+                    for j in range(n_g):
+                        kg += stiffness[i, j] * g[j]
+                    total[i] = (total[i] - dg) - kg
                 for i in range(n_g):
                     s = 0.0
                     for j in range(n_g):
@@ -736,8 +692,52 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 while done < n_sub:
                     m = n_sub - done
                     code_before = _event_code(pi)
-                    _release(pi, pf, g, gd, b_in, damping, stiffness, lam_op, kinds, n_c, i_x, friction, coulomb, breakaway,
-                             total)
+                    if pi[0] != 0 or pi[1] != 0 or pi[2] != 0:
+                        # PlantSimulator._release_constraints; the total force as in the outputs above
+                        for _ in range(4):
+                            rci = _set_index(pi)
+                            for i in range(n_g):
+                                total[i] = b_in[i, 0] * pf[2] + b_in[i, 1] * pf[3] + b_in[i, 2] * pf[4]
+                            if friction and pi[2] == 0:
+                                total[i_x] -= coulomb * _sliding_direction(gd, i_x, pf)
+                            for i in range(n_g):
+                                dg = 0.0
+                                kg = 0.0
+                                for j in range(n_g):
+                                    dg += damping[i, j] * gd[j]
+                                for j in range(n_g):
+                                    kg += stiffness[i, j] * g[j]
+                                total[i] = (total[i] - dg) - kg
+                            changed = False
+                            stop_lam = 0.0
+                            contact_lam = 0.0
+                            stuck_lam = 0.0
+                            has_stop = False
+                            has_contact = False
+                            has_stuck = False
+                            for r in range(n_c[rci]):
+                                lam = 0.0
+                                for j in range(n_g):
+                                    lam += lam_op[rci, r, j] * total[j]
+                                kind = kinds[rci, r]
+                                if kind == KIND_STOP:
+                                    stop_lam, has_stop = lam, True
+                                elif kind == KIND_CONTACT:
+                                    contact_lam, has_contact = lam, True
+                                elif kind == KIND_STUCK:
+                                    stuck_lam, has_stuck = lam, True
+                            if has_stop and stop_lam * pi[0] > 0:
+                                pi[0] = 0
+                                changed = True
+                            if has_contact and contact_lam * pi[1] > 0:
+                                pi[1] = 0
+                                changed = True
+                            if has_stuck and abs(stuck_lam) > breakaway:
+                                pi[2] = 0
+                                pf[1] = -math.copysign(1.0, stuck_lam)
+                                changed = True
+                            if not changed:
+                                break
                     code_released = _event_code(pi)
                     if code_released != code_before:
                         _log_event(events, n_events, k, done, code_released)
