@@ -174,11 +174,11 @@ def _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z):
 
 
 @njit(cache=True, inline="always")
-def _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway):
-    """The constraint-force rules of ``_first_change`` on the sub-step state ``z`` (exact)."""
+def _constraint_change(ci, z, forces, n_g, pi, lam_state, lam_op, kinds, n_c, breakaway):
+    """The constraint-force rules of ``_first_change`` on the sub-step state ``z`` (exact);
+    ``forces[:n_g]`` the applied forces."""
     if not (pi[0] != 0 or pi[1] != 0 or pi[2] != 0):
         return False
-    n_g = forces.shape[0]
     n2 = 2 * n_g
     change = False
     for r in range(n_c[ci]):
@@ -761,7 +761,7 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                         if not certain:
                             _zoh_block(ci, blk, z0, powers_t, drives_t, n_g, z)
                             z_blk = blk
-                            change = _constraint_change(ci, z, forces, pi, lam_state, lam_op, kinds, n_c, breakaway)
+                            change = _constraint_change(ci, z, forces, n_g, pi, lam_state, lam_op, kinds, n_c, breakaway)
                         if change:
                             taken = blk + 1
                             break

@@ -12,6 +12,7 @@ Tolerances are stated in docs/benchmarks.md, "Fast loop: agreement", with their 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -190,6 +191,28 @@ def test_non_linear_metrics_and_events_agree_with_the_reference(tmp_path):
                 agreeing_events += fast_run_events == ref_events
                 total += 1
     assert agreeing_events >= EVENT_AGREEMENT * total, f"events agree in {agreeing_events} of {total} cases"
+
+
+def test_the_sub_step_screen_decides_as_the_whole_state(tmp_path):
+    """The kernel screens each sub-step end on the rows its rules read and on precomputed
+    constraint-force rows (fast_kernel._screen, SCREEN_MARGIN); with every margin made so wide that
+    each constrained sub-step end is decided on the whole state instead, the runs are bit-identical:
+    every record and every constraint event (the five designs over four cases of the family)."""
+    for mode in MODES:
+        variant = Variant(mode, mode, default_weights(mode))
+        for sample in sample_cases(4, seed=5):
+            case = sample.case(variant, tmp_path, 3.0)
+            screened = fast_loop._prepare(case, None, (), fast_loop.SWEEP_MPC_ITERATIONS)
+            whole = fast_loop._prepare(case, None, (), fast_loop.SWEEP_MPC_ITERATIONS)
+            bundle = whole.bundle
+            coef = bundle.check_coef.copy()
+            coef[:, bundle.n_sub] *= 1e200  # the bound row: every force row undecided by the screen
+            whole.bundle = dataclasses.replace(bundle, check_coef=coef)
+            a, b = fast_loop._execute(screened), fast_loop._execute(whole)
+            assert a[0] == b[0] == fast_kernel.DONE
+            assert np.array_equal(a[1], b[1], equal_nan=True), f"{mode} case {sample.index}: records differ"
+            np.testing.assert_array_equal(screened.events, whole.events)
+            assert len(screened.events) > 0, "no constraint event: the case does not exercise the screen"
 
 
 @pytest.mark.slow
