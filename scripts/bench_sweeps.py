@@ -49,12 +49,14 @@ from typing import Any
 
 import numpy as np
 
+from mmam_common.rig import params as rig_params
 from mmam_common.rig.params import load_rig_parameters
 from mmam_controller.design import paper_weights
 from mmam_controller.designs import default_weights
 from mmam_experiments import closed_loop, fast_kernel, fast_loop
 from mmam_experiments.case import paper_case
 from mmam_experiments.loop_events import fast_events, reference_events
+from mmam_experiments.studies import ensemble as ensemble_study
 from mmam_experiments.studies import pareto
 from mmam_experiments.studies.ensemble import Variant, run_ensemble, sample_cases
 from mmam_experiments.tuning import tune_weights
@@ -87,13 +89,25 @@ def spread(values: list[float]) -> dict[str, float]:
     return {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values))}
 
 
+def cold_caches() -> None:
+    """Empty what a process keeps between sweeps (designs and plant matrices, sensor noise, parsed
+    rig variants), so that each repeat costs what the demo's one ensemble costs in a fresh process
+    (but the kernel's compile or cache load, and the designs' tuning, done once before)."""
+    for store in (fast_loop._BUNDLES, fast_loop._CONTROLLERS, fast_loop._ESTIMATORS):
+        store.clear()
+    for cached in (fast_loop._sensor_noise, fast_loop._stamps, rig_params._cached_rig, ensemble_study._rig_text):
+        cached.cache_clear()
+
+
 def bench_ensemble(variants: list[Variant], n: int, reference_cases: int, repeats: int = 1) -> dict[str, Any]:
-    """``repeats`` times, alternating: the fast ensemble of ``n`` cases per variant, then the
-    reference on ``reference_cases`` per variant, scaled to ``n``; ratios of each repeat (wall
-    and CPU), their median and range, and the load average before each repeat."""
+    """``repeats`` times, alternating: the fast ensemble of ``n`` cases per variant (from cold caches,
+    :func:`cold_caches`), then the reference on ``reference_cases`` per variant, scaled to ``n``;
+    ratios of each repeat (wall and CPU), their median and range, and the load average before each
+    repeat."""
     rows = []
     for _ in range(repeats):
         load = os.getloadavg()[0]
+        cold_caches()
         fast_s, fast_cpu, _ = timed_cpu(lambda: run_ensemble(variants, n, jobs=1, progress=False))
         ref_s, ref_cpu, _ = timed_cpu(lambda: run_ensemble(variants, reference_cases, jobs=1, progress=False,
                                                            reference_loop=True))

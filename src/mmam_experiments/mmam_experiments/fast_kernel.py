@@ -667,7 +667,8 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 # sub-steps done in the step when it happened, _event_code after it): a release at
                 # the start of a run of sub-steps, an impact or a stick at its end.
                 force_k = force[k]
-                saturation, dead_zone, friction, backlash_on, end_stops = options[0], options[1], options[2], options[3], options[4]
+                saturation, dead_zone, friction, backlash_on, end_stops = (
+                    options[0], options[1], options[2], options[3], options[4])
                 coil_limit, base_limit, dz, coulomb, breakaway, stroke_limit, backlash = (
                     rig_f[0], rig_f[1], rig_f[2], rig_f[3], rig_f[4], rig_f[5], rig_f[6])
                 i_m, i_x, i_s = index[0], index[1], index[2]
