@@ -15,6 +15,15 @@ when the LQR's prediction breaks a constraint (:data:`NEED_SOLVE`), and a branch
 does not implement (a numerical restart of the filter, a non-finite controller state) stops
 the run with :data:`UNSUPPORTED` so that the caller runs the reference loop instead.
 
+Speed (docs/benchmarks.md, "The sweeps"): every helper is inlined, and the per-step ones (the
+plant outputs, the plant step, the constraint release, the total force) are written out in
+:func:`run_steps`, because numba pays an atomic reference-count pair for each array argument of
+each call, inlined or not, and those pairs cost more than the arithmetic. A run of sub-steps
+computes the whole state once, at its end: the sub-step ends inside it are screened by
+``_screen`` (exact on the state rows the event rules read; within :data:`SCREEN_MARGIN` on the
+constraint forces, the whole state deciding inside that margin), which decides as the whole
+state would (``test_the_sub_step_screen_decides_as_the_whole_state``).
+
 Round-off: the kernel sums dot products in index order without FMA (no fastmath; checked by
 ``test_fast_loop``); numpy's BLAS sums in its own order (and with FMA on some CPUs), so the two
 loops differ in the last bits, and only there (docs/benchmarks.md, "The sweeps").

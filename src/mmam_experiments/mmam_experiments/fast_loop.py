@@ -10,7 +10,8 @@ so that there is one definition of the physics:
   transitions ``Phi^i``, ``sum Phi^j Gamma`` (``ConstraintSet.zoh_run``); the compiled
   :func:`mmam_experiments.fast_kernel.run_steps` only steps them, with every non-linearity
   (saturation, dead zone, stiction and Coulomb friction, backlash, end stops) and the event
-  rules of ``PlantSimulator`` (release, first change, impacts, sticks, snap);
+  rules of ``PlantSimulator`` (release, first change, impacts, sticks, snap), the first change
+  screened on rows built here from the same transitions (:func:`_screen_rows`);
 * the sensors: each case's noise is drawn with the sensors' own numpy generators, seeded and in
   the order the reference draws (LVDT and accelerometer once per step; the camera a uniform for
   the dropout then a normal, per exposure), and passed in as arrays;
@@ -27,7 +28,8 @@ off-grid exposures, a hold_base plant, a numerical restart of the filter, a non-
 state) is run by the reference loop instead, counted in :data:`FALLBACKS` by reason.
 
 Design and plant matrices are cached per process (the ensemble's 50 cases of one design share
-one controller design; the rig variants differ only in friction, which is not in a matrix).
+one controller design; the rig variants differ only in friction, which is not in a matrix), and
+so is each sample's sensor noise (the designs of a sweep share its seeds).
 """
 
 from __future__ import annotations

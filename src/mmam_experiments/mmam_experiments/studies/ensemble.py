@@ -46,7 +46,7 @@ from typing import Any, cast
 import numpy as np
 
 from mmam_common.cli import ArgumentParser, add_standard_options, number_in, print_json, run_tool
-from mmam_common.rig.params import AMPLIFIERS, default_rig_file, load_rig_parameters
+from mmam_common.rig.params import AMPLIFIERS, cached_rig_parameters, default_rig_file
 from mmam_common.rig.units import INCH_M
 from mmam_common.rig.validation import ParameterError
 from mmam_common.ros import shutdown
@@ -125,7 +125,7 @@ class CaseSample:
         rig_file = folder / f"rig_{hashlib.sha256(text.encode()).hexdigest()[:16]}.yaml"
         if not rig_file.exists():
             write_text_atomic(rig_file, text)
-            load_rig_parameters(rig_file)
+            cached_rig_parameters(rig_file)  # the check; the fast loop then reads the variant from this cache
         lvdt, accel, vision = self.seeds
         return ImpulseCase(mode=variant.mode, weights=variant.weights,
                            impulse_Ns=self.impulse_Ns, strike_time_s=self.strike_time_s, duration_s=duration_s,
