@@ -425,6 +425,16 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
     dx = work[8]
     zm = work[9]
     scratch = work[10]
+    # The plant's rows, made once (a view made in the loop costs a reference-count pair a step).
+    forces = work[0]
+    total = work[1]
+    targets = work[2]
+    p_scratch = work[3]
+    gdd = work[3]
+    margins = work[4]
+    values = work[5]
+    z0 = np.empty(3 * g.shape[0])  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
+    z = np.empty(2 * g.shape[0])
     integral_on, anti_windup, stroke_aware = mode_flags[0], mode_flags[1], mode_flags[2]
     period = ctl_f[0]
     for k in range(k0, n_steps):
@@ -440,8 +450,6 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 # PlantSimulator.outputs (non-linear path): y, y_dot, y_ddot, s, X, motor angle, at stop,
                 # stuck (written out, as the plant step below).
                 i_m, i_x, i_s = index[0], index[1], index[2]
-                total = work[1]
-                gdd = work[3]
                 ci = _set_index(pi)
                 n_g = g.shape[0]
                 # the total force f - D g' - K g, as PlantSimulator: (f - D g') - K g
@@ -690,14 +698,6 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                 pf[2], pf[3], pf[4] = vm, vb, force_k
                 n_g = g.shape[0]
                 n2 = 2 * n_g
-                forces = work[0]
-                total = work[1]
-                targets = work[2]
-                p_scratch = work[3]
-                z0 = np.empty(n2 + n_g)  # fresh arrays: LLVM knows they alias nothing, and vectorizes the products
-                z = np.empty(n2)
-                margins = work[4]
-                values = work[5]
                 done = 0
                 while done < n_sub:
                     m = n_sub - done
