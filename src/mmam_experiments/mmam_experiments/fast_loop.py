@@ -504,7 +504,7 @@ def _execute(c: _Case) -> tuple[int, np.ndarray]:
     ctl = _controller_arrays(c.controller)
     n_x = ctl["ctl_a"].shape[0]
     n_u = ctl["limits"].shape[0]
-    width = max(2 * b.n_g, n_x + 1, b.n_x, 8, int(b.n_c.max()), ctl["ctl_c"].shape[0], n_u)
+    width = max(2 * b.n_g, n_x + 1, b.n_x, 8, int(b.n_c.max()), ctl["ctl_c"].shape[0], n_u, b.check_coef.shape[3])
     work = np.zeros((12, width))
     rec = np.zeros((c.n, len(kernel.REC_COLUMNS)))
     g = np.zeros(b.n_g)
