@@ -94,7 +94,9 @@ def test_every_json_tool_is_listed():
     with_json = set()
     for path in sources:
         text = path.read_text(encoding="utf-8")
-        if re.search(r"add_argument\(\s*\"--json\"", text) or ("print_json(" in text and path.name != "cli.py"):
+        declared = re.search(r"add_argument\(\s*\"--json\"", text) or re.search(r'add_standard_options\([^)]*"json"', text)
+        # cli.py and analysis.py print the tools' JSON (print_json, print_table_report): not tools
+        if declared or ("print_json(" in text and path.name not in ("cli.py", "analysis.py")):
             with_json.add(path)
     listed = {ROOT / m if m.endswith(".py") else None for m in TOOLS.values()} - {None}
     for name in TOOLS.values():
@@ -104,7 +106,8 @@ def test_every_json_tool_is_listed():
     for path in with_json:
         text = path.read_text(encoding="utf-8")
         assert "print(json.dumps" not in text, f"{path}: prints JSON without mmam_common.cli.print_json"
-        assert "print_json(" in text, f"{path}: --json output not through mmam_common.cli.print_json"
+        assert "print_json(" in text or "print_table_report(" in text, (
+            f"{path}: --json output not through mmam_common.cli.print_json (or analysis.print_table_report)")
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
@@ -177,14 +180,8 @@ CASES = [
 
 
 @pytest.mark.parametrize(("tool", "argv", "message"), CASES, ids=[f"{c[0]}{c[1][-2:]}" for c in CASES])
-def test_out_of_range_options_are_refused_naming_option_and_range(tool, argv, message, capsys):
-    module = _module(TOOLS[tool])
-    with pytest.raises(SystemExit) as exit_info:
-        module.main(argv)
-    assert exit_info.value.code == 2
-    out, err = capsys.readouterr()
-    assert out == ""
-    assert err.startswith(f"error: {message}") and err.count("\n") == 1, err
+def test_out_of_range_options_are_refused_naming_option_and_range(tool, argv, message, usage_error):
+    assert usage_error(_module(TOOLS[tool]).main, argv).startswith(f"error: {message}")
 
 
 def test_json_text_refuses_non_finite_numbers_naming_where():

@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -31,7 +32,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mmam_bag.reader import read_messages
+from mmam_common.cli import print_json
 from mmam_common.plotting import pyplot
+from mmam_common.rig.arrays import FloatArray
 from mmam_common.rig.params import load_rig_parameters
 from mmam_common.rig.units import INCH_M
 from mmam_common.ros import topics
@@ -49,6 +52,8 @@ __all__ = [
     "analyze_bag",
     "plot_run",
     "save_figure",
+    "print_table_report",
+    "effort_cells",
 ]
 
 STEADY_STATE_WINDOW_S = 0.5
@@ -73,8 +78,6 @@ BAG_TOPICS = {
     "accel": topics.SENSOR_ACCEL,
 }
 """The topics the analysis reads from a bag, by role."""
-
-FloatArray: TypeAlias = NDArray[np.float64]
 
 Series: TypeAlias = dict[str, NDArray[Any]]
 """Named sample arrays of one run: float series, plus counters (``watchdog_steps``) and flags."""
@@ -369,6 +372,31 @@ def save_figure(fig: Any, path: str | Path, *, legend_ax: Any = None, dpi: int =
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
+
+
+def effort_cells(runs: Sequence[Mapping[str, Any]]) -> str:
+    """Four cells of a row of the ensembles' tables, in their order: peak stroke [in], peak V_m and
+    peak V_b [V] (each median [p10, p90] over ``runs``' metrics), and the end-stop contacts (cases
+    with any, steps in all)."""
+    contacts = [int(r["end_stop_steps"]) for r in runs]
+    return (f"{band_cell([r['peak_stroke_m'] for r in runs], 1.0 / INCH_M)} | "
+            f"{band_cell([r['peak_vm_v'] for r in runs], digits=2)} | "
+            f"{band_cell([r['peak_vb_v'] for r in runs], digits=2)} | {sum(c > 0 for c in contacts)}, {sum(contacts)}")
+
+
+def print_table_report(text: str, figure: Path, *, markdown: str | None = None,
+                       document: Mapping[str, Any] | None = None, prog: str = "") -> int:
+    """A table tool's output: the Markdown ``text`` also into the file ``markdown`` (if named), then
+    on stdout either ``document`` and the ``figure``'s path as one strict JSON object (``document``
+    given: a ``--json`` run) or ``text`` and a ``figure: PATH`` line. The exit code: 1 when the
+    JSON cannot hold the document (:func:`mmam_common.cli.print_json`), else 0."""
+    if markdown:
+        Path(markdown).write_text(text, encoding="utf-8")
+    if document is not None:
+        return print_json({**document, "figure": str(figure)}, prog)
+    sys.stdout.write(text)
+    print(f"figure: {figure}")
+    return 0
 
 
 def median_band(values: Sequence[float]) -> tuple[float, float, float]:

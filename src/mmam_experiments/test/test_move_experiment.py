@@ -159,7 +159,8 @@ def _fake_runs():
                 "stroke_aware": {"2": [metrics(1.0, 0.001), metrics(1.1, 0.004, stops=3)]}}
     linear = {"lqr_zvd": {"2": metrics(9.5, 0.001)}, "lqr_move": {"2": metrics(0.9, 0.001)},
               "stroke_aware": {"2": metrics(0.8, 0.001)}}
-    return moves.MoveRuns(2, ensemble, linear, {})
+    seeds = {"stroke_aware": [metrics(0.8, 0.001), metrics(0.95, 0.001)]}
+    return moves.MoveRuns(2, ensemble, linear, {}, seeds)
 
 
 def test_the_json_document_has_the_issues_layout_and_the_goals_are_measured():
@@ -174,6 +175,8 @@ def test_the_json_document_has_the_issues_layout_and_the_goals_are_measured():
     goals = summary["goals"]
     assert goals["linear_2in"]["best"] == "stroke_aware" and goals["linear_2in"]["ratio"] == pytest.approx(0.8 / 0.7)
     assert goals["linear_2in"]["met"]
+    seeds = goals["linear_2in"]["seeds"]  # the spread over the sensor seeds: one of two within 1.3 x
+    assert seeds["n"] == 2 and seeds["met_cases"] == 1 and seeds["ratio_max"] == pytest.approx(0.95 / 0.7)
     vs = goals["ensemble_vs_lqr_zvd"]
     assert vs["lqr_move"]["2"]["speedup"] == pytest.approx(9.5 / 1.3) and vs["lqr_move"]["2"]["met"]
     assert not vs["stroke_aware"]["2"]["met"] and vs["stroke_aware"]["2"]["end_stop_cases"] == 1
@@ -188,13 +191,10 @@ def test_the_move_front_keeps_the_undominated_candidates():
     assert [x.label for x in moves.move_front(c)] == ["e", "a", "b", "d"]
 
 
-def test_the_cli_refuses_a_distance_it_does_not_run(capsys):
+def test_the_cli_refuses_a_distance_it_does_not_run(usage_error):
     from mmam_experiments.studies.move_experiment import main
 
-    with pytest.raises(SystemExit) as exc:
-        main(["--distance", "6"])
-    assert exc.value.code == 2
-    assert "invalid choice: '6'" in capsys.readouterr().err
+    assert "invalid choice: '6'" in usage_error(main, ["--distance", "6"])
 
 
 def test_the_zvd_shaped_plan_arrives_where_the_zvd_shaped_step_saturates_the_base_lqr_into_a_limit_cycle():
@@ -222,7 +222,7 @@ puts the base command on the 10 V limit, where the anti-windup decides on the la
 of the strike moves the reference by 1.5e-5 m), the same at 5000 QP iterations as at 200."""
 
 
-@pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware"])
+@pytest.mark.parametrize("label", ["lqr_zvd", "lqr_move", "stroke_aware", "lqr_move_optimal"])
 def test_the_fast_loop_moves_as_the_reference_loop(label):
     design = moves.DESIGNS[label]
     fast = moves.run_move_task((design, "2", None, "", False))[3]
