@@ -704,6 +704,8 @@ def run_steps(k0, resume, v_in, n_steps, linear, ideal, mode_flags,
                     code_before = _event_code(pi)
                     if pi[0] != 0 or pi[1] != 0 or pi[2] != 0:
                         # PlantSimulator._release_constraints; the total force as in the outputs above
+                        # (twice on purpose: one helper for both, with its 8 array arguments, cost 12-15 %
+                        # of the kernel, measured)
                         for _ in range(4):
                             rci = _set_index(pi)
                             for i in range(n_g):
