@@ -10,20 +10,16 @@ figures that matter are the added microseconds against the 2 ms period, and the 
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
 from mmam_bridge.protocol import CommandFrame, FrameKey, Kind, SensorFrame, decode, encode
-from mmam_common.cli import ArgumentParser, add_standard_options, number_in
+from mmam_common.bench import bench_parser, best_interleaved, print_figures
 
 
 def _parse(argv):
-    parser = ArgumentParser(prog="bench_frame_mac", description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=number_in(100, 10**7, integer=True), default=20_000, help="frames per pass")
-    parser.add_argument("--repeats", type=number_in(1, 100, integer=True), default=5, help="interleaved passes")
-    add_standard_options(parser, "json")
-    return parser.parse_args(argv)
+    return bench_parser("bench_frame_mac", __doc__.splitlines()[0], "--frames", 10**7, 20_000,
+                        "frames per pass").parse_args(argv)
 
 
 def _host_work(n: int, key: FrameKey | None) -> float:
@@ -40,18 +36,14 @@ def _host_work(n: int, key: FrameKey | None) -> float:
 def main(argv=None) -> int:
     args = _parse(sys.argv[1:] if argv is None else argv)
     key = FrameKey(bytes(range(32)))
-    best = {"v1_us": float("inf"), "v2_us": float("inf")}
-    for _ in range(args.repeats):
-        best["v1_us"] = min(best["v1_us"], 1e6 * _host_work(args.frames, None))
-        best["v2_us"] = min(best["v2_us"], 1e6 * _host_work(args.frames, key))
+    best = best_interleaved({"v1_us": lambda n: _host_work(n, None), "v2_us": lambda n: _host_work(n, key)},
+                            args.frames, args.repeats)
     best["added_us"] = best["v2_us"] - best["v1_us"]
     best["added_fraction_of_period"] = best["added_us"] / 2000.0
     best["ratio"] = best["v2_us"] / best["v1_us"]
-    if args.json:
-        print(json.dumps(best))
-    else:
-        print(f"per frame (decode sensor + encode command): v1 {best['v1_us']:.2f} us, v2 {best['v2_us']:.2f} us; "
-              f"added {best['added_us']:.2f} us = {100 * best['added_fraction_of_period']:.3f} % of the 2 ms period")
+    print_figures(best, args.json,
+                  f"per frame (decode sensor + encode command): v1 {best['v1_us']:.2f} us, v2 {best['v2_us']:.2f} us; "
+                  f"added {best['added_us']:.2f} us = {100 * best['added_fraction_of_period']:.3f} % of the 2 ms period")
     return 0
 
 

@@ -11,19 +11,15 @@ is the ratio.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
 
 def _parse(argv):
-    from mmam_common.cli import ArgumentParser, add_standard_options, number_in
+    from mmam_common.bench import bench_parser
 
-    parser = ArgumentParser(prog="bench_log_throttle", description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=number_in(100, 10**6, integer=True), default=2000, help="calls per pass")
-    parser.add_argument("--repeats", type=number_in(1, 100, integer=True), default=5, help="interleaved passes")
-    add_standard_options(parser, "json")
-    return parser.parse_args(argv)
+    return bench_parser("bench_log_throttle", __doc__.splitlines()[0], "--calls", 10**6, 2000,
+                        "calls per pass").parse_args(argv)
 
 
 def main(argv=None) -> int:
@@ -31,6 +27,7 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.node import Node
 
+    from mmam_common.bench import best_interleaved, print_figures
     from mmam_common.ros.log_throttle import ThrottledLog
 
     rclpy.init()
@@ -50,18 +47,13 @@ def main(argv=None) -> int:
             throttled("warning", f"sample {i} rejected", 3600.0)
         return (time.perf_counter() - start) / n
 
-    best = {"rclpy_us": float("inf"), "throttled_log_us": float("inf")}
-    for _ in range(args.repeats):
-        best["rclpy_us"] = min(best["rclpy_us"], 1e6 * with_rclpy(args.calls))
-        best["throttled_log_us"] = min(best["throttled_log_us"], 1e6 * with_ours(args.calls))
+    best = best_interleaved({"rclpy_us": with_rclpy, "throttled_log_us": with_ours}, args.calls, args.repeats)
     best["ratio"] = best["rclpy_us"] / best["throttled_log_us"]
     node.destroy_node()
     rclpy.shutdown()
-    if args.json:
-        print(json.dumps(best))
-    else:
-        print(f"suppressed warning, best of {args.repeats} x {args.calls}: rclpy throttle {best['rclpy_us']:.1f} us, "
-              f"ThrottledLog {best['throttled_log_us']:.2f} us ({best['ratio']:.0f}x)")
+    print_figures(best, args.json,
+                  f"suppressed warning, best of {args.repeats} x {args.calls}: rclpy throttle {best['rclpy_us']:.1f} us, "
+                  f"ThrottledLog {best['throttled_log_us']:.2f} us ({best['ratio']:.0f}x)")
     return 0
 
 

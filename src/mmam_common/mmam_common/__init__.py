@@ -11,6 +11,6 @@ from mmam_common.cli import *  # noqa: F403
 from mmam_common.rig import *  # noqa: F403
 
 _MODULES = (rig, cli)
-_SUBMODULES = {"cli", "plotting", "rig", "ros"}
+_SUBMODULES = {"bench", "cli", "plotting", "rig", "ros"}
 __all__ = sorted({name for module in _MODULES for name in module.__all__} - {"main", "build_parser"} - _SUBMODULES)
 """Names of the modules above, except a name that is also a submodule here (it stays the module)."""
