@@ -26,20 +26,18 @@ from mmam_common.cli import add_standard_options
 def make_stream(steps: int):
     import numpy as np
 
-    from mmam_bag.typestore import get_typestore
+    from mmam_bag.typestore import get_typestore, stamped_header
 
     store = get_typestore()
-    t = store.types["builtin_interfaces/msg/Time"]
-    h = store.types["std_msgs/msg/Header"]
     plant = store.types["mmam_msgs/msg/PlantState"]
     accel = store.types["mmam_msgs/msg/TipAcceleration"]
     rng = np.random.default_rng(3)
     stream = []
     for k in range(steps):
-        stamp = t(*divmod(k * 2_000_000, 1_000_000_000))
         v = rng.normal(size=16)
-        p = plant(h(stamp, "base"), *v[:9], v[9:13].copy(), v[12:16].copy(), *rng.normal(size=4), False, False, False)
-        a = accel(h(stamp, "tip"), float(v[0]))
+        p = plant(stamped_header(k * 2_000_000, "base"), *v[:9], v[9:13].copy(), v[12:16].copy(), *rng.normal(size=4),
+                  False, False, False)
+        a = accel(stamped_header(k * 2_000_000, "tip"), float(v[0]))
         stream.append(("/mmam/truth", "mmam_msgs/msg/PlantState", k * 2_000_000, bytes(store.serialize_cdr(p, p.__msgtype__))))
         data = bytes(store.serialize_cdr(a, a.__msgtype__))
         stream.append(("/mmam/accel", "mmam_msgs/msg/TipAcceleration", k * 2_000_000 + 1, data))

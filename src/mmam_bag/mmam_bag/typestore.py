@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rosbags.typesys import Stores, get_types_from_msg
 from rosbags.typesys import get_typestore as _rosbags_typestore
@@ -22,7 +22,7 @@ from mmam_bag.errors import BagError
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
 
-__all__ = ["get_typestore", "message_definition", "type_hash", "mmam_msg_dir", "TypestoreError"]
+__all__ = ["get_typestore", "stamped_header", "message_definition", "type_hash", "mmam_msg_dir", "TypestoreError"]
 
 MMAM_PACKAGE = "mmam_msgs"
 
@@ -74,6 +74,21 @@ def get_typestore() -> Typestore:
         types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{MMAM_PACKAGE}/msg/{path.stem}"))
     store.register(types)
     return store
+
+
+def stamped_header(stamp_ns: int, frame_id: str = "") -> Any:
+    """A rosbags ``std_msgs/msg/Header`` of the type store, stamped ``stamp_ns``.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The stamp [ns]; ``sec, nanosec = divmod(stamp_ns, 10**9)`` (``0 <= nanosec < 10**9``).
+    frame_id : str
+        The header's frame.
+    """
+    types = get_typestore().types
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](sec, nanosec), frame_id)
 
 
 def _check_known(msgtype: str) -> Typestore:

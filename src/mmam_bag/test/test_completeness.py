@@ -18,7 +18,7 @@ from mmam_bag.completeness import (
     period_ns_from_seconds,
     select_checked_topics,
 )
-from mmam_bag.typestore import get_typestore
+from mmam_bag.typestore import get_typestore, stamped_header
 from mmam_bag.writer import BagWriter
 
 T = 2_000_000  # step period [ns]
@@ -255,10 +255,7 @@ def _build(store, msgtype, values):
 
 def make_message(msgtype: str, stamp_ns: int, **values):
     """A rosbags message of ``msgtype`` stamped ``stamp_ns``, zero/empty fields but ``values``."""
-    store = get_typestore()
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    header = store.types["std_msgs/msg/Header"](store.types["builtin_interfaces/msg/Time"](sec, nanosec), "")
-    return _build(store, msgtype, {"header": header, **values})
+    return _build(get_typestore(), msgtype, {"header": stamped_header(stamp_ns), **values})
 
 
 def write_bag(path, topics: dict[str, list[int]], extra=()):

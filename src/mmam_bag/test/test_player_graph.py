@@ -66,11 +66,9 @@ def recorded_bag(tmp_path_factory):
     """A bag like a recorded run: accel at 2 ms stamps, an LVDT topic, jittery record times."""
     import numpy as np
 
-    from mmam_bag.typestore import get_typestore
+    from mmam_bag.typestore import get_typestore, stamped_header
 
     store = get_typestore()
-    time_cls = store.types["builtin_interfaces/msg/Time"]
-    header = store.types["std_msgs/msg/Header"]
     accel = store.types["mmam_msgs/msg/TipAcceleration"]
     lvdt = store.types["mmam_msgs/msg/LvdtStroke"]
     rng = np.random.default_rng(5)
@@ -79,10 +77,10 @@ def recorded_bag(tmp_path_factory):
         writer.add_topic("/mmam/accel", "mmam_msgs/msg/TipAcceleration")
         writer.add_topic("/mmam/lvdt", "mmam_msgs/msg/LvdtStroke")
         for k in range(N_STEPS):
-            stamp = time_cls(0, k * 2_000_000)
             record = 5_000_000_000 + k * 2_000_000 + int(rng.integers(0, 500_000))
-            writer.write_message("/mmam/lvdt", record, lvdt(header(stamp, "lvdt"), 0.001 * k))
-            writer.write_message("/mmam/accel", record + 1000, accel(header(stamp, "tip"), float(rng.normal())))
+            writer.write_message("/mmam/lvdt", record, lvdt(stamped_header(k * 2_000_000, "lvdt"), 0.001 * k))
+            writer.write_message("/mmam/accel", record + 1000, accel(stamped_header(k * 2_000_000, "tip"),
+                                                                      float(rng.normal())))
     return bag
 
 

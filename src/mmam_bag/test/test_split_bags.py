@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 from mmam_bag.bag_check import main as bag_check_main
 from mmam_bag.reader import BagError, read_bag, read_messages, split_order
 from mmam_bag.repair import repair_bag
-from mmam_bag.typestore import get_typestore
+from mmam_bag.typestore import get_typestore, stamped_header
 from mmam_bag.writer import BagWriteError, BagWriter
 
 ACCEL = "/mmam/accel"
@@ -33,10 +33,7 @@ class FakeClock:
 
 
 def _lvdt_message(k: int):
-    store = get_typestore()
-    header = store.types["std_msgs/msg/Header"](store.types["builtin_interfaces/msg/Time"](*divmod(k * 2_000_000, 10**9)),
-                                                  "lvdt")
-    return store.types["mmam_msgs/msg/LvdtStroke"](header, 1e-3 * k)
+    return get_typestore().types["mmam_msgs/msg/LvdtStroke"](stamped_header(k * 2_000_000, "lvdt"), 1e-3 * k)
 
 
 def _write_steps(writer: BagWriter, clock: FakeClock, accel_message, steps: range) -> None:

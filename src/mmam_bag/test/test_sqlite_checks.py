@@ -14,7 +14,7 @@ import pytest
 
 from mmam_bag.bag_check import main
 from mmam_bag.reader import BagError, inspect_bag, read_messages
-from mmam_bag.typestore import get_typestore
+from mmam_bag.typestore import get_typestore, stamped_header
 from mmam_bag.writer import BagWriter
 
 ACCEL, LVDT, VISION = "/mmam/accel", "/mmam/lvdt", "/mmam/vision"
@@ -22,10 +22,7 @@ N = 30
 
 
 def _stamped(msgtype: str, k: int, **fields):
-    store = get_typestore()
-    time_cls, header_cls = store.types["builtin_interfaces/msg/Time"], store.types["std_msgs/msg/Header"]
-    sec, nanosec = divmod(k * 2_000_000, 1_000_000_000)
-    return store.types[msgtype](header_cls(time_cls(sec, nanosec), "tip"), **fields)
+    return get_typestore().types[msgtype](stamped_header(k * 2_000_000, "tip"), **fields)
 
 
 def write_bag(path):

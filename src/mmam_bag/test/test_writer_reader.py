@@ -12,7 +12,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from mmam_bag.reader import BagError, bag_topics, inspect_bag, read_arrays, read_messages
-from mmam_bag.typestore import get_typestore, message_definition, mmam_msg_dir, type_hash
+from mmam_bag.typestore import get_typestore, message_definition, mmam_msg_dir, stamped_header, type_hash
 from mmam_bag.writer import BagWriteError, BagWriter
 
 ACCEL = "/mmam/accel"
@@ -20,11 +20,8 @@ VISION = "/mmam/vision"
 
 
 def vision_message(k: int, position: float):
-    store = get_typestore()
-    time_cls = store.types["builtin_interfaces/msg/Time"]
-    header_cls = store.types["std_msgs/msg/Header"]
-    cls = store.types["mmam_msgs/msg/VisionPosition"]
-    return cls(header_cls(time_cls(0, k * 2_000_000), "camera"), position, True)
+    cls = get_typestore().types["mmam_msgs/msg/VisionPosition"]
+    return cls(stamped_header(k * 2_000_000, "camera"), position, True)
 
 
 def write_sample_bag(path: Path, storage: str, accel_message, n: int = 50) -> None:
@@ -85,6 +82,14 @@ def test_metadata_yaml_has_rosbag2_v9_fields(tmp_path, storage, accel_message):
     assert meta["type_description_hash"] == type_hash("mmam_msgs/msg/TipAcceleration")
     assert meta["offered_qos_profiles"][0]["reliability"] == "reliable"
     assert meta["serialization_format"] == "cdr"
+
+
+def test_stamped_header_splits_the_stamp_into_seconds_and_nanoseconds():
+    header = stamped_header(3 * 10**9 + 2_000_000, "tip")
+    assert (header.stamp.sec, header.stamp.nanosec, header.frame_id) == (3, 2_000_000, "tip")
+    assert header.__msgtype__ == "std_msgs/msg/Header"
+    before = stamped_header(-1)
+    assert (before.stamp.sec, before.stamp.nanosec, before.frame_id) == (-1, 999_999_999, "")
 
 
 def test_type_hash_matches_rosidl_generated_hash():

@@ -8,14 +8,13 @@ import contextlib
 import dataclasses
 import io
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
 from scipy import signal as sps
 
 from mmam_bag.reader import read_bag
-from mmam_bag.typestore import get_typestore
+from mmam_bag.typestore import get_typestore, stamped_header
 from mmam_bag.writer import BagWriter
 from mmam_common.rig.params import load_rig_parameters
 from mmam_experiments.runners.impulse_experiment import main as impulse_experiment_main
@@ -74,20 +73,16 @@ def _ident_bag(path: Path) -> Path:
     u = PrbsSignal(1.0, IDENT_SAMPLES).samples()
     y = sps.lfilter(np.ravel(num_d), np.ravel(den_d), u)
     y = y + np.random.default_rng(11).normal(0.0, 0.01 * y.std(), y.size)
-    store = get_typestore()
-    types = store.types
-
-    def header(t_ns: int) -> Any:
-        return types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](t_ns // 10**9, t_ns % 10**9), "")
+    types = get_typestore().types
 
     with BagWriter(path, fsync=False) as writer:
         writer.add_topic("/mmam/command", "mmam_msgs/msg/ActuatorCommand")
         writer.add_topic("/mmam/lvdt", "mmam_msgs/msg/LvdtStroke")
         for k in range(u.size):
             t = 10**9 + k * 2_000_000
-            writer.write_message("/mmam/lvdt", t + 1000, types["mmam_msgs/msg/LvdtStroke"](header(t), float(y[k])))
+            writer.write_message("/mmam/lvdt", t + 1000, types["mmam_msgs/msg/LvdtStroke"](stamped_header(t), float(y[k])))
             writer.write_message("/mmam/command", t + 2000,
-                                 types["mmam_msgs/msg/ActuatorCommand"](header(t), float(u[k]), 0.0))
+                                 types["mmam_msgs/msg/ActuatorCommand"](stamped_header(t), float(u[k]), 0.0))
     return path
 
 
