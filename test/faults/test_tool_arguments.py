@@ -93,6 +93,8 @@ def test_every_json_tool_is_listed():
     sources += list((ROOT / "src").glob("*/tools/*.py"))
     with_json = set()
     for path in sources:
+        if path.relative_to(ROOT).as_posix() == "src/mmam_common/mmam_common/bench.py":
+            continue  # the parser of the scripts/bench_*.py benchmarks (scripts, not console tools)
         text = path.read_text(encoding="utf-8")
         declared = re.search(r"add_argument\(\s*\"--json\"", text) or re.search(r'add_standard_options\([^)]*"json"', text)
         # cli.py and analysis.py print the tools' JSON (print_json, print_table_report): not tools
