@@ -23,7 +23,10 @@ def test_estimator_killed_gives_zero_commands_and_the_plant_keeps_going():
     kill_s, duration_s, period_s = 0.3, 0.6, 0.002
     run = run_graph_experiment(
         paper_case("mmam", strike_time_s=0.15, duration_s=duration_s),
-        overrides={"controller": {"input_timeout_s": 0.2}}, kill_estimator_at_s=kill_s,
+        # The watchdog's wall-clock timeout: above the stalls of a loaded CI machine (one of more than
+        # 0.2 s fired it before the kill once), and the lockstep plant waits for it, so the simulated
+        # times below do not depend on it.
+        overrides={"controller": {"input_timeout_s": 1.0}}, kill_estimator_at_s=kill_s,
     )
     commands = run["messages"]["mmam/command"]
     statuses = run["messages"]["mmam/controller/status"]
